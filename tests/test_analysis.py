@@ -1,0 +1,74 @@
+"""Bandwidth, margins and noise figures of the designs."""
+
+import numpy as np
+import pytest
+
+from sea_fmu.analysis import bandwidth, margins, noise_gains, sampled_loop, summarise
+from sea_fmu.model import Rational
+from sea_fmu.synthesis import design_pi, design_two_dof
+
+
+def test_first_order_bandwidth():
+    # 1/(s/10 + 1): -3 dB at 10 rad/s, phase -45 deg (closed form)
+    w, ph = bandwidth(Rational(np.array([1.0]), np.array([0.1, 1.0])))
+    assert w == pytest.approx(10.0, rel=1e-9)
+    assert ph == pytest.approx(-45.0, abs=1e-6)
+
+
+def test_two_dof_bandwidth():
+    # design.md: -3 dB bandwidth of G1 12.2 Hz, phase -85 deg there (model, not the
+    # paper's hardware estimate of 17 Hz / 130 deg)
+    w, ph = bandwidth(design_two_dof().G1)
+    assert w / (2 * np.pi) == pytest.approx(12.2, abs=0.05)
+    assert ph == pytest.approx(-85.0, abs=1.0)
+
+
+def test_pi_bandwidth():
+    # design.md: the PI loop on the same P(s) has a -3 dB bandwidth near 1.7 Hz
+    w, _ = bandwidth(design_pi().G1)
+    assert w / (2 * np.pi) == pytest.approx(1.7, abs=0.1)
+
+
+@pytest.mark.parametrize("design", [design_two_dof(), design_pi()], ids=["2-dof", "pi"])
+def test_margins_consistent_with_frequency_response(design):
+    m = margins(design)
+    L = lambda w: design.plant(1j * w) * design.C2(1j * w)  # noqa: E731
+    assert abs(L(m.w_gain_crossover)) == pytest.approx(1.0, rel=1e-6)
+    if np.isfinite(m.gain_margin_db):
+        assert np.angle(L(m.w_phase_crossover), deg=True) == pytest.approx(180.0, abs=0.5) or \
+            np.angle(L(m.w_phase_crossover), deg=True) == pytest.approx(-180.0, abs=0.5)
+    assert m.Ms >= 1.0 - 1e-9
+
+
+def test_noise_gain_is_impulse_response_energy():
+    # the Lyapunov solution against the impulse-response energy sum_k C A^k b (b A^k C)',
+    # summed by doubling over 2^30 samples (the slowest closed-loop pole, -0.047 rad/s,
+    # has decayed completely by then)
+    d = design_two_dof()
+    A, B, C, D = sampled_loop(d, 1e-3)
+    b = B[:, 1:2]
+    W, An = b @ b.T, A.copy()
+    for _ in range(30):
+        W, An = W + An @ W @ An.T, An @ An
+    expected = np.sqrt(np.diag(C @ W @ C.T) + D[:, 1] ** 2)
+    g = noise_gains(d, 1e-3)
+    assert (g.torque, g.command) == pytest.approx(tuple(expected), rel=1e-8)
+
+
+def test_noise_gain_of_command_matches_simulation():
+    # the command's noise path is dominated by fast modes: 20 s of simulation suffice
+    d = design_two_dof()
+    A, B, C, D = sampled_loop(d, 1e-3)
+    n = np.random.default_rng(0).standard_normal(20_000)
+    x = np.zeros(A.shape[0])
+    u = np.empty(n.size)
+    for i, ni in enumerate(n):
+        u[i] = C[1] @ x + D[1, 1] * ni
+        x = A @ x + B[:, 1] * ni
+    assert np.std(u[500:]) == pytest.approx(noise_gains(d, 1e-3).command, rel=0.03)
+
+
+def test_two_dof_rejects_noise_better_than_pi():
+    two, pi = summarise(design_two_dof()), summarise(design_pi())
+    assert two.noise.command < pi.noise.command
+    assert two.bandwidth_hz > pi.bandwidth_hz

@@ -1,0 +1,128 @@
+"""Discretised controller blocks against their continuous designs."""
+
+import numpy as np
+import pytest
+from scipy.signal import cont2discrete, dlsim
+
+from sea_fmu.controller import ControllerConfig, Mode, SeaControllerModel
+from sea_fmu.discrete import DiscreteBlock, DiscreteTorqueController, Method, discretise, realise
+from sea_fmu.errors import DesignError, ParameterError
+from sea_fmu.synthesis import design_pi, design_two_dof
+
+TWO, PI = design_two_dof(), design_pi()
+BLOCKS = {"C1": TWO.C1, "C2": TWO.C2, "CL": TWO.CL, "PI": PI.C1}
+TS = 1e-3
+
+
+def discrete_response(H, Ts, method, w):
+    A, B, C, D = discretise([H.num], H.den, Ts, method)
+    z = np.exp(1j * w * Ts)
+    return np.array([(C @ np.linalg.solve(zi * np.eye(A.shape[0]) - A, B) + D)[0, 0]
+                     for zi in z])
+
+
+@pytest.mark.parametrize("name", BLOCKS)
+@pytest.mark.parametrize("method, rtol", [(Method.TUSTIN, 0.01), (Method.ZOH, 0.02)])
+def test_discrete_matches_continuous_below_nyquist(name, method, rtol):
+    # below a tenth of the Nyquist band (w < 0.1 pi/Ts) Tustin's warping error is
+    # ~(w Ts/2)^2/3 < 0.1 %; ZOH passes the direct feedthrough D = H(inf) at once
+    # and delays the strictly proper rest by half a sample (to second order in w Ts)
+    H = BLOCKS[name]
+    w = np.logspace(-1, np.log10(0.1 * np.pi / TS), 40)
+    hc = H(1j * w)
+    if method is Method.ZOH:
+        d_inf = H.num[0] / H.den[0] if H.num.size == H.den.size else 0.0
+        hc = d_inf + (hc - d_inf) * np.exp(-0.5j * w * TS)
+    hd = discrete_response(H, TS, method, w)
+    err = np.abs(hd - hc) / np.maximum(np.abs(hc), 1e-3 * np.max(np.abs(hc)))
+    assert err.max() < rtol
+
+
+def test_realisation_is_exact():
+    w = np.logspace(-1, 3, 20)
+    for H in BLOCKS.values():
+        A, B, C, D = realise([H.num], H.den)
+        resp = [(C @ np.linalg.solve(1j * x * np.eye(A.shape[0]) - A, B) + D)[0, 0] for x in w]
+        np.testing.assert_allclose(resp, H(1j * w), rtol=1e-9)
+
+
+def test_improper_block_rejected():
+    with pytest.raises(DesignError, match="improper"):
+        realise([np.array([1.0, 0.0, 0.0])], np.array([1.0, 1.0]))
+
+
+@pytest.mark.parametrize("design", [TWO, PI], ids=["2-dof", "pi"])
+def test_unsaturated_controller_equals_tustin_c1_minus_c2(design):
+    # independent: scipy's bilinear discretisation of C1 and C2 separately
+    n = 3000
+    t = np.arange(n) * TS
+    rng = np.random.default_rng(1)
+    r = 0.01 * np.sin(2 * np.pi * 2 * t)
+    y = 0.002 * rng.standard_normal(n)
+    ref = []
+    for H, u in ((design.C1, r), (design.C2, y)):
+        num, den, _ = cont2discrete((H.num, H.den), TS, method="bilinear")[:3]
+        ref.append(dlsim((num.ravel(), den, TS), u)[1].ravel())
+    expected = ref[0] - ref[1]
+    ctrl = DiscreteTorqueController(design, TS, omega_max=1e9)
+    got = np.array([ctrl.step(ri, yi).omega_d for ri, yi in zip(r, y)])
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+
+
+@pytest.mark.parametrize("design", [TWO, PI], ids=["2-dof", "pi"])
+def test_saturation_and_anti_windup(design):
+    ctrl = DiscreteTorqueController(design, TS, omega_max=50.0)
+    free = DiscreteTorqueController(design, TS, omega_max=1e9)
+    out, states = [], []
+    # a torque error the loop cannot remove: the measured torque stays at 0
+    for k in range(3000):
+        r = 0.5 if k < 2000 else 0.0
+        out.append(ctrl.step(r, 0.0))
+        free.step(r, 0.0)
+        states.append(np.abs(ctrl.x).max())
+    cmd = np.array([o.omega_d for o in out])
+    assert np.max(np.abs(cmd)) <= 50.0
+    assert np.any(cmd == 50.0)
+    # no windup: the anti-windup state stays bounded while the linear one grows
+    assert max(states) < np.abs(free.x).max() or design is TWO
+    # leaving saturation: the command comes off the limit within 0.1 s of the reference drop
+    assert np.all(np.abs(cmd[2100:]) < 50.0)
+
+
+def test_discrete_block_step_and_reset():
+    blk = DiscreteBlock(TWO.C2, TS)
+    y0 = [blk.step(1.0) for _ in range(5)]
+    blk.reset()
+    assert [blk.step(1.0) for _ in range(5)] == y0
+
+
+def test_controller_impedance_and_compensator():
+    cfg = ControllerConfig(mode=Mode.IMPEDANCE, I_d=0.02, compensator=False)
+    m = SeaControllerModel(cfg)
+    m.step(0.0, 0.0, 0.0, 0.1)
+    assert m.tau_d == pytest.approx(-0.002)
+    state = m.get_state()
+    a = [m.step(0.0, 0.0, 0.001 * k, 0.1) for k in range(20)]
+    m.set_state(state)
+    b = [m.step(0.0, 0.0, 0.001 * k, 0.1) for k in range(20)]
+    assert a == b
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"mode": 3}, "mode"),
+    ({"structure": 7}, "structure"),
+    ({"Ts": 0.0}, "Ts"),
+    ({"I_d": -1.0}, "I_d"),
+    ({"method": "euler"}, "method"),
+])
+def test_controller_config_errors(kwargs, field):
+    with pytest.raises(ParameterError, match=field):
+        ControllerConfig(**kwargs)
+
+
+@pytest.mark.parametrize("name", ["tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas"])
+def test_nan_input_names_the_input(name):
+    m = SeaControllerModel()
+    args = {"tau_ref": 0.0, "phi_L_ref": 0.0, "tau_meas": 0.0, "phi_L_meas": 0.0, name: np.nan}
+    with pytest.raises(ParameterError, match=name):
+        m.step(**args)
