@@ -22,6 +22,7 @@ import numpy as np
 
 from sea_fmu.discrete import DiscreteBlock, DiscreteTorqueController, Method
 from sea_fmu.errors import ParameterError
+from sea_fmu.impedance import CompensatorKind, compensator
 from sea_fmu.model import Rational
 from sea_fmu.params import DesignWeights, PIGains, SeaParams, check_value
 from sea_fmu.synthesis import Structure, TorqueDesign, design
@@ -58,6 +59,11 @@ class ControllerConfig:
         Virtual damping [N.m.s/rad].
     compensator : bool
         Subtract ``C_L phi_L`` from the torque reference (paper Fig. 6b).
+    compensator_kind : CompensatorKind
+        0: the paper's ``C_L = G2``; 1: the inverse compensator that renders
+        ``I_d`` exactly below ``compensator_cutoff_hz`` (see :mod:`sea_fmu.impedance`).
+    compensator_cutoff_hz : float
+        Low-pass corner of the inverse compensator [Hz].
     method : Method
         Discretisation, Tustin or ZOH.
     T_f : float
@@ -73,11 +79,14 @@ class ControllerConfig:
     I_d: float = 0.0484
     B_d: float = 0.0
     compensator: bool = True
+    compensator_kind: CompensatorKind = CompensatorKind.PAPER
+    compensator_cutoff_hz: float = 100.0
     method: Method = Method.TUSTIN
     T_f: float = 2e-3
 
     def __post_init__(self):
-        for name, enum in (("mode", Mode), ("structure", Structure)):
+        for name, enum in (("mode", Mode), ("structure", Structure),
+                           ("compensator_kind", CompensatorKind)):
             value = getattr(self, name)
             try:
                 object.__setattr__(self, name, enum(int(value)))
@@ -88,6 +97,8 @@ class ControllerConfig:
         object.__setattr__(self, "I_d", check_value("I_d", self.I_d, strict=False))
         object.__setattr__(self, "B_d", check_value("B_d", self.B_d, strict=False))
         object.__setattr__(self, "T_f", check_value("T_f", self.T_f))
+        object.__setattr__(self, "compensator_cutoff_hz",
+                           check_value("compensator_cutoff_hz", self.compensator_cutoff_hz))
         try:
             object.__setattr__(self, "method", Method(self.method))
         except ValueError:
@@ -107,14 +118,15 @@ class SeaControllerModel:
         If the configuration is invalid or cannot be designed.
     """
 
-    def __init__(self, config: ControllerConfig = ControllerConfig(),
-                 compensator: Rational | None = None):
+    def __init__(self, config: ControllerConfig = ControllerConfig()):
         self.config = config
         self.design: TorqueDesign = design(config.structure, config.sea, config.weights,
                                            config.gains)
         self.torque = DiscreteTorqueController(self.design, config.Ts, config.sea.omega_max,
                                                config.method)
-        self.compensator = DiscreteBlock(compensator or self.design.CL, config.Ts, config.method)
+        C_L = compensator(self.design, config.compensator_kind, config.I_d,
+                          config.compensator_cutoff_hz)
+        self.compensator = DiscreteBlock(C_L, config.Ts, config.method)
         self.velocity = DiscreteBlock(Rational(np.array([1.0, 0.0]), np.array([config.T_f, 1.0])),
                                       config.Ts, config.method)
         self.omega_d = 0.0

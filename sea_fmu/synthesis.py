@@ -36,8 +36,12 @@ class Structure(IntEnum):
     PI = 1
 
 
-def trim(poly: np.ndarray, rtol: float = 1e-14) -> np.ndarray:
-    """Drop leading coefficients that are zero relative to the largest one."""
+def trim(poly: np.ndarray, rtol: float = 0.0) -> np.ndarray:
+    """Drop leading coefficients that are zero (or, with ``rtol``, tiny relative to the largest).
+
+    Coefficients of these polynomials span many decades (1e-18 to 1), so only exact
+    zeros are dropped by default.
+    """
     poly = np.atleast_1d(np.asarray(poly, dtype=float))
     scale = np.max(np.abs(poly)) if poly.size else 0.0
     nz = np.nonzero(np.abs(poly) > rtol * scale)[0]
@@ -327,11 +331,22 @@ def _load_path(sea: SeaParams, a: np.ndarray, p: np.ndarray, c: np.ndarray) -> R
     divided out so ``G2`` is realised at its minimal order (6, not 8).
     """
     G = load_polynomials(sea)
-    quot, rem = np.polydiv(a, G.den)
-    if np.max(np.abs(rem)) <= 1e-9 * np.max(np.abs(a)):
-        quot = np.where(np.abs(quot) <= 1e-12 * np.max(np.abs(quot)), 0.0, quot)
+    quot = divide_exact(a, G.den)
+    if quot is not None:
         return Rational(_pmul(G.num, quot, p), c)
     return Rational(_pmul(G.num, a, p), _pmul(G.den, c))
+
+
+def divide_exact(num: np.ndarray, factor: np.ndarray, rtol: float = 1e-9) -> np.ndarray | None:
+    """``num / factor`` if ``factor`` divides ``num`` (remainder below ``rtol``), else None.
+
+    Quotient coefficients below ``1e-12`` of the largest are set to exactly zero, so
+    a structural zero (a factor ``s``) stays exact.
+    """
+    quot, rem = np.polydiv(np.asarray(num, float), np.asarray(factor, float))
+    if np.max(np.abs(rem), initial=0.0) > rtol * np.max(np.abs(num)):
+        return None
+    return np.where(np.abs(quot) <= 1e-12 * np.max(np.abs(quot)), 0.0, quot)
 
 
 def impedance_torque(I_d: float, phi_L_ref: float, phi_L: float,
