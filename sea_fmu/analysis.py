@@ -185,3 +185,73 @@ def summarise(design: TorqueDesign, Ts: float = 1e-3) -> DesignSummary:
     w_b, ph = bandwidth(design.G1)
     return DesignSummary(w_b / (2 * np.pi), ph, margins(design), noise_gains(design, Ts),
                          design.closed_loop_poles)
+
+
+def control_effort(design: TorqueDesign, w_max: float = 1e5) -> float:
+    """Peak gain from torque reference to command, ``max |C1/(1 + P C2)|`` [rad/s per N.m].
+
+    For the 2-DOF design ``C1/(1 + P C2) = G1/P``, whose high-frequency gain is
+    ``d_rho(0)/(b(0) rho)``: a reference step of ``x`` N.m asks for about that many
+    times ``x`` rad/s at once.
+    """
+    w = np.logspace(-2, np.log10(w_max), 3000)
+    s = 1j * w
+    u = design.C1(s) / (1.0 + design.plant(s) * design.C2(s))
+    return float(np.max(np.abs(u)))
+
+
+@dataclass(frozen=True)
+class TradeOff:
+    """Figures of the 2-DOF design over a grid of weights (arrays of equal shape).
+
+    Attributes
+    ----------
+    rho, lam, k : numpy.ndarray
+        The weights.
+    bandwidth_hz : numpy.ndarray
+        -3 dB bandwidth of ``G1`` [Hz].
+    noise_torque, noise_command : numpy.ndarray
+        Noise gains of the sampled loop (see :class:`NoiseGains`).
+    effort : numpy.ndarray
+        Peak reference-to-command gain [rad/s per N.m] (see :func:`control_effort`).
+    Ms : numpy.ndarray
+        Sensitivity peak [1].
+    """
+
+    rho: np.ndarray
+    lam: np.ndarray
+    k: np.ndarray
+    bandwidth_hz: np.ndarray
+    noise_torque: np.ndarray
+    noise_command: np.ndarray
+    effort: np.ndarray
+    Ms: np.ndarray
+
+
+def trade_off(rho, lam, k, sea=None, Ts: float = 1e-3) -> TradeOff:
+    """Evaluate the 2-DOF design on the broadcast grid of ``rho``, ``lam``, ``k``.
+
+    Parameters
+    ----------
+    rho, lam, k : array_like
+        Weights; broadcast against each other.
+    sea : SeaParams, optional
+        Plant parameters (Table 1 by default).
+    Ts : float
+        Sample time for the noise gains [s].
+    """
+    from sea_fmu.params import DesignWeights, SeaParams
+    from sea_fmu.synthesis import design_two_dof
+
+    sea = sea or SeaParams()
+    R, L, K = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (rho, lam, k)))
+    out = {name: np.empty(R.shape) for name in
+           ("bandwidth_hz", "noise_torque", "noise_command", "effort", "Ms")}
+    for idx in np.ndindex(R.shape):
+        d = design_two_dof(sea, DesignWeights(rho=R[idx], lam=L[idx], k=K[idx]))
+        out["bandwidth_hz"][idx] = bandwidth(d.G1)[0] / (2 * np.pi)
+        g = noise_gains(d, Ts)
+        out["noise_torque"][idx], out["noise_command"][idx] = g.torque, g.command
+        out["effort"][idx] = control_effort(d)
+        out["Ms"][idx] = margins(d).Ms
+    return TradeOff(R.copy(), L.copy(), K.copy(), **out)

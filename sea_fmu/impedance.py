@@ -150,15 +150,22 @@ def passivity(design: TorqueDesign, I_d: float, C_L: Rational | None, B_d: float
     return Passivity(float(I_d), not bool(active.any()), float(damping[i]), float(w[i]), band)
 
 
-def largest_passive_stiffness(design: TorqueDesign, C_L: Rational | None,
-                              I_max: float, B_d: float = 0.0, n: int = 200) -> float:
+def largest_passive_stiffness(design: TorqueDesign, C_L, I_max: float, B_d: float = 0.0,
+                              n: int = 200) -> float:
     """Largest ``I_d`` in ``[0, I_max]`` on an ``n``-point grid whose port is passive.
+
+    Parameters
+    ----------
+    C_L : Rational, None or callable
+        The compensator, or a function ``I_d -> Rational`` for one that depends on
+        ``I_d`` (the inverse compensator).
 
     Returns ``nan`` when even ``I_d = 0`` is not passive.
     """
     best = float("nan")
     for I_d in np.linspace(0.0, I_max, n):
-        if not passivity(design, I_d, C_L, B_d).passive:
+        C = C_L(I_d) if callable(C_L) else C_L
+        if not passivity(design, I_d, C, B_d).passive:
             break
         best = float(I_d)
     return best

@@ -3,7 +3,15 @@
 import numpy as np
 import pytest
 
-from sea_fmu.analysis import bandwidth, margins, noise_gains, sampled_loop, summarise
+from sea_fmu.analysis import (
+    bandwidth,
+    control_effort,
+    margins,
+    noise_gains,
+    sampled_loop,
+    summarise,
+    trade_off,
+)
 from sea_fmu.model import Rational
 from sea_fmu.synthesis import design_pi, design_two_dof
 
@@ -72,3 +80,20 @@ def test_two_dof_rejects_noise_better_than_pi():
     two, pi = summarise(design_two_dof()), summarise(design_pi())
     assert two.noise.command < pi.noise.command
     assert two.bandwidth_hz > pi.bandwidth_hz
+
+
+def test_effort_high_frequency_gain():
+    # C1/(1+P C2) = G1/P -> d_rho(0)/(b(0) rho) at high frequency (design.md: ~2000)
+    d = design_two_dof()
+    expected = d.spectral["d_rho"][-1] / (d.plant.num[-1] * 0.0005)
+    assert control_effort(d) == pytest.approx(expected, rel=0.01)
+    assert 1900 < control_effort(d) < 2100
+
+
+def test_trade_off_grid():
+    t = trade_off(np.array([2e-4, 5e-4, 2e-3])[:, None], 1.0, np.array([0.5, 1.0, 2.0])[None, :])
+    assert t.bandwidth_hz.shape == (3, 3)
+    # tracking depends on rho only (G1 = b d_rho(0)/(b(0) d_rho))
+    np.testing.assert_allclose(t.bandwidth_hz, t.bandwidth_hz[:, :1].repeat(3, axis=1))
+    assert np.all(np.diff(t.bandwidth_hz[:, 0]) < 0)  # more effort weight: slower
+    assert np.all(np.diff(t.effort[:, 0]) < 0)
