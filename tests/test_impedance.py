@@ -78,7 +78,7 @@ def test_passivity_sign_is_energy_flow():
     w = p.w_min_damping
     Z = rendered_impedance(TWO, I_d, C)(1j * w)
     t = np.linspace(0, 2 * np.pi / w, 200001)
-    phi, dphi = np.sin(w * t), w * np.cos(w * t)
+    dphi = w * np.cos(w * t)  # phi = sin(w t)
     tau_h = np.real(Z * np.exp(1j * (w * t - np.pi / 2)))
     work = np.trapezoid(tau_h * dphi, t)
     assert work == pytest.approx(np.pi * Z.imag, rel=1e-4)
