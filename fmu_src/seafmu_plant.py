@@ -1,0 +1,53 @@
+"""SeaPlant FMU: the physical SEA of :class:`sea_fmu.plant.SeaPlantModel` (no physics here).
+
+Parameters, inputs and outputs are those of ``sea_fmu.interface.SEA_PLANT``.
+After ``doStep(t, h)`` the outputs are the plant's at ``t + h``; the inputs
+are held over ``[t, t + h]``. Any communication step size is accepted; the
+plant integrates with fixed RK4 substeps of at most ``max_substep``.
+"""
+
+from __future__ import annotations
+
+from seafmu_slave_base import SeaSlaveBase
+
+from sea_fmu.params import MechanismParams, SeaParams
+from sea_fmu.plant import SeaPlantModel
+
+_SEA = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "r_winch")
+_MECH = ("spring_free_length", "spring_max_length", "spring_pretension",
+         "stop_stiffness_ratio", "J_L", "b_L", "encoder_resolution")
+
+
+class SeaPlant(SeaSlaveBase):
+    """Cable-driven series elastic actuator (FMI 2.0 co-simulation)."""
+
+    MODEL = "SeaPlant"
+
+    def _build(self) -> None:
+        v = self._v
+        plant = SeaPlantModel(sea=SeaParams(**{n: v[n] for n in _SEA}),
+                              mech=MechanismParams(**{n: v[n] for n in _MECH}),
+                              load_mode=v["load_mode"], noise_variance=v["noise_variance"],
+                              seed=v["seed"], max_substep=v["max_substep"])
+        plant.reset(phi_A0=v["phi_A0"], phi_L0=v["phi_L0"])
+        self._core = plant
+        self._publish()
+
+    def _publish(self) -> None:
+        plant = self._core
+        v = self._v
+        v.update(plant.outputs())
+        v["slack"] = plant.slack
+        v["at_stop"] = plant.at_stop
+
+    def _step(self, t: float, h: float) -> None:
+        v = self._v
+        self._core.step(t, h, v["omega_d"], v["phi_L_in"], v["tau_h"])
+        self._publish()
+
+    def _core_state(self):
+        return self._core.get_state()
+
+    def _set_core_state(self, state) -> None:
+        self._core.set_state(state)
+        self._publish()

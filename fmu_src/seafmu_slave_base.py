@@ -1,0 +1,434 @@
+"""FMI plumbing shared by the sea-fmu slaves: no physics here.
+
+:class:`SeaSlaveBase` registers the variables of one table of
+:mod:`sea_fmu.interface` (value reference = row), keeps their values, checks the
+communication points, builds the core object when the FMU leaves
+initialisation mode and saves/restores the complete state. A subclass names
+its table (``MODEL``) and implements ``_build``, ``_step``, ``_core_state`` and
+``_set_core_state``; those only move values between FMI variables and a core
+object of :mod:`sea_fmu`.
+
+Errors and the pythonfmu 0.7 binary
+-----------------------------------
+The pythonfmu C++ wrapper turns *any* Python exception into ``fmi2Fatal`` and
+releases the Python slave object while the host still holds the instance: a
+later call can then crash the host (measured: segmentation fault after the
+next garbage collection). The only non-OK status a Python slave can return
+safely is ``fmi2Discard`` from ``doStep`` (``do_step`` returning ``False``).
+So no method here lets an exception escape: every rejection is logged with
+status ``fmi2Error`` (category ``logStatusError``, message naming the variable
+and, for time problems, both times), and
+
+* a bad parameter found in ``exitInitializationMode`` puts the instance in a
+  failed state; every later ``doStep`` returns ``fmi2Discard`` and logs the
+  reason again;
+* a bad input (NaN/inf) or a step at the wrong time or of the wrong size makes
+  that ``doStep`` return ``fmi2Discard`` with the state untouched;
+* illegal ``fmi2Set*`` calls (an output, a constant, a fixed parameter after
+  initialisation, a wrong type) are logged and ignored.
+
+Outputs keep their last valid values, so they are never NaN. Logging must be
+switched on by the host (``loggingOn``) or pythonfmu drops every message.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import re
+import sys
+from pathlib import Path
+from typing import Any
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, String
+
+import sea_fmu
+from sea_fmu import interface
+from sea_fmu.errors import SeaFmuError
+
+_STATE_FORMAT = 1
+#: Relative tolerance on a fixed communication step size.
+STEP_RTOL = 1e-9
+#: Tolerance on the communication point: a fraction of the step plus a relative part.
+TIME_STEP_FRACTION = 1e-6
+TIME_RTOL = 1e-9
+
+_CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+_VERSION_RE = re.compile(r"""^__version__\s*=\s*["']([^"']+)["']""", re.M)
+
+
+def bundled_version(resources: str | None) -> str | None:
+    """Version of the ``sea_fmu`` copy bundled in an FMU's resources, if any."""
+    if not resources:
+        return None
+    try:
+        text = (Path(resources) / "sea_fmu" / "__init__.py").read_text(encoding="utf-8")
+    except OSError:
+        return None
+    m = _VERSION_RE.search(text)
+    return m.group(1) if m else None
+
+
+def _compensate_stolen_reference(cls) -> None:
+    """Give back the reference pythonfmu 0.7's binary steals at each fmi2Instantiate.
+
+    Its class lookup (``findClass`` in PySlaveInstance.cpp) calls ``Py_DECREF`` on
+    the slave module's ``__dict__``, a borrowed reference: each instantiation
+    leaves that dict one reference short, and the interpreter later frees it
+    while it is in use (measured: "corrupted double-linked list" aborts at exit
+    in about 1 run in 10, sooner with many instances). One extra reference per
+    instance created by the binary cancels it; where the binary does not steal
+    (``fmi2Reset``, a fixed pythonfmu) the only cost is a dict that is never freed.
+    """
+    module = sys.modules.get(cls.__module__)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
+
+
+class _UnitReal(Real):
+    """pythonfmu's Real plus the FMI ``unit`` attribute."""
+
+    def __init__(self, name: str, unit: str | None = None, **kwargs):
+        super().__init__(name, **kwargs)
+        self._unit = unit
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        if self._unit:
+            node.find("Real").set("unit", self._unit)
+        return node
+
+
+_PYTHONFMU_TYPE = {"Real": _UnitReal, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+class SeaSlaveBase(Fmi2Slave):
+    """Base of the SeaPlant, SeaController and HumanArm slaves (see the module notes)."""
+
+    #: Key of the table in :data:`sea_fmu.interface.FMUS`; set by the subclass.
+    MODEL = ""
+    #: A slave whose table is not in :mod:`sea_fmu.interface` sets these instead:
+    #: its table, ``(description, (stop time, step size))`` and feedthrough map.
+    TABLE: tuple | None = None
+    INFO: tuple | None = None
+    FEEDTHROUGH: dict | None = None
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        if "logger" in kwargs:  # created by the pythonfmu binary, not the builder
+            _compensate_stolen_reference(type(self))
+        table = self.TABLE if self.TABLE is not None else interface.variables(self.MODEL)
+        info = self.INFO if self.INFO is not None else interface.MODEL_INFO[self.MODEL]
+        description, (stop, step) = info
+        self.description = description
+        self.author = "sea-fmu developers"
+        self.license = "MIT"
+        self.version = bundled_version(self.resources) or sea_fmu.__version__
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop,
+                                                    step_size=step)
+        self._table = table
+        self._v: dict[str, Any] = {v.name: v.start for v in table}
+        self._v["sea_fmu_version"] = self.version
+        self._by_vr = dict(enumerate(table))
+        self._params = tuple(v.name for v in table if v.causality == "parameter")
+        self._real_out = {vr: v.name for vr, v in enumerate(table) if v.type == "Real"}
+        self._real_in = {vr: v.name for vr, v in enumerate(table)
+                         if v.type == "Real" and v.causality == "input"}
+        for vr, v in enumerate(table):
+            self.register_variable(self._fmi_variable(v), nested=False)
+            assert self.vars[vr].name == v.name
+        self._core: Any = None
+        self._built_params: dict[str, Any] | None = None
+        self._initialized = False
+        self._error: str | None = None
+        self._t0 = 0.0
+        self._t_base = 0.0   # time of the last change of step size [s]
+        self._n = 0          # steps of size _h since _t_base
+        self._h: float | None = None
+
+    # ------------------------------------------------------------ registration
+    def _fmi_variable(self, v: interface.Variable):
+        kwargs = dict(causality=Fmi2Causality[v.causality],
+                      variability=Fmi2Variability[v.variability],
+                      description=v.description,
+                      getter=lambda name=v.name: self._v[name])
+        if v.initial is not None:
+            kwargs["initial"] = Fmi2Initial[v.initial]
+        if v.type == "Real":
+            kwargs["unit"] = v.unit
+        return _PYTHONFMU_TYPE[v.type](v.name, **kwargs)
+
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        """pythonfmu's model description plus the ``UnitDefinitions`` of the used units."""
+        root = super().to_xml(model_options or {})
+        units = Element("UnitDefinitions")
+        for name in dict.fromkeys(v.unit for v in self._table if v.unit is not None):
+            unit = SubElement(units, "Unit", {"name": name})
+            exponents = interface.UNITS[name]
+            if exponents:
+                SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
+        root.insert(1, units)  # schema order: CoSimulation, UnitDefinitions, ...
+        index = {v.name: i + 1 for i, v in enumerate(self._table)}  # 1-based, as in FMI
+        feedthrough = (self.FEEDTHROUGH if self.FEEDTHROUGH is not None
+                       else interface.FEEDTHROUGH.get(self.MODEL, {}))
+        for unknown in root.findall("ModelStructure/Outputs/Unknown"):
+            name = self._table[int(unknown.get("index")) - 1].name
+            unknown.set("dependencies", " ".join(str(index[i]) for i in feedthrough.get(name, ())))
+        return root
+
+    # ------------------------------------------------------------ logging
+    def _log(self, message: str, status: Fmi2Status = Fmi2Status.error) -> None:
+        try:
+            self.log(f"{self.MODEL} '{self.instance_name}': {message}", status)
+        except Exception:  # never let logging break a call
+            pass
+
+    def _fail(self, message: str) -> None:
+        """Put the instance in the failed state (every doStep is then discarded)."""
+        self._error = message
+        self._initialized = False
+        self._log(message)
+
+    # ------------------------------------------------------------ get / set
+    def _get_checked(self, vrs, type_: str) -> list:
+        out = []
+        for vr in vrs:
+            v = self._by_vr.get(vr)
+            if v is None or v.type != type_:
+                self._log(f"fmi2Get{type_}: value reference {vr} is not a {type_} variable")
+                out.append(_CONVERT[type_]("" if type_ == "String" else 0))
+                continue
+            out.append(_CONVERT[type_](self._v[v.name]))
+        return out
+
+    def get_real(self, vrs):
+        try:
+            v, names = self._v, self._real_out
+            return [float(v[names[vr]]) for vr in vrs]
+        except Exception:
+            return self._get_checked(vrs, "Real")
+
+    def get_integer(self, vrs):
+        return self._get_checked(vrs, "Integer")
+
+    def get_boolean(self, vrs):
+        return self._get_checked(vrs, "Boolean")
+
+    def get_string(self, vrs):
+        return self._get_checked(vrs, "String")
+
+    def _set_checked(self, vrs, values, type_: str) -> None:
+        changed_input = False
+        for vr, value in zip(vrs, values, strict=False):
+            try:
+                v = self._by_vr.get(vr)
+                if v is None or v.type != type_:
+                    self._log(f"fmi2Set{type_}: value reference {vr} is not a {type_} variable")
+                elif v.causality == "input":
+                    self._v[v.name] = _CONVERT[type_](value)
+                    changed_input = True
+                elif v.causality == "parameter":
+                    if self._initialized or self._error is not None:
+                        self._log(f"{v.name} is a fixed parameter: it cannot change after "
+                                  "initialisation; ignored")
+                    else:
+                        self._v[v.name] = _CONVERT[type_](value)
+                else:
+                    self._log(f"{v.name} is a {v.variability} {v.causality} variable and "
+                              "cannot be set; ignored")
+            except Exception as exc:
+                self._log(f"fmi2Set{type_} of value reference {vr}: {exc!r}; ignored")
+        if changed_input:
+            self._inputs_changed()
+
+    def set_real(self, vrs, values):
+        names = self._real_in
+        if all(vr in names for vr in vrs):
+            v = self._v
+            for vr, value in zip(vrs, values, strict=False):
+                v[names[vr]] = value
+            self._inputs_changed()
+        else:
+            self._set_checked(vrs, values, "Real")
+
+    def set_integer(self, vrs, values):
+        self._set_checked(vrs, values, "Integer")
+
+    def set_boolean(self, vrs, values):
+        self._set_checked(vrs, values, "Boolean")
+
+    def set_string(self, vrs, values):
+        self._set_checked(vrs, values, "String")
+
+    # ------------------------------------------------------------ life cycle
+    def setup_experiment(self, start_time: float = 0.0, stop_time=None, tolerance=None):
+        try:
+            t0 = float(start_time)
+            if not math.isfinite(t0):
+                raise ValueError(f"must be finite, got {t0!r}")
+        except (TypeError, ValueError) as exc:
+            self._fail(f"startTime: {exc}")
+            return
+        self._t0 = self._t_base = t0
+
+    def enter_initialization_mode(self):
+        pass
+
+    def exit_initialization_mode(self):
+        if self._error is not None:
+            self._log(self._error)
+            return
+        running = sea_fmu.__version__
+        if self.version != running:
+            self._log(f"the host has sea_fmu {running} imported "
+                      f"({Path(sea_fmu.__file__).parent}); this FMU was built from "
+                      f"{self.version} and runs the host's copy", Fmi2Status.warning)
+        try:
+            self._build()
+        except (SeaFmuError, ValueError, TypeError) as exc:
+            self._fail(f"bad parameter: {exc}")
+            return
+        except Exception as exc:
+            self._fail(f"initialisation failed: {type(exc).__name__}: {exc}")
+            return
+        self._built_params = {name: self._v[name] for name in self._params}
+        self._t_base, self._n, self._h = self._t0, 0, self._initial_step()
+        self._initialized = True
+        self._inputs_changed()
+
+    def terminate(self):
+        pass
+
+    # ------------------------------------------------------------ time
+    def time(self) -> float:
+        """Current communication point ``t_base + n h`` [s] (an integer step count)."""
+        return self._t_base if self._h is None else self._t_base + self._n * self._h
+
+    def _check_step(self, t: float, h: float) -> str | None:
+        """Reason to reject ``doStep(t, h)``, or ``None``."""
+        if not (math.isfinite(h) and h > 0.0):
+            return f"communication step size must be finite and > 0, got {h!r} s"
+        expected = self.time()
+        if not abs(t - expected) <= TIME_STEP_FRACTION * h + TIME_RTOL * abs(expected):
+            return (f"doStep at currentCommunicationPoint = {t!r} s, but the FMU is at "
+                    f"t = {expected!r} s")
+        return None
+
+    def _advance(self, h: float) -> None:
+        if self._h is None or abs(h - self._h) > STEP_RTOL * self._h:
+            self._t_base, self._n, self._h = self.time(), 0, h
+        self._n += 1
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if not self._initialized:
+                self._log(f"doStep at t = {current_time!r} s rejected: {self._error}"
+                          if self._error else "doStep before exitInitializationMode")
+                return False
+            problem = self._check_step(current_time, step_size)
+            if problem is not None:
+                self._log(problem)
+                return False
+            self._step(current_time, step_size)
+            self._advance(step_size)
+            self._after_step()
+            return True
+        except (SeaFmuError, ValueError) as exc:  # bad input: nothing was changed
+            self._log(f"doStep at t = {current_time!r} s rejected: {exc}")
+            return False
+        except Exception as exc:
+            self._fail(f"doStep at t = {current_time!r} s failed: {type(exc).__name__}: {exc}")
+            return False
+
+    # ------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        try:
+            return {
+                "format": _STATE_FORMAT,
+                "model": self.MODEL,
+                "values": dict(self._v),
+                "clock": {"t0": self._t0, "t_base": self._t_base, "n": self._n, "h": self._h},
+                "initialized": self._initialized,
+                "error": self._error,
+                "core": self._core_state() if self._initialized else None,
+            }
+        except Exception as exc:
+            self._log(f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}")
+            return {"format": _STATE_FORMAT, "model": self.MODEL, "invalid": repr(exc)}
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        try:
+            if not isinstance(state, dict) or state.get("model") != self.MODEL \
+                    or state.get("format") != _STATE_FORMAT or "invalid" in state:
+                raise ValueError("not a valid state of this FMU "
+                                 f"({state.get('invalid', 'wrong model or format')})"
+                                 if isinstance(state, dict) else "not a valid state")
+            values = {}
+            for v in self._table:
+                values[v.name] = _CONVERT[v.type](state["values"][v.name])
+            clock = state["clock"]
+            t0, t_base, n = float(clock["t0"]), float(clock["t_base"]), int(clock["n"])
+            h = None if clock["h"] is None else float(clock["h"])
+            self._v = values
+            self._v["sea_fmu_version"] = self.version
+            self._t0, self._t_base, self._n, self._h = t0, t_base, n, h
+            self._error = state["error"]
+            if state["initialized"]:
+                params = {name: values[name] for name in self._params}
+                if self._core is None or params != self._built_params:
+                    self._build()
+                    self._built_params = params
+                self._set_core_state(state["core"])
+                self._initialized = True
+            else:
+                self._core, self._built_params, self._initialized = None, None, False
+        except Exception as exc:
+            self._log(f"fmi2SetFMUstate failed, state unchanged or partial: "
+                      f"{type(exc).__name__}: {exc}")
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:
+        try:
+            return json.dumps(state, sort_keys=True).encode("utf-8")
+        except Exception as exc:
+            return json.dumps({"invalid": f"cannot serialise: {exc!r}"}).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
+        try:
+            blob = json.loads(bytes(state).decode("utf-8"))
+            return blob if isinstance(blob, dict) else {"invalid": "not a JSON object"}
+        except Exception as exc:
+            return {"invalid": f"cannot deserialise: {exc!r}"}
+
+    # ------------------------------------------------------------ subclass hooks
+    def _build(self) -> None:
+        """Validate the parameters and build ``self._core``; set the initial outputs."""
+        raise NotImplementedError
+
+    def _initial_step(self) -> float | None:
+        """Fixed communication step size, or ``None`` if variable."""
+        return None
+
+    def _step(self, t: float, h: float) -> None:
+        """Advance the core from ``t`` to ``t + h`` and write the outputs to ``self._v``."""
+        raise NotImplementedError
+
+    def _after_step(self) -> None:
+        """Called after the clock advanced (for outputs that depend on time)."""
+
+    def _inputs_changed(self) -> None:
+        """Called after inputs were set (for direct-feedthrough outputs)."""
+
+    def _core_state(self) -> Any:
+        """JSON-serialisable complete state of the core object."""
+        raise NotImplementedError
+
+    def _set_core_state(self, state: Any) -> None:
+        """Restore :meth:`_core_state` and write the outputs to ``self._v``."""
+        raise NotImplementedError

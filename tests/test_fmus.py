@@ -1,0 +1,391 @@
+"""The three FMUs: build, interface, validation and standalone simulation.
+
+This module also holds :func:`session_fmus` (the FMUs, built once per session
+into a temporary folder, behind each module's ``built_fmus`` fixture) and
+:class:`Slave`, a thin driver over fmpy's ``FMU2Slave`` that captures the FMU's
+log messages; the stepping tests in the ``test_fmu_*`` files import both.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import textwrap
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.validation import validate_fmu
+
+import sea_fmu
+from sea_fmu import interface
+from sea_fmu.build import BuildError, build_fmus, default_cache_dir, fingerprint
+
+MODELS = ("SeaPlant", "SeaController", "HumanArm")
+FMI_DISCARD = 2  # what a rejected doStep returns (see fmu_src/seafmu_slave_base.py)
+
+
+@dataclass(frozen=True)
+class BuiltFmu:
+    """A built FMU, its model description and one extraction of it."""
+
+    name: str
+    path: Path
+    md: object
+    unzipdir: str
+
+    @property
+    def vr(self) -> dict[str, int]:
+        return {v.name: v.valueReference for v in self.md.modelVariables}
+
+    @property
+    def types(self) -> dict[str, str]:
+        return {v.name: v.type for v in self.md.modelVariables}
+
+
+_BUILT: dict[str, BuiltFmu] = {}
+
+
+def session_fmus(tmp_path_factory) -> dict[str, BuiltFmu]:
+    """The three FMUs, built once per session (every test_fmu_* module's fixture calls this)."""
+    if not _BUILT:
+        root = tmp_path_factory.getbasetemp() / "fmus"
+        for name, path in build_fmus(root / "out").items():
+            md = read_model_description(str(path))
+            _BUILT[name] = BuiltFmu(name, path, md,
+                                    extract(str(path), unzipdir=str(root / f"unzip-{name}")))
+    return _BUILT
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> dict[str, BuiltFmu]:
+    return session_fmus(tmp_path_factory)
+
+
+class Slave:
+    """One instance of a built FMU, driven through fmpy's FMU2Slave.
+
+    Log messages are captured in :attr:`messages` as ``(status, category, text)``.
+    ``params`` are set before initialisation; ``initialize=False`` stops after
+    ``setupExperiment`` so a test can set more.
+    """
+
+    _count = 0
+
+    def __init__(self, fmu: BuiltFmu, params: dict | None = None, name: str | None = None,
+                 start_time: float = 0.0, initialize: bool = True):
+        Slave._count += 1
+        self.fmu = fmu
+        self.messages: list[tuple[int, str, str]] = []
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        self.f = FMU2Slave(guid=fmu.md.guid, unzipDirectory=fmu.unzipdir,
+                           modelIdentifier=fmu.name,
+                           instanceName=name or f"{fmu.name}{Slave._count}")
+        self.f.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self.f.setupExperiment(startTime=start_time)
+        self.f.enterInitializationMode()
+        self.set(**(params or {}))
+        if initialize:
+            self.f.exitInitializationMode()
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((status, (category or b"").decode(), message.decode()))
+
+    def log_text(self) -> str:
+        return "\n".join(m for _, _, m in self.messages)
+
+    def set(self, **values) -> None:
+        vr, types = self.fmu.vr, self.fmu.types
+        for name, value in values.items():
+            setter = {"Real": self.f.setReal, "Integer": self.f.setInteger,
+                      "Boolean": self.f.setBoolean, "String": self.f.setString}[types[name]]
+            setter([vr[name]], [value])
+
+    def get(self, name: str):
+        getter = {"Real": self.f.getReal, "Integer": self.f.getInteger,
+                  "Boolean": self.f.getBoolean, "String": self.f.getString}[self.fmu.types[name]]
+        value = getter([self.fmu.vr[name]])[0]
+        return value.decode() if isinstance(value, bytes) else value
+
+    def reals(self, names) -> list[float]:
+        vr = self.fmu.vr
+        return self.f.getReal([vr[n] for n in names])
+
+    def step(self, t: float, h: float, **inputs) -> None:
+        if inputs:
+            vr = self.fmu.vr
+            self.f.setReal([vr[n] for n in inputs], list(inputs.values()))
+        self.f.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def run(self, n0: int, n: int, h: float, inputs, outputs) -> np.ndarray:
+        """Steps ``n0 .. n0+n-1`` at ``t = k h``; ``inputs(k)`` gives the inputs of step k.
+
+        Returns the outputs after each step, shape ``(n, len(outputs))``.
+        """
+        out = np.empty((n, len(outputs)))
+        for i, k in enumerate(range(n0, n0 + n)):
+            self.step(k * h, h, **inputs(k))
+            out[i] = self.reals(outputs)
+        return out
+
+    def free(self) -> None:
+        self.f.terminate()
+        self.f.freeInstance()
+
+
+def expect_rejection(slave: Slave, call, *words: str) -> str:
+    """``call()`` must fail with a discarded doStep and log an error naming ``words``."""
+    n = len(slave.messages)
+    with pytest.raises(FMICallException) as info:
+        call()
+    assert info.value.status == FMI_DISCARD
+    new = [(s, c, m) for s, c, m in slave.messages[n:] if s >= 3]
+    text = "\n".join(m for _, _, m in new)
+    assert new and all(c == "logStatusError" for _, c, _ in new), slave.messages[n:]
+    for word in words:
+        assert word in text, (word, text)
+    return text
+
+
+# The released interface: value reference = position. Append-only (design.md section 3):
+# a change here means users' wiring breaks.
+RELEASED = {
+    "SeaPlant": [
+        "sea_fmu_version", "J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "r_winch",
+        "load_mode", "J_L", "b_L", "spring_free_length", "spring_max_length",
+        "spring_pretension", "stop_stiffness_ratio", "encoder_resolution", "noise_variance",
+        "seed", "max_substep", "phi_A0", "phi_L0", "omega_d", "phi_L_in", "tau_h", "tau_L",
+        "tau_L_meas", "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd", "slack", "at_stop"],
+    "SeaController": [
+        "sea_fmu_version", "mode", "structure", "rho", "lam", "k", "Kp", "Ki", "J_A", "b_f",
+        "K_s", "K_pv", "K_iv", "omega_max", "Ts", "I_d", "B_d", "compensator",
+        "compensator_kind", "compensator_cutoff_hz", "method", "T_f", "tau_ref", "phi_L_ref",
+        "tau_meas", "phi_L_meas", "omega_d", "tau_d"],
+    "HumanArm": [
+        "sea_fmu_version", "K_h", "B_h", "amplitude", "frequency", "offset", "pulse_time",
+        "pulse_amplitude", "pulse_duration", "phi_L", "omega_L", "tau_h"],
+}
+
+# design.md section 3: inputs and outputs by causality (the public API).
+DESIGN_IO = {
+    "SeaPlant": ({"omega_d", "phi_L_in", "tau_h"},
+                 {"tau_L", "tau_L_meas", "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd"}),
+    "SeaController": ({"tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas"}, {"omega_d", "tau_d"}),
+    "HumanArm": ({"phi_L", "omega_L"}, {"tau_h"}),
+}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_validate_reports_no_problems(built_fmus, model):
+    assert validate_fmu(str(built_fmus[model].path)) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_value_references_are_append_only(model):
+    names = [v.name for v in interface.variables(model)]
+    assert names[:len(RELEASED[model])] == RELEASED[model]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_description_is_the_interface_table(built_fmus, model):
+    md = built_fmus[model].md
+    table = interface.variables(model)
+    assert md.coSimulation.modelIdentifier == model
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    assert md.version == sea_fmu.__version__
+    assert len(md.modelVariables) == len(table)
+    for vr, (sv, v) in enumerate(zip(md.modelVariables, table, strict=True)):
+        assert (sv.name, sv.valueReference, sv.causality, sv.variability, sv.type) == \
+            (v.name, vr, v.causality, v.variability, v.type)
+        assert sv.description == v.description and sv.description.endswith("]")
+        if sv.type == "Real":
+            assert sv.unit == v.unit and sv.description.endswith(f"[{sv.unit}]")
+        else:
+            assert sv.unit is None and sv.description.endswith("[1]")
+        if sv.causality == "output":
+            assert sv.initial == "exact"
+    inputs = {v.name for v in md.modelVariables if v.causality == "input"}
+    outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+    assert (inputs, outputs) == DESIGN_IO[model]
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_structure_declares_the_direct_feedthrough(built_fmus, model):
+    """Only HumanArm's tau_h depends on inputs at the same instant; the others need doStep."""
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(built_fmus[model].path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    names = [sv.get("name") for sv in root.iter("ScalarVariable")]
+    unknowns = root.findall("ModelStructure/Outputs/Unknown")
+    assert [names[int(u.get("index")) - 1] for u in unknowns] == sorted(
+        DESIGN_IO[model][1], key=names.index)
+    for u in unknowns:
+        output = names[int(u.get("index")) - 1]
+        deps = {names[int(i) - 1] for i in u.get("dependencies").split()}
+        assert deps == set(interface.FEEDTHROUGH[model].get(output, ())), output
+
+
+def test_integer_codes_are_documented():
+    for model, name, codes in (("SeaPlant", "load_mode", ("0 fixed", "1 prescribed", "2 free")),
+                               ("SeaController", "mode", ("0 torque", "1 impedance")),
+                               ("SeaController", "structure", ("0 2-DOF", "1 PI")),
+                               ("SeaController", "method", ("0 Tustin", "1 zero-order hold")),
+                               ("SeaController", "compensator_kind", ("0 the paper", "1 inverse"))):
+        _, v = interface.variable(model, name)
+        for code in codes:
+            assert code in v.description, (name, code)
+
+
+def test_interface_markdown_lists_every_variable():
+    md = interface.interface_markdown()
+    for model in MODELS:
+        assert f"### {model}" in md
+        for vr, v in enumerate(interface.variables(model)):
+            assert f"| {vr} | `{v.name}` |" in md
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_simulates_standalone_with_defaults(built_fmus, model):
+    result = fmpy.simulate_fmu(str(built_fmus[model].path))
+    assert result["time"][0] == 0.0 and result["time"][-1] == pytest.approx(1.0)
+    for name in result.dtype.names:
+        assert np.all(np.isfinite(result[name])), name
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_resources_name_the_host_requirements(built_fmus, model):
+    with zipfile.ZipFile(built_fmus[model].path) as z:
+        names = set(z.namelist())
+        reqs = z.read("resources/requirements.txt").decode().split()
+    assert {r.split(">=")[0] for r in reqs} == {"numpy", "scipy"}
+    for mod in ("__init__", "params", "controller", "plant", "human", "interface"):
+        assert f"resources/sea_fmu/{mod}.py" in names
+    assert "resources/seafmu_slave_base.py" in names
+
+
+def _masked_members(path: Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(path) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    md = members["modelDescription.xml"].decode()
+    md = re.sub(r'guid="[^"]*"', 'guid=""', md)
+    md = re.sub(r'generationDateAndTime="[^"]*"', 'generationDateAndTime=""', md)
+    members["modelDescription.xml"] = md.encode()
+    return members
+
+
+def test_rebuild_is_identical_apart_from_guid_and_date(built_fmus, tmp_path):
+    again = build_fmus(tmp_path, force=True)
+    for model in MODELS:
+        assert _masked_members(again[model]) == _masked_members(built_fmus[model].path)
+
+
+def test_up_to_date_fmus_are_reused_and_stale_ones_rebuilt(tmp_path):
+    first = build_fmus(tmp_path, names=["HumanArm"])["HumanArm"]
+    mtime = first.stat().st_mtime_ns
+    assert (tmp_path / "HumanArm.stamp").read_text() == fingerprint("HumanArm")
+    assert build_fmus(tmp_path, names=["HumanArm"])["HumanArm"].stat().st_mtime_ns == mtime
+    (tmp_path / "HumanArm.stamp").write_text("stale")
+    build_fmus(tmp_path, names=["HumanArm"])
+    assert (tmp_path / "HumanArm.stamp").read_text() == fingerprint("HumanArm")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["HumanArm.fmu", "HumanArm.stamp"]
+
+
+def test_build_rejects_unknown_names_and_unwritable_folders(tmp_path):
+    with pytest.raises(BuildError, match="unknown FMU 'Plant'"):
+        build_fmus(tmp_path, names=["Plant"])
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(BuildError, match="cannot create the FMU folder"):
+        build_fmus(blocker / "sub")
+
+
+def test_default_cache_is_per_version_and_overridable(monkeypatch, tmp_path):
+    monkeypatch.setenv("SEA_FMU_CACHE", str(tmp_path))
+    assert default_cache_dir() == tmp_path / sea_fmu.__version__ / "fmus"
+    monkeypatch.delenv("SEA_FMU_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    if sys.platform != "win32":
+        assert default_cache_dir() == tmp_path / "xdg" / "sea-fmu" / sea_fmu.__version__ / "fmus"
+
+
+def test_cli_build_prints_the_paths(built_fmus, tmp_path):
+    from typer.testing import CliRunner
+
+    from sea_fmu.cli import app
+
+    out = built_fmus["SeaPlant"].path.parent
+    result = CliRunner().invoke(app, ["build", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    for model in MODELS:
+        assert f"{model}: {out / (model + '.fmu')}" in result.output
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    bad = CliRunner().invoke(app, ["build", "--out", str(blocker / "sub")])
+    assert bad.exit_code == 2
+    assert "Traceback" not in bad.output and len(bad.output.strip().splitlines()) == 1
+
+
+def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path):
+    """In a fresh host that has not imported sea_fmu, the FMU imports its own copy."""
+    script = textwrap.dedent(f"""
+        import sys
+        from fmpy import read_model_description, extract
+        from fmpy.fmi2 import FMU2Slave
+        assert "sea_fmu" not in sys.modules
+        path = {str(built_fmus["SeaController"].path)!r}
+        md = read_model_description(path)
+        d = extract(path, unzipdir={str(tmp_path / "unzip")!r})
+        f = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier="SeaController",
+                      instanceName="c")
+        f.instantiate(loggingOn=True)
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        f.setReal([22], [0.01])
+        f.doStep(0.0, 1e-3)
+        print(f.getReal([26])[0])
+        print(sys.modules["sea_fmu"].__file__)
+        print(sys.modules["seafmu_slave_base"].__file__)
+        f.terminate()
+        f.freeInstance()
+    """)
+    assert interface.variable("SeaController", "tau_ref")[0] == 22
+    assert interface.variable("SeaController", "omega_d")[0] == 26
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=60)
+    assert run.returncode == 0, run.stderr
+    omega, core_file, helper_file = run.stdout.split()
+    assert float(omega) > 0.0
+    resources = (tmp_path / "unzip" / "resources").resolve()
+    assert Path(core_file).resolve().is_relative_to(resources)
+    assert Path(helper_file).resolve().is_relative_to(resources)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_each_fmu_exposes_the_version_it_was_built_from(built_fmus, model):
+    s = Slave(built_fmus[model])
+    assert s.get("sea_fmu_version") == sea_fmu.__version__
+    s.free()
+
+
+def test_read_model_description_of_every_fmu(built_fmus):
+    for model in MODELS:
+        md = read_model_description(str(built_fmus[model].path), validate=True)
+        assert md.defaultExperiment.stopTime == "1.0"
