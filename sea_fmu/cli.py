@@ -65,19 +65,118 @@ def build(
     out: Annotated[Path | None, typer.Option("--out", help="Folder for the FMUs "
                                              "(default: the per-version cache).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Rebuild even if up to date.")] = False,
+    native: Annotated[bool, typer.Option(
+        "--native", help="Build native C FMUs (no Python needed in the host).")] = False,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="NAME=VALUE",
+        help="With --native: a design parameter fixed at build time (J_A, b_f, K_s, K_pv, "
+             "K_iv, rho, lam, k, Kp, Ki, Ts, T_f, method, compensator_cutoff_hz).")] = None,
 ):
     """Build the SeaPlant, SeaController and HumanArm FMUs."""
-    from sea_fmu.build import build_fmus
-
+    if set_ and not native:
+        fail("--set: design parameters are fixed at build time only in native FMUs "
+             "(--native); the Python FMUs take them as parameters")
     try:
-        paths = build_fmus(out, force=force)
-    except (SeaFmuError, OSError) as exc:
+        if native:
+            from sea_fmu.native import build_native_fmus
+
+            settings = dict(item.partition("=")[::2] for item in set_ or [])
+            bad = [item for item in set_ or [] if "=" not in item]
+            if bad:
+                fail(f"--set {bad[0]}: expected NAME=VALUE")
+            paths = build_native_fmus(out, force=force, settings=settings or None)
+        else:
+            from sea_fmu.build import build_fmus
+
+            paths = build_fmus(out, force=force)
+    except (SeaFmuError, ValueError, OSError) as exc:
         fail(str(exc))
     for name, path in paths.items():
         typer.echo(f"{name}: {path}")
 
 
 # -- commands registered by other modules go below this line --
+
+
+@app.command("run")
+def run_command(
+    scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML).")],
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Results folder (default results/<scenario name>/).")] = None,
+    stop_time: Annotated[float | None, typer.Option(
+        "--stop-time", help="Override the scenario's stop time, in seconds.")] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")] = False,
+    variant: Annotated[list[str] | None, typer.Option(
+        "--variant", metavar="NAME", help="Run only this variant (repeatable).")] = None,
+    native: Annotated[bool, typer.Option(
+        "--native", help="Use the native C builds of the built-in FMUs.")] = False,
+):
+    """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
+    from sea_fmu.master import SimulationError
+    from sea_fmu.runner import run, summary_lines, warning_lines
+    from sea_fmu.scenario import ScenarioError
+
+    try:
+        res = run(scenario, out_dir=out, stop_time=stop_time, plots=not no_plots,
+                  variants=variant or None, native=native)
+    except ScenarioError as exc:
+        for line in exc.problems:
+            typer.echo(line, err=True)
+        fail(f"{len(exc.problems)} problem(s) in {scenario}; nothing was run")
+    except SimulationError as exc:
+        fail(f"simulation failed: {exc}; no result was written", EXIT_SIMULATION)
+    except (SeaFmuError, OSError) as exc:
+        fail(f"run failed: {exc}; no result was written", EXIT_SIMULATION)
+    for line in warning_lines(res):
+        typer.echo(line, err=True)
+    for line in summary_lines(res):
+        typer.echo(line)
+    typer.echo(f"results: {res.out_dir}")
+
+
+@app.command("validate")
+def validate_command(
+    scenarios: Annotated[list[Path], typer.Argument(help="Scenario files (YAML).")],
+):
+    """Check scenario files, and their variables against the FMUs, without running."""
+    from sea_fmu.runner import validate_files
+
+    ok, problems = validate_files(scenarios)
+    for line in ok:
+        typer.echo(line)
+    for line in problems:
+        typer.echo(line, err=True)
+    if problems:
+        fail(f"{len(problems)} problem(s)")
+
+
+@app.command("report")
+def report_command(
+    out: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("results/report"),
+    quick: Annotated[bool, typer.Option("--quick", help="Shortened runs (a smoke test).")] = False,
+    native: Annotated[bool, typer.Option("--native", help="Use the native C FMUs.")] = False,
+):
+    """Run the paper's scenarios and write a Markdown report with figures."""
+    from sea_fmu.master import SimulationError
+    from sea_fmu.report import build_report
+    from sea_fmu.scenario import ScenarioError
+
+    try:
+        build_report(out, quick=quick, progress=True, native=native)
+    except ScenarioError as exc:
+        fail("; ".join(exc.problems))
+    except SimulationError as exc:
+        fail(f"simulation failed: {exc}; no report was written", EXIT_SIMULATION)
+    except (SeaFmuError, OSError) as exc:
+        fail(f"report failed: {exc}; no report was written", EXIT_SIMULATION)
+    typer.echo(f"report: {out / 'report.md'}")
+
+
+from sea_fmu.cli_rig import rig  # noqa: E402
+from sea_fmu.cli_ssp import export_ssp_cmd  # noqa: E402
+
+app.command()(rig)
+app.command("export-ssp")(export_ssp_cmd)
 
 
 def main() -> None:

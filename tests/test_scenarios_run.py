@@ -1,0 +1,265 @@
+"""Every scenario file validates and runs; results are atomic and reproducible.
+
+Through the CLI (``sea-fmu validate``/``sea-fmu run``, typer's CliRunner) and the
+Python API (:func:`sea_fmu.runner.run`).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from sea_fmu.build import fmu_path
+from sea_fmu.runner import run
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
+SHORT = 0.6  # [s] --stop-time for the smoke runs
+
+
+@pytest.fixture(scope="module")
+def cli():
+    return CliRunner()
+
+
+def test_there_are_the_paper_scenarios():
+    names = {p.stem for p in SCENARIOS}
+    assert {"load_fixed_sine", "chirp", "chirp_wide", "impedance", "impulse",
+            "custom_plant"} <= names
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_scenario_validates_and_runs(cli, tmp_path, path):
+    v = cli.invoke(app_(), ["validate", str(path)])
+    assert v.exit_code == 0, v.output
+    assert v.output.startswith(f"ok: {path}")
+    out = tmp_path / "res"
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", str(SHORT), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "Traceback" not in r.output
+    doc = json.loads((out / "metrics.json").read_text())
+    scenario = yaml.safe_load(path.read_text())
+    assert doc["scenario"] == scenario["name"]
+    assert scenario["description"].strip()
+    assert "Fig" in scenario["description"]          # cites the paper figure
+    units = json.loads((out / "units.json").read_text())
+    for name in doc["variants"]:
+        csv = out / f"{name}.csv"
+        header = csv.read_text().splitlines()[0].split(",")
+        assert header[0] == "time" and all("." in h for h in header[1:])
+        assert set(header) <= set(units)
+        data = np.genfromtxt(csv, delimiter=",", skip_header=1)
+        assert data[-1, 0] == pytest.approx(SHORT)
+        assert np.all(np.isfinite(data))
+    assert list(out.glob("*.png")), "plots are written by default"
+    assert not list(tmp_path.glob(".res.tmp-*")), "the temporary folder is removed"
+
+
+def app_():
+    from sea_fmu.cli import app
+
+    return app
+
+
+def test_rerun_gives_bit_identical_csvs(tmp_path):
+    path = ROOT / "scenarios" / "load_fixed_sine.yaml"    # with seeded sensor noise
+    a = run(path, out_dir=tmp_path / "a", stop_time=0.3, plots=False, progress=False)
+    b = run(path, out_dir=tmp_path / "b", stop_time=0.3, plots=False, progress=False)
+    for f in a.files:
+        assert (tmp_path / "b" / f.name).read_bytes() == f.read_bytes(), f.name
+    assert {f.name for f in a.files} == {f.name for f in b.files}
+    # and the noise really is in there
+    assert np.std(a["two_dof"].data["plant.tau_L_meas"] - a["two_dof"].data["plant.tau_L"]) > 0.05
+
+
+def test_csv_round_trips_the_recorded_floats(tmp_path):
+    res = run(ROOT / "scenarios" / "load_fixed_sine.yaml", out_dir=tmp_path, stop_time=0.05,
+              plots=False, progress=False, variants=["two_dof"])
+    data = res["two_dof"].data
+    back = np.genfromtxt(tmp_path / "two_dof.csv", delimiter=",", names=True)
+    for name in data.dtype.names[1:]:
+        assert np.array_equal(back[name.replace(".", "")], data[name])
+
+
+def _sine_scenario(tmp_path, plant_params=None, extra_instances=None, connections=None):
+    d = yaml.safe_load((ROOT / "scenarios" / "load_fixed_sine.yaml").read_text())
+    d["name"] = "broken"
+    if plant_params:
+        d["instances"]["plant"]["parameters"].update(plant_params)
+    if extra_instances:
+        d["instances"].update(extra_instances)
+    if connections:
+        d["connections"] += connections
+    path = tmp_path / "broken.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False))
+    return path
+
+
+def test_failing_fmu_exits_1_naming_it_and_writes_nothing(cli, tmp_path):
+    path = _sine_scenario(tmp_path, {"K_s": -1.0})
+    out = tmp_path / "res"
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.2", "--out", str(out)])
+    assert r.exit_code == 1, r.output
+    assert "instance 'plant'" in r.output and "variable 'K_s'" in r.output
+    assert "t = 0 s" in r.output
+    assert "Traceback" not in r.output
+    assert not out.exists()
+    assert not list(tmp_path.glob(".res.tmp-*"))
+
+
+NAN_SLAVE = textwrap.dedent('''
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+    from pythonfmu.enums import Fmi2Initial
+
+
+    class SeaTestNanCli(Fmi2Slave):
+        """Output y = 0 until t >= t_nan, then NaN (a test FMU that fails)."""
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.t_nan = 0.1
+            self.y = 0.0
+            self.register_variable(Real("t_nan", causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed))
+            self.register_variable(Real("y", causality=Fmi2Causality.output,
+                                        initial=Fmi2Initial.exact))
+
+        def do_step(self, t, h):
+            self.y = float("nan") if t + h >= self.t_nan - 1e-12 else 0.0
+            return True
+''')
+
+
+@pytest.fixture(scope="module")
+def nan_fmu(tmp_path_factory):
+    from pythonfmu.builder import FmuBuilder
+
+    folder = tmp_path_factory.mktemp("nanfmu")
+    script = folder / "seatest_nan_cli.py"
+    script.write_text(NAN_SLAVE)
+    saved = list(sys.path)
+    try:
+        return FmuBuilder.build_FMU(script, dest=folder / "out")
+    finally:
+        sys.path[:] = saved
+        sys.modules.pop("seatest_nan_cli", None)
+
+
+def test_nan_from_an_fmu_exits_1_and_keeps_old_results_untouched(cli, tmp_path, nan_fmu):
+    """A NaN fed to the plant's tau_h input: exit 1 naming instance, variable and time;
+    a previous run's files in the results folder are left exactly as they were."""
+    shutil.copy(nan_fmu, tmp_path / "Nan.fmu")
+    path = _sine_scenario(tmp_path, extra_instances={
+        "nan": {"fmu": "Nan.fmu", "parameters": {"t_nan": 0.1}}},
+        connections=[{"from": "nan.y", "to": "plant.tau_h"}])
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "metrics.json").write_text("old\n")
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.3", "--out", str(out)])
+    assert r.exit_code == 1, r.output
+    assert "instance 'nan'" in r.output and "variable 'y'" in r.output
+    assert "t = 0.1 s" in r.output
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json"]
+    assert (out / "metrics.json").read_text() == "old\n"
+
+
+def test_a_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
+    from sea_fmu import runner
+
+    def boom(*args):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(runner, "write_plots", boom)
+    out = tmp_path / "res"
+    with pytest.raises(OSError, match="disk full"):
+        run(ROOT / "scenarios" / "load_fixed_sine.yaml", out_dir=out, stop_time=0.05,
+            progress=False)
+    assert not out.exists()
+    assert not list(tmp_path.iterdir())
+
+
+def test_custom_plant_by_relative_path(cli, tmp_path):
+    """HIL substitution: the plant slot takes any FMU path, relative to the scenario."""
+    d = yaml.safe_load((ROOT / "scenarios" / "custom_plant.yaml").read_text())
+    (tmp_path / "rig").mkdir()
+    shutil.copy(fmu_path("SeaPlant"), tmp_path / "rig" / "RigBridge.fmu")
+    d["instances"]["plant"]["fmu"] = "rig/RigBridge.fmu"
+    path = tmp_path / "custom.yaml"
+    path.write_text(yaml.safe_dump(d, sort_keys=False))
+    out = tmp_path / "res"
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.2", "--out", str(out),
+                            "--no-plots"])
+    assert r.exit_code == 0, r.output
+    ref = run(ROOT / "scenarios" / "load_fixed_sine.yaml", stop_time=0.2, write=False,
+              progress=False, variants=["two_dof"])["two_dof"].data
+    got = np.genfromtxt(out / "default.csv", delimiter=",", names=True)
+    assert np.array_equal(got["planttau_L"], ref["plant.tau_L"])  # the same plant, by path
+    assert not list(out.glob("*.png"))
+
+
+def test_variant_selection(cli, tmp_path):
+    path = ROOT / "scenarios" / "load_fixed_sine.yaml"
+    out = tmp_path / "res"
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.05", "--out", str(out),
+                            "--variant", "pi", "--no-plots"])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "pi.csv", "units.json"]
+    bad = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.05", "--out", str(out),
+                              "--variant", "p1"])
+    assert bad.exit_code == 2 and "unknown variant 'p1'" in bad.output
+
+
+def test_stop_time_that_is_not_a_whole_number_of_steps_exits_2(cli, tmp_path):
+    r = cli.invoke(app_(), ["run", str(ROOT / "scenarios" / "chirp.yaml"), "--stop-time",
+                            "0.0105", "--out", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "--stop-time" in r.output and "whole number" in r.output
+
+
+# ----------------------------------------------------------------------------- paper figures
+
+
+def test_chirp_wide_measures_the_bandwidth_of_G1():
+    """Fig. 10 extended to 50 Hz: the -3 dB point is measured inside the band.
+
+    Theory: G1 of the controller's own design, 12.16 Hz with -85.5 deg
+    (sea_fmu.analysis.bandwidth). The sampled loop adds the zero-order hold's
+    half-sample delay, h/2 * 12.2 Hz * 360 deg = 2.2 deg of phase.
+    """
+    res = run(ROOT / "scenarios" / "chirp_wide.yaml", write=False, progress=False)
+    f = res["default"].metrics["frf"]
+    th = f["theory"]
+    assert th["bandwidth_hz"] == pytest.approx(12.16, abs=0.01)
+    assert f["bandwidth_hz"] == pytest.approx(th["bandwidth_hz"], rel=0.01)
+    expected_phase = th["phase_at_bandwidth_deg"] - 0.5e-3 * f["bandwidth_hz"] * 360
+    assert f["phase_at_bandwidth_deg"] == pytest.approx(expected_phase, abs=0.5)
+    assert np.max(np.abs(res["default"].data["plant.omega_cmd"])) < 50.0   # linear
+
+
+def test_chirp_to_5_hz_does_not_extrapolate_a_bandwidth():
+    res = run(ROOT / "scenarios" / "chirp.yaml", write=False, progress=False)
+    f = res["default"].metrics["frf"]
+    assert f["bandwidth_hz"] is None or np.isnan(f["bandwidth_hz"])
+    assert "not extrapolated" in f["note"]
+    assert f["theory"]["max_gain_error_db"] < 0.05     # the estimate follows G1 to 5 Hz
+
+
+def test_impedance_renders_the_linear_theory():
+    """Figs. 8/11 at I_d = K_s: the fitted stiffness equals Re Z(j 2 pi 2 Hz) of
+    sea_fmu.impedance within 1 %; without the compensator it is far stiffer."""
+    res = run(ROOT / "scenarios" / "impedance.yaml", write=False, progress=False,
+              variants=["compensated-Id_1.0Ks", "uncompensated-Id_1.0Ks"])
+    on = res["compensated-Id_1.0Ks"].metrics["stiffness"]
+    off = res["uncompensated-Id_1.0Ks"].metrics["stiffness"]
+    assert on["target"] == pytest.approx(0.0484)
+    assert on["K"] == pytest.approx(on["theory"]["K"], rel=0.01)
+    assert on["K"] == pytest.approx(on["target"], rel=0.03)
+    assert off["K"] == pytest.approx(off["theory"]["K"], rel=0.01)
+    assert off["K"] > 1.5 * off["target"]
