@@ -1,0 +1,53 @@
+/*
+ * human_arm_fmu.c - HumanArm glue: FMI variables <-> human_arm_model.c.
+ *
+ * tau_h is a direct feedthrough: it is tau_h(t, phi_L, omega_L) at the FMU's
+ * current time t (t0 after initialisation, t + h after doStep(t, h)) and the
+ * latest inputs; it keeps its last value while an input is not finite (the
+ * next doStep rejects that input and names it).
+ */
+#include <math.h>
+
+#include "fmi2_cs.h"
+
+#define V(name) (comp->s.value[VR_##name])
+
+fmi2Status model_initialize(ModelInstance *comp)
+{
+    HumanArm *arm = &comp->s.model;
+    char msg[1024];
+    arm->K_h = V(K_h);
+    arm->B_h = V(B_h);
+    arm->amplitude = V(amplitude);
+    arm->frequency = V(frequency);
+    arm->offset = V(offset);
+    arm->pulse_time = V(pulse_time);
+    arm->pulse_amplitude = V(pulse_amplitude);
+    arm->pulse_duration = V(pulse_duration);
+    if (!human_arm_check(arm, msg, sizeof msg)) {
+        log_message(comp, fmi2Error, "bad parameter: %s", msg);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+double model_fixed_step(const ModelInstance *comp)
+{
+    (void)comp;
+    return 0.0;
+}
+
+fmi2Status model_do_step(ModelInstance *comp, double t, double h)
+{
+    (void)comp;
+    (void)t;
+    (void)h;  /* stateless: the plumbing advances the clock, model_refresh the output */
+    return fmi2OK;
+}
+
+void model_refresh(ModelInstance *comp)
+{
+    if (isfinite(V(phi_L)) && isfinite(V(omega_L))) {
+        V(tau_h) = human_arm_torque(&comp->s.model, instance_time(comp), V(phi_L), V(omega_L));
+    }
+}

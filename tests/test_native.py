@@ -1,0 +1,693 @@
+"""Native (C) FMUs: validation, interface, trajectories, state, isolation and rejections.
+
+References
+----------
+* The trajectories of the paper cases (Fig. 8-10 settings, noise off) are
+  compared with the core models driven in Python (``SeaPlantModel``,
+  ``SeaControllerModel``, ``HumanArmModel``: what the pythonfmu FMUs run) and
+  with the pythonfmu FMUs themselves in the same fmpy loop. The pythonfmu run
+  happens in a subprocess: pythonfmu 0.7 was seen to abort the interpreter at
+  exit ("corrupted double-linked list") after many instances, which is not what
+  this file tests.
+* Tolerance: for every recorded signal, ``max |native - reference| <= 1e-6 *
+  max |reference|`` (relative to the signal's peak, since a point-wise relative
+  error is undefined at zero crossings).
+* The C host (``tests/c_host/sea_host.c``, no Python in its process) must write
+  the same trajectory as the native FMUs in fmpy.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import textwrap
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import (  # noqa: E402
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from sea_fmu import interface  # noqa: E402
+from sea_fmu.controller import ControllerConfig, SeaControllerModel  # noqa: E402
+from sea_fmu.human import HumanArmModel  # noqa: E402
+from sea_fmu.native import (  # noqa: E402
+    BUILD_FIXED,
+    NativeSettingsError,
+    build_native_fmus,
+    native_description,
+    native_source_dir,
+    resolve_settings,
+)
+from sea_fmu.params import DesignWeights, MechanismParams, PIGains, SeaParams  # noqa: E402
+from sea_fmu.plant import OUTPUT_NAMES, SeaPlantModel  # noqa: E402
+
+if shutil.which(os.environ.get("CC", "cc").split()[0]) is None:
+    pytest.skip("no C compiler", allow_module_level=True)
+
+TESTS = Path(__file__).resolve().parent
+H = 1e-3
+K_S = SeaParams().K_s
+MODELS = ("SeaPlant", "SeaController", "HumanArm")
+COLUMNS = ("time", *(f"plant.{n}" for n in OUTPUT_NAMES), "controller.omega_d",
+           "controller.tau_d")
+RTOL = 1e-6
+
+
+# ----------------------------------------------------------------------------- cases
+@dataclass(frozen=True)
+class Case:
+    """A closed-loop run: parameters by FMU variable name, reference signals, duration."""
+
+    name: str
+    plant: dict = field(default_factory=dict)
+    controller: dict = field(default_factory=dict)
+    arm: dict | None = None
+    tau: tuple = ("none", 0.0, 0.0, 0.0)   # kind (none/sine/chirp), amplitude [N.m], f0, f1 [Hz]
+    phi: tuple = ("none", 0.0, 0.0)        # kind (none/sine), amplitude [rad], f [Hz]
+    stop: float = 1.0
+
+    def tau_ref(self, t: float) -> float:
+        kind, amp, f0, f1 = self.tau
+        if kind == "sine":
+            return amp * math.sin(2.0 * math.pi * f0 * t)
+        if kind == "chirp":
+            return amp * math.sin(2.0 * math.pi * (f0 * t + (f1 - f0) * t * t / (2.0 * self.stop)))
+        return 0.0
+
+    def phi_in(self, t: float) -> float:
+        kind, amp, f = self.phi
+        return amp * math.sin(2.0 * math.pi * f * t) if kind == "sine" else 0.0
+
+    def host_args(self) -> list[str]:
+        """The same run as ``key=value`` arguments of the C host."""
+        args = [f"stop={self.stop!r}", f"h={H!r}", f"tau_ref={self.tau[0]}",
+                f"tau_amp={self.tau[1]!r}", f"tau_f0={self.tau[2]!r}", f"tau_f1={self.tau[3]!r}",
+                f"phi_in={self.phi[0]}", f"phi_amp={self.phi[1]!r}", f"phi_f={self.phi[2]!r}"]
+        for prefix, params in (("p", self.plant), ("c", self.controller), ("a", self.arm or {})):
+            args += [f"{prefix}.{k}={float(v)!r}" for k, v in params.items()]
+        return args
+
+
+# Paper scenarios (Zou et al.): Fig. 9 load-fixed 0.033 N.m at 2 Hz, 2-DOF and PI;
+# Fig. 10 chirp 0 -> 5 Hz; Fig. 8 impedance with 2 Hz handle motion, I_d = 0.2 and
+# 1.4 K_s, with the paper's and the inverse compensator; a free handle driven by the
+# human arm (with a torque pulse, cf. Fig. 12); an end-stop case that leaves the
+# linear region (slack cable and spring stop).
+SINE = ("sine", 0.033, 2.0, 0.0)
+CASES = [
+    Case("sine_2dof", controller={"structure": 0}, tau=SINE),
+    Case("sine_pi", controller={"structure": 1}, tau=SINE),
+    Case("chirp_2dof", controller={"structure": 0}, tau=("chirp", 0.033, 0.0, 5.0), stop=2.0),
+    *(Case(f"impedance_{f}Ks_kind{kind}", plant={"load_mode": 1},
+           controller={"mode": 1, "I_d": f * K_S, "compensator_kind": kind},
+           phi=("sine", 1.0, 2.0))
+      for f in (0.2, 1.4) for kind in (0, 1)),
+    Case("free_handle_arm", plant={"load_mode": 2}, controller={"mode": 1, "I_d": K_S},
+         arm={"pulse_time": 0.5, "pulse_amplitude": 0.02, "pulse_duration": 0.05}),
+    Case("end_stop", plant={"load_mode": 1}, controller={"mode": 1, "I_d": 1.4 * K_S},
+         phi=("sine", 12.0, 2.0), stop=0.5),
+]
+CASE_BY_NAME = {c.name: c for c in CASES}
+
+
+# ----------------------------------------------------------------------------- loops
+def run_core(case: Case) -> np.ndarray:
+    """The closed loop with the core models (what the pythonfmu FMUs run)."""
+    pv = {v.name: v.start for v in interface.variables("SeaPlant")} | case.plant
+    plant = SeaPlantModel(
+        sea=SeaParams(**{n: pv[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max",
+                                            "r_winch")}),
+        mech=MechanismParams(**{n: pv[n] for n in (
+            "spring_free_length", "spring_max_length", "spring_pretension",
+            "stop_stiffness_ratio", "J_L", "b_L", "encoder_resolution")}),
+        load_mode=int(pv["load_mode"]), noise_variance=pv["noise_variance"],
+        seed=int(pv["seed"]), max_substep=pv["max_substep"])
+    plant.reset(pv["phi_A0"], pv["phi_L0"])
+    cv = {v.name: v.start for v in interface.variables("SeaController")} | case.controller
+    ctrl = SeaControllerModel(ControllerConfig(
+        mode=int(cv["mode"]), structure=int(cv["structure"]),
+        sea=SeaParams(**{n: cv[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max")}),
+        weights=DesignWeights(rho=cv["rho"], lam=cv["lam"], k=cv["k"]),
+        gains=PIGains(Kp=cv["Kp"], Ki=cv["Ki"]), Ts=cv["Ts"], I_d=cv["I_d"], B_d=cv["B_d"],
+        compensator=bool(cv["compensator"]), compensator_kind=int(cv["compensator_kind"]),
+        compensator_cutoff_hz=cv["compensator_cutoff_hz"],
+        method=interface.METHOD_CODES[int(cv["method"])], T_f=cv["T_f"]))
+    arm = None
+    if case.arm is not None:
+        av = {v.name: v.start for v in interface.variables("HumanArm")
+              if v.causality == "parameter"} | case.arm
+        arm = HumanArmModel(**av)
+    n = int(round(case.stop / H))
+    rows = np.zeros((n + 1, len(COLUMNS)))
+    rows[0, 1:8] = [plant.outputs()[k] for k in OUTPUT_NAMES]
+    for k in range(n):
+        t = k * H
+        y = plant.outputs()
+        tau_h = arm.tau_h(t, y["phi_L"], y["omega_L"]) if arm else 0.0
+        ctrl.step(case.tau_ref(t), 0.0, y["tau_L_meas"], y["phi_L"])
+        plant.step(t, H, ctrl.omega_d, case.phi_in(t), tau_h)
+        y = plant.outputs()
+        rows[k + 1] = [(k + 1) * H, *(y[k2] for k2 in OUTPUT_NAMES), ctrl.omega_d, ctrl.tau_d]
+    return rows
+
+
+_EXTRACTED: dict[str, tuple] = {}
+
+
+def _extracted(path: Path):
+    key = str(path)
+    if key not in _EXTRACTED:
+        md = read_model_description(key)
+        _EXTRACTED[key] = (md, extract(key))
+    return _EXTRACTED[key]
+
+
+class Slave:
+    """An fmpy FMU2Slave with a logger that keeps the messages."""
+
+    def __init__(self, path: Path, name: str = "x", params: dict | None = None,
+                 initialise: bool = True):
+        md, unzipped = _extracted(path)
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.type = {v.name: v.type for v in md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._cb = cb
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=cb, loggingOn=True)
+        self.set(params or {})
+        if initialise:
+            self.initialise()
+
+    def _on_log(self, env, instance, status, category, message):
+        self.messages.append((status, message.decode("utf-8")))
+
+    def set(self, params: dict) -> None:
+        for name, value in params.items():
+            kind = self.type[name]
+            if kind == "Real":
+                self.fmu.setReal([self.vr[name]], [float(value)])
+            elif kind == "Integer":
+                self.fmu.setInteger([self.vr[name]], [int(value)])
+            else:
+                self.fmu.setBoolean([self.vr[name]], [bool(value)])
+
+    def initialise(self) -> None:
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def get(self, *names: str) -> list[float]:
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+    def free(self) -> None:
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+def run_fmus(paths: dict, case: Case) -> np.ndarray:
+    """The closed loop in fmpy (Gauss-Seidel, controller before plant, h = 1 ms)."""
+    plant = Slave(paths["SeaPlant"], "plant", case.plant)
+    ctrl = Slave(paths["SeaController"], "controller", case.controller)
+    arm = Slave(paths["HumanArm"], "arm", case.arm) if case.arm is not None else None
+    p_out = [plant.vr[n] for n in OUTPUT_NAMES]
+    c_in = [ctrl.vr[n] for n in ("tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas")]
+    c_out = [ctrl.vr["omega_d"], ctrl.vr["tau_d"]]
+    p_in = [plant.vr[n] for n in ("omega_d", "phi_L_in", "tau_h")]
+    n = int(round(case.stop / H))
+    rows = np.zeros((n + 1, len(COLUMNS)))
+    y = plant.fmu.getReal(p_out)
+    rows[0, 1:8] = y
+    for k in range(n):
+        t = k * H
+        tau_h = 0.0
+        if arm:
+            arm.fmu.setReal([arm.vr["phi_L"], arm.vr["omega_L"]], [y[4], y[5]])
+            tau_h = arm.fmu.getReal([arm.vr["tau_h"]])[0]
+        ctrl.fmu.setReal(c_in, [case.tau_ref(t), 0.0, y[1], y[4]])
+        ctrl.fmu.doStep(t, H)
+        u = ctrl.fmu.getReal(c_out)
+        plant.fmu.setReal(p_in, [u[0], case.phi_in(t), tau_h])
+        plant.fmu.doStep(t, H)
+        if arm:
+            arm.fmu.doStep(t, H)
+        y = plant.fmu.getReal(p_out)
+        rows[k + 1] = [(k + 1) * H, *y, *u]
+    for s in (plant, ctrl, arm):
+        if s is not None:
+            s.free()
+    return rows
+
+
+def assert_close(actual: np.ndarray, reference: np.ndarray, rtol: float = RTOL) -> None:
+    assert actual.shape == reference.shape
+    peak = np.max(np.abs(reference), axis=0)
+    err = np.max(np.abs(actual - reference), axis=0)
+    bad = [f"{COLUMNS[i]}: max error {err[i]:.3g} vs peak {peak[i]:.3g}"
+           for i in range(len(COLUMNS)) if not err[i] <= rtol * peak[i] + 1e-300]
+    assert not bad, "; ".join(bad)
+
+
+# ----------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def native(tmp_path_factory) -> dict:
+    return build_native_fmus(tmp_path_factory.mktemp("native"), names=None)
+
+
+@pytest.fixture(scope="module")
+def python_fmus(tmp_path_factory) -> dict:
+    from sea_fmu.build import build_fmus
+
+    return build_fmus(tmp_path_factory.mktemp("pythonfmu"))
+
+
+@pytest.fixture(scope="module")
+def unzipped(native, tmp_path_factory) -> dict:
+    out = {}
+    for name, path in native.items():
+        folder = tmp_path_factory.mktemp(f"unzip_{name}")
+        with zipfile.ZipFile(path) as z:
+            z.extractall(folder)
+        os.chmod(folder / "binaries" / "linux64" / f"{name}.so", 0o755)
+        out[name] = folder
+    return out
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    """The C host, compiled with the system compiler (no Python linked)."""
+    exe = tmp_path_factory.mktemp("host") / "sea_host"
+    cc = os.environ.get("CC", "cc").split()
+    cmd = [*cc, "-std=c99", "-O2", "-Wall", "-I", str(native_source_dir()),
+           str(TESTS / "c_host" / "sea_host.c"), "-o", str(exe), "-ldl", "-lm"]
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    return exe
+
+
+# ----------------------------------------------------------------------------- validation
+@pytest.mark.parametrize("model", MODELS)
+def test_native_fmu_passes_fmpy_validation(native, model):
+    assert validate_fmu(str(native[model])) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_native_fmu_ships_sources_and_a_linux_binary(native, model):
+    with zipfile.ZipFile(native[model]) as z:
+        names = set(z.namelist())
+    md = read_model_description(str(native[model]))
+    sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
+    assert f"binaries/linux64/{model}.so" in names
+    assert {f"sources/{s}" for s in sources} <= names
+    assert {"sources/fmi2_cs.h", "sources/model_config.h", "sources/fmi2Functions.h"} <= names
+
+
+def _strip_note(text: str) -> str:
+    return re.sub(r"; fixed at build time in the native FMU \(.*?\)(?= \[)", "", text)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_variables_equal_the_pythonfmu_ones(native, python_fmus, model):
+    ours = read_model_description(str(native[model])).modelVariables
+    theirs = read_model_description(str(python_fmus[model])).modelVariables
+    assert [v.name for v in ours] == [v.name for v in theirs]
+    for a, b in zip(ours, theirs):
+        for attr in ("valueReference", "causality", "variability", "type", "start", "unit",
+                     "initial"):
+            assert getattr(a, attr) == getattr(b, attr), (model, a.name, attr)
+        assert _strip_note(a.description) == b.description, (model, a.name)
+        assert a.description.endswith(b.description[b.description.rfind(" ["):])
+
+
+def test_build_fixed_parameters_say_so_and_only_they(native):
+    md = read_model_description(str(native["SeaController"]))
+    noted = {v.name for v in md.modelVariables if "fixed at build time" in v.description}
+    assert noted == set(BUILD_FIXED)
+    for model in ("SeaPlant", "HumanArm"):
+        md = read_model_description(str(native[model]))
+        assert not any("build time" in v.description for v in md.modelVariables)
+    v = interface.variable("SeaController", "Ts")[1]
+    assert native_description(v, BUILD_FIXED).endswith("sea-fmu build --native --set Ts=...) [s]")
+
+
+def test_fmu_rebuilds_from_its_sources_with_any_c_compiler(native, unzipped, tmp_path):
+    """What an importer (or fmpy compile) does: compile sources/ per <SourceFiles>."""
+    md = read_model_description(str(native["SeaController"]))
+    src = unzipped["SeaController"] / "sources"
+    files = [str(src / f) for f in md.buildConfigurations[0].sourceFileSets[0].sourceFiles]
+    lib = tmp_path / "SeaController.so"
+    cc = os.environ.get("CC", "cc").split()
+    run = subprocess.run([*cc, "-shared", "-fPIC", "-I", str(src), *files, "-o", str(lib),
+                          "-lm"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    symbols = ctypes.CDLL(str(lib))
+    assert symbols.fmi2DoStep and symbols.fmi2SerializeFMUstate
+
+
+# ----------------------------------------------------------------------------- trajectories
+@pytest.fixture(scope="module")
+def core_refs() -> dict:
+    return {case.name: run_core(case) for case in CASES}
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_native_closed_loop_matches_the_core_models(native, core_refs, case):
+    data = run_fmus(native, case)
+    assert_close(data, core_refs[case.name])
+    assert np.max(np.abs(data[:, 1])) > 1e-3  # the case did something
+
+
+@pytest.fixture(scope="module")
+def pythonfmu_refs(python_fmus, tmp_path_factory) -> dict:
+    """The paper cases with the pythonfmu FMUs in the same fmpy loop (in a subprocess)."""
+    out = tmp_path_factory.mktemp("pyref") / "ref.npz"
+    paths = {k: str(v) for k, v in python_fmus.items()}
+    script = textwrap.dedent(f"""
+        import os, sys
+        import numpy as np
+        sys.path.insert(0, {str(TESTS)!r})
+        import test_native as t
+        paths = {json.dumps(paths)}
+        data = {{c.name: t.run_fmus(paths, c) for c in t.CASES}}
+        np.savez({str(out)!r}, **data)
+        sys.stdout.flush()
+        os._exit(0)  # skip pythonfmu's teardown at interpreter exit (see module notes)
+    """)
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    with np.load(out) as z:
+        return {k: z[k] for k in z.files}
+
+
+@pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
+def test_native_closed_loop_matches_the_pythonfmu_fmus(native, pythonfmu_refs, case):
+    assert_close(run_fmus(native, case), pythonfmu_refs[case.name])
+
+
+@pytest.mark.parametrize("name", ["sine_2dof", "chirp_2dof", "impedance_1.4Ks_kind1",
+                                  "free_handle_arm"])
+def test_c_host_writes_the_same_trajectory(native, unzipped, host, core_refs, tmp_path, name):
+    case = CASE_BY_NAME[name]
+    csv = tmp_path / f"{name}.csv"
+    args = [f"plant={unzipped['SeaPlant']}", f"controller={unzipped['SeaController']}",
+            *case.host_args(), f"out={csv}"]
+    if case.arm is not None:
+        args.append(f"arm={unzipped['HumanArm']}")
+    run = subprocess.run([str(host), *args], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header == ["time", *COLUMNS[1:8], "controller.omega_d", "controller.tau_d"]
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    assert_close(data, run_fmus(native, case), rtol=1e-12)
+    assert_close(data, core_refs[name])
+
+
+@pytest.mark.skipif(shutil.which("ldd") is None, reason="no ldd")
+def test_c_host_and_native_binaries_do_not_link_python(unzipped, host):
+    for binary in (host, *(unzipped[m] / "binaries" / "linux64" / f"{m}.so" for m in MODELS)):
+        libs = subprocess.run(["ldd", str(binary)], capture_output=True, text=True).stdout
+        assert "python" not in libs.lower(), (binary, libs)
+
+
+def test_c_host_timing_mode_prints_steps_per_second(unzipped, host):
+    run = subprocess.run([str(host), f"plant={unzipped['SeaPlant']}",
+                          f"controller={unzipped['SeaController']}", "tau_ref=sine",
+                          "stop=0.1", "bench=3"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    m = re.search(r"closed-loop steps/s: (\d+)", run.stdout)
+    assert m and int(m.group(1)) > 0 and "closed-loop steps: 300" in run.stdout
+
+
+# ----------------------------------------------------------------------------- state
+def _steps(plant: Slave, ctrl: Slave, k0: int, k1: int, case: Case) -> np.ndarray:
+    rows = []
+    for k in range(k0, k1):
+        t = k * H
+        y = plant.get(*OUTPUT_NAMES)
+        ctrl.fmu.setReal([ctrl.vr[n] for n in ("tau_ref", "tau_meas", "phi_L_meas")],
+                         [case.tau_ref(t), y[1], y[4]])
+        ctrl.fmu.doStep(t, H)
+        plant.fmu.setReal([plant.vr["omega_d"], plant.vr["phi_L_in"]],
+                          [ctrl.get("omega_d")[0], case.phi_in(t)])
+        plant.fmu.doStep(t, H)
+        rows.append([*plant.get(*OUTPUT_NAMES), *ctrl.get("omega_d", "tau_d")])
+    return np.array(rows)
+
+
+def test_get_set_fmu_state_rolls_back_bit_identically(native):
+    case = CASE_BY_NAME["impedance_1.4Ks_kind1"]
+    plant = Slave(native["SeaPlant"], "p", case.plant)
+    ctrl = Slave(native["SeaController"], "c", case.controller)
+    _steps(plant, ctrl, 0, 300, case)
+    saved = plant.fmu.getFMUstate(), ctrl.fmu.getFMUstate()
+    first = _steps(plant, ctrl, 300, 500, case)
+    plant.fmu.setFMUstate(saved[0])
+    ctrl.fmu.setFMUstate(saved[1])
+    again = _steps(plant, ctrl, 300, 500, case)
+    assert np.array_equal(first, again)
+    # serialised, then restored into fresh instances
+    blobs = plant.fmu.serializeFMUstate(saved[0]), ctrl.fmu.serializeFMUstate(saved[1])
+    plant2 = Slave(native["SeaPlant"], "p2", case.plant)
+    ctrl2 = Slave(native["SeaController"], "c2", case.controller)
+    plant2.fmu.setFMUstate(plant2.fmu.deSerializeFMUstate(blobs[0]))
+    ctrl2.fmu.setFMUstate(ctrl2.fmu.deSerializeFMUstate(blobs[1]))
+    assert np.array_equal(first, _steps(plant2, ctrl2, 300, 500, case))
+    for s, state in ((plant, saved[0]), (ctrl, saved[1])):
+        s.fmu.freeFMUstate(state)
+    for s in (plant, ctrl, plant2, ctrl2):
+        s.free()
+
+
+def test_serialised_state_of_another_model_is_rejected(native):
+    plant = Slave(native["SeaPlant"])
+    ctrl = Slave(native["SeaController"])
+    blob = plant.fmu.serializeFMUstate(plant.fmu.getFMUstate())
+    with pytest.raises(FMICallException):
+        ctrl.fmu.deSerializeFMUstate(blob)
+    assert "not a serialised state" in ctrl.messages[-1][1]
+    plant.free()
+    ctrl.free()
+
+
+def test_two_instances_are_independent(native):
+    """Interleaved instances with different parameters equal separate runs."""
+    a_case, b_case = CASE_BY_NAME["sine_2dof"], CASE_BY_NAME["sine_pi"]
+    ref_a = run_fmus(native, a_case)[1:301, 1:]
+    ref_b = run_fmus(native, b_case)[1:301, 1:]
+    pa, ca = Slave(native["SeaPlant"], "pa"), Slave(native["SeaController"], "ca",
+                                                    a_case.controller)
+    pb, cb = Slave(native["SeaPlant"], "pb"), Slave(native["SeaController"], "cb",
+                                                    b_case.controller)
+    rows_a, rows_b = [], []
+    for k in range(300):
+        rows_a.append(_steps(pa, ca, k, k + 1, a_case)[0])
+        rows_b.append(_steps(pb, cb, k, k + 1, b_case)[0])
+    assert np.array_equal(np.array(rows_a), ref_a)
+    assert np.array_equal(np.array(rows_b), ref_b)
+    for s in (pa, ca, pb, cb):
+        s.free()
+
+
+def test_reset_gives_a_fresh_instance(native):
+    case = CASE_BY_NAME["sine_2dof"]
+    plant = Slave(native["SeaPlant"], "p")
+    ctrl = Slave(native["SeaController"], "c", case.controller)
+    first = _steps(plant, ctrl, 0, 100, case)
+    for s, params in ((plant, {}), (ctrl, case.controller)):
+        s.fmu.reset()
+        s.set(params)
+        s.initialise()
+    assert np.array_equal(first, _steps(plant, ctrl, 0, 100, case))
+    plant.free()
+    ctrl.free()
+
+
+def _noise(native, seed: int, n: int = 4000) -> np.ndarray:
+    """tau_L_meas - tau_L at rest (load fixed, no command): the sensor noise alone."""
+    s = Slave(native["SeaPlant"], params={"noise_variance": 0.01, "seed": seed})
+    out = []
+    for k in range(n):
+        s.fmu.doStep(k * H, H)
+        meas, true = s.get("tau_L_meas", "tau_L")
+        out.append(meas - true)
+    s.free()
+    return np.array(out)
+
+
+def test_sensor_noise_is_seeded_with_the_paper_variance(native):
+    """Paper Fig. 9: white Gaussian noise of variance 0.01 on the torque feedback."""
+    a, b, c = _noise(native, 1), _noise(native, 1), _noise(native, 2)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    # sample variance within 4 standard errors (sqrt(2/n) relative) of 0.01
+    assert abs(np.var(a) / 0.01 - 1.0) < 4 * math.sqrt(2 / a.size)
+    assert abs(np.mean(a)) < 4 * 0.1 / math.sqrt(a.size)
+    assert abs(np.corrcoef(a[:-1], a[1:])[0, 1]) < 4 / math.sqrt(a.size)
+
+
+# ----------------------------------------------------------------------------- rejections
+def _errors(slave: Slave) -> list[str]:
+    return [m for status, m in slave.messages if status >= 3]
+
+
+@pytest.mark.parametrize("model, params, words", [
+    ("SeaPlant", {"K_s": -1.0}, ["bad parameter", "K_s", "must be > 0"]),
+    ("SeaPlant", {"load_mode": 7}, ["load_mode", "must be 0 (fixed)"]),
+    ("SeaPlant", {"spring_max_length": 0.05}, ["spring_max_length"]),
+    ("SeaController", {"structure": 3}, ["structure", "got 3"]),
+    ("SeaController", {"I_d": -0.1}, ["I_d", ">= 0"]),
+    ("HumanArm", {"K_h": -1.0}, ["K_h", ">= 0"]),
+])
+def test_bad_parameter_fails_initialisation_with_a_message(native, model, params, words):
+    s = Slave(native[model], params=params, initialise=False)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.fmu.exitInitializationMode()
+    assert all(w in _errors(s)[-1] for w in words), s.messages
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(0.0, H)
+    s.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("name, value", [("Ts", 5e-4), ("K_s", 0.05), ("rho", 0.001),
+                                         ("method", 1), ("compensator_cutoff_hz", 50.0)])
+def test_changing_a_build_time_parameter_is_an_error(native, name, value):
+    s = Slave(native["SeaController"], params={name: value}, initialise=False)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.fmu.exitInitializationMode()
+    built = resolve_settings()[name]
+    message = _errors(s)[-1]
+    assert f"{name} is fixed at build time (built with {built:.15g}, set to {value:.15g})" \
+        in message
+    assert f"rebuild with sea-fmu build --native --set {name}=" in message
+    s.fmu.freeInstance()
+
+
+def test_every_initialisation_problem_is_reported_at_once(native):
+    s = Slave(native["SeaController"], params={"Ts": 2e-3, "T_f": 1e-3, "I_d": -1.0,
+                                               "mode": 5}, initialise=False)
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.fmu.exitInitializationMode()
+    text = " | ".join(_errors(s))
+    for word in ("Ts is fixed at build time", "T_f is fixed at build time", "I_d:", "mode:"):
+        assert word in text, text
+    s.fmu.freeInstance()
+
+
+def test_run_time_parameters_of_the_controller_stay_changeable(native):
+    case = Case("x", controller={"mode": 1, "structure": 1, "I_d": 0.3 * K_S, "B_d": 1e-4,
+                                 "compensator": False, "compensator_kind": 1,
+                                 "omega_max": 20.0}, plant={"load_mode": 1},
+                phi=("sine", 1.0, 2.0), stop=0.3)
+    assert_close(run_fmus(native, case), run_core(case))
+
+
+@pytest.mark.parametrize("model, name", [("SeaController", "tau_meas"),
+                                         ("SeaController", "phi_L_ref"),
+                                         ("SeaPlant", "omega_d"), ("HumanArm", "omega_L")])
+def test_nan_input_is_an_error_naming_the_variable(native, model, name):
+    s = Slave(native[model])
+    s.fmu.setReal([s.vr[name]], [float("nan")])
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(0.0, H)
+    assert f"input {name} must be finite" in _errors(s)[-1]
+    s.free()
+
+
+def test_wrong_communication_point_and_step_size_are_rejected(native):
+    ctrl = Slave(native["SeaController"])
+    with pytest.raises(FMICallException):
+        ctrl.fmu.doStep(0.0, 2e-3)
+    assert "communication step size 0.002 s is not the sample time Ts = 0.001 s" \
+        in _errors(ctrl)[-1]
+    ctrl.fmu.doStep(0.0, H)
+    with pytest.raises(FMICallException):
+        ctrl.fmu.doStep(0.005, H)
+    assert "currentCommunicationPoint = 0.005 s, but the FMU is at t = 0.001 s" \
+        in _errors(ctrl)[-1]
+    ctrl.fmu.doStep(0.001, H)  # still usable after a rejected step
+    ctrl.free()
+    plant = Slave(native["SeaPlant"])
+    for k in range(3):        # variable step sizes: t = t_base + n h
+        plant.fmu.doStep(k * 1e-3, 1e-3)
+    plant.fmu.doStep(3e-3, 2.5e-3)
+    plant.fmu.doStep(5.5e-3, 2.5e-3)
+    with pytest.raises(FMICallException):
+        plant.fmu.doStep(7e-3, 1e-3)
+    assert "but the FMU is at t = 0.008 s" in _errors(plant)[-1]
+    plant.free()
+
+
+def test_fixed_parameter_cannot_change_after_initialisation(native):
+    s = Slave(native["SeaPlant"])
+    with pytest.raises(FMICallException):
+        s.fmu.setReal([s.vr["K_s"]], [0.05])
+    assert "K_s is a fixed parameter" in _errors(s)[-1]
+    with pytest.raises(FMICallException):
+        s.fmu.setReal([s.vr["tau_L"]], [1.0])
+    assert "tau_L is an output and cannot be set" in _errors(s)[-1]
+    s.free()
+
+
+def test_wrong_guid_is_refused(native):
+    md, unzipped = _extracted(native["SeaPlant"])
+    fmu = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=unzipped,
+                    modelIdentifier="SeaPlant", instanceName="g")
+    with pytest.raises(Exception, match="instantiate"):
+        fmu.instantiate()
+
+
+# ----------------------------------------------------------------------------- settings
+def test_invalid_settings_are_all_reported():
+    with pytest.raises(NativeSettingsError) as info:
+        resolve_settings({"Ts": -1, "bogus": 1, "rho": "x", "method": 5})
+    text = str(info.value)
+    assert "bogus" in text and "rho: expected a number" in text
+    with pytest.raises(NativeSettingsError) as info:
+        resolve_settings({"Ts": -1, "method": 5, "K_s": 0.0})
+    assert {p.split(":")[0] for p in info.value.problems} == {"Ts", "method", "K_s"}
+
+
+def test_settings_choose_the_build_time_parameters(tmp_path):
+    paths = build_native_fmus(tmp_path, names=["SeaPlant", "SeaController"],
+                              settings={"Ts": "5e-4", "method": "zoh", "rho": 0.001})
+    md = read_model_description(str(paths["SeaController"]))
+    starts = {v.name: v.start for v in md.modelVariables}
+    assert (starts["Ts"], starts["method"], starts["rho"]) == ("0.0005", "1", "0.001")
+    ctrl = Slave(paths["SeaController"], params={"Ts": 5e-4})
+    ctrl.fmu.doStep(0.0, 5e-4)
+    ctrl.free()
+    again = build_native_fmus(tmp_path, names=["SeaController"],
+                              settings={"Ts": 5e-4, "method": 1, "rho": 0.001})
+    assert again["SeaController"].stat().st_mtime_ns == paths["SeaController"].stat().st_mtime_ns
