@@ -1,0 +1,121 @@
+"""SeaPlantBridge FMU: SeaPlant's inputs and outputs, served by a rig over UDP.
+
+Variables: ``sea_fmu.hil_interface.SEA_PLANT_BRIDGE`` (SeaPlant's rows with the
+same value references, then ``host``, ``port``, ``timeout``, ``max_missed`` and
+three diagnostic locals). Leaving initialisation mode opens the socket and
+sends a HELLO: the outputs at the start time are the rig's. Each ``doStep(t, h)``
+sends the inputs held over ``[t, t + h]`` and waits for the rig's measurement at
+``t + h`` (protocol: :mod:`sea_fmu.hil`). A reply missed is tolerated (outputs
+held, a warning logged) below ``max_missed`` in a row; at ``max_missed`` the
+bridge sends ``omega_d = 0`` (STOP), logs the reason and every later ``doStep``
+fails. There is no physics here and the FMU state cannot be rolled back (a rig
+cannot be).
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+from pythonfmu.enums import Fmi2Status
+from seafmu_slave_base import SeaSlaveBase
+
+from sea_fmu import interface
+from sea_fmu.hil import BridgeClient, HilError
+from sea_fmu.hil_interface import BRIDGE_INFO, BRIDGE_MODEL, SEA_PLANT_BRIDGE
+
+
+@contextlib.contextmanager
+def _bridge_table():
+    """Make the bridge's table visible to the shared base while it reads it.
+
+    The base looks its model up in the per-FMU dicts of ``sea_fmu.interface``
+    (``FMUS``, ``MODEL_INFO``, ``FEEDTHROUGH``, ...); the bridge's table lives in
+    ``sea_fmu.hil_interface``. For the call, every such dict gets a bridge entry
+    (its own table and info; SeaPlant's value for the others: same outputs, same
+    dependencies) and loses it after, so nothing else in the (shared)
+    interpreter sees a fourth FMU.
+    """
+    own = {"FMUS": SEA_PLANT_BRIDGE, "MODEL_INFO": BRIDGE_INFO}
+    added = []
+    for name, table in vars(interface).items():
+        if isinstance(table, dict) and "SeaPlant" in table and BRIDGE_MODEL not in table:
+            table[BRIDGE_MODEL] = own.get(name, table["SeaPlant"])
+            added.append(table)
+    try:
+        yield
+    finally:
+        for table in added:
+            table.pop(BRIDGE_MODEL, None)
+
+
+class SeaPlantBridge(SeaSlaveBase):
+    """Hardware-in-the-loop stand-in for SeaPlant (FMI 2.0 co-simulation)."""
+
+    MODEL = BRIDGE_MODEL
+
+    def __init__(self, **kwargs):
+        with _bridge_table():
+            super().__init__(**kwargs)
+
+    def to_xml(self, model_options=None):
+        with _bridge_table():
+            return super().to_xml(model_options)
+
+    # ------------------------------------------------------------ life cycle
+    def _build(self) -> None:
+        v = self._v
+        self._core = BridgeClient(host=v["host"], port=v["port"], timeout=v["timeout"],
+                                  max_missed=v["max_missed"])
+
+    def exit_initialization_mode(self):
+        super().exit_initialization_mode()
+        if not self._initialized:
+            return
+        try:
+            self._publish(self._core.hello())
+        except HilError as exc:
+            self._fail(f"cannot start the HIL session: {exc}")
+
+    def terminate(self):
+        if self._core is not None:
+            with contextlib.suppress(Exception):
+                self._core.stop(self.time())
+                self._core.close()
+
+    def _publish(self, reply) -> None:
+        v = self._v
+        v.update(reply.values)
+        v["rig_status"] = int(reply.status)
+        stats = self._core.stats
+        v["replies_missed"] = stats.missed
+        v["replies_late"] = stats.late
+
+    def _step(self, t: float, h: float) -> None:
+        v = self._v
+        client = self._core
+        try:
+            reply = client.exchange(t, h, v["omega_d"], v["phi_L_in"], v["tau_h"])
+        except HilError as exc:
+            v["replies_missed"] = client.stats.missed
+            v["replies_late"] = client.stats.late
+            v["rig_status"] = int(client.last_status)
+            self._fail(f"doStep at t = {t!r} s: {exc}")
+            return
+        if reply is None:
+            v["replies_missed"] = client.stats.missed
+            v["replies_late"] = client.stats.late
+            self._log(f"no reply from the rig for the step at t = {t!r} s "
+                      f"({client.stats.in_a_row} in a row, max_missed = {client.max_missed}); "
+                      "outputs held", Fmi2Status.warning)
+            return
+        self._publish(reply)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        ok = super().do_step(current_time, step_size)
+        return ok and self._error is None
+
+    def _core_state(self):
+        raise HilError("the state of a hardware rig cannot be saved or restored")
+
+    def _set_core_state(self, state) -> None:
+        raise HilError("the state of a hardware rig cannot be saved or restored")

@@ -1,0 +1,336 @@
+"""SSP round trip: export a scenario, run the archive in fmpy.ssp and libcosim, compare.
+
+Scenario: load fixed, 2-DOF torque control, tau_ref = 0.033 sin(2 pi 2 t) N.m
+(paper Fig. 9) with the seeded sensor noise, h = Ts = 1 ms, 0.5 s, **Jacobi**
+coupling in the master (``sea_fmu.runner.run``), because both importers are
+Jacobi schemes:
+
+* ``fmpy.ssp.simulate_ssp`` (fmpy 0.3.32, ``fmpy/ssp/simulation.py``): every
+  component sets its inputs from the connector values, steps, reads its
+  outputs; the connections are applied after *all* stepped. Its row ``i``
+  (time ``t_i``) holds the outputs at ``t_(i+1)``. It starts every connector at
+  0.0 (not at the initial outputs), applies only the ``parameter_set`` passed
+  to it, and ignores ``LinearTransformation``.
+* libcosim's fixed-step algorithm: all slaves step from ``t`` with the values
+  transferred after the previous step; the k-th ``step()`` ends at ``t_(k+1)``.
+
+Tolerances:
+
+* libcosim: 1e-12 of each signal's range. libcosim keeps time in integer
+  nanoseconds, so the step sizes it hands the FMUs differ from 1e-3 in the
+  last bit and the plant's RK4 maps differ by rounding (~1e-14 measured in
+  tests/test_libcosim.py); everything else is the same arithmetic.
+* fmpy.ssp: its first step sees 0.0 on every input where the master sees the
+  initial outputs. Without sensor noise those are all 0 and the result is the
+  master's to rounding (1e-12 of the range). With the seeded sensor noise the
+  initial ``tau_L_meas`` is noise sample 0 (0.082 N.m), so the first command
+  differs and the loop carries a small transient: bounded by 1e-3 of each
+  signal's range (measured 3.6e-4).
+
+The importers run in subprocesses: pythonfmu FMUs of fmpy.ssp, libcosim and
+the master in one process crashed the interpreter at exit (glibc "corrupted
+double-linked list", measured), although each alone is clean.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sea_fmu.ssp import SspExportError, export_ssp, source_parameters
+
+H = 1e-3
+STOP = 0.5
+N = round(STOP / H)
+AMP, FREQ = 0.033, 2.0
+SIGNALS = ("plant.tau_L", "plant.tau_L_meas", "plant.phi_A", "plant.omega_A",
+           "controller.omega_d")
+RTOL = 1e-12
+
+SCENARIO = f"""
+name: ssp_sine
+time: {{start: 0.0, stop: {STOP}, step: {H}}}
+instances:
+  controller: {{fmu: SeaController, parameters: {{mode: 0, Ts: {H}}}}}
+  plant: {{fmu: SeaPlant, parameters: {{load_mode: 0, noise_variance: VARIANCE, seed: 1}}}}
+connections:
+  - {{from: controller.omega_d, to: plant.omega_d}}
+  - {{from: plant.tau_L_meas, to: controller.tau_meas, factor: FACTOR, offset: OFFSET}}
+  - {{from: plant.phi_L, to: controller.phi_L_meas}}
+sources:
+  controller.tau_ref: {{kind: sine, amplitude: {AMP}, frequency: {FREQ}}}
+coupling: jacobi
+record: [{", ".join(SIGNALS)}]
+variants:
+  two_dof: {{controller.structure: 0}}
+  pi: {{controller.structure: 1, controller.Kp: 204.0, controller.Ki: 111.0}}
+"""
+
+FMPY_SCRIPT = """
+import json, os, sys
+import numpy as np
+from fmpy.ssp.simulation import simulate_ssp
+from sea_fmu.ssp import fmpy_parameter_set
+ssp, out, stop, h, names = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4]), \\
+    json.loads(sys.argv[5])
+r = simulate_ssp(ssp, stop_time=stop, step_size=h, parameter_set=fmpy_parameter_set(ssp))
+np.save(out, np.column_stack([r[n] for n in names]))
+sys.stdout.flush()
+os._exit(0)  # skip interpreter finalisation (see _subprocess)
+"""
+
+LIBCOSIM_SCRIPT = """
+import json, os, sys
+import numpy as np
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+ssp, out, n_steps, h_ns, names = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), \\
+    json.loads(sys.argv[5])
+log_output_level(CosimLogLevel.ERROR)
+ex = CosimExecution.from_ssp_file(ssp, step_size=h_ns)
+obs = CosimObserver.create_last_value()
+ex.add_observer(obs)
+dec = lambda s: s.decode() if isinstance(s, bytes) else s
+idx = {dec(s.name): s.index for s in ex.slave_infos()}
+refs = []
+for n in names:
+    inst, var = n.split(".", 1)
+    vrs = {dec(v.name): v.reference for v in ex.slave_variables(idx[inst])}
+    refs.append((idx[inst], vrs[var]))
+rows = np.empty((n_steps, len(names)))
+for k in range(n_steps):
+    assert ex.step(), ex.status()
+    rows[k] = [obs.last_real_values(i, [r])[0] for i, r in refs]
+assert int(ex.status().error_code) == 0, ex.status()
+np.save(out, rows)
+sys.stdout.flush()
+os._exit(0)  # skip interpreter finalisation (see _subprocess)
+"""
+
+
+def _scenario(folder: Path, factor: float = 1.0, offset: float = 0.0,
+              variance: float = 0.01) -> Path:
+    path = folder / f"ssp_sine_{factor:g}_{offset:g}_{variance:g}.yaml"
+    text = SCENARIO.replace("FACTOR", repr(factor)).replace("OFFSET", repr(offset))
+    path.write_text(text.replace("VARIANCE", repr(variance)), encoding="utf-8")
+    return path
+
+
+def _subprocess(script: str, *args) -> None:
+    """Run an importer in its own interpreter.
+
+    pythonfmu 0.7 slaves freed by a host can crash the interpreter later (glibc
+    "corrupted double-linked list", SIGABRT): measured once in about 15 fmpy.ssp
+    runs of these archives; 14 runs of the same archive alone did not repeat it.
+    The scripts skip finalisation with ``os._exit``; a run killed by a signal is
+    retried once and the retry must succeed. A Python error is never retried.
+    """
+    cmd = [sys.executable, "-c", textwrap.dedent(script), *map(str, args)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if proc.returncode < 0:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def run_fmpy(ssp: Path, tmp: Path) -> np.ndarray:
+    """Outputs at t_1 .. t_N (fmpy's row i is the state after its step from t_i)."""
+    out = tmp / f"{ssp.stem}_fmpy.npy"
+    _subprocess(FMPY_SCRIPT, ssp, out, STOP, H, json.dumps(SIGNALS))
+    rows = np.load(out)
+    # fmpy advances with time += h: 0.5 s of 1 ms steps is 500 or 501 steps
+    assert rows.shape[0] in (N, N + 1), rows.shape
+    return rows[:N]
+
+
+def run_libcosim(ssp: Path, tmp: Path) -> np.ndarray:
+    """Outputs at t_1 .. t_N."""
+    pytest.importorskip("libcosimpy")
+    out = tmp / f"{ssp.stem}_libcosim.npy"
+    _subprocess(LIBCOSIM_SCRIPT, ssp, out, N, round(H * 1e9), json.dumps(SIGNALS))
+    return np.load(out)
+
+
+def run_master(scenario: Path, variant: str) -> np.ndarray:
+    """The master's outputs at t_1 .. t_N (its row n is t_n)."""
+    from sea_fmu.runner import run
+
+    res = run(scenario, write=False, progress=False, plots=False, variants=[variant])
+    data = res.variants[variant].data
+    assert abs(data["time"][1] - H) < 1e-15
+    return np.column_stack([data[n] for n in SIGNALS])[1:N + 1]
+
+
+def _close(a: np.ndarray, b: np.ndarray, rtol: float = RTOL) -> np.ndarray:
+    """Per signal: max |a - b| / range of b."""
+    return np.abs(a - b).max(axis=0) / np.abs(b).max(axis=0)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("ssp")
+
+
+@pytest.fixture(scope="module")
+def exported(folder) -> tuple[Path, Path]:
+    scenario = _scenario(folder)
+    return scenario, export_ssp(scenario, folder / "two_dof.ssp", variant="two_dof")
+
+
+def test_archive_content(exported):
+    _, ssp = exported
+    with zipfile.ZipFile(ssp) as z:
+        names = z.namelist()
+        ssd = z.read("SystemStructure.ssd").decode()
+    assert set(names) == {"SystemStructure.ssd", "resources/SeaController.fmu",
+                          "resources/SeaPlant.fmu", "resources/SignalSource.fmu"}
+    assert 'name="src_controller_tau_ref"' in ssd
+    assert '<ssv:Parameter name="structure"><ssv:Integer value="0" />' in ssd
+    assert "<ssd:DefaultExperiment" in ssd and 'stopTime="0.5"' in ssd
+    from fmpy.ssp.ssd import read_ssd
+
+    read_ssd(str(ssp))  # validates against fmpy's SSP 1.0 schema
+
+
+def test_signal_source_fmu_validates(exported):
+    _, ssp = exported
+    from fmpy.validation import validate_fmu
+
+    with zipfile.ZipFile(ssp) as z:
+        data = z.read("resources/SignalSource.fmu")
+    path = ssp.parent / "SignalSource.fmu"
+    path.write_bytes(data)
+    assert validate_fmu(str(path)) == []
+
+
+def test_fmpy_ssp_matches_the_master_without_sensor_noise(folder):
+    """All initial outputs are 0 here, so fmpy's 0.0 start changes nothing: rounding only."""
+    scenario = _scenario(folder, variance=0.0)
+    ssp = export_ssp(scenario, folder / "clean.ssp", variant="two_dof")
+    ref = run_master(scenario, "two_dof")
+    got = run_fmpy(ssp, folder)
+    assert np.abs(ref[:, 0]).max() > 0.02  # the loop tracked the 0.033 N.m sine
+    assert np.all(_close(got, ref) <= RTOL), _close(got, ref)
+
+
+def test_fmpy_ssp_matches_the_master_with_sensor_noise_but_for_the_first_step(exported,
+                                                                              folder):
+    """fmpy's first step sees tau_meas = 0.0 where the master sees the initial sensor
+    reading (noise sample 0: 0.082 N.m), so the controller's first command differs
+    (0 vs -1.6e-3 rad/s) and the loop carries that transient; measured 3.6e-4 of the
+    range at most. Bound: 1e-3 of each signal's range."""
+    scenario, ssp = exported
+    ref = run_master(scenario, "two_dof")
+    got = run_fmpy(ssp, folder)
+    w = SIGNALS.index("controller.omega_d")
+    assert got[0, w] == 0.0 and ref[0, w] != 0.0  # the first step is where they part
+    assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
+
+
+def test_libcosim_matches_the_master(exported, folder):
+    scenario, ssp = exported
+    ref = run_master(scenario, "two_dof")
+    got = run_libcosim(ssp, folder)
+    err = _close(got, ref)
+    assert np.all(err <= RTOL), err
+
+
+def test_libcosim_applies_the_linear_transformation(folder):
+    scenario = _scenario(folder, factor=0.8, offset=0.001)
+    ssp = export_ssp(scenario, folder / "factor.ssp", variant="two_dof")
+    with zipfile.ZipFile(ssp) as z:
+        assert 'factor="0.8" offset="0.001"' in z.read("SystemStructure.ssd").decode()
+    ref = run_master(scenario, "two_dof")
+    got = run_libcosim(ssp, folder)
+    assert np.all(_close(got, ref) <= RTOL), _close(got, ref)
+    plain = run_master(_scenario(folder), "two_dof")
+    assert _close(ref, plain)[0] > 1e-3  # the transformation changes the run visibly
+
+
+def test_fmpy_ssp_ignores_the_linear_transformation(folder):
+    """Documents fmpy 0.3.32: simulate_ssp copies connections untransformed."""
+    plain = export_ssp(_scenario(folder), folder / "plain_f.ssp", variant="two_dof")
+    scaled = export_ssp(_scenario(folder, factor=0.8, offset=0.001), folder / "scaled_f.ssp",
+                        variant="two_dof")
+    assert np.array_equal(run_fmpy(plain, folder), run_fmpy(scaled, folder))
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"kind": "table", "points": [(0.0, 0.0), (1.0, 1.0)]}, "kind 'table'"),
+    ({"kind": "sum", "terms": [{"kind": "constant", "value": 1.0}]}, "kind 'sum'"),
+])
+def test_unexportable_sources_are_rejected(spec, message):
+    from pydantic import TypeAdapter
+
+    from sea_fmu.scenario import SourceSpec
+
+    with pytest.raises(SspExportError, match=message):
+        source_parameters(TypeAdapter(SourceSpec).validate_python(spec))
+
+
+def test_variant_must_be_chosen(exported, folder):
+    scenario, _ = exported
+    with pytest.raises(SspExportError, match="choose one with --variant: two_dof, pi"):
+        export_ssp(scenario, folder / "x.ssp")
+    with pytest.raises(SspExportError, match="unknown variant 'nope'"):
+        export_ssp(scenario, folder / "x.ssp", variant="nope")
+    assert not (folder / "x.ssp").exists()
+
+
+SOURCE_CASES = [
+    {"kind": "constant", "value": 1.5},
+    {"kind": "step", "height": 2.0, "offset": -1.0, "start": 0.0505},
+    {"kind": "ramp", "height": 1.0, "duration": 0.07, "offset": 0.5, "start": 0.02},
+    {"kind": "sine", "amplitude": 0.033, "frequency": 7.0, "phase": 0.3, "offset": 0.1,
+     "start": 0.01},
+    {"kind": "chirp", "amplitude": 1.0, "f0": 1.0, "f1": 40.0, "duration": 0.15,
+     "method": "linear", "start": 0.01},
+    {"kind": "chirp", "amplitude": 1.0, "f0": 1.0, "f1": 40.0, "duration": 0.15,
+     "method": "logarithmic", "phase": 1.0},
+    {"kind": "noise", "variance": 0.01, "seed": 7, "offset": 0.2},
+]
+
+
+@pytest.fixture(scope="module")
+def source_fmu(folder):
+    from sea_fmu.ssp import build_source_fmu
+
+    return build_source_fmu(folder / "fmus")
+
+
+@pytest.mark.parametrize("spec", SOURCE_CASES, ids=lambda s: f"{s['kind']}-{s.get('method', '')}")
+def test_signal_source_reproduces_the_master_sources(source_fmu, tmp_path, spec):
+    """The FMU's y after step n equals the master's source value at step n + 1, bit for bit
+    (the same sea_fmu.sources code on the same grid t0 + n h)."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from pydantic import TypeAdapter
+
+    from sea_fmu.scenario import SourceSpec
+
+    parsed = TypeAdapter(SourceSpec).validate_python(spec)
+    expected = parsed.build(Path(".")).on_grid(0.0, H, 201)
+    md = read_model_description(str(source_fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(source_fmu), str(tmp_path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="src")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    for name, value in source_parameters(parsed).items():
+        (fmu.setInteger if isinstance(value, int) else fmu.setReal)([vr[name]], [value])
+    fmu.exitInitializationMode()
+    got = [fmu.getReal([vr["y"]])[0]]
+    for n in range(200):
+        fmu.doStep(n * H, H)
+        got.append(fmu.getReal([vr["y"]])[0])
+    fmu.terminate()
+    fmu.freeInstance()
+    assert np.array_equal(np.array(got), expected), np.abs(np.array(got) - expected).max()
