@@ -8,7 +8,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import scipy.linalg
 from scipy.optimize import brentq
 
 from sea_fmu.discrete import Method, discretise
@@ -157,15 +156,45 @@ def sampled_loop(design: TorqueDesign, Ts: float, method: Method | str = Method.
     return A, B, C, D
 
 
-def noise_gains(design: TorqueDesign, Ts: float,
-                method: Method | str = Method.TUSTIN) -> NoiseGains:
-    """Std amplification of white feedback noise to torque and command, see :class:`NoiseGains`."""
+def noise_gains(design: TorqueDesign, Ts: float, method: Method | str = Method.TUSTIN,
+                f_min: float = 0.0) -> NoiseGains:
+    """Std amplification of white feedback noise to torque and command, see :class:`NoiseGains`.
+
+    Parameters
+    ----------
+    design : TorqueDesign
+    Ts : float
+        Sample time [s].
+    method : Method
+        Discretisation of the controller.
+    f_min : float
+        If positive, only the noise power above ``f_min`` [Hz] counts: what a
+        detrended record of about ``1/f_min`` seconds shows. The 2-DOF loop has a
+        slow pole (a root of ``d_lk`` near -0.05 rad/s) that carries much of the
+        stationary torque variance and that a record of seconds cannot see.
+
+    Notes
+    -----
+    The stationary variance is the impulse-response energy ``sum_k C A^k b b' A'^k C'``,
+    summed by doubling (``W <- W + A^m W A'^m``, ``m = 2^i``); unlike a Lyapunov
+    solver this stays accurate with poles at ``|z| = 1 - 5e-5``.
+    """
     A, B, C, D = sampled_loop(design, Ts, method)
     if np.max(np.abs(np.linalg.eigvals(A))) >= 1.0:
         return NoiseGains(float("inf"), float("inf"))
-    b = B[:, 1:2]
-    W = scipy.linalg.solve_discrete_lyapunov(A, b @ b.T)
-    var = np.diag(C @ W @ C.T) + D[:, 1] ** 2
+    b, d = B[:, 1:2], D[:, 1]
+    if f_min > 0.0:
+        w = np.linspace(2 * np.pi * f_min * Ts, np.pi, 20000)  # rad/sample
+        eye = np.eye(A.shape[0])
+        H = np.array([(C @ np.linalg.solve(np.exp(1j * x) * eye - A, b))[:, 0] + d for x in w])
+        var = np.trapezoid(np.abs(H) ** 2, w, axis=0) / np.pi
+    else:
+        W, An = b @ b.T, A.copy()
+        for _ in range(60):
+            W, An = W + An @ W @ An.T, An @ An
+            if np.max(np.abs(An)) < 1e-300:
+                break
+        var = np.diag(C @ W @ C.T) + d ** 2
     return NoiseGains(float(np.sqrt(var[0])), float(np.sqrt(var[1])))
 
 

@@ -164,7 +164,7 @@ def largest_passive_stiffness(design: TorqueDesign, C_L, I_max: float, B_d: floa
     """
     best = float("nan")
     for I_d in np.linspace(0.0, I_max, n):
-        C = C_L(I_d) if callable(C_L) else C_L
+        C = C_L if C_L is None or isinstance(C_L, Rational) else C_L(I_d)
         if not passivity(design, I_d, C, B_d).passive:
             break
         best = float(I_d)

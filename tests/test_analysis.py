@@ -48,19 +48,23 @@ def test_margins_consistent_with_frequency_response(design):
     assert m.Ms >= 1.0 - 1e-9
 
 
-def test_noise_gain_is_impulse_response_energy():
-    # the Lyapunov solution against the impulse-response energy sum_k C A^k b (b A^k C)',
-    # summed by doubling over 2^30 samples (the slowest closed-loop pole, -0.047 rad/s,
-    # has decayed completely by then)
+def test_noise_gain_against_lyapunov_and_parseval():
+    # independent routes to the stationary variance: scipy's discrete Lyapunov solver,
+    # and Parseval (integral of |H(e^jw)|^2 over the band) as f_min -> 0
+    import scipy.linalg
+
     d = design_two_dof()
     A, B, C, D = sampled_loop(d, 1e-3)
     b = B[:, 1:2]
-    W, An = b @ b.T, A.copy()
-    for _ in range(30):
-        W, An = W + An @ W @ An.T, An @ An
+    W = scipy.linalg.solve_discrete_lyapunov(A, b @ b.T)
     expected = np.sqrt(np.diag(C @ W @ C.T) + D[:, 1] ** 2)
     g = noise_gains(d, 1e-3)
-    assert (g.torque, g.command) == pytest.approx(tuple(expected), rel=1e-8)
+    assert (g.torque, g.command) == pytest.approx(tuple(expected), rel=1e-6)
+    # the command's noise is broadband: a 0.5 Hz high-pass of the variance hardly changes it,
+    # the torque's sits at the slow pole near 0.007 Hz and mostly disappears
+    hp = noise_gains(d, 1e-3, f_min=0.5)
+    assert hp.command == pytest.approx(g.command, rel=0.02)
+    assert hp.torque < 0.5 * g.torque
 
 
 def test_noise_gain_of_command_matches_simulation():

@@ -1,0 +1,78 @@
+"""``sea-fmu report`` from short runs: it builds, and its numbers are the library's."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sea_fmu.analysis import bandwidth
+from sea_fmu.impedance import compensator, largest_passive_stiffness
+from sea_fmu.report import PAPER_C1, PAPER_C2, build_report
+from sea_fmu.synthesis import design_two_dof
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    numbers = build_report(out, quick=True)
+    return out, numbers
+
+
+def test_report_files(report):
+    out, _ = report
+    text = (out / "report.md").read_text()
+    for name in ("bode.png", "noise.png", "stiffness.png", "pulse.png", "passivity.png",
+                 "tradeoff.png"):
+        assert (out / name).stat().st_size > 1000
+        assert f"]({name})" in text
+    for title in ("Fig. 10", "Fig. 9", "Figs. 8 and 11", "Fig. 12", "passivity", "trade-off"):
+        assert title in text
+    assert json.loads((out / "numbers.json").read_text())
+    assert not list(out.parent.glob(".report-*"))  # no temp folder left behind
+
+
+def test_design_numbers_are_the_library_s(report):
+    _, n = report
+    d = design_two_dof()
+    pairs = [(d.C1.num, PAPER_C1["num"]), (d.C1.den, PAPER_C1["den"]),
+             (d.C2.num, PAPER_C2["num"]), (d.C2.den, PAPER_C2["den"])]
+    worst = max(abs(a / b - 1) for ours, paper in pairs for a, b in zip(ours, paper, strict=True))
+    assert n["The 2-DOF design beside the paper"]["max_coefficient_difference"] == \
+        pytest.approx(worst, rel=1e-12)
+    assert worst < 0.01  # within 1 % of the paper's print
+    theory = n["Fig. 10: closed-loop frequency response, theory and co-simulation"]["theory"]
+    assert theory["bandwidth_hz"] == pytest.approx(bandwidth(d.G1)[0] / (2 * np.pi))
+
+
+def test_cosim_bandwidth_close_to_theory(report):
+    _, n = report
+    sec = n["Fig. 10: closed-loop frequency response, theory and co-simulation"]
+    assert sec["chirp_wide"]["bandwidth_hz"] == pytest.approx(sec["theory"]["bandwidth_hz"],
+                                                              rel=0.01)
+
+
+def test_stiffness_table_matches_theory(report):
+    _, n = report
+    sec = n["Figs. 8 and 11: impedance rendering"]
+    for name, row in sec.items():
+        if isinstance(row, dict) and "cosim" in row:
+            assert row["cosim"] == pytest.approx(row["theory"], rel=0.01), name
+    # the improved compensator beats the paper's across 0.2..1.4 K_s
+    assert sec["worst_error"]["inverse"] < sec["worst_error"]["compensated"]
+
+
+def test_passivity_numbers_are_the_library_s(report):
+    _, n = report
+    d = design_two_dof()
+    largest = n["Beyond the paper: passivity of the rendered impedance"]["largest_passive_ratio"]
+    expected = largest_passive_stiffness(d, compensator(d, 0), 3 * d.sea.K_s, n=121) / d.sea.K_s
+    assert largest["paper C_L = G2"] == pytest.approx(expected)
+
+
+def test_noise_comparison(report):
+    _, n = report
+    sec = n["Fig. 9: 2-DOF vs PI with noise on the torque feedback"]
+    assert sec["pi"]["command_noise_std"] > 100 * sec["two_dof"]["command_noise_std"]
+    for k in ("two_dof", "pi"):
+        assert sec[k]["command_noise_std"] == pytest.approx(sec[k]["command_noise_theory"],
+                                                            rel=0.1)
