@@ -110,6 +110,11 @@ def run_command(
         "--variant", metavar="NAME", help="Run only this variant (repeatable).")] = None,
     native: Annotated[bool, typer.Option(
         "--native", help="Use the native C builds of the built-in FMUs.")] = False,
+    realtime: Annotated[bool, typer.Option(
+        "--realtime", help="Pace the steps to the wall clock; report lateness.")] = False,
+    overrun_budget: Annotated[int, typer.Option(
+        "--overrun-budget", min=0,
+        help="With --realtime: overruns allowed before the run fails.")] = 10,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.master import SimulationError
@@ -118,7 +123,8 @@ def run_command(
 
     try:
         res = run(scenario, out_dir=out, stop_time=stop_time, plots=not no_plots,
-                  variants=variant or None, native=native)
+                  variants=variant or None, native=native, realtime=realtime,
+                  overrun_budget=overrun_budget)
     except ScenarioError as exc:
         for line in exc.problems:
             typer.echo(line, err=True)

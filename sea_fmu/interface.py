@@ -343,3 +343,14 @@ def interface_markdown(models: list[str] | None = None) -> str:
                        f"{_fmt_start(v)} | {v.unit or ''} | {v.description} |")
         out.append("")
     return "\n".join(out)
+
+
+def interface_document() -> str:
+    """The whole of ``docs/fmu_interface.md`` (``python -m sea_fmu.interface`` prints it)."""
+    return ("# FMU interface\n\nGenerated from `sea_fmu/interface.py` by "
+            "`python -m sea_fmu.interface > docs/fmu_interface.md`; do not edit by hand.\n\n"
+            + interface_markdown())
+
+
+if __name__ == "__main__":
+    print(interface_document(), end="")

@@ -42,6 +42,7 @@ import numpy as np
 from sea_fmu import __version__, metrics
 from sea_fmu.errors import SeaFmuError
 from sea_fmu.master import Connection, InstanceConfig, Master
+from sea_fmu.realtime import Pacer
 from sea_fmu.scenario import (
     DampingMetric,
     FrfMetric,
@@ -399,7 +400,7 @@ def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
 def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = None,
         stop_time: float | None = None, plots: bool = True, progress: bool = True,
         variants: list[str] | None = None, write: bool = True,
-        native: bool = False) -> RunResult:
+        native: bool = False, realtime: bool = False, overrun_budget: int = 10) -> RunResult:
     """Run every variant of a scenario and write its results.
 
     Parameters
@@ -421,6 +422,12 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
     native : bool
         Use the native C builds of the built-in FMUs (as ``native: true`` on
         every built-in instance).
+    realtime : bool
+        Pace the steps to the wall clock (:class:`sea_fmu.realtime.Pacer`); the
+        lateness figures go into each variant's metrics as ``realtime``.
+    overrun_budget : int
+        With ``realtime``: overruns allowed before the run fails with
+        :class:`~sea_fmu.realtime.RealtimeError`.
 
     Returns
     -------
@@ -457,8 +464,19 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
             if bar is not None:
                 bar.set_description(variant.name)
             master = build_master(sc, infos, variant)
-            data = master.run(progress=bar.update if bar is not None else None)
+            if realtime:
+                pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget)
+
+                def tick(n, pacer=pacer):
+                    pacer(n)
+                    if bar is not None:
+                        bar.update(n)
+                data = master.run(progress=tick, progress_every=1)
+            else:
+                data = master.run(progress=bar.update if bar is not None else None)
             figures, extras = compute_metrics(sc, infos, variant, data)
+            if realtime:
+                figures["realtime"] = {"kind": "realtime", **pacer.stats()}
             overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
             messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
             results[variant.name] = VariantResult(variant.name, overrides, data, figures,

@@ -1,0 +1,73 @@
+"""The wall-clock pacer, on a simulated clock (no test depends on real timing)."""
+
+import pytest
+
+from sea_fmu.realtime import Pacer, RealtimeError
+
+
+class FakeClock:
+    """A clock that advances by the compute time of each step and by sleeps."""
+
+    def __init__(self, compute):
+        self.t = 0.0
+        self.compute = list(compute)  # compute time of each step [s]
+
+    def __call__(self):
+        return self.t
+
+    def sleep(self, dt):
+        assert dt >= 0
+        self.t += dt
+
+
+def run(pacer, clock, n):
+    pacer.start()
+    for k in range(n):
+        clock.t += clock.compute[k]  # the step's work
+        pacer(1)
+
+
+def spin_free(clock):
+    # the pacer polls the clock while spinning; make polling advance it
+    def tick():
+        clock.t += 1e-6
+        return clock.t
+    return tick
+
+
+def test_on_time_steps_wait_for_their_deadline():
+    clock = FakeClock([2e-4] * 50)
+    pacer = Pacer(1e-3, 50, budget=0, clock=spin_free(clock), sleep=clock.sleep)
+    run(pacer, clock, 50)
+    s = pacer.stats()
+    assert s["overruns"] == 0 and s["steps"] == 50
+    assert clock.t == pytest.approx(50 * 1e-3, abs=2e-5)  # paced to the clock
+    assert s["lateness_max"] < 0
+
+
+def test_overruns_are_counted_and_timed():
+    compute = [2e-4] * 20
+    compute[5] = 3.5e-3  # one step takes 3.5 steps' time
+    clock = FakeClock(compute)
+    pacer = Pacer(1e-3, 20, budget=10, clock=spin_free(clock), sleep=clock.sleep)
+    run(pacer, clock, 20)
+    s = pacer.stats()
+    # step 5 ends at 8.5 ms (deadline 6 ms); steps 6, 7, 8 end at 8.7, 8.9, 9.1 ms against
+    # deadlines 7, 8, 9 ms; step 9 ends at 9.3 ms, before its 10 ms deadline: 4 overruns
+    assert s["overruns"] == 4
+    assert s["lateness_max"] == pytest.approx(3.5e-3 + 5e-3 - 6e-3, abs=2e-5)
+
+
+def test_budget_exceeded_fails_clearly():
+    clock = FakeClock([1.5e-3] * 20)  # every step is too slow
+    pacer = Pacer(1e-3, 20, budget=3, clock=spin_free(clock), sleep=clock.sleep)
+    with pytest.raises(RealtimeError, match="budget of 3") as info:
+        run(pacer, clock, 20)
+    assert "step 4" in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs", [{"step": 0.0, "n_steps": 1}, {"step": 1e-3, "n_steps": 1,
+                                                                    "budget": -1}])
+def test_bad_arguments(kwargs):
+    with pytest.raises(ValueError):
+        Pacer(**kwargs)
