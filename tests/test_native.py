@@ -691,3 +691,22 @@ def test_settings_choose_the_build_time_parameters(tmp_path):
     again = build_native_fmus(tmp_path, names=["SeaController"],
                               settings={"Ts": 5e-4, "method": 1, "rho": 0.001})
     assert again["SeaController"].stat().st_mtime_ns == paths["SeaController"].stat().st_mtime_ns
+
+
+def test_sea_fmu_run_native_matches_pythonfmu():
+    """``run(..., native=True)`` (``sea-fmu run --native``) gives the pythonfmu trajectories.
+
+    The impedance scenario has no sensor noise (whose generators differ by design), so
+    the two runs must agree to rounding: same equations, same discretised design.
+    """
+    from sea_fmu.runner import run
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "impedance.yaml"
+    kw = {"stop_time": 0.4, "write": False, "progress": False,
+          "variants": ["inverse-Id_1.4Ks", "compensated-Id_0.2Ks"]}
+    py, nat = run(path, **kw), run(path, native=True, **kw)
+    for name in kw["variants"]:
+        a, b = py[name].data, nat[name].data
+        for col in a.dtype.names:
+            scale = max(np.max(np.abs(a[col])), 1e-12)
+            assert np.max(np.abs(a[col] - b[col])) <= 1e-6 * scale, (name, col)
