@@ -29,20 +29,16 @@ import sys
 import tempfile
 import zipfile
 from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 import sea_fmu
 from sea_fmu.errors import SeaFmuError
 
-__all__ = ["BuildError", "FMU_SCRIPTS", "CORE_MODULES", "REQUIREMENTS", "build_fmus",
+__all__ = ["BuildError", "RECIPES", "MODEL_FMUS", "FMU_SCRIPTS", "CORE_MODULES",
+           "REQUIREMENTS", "build_fmus",
            "fmu_path", "default_cache_dir", "fingerprint", "fmu_source_dir"]
 
-#: FMU name (modelIdentifier) -> slave script in fmu_src/ (unique module names).
-FMU_SCRIPTS = {
-    "SeaPlant": "seafmu_plant.py",
-    "SeaController": "seafmu_controller.py",
-    "HumanArm": "seafmu_human.py",
-}
 #: Helper modules of fmu_src/ shipped in every FMU.
 HELPER_MODULES = ("seafmu_slave_base.py",)
 #: Modules of sea_fmu bundled in every FMU (as the package ``sea_fmu``).
@@ -53,13 +49,42 @@ REQUIREMENTS = ("numpy>=1.26", "scipy>=1.11")
 #: Environment variable overriding the cache root.
 CACHE_ENV = "SEA_FMU_CACHE"
 
-_OPTIONS = {
-    "SeaPlant": {"canHandleVariableCommunicationStepSize": True},
-    "SeaController": {"canHandleVariableCommunicationStepSize": False},
-    "HumanArm": {"canHandleVariableCommunicationStepSize": True},
-}
 _COMMON_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                    "canBeInstantiatedOnlyOncePerProcess": False}
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """How one FMU is built: its slave script, the core it bundles, its capabilities."""
+
+    script: str
+    core: tuple[str, ...] = CORE_MODULES
+    options: tuple[tuple[str, bool], ...] = ()
+
+    def all_options(self) -> dict[str, bool]:
+        return {**_COMMON_OPTIONS, **dict(self.options)}
+
+
+#: FMU name (modelIdentifier) -> recipe; scripts in fmu_src/ have unique module names.
+RECIPES = {
+    "SeaPlant": Recipe("seafmu_plant.py",
+                       options=(("canHandleVariableCommunicationStepSize", True),)),
+    "SeaController": Recipe("seafmu_controller.py",
+                            options=(("canHandleVariableCommunicationStepSize", False),)),
+    "HumanArm": Recipe("seafmu_human.py",
+                       options=(("canHandleVariableCommunicationStepSize", True),)),
+    # the HIL stand-in for SeaPlant (sea_fmu.hil): no state rollback of a real rig
+    "SeaPlantBridge": Recipe("seafmu_bridge.py", (*CORE_MODULES, "hil", "hil_interface"),
+                             (("canHandleVariableCommunicationStepSize", True),
+                              ("canGetAndSetFMUstate", False), ("canSerializeFMUstate", False))),
+    # one FMU for every signal source of an SSP export (sea_fmu.ssp)
+    "SignalSource": Recipe("seafmu_source.py", (*CORE_MODULES, "sources"),
+                           (("canHandleVariableCommunicationStepSize", True),)),
+}
+#: The models a plain ``sea-fmu build`` builds.
+MODEL_FMUS = ("SeaPlant", "SeaController", "HumanArm")
+#: FMU name -> slave script (kept for callers of the first release).
+FMU_SCRIPTS = {name: r.script for name, r in RECIPES.items()}
 _ALLOWED_IMPORTS = {"numpy", "scipy", "sea_fmu"}
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _STAMP_FORMAT = b"sea-fmu-build/1"
@@ -113,10 +138,11 @@ def _core_dir() -> Path:
 def _sources(name: str) -> dict[str, bytes]:
     """Archive-relative path (inside resources/) -> content of everything bundled."""
     src, core = fmu_source_dir(), _core_dir()
-    files = {FMU_SCRIPTS[name]: (src / FMU_SCRIPTS[name]).read_bytes()}
+    recipe = RECIPES[name]
+    files = {recipe.script: (src / recipe.script).read_bytes()}
     for helper in HELPER_MODULES:
         files[helper] = (src / helper).read_bytes()
-    for mod in CORE_MODULES:
+    for mod in recipe.core:
         path = core / f"{mod}.py"
         if not path.is_file():
             raise BuildError(f"core module {path} is missing")
@@ -134,7 +160,7 @@ def _pythonfmu_version() -> str:
 def fingerprint(name: str) -> str:
     """SHA-256 of everything that determines the FMU ``name`` (its stamp)."""
     h = hashlib.sha256(_STAMP_FORMAT)
-    options = {**_COMMON_OPTIONS, **_OPTIONS[name]}
+    options = RECIPES[name].all_options()
     for part in (name, sea_fmu.__version__, _pythonfmu_version(), repr(sorted(options.items()))):
         h.update(b"\0" + part.encode())
     for rel, data in sorted(_sources(name).items()):
@@ -161,7 +187,7 @@ def _module_level_imports(tree: ast.Module) -> Iterable[tuple[str, int]]:
         stack.extend(ast.iter_child_nodes(node))
 
 
-def _check_bundle(files: dict[str, bytes]) -> None:
+def _check_bundle(files: dict[str, bytes], bundled: tuple[str, ...] = CORE_MODULES) -> None:
     """Every module-level import of the bundled code must be bundled or allowed."""
     problems = []
     core = _core_dir()
@@ -173,9 +199,9 @@ def _check_bundle(files: dict[str, bytes]) -> None:
             top, _, rest = module.partition(".")
             if top == "sea_fmu" and rest:
                 sub = rest.split(".")[0]
-                if (core / f"{sub}.py").is_file() and sub not in CORE_MODULES:
-                    problems.append(f"{rel}:{line}: imports sea_fmu.{sub}, which the FMUs "
-                                    "do not bundle (sea_fmu.build.CORE_MODULES)")
+                if (core / f"{sub}.py").is_file() and sub not in bundled:
+                    problems.append(f"{rel}:{line}: imports sea_fmu.{sub}, which the FMU "
+                                    "does not bundle (sea_fmu.build.RECIPES)")
             elif (top not in sys.stdlib_module_names and top not in _ALLOWED_IMPORTS
                   and top not in ("pythonfmu", "__future__")
                   and not top.startswith("seafmu_")):
@@ -207,8 +233,9 @@ def _write_atomic(path: Path, data: bytes) -> None:
 def _build_one(name: str, out: Path, stamp: str) -> Path:
     from pythonfmu.builder import FmuBuilder
 
+    recipe = RECIPES[name]
     files = _sources(name)
-    _check_bundle(files)
+    _check_bundle(files, recipe.core)
     with tempfile.TemporaryDirectory(prefix="sea-fmu-build-") as tmp:
         stage = Path(tmp) / "stage"
         for rel, data in files.items():
@@ -220,9 +247,8 @@ def _build_one(name: str, out: Path, stamp: str) -> Path:
         saved_path, saved_modules = list(sys.path), set(sys.modules)
         importlib.invalidate_caches()
         try:
-            raw = FmuBuilder.build_FMU(stage / FMU_SCRIPTS[name], dest=Path(tmp) / "out",
-                                       project_files=project,
-                                       **_COMMON_OPTIONS, **_OPTIONS[name])
+            raw = FmuBuilder.build_FMU(stage / recipe.script, dest=Path(tmp) / "out",
+                                       project_files=project, **recipe.all_options())
         except Exception as exc:
             raise BuildError(f"pythonfmu failed to build {name}: "
                              f"{type(exc).__name__}: {exc}") from exc
@@ -250,7 +276,8 @@ def build_fmus(out_dir: Path | str | None = None, names: Iterable[str] | None = 
     out_dir : path, optional
         Folder for the FMUs; default :func:`default_cache_dir`.
     names : iterable of str, optional
-        FMUs to build (default all: ``SeaPlant``, ``SeaController``, ``HumanArm``).
+        FMUs to build (default :data:`MODEL_FMUS`: ``SeaPlant``, ``SeaController``,
+        ``HumanArm``; also ``SeaPlantBridge`` and ``SignalSource``).
     force : bool
         Rebuild even if the stamp says the FMU is up to date.
 
@@ -271,11 +298,11 @@ def build_fmus(out_dir: Path | str | None = None, names: Iterable[str] | None = 
     >>> paths["SeaPlant"].name                    # doctest: +SKIP
     'SeaPlant.fmu'
     """
-    wanted = list(FMU_SCRIPTS) if names is None else list(names)
-    unknown = [n for n in wanted if n not in FMU_SCRIPTS]
+    wanted = list(MODEL_FMUS) if names is None else list(names)
+    unknown = [n for n in wanted if n not in RECIPES]
     if unknown:
         raise BuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
-                         f"known: {', '.join(FMU_SCRIPTS)}")
+                         f"known: {', '.join(RECIPES)}")
     out = Path(out_dir).expanduser() if out_dir is not None else default_cache_dir()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -306,7 +333,8 @@ def fmu_path(name: str, out_dir: Path | str | None = None) -> Path:
     Parameters
     ----------
     name : str
-        ``SeaPlant``, ``SeaController`` or ``HumanArm``.
+        A name of :data:`RECIPES` (``SeaPlant``, ``SeaController``, ``HumanArm``,
+        ``SeaPlantBridge``, ``SignalSource``).
     out_dir : path, optional
         Folder of the FMUs; default :func:`default_cache_dir`.
 

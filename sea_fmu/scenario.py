@@ -96,7 +96,9 @@ __all__ = ["ScenarioError", "Scenario", "Variant", "ModelInfo", "BUILTIN_FMUS",
            "resolve_fmu", "model_info"]
 
 #: Names of the built-in FMUs (``fmu:`` values that are not paths).
-BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm")
+BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource")
+#: Built-in FMUs that also have a native C build (sea_fmu.native).
+NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm")
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+-]*$")
@@ -565,7 +567,7 @@ class Scenario(_Model):
         """A copy in which every built-in instance uses its native C FMU."""
         new = self.model_copy(deep=True)
         for spec in new.instances.values():
-            if spec.fmu in BUILTIN_FMUS:
+            if spec.fmu in NATIVE_FMUS:
                 spec.native = True
         new._file, new._lines = self._file, self._lines
         return new
@@ -1003,6 +1005,9 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
     ScenarioError
         If the path does not exist or a variable is not set.
     """
+    if native and spec not in NATIVE_FMUS:
+        raise ScenarioError([f"native: only {', '.join(NATIVE_FMUS)} have a native build, "
+                             f"not {spec!r}"])
     if spec in BUILTIN_FMUS:
         if not build:
             return Path(spec)
@@ -1013,9 +1018,6 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
         from sea_fmu.build import fmu_path
 
         return Path(fmu_path(spec))
-    if native:
-        raise ScenarioError([f"native: only the built-in FMUs ({', '.join(BUILTIN_FMUS)}) "
-                             f"have a native build, not {spec!r}"])
     text = spec
     for m in re.finditer(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}|\$([A-Za-z_][A-Za-z0-9_]*)", spec):
         var = m.group(1) or m.group(2)

@@ -38,20 +38,15 @@ step_size=h)``, ``CosimExecution.from_ssp_file(path, step_size=h_ns)``).
 
 from __future__ import annotations
 
-import hashlib
-import importlib
 import math
 import os
-import sys
 import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-import sea_fmu
 from sea_fmu import build
-from sea_fmu.build import BuildError
 from sea_fmu.errors import SeaFmuError
 from sea_fmu.scenario import (
     ChirpSpec,
@@ -72,10 +67,6 @@ __all__ = ["SspExportError", "SOURCE_NAME", "export_ssp", "build_source_fmu",
            "source_parameters", "fmpy_parameter_set", "choose_variant"]
 
 SOURCE_NAME = "SignalSource"
-SOURCE_SCRIPT = "seafmu_source.py"
-#: Core modules bundled in the SignalSource FMU: the FMUs' core plus the sources.
-SOURCE_CORE_MODULES = (*build.CORE_MODULES, "sources")
-_OPTIONS = {**build._COMMON_OPTIONS, "canHandleVariableCommunicationStepSize": True}
 #: Same order as ``KINDS`` / ``METHODS`` in fmu_src/seafmu_source.py.
 _KIND_CODE = {"constant": 0, "step": 1, "ramp": 2, "sine": 3, "chirp": 4, "noise": 5}
 _METHOD_CODE = {"linear": 0, "logarithmic": 1}
@@ -96,128 +87,13 @@ class SspExportError(SeaFmuError, ValueError):
 # ----------------------------------------------------------------------------- SignalSource
 
 
-def _source_files() -> dict[str, bytes]:
-    src = build.fmu_source_dir()
-    core = Path(sea_fmu.__file__).resolve().parent
-    script = src / SOURCE_SCRIPT
-    if not script.is_file():
-        raise BuildError(f"the SignalSource slave script {script} is missing; reinstall sea-fmu")
-    files = {SOURCE_SCRIPT: script.read_bytes()}
-    for helper in build.HELPER_MODULES:
-        files[helper] = (src / helper).read_bytes()
-    for mod in SOURCE_CORE_MODULES:
-        path = core / f"{mod}.py"
-        if not path.is_file():
-            raise BuildError(f"core module {path} is missing")
-        files[f"sea_fmu/{mod}.py"] = path.read_bytes()
-    files["requirements.txt"] = ("\n".join(build.REQUIREMENTS) + "\n").encode()
-    return files
-
-
-def _source_fingerprint(files: dict[str, bytes]) -> str:
-    h = hashlib.sha256(build._STAMP_FORMAT + b"/source")
-    for part in (SOURCE_NAME, sea_fmu.__version__, build._pythonfmu_version(),
-                 repr(sorted(_OPTIONS.items()))):
-        h.update(b"\0" + part.encode())
-    for rel, data in sorted(files.items()):
-        h.update(b"\0" + rel.encode() + b"\0" + hashlib.sha256(data).digest())
-    return h.hexdigest()
-
-
-def _check_source_bundle(files: dict[str, bytes]) -> None:
-    """Every module-level import of the bundled code is bundled, stdlib or allowed."""
-    import ast
-
-    problems = []
-    core = Path(sea_fmu.__file__).resolve().parent
-    for rel, data in sorted(files.items()):
-        if not rel.endswith(".py"):
-            continue
-        for module, line in build._module_level_imports(ast.parse(data, filename=rel)):
-            top, _, rest = module.partition(".")
-            if top == "sea_fmu":
-                sub = rest.split(".")[0]
-                if rest and (core / f"{sub}.py").is_file() and sub not in SOURCE_CORE_MODULES:
-                    problems.append(f"{rel}:{line}: imports {module}, which is not bundled")
-            elif (top not in sys.stdlib_module_names and top not in ("numpy", "scipy",
-                                                                      "pythonfmu", "__future__")
-                  and not top.startswith("seafmu_")):
-                problems.append(f"{rel}:{line}: imports {top}, which requirements.txt omits")
-    if problems:
-        raise BuildError("the SignalSource sources import modules they do not bundle:\n  "
-                         + "\n  ".join(problems))
-
-
 def build_source_fmu(out_dir: Path | str | None = None, force: bool = False) -> Path:
-    """Build ``SignalSource.fmu`` unless an up-to-date one is there.
+    """``SignalSource.fmu`` (built by :func:`sea_fmu.build.build_fmus` unless up to date).
 
     One FMU serves every source: its parameters (``kind``, ``amplitude``, ...;
     see :func:`source_parameters`) describe the signal.
-
-    Parameters
-    ----------
-    out_dir : path, optional
-        Folder of the FMU; default :func:`sea_fmu.build.default_cache_dir`.
-    force : bool
-        Rebuild even if the stamp says the FMU is up to date.
-
-    Returns
-    -------
-    pathlib.Path
-        Path of ``SignalSource.fmu``.
-
-    Raises
-    ------
-    BuildError
-        If the folder cannot be written, sources are missing or pythonfmu fails.
     """
-    from pythonfmu.builder import FmuBuilder
-
-    out = Path(out_dir).expanduser() if out_dir is not None else build.default_cache_dir()
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BuildError(f"cannot create the FMU folder {out}: {exc.strerror or exc}") from None
-    files = _source_files()
-    stamp = _source_fingerprint(files)
-    target = out / f"{SOURCE_NAME}.fmu"
-    stamp_file = out / f"{SOURCE_NAME}.stamp"
-    try:
-        if not force and target.is_file() and \
-                stamp_file.read_text(encoding="utf-8").strip() == stamp:
-            return target
-    except OSError:
-        pass
-    _check_source_bundle(files)
-    try:
-        with tempfile.TemporaryDirectory(prefix="sea-fmu-build-") as tmp:
-            stage = Path(tmp) / "stage"
-            for rel, data in files.items():
-                path = stage / rel
-                path.parent.mkdir(parents=True, exist_ok=True)
-                path.write_bytes(data)
-            project = [stage / h for h in build.HELPER_MODULES] + [stage / "sea_fmu",
-                                                                   stage / "requirements.txt"]
-            saved_path, saved_modules = list(sys.path), set(sys.modules)
-            importlib.invalidate_caches()
-            try:
-                raw = FmuBuilder.build_FMU(stage / SOURCE_SCRIPT, dest=Path(tmp) / "out",
-                                           project_files=project, **_OPTIONS)
-            except Exception as exc:
-                raise BuildError(f"pythonfmu failed to build {SOURCE_NAME}: "
-                                 f"{type(exc).__name__}: {exc}") from exc
-            finally:
-                sys.path[:] = saved_path
-                for module in set(sys.modules) - saved_modules:
-                    if module.startswith("seafmu_"):
-                        del sys.modules[module]
-            tmp_fmu = out / f".{SOURCE_NAME}.fmu.{os.getpid()}.tmp"
-            build._normalise_zip(Path(raw), tmp_fmu)
-            os.replace(tmp_fmu, target)
-        build._write_atomic(stamp_file, stamp.encode())
-    except OSError as exc:
-        raise BuildError(f"cannot write {target}: {exc.strerror or exc}") from None
-    return target
+    return build.build_fmus(out_dir, names=[SOURCE_NAME], force=force)[SOURCE_NAME]
 
 
 def source_parameters(spec: Any, where: str = "source") -> dict[str, int | float]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import socket
 import threading
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -396,3 +397,29 @@ def test_rig_command(args, code, words):
     result = CliRunner().invoke(app, ["rig", *args])
     assert result.exit_code == code, result.output
     assert words in result.output
+
+
+def test_scenario_file_swaps_the_plant_for_the_bridge(tmp_path):
+    """The user's path: take scenarios/custom_plant.yaml, change the plant's ``fmu:`` to
+    the bridge (and give it the rig's port), run both with sea_fmu.runner: same CSV."""
+    import yaml
+
+    from sea_fmu.runner import run
+
+    root = Path(__file__).resolve().parents[1]
+    doc = yaml.safe_load((root / "scenarios" / "custom_plant.yaml").read_text())
+    plant = doc["instances"]["plant"]
+    rig = VirtualRig(SeaPlantModel(noise_variance=plant["parameters"]["noise_variance"],
+                                   seed=plant["parameters"]["seed"]), timeout=2.0).start()
+    plant["fmu"] = "SeaPlantBridge"
+    plant["parameters"].update(host=LOOPBACK, port=rig.port)
+    swapped = tmp_path / "custom_plant_rig.yaml"
+    swapped.write_text(yaml.safe_dump(doc))
+    got = run(swapped, stop_time=0.3, write=False, progress=False)
+    rig.join()
+    ref = run(root / "scenarios" / "custom_plant.yaml", stop_time=0.3, write=False,
+              progress=False)
+    a, b = ref["default"].data, got["default"].data
+    assert a.dtype.names == b.dtype.names
+    for col in a.dtype.names:
+        assert np.array_equal(a[col], b[col]), col
