@@ -48,7 +48,8 @@ def design(
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ):
     """Synthesise the 2-DOF H2 and PI torque controllers and print their figures."""
-    from sea_fmu.design_report import design_figures, format_table, jsonable, parse_settings
+    from sea_fmu.design_report import design_figures, format_table, parse_settings
+    from sea_fmu.jsonsafe import jsonable
 
     try:
         fig = design_figures(parse_settings(set_ or []))

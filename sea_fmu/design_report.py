@@ -136,14 +136,3 @@ def format_table(fig: dict[str, Any]) -> str:
         lines += [f"  {a:<{width}}  {b}" for a, b in rows]
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
-
-
-def jsonable(obj: Any) -> Any:
-    """Replace non-finite floats by strings ("inf", "nan") for strict JSON."""
-    if isinstance(obj, dict):
-        return {k: jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, float | np.floating) and not np.isfinite(obj):
-        return str(float(obj))
-    return obj

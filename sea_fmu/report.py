@@ -26,6 +26,7 @@ from sea_fmu.impedance import (
     passivity,
     rendered_impedance,
 )
+from sea_fmu.jsonsafe import jsonable
 from sea_fmu.params import SeaParams
 from sea_fmu.scenario import scenarios_dir
 from sea_fmu.synthesis import TorqueDesign, design_pi, design_two_dof
@@ -497,24 +498,10 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
         text = "\n".join(head) + "\n".join(s.markdown() for s in sections)
         numbers = {s.title: s.numbers for s in sections}
         (tmp / "report.md").write_text(text)
-        (tmp / "numbers.json").write_text(json.dumps(_clean(numbers), indent=2))
+        (tmp / "numbers.json").write_text(json.dumps(jsonable(numbers), indent=2))
         out_dir.mkdir(parents=True, exist_ok=True)
         for f in sorted(tmp.iterdir()):
             os.replace(f, out_dir / f.name)
         return numbers
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_clean(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
-    if isinstance(x, float | np.floating):
-        return float(x) if np.isfinite(x) else str(float(x))
-    if isinstance(x, np.integer | np.bool_):
-        return x.item()
-    return x

@@ -41,6 +41,7 @@ import numpy as np
 
 from sea_fmu import __version__, metrics
 from sea_fmu.errors import SeaFmuError
+from sea_fmu.jsonsafe import jsonable
 from sea_fmu.master import Connection, InstanceConfig, Master
 from sea_fmu.realtime import Pacer
 from sea_fmu.scenario import (
@@ -142,17 +143,8 @@ class RunResult:
 
 
 def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return [_jsonable(v) for v in x.tolist()]
-    if isinstance(x, np.generic):
-        x = x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
+    """metrics.json convention: non-finite figures become ``null``."""
+    return jsonable(x, nonfinite=lambda v: None)
 
 
 def _start_value(v) -> Any:
