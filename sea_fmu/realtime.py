@@ -10,12 +10,33 @@ quietly falling behind the clock.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import time
 from collections.abc import Callable
 
 import numpy as np
 
 from sea_fmu.errors import SeaFmuError
+
+
+@contextlib.contextmanager
+def paced_gc():
+    """Hold the cyclic garbage collector off during a paced run.
+
+    A collection in the middle of a 1 ms step costs milliseconds; the run's
+    objects are frozen first and the collector runs again after the run.
+    """
+    was_enabled = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        if was_enabled:
+            gc.enable()
 
 
 class RealtimeError(SeaFmuError, RuntimeError):

@@ -43,7 +43,7 @@ from sea_fmu import __version__, metrics
 from sea_fmu.errors import SeaFmuError
 from sea_fmu.jsonsafe import jsonable
 from sea_fmu.master import Connection, InstanceConfig, Master
-from sea_fmu.realtime import Pacer
+from sea_fmu.realtime import Pacer, paced_gc
 from sea_fmu.scenario import (
     DampingMetric,
     FrfMetric,
@@ -463,7 +463,8 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
                     pacer(n)
                     if bar is not None:
                         bar.update(n)
-                data = master.run(progress=tick, progress_every=1)
+                with paced_gc():
+                    data = master.run(progress=tick, progress_every=1)
             else:
                 data = master.run(progress=bar.update if bar is not None else None)
             figures, extras = compute_metrics(sc, infos, variant, data)
