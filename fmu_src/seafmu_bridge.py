@@ -24,42 +24,13 @@ from sea_fmu.hil import BridgeClient, HilError
 from sea_fmu.hil_interface import BRIDGE_INFO, BRIDGE_MODEL, SEA_PLANT_BRIDGE
 
 
-@contextlib.contextmanager
-def _bridge_table():
-    """Make the bridge's table visible to the shared base while it reads it.
-
-    The base looks its model up in the per-FMU dicts of ``sea_fmu.interface``
-    (``FMUS``, ``MODEL_INFO``, ``FEEDTHROUGH``, ...); the bridge's table lives in
-    ``sea_fmu.hil_interface``. For the call, every such dict gets a bridge entry
-    (its own table and info; SeaPlant's value for the others: same outputs, same
-    dependencies) and loses it after, so nothing else in the (shared)
-    interpreter sees a fourth FMU.
-    """
-    own = {"FMUS": SEA_PLANT_BRIDGE, "MODEL_INFO": BRIDGE_INFO}
-    added = []
-    for name, table in vars(interface).items():
-        if isinstance(table, dict) and "SeaPlant" in table and BRIDGE_MODEL not in table:
-            table[BRIDGE_MODEL] = own.get(name, table["SeaPlant"])
-            added.append(table)
-    try:
-        yield
-    finally:
-        for table in added:
-            table.pop(BRIDGE_MODEL, None)
-
-
 class SeaPlantBridge(SeaSlaveBase):
     """Hardware-in-the-loop stand-in for SeaPlant (FMI 2.0 co-simulation)."""
 
     MODEL = BRIDGE_MODEL
-
-    def __init__(self, **kwargs):
-        with _bridge_table():
-            super().__init__(**kwargs)
-
-    def to_xml(self, model_options=None):
-        with _bridge_table():
-            return super().to_xml(model_options)
+    TABLE = SEA_PLANT_BRIDGE
+    INFO = BRIDGE_INFO
+    FEEDTHROUGH = interface.FEEDTHROUGH.get("SeaPlant", {})  # same outputs, same dependencies
 
     # ------------------------------------------------------------ life cycle
     def _build(self) -> None:

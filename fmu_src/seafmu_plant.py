@@ -8,14 +8,19 @@ plant integrates with fixed RK4 substeps of at most ``max_substep``.
 
 from __future__ import annotations
 
+from operator import attrgetter
+
 from seafmu_slave_base import SeaSlaveBase
 
 from sea_fmu.params import MechanismParams, SeaParams
-from sea_fmu.plant import SeaPlantModel
+from sea_fmu.plant import OUTPUT_NAMES, SeaPlantModel
 
 _SEA = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "r_winch")
 _MECH = ("spring_free_length", "spring_max_length", "spring_pretension",
          "stop_stiffness_ratio", "J_L", "b_L", "encoder_resolution")
+#: Plant attributes published as FMI outputs (and the two flags, as locals).
+_PUBLISHED = (*OUTPUT_NAMES, "slack", "at_stop")
+_read = attrgetter(*_PUBLISHED)
 
 
 class SeaPlant(SeaSlaveBase):
@@ -34,11 +39,7 @@ class SeaPlant(SeaSlaveBase):
         self._publish()
 
     def _publish(self) -> None:
-        plant = self._core
-        v = self._v
-        v.update(plant.outputs())
-        v["slack"] = plant.slack
-        v["at_stop"] = plant.at_stop
+        self._v.update(zip(_PUBLISHED, _read(self._core), strict=True))
 
     def _step(self, t: float, h: float) -> None:
         v = self._v

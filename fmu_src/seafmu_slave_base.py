@@ -33,6 +33,7 @@ switched on by the host (``loggingOn``) or pythonfmu drops every message.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import json
 import math
@@ -79,15 +80,48 @@ def _compensate_stolen_reference(cls) -> None:
 
     Its class lookup (``findClass`` in PySlaveInstance.cpp) calls ``Py_DECREF`` on
     the slave module's ``__dict__``, a borrowed reference: each instantiation
-    leaves that dict one reference short, and the interpreter later frees it
-    while it is in use (measured: "corrupted double-linked list" aborts at exit
-    in about 1 run in 10, sooner with many instances). One extra reference per
-    instance created by the binary cancels it; where the binary does not steal
-    (``fmi2Reset``, a fixed pythonfmu) the only cost is a dict that is never freed.
+    leaves that dict one reference short (measured: after ``gc.collect()`` its
+    reference count falls one further below its referrers per instance), so
+    with enough instances the interpreter frees it while it is in use. One extra
+    reference per instance created by the binary cancels it; where the binary
+    does not steal (``fmi2Reset``, a fixed pythonfmu) the only cost is a dict
+    that is never freed.
     """
     module = sys.modules.get(cls.__module__)
     if module is not None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
+
+
+_EXIT_GUARDED: set[str] = set()
+
+
+def _guard_exit(resources: str | None, model_identifier: str) -> None:
+    """Let the FMU library drop its interpreter state before the process exits.
+
+    pythonfmu 0.7's binary (Linux) keeps a static ``std::shared_ptr<PyState>``
+    and also resets it in a library destructor that runs *after* the static
+    was destroyed: a use-after-free in the exit handlers (valgrind: "Invalid
+    read ... in finalizePythonInterpreter"), seen as "corrupted double-linked
+    list" and exit status 134 in a few runs in 100, after all results are
+    written. Calling the library's own ``finalizePythonInterpreter`` from a
+    Python ``atexit`` handler resets the pointer while it is still alive; the
+    two late resets then find it empty. Only in a Python host (the process's
+    interpreter was started by a command line, ``sys.orig_argv``): when the
+    binary itself initialised Python it finalises it from that reset.
+    """
+    if not sys.platform.startswith("linux") or not resources or not getattr(sys, "orig_argv", None):
+        return
+    lib = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    try:
+        key = str(lib.resolve(strict=True))
+        if key in _EXIT_GUARDED:
+            return
+        reset = ctypes.CDLL(key).finalizePythonInterpreter  # the already loaded library
+    except (OSError, AttributeError):
+        return
+    reset.restype, reset.argtypes = None, []
+    atexit.register(reset)
+    _EXIT_GUARDED.add(key)
 
 
 class _UnitReal(Real):
@@ -122,6 +156,7 @@ class SeaSlaveBase(Fmi2Slave):
         super().__init__(**kwargs)
         if "logger" in kwargs:  # created by the pythonfmu binary, not the builder
             _compensate_stolen_reference(type(self))
+            _guard_exit(self.resources, self.modelName)
         table = self.TABLE if self.TABLE is not None else interface.variables(self.MODEL)
         info = self.INFO if self.INFO is not None else interface.MODEL_INFO[self.MODEL]
         description, (stop, step) = info
@@ -247,14 +282,14 @@ class SeaSlaveBase(Fmi2Slave):
             self._inputs_changed()
 
     def set_real(self, vrs, values):
-        names = self._real_in
-        if all(vr in names for vr in vrs):
-            v = self._v
+        names, v = self._real_in, self._v
+        try:  # fast path: Real inputs only
             for vr, value in zip(vrs, values, strict=False):
                 v[names[vr]] = value
-            self._inputs_changed()
-        else:
+        except KeyError:  # something else among them: check (and log) each one
             self._set_checked(vrs, values, "Real")
+            return
+        self._inputs_changed()
 
     def set_integer(self, vrs, values):
         self._set_checked(vrs, values, "Integer")
@@ -311,9 +346,9 @@ class SeaSlaveBase(Fmi2Slave):
 
     def _check_step(self, t: float, h: float) -> str | None:
         """Reason to reject ``doStep(t, h)``, or ``None``."""
-        if not (math.isfinite(h) and h > 0.0):
+        if not 0.0 < h < math.inf:
             return f"communication step size must be finite and > 0, got {h!r} s"
-        expected = self.time()
+        expected = self._t_base if self._h is None else self._t_base + self._n * self._h
         if not abs(t - expected) <= TIME_STEP_FRACTION * h + TIME_RTOL * abs(expected):
             return (f"doStep at currentCommunicationPoint = {t!r} s, but the FMU is at "
                     f"t = {expected!r} s")
@@ -362,34 +397,36 @@ class SeaSlaveBase(Fmi2Slave):
             return {"format": _STATE_FORMAT, "model": self.MODEL, "invalid": repr(exc)}
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        try:
-            if not isinstance(state, dict) or state.get("model") != self.MODEL \
-                    or state.get("format") != _STATE_FORMAT or "invalid" in state:
-                raise ValueError("not a valid state of this FMU "
-                                 f"({state.get('invalid', 'wrong model or format')})"
-                                 if isinstance(state, dict) else "not a valid state")
-            values = {}
-            for v in self._table:
-                values[v.name] = _CONVERT[v.type](state["values"][v.name])
+        try:  # read everything first: a malformed state leaves the instance untouched
+            if not isinstance(state, dict):
+                raise ValueError("not a state of this FMU")
+            if state.get("model") != self.MODEL or state.get("format") != _STATE_FORMAT:
+                raise ValueError(state.get("invalid") or "not a state of this FMU "
+                                 f"(model {state.get('model')!r}, format {state.get('format')!r})")
+            values = {v.name: _CONVERT[v.type](state["values"][v.name]) for v in self._table}
+            values["sea_fmu_version"] = self.version
             clock = state["clock"]
             t0, t_base, n = float(clock["t0"]), float(clock["t_base"]), int(clock["n"])
             h = None if clock["h"] is None else float(clock["h"])
-            self._v = values
-            self._v["sea_fmu_version"] = self.version
-            self._t0, self._t_base, self._n, self._h = t0, t_base, n, h
-            self._error = state["error"]
-            if state["initialized"]:
-                params = {name: values[name] for name in self._params}
-                if self._core is None or params != self._built_params:
-                    self._build()
-                    self._built_params = params
-                self._set_core_state(state["core"])
-                self._initialized = True
-            else:
-                self._core, self._built_params, self._initialized = None, None, False
+            error, initialized, core = state["error"], bool(state["initialized"]), state["core"]
         except Exception as exc:
-            self._log(f"fmi2SetFMUstate failed, state unchanged or partial: "
-                      f"{type(exc).__name__}: {exc}")
+            self._log(f"fmi2SetFMUstate ignored: {type(exc).__name__}: {exc}")
+            return
+        self._v = values
+        self._t0, self._t_base, self._n, self._h = t0, t_base, n, h
+        self._error = error
+        if not initialized:
+            self._core, self._built_params, self._initialized = None, None, False
+            return
+        try:
+            params = {name: values[name] for name in self._params}
+            if self._core is None or params != self._built_params:
+                self._build()  # the state was saved with other parameters
+                self._built_params = params
+            self._set_core_state(core)
+            self._initialized = True
+        except Exception as exc:
+            self._fail(f"fmi2SetFMUstate failed: {type(exc).__name__}: {exc}")
 
     @staticmethod
     def _fmu_state_to_bytes(state: dict[str, Any]) -> bytes:

@@ -244,7 +244,11 @@ def _build_one(name: str, out: Path, stamp: str) -> Path:
             path.write_bytes(data)
         project = [stage / h for h in HELPER_MODULES] + [stage / "sea_fmu",
                                                          stage / "requirements.txt"]
-        saved_path, saved_modules = list(sys.path), set(sys.modules)
+        # The builder imports the script and prepends its folder to sys.path. Hide
+        # slave modules already loaded here (e.g. by an FMU instance) so that the
+        # staged sources are the ones built; undo it all after.
+        saved_path = list(sys.path)
+        hidden = {m: sys.modules.pop(m) for m in list(sys.modules) if m.startswith("seafmu_")}
         importlib.invalidate_caches()
         try:
             raw = FmuBuilder.build_FMU(stage / recipe.script, dest=Path(tmp) / "out",
@@ -253,12 +257,10 @@ def _build_one(name: str, out: Path, stamp: str) -> Path:
             raise BuildError(f"pythonfmu failed to build {name}: "
                              f"{type(exc).__name__}: {exc}") from exc
         finally:
-            # The builder imports the scripts and prepends their folder to sys.path:
-            # undo both, so FMUs loaded later in this process import their own copies.
             sys.path[:] = saved_path
-            for module in set(sys.modules) - saved_modules:
-                if module.startswith("seafmu_"):
-                    del sys.modules[module]
+            for module in [m for m in sys.modules if m.startswith("seafmu_")]:
+                del sys.modules[module]
+            sys.modules.update(hidden)
         target = out / f"{name}.fmu"
         tmp_fmu = out / f".{name}.fmu.{os.getpid()}.tmp"
         _normalise_zip(Path(raw), tmp_fmu)

@@ -141,3 +141,18 @@ def test_host_survives_many_rejections_and_garbage_collection(built_fmus):
     out = good.run(0, 10, H, lambda k: {"omega_d": 1.0}, ["tau_L"])
     good.free()
     assert np.all(np.isfinite(out)) and out[-1, 0] > 0
+
+
+@pytest.mark.parametrize("model", ["SeaPlant", "SeaController", "HumanArm"])
+def test_a_garbage_serialised_state_is_logged_and_ignored(built_fmus, model):
+    s = Slave(built_fmus[model])
+    s.step(0.0, H)
+    before = s.reals(_outputs(s))
+    state = s.f.deSerializeFMUstate(b"not a state")
+    s.f.setFMUstate(state)
+    s.f.freeFMUstate(state)
+    errors = [m for st, _, m in s.messages if st >= 3]
+    assert errors and "fmi2SetFMUstate ignored" in errors[-1] and "deserialise" in errors[-1]
+    assert s.reals(_outputs(s)) == before
+    s.step(H, H)                                             # the instance goes on
+    s.free()

@@ -343,7 +343,10 @@ def test_cli_build_prints_the_paths(built_fmus, tmp_path):
 
 
 def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path):
-    """In a fresh host that has not imported sea_fmu, the FMU imports its own copy."""
+    """In a fresh host that has not imported sea_fmu, the FMU imports its own copy.
+
+    The host also exits cleanly (status 0): see ``_guard_exit`` in seafmu_slave_base.
+    """
     script = textwrap.dedent(f"""
         import sys
         from fmpy import read_model_description, extract
@@ -363,6 +366,7 @@ def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path
         print(f.getReal([26])[0])
         print(sys.modules["sea_fmu"].__file__)
         print(sys.modules["seafmu_slave_base"].__file__)
+        print(len(sys.modules["seafmu_slave_base"]._EXIT_GUARDED))
         f.terminate()
         f.freeInstance()
     """)
@@ -371,7 +375,8 @@ def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          cwd=tmp_path, timeout=60)
     assert run.returncode == 0, run.stderr
-    omega, core_file, helper_file = run.stdout.split()
+    omega, core_file, helper_file, guarded = run.stdout.split()
+    assert guarded == "1"  # the exit-time workaround of seafmu_slave_base is armed
     assert float(omega) > 0.0
     resources = (tmp_path / "unzip" / "resources").resolve()
     assert Path(core_file).resolve().is_relative_to(resources)
