@@ -15,6 +15,7 @@ sample (the FMU outputs it for ``[t, t + Ts)``).
 from __future__ import annotations
 
 import copy
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -151,10 +152,11 @@ class SeaControllerModel:
         ParameterError
             If an input is not finite (names the input).
         """
-        for name, v in (("tau_ref", tau_ref), ("phi_L_ref", phi_L_ref),
-                        ("tau_meas", tau_meas), ("phi_L_meas", phi_L_meas)):
-            if not np.isfinite(v):
-                raise ParameterError(name, f"input must be finite, got {v!r}")
+        if not math.isfinite(tau_ref + phi_L_ref + tau_meas + phi_L_meas):
+            for name, v in (("tau_ref", tau_ref), ("phi_L_ref", phi_L_ref),
+                            ("tau_meas", tau_meas), ("phi_L_meas", phi_L_meas)):
+                if not math.isfinite(v):
+                    raise ParameterError(name, f"input must be finite, got {v!r}")
         cfg = self.config
         omega_L = self.velocity.step(phi_L_meas)
         if cfg.mode is Mode.IMPEDANCE:

@@ -107,17 +107,30 @@ class DiscreteBlock:
         self.A, B, self.C, D = discretise([H.num], H.den, Ts, method)
         self.B = B[:, 0]
         self.D = float(D[0, 0])
-        self._Cv = self.C[0] if self.C.size else np.zeros(0)
-        self.x = np.zeros(self.A.shape[0])
+        n = self.A.shape[0]
+        # one product per sample: [x+; y] = [[A, B], [C, D]] [x; u]
+        self._M = np.block([[self.A, B], [self.C.reshape(1, n), D]])
+        self._v = np.zeros(n + 1)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state (a copy)."""
+        return self._v[:-1].copy()
+
+    @x.setter
+    def x(self, value) -> None:
+        self._v[:-1] = value
 
     def step(self, u: float) -> float:
         """Output at this sample, then advance the state by one sample."""
-        y = float(self._Cv @ self.x) + self.D * u
-        self.x = self.A @ self.x + self.B * u
-        return y
+        v = self._v
+        v[-1] = u
+        z = self._M @ v
+        v[:-1] = z[:-1]
+        return float(z[-1])
 
     def reset(self) -> None:
-        self.x[:] = 0.0
+        self._v[:] = 0.0
 
 
 @dataclass
@@ -162,12 +175,26 @@ class DiscreteTorqueController:
         if not np.all(np.roots(f).real < 0):
             raise DesignError("anti-windup polynomial must be Hurwitz")
         self.f = f
-        self.A, self.B, C, D = discretise([design.n1, -design.q, f - p], f, Ts, method)
-        self._C = C[0]
+        self.A, self.B, self.C, D = discretise([design.n1, -design.q, f - p], f, Ts, method)
+        C = self.C
         self._Dr, self._Dy, self._Du = (float(v) for v in D[0])
         if self._Du >= 1.0:
             raise DesignError(f"anti-windup feedthrough {self._Du:g} >= 1: pick another f")
-        self.x = np.zeros(self.A.shape[0])
+        n = self.A.shape[0]
+        # v = [x; r; y; sat(u)]: the output before saturation, C x + D_r r + D_y y, is one
+        # product, the state update [A, B] v another
+        self._out = np.concatenate([C[0], [self._Dr, self._Dy]])
+        self._AB = np.hstack([self.A, self.B])
+        self._v = np.zeros(n + 3)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state (a copy)."""
+        return self._v[:-3].copy()
+
+    @x.setter
+    def x(self, value) -> None:
+        self._v[:-3] = value
 
     def step(self, r: float, y: float) -> TorqueLoopOutput:
         """Compute the command for this sample and advance one sample.
@@ -179,7 +206,10 @@ class DiscreteTorqueController:
         y : float
             Measured torque [N.m].
         """
-        v = float(self._C @ self.x) + self._Dr * r + self._Dy * y
+        state = self._v
+        state[-3] = r
+        state[-2] = y
+        v = float(self._out @ state[:-1])
         u = v / (1.0 - self._Du)
         lim = self.omega_max
         if u > lim:
@@ -190,8 +220,9 @@ class DiscreteTorqueController:
             u = v - self._Du * lim
         else:
             u_s = u
-        self.x = self.A @ self.x + self.B @ np.array((r, y, u_s))
+        state[-1] = u_s
+        state[:-3] = self._AB @ state
         return TorqueLoopOutput(u_s, u)
 
     def reset(self) -> None:
-        self.x[:] = 0.0
+        self._v[:] = 0.0

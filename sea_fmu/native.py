@@ -288,7 +288,7 @@ def controller_design(settings: Mapping[str, object] | None = None) -> dict:
             d = design(structure, cfg.sea, cfg.weights, cfg.gains)
             torque = DiscreteTorqueController(d, Ts, cfg.sea.omega_max, method)
             # the observer-form realisation of sea_fmu.discrete: x+ = A x + B (r, y, sat u)
-            entry["torque"] = _ss(torque.A, torque.B, torque._C,
+            entry["torque"] = _ss(torque.A, torque.B, torque.C,
                                   [torque._Dr, torque._Dy, torque._Du])
             entry["paper"] = _block(DiscreteBlock(compensator(d, CompensatorKind.PAPER),
                                                   Ts, method))
