@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -113,44 +111,6 @@ def test_failing_fmu_exits_1_naming_it_and_writes_nothing(cli, tmp_path):
     assert "Traceback" not in r.output
     assert not out.exists()
     assert not list(tmp_path.glob(".res.tmp-*"))
-
-
-NAN_SLAVE = textwrap.dedent('''
-    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-    from pythonfmu.enums import Fmi2Initial
-
-
-    class SeaTestNanCli(Fmi2Slave):
-        """Output y = 0 until t >= t_nan, then NaN (a test FMU that fails)."""
-
-        def __init__(self, **kwargs):
-            super().__init__(**kwargs)
-            self.t_nan = 0.1
-            self.y = 0.0
-            self.register_variable(Real("t_nan", causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed))
-            self.register_variable(Real("y", causality=Fmi2Causality.output,
-                                        initial=Fmi2Initial.exact))
-
-        def do_step(self, t, h):
-            self.y = float("nan") if t + h >= self.t_nan - 1e-12 else 0.0
-            return True
-''')
-
-
-@pytest.fixture(scope="module")
-def nan_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
-    folder = tmp_path_factory.mktemp("nanfmu")
-    script = folder / "seatest_nan_cli.py"
-    script.write_text(NAN_SLAVE)
-    saved = list(sys.path)
-    try:
-        return FmuBuilder.build_FMU(script, dest=folder / "out")
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop("seatest_nan_cli", None)
 
 
 def test_nan_from_an_fmu_exits_1_and_keeps_old_results_untouched(cli, tmp_path, nan_fmu):

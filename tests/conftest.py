@@ -1,0 +1,45 @@
+"""Fixtures shared by several test files."""
+
+import sys
+import textwrap
+
+import pytest
+
+NAN_SLAVE = textwrap.dedent('''
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+    from pythonfmu.enums import Fmi2Initial
+
+
+    class SeaTestNanMaster(Fmi2Slave):
+        """Output y = u until t >= t_nan, then NaN (a test FMU that fails)."""
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.t_nan = 0.05
+            self.u = 0.0
+            self.y = 0.0
+            self.register_variable(Real("t_nan", causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed))
+            self.register_variable(Real("u", causality=Fmi2Causality.input))
+            self.register_variable(Real("y", causality=Fmi2Causality.output,
+                                        initial=Fmi2Initial.exact))
+
+        def do_step(self, t, h):
+            self.y = float("nan") if t + h >= self.t_nan - 1e-12 else self.u
+            return True
+''')
+
+
+@pytest.fixture(scope="session")
+def nan_fmu(tmp_path_factory):
+    from pythonfmu.builder import FmuBuilder
+
+    folder = tmp_path_factory.mktemp("nanfmu")
+    script = folder / "seatest_nan_master.py"
+    script.write_text(NAN_SLAVE)
+    saved = list(sys.path)
+    try:
+        return FmuBuilder.build_FMU(script, dest=folder / "out")
+    finally:
+        sys.path[:] = saved
+        sys.modules.pop("seatest_nan_master", None)
