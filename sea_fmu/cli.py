@@ -119,7 +119,7 @@ def run_command(
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.master import SimulationError
-    from sea_fmu.runner import run, summary_lines, warning_lines
+    from sea_fmu.runner import OutputError, run, summary_lines, warning_lines
     from sea_fmu.scenario import ScenarioError
 
     try:
@@ -130,6 +130,8 @@ def run_command(
         for line in exc.problems:
             typer.echo(line, err=True)
         fail(f"{len(exc.problems)} problem(s) in {scenario}; nothing was run")
+    except OutputError as exc:
+        fail(f"--out: {exc}; nothing was run")
     except SimulationError as exc:
         fail(f"simulation failed: {exc}; no result was written", EXIT_SIMULATION)
     except (SeaFmuError, OSError) as exc:
@@ -166,12 +168,15 @@ def report_command(
     """Run the paper's scenarios and write a Markdown report with figures."""
     from sea_fmu.master import SimulationError
     from sea_fmu.report import build_report
+    from sea_fmu.runner import OutputError
     from sea_fmu.scenario import ScenarioError
 
     try:
         build_report(out, quick=quick, progress=True, native=native)
     except ScenarioError as exc:
         fail("; ".join(exc.problems))
+    except OutputError as exc:
+        fail(f"--out: {exc}; nothing was run")
     except SimulationError as exc:
         fail(f"simulation failed: {exc}; no report was written", EXIT_SIMULATION)
     except (SeaFmuError, OSError) as exc:

@@ -453,10 +453,11 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
     dict
         The numbers of every section (also written as ``numbers.json``).
     """
-    from sea_fmu.runner import run
+    from sea_fmu.runner import check_writable, run
 
     src = Path(scenario_dir) if scenario_dir is not None else scenarios_dir()
     out_dir = Path(out_dir)
+    check_writable(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir.parent))
     try:

@@ -377,6 +377,28 @@ def _write_json(path: Path, doc: Any) -> None:
         fh.write("\n")
 
 
+class OutputError(SeaFmuError, ValueError):
+    """The results folder cannot be written (checked before anything is run)."""
+
+
+def check_writable(out_dir: Path) -> None:
+    """Raise :class:`OutputError` unless files can be created beside ``out_dir``.
+
+    Results are written into a temporary folder next to ``out_dir`` and moved in,
+    so that is where the check creates (and removes) one.
+    """
+    parent = Path(out_dir).resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=f".{Path(out_dir).name}.probe-", dir=parent))
+        if Path(out_dir).exists() and not (Path(out_dir).is_dir()
+                                           and os.access(out_dir, os.W_OK)):
+            raise OSError(f"{out_dir} is not a writable folder")
+    except OSError as exc:
+        raise OutputError(f"cannot write results to {out_dir}: "
+                          f"{exc.strerror or exc}") from None
+
+
 def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     done = []
@@ -440,6 +462,9 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
         sc = sc.with_stop(float(stop_time))
     if native:
         sc = sc.with_native()
+    target = Path(out_dir) if out_dir is not None else Path("results") / sc.name
+    if write:
+        check_writable(target)
     infos = validate_against_fmus(sc)
     runs = sc.expand_variants()
     if variants:
@@ -483,7 +508,6 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
         units[n] = units_of(infos[inst], var)
     res = RunResult(sc, results, None, [], units)
     if write:
-        target = Path(out_dir) if out_dir is not None else Path("results") / sc.name
         _write_all(res, target, plots)
     return res
 

@@ -223,3 +223,20 @@ def test_impedance_renders_the_linear_theory():
     assert on["K"] == pytest.approx(on["target"], rel=0.03)
     assert off["K"] == pytest.approx(off["theory"]["K"], rel=0.01)
     assert off["K"] > 1.5 * off["target"]
+
+
+@pytest.mark.parametrize("command", ["run", "report"])
+def test_unwritable_out_exits_2_before_running(cli, tmp_path, command):
+    from sea_fmu.cli import app
+
+    """--out naming a file: exit 2 naming --out, checked before any simulation."""
+    target = tmp_path / "not_a_folder"
+    target.write_text("keep me")
+    args = [command, str(ROOT / "scenarios" / "load_fixed_sine.yaml")] if command == "run" \
+        else [command, "--quick"]
+    r = cli.invoke(app, [*args, "--out", str(target)])
+    assert r.exit_code == 2, r.output
+    assert "--out" in r.output and "not a writable folder" in r.output
+    assert "Traceback" not in r.output
+    assert target.read_text() == "keep me"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["not_a_folder"]
