@@ -227,9 +227,9 @@ def test_impedance_renders_the_linear_theory():
 
 @pytest.mark.parametrize("command", ["run", "report"])
 def test_unwritable_out_exits_2_before_running(cli, tmp_path, command):
+    """--out naming a file: exit 2 naming --out, checked before any simulation."""
     from sea_fmu.cli import app
 
-    """--out naming a file: exit 2 naming --out, checked before any simulation."""
     target = tmp_path / "not_a_folder"
     target.write_text("keep me")
     args = [command, str(ROOT / "scenarios" / "load_fixed_sine.yaml")] if command == "run" \
