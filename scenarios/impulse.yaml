@@ -14,13 +14,17 @@ instances:
   controller:
     fmu: SeaController
     parameters: {mode: 1, structure: 0, compensator: true, Ts: 0.001}
+  # the plant is declared before the arm, so in each step the plant integrates over
+  # [t, t + h] with the arm's torque at t, then the arm reads the handle at t + h
+  # (declared the other way round, the arm's output for t + h, pulse included,
+  # would drive the plant one step early)
+  plant:
+    fmu: SeaPlant
+    parameters: {load_mode: 2}
   human:
     fmu: HumanArm
     parameters: {amplitude: 0.0, frequency: 0.0, offset: 0.0, pulse_time: 0.5,
                  pulse_amplitude: 0.05, pulse_duration: 0.01}
-  plant:
-    fmu: SeaPlant
-    parameters: {load_mode: 2}
 
 connections:
   - {from: controller.omega_d, to: plant.omega_d}
