@@ -6,6 +6,7 @@ Only this module prints and chooses exit codes: 0 ok, 1 simulation failed,
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -99,6 +100,35 @@ def build(
 # -- commands registered by other modules go below this line --
 
 
+@contextlib.contextmanager
+def _run_errors(source: str, product: str):
+    """Exit codes of the commands that co-simulate: bad input 2, failed run 1.
+
+    Parameters
+    ----------
+    source : str
+        What was read (named with the scenario problems).
+    product : str
+        What would have been written (``"result"``, ``"report"``).
+    """
+    from sea_fmu.master import SimulationError
+    from sea_fmu.runner import OutputError
+    from sea_fmu.scenario import ScenarioError
+
+    try:
+        yield
+    except ScenarioError as exc:
+        for line in exc.problems:
+            typer.echo(line, err=True)
+        fail(f"{len(exc.problems)} problem(s) in {source}; nothing was run")
+    except OutputError as exc:
+        fail(f"--out: {exc}; nothing was run")
+    except SimulationError as exc:
+        fail(f"simulation failed: {exc}; no {product} was written", EXIT_SIMULATION)
+    except (SeaFmuError, OSError) as exc:
+        fail(f"run failed: {exc}; no {product} was written", EXIT_SIMULATION)
+
+
 @app.command("run")
 def run_command(
     scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML).")],
@@ -118,24 +148,12 @@ def run_command(
         help="With --realtime: overruns allowed before the run fails.")] = 10,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
-    from sea_fmu.master import SimulationError
-    from sea_fmu.runner import OutputError, run, summary_lines, warning_lines
-    from sea_fmu.scenario import ScenarioError
+    from sea_fmu.runner import run, summary_lines, warning_lines
 
-    try:
+    with _run_errors(str(scenario), "result"):
         res = run(scenario, out_dir=out, stop_time=stop_time, plots=not no_plots,
                   variants=variant or None, native=native, realtime=realtime,
                   overrun_budget=overrun_budget)
-    except ScenarioError as exc:
-        for line in exc.problems:
-            typer.echo(line, err=True)
-        fail(f"{len(exc.problems)} problem(s) in {scenario}; nothing was run")
-    except OutputError as exc:
-        fail(f"--out: {exc}; nothing was run")
-    except SimulationError as exc:
-        fail(f"simulation failed: {exc}; no result was written", EXIT_SIMULATION)
-    except (SeaFmuError, OSError) as exc:
-        fail(f"run failed: {exc}; no result was written", EXIT_SIMULATION)
     for line in warning_lines(res):
         typer.echo(line, err=True)
     for line in summary_lines(res):
@@ -166,21 +184,10 @@ def report_command(
     native: Annotated[bool, typer.Option("--native", help="Use the native C FMUs.")] = False,
 ):
     """Run the paper's scenarios and write a Markdown report with figures."""
-    from sea_fmu.master import SimulationError
     from sea_fmu.report import build_report
-    from sea_fmu.runner import OutputError
-    from sea_fmu.scenario import ScenarioError
 
-    try:
+    with _run_errors("the paper's scenarios", "report"):
         build_report(out, quick=quick, progress=True, native=native)
-    except ScenarioError as exc:
-        fail("; ".join(exc.problems))
-    except OutputError as exc:
-        fail(f"--out: {exc}; nothing was run")
-    except SimulationError as exc:
-        fail(f"simulation failed: {exc}; no report was written", EXIT_SIMULATION)
-    except (SeaFmuError, OSError) as exc:
-        fail(f"report failed: {exc}; no report was written", EXIT_SIMULATION)
     typer.echo(f"report: {out / 'report.md'}")
 
 
