@@ -766,6 +766,14 @@ def summary_lines(res: RunResult) -> list[str]:
                     text = (f"zeta {_fmt(f['damping_ratio'], '.3f')}, decay ratio "
                             f"{_fmt(f['decay_ratio'], '.3f')}/period at "
                             f"{_fmt(f['frequency_hz'], '.3g')} Hz")
+            elif kind == "realtime":
+                text = f"{f['steps']} steps paced, {f['overruns']} overruns"
+                if f["steps"]:
+                    text += (f" (budget {f['budget']}); lateness p50 "
+                             f"{_fmt(1e3 * f['lateness_p50'], '.3f')} ms, p99 "
+                             f"{_fmt(1e3 * f['lateness_p99'], '.3f')} ms, max "
+                             f"{_fmt(1e3 * f['lateness_max'], '.3f')} ms "
+                             "(negative: finished early)")
             else:  # pragma: no cover
                 text = json.dumps(_jsonable(f))
             out.append(f"{v.name}: {name}: {text}")

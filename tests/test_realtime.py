@@ -71,3 +71,18 @@ def test_budget_exceeded_fails_clearly():
 def test_bad_arguments(kwargs):
     with pytest.raises(ValueError):
         Pacer(**kwargs)
+
+
+def test_realtime_run_reports_its_lateness():
+    # behaviour only: every step paced and accounted for (no timing is asserted)
+    from pathlib import Path
+
+    from sea_fmu.runner import run, summary_lines
+
+    path = Path(__file__).resolve().parents[1] / "scenarios" / "load_fixed_sine.yaml"
+    res = run(path, stop_time=0.1, write=False, progress=False, variants=["two_dof"],
+              realtime=True, overrun_budget=100)
+    rt = res["two_dof"].metrics["realtime"]
+    assert rt["steps"] == 100 and rt["budget"] == 100
+    assert rt["lateness_p50"] <= rt["lateness_p99"] <= rt["lateness_max"]
+    assert any("realtime: 100 steps paced" in line for line in summary_lines(res))
