@@ -72,21 +72,24 @@ def test_unsaturated_controller_equals_tustin_c1_minus_c2(design):
 @pytest.mark.parametrize("design", [TWO, PI], ids=["2-dof", "pi"])
 def test_saturation_and_anti_windup(design):
     ctrl = DiscreteTorqueController(design, TS, omega_max=50.0)
-    free = DiscreteTorqueController(design, TS, omega_max=1e9)
-    out, states = [], []
     # a torque error the loop cannot remove: the measured torque stays at 0
-    for k in range(3000):
-        r = 0.5 if k < 2000 else 0.0
-        out.append(ctrl.step(r, 0.0))
-        free.step(r, 0.0)
-        states.append(np.abs(ctrl.x).max())
+    out = [ctrl.step(0.5 if k < 2000 else 0.0, 0.0) for k in range(3000)]
     cmd = np.array([o.omega_d for o in out])
     assert np.max(np.abs(cmd)) <= 50.0
     assert np.any(cmd == 50.0)
-    # no windup: the anti-windup state stays bounded while the linear one grows
-    assert max(states) < np.abs(free.x).max() or design is TWO
     # leaving saturation: the command comes off the limit within 0.1 s of the reference drop
     assert np.all(np.abs(cmd[2100:]) < 50.0)
+    if design is PI:
+        # counterfactual: the same PI with its output merely clamped winds up its integral
+        # to Ki * 0.5 N.m * 2 s = 111 rad/s and then stays at the limit: the recovery
+        # check above is one that a controller without anti-windup fails
+        Kp, Ki = design.q
+        integral, naive = 0.0, []
+        for k in range(3000):
+            e = 0.5 if k < 2000 else 0.0
+            naive.append(min(max(Kp * e + integral, -50.0), 50.0))
+            integral += Ki * e * TS
+        assert np.all(np.array(naive[2100:]) == 50.0)
 
 
 def test_discrete_block_step_and_reset():
