@@ -14,11 +14,7 @@ import numpy as np
 from seafmu_slave_base import STEP_RTOL, SeaSlaveBase
 
 from sea_fmu.controller import ControllerConfig, SeaControllerModel
-from sea_fmu.errors import ParameterError
-from sea_fmu.interface import METHOD_CODES
-from sea_fmu.params import DesignWeights, PIGains, SeaParams
 
-_SEA = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max")
 _ARRAYS = ("torque", "compensator", "velocity")
 
 
@@ -28,20 +24,7 @@ class SeaController(SeaSlaveBase):
     MODEL = "SeaController"
 
     def _build(self) -> None:
-        v = self._v
-        method = METHOD_CODES.get(v["method"])
-        if method is None:
-            codes = ", ".join(f"{k} {name}" for k, name in METHOD_CODES.items())
-            raise ParameterError("method", f"must be one of {codes}; got {v['method']!r}")
-        config = ControllerConfig(
-            mode=v["mode"], structure=v["structure"],
-            sea=SeaParams(**{n: v[n] for n in _SEA}),
-            weights=DesignWeights(rho=v["rho"], lam=v["lam"], k=v["k"]),
-            gains=PIGains(Kp=v["Kp"], Ki=v["Ki"]),
-            Ts=v["Ts"], I_d=v["I_d"], B_d=v["B_d"], compensator=bool(v["compensator"]),
-            compensator_kind=v["compensator_kind"],
-            compensator_cutoff_hz=v["compensator_cutoff_hz"], method=method, T_f=v["T_f"])
-        self._core = SeaControllerModel(config)
+        self._core = SeaControllerModel(ControllerConfig.from_values(self._v))
         self._publish()
 
     def _publish(self) -> None:

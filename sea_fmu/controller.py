@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
-from sea_fmu.discrete import DiscreteBlock, DiscreteTorqueController, Method
+from sea_fmu.discrete import METHOD_CODES, DiscreteBlock, DiscreteTorqueController, Method
 from sea_fmu.errors import ParameterError
 from sea_fmu.impedance import CompensatorKind, compensator
 from sea_fmu.model import Rational
@@ -105,6 +107,40 @@ class ControllerConfig:
         except ValueError:
             raise ParameterError("method",
                                  f"must be 'tustin' or 'zoh', got {self.method!r}") from None
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]) -> ControllerConfig:
+        """The configuration of a SeaController FMU from its parameter values.
+
+        Parameters
+        ----------
+        values : mapping
+            FMU parameter name -> value (``J_A`` ... ``omega_max``, ``rho``, ``lam``,
+            ``k``, ``Kp``, ``Ki``, ``mode``, ``structure``, ``Ts``, ``I_d``, ``B_d``,
+            ``compensator``, ``compensator_kind``, ``compensator_cutoff_hz``,
+            ``method`` as its Integer code or name, ``T_f``); missing names take the
+            defaults, unknown ones are ignored.
+
+        Raises
+        ------
+        ParameterError
+            Naming the first invalid value.
+        """
+        v = dict(values)
+        if "method" in v and not isinstance(v["method"], str):
+            code = v["method"]
+            if isinstance(code, bool) or code not in METHOD_CODES:
+                codes = ", ".join(f"{k} {name}" for k, name in METHOD_CODES.items())
+                raise ParameterError("method", f"must be one of {codes}; got {code!r}")
+            v["method"] = METHOD_CODES[code]
+        pick = lambda cls_, names: cls_(**{n: v[n] for n in names if n in v})  # noqa: E731
+        names = [f.name for f in fields(cls) if f.name not in ("sea", "weights", "gains")]
+        kwargs = {n: v[n] for n in names if n in v}
+        if "compensator" in kwargs:
+            kwargs["compensator"] = bool(kwargs["compensator"])
+        return cls(sea=pick(SeaParams, [f.name for f in fields(SeaParams)]),
+                   weights=pick(DesignWeights, ("rho", "lam", "k")),
+                   gains=pick(PIGains, ("Kp", "Ki")), **kwargs)
 
 
 class SeaControllerModel:

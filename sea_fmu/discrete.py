@@ -41,6 +41,10 @@ class Method(StrEnum):
     ZOH = "zoh"
 
 
+#: Integer code of the controller FMU's ``method`` parameter -> discretisation method.
+METHOD_CODES = {0: Method.TUSTIN.value, 1: Method.ZOH.value}
+
+
 def realise(numerators: list[np.ndarray], den: np.ndarray):
     """Observable canonical realisation of ``[n_1/den, ..., n_k/den]``.
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 from sea_fmu import __version__
 from sea_fmu.controller import ControllerConfig, Mode
+from sea_fmu.discrete import METHOD_CODES
 from sea_fmu.human import HumanArmModel
 from sea_fmu.impedance import CompensatorKind
 from sea_fmu.params import DesignWeights, MechanismParams, PIGains, SeaParams
@@ -49,8 +50,6 @@ CAUSALITIES = ("parameter", "input", "output", "local")
 VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
 TYPES = ("Real", "Integer", "Boolean", "String")
 
-#: Integer code of the controller's ``method`` parameter -> discretisation method.
-METHOD_CODES = {0: "tustin", 1: "zoh"}
 
 #: Units used by the FMUs and their SI base-unit exponents (FMI 2.0 ``BaseUnit``).
 UNITS: dict[str, dict[str, int]] = {

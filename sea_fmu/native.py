@@ -194,15 +194,6 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
     return values
 
 
-def _config(values: Mapping[str, float | int]) -> ControllerConfig:
-    return ControllerConfig(
-        sea=SeaParams(**{n: values[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv")}),
-        weights=DesignWeights(rho=values["rho"], lam=values["lam"], k=values["k"]),
-        gains=PIGains(Kp=values["Kp"], Ki=values["Ki"]), Ts=values["Ts"], T_f=values["T_f"],
-        compensator_cutoff_hz=values["compensator_cutoff_hz"],
-        method=interface.METHOD_CODES.get(int(values["method"]), "?"))
-
-
 def _config_problems(values: Mapping[str, float | int]) -> list[str]:
     """Every invalid build-time value (each part validated on its own)."""
     problems = []
@@ -277,7 +268,7 @@ def controller_design(settings: Mapping[str, object] | None = None) -> dict:
         If the settings are invalid.
     """
     values = resolve_settings(settings)
-    cfg = _config(values)
+    cfg = ControllerConfig.from_values(values)
     Ts, method = cfg.Ts, cfg.method
     velocity = DiscreteBlock(Rational(np.array([1.0, 0.0]), np.array([cfg.T_f, 1.0])), Ts, method)
     structures = []

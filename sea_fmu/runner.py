@@ -232,14 +232,11 @@ def effective_overrides(sc: Scenario, variant: Variant, instance: str) -> dict[s
 
 def _theory_design(params: dict[str, Any]):
     """The torque design a SeaController with these parameters synthesises."""
-    from sea_fmu.params import DesignWeights, PIGains, SeaParams
+    from sea_fmu.controller import ControllerConfig
     from sea_fmu.synthesis import design
 
-    sea = SeaParams(**{k: params[k] for k in ("J_A", "b_f", "K_s", "K_pv", "K_iv",
-                                              "omega_max")})
-    return design(params["structure"], sea,
-                  DesignWeights(rho=params["rho"], lam=params["lam"], k=params["k"]),
-                  PIGains(Kp=params["Kp"], Ki=params["Ki"]))
+    cfg = ControllerConfig.from_values(params)
+    return design(cfg.structure, cfg.sea, cfg.weights, cfg.gains)
 
 
 def _window(data: np.ndarray, m) -> np.ndarray:

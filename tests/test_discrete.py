@@ -129,3 +129,19 @@ def test_nan_input_names_the_input(name):
     args = {"tau_ref": 0.0, "phi_L_ref": 0.0, "tau_meas": 0.0, "phi_L_meas": 0.0, name: np.nan}
     with pytest.raises(ParameterError, match=name):
         m.step(**args)
+
+
+def test_config_from_fmu_parameter_values():
+    # the one mapping from SeaController FMU parameters to the core configuration
+    cfg = ControllerConfig.from_values({"structure": 1, "Kp": 150.0, "rho": 0.001, "K_s": 0.06,
+                                        "method": 1, "compensator": 0, "tau_ref": 0.3})
+    assert cfg.structure == 1 and cfg.gains.Kp == 150.0 and cfg.weights.rho == 0.001
+    assert cfg.sea.K_s == 0.06 and cfg.method == Method.ZOH and cfg.compensator is False
+    assert ControllerConfig.from_values({}) == ControllerConfig()
+
+
+@pytest.mark.parametrize("values, field", [({"method": 7}, "method"), ({"method": True}, "method"),
+                                           ({"rho": -1.0}, "rho"), ({"K_iv": 0.0}, "K_iv")])
+def test_config_from_bad_values_names_the_field(values, field):
+    with pytest.raises(ParameterError, match=field):
+        ControllerConfig.from_values(values)
