@@ -16,12 +16,19 @@ import numpy as np
 from seafmu_slave_base import SeaSlaveBase
 
 from sea_fmu.interface import Variable
-from sea_fmu.sources import Chirp, Constant, Noise, Ramp, Sine, SourceError, Step
+from sea_fmu.sources import (
+    CHIRP_METHODS,
+    SOURCE_KINDS,
+    Chirp,
+    Constant,
+    Noise,
+    Ramp,
+    Sine,
+    SourceError,
+    Step,
+)
 
-#: ``kind`` codes (the order is part of the interface: append only).
-KINDS = ("constant", "step", "ramp", "sine", "chirp", "noise")
-#: ``method`` codes of a chirp.
-METHODS = ("linear", "logarithmic")
+KINDS, METHODS = SOURCE_KINDS, CHIRP_METHODS
 _SAME = "same unit as the input it drives"
 
 

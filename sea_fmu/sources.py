@@ -37,10 +37,17 @@ from pathlib import Path
 
 import numpy as np
 
-from sea_fmu.errors import SeaFmuError
+from sea_fmu.errors import ParameterError, SeaFmuError
+from sea_fmu.params import check_value
 
 __all__ = ["SourceError", "Source", "Sampler", "Constant", "Step", "Ramp", "Sine", "Chirp",
            "Sum", "Table", "Noise", "grid"]
+
+
+#: Integer ``kind`` codes of the SignalSource FMU (the order is its interface: append only).
+SOURCE_KINDS = ("constant", "step", "ramp", "sine", "chirp", "noise")
+#: Integer ``method`` codes of a chirp.
+CHIRP_METHODS = ("linear", "logarithmic")
 
 
 class SourceError(SeaFmuError, ValueError):
@@ -48,17 +55,11 @@ class SourceError(SeaFmuError, ValueError):
 
 
 def _finite(name: str, value, *, minimum: float | None = None, strict: bool = False) -> float:
-    if isinstance(value, bool):
-        raise SourceError(f"{name}: expected a number, got {value!r}")
+    """:func:`sea_fmu.params.check_value`, raising :class:`SourceError`."""
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise SourceError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise SourceError(f"{name}: must be finite, got {v!r}")
-    if minimum is not None and (v <= minimum if strict else v < minimum):
-        raise SourceError(f"{name}: must be {'>' if strict else '>='} {minimum:g}, got {v:g}")
-    return v
+        return check_value(name, value, minimum=minimum, strict=strict)
+    except ParameterError as exc:
+        raise SourceError(str(exc)) from None
 
 
 def grid(t0: float, h: float, n: int) -> np.ndarray:
@@ -187,7 +188,7 @@ class Chirp(Source):
         self.phase = _finite("phase", phase)
         self.offset = _finite("offset", offset)
         self.start = _finite("start", start)
-        if method not in ("linear", "logarithmic"):
+        if method not in CHIRP_METHODS:
             raise SourceError(f"method: must be 'linear' or 'logarithmic', got {method!r}")
         self.method = method
         if method == "logarithmic":

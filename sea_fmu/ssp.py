@@ -62,14 +62,15 @@ from sea_fmu.scenario import (
     split_ref,
     validate_against_fmus,
 )
+from sea_fmu.sources import CHIRP_METHODS, SOURCE_KINDS
 
 __all__ = ["SspExportError", "SOURCE_NAME", "export_ssp", "build_source_fmu",
            "source_parameters", "fmpy_parameter_set", "choose_variant"]
 
 SOURCE_NAME = "SignalSource"
-#: Same order as ``KINDS`` / ``METHODS`` in fmu_src/seafmu_source.py.
-_KIND_CODE = {"constant": 0, "step": 1, "ramp": 2, "sine": 3, "chirp": 4, "noise": 5}
-_METHOD_CODE = {"linear": 0, "logarithmic": 1}
+#: The SignalSource FMU's codes (sea_fmu.sources).
+_KIND_CODE = {name: code for code, name in enumerate(SOURCE_KINDS)}
+_METHOD_CODE = {name: code for code, name in enumerate(CHIRP_METHODS)}
 
 _NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
