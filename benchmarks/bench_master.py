@@ -11,7 +11,7 @@ Rows:
 
 * ``fmpy bare loop``: a hand-written ctypes loop on fmpy's FMU2Slave with
   preallocated buffers and no checks, no recording: the floor set by the FMUs;
-* ``sea_fmu.master``: Gauss-Seidel and Jacobi, recording tau_L, or every output,
+* ``sea_fmu.cosim.master``: Gauss-Seidel and Jacobi, recording tau_L, or every output,
   with every status and NaN check on;
 * ``libcosimpy step()``: libcosim's fixed-step (Jacobi) execution stepped from
   Python, the reference set by an override manipulator each step, tau_L read
@@ -44,7 +44,7 @@ CONNECTIONS = [("controller", "omega_d", "plant", "omega_d"),
 
 
 def paths() -> dict[str, Path]:
-    from sea_fmu.build import build_fmus
+    from sea_fmu.fmu.build import build_fmus
 
     return build_fmus(names=["SeaPlant", "SeaController"])
 
@@ -58,8 +58,8 @@ def best_rate(fn, steps: int, repeat: int) -> float:
 
 
 def master_rate(p, coupling: str, record_all: bool):
-    from sea_fmu.master import Connection, InstanceConfig, Master
-    from sea_fmu.sources import Sine
+    from sea_fmu.core.sources import Sine
+    from sea_fmu.cosim.master import Connection, InstanceConfig, Master
 
     def make(n):
         return Master([InstanceConfig("controller", p["SeaController"], {"mode": 0}),
@@ -145,7 +145,7 @@ def libcosim_rate(p, stepwise: bool):
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    from sea_fmu.interface import variable
+    from sea_fmu.core.interface import variable
 
     def vr(model, name):
         return variable(model, name)[0]
@@ -276,11 +276,11 @@ def main(argv=None) -> int:
     p = paths()
     rows = [
         ("fmpy bare loop (FMU floor, no checks)", lambda: bare_rate(p)),
-        ("sea_fmu.master gauss-seidel, record tau_L", lambda: master_rate(p, "gauss-seidel",
+        ("sea_fmu.cosim.master gauss-seidel, record tau_L", lambda: master_rate(p, "gauss-seidel",
                                                                          False)),
-        ("sea_fmu.master gauss-seidel, record all outputs",
+        ("sea_fmu.cosim.master gauss-seidel, record all outputs",
          lambda: master_rate(p, "gauss-seidel", True)),
-        ("sea_fmu.master jacobi, record tau_L", lambda: master_rate(p, "jacobi", False)),
+        ("sea_fmu.cosim.master jacobi, record tau_L", lambda: master_rate(p, "jacobi", False)),
         ("libcosimpy step() + override + observer (jacobi)", lambda: libcosim_rate(p, True)),
         ("libcosimpy simulate_until, constant ref (jacobi)", lambda: libcosim_rate(p, False)),
     ]

@@ -9,7 +9,7 @@ exchanged. Figures:
   FMU, calling ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` through fmpy with
   ctypes buffers allocated once (what a lean master does).
 * fmpy, list API: the same loop through ``setReal``/``getReal`` with Python lists.
-* sea_fmu master: :class:`sea_fmu.master.Master`, if present.
+* sea_fmu master: :class:`sea_fmu.cosim.master.Master`, if present.
 * C host: ``tests/c_host/sea_host.c`` (no Python in the process), native only.
 
 Goals (issue 7): native >= 5x pythonfmu in the fmpy loop; >= 1,000,000 closed-loop
@@ -31,8 +31,8 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
-from sea_fmu.build import build_fmus
-from sea_fmu.native import build_native_fmus, native_source_dir
+from sea_fmu.fmu.build import build_fmus
+from sea_fmu.fmu.native import build_native_fmus, native_source_dir
 
 H = 1e-3
 ROOT = Path(__file__).resolve().parents[1]
@@ -101,8 +101,8 @@ def fmpy_loop(paths: dict, n_steps: int, lists: bool) -> float:
 def master_loop(paths: dict, stop: float) -> float | None:
     """Closed-loop steps/s in sea_fmu's Master (None if it is not available)."""
     try:
-        from sea_fmu.master import Connection, InstanceConfig, Master
-        from sea_fmu.sources import Sine
+        from sea_fmu.core.sources import Sine
+        from sea_fmu.cosim.master import Connection, InstanceConfig, Master
     except ImportError:
         return None
     m = Master([InstanceConfig("ctrl", paths["SeaController"]),
@@ -162,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     py = master_loop(python_fmus, args.seconds)
     if py is not None:
         nat = max(master_loop(native, 10 * args.seconds) for _ in range(args.repeats))
-        print(f"{'sea_fmu.master.Master':34s} {py:12,.0f} {nat:12,.0f} {nat / py:6.1f}x")
+        print(f"{'sea_fmu.cosim.master.Master':34s} {py:12,.0f} {nat:12,.0f} {nat / py:6.1f}x")
     with tempfile.TemporaryDirectory() as tmp:
         host = c_host(native, Path(tmp), repeats=100 * args.repeats)
     print(f"{'C host (no Python)':34s} {'-':>12s} {host:12,.0f}")

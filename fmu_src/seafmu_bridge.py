@@ -1,6 +1,6 @@
 """SeaPlantBridge FMU: SeaPlant's inputs and outputs, served by a rig over UDP.
 
-Variables: ``sea_fmu.hil_interface.SEA_PLANT_BRIDGE`` (SeaPlant's rows with the
+Variables: ``sea_fmu.core.interface.SEA_PLANT_BRIDGE`` (SeaPlant's rows with the
 same value references, then ``host``, ``port``, ``timeout``, ``max_missed`` and
 three diagnostic locals). Leaving initialisation mode opens the socket and
 sends a HELLO: the outputs at the start time are the rig's. Each ``doStep(t, h)``
@@ -19,9 +19,10 @@ import contextlib
 from pythonfmu.enums import Fmi2Status
 from seafmu_slave_base import SeaSlaveBase
 
-from sea_fmu import interface
-from sea_fmu.hil import BridgeClient, HilError
-from sea_fmu.hil_interface import BRIDGE_INFO, BRIDGE_MODEL, SEA_PLANT_BRIDGE
+from sea_fmu.core import interface
+from sea_fmu.core.interface import BRIDGE_INFO, BRIDGE_MODEL, SEA_PLANT_BRIDGE
+from sea_fmu.hil.bridge import BridgeClient
+from sea_fmu.hil.protocol import HilError
 
 
 class SeaPlantBridge(SeaSlaveBase):

@@ -1,6 +1,6 @@
-"""SeaController FMU: :class:`sea_fmu.controller.SeaControllerModel` at sample time Ts.
+"""SeaController FMU: :class:`sea_fmu.core.controller.SeaControllerModel` at sample time Ts.
 
-Parameters, inputs and outputs are those of ``sea_fmu.interface.SEA_CONTROLLER``.
+Parameters, inputs and outputs are those of ``sea_fmu.core.interface.SEA_CONTROLLER``.
 C1, C2 and C_L are synthesised when the FMU leaves initialisation mode, from
 its own parameters. Every communication step must be ``Ts`` (relative
 tolerance 1e-9) and start at ``t0 + n Ts``. After ``doStep(t, Ts)`` the output
@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from seafmu_slave_base import STEP_RTOL, SeaSlaveBase
 
-from sea_fmu.controller import ControllerConfig, SeaControllerModel
+from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
 
 _ARRAYS = ("torque", "compensator", "velocity")
 

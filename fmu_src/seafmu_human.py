@@ -1,6 +1,6 @@
-"""HumanArm FMU: :class:`sea_fmu.human.HumanArmModel` (no physics here).
+"""HumanArm FMU: :class:`sea_fmu.core.human.HumanArmModel` (no physics here).
 
-Parameters, inputs and outputs are those of ``sea_fmu.interface.HUMAN_ARM``.
+Parameters, inputs and outputs are those of ``sea_fmu.core.interface.HUMAN_ARM``.
 The arm is stateless and ``tau_h`` is a direct feedthrough: it is
 ``tau_h(t, phi_L, omega_L)`` at the FMU's current time ``t`` (``t0`` after
 initialisation, ``t + h`` after ``doStep(t, h)``) and the latest inputs.
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 from seafmu_slave_base import SeaSlaveBase
 
-from sea_fmu.errors import SeaFmuError
-from sea_fmu.human import HumanArmModel
-from sea_fmu.params import check_value
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.human import HumanArmModel
+from sea_fmu.core.params import check_value
 
 _PARAMS = ("K_h", "B_h", "amplitude", "frequency", "offset", "pulse_time",
            "pulse_amplitude", "pulse_duration")

@@ -1,6 +1,6 @@
-"""SeaPlant FMU: the physical SEA of :class:`sea_fmu.plant.SeaPlantModel` (no physics here).
+"""SeaPlant FMU: the physical SEA of :class:`sea_fmu.core.plant.SeaPlantModel` (no physics here).
 
-Parameters, inputs and outputs are those of ``sea_fmu.interface.SEA_PLANT``.
+Parameters, inputs and outputs are those of ``sea_fmu.core.interface.SEA_PLANT``.
 After ``doStep(t, h)`` the outputs are the plant's at ``t + h``; the inputs
 are held over ``[t, t + h]``. Any communication step size is accepted; the
 plant integrates with fixed RK4 substeps of at most ``max_substep``.
@@ -12,8 +12,8 @@ from operator import attrgetter
 
 from seafmu_slave_base import SeaSlaveBase
 
-from sea_fmu.params import MechanismParams, SeaParams
-from sea_fmu.plant import OUTPUT_NAMES, SeaPlantModel
+from sea_fmu.core.params import MechanismParams, SeaParams
+from sea_fmu.core.plant import OUTPUT_NAMES, SeaPlantModel
 
 _SEA = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "r_winch")
 _MECH = ("spring_free_length", "spring_max_length", "spring_pretension",

@@ -1,7 +1,7 @@
 """FMI plumbing shared by the sea-fmu slaves: no physics here.
 
 :class:`SeaSlaveBase` registers the variables of one table of
-:mod:`sea_fmu.interface` (value reference = row), keeps their values, checks the
+:mod:`sea_fmu.core.interface` (value reference = row), keeps their values, checks the
 communication points, builds the core object when the FMU leaves
 initialisation mode and saves/restores the complete state. A subclass names
 its table (``MODEL``) and implements ``_build``, ``_step``, ``_core_state`` and
@@ -37,7 +37,6 @@ import atexit
 import ctypes
 import json
 import math
-import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -48,9 +47,8 @@ from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
-import sea_fmu
-from sea_fmu import interface
-from sea_fmu.errors import SeaFmuError
+from sea_fmu.core import __version__, interface
+from sea_fmu.core.errors import SeaFmuError
 
 _STATE_FORMAT = 1
 #: Relative tolerance on a fixed communication step size.
@@ -60,19 +58,6 @@ TIME_STEP_FRACTION = 1e-6
 TIME_RTOL = 1e-9
 
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
-_VERSION_RE = re.compile(r"""^__version__\s*=\s*["']([^"']+)["']""", re.M)
-
-
-def bundled_version(resources: str | None) -> str | None:
-    """Version of the ``sea_fmu`` copy bundled in an FMU's resources, if any."""
-    if not resources:
-        return None
-    try:
-        text = (Path(resources) / "sea_fmu" / "__init__.py").read_text(encoding="utf-8")
-    except OSError:
-        return None
-    m = _VERSION_RE.search(text)
-    return m.group(1) if m else None
 
 
 def _compensate_stolen_reference(cls) -> None:
@@ -144,9 +129,9 @@ _PYTHONFMU_TYPE = {"Real": _UnitReal, "Integer": Integer, "Boolean": Boolean, "S
 class SeaSlaveBase(Fmi2Slave):
     """Base of the SeaPlant, SeaController and HumanArm slaves (see the module notes)."""
 
-    #: Key of the table in :data:`sea_fmu.interface.FMUS`; set by the subclass.
+    #: Key of the table in :data:`sea_fmu.core.interface.FMUS`; set by the subclass.
     MODEL = ""
-    #: A slave whose table is not in :mod:`sea_fmu.interface` sets these instead:
+    #: A slave whose table is not in :mod:`sea_fmu.core.interface` sets these instead:
     #: its table, ``(description, (stop time, step size))`` and feedthrough map.
     TABLE: tuple | None = None
     INFO: tuple | None = None
@@ -163,7 +148,7 @@ class SeaSlaveBase(Fmi2Slave):
         self.description = description
         self.author = "sea-fmu developers"
         self.license = "MIT"
-        self.version = bundled_version(self.resources) or sea_fmu.__version__
+        self.version = __version__
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=stop,
                                                     step_size=step)
         self._table = table
@@ -318,11 +303,6 @@ class SeaSlaveBase(Fmi2Slave):
         if self._error is not None:
             self._log(self._error)
             return
-        running = sea_fmu.__version__
-        if self.version != running:
-            self._log(f"the host has sea_fmu {running} imported "
-                      f"({Path(sea_fmu.__file__).parent}); this FMU was built from "
-                      f"{self.version} and runs the host's copy", Fmi2Status.warning)
         try:
             self._build()
         except (SeaFmuError, ValueError, TypeError) as exc:

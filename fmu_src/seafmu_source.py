@@ -1,8 +1,8 @@
-"""SignalSource FMU: one signal of :mod:`sea_fmu.sources` as an output (no maths here).
+"""SignalSource FMU: one signal of :mod:`sea_fmu.core.sources` as an output (no maths here).
 
-SSP has no signal sources, so :mod:`sea_fmu.ssp` exports each scenario source
+SSP has no signal sources, so :mod:`sea_fmu.fmu.ssp` exports each scenario source
 as an instance of this FMU. Its parameters describe the source (``kind`` picks
-the class of :mod:`sea_fmu.sources`, the others are that class's arguments;
+the class of :mod:`sea_fmu.core.sources`, the others are that class's arguments;
 those a kind does not use are ignored). The output ``y`` is the source at the
 FMU's communication point ``t0 + n h`` (an integer step count): ``y(t0)``
 after initialisation, ``y(t + h)`` after ``doStep(t, h)``, computed by the very
@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 from seafmu_slave_base import SeaSlaveBase
 
-from sea_fmu.interface import Variable
-from sea_fmu.sources import (
+from sea_fmu.core.interface import Variable
+from sea_fmu.core.sources import (
     CHIRP_METHODS,
     SOURCE_KINDS,
     Chirp,
@@ -59,12 +59,12 @@ TABLE: tuple[Variable, ...] = (
     Variable("seed", "parameter", "fixed", "Integer", 0, None,
              "Seed of the noise generator PCG64(seed), >= 0 [1]"),
 )
-INFO = ("Signal source of sea-fmu (sea_fmu.sources) as an FMU, for SSP export",
+INFO = ("Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP export",
         (10.0, 1e-3))
 
 
 class SignalSource(SeaSlaveBase):
-    """A signal ``y(t)`` of :mod:`sea_fmu.sources` (FMI 2.0 co-simulation)."""
+    """A signal ``y(t)`` of :mod:`sea_fmu.core.sources` (FMI 2.0 co-simulation)."""
 
     MODEL = "SignalSource"
     TABLE = TABLE
@@ -99,7 +99,7 @@ class SignalSource(SeaSlaveBase):
 
     def _publish(self) -> None:
         src = self._core
-        if self._rng is not None:  # sample n at step n, as sea_fmu.sources' noise sampler
+        if self._rng is not None:  # sample n at step n, as sea_fmu.core.sources' noise sampler
             self._v["y"] = float(src.offset + src.std * self._rng.standard_normal(1)[0])
             self._draws += 1
         else:

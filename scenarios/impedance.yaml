@@ -6,9 +6,9 @@ description: >
   (r = 7.25 mm). The virtual stiffness I_d is 0.2, 0.6, 1.0 and 1.4 K_s
   (K_s = 0.0484 N.m/rad: 0.00968, 0.02904, 0.0484, 0.06776 N.m/rad), each with
   and without the torque compensator C_L = G2, and with the inverse compensator
-  of sea_fmu.impedance (beyond the paper). The rendered stiffness is the
+  of sea_fmu.core.impedance (beyond the paper). The rendered stiffness is the
   least-squares slope of tau_L against phi_L, shown beside the target I_d and
-  the linear theory Re Z(j 2 pi f) (sea_fmu.impedance).
+  the linear theory Re Z(j 2 pi f) (sea_fmu.core.impedance).
 
 time: {start: 0.0, stop: 3.0, step: 0.001}
 
@@ -34,7 +34,7 @@ record: [plant.phi_L, plant.tau_L, controller.tau_d, controller.omega_d, plant.o
 
 variants:
   compensated: {controller.compensator: true, controller.compensator_kind: 0}
-  # beyond the paper: C_L = (G2 + I_d (1 - G1))/G1 with a 100 Hz low-pass (sea_fmu.impedance)
+  # beyond the paper: C_L = (G2 + I_d (1 - G1))/G1 with a 100 Hz low-pass (sea_fmu.core.impedance)
   inverse: {controller.compensator: true, controller.compensator_kind: 1}
   uncompensated: {controller.compensator: false}
 

@@ -6,14 +6,13 @@ this package's core modules; FMI 2.0 co-simulation FMUs, a co-simulation master
 and a CLI are built on top of them.
 """
 
-__version__ = "0.1.0"
-
-from sea_fmu.errors import (  # noqa: E402
+from sea_fmu.core._version import __version__  # noqa: E402
+from sea_fmu.core.errors import (  # noqa: E402
     DesignError,
     ParameterError,
     SeaFmuError,
 )
-from sea_fmu.params import DesignWeights, SeaParams  # noqa: E402
+from sea_fmu.core.params import DesignWeights, SeaParams  # noqa: E402
 
 __all__ = [
     "__version__",

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sea_fmu.analysis import (
+from sea_fmu.analysis.loop import (
     bandwidth,
     control_effort,
     margins,
@@ -12,8 +12,8 @@ from sea_fmu.analysis import (
     summarise,
     trade_off,
 )
-from sea_fmu.model import Rational
-from sea_fmu.synthesis import design_pi, design_two_dof
+from sea_fmu.core.model import Rational
+from sea_fmu.core.synthesis import design_pi, design_two_dof
 
 
 def test_first_order_bandwidth():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from sea_fmu.analysis import bandwidth
-from sea_fmu.cli import app
-from sea_fmu.synthesis import design_two_dof
+from sea_fmu.analysis.loop import bandwidth
+from sea_fmu.cli.app import app
+from sea_fmu.core.synthesis import design_two_dof
 
 runner = CliRunner()
 
@@ -60,7 +60,7 @@ def test_human_table():
     ("Ki=1e9", "PI"),
 ])
 def test_bad_settings_exit_2_with_one_line(arg, culprit):
-    proc = subprocess.run([sys.executable, "-m", "sea_fmu.cli", "design", "--set", arg],
+    proc = subprocess.run([sys.executable, "-m", "sea_fmu.cli.app", "design", "--set", arg],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert culprit in proc.stderr

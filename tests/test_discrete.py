@@ -4,10 +4,16 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete, dlsim
 
-from sea_fmu.controller import ControllerConfig, Mode, SeaControllerModel
-from sea_fmu.discrete import DiscreteBlock, DiscreteTorqueController, Method, discretise, realise
-from sea_fmu.errors import DesignError, ParameterError
-from sea_fmu.synthesis import design_pi, design_two_dof
+from sea_fmu.core.controller import ControllerConfig, Mode, SeaControllerModel
+from sea_fmu.core.discrete import (
+    DiscreteBlock,
+    DiscreteTorqueController,
+    Method,
+    discretise,
+    realise,
+)
+from sea_fmu.core.errors import DesignError, ParameterError
+from sea_fmu.core.synthesis import design_pi, design_two_dof
 
 TWO, PI = design_two_dof(), design_pi()
 BLOCKS = {"C1": TWO.C1, "C2": TWO.C2, "CL": TWO.CL, "PI": PI.C1}

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from sea_fmu.interface import interface_document
+from sea_fmu.core.interface import interface_document
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -10,4 +10,4 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_fmu_interface_doc_is_current():
     doc = ROOT / "docs" / "fmu_interface.md"
     assert doc.read_text() == interface_document(), \
-        "regenerate with: python -m sea_fmu.interface > docs/fmu_interface.md"
+        "regenerate with: python -m sea_fmu.core.interface > docs/fmu_interface.md"

@@ -9,10 +9,10 @@ import pytest
 from scipy import signal
 from test_fmus import Slave, session_fmus
 
-from sea_fmu.controller import ControllerConfig, SeaControllerModel
-from sea_fmu.discrete import Method
-from sea_fmu.params import DesignWeights, PIGains, SeaParams
-from sea_fmu.synthesis import design_two_dof
+from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
+from sea_fmu.core.discrete import Method
+from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
+from sea_fmu.core.synthesis import design_two_dof
 
 
 @pytest.fixture(scope="session")
@@ -125,7 +125,7 @@ def test_torque_step_saturates_omega_d(built_fmus, sign):
 
 def test_closed_loop_with_the_plant_fmu_tracks_a_torque_step(built_fmus):
     """Controller then plant each Ts (Gauss-Seidel); equals the core loop bit for bit."""
-    from sea_fmu.plant import SeaPlantModel
+    from sea_fmu.core.plant import SeaPlantModel
 
     ctrl = Slave(built_fmus["SeaController"])
     plant = Slave(built_fmus["SeaPlant"], {"noise_variance": 0.0})

@@ -9,9 +9,9 @@ import pytest
 from scipy import signal
 from test_fmus import Slave, session_fmus
 
-from sea_fmu.model import load_polynomials, plant_polynomials
-from sea_fmu.params import MechanismParams, SeaParams
-from sea_fmu.plant import OUTPUT_NAMES, SeaPlantModel
+from sea_fmu.core.model import load_polynomials, plant_polynomials
+from sea_fmu.core.params import MechanismParams, SeaParams
+from sea_fmu.core.plant import OUTPUT_NAMES, SeaPlantModel
 
 
 @pytest.fixture(scope="session")
@@ -157,7 +157,7 @@ CONFIGS = {
 
 @pytest.mark.parametrize("config", CONFIGS)
 def test_fmu_is_a_thin_adapter_over_the_core_plant(built_fmus, config):
-    """Bit for bit the outputs of sea_fmu.plant.SeaPlantModel with the same inputs."""
+    """Bit for bit the outputs of sea_fmu.core.plant.SeaPlantModel with the same inputs."""
     params, inputs = CONFIGS[config]
     h, n = 2e-3, 300
     plant = Slave(built_fmus["SeaPlant"], params)

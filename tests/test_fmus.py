@@ -8,7 +8,6 @@ log messages; the stepping tests in the ``test_fmu_*`` files import both.
 
 from __future__ import annotations
 
-import re
 import subprocess
 import sys
 import textwrap
@@ -31,8 +30,15 @@ from fmpy.fmi2 import (
 from fmpy.validation import validate_fmu
 
 import sea_fmu
-from sea_fmu import interface
-from sea_fmu.build import BuildError, build_fmus, default_cache_dir, fingerprint
+from sea_fmu.core import interface
+from sea_fmu.fmu.build import (
+    RECIPES,
+    BuildError,
+    build_fmus,
+    bundle_tag,
+    default_cache_dir,
+    fingerprint,
+)
 
 MODELS = ("SeaPlant", "SeaController", "HumanArm")
 FMI_DISCARD = 2  # what a rejected doStep returns (see fmu_src/seafmu_slave_base.py)
@@ -270,30 +276,30 @@ def test_simulates_standalone_with_defaults(built_fmus, model):
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_resources_name_the_host_requirements(built_fmus, model):
+def test_bundle_carries_its_code_under_names_of_its_own(built_fmus, model):
+    """resources/ holds the script, a package named after the build, requirements.txt."""
+    tag = bundle_tag(fingerprint(model))
     with zipfile.ZipFile(built_fmus[model].path) as z:
         names = set(z.namelist())
         reqs = z.read("resources/requirements.txt").decode().split()
+        top = z.read("resources/slavemodule.txt").decode()
     assert {r.split(">=")[0] for r in reqs} == {"numpy", "scipy"}
+    assert top == f"{RECIPES[model].script.removesuffix('.py')}_{tag}"
+    assert f"resources/{top}.py" in names
     for mod in ("__init__", "params", "controller", "plant", "human", "interface"):
-        assert f"resources/sea_fmu/{mod}.py" in names
-    assert "resources/seafmu_slave_base.py" in names
+        assert f"resources/seafmu_{tag}/core/{mod}.py" in names
+    assert f"resources/seafmu_{tag}/slave_base.py" in names
+    assert f"resources/seafmu_{tag}/_pythonfmu/fmi2slave.py" in names
+    shared = [n for n in names if n.startswith("resources/")
+              and n.split("/")[1] not in (f"{top}.py", f"seafmu_{tag}", "requirements.txt",
+                                          "slavemodule.txt")]
+    assert shared == []  # no resources/sea_fmu, resources/pythonfmu or shared helper
 
 
-def _masked_members(path: Path) -> dict[str, bytes]:
-    with zipfile.ZipFile(path) as z:
-        members = {n: z.read(n) for n in z.namelist()}
-    md = members["modelDescription.xml"].decode()
-    md = re.sub(r'guid="[^"]*"', 'guid=""', md)
-    md = re.sub(r'generationDateAndTime="[^"]*"', 'generationDateAndTime=""', md)
-    members["modelDescription.xml"] = md.encode()
-    return members
-
-
-def test_rebuild_is_identical_apart_from_guid_and_date(built_fmus, tmp_path):
+def test_rebuild_is_byte_identical(built_fmus, tmp_path):
     again = build_fmus(tmp_path, force=True)
     for model in MODELS:
-        assert _masked_members(again[model]) == _masked_members(built_fmus[model].path)
+        assert again[model].read_bytes() == built_fmus[model].path.read_bytes(), model
 
 
 def test_up_to_date_fmus_are_reused_and_stale_ones_rebuilt(tmp_path):
@@ -328,7 +334,7 @@ def test_default_cache_is_per_version_and_overridable(monkeypatch, tmp_path):
 def test_cli_build_prints_the_paths(built_fmus, tmp_path):
     from typer.testing import CliRunner
 
-    from sea_fmu.cli import app
+    from sea_fmu.cli.app import app
 
     out = built_fmus["SeaPlant"].path.parent
     result = CliRunner().invoke(app, ["build", "--out", str(out)])
@@ -347,6 +353,7 @@ def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path
 
     The host also exits cleanly (status 0): see ``_guard_exit`` in seafmu_slave_base.
     """
+    tag = bundle_tag(fingerprint("SeaController"))
     script = textwrap.dedent(f"""
         import sys
         from fmpy import read_model_description, extract
@@ -364,9 +371,9 @@ def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path
         f.setReal([22], [0.01])
         f.doStep(0.0, 1e-3)
         print(f.getReal([26])[0])
-        print(sys.modules["sea_fmu"].__file__)
-        print(sys.modules["seafmu_slave_base"].__file__)
-        print(len(sys.modules["seafmu_slave_base"]._EXIT_GUARDED))
+        loaded = [m for m in sys.modules if m.startswith(("sea_fmu", "seafmu", "pythonfmu"))]
+        print(";".join(f"{{m}}={{getattr(sys.modules[m], '__file__', None)}}" for m in loaded))
+        print(len(sys.modules["seafmu_{tag}.slave_base"]._EXIT_GUARDED))
         f.terminate()
         f.freeInstance()
     """)
@@ -375,12 +382,16 @@ def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                          cwd=tmp_path, timeout=60)
     assert run.returncode == 0, run.stderr
-    omega, core_file, helper_file, guarded = run.stdout.split()
-    assert guarded == "1"  # the exit-time workaround of seafmu_slave_base is armed
+    omega, loaded, guarded = run.stdout.split()
     assert float(omega) > 0.0
+    assert guarded == "1"  # the exit-time workaround of the bundle's slave_base is armed
     resources = (tmp_path / "unzip" / "resources").resolve()
-    assert Path(core_file).resolve().is_relative_to(resources)
-    assert Path(helper_file).resolve().is_relative_to(resources)
+    modules = dict(item.split("=", 1) for item in loaded.split(";"))
+    assert f"seafmu_{tag}.core.controller" in modules
+    assert f"seafmu_{tag}.slave_base" in modules and f"seafmu_{tag}._pythonfmu" in modules
+    for name, file in modules.items():
+        assert name.startswith((f"seafmu_{tag}", f"seafmu_controller_{tag}")), name
+        assert Path(file).resolve().is_relative_to(resources), (name, file)
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -32,23 +32,21 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from sea_fmu import hil
-from sea_fmu.build import fmu_path
-from sea_fmu.hil import (
+from sea_fmu.core.interface import SEA_PLANT, SEA_PLANT_BRIDGE
+from sea_fmu.core.plant import SeaPlantModel
+from sea_fmu.fmu.build import fmu_path
+from sea_fmu.hil import protocol as hil
+from sea_fmu.hil.bridge import BridgeClient
+from sea_fmu.hil.protocol import (
     FLAG_STOP,
     REPLY_VALUES,
     STATUS_STOPPED,
-    BridgeClient,
     HilError,
     ProtocolError,
     Reply,
     Request,
-    VirtualRig,
 )
-from sea_fmu.hil_build import build_bridge_fmu
-from sea_fmu.hil_interface import SEA_PLANT_BRIDGE
-from sea_fmu.interface import SEA_PLANT
-from sea_fmu.plant import SeaPlantModel
+from sea_fmu.hil.rig import VirtualRig
 
 H = 1e-3           # step = controller sample time [s]
 AMP, FREQ = 0.033, 2.0   # Fig. 9: 0.033 N.m at 2 Hz
@@ -113,7 +111,7 @@ def fmus(tmp_path_factory):
     root = tmp_path_factory.mktemp("hil")
     return {"SeaPlant": _load(fmu_path("SeaPlant"), str(root / "plant")),
             "SeaController": _load(fmu_path("SeaController"), str(root / "ctrl")),
-            "SeaPlantBridge": _load(build_bridge_fmu(root / "out"), str(root / "bridge"))}
+            "SeaPlantBridge": _load(fmu_path("SeaPlantBridge", root / "out"), str(root / "bridge"))}
 
 
 def closed_loop(plant: Inst, ctrl: Inst, n: int) -> np.ndarray:
@@ -356,8 +354,8 @@ def test_bridge_fmu_validates(fmus):
 def test_master_scenario_swaps_the_plant_for_the_bridge_by_one_path(fmus):
     """The project's master, same scenario; only the plant's path changes (plus the
     bridge's own host/port). Gauss-Seidel, controller first: bit-identical."""
-    master = pytest.importorskip("sea_fmu.master")
-    from sea_fmu.sources import Sine
+    master = pytest.importorskip("sea_fmu.cosim.master")
+    from sea_fmu.core.sources import Sine
 
     def run(plant_path, extra):
         m = master.Master(
@@ -389,7 +387,7 @@ def test_rig_command(args, code, words):
     typer = pytest.importorskip("typer")
     from typer.testing import CliRunner
 
-    from sea_fmu.cli_rig import rig
+    from sea_fmu.cli.rig import rig
 
     app = typer.Typer()
     app.command()(rig)
@@ -401,10 +399,10 @@ def test_rig_command(args, code, words):
 
 def test_scenario_file_swaps_the_plant_for_the_bridge(tmp_path):
     """The user's path: take scenarios/custom_plant.yaml, change the plant's ``fmu:`` to
-    the bridge (and give it the rig's port), run both with sea_fmu.runner: same CSV."""
+    the bridge (and give it the rig's port), run both with sea_fmu.cosim.runner: same CSV."""
     import yaml
 
-    from sea_fmu.runner import run
+    from sea_fmu.cosim.runner import run
 
     root = Path(__file__).resolve().parents[1]
     doc = yaml.safe_load((root / "scenarios" / "custom_plant.yaml").read_text())

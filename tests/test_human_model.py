@@ -1,4 +1,4 @@
-"""Tests of the human arm impedance model (sea_fmu.human)."""
+"""Tests of the human arm impedance model (sea_fmu.core.human)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from sea_fmu.errors import ParameterError
-from sea_fmu.human import R_WINCH_DEFAULT, HumanArmModel
-from sea_fmu.params import SeaParams
+from sea_fmu.core.errors import ParameterError
+from sea_fmu.core.human import R_WINCH_DEFAULT, HumanArmModel
+from sea_fmu.core.params import SeaParams
 
 NAN = float("nan")
 INF = float("inf")

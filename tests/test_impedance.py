@@ -1,10 +1,10 @@
-"""Rendered impedance, compensators and passivity (sea_fmu.impedance)."""
+"""Rendered impedance, compensators and passivity (sea_fmu.core.impedance)."""
 
 import numpy as np
 import pytest
 
-from sea_fmu.errors import ParameterError
-from sea_fmu.impedance import (
+from sea_fmu.core.errors import ParameterError
+from sea_fmu.core.impedance import (
     CompensatorKind,
     compensator,
     largest_passive_stiffness,
@@ -12,7 +12,7 @@ from sea_fmu.impedance import (
     rendered_impedance,
     rendered_stiffness,
 )
-from sea_fmu.synthesis import design_pi, design_two_dof
+from sea_fmu.core.synthesis import design_pi, design_two_dof
 
 TWO = design_two_dof()
 KS = TWO.sea.K_s

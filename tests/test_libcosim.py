@@ -42,8 +42,8 @@ from libcosimpy.CosimManipulator import CosimManipulator  # noqa: E402
 from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
 from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 
-from sea_fmu.build import fmu_path  # noqa: E402
-from sea_fmu.interface import variable  # noqa: E402
+from sea_fmu.core.interface import variable  # noqa: E402
+from sea_fmu.fmu.build import fmu_path  # noqa: E402
 
 H = 1e-3
 N = 1000
@@ -178,11 +178,11 @@ def test_libcosim_is_not_the_gauss_seidel_order(paths, tmp_path):
 
 
 def test_libcosim_matches_the_project_master_in_jacobi_order(paths):
-    """Same FMUs, step and coupling order (Jacobi) in sea_fmu.master; the master's
+    """Same FMUs, step and coupling order (Jacobi) in sea_fmu.cosim.master; the master's
     grid is t0 + n h with h = 1e-3 exactly, libcosim's is integer nanoseconds, so
     the agreement is to rounding (RTOL of each signal's range), not bitwise."""
-    master = pytest.importorskip("sea_fmu.master")
-    from sea_fmu.sources import Sine
+    master = pytest.importorskip("sea_fmu.cosim.master")
+    from sea_fmu.core.sources import Sine
 
     m = master.Master(
         [master.InstanceConfig("controller", paths["SeaController"]),

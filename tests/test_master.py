@@ -1,7 +1,7 @@
-"""The co-simulation master (sea_fmu.master) on the built-in FMUs and a failing test FMU.
+"""The co-simulation master (sea_fmu.cosim.master) on the built-in FMUs and a failing test FMU.
 
 Reference for the closed loop: the independent closed form of the 2-DOF design,
-``G1 = (b/b(0)) (d_rho(0)/d_rho)`` (sea_fmu.synthesis.design_two_dof().G1, paper
+``G1 = (b/b(0)) (d_rho(0)/d_rho)`` (sea_fmu.core.synthesis.design_two_dof().G1, paper
 Section III-A), simulated in continuous time by scipy.
 """
 
@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from sea_fmu.build import fmu_path
-from sea_fmu.master import (
+from sea_fmu.core.sources import Constant, Sine, Step
+from sea_fmu.core.synthesis import design_two_dof
+from sea_fmu.cosim.master import (
     Connection,
     InstanceConfig,
     Master,
@@ -23,8 +24,7 @@ from sea_fmu.master import (
     derive_order,
     extract_fmu,
 )
-from sea_fmu.sources import Constant, Sine, Step
-from sea_fmu.synthesis import design_two_dof
+from sea_fmu.fmu.build import fmu_path
 
 H = 1e-3  # communication step = controller sample time Ts [s]
 STEP = 0.01  # [N.m], small enough that omega_d stays below the 50 rad/s saturation

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from sea_fmu.errors import ParameterError
-from sea_fmu.model import load_polynomials, plant_polynomials, plant_tf
-from sea_fmu.params import DesignWeights, MechanismParams, PIGains, SeaParams
+from sea_fmu.core.errors import ParameterError
+from sea_fmu.core.model import load_polynomials, plant_polynomials, plant_tf
+from sea_fmu.core.params import DesignWeights, MechanismParams, PIGains, SeaParams
 
 
 def test_plant_from_table1():

@@ -48,10 +48,12 @@ from fmpy.fmi2 import (  # noqa: E402
 )
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from sea_fmu import interface  # noqa: E402
-from sea_fmu.controller import ControllerConfig, SeaControllerModel  # noqa: E402
-from sea_fmu.human import HumanArmModel  # noqa: E402
-from sea_fmu.native import (  # noqa: E402
+from sea_fmu.core import interface  # noqa: E402
+from sea_fmu.core.controller import ControllerConfig, SeaControllerModel  # noqa: E402
+from sea_fmu.core.human import HumanArmModel  # noqa: E402
+from sea_fmu.core.params import DesignWeights, MechanismParams, PIGains, SeaParams  # noqa: E402
+from sea_fmu.core.plant import OUTPUT_NAMES, SeaPlantModel  # noqa: E402
+from sea_fmu.fmu.native import (  # noqa: E402
     BUILD_FIXED,
     NativeSettingsError,
     build_native_fmus,
@@ -59,8 +61,6 @@ from sea_fmu.native import (  # noqa: E402
     native_source_dir,
     resolve_settings,
 )
-from sea_fmu.params import DesignWeights, MechanismParams, PIGains, SeaParams  # noqa: E402
-from sea_fmu.plant import OUTPUT_NAMES, SeaPlantModel  # noqa: E402
 
 if shutil.which(os.environ.get("CC", "cc").split()[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)
@@ -282,7 +282,7 @@ def native(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="module")
 def python_fmus(tmp_path_factory) -> dict:
-    from sea_fmu.build import build_fmus
+    from sea_fmu.fmu.build import build_fmus
 
     return build_fmus(tmp_path_factory.mktemp("pythonfmu"))
 
@@ -699,7 +699,7 @@ def test_sea_fmu_run_native_matches_pythonfmu():
     The impedance scenario has no sensor noise (whose generators differ by design), so
     the two runs must agree to rounding: same equations, same discretised design.
     """
-    from sea_fmu.runner import run
+    from sea_fmu.cosim.runner import run
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / "impedance.yaml"
     kw = {"stop_time": 0.4, "write": False, "progress": False,

@@ -1,4 +1,4 @@
-"""Tests of the nonlinear SEA plant (sea_fmu.plant) against the linear model and closed forms."""
+"""Tests of the nonlinear SEA plant (sea_fmu.core.plant) vs the linear model and closed forms."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from sea_fmu.errors import ParameterError
-from sea_fmu.model import load_tf, plant_tf
-from sea_fmu.params import MechanismParams, SeaParams
-from sea_fmu.plant import OUTPUT_NAMES, LoadMode, SeaPlantModel
+from sea_fmu.core.errors import ParameterError
+from sea_fmu.core.model import load_tf, plant_tf
+from sea_fmu.core.params import MechanismParams, SeaParams
+from sea_fmu.core.plant import OUTPUT_NAMES, LoadMode, SeaPlantModel
 
 SEA = SeaParams()                       # paper Table 1
 IDEAL = MechanismParams(encoder_resolution=0.0)

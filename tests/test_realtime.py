@@ -2,7 +2,7 @@
 
 import pytest
 
-from sea_fmu.realtime import Pacer, RealtimeError
+from sea_fmu.cosim.realtime import Pacer, RealtimeError
 
 
 class FakeClock:
@@ -77,7 +77,7 @@ def test_realtime_run_reports_its_lateness():
     # behaviour only: every step paced and accounted for (no timing is asserted)
     from pathlib import Path
 
-    from sea_fmu.runner import run, summary_lines
+    from sea_fmu.cosim.runner import run, summary_lines
 
     path = Path(__file__).resolve().parents[1] / "scenarios" / "load_fixed_sine.yaml"
     res = run(path, stop_time=0.1, write=False, progress=False, variants=["two_dof"],

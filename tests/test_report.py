@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from sea_fmu.analysis import bandwidth
-from sea_fmu.impedance import compensator, largest_passive_stiffness
-from sea_fmu.report import PAPER_C1, PAPER_C2, build_report
-from sea_fmu.synthesis import design_two_dof
+from sea_fmu.analysis.loop import bandwidth
+from sea_fmu.analysis.report import PAPER_C1, PAPER_C2, build_report
+from sea_fmu.core.impedance import compensator, largest_passive_stiffness
+from sea_fmu.core.synthesis import design_two_dof
 
 
 @pytest.fixture(scope="module")

@@ -12,8 +12,9 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from sea_fmu.cli import app
-from sea_fmu.scenario import (
+from sea_fmu.cli.app import app
+from sea_fmu.core.sources import Sum
+from sea_fmu.cosim.scenario import (
     ScenarioError,
     Variant,
     load_scenario,
@@ -22,7 +23,6 @@ from sea_fmu.scenario import (
     split_ref,
     validate_against_fmus,
 )
-from sea_fmu.sources import Sum
 
 BASE = {
     "name": "base",
@@ -262,7 +262,7 @@ def test_with_stop_validates_the_new_grid(tmp_path):
 
 def test_fmu_paths_are_relative_to_the_scenario_file(tmp_path, monkeypatch):
     """The HIL-substitution pattern: the plant given by a path next to the scenario."""
-    from sea_fmu.build import fmu_path
+    from sea_fmu.fmu.build import fmu_path
 
     (tmp_path / "rig").mkdir()
     shutil.copy(fmu_path("SeaPlant"), tmp_path / "rig" / "MyPlant.fmu")
@@ -278,7 +278,7 @@ def test_fmu_paths_are_relative_to_the_scenario_file(tmp_path, monkeypatch):
 
 
 def test_builtin_dir_placeholder_resolves_to_the_fmu_cache():
-    from sea_fmu.build import fmu_path
+    from sea_fmu.fmu.build import fmu_path
 
     p = resolve_fmu("{builtin_dir}/SeaPlant.fmu", base_dir=os.getcwd())
     assert p == fmu_path("SeaPlant")

@@ -1,7 +1,7 @@
 """Every scenario file validates and runs; results are atomic and reproducible.
 
 Through the CLI (``sea-fmu validate``/``sea-fmu run``, typer's CliRunner) and the
-Python API (:func:`sea_fmu.runner.run`).
+Python API (:func:`sea_fmu.cosim.runner.run`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from sea_fmu.build import fmu_path
-from sea_fmu.runner import run
+from sea_fmu.cosim.runner import run
+from sea_fmu.fmu.build import fmu_path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -62,7 +62,7 @@ def test_scenario_validates_and_runs(cli, tmp_path, path):
 
 
 def app_():
-    from sea_fmu.cli import app
+    from sea_fmu.cli.app import app
 
     return app
 
@@ -132,7 +132,7 @@ def test_nan_from_an_fmu_exits_1_and_keeps_old_results_untouched(cli, tmp_path, 
 
 
 def test_a_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
-    from sea_fmu import runner
+    from sea_fmu.cosim import runner
 
     def boom(*args):
         raise OSError("disk full")
@@ -190,7 +190,7 @@ def test_chirp_wide_measures_the_bandwidth_of_G1():
     """Fig. 10 extended to 50 Hz: the -3 dB point is measured inside the band.
 
     Theory: G1 of the controller's own design, 12.16 Hz with -85.5 deg
-    (sea_fmu.analysis.bandwidth). The sampled loop adds the zero-order hold's
+    (sea_fmu.analysis.loop.bandwidth). The sampled loop adds the zero-order hold's
     half-sample delay, h/2 * 12.2 Hz * 360 deg = 2.2 deg of phase.
     """
     res = run(ROOT / "scenarios" / "chirp_wide.yaml", write=False, progress=False)
@@ -213,7 +213,7 @@ def test_chirp_to_5_hz_does_not_extrapolate_a_bandwidth():
 
 def test_impedance_renders_the_linear_theory():
     """Figs. 8/11 at I_d = K_s: the fitted stiffness equals Re Z(j 2 pi 2 Hz) of
-    sea_fmu.impedance within 1 %; without the compensator it is far stiffer."""
+    sea_fmu.core.impedance within 1 %; without the compensator it is far stiffer."""
     res = run(ROOT / "scenarios" / "impedance.yaml", write=False, progress=False,
               variants=["compensated-Id_1.0Ks", "uncompensated-Id_1.0Ks"])
     on = res["compensated-Id_1.0Ks"].metrics["stiffness"]
@@ -228,7 +228,7 @@ def test_impedance_renders_the_linear_theory():
 @pytest.mark.parametrize("command", ["run", "report"])
 def test_unwritable_out_exits_2_before_running(cli, tmp_path, command):
     """--out naming a file: exit 2 naming --out, checked before any simulation."""
-    from sea_fmu.cli import app
+    from sea_fmu.cli.app import app
 
     target = tmp_path / "not_a_folder"
     target.write_text("keep me")

@@ -1,4 +1,4 @@
-"""Signal sources (sea_fmu.sources): values, per-step sampling, reproducible noise."""
+"""Signal sources (sea_fmu.core.sources): values, per-step sampling, reproducible noise."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sea_fmu.sources import (
+from sea_fmu.core.sources import (
     Chirp,
     Constant,
     Noise,

@@ -2,7 +2,7 @@
 
 Scenario: load fixed, 2-DOF torque control, tau_ref = 0.033 sin(2 pi 2 t) N.m
 (paper Fig. 9) with the seeded sensor noise, h = Ts = 1 ms, 0.5 s, **Jacobi**
-coupling in the master (``sea_fmu.runner.run``), because both importers are
+coupling in the master (``sea_fmu.cosim.runner.run``), because both importers are
 Jacobi schemes:
 
 * ``fmpy.ssp.simulate_ssp`` (fmpy 0.3.32, ``fmpy/ssp/simulation.py``): every
@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sea_fmu.ssp import SspExportError, export_ssp, source_parameters
+from sea_fmu.fmu.ssp import SspExportError, export_ssp, source_parameters
 
 H = 1e-3
 STOP = 0.5
@@ -77,7 +77,7 @@ FMPY_SCRIPT = """
 import json, os, sys
 import numpy as np
 from fmpy.ssp.simulation import simulate_ssp
-from sea_fmu.ssp import fmpy_parameter_set
+from sea_fmu.fmu.ssp import fmpy_parameter_set
 ssp, out, stop, h, names = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4]), \\
     json.loads(sys.argv[5])
 r = simulate_ssp(ssp, stop_time=stop, step_size=h, parameter_set=fmpy_parameter_set(ssp))
@@ -160,7 +160,7 @@ def run_libcosim(ssp: Path, tmp: Path) -> np.ndarray:
 
 def run_master(scenario: Path, variant: str) -> np.ndarray:
     """The master's outputs at t_1 .. t_N (its row n is t_n)."""
-    from sea_fmu.runner import run
+    from sea_fmu.cosim.runner import run
 
     res = run(scenario, write=False, progress=False, plots=False, variants=[variant])
     data = res.variants[variant].data
@@ -269,7 +269,7 @@ def test_fmpy_ssp_ignores_the_linear_transformation(folder):
 def test_unexportable_sources_are_rejected(spec, message):
     from pydantic import TypeAdapter
 
-    from sea_fmu.scenario import SourceSpec
+    from sea_fmu.cosim.scenario import SourceSpec
 
     with pytest.raises(SspExportError, match=message):
         source_parameters(TypeAdapter(SourceSpec).validate_python(spec))
@@ -300,7 +300,7 @@ SOURCE_CASES = [
 
 @pytest.fixture(scope="module")
 def source_fmu(folder):
-    from sea_fmu.ssp import build_source_fmu
+    from sea_fmu.fmu.ssp import build_source_fmu
 
     return build_source_fmu(folder / "fmus")
 
@@ -308,12 +308,12 @@ def source_fmu(folder):
 @pytest.mark.parametrize("spec", SOURCE_CASES, ids=lambda s: f"{s['kind']}-{s.get('method', '')}")
 def test_signal_source_reproduces_the_master_sources(source_fmu, tmp_path, spec):
     """The FMU's y after step n equals the master's source value at step n + 1, bit for bit
-    (the same sea_fmu.sources code on the same grid t0 + n h)."""
+    (the same sea_fmu.core.sources code on the same grid t0 + n h)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
     from pydantic import TypeAdapter
 
-    from sea_fmu.scenario import SourceSpec
+    from sea_fmu.cosim.scenario import SourceSpec
 
     parsed = TypeAdapter(SourceSpec).validate_python(spec)
     expected = parsed.build(Path(".")).on_grid(0.0, H, 201)

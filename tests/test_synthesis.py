@@ -5,9 +5,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sea_fmu.errors import DesignError
-from sea_fmu.params import DesignWeights, PIGains, SeaParams
-from sea_fmu.synthesis import (
+from sea_fmu.core.errors import DesignError
+from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
+from sea_fmu.core.synthesis import (
     design_pi,
     design_two_dof,
     h2_two_dof,

@@ -1,0 +1,1 @@
+"""The ``sea-fmu`` command line: thin commands over the library (:mod:`.app`)."""

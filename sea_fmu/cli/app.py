@@ -1,0 +1,215 @@
+"""The ``sea-fmu`` command line: a thin layer over the library.
+
+Only this module prints and chooses exit codes: 0 ok, 1 simulation failed,
+2 bad input (one line per problem, no traceback).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from sea_fmu import __version__
+from sea_fmu.core.errors import SeaFmuError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Torque and impedance control of a cable-driven SEA as FMI 2.0 FMUs.")
+
+EXIT_OK, EXIT_SIMULATION, EXIT_INPUT = 0, 1, 2
+
+
+def fail(message: str, code: int = EXIT_INPUT) -> None:
+    """Print ``message`` to stderr and exit with ``code``."""
+    typer.echo(f"sea-fmu: {message}", err=True)
+    raise typer.Exit(code)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
+                                                is_eager=True, help="Print the version.")] = False):
+    pass
+
+
+@app.command()
+def design(
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="NAME=VALUE",
+        help="Override J_A, b_f, K_s, K_pv, K_iv, rho, lam, k, Kp, Ki or Ts (SI units).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
+):
+    """Synthesise the 2-DOF H2 and PI torque controllers and print their figures."""
+    from sea_fmu.analysis.design_report import design_figures, format_table, parse_settings
+    from sea_fmu.cosim.jsonsafe import jsonable
+
+    try:
+        fig = design_figures(parse_settings(set_ or []))
+    except SeaFmuError as exc:
+        fail(str(exc))
+    if as_json:
+        typer.echo(json.dumps(jsonable(fig), indent=2, allow_nan=False))
+    else:
+        typer.echo(format_table(fig), nl=False)
+
+
+@app.command()
+def build(
+    names: Annotated[list[str] | None, typer.Argument(
+        help="FMUs to build (default: SeaPlant SeaController HumanArm; also "
+             "SeaPlantBridge, SignalSource).", show_default=False)] = None,
+    out: Annotated[Path | None, typer.Option("--out", help="Folder for the FMUs "
+                                             "(default: the per-version cache).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Rebuild even if up to date.")] = False,
+    native: Annotated[bool, typer.Option(
+        "--native", help="Build native C FMUs (no Python needed in the host).")] = False,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="NAME=VALUE",
+        help="With --native: a design parameter fixed at build time (J_A, b_f, K_s, K_pv, "
+             "K_iv, rho, lam, k, Kp, Ki, Ts, T_f, method, compensator_cutoff_hz).")] = None,
+):
+    """Build the FMUs (default: SeaPlant, SeaController and HumanArm)."""
+    if set_ and not native:
+        fail("--set: design parameters are fixed at build time only in native FMUs "
+             "(--native); the Python FMUs take them as parameters")
+    try:
+        if native:
+            from sea_fmu.fmu.native import build_native_fmus
+
+            settings = dict(item.partition("=")[::2] for item in set_ or [])
+            bad = [item for item in set_ or [] if "=" not in item]
+            if bad:
+                fail(f"--set {bad[0]}: expected NAME=VALUE")
+            paths = build_native_fmus(out, names=names or None, force=force,
+                                      settings=settings or None)
+        else:
+            from sea_fmu.fmu.build import build_fmus
+
+            paths = build_fmus(out, names=names or None, force=force)
+    except (SeaFmuError, ValueError, OSError) as exc:
+        fail(str(exc))
+    for name, path in paths.items():
+        typer.echo(f"{name}: {path}")
+
+
+# -- commands registered by other modules go below this line --
+
+
+@contextlib.contextmanager
+def _run_errors(source: str, product: str):
+    """Exit codes of the commands that co-simulate: bad input 2, failed run 1.
+
+    Parameters
+    ----------
+    source : str
+        What was read (named with the scenario problems).
+    product : str
+        What would have been written (``"result"``, ``"report"``).
+    """
+    from sea_fmu.cosim.master import SimulationError
+    from sea_fmu.cosim.runner import OutputError
+    from sea_fmu.cosim.scenario import ScenarioError
+
+    try:
+        yield
+    except ScenarioError as exc:
+        for line in exc.problems:
+            typer.echo(line, err=True)
+        fail(f"{len(exc.problems)} problem(s) in {source}; nothing was run")
+    except OutputError as exc:
+        fail(f"--out: {exc}; nothing was run")
+    except SimulationError as exc:
+        fail(f"simulation failed: {exc}; no {product} was written", EXIT_SIMULATION)
+    except (SeaFmuError, OSError) as exc:
+        fail(f"run failed: {exc}; no {product} was written", EXIT_SIMULATION)
+
+
+@app.command("run")
+def run_command(
+    scenario: Annotated[Path, typer.Argument(help="Scenario file (YAML).")],
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Results folder (default results/<scenario name>/).")] = None,
+    stop_time: Annotated[float | None, typer.Option(
+        "--stop-time", help="Override the scenario's stop time, in seconds.")] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")] = False,
+    variant: Annotated[list[str] | None, typer.Option(
+        "--variant", metavar="NAME", help="Run only this variant (repeatable).")] = None,
+    native: Annotated[bool, typer.Option(
+        "--native", help="Use the native C builds of the built-in FMUs.")] = False,
+    realtime: Annotated[bool, typer.Option(
+        "--realtime", help="Pace the steps to the wall clock; report lateness.")] = False,
+    overrun_budget: Annotated[int, typer.Option(
+        "--overrun-budget", min=0,
+        help="With --realtime: overruns allowed before the run fails.")] = 10,
+):
+    """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
+    from sea_fmu.cosim.runner import run, summary_lines, warning_lines
+
+    with _run_errors(str(scenario), "result"):
+        res = run(scenario, out_dir=out, stop_time=stop_time, plots=not no_plots,
+                  variants=variant or None, native=native, realtime=realtime,
+                  overrun_budget=overrun_budget)
+    for line in warning_lines(res):
+        typer.echo(line, err=True)
+    for line in summary_lines(res):
+        typer.echo(line)
+    typer.echo(f"results: {res.out_dir}")
+
+
+@app.command("validate")
+def validate_command(
+    scenarios: Annotated[list[Path], typer.Argument(help="Scenario files (YAML).")],
+):
+    """Check scenario files, and their variables against the FMUs, without running."""
+    from sea_fmu.cosim.runner import validate_files
+
+    ok, problems = validate_files(scenarios)
+    for line in ok:
+        typer.echo(line)
+    for line in problems:
+        typer.echo(line, err=True)
+    if problems:
+        fail(f"{len(problems)} problem(s)")
+
+
+@app.command("report")
+def report_command(
+    out: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("results/report"),
+    quick: Annotated[bool, typer.Option("--quick", help="Shortened runs (a smoke test).")] = False,
+    native: Annotated[bool, typer.Option("--native", help="Use the native C FMUs.")] = False,
+):
+    """Run the paper's scenarios and write a Markdown report with figures."""
+    from sea_fmu.analysis.report import build_report
+
+    with _run_errors("the paper's scenarios", "report"):
+        build_report(out, quick=quick, progress=True, native=native)
+    typer.echo(f"report: {out / 'report.md'}")
+
+
+from sea_fmu.cli.rig import rig  # noqa: E402
+from sea_fmu.cli.ssp import export_ssp_cmd  # noqa: E402
+
+app.command()(rig)
+app.command("export-ssp")(export_ssp_cmd)
+
+
+def main() -> None:
+    """Entry point of the ``sea-fmu`` console script."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        typer.echo("sea-fmu: interrupted", err=True)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

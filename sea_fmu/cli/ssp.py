@@ -1,0 +1,48 @@
+"""``sea-fmu export-ssp``: write a scenario as an SSP 1.0 archive.
+
+A typer command function; :mod:`sea_fmu.cli.app` registers it
+(``app.command("export-ssp")(export_ssp_cmd)``). Like the rest of the CLI it only
+prints and picks exit codes: 0 written, 2 bad input (the scenario, the variant,
+something SSP cannot express, an FMU that cannot be built or a file that cannot
+be written), with the problem on stderr (one line per problem).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["export_ssp_cmd"]
+
+
+def export_ssp_cmd(
+    scenario: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="The .ssp file to write.")]
+    = Path("system.ssp"),
+    variant: Annotated[str | None, typer.Option(
+        "--variant", "-v", help="Variant to export (needed if the scenario has several).")]
+    = None,
+):
+    """Export a scenario as an SSP 1.0 archive (FMUs, connections, parameters)."""
+    from sea_fmu.core.errors import SeaFmuError
+    from sea_fmu.cosim.scenario import ScenarioError, load_scenario
+    from sea_fmu.fmu.ssp import export_ssp
+
+    try:
+        path = export_ssp(scenario, output, variant)
+        coupling = load_scenario(scenario).coupling.method
+    except ScenarioError as exc:
+        for line in exc.problems:
+            typer.echo(f"sea-fmu: {line}", err=True)
+        raise typer.Exit(2) from None
+    except (SeaFmuError, OSError) as exc:
+        text = " ".join(str(exc).split())
+        typer.echo(f"sea-fmu: {text}", err=True)
+        raise typer.Exit(2) from None
+    typer.echo(f"wrote {path}")
+    if coupling != "jacobi":
+        typer.echo("sea-fmu: note: the scenario uses Gauss-Seidel coupling; SSP has no "
+                   "coupling order and fmpy.ssp and libcosim step Jacobi-style, so their "
+                   "result matches 'sea-fmu run' only with 'coupling: jacobi'", err=True)

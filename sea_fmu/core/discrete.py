@@ -1,0 +1,232 @@
+"""Discrete-time realisations of the controller blocks, run by the controller FMU.
+
+Every block is a state-space system ``x+ = A x + B u, y = C x + D u`` obtained
+from continuous rational functions with a common denominator by
+:func:`scipy.signal.cont2discrete` (Tustin by default, ZOH selectable).
+
+Saturation and anti-windup
+--------------------------
+The torque controller ``p u = n1 r - q y`` (``C1 = n1/p``, ``C2 = q/p``) is run in
+the observer form of Astrom & Wittenmark: with a Hurwitz polynomial ``f`` of the
+same degree and leading coefficient as ``p``,
+
+    f u = n1 r - q y + (f - p) sat(u)
+
+which is the original controller while ``sat(u) = u`` and whose dynamics are
+those of ``f`` while the command saturates, so no state winds up. ``f`` defaults
+to ``d_rho`` for the 2-DOF design and to ``s + Ki/Kp`` for the PI (that is the
+classic "automatic reset" PI with tracking time ``Ti = Kp/Ki``). With Tustin the
+saturated output enters with a direct feedthrough ``D_u``; the scalar loop
+``u = v + D_u sat(u)`` is solved exactly at each sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from .errors import DesignError
+from .model import Rational
+from .params import check_value
+from .synthesis import Structure, TorqueDesign, trim
+
+
+class Method(StrEnum):
+    """Discretisation method."""
+
+    TUSTIN = "tustin"
+    ZOH = "zoh"
+
+
+#: Integer code of the controller FMU's ``method`` parameter -> discretisation method.
+METHOD_CODES = {0: Method.TUSTIN.value, 1: Method.ZOH.value}
+
+
+def realise(numerators: list[np.ndarray], den: np.ndarray):
+    """Observable canonical realisation of ``[n_1/den, ..., n_k/den]``.
+
+    Parameters
+    ----------
+    numerators : list of array_like
+        Numerators of degree at most ``deg den`` (proper blocks).
+    den : array_like
+        Common denominator.
+
+    Returns
+    -------
+    A, B, C, D : numpy.ndarray
+        ``(m x m)``, ``(m x k)``, ``(1 x m)``, ``(1 x k)`` with ``m = deg den``.
+    """
+    den = trim(den)
+    m = den.size - 1
+    monic = den / den[0]
+    A = np.zeros((m, m))
+    A[:, 0] = -monic[1:]
+    A[:-1, 1:] = np.eye(m - 1) if m > 1 else A[:-1, 1:]
+    B = np.zeros((m, len(numerators)))
+    D = np.zeros((1, len(numerators)))
+    for i, num in enumerate(numerators):
+        num = trim(num) / den[0]
+        if num.size - 1 > m:
+            raise DesignError(f"block {i} is improper: deg num {num.size - 1} > deg den {m}")
+        num = np.concatenate([np.zeros(m + 1 - num.size), num])
+        D[0, i] = num[0]
+        B[:, i] = num[1:] - num[0] * monic[1:]
+    C = np.zeros((1, m))
+    if m:
+        C[0, 0] = 1.0
+    return A, B, C, D
+
+
+def discretise(numerators: list[np.ndarray], den: np.ndarray, Ts: float,
+               method: Method | str = Method.TUSTIN):
+    """Discrete ``(A, B, C, D)`` of the blocks ``n_i/den`` at sample time ``Ts`` [s]."""
+    Ts = check_value("Ts", Ts)
+    method = Method(method)
+    A, B, C, D = realise(numerators, den)
+    if A.shape[0] == 0:
+        return A, B, C, D
+    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), Ts,
+                                      method="bilinear" if method is Method.TUSTIN else "zoh")
+    return Ad, Bd, Cd, Dd
+
+
+class DiscreteBlock:
+    """A discrete SISO block ``y = H(z) u`` with a ``step``.
+
+    Parameters
+    ----------
+    H : Rational
+        Continuous transfer function to discretise.
+    Ts : float
+        Sample time [s].
+    method : Method
+        Tustin or ZOH.
+    """
+
+    def __init__(self, H: Rational, Ts: float, method: Method | str = Method.TUSTIN):
+        self.A, B, self.C, D = discretise([H.num], H.den, Ts, method)
+        self.B = B[:, 0]
+        self.D = float(D[0, 0])
+        n = self.A.shape[0]
+        # one product per sample: [x+; y] = [[A, B], [C, D]] [x; u]
+        self._M = np.block([[self.A, B], [self.C.reshape(1, n), D]])
+        self._v = np.zeros(n + 1)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state (a copy)."""
+        return self._v[:-1].copy()
+
+    @x.setter
+    def x(self, value) -> None:
+        self._v[:-1] = value
+
+    def step(self, u: float) -> float:
+        """Output at this sample, then advance the state by one sample."""
+        v = self._v
+        v[-1] = u
+        z = self._M @ v
+        v[:-1] = z[:-1]
+        return float(z[-1])
+
+    def reset(self) -> None:
+        self._v[:] = 0.0
+
+
+@dataclass
+class TorqueLoopOutput:
+    """One sample of the torque controller."""
+
+    omega_d: float      #: saturated velocity command [rad/s]
+    unsaturated: float  #: command before saturation [rad/s]
+
+
+class DiscreteTorqueController:
+    """``u = C1 r - C2 y`` at sample time ``Ts`` with saturation and anti-windup.
+
+    Parameters
+    ----------
+    design : TorqueDesign
+        The 2-DOF or PI design.
+    Ts : float
+        Sample time [s].
+    omega_max : float
+        Saturation of the command [rad/s].
+    method : Method
+        Tustin (default) or ZOH.
+    aw_poly : array_like, optional
+        Anti-windup polynomial ``f``; see the module notes for the default.
+    """
+
+    def __init__(self, design: TorqueDesign, Ts: float, omega_max: float,
+                 method: Method | str = Method.TUSTIN, aw_poly: np.ndarray | None = None):
+        self.Ts = check_value("Ts", Ts)
+        self.omega_max = check_value("omega_max", omega_max)
+        p = trim(design.p)
+        if aw_poly is None:
+            if design.structure is Structure.TWO_DOF:
+                aw_poly = design.spectral["d_rho"]
+            else:
+                aw_poly = np.array([1.0, design.q[-1] / design.q[0]])
+        f = trim(np.asarray(aw_poly, dtype=float))
+        if f.size != p.size:
+            raise DesignError(f"anti-windup polynomial must have degree {p.size - 1}")
+        f = f * (p[0] / f[0])
+        if not np.all(np.roots(f).real < 0):
+            raise DesignError("anti-windup polynomial must be Hurwitz")
+        self.f = f
+        self.A, self.B, self.C, D = discretise([design.n1, -design.q, f - p], f, Ts, method)
+        C = self.C
+        self._Dr, self._Dy, self._Du = (float(v) for v in D[0])
+        if self._Du >= 1.0:
+            raise DesignError(f"anti-windup feedthrough {self._Du:g} >= 1: pick another f")
+        n = self.A.shape[0]
+        # v = [x; r; y; sat(u)]: the output before saturation, C x + D_r r + D_y y, is one
+        # product, the state update [A, B] v another
+        self._out = np.concatenate([C[0], [self._Dr, self._Dy]])
+        self._AB = np.hstack([self.A, self.B])
+        self._v = np.zeros(n + 3)
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state (a copy)."""
+        return self._v[:-3].copy()
+
+    @x.setter
+    def x(self, value) -> None:
+        self._v[:-3] = value
+
+    def step(self, r: float, y: float) -> TorqueLoopOutput:
+        """Compute the command for this sample and advance one sample.
+
+        Parameters
+        ----------
+        r : float
+            Torque reference [N.m].
+        y : float
+            Measured torque [N.m].
+        """
+        state = self._v
+        state[-3] = r
+        state[-2] = y
+        v = float(self._out @ state[:-1])
+        u = v / (1.0 - self._Du)
+        lim = self.omega_max
+        if u > lim:
+            u_s = lim
+            u = v + self._Du * lim
+        elif u < -lim:
+            u_s = -lim
+            u = v - self._Du * lim
+        else:
+            u_s = u
+        state[-1] = u_s
+        state[:-3] = self._AB @ state
+        return TorqueLoopOutput(u_s, u)
+
+    def reset(self) -> None:
+        self._v[:] = 0.0

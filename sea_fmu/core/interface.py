@@ -1,0 +1,404 @@
+"""The FMI interface of the three FMUs, declared once (design.md section 3).
+
+One table of variables per FMU. The pythonfmu slaves in ``fmu_src/`` register
+their variables from these tables, :func:`interface_markdown` renders the docs
+from them, and the tests check the built ``modelDescription.xml`` against them.
+This module is pure data: it imports neither pythonfmu nor fmpy.
+
+Value references
+----------------
+A variable's value reference is its index in its table. The tables are
+**append-only** once released: never reorder, rename or delete a row, and
+never change a unit, causality or Integer code; add new variables at the end.
+Users wire value references and names into their tools.
+
+Conventions
+-----------
+* Names are snake_case ASCII; SI units; every description ends with the unit
+  in brackets (``[N.m]``), dimensionless ones with ``[1]``.
+* Integer codes are listed in the description (``0 fixed, 1 prescribed, ...``)
+  and equal the core enums' values (:class:`~sea_fmu.core.plant.LoadMode`,
+  :class:`~sea_fmu.core.controller.Mode`, :class:`~sea_fmu.core.synthesis.Structure`,
+  :class:`~sea_fmu.core.impedance.CompensatorKind`).
+* Parameters are ``fixed``: the core objects are built from them when the FMU
+  leaves initialisation mode (so a changed ``rho`` or ``K_s`` gives a new
+  design) and they cannot change afterwards.
+* Default start values are the core defaults (paper Table 1 and the dataclass
+  defaults in :mod:`sea_fmu.core.params`, :mod:`sea_fmu.core.controller`,
+  :mod:`sea_fmu.core.plant`, :mod:`sea_fmu.core.human`), so there is one source of them.
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, replace
+
+from ._version import __version__
+from .controller import ControllerConfig, Mode
+from .discrete import METHOD_CODES
+from .human import HumanArmModel
+from .impedance import CompensatorKind
+from .params import DesignWeights, MechanismParams, PIGains, SeaParams
+from .plant import LoadMode, SeaPlantModel
+from .synthesis import Structure
+
+__all__ = ["Variable", "FMUS", "MODEL_INFO", "FEEDTHROUGH", "UNITS", "SEA_PLANT", "SEA_CONTROLLER",
+           "BRIDGE_MODEL", "SEA_PLANT_BRIDGE", "BRIDGE_INFO", "BRIDGE_OWN",
+           "HUMAN_ARM", "METHOD_CODES", "variables", "variable", "units_used",
+           "interface_markdown"]
+
+CAUSALITIES = ("parameter", "input", "output", "local")
+VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
+TYPES = ("Real", "Integer", "Boolean", "String")
+
+
+#: Units used by the FMUs and their SI base-unit exponents (FMI 2.0 ``BaseUnit``).
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "Hz": {"s": -1},
+    "m": {"m": 1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N2.m2": {"kg": 2, "m": 4, "s": -4},
+    "rad/(N.m.s)": {"rad": 1, "kg": -1, "m": -2, "s": 1},
+    "rad/(N.m.s2)": {"rad": 1, "kg": -1, "m": -2},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMI scalar variable.
+
+    Parameters
+    ----------
+    name : str
+        FMI name (snake_case ASCII).
+    causality : str
+        ``parameter``, ``input``, ``output`` or ``local``.
+    variability : str
+        ``constant``, ``fixed``, ``tunable``, ``discrete`` or ``continuous``.
+    type : str
+        ``Real``, ``Integer``, ``Boolean`` or ``String``.
+    start : float, int, bool or str
+        Start value (the default a user gets).
+    unit : str or None
+        Unit of a Real (a key of :data:`UNITS`); ``None`` for the other types.
+    description : str
+        Ends with ``[unit]`` (``[1]`` if dimensionless).
+    """
+
+    name: str
+    causality: str
+    variability: str
+    type: str
+    start: float | int | bool | str
+    unit: str | None
+    description: str
+
+    @property
+    def initial(self) -> str | None:
+        """FMI ``initial`` attribute: ``exact`` for outputs and locals, else omitted."""
+        return "exact" if self.causality in ("output", "local") else None
+
+
+def _arg_default(func, name: str):
+    return inspect.signature(func).parameters[name].default
+
+
+def _real(name, causality, start, unit, text, variability=None) -> Variable:
+    if variability is None:
+        variability = "fixed" if causality == "parameter" else "continuous"
+    return Variable(name, causality, variability, "Real", float(start), unit, f"{text} [{unit}]")
+
+
+def _par(name, start, unit, text) -> Variable:
+    return _real(name, "parameter", start, unit, text)
+
+
+def _int_par(name, start, text) -> Variable:
+    return Variable(name, "parameter", "fixed", "Integer", int(start), None, f"{text} [1]")
+
+
+def _version() -> Variable:
+    return Variable("sea_fmu_version", "local", "constant", "String", __version__, None,
+                    "Version of sea_fmu this FMU was built from [1]")
+
+
+_SEA = SeaParams()
+_MECH = MechanismParams()
+
+
+def _sea_parameters(what: str) -> list[Variable]:
+    return [
+        _par("J_A", _SEA.J_A, "kg.m2", f"Reflected inertia of motor and gear at the winch{what}"),
+        _par("b_f", _SEA.b_f, "N.m.s/rad", f"Reflected viscous friction{what}"),
+        _par("K_s", _SEA.K_s, "N.m/rad",
+             f"Equivalent stiffness of the two springs at the winch{what}"),
+        _par("K_pv", _SEA.K_pv, "N.m.s/rad",
+             f"Proportional gain of the servo's PI velocity loop{what}"),
+        _par("K_iv", _SEA.K_iv, "N.m/rad", f"Integral gain of the servo's PI velocity loop{what}"),
+        _par("omega_max", _SEA.omega_max, "rad/s", "Saturation of the velocity command"),
+    ]
+
+
+#: SeaPlant: the physical actuator at the winch (sea_fmu.core.plant.SeaPlantModel).
+SEA_PLANT: tuple[Variable, ...] = (
+    _version(),
+    *_sea_parameters(" (paper Table 1)"),
+    _par("r_winch", _SEA.r_winch, "m", "Radius of the cable winch"),
+    _int_par("load_mode", LoadMode.FIXED,
+             "Load mode: 0 fixed handle (at phi_L0), 1 prescribed motion (input phi_L_in), "
+             "2 free handle (driven by tau_h)"),
+    _par("J_L", _MECH.J_L, "kg.m2", "Inertia of handle and slider at the winch (load_mode 2)"),
+    _par("b_L", _MECH.b_L, "N.m.s/rad",
+         "Viscous friction of the slider at the winch (load_mode 2)"),
+    _par("spring_free_length", _MECH.spring_free_length, "m", "Free length of each spring"),
+    _par("spring_max_length", _MECH.spring_max_length, "m", "Maximum length of each spring"),
+    _par("spring_pretension", _MECH.spring_pretension, "m",
+         "Pre-extension of each spring at the reference position"),
+    _par("stop_stiffness_ratio", _MECH.stop_stiffness_ratio, "1",
+         "Stiffness of the end stop at the spring's maximum length, per spring stiffness"),
+    _par("encoder_resolution", _MECH.encoder_resolution, "m",
+         "Resolution of the linear encoders (0 disables the sensor quantisation)"),
+    _par("noise_variance", _arg_default(SeaPlantModel.__init__, "noise_variance"), "N2.m2",
+         "Variance of the Gaussian noise added to tau_L_meas (0 disables it)"),
+    _int_par("seed", _arg_default(SeaPlantModel.__init__, "seed"),
+             "Seed of the sensor-noise generator (non-negative)"),
+    _par("max_substep", _arg_default(SeaPlantModel.__init__, "max_substep"), "s",
+         "Largest internal RK4 substep"),
+    _par("phi_A0", 0.0, "rad", "Initial winch angle"),
+    _par("phi_L0", 0.0, "rad", "Initial load angle (the clamped angle in load_mode 0)"),
+    _real("omega_d", "input", 0.0, "rad/s", "Velocity command to the servo"),
+    _real("phi_L_in", "input", 0.0, "rad", "Prescribed load (handle) angle, used in load_mode 1"),
+    _real("tau_h", "input", 0.0, "N.m", "Human torque on the handle, used in load_mode 2"),
+    _real("tau_L", "output", 0.0, "N.m", "Spring (interaction) torque, true value"),
+    _real("tau_L_meas", "output", 0.0, "N.m",
+          "Spring torque from the quantised encoders, plus sensor noise"),
+    _real("phi_A", "output", 0.0, "rad", "Winch (actuator) angle"),
+    _real("omega_A", "output", 0.0, "rad/s", "Winch (actuator) speed"),
+    _real("phi_L", "output", 0.0, "rad", "Load (handle) angle at the winch"),
+    _real("omega_L", "output", 0.0, "rad/s", "Load (handle) speed at the winch"),
+    _real("omega_cmd", "output", 0.0, "rad/s", "Velocity command after the saturation"),
+    Variable("slack", "local", "discrete", "Integer", 0, None,
+             "Slack cable: 0 both taut, 1 or 2 the slack side [1]"),
+    Variable("at_stop", "local", "discrete", "Integer", 0, None,
+             "Spring end stop: 0 both inside their travel, 1 or 2 the side at its stop [1]"),
+)
+
+_CTRL = ControllerConfig()
+_W = DesignWeights()
+_PI = PIGains()
+_METHOD_CODE = {v: k for k, v in METHOD_CODES.items()}[_CTRL.method.value]
+
+#: SeaController: the sampled torque / impedance controller (sea_fmu.core.controller).
+SEA_CONTROLLER: tuple[Variable, ...] = (
+    _version(),
+    _int_par("mode", _CTRL.mode, f"Controller mode: {Mode.TORQUE.value} torque (input tau_ref), "
+             f"{Mode.IMPEDANCE.value} impedance (input phi_L_ref)"),
+    _int_par("structure", _CTRL.structure,
+             f"Torque controller: {Structure.TWO_DOF.value} 2-DOF H2 design, "
+             f"{Structure.PI.value} PI (Kp + Ki/s)"),
+    _par("rho", _W.rho, "1", "2-DOF weight of control effort against tracking error"),
+    _par("lam", _W.lam, "1", "2-DOF weight of load disturbance against reference"),
+    _par("k", _W.k, "1", "2-DOF weight of measurement noise against reference"),
+    _par("Kp", _PI.Kp, "rad/(N.m.s)", "Proportional gain of the PI torque controller"),
+    _par("Ki", _PI.Ki, "rad/(N.m.s2)", "Integral gain of the PI torque controller"),
+    *_sea_parameters(" used for the design"),
+    _par("Ts", _CTRL.Ts, "s", "Sample time; every communication step must equal it"),
+    _par("I_d", _CTRL.I_d, "N.m/rad", "Virtual stiffness of the impedance mode"),
+    _par("B_d", _CTRL.B_d, "N.m.s/rad", "Virtual damping of the impedance mode"),
+    Variable("compensator", "parameter", "fixed", "Boolean", bool(_CTRL.compensator), None,
+             "Subtract the load-motion compensator C_L phi_L_meas from the torque reference [1]"),
+    _int_par("compensator_kind", _CTRL.compensator_kind,
+             f"Compensator C_L: {CompensatorKind.PAPER.value} the paper's G2 (eq. 8), "
+             f"{CompensatorKind.INVERSE.value} inverse compensator rendering I_d below "
+             "compensator_cutoff_hz"),
+    _par("compensator_cutoff_hz", _CTRL.compensator_cutoff_hz, "Hz",
+         "Low-pass corner of the inverse compensator (compensator_kind 1)"),
+    _int_par("method", _METHOD_CODE, "Discretisation: 0 Tustin, 1 zero-order hold"),
+    _par("T_f", _CTRL.T_f, "s", "Time constant of the filtered derivative estimating omega_L"),
+    _real("tau_ref", "input", 0.0, "N.m", "Torque reference (mode 0)"),
+    _real("phi_L_ref", "input", 0.0, "rad", "Reference load angle (mode 1)"),
+    _real("tau_meas", "input", 0.0, "N.m", "Measured spring torque"),
+    _real("phi_L_meas", "input", 0.0, "rad", "Measured load angle"),
+    _real("omega_d", "output", 0.0, "rad/s",
+          "Saturated velocity command computed from the inputs at t, held over [t, t+Ts]",
+          variability="discrete"),
+    _real("tau_d", "output", 0.0, "N.m", "Desired torque (tau_ref, or the impedance law)",
+          variability="discrete"),
+)
+
+_ARM = HumanArmModel()
+
+#: HumanArm: the operator as an impedance around an intended motion (sea_fmu.core.human).
+HUMAN_ARM: tuple[Variable, ...] = (
+    _version(),
+    _par("K_h", _ARM.K_h, "N.m/rad", "Arm stiffness at the winch"),
+    _par("B_h", _ARM.B_h, "N.m.s/rad", "Arm damping at the winch"),
+    _par("amplitude", _ARM.amplitude, "rad", "Amplitude of the intended sinusoidal motion"),
+    _par("frequency", _ARM.frequency, "Hz", "Frequency of the intended motion (0: hold)"),
+    _par("offset", _ARM.offset, "rad", "Offset of the intended motion"),
+    _par("pulse_time", _ARM.pulse_time, "s", "Start of the torque pulse"),
+    _par("pulse_amplitude", _ARM.pulse_amplitude, "N.m", "Torque of the pulse (0: no pulse)"),
+    _par("pulse_duration", _ARM.pulse_duration, "s", "Duration of the pulse"),
+    _real("phi_L", "input", 0.0, "rad", "Handle angle at the winch"),
+    _real("omega_L", "input", 0.0, "rad/s", "Handle speed at the winch"),
+    _real("tau_h", "output", 0.0, "N.m",
+          "Torque of the arm on the handle at the current time and inputs"),
+)
+
+#: Model name -> table. The model name is the FMU's modelIdentifier and file stem.
+FMUS: dict[str, tuple[Variable, ...]] = {
+    "SeaPlant": SEA_PLANT,
+    "SeaController": SEA_CONTROLLER,
+    "HumanArm": HUMAN_ARM,
+}
+
+#: Direct feedthrough (FMI ModelStructure ``dependencies``): output -> the inputs it
+#: depends on at the same instant. Unlisted outputs change only in ``doStep``.
+FEEDTHROUGH: dict[str, dict[str, tuple[str, ...]]] = {
+    "SeaPlant": {},
+    "SeaController": {},
+    "HumanArm": {"tau_h": ("phi_L", "omega_L")},
+}
+
+#: Model name -> (description, default experiment (stop time [s], step size [s])).
+MODEL_INFO: dict[str, tuple[str, tuple[float, float]]] = {
+    "SeaPlant": ("Cable-driven series elastic actuator: velocity servo, motor, two "
+                 "pretensioned cable springs, handle and torque sensor (Zou et al.)",
+                 (1.0, 1e-3)),
+    "SeaController": ("Sampled 2-DOF H2 / PI torque and impedance controller of the SEA, "
+                      "synthesised at initialisation (Zou et al.)", (1.0, _CTRL.Ts)),
+    "HumanArm": ("Human arm at the SEA handle: impedance around an intended motion plus "
+                 "a torque pulse", (1.0, 1e-3)),
+}
+
+
+def variables(model: str) -> tuple[Variable, ...]:
+    """The table of ``model`` (``SeaPlant``, ``SeaController`` or ``HumanArm``).
+
+    Raises
+    ------
+    KeyError
+        If the model is unknown.
+    """
+    try:
+        return FMUS[model]
+    except KeyError:
+        raise KeyError(f"unknown FMU {model!r}; known: {', '.join(FMUS)}") from None
+
+
+def variable(model: str, name: str) -> tuple[int, Variable]:
+    """``(value_reference, Variable)`` of ``name`` in ``model``'s table."""
+    for vr, v in enumerate(variables(model)):
+        if v.name == name:
+            return vr, v
+    raise KeyError(f"{model} has no variable {name!r}")
+
+
+def units_used(model: str) -> list[str]:
+    """Units of ``model``'s Real variables, in order of first use."""
+    seen: list[str] = []
+    for v in variables(model):
+        if v.unit is not None and v.unit not in seen:
+            seen.append(v.unit)
+    return seen
+
+
+def _fmt_start(v: Variable) -> str:
+    if v.type == "Boolean":
+        return "true" if v.start else "false"
+    if v.type == "Real":
+        return f"{v.start:.6g}"
+    return str(v.start)
+
+
+def interface_markdown(models: list[str] | None = None) -> str:
+    """The interface tables as Markdown, one section per FMU.
+
+    Parameters
+    ----------
+    models : list of str, optional
+        FMUs to render (default: all three).
+
+    Returns
+    -------
+    str
+        Markdown with a table ``vr | name | causality | variability | type |
+        start | unit | description`` per FMU.
+    """
+    out = ["Value references are the row numbers below; the tables are append-only.", ""]
+    for model in models or list(FMUS):
+        desc, _ = MODEL_INFO[model]
+        out += [f"### {model}", "", desc + ".", "",
+                "| vr | name | causality | variability | type | start | unit | description |",
+                "|---:|---|---|---|---|---|---|---|"]
+        for vr, v in enumerate(variables(model)):
+            out.append(f"| {vr} | `{v.name}` | {v.causality} | {v.variability} | {v.type} | "
+                       f"{_fmt_start(v)} | {v.unit or ''} | {v.description} |")
+        out.append("")
+    return "\n".join(out)
+
+
+def interface_document() -> str:
+    """The whole of ``docs/fmu_interface.md`` (``python -m sea_fmu.core.interface`` prints it)."""
+    return ("# FMU interface\n\nGenerated from `sea_fmu/core/interface.py` by "
+            "`python -m sea_fmu.core.interface > docs/fmu_interface.md`; do not edit by hand.\n\n"
+            + interface_markdown())
+
+
+# ------------------------------------------------------------- SeaPlantBridge (HIL)
+# The bridge has *exactly* SeaPlant's rows first, in the same order (so every value
+# reference, name, unit, causality, variability and type of SeaPlant is the same in
+# the bridge: swapping the two FMUs in a scenario is one path), then its own
+# parameters and diagnostics appended. SeaPlant's parameters are kept so a scenario
+# that sets them still loads; the bridge does not use them, the rig's own values apply.
+
+BRIDGE_MODEL = "SeaPlantBridge"
+
+_IGNORED = " (ignored by the bridge: the rig's own value applies)"
+
+
+def _mark_ignored(v: Variable) -> Variable:
+    if v.causality != "parameter":
+        return v
+    text, _, unit = v.description.rpartition(" [")
+    return replace(v, description=f"{text}{_IGNORED} [{unit}")
+
+
+#: The bridge's own variables, appended after SeaPlant's rows.
+BRIDGE_OWN: tuple[Variable, ...] = (
+    Variable("host", "parameter", "fixed", "String", "127.0.0.1", None,
+             "Address of the rig (IPv4 address or host name) [1]"),
+    Variable("port", "parameter", "fixed", "Integer", 50007, None,
+             "UDP port of the rig, 1..65535 [1]"),
+    Variable("timeout", "parameter", "fixed", "Real", 0.1, "s",
+             "Time to wait for the reply of one step [s]"),
+    Variable("max_missed", "parameter", "fixed", "Integer", 3, None,
+             "Steps in a row without a reply that stop the run (omega_d = 0 sent, "
+             "doStep fails); fewer are tolerated and hold the last outputs [1]"),
+    Variable("replies_missed", "local", "discrete", "Integer", 0, None,
+             "Steps whose reply did not come within the timeout [1]"),
+    Variable("replies_late", "local", "discrete", "Integer", 0, None,
+             "Replies that came after their step timed out (discarded) [1]"),
+    Variable("rig_status", "local", "discrete", "Integer", 0, None,
+             "Status word of the last reply: 0 ok, bit 0 stopped, bit 1 replay, "
+             "bit 2 time gap, bit 3 bad input [1]"),
+)
+
+#: SeaPlantBridge: SeaPlant's table (parameters marked unused) + BRIDGE_OWN.
+SEA_PLANT_BRIDGE: tuple[Variable, ...] = (*(_mark_ignored(v) for v in SEA_PLANT), *BRIDGE_OWN)
+
+#: (description, default experiment) of the bridge, as in interface.MODEL_INFO.
+BRIDGE_INFO: tuple[str, tuple[float, float]] = (
+    "Hardware-in-the-loop bridge with SeaPlant's inputs and outputs: one UDP datagram "
+    "exchange per step with a rig (sea_fmu.hil protocol)", MODEL_INFO["SeaPlant"][1])
+
+
+if __name__ == "__main__":
+    print(interface_document(), end="")

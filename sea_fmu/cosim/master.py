@@ -1,0 +1,991 @@
+"""A fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
+
+The master runs N instances of any FMI 2.0 CS FMUs (each archive is extracted
+once per process, however many instances use it), connected output to input
+with the SSP linear transformation ``u = factor * y + offset``, plus signal
+sources on inputs.
+
+Life cycle per instance (FMI 2.0, section 4.2.4)::
+
+    instantiate (logging on) -> set parameters and start values -> setupExperiment
+    -> enterInitializationMode -> exitInitializationMode -> doStep ... -> terminate
+    -> freeInstance
+
+Parameters and start values (including the value of each source-driven input
+at ``t0``) are set in the *instantiated* state, before
+``enterInitializationMode``, the one phase where FMI 2.0 allows both.
+
+Stepping
+--------
+Communication points are ``t_n = t0 + n h`` from an integer counter. One macro
+step from ``t_n``:
+
+* **Gauss-Seidel** (default): instances in ``order``; each sets its inputs
+  from the *latest* outputs (so an instance later in the order sees the
+  outputs its predecessors produced in this step), steps, and reads its
+  outputs. The order is given, or derived from the connections by a
+  topological sort (:func:`derive_order`) whose loops are broken at a sampled
+  instance (all its connected outputs ``discrete``, like the controller's
+  ``omega_d``), else at the first declared: the controller steps before the
+  plant, reading the plant at ``t_n`` and handing it the command for
+  ``[t_n, t_n+1]``.
+* **Jacobi**: every instance sets its inputs from the outputs at ``t_n``, then
+  all step. In a loop this adds one communication step of delay to every
+  connection whose producer would have run first under Gauss-Seidel.
+
+Inputs: an input takes at most one connection; sources on an input are
+*added* to the connection's value (e.g. sensor noise summed into a feedback),
+or drive it alone.
+
+Recording
+---------
+Every ``record_every`` steps a row is stored in a numpy structured array
+(``time`` first, then ``"<instance>.<variable>"`` in the order asked for). Row
+``t_n`` holds the outputs at ``t_n`` (after the step that ended there) and the
+input values applied over ``[t_n, t_n + h)``. The last row's inputs are
+evaluated from the outputs at the stop time (no step is taken past it).
+
+Errors
+------
+Every FMI status is checked: ``fmi2Warning`` is logged and the run goes on;
+``fmi2Discard``, ``fmi2Error`` and ``fmi2Fatal`` stop it with a
+:class:`SimulationError` naming the instance, the variable where known, the
+time, and the messages the FMU logged. An error the FMU *logs* while returning
+OK (pythonfmu slaves report bad parameters that way) stops the run too. A NaN
+or infinity in a connected or recorded output is a :class:`SimulationError`
+naming instance, variable and time. All instances are terminated and freed on
+success, on error and on Ctrl-C (an instance that returned ``fmi2Error`` is
+freed without ``fmi2Terminate``; one that returned ``fmi2Fatal`` is not called
+again, as the standard requires). Ctrl-C during a run is deferred to the end
+of the current step, so it never surfaces as an FMU error.
+
+Speed
+-----
+All values the loop moves live in one contiguous array of doubles that the
+FMUs' ``fmi2GetReal``/``fmi2SetReal`` read and write in place (value-reference
+arrays and buffers are built once), and the step loop is generated as
+straight-line Python for the wiring at hand (:attr:`Master.loop_source`):
+about 7 us of master work per macro step on top of the FMUs' own time, see
+``benchmarks/bench_master.py``.
+
+Examples
+--------
+>>> from sea_fmu.fmu.build import fmu_path                     # doctest: +SKIP
+>>> m = Master([InstanceConfig("ctrl", fmu_path("SeaController")),  # doctest: +SKIP
+...             InstanceConfig("plant", fmu_path("SeaPlant"))],
+...            [Connection(("ctrl", "omega_d"), ("plant", "omega_d")),
+...             Connection(("plant", "tau_L_meas"), ("ctrl", "tau_meas"))],
+...            sources={("ctrl", "tau_ref"): Step(0.01, start=0.01)},
+...            record=[("plant", "tau_L")], start=0.0, stop=0.1, step=1e-3)
+>>> data = m.run()                                            # doctest: +SKIP
+>>> data.dtype.names                                          # doctest: +SKIP
+('time', 'plant.tau_L')
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import math
+import shutil
+import signal
+import tempfile
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.sources import Source, grid
+
+__all__ = ["SimulationError", "InstanceConfig", "Connection", "Master", "derive_order",
+           "extract_fmu"]
+
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class SimulationError(SeaFmuError, RuntimeError):
+    """A co-simulation failed.
+
+    Attributes
+    ----------
+    instance : str or None
+        The instance that failed.
+    variable : str or None
+        The variable involved, where known.
+    time : float or None
+        Simulation time of the failure [s].
+    """
+
+    def __init__(self, message: str, instance: str | None = None,
+                 variable: str | None = None, time: float | None = None):
+        self.instance = instance
+        self.variable = variable
+        self.time = time
+        where = []
+        if instance is not None:
+            where.append(f"instance {instance!r}")
+        if variable is not None:
+            where.append(f"variable {variable!r}")
+        if time is not None:
+            where.append(f"t = {time:.9g} s")
+        super().__init__(f"{', '.join(where)}: {message}" if where else message)
+
+
+@dataclass(frozen=True)
+class InstanceConfig:
+    """One FMU instance.
+
+    Parameters
+    ----------
+    name : str
+        Unique instance name (also the FMI ``instanceName``).
+    path : Path
+        The ``.fmu`` file or an extracted FMU folder.
+    parameters : mapping
+        Variable name -> value of parameters and start values, set before
+        ``enterInitializationMode``. Python ``float``/``int``/``bool``/``str``
+        select fmi2SetReal/Integer/Boolean/String by the variable's type.
+    """
+
+    name: str
+    path: Path
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``dst = factor * src + offset``, with ``src``/``dst`` as ``(instance, variable)``."""
+
+    src: tuple[str, str]
+    dst: tuple[str, str]
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+# ----------------------------------------------------------------------------- FMUs
+
+_EXTRACTED: dict[tuple[str, float, int], tuple[str, Any]] = {}
+_TEMP_DIRS: list[str] = []
+_LOCK = threading.Lock()
+
+
+def _cleanup_temp_dirs() -> None:
+    for d in _TEMP_DIRS:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+atexit.register(_cleanup_temp_dirs)
+
+
+def extract_fmu(path: Path) -> tuple[str, Any]:
+    """Extract ``path`` once per process (per file version); return ``(folder, description)``.
+
+    An extracted folder is used in place.
+
+    Raises
+    ------
+    SimulationError
+        If the FMU cannot be read or is not FMI 2.0 co-simulation.
+    """
+    from fmpy import extract, read_model_description
+
+    path = Path(path)
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise SimulationError(f"cannot open FMU {path}: {exc.strerror or exc}") from None
+    key = (str(path.resolve()), st.st_mtime, st.st_size)
+    with _LOCK:
+        hit = _EXTRACTED.get(key)
+        if hit is not None:
+            return hit
+        try:
+            md = read_model_description(str(path), validate=False)
+            if path.is_dir():
+                folder = str(path)
+            else:
+                folder = tempfile.mkdtemp(prefix=f"sea-fmu-{path.stem}-")
+                _TEMP_DIRS.append(folder)
+                extract(str(path), folder)
+        except Exception as exc:  # fmpy raises bare Exceptions
+            raise SimulationError(f"cannot extract FMU {path}: {exc}") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise SimulationError(f"{path} is not an FMI 2.0 co-simulation FMU")
+        _EXTRACTED[key] = (folder, md)
+        return folder, md
+
+
+def derive_order(names: Sequence[str], connections: Sequence[Connection],
+                 prefer: Sequence[str] = ()) -> list[str]:
+    """Gauss-Seidel order: producers before consumers, cycles broken deliberately.
+
+    Kahn's topological sort on the graph ``src instance -> dst instance``. When
+    every remaining instance waits on another (a loop), the loop is broken at
+    the first declared instance in ``prefer`` that feeds another remaining
+    instance, else at the first declared one. The master prefers *sampled*
+    instances, those whose connected outputs all have ``variability =
+    "discrete"`` (a controller's held command): stepping it first lets it read
+    the plant at ``t_n`` and hand the plant the command for ``[t_n, t_n+1]``.
+
+    Examples
+    --------
+    >>> c = [Connection(("ctrl", "u"), ("plant", "u")), Connection(("plant", "y"), ("ctrl", "y")),
+    ...      Connection(("plant", "y"), ("scope", "y"))]
+    >>> derive_order(["scope", "ctrl", "plant"], c)
+    ['ctrl', 'plant', 'scope']
+    >>> derive_order(["scope", "plant", "ctrl"], c, prefer=["ctrl"])
+    ['ctrl', 'plant', 'scope']
+    """
+    names = list(names)
+    preds: dict[str, set[str]] = {n: set() for n in names}
+    for c in connections:
+        if c.src[0] != c.dst[0] and c.src[0] in preds and c.dst[0] in preds:
+            preds[c.dst[0]].add(c.src[0])
+    order: list[str] = []
+    remaining = list(names)
+    while remaining:
+        ready = [n for n in remaining if not (preds[n] - set(order))]
+        if ready:
+            pick = ready[0]
+        else:
+            in_loop = [n for n in remaining if any(n in preds[m] for m in remaining)]
+            pick = next((n for n in in_loop if n in prefer), in_loop[0])
+        order.append(pick)
+        remaining.remove(pick)
+    return order
+
+
+def _sampled(instances: Sequence[InstanceConfig], connections: Sequence[Connection]) -> list[str]:
+    """Instances whose connected outputs are all discrete-time (sampled controllers)."""
+    out = []
+    for cfg in instances:
+        used = {c.src[1] for c in connections if c.src[0] == cfg.name}
+        if not used:
+            continue
+        try:
+            _, md = extract_fmu(cfg.path)
+        except SimulationError:
+            continue  # reported when the run starts
+        var = {v.name: v for v in md.modelVariables}
+        if all(n in var and var[n].variability == "discrete" for n in used):
+            out.append(cfg.name)
+    return out
+
+
+# ----------------------------------------------------------------------------- logging
+
+#: Masters currently running; the logger routes each message to the one that
+#: owns the instance name.
+_ACTIVE: list[Master] = []
+_CALLBACKS: Any = None
+_LOGGER_FUNC: Any = None  # the ctypes function object, kept alive for the process
+
+
+def _log_message(env, instance_name, status, category, message) -> None:
+    try:
+        inst = (instance_name or b"").decode("utf-8", "replace")
+        msg = (message or b"").decode("utf-8", "replace")
+        cat = (category or b"").decode("utf-8", "replace")
+        for master in reversed(_ACTIVE):
+            if inst in master._by_name:
+                master._on_log(inst, int(status), cat, msg)
+                return
+        import sys
+
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        print(f"[{label}] {inst}: {msg}", file=sys.stderr)
+    except Exception:  # a logger must never raise into C
+        pass
+
+
+def _callbacks():
+    """The process-wide FMI callbacks, created once and never freed.
+
+    fmpy's C helper that formats the FMU's variadic log messages keeps *one*
+    global pointer to the Python logger, so a logger that is garbage collected
+    while an FMU can still log would leave it dangling: there is exactly one,
+    and it dispatches to the running masters by instance name.
+    """
+    global _CALLBACKS, _LOGGER_FUNC
+    if _CALLBACKS is None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        cb = fmi2CallbackFunctions()
+        _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_log_message)
+        cb.logger = _LOGGER_FUNC
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # pragma: no cover - fmpy without its logging helper
+            pass
+        _CALLBACKS = cb
+    return _CALLBACKS
+
+
+# ----------------------------------------------------------------------------- master
+
+
+class _Instance:
+    """Runtime data of one instance (buffers, value references, FMU object)."""
+
+    def __init__(self, cfg: InstanceConfig):
+        self.cfg = cfg
+        self.name = cfg.name
+        self.fmu: Any = None
+        self.md: Any = None
+        self.vars: dict[str, Any] = {}
+        self.instantiated = False
+        self.initialized = False
+        self.failed = False   # returned fmi2Error: only fmi2FreeInstance is allowed then
+        self.fatal = False    # returned fmi2Fatal: no call at all is allowed then
+
+
+class Master:
+    """Fixed-step co-simulation of FMI 2.0 CS instances; see the module notes.
+
+    Parameters
+    ----------
+    instances : sequence of InstanceConfig
+        The instances, in declaration order (names unique).
+    connections : sequence of Connection
+        Output -> input connections (Real variables).
+    sources : mapping
+        ``(instance, input) -> Source``; added to a connection on the same input.
+    record : sequence of (instance, variable), optional
+        Variables to record (outputs, inputs, parameters or locals; Real,
+        Integer or Boolean). Default: every output of every instance.
+    start, stop, step : float
+        Start and stop time and communication step [s]; ``stop - start`` must be
+        a whole number of steps.
+    output_interval : float, optional
+        Time between recorded rows [s], a whole multiple of ``step`` (default
+        ``step``).
+    coupling : {"gauss-seidel", "jacobi"}
+        Coupling scheme.
+    order : sequence of str, optional
+        Gauss-Seidel order (default :func:`derive_order`).
+
+    Raises
+    ------
+    SimulationError
+        On inconsistent settings (unknown instance, duplicate name, bad grid).
+    """
+
+    def __init__(self, instances: Sequence[InstanceConfig],
+                 connections: Sequence[Connection] = (),
+                 sources: Mapping[tuple[str, str], Source] | None = None,
+                 record: Sequence[tuple[str, str]] | None = None,
+                 start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
+                 output_interval: float | None = None, coupling: str = "gauss-seidel",
+                 order: Sequence[str] | None = None):
+        self.instances = [_Instance(c) for c in instances]
+        names = [i.name for i in self.instances]
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise SimulationError(f"instance names must be unique; repeated: {', '.join(dup)}")
+        self._by_name = {i.name: i for i in self.instances}
+        self.connections = list(connections)
+        self.sources = dict(sources or {})
+        for ref in [c.src for c in self.connections] + [c.dst for c in self.connections] \
+                + list(self.sources) + list(record or []):
+            if ref[0] not in self._by_name:
+                raise SimulationError(f"unknown instance {ref[0]!r} in {ref[0]}.{ref[1]}")
+        dsts = [c.dst for c in self.connections]
+        if len(set(dsts)) != len(dsts):
+            dup = sorted({f"{d[0]}.{d[1]}" for d in dsts if dsts.count(d) > 1})
+            raise SimulationError(f"an input takes one connection; several drive {', '.join(dup)}")
+        if not (math.isfinite(start) and math.isfinite(stop) and step > 0 and stop > start):
+            raise SimulationError(f"need start < stop and step > 0; got start={start!r}, "
+                                  f"stop={stop!r}, step={step!r}")
+        n = (stop - start) / step
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise SimulationError(f"stop - start = {stop - start:g} s is not a whole number "
+                                  f"of steps of {step:g} s")
+        self.t0, self.h, self.n_steps = float(start), float(step), int(round(n))
+        k = 1 if output_interval is None else output_interval / step
+        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+            raise SimulationError(f"output_interval {output_interval!r} s is not a whole "
+                                  f"multiple of the step {step:g} s")
+        self.record_every = int(round(k))
+        if coupling not in ("gauss-seidel", "jacobi"):
+            raise SimulationError(f"coupling must be 'gauss-seidel' or 'jacobi', got {coupling!r}")
+        self.coupling = coupling
+        if order is not None:
+            if sorted(order) != sorted(names):
+                raise SimulationError(f"order {list(order)} must list every instance once")
+            self.order = list(order)
+        else:
+            self.order = derive_order(names, self.connections,
+                                      _sampled(instances, self.connections))
+        self.record = None if record is None else [tuple(r) for r in record]
+        #: Messages logged by the FMUs: (instance, status, category, message).
+        self.log: list[tuple[str, str, str, str]] = []
+        self._errors: list[tuple[str, str]] = []
+        self._callbacks = None
+        self._interrupted = [False]   # set by the SIGINT handler, read by the step loop
+        #: Source of the step loop compiled for the last run (for inspection).
+        self.loop_source = ""
+
+    # -- logging ------------------------------------------------------------------
+    def _on_log(self, inst: str, status: int, category: str, message: str) -> None:
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.log.append((inst, label, category, message))
+        if status >= 3:
+            self._errors.append((inst, message))
+
+    def _logged(self, inst: str) -> str:
+        msgs = [m for (i, lab, _, m) in self.log if i == inst and lab != "OK"]
+        return ("; FMU log: " + " | ".join(msgs[-5:])) if msgs else ""
+
+    def _raise_logged_errors(self, t: float) -> None:
+        if self._errors:
+            inst, msg = self._errors[0]
+            inst = inst if inst in self._by_name else None
+            var = self._variable_from_log(inst) if inst is not None else None
+            raise SimulationError(f"the FMU reported an error: {msg}", inst, var, t)
+
+    def _fail(self, inst: _Instance, what: str, status: int, t: float,
+              variable: str | None = None) -> None:
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
+        if status == 1:
+            return
+        if status == 4:
+            inst.fatal = True
+        elif status == 3:
+            inst.failed = True
+        if variable is None:
+            variable = self._variable_from_log(inst.name)
+        raise SimulationError(f"{what} returned fmi2{label}{self._logged(inst.name)}",
+                              inst.name, variable, t)
+
+    def _variable_from_log(self, inst: str) -> str | None:
+        known = self._by_name[inst].vars
+        for (i, lab, _, m) in reversed(self.log):
+            if i == inst and lab != "OK":
+                for word in m.replace(":", " ").replace(",", " ").replace("'", " ").split():
+                    if word in known:
+                        return word
+        return None
+
+    # -- set-up ---------------------------------------------------------------------
+    def _var(self, inst: _Instance, name: str):
+        v = inst.vars.get(name)
+        if v is None:
+            raise SimulationError(f"no such variable in {inst.cfg.path.name}", inst.name, name,
+                                  self.t0)
+        return v
+
+    def _instantiate(self, inst: _Instance) -> None:
+        from fmpy.fmi2 import FMU2Slave
+
+        folder, md = extract_fmu(inst.cfg.path)
+        inst.md = md
+        inst.vars = {v.name: v for v in md.modelVariables}
+        try:
+            inst.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                                 modelIdentifier=md.coSimulation.modelIdentifier,
+                                 instanceName=inst.name)
+            inst.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        except Exception as exc:
+            if inst.fmu is not None:
+                try:
+                    inst.fmu.freeLibrary()
+                except Exception:
+                    pass
+                inst.fmu = None
+            raise SimulationError(f"fmi2Instantiate failed: {exc}{self._logged(inst.name)}",
+                                  inst.name, None, self.t0) from None
+        inst.instantiated = True
+
+    def _set_value(self, inst: _Instance, name: str, value: Any) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        v = self._var(inst, name)
+        vr = [v.valueReference]
+        try:
+            if v.type == "Real":
+                inst.fmu.setReal(vr, [float(value)])
+            elif v.type in ("Integer", "Enumeration"):
+                inst.fmu.setInteger(vr, [int(value)])
+            elif v.type == "Boolean":
+                inst.fmu.setBoolean(vr, [bool(value)])
+            elif v.type == "String":
+                inst.fmu.setString(vr, [str(value)])
+            else:
+                raise SimulationError(f"cannot set a {v.type} variable", inst.name, name,
+                                      self.t0)
+        except FMICallException as exc:
+            self._fail(inst, f"setting it to {value!r}: {exc.function}", exc.status,
+                       self.t0, name)
+        except (TypeError, ValueError) as exc:
+            raise SimulationError(f"cannot set it to {value!r}: {exc}", inst.name, name,
+                                  self.t0) from None
+
+    def _call(self, inst: _Instance, what: str, func: Callable, t: float, *args) -> None:
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            func(*args)
+        except FMICallException as exc:
+            self._fail(inst, what, exc.status, t)
+
+    def run(self, progress: Callable[[int], None] | None = None,
+            progress_every: int = 0) -> np.ndarray:
+        """Run from start to stop and return the recorded structured array.
+
+        Parameters
+        ----------
+        progress : callable, optional
+            Called with the number of steps done since the previous call.
+        progress_every : int
+            Steps between progress calls (default: about 1 % of the run).
+
+        Returns
+        -------
+        numpy.ndarray
+            Structured array, field ``time`` first, then ``"inst.var"``.
+
+        Raises
+        ------
+        SimulationError
+            If an FMU fails or produces NaN/inf; see the module notes.
+        KeyboardInterrupt
+            On Ctrl-C (after terminating and freeing every instance).
+        """
+        self.log.clear()
+        self._errors.clear()
+        self._interrupted[0] = False
+        self._callbacks = _callbacks()
+        _ACTIVE.append(self)
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            def on_sigint(signum, frame):
+                if self._interrupted[0]:
+                    raise KeyboardInterrupt
+                self._interrupted[0] = True
+            try:
+                previous = signal.signal(signal.SIGINT, on_sigint)
+            except ValueError:  # pragma: no cover - not in the main interpreter
+                previous = None
+        try:
+            return self._run(progress, progress_every)
+        finally:
+            self._shutdown()
+            _ACTIVE.remove(self)
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+
+    def _shutdown(self) -> None:
+        """Terminate (if initialised) and free every instance; never raises.
+
+        An instance that returned ``fmi2Fatal`` is not called again.
+        """
+        for inst in self.instances:
+            if inst.fmu is None or not inst.instantiated or inst.fatal:
+                continue
+            if inst.initialized and not inst.failed:
+                try:
+                    inst.fmu.terminate()
+                except Exception:
+                    pass
+            try:
+                inst.fmu.freeInstance()
+            except Exception:
+                pass
+            inst.fmu = None
+            inst.instantiated = inst.initialized = False
+        self._callbacks = None
+
+    # -- the run ------------------------------------------------------------------
+    def _run(self, progress, progress_every) -> np.ndarray:
+        t0, h, N, k = self.t0, self.h, self.n_steps, self.record_every
+        t_stop = t0 + N * h
+        for inst in self.instances:
+            self._instantiate(inst)
+        self._raise_logged_errors(t0)
+
+        # sources, evaluated once on the whole grid (n = 0..N)
+        src_values: dict[tuple[str, str], list[float]] = {}
+        t_grid = grid(t0, h, N + 1)
+        for ref, src in self.sources.items():
+            inst = self._by_name[ref[0]]
+            v = self._var(inst, ref[1])
+            if v.type != "Real" or v.causality != "input":
+                raise SimulationError("a source must drive a Real input", ref[0], ref[1], t0)
+            vals = np.asarray(src.values(t_grid), dtype=float)
+            if not np.all(np.isfinite(vals)):
+                bad = int(np.nonzero(~np.isfinite(vals))[0][0])
+                raise SimulationError("the source is not finite", ref[0], ref[1],
+                                      float(t_grid[bad]))
+            src_values[ref] = vals.tolist()
+
+        # parameters and start values, before enterInitializationMode
+        for inst in self.instances:
+            for name, value in inst.cfg.parameters.items():
+                self._set_value(inst, name, value)
+        driven_by_conn = {c.dst for c in self.connections}
+        for ref, vals in src_values.items():
+            if ref not in driven_by_conn:
+                self._set_value(self._by_name[ref[0]], ref[1], vals[0])
+        self._raise_logged_errors(t0)
+        for inst in self.instances:
+            fmu = inst.fmu
+            self._call(inst, "fmi2SetupExperiment", fmu.setupExperiment, t0, None, t0, t_stop)
+            self._call(inst, "fmi2EnterInitializationMode", fmu.enterInitializationMode, t0)
+            inst.initialized = True
+        for inst in self.instances:
+            self._call(inst, "fmi2ExitInitializationMode", inst.fmu.exitInitializationMode, t0)
+        self._raise_logged_errors(t0)
+
+        lay = _Layout(self, src_values)
+        n_rows = N // k + 1
+        data = np.zeros((n_rows, lay.width))
+        for p in lay.plans:  # initial outputs at t0
+            self._get_outputs(p, t0)
+        if progress_every <= 0:
+            progress_every = max(1, N // 100)
+        loop = self._compile(lay, data, src_values)
+        loop(progress, int(progress_every))
+        # final row: outputs at stop; inputs evaluated from them (no step is taken)
+        if N % k == 0:
+            self._fetch_extras(lay.plans, t_stop)
+            for p in lay.plans:
+                p.eval_inputs(N, lay.plans_by_name, src_values)
+            data[N // k, :] = np.frombuffer(lay.state, dtype=np.float64)
+        for inst in self.instances:
+            self._call(inst, "fmi2Terminate", inst.fmu.terminate, t_stop)
+            inst.initialized = False
+        columns = lay.columns
+        dtype = [("time", "f8")] + [(f"{i}.{v}", "f8") for i, v in columns]
+        out = np.empty(n_rows, dtype=dtype)
+        out["time"] = t0 + (np.arange(n_rows) * k) * h
+        for (i, v) in columns:
+            out[f"{i}.{v}"] = data[:, lay.index[(i, v)]]
+        return out
+
+    def _get_outputs(self, p: _Plan, t: float) -> None:
+        if p.n_out:
+            s = p.get_real(p.comp, p.out_vr, p.n_out, p.out_buf)
+            if s:
+                self._fail(p.inst, "fmi2GetReal", s, t)
+            self._check_finite(p, p.out_buf, p.out_names, t)
+
+    def _fetch_extras(self, plans: Sequence[_Plan], t: float) -> None:
+        """Recorded values not fetched every step, read at a recording step."""
+        state = None
+        for p in plans:
+            if p.n_extra_real:
+                s = p.get_real(p.comp, p.extra_real_vr, p.n_extra_real, p.extra_real_buf)
+                if s:
+                    self._fail(p.inst, "fmi2GetReal", s, t)
+                self._check_finite(p, p.extra_real_buf, p.extra_real_names, t)
+            if p.extra_int_slots:
+                s = p.get_int(p.comp, p.extra_int_vr, len(p.extra_int_slots), p.extra_int_buf)
+                if s:
+                    self._fail(p.inst, "fmi2GetInteger", s, t)
+                state = p.layout.state
+                for j, slot in enumerate(p.extra_int_slots):
+                    state[slot] = float(p.extra_int_buf[j])
+            if p.extra_bool_slots:
+                s = p.get_bool(p.comp, p.extra_bool_vr, len(p.extra_bool_slots),
+                               p.extra_bool_buf)
+                if s:
+                    self._fail(p.inst, "fmi2GetBoolean", s, t)
+                state = p.layout.state
+                for j, slot in enumerate(p.extra_bool_slots):
+                    state[slot] = 1.0 if p.extra_bool_buf[j] else 0.0
+
+    def _check_finite(self, p: _Plan, buf, names, t: float) -> None:
+        for j, name in enumerate(names):
+            v = buf[j]
+            if not math.isfinite(v):
+                raise SimulationError(f"output is {v!r}", p.name, name, t)
+
+    # -- the compiled step loop ---------------------------------------------------
+    def _compile(self, lay: _Layout, data: np.ndarray, src_values) -> Callable:
+        """Generate the step loop for this wiring (straight-line code per step).
+
+        The loop is the hot path: 1 kHz control means 10,000 macro steps per
+        simulated 10 s, each a handful of FMI calls. Generating it as Python
+        source with every buffer, value reference and connection unrolled
+        removes the per-step interpretation of the wiring (tuple unpacking,
+        loops over connection lists, attribute lookups). The source is kept in
+        :attr:`loop_source`.
+        """
+        N, k = self.n_steps, self.record_every
+        ns: dict[str, Any] = {
+            "t0": self.t0, "h": self.h, "N": N, "K": k,
+            "memmove": ctypes.memmove, "errors": self._errors, "flag": self._interrupted,
+            "raise_logged": self._raise_logged_errors,
+            "fetch": lambda t: self._fetch_extras(lay.extra_plans, t),
+            "fail": lambda p, what, s, t: self._fail(p.inst, what, s, t),
+            "fail_do": lambda p, s, t: self._fail(
+                p.inst, f"fmi2DoStep(t = {t:.9g} s, h = {self.h:g} s)", s, t),
+            "check": lambda p, t: self._check_finite(p, p.out_buf, p.out_names, t),
+            "data_addr": data.ctypes.data, "state_addr": ctypes.addressof(lay.state),
+            "OUT_BYTES": 8 * lay.out_width, "IN_BYTES": 8 * (lay.width - lay.out_width),
+            "STRIDE": 8 * lay.width, "_data": data, "_state": lay.state,
+        }
+        src_names: dict[tuple[str, str], str] = {}
+        for m, (ref, vals) in enumerate(src_values.items()):
+            src_names[ref] = f"S{m}"
+            ns[f"S{m}"] = vals
+        q_of = {p.name: q for q, p in enumerate(lay.plans)}
+        for q, p in enumerate(lay.plans):
+            ns.update({f"P{q}": p, f"c{q}": p.comp, f"set{q}": p.set_real, f"do{q}": p.do_step,
+                       f"get{q}": p.get_real, f"iv{q}": p.in_vr, f"ib{q}": p.in_buf,
+                       f"ov{q}": p.out_vr, f"ob{q}": p.out_buf})
+
+        def set_inputs(q: int, p: _Plan, ind: str) -> list[str]:
+            out = []
+            for j, name in enumerate(p.in_names):
+                ref = (p.name, name)
+                conn = lay.by_dst.get(ref)
+                terms = []
+                if conn is not None:
+                    src_q = q_of[conn.src[0]]
+                    i = lay.plans[src_q].out_names.index(conn.src[1])
+                    expr = f"ob{src_q}[{i}]"
+                    if conn.factor != 1.0:
+                        expr += f" * {float(conn.factor)!r}"
+                    if conn.offset != 0.0:
+                        expr += f" + {float(conn.offset)!r}"
+                    terms.append(expr)
+                if ref in src_names:
+                    terms.append(f"{src_names[ref]}[n]")
+                out.append(f"{ind}ib{q}[{j}] = {' + '.join(terms)}")
+            if p.n_in:
+                out += [f"{ind}s = set{q}(c{q}, iv{q}, {p.n_in}, ib{q})",
+                        f"{ind}if s:",
+                        f"{ind}    fail(P{q}, 'fmi2SetReal', s, t)"]
+            return out
+
+        def step_and_get(q: int, p: _Plan, ind: str) -> list[str]:
+            out = [f"{ind}s = do{q}(c{q}, t, h, 1)",
+                   f"{ind}if s:",
+                   f"{ind}    fail_do(P{q}, s, t)"]
+            if p.n_out:
+                total = " + ".join(f"ob{q}[{i}]" for i in range(p.n_out))
+                out += [f"{ind}s = get{q}(c{q}, ov{q}, {p.n_out}, ob{q})",
+                        f"{ind}if s:",
+                        f"{ind}    fail(P{q}, 'fmi2GetReal', s, t0 + (n + 1) * h)",
+                        f"{ind}x = {total}",
+                        f"{ind}if x - x != 0.0:",
+                        f"{ind}    check(P{q}, t0 + (n + 1) * h)"]
+            return out
+
+        ind = " " * 8
+        L = ["def _loop(progress, every):",
+             "    n_next = every - 1",
+             "    last = 0",
+             "    rc = 0",
+             "    row = data_addr",
+             "    for n in range(N):",
+             "        t = t0 + n * h"]
+        if k == 1:
+            L += ["        rec = True"]
+        else:
+            L += ["        rec = rc == 0",
+                  "        if rec:",
+                  "            rc = K",
+                  "        rc -= 1"]
+        L += ["        if rec:"]
+        if lay.extra_plans:
+            L += ["            fetch(t)"]
+        L += ["            memmove(row, state_addr, OUT_BYTES)"]
+        order = [(q_of[name], self._by_name[name]) for name in self.order]
+        if self.coupling == "jacobi":
+            for q, _ in order:
+                L += set_inputs(q, lay.plans[q], ind)
+            for q, _ in order:
+                L += step_and_get(q, lay.plans[q], ind)
+        else:
+            for q, _ in order:
+                L += set_inputs(q, lay.plans[q], ind)
+                L += step_and_get(q, lay.plans[q], ind)
+        L += ["        if rec:",
+              "            memmove(row + OUT_BYTES, state_addr + OUT_BYTES, IN_BYTES)",
+              "            row += STRIDE",
+              "        if errors:",
+              "            raise_logged(t)",
+              "        if flag[0]:",
+              "            raise KeyboardInterrupt",
+              "        if n >= n_next:",
+              "            if progress is not None:",
+              "                progress(n + 1 - last)",
+              "            last = n + 1",
+              "            n_next += every",
+              "    if progress is not None and N > last:",
+              "        progress(N - last)"]
+        self.loop_source = "\n".join(L) + "\n"
+        exec(compile(self.loop_source, "<sea_fmu.cosim.master step loop>", "exec"), ns)
+        return ns["_loop"]
+
+
+class _Plan:
+    """Buffers, value references and wiring of one instance for the step loop."""
+
+    def __init__(self, inst: _Instance, layout: _Layout):
+        self.inst = inst
+        self.name = inst.name
+        self.layout = layout
+        fmu = inst.fmu
+        self.comp = fmu.component
+        self.set_real = fmu._functions["fmi2SetReal"]
+        self.get_real = fmu._functions["fmi2GetReal"]
+        self.get_int = fmu._functions["fmi2GetInteger"]
+        self.get_bool = fmu._functions["fmi2GetBoolean"]
+        self.do_step = fmu._functions["fmi2DoStep"]
+
+    def vrs(self, names: Sequence[str]):
+        from fmpy.fmi2 import fmi2ValueReference
+
+        v = self.inst.vars
+        return (fmi2ValueReference * max(1, len(names)))(*[v[n].valueReference for n in names])
+
+    def eval_inputs(self, n: int, plans: dict[str, _Plan], src_values) -> None:
+        """Inputs from the current outputs and the sources at step ``n`` (no setReal)."""
+        by_dst = self.layout.by_dst
+        for j, name in enumerate(self.in_names):
+            ref = (self.name, name)
+            c = by_dst.get(ref)
+            value = 0.0
+            if c is not None:
+                src = plans[c.src[0]]
+                value = src.out_buf[src.out_names.index(c.src[1])] * c.factor + c.offset
+            if ref in src_values:
+                value = value + src_values[ref][n] if c is not None else src_values[ref][n]
+            self.in_buf[j] = value
+
+
+class _Layout:
+    """All values the loop moves, in one contiguous ``state`` array of doubles.
+
+    ``state = [every-step outputs of each instance | recorded extras | driven
+    inputs of each instance]``. The FMUs' getReal writes straight into views of
+    it and setReal reads from views of it, so recording a row is two memmoves
+    (outputs before the step, inputs after they are set).
+    """
+
+    def __init__(self, master: Master, src_values):
+        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real
+
+        self.by_dst = {c.dst: c for c in master.connections}
+        insts = master.instances
+        conn_out: dict[str, list[str]] = {i.name: [] for i in insts}
+        for c in master.connections:
+            v = master._var(master._by_name[c.src[0]], c.src[1])
+            if v.type != "Real" or v.causality != "output":
+                raise SimulationError("a connection must start at a Real output", c.src[0],
+                                      c.src[1], master.t0)
+            dv = master._var(master._by_name[c.dst[0]], c.dst[1])
+            if dv.type != "Real" or dv.causality != "input":
+                raise SimulationError("a connection must end at a Real input", c.dst[0],
+                                      c.dst[1], master.t0)
+            if c.src[1] not in conn_out[c.src[0]]:
+                conn_out[c.src[0]].append(c.src[1])
+        if master.record is None:
+            columns = [(i.name, v.name) for i in insts for v in i.md.modelVariables
+                       if v.causality == "output"]
+        else:
+            columns = list(master.record)
+        rec_by: dict[str, list[str]] = {i.name: [] for i in insts}
+        for inst_name, var in columns:
+            v = master._var(master._by_name[inst_name], var)
+            if v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+                raise SimulationError(f"cannot record a {v.type} variable", inst_name, var,
+                                      master.t0)
+            rec_by[inst_name].append(var)
+        driven: dict[str, list[str]] = {i.name: [] for i in insts}
+        for ref in list(self.by_dst) + list(src_values):
+            if ref[1] not in driven[ref[0]]:
+                driven[ref[0]].append(ref[1])
+
+        every: dict[str, list[str]] = {}
+        extras: dict[str, list[str]] = {}
+        for inst in insts:
+            names = list(conn_out[inst.name])
+            for n in rec_by[inst.name]:
+                v = inst.vars[n]
+                if (master.record_every == 1 and v.type == "Real" and v.causality == "output"
+                        and n not in names):
+                    names.append(n)
+            every[inst.name] = names
+            ex = [n for n in rec_by[inst.name] if n not in names and n not in driven[inst.name]]
+            # Real extras first (one view for fmi2GetReal), then Integer and Boolean slots
+            rank = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
+            extras[inst.name] = sorted(ex, key=lambda n, i=inst: rank[i.vars[n].type])
+        # offsets in the state array
+        self.index: dict[tuple[str, str], int] = {}
+        pos = 0
+        for inst in insts:
+            for n in every[inst.name]:
+                self.index[(inst.name, n)] = pos
+                pos += 1
+        for inst in insts:
+            for n in extras[inst.name]:
+                self.index[(inst.name, n)] = pos
+                pos += 1
+        self.out_width = pos
+        for inst in insts:
+            for n in driven[inst.name]:
+                self.index[(inst.name, n)] = pos
+                pos += 1
+        self.width = max(pos, 1)
+        self.state = (fmi2Real * self.width)()
+
+        def view(names, inst_name):
+            if not names:
+                return (fmi2Real * 1)()
+            first = self.index[(inst_name, names[0])]
+            return (fmi2Real * len(names)).from_buffer(self.state, 8 * first)
+
+        self.plans_by_name: dict[str, _Plan] = {}
+        for inst in insts:
+            p = _Plan(inst, self)
+            p.out_names = every[inst.name]
+            p.n_out = len(p.out_names)
+            p.out_vr = p.vrs(p.out_names)
+            p.out_buf = view(p.out_names, inst.name)
+            p.in_names = driven[inst.name]
+            p.n_in = len(p.in_names)
+            p.in_vr = p.vrs(p.in_names)
+            p.in_buf = view(p.in_names, inst.name)
+            for j, name in enumerate(p.in_names):  # start values until the first step
+                start = inst.vars[name].start
+                try:
+                    p.in_buf[j] = float(start) if start is not None else 0.0
+                except (TypeError, ValueError):
+                    p.in_buf[j] = 0.0
+            ex = extras[inst.name]
+            real = [n for n in ex if inst.vars[n].type == "Real"]
+            ints = [n for n in ex if inst.vars[n].type in ("Integer", "Enumeration")]
+            bools = [n for n in ex if inst.vars[n].type == "Boolean"]
+            p.extra_real_names = real
+            p.n_extra_real = len(real)
+            p.extra_real_vr = p.vrs(real)
+            p.extra_real_buf = view(real, inst.name)
+            p.extra_int_vr = p.vrs(ints)
+            p.extra_int_buf = (fmi2Integer * max(1, len(ints)))()
+            p.extra_int_slots = [self.index[(inst.name, n)] for n in ints]
+            p.extra_bool_vr = p.vrs(bools)
+            p.extra_bool_buf = (fmi2Boolean * max(1, len(bools)))()
+            p.extra_bool_slots = [self.index[(inst.name, n)] for n in bools]
+            p.n_extra = len(ex)
+            self.plans_by_name[inst.name] = p
+        self.plans = [self.plans_by_name[i.name] for i in insts]
+        self.extra_plans = [p for p in self.plans if p.n_extra]
+        self.columns = columns

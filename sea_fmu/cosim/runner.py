@@ -1,0 +1,814 @@
+"""Run a scenario: every variant through the master, metrics, CSV/JSON/PNG results.
+
+:func:`run` is the Python API behind ``sea-fmu run``::
+
+    >>> from sea_fmu.cosim.runner import run                          # doctest: +SKIP
+    >>> res = run("scenarios/load_fixed_sine.yaml", stop_time=2.0)  # doctest: +SKIP
+    >>> res["two_dof"].metrics["tracking"]["rms_error"]         # doctest: +SKIP
+    >>> res["two_dof"].data["plant.tau_L"]                      # doctest: +SKIP
+
+Results (design.md section 5), in ``out_dir`` (default ``results/<name>/``):
+
+* ``<variant>.csv`` — first column ``time`` [s], then ``<instance>.<variable>``;
+  numbers are written as the shortest text that reads back to the same float
+  (Python ``repr``), the time rounded to 12 decimals; the same scenario and
+  seeds give byte-identical files;
+* ``units.json`` — column name -> unit (from the FMUs' model descriptions);
+* ``metrics.json`` — per variant: its parameter overrides and every metric;
+* PNG plots, chosen by the metrics: tracking/command/error for ``tracking``,
+  a Bode plot of the estimate against the theoretical ``G1`` for ``frf``,
+  torque against handle angle for ``stiffness`` and the signal with its extrema
+  for ``damping``.
+
+Files are written into a temporary folder beside ``out_dir`` and moved into it
+one by one with :func:`os.replace` only after every variant has run, so a run
+that fails or is interrupted leaves no file that looks like a result.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sea_fmu import __version__
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.cosim import metrics
+from sea_fmu.cosim.jsonsafe import jsonable
+from sea_fmu.cosim.master import Connection, InstanceConfig, Master
+from sea_fmu.cosim.realtime import Pacer, paced_gc
+from sea_fmu.cosim.scenario import (
+    DampingMetric,
+    FrfMetric,
+    ModelInfo,
+    NoiseMetric,
+    Scenario,
+    ScenarioError,
+    StiffnessMetric,
+    TrackingMetric,
+    Variant,
+    load_scenario,
+    split_ref,
+    validate_against_fmus,
+)
+
+__all__ = ["RunResult", "VariantResult", "run", "effective_parameters", "compute_metrics",
+           "write_csv", "write_plots", "units_of", "build_master"]
+
+
+@dataclass
+class VariantResult:
+    """One variant's run.
+
+    Attributes
+    ----------
+    name : str
+        Variant name (the CSV's stem).
+    overrides : dict
+        ``"inst.param" -> value`` applied in this run.
+    data : numpy.ndarray
+        Structured array, ``time`` first, then ``"inst.var"``.
+    metrics : dict
+        Metric name -> figures (JSON-ready; a metric that could not be computed
+        holds ``{"error": reason}``).
+    extras : dict
+        Metric name -> arrays for plots (FRF estimates, theory curves, fits).
+    messages : list of tuple
+        ``(instance, status, message)`` of every non-OK message the FMUs logged.
+    """
+
+    name: str
+    overrides: dict[str, Any]
+    data: np.ndarray
+    metrics: dict[str, Any] = field(default_factory=dict)
+    extras: dict[str, Any] = field(default_factory=dict)
+    messages: list[tuple[str, str, str]] = field(default_factory=list)
+
+
+@dataclass
+class RunResult:
+    """All variants of a scenario run.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as run (``stop_time`` applied).
+    variants : dict
+        Variant name -> :class:`VariantResult`, in run order.
+    out_dir : Path or None
+        Where the files went (``None`` if not written).
+    files : list of Path
+        The files written.
+    units : dict
+        Column -> unit.
+    """
+
+    scenario: Scenario
+    variants: dict[str, VariantResult]
+    out_dir: Path | None = None
+    files: list[Path] = field(default_factory=list)
+    units: dict[str, str] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> VariantResult:
+        return self.variants[name]
+
+    @property
+    def metrics(self) -> dict[str, dict[str, Any]]:
+        """Variant name -> metrics."""
+        return {n: v.metrics for n, v in self.variants.items()}
+
+    def metrics_document(self) -> dict[str, Any]:
+        """The content of ``metrics.json``."""
+        sc = self.scenario
+        return _jsonable({
+            "scenario": sc.name,
+            "description": sc.description.strip(),
+            "sea_fmu_version": __version__,
+            "time": {"start": sc.time.start, "stop": sc.time.stop, "step": sc.time.step,
+                     "output_interval": sc.time.output_interval or sc.time.step},
+            "coupling": sc.coupling.method,
+            "variants": {n: {"overrides": v.overrides, "metrics": v.metrics}
+                         for n, v in self.variants.items()},
+        })
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _jsonable(x: Any) -> Any:
+    """metrics.json convention: non-finite figures become ``null``."""
+    return jsonable(x, nonfinite=lambda v: None)
+
+
+def _start_value(v) -> Any:
+    """A ScalarVariable's start value as a Python value of its type."""
+    s = v.start
+    if s is None:
+        return None
+    try:
+        if v.type == "Real":
+            return float(s)
+        if v.type in ("Integer", "Enumeration"):
+            return int(s)
+        if v.type == "Boolean":
+            return s if isinstance(s, bool) else str(s).lower() in ("true", "1")
+    except (TypeError, ValueError):
+        return None
+    return s
+
+
+def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], variant: Variant,
+                         instance: str) -> dict[str, Any]:
+    """Every parameter of ``instance`` as this variant runs it.
+
+    FMU start values, overlaid with the instance's ``parameters``, overlaid with
+    the variant's overrides.
+    """
+    out = {name: _start_value(v) for name, v in infos[instance].variables.items()
+           if v.causality == "parameter"}
+    out.update(scenario.instances[instance].parameters)
+    for (inst, name), value in variant.overrides.items():
+        if inst == instance:
+            out[name] = value
+    return out
+
+
+def units_of(info: ModelInfo, name: str) -> str:
+    """Unit of a variable: its ``unit`` attribute, else the ``[...]`` ending its description."""
+    v = info.variables.get(name)
+    if v is None:
+        return ""
+    unit = getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None), "unit", None)
+    if unit:
+        return str(unit)
+    desc = (v.description or "").rstrip()
+    if desc.endswith("]") and "[" in desc:
+        return desc[desc.rindex("[") + 1:-1]
+    return ""
+
+
+def _record_list(sc: Scenario, infos: dict[str, ModelInfo]) -> list[tuple[str, str]]:
+    if sc.record is not None:
+        rec = [split_ref(r) for r in sc.record]
+    else:
+        rec = [(n, name) for n in sc.instances for name in infos[n].outputs()]
+    for r in sc.metric_refs():
+        ref = split_ref(r)
+        if ref not in rec:
+            rec.append(ref)
+    return rec
+
+
+def build_master(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) -> Master:
+    """The :class:`~sea_fmu.cosim.master.Master` for one variant of a validated scenario."""
+    instances = [InstanceConfig(n, infos[n].path, effective_overrides(sc, variant, n))
+                 for n in sc.instances]
+    connections = [Connection(split_ref(c.from_), split_ref(c.to), c.factor, c.offset)
+                   for c in sc.connections]
+    t = sc.time
+    return Master(instances, connections, sc.sources_built(), _record_list(sc, infos),
+                  t.start, t.stop, t.step, t.output_interval, sc.coupling.method,
+                  sc.coupling.order)
+
+
+def effective_overrides(sc: Scenario, variant: Variant, instance: str) -> dict[str, Any]:
+    """The values the master sets on ``instance``: its parameters plus the variant's."""
+    params = dict(sc.instances[instance].parameters)
+    for (inst, name), value in variant.overrides.items():
+        if inst == instance:
+            params[name] = value
+    return params
+
+
+# ----------------------------------------------------------------------------- metrics
+
+
+def _theory_design(params: dict[str, Any]):
+    """The torque design a SeaController with these parameters synthesises."""
+    from sea_fmu.core.controller import ControllerConfig
+    from sea_fmu.core.synthesis import design
+
+    cfg = ControllerConfig.from_values(params)
+    return design(cfg.structure, cfg.sea, cfg.weights, cfg.gains)
+
+
+def _window(data: np.ndarray, m) -> np.ndarray:
+    mask = metrics.select(data["time"], m.after, m.until)
+    if not np.any(mask):
+        t = data["time"]
+        raise metrics.MetricError(f"no samples in the window [{m.after}, {m.until}] "
+                                  f"(the run covers {t[0]:g} to {t[-1]:g} s)")
+    return mask
+
+
+def compute_metrics(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant,
+                    data: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Compute the scenario's metrics on one variant's recorded data.
+
+    Returns
+    -------
+    figures : dict
+        Metric name -> JSON-ready figures (``{"error": ...}`` if not computable).
+    extras : dict
+        Metric name -> arrays for the plots.
+    """
+    figures: dict[str, Any] = {}
+    extras: dict[str, Any] = {}
+    for name, m in zip(sc.metric_names(), sc.metrics, strict=True):
+        try:
+            figures[name], extras[name] = _one_metric(sc, infos, variant, data, m)
+        except (metrics.MetricError, SeaFmuError, ValueError, KeyError) as exc:
+            figures[name] = {"kind": m.kind, "error": str(exc)}
+            extras[name] = None
+    return figures, extras
+
+
+def _one_metric(sc, infos, variant, data, m) -> tuple[dict, Any]:
+    w = _window(data, m)
+    t = data["time"][w]
+    if isinstance(m, TrackingMetric):
+        f = metrics.tracking(data[m.reference][w], data[m.output][w])
+        out = {"kind": "tracking", "reference": m.reference, "output": m.output, **f.as_dict()}
+        if m.command:
+            cmd = data[m.command][w]
+            out["command_rms"] = float(np.sqrt(np.mean(cmd * cmd)))
+            out["command_max_abs"] = float(np.max(np.abs(cmd)))
+        return out, {"t": t}
+    if isinstance(m, NoiseMetric):
+        ref = data[m.reference][w] if m.reference else None
+        return {"kind": "noise", "signal": m.signal, "reference": m.reference,
+                "frequency_removed_hz": m.frequency,
+                "std": metrics.noise(data[m.signal][w], ref, t, m.frequency)}, None
+    if isinstance(m, FrfMetric):
+        est = metrics.frf_estimate(t, data[m.input][w], data[m.output][w], m.f_min, m.f_max,
+                                   m.method, m.nperseg)
+        f_b, ph_b, ref = metrics.frf_bandwidth(est.f, est.H, m.reference_gain)
+        out = {"kind": "frf", "input": m.input, "output": m.output, "method": est.method,
+               "band_hz": [float(est.f[0]), float(est.f[-1])], "n_bins": int(est.f.size),
+               "reference_gain": ref, "bandwidth_hz": f_b, "phase_at_bandwidth_deg": ph_b}
+        if math.isnan(f_b):
+            out["note"] = (f"|H| stays above -3 dB up to {est.f[-1]:.3g} Hz: the bandwidth "
+                           f"lies beyond the excited band and is not extrapolated")
+        extra = {"estimate": est, "theory": None}
+        if m.theory:
+            from sea_fmu.analysis.loop import bandwidth
+
+            des = _theory_design(effective_parameters(sc, infos, variant, m.theory))
+            wb, phb = bandwidth(des.G1)
+            Hth = des.G1(2j * np.pi * est.f)
+            err_db = 20 * np.log10(np.abs(est.H) / np.abs(Hth))
+            err_ph = np.degrees(np.angle(est.H / Hth))
+            out["theory"] = {"transfer": "G1", "bandwidth_hz": wb / (2 * np.pi),
+                             "phase_at_bandwidth_deg": phb,
+                             "max_gain_error_db": float(np.max(np.abs(err_db))),
+                             "max_phase_error_deg": float(np.max(np.abs(err_ph)))}
+            extra["theory"] = des.G1
+        return out, extra
+    if isinstance(m, StiffnessMetric):
+        phi, tau = data[m.angle][w], data[m.torque][w]
+        fit = metrics.rendered_stiffness(phi, tau)
+        out = {"kind": "stiffness", "torque": m.torque, "angle": m.angle, **fit.as_dict()}
+        target = m.target
+        if isinstance(target, str):
+            inst, par = split_ref(target)
+            target = effective_parameters(sc, infos, variant, inst)[par]
+        if target is not None:
+            out["target"] = float(target)
+            out["ratio"] = fit.K / float(target) if target else math.nan
+        if m.theory:
+            out["theory"] = _stiffness_theory(sc, infos, variant, m, phi, t)
+        return out, {"phi": phi, "tau": tau, "fit": fit, "target": out.get("target")}
+    if isinstance(m, DampingMetric):
+        x = data[m.signal][w]
+        d = metrics.decay(t, x, threshold=m.threshold)
+        out = {"kind": "damping", "signal": m.signal, **d.as_dict()}
+        if math.isnan(d.damping_ratio):
+            out["note"] = (f"no second swing above {m.threshold:g} of the first: no decaying "
+                           f"oscillation (damping ratio at least {d.damping_ratio_min:.2f})")
+        return out, {"t": t, "x": x, "decay": d}
+    raise metrics.MetricError(f"unknown metric kind {m.kind!r}")  # pragma: no cover
+
+
+def _stiffness_theory(sc, infos, variant, m, phi, t) -> dict[str, Any]:
+    """``Re Z(jw)`` at the dominant frequency of the angle (sea_fmu.core.impedance)."""
+    from sea_fmu.core import impedance
+
+    params = effective_parameters(sc, infos, variant, m.theory)
+    des = _theory_design(params)
+    h = float(np.median(np.diff(t)))
+    spec = np.abs(np.fft.rfft(phi - np.mean(phi)))
+    f = np.fft.rfftfreq(phi.size, h)
+    f_motion = float(f[1 + int(np.argmax(spec[1:]))]) if phi.size > 2 else math.nan
+    C_L = None
+    if params.get("compensator", True):
+        C_L = impedance.compensator(des, params.get("compensator_kind", 0), params["I_d"],
+                                    params.get("compensator_cutoff_hz", 50.0))
+    K = impedance.rendered_stiffness(des, params["I_d"], C_L, f_motion, params.get("B_d", 0.0))
+    return {"K": K, "frequency_hz": f_motion, "formula": "Re Z(j 2 pi f), sea_fmu.core.impedance"}
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def write_csv(path: Path, data: np.ndarray) -> None:
+    """Write a structured array as CSV (header line, ``repr`` numbers, time to 12 decimals)."""
+    names = data.dtype.names
+    cols = [data[n].tolist() for n in names]
+    cols[0] = [round(x, 12) + 0.0 for x in cols[0]]
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(",".join(names) + "\n")
+        for row in zip(*cols, strict=True):
+            fh.write(",".join(map(repr, row)) + "\n")
+
+
+def _write_json(path: Path, doc: Any) -> None:
+    with open(path, "w", encoding="utf-8", newline="\n") as fh:
+        json.dump(doc, fh, indent=2, allow_nan=False)
+        fh.write("\n")
+
+
+class OutputError(SeaFmuError, ValueError):
+    """The results folder cannot be written (checked before anything is run)."""
+
+
+def check_writable(out_dir: Path) -> None:
+    """Raise :class:`OutputError` unless files can be created beside ``out_dir``.
+
+    Results are written into a temporary folder next to ``out_dir`` and moved in,
+    so that is where the check creates (and removes) one.
+    """
+    parent = Path(out_dir).resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=f".{Path(out_dir).name}.probe-", dir=parent))
+        if Path(out_dir).exists() and not (Path(out_dir).is_dir()
+                                           and os.access(out_dir, os.W_OK)):
+            raise OSError(f"{out_dir} is not a writable folder")
+    except OSError as exc:
+        raise OutputError(f"cannot write results to {out_dir}: "
+                          f"{exc.strerror or exc}") from None
+
+
+def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    done = []
+    for name in names:
+        os.replace(tmp / name, out_dir / name)
+        done.append(out_dir / name)
+    return done
+
+
+# ----------------------------------------------------------------------------- run
+
+
+def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = None,
+        stop_time: float | None = None, plots: bool = True, progress: bool = True,
+        variants: list[str] | None = None, write: bool = True,
+        native: bool = False, realtime: bool = False, overrun_budget: int = 10) -> RunResult:
+    """Run every variant of a scenario and write its results.
+
+    Parameters
+    ----------
+    scenario_or_path : Scenario or path
+        A scenario from :func:`~sea_fmu.cosim.scenario.load_scenario`, or its file.
+    out_dir : path, optional
+        Results folder (default ``results/<scenario name>/``).
+    stop_time : float, optional
+        Override the scenario's stop time [s].
+    plots : bool
+        Write PNG plots.
+    progress : bool
+        Show a progress bar on stderr (only when it is a terminal).
+    variants : list of str, optional
+        Run only these variants (by name).
+    write : bool
+        Write the files (``False``: return the results only).
+    native : bool
+        Use the native C builds of the built-in FMUs (as ``native: true`` on
+        every built-in instance).
+    realtime : bool
+        Pace the steps to the wall clock (:class:`sea_fmu.cosim.realtime.Pacer`); the
+        lateness figures go into each variant's metrics as ``realtime``.
+    overrun_budget : int
+        With ``realtime``: overruns allowed before the run fails with
+        :class:`~sea_fmu.cosim.realtime.RealtimeError`.
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    ScenarioError
+        If the scenario is invalid (every problem listed).
+    SimulationError
+        If a run fails; no result file is written then.
+    KeyboardInterrupt
+        On Ctrl-C; no result file is written then.
+    """
+    sc = scenario_or_path if isinstance(scenario_or_path, Scenario) \
+        else load_scenario(scenario_or_path)
+    if stop_time is not None:
+        sc = sc.with_stop(float(stop_time))
+    if native:
+        sc = sc.with_native()
+    target = Path(out_dir) if out_dir is not None else Path("results") / sc.name
+    if write:
+        check_writable(target)
+    infos = validate_against_fmus(sc)
+    runs = sc.expand_variants()
+    if variants:
+        known = [v.name for v in runs]
+        unknown = [v for v in variants if v not in known]
+        if unknown:
+            raise ScenarioError([f"{sc.where(('variants',))}: --variant: unknown variant "
+                                 f"{', '.join(map(repr, unknown))}; known: {', '.join(known)}"])
+        runs = [v for v in runs if v.name in variants]
+    results: dict[str, VariantResult] = {}
+    bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)
+    try:
+        for variant in runs:
+            if bar is not None:
+                bar.set_description(variant.name)
+            master = build_master(sc, infos, variant)
+            if realtime:
+                pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget)
+
+                def tick(n, pacer=pacer):
+                    pacer(n)
+                    if bar is not None:
+                        bar.update(n)
+                with paced_gc():
+                    data = master.run(progress=tick, progress_every=1)
+            else:
+                data = master.run(progress=bar.update if bar is not None else None)
+            figures, extras = compute_metrics(sc, infos, variant, data)
+            if realtime:
+                figures["realtime"] = {"kind": "realtime", **pacer.stats()}
+            overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
+            messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
+            results[variant.name] = VariantResult(variant.name, overrides, data, figures,
+                                                  extras, messages)
+    finally:
+        if bar is not None:
+            bar.close()
+    units = {"time": "s"}
+    for n in next(iter(results.values())).data.dtype.names[1:]:
+        inst, var = split_ref(n)
+        units[n] = units_of(infos[inst], var)
+    res = RunResult(sc, results, None, [], units)
+    if write:
+        _write_all(res, target, plots)
+    return res
+
+
+def _progress_bar(enabled: bool, total: int):
+    if not enabled or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", unit_scale=True, file=sys.stderr, leave=False,
+                dynamic_ncols=True)
+
+
+def _write_all(res: RunResult, out_dir: Path, plots: bool) -> None:
+    parent = out_dir.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=parent))
+    try:
+        names = []
+        for v in res.variants.values():
+            write_csv(tmp / f"{v.name}.csv", v.data)
+            names.append(f"{v.name}.csv")
+        _write_json(tmp / "units.json", res.units)
+        names.append("units.json")
+        if plots:
+            names += write_plots(res, tmp)
+        _write_json(tmp / "metrics.json", res.metrics_document())
+        names.append("metrics.json")
+        res.files = _commit(tmp, out_dir, names)
+        res.out_dir = out_dir
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------- plots
+
+
+def _figure(nrows: int = 1, ncols: int = 1, height: float = 2.6, width: float = 8.0,
+            sharex: bool = True):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    return fig, axes
+
+
+def _label(res: RunResult, ref: str) -> str:
+    unit = res.units.get(ref, "")
+    return f"{ref} [{unit}]" if unit else ref
+
+
+def write_plots(res: RunResult, folder: Path) -> list[str]:
+    """Write the PNG plots the scenario's metrics call for; return the file names.
+
+    * ``tracking``: ``<variant>_<metric>.png`` — reference and output, command,
+      error against time;
+    * ``frf``: ``<variant>_<metric>.png`` — Bode plot of the estimate and of the
+      theoretical ``G1``, with the -3 dB level and both bandwidths;
+    * ``stiffness``: ``<metric>.png`` — torque against angle for every variant,
+      with the least-squares line and the target;
+    * ``damping``: ``<variant>_<metric>.png`` — the signal after the pulse with
+      the extrema used.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    names: list[str] = []
+    sc = res.scenario
+    for name, m in zip(sc.metric_names(), sc.metrics, strict=True):
+        if isinstance(m, StiffnessMetric):
+            fname = f"{name}.png"
+            if _plot_stiffness(res, name, m, folder / fname):
+                names.append(fname)
+            continue
+        for v in res.variants.values():
+            extra = v.extras.get(name)
+            if extra is None and not isinstance(m, TrackingMetric):
+                continue  # nothing to draw without the metric's result
+            fname = f"{v.name}_{name}.png"
+            path = folder / fname
+            if isinstance(m, TrackingMetric):
+                _plot_tracking(res, v, name, m, path)
+            elif isinstance(m, FrfMetric):
+                _plot_bode(res, v, name, m, extra, path)
+            elif isinstance(m, DampingMetric):
+                _plot_damping(res, v, name, m, extra, path)
+            else:
+                continue
+            names.append(fname)
+    return names
+
+
+def _plot_tracking(res, v, name, m, path):
+    d = v.data
+    t = d["time"]
+    rows = 3 if m.command else 2
+    fig, ax = _figure(rows)
+    ax[0, 0].plot(t, d[m.reference], lw=1.0, label=m.reference)
+    ax[0, 0].plot(t, d[m.output], lw=1.0, label=m.output)
+    ax[0, 0].set_ylabel(res.units.get(m.output, ""))
+    ax[0, 0].legend(loc="upper right", fontsize=8)
+    f = v.metrics.get(name, {})
+    title = f"{res.scenario.name} / {v.name}: tracking"
+    if "rms_error" in f:
+        title += f" (RMS error {f['rms_error']:.3g}, max {f['max_error']:.3g})"
+    ax[0, 0].set_title(title, fontsize=10)
+    if m.command:
+        ax[1, 0].plot(t, d[m.command], lw=0.8, color="tab:green")
+        ax[1, 0].set_ylabel(_label(res, m.command), fontsize=8)
+    e = d[m.reference] - d[m.output]
+    ax[-1, 0].plot(t, e, lw=0.8, color="tab:red")
+    ax[-1, 0].set_ylabel(f"error [{res.units.get(m.output, '')}]", fontsize=8)
+    ax[-1, 0].set_xlabel("time [s]")
+    for a in ax[:, 0]:
+        a.grid(True, alpha=0.3)
+        if m.after is not None:
+            a.axvline(m.after, color="0.6", lw=0.8, ls=":")
+    fig.savefig(path, dpi=110)
+
+
+def _plot_bode(res, v, name, m, extra, path):
+    est = extra["estimate"]
+    G1 = extra["theory"]
+    f = v.metrics[name]
+    fig, ax = _figure(2, height=3.0)
+    ax[0, 0].semilogx(est.f, est.magnitude_db, ".", ms=3, label="estimate (co-simulation)")
+    ax[1, 0].semilogx(est.f, est.phase_deg, ".", ms=3)
+    if G1 is not None:
+        ff = np.logspace(np.log10(max(est.f[0], 1e-2)), np.log10(est.f[-1]), 400)
+        H = G1(2j * np.pi * ff)
+        ax[0, 0].semilogx(ff, 20 * np.log10(np.abs(H)), "-", lw=1.2, label="theory G1")
+        ax[1, 0].semilogx(ff, np.degrees(np.unwrap(np.angle(H))), "-", lw=1.2)
+    level = 20 * np.log10(f["reference_gain"] / math.sqrt(2))
+    ax[0, 0].axhline(level, color="0.5", ls="--", lw=0.8, label="-3 dB")
+    if f.get("bandwidth_hz") is not None and not math.isnan(f["bandwidth_hz"]):
+        for a in ax[:, 0]:
+            a.axvline(f["bandwidth_hz"], color="tab:blue", ls=":", lw=0.9)
+    th = f.get("theory") or {}
+    if th.get("bandwidth_hz") is not None and th["bandwidth_hz"] <= est.f[-1]:
+        for a in ax[:, 0]:
+            a.axvline(th["bandwidth_hz"], color="tab:orange", ls=":", lw=0.9)
+    bw = f.get("bandwidth_hz")
+    title = f"{res.scenario.name} / {v.name}: {m.output} / {m.input}"
+    title += (f", -3 dB at {bw:.3g} Hz, phase {f['phase_at_bandwidth_deg']:.0f} deg"
+              if bw is not None and not math.isnan(bw) else ", -3 dB not reached in band")
+    ax[0, 0].set_title(title, fontsize=10)
+    ax[0, 0].set_ylabel("magnitude [dB]")
+    ax[1, 0].set_ylabel("phase [deg]")
+    ax[1, 0].set_xlabel("frequency [Hz]")
+    ax[0, 0].legend(loc="lower left", fontsize=8)
+    for a in ax[:, 0]:
+        a.grid(True, which="both", alpha=0.3)
+    fig.savefig(path, dpi=110)
+
+
+def _plot_stiffness(res, name, m, path) -> bool:
+    items = []
+    for v in res.variants.values():
+        e = v.extras.get(name)
+        if e is None:  # the metric failed (e.g. an empty window): draw the raw data
+            e = {"phi": v.data[m.angle], "tau": v.data[m.torque], "fit": None, "target": None}
+        items.append((v, e))
+    if not items:
+        return False
+    ncols = min(4, len(items))
+    nrows = math.ceil(len(items) / ncols)
+    fig, ax = _figure(nrows, ncols, height=2.6, width=3.0 * ncols, sharex=False)
+    for k, (v, e) in enumerate(items):
+        a = ax[k // ncols, k % ncols]
+        phi, tau = e["phi"], e["tau"]
+        a.plot(phi, tau, lw=0.6, color="tab:blue")
+        xs = np.array([phi.min(), phi.max()])
+        if e["fit"] is not None:
+            a.plot(xs, -e["fit"].K * xs + e["fit"].intercept, color="tab:red", lw=1.0,
+                   label=f"fit K = {e['fit'].K:.4g}")
+        if e["target"] is not None:
+            a.plot(xs, -e["target"] * xs, color="0.3", ls="--", lw=1.0,
+                   label=f"target {e['target']:.4g}")
+        a.set_title(v.name, fontsize=9)
+        if e["fit"] is not None or e["target"] is not None:
+            a.legend(fontsize=7, loc="upper right")
+        a.grid(True, alpha=0.3)
+        a.set_xlabel(_label(res, m.angle), fontsize=8)
+        a.set_ylabel(_label(res, m.torque), fontsize=8)
+    for k in range(len(items), nrows * ncols):
+        ax[k // ncols, k % ncols].set_visible(False)
+    fig.suptitle(f"{res.scenario.name}: rendered stiffness [N.m/rad]", fontsize=10)
+    fig.savefig(path, dpi=100)
+    return True
+
+
+def _plot_damping(res, v, name, m, extra, path):
+    t, x = extra["t"], extra["x"]
+    f = v.metrics[name]
+    fig, ax = _figure(1, height=3.2)
+    a = ax[0, 0]
+    d = v.data
+    a.plot(d["time"], d[m.signal], lw=0.9, color="0.6", label=m.signal)
+    a.plot(t, x, lw=1.1, color="tab:blue", label="analysed")
+    dec = extra["decay"]
+    a.plot(dec.extrema_t, dec.extrema_x, "o", ms=4, mfc="none", color="tab:red",
+           label="extrema used")
+    title = f"{res.scenario.name} / {v.name}: {m.signal}"
+    if f.get("damping_ratio") is not None and not math.isnan(f["damping_ratio"]):
+        title += (f": decay ratio {f['decay_ratio']:.3g}/period, zeta {f['damping_ratio']:.3g},"
+                  f" {f['frequency_hz']:.3g} Hz")
+    elif "damping_ratio_min" in f:
+        title += f": no oscillation, zeta >= {f['damping_ratio_min']:.2f}"
+    a.set_title(title, fontsize=10)
+    a.set_xlabel("time [s]")
+    a.set_ylabel(_label(res, m.signal))
+    a.grid(True, alpha=0.3)
+    a.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+
+
+# ----------------------------------------------------------------------------- CLI bodies
+
+
+def _fmt(x: Any, spec: str = ".4g") -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    return format(x, spec)
+
+
+def summary_lines(res: RunResult) -> list[str]:
+    """One line per variant and metric: the figures ``sea-fmu run`` prints."""
+    out = []
+    for v in res.variants.values():
+        for name, f in v.metrics.items():
+            kind = f.get("kind")
+            if "error" in f:
+                text = f"not computed: {f['error']}"
+            elif kind == "tracking":
+                text = (f"RMS error {_fmt(f['rms_error'])}, max {_fmt(f['max_error'])} "
+                        f"({_fmt(100 * f['relative_rms'], '.3g')} % of the reference RMS)")
+            elif kind == "noise":
+                text = f"std {_fmt(f['std'])}"
+            elif kind == "frf":
+                th = f.get("theory") or {}
+                text = (f"-3 dB bandwidth {_fmt(f['bandwidth_hz'])} Hz, phase "
+                        f"{_fmt(f['phase_at_bandwidth_deg'], '.1f')} deg")
+                if th:
+                    text += (f" (theory G1: {_fmt(th['bandwidth_hz'])} Hz, "
+                             f"{_fmt(th['phase_at_bandwidth_deg'], '.1f')} deg)")
+            elif kind == "stiffness":
+                text = f"K = {_fmt(f['K'])} N.m/rad"
+                if "target" in f:
+                    text += f", target {_fmt(f['target'])} (ratio {_fmt(f['ratio'], '.3f')})"
+                if isinstance(f.get("theory"), dict):
+                    text += f", theory {_fmt(f['theory']['K'])}"
+            elif kind == "damping":
+                if f.get("damping_ratio") is None or math.isnan(f["damping_ratio"]):
+                    text = f"no oscillation (zeta >= {_fmt(f['damping_ratio_min'], '.2f')})"
+                else:
+                    text = (f"zeta {_fmt(f['damping_ratio'], '.3f')}, decay ratio "
+                            f"{_fmt(f['decay_ratio'], '.3f')}/period at "
+                            f"{_fmt(f['frequency_hz'], '.3g')} Hz")
+            elif kind == "realtime":
+                text = f"{f['steps']} steps paced, {f['overruns']} overruns"
+                if f["steps"]:
+                    text += (f" (budget {f['budget']}); lateness p50 "
+                             f"{_fmt(1e3 * f['lateness_p50'], '.3f')} ms, p99 "
+                             f"{_fmt(1e3 * f['lateness_p99'], '.3f')} ms, max "
+                             f"{_fmt(1e3 * f['lateness_max'], '.3f')} ms "
+                             "(negative: finished early)")
+            else:  # pragma: no cover
+                text = json.dumps(_jsonable(f))
+            out.append(f"{v.name}: {name}: {text}")
+    return out
+
+
+def warning_lines(res: RunResult) -> list[str]:
+    """The FMUs' warnings of a run, each once."""
+    seen: list[str] = []
+    for v in res.variants.values():
+        for inst, label, msg in v.messages:
+            line = f"{label.lower()}: {inst}: {msg}"
+            if line not in seen:
+                seen.append(line)
+    return seen
+
+
+def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str]]:
+    """Validate scenario files against their FMUs (the body of ``sea-fmu validate``).
+
+    Returns
+    -------
+    ok : list of str
+        One ``ok`` line per valid file.
+    problems : list of str
+        Every problem of every invalid file.
+    """
+    ok, problems = [], []
+    for p in paths:
+        try:
+            sc = load_scenario(p)
+            infos = validate_against_fmus(sc)
+        except ScenarioError as exc:
+            problems += exc.problems
+            continue
+        runs = sc.expand_variants()
+        ok.append(f"ok: {p}: {len(infos)} instance{'s' if len(infos) != 1 else ''}, "
+                  f"{len(runs)} variant{'s' if len(runs) != 1 else ''}, "
+                  f"{sc.time.n_steps} steps of {sc.time.step:g} s")
+    return ok, problems

@@ -1,0 +1,1235 @@
+"""Scenario files: what to co-simulate, with which parameters, and what to measure.
+
+A scenario is a YAML file (read with ``yaml.safe_load`` semantics) validated by
+the pydantic models below, every model with ``extra="forbid"`` and strict types
+(an integer is accepted where a float is expected, nothing else is coerced)::
+
+    name: load_fixed_sine            # results go to results/<name>/
+    description: ...
+    time: {start: 0.0, stop: 5.0, step: 0.001, output_interval: 0.001}
+    instances:                       # Gauss-Seidel loops break at the sampled controller
+      controller: {fmu: SeaController, parameters: {mode: 0, structure: 0}}
+      plant: {fmu: SeaPlant, parameters: {load_mode: 0}}
+    connections:
+      - {from: controller.omega_d, to: plant.omega_d}
+      - {from: plant.tau_L_meas, to: controller.tau_meas, factor: 1.0, offset: 0.0}
+    sources:                         # on inputs; added to a connection on the same input
+      controller.tau_ref: {kind: sine, amplitude: 0.033, frequency: 2.0}
+    coupling: gauss-seidel           # or jacobi, or {method: gauss-seidel, order: [...]}
+    record: [plant.tau_L, controller.omega_d]   # default: every output
+    variants:                        # named parameter overrides
+      two_dof: {controller.structure: 0}
+      pi: {controller.structure: 1, controller.Kp: 204.0, controller.Ki: 111.0}
+    sweeps:                          # each multiplies the variants
+      - {param: controller.I_d, values: [0.00968, 0.0484], labels: [soft, stiff]}
+    metrics:
+      - {kind: tracking, reference: controller.tau_ref, output: plant.tau_L, after: 1.0}
+
+``fmu`` is a built-in model name (``SeaPlant``, ``SeaController``, ``HumanArm``,
+built on demand into the per-version cache) or a path to any FMI 2.0
+co-simulation FMU (a ``.fmu`` file or an extracted folder). A relative path is
+resolved against the scenario file's folder; ``${VAR}`` expands an environment
+variable and ``{builtin_dir}`` the folder of the built-in FMUs.
+
+Sources (``kind``: fields; each also takes ``offset``, the value before ``start``):
+``constant``: value; ``step``: height, start; ``ramp``: height, duration, start;
+``sine``: amplitude, frequency [Hz], phase [rad], start; ``chirp``: amplitude,
+f0, f1 [Hz], duration, method (linear | logarithmic), phase, start; ``table``:
+file (CSV, relative to the scenario) with time_column/value_column, or points
+``[[t, y], ...]``, and scale; ``noise``: variance or std, seed; ``sum``: terms.
+
+Metrics (``kind``: fields; each also takes ``name`` and a window ``after``/``until``
+[s]): ``tracking``: reference, output, command; ``noise``: signal, reference,
+frequency (a sinusoid removed first); ``frf``: input, output, f_min, f_max,
+method (etfe | h1), nperseg, reference_gain, theory (a controller instance whose
+G1 is drawn beside); ``stiffness``: torque, angle, target (number or
+``instance.parameter``), theory; ``damping``: signal, threshold.
+Variables a metric reads are recorded automatically.
+
+:func:`load_scenario` reports *every* problem it finds, each as
+``file:line: path.to.field: message``, in one :class:`ScenarioError`;
+:func:`validate_against_fmus` then checks each variable against the FMUs'
+``modelDescription.xml``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+import math
+import os
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.sources import (
+    Chirp,
+    Constant,
+    Noise,
+    Ramp,
+    Sine,
+    Source,
+    SourceError,
+    Step,
+    Sum,
+    Table,
+)
+
+__all__ = ["ScenarioError", "Scenario", "Variant", "ModelInfo", "BUILTIN_FMUS",
+           "load_scenario", "parse_scenario", "validate_against_fmus", "split_ref",
+           "resolve_fmu", "model_info"]
+
+#: Names of the built-in FMUs (``fmu:`` values that are not paths).
+BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource")
+#: Built-in FMUs that also have a native C build (sea_fmu.fmu.native).
+NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm")
+
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+-]*$")
+_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.(\S+)$")
+
+
+class ScenarioError(SeaFmuError, ValueError):
+    """A scenario is invalid; ``problems`` lists every problem found.
+
+    Attributes
+    ----------
+    problems : list of str
+        One ``file:line: path: message`` line per problem.
+    """
+
+    def __init__(self, problems: Iterable[str]):
+        self.problems = list(problems)
+        n = len(self.problems)
+        head = f"{n} problem{'s' if n != 1 else ''} in the scenario"
+        super().__init__(head + ":\n" + "\n".join(self.problems))
+
+
+def split_ref(ref: str) -> tuple[str, str]:
+    """``"inst.var"`` -> ``("inst", "var")`` (the variable name may contain dots)."""
+    m = _REF.match(ref)
+    if not m:
+        raise ValueError(f"expected 'instance.variable', got {ref!r}")
+    return m.group(1), m.group(2)
+
+
+# ----------------------------------------------------------------------------- models
+
+
+def _check_ref(value: str) -> str:
+    if not _REF.match(value):
+        raise ValueError(f"expected 'instance.variable', got {value!r}")
+    return value
+
+
+def _check_param_value(value: Any) -> Any:
+    if isinstance(value, bool | int | str):
+        return value
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"must be finite, got {value!r}")
+        return value
+    raise ValueError(f"must be a number, a boolean or a string, got {type(value).__name__}")
+
+
+#: ``"instance.variable"``.
+VarRef = Annotated[str, AfterValidator(_check_ref)]
+#: A parameter value: a number, a boolean or a string.
+ParamValue = Annotated[Any, AfterValidator(_check_param_value)]
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError(f"must be finite, got {v!r}")
+    return v
+
+
+Finite = Annotated[float, AfterValidator(_finite)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+
+
+class TimeSpec(_Model):
+    """Time grid: ``t_n = start + n step`` up to ``stop``; records every ``output_interval``."""
+
+    start: Finite = 0.0
+    stop: Finite
+    step: Annotated[Finite, Field(gt=0)]
+    output_interval: Annotated[Finite, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _grid(self):
+        if not self.stop > self.start:
+            raise ValueError(f"stop ({self.stop:g}) must be greater than start ({self.start:g})")
+        n = (self.stop - self.start) / self.step
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ValueError(f"stop - start ({self.stop - self.start:g} s) must be a whole "
+                             f"number of steps of {self.step:g} s")
+        if self.output_interval is not None:
+            k = self.output_interval / self.step
+            if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+                raise ValueError(f"output_interval ({self.output_interval:g} s) must be a "
+                                 f"whole multiple of step ({self.step:g} s)")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        """Number of communication steps from start to stop."""
+        return int(round((self.stop - self.start) / self.step))
+
+    @property
+    def record_every(self) -> int:
+        """Steps between two recorded rows."""
+        if self.output_interval is None:
+            return 1
+        return int(round(self.output_interval / self.step))
+
+
+class InstanceSpec(_Model):
+    """One FMU instance: a built-in model name or a path, and parameter/start values."""
+
+    fmu: Annotated[str, Field(min_length=1)]
+    parameters: dict[str, ParamValue] = {}
+    description: str = ""
+    #: Use the native C build of a built-in FMU (``sea-fmu build --native``).
+    native: bool = False
+
+
+class ConnectionSpec(_Model):
+    """``to = factor * from + offset`` (the SSP linear transformation)."""
+
+    from_: VarRef = Field(alias="from")
+    to: VarRef
+    factor: Finite = 1.0
+    offset: Finite = 0.0
+
+
+class _SourceBase(_Model):
+    def build(self, base_dir: Path) -> Source:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+class ConstantSpec(_SourceBase):
+    kind: Literal["constant"]
+    value: Finite
+
+    def build(self, base_dir):
+        return Constant(self.value)
+
+
+class StepSpec(_SourceBase):
+    kind: Literal["step"]
+    height: Finite
+    offset: Finite = 0.0
+    start: Finite = 0.0
+
+    def build(self, base_dir):
+        return Step(self.height, self.offset, self.start)
+
+
+class RampSpec(_SourceBase):
+    kind: Literal["ramp"]
+    height: Finite
+    duration: Annotated[Finite, Field(gt=0)]
+    offset: Finite = 0.0
+    start: Finite = 0.0
+
+    def build(self, base_dir):
+        return Ramp(self.height, self.duration, self.offset, self.start)
+
+
+class SineSpec(_SourceBase):
+    kind: Literal["sine"]
+    amplitude: Finite
+    frequency: Annotated[Finite, Field(ge=0)]
+    phase: Finite = 0.0
+    offset: Finite = 0.0
+    start: Finite = 0.0
+
+    def build(self, base_dir):
+        return Sine(self.amplitude, self.frequency, self.phase, self.offset, self.start)
+
+
+class ChirpSpec(_SourceBase):
+    kind: Literal["chirp"]
+    amplitude: Finite
+    f0: Annotated[Finite, Field(ge=0)]
+    f1: Annotated[Finite, Field(ge=0)]
+    duration: Annotated[Finite, Field(gt=0)]
+    method: Literal["linear", "logarithmic"] = "linear"
+    phase: Finite = 0.0
+    offset: Finite = 0.0
+    start: Finite = 0.0
+
+    @model_validator(mode="after")
+    def _log(self):
+        if self.method == "logarithmic" and not (self.f0 > 0 and self.f1 > 0):
+            raise ValueError("a logarithmic chirp needs f0 > 0 and f1 > 0")
+        return self
+
+    def build(self, base_dir):
+        return Chirp(self.amplitude, self.f0, self.f1, self.duration, self.method,
+                     self.phase, self.offset, self.start)
+
+
+def _tuples_to_lists(v: Any) -> Any:
+    """Accept ``(t, y)`` tuples as well as YAML's ``[t, y]`` lists (strict mode takes one)."""
+    if isinstance(v, list | tuple):
+        return [list(x) if isinstance(x, tuple) else x for x in v]
+    return v
+
+
+class TableSpec(_SourceBase):
+    """A table from a CSV ``file`` (relative to the scenario) or inline ``points``."""
+
+    kind: Literal["table"]
+    file: str | None = None
+    points: Annotated[list[Annotated[list[Finite], Field(min_length=2, max_length=2)]],
+                      BeforeValidator(_tuples_to_lists)] | None = None
+    time_column: str | Annotated[int, Field(ge=0)] = 0
+    value_column: str | Annotated[int, Field(ge=0)] = 1
+    offset: Finite = 0.0
+    scale: Finite = 1.0
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.file is None) == (self.points is None):
+            raise ValueError("give exactly one of 'file' or 'points'")
+        return self
+
+    def build(self, base_dir):
+        if self.points is not None:
+            t = [p[0] for p in self.points]
+            v = [p[1] for p in self.points]
+            return Table(t, v, self.offset, self.scale)
+        path = Path(os.path.expandvars(self.file))
+        if not path.is_absolute():
+            path = base_dir / path
+        return Table.from_csv(path, self.time_column, self.value_column, self.offset,
+                              self.scale)
+
+
+class NoiseSpec(_SourceBase):
+    kind: Literal["noise"]
+    variance: Annotated[Finite, Field(ge=0)] | None = None
+    std: Annotated[Finite, Field(ge=0)] | None = None
+    seed: Annotated[int, Field(ge=0)] = 0
+    offset: Finite = 0.0
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.variance is None) == (self.std is None):
+            raise ValueError("give exactly one of 'variance' or 'std'")
+        return self
+
+    def build(self, base_dir):
+        return Noise(self.variance, self.std, self.seed, self.offset)
+
+
+class SumSpec(_SourceBase):
+    kind: Literal["sum"]
+    terms: Annotated[list[SourceSpec], Field(min_length=1)]
+    offset: Finite = 0.0
+
+    def build(self, base_dir):
+        return Sum([t.build(base_dir) for t in self.terms], self.offset)
+
+
+SourceSpec = Annotated[ConstantSpec | StepSpec | RampSpec | SineSpec | ChirpSpec | TableSpec
+                       | NoiseSpec | SumSpec, Field(discriminator="kind")]
+SumSpec.model_rebuild()
+
+
+class CouplingSpec(_Model):
+    """Gauss-Seidel (ordered; ``order`` or derived from the connections) or Jacobi."""
+
+    method: Literal["gauss-seidel", "jacobi"] = "gauss-seidel"
+    order: list[str] | None = None
+
+
+class SweepSpec(_Model):
+    """Run once per value of one parameter (``labels`` name the runs)."""
+
+    param: VarRef
+    values: Annotated[list[ParamValue], Field(min_length=1)]
+    labels: list[str] | None = None
+
+
+class _MetricBase(_Model):
+    name: str | None = None
+    after: Finite | None = None
+    until: Finite | None = None
+
+    def refs(self) -> list[str]:
+        """Variables this metric reads (recorded automatically)."""
+        return []
+
+
+class TrackingMetric(_MetricBase):
+    """RMS and maximum of ``reference - output``; ``command`` is plotted too."""
+
+    kind: Literal["tracking"]
+    reference: VarRef
+    output: VarRef
+    command: VarRef | None = None
+
+    def refs(self):
+        return [r for r in (self.reference, self.output, self.command) if r]
+
+
+class NoiseMetric(_MetricBase):
+    """Std of the residual of ``signal``.
+
+    The residual is ``signal - reference`` if a reference is given, minus the
+    least-squares sinusoid at ``frequency`` [Hz] (with offset) if one is given,
+    else minus the least-squares line.
+    """
+
+    kind: Literal["noise"]
+    signal: VarRef
+    reference: VarRef | None = None
+    frequency: Annotated[Finite, Field(gt=0)] | None = None
+
+    def refs(self):
+        return [r for r in (self.signal, self.reference) if r]
+
+
+class FrfMetric(_MetricBase):
+    """FRF estimate ``output/input`` in ``[f_min, f_max]`` Hz, its -3 dB bandwidth and phase.
+
+    ``theory`` names a SeaController instance whose parameters give the design
+    whose ``G1`` is drawn and reported beside the estimate.
+    """
+
+    kind: Literal["frf"]
+    input: VarRef
+    output: VarRef
+    f_min: Annotated[Finite, Field(ge=0)]
+    f_max: Annotated[Finite, Field(gt=0)]
+    method: Literal["etfe", "h1"] = "etfe"
+    nperseg: Annotated[int, Field(ge=16)] | None = None
+    reference_gain: Annotated[Finite, Field(gt=0)] | None = None
+    theory: str | None = None
+
+    @model_validator(mode="after")
+    def _band(self):
+        if not self.f_max > self.f_min:
+            raise ValueError(f"f_max ({self.f_max:g}) must exceed f_min ({self.f_min:g})")
+        return self
+
+    def refs(self):
+        return [self.input, self.output]
+
+
+class StiffnessMetric(_MetricBase):
+    """Rendered stiffness ``-d torque/d angle`` by least squares, beside ``target``.
+
+    ``target`` is a number [N.m/rad] or ``"instance.parameter"`` (read from the
+    variant's parameters or the FMU's start value).
+    """
+
+    kind: Literal["stiffness"]
+    torque: VarRef
+    angle: VarRef
+    target: Finite | VarRef | None = None
+    theory: str | None = None
+
+    def refs(self):
+        return [self.torque, self.angle]
+
+
+class DampingMetric(_MetricBase):
+    """Log decrement, decay ratio and damping ratio of ``signal`` after ``after``."""
+
+    kind: Literal["damping"]
+    signal: VarRef
+    threshold: Annotated[Finite, Field(gt=0, lt=1)] = 0.02
+
+    def refs(self):
+        return [self.signal]
+
+
+MetricSpec = Annotated[TrackingMetric | NoiseMetric | FrfMetric | StiffnessMetric
+                       | DampingMetric, Field(discriminator="kind")]
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One run of a scenario: a name and the parameter overrides of that run.
+
+    Attributes
+    ----------
+    name : str
+        File-name-safe name (the CSV is ``<name>.csv``).
+    overrides : dict
+        ``(instance, parameter) -> value``, applied over the instances' parameters.
+    """
+
+    name: str
+    overrides: dict[tuple[str, str], Any] = field(default_factory=dict)
+
+
+class Scenario(_Model):
+    """A validated scenario; see the module docstring for the file format."""
+
+    name: str
+    description: str = ""
+    time: TimeSpec
+    instances: Annotated[dict[str, InstanceSpec], Field(min_length=1)]
+    connections: list[ConnectionSpec] = []
+    sources: dict[str, SourceSpec] = {}
+    coupling: CouplingSpec = CouplingSpec()
+    record: list[VarRef] | None = None
+    variants: dict[str, dict[str, ParamValue]] = {}
+    sweeps: list[SweepSpec] = []
+    metrics: list[MetricSpec] = []
+
+    _file: Path | None = PrivateAttr(default=None)
+    _lines: dict[tuple, int] = PrivateAttr(default_factory=dict)
+
+    @field_validator("coupling", mode="before")
+    @classmethod
+    def _coupling_str(cls, v):
+        if isinstance(v, str):
+            return {"method": v}
+        return v
+
+    # -- helpers ---------------------------------------------------------------
+    @property
+    def file(self) -> Path | None:
+        """The file the scenario was read from (``None`` if built in code)."""
+        return self._file
+
+    @property
+    def base_dir(self) -> Path:
+        """Folder relative paths are resolved against."""
+        return self._file.parent if self._file is not None else Path.cwd()
+
+    def where(self, loc: tuple) -> str:
+        """``file:line`` prefix for a location in the file."""
+        return _where(self._file, self._lines, loc)
+
+    def sources_built(self) -> dict[tuple[str, str], Source]:
+        """``(instance, input) -> Source``."""
+        return {split_ref(k): v.build(self.base_dir) for k, v in self.sources.items()}
+
+    def metric_names(self) -> list[str]:
+        """Name of each metric: its ``name``, else its kind (numbered if repeated)."""
+        bases = [m.name or m.kind for m in self.metrics]
+        out, idx = [], {}
+        for b in bases:
+            if bases.count(b) > 1:
+                idx[b] = idx.get(b, 0) + 1
+                out.append(f"{b}_{idx[b]}")
+            else:
+                out.append(b)
+        return out
+
+    def expand_variants(self) -> list[Variant]:
+        """The runs: every named variant (or one ``default``) times every sweep value."""
+        named: list[tuple[str | None, dict]] = (
+            [(n, {split_ref(k): v for k, v in o.items()}) for n, o in self.variants.items()]
+            or [(None, {})])
+        axes = []
+        for sw in self.sweeps:
+            key = split_ref(sw.param)
+            labels = sw.labels or [f"{key[1]}_{_fmt_value(v)}" for v in sw.values]
+            axes.append([(lab, {key: v}) for lab, v in zip(labels, sw.values, strict=True)])
+        runs = []
+        for base_name, base in named:
+            for combo in itertools.product(*axes):
+                parts = ([base_name] if base_name else []) + [lab for lab, _ in combo]
+                over = dict(base)
+                for _, o in combo:
+                    over.update(o)
+                runs.append(Variant("-".join(parts) if parts else "default", over))
+        return runs
+
+    def with_native(self) -> Scenario:
+        """A copy in which every built-in instance uses its native C FMU."""
+        new = self.model_copy(deep=True)
+        for spec in new.instances.values():
+            if spec.fmu in NATIVE_FMUS:
+                spec.native = True
+        new._file, new._lines = self._file, self._lines
+        return new
+
+    def with_stop(self, stop: float) -> Scenario:
+        """A copy with ``time.stop`` replaced (validated)."""
+        data = self.model_dump(by_alias=True, exclude_unset=False)
+        data["time"]["stop"] = stop
+        try:
+            new = Scenario.model_validate(data)
+        except ValidationError as exc:
+            name = str(self._file) if self._file is not None else "<scenario>"
+            raise ScenarioError([f"{name}: --stop-time {stop:g}: {_message(e)}"
+                                 for e in exc.errors()]) from None
+        new._file, new._lines = self._file, self._lines
+        return new
+
+    def metric_refs(self) -> list[str]:
+        out: list[str] = []
+        for m in self.metrics:
+            for r in m.refs():
+                if r not in out:
+                    out.append(r)
+        return out
+
+
+def _fmt_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "on" if v else "off"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+# ----------------------------------------------------------------------------- errors
+
+_ALL_FIELDS = sorted({f for m in (Scenario, TimeSpec, InstanceSpec, ConnectionSpec,
+                                  ConstantSpec, StepSpec, RampSpec, SineSpec, ChirpSpec,
+                                  TableSpec, NoiseSpec, SumSpec, CouplingSpec, SweepSpec,
+                                  TrackingMetric, NoiseMetric, FrfMetric, StiffnessMetric,
+                                  DampingMetric)
+                      for f in m.model_fields} | {"from"})
+
+
+def _fmt_loc(loc: Iterable) -> str:
+    out = ""
+    for item in loc:
+        if isinstance(item, int):
+            out += f"[{item}]"
+        elif "." in str(item) or not str(item):
+            out += f"[{str(item)!r}]"
+        else:
+            out += ("." if out else "") + str(item)
+    return out or "(top level)"
+
+
+def _where(file: Path | None, lines: dict[tuple, int], loc: tuple) -> str:
+    name = str(file) if file is not None else "<scenario>"
+    loc = tuple(loc)
+    while loc and loc not in lines:
+        loc = loc[:-1]
+    line = lines.get(loc)
+    return f"{name}:{line}" if line else name
+
+
+def _clean_loc(loc: tuple, data: Any) -> tuple:
+    """Drop pydantic's union/discriminator labels from ``loc`` by walking the raw data."""
+    out = []
+    cur = data
+    for i, item in enumerate(loc):
+        last = i == len(loc) - 1
+        if isinstance(cur, dict) and item in cur:
+            out.append(item)
+            cur = cur[item]
+        elif isinstance(cur, list) and isinstance(item, int) and 0 <= item < len(cur):
+            out.append(item)
+            cur = cur[item]
+        elif isinstance(cur, dict) and cur.get("kind") == item:
+            continue  # discriminator tag
+        elif item == "from" or (last and isinstance(cur, dict) and isinstance(item, str)
+                                and not item.startswith(("function-", "literal[", "union["))
+                                and item not in ("float", "int", "str", "bool", "list")):
+            out.append(item)  # a missing field
+            cur = None
+        else:
+            continue  # a union member label
+    return tuple(out)
+
+
+def _message(err: dict) -> str:
+    typ = err["type"]
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if typ == "extra_forbidden":
+        key = str(err["loc"][-1])
+        close = difflib.get_close_matches(key, _ALL_FIELDS, n=1, cutoff=0.75)
+        return f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
+    if typ == "missing":
+        return "required field is missing"
+    if typ == "union_tag_invalid":
+        ctx = err.get("ctx", {})
+        return (f"unknown kind {ctx.get('tag')!r}; expected one of "
+                f"{ctx.get('expected_tags')}")
+    if typ == "union_tag_not_found":
+        return "missing 'kind' (the type of this entry)"
+    inp = err.get("input")
+    if typ in ("float_type", "int_type", "string_type", "bool_type", "dict_type", "list_type",
+               "model_type", "model_attributes_type", "literal_error", "float_parsing",
+               "int_from_float", "too_short", "greater_than", "greater_than_equal",
+               "less_than", "less_than_equal", "tuple_type"):
+        shown = repr(inp) if not isinstance(inp, dict | list) or len(repr(inp)) < 60 \
+            else type(inp).__name__
+        return f"{msg[0].lower()}{msg[1:]} (got {shown})"
+    return msg
+
+
+def _format_errors(exc: ValidationError, file: Path | None, lines: dict[tuple, int],
+                   data: Any, prefix: tuple = ()) -> list[str]:
+    grouped: dict[tuple, list[str]] = {}
+    for err in exc.errors():
+        loc = _clean_loc(tuple(err["loc"]), data)
+        msg = _message(err)
+        msgs = grouped.setdefault(loc, [])
+        if msg not in msgs:
+            msgs.append(msg)
+    out = []
+    for loc, msgs in grouped.items():
+        path = _fmt_loc(prefix + loc)
+        out.append(f"{_where(file, lines, loc)}: {path}: {'; or '.join(msgs)}")
+    return out
+
+
+# ----------------------------------------------------------------------------- YAML
+
+
+def _line_map(node: yaml.Node, path: tuple = (), out: dict | None = None,
+              dups: list | None = None) -> dict[tuple, int]:
+    """Map each path in the YAML node tree to its (1-based) line."""
+    if out is None:
+        out = {}
+    out.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        seen = set()
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
+            if key in seen and dups is not None:
+                dups.append((path + (key,), k.start_mark.line + 1))
+            seen.add(key)
+            out[path + (key,)] = k.start_mark.line + 1
+            _line_map(v, path + (key,), out, dups)
+            out[path + (key,)] = k.start_mark.line + 1
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _line_map(v, path + (i,), out, dups)
+    return out
+
+
+def parse_scenario(text: str, file: Path | None = None) -> Scenario:
+    """Parse and validate a scenario from YAML ``text``; see :func:`load_scenario`."""
+    name = str(file) if file is not None else "<scenario>"
+    try:
+        data = yaml.safe_load(text)
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = f":{mark.line + 1}" if mark else ""
+        raise ScenarioError([f"{name}{line}: (yaml): {exc.problem or exc}"]) from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError([f"{name}: (yaml): {exc}"]) from None
+    if not isinstance(data, dict):
+        raise ScenarioError([f"{name}:1: (top level): expected a mapping of scenario keys, "
+                             f"got {type(data).__name__}"])
+    dups: list = []
+    lines = _line_map(node, (), None, dups) if node is not None else {}
+    problems = [f"{name}:{line}: {_fmt_loc(path)}: duplicate key" for path, line in dups]
+    try:
+        scenario = Scenario.model_validate(data)
+    except ValidationError as exc:
+        problems += _format_errors(exc, file, lines, data)
+        problems += _semantic_problems_raw(data, file, lines)
+        raise ScenarioError(_by_line(problems)) from None
+    scenario._file = file
+    scenario._lines = lines
+    problems += _semantic_problems(scenario)
+    if problems:
+        raise ScenarioError(_by_line(problems))
+    return scenario
+
+
+def _by_line(problems: list[str]) -> list[str]:
+    """Sort ``file:line: ...`` problems by line (stable; lines-less ones first)."""
+    def key(p: str) -> int:
+        m = re.match(r"^.*?:(\d+): ", p)
+        return int(m.group(1)) if m else 0
+    return sorted(problems, key=key)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The YAML file.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem as ``file:line: path.to.field: message``.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([f"{path}: not UTF-8 text ({exc.reason})"]) from None
+    return parse_scenario(text, path)
+
+
+# ----------------------------------------------------------------------------- semantics
+
+
+def _ref_problem(ref: Any, instances: set[str]) -> str | None:
+    if not isinstance(ref, str):
+        return None
+    m = _REF.match(ref)
+    if not m:
+        return None  # reported by pydantic
+    if m.group(1) not in instances:
+        known = ", ".join(sorted(instances)) or "none"
+        return f"unknown instance {m.group(1)!r} (instances: {known})"
+    return None
+
+
+def _semantic_problems_raw(data: dict, file: Path | None, lines: dict) -> list[str]:
+    """Cross-reference checks on raw data (run when the structure has errors too)."""
+    out: list[str] = []
+
+    def add(loc, msg):
+        out.append(f"{_where(file, lines, loc)}: {_fmt_loc(loc)}: {msg}")
+
+    inst = data.get("instances")
+    if not isinstance(inst, dict):
+        return out
+    names = {k for k in inst if isinstance(k, str)}
+    base = file.parent if file is not None else Path.cwd()
+    for n, spec in inst.items():
+        fmu = spec.get("fmu") if isinstance(spec, dict) else None
+        if isinstance(fmu, str) and fmu and fmu not in BUILTIN_FMUS:
+            try:
+                resolve_fmu(fmu, base, build=False)
+            except ScenarioError as exc:
+                add(("instances", n, "fmu"), exc.problems[0])
+    for i, c in enumerate(data.get("connections") or []):
+        if isinstance(c, dict):
+            for key in ("from", "to"):
+                p = _ref_problem(c.get(key), names)
+                if p:
+                    add(("connections", i, key), p)
+    if isinstance(data.get("sources"), dict):
+        for k in data["sources"]:
+            p = _ref_problem(k, names)
+            if p:
+                add(("sources", k), p)
+    rec = data.get("record")
+    if isinstance(rec, list):
+        for i, r in enumerate(rec):
+            p = _ref_problem(r, names)
+            if p:
+                add(("record", i), p)
+    return out
+
+
+def _semantic_problems(sc: Scenario) -> list[str]:
+    """Cross-reference checks on a structurally valid scenario."""
+    out: list[str] = []
+
+    def add(loc, msg):
+        out.append(f"{sc.where(loc)}: {_fmt_loc(loc)}: {msg}")
+
+    names = set(sc.instances)
+    if not _SAFE.match(sc.name):
+        add(("name",), f"must be a file-name-safe word (letters, digits, _ . = + -), "
+                       f"got {sc.name!r}")
+    for n, spec in sc.instances.items():
+        if not _IDENT.match(n):
+            add(("instances", n), f"instance name must be an identifier (letters, digits, _; "
+                                  f"no dots), got {n!r}")
+        if spec.fmu not in BUILTIN_FMUS:
+            try:
+                resolve_fmu(spec.fmu, sc.base_dir, build=False)
+            except ScenarioError as exc:
+                add(("instances", n, "fmu"), exc.problems[0])
+    inputs_fed: dict[tuple[str, str], int] = {}
+    for i, c in enumerate(sc.connections):
+        for key, ref in (("from", c.from_), ("to", c.to)):
+            p = _ref_problem(ref, names)
+            if p:
+                add(("connections", i, key), p)
+        dst = split_ref(c.to)
+        if dst in inputs_fed:
+            add(("connections", i, "to"), f"{c.to} is already driven by connections"
+                                          f"[{inputs_fed[dst]}]; an input takes one connection")
+        else:
+            inputs_fed[dst] = i
+    base = sc.base_dir
+    for k, spec in sc.sources.items():
+        p = _ref_problem(k, names)
+        if p:
+            add(("sources", k), p)
+        try:
+            spec.build(base)
+        except SourceError as exc:
+            msg = str(exc)
+            fld, _, rest = msg.partition(": ")
+            loc = ("sources", k, fld) if fld in type(spec).model_fields else ("sources", k)
+            add(loc, rest if loc[-1] == fld else msg)
+    if sc.coupling.order is not None:
+        order = sc.coupling.order
+        for i, n in enumerate(order):
+            if n not in names:
+                add(("coupling", "order", i), f"unknown instance {n!r}")
+        missing = [n for n in sc.instances if n not in order]
+        dup = sorted({n for n in order if order.count(n) > 1})
+        if missing:
+            add(("coupling", "order"), f"must list every instance; missing {', '.join(missing)}")
+        if dup:
+            add(("coupling", "order"), f"lists {', '.join(dup)} more than once")
+    if sc.record is not None:
+        seen = set()
+        for i, r in enumerate(sc.record):
+            p = _ref_problem(r, names)
+            if p:
+                add(("record", i), p)
+            if r in seen:
+                add(("record", i), f"{r} is recorded twice")
+            seen.add(r)
+    for vn, over in sc.variants.items():
+        if not _SAFE.match(vn):
+            add(("variants", vn), f"variant name must be file-name safe, got {vn!r}")
+        for k in over:
+            p = _ref_problem(k, names) if _REF.match(k) else \
+                f"expected 'instance.parameter', got {k!r}"
+            if p:
+                add(("variants", vn, k), p)
+    for i, sw in enumerate(sc.sweeps):
+        p = _ref_problem(sw.param, names)
+        if p:
+            add(("sweeps", i, "param"), p)
+        if sw.labels is not None:
+            if len(sw.labels) != len(sw.values):
+                add(("sweeps", i, "labels"), f"has {len(sw.labels)} labels for "
+                                             f"{len(sw.values)} values")
+            for j, lab in enumerate(sw.labels):
+                if not _SAFE.match(lab):
+                    add(("sweeps", i, "labels", j), f"label must be file-name safe, got {lab!r}")
+            if len(set(sw.labels)) != len(sw.labels):
+                add(("sweeps", i, "labels"), "labels must be unique")
+    if not out:
+        runs = [v.name for v in sc.expand_variants()]
+        dup = sorted({n for n in runs if runs.count(n) > 1})
+        if dup:
+            add(("variants",), f"several runs are named {', '.join(dup)}")
+        if "units" in runs or "metrics" in runs:
+            add(("variants",), "'units' and 'metrics' are reserved file names")
+    t0, t1 = sc.time.start, sc.time.stop
+    for i, m in enumerate(sc.metrics):
+        for key in type(m).model_fields:
+            val = getattr(m, key)
+            if key in ("reference", "output", "command", "signal", "input", "torque",
+                       "angle") and isinstance(val, str):
+                p = _ref_problem(val, names)
+                if p:
+                    add(("metrics", i, key), p)
+        if isinstance(m, StiffnessMetric) and isinstance(m.target, str):
+            p = _ref_problem(m.target, names)
+            if p:
+                add(("metrics", i, "target"), p)
+        for key in ("theory",):
+            val = getattr(m, key, None)
+            if val is not None and val not in names:
+                add(("metrics", i, key), f"unknown instance {val!r}")
+        if m.after is not None and m.until is not None and not m.until > m.after:
+            add(("metrics", i, "until"), f"must be after 'after' ({m.after:g})")
+        if m.after is not None and not t0 <= m.after < t1:
+            add(("metrics", i, "after"), f"must lie in [start, stop) = [{t0:g}, {t1:g})")
+    mnames = sc.metric_names()
+    for i, m in enumerate(sc.metrics):
+        if m.name is not None and mnames.count(m.name) > 1:
+            add(("metrics", i, "name"), f"metric name {m.name!r} is used twice")
+    return out
+
+
+# ----------------------------------------------------------------------------- FMUs
+
+
+def scenarios_dir() -> Path:
+    """The folder of the paper's scenario files that ship with sea-fmu.
+
+    Installed from a wheel they sit in ``sea_fmu/_scenarios``; in a source
+    checkout (or an editable install) in the repository's ``scenarios/``.
+    """
+    package = Path(__file__).resolve().parent.parent
+    candidates = (package / "_scenarios", package.parent / "scenarios")
+    for candidate in candidates:
+        if candidate.is_dir() and any(candidate.glob("*.yaml")):
+            return candidate
+    raise ScenarioError([f"the scenario files are not installed (looked in {candidates[0]}"
+                         f" and {candidates[1]})"])
+
+
+def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = False) -> Path:
+    """The FMU file (or extracted folder) an instance's ``fmu:`` value names.
+
+    Parameters
+    ----------
+    spec : str
+        A built-in name, or a path (``${VAR}`` and ``{builtin_dir}`` expanded,
+        relative paths against ``base_dir``).
+    base_dir : Path
+        The scenario file's folder.
+    build : bool
+        Build the built-in FMUs if needed (for names and ``{builtin_dir}``);
+        with ``False`` a built-in name resolves to its name only.
+    native : bool
+        Resolve a built-in name to its native C FMU (:mod:`sea_fmu.fmu.native`).
+
+    Raises
+    ------
+    ScenarioError
+        If the path does not exist or a variable is not set.
+    """
+    if native and spec not in NATIVE_FMUS:
+        raise ScenarioError([f"native: only {', '.join(NATIVE_FMUS)} have a native build, "
+                             f"not {spec!r}"])
+    if spec in BUILTIN_FMUS:
+        if not build:
+            return Path(spec)
+        if native:
+            from sea_fmu.fmu.native import native_fmu_path
+
+            return Path(native_fmu_path(spec))
+        from sea_fmu.fmu.build import fmu_path
+
+        return Path(fmu_path(spec))
+    text = spec
+    for m in re.finditer(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}|\$([A-Za-z_][A-Za-z0-9_]*)", spec):
+        var = m.group(1) or m.group(2)
+        if var not in os.environ:
+            raise ScenarioError([f"environment variable {var} (in {spec!r}) is not set"])
+    text = os.path.expandvars(text)
+    if "{builtin_dir}" in text:
+        if not build:
+            return Path(text)
+        from sea_fmu.fmu.build import build_fmus
+
+        paths = build_fmus()
+        text = text.replace("{builtin_dir}", str(Path(next(iter(paths.values()))).parent))
+    path = Path(text).expanduser()
+    if not path.is_absolute():
+        path = (base_dir / path)
+    if not path.exists():
+        raise ScenarioError([f"FMU {spec!r} not found (looked for {path}); give a built-in "
+                             f"name ({', '.join(BUILTIN_FMUS)}) or a path to an FMI 2.0 "
+                             f"co-simulation FMU"])
+    if path.is_dir() and not (path / "modelDescription.xml").exists():
+        raise ScenarioError([f"FMU folder {path} has no modelDescription.xml"])
+    return path
+
+
+@dataclass
+class ModelInfo:
+    """What the master needs to know about one FMU instance's model.
+
+    Attributes
+    ----------
+    path : Path
+        The FMU file or folder.
+    description : fmpy.model_description.ModelDescription
+        Its parsed ``modelDescription.xml``.
+    variables : dict
+        Variable name -> ``fmpy`` ScalarVariable.
+    """
+
+    path: Path
+    description: Any
+    variables: dict[str, Any]
+
+    def outputs(self) -> list[str]:
+        return [v.name for v in self.description.modelVariables if v.causality == "output"]
+
+
+_MD_CACHE: dict[tuple[str, float, int], Any] = {}
+
+
+def model_info(path: Path) -> ModelInfo:
+    """Read (once per file version) the model description of an FMU.
+
+    Raises
+    ------
+    ScenarioError
+        If the FMU cannot be read or is not an FMI 2.0 co-simulation FMU.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path)
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime, st.st_size)
+    md = _MD_CACHE.get(key)
+    if md is None:
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as exc:  # fmpy raises bare Exceptions on bad archives
+            raise ScenarioError([f"cannot read the model description of {path}: {exc}"]
+                                ) from None
+        if md.fmiVersion != "2.0":
+            raise ScenarioError([f"{path} is an FMI {md.fmiVersion} FMU; the master runs "
+                                 f"FMI 2.0 only"])
+        if md.coSimulation is None:
+            raise ScenarioError([f"{path} does not support co-simulation"])
+        _MD_CACHE[key] = md
+    return ModelInfo(path, md, {v.name: v for v in md.modelVariables})
+
+
+_TYPE_OK = {
+    "Real": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
+    "Integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "Enumeration": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "Boolean": lambda v: isinstance(v, bool),
+    "String": lambda v: isinstance(v, str),
+}
+_TYPE_WORD = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
+              "Boolean": "true or false", "String": "a string"}
+
+
+def _check_settable(info: ModelInfo, inst: str, var: str, value: Any) -> str | None:
+    v = info.variables.get(var)
+    if v is None:
+        return _unknown_var(info, inst, var, ("parameter", "input"))
+    if v.causality not in ("parameter", "input") or v.variability == "constant":
+        return (f"{inst}.{var} is a {v.variability} {v.causality}; only parameters and inputs "
+                f"(start values) can be set")
+    if not _TYPE_OK.get(v.type, lambda _: False)(value):
+        return f"{inst}.{var} is {v.type}: expected {_TYPE_WORD.get(v.type, v.type)}, " \
+               f"got {value!r}"
+    return None
+
+
+def _unknown_var(info: ModelInfo, inst: str, var: str,
+                 causalities: Iterable[str] | None = None) -> str:
+    names = [n for n, v in info.variables.items()
+             if causalities is None or v.causality in causalities]
+    close = difflib.get_close_matches(var, names, n=3, cutoff=0.6)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    return f"{inst} ({info.path.name}) has no variable {var!r}{hint}"
+
+
+def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, ModelInfo]:
+    """Check every variable a scenario names against its FMU's model description.
+
+    Connections need an ``output`` (``from``) and an ``input`` (``to``), both
+    Real; sources drive Real inputs; parameters and variant/sweep overrides need
+    a parameter or input of a matching type; recorded and metric variables must
+    exist.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A scenario from :func:`load_scenario`.
+    build : bool
+        Build the built-in FMUs if they are not in the cache yet.
+
+    Returns
+    -------
+    dict
+        Instance name -> :class:`ModelInfo`.
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem found.
+    """
+    sc = scenario
+    out: list[str] = []
+
+    def add(loc, msg):
+        out.append(f"{sc.where(loc)}: {_fmt_loc(loc)}: {msg}")
+
+    infos: dict[str, ModelInfo] = {}
+    for n, spec in sc.instances.items():
+        try:
+            infos[n] = model_info(resolve_fmu(spec.fmu, sc.base_dir, build=build,
+                                              native=spec.native))
+        except ScenarioError as exc:
+            add(("instances", n, "fmu"), exc.problems[0])
+        except (SeaFmuError, OSError) as exc:
+            add(("instances", n, "fmu"), f"cannot provide the FMU: {exc}")
+
+    def var_of(loc, ref, causalities=None, real=False):
+        inst, var = split_ref(ref)
+        info = infos.get(inst)
+        if info is None:
+            return None
+        v = info.variables.get(var)
+        if v is None:
+            add(loc, _unknown_var(info, inst, var, causalities))
+            return None
+        if causalities and v.causality not in causalities:
+            add(loc, f"{ref} is a{'n' if v.causality[0] in 'aeiou' else ''} {v.causality}; "
+                     f"expected {' or '.join(causalities)}")
+            return None
+        if real and v.type != "Real":
+            add(loc, f"{ref} is {v.type}; connections and sources carry Real values only")
+            return None
+        return v
+
+    for n, spec in sc.instances.items():
+        if n in infos:
+            for var, value in spec.parameters.items():
+                p = _check_settable(infos[n], n, var, value)
+                if p:
+                    add(("instances", n, "parameters", var), p)
+    for i, c in enumerate(sc.connections):
+        var_of(("connections", i, "from"), c.from_, ("output",), real=True)
+        var_of(("connections", i, "to"), c.to, ("input",), real=True)
+    for k in sc.sources:
+        var_of(("sources", k), k, ("input",), real=True)
+    for i, r in enumerate(sc.record or []):
+        v = var_of(("record", i), r)
+        if v is not None and v.type == "String":
+            add(("record", i), f"{r} is a String; only Real, Integer and Boolean variables "
+                               f"can be recorded")
+    for vn, over in sc.variants.items():
+        for k, value in over.items():
+            inst, var = split_ref(k)
+            if inst in infos:
+                p = _check_settable(infos[inst], inst, var, value)
+                if p:
+                    add(("variants", vn, k), p)
+    for i, sw in enumerate(sc.sweeps):
+        inst, var = split_ref(sw.param)
+        if inst in infos:
+            for j, value in enumerate(sw.values):
+                p = _check_settable(infos[inst], inst, var, value)
+                if p:
+                    add(("sweeps", i, "values", j), p)
+                    break
+    for i, m in enumerate(sc.metrics):
+        for key in ("reference", "output", "command", "signal", "input", "torque", "angle"):
+            ref = getattr(m, key, None)
+            if isinstance(ref, str):
+                v = var_of(("metrics", i, key), ref)
+                if v is not None and v.type != "Real":
+                    add(("metrics", i, key), f"{ref} is {v.type}; metrics need Real signals")
+        if isinstance(m, StiffnessMetric) and isinstance(m.target, str):
+            var_of(("metrics", i, "target"), m.target, ("parameter",))
+    if out:
+        raise ScenarioError(out)
+    return infos

@@ -1,0 +1,727 @@
+"""Native FMUs: SeaPlant, SeaController and HumanArm as FMI 2.0 co-simulation C code.
+
+The pythonfmu FMUs of :mod:`sea_fmu.fmu.build` run only inside a Python process that
+has numpy and scipy. The FMUs built here are plain shared libraries compiled from
+the C sources in ``sea_fmu/fmu/native_src/`` with the system C compiler
+(``cc -shared -fPIC -O2 -std=c99``, ``-lm`` only), so Simulink, Modelica tools,
+real-time targets or a C program load them with no Python in the process. Each
+archive carries ``sources/`` (any importer, or ``fmpy compile``, can rebuild it
+for its platform) and ``binaries/<platform>/<model>.so``.
+
+Same interface
+--------------
+``modelDescription.xml`` and the C table of variables (``model_config.h``,
+``model_variables.c``) are generated from :mod:`sea_fmu.core.interface`, so names,
+value references, causality, variability, types, start values and units are
+those of the pythonfmu FMUs. The only difference is a note in the description of
+the parameters fixed at build time (below).
+
+What is computed when
+---------------------
+*At build time, in Python* (:func:`controller_design`), for **both** structures
+(2-DOF and PI): the H2 synthesis or the PI design (:func:`sea_fmu.core.synthesis.design`),
+the anti-windup observer form of the torque loop, the paper compensator
+``C_L = G2``, the inverse compensator split as ``C_L = A(s) + I_d B(s)`` (it is
+affine in ``I_d``), the velocity filter ``s/(T_f s + 1)``, and their
+discretisation (:func:`sea_fmu.core.discrete.discretise`). The discrete matrices are
+written to the generated ``sea_controller_design.c``.
+
+*At initialisation, in C*: the parameter checks, the choice of ``structure``,
+``mode``, ``compensator`` and ``compensator_kind``, folding ``I_d`` into the
+inverse compensator (``B = B_A + I_d B_B``, ``D = D_A + I_d D_B``), ``B_d`` and
+``omega_max``; for the plant everything (it has no design); for the arm nothing.
+
+So the SeaController parameters that enter the synthesis or the discretisation
+(:data:`BUILD_FIXED`: ``J_A, b_f, K_s, K_pv, K_iv, rho, lam, k, Kp, Ki, Ts, T_f,
+method, compensator_cutoff_hz``) are **fixed at build time**: their description
+says so, their start value is the value built with, and setting another value
+makes ``fmi2ExitInitializationMode`` return ``fmi2Error`` with the message
+"X is fixed at build time (built with V, ...); rebuild with sea-fmu build
+--native --set X=...". Choose them with ``settings``. Every other parameter of
+the three FMUs stays changeable, as in the pythonfmu FMUs.
+
+Differences from the pythonfmu FMUs
+-----------------------------------
+* Sensor noise: the C plant draws it from its own seeded generator
+  (xoshiro256** with Box-Muller), not numpy's PCG64; same variance, different
+  sequence. Trajectories are compared with the noise off.
+* The plant integrates with plain RK4 substeps; the Python plant applies the same
+  RK4 through precomputed affine maps while the springs are linear (they agree
+  to about 1e-13).
+* Rejections follow FMI 2.0: a bad parameter, a changed build-time parameter, a
+  non-finite input (named), a ``doStep`` at the wrong communication point or
+  (controller) of a size other than ``Ts`` (both values named) return
+  ``fmi2Error`` and are logged through the FMI logger; setting a fixed
+  parameter after initialisation returns ``fmi2Error``. (The pythonfmu FMUs
+  return ``fmi2Discard`` or ignore, a limitation of the pythonfmu wrapper.)
+
+The default output folder is ``<cache root>/<version>/native`` beside the
+pythonfmu FMUs' ``fmus`` folder (:func:`sea_fmu.fmu.build.default_cache_dir`), with a
+subfolder ``custom-<hash>`` per set of non-default ``settings``. An FMU is rebuilt
+only when the SHA-256 of everything that goes into it (static and generated
+sources, compiler identity and flags) differs from its stamp file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+from collections.abc import Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+
+import sea_fmu
+from sea_fmu.core import interface
+from sea_fmu.core.controller import ControllerConfig
+from sea_fmu.core.discrete import DiscreteBlock, DiscreteTorqueController, discretise
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.impedance import CompensatorKind, compensator
+from sea_fmu.core.model import Rational
+from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
+from sea_fmu.core.synthesis import Structure, design
+from sea_fmu.fmu.build import BuildError, default_cache_dir, write_atomic
+
+__all__ = ["NativeBuildError", "NativeSettingsError", "NATIVE_MODELS", "BUILD_FIXED",
+           "build_native_fmus", "native_fmu_path", "native_cache_dir", "resolve_settings",
+           "controller_design", "native_source_dir", "platform_folder", "compile_command"]
+
+#: Model name -> (model header, model struct, hand-written C sources).
+NATIVE_MODELS: dict[str, tuple[str, str, tuple[str, ...]]] = {
+    "SeaPlant": ("sea_plant_model.h", "SeaPlant", ("sea_plant_model.c", "sea_plant_fmu.c")),
+    "SeaController": ("sea_controller_model.h", "SeaController",
+                      ("sea_controller_model.c", "sea_controller_fmu.c")),
+    "HumanArm": ("human_arm_model.h", "HumanArm", ("human_arm_model.c", "human_arm_fmu.c")),
+}
+#: Hand-written sources shipped in every FMU.
+COMMON_SOURCES = ("fmi2_cs.c", "fmi2_cs.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
+                  "fmi2TypesPlatform.h")
+#: SeaController parameters baked into the generated design (see the module notes).
+BUILD_FIXED = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "rho", "lam", "k", "Kp", "Ki", "Ts", "T_f",
+               "method", "compensator_cutoff_hz")
+#: Compiler flags (the compiler is ``$CC`` or ``cc``).
+CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden")
+LIBS = ("-lm",)
+#: Largest state dimension of a controller block (SC_MAX_ORDER in sea_controller_model.h).
+MAX_ORDER = 8
+
+_STAMP_FORMAT = b"sea-fmu-native/1"
+_FIXED_NOTE = ("; fixed at build time in the native FMU (rebuild with "
+               "sea-fmu build --native --set {name}=...)")
+_VARIABLE_STEP = {"SeaPlant": True, "SeaController": False, "HumanArm": True}
+
+
+class NativeBuildError(BuildError):
+    """A native FMU cannot be built (no C compiler, compilation failed, bad name)."""
+
+
+class NativeSettingsError(SeaFmuError, ValueError):
+    """Build-time settings are invalid; ``problems`` lists every one.
+
+    Attributes
+    ----------
+    problems : list of str
+        One ``name: message`` per problem.
+    """
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__("invalid native build settings:\n  " + "\n  ".join(self.problems))
+
+
+# ---------------------------------------------------------------------------- settings
+def _controller_table() -> dict[str, interface.Variable]:
+    return {v.name: v for v in interface.variables("SeaController")}
+
+
+def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, float | int]:
+    """The build-time parameters: the interface defaults updated with ``settings``.
+
+    Parameters
+    ----------
+    settings : mapping, optional
+        ``name -> value`` for names in :data:`BUILD_FIXED`; values may be numbers or
+        strings (as from ``--set X=V``); ``method`` also takes ``"tustin"``/``"zoh"``.
+
+    Returns
+    -------
+    dict
+        Every name of :data:`BUILD_FIXED` with its value (``method`` as its integer code).
+
+    Raises
+    ------
+    NativeSettingsError
+        Listing every unknown name, malformed value and invalid parameter.
+    """
+    table = _controller_table()
+    values: dict[str, float | int] = {name: table[name].start for name in BUILD_FIXED}
+    problems: list[str] = []
+    codes = {name: code for code, name in interface.METHOD_CODES.items()}
+    for name, raw in (settings or {}).items():
+        if name not in BUILD_FIXED:
+            problems.append(f"{name}: not a build-time parameter of the native SeaController; "
+                            f"those are {', '.join(BUILD_FIXED)}")
+            continue
+        try:
+            if table[name].type == "Integer":
+                if name == "method" and isinstance(raw, str) and raw.strip().lower() in codes:
+                    values[name] = codes[raw.strip().lower()]
+                    continue
+                number = float(raw)
+                if isinstance(raw, bool) or number != int(number):
+                    raise ValueError
+                values[name] = int(number)
+            else:
+                if isinstance(raw, bool):
+                    raise ValueError
+                values[name] = float(raw)
+        except (TypeError, ValueError, OverflowError):
+            problems.append(f"{name}: expected a number, got {raw!r}")
+    if not problems:
+        problems += _config_problems(values)
+    if problems:
+        raise NativeSettingsError(problems)
+    return values
+
+
+def _config_problems(values: Mapping[str, float | int]) -> list[str]:
+    """Every invalid build-time value (each part validated on its own)."""
+    problems = []
+    parts = (
+        (SeaParams, {n: values[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv")}),
+        (DesignWeights, {n: values[n] for n in ("rho", "lam", "k")}),
+        (PIGains, {n: values[n] for n in ("Kp", "Ki")}),
+    )
+    for cls, kwargs in parts:
+        for name, value in kwargs.items():
+            try:
+                cls(**{name: value})
+            except ValueError as exc:
+                problems.append(str(exc))
+    if int(values["method"]) not in interface.METHOD_CODES:
+        codes = ", ".join(f"{k} {v}" for k, v in interface.METHOD_CODES.items())
+        problems.append(f"method: must be one of {codes}; got {values['method']!r}")
+    for name in ("Ts", "T_f", "compensator_cutoff_hz"):
+        try:
+            ControllerConfig(**{name: values[name]})
+        except ValueError as exc:
+            problems.append(str(exc))
+    return problems
+
+
+# ---------------------------------------------------------------------------- design
+def _ss(A, B, C, D) -> dict:
+    A, B = np.atleast_2d(np.asarray(A, float)), np.asarray(B, float)
+    n = A.shape[0] if A.size else 0
+    C = np.asarray(C, float).reshape(-1)
+    D = np.asarray(D, float).reshape(-1)
+    B = B.reshape(n, D.size)
+    if n > MAX_ORDER:
+        raise NativeBuildError(f"a controller block has order {n} > {MAX_ORDER} "
+                               "(SC_MAX_ORDER in sea_controller_model.h)")
+    return {"n": n, "n_in": B.shape[1], "A": A, "B": B, "C": C, "D": D}
+
+
+def _block(block: DiscreteBlock) -> dict:
+    return _ss(block.A, block.B, block.C, [block.D])
+
+
+def _zero_ss(n_in: int) -> dict:
+    return _ss(np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros(0), np.zeros(n_in))
+
+
+def _pad(poly: np.ndarray, size: int) -> np.ndarray:
+    poly = np.asarray(poly, float)
+    return np.concatenate([np.zeros(size - poly.size), poly])
+
+
+def controller_design(settings: Mapping[str, object] | None = None) -> dict:
+    """The discrete blocks the native SeaController runs, for both structures.
+
+    Parameters
+    ----------
+    settings : mapping, optional
+        Build-time parameters (see :func:`resolve_settings`).
+
+    Returns
+    -------
+    dict
+        ``{"settings": ..., "velocity": ss, "structures": [s0, s1]}``; each ``s`` has
+        ``problem`` (None or why the design failed), ``torque`` (inputs ``r, y,
+        sat(u)``), ``paper`` (``C_L = G2``), ``inverse_problem`` and ``inverse``
+        (inputs: ``phi_L`` through ``A(s)`` and through ``B(s)``, ``C_L = A + I_d B``).
+        Each ``ss`` is a dict ``n, n_in, A, B, C, D`` of discrete matrices.
+
+    Raises
+    ------
+    NativeSettingsError
+        If the settings are invalid.
+    """
+    values = resolve_settings(settings)
+    cfg = ControllerConfig.from_values(values)
+    Ts, method = cfg.Ts, cfg.method
+    velocity = DiscreteBlock(Rational(np.array([1.0, 0.0]), np.array([cfg.T_f, 1.0])), Ts, method)
+    structures = []
+    for structure in (Structure.TWO_DOF, Structure.PI):
+        entry = {"problem": None, "torque": _zero_ss(3), "paper": _zero_ss(1),
+                 "inverse_problem": None, "inverse": _zero_ss(2)}
+        try:
+            d = design(structure, cfg.sea, cfg.weights, cfg.gains)
+            torque = DiscreteTorqueController(d, Ts, cfg.sea.omega_max, method)
+            # the observer-form realisation of sea_fmu.core.discrete: x+ = A x + B (r, y, sat u)
+            entry["torque"] = _ss(torque.A, torque.B, torque.C,
+                                  [torque._Dr, torque._Dy, torque._Du])
+            entry["paper"] = _block(DiscreteBlock(compensator(d, CompensatorKind.PAPER),
+                                                  Ts, method))
+        except ValueError as exc:  # DesignError, ParameterError
+            entry["problem"] = f"cannot be designed with the build-time parameters: {exc}"
+            structures.append(entry)
+            continue
+        try:
+            # C_L(I_d) = A(s) + I_d B(s): one denominator, numerators affine in I_d
+            c0 = compensator(d, CompensatorKind.INVERSE, 0.0, cfg.compensator_cutoff_hz)
+            c1 = compensator(d, CompensatorKind.INVERSE, 1.0, cfg.compensator_cutoff_hz)
+            if c0.den.size != c1.den.size or not np.array_equal(c0.den, c1.den):
+                raise NativeBuildError("the inverse compensator's denominator depends on I_d")
+            size = c0.den.size
+            num_a, num_b = _pad(c0.num, size), _pad(c1.num, size) - _pad(c0.num, size)
+            entry["inverse"] = _ss(*discretise([num_a, num_b], c0.den, Ts, method))
+        except ValueError as exc:
+            entry["inverse_problem"] = f"the inverse compensator cannot be made: {exc}"
+        structures.append(entry)
+    return {"settings": values, "velocity": _block(velocity), "structures": structures}
+
+
+# ---------------------------------------------------------------------------- generated C
+def _c_double(x: float) -> str:
+    x = float(x)
+    if not np.isfinite(x):
+        raise NativeBuildError(f"non-finite value {x!r} in generated C")
+    text = repr(x)
+    return text if any(c in text for c in ".e") else text + ".0"
+
+
+def _c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _c_ss(ss: dict, indent: str) -> str:
+    """C initialiser of a DiscreteSS, one matrix row per line."""
+    inner = indent + "    "
+    align = ",\n" + inner + " " * 9  # under the first row, after "/* A */ {"
+
+    def vector(values) -> str:
+        return "{" + ", ".join(_c_double(v) for v in values) + "}"
+
+    def matrix(M) -> str:
+        return "{" + align.join(vector(row) for row in M) + "}" if len(M) else "{{0.0}}"
+
+    n = ss["n"]
+    parts = [f"{n}, {ss['n_in']}", "/* A */ " + matrix(ss["A"]), "/* B */ " + matrix(ss["B"]),
+             "/* C */ " + (vector(ss["C"]) if n else "{0.0}"), "/* D */ " + vector(ss["D"])]
+    return "{\n" + inner + (",\n" + inner).join(parts) + "\n" + indent + "}"
+
+
+def _design_c(d: dict) -> str:
+    values = d["settings"]
+    lines = [
+        "/*",
+        " * sea_controller_design.c - GENERATED by sea_fmu.fmu.native "
+        f"(sea_fmu {sea_fmu.__version__}): do not edit.",
+        " *",
+        " * The discrete controller blocks of both structures, synthesised and",
+        " * discretised in Python at build time with these parameters:",
+        " *",
+    ]
+    for name in BUILD_FIXED:
+        value = values[name]
+        shown = f"{value} ({interface.METHOD_CODES[int(value)]})" if name == "method" else value
+        lines.append(f" *     {name} = {shown}")
+    lines += [
+        " *",
+        " * Block layout: {n, n_in, A[n][n], B[n][n_in], C[n], D[n_in]} (sea_controller_model.h).",
+        " */",
+        '#include "sea_controller_model.h"',
+        "",
+        "const ControllerDesign SEA_CONTROLLER_DESIGN = {",
+        "    /* velocity estimate s / (T_f s + 1) */",
+        "    " + _c_ss(d["velocity"], "    ") + ",",
+        "    {",
+    ]
+    for i, s in enumerate(d["structures"]):
+        label = "2-DOF" if i == 0 else "PI"
+        problem = "NULL" if s["problem"] is None else _c_string(s["problem"])
+        inverse_problem = ("NULL" if s["inverse_problem"] is None
+                           else _c_string(s["inverse_problem"]))
+        lines += [
+            f"        /* structure {i}: {label} */",
+            "        {",
+            f"            {problem},",
+            "            /* torque loop, inputs (r, y, sat(u)) */",
+            "            " + _c_ss(s["torque"], "            ") + ",",
+            "            /* compensator kind 0: C_L = G2 */",
+            "            " + _c_ss(s["paper"], "            ") + ",",
+            f"            {inverse_problem},",
+            "            /* compensator kind 1: C_L = A(s) + I_d B(s), inputs (A, B) */",
+            "            " + _c_ss(s["inverse"], "            "),
+            "        }" + ("," if i == 0 else ""),
+        ]
+    lines += ["    }", "};", ""]
+    return "\n".join(lines)
+
+
+_C_TYPE = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN",
+           "String": "TYPE_STRING"}
+
+
+def _model_config_h(name: str, guid: str) -> str:
+    header, struct, _ = NATIVE_MODELS[name]
+    table = interface.variables(name)
+    lines = [
+        "/*",
+        f" * model_config.h - GENERATED by sea_fmu.fmu.native from sea_fmu/core/interface.py "
+        f"(sea_fmu {sea_fmu.__version__}): do not edit.",
+        f" * {name}: value references are the rows of its table of variables.",
+        " */",
+        "#ifndef MODEL_CONFIG_H",
+        "#define MODEL_CONFIG_H",
+        "",
+        f'#define MODEL_IDENTIFIER_STRING "{name}"',
+        f'#define MODEL_GUID "{guid}"',
+        f"#define N_VARIABLES {len(table)}",
+        "",
+    ]
+    lines += [f"#define VR_{v.name} {vr}" for vr, v in enumerate(table)]
+    lines += ["", f'#include "{header}"', f"typedef {struct} ModelData;", "",
+              "#endif /* MODEL_CONFIG_H */", ""]
+    return "\n".join(lines)
+
+
+def _variables_c(name: str, fixed: Mapping[str, float | int]) -> str:
+    table = interface.variables(name)
+    lines = [
+        "/*",
+        f" * model_variables.c - GENERATED by sea_fmu.fmu.native from sea_fmu/core/interface.py "
+        f"(sea_fmu {sea_fmu.__version__}): do not edit.",
+        f" * The table of variables of {name}: value reference = row.",
+        " * {name, type, causality, variability, start, string start, fixed at build time}",
+        " */",
+        '#include "fmi2_cs.h"',
+        "",
+        "const VariableInfo MODEL_VARIABLES[N_VARIABLES] = {",
+    ]
+    for vr, v in enumerate(table):
+        start = _start(v, fixed)
+        if v.type == "String":
+            number, text = "0.0", _c_string(str(start))
+        else:
+            number, text = _c_double(float(start)), "NULL"
+        lines.append(f"    /* {vr:2d} */ {{{_c_string(v.name)}, {_C_TYPE[v.type]}, "
+                     f"CAUSALITY_{v.causality.upper()}, VARIABILITY_{v.variability.upper()}, "
+                     f"{number}, {text}, {int(v.name in fixed)}}},")
+    lines += ["};", ""]
+    return "\n".join(lines)
+
+
+def _start(v: interface.Variable, fixed: Mapping[str, float | int]):
+    if v.name in fixed:
+        return fixed[v.name]
+    return v.start
+
+
+# ---------------------------------------------------------------------------- XML
+def _fmt_start(v: interface.Variable, start) -> str:
+    if v.type == "Boolean":
+        return "true" if start else "false"
+    if v.type == "Integer":
+        return str(int(start))
+    if v.type == "Real":
+        return f"{float(start):.16g}"  # as pythonfmu writes it, so the XML is the same
+    return str(start)
+
+
+def native_description(v: interface.Variable, fixed: Iterable[str]) -> str:
+    """Description of ``v`` in the native FMU: the interface's, with the build-time note."""
+    if v.name not in set(fixed):
+        return v.description
+    head, sep, unit = v.description.rpartition(" [")
+    return f"{head}{_FIXED_NOTE.format(name=v.name)}{sep}{unit}"
+
+
+def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
+                       sources: list[str]) -> bytes:
+    desc, (stop, step) = interface.MODEL_INFO[name]
+    if name == "SeaController":
+        step = float(fixed["Ts"])
+        desc = desc.replace("synthesised at initialisation", "synthesised at build time")
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": name, "guid": guid,
+        "description": f"{desc}. Native C implementation, no Python needed",
+        "author": "sea-fmu developers", "license": "MIT", "version": sea_fmu.__version__,
+        "generationTool": f"sea-fmu {sea_fmu.__version__} (sea_fmu.fmu.native)",
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    cs = ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": name, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": str(_VARIABLE_STEP[name]).lower(),
+        "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
+        "canRunAsynchronuously": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    files = ET.SubElement(cs, "SourceFiles")
+    for src in sources:
+        ET.SubElement(files, "File", {"name": src})
+    units = ET.SubElement(root, "UnitDefinitions")
+    for unit in interface.units_used(name):
+        node = ET.SubElement(units, "Unit", {"name": unit})
+        exponents = interface.UNITS[unit]
+        if exponents:
+            ET.SubElement(node, "BaseUnit", {k: str(e) for k, e in exponents.items()})
+    cats = ET.SubElement(root, "LogCategories")
+    for cat, text in (("logStatusWarning", "fmi2Warning"), ("logStatusDiscard", "fmi2Discard"),
+                      ("logStatusError", "fmi2Error"), ("logStatusFatal", "fmi2Fatal")):
+        ET.SubElement(cats, "Category", {"name": cat,
+                                         "description": f"Log messages with {text} status."})
+    ET.SubElement(cats, "Category", {"name": "logAll", "description": "Log all messages."})
+    ET.SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stopTime": repr(float(stop)),
+                                              "stepSize": repr(float(step))})
+    mv = ET.SubElement(root, "ModelVariables")
+    outputs = []
+    for vr, v in enumerate(interface.variables(name)):
+        attrs = {"name": v.name, "valueReference": str(vr),
+                 "description": native_description(v, fixed),
+                 "causality": v.causality, "variability": v.variability}
+        if v.initial is not None:
+            attrs["initial"] = v.initial
+        sv = ET.SubElement(mv, "ScalarVariable", attrs)
+        type_attrs = {"start": _fmt_start(v, _start(v, fixed))}
+        if v.type == "Real" and v.unit:
+            type_attrs["unit"] = v.unit
+        ET.SubElement(sv, v.type, type_attrs)
+        if v.causality == "output":
+            outputs.append(vr + 1)
+    ms = ET.SubElement(root, "ModelStructure")
+    outs = ET.SubElement(ms, "Outputs")
+    for index in outputs:
+        ET.SubElement(outs, "Unknown", {"index": str(index)})
+    ET.indent(root, space="\t")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8")
+
+
+# ---------------------------------------------------------------------------- build
+def native_source_dir() -> Path:
+    """Folder of the hand-written C sources (package data ``sea_fmu/fmu/native_src``)."""
+    folder = Path(__file__).resolve().parent / "native_src"
+    if not (folder / "fmi2_cs.c").is_file():
+        raise NativeBuildError(f"the native C sources are missing from {folder}; "
+                               "reinstall sea-fmu")
+    return folder
+
+
+def platform_folder() -> tuple[str, str]:
+    """FMI 2.0 ``binaries/`` folder and shared-library suffix of this machine."""
+    bits = "64" if sys.maxsize > 2**32 else "32"
+    if sys.platform.startswith("linux"):
+        return f"linux{bits}", ".so"
+    if sys.platform == "darwin":
+        return f"darwin{bits}", ".dylib"
+    if sys.platform == "win32":
+        return f"win{bits}", ".dll"
+    raise NativeBuildError(f"unsupported platform {sys.platform!r} for native FMUs")
+
+
+def _compiler() -> list[str]:
+    cc = shlex.split(os.environ.get("CC", "cc"))
+    if not cc or shutil.which(cc[0]) is None:
+        raise NativeBuildError(f"no C compiler: {cc[0] if cc else '$CC'!r} is not on the PATH "
+                               "(set CC or install cc)")
+    return cc
+
+
+def compile_command(source_dir: Path, sources: Iterable[str], output: Path) -> list[str]:
+    """The compiler call that builds ``output`` from ``sources`` in ``source_dir``."""
+    return [*_compiler(), *CFLAGS, "-I", str(source_dir),
+            *(str(source_dir / s) for s in sources), "-o", str(output), *LIBS]
+
+
+def _compiler_identity() -> str:
+    cc = _compiler()
+    try:
+        out = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
+        return " ".join(cc) + "|" + (out.stdout.splitlines() or [""])[0]
+    except (OSError, subprocess.SubprocessError):
+        return " ".join(cc)
+
+
+def _files(name: str, fixed: Mapping[str, float | int], design_c: str | None) -> dict:
+    """``sources/`` content and the C files to compile (GUID placeholder not yet set)."""
+    src = native_source_dir()
+    header, _, model_sources = NATIVE_MODELS[name]
+    files: dict[str, str | bytes] = {}
+    for rel in (*COMMON_SOURCES, header, *model_sources):
+        files[rel] = (src / rel).read_bytes()
+    files["model_variables.c"] = _variables_c(name, fixed)
+    compiled = ["fmi2_cs.c", "model_variables.c", *model_sources]
+    if name == "SeaController":
+        assert design_c is not None
+        files["sea_controller_design.c"] = design_c
+        compiled.append("sea_controller_design.c")
+    return {"files": files, "compiled": compiled}
+
+
+def _digest(parts: Iterable[bytes]) -> str:
+    h = hashlib.sha256(_STAMP_FORMAT)
+    for part in parts:
+        h.update(hashlib.sha256(part).digest())
+    return h.hexdigest()
+
+
+def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
+               design_c: str | None, compiler_id: str, force: bool) -> Path:
+    fixed = fixed if name == "SeaController" else {}
+    spec = _files(name, fixed, design_c)
+    files, compiled = spec["files"], spec["compiled"]
+    as_bytes = {k: v.encode() if isinstance(v, str) else v for k, v in files.items()}
+    # the GUID is a digest of the content, so identical builds get identical GUIDs
+    content = _digest([name.encode(), sea_fmu.__version__.encode(),
+                       *(k.encode() + b"\0" + v for k, v in sorted(as_bytes.items()))])
+    guid = "{" + str(uuid.UUID(content[:32])) + "}"
+    stamp = _digest([content.encode(), compiler_id.encode(), " ".join(CFLAGS + LIBS).encode()])
+    target, stamp_file = out / f"{name}.fmu", out / f"{name}.stamp"
+    try:
+        if (not force and target.is_file()
+                and stamp_file.read_text(encoding="utf-8").strip() == stamp):
+            return target
+    except OSError:
+        pass
+    as_bytes["model_config.h"] = _model_config_h(name, guid).encode()
+    folder, suffix = platform_folder()
+    with tempfile.TemporaryDirectory(prefix="sea-fmu-native-") as tmp:
+        src_dir = Path(tmp) / "sources"
+        src_dir.mkdir()
+        for rel, data in as_bytes.items():
+            (src_dir / rel).write_bytes(data)
+        lib = Path(tmp) / f"{name}{suffix}"
+        cmd = compile_command(src_dir, compiled, lib)
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise NativeBuildError(f"cannot run the C compiler for {name}: {exc}") from None
+        if proc.returncode != 0:
+            raise NativeBuildError(f"compiling {name} failed ({shlex.join(cmd)}):\n"
+                                   f"{proc.stderr.strip()}")
+        members = {f"sources/{rel}": data for rel, data in as_bytes.items()}
+        members["modelDescription.xml"] = _model_description(name, guid, fixed, compiled)
+        members[f"binaries/{folder}/{name}{suffix}"] = lib.read_bytes()
+        write_atomic(target, members=members)
+    write_atomic(stamp_file, stamp.encode())
+    return target
+
+
+def native_cache_dir(settings: Mapping[str, object] | None = None) -> Path:
+    """Default folder of the native FMUs built with ``settings``.
+
+    ``<cache root>/<version>/native`` for the default settings, else its
+    subfolder ``custom-<12 hex digits of the settings' hash>``.
+    """
+    base = default_cache_dir().parent / "native"
+    values = resolve_settings(settings)
+    defaults = resolve_settings(None)
+    if values == defaults:
+        return base
+    key = repr(sorted((k, float(v)) for k, v in values.items())).encode()
+    return base / f"custom-{hashlib.sha256(key).hexdigest()[:12]}"
+
+
+def build_native_fmus(out_dir: Path | str | None = None,
+                      names: Iterable[str] | None = ("SeaPlant", "SeaController", "HumanArm"),
+                      force: bool = False,
+                      settings: Mapping[str, object] | None = None) -> dict[str, Path]:
+    """Build the native FMUs, reusing those that are up to date.
+
+    Parameters
+    ----------
+    out_dir : path, optional
+        Folder for the FMUs; default :func:`native_cache_dir` of ``settings``.
+    names : iterable of str, optional
+        FMUs to build (default, or None: all of :data:`NATIVE_MODELS`).
+    force : bool
+        Rebuild even if the stamp says the FMU is up to date.
+    settings : mapping, optional
+        Build-time SeaController parameters, ``name -> value`` for names in
+        :data:`BUILD_FIXED` (default: the interface defaults, paper Table 1).
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        FMU name -> path of the ``.fmu`` file.
+
+    Raises
+    ------
+    NativeSettingsError
+        If ``settings`` are invalid (every problem listed).
+    NativeBuildError
+        If a name is unknown, there is no C compiler, compilation fails or the
+        output folder cannot be written.
+
+    Examples
+    --------
+    >>> paths = build_native_fmus(settings={"Ts": 5e-4})   # doctest: +SKIP
+    >>> paths["SeaController"].name                         # doctest: +SKIP
+    'SeaController.fmu'
+    """
+    wanted = list(NATIVE_MODELS) if names is None else list(dict.fromkeys(names))
+    unknown = [n for n in wanted if n not in NATIVE_MODELS]
+    if unknown:
+        raise NativeBuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
+                               f"known: {', '.join(NATIVE_MODELS)}")
+    fixed = resolve_settings(settings)
+    out = Path(out_dir).expanduser() if out_dir is not None else native_cache_dir(settings)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise NativeBuildError(f"cannot create the FMU folder {out}: "
+                               f"{exc.strerror or exc}") from None
+    compiler_id = _compiler_identity()
+    design_c = _design_c(controller_design(fixed)) if "SeaController" in wanted else None
+    # one compiler process per FMU, run side by side
+    with ThreadPoolExecutor(max_workers=len(wanted) or 1) as pool:
+        jobs = {name: pool.submit(_build_one, name, out, fixed, design_c, compiler_id, force)
+                for name in wanted}
+    paths = {}
+    for name, job in jobs.items():
+        try:
+            paths[name] = job.result()
+        except OSError as exc:
+            raise NativeBuildError(f"cannot write {out / (name + '.fmu')}: "
+                                   f"{exc.strerror or exc}") from None
+    return paths
+
+
+def native_fmu_path(name: str, out_dir: Path | str | None = None,
+                    settings: Mapping[str, object] | None = None) -> Path:
+    """Path of the native FMU ``name``, building it first if needed.
+
+    Parameters
+    ----------
+    name : str
+        ``SeaPlant``, ``SeaController`` or ``HumanArm``.
+    out_dir : path, optional
+        Folder of the FMUs; default :func:`native_cache_dir` of ``settings``.
+    settings : mapping, optional
+        Build-time SeaController parameters (see :func:`build_native_fmus`).
+
+    Raises
+    ------
+    NativeBuildError, NativeSettingsError
+        As :func:`build_native_fmus`.
+    """
+    return build_native_fmus(out_dir, names=[name], settings=settings)[name]
+

@@ -1,0 +1,190 @@
+/*
+ * sea_controller_model.c - the sampled torque / impedance controller
+ * (sea_fmu/core/controller.py in C).
+ *
+ * Each sample, with the inputs read at the sample instant:
+ *
+ *     omega_L = D(z) phi_L_meas                    filtered derivative s/(T_f s + 1)
+ *     tau_d   = tau_ref                                          (mode 0, torque)
+ *     tau_d   = I_d (phi_L_ref - phi_L_meas) - B_d omega_L       (mode 1, impedance)
+ *     c       = C_L(z) phi_L_meas                  (stepped even when switched off)
+ *     r       = tau_d - c   if the compensator is on, else tau_d
+ *     omega_d = sat(C1 r - C2 tau_meas)
+ *
+ * The torque loop C1 = n1/p, C2 = q/p runs in the observer form of
+ * Astrom & Wittenmark, f u = n1 r - q y + (f - p) sat(u), whose state does not
+ * wind up while the command saturates. With Tustin, sat(u) has a direct
+ * feedthrough D_u: the scalar loop u = v + D_u sat(u) is solved exactly.
+ *
+ * The inverse compensator is affine in I_d, C_L = A(s) + I_d B(s) with one
+ * denominator, so its discrete B and D are B_A + I_d B_B and D_A + I_d D_B:
+ * I_d stays changeable at run time although the blocks were made at build time.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "sea_controller_model.h"
+
+static void append(char *msg, size_t size, const char *text)
+{
+    size_t used = strlen(msg);
+    if (used + 4 < size) {
+        snprintf(msg + used, size - used, "%s%s", used ? "; " : "", text);
+    }
+}
+
+int sea_controller_check(const ControllerSettings *c, const ControllerDesign *d, char *msg,
+                         size_t size)
+{
+    char text[512];
+    int ok = 1;
+    msg[0] = '\0';
+    if (c->mode != MODE_TORQUE && c->mode != MODE_IMPEDANCE) {
+        snprintf(text, sizeof text, "mode: must be one of 0 torque, 1 impedance; got %d",
+                 c->mode);
+        append(msg, size, text);
+        ok = 0;
+    }
+    if (c->structure != 0 && c->structure != 1) {
+        snprintf(text, sizeof text, "structure: must be one of 0 two_dof, 1 pi; got %d",
+                 c->structure);
+        append(msg, size, text);
+        ok = 0;
+    }
+    if (c->compensator_kind != 0 && c->compensator_kind != 1) {
+        snprintf(text, sizeof text, "compensator_kind: must be one of 0 paper, 1 inverse; "
+                 "got %d", c->compensator_kind);
+        append(msg, size, text);
+        ok = 0;
+    }
+    if (!(isfinite(c->I_d) && c->I_d >= 0.0)) {
+        snprintf(text, sizeof text, "I_d: must be finite and >= 0, got %g", c->I_d);
+        append(msg, size, text);
+        ok = 0;
+    }
+    if (!(isfinite(c->B_d) && c->B_d >= 0.0)) {
+        snprintf(text, sizeof text, "B_d: must be finite and >= 0, got %g", c->B_d);
+        append(msg, size, text);
+        ok = 0;
+    }
+    if (!(isfinite(c->omega_max) && c->omega_max > 0.0)) {
+        snprintf(text, sizeof text, "omega_max: must be finite and > 0, got %g", c->omega_max);
+        append(msg, size, text);
+        ok = 0;
+    }
+    if (ok) {
+        const StructureDesign *s = &d->structure[c->structure];
+        if (s->problem != NULL) {
+            snprintf(text, sizeof text, "structure %d: %s", c->structure, s->problem);
+            append(msg, size, text);
+            ok = 0;
+        } else if (c->compensator_kind == 1 && s->inverse_problem != NULL) {
+            snprintf(text, sizeof text, "compensator_kind 1: %s", s->inverse_problem);
+            append(msg, size, text);
+            ok = 0;
+        }
+    }
+    return ok;
+}
+
+/* Single-input block from input column j of a design block (plus scale * column k). */
+static void siso_from(SisoBlock *b, const DiscreteSS *ss, int j, int k, double scale)
+{
+    int i, m;
+    memset(b, 0, sizeof *b);
+    b->n = ss->n;
+    for (i = 0; i < ss->n; i++) {
+        for (m = 0; m < ss->n; m++) {
+            b->A[i][m] = ss->A[i][m];
+        }
+        b->B[i] = k < 0 ? ss->B[i][j] : ss->B[i][j] + scale * ss->B[i][k];
+        b->C[i] = ss->C[i];
+    }
+    b->D = k < 0 ? ss->D[j] : ss->D[j] + scale * ss->D[k];
+}
+
+void sea_controller_reset(SeaController *ctl, const ControllerSettings *c,
+                          const ControllerDesign *d)
+{
+    const StructureDesign *s = &d->structure[c->structure];
+    memset(ctl, 0, sizeof *ctl);
+    ctl->c = *c;
+    ctl->torque = s->torque;
+    siso_from(&ctl->velocity, &d->velocity, 0, -1, 0.0);
+    if (c->compensator_kind == 0) {
+        siso_from(&ctl->compensator, &s->paper, 0, -1, 0.0);
+    } else {
+        siso_from(&ctl->compensator, &s->inverse, 0, 1, c->I_d);
+    }
+}
+
+/* y = C x + D u, then x <- A x + B u. */
+static double siso_step(SisoBlock *b, double u)
+{
+    double y = 0.0, next[SC_MAX_ORDER];
+    int i, m;
+    for (i = 0; i < b->n; i++) {
+        y += b->C[i] * b->x[i];
+    }
+    y += b->D * u;
+    for (i = 0; i < b->n; i++) {
+        double acc = 0.0;
+        for (m = 0; m < b->n; m++) {
+            acc += b->A[i][m] * b->x[m];
+        }
+        next[i] = acc + b->B[i] * u;
+    }
+    memcpy(b->x, next, sizeof(double) * (size_t)b->n);
+    return y;
+}
+
+/* The torque loop: returns sat(u) and advances its state. */
+static double torque_step(SeaController *ctl, double r, double y)
+{
+    const DiscreteSS *t = &ctl->torque;
+    double *x = ctl->x_torque;
+    double lim = ctl->c.omega_max, du = t->D[2], v = 0.0, u, us, in[3], next[SC_MAX_ORDER];
+    int i, m;
+    for (i = 0; i < t->n; i++) {
+        v += t->C[i] * x[i];
+    }
+    v += t->D[0] * r + t->D[1] * y;
+    u = v / (1.0 - du);
+    if (u > lim) {
+        us = lim;
+    } else if (u < -lim) {
+        us = -lim;
+    } else {
+        us = u;
+    }
+    in[0] = r;
+    in[1] = y;
+    in[2] = us;
+    for (i = 0; i < t->n; i++) {
+        double acc = 0.0;
+        for (m = 0; m < t->n; m++) {
+            acc += t->A[i][m] * x[m];
+        }
+        next[i] = acc + (t->B[i][0] * in[0] + t->B[i][1] * in[1] + t->B[i][2] * in[2]);
+    }
+    memcpy(x, next, sizeof(double) * (size_t)t->n);
+    return us;
+}
+
+double sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref,
+                           double tau_meas, double phi_L_meas)
+{
+    const ControllerSettings *c = &ctl->c;
+    double omega_L = siso_step(&ctl->velocity, phi_L_meas);
+    double comp, r;
+    if (c->mode == MODE_IMPEDANCE) {
+        ctl->tau_d = c->I_d * (phi_L_ref - phi_L_meas) - c->B_d * omega_L;
+    } else {
+        ctl->tau_d = tau_ref;
+    }
+    comp = siso_step(&ctl->compensator, phi_L_meas);
+    r = c->compensator ? ctl->tau_d - comp : ctl->tau_d;
+    ctl->omega_d = torque_step(ctl, r, tau_meas);
+    return ctl->omega_d;
+}

@@ -1,0 +1,613 @@
+/*
+ * sea_plant_model.c - physics of the cable-driven SEA (sea_fmu/core/plant.py in C).
+ *
+ * Velocity servo (ESCON PI loop) with command saturation:
+ *
+ *     u         = clip(omega_d, -omega_max, +omega_max)       (omega_cmd)
+ *     dz/dt     = u - omega_A                                  (servo integrator)
+ *     tau_A     = K_pv (u - omega_A) + K_iv z
+ *
+ * Motor and gear at the winch (paper eq. 1):
+ *
+ *     dphi_A/dt = omega_A
+ *     J_A domega_A/dt = tau_A - b_f omega_A - tau_L
+ *
+ * Two cable-spring branches of stiffness k = K_s / (2 r^2), pre-extended by e0:
+ *
+ *     delta = r (phi_A - phi_L),  e1 = e0 + delta,  e2 = e0 - delta
+ *     T_i   = k max(e_i, 0) + k_stop max(e_i - travel, 0)     (a cable only pulls)
+ *     tau_L = r (T1 - T2)          (= K_s (phi_A - phi_L) while both are taut, eq. 2)
+ *
+ * Load: fixed (phi_L = phi_L0), prescribed (phi_L = phi_L_in held over the step,
+ * omega_L the backward difference) or free:
+ *
+ *     J_L domega_L/dt = tau_L + tau_h - b_L omega_L,  dphi_L/dt = omega_L
+ *
+ * Sensor: each spring's extension quantised to the encoder resolution res
+ * (round half to even, like Python's round), plus Gaussian noise:
+ *
+ *     e_meas_i   = round(max(e_i, 0) / res) res
+ *     tau_L_meas = r (T1(e_meas_1) - T2(e_meas_2)) + v,   v ~ N(0, noise_variance)
+ *
+ * Integration: n = ceil(h / max_substep) classical RK4 substeps of dt = h / n
+ * with the inputs held.
+ *
+ * Linear-region fast path (the same as the Python model's): while both cables
+ * are taut and inside their travel the plant is linear, x' = A x + B v, and one
+ * RK4 substep is exactly the affine map x -> Md x + Nd v with
+ *
+ *     Md = I + X + X^2/2 + X^3/6 + X^4/24,  Nd = dt (I + X/2 + X^2/6 + X^3/24) B,
+ *     X = dt A.
+ *
+ * K substeps compose to x -> Md^K x + (sum_j Md^j) Nd v, applied over chunks of at
+ * most 1 ms. A chunk is accepted only if the deflection d = phi_A - phi_L stays
+ * inside the linear region with the margin 0.5 T^2 (|d''(t0)| + |d''(t1)|), four
+ * times the bound on its deviation from linear interpolation; otherwise the
+ * chunk is redone substep by substep with the nonlinear springs. Both paths are
+ * the same RK4 up to rounding.
+ *
+ *     load fixed or prescribed: x = (phi_A, omega_A, z),
+ *                               v = ((K_pv u + K_s phi_L) / J_A, u)
+ *     free handle:              x = (phi_A, omega_A, z, phi_L, omega_L),
+ *                               v = (K_pv u / J_A, u, tau_h / J_L)
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "sea_plant_model.h"
+
+/* ------------------------------------------------------------------ noise */
+
+static uint64_t splitmix64(uint64_t *x)
+{
+    uint64_t z = (*x += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+}
+
+static void noise_seed(NoiseGenerator *g, uint64_t seed)
+{
+    int i;
+    for (i = 0; i < 4; i++) {
+        g->s[i] = splitmix64(&seed);
+    }
+}
+
+static uint64_t rotl(uint64_t x, int k)
+{
+    return (x << k) | (x >> (64 - k));
+}
+
+/* xoshiro256** (Blackman & Vigna) */
+static uint64_t noise_next(NoiseGenerator *g)
+{
+    uint64_t *s = g->s;
+    uint64_t result = rotl(s[1] * 5, 7) * 9;
+    uint64_t t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = rotl(s[3], 45);
+    return result;
+}
+
+/* Standard normal by Box-Muller (one value per call). */
+static double noise_normal(NoiseGenerator *g)
+{
+    const double two_pi = 6.283185307179586;
+    double u1 = ((double)(noise_next(g) >> 11) + 1.0) * 0x1.0p-53;  /* (0, 1] */
+    double u2 = (double)(noise_next(g) >> 11) * 0x1.0p-53;          /* [0, 1) */
+    return sqrt(-2.0 * log(u1)) * cos(two_pi * u2);
+}
+
+/* ------------------------------------------------------------------ parameters */
+
+/* Append "name: reason" to msg ("; " between problems). */
+static void problem(char *msg, size_t size, const char *name, const char *reason, double v)
+{
+    size_t used = strlen(msg);
+    if (used + 4 >= size) {
+        return;
+    }
+    snprintf(msg + used, size - used, "%s%s: %s, got %g", used ? "; " : "", name, reason, v);
+}
+
+static int check_positive(char *msg, size_t size, const char *name, double v, int strict)
+{
+    if (!isfinite(v)) {
+        problem(msg, size, name, "must be finite", v);
+        return 0;
+    }
+    if (strict ? !(v > 0.0) : !(v >= 0.0)) {
+        problem(msg, size, name, strict ? "must be > 0" : "must be >= 0", v);
+        return 0;
+    }
+    return 1;
+}
+
+int sea_plant_check(const SeaPlantParams *p, char *msg, size_t size)
+{
+    int ok = 1;
+    msg[0] = '\0';
+    ok &= check_positive(msg, size, "J_A", p->J_A, 1);
+    ok &= check_positive(msg, size, "b_f", p->b_f, 0);
+    ok &= check_positive(msg, size, "K_s", p->K_s, 1);
+    ok &= check_positive(msg, size, "K_pv", p->K_pv, 1);
+    ok &= check_positive(msg, size, "K_iv", p->K_iv, 1);
+    ok &= check_positive(msg, size, "omega_max", p->omega_max, 1);
+    ok &= check_positive(msg, size, "r_winch", p->r_winch, 1);
+    ok &= check_positive(msg, size, "spring_free_length", p->spring_free_length, 1);
+    ok &= check_positive(msg, size, "spring_max_length", p->spring_max_length, 1);
+    ok &= check_positive(msg, size, "spring_pretension", p->spring_pretension, 0);
+    ok &= check_positive(msg, size, "stop_stiffness_ratio", p->stop_stiffness_ratio, 1);
+    ok &= check_positive(msg, size, "J_L", p->J_L, 1);
+    ok &= check_positive(msg, size, "b_L", p->b_L, 0);
+    ok &= check_positive(msg, size, "encoder_resolution", p->encoder_resolution, 0);
+    if (ok) {
+        double travel = p->spring_max_length - p->spring_free_length;
+        if (!(travel > 0.0)) {
+            problem(msg, size, "spring_max_length", "must exceed spring_free_length",
+                    p->spring_max_length);
+            ok = 0;
+        } else if (p->spring_pretension > travel) {
+            problem(msg, size, "spring_pretension", "must not exceed the spring travel "
+                    "spring_max_length - spring_free_length", p->spring_pretension);
+            ok = 0;
+        }
+    }
+    if (p->load_mode < LOAD_FIXED || p->load_mode > LOAD_FREE) {
+        problem(msg, size, "load_mode", "must be 0 (fixed), 1 (prescribed) or 2 (free)",
+                (double)p->load_mode);
+        ok = 0;
+    }
+    ok &= check_positive(msg, size, "noise_variance", p->noise_variance, 0);
+    ok &= check_positive(msg, size, "seed", p->seed, 0);
+    ok &= check_positive(msg, size, "max_substep", p->max_substep, 1);
+    return ok;
+}
+
+/* ------------------------------------------------------------------ springs */
+
+/* Cable tension [N] for a spring extension e [m] (slack below 0, stop past the travel). */
+static double tension(const SeaPlant *s, double e)
+{
+    double t;
+    if (e <= 0.0) {
+        return 0.0;
+    }
+    t = s->k * e;
+    if (e > s->travel) {
+        t += s->k_stop * (e - s->travel);
+    }
+    return t;
+}
+
+/* r (T1 - T2) [N.m] for d = phi_A - phi_L [rad], from the two tensions. */
+static double cable_torque(const SeaPlant *s, double d)
+{
+    double r = s->p.r_winch;
+    double delta = r * d;
+    return r * (tension(s, s->p.spring_pretension + delta)
+                - tension(s, s->p.spring_pretension - delta));
+}
+
+/* Spring torque tau_L [N.m] for d = phi_A - phi_L [rad]. */
+static double spring_torque(const SeaPlant *s, double d)
+{
+    if (-s->d_lin < d && d < s->d_lin) {
+        return s->p.K_s * d;   /* both cables taut, inside the travel: linear */
+    }
+    return cable_torque(s, d);
+}
+
+/* Spring torque, slack and end-stop flags and the sensor reading at the state. */
+static void update_outputs(SeaPlant *s)
+{
+    double r = s->p.r_winch, e0 = s->p.spring_pretension, res = s->p.encoder_resolution;
+    double d = s->phi_A - s->phi_L;
+    double e1 = e0 + r * d, e2 = e0 - r * d, meas;
+    if (-s->d_lin < d && d < s->d_lin) {
+        s->tau_L = s->p.K_s * d;
+        s->slack = 0;
+        s->at_stop = 0;
+    } else {
+        s->tau_L = r * (tension(s, e1) - tension(s, e2));
+        s->slack = e1 < 0.0 ? 1 : (e2 < 0.0 ? 2 : 0);
+        s->at_stop = e1 > s->travel ? 1 : (e2 > s->travel ? 2 : 0);
+    }
+    if (res > 0.0) {
+        e1 = e1 > 0.0 ? nearbyint(e1 / res) * res : 0.0;
+        e2 = e2 > 0.0 ? nearbyint(e2 / res) * res : 0.0;
+    }
+    if (0.0 < e1 && e1 <= s->travel && 0.0 < e2 && e2 <= s->travel) {
+        meas = r * s->k * (e1 - e2);
+    } else {
+        meas = r * (tension(s, e1) - tension(s, e2));
+    }
+    if (s->noise_sd > 0.0) {
+        meas += s->noise_sd * noise_normal(&s->rng);
+    }
+    s->tau_L_meas = meas;
+    if (s->p.load_mode == LOAD_FREE) {
+        s->omega_L_out = s->omega_L;
+    }
+}
+
+/* ------------------------------------------------------------------ reset */
+
+void sea_plant_reset(SeaPlant *s, const SeaPlantParams *p, double phi_A0, double phi_L0)
+{
+    double r = p->r_winch, e0 = p->spring_pretension;
+    memset(s, 0, sizeof *s);
+    s->p = *p;
+    s->k = p->K_s / (2.0 * r * r);
+    s->travel = p->spring_max_length - p->spring_free_length;
+    s->k_stop = p->stop_stiffness_ratio * s->k;
+    s->d_lin = fmin(e0, s->travel - e0) / r;
+    s->noise_sd = sqrt(p->noise_variance);
+    s->phi_A = phi_A0;
+    s->phi_L = phi_L0;
+    /* servo integrator balancing the initial spring torque: at rest with omega_d = 0 */
+    s->z = cable_torque(s, phi_A0 - phi_L0) / p->K_iv;
+    s->prev_phi_L_in = phi_L0;
+    noise_seed(&s->rng, (uint64_t)p->seed);
+    update_outputs(s);
+}
+
+/* ------------------------------------------------------------------ integration */
+
+/* RK4 on (phi_A, omega_A, z) with phi_L constant over the step. */
+static void integrate_clamped(SeaPlant *s, int n, double dt, double u)
+{
+    const SeaPlantParams *p = &s->p;
+    double inv_j = 1.0 / p->J_A;
+    double cu = p->K_pv * u * inv_j;           /* servo feed-forward of the command */
+    double cw = (p->K_pv + p->b_f) * inv_j;
+    double cz = p->K_iv * inv_j;
+    double pl = s->phi_L, pa = s->phi_A, w = s->omega_A, z = s->z;
+    double hdt = 0.5 * dt, dt6 = dt / 6.0, dtu = dt * u;
+    double a1, a2, a3, a4, w2, w3, w4, pa2, pa3, pa4, z2, z3, z4, sw;
+    int i;
+    for (i = 0; i < n; i++) {
+        a1 = cu - cw * w + cz * z - spring_torque(s, pa - pl) * inv_j;
+        w2 = w + hdt * a1;
+        pa2 = pa + hdt * w;
+        z2 = z + hdt * (u - w);
+        a2 = cu - cw * w2 + cz * z2 - spring_torque(s, pa2 - pl) * inv_j;
+        w3 = w + hdt * a2;
+        pa3 = pa + hdt * w2;
+        z3 = z + hdt * (u - w2);
+        a3 = cu - cw * w3 + cz * z3 - spring_torque(s, pa3 - pl) * inv_j;
+        w4 = w + dt * a3;
+        pa4 = pa + dt * w3;
+        z4 = z + dt * (u - w3);
+        a4 = cu - cw * w4 + cz * z4 - spring_torque(s, pa4 - pl) * inv_j;
+        sw = w + 2.0 * (w2 + w3) + w4;
+        pa += dt6 * sw;
+        z += dtu - dt6 * sw;
+        w += dt6 * (a1 + 2.0 * (a2 + a3) + a4);
+    }
+    s->phi_A = pa;
+    s->omega_A = w;
+    s->z = z;
+}
+
+/* RK4 on (phi_A, omega_A, z, phi_L, omega_L) with a free handle. */
+static void integrate_free(SeaPlant *s, int n, double dt, double u, double tau_h)
+{
+    const SeaPlantParams *p = &s->p;
+    double inv_j = 1.0 / p->J_A;
+    double cu = p->K_pv * u * inv_j;
+    double cw = (p->K_pv + p->b_f) * inv_j;
+    double cz = p->K_iv * inv_j;
+    double inv_jl = 1.0 / p->J_L;
+    double cth = tau_h * inv_jl;
+    double cbl = p->b_L * inv_jl;
+    double pa = s->phi_A, w = s->omega_A, z = s->z, pl = s->phi_L, wl = s->omega_L;
+    double hdt = 0.5 * dt, dt6 = dt / 6.0, dtu = dt * u;
+    double tl, a1, a2, a3, a4, b1, b2, b3, b4, w2, w3, w4, wl2, wl3, wl4;
+    double pa2, pa3, pa4, pl2, pl3, pl4, z2, z3, z4, sw;
+    int i;
+    for (i = 0; i < n; i++) {
+        tl = spring_torque(s, pa - pl);
+        a1 = cu - cw * w + cz * z - tl * inv_j;
+        b1 = tl * inv_jl + cth - cbl * wl;
+        w2 = w + hdt * a1;
+        wl2 = wl + hdt * b1;
+        pa2 = pa + hdt * w;
+        pl2 = pl + hdt * wl;
+        z2 = z + hdt * (u - w);
+        tl = spring_torque(s, pa2 - pl2);
+        a2 = cu - cw * w2 + cz * z2 - tl * inv_j;
+        b2 = tl * inv_jl + cth - cbl * wl2;
+        w3 = w + hdt * a2;
+        wl3 = wl + hdt * b2;
+        pa3 = pa + hdt * w2;
+        pl3 = pl + hdt * wl2;
+        z3 = z + hdt * (u - w2);
+        tl = spring_torque(s, pa3 - pl3);
+        a3 = cu - cw * w3 + cz * z3 - tl * inv_j;
+        b3 = tl * inv_jl + cth - cbl * wl3;
+        w4 = w + dt * a3;
+        wl4 = wl + dt * b3;
+        pa4 = pa + dt * w3;
+        pl4 = pl + dt * wl3;
+        z4 = z + dt * (u - w3);
+        tl = spring_torque(s, pa4 - pl4);
+        a4 = cu - cw * w4 + cz * z4 - tl * inv_j;
+        b4 = tl * inv_jl + cth - cbl * wl4;
+        sw = w + 2.0 * (w2 + w3) + w4;
+        pa += dt6 * sw;
+        z += dtu - dt6 * sw;
+        w += dt6 * (a1 + 2.0 * (a2 + a3) + a4);
+        pl += dt6 * (wl + 2.0 * (wl2 + wl3) + wl4);
+        wl += dt6 * (b1 + 2.0 * (b2 + b3) + b4);
+    }
+    s->phi_A = pa;
+    s->omega_A = w;
+    s->z = z;
+    s->phi_L = pl;
+    s->omega_L = wl;
+}
+
+/* ------------------------------------------------------------------ linear fast path */
+
+#define CHUNK 1e-3  /* longest chunk of substeps composed into one map [s] */
+
+static void mat_mul(int m, double out[5][5], double a[5][5], double b[5][5])
+{
+    double r[5][5];
+    int i, j, k;
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            double acc = 0.0;
+            for (k = 0; k < m; k++) {
+                acc += a[i][k] * b[k][j];
+            }
+            r[i][j] = acc;
+        }
+    }
+    memcpy(out, r, sizeof r);
+}
+
+/* The map of `size` substeps given one substep's Md (m x m) and Nd (m x k). */
+static void compose(ChunkMap *c, int size, double dt, int m, int k, double Md[5][5],
+                    double Nd[5][3])
+{
+    double M[5][5], N[5][3], next[5][3];
+    int step, i, j, l;
+    memset(M, 0, sizeof M);
+    memset(N, 0, sizeof N);
+    for (i = 0; i < m; i++) {
+        M[i][i] = 1.0;
+    }
+    for (step = 0; step < size; step++) {
+        for (i = 0; i < m; i++) {        /* N <- Md N + Nd */
+            for (j = 0; j < k; j++) {
+                double acc = 0.0;
+                for (l = 0; l < m; l++) {
+                    acc += Md[i][l] * N[l][j];
+                }
+                next[i][j] = acc + Nd[i][j];
+            }
+        }
+        memcpy(N, next, sizeof N);
+        mat_mul(m, M, Md, M);            /* M <- Md M */
+    }
+    c->size = size;
+    c->c2 = 0.5 * (size * dt) * (size * dt);
+    memcpy(c->M, M, sizeof M);
+    memcpy(c->N, N, sizeof N);
+}
+
+/* Substeps and chunk maps for the communication step size h. */
+static void set_step_size(SeaPlant *s, double h)
+{
+    const SeaPlantParams *p = &s->p;
+    double cs = p->K_s / p->J_A, cw = (p->K_pv + p->b_f) / p->J_A, cz = p->K_iv / p->J_A;
+    double A[5][5], B[5][3], X[5][5], X2[5][5], X3[5][5], X4[5][5], Md[5][5], Nd[5][3];
+    double S[5][5];
+    int free_load = p->load_mode == LOAD_FREE, m = free_load ? 5 : 3, k = free_load ? 3 : 2;
+    int n = (int)ceil(h / p->max_substep - 1e-9), k_max, i, j, l;
+    double dt;
+    if (n < 1) {
+        n = 1;
+    }
+    dt = h / n;
+    memset(A, 0, sizeof A);
+    memset(B, 0, sizeof B);
+    A[0][1] = 1.0;
+    A[1][0] = -cs;
+    A[1][1] = -cw;
+    A[1][2] = cz;
+    A[2][1] = -1.0;
+    B[1][0] = 1.0;
+    B[2][1] = 1.0;
+    if (free_load) {
+        double sl = p->K_s / p->J_L, bl = p->b_L / p->J_L;
+        A[1][3] = cs;
+        A[3][4] = 1.0;
+        A[4][0] = sl;
+        A[4][3] = -sl;
+        A[4][4] = -bl;
+        B[4][2] = 1.0;
+    }
+    for (i = 0; i < 5; i++) {
+        for (j = 0; j < 5; j++) {
+            X[i][j] = dt * A[i][j];
+        }
+    }
+    mat_mul(m, X2, X, X);
+    mat_mul(m, X3, X2, X);
+    mat_mul(m, X4, X3, X);
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            double eye = i == j ? 1.0 : 0.0;
+            Md[i][j] = eye + X[i][j] + X2[i][j] / 2.0 + X3[i][j] / 6.0 + X4[i][j] / 24.0;
+            S[i][j] = dt * (eye + X[i][j] / 2.0 + X2[i][j] / 6.0 + X3[i][j] / 24.0);
+        }
+    }
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < k; j++) {
+            double acc = 0.0;
+            for (l = 0; l < m; l++) {
+                acc += S[i][l] * B[l][j];
+            }
+            Nd[i][j] = acc;
+        }
+    }
+    k_max = (int)(CHUNK / dt + 1e-9);
+    if (k_max > n) {
+        k_max = n;
+    }
+    if (k_max < 1) {
+        k_max = 1;
+    }
+    s->n_sub = n;
+    s->dt = dt;
+    s->n_full = n / k_max;
+    compose(&s->full, k_max, dt, m, k, Md, Nd);
+    if (n % k_max) {
+        compose(&s->rest, n % k_max, dt, m, k, Md, Nd);
+    } else {
+        s->rest.size = 0;
+    }
+    s->map_h = h;
+}
+
+/* Chunk i of the step (n_full full chunks, then the rest), or NULL past the end. */
+static const ChunkMap *chunk(const SeaPlant *s, int i)
+{
+    if (i < s->n_full) {
+        return &s->full;
+    }
+    return (i == s->n_full && s->rest.size > 0) ? &s->rest : NULL;
+}
+
+/* Advance (phi_A, omega_A, z) over the step, phi_L constant. */
+static void advance_clamped(SeaPlant *s, double u)
+{
+    const SeaPlantParams *p = &s->p;
+    double cs = p->K_s / p->J_A, cw = (p->K_pv + p->b_f) / p->J_A, cz = p->K_iv / p->J_A;
+    double cp = p->K_pv / p->J_A, d_lin = s->d_lin, pl = s->phi_L, v0 = cp * u + cs * pl;
+    double pa = s->phi_A, w = s->omega_A, z = s->z;
+    const ChunkMap *c;
+    int i;
+    if (!(-d_lin < pa - pl && pa - pl < d_lin)) {
+        integrate_clamped(s, s->n_sub, s->dt, u);
+        return;
+    }
+    for (i = 0; (c = chunk(s, i)) != NULL; i++) {
+        double d0 = pa - pl;
+        if (-d_lin < d0 && d0 < d_lin) {
+            const double *M0 = c->M[0], *M1 = c->M[1], *M2 = c->M[2];
+            const double *N0 = c->N[0], *N1 = c->N[1], *N2 = c->N[2];
+            double pa1 = M0[0] * pa + M0[1] * w + M0[2] * z + N0[0] * v0 + N0[1] * u;
+            double w1 = M1[0] * pa + M1[1] * w + M1[2] * z + N1[0] * v0 + N1[1] * u;
+            double z1 = M2[0] * pa + M2[1] * w + M2[2] * z + N2[0] * v0 + N2[1] * u;
+            double d1 = pa1 - pl;
+            double a0 = v0 - cs * pa - cw * w + cz * z;
+            double a1 = v0 - cs * pa1 - cw * w1 + cz * z1;
+            double margin = c->c2 * (fabs(a0) + fabs(a1));
+            if (fabs(d0) + margin < d_lin && fabs(d1) + margin < d_lin) {
+                pa = pa1;
+                w = w1;
+                z = z1;
+                continue;
+            }
+        }
+        s->phi_A = pa;
+        s->omega_A = w;
+        s->z = z;
+        integrate_clamped(s, c->size, s->dt, u);
+        pa = s->phi_A;
+        w = s->omega_A;
+        z = s->z;
+    }
+    s->phi_A = pa;
+    s->omega_A = w;
+    s->z = z;
+}
+
+/* Advance (phi_A, omega_A, z, phi_L, omega_L) over the step. */
+static void advance_free(SeaPlant *s, double u, double tau_h)
+{
+    const SeaPlantParams *p = &s->p;
+    double cs = p->K_s / p->J_A, cw = (p->K_pv + p->b_f) / p->J_A, cz = p->K_iv / p->J_A;
+    double cp = p->K_pv / p->J_A, sl = p->K_s / p->J_L, bl = p->b_L / p->J_L;
+    double d_lin = s->d_lin, v[3];
+    double x[5] = {s->phi_A, s->omega_A, s->z, s->phi_L, s->omega_L}, x1[5];
+    const ChunkMap *c;
+    int i, r;
+    v[0] = cp * u;
+    v[1] = u;
+    v[2] = tau_h * (1.0 / p->J_L);
+    if (!(-d_lin < x[0] - x[3] && x[0] - x[3] < d_lin)) {
+        integrate_free(s, s->n_sub, s->dt, u, tau_h);
+        return;
+    }
+    for (i = 0; (c = chunk(s, i)) != NULL; i++) {
+        double d0 = x[0] - x[3];
+        if (-d_lin < d0 && d0 < d_lin) {
+            double d1, dd0, dd1, margin;
+            for (r = 0; r < 5; r++) {
+                const double *M = c->M[r], *N = c->N[r];
+                x1[r] = M[0] * x[0] + M[1] * x[1] + M[2] * x[2] + M[3] * x[3] + M[4] * x[4]
+                        + N[0] * v[0] + N[1] * v[1] + N[2] * v[2];
+            }
+            d1 = x1[0] - x1[3];
+            /* d'' = domega_A/dt - domega_L/dt */
+            dd0 = v[0] - cs * d0 - cw * x[1] + cz * x[2] - (sl * d0 - bl * x[4] + v[2]);
+            dd1 = v[0] - cs * d1 - cw * x1[1] + cz * x1[2] - (sl * d1 - bl * x1[4] + v[2]);
+            margin = c->c2 * (fabs(dd0) + fabs(dd1));
+            if (fabs(d0) + margin < d_lin && fabs(d1) + margin < d_lin) {
+                memcpy(x, x1, sizeof x);
+                continue;
+            }
+        }
+        s->phi_A = x[0];
+        s->omega_A = x[1];
+        s->z = x[2];
+        s->phi_L = x[3];
+        s->omega_L = x[4];
+        integrate_free(s, c->size, s->dt, u, tau_h);
+        x[0] = s->phi_A;
+        x[1] = s->omega_A;
+        x[2] = s->z;
+        x[3] = s->phi_L;
+        x[4] = s->omega_L;
+    }
+    s->phi_A = x[0];
+    s->omega_A = x[1];
+    s->z = x[2];
+    s->phi_L = x[3];
+    s->omega_L = x[4];
+}
+
+/* ------------------------------------------------------------------ step */
+
+void sea_plant_step(SeaPlant *s, double h, double omega_d, double phi_L_in, double tau_h)
+{
+    double wmax = s->p.omega_max;
+    double u = omega_d > wmax ? wmax : (omega_d < -wmax ? -wmax : omega_d);
+    if (h != s->map_h) {
+        set_step_size(s, h);
+    }
+    if (s->p.load_mode == LOAD_FREE) {
+        advance_free(s, u, tau_h);
+    } else {
+        if (s->p.load_mode == LOAD_PRESCRIBED) {
+            s->omega_L_out = s->has_prev ? (phi_L_in - s->prev_phi_L_in) / h : 0.0;
+            s->prev_phi_L_in = phi_L_in;
+            s->has_prev = 1;
+            s->phi_L = phi_L_in;
+        }
+        advance_clamped(s, u);
+    }
+    s->omega_cmd = u;
+    update_outputs(s);
+}

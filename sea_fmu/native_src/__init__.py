@@ -1,1 +1,0 @@
-"""C sources of the native FMUs (package data read by :mod:`sea_fmu.native`; no Python here)."""
