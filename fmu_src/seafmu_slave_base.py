@@ -40,7 +40,8 @@ import math
 import sys
 from pathlib import Path
 from typing import Any
-from xml.etree.ElementTree import Element, SubElement
+from xml.etree.ElementTree import Element, ParseError, SubElement
+from xml.etree.ElementTree import parse as parse_xml
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.default_experiment import DefaultExperiment
@@ -58,6 +59,42 @@ TIME_STEP_FRACTION = 1e-6
 TIME_RTOL = 1e-9
 
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+
+
+def _parse_start(type_: str, text: str) -> Any:
+    if type_ == "Boolean":
+        if text not in ("true", "false", "1", "0"):
+            raise ValueError(f"not a Boolean: {text!r}")
+        return text in ("true", "1")
+    return _CONVERT[type_](text)
+
+
+def declared_starts(resources: str | None, table) -> dict[str, Any]:
+    """Start values of the parameters and inputs the FMU's own modelDescription.xml declares.
+
+    The interface table gives the defaults; a copy of the FMU whose
+    modelDescription carries other start values (an SSP export does this, so
+    that importers that ignore parameter bindings still run the scenario's
+    values) starts from those, as FMI prescribes. Values that do not parse are
+    left at the table's default.
+    """
+    if not resources:
+        return {}
+    try:
+        root = parse_xml(Path(resources).parent / "modelDescription.xml").getroot()
+    except (OSError, ParseError):
+        return {}
+    settable = {v.name: v for v in table if v.causality in ("parameter", "input")}
+    out = {}
+    for sv in root.iter("ScalarVariable"):
+        v = settable.get(sv.get("name"))
+        node = None if v is None else sv.find(v.type)
+        if node is not None and node.get("start") is not None:
+            try:
+                out[v.name] = _parse_start(v.type, node.get("start"))
+            except ValueError:
+                continue
+    return out
 
 
 def _compensate_stolen_reference(cls) -> None:
@@ -153,6 +190,8 @@ class SeaSlaveBase(Fmi2Slave):
                                                     step_size=step)
         self._table = table
         self._v: dict[str, Any] = {v.name: v.start for v in table}
+        if "logger" in kwargs:  # instantiated by a host: its modelDescription is authoritative
+            self._v.update(declared_starts(self.resources, table))
         self._v["sea_fmu_version"] = self.version
         self._by_vr = dict(enumerate(table))
         self._params = tuple(v.name for v in table if v.causality == "parameter")
