@@ -51,13 +51,17 @@ Every FMI status is checked: ``fmi2Warning`` is logged and the run goes on;
 ``fmi2Discard``, ``fmi2Error`` and ``fmi2Fatal`` stop it with a
 :class:`SimulationError` naming the instance, the variable where known, the
 time, and the messages the FMU logged. An error the FMU *logs* while returning
-OK (pythonfmu slaves report bad parameters that way) stops the run too. A NaN
-or infinity in a connected or recorded output is a :class:`SimulationError`
-naming instance, variable and time. All instances are terminated and freed on
-success, on error and on Ctrl-C (an instance that returned ``fmi2Error`` is
-freed without ``fmi2Terminate``; one that returned ``fmi2Fatal`` is not called
-again, as the standard requires). Ctrl-C during a run is deferred to the end
-of the current step, so it never surfaces as an FMU error.
+OK (pythonfmu slaves report bad parameters that way) stops the run too. Every
+Real output of every instance is read after every step, recorded or not, and a
+NaN or infinity in any of them is a :class:`SimulationError` naming instance,
+variable and time (so a quantised or saturated output cannot hide a NaN state
+behind a finite recorded value); so is an input the master would set to a
+non-finite value (a finite output times a large ``factor``). All instances
+are terminated and freed on success, on error and on Ctrl-C (an instance
+that returned ``fmi2Error`` is freed without ``fmi2Terminate``; one that
+returned ``fmi2Fatal`` is not called again, as the standard requires).
+Ctrl-C during a run is deferred to the end of the current step, so it never
+surfaces as an FMU error.
 
 Speed
 -----
@@ -664,6 +668,7 @@ class Master:
             self._fetch_extras(lay.plans, t_stop)
             for p in lay.plans:
                 p.eval_inputs(N, lay.plans_by_name, src_values)
+                self._check_inputs(p, t_stop)
             data[N // k, :] = np.frombuffer(lay.state, dtype=np.float64)
         for inst in self.instances:
             self._call(inst, "fmi2Terminate", inst.fmu.terminate, t_stop)
@@ -714,6 +719,21 @@ class Master:
             if not math.isfinite(v):
                 raise SimulationError(f"output is {v!r}", p.name, name, t)
 
+    def _check_inputs(self, p: _Plan, t: float) -> None:
+        """Raise naming the first non-finite input of ``p`` (an overflowing connection)."""
+        for j, name in enumerate(p.in_names):
+            v = p.in_buf[j]
+            if not math.isfinite(v):
+                ref = (p.name, name)
+                c = p.layout.by_dst.get(ref)
+                if c is None:
+                    why = "its source"
+                else:
+                    why = (f"{c.factor!r} * {c.src[0]}.{c.src[1]} + {c.offset!r}"
+                           + (" plus its source" if ref in self.sources else ""))
+                raise SimulationError(f"input computed as {v!r} (from {why}); not set",
+                                      p.name, name, t)
+
     # -- the compiled step loop ---------------------------------------------------
     def _compile(self, lay: _Layout, data: np.ndarray, src_values) -> Callable:
         """Generate the step loop for this wiring (straight-line code per step).
@@ -735,6 +755,7 @@ class Master:
             "fail_do": lambda p, s, t: self._fail(
                 p.inst, f"fmi2DoStep(t = {t:.9g} s, h = {self.h:g} s)", s, t),
             "check": lambda p, t: self._check_finite(p, p.out_buf, p.out_names, t),
+            "check_in": self._check_inputs,
             "data_addr": data.ctypes.data, "state_addr": ctypes.addressof(lay.state),
             "OUT_BYTES": 8 * lay.out_width, "IN_BYTES": 8 * (lay.width - lay.out_width),
             "STRIDE": 8 * lay.width, "_data": data, "_state": lay.state,
@@ -768,7 +789,11 @@ class Master:
                     terms.append(f"{src_names[ref]}[n]")
                 out.append(f"{ind}ib{q}[{j}] = {' + '.join(terms)}")
             if p.n_in:
-                out += [f"{ind}s = set{q}(c{q}, iv{q}, {p.n_in}, ib{q})",
+                total = " + ".join(f"ib{q}[{j}]" for j in range(p.n_in))
+                out += [f"{ind}x = {total}",
+                        f"{ind}if x - x != 0.0:",
+                        f"{ind}    check_in(P{q}, t)",
+                        f"{ind}s = set{q}(c{q}, iv{q}, {p.n_in}, ib{q})",
                         f"{ind}if s:",
                         f"{ind}    fail(P{q}, 'fmi2SetReal', s, t)"]
             return out
@@ -918,11 +943,11 @@ class _Layout:
         extras: dict[str, list[str]] = {}
         for inst in insts:
             names = list(conn_out[inst.name])
-            for n in rec_by[inst.name]:
-                v = inst.vars[n]
-                if (master.record_every == 1 and v.type == "Real" and v.causality == "output"
-                        and n not in names):
-                    names.append(n)
+            # every Real output is read after every step, recorded or not, so that a NaN
+            # or infinity in any of them stops the run (one fmi2GetReal per instance)
+            for v in inst.md.modelVariables:
+                if v.causality == "output" and v.type == "Real" and v.name not in names:
+                    names.append(v.name)
             every[inst.name] = names
             ex = [n for n in rec_by[inst.name] if n not in names and n not in driven[inst.name]]
             # Real extras first (one view for fmi2GetReal), then Integer and Boolean slots
