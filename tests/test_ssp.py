@@ -1,35 +1,38 @@
-"""SSP round trip: export a scenario, run the archive in fmpy.ssp and libcosim, compare.
+"""SSP round trip: export a scenario, run the archive in three importers, compare.
 
-Scenario: load fixed, 2-DOF torque control, tau_ref = 0.033 sin(2 pi 2 t) N.m
-(paper Fig. 9) with the seeded sensor noise, h = Ts = 1 ms, 0.5 s, **Jacobi**
-coupling in the master (``sea_fmu.cosim.runner.run``), because both importers are
-Jacobi schemes:
+The importers run as a user runs them: in a fresh interpreter that never
+imports sea_fmu (each script checks it did not), with nothing but the archive:
 
-* ``fmpy.ssp.simulate_ssp`` (fmpy 0.3.32, ``fmpy/ssp/simulation.py``): every
-  component sets its inputs from the connector values, steps, reads its
-  outputs; the connections are applied after *all* stepped. Its row ``i``
-  (time ``t_i``) holds the outputs at ``t_(i+1)``. It starts every connector at
-  0.0 (not at the initial outputs), applies only the ``parameter_set`` passed
-  to it, and ignores ``LinearTransformation``.
-* libcosim's fixed-step algorithm: all slaves step from ``t`` with the values
-  transferred after the previous step; the k-th ``step()`` ends at ``t_(k+1)``.
+* ``fmpy.ssp.simulate_ssp(path, stop_time, step_size)`` (fmpy 0.3.32) with no
+  other argument: every component sets its inputs from the connector values,
+  steps, reads its outputs; connections are applied after *all* stepped. Its
+  row ``i`` (time ``t_i``) holds the outputs at ``t_(i+1)``. It ignores the
+  ParameterBindings and LinearTransformation; the FMU copies in the archive
+  carry the parameter values as start values. It starts every connector at 0.0.
+* libcosim's ``CosimExecution.from_ssp_file``: all slaves step from ``t`` with
+  the values transferred after the previous step; it applies bindings and
+  LinearTransformation.
+* ``fmucontainer -container system.ssp:h`` (fmu-manipulation-toolbox) builds one
+  container FMU, run here with ``fmpy.simulate_fmu``; the connected signals are
+  the container's locals.
 
-Tolerances:
+All three are Jacobi schemes, so the master runs the scenario with
+``coupling: jacobi``. Tolerances:
 
 * libcosim: 1e-12 of each signal's range. libcosim keeps time in integer
   nanoseconds, so the step sizes it hands the FMUs differ from 1e-3 in the
-  last bit and the plant's RK4 maps differ by rounding (~1e-14 measured in
-  tests/test_libcosim.py); everything else is the same arithmetic.
+  last bit and the plant's RK4 maps differ by rounding.
 * fmpy.ssp: its first step sees 0.0 on every input where the master sees the
   initial outputs. Without sensor noise those are all 0 and the result is the
   master's to rounding (1e-12 of the range). With the seeded sensor noise the
-  initial ``tau_L_meas`` is noise sample 0 (0.082 N.m), so the first command
-  differs and the loop carries a small transient: bounded by 1e-3 of each
-  signal's range (measured 3.6e-4).
+  initial ``tau_L_meas`` is noise sample 0, so the first command differs and
+  the loop carries a small transient: bounded by 1e-3 of each signal's range.
+* fmucontainer: the same first-step effect as fmpy.ssp (its container
+  initialises the loop without the values its inputs get from it); bound 1e-3.
 
-The importers run in subprocesses: pythonfmu FMUs of fmpy.ssp, libcosim and
-the master in one process crashed the interpreter at exit (glibc "corrupted
-double-linked list", measured), although each alone is clean.
+Each importer runs in its own subprocess: pythonfmu FMUs of several hosts in
+one process crashed the interpreter at exit once (glibc "corrupted
+double-linked list"), although each alone is clean.
 """
 
 from __future__ import annotations
@@ -73,15 +76,19 @@ variants:
   pi: {{controller.structure: 1, controller.Kp: 204.0, controller.Ki: 111.0}}
 """
 
+CLEAN_HOST = """
+assert not [m for m in sys.modules if m.split(".")[0] in ("sea_fmu", "pythonfmu")]
+"""
+
 FMPY_SCRIPT = """
 import json, os, sys
 import numpy as np
 from fmpy.ssp.simulation import simulate_ssp
-from sea_fmu.fmu.ssp import fmpy_parameter_set
 ssp, out, stop, h, names = sys.argv[1], sys.argv[2], float(sys.argv[3]), float(sys.argv[4]), \\
     json.loads(sys.argv[5])
-r = simulate_ssp(ssp, stop_time=stop, step_size=h, parameter_set=fmpy_parameter_set(ssp))
+r = simulate_ssp(ssp, stop_time=stop, step_size=h)
 np.save(out, np.column_stack([r[n] for n in names]))
+""" + CLEAN_HOST + """
 sys.stdout.flush()
 os._exit(0)  # skip interpreter finalisation (see _subprocess)
 """
@@ -111,6 +118,20 @@ for k in range(n_steps):
     rows[k] = [obs.last_real_values(i, [r])[0] for i, r in refs]
 assert int(ex.status().error_code) == 0, ex.status()
 np.save(out, rows)
+""" + CLEAN_HOST + """
+sys.stdout.flush()
+os._exit(0)  # skip interpreter finalisation (see _subprocess)
+"""
+
+CONTAINER_SCRIPT = """
+import json, os, sys
+import numpy as np
+import fmpy
+container, out, stop, h, names = sys.argv[1], sys.argv[2], float(sys.argv[3]), \\
+    float(sys.argv[4]), json.loads(sys.argv[5])
+r = fmpy.simulate_fmu(container, stop_time=stop, step_size=h, output_interval=h, output=names)
+np.save(out, np.column_stack([r[n] for n in names]))
+""" + CLEAN_HOST + """
 sys.stdout.flush()
 os._exit(0)  # skip interpreter finalisation (see _subprocess)
 """
@@ -124,8 +145,9 @@ def _scenario(folder: Path, factor: float = 1.0, offset: float = 0.0,
     return path
 
 
-def _subprocess(script: str, *args) -> None:
-    """Run an importer in its own interpreter.
+def _subprocess(script: str, *args, cwd: Path | None = None) -> None:
+    """Run an importer in its own interpreter (``-I``: no user site, no working directory
+    on ``sys.path``), which must not import sea_fmu or pythonfmu.
 
     pythonfmu 0.7 slaves freed by a host can crash the interpreter later (glibc
     "corrupted double-linked list", SIGABRT): measured once in about 15 fmpy.ssp
@@ -133,39 +155,61 @@ def _subprocess(script: str, *args) -> None:
     The scripts skip finalisation with ``os._exit``; a run killed by a signal is
     retried once and the retry must succeed. A Python error is never retried.
     """
-    cmd = [sys.executable, "-c", textwrap.dedent(script), *map(str, args)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    cmd = [sys.executable, "-I", "-c", textwrap.dedent(script), *map(str, args)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=cwd)
     if proc.returncode < 0:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=cwd)
     assert proc.returncode == 0, proc.stderr[-3000:]
 
 
-def run_fmpy(ssp: Path, tmp: Path) -> np.ndarray:
+def run_fmpy(ssp: Path, tmp: Path, signals=SIGNALS, stop: float = STOP) -> np.ndarray:
     """Outputs at t_1 .. t_N (fmpy's row i is the state after its step from t_i)."""
+    n = round(stop / H)
     out = tmp / f"{ssp.stem}_fmpy.npy"
-    _subprocess(FMPY_SCRIPT, ssp, out, STOP, H, json.dumps(SIGNALS))
+    _subprocess(FMPY_SCRIPT, ssp, out, stop, H, json.dumps(signals))
     rows = np.load(out)
-    # fmpy advances with time += h: 0.5 s of 1 ms steps is 500 or 501 steps
-    assert rows.shape[0] in (N, N + 1), rows.shape
-    return rows[:N]
+    # fmpy advances with time += h: stop / h steps or one more
+    assert rows.shape[0] in (n, n + 1), rows.shape
+    return rows[:n]
 
 
-def run_libcosim(ssp: Path, tmp: Path) -> np.ndarray:
+def run_libcosim(ssp: Path, tmp: Path, signals=SIGNALS, stop: float = STOP) -> np.ndarray:
     """Outputs at t_1 .. t_N."""
     pytest.importorskip("libcosimpy")
     out = tmp / f"{ssp.stem}_libcosim.npy"
-    _subprocess(LIBCOSIM_SCRIPT, ssp, out, N, round(H * 1e9), json.dumps(SIGNALS))
+    _subprocess(LIBCOSIM_SCRIPT, ssp, out, round(stop / H), round(H * 1e9), json.dumps(signals))
     return np.load(out)
 
 
-def run_master(scenario: Path, variant: str) -> np.ndarray:
+def run_fmucontainer(ssp: Path, tmp: Path, signals, stop: float = STOP) -> np.ndarray:
+    """The container's values at t_1 .. t_N (``simulate_fmu`` rows start at t_0)."""
+    tool = Path(sys.executable).with_name("fmucontainer")
+    if not tool.is_file():
+        pytest.skip("fmu-manipulation-toolbox is not installed (test extra)")
+    work = tmp / f"{ssp.stem}_container"
+    work.mkdir(exist_ok=True)
+    (work / ssp.name).write_bytes(ssp.read_bytes())
+    proc = subprocess.run([str(tool), "-container", f"{ssp.name}:{H!r}"], cwd=work,
+                          capture_output=True, text=True, timeout=300)
+    container = work / f"{ssp.stem}.fmu"
+    assert proc.returncode == 0 and container.is_file(), proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = tmp / f"{ssp.stem}_container.npy"
+    _subprocess(CONTAINER_SCRIPT, container, out, stop, H, json.dumps(signals), cwd=work)
+    rows = np.load(out)
+    n = round(stop / H)
+    assert rows.shape[0] == n + 1, rows.shape
+    return rows[1:]
+
+
+def run_master(scenario: Path, variant: str, signals=SIGNALS, stop: float | None = None):
     """The master's outputs at t_1 .. t_N (its row n is t_n)."""
     from sea_fmu.cosim.runner import run
 
     res = run(scenario, write=False, progress=False, plots=False, variants=[variant])
     data = res.variants[variant].data
     assert abs(data["time"][1] - H) < 1e-15
-    return np.column_stack([data[n] for n in SIGNALS])[1:N + 1]
+    n = round((stop or STOP) / H)
+    return np.column_stack([data[s] for s in signals])[1:n + 1]
 
 
 def _close(a: np.ndarray, b: np.ndarray, rtol: float = RTOL) -> np.ndarray:
@@ -185,18 +229,51 @@ def exported(folder) -> tuple[Path, Path]:
 
 
 def test_archive_content(exported):
+    """One FMU copy per component, carrying its parameter values as start values."""
     _, ssp = exported
     with zipfile.ZipFile(ssp) as z:
         names = z.namelist()
         ssd = z.read("SystemStructure.ssd").decode()
-    assert set(names) == {"SystemStructure.ssd", "resources/SeaController.fmu",
-                          "resources/SeaPlant.fmu", "resources/SignalSource.fmu"}
+        controller = z.read("resources/controller.fmu")
+    assert set(names) == {"SystemStructure.ssd", "resources/controller.fmu",
+                          "resources/plant.fmu", "resources/src_controller_tau_ref.fmu"}
     assert 'name="src_controller_tau_ref"' in ssd
     assert '<ssv:Parameter name="structure"><ssv:Integer value="0" />' in ssd
     assert "<ssd:DefaultExperiment" in ssd and 'stopTime="0.5"' in ssd
+    from fmpy import read_model_description
     from fmpy.ssp.ssd import read_ssd
 
     read_ssd(str(ssp))  # validates against fmpy's SSP 1.0 schema
+    copy = ssp.parent / "controller_copy.fmu"
+    copy.write_bytes(controller)
+    starts = {v.name: v.start for v in read_model_description(str(copy)).modelVariables}
+    assert starts["structure"] == "0" and starts["mode"] == "0" and starts["Ts"] == repr(H)
+
+
+def test_undriven_inputs_are_not_connectors(exported):
+    """fmpy 0.3's get_connections wires an undriven input connector to the source of the
+    input before it (a leaked loop variable): only driven inputs are declared."""
+    _, ssp = exported
+    with zipfile.ZipFile(ssp) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+    for undriven in ("phi_L_ref", "phi_L_in", "tau_h"):
+        assert f'name="{undriven}"' not in ssd
+    assert 'name="tau_meas" kind="input"' in ssd
+
+
+def test_start_values_reject_what_the_fmu_does_not_have(exported):
+    from sea_fmu.fmu.ssp import with_start_values
+
+    _, ssp = exported
+    with zipfile.ZipFile(ssp) as z:
+        fmu = z.read("resources/plant.fmu")
+    with pytest.raises(SspExportError, match="no variable nope"):
+        with_start_values(fmu, {"nope": 1.0}, "plant")
+    with pytest.raises(SspExportError, match="tau_L is not a parameter or input"):
+        with_start_values(fmu, {"tau_L": 1.0}, "plant")
+    with pytest.raises(SspExportError, match="load_mode = 1.5 is not a valid Integer"):
+        with_start_values(fmu, {"load_mode": 1.5}, "plant")
+    assert with_start_values(fmu, {}, "plant") is fmu
 
 
 def test_signal_source_fmu_validates(exported):
@@ -204,7 +281,7 @@ def test_signal_source_fmu_validates(exported):
     from fmpy.validation import validate_fmu
 
     with zipfile.ZipFile(ssp) as z:
-        data = z.read("resources/SignalSource.fmu")
+        data = z.read("resources/src_controller_tau_ref.fmu")
     path = ssp.parent / "SignalSource.fmu"
     path.write_bytes(data)
     assert validate_fmu(str(path)) == []
@@ -334,3 +411,64 @@ def test_signal_source_reproduces_the_master_sources(source_fmu, tmp_path, spec)
     fmu.terminate()
     fmu.freeInstance()
     assert np.array_equal(np.array(got), expected), np.abs(np.array(got) - expected).max()
+
+
+# ----------------------------------------------------------------------------- the paper's Fig. 9
+ROOT = Path(__file__).resolve().parents[1]
+PAPER_STOP = 5.0
+PAPER = ("plant.tau_L", "plant.tau_L_meas", "controller.omega_d", "plant.phi_A",
+         "controller.tau_ref")
+
+
+@pytest.fixture(scope="module")
+def fig9(folder):
+    """``scenarios/load_fixed_sine.yaml`` as it is (sine and seeded sensor noise), variant
+    two_dof, exported twice (plain, and with system outputs), and the master's run of the
+    same file with ``coupling: jacobi`` (the only change)."""
+    src = ROOT / "scenarios" / "load_fixed_sine.yaml"
+    text = src.read_text(encoding="utf-8")
+    assert "coupling: gauss-seidel" in text and "stop: 5.0" in text
+    jacobi = folder / "load_fixed_sine_jacobi.yaml"
+    jacobi.write_text(text.replace("coupling: gauss-seidel", "coupling: jacobi"), encoding="utf-8")
+    plain = export_ssp(src, folder / "fig9.ssp", variant="two_dof")
+    with_outputs = export_ssp(src, folder / "fig9_out.ssp", variant="two_dof",
+                              system_outputs=True)
+    ref = run_master(jacobi, "two_dof", PAPER, stop=PAPER_STOP)
+    assert np.abs(ref[:, PAPER.index("controller.tau_ref")]).max() == pytest.approx(0.033)
+    noise = ref[:, 1] - ref[:, 0]
+    assert 0.09 < noise[1000:].std() < 0.11  # the scenario's sensor noise (variance 0.01)
+    return plain, with_outputs, ref
+
+
+def test_fig9_archive_runs_in_plain_fmpy_ssp(fig9, folder):
+    plain, _, ref = fig9
+    got = run_fmpy(plain, folder, PAPER, stop=PAPER_STOP)
+    assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
+
+
+def test_fig9_archive_runs_in_libcosim(fig9, folder):
+    """Outputs only: libcosim's observer shows an input as the value its last step used."""
+    plain, _, ref = fig9
+    outputs = PAPER[:-1]
+    got = run_libcosim(plain, folder, outputs, stop=PAPER_STOP)
+    assert np.all(_close(got, ref[:, :-1]) <= RTOL), _close(got, ref[:, :-1])
+
+
+def test_fig9_archive_runs_in_fmucontainer(fig9, folder):
+    """The plain archive: the connected signals are the container's locals."""
+    plain, _, ref = fig9
+    locals_ = {"plant.tau_L_meas": "plant.tau_L_meas", "controller.omega_d": "controller.omega_d",
+               "src_controller_tau_ref.y": "controller.tau_ref"}
+    got = run_fmucontainer(plain, folder, list(locals_), stop=PAPER_STOP)
+    want = ref[:, [PAPER.index(s) for s in locals_.values()]]
+    assert np.all(_close(got, want) <= 1e-3), _close(got, want)
+
+
+def test_fig9_archive_with_system_outputs_runs_in_fmucontainer_and_fmpy(fig9, folder):
+    """--system-outputs: the recorded signals are the container's outputs."""
+    _, with_outputs, ref = fig9
+    outputs = [f"out.{s}" for s in PAPER]
+    got = run_fmucontainer(with_outputs, folder, outputs, stop=PAPER_STOP)
+    assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
+    got = run_fmpy(with_outputs, folder, outputs, stop=PAPER_STOP)
+    assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)

@@ -24,15 +24,18 @@ def export_ssp_cmd(
     variant: Annotated[str | None, typer.Option(
         "--variant", "-v", help="Variant to export (needed if the scenario has several).")]
     = None,
+    system_outputs: Annotated[bool, typer.Option(
+        "--system-outputs", help="Declare the recorded signals as outputs of the system, so "
+        "fmucontainer exposes them (libcosim 0.0.6 cannot load such an archive).")] = False,
 ):
     """Export a scenario as an SSP 1.0 archive (FMUs, connections, parameters)."""
     from sea_fmu.core.errors import SeaFmuError
-    from sea_fmu.cosim.scenario import ScenarioError, load_scenario
-    from sea_fmu.fmu.ssp import export_ssp
+    from sea_fmu.cosim.scenario import ScenarioError
+    from sea_fmu.fmu.ssp import export_ssp, importer_notes
 
     try:
-        path = export_ssp(scenario, output, variant)
-        coupling = load_scenario(scenario).coupling.method
+        path = export_ssp(scenario, output, variant, system_outputs=system_outputs)
+        notes = importer_notes(scenario)
     except ScenarioError as exc:
         for line in exc.problems:
             typer.echo(f"sea-fmu: {line}", err=True)
@@ -42,7 +45,6 @@ def export_ssp_cmd(
         typer.echo(f"sea-fmu: {text}", err=True)
         raise typer.Exit(2) from None
     typer.echo(f"wrote {path}")
-    if coupling != "jacobi":
-        typer.echo("sea-fmu: note: the scenario uses Gauss-Seidel coupling; SSP has no "
-                   "coupling order and fmpy.ssp and libcosim step Jacobi-style, so their "
-                   "result matches 'sea-fmu run' only with 'coupling: jacobi'", err=True)
+    typer.echo("importers (run in the tests):")
+    for line in notes:
+        typer.echo(f"  {line}")

@@ -2,46 +2,43 @@
 
 :func:`export_ssp` writes ``system.ssp``, a zip holding
 
-* ``SystemStructure.ssd``: one ``Component`` per instance (its FMU in
-  ``resources/``, its connectors with their types and units, and the scenario's
-  parameter values of the chosen variant as an inline ``ParameterBinding``), one
-  ``Connection`` per scenario connection with its ``ssc:LinearTransformation``
-  (``factor``, ``offset``) when that is not the identity, and the
-  ``DefaultExperiment`` (start and stop time). The step size and the scenario's
-  coupling are written as an annotation (``org.sea-fmu.experiment``): SSP 1.0
-  has no place for them.
-* ``resources/<model>.fmu``: the FMUs, and ``resources/SignalSource.fmu``, a
-  small pythonfmu FMU (``fmu_src/seafmu_source.py``) standing in for the
-  scenario's signal sources, which SSP lacks: one instance per source, named
-  ``src_<instance>_<input>``, its parameters describing the source.
+* ``SystemStructure.ssd``: one ``Component`` per instance, its connectors with
+  their types and units, and the scenario's parameter values of the chosen
+  variant as an inline ``ParameterBinding``; one ``Connection`` per scenario
+  connection with its ``ssc:LinearTransformation`` (``factor``, ``offset``)
+  when that is not the identity; the ``DefaultExperiment`` (start and stop
+  time). The step size and the scenario's coupling are written as an
+  annotation (``org.sea-fmu.experiment``): SSP 1.0 has no place for them.
+* ``resources/<component>.fmu``: one FMU per component, a copy of the
+  instance's FMU whose ``modelDescription.xml`` declares the component's
+  parameter values as start values (:func:`with_start_values`), so an importer
+  that ignores parameter bindings (fmpy.ssp) still runs the scenario's values;
+  the pythonfmu FMUs start from their own modelDescription's start values.
+  Sources, which SSP lacks, become instances of ``SignalSource``
+  (``fmu_src/seafmu_source.py``), named ``src_<instance>_<input>``.
 
-What the importers do with it (measured with fmpy 0.3.32 and libcosimpy 0.0.6,
-see ``tests/test_ssp.py``):
-
-* both step every component from ``t`` with the inputs exchanged after the
-  previous step, i.e. **Jacobi** coupling; a scenario with ``coupling: jacobi``
-  gives the master's result, a Gauss-Seidel one differs by one step of delay
-  on the connections the master resolves within a step;
-* libcosim applies the parameter bindings and the linear transformations;
-* ``fmpy.ssp.simulate_ssp`` reads neither: it applies only the
-  ``parameter_set`` it is given (:func:`fmpy_parameter_set` builds it from the
-  archive), copies connections without their transformation, and starts every
-  connection at ``0.0`` rather than at the producer's initial output.
+What the importers do with it is :data:`IMPORTERS` (measured with fmpy 0.3.32,
+libcosimpy 0.0.6 and fmu-manipulation-toolbox 2.0, see ``tests/test_ssp.py``):
+all three step every component from ``t`` with the inputs exchanged after the
+previous step, i.e. **Jacobi** coupling, so a scenario with ``coupling:
+jacobi`` gives the master's result.
 
 Not exportable (:class:`SspExportError`): a source on an input that also has a
-connection (the master adds the two; an SSP connection cannot), and sources of
-kind ``table`` and ``sum``. Not carried over: ``record``, ``metrics``,
-``sweeps`` beyond the chosen variant, ``output_interval`` and the step size
-(only in the annotation; give it to the importer: ``simulate_ssp(...,
-step_size=h)``, ``CosimExecution.from_ssp_file(path, step_size=h_ns)``).
+connection (the master adds the two; an SSP connection cannot), sources of
+kind ``table`` and ``sum``, and parameter values on a native instance (a
+native FMU's start values are compiled in). Not carried over: ``record``,
+``metrics``, ``sweeps`` beyond the chosen variant, ``output_interval`` and the
+step size (only in the annotation; give it to the importer).
 """
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import tempfile
 import zipfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
@@ -64,8 +61,8 @@ from sea_fmu.cosim.scenario import (
 )
 from sea_fmu.fmu import build
 
-__all__ = ["SspExportError", "SOURCE_NAME", "export_ssp", "build_source_fmu",
-           "source_parameters", "fmpy_parameter_set", "choose_variant"]
+__all__ = ["SspExportError", "SOURCE_NAME", "IMPORTERS", "export_ssp", "build_source_fmu",
+           "source_parameters", "with_start_values", "importer_notes", "choose_variant"]
 
 SOURCE_NAME = "SignalSource"
 #: The SignalSource FMU's codes (sea_fmu.core.sources).
@@ -78,6 +75,22 @@ _NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
 }
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+#: What each importer run in the tests does with an archive, and how to call it.
+IMPORTERS: dict[str, str] = {
+    "fmpy.ssp": "simulate_ssp(path, stop_time=T, step_size=h): runs it with the values "
+                "carried by the FMU copies (it ignores ParameterBindings and "
+                "LinearTransformation) and starts every connection at 0.0, so its first "
+                "step sees 0 on the inputs",
+    "libcosim": "CosimExecution.from_ssp_file(folder, step_size=h_ns) on the extracted "
+                "archive: applies bindings and LinearTransformation; integer-ns time",
+    "fmucontainer": "fmucontainer -container system.ssp:h (fmu-manipulation-toolbox) makes one "
+                    "container FMU with the values of the FMU copies; it shows the connected "
+                    "signals as locals, and the recorded ones as outputs only in an archive "
+                    "exported with --system-outputs (which libcosim cannot load); "
+                    "LinearTransformation ignored",
+}
 _ANNOTATION = "org.sea-fmu.experiment"
 
 
@@ -214,6 +227,26 @@ def _bindings(comp: ET.Element, name: str, params: dict[str, Any], md) -> None:
         ET.SubElement(p, _q("ssv", typ), value=text)
 
 
+def _system_outputs(sc: Scenario, infos, connected, src_names) -> dict[str, tuple[str, str]]:
+    """System connector name (``out.instance.variable``) -> the output that drives it.
+
+    The scenario's ``record`` list (every output if it has none): an output as
+    itself, an input as the output or source that drives it; undriven inputs
+    are left out.
+    """
+    refs = ([split_ref(r) for r in sc.record] if sc.record is not None else
+            [(inst, name) for inst, info in infos.items() for name in info.outputs()])
+    out = {}
+    for inst, var in refs:
+        if var in infos[inst].outputs():
+            out[f"out.{inst}.{var}"] = (inst, var)
+        elif (inst, var) in connected:
+            out[f"out.{inst}.{var}"] = split_ref(connected[(inst, var)].from_)
+        elif (inst, var) in src_names:
+            out[f"out.{inst}.{var}"] = (src_names[(inst, var)], "y")
+    return out
+
+
 def _fmu_bytes(path: Path) -> bytes:
     """The FMU as archive bytes (an extracted folder is zipped)."""
     if path.is_file():
@@ -228,7 +261,7 @@ def _fmu_bytes(path: Path) -> bytes:
 
 
 def export_ssp(scenario_path: str | Path, out_path: str | Path,
-               variant: str | None = None) -> Path:
+               variant: str | None = None, system_outputs: bool = False) -> Path:
     """Write a scenario (one variant of it) as an SSP 1.0 archive.
 
     Parameters
@@ -239,6 +272,12 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
         The ``.ssp`` file to write (replaced atomically: temp file + rename).
     variant : str, optional
         The variant to export; may be omitted when the scenario has one run.
+    system_outputs : bool
+        Also declare the recorded signals as outputs of the system
+        (``out.<instance>.<variable>``, connected from what drives them), which
+        fmucontainer needs to expose them as the container's outputs. libcosim
+        0.0.6 cannot load such an archive (its parser requires ``endElement`` on
+        every connection), so this is off by default.
 
     Returns
     -------
@@ -287,25 +326,28 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
         names.add(name)
         src_names[(inst, var)] = name
 
-    # FMU files -> resources/<basename>.fmu (one copy per distinct file)
+    # one FMU copy per component, carrying its parameter values as start values
     resources: dict[str, bytes] = {}
-    source_of: dict[str, str] = {}
-    by_file: dict[Path, str] = {}
+    params_of: dict[str, dict[str, Any]] = {}
     for inst, spec in sc.instances.items():
+        params = dict(spec.parameters)
+        params.update({p: v for (i, p), v in run.overrides.items() if i == inst})
+        where = f"{sc.where(('instances', inst))}: instances.{inst}"
+        if params and spec.native:
+            raise SspExportError(f"{where}: a native FMU's start values are compiled in, so an "
+                                 "importer that ignores parameter bindings would not apply "
+                                 f"{', '.join(sorted(params))}; export the pythonfmu FMU "
+                                 "(native: false)")
         path = Path(resolve_fmu(spec.fmu, sc.base_dir, native=spec.native)).resolve()
-        if path not in by_file:
-            stem = path.name[:-4] if path.name.endswith(".fmu") else path.name
-            rel, i = f"resources/{stem}.fmu", 2
-            while rel in resources:
-                rel, i = f"resources/{stem}_{i}.fmu", i + 1
-            resources[rel] = _fmu_bytes(path)
-            by_file[path] = rel
-        source_of[inst] = by_file[path]
+        resources[f"resources/{inst}.fmu"] = with_start_values(_fmu_bytes(path), params, where)
+        params_of[inst] = params
     src_info = None
     if sources:
         src_path = build_source_fmu()
         src_info = model_info(src_path)
-        resources[f"resources/{SOURCE_NAME}.fmu"] = src_path.read_bytes()
+        for key, params in sources.items():
+            resources[f"resources/{src_names[key]}.fmu"] = with_start_values(
+                src_path.read_bytes(), params, f"sources.{key[0]}.{key[1]}")
 
     ET.register_namespace("ssd", _NS["ssd"])
     ET.register_namespace("ssc", _NS["ssc"])
@@ -313,21 +355,33 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=sc.name)
     system = ET.SubElement(root, _q("ssd", "System"), name=sc.name,
                            description=f"{sc.name}, variant {run.name}")
+    # the recorded signals (default: every output) as the system's outputs, so an importer
+    # that exposes only the system interface (fmucontainer) still shows them
+    exposed = _system_outputs(sc, infos, connected, src_names) if system_outputs else {}
+    if exposed:
+        sys_conns = ET.SubElement(system, _q("ssd", "Connectors"))
+        for name, (inst, var) in exposed.items():
+            info = src_info if inst not in infos else infos[inst]
+            c = ET.SubElement(sys_conns, _q("ssd", "Connector"), name=name, kind="output")
+            v = next(v for v in info.description.modelVariables if v.name == var)
+            ET.SubElement(c, _q("ssc", v.type), {"unit": v.unit} if getattr(v, "unit", None)
+                          else {})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     for inst in sc.instances:
         info = infos[inst]
         md = info.description
-        used = ([v.name for v in md.modelVariables if v.causality == "input"]
+        # only the inputs that something drives: fmpy 0.3's get_connections wires an
+        # undriven input connector to the source of the input before it
+        used = ([v.name for v in md.modelVariables if v.causality == "input"
+                 and ((inst, v.name) in connected or (inst, v.name) in sources)]
                 + info.outputs())
         comp = ET.SubElement(elements, _q("ssd", "Component"), name=inst, type=_FMU_TYPE,
-                             source=source_of[inst])
+                             source=f"resources/{inst}.fmu")
         _connectors(comp, md, used)
-        params = dict(sc.instances[inst].parameters)
-        params.update({p: v for (i, p), v in run.overrides.items() if i == inst})
-        _bindings(comp, inst, params, md)
+        _bindings(comp, inst, params_of[inst], md)
     for key, params in sources.items():
         comp = ET.SubElement(elements, _q("ssd", "Component"), name=src_names[key],
-                             type=_FMU_TYPE, source=f"resources/{SOURCE_NAME}.fmu")
+                             type=_FMU_TYPE, source=f"resources/{src_names[key]}.fmu")
         _connectors(comp, src_info.description, ["y"])
         _bindings(comp, src_names[key], params, src_info.description)
 
@@ -343,6 +397,10 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
         ET.SubElement(conns, _q("ssd", "Connection"), startElement=name, startConnector="y",
                       endElement=di, endConnector=dv)
 
+    for name, (inst, var) in exposed.items():
+        ET.SubElement(conns, _q("ssd", "Connection"), startElement=inst, startConnector=var,
+                      endConnector=name)
+
     t = sc.time
     exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_fmt(float(t.start)),
                         stopTime=_fmt(float(t.stop)))
@@ -356,9 +414,10 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
     try:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr("SystemStructure.ssd", ssd)
+            z.writestr(zipfile.ZipInfo("SystemStructure.ssd", date_time=_ZIP_DATE), ssd,
+                       compress_type=zipfile.ZIP_DEFLATED)
             for rel, data in resources.items():
-                z.writestr(zipfile.ZipInfo(rel, date_time=(1980, 1, 1, 0, 0, 0)), data,
+                z.writestr(zipfile.ZipInfo(rel, date_time=_ZIP_DATE), data,
                            compress_type=zipfile.ZIP_STORED)
         os.replace(tmp, out_path)
     finally:
@@ -367,48 +426,97 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     return out_path
 
 
-# ----------------------------------------------------------------------------- importers
+# ----------------------------------------------------------------------------- FMU copies
 
 
-def fmpy_parameter_set(ssp_path: str | Path):
-    """The archive's parameter bindings as the ``parameter_set`` of ``fmpy.ssp.simulate_ssp``.
+def _start_text(type_: str, value: Any, name: str, where: str) -> str:
+    try:
+        if type_ == "Real":
+            number = float(value)
+            if not math.isfinite(number):
+                raise ValueError("not finite")
+            return repr(number)
+        if type_ in ("Integer", "Enumeration"):
+            if isinstance(value, bool) or int(value) != value:
+                raise ValueError("not a whole number")
+            return str(int(value))
+        if type_ == "Boolean":
+            return "true" if bool(value) else "false"
+        return str(value)
+    except (TypeError, ValueError) as exc:
+        raise SspExportError(f"{where}: {name} = {value!r} is not a valid {type_} ({exc})") \
+            from None
 
-    fmpy 0.3.32 reads the inline ``ParameterBinding`` elements but
-    ``simulate_ssp`` applies only the set passed to it, with names
-    ``component.variable``; its Boolean conversion is ``value != 0.0``, so
-    Booleans are given as ``1.0``/``0.0``. It cannot set String parameters.
+
+def with_start_values(fmu: bytes, values: Mapping[str, Any], where: str = "fmu") -> bytes:
+    """A copy of the FMU archive ``fmu`` whose modelDescription declares ``values`` as starts.
+
+    Parameters
+    ----------
+    fmu : bytes
+        The FMU archive.
+    values : mapping of str to value
+        Variable name -> start value (parameters, or inputs with a start).
+    where : str
+        Named in the error message.
+
+    Returns
+    -------
+    bytes
+        The archive with ``modelDescription.xml`` rewritten; every other member
+        unchanged. ``fmu`` itself when ``values`` is empty.
 
     Raises
     ------
     SspExportError
-        If a binding sets a String, or one component name starts with another
-        (simulate_ssp would apply one's parameters to both).
+        If a name is not a variable with a start value, or a value does not fit
+        its type.
+    """
+    if not values:
+        return fmu
+    with zipfile.ZipFile(io.BytesIO(fmu)) as zin:
+        members = {name: zin.read(name) for name in zin.namelist()}
+    root = ET.fromstring(members["modelDescription.xml"])
+    found = set()
+    for sv in root.iter("ScalarVariable"):
+        name = sv.get("name")
+        if name not in values:
+            continue
+        node = next((c for c in sv if c.tag in ("Real", "Integer", "Boolean", "String",
+                                                  "Enumeration")), None)
+        if node is None or sv.get("causality") not in ("parameter", "input"):
+            raise SspExportError(f"{where}: {name} is not a parameter or input with a start "
+                                 "value")
+        node.set("start", _start_text(node.tag, values[name], name, where))
+        found.add(name)
+    missing = sorted(set(values) - found)
+    if missing:
+        raise SspExportError(f"{where}: the FMU has no variable {', '.join(missing)}")
+    members["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    out = io.BytesIO()
+    build.normalise_zip(members, out)
+    return out.getvalue()
+
+
+def importer_notes(scenario_path: str | Path) -> list[str]:
+    """What each known importer does with the archive of this scenario (for the CLI).
 
     Returns
     -------
-    fmpy.ssp.ssd.ParameterSet
+    list of str
+        One line per importer (:data:`IMPORTERS`), then a warning for each
+        scenario feature some importer drops (Gauss-Seidel coupling, factors
+        and offsets on connections).
     """
-    from fmpy.ssp.ssd import Parameter, ParameterSet, read_ssd
-
-    ssd = read_ssd(str(ssp_path))
-    names = [c.name for c in ssd.system.elements]
-    clash = [(a, b) for a in names for b in names if a != b and b.startswith(a)]
-    if clash:  # simulate_ssp matches parameters to components by name prefix
-        raise SspExportError(f"fmpy.ssp would apply the parameters of {clash[0][1]!r} to "
-                             f"{clash[0][0]!r} too (one name starts with the other); rename one")
-    out = ParameterSet(name="bindings")
-    for comp in ssd.system.elements:
-        for binding in getattr(comp, "parameterBindings", []):
-            for pset in binding.parameterValues:
-                for p in pset.parameters:
-                    q = Parameter(name=f"{comp.name}.{p.name}")
-                    q.type = p.type
-                    if p.type == "Boolean":
-                        q.value = 1.0 if str(p.value).lower() in ("true", "1") else 0.0
-                    elif p.type == "String":
-                        raise SspExportError(f"{comp.name}.{p.name}: fmpy.ssp cannot set "
-                                             "String parameters")
-                    else:
-                        q.value = p.value
-                    out.parameters.append(q)
-    return out
+    sc = load_scenario(scenario_path)
+    lines = [f"{name}: {text}" for name, text in IMPORTERS.items()]
+    if sc.coupling.method != "jacobi":
+        lines.append("note: the scenario uses Gauss-Seidel coupling; SSP has no coupling order "
+                     "and all three importers step Jacobi-style, so their result matches "
+                     "'sea-fmu run' only with 'coupling: jacobi'")
+    scaled = [c for c in sc.connections if c.factor != 1.0 or c.offset != 0.0]
+    if scaled:
+        lines.append(f"note: {len(scaled)} connection(s) have a factor or offset, which "
+                     "fmpy.ssp and fmucontainer ignore (libcosim applies them): "
+                     + ", ".join(f"{c.from_} -> {c.to}" for c in scaled))
+    return lines
