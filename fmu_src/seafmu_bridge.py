@@ -1,14 +1,24 @@
 """SeaPlantBridge FMU: SeaPlant's inputs and outputs, served by a rig over UDP.
 
 Variables: ``sea_fmu.core.interface.SEA_PLANT_BRIDGE`` (SeaPlant's rows with the
-same value references, then ``host``, ``port``, ``timeout``, ``max_missed`` and
-three diagnostic locals). Leaving initialisation mode opens the socket and
-sends a HELLO: the outputs at the start time are the rig's. Each ``doStep(t, h)``
-sends the inputs held over ``[t, t + h]`` and waits for the rig's measurement at
-``t + h`` (protocol: :mod:`sea_fmu.hil`). A reply missed is tolerated (outputs
-held, a warning logged) below ``max_missed`` in a row; at ``max_missed`` the
-bridge sends ``omega_d = 0`` (STOP), logs the reason and every later ``doStep``
-fails. There is no physics here and the FMU state cannot be rolled back (a rig
+same value references, then ``host``, ``port``, ``timeout``, ``max_missed``,
+``key_file`` and diagnostic locals). Leaving initialisation mode reads the key
+file (if any), opens the socket and sends a HELLO: the outputs at the start
+time are the rig's, and the rig's session id is kept. Each ``doStep(t, h)``
+sends the inputs held over ``[t, t + h]`` and waits for the rig's measurement
+at ``t + h`` (protocol version 2: :mod:`sea_fmu.hil.protocol`).
+
+* A non-finite input (or ``h`` above the protocol's ``H_MAX``) discards that
+  ``doStep`` with the input and the time named; nothing is sent and the
+  instance is unchanged (the step may be retried with other inputs).
+* A reply missed is tolerated (outputs held, a warning logged) below
+  ``max_missed`` in a row; at ``max_missed`` the bridge sends ``omega_d = 0``
+  (STOP), logs the reason and every later ``doStep`` fails.
+* A reply with the rig's stopped, time gap, bad input or not-stepped bit, or
+  whose time is not ``t + h``, fails the step the same way (STOP sent, reason
+  logged with the bits).
+
+There is no physics here and the FMU state cannot be rolled back (a rig
 cannot be).
 """
 
@@ -22,7 +32,7 @@ from seafmu_slave_base import SeaSlaveBase
 from sea_fmu.core import interface
 from sea_fmu.core.interface import BRIDGE_INFO, BRIDGE_MODEL, SEA_PLANT_BRIDGE
 from sea_fmu.hil.bridge import BridgeClient
-from sea_fmu.hil.protocol import HilError
+from sea_fmu.hil.protocol import BridgeInputError, HilError, load_key
 
 
 class SeaPlantBridge(SeaSlaveBase):
@@ -36,8 +46,9 @@ class SeaPlantBridge(SeaSlaveBase):
     # ------------------------------------------------------------ life cycle
     def _build(self) -> None:
         v = self._v
+        key = load_key(v["key_file"]) if v["key_file"] else None
         self._core = BridgeClient(host=v["host"], port=v["port"], timeout=v["timeout"],
-                                  max_missed=v["max_missed"])
+                                  max_missed=v["max_missed"], key=key)
 
     def exit_initialization_mode(self):
         super().exit_initialization_mode()
@@ -58,24 +69,28 @@ class SeaPlantBridge(SeaSlaveBase):
         v = self._v
         v.update(reply.values)
         v["rig_status"] = int(reply.status)
-        stats = self._core.stats
+        self._publish_stats()
+
+    def _publish_stats(self) -> None:
+        v, stats = self._v, self._core.stats
         v["replies_missed"] = stats.missed
         v["replies_late"] = stats.late
+        v["replies_rejected"] = stats.rejected
 
     def _step(self, t: float, h: float) -> None:
         v = self._v
         client = self._core
         try:
             reply = client.exchange(t, h, v["omega_d"], v["phi_L_in"], v["tau_h"])
+        except BridgeInputError:
+            raise  # SeaSlaveBase.do_step: discarded, logged, the instance unchanged
         except HilError as exc:
-            v["replies_missed"] = client.stats.missed
-            v["replies_late"] = client.stats.late
+            self._publish_stats()
             v["rig_status"] = int(client.last_status)
             self._fail(f"doStep at t = {t!r} s: {exc}")
             return
         if reply is None:
-            v["replies_missed"] = client.stats.missed
-            v["replies_late"] = client.stats.late
+            self._publish_stats()
             self._log(f"no reply from the rig for the step at t = {t!r} s "
                       f"({client.stats.in_a_row} in a row, max_missed = {client.max_missed}); "
                       "outputs held", Fmi2Status.warning)

@@ -388,7 +388,15 @@ BRIDGE_OWN: tuple[Variable, ...] = (
              "Replies that came after their step timed out (discarded) [1]"),
     Variable("rig_status", "local", "discrete", "Integer", 0, None,
              "Status word of the last reply: 0 ok, bit 0 stopped, bit 1 replay, "
-             "bit 2 time gap, bit 3 bad input [1]"),
+             "bit 2 time gap, bit 3 bad input, bit 4 not stepped [1]"),
+    Variable("key_file", "parameter", "fixed", "String", "", None,
+             "Pre-shared key file of the rig (the same file as sea-fmu rig --key-file; "
+             "absolute path, or relative to the host's working directory): every datagram "
+             "is authenticated with HMAC-SHA256; empty: no key, loopback rigs only [1]"),
+    Variable("replies_rejected", "local", "discrete", "Integer", 0, None,
+             "Datagrams received that were not a reply of this session (malformed, wrong "
+             "or missing authentication tag, other session id or sequence) and were "
+             "dropped [1]"),
 )
 
 #: SeaPlantBridge: SeaPlant's table (parameters marked unused) + BRIDGE_OWN.

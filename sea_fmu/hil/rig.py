@@ -1,10 +1,12 @@
 """A virtual rig: :class:`~sea_fmu.core.plant.SeaPlantModel` served on a UDP port.
 
-The protocol is :mod:`.protocol`.
+The protocol, its session rules and its security model are in :mod:`.protocol`.
 """
 
 from __future__ import annotations
 
+import math
+import secrets
 import socket
 import threading
 import time
@@ -16,23 +18,32 @@ from .protocol import (
     _SEQ_MOD,
     FLAG_HELLO,
     FLAG_STOP,
+    H_MAX,
     REPLY_VALUES,
+    SEQ_WINDOW,
     STATUS_BAD_INPUT,
+    STATUS_NOT_STEPPED,
     STATUS_OK,
     STATUS_STOPPED,
     STATUS_TIME_GAP,
+    AuthenticationError,
     HilError,
     ProtocolError,
     Reply,
     Request,
     _check_port,
     _check_positive,
+    check_key,
     decode_request,
     encode_reply,
     is_loopback,
 )
 
-__all__ = ["RigReport", "VirtualRig"]
+__all__ = ["RigReport", "VirtualRig", "MAX_LOG"]
+
+#: Messages kept in :attr:`RigReport.log` (a flood of bad datagrams cannot grow it further).
+MAX_LOG = 100
+
 
 @dataclass
 class RigReport:
@@ -43,13 +54,13 @@ class RigReport:
     steps : int
         Plant steps made.
     requests : int
-        Datagrams received (valid ones).
+        Datagrams of the session accepted (HELLO, steps, STOP; not replays).
     dropped : int
         Replies dropped on purpose (``drop_every``).
     delayed : int
         Replies delayed on purpose (``delay_every``).
     replays : int
-        Repeated sequence numbers answered from the stored reply.
+        Repeated sequence numbers (and repeated HELLOs) answered from the stored reply.
     time_gaps : int
         Requests whose ``t`` was not the rig's time (a lost request).
     stopped : bool
@@ -58,6 +69,27 @@ class RigReport:
         Why the session ended.
     overruns : int
         Real-time mode: replies sent after their wall-clock instant.
+    bad : int
+        Malformed datagrams dropped (size, version, flags).
+    bad_tag : int
+        Datagrams dropped because their authentication tag was missing or wrong.
+    foreign : int
+        Well-formed datagrams dropped because they came from another peer than the
+        session's, or came when no session was open and were not a HELLO.
+    refused_hellos : int
+        Of ``foreign``: HELLOs from another peer while a session was open.
+    wrong_session : int
+        Datagrams from the session's peer with another session id (dropped).
+    out_of_window : int
+        Requests of the session whose ``seq`` was outside the window (dropped).
+    bad_input : int
+        Step requests refused with :data:`~.protocol.STATUS_BAD_INPUT` (``h`` out of
+        range, ``t`` not finite, or refused by the plant); the plant did not step.
+    errors : int
+        Datagrams whose handling raised an unexpected exception (caught; a failed plant
+        step also stops the rig safely).
+    log : list of str
+        The first :data:`MAX_LOG` messages about dropped or refused datagrams.
     """
 
     steps: int = 0
@@ -70,35 +102,60 @@ class RigReport:
     reason: str = ""
     overruns: int = 0
     bad: int = 0
+    bad_tag: int = 0
+    foreign: int = 0
+    refused_hellos: int = 0
+    wrong_session: int = 0
+    out_of_window: int = 0
+    bad_input: int = 0
+    errors: int = 0
     log: list[str] = field(default_factory=list)
+
+    @property
+    def rejected(self) -> int:
+        """Datagrams dropped without an answer (bad, bad tag, foreign, wrong session,
+        out of window, errors) [1]."""
+        return (self.bad + self.bad_tag + self.foreign + self.wrong_session
+                + self.out_of_window + self.errors)
+
+    def note(self, message: str) -> None:
+        """Append ``message`` to :attr:`log` (the first :data:`MAX_LOG` only)."""
+        if len(self.log) < MAX_LOG:
+            self.log.append(message)
+        elif len(self.log) == MAX_LOG:
+            self.log.append("... (further messages not kept)")
 
 
 class VirtualRig:
-    """A :class:`~sea_fmu.core.plant.SeaPlantModel` served as a rig on a loopback UDP port.
+    """A :class:`~sea_fmu.core.plant.SeaPlantModel` served as a rig on a UDP port.
 
-    One plant step per request, with the request's ``t``, ``h`` and inputs. In
-    real time the reply of a step is sent at its wall-clock instant ``t + h``
-    (measured from the first step), as a sampled rig would; otherwise as soon
-    as computed. When no request comes for ``timeout`` seconds after the
-    session started (or a STOP comes), the rig stops safely: it holds
-    ``omega_d = 0`` and :meth:`serve` returns; a request that comes in the
-    same session after a stop (``max_steps``) is answered with
-    :data:`STATUS_STOPPED` and never steps the plant.
+    One plant step per request, with the request's ``t``, ``h`` and inputs, for
+    the one controller that opened the session (protocol version 2: peer and
+    session id, sequence window, ``0 < h <=`` :data:`~.protocol.H_MAX`; see
+    :mod:`.protocol`). In real time the reply of a step is sent at its
+    wall-clock instant ``t + h`` (measured from the first step), as a sampled
+    rig would; otherwise as soon as computed. A watchdog thread stops the rig
+    safely (it holds ``omega_d = 0``) when no new request of the session has
+    been accepted for ``timeout`` seconds, whether the controller is silent or
+    the rig is still busy with one request; a STOP does the same, and
+    :meth:`serve` then returns. A request that comes in the same session after
+    a stop (``max_steps``) is answered with :data:`~.protocol.STATUS_STOPPED`
+    and never steps the plant.
 
     Parameters
     ----------
     plant : SeaPlantModel, optional
         The model served (default: paper parameters, load fixed).
     host : str
-        Loopback address to bind (anything else is refused).
+        Address to bind: a loopback address, or any address with a ``key``.
     port : int
         UDP port; 0 picks a free one (see :attr:`address`).
     realtime : bool
         Pace replies to the wall clock.
     timeout : float
-        Silence that stops the rig safely [s].
+        Watchdog: time without a new accepted request that stops the rig safely [s].
     wait : float or None
-        How long to wait for the first request [s]; ``None`` waits forever.
+        How long to wait for the first HELLO [s]; ``None`` waits forever.
     reset_on_hello : bool
         Reset the plant (at rest, angles 0) when a session starts.
     drop_every, delay_every : int
@@ -107,19 +164,30 @@ class VirtualRig:
         Delay of the delayed replies [s].
     max_steps : int or None
         Stop (safely) after this many plant steps.
+    key : bytes or None
+        Pre-shared key (:func:`~.protocol.load_key`): every datagram is then
+        authenticated (HMAC-SHA256); ``None``: no key, loopback only.
 
     Raises
     ------
     HilError
-        If the host is not a loopback address or a parameter is invalid.
+        If the host is not a loopback address and there is no key, the key is too
+        short, a parameter is invalid, or the address cannot be bound.
     """
+
+    #: Longest sleep of the watchdog thread between checks [s].
+    WATCH_PERIOD = 0.02
 
     def __init__(self, plant: SeaPlantModel | None = None, host: str = "127.0.0.1",
                  port: int = 0, realtime: bool = False, timeout: float = 1.0,
                  wait: float | None = 10.0, reset_on_hello: bool = True, drop_every: int = 0,
-                 delay_every: int = 0, delay: float = 0.0, max_steps: int | None = None):
-        if not is_loopback(host):
-            raise HilError(f"the virtual rig binds loopback addresses only; {host!r} is not")
+                 delay_every: int = 0, delay: float = 0.0, max_steps: int | None = None,
+                 key: bytes | None = None):
+        self.key = check_key(key)
+        if self.key is None and not is_loopback(host):
+            raise HilError(f"{host!r} is not a loopback address: a rig binds other "
+                           "addresses only with a pre-shared key (sea-fmu rig --key-file), "
+                           "which authenticates every datagram")
         self.plant = plant if plant is not None else SeaPlantModel()
         self.realtime = bool(realtime)
         self.timeout = _check_positive("timeout", timeout)
@@ -130,79 +198,209 @@ class VirtualRig:
         self.max_steps = max_steps
         self.command = 0.0  # command held by the servo [rad/s]
         self.report = RigReport()
+        port = _check_port(port, allow_zero=True)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.bind((host, _check_port(port, allow_zero=True)))
+        try:
+            self._sock.bind((host, port))
+        except OSError as exc:
+            self._sock.close()
+            raise HilError(f"cannot bind udp://{host}:{port}: {exc.strerror or exc}") from None
         self.address: tuple[str, int] = self._sock.getsockname()
         self._halt = threading.Event()
+        self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
-        self._last: tuple[int, bytes] | None = None
         self._replies = 0
+        self._end = False
+        self._new_session_state()
+
+    def _new_session_state(self) -> None:
+        self._peer: tuple[str, int] | None = None   # the session's (address, port)
+        self._session = 0                           # its id
+        self._nonce: int | None = None              # the nonce of the HELLO that opened it
+        self._hello_reply: bytes | None = None
+        self._seq = 0                                # last accepted seq
+        self._last: tuple[int, bytes] | None = None  # (seq, reply) of the last step request
         self._t_rig: float | None = None   # rig time after the last step [s]
         self._wall0: float | None = None   # real time: wall clock of t = 0 [s]
-        self._end = False
+        self._deadline: float | None = None  # watchdog: monotonic time of the safe stop [s]
+        self._last_rx: float | None = None   # monotonic time of the last accepted request [s]
+        self._busy: float | None = None      # monotonic start of the plant step in progress
 
     @property
     def port(self) -> int:
         """The bound UDP port."""
         return self.address[1]
 
-    # -- session
-    def _outputs_reply(self, seq: int, status: int) -> Reply:
+    # -- helpers
+    def _outputs_reply(self, seq: int, status: int, nonce: int = 0) -> bytes:
         p = self.plant
-        return Reply(seq, p.time, {k: getattr(p, k) for k in REPLY_VALUES}, status)
+        return encode_reply(Reply(seq, p.time, {k: getattr(p, k) for k in REPLY_VALUES},
+                                  status, self._session, nonce), self.key)
 
     def _safe_stop(self, reason: str) -> None:
-        self.command = 0.0
-        if not self.report.stopped:
-            self.report.stopped = True
-            self.report.reason = reason
+        with self._lock:
+            self.command = 0.0
+            if not self.report.stopped:
+                self.report.stopped = True
+                self.report.reason = reason
 
-    def _handle(self, req: Request, peer) -> None:
+    def _accepted(self) -> None:
+        """A new datagram of the session: re-arm the watchdog."""
+        now = time.monotonic()
+        self._last_rx = now
+        self._deadline = now + self.timeout
+        self.report.requests += 1
+
+    def _send(self, data: bytes, peer) -> None:
+        try:
+            self._sock.sendto(data, peer)
+        except OSError as exc:
+            self.report.note(f"send to {peer}: {exc}")
+
+    # -- one datagram
+    def _datagram(self, data: bytes, peer) -> None:
+        """Handle one datagram inside its error boundary: nothing in it ends the rig."""
+        try:
+            self._dispatch(data, peer)
+        except Exception as exc:  # noqa: BLE001 - MemoryError, OverflowError, bugs: count, go on
+            self.report.errors += 1
+            try:
+                self.report.note(f"datagram from {peer}: {type(exc).__name__}: {exc}")
+            except Exception:  # noqa: BLE001 - e.g. no memory left to format the message
+                pass
+
+    def _dispatch(self, data: bytes, peer) -> None:
         rep = self.report
-        if req.flags & FLAG_STOP:
+        try:
+            req = decode_request(data, self.key)
+        except AuthenticationError as exc:
+            rep.bad_tag += 1
+            rep.note(f"from {peer}: {exc}")
+            return
+        except ProtocolError as exc:
+            rep.bad += 1
+            rep.note(f"from {peer}: {exc}")
+            return
+        if peer != self._peer:
+            if req.flags == FLAG_HELLO and self._peer is None:
+                self._open_session(req, peer)
+                return
+            rep.foreign += 1
+            if req.flags == FLAG_HELLO:
+                rep.refused_hellos += 1
+                rep.note(f"HELLO from {peer} refused: a session with {self._peer} is open")
+            else:
+                rep.note(f"datagram from {peer} dropped: "
+                         + (f"the session is with {self._peer}" if self._peer else
+                            "no session is open (a session starts with HELLO)"))
+            return
+        if req.flags == FLAG_HELLO:
+            if req.session == self._nonce and self._hello_reply is not None:
+                rep.replays += 1  # a retransmitted HELLO: same answer, no reset
+                self._send(self._hello_reply, peer)
+            else:
+                self._open_session(req, peer)
+            return
+        if req.session != self._session:
+            rep.wrong_session += 1
+            rep.note(f"seq {req.seq} from {peer} dropped: wrong session id")
+            return
+        d = (req.seq - self._seq) % _SEQ_MOD
+        if d == 0 and self._last is not None and self._last[0] == req.seq:
+            rep.replays += 1  # answered, but does not re-arm the watchdog
+            self._send(self._last[1], peer)
+            return
+        if not 1 <= d <= SEQ_WINDOW:
+            rep.out_of_window += 1
+            rep.note(f"seq {req.seq} from {peer} dropped: outside the window "
+                     f"{self._seq + 1}..{self._seq + SEQ_WINDOW} (mod 2**32)")
+            return
+        self._seq = req.seq
+        self._accepted()
+        if req.flags == FLAG_STOP:
             self._safe_stop(f"controller sent STOP at t = {req.t!r} s")
             self._end = True
             return
         if rep.stopped:
-            self._send(encode_reply(self._outputs_reply(req.seq, STATUS_STOPPED)), peer)
+            self._reply_step(req.seq, STATUS_STOPPED | STATUS_NOT_STEPPED, peer)
             return
-        if req.flags & FLAG_HELLO:
+        self._step(req, peer)
+
+    def _open_session(self, req: Request, peer) -> None:
+        rep = self.report
+        restart = self._peer is not None
+        self._new_session_state()
+        self._peer, self._nonce = peer, req.session
+        self._session = secrets.randbits(64) or 1
+        self._accepted()
+        if rep.stopped:
+            status = STATUS_STOPPED
+        else:
+            status = STATUS_OK
             if self.reset_on_hello:
                 self.plant.reset()
-            self._last, self._t_rig, self._wall0 = None, None, None
-            self._send(encode_reply(self._outputs_reply(req.seq, STATUS_OK)), peer)
+        if restart:
+            rep.note(f"session restarted by a new HELLO from {peer}")
+        self._hello_reply = self._outputs_reply(0, status, nonce=req.session)
+        self._send(self._hello_reply, peer)
+
+    def _reply_step(self, seq: int, status: int, peer) -> bytes:
+        data = self._outputs_reply(seq, status)
+        self._last = (seq, data)
+        self._send(data, peer)
+        return data
+
+    def _refuse(self, req: Request, status: int, peer, why: str) -> None:
+        self.report.bad_input += 1
+        self.report.note(f"seq {req.seq} at t = {req.t!r} s refused: {why}")
+        self._reply_step(req.seq, status | STATUS_BAD_INPUT | STATUS_NOT_STEPPED, peer)
+
+    def _step(self, req: Request, peer) -> None:
+        rep = self.report
+        if not math.isfinite(req.t):
+            self._refuse(req, STATUS_OK, peer, f"t = {req.t!r} s is not finite")
             return
-        if self._last is not None and req.seq == self._last[0]:
-            rep.replays += 1
-            self._send(self._last[1], peer)
+        if not 0.0 < req.h <= H_MAX:
+            self._refuse(req, STATUS_OK, peer,
+                         f"h = {req.h!r} s is outside (0, {H_MAX:g}] s (H_MAX)")
             return
-        if self._last is not None and (req.seq - self._last[0]) % _SEQ_MOD > _SEQ_MOD // 2:
-            return  # older than the last: ignore
         status = STATUS_OK
         if self._t_rig is not None and abs(req.t - self._t_rig) > 1e-9 * max(1.0, abs(req.t)):
             status |= STATUS_TIME_GAP
             rep.time_gaps += 1
+        self._busy = time.monotonic()
         try:
             self.plant.step(req.t, req.h, req.omega_d, req.phi_L_in, req.tau_h)
-        except SeaFmuError as exc:
-            rep.bad += 1
-            rep.log.append(f"seq {req.seq}: {exc}")
-            self._send(encode_reply(self._outputs_reply(req.seq, status | STATUS_BAD_INPUT)),
-                       peer)
+        except (SeaFmuError, ValueError) as exc:  # refused before any change (plant contract)
+            self._refuse(req, status, peer, str(exc))
             return
-        self.command = self.plant.omega_cmd
+        except Exception as exc:  # noqa: BLE001 - the plant's state is unknown: stop safely
+            rep.errors += 1
+            self._safe_stop(f"plant step at t = {req.t!r} s failed: {type(exc).__name__}: {exc}")
+            self._reply_step(req.seq, STATUS_STOPPED | STATUS_BAD_INPUT | STATUS_NOT_STEPPED,
+                             peer)
+            return
+        finally:
+            self._busy = None
+        with self._lock:
+            if rep.stopped:  # the watchdog fired during the step
+                status |= STATUS_STOPPED
+            else:
+                self.command = self.plant.omega_cmd
         rep.steps += 1
         self._t_rig = req.t + req.h
-        data = encode_reply(self._outputs_reply(req.seq, status))
+        data = self._outputs_reply(req.seq, status)
         self._last = (req.seq, data)
         if self.realtime:
-            if self._wall0 is None:
-                self._wall0 = time.monotonic() - req.t
+            now = time.monotonic()
+            if self._wall0 is None or status & STATUS_TIME_GAP:
+                self._wall0 = now - req.t
             due = self._wall0 + req.t + req.h
-            late = due - time.monotonic()
-            if late > 0:
-                time.sleep(late)
-            elif late < -1e-3:
+            ahead = due - now
+            if ahead > 0.0:  # pacing (at most h <= H_MAX) is not "busy" for the watchdog
+                self._deadline = due + self.timeout
+                self._halt.wait(ahead)
+            elif ahead < -1e-3:
                 rep.overruns += 1
         self._replies += 1
         n = self._replies
@@ -210,66 +408,64 @@ class VirtualRig:
             rep.dropped += 1
         elif self.delay_every and n % self.delay_every == 0:
             rep.delayed += 1
-            time.sleep(self.delay)  # the next request waits in the socket buffer
+            self._halt.wait(self.delay)  # the next request waits in the socket buffer
             self._send(data, peer)
         else:
             self._send(data, peer)
         if self.max_steps is not None and rep.steps >= self.max_steps:
             self._safe_stop(f"max_steps = {self.max_steps} reached")
 
-    def _send(self, data: bytes, peer) -> None:
-        try:
-            self._sock.sendto(data, peer)
-        except OSError as exc:
-            self.report.log.append(f"send to {peer}: {exc}")
+    # -- watchdog
+    def _watch(self, done: threading.Event) -> None:
+        while not done.wait(min(self.WATCH_PERIOD, self.timeout / 4.0)):
+            deadline = self._deadline
+            now = time.monotonic()
+            if deadline is None or now <= deadline or self._end:
+                continue
+            busy, last = self._busy, self._last_rx
+            if busy is not None:
+                reason = (f"rig busy for {now - busy:.3f} s with one request (watchdog, "
+                          f"timeout {self.timeout:g} s)")
+            else:
+                silent = now - last if last is not None else self.timeout
+                reason = f"controller silent for {silent:.3f} s (timeout {self.timeout:g} s)"
+            self._safe_stop(reason)
+            self._end = True
 
     def serve(self) -> RigReport:
-        """Serve one session; return when it ends (silence, STOP or :meth:`stop`).
+        """Serve one session; return when it ends (watchdog, STOP or :meth:`stop`).
 
         The loop is bounded: it polls every 50 ms at most and ends after
-        ``wait`` seconds without a first request, or ``timeout`` seconds of
-        silence once a session is running. The command is 0 when it returns.
+        ``wait`` seconds without a first HELLO, or when the watchdog stops the
+        rig. The command is 0 when it returns.
         """
-        self._t_rig = self._wall0 = None
+        self._new_session_state()
         started = time.monotonic()
-        last_rx: float | None = None
         rep = self.report
+        done = threading.Event()
+        watchdog = threading.Thread(target=self._watch, args=(done,), daemon=True,
+                                    name="sea-fmu-rig-watchdog")
+        watchdog.start()
         try:
             self._end = False
             while not self._halt.is_set() and not self._end:
-                now = time.monotonic()
-                if last_rx is None:
-                    if self.wait is not None and now - started > self.wait:
-                        rep.reason = f"no controller within {self.wait:g} s"
-                        break
-                    limit = 0.05
-                else:
-                    silent = now - last_rx
-                    if silent >= self.timeout:
-                        self._safe_stop(f"controller silent for {silent:.3f} s "
-                                        f"(timeout {self.timeout:g} s)")
-                        break  # after a max_steps stop: the controller has gone
-                    limit = min(0.05, self.timeout - silent)
-                self._sock.settimeout(max(limit, 1e-4))
+                if self._peer is None and self.wait is not None \
+                        and time.monotonic() - started > self.wait:
+                    rep.reason = f"no controller within {self.wait:g} s"
+                    break
+                self._sock.settimeout(0.05)
                 try:
                     data, peer = self._sock.recvfrom(2048)
-                except TimeoutError:
+                except OSError:  # timeout, or an ICMP error of an earlier send
                     continue
-                except OSError:
-                    continue
-                try:
-                    req = decode_request(data)
-                except ProtocolError as exc:
-                    rep.bad += 1
-                    rep.log.append(str(exc))
-                    continue
-                last_rx = time.monotonic()
-                rep.requests += 1
-                self._handle(req, peer)
+                self._datagram(data, peer)
             if self._halt.is_set() and not rep.stopped:
                 self._safe_stop("rig stopped by its operator")
         finally:
-            self.command = 0.0
+            done.set()
+            watchdog.join(1.0)
+            with self._lock:
+                self.command = 0.0
         return rep
 
     # -- threading helpers (tests, embedding)
