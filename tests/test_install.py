@@ -29,7 +29,7 @@ def test_the_tests_import_the_installed_package():
     the source tree first on ``sys.path``; the README runs ``.venv/bin/pytest``)."""
     if _editable():
         pytest.skip("editable install: the source tree is the installed package")
-    assert not Path(sea_fmu.__file__).resolve().is_relative_to(ROOT), sea_fmu.__file__
+    assert Path(sea_fmu.__file__).resolve().parent != ROOT / "sea_fmu", sea_fmu.__file__
 
 
 def test_the_installed_package_carries_what_the_builds_need():
