@@ -29,10 +29,12 @@ def rig(
         "--realtime/--fast", help="Send each reply at its wall-clock instant t + h, "
         "or as soon as computed.")] = True,
     timeout: Annotated[float, typer.Option(
-        help="Watchdog [s]: without a new request for this long (controller silent, or "
-        "one request still being computed) the rig stops safely (omega_d = 0).")] = 1.0,
+        help="Watchdog, in seconds: without a new request for this long (controller "
+        "silent, or one request still being computed) the rig stops safely "
+        "(omega_d = 0).")] = 1.0,
     wait: Annotated[float | None, typer.Option(
-        help="Give up after this long [s] without a first request (default: wait).")] = None,
+        help="Give up after this many seconds without a first request (default: "
+        "wait).")] = None,
     load_mode: Annotated[int, typer.Option(
         help="Plant load mode: 0 fixed, 1 prescribed (phi_L_in), 2 free (tau_h).")] = 0,
     noise_variance: Annotated[float, typer.Option(

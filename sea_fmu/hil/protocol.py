@@ -114,25 +114,30 @@ with a key; the bridge likewise talks to a non-loopback rig only with a key.
 
 Security model
 --------------
-What is protected: the rig obeys only the controller that opened its session
-(peer and 64-bit random session id), within a sequence window; with a key,
-every datagram of both directions is authenticated (HMAC-SHA256, 128-bit
-tag), so nobody without the key can open, steer, stop or reset a session or
-forge a measurement. Without a key the link is accepted on loopback only,
-where other local processes cannot send from the bound peer's port (the
-bridge's socket is connected to the rig and the kernel drops datagrams from
-any other source), so they are dropped — but a process with raw-socket
-privileges (root) could forge a source address: a key is the protection there.
-What is not: confidentiality (datagrams are in clear), availability (anyone
-who can reach the port can flood it, or open a session before the controller
-does: the controller then fails to start, clearly), and replay within the
-window: the last request can be replayed and is answered from the stored
-reply without a second step (older ones are dropped); a replayed HELLO with a
-nonce already used is answered from the stored reply. Session ids and
-nonces are fresh per session, so datagrams of an earlier session are dropped.
-The key file is read by both ends; it must not be readable or writable by
-other users (group access is allowed), is limited to :data:`KEY_MAX_BYTES`,
-and its trailing newline is not part of the key.
+The rig obeys only the controller that opened its session: datagrams from
+another peer (address and port), with another 64-bit session id, or with a
+sequence number outside the window are dropped and counted, never answered,
+and never reset, step or stop the session; ``h`` is bounded, every datagram
+is handled in its own error boundary, and a watchdog stops the rig safely
+(``omega_d = 0``) whatever one request costs. Without a key this holds on
+loopback only, which is the only place a rig or a bridge accepts an
+unauthenticated link: there, other local processes cannot send from the
+bridge's port, and the bridge's socket is connected to the rig, so the
+kernel drops datagrams from any other source; the session id travels in
+clear and is not a secret, so a process that can forge source addresses
+(raw sockets, i.e. root) is not stopped. With a pre-shared key (``--key-file``
+on the rig, ``key_file`` on the bridge; needed for any non-loopback address)
+every datagram of both directions carries an HMAC-SHA256 tag (128 bits) over
+all its bytes, so nobody without the key can open, steer, stop or reset a
+session or forge a measurement. Not protected: confidentiality (datagrams
+are in clear), availability (anyone who can reach the port can flood it, or
+open a session before the controller does — the controller then fails to
+start, with a message), and replay of the *last* request of a session,
+which is answered from the stored reply without a second plant step (older
+requests, and datagrams of earlier sessions, are dropped; replays do not
+re-arm the watchdog). The key file must be a regular file of 16 to 4096
+bytes (its trailing newline is not part of the key) that other users cannot
+read or write; group access is allowed, to share a key between accounts.
 
 Protocol version 1 (superseded, no longer served)
 -------------------------------------------------
