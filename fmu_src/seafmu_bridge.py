@@ -60,6 +60,7 @@ class SeaPlantBridge(SeaSlaveBase):
             self._fail(f"cannot start the HIL session: {exc}")
 
     def terminate(self):
+        super().terminate()
         if self._core is not None:
             with contextlib.suppress(Exception):
                 self._core.stop(self.time())

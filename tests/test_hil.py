@@ -107,7 +107,11 @@ class Inst:
             setter = {"Real": self.f.setReal, "Integer": self.f.setInteger,
                       "String": self.f.setString, "Boolean": self.f.setBoolean}[self.types[name]]
             setter([self.vr[name]], [value])
-        self.f.exitInitializationMode()
+        try:  # fmi2Error where the FMU's guard library is built (Linux), else logged only
+            self.f.exitInitializationMode()
+            self.init_failed = False
+        except FMICallException:
+            self.init_failed = True
 
     def get(self, names):
         return self.f.getReal([self.vr[n] for n in names])
@@ -122,7 +126,10 @@ class Inst:
         return "\n".join(m for _, m in self.messages)
 
     def free(self):
-        self.f.terminate()
+        try:  # not allowed after an fmi2Error where the guard enforces the FMI state machine
+            self.f.terminate()
+        except FMICallException:
+            pass
         self.f.freeInstance()
 
 
@@ -278,8 +285,19 @@ class FakeRig:
         return [r for r in self.received if r.flags == 0]
 
     def close(self):
+        """Stop the thread, then record what is still queued (e.g. a STOP just sent)."""
         self._done.set()
         self._thread.join(2.0)
+        self.sock.setblocking(False)
+        while True:
+            try:
+                data = self.sock.recv(2048)
+            except BlockingIOError:
+                break
+            try:
+                self.received.append(hil.decode_request(data[:hil.REQUEST.size]))
+            except ProtocolError:
+                pass
         self.sock.close()
 
 
@@ -754,12 +772,10 @@ def test_bridge_refuses_non_finite_inputs_and_sends_nothing(fmus, name, value):
     assert f"{name} = {value!r} at t = 0.0 s is not finite" in bridge.log()
     assert "nothing was sent" in bridge.log()
     assert rig.report.requests == 1 and rig.report.steps == 0  # the HELLO only
-    bridge.set(**{name: 0.5})
-    bridge.f.doStep(0.0, H)  # the instance is unchanged: the same step is accepted
-    assert bridge.get(["omega_cmd"])[0] == (0.5 if name == "omega_d" else 0.0)
-    bridge.free()
+    assert bridge.get(["tau_L", "omega_cmd"]) == [0.0, 0.0]  # the outputs at t = 0 kept
+    bridge.free()  # fmi2Terminate: STOP
     report = rig.join()
-    assert report.steps == 1 and "STOP" in report.reason
+    assert report.steps == 0 and "STOP" in report.reason
 
 
 @pytest.mark.parametrize("status, shift, words", [
