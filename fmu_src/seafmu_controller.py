@@ -2,20 +2,47 @@
 
 Parameters, inputs and outputs are those of ``sea_fmu.core.interface.SEA_CONTROLLER``.
 C1, C2 and C_L are synthesised when the FMU leaves initialisation mode, from
-its own parameters. Every communication step must be ``Ts`` (relative
-tolerance 1e-9) and start at ``t0 + n Ts``. After ``doStep(t, Ts)`` the output
-``omega_d`` is the command computed from the inputs at ``t``, to be held over
-``[t, t + Ts]`` (so a master steps the controller before the plant).
+its own parameters.
+
+Multi-rate rule: a communication step ``h`` must be a whole number ``m >= 1``
+of samples, ``m = round(h / Ts)`` with ``|h - m Ts| <= 1e-9 h`` (at most
+:data:`MAX_SAMPLES` samples per step); ``doStep(t, h)`` runs ``m`` samples
+with the inputs set before it held over the step, as a sampled controller
+sees the signals of a host with a coarser step, and the outputs after it are
+those of the last sample. Any other ``h`` is refused (``fmi2Discard``, the
+reason naming ``h`` and ``Ts``). Time is counted in samples: the FMU is at
+``t0 + k Ts`` with an integer ``k`` that each step advances by its ``m``, so
+the check of the communication point stays exact however ``m`` changes. With
+``m = 1`` the output ``omega_d`` after ``doStep(t, Ts)`` is the command
+computed from the inputs at ``t``, to be held over ``[t, t + Ts]`` (so a
+master steps the controller before the plant).
+
+After each step the outputs and the state of the torque loop are checked for
+finiteness; a step after which one is not finite fails (the variable and time
+named) instead of publishing a NaN or a command latched at the saturation by
+an infinite state. The compensator's output enters the torque loop's input and
+the velocity filter's enters ``tau_d`` at the same sample, so a non-finite
+state of either shows there too (the velocity filter's only where it is used,
+in impedance mode); checking those two small states on every step would cost
+more than a third of a sample.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from seafmu_slave_base import STEP_RTOL, SeaSlaveBase
+from seafmu_slave_base import STEP_RTOL, SeaSlaveBase, check_finite
 
 from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
 
 _ARRAYS = ("torque", "compensator", "velocity")
+#: Most samples one communication step may run (bounded work per doStep).
+MAX_SAMPLES = 100_000
+#: The rule above, as the model description states it.
+RULE = ("Communication steps: any whole number m >= 1 of samples Ts (h/Ts an integer "
+        f"within a relative {STEP_RTOL:g}, m <= {MAX_SAMPLES}); the inputs are held over the "
+        "step and the outputs are those of its last sample; other steps are refused.")
 
 
 class SeaController(SeaSlaveBase):
@@ -23,26 +50,55 @@ class SeaController(SeaSlaveBase):
 
     MODEL = "SeaController"
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.description = f"{self.description}. {RULE}"
+        self._m = 1
+
     def _build(self) -> None:
         self._core = SeaControllerModel(ControllerConfig.from_values(self._v))
         self._publish()
 
     def _publish(self) -> None:
-        self._v["omega_d"] = self._core.omega_d
-        self._v["tau_d"] = self._core.tau_d
+        core = self._core
+        omega_d, tau_d = core.omega_d, core.tau_d
+        total = omega_d + tau_d + core.torque.x.sum()
+        if total - total != 0.0:  # a NaN or inf somewhere (or an overflow of the sum)
+            check_finite((("omega_d", omega_d), ("tau_d", tau_d)))
+            check_finite((f"the torque loop's state x[{i}]", float(value))
+                         for i, value in enumerate(core.torque.x))
+        v = self._v
+        v["omega_d"] = omega_d
+        v["tau_d"] = tau_d
 
     def _initial_step(self) -> float:
-        return self._core.config.Ts
+        return self._core.config.Ts  # the clock counts samples: t = t0 + n Ts
 
     def _check_step(self, t: float, h: float) -> str | None:
         Ts = self._core.config.Ts
-        if not abs(h - Ts) <= STEP_RTOL * Ts:
-            return f"communication step size {h!r} s is not the sample time Ts = {Ts!r} s"
+        if not 0.0 < h < math.inf:
+            return f"communication step size must be finite and > 0, got {h!r} s"
+        ratio = h / Ts
+        m = round(ratio) if ratio < MAX_SAMPLES + 0.5 else MAX_SAMPLES + 1
+        if m > MAX_SAMPLES:
+            return (f"communication step size {h!r} s is {ratio:.6g} samples of Ts = {Ts!r} s, "
+                    f"more than the {MAX_SAMPLES} one step may run")
+        if m < 1 or not abs(h - m * Ts) <= STEP_RTOL * h:
+            return (f"communication step size {h!r} s is not a whole multiple of the sample "
+                    f"time Ts = {Ts!r} s (h/Ts = {ratio:.12g})")
+        self._m = m
         return super()._check_step(t, h)
+
+    def _advance(self, h: float) -> None:
+        self._n += self._m  # samples, exact whatever the step
 
     def _step(self, t: float, h: float) -> None:
         v = self._v
-        self._core.step(v["tau_ref"], v["phi_L_ref"], v["tau_meas"], v["phi_L_meas"])
+        step = self._core.step
+        tau_ref, phi_L_ref = v["tau_ref"], v["phi_L_ref"]
+        tau_meas, phi_L_meas = v["tau_meas"], v["phi_L_meas"]
+        for _ in range(self._m):
+            step(tau_ref, phi_L_ref, tau_meas, phi_L_meas)
         self._publish()
 
     def _core_state(self):

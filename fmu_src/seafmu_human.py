@@ -3,12 +3,15 @@
 Parameters, inputs and outputs are those of ``sea_fmu.core.interface.HUMAN_ARM``.
 The arm is stateless and ``tau_h`` is a direct feedthrough: it is
 ``tau_h(t, phi_L, omega_L)`` at the FMU's current time ``t`` (``t0`` after
-initialisation, ``t + h`` after ``doStep(t, h)``) and the latest inputs.
+initialisation, ``t + h`` after ``doStep(t, h)``) and the latest inputs. A
+``tau_h`` that is not finite is never published: after a step it fails the
+step (its value and the time named), after a ``fmi2SetReal`` the last value
+stays until the next step rejects the inputs.
 """
 
 from __future__ import annotations
 
-from seafmu_slave_base import SeaSlaveBase
+from seafmu_slave_base import NonFiniteError, SeaSlaveBase
 
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.human import HumanArmModel
@@ -25,17 +28,26 @@ class HumanArm(SeaSlaveBase):
 
     def _build(self) -> None:
         self._core = HumanArmModel(**{n: self._v[n] for n in _PARAMS})
-        self._refresh()
+        self._refresh(strict=True)
 
-    def _refresh(self) -> None:
-        """``tau_h`` at the current time and inputs (kept if an input is not finite)."""
+    def _refresh(self, strict: bool = False) -> None:
+        """``tau_h`` at the current time and inputs.
+
+        A value that is not finite (or an input that is not) keeps the last one;
+        with ``strict`` it raises :class:`NonFiniteError` (after a step).
+        """
         if self._core is None:
             return
         v = self._v
         try:
-            v["tau_h"] = self._core.tau_h(self.time(), v["phi_L"], v["omega_L"])
+            tau_h = self._core.tau_h(self.time(), v["phi_L"], v["omega_L"])
         except (SeaFmuError, ValueError):
-            pass  # the next doStep rejects the input and names it
+            return  # the next doStep rejects the input and names it
+        if tau_h - tau_h != 0.0:
+            if strict:
+                raise NonFiniteError("tau_h", tau_h)
+            return
+        v["tau_h"] = tau_h
 
     def _inputs_changed(self) -> None:
         self._refresh()
@@ -45,7 +57,7 @@ class HumanArm(SeaSlaveBase):
         check_value("omega_L", self._v["omega_L"], minimum=None)
 
     def _after_step(self) -> None:
-        self._refresh()
+        self._refresh(strict=True)
 
     def _core_state(self):
         return {}

@@ -4,13 +4,20 @@ Parameters, inputs and outputs are those of ``sea_fmu.core.interface.SEA_PLANT``
 After ``doStep(t, h)`` the outputs are the plant's at ``t + h``; the inputs
 are held over ``[t, t + h]``. Any communication step size is accepted; the
 plant integrates with fixed RK4 substeps of at most ``max_substep``.
+
+Every output is checked for finiteness before it is published: a step after
+which one is not finite fails (``fmi2Discard``, the output and time named) and
+the outputs stay at the last valid values. The outputs are the integrator
+states ``phi_A``, ``omega_A``, ``phi_L``, ``omega_L`` and functions of them; the
+one state that is not an output (the servo integral) enters ``omega_A`` within
+the same RK4 substep, so a non-finite state always shows in an output.
 """
 
 from __future__ import annotations
 
 from operator import attrgetter
 
-from seafmu_slave_base import SeaSlaveBase
+from seafmu_slave_base import SeaSlaveBase, check_finite
 
 from sea_fmu.core.params import MechanismParams, SeaParams
 from sea_fmu.core.plant import OUTPUT_NAMES, SeaPlantModel
@@ -21,6 +28,7 @@ _MECH = ("spring_free_length", "spring_max_length", "spring_pretension",
 #: Plant attributes published as FMI outputs (and the two flags, as locals).
 _PUBLISHED = (*OUTPUT_NAMES, "slack", "at_stop")
 _read = attrgetter(*_PUBLISHED)
+_N_REAL = len(OUTPUT_NAMES)
 
 
 class SeaPlant(SeaSlaveBase):
@@ -39,7 +47,11 @@ class SeaPlant(SeaSlaveBase):
         self._publish()
 
     def _publish(self) -> None:
-        self._v.update(zip(_PUBLISHED, _read(self._core), strict=True))
+        values = _read(self._core)
+        total = sum(values[:_N_REAL])
+        if total - total != 0.0:  # a NaN or inf among them (or an overflow of the sum)
+            check_finite(zip(OUTPUT_NAMES, values, strict=False))
+        self._v.update(zip(_PUBLISHED, values, strict=True))
 
     def _step(self, t: float, h: float) -> None:
         v = self._v

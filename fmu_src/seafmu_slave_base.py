@@ -16,19 +16,38 @@ later call can then crash the host (measured: segmentation fault after the
 next garbage collection). The only non-OK status a Python slave can return
 safely is ``fmi2Discard`` from ``doStep`` (``do_step`` returning ``False``).
 So no method here lets an exception escape: every rejection is logged with
-status ``fmi2Error`` (category ``logStatusError``, message naming the variable
-and, for time problems, both times), and
+status ``fmi2Error`` (category ``logStatusError``, message naming the instance,
+the variable and, for time problems, both times), and
 
 * a bad parameter found in ``exitInitializationMode`` puts the instance in a
   failed state; every later ``doStep`` returns ``fmi2Discard`` and logs the
   reason again;
 * a bad input (NaN/inf) or a step at the wrong time or of the wrong size makes
   that ``doStep`` return ``fmi2Discard`` with the state untouched;
+* an output or a core state that is not finite after a step fails the step
+  (``fmi2Discard``, the reason naming instance, variable and time) and the
+  instance (as a bad parameter does), instead of publishing it;
 * illegal ``fmi2Set*`` calls (an output, a constant, a fixed parameter after
-  initialisation, a wrong type) are logged and ignored.
+  initialisation, a wrong type, anything after ``fmi2Terminate``) and
+  ``fmi2Get*`` of an unknown value reference are logged and ignored;
+  ``doStep`` and ``exitInitializationMode`` after ``fmi2Terminate`` likewise.
 
-Outputs keep their last valid values, so they are never NaN. Logging must be
-switched on by the host (``loggingOn``) or pythonfmu drops every message.
+Outputs keep their last valid values, so they are never NaN.
+
+Where the status comes from
+---------------------------
+On Linux the build (:mod:`sea_fmu.fmu.build`) ships a small C guard library in
+front of pythonfmu's binary (``sea_fmu/fmu/guard_src/fmi2_guard.c``). It
+enforces the FMI 2.0 co-simulation state machine, checks pointers and FMU
+states before pythonfmu sees them, and turns a call during which this code
+logged a message with status ``fmi2Error`` into an ``fmi2Error`` return (a
+``doStep`` the slave refused stays ``fmi2Discard``). So the rejections above
+reach the host as the statuses FMI prescribes; without the guard (Windows, or
+no C compiler at build time) they are logged only, and this module's own
+checks are what stands between the host and a wrong result. The guard always
+runs the slave with logging on and forwards messages of status ``fmi2Error``
+and above even when the host switched logging off; without it, logging must
+be switched on by the host (``loggingOn``) or pythonfmu drops every message.
 """
 
 from __future__ import annotations
@@ -59,6 +78,29 @@ TIME_STEP_FRACTION = 1e-6
 TIME_RTOL = 1e-9
 
 _CONVERT = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+
+
+class NonFiniteError(SeaFmuError, ArithmeticError):
+    """A value the FMU would publish or keep is NaN or infinite.
+
+    Attributes
+    ----------
+    field : str
+        Name of the output or state variable.
+    value : float
+        Its value.
+    """
+
+    def __init__(self, field: str, value: float):
+        self.field, self.value = field, value
+        super().__init__(f"{field} = {value!r} is not finite")
+
+
+def check_finite(pairs) -> None:
+    """Raise :class:`NonFiniteError` for the first ``(name, value)`` that is not finite."""
+    for name, value in pairs:
+        if not math.isfinite(value):
+            raise NonFiniteError(name, value)
 
 
 def _parse_start(type_: str, text: str) -> Any:
@@ -133,7 +175,10 @@ def _guard_exit(resources: str | None, model_identifier: str) -> None:
     """
     if not sys.platform.startswith("linux") or not resources or not getattr(sys, "orig_argv", None):
         return
-    lib = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    folder = Path(resources).parent / "binaries" / "linux64"
+    lib = folder / f"{model_identifier}_pythonfmu.so"  # behind the guard library (build.py)
+    if not lib.is_file():
+        lib = folder / f"{model_identifier}.so"
     try:
         key = str(lib.resolve(strict=True))
         if key in _EXIT_GUARDED:
@@ -198,12 +243,15 @@ class SeaSlaveBase(Fmi2Slave):
         self._real_out = {vr: v.name for vr, v in enumerate(table) if v.type == "Real"}
         self._real_in = {vr: v.name for vr, v in enumerate(table)
                          if v.type == "Real" and v.causality == "input"}
+        self._real_outputs = tuple(v.name for v in table
+                                   if v.type == "Real" and v.causality == "output")
         for vr, v in enumerate(table):
             self.register_variable(self._fmi_variable(v), nested=False)
             assert self.vars[vr].name == v.name
         self._core: Any = None
         self._built_params: dict[str, Any] | None = None
         self._initialized = False
+        self._terminated = False
         self._error: str | None = None
         self._t0 = 0.0
         self._t_base = 0.0   # time of the last change of step size [s]
@@ -282,6 +330,9 @@ class SeaSlaveBase(Fmi2Slave):
         return self._get_checked(vrs, "String")
 
     def _set_checked(self, vrs, values, type_: str) -> None:
+        if self._terminated:
+            self._log(f"fmi2Set{type_} after fmi2Terminate; ignored")
+            return
         changed_input = False
         for vr, value in zip(vrs, values, strict=False):
             try:
@@ -307,6 +358,9 @@ class SeaSlaveBase(Fmi2Slave):
 
     def set_real(self, vrs, values):
         names, v = self._real_in, self._v
+        if self._terminated:
+            self._set_checked(vrs, values, "Real")
+            return
         try:  # fast path: Real inputs only
             for vr, value in zip(vrs, values, strict=False):
                 v[names[vr]] = value
@@ -339,11 +393,19 @@ class SeaSlaveBase(Fmi2Slave):
         pass
 
     def exit_initialization_mode(self):
+        if self._terminated or self._initialized:
+            self._log("exitInitializationMode " + ("after fmi2Terminate" if self._terminated
+                                                    else "twice") + "; ignored")
+            return
         if self._error is not None:
             self._log(self._error)
             return
         try:
             self._build()
+            check_finite((name, self._v[name]) for name in self._real_outputs)
+        except NonFiniteError as exc:
+            self._fail(f"bad parameter: the initial output {exc}")
+            return
         except (SeaFmuError, ValueError, TypeError) as exc:
             self._fail(f"bad parameter: {exc}")
             return
@@ -356,7 +418,7 @@ class SeaSlaveBase(Fmi2Slave):
         self._inputs_changed()
 
     def terminate(self):
-        pass
+        self._terminated = True
 
     # ------------------------------------------------------------ time
     def time(self) -> float:
@@ -381,8 +443,11 @@ class SeaSlaveBase(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         try:
             if not self._initialized:
-                self._log(f"doStep at t = {current_time!r} s rejected: {self._error}"
-                          if self._error else "doStep before exitInitializationMode")
+                if self._terminated:
+                    self._log(f"doStep at t = {current_time!r} s after fmi2Terminate")
+                else:
+                    self._log(f"doStep at t = {current_time!r} s rejected: {self._error}"
+                              if self._error else "doStep before exitInitializationMode")
                 return False
             problem = self._check_step(current_time, step_size)
             if problem is not None:
@@ -392,7 +457,12 @@ class SeaSlaveBase(Fmi2Slave):
             self._advance(step_size)
             self._after_step()
             return True
-        except (SeaFmuError, ValueError) as exc:  # bad input: nothing was changed
+        except NonFiniteError as exc:  # the core's state is lost: outputs kept, instance failed
+            self._fail(f"doStep from t = {current_time!r} s to "
+                       f"{current_time + step_size!r} s failed: {exc} (outputs kept at "
+                       f"t = {current_time!r} s; restore a saved FMU state or reset)")
+            return False
+        except ValueError as exc:  # a bad input (ParameterError...), checked before any change
             self._log(f"doStep at t = {current_time!r} s rejected: {exc}")
             return False
         except Exception as exc:
@@ -434,6 +504,7 @@ class SeaSlaveBase(Fmi2Slave):
         self._v = values
         self._t0, self._t_base, self._n, self._h = t0, t_base, n, h
         self._error = error
+        self._terminated = False
         if not initialized:
             self._core, self._built_params, self._initialized = None, None, False
             return
@@ -472,11 +543,20 @@ class SeaSlaveBase(Fmi2Slave):
         return None
 
     def _step(self, t: float, h: float) -> None:
-        """Advance the core from ``t`` to ``t + h`` and write the outputs to ``self._v``."""
+        """Advance the core from ``t`` to ``t + h`` and write the outputs to ``self._v``.
+
+        Raises a ``ValueError`` (:class:`sea_fmu.core.errors.ParameterError`) for a
+        bad input, before anything changed, and :class:`NonFiniteError` (see
+        :func:`check_finite`) for an output or state that is not finite, before
+        writing any output.
+        """
         raise NotImplementedError
 
     def _after_step(self) -> None:
-        """Called after the clock advanced (for outputs that depend on time)."""
+        """Called after the clock advanced (for outputs that depend on time).
+
+        May raise :class:`NonFiniteError` before writing a non-finite output.
+        """
 
     def _inputs_changed(self) -> None:
         """Called after inputs were set (for direct-feedthrough outputs)."""

@@ -13,7 +13,7 @@ draws sample ``n`` at step ``n`` from ``PCG64(seed)``, like the master's sampler
 from __future__ import annotations
 
 import numpy as np
-from seafmu_slave_base import SeaSlaveBase
+from seafmu_slave_base import SeaSlaveBase, check_finite
 
 from sea_fmu.core.interface import Variable
 from sea_fmu.core.sources import (
@@ -100,10 +100,12 @@ class SignalSource(SeaSlaveBase):
     def _publish(self) -> None:
         src = self._core
         if self._rng is not None:  # sample n at step n, as sea_fmu.core.sources' noise sampler
-            self._v["y"] = float(src.offset + src.std * self._rng.standard_normal(1)[0])
+            y = float(src.offset + src.std * self._rng.standard_normal(1)[0])
             self._draws += 1
         else:
-            self._v["y"] = float(src.values(np.array([self.time()]))[0])
+            y = float(src.values(np.array([self.time()]))[0])
+        check_finite((("y", y),))  # never published: the step (or initialisation) fails
+        self._v["y"] = y
 
     def _step(self, t: float, h: float) -> None:
         pass  # the output is set once the clock has advanced
