@@ -710,6 +710,10 @@ def test_a_wrong_or_missing_key_is_dropped_and_counted(rig_key, client_key, coun
     with BridgeClient(LOOPBACK, rig.port, timeout=0.05, max_missed=3, key=client_key) as client:
         with pytest.raises(BridgeTimeoutError, match="same key"):
             client.hello()
+    for _ in range(500):  # bounded wait until the rig has handled the third HELLO
+        if rig.report.rejected >= 3:
+            break
+        time.sleep(0.01)
     rig.stop()
     report = rig.join()
     assert getattr(report, counter) == 3 == report.rejected
@@ -719,7 +723,7 @@ def test_a_wrong_or_missing_key_is_dropped_and_counted(rig_key, client_key, coun
 
 def test_the_bridge_drops_replies_with_a_wrong_tag():
     rig = FakeRig(lambda k: (0, 0.0), key=b"B" * 32)
-    with BridgeClient(LOOPBACK, rig.port, timeout=0.05, max_missed=2, key=b"A" * 32) as client:
+    with BridgeClient(LOOPBACK, rig.port, timeout=0.3, max_missed=2, key=b"A" * 32) as client:
         with pytest.raises(BridgeTimeoutError):
             client.hello()
     rig.close()
