@@ -12,6 +12,7 @@ from test_fmus import Slave, session_fmus
 from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
 from sea_fmu.core.discrete import Method
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
+from sea_fmu.core.sources import SOURCE_KINDS
 from sea_fmu.core.synthesis import design_two_dof
 
 
@@ -145,3 +146,138 @@ def test_closed_loop_with_the_plant_fmu_tracks_a_torque_step(built_fmus):
     plant.free()
     np.testing.assert_array_equal(fmu_tau, core_tau)
     assert fmu_tau[-1] == pytest.approx(tau_ref, rel=0.02)
+
+
+# --------------------------------------------------------------------------- multi-rate
+@pytest.mark.parametrize("m", [2, 10, 16])
+def test_a_step_of_m_samples_is_m_steps_of_one_with_the_inputs_held(built_fmus, m):
+    """doStep(t, m Ts) runs the m samples that m doStep(Ts) with the same inputs run."""
+    params = {"mode": 1, "I_d": 0.03, "B_d": 1e-3}
+    one, many = Slave(built_fmus["SeaController"], params), Slave(built_fmus["SeaController"],
+                                                                  params)
+    for j in range(N // m):
+        held = _inputs(j * m)
+        one.step(j * m * TS, m * TS, **held)
+        for i in range(m):
+            many.step((j * m + i) * TS, TS, **held)
+        assert one.reals(["omega_d", "tau_d"]) == many.reals(["omega_d", "tau_d"]), j
+    one.free()
+    many.free()
+
+
+def _loop(built_fmus, h: float, hold: int, params: dict, n: int) -> np.ndarray:
+    """Controller and plant stepped by ``h``; tau_L at t = k*hold*h (k = 1, 2, ...).
+
+    Both FMUs' inputs are updated every ``hold`` steps only (``hold = 1``: each step).
+    """
+    ctrl = Slave(built_fmus["SeaController"], params)
+    plant = Slave(built_fmus["SeaPlant"], {"noise_variance": 0.0})
+    meas, phi = plant.reals(["tau_L_meas", "phi_L"])
+    out = []
+    for k in range(n):
+        if k % hold == 0:
+            ctrl.set(tau_ref=0.01, tau_meas=meas, phi_L_meas=phi)
+            for i in range(hold):
+                ctrl.step((k + i) * h, h)
+            plant.set(omega_d=ctrl.get("omega_d"))
+        plant.step(k * h, h)
+        if (k + 1) % hold == 0:
+            meas, phi, tau = plant.reals(["tau_L_meas", "phi_L", "tau_L"])
+            out.append(tau)
+    ctrl.free()
+    plant.free()
+    return np.array(out)
+
+
+@pytest.mark.parametrize("structure", [0, 1], ids=["2-DOF", "PI"])
+def test_a_10_ms_loop_is_the_1_ms_loop_with_its_inputs_held_over_10_ms(built_fmus, structure):
+    """Controller (10 samples per step) and plant at h = 10 ms, against 1 ms steps.
+
+    Holding both FMUs' inputs over 10 ms in the 1 ms loop gives the 10 ms loop bit
+    for bit: the held inputs are the whole difference. (The free 1 ms loop differs
+    by what they change; see the next test.)
+    """
+    params = {"structure": structure}
+    coarse = _loop(built_fmus, 10 * TS, 1, params, 50)
+    held = _loop(built_fmus, TS, 10, params, 500)
+    np.testing.assert_array_equal(coarse, held)
+    assert np.ptp(coarse) > 0.005
+
+
+def test_a_10_ms_pi_loop_agrees_with_the_1_ms_loop_up_to_the_held_inputs(built_fmus):
+    """PI torque loop (bandwidth ~1.7 Hz), 0.01 N.m step: 10 ms vs 1 ms at common times.
+
+    A 10 ms hold of the measurement and of the command delays the loop by about
+    5 ms: within 3 % of the step while it rises, 0.3 % once settled (t >= 0.5 s).
+    The 2-DOF loop (12 Hz) is not shown here: with the feedback held over 10 ms it
+    no longer tracks (it needs Ts-rate feedback; see the previous test).
+    """
+    fine = _loop(built_fmus, TS, 1, {"structure": 1}, 1000)[9::10]
+    coarse = _loop(built_fmus, 10 * TS, 1, {"structure": 1}, 100)
+    diff = np.abs(fine - coarse)
+    assert diff.max() <= 0.03 * 0.01, diff.max()
+    assert diff[50:].max() <= 0.003 * 0.01, diff[50:].max()
+    assert diff.max() > 0.0                                 # the holds do change the loop
+
+
+FMPY_MODELS = ("SeaPlant", "SeaController", "HumanArm", "SignalSource")
+
+
+@pytest.fixture(scope="module")
+def all_fmus(tmp_path_factory):
+    from sea_fmu.fmu.build import build_fmus
+
+    return build_fmus(tmp_path_factory.mktemp("fmpy") / "out", names=FMPY_MODELS)
+
+
+# inputs and parameters under which each FMU's outputs are not all zero
+NON_ZERO = {
+    "SeaPlant": ({}, ("omega_d", 1.0), "tau_L"),
+    "SeaController": ({}, ("tau_ref", 0.01), "omega_d"),
+    "HumanArm": ({}, None, "tau_h"),
+    "SignalSource": ({"kind": SOURCE_KINDS.index("sine"), "amplitude": 1.0, "frequency": 2.0},
+                     None, "y"),
+}
+
+
+@pytest.mark.parametrize("output_interval", [None, 0.01], ids=["defaults", "0.01 s"])
+@pytest.mark.parametrize("model", FMPY_MODELS)
+def test_fmpy_simulate_fmu_runs_every_fmu_to_the_stop_time(all_fmus, model, output_interval):
+    """``fmpy.simulate_fmu(path)`` as a user calls it: every row, finite, non-zero where driven."""
+    import fmpy
+
+    path = str(all_fmus[model])
+    md = fmpy.read_model_description(path)
+    stop = float(md.defaultExperiment.stopTime)
+    kw = {} if output_interval is None else {"output_interval": output_interval}
+    plain = fmpy.simulate_fmu(path, **kw)
+    assert plain["time"][-1] == pytest.approx(stop)
+    params, signal, output = NON_ZERO[model]
+    if signal is not None:
+        name, value = signal
+        kw["input"] = np.array([(0.0, value), (stop, value)],
+                               dtype=[("time", float), (name, float)])
+    driven = fmpy.simulate_fmu(path, start_values=params, **kw)
+    assert driven["time"][-1] == pytest.approx(stop) and len(driven) == len(plain)
+    for result in (plain, driven):
+        for name in result.dtype.names:
+            assert np.all(np.isfinite(result[name])), name
+    assert np.abs(driven[output]).max() > 0.0
+
+
+def test_fmpy_fails_loudly_on_a_last_step_that_is_not_a_multiple_of_Ts(all_fmus, capsys):
+    """stop 10.5 ms at 1 ms output: fmpy's last step is 0.5 ms.
+
+    The controller discards it naming h and Ts; fmpy asks fmi2Terminated, which
+    is false, retries and gets fmi2Error (doStep in stepFailed): an exception,
+    not rows of zeros.
+    """
+    import fmpy
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException):
+        fmpy.simulate_fmu(str(all_fmus["SeaController"]), stop_time=0.0105,
+                          output_interval=1e-3)
+    printed = capsys.readouterr().out
+    assert "not a whole multiple of the sample time Ts = 0.001 s" in printed
+    assert "0.0005" in printed
