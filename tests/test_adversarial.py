@@ -9,8 +9,13 @@ cases run ``sea-fmu`` in a subprocess whose ``timeout`` is only a safety net.
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import sys
 import textwrap
+import time
+from pathlib import Path
 
 import pytest
 import yaml
@@ -21,9 +26,13 @@ from sea_fmu.cli.app import app
 #: A test FMU that misbehaves on purpose, after ``t_fail`` [s], in the way ``mode`` says:
 #: 0 never; 1 its unrecorded output ``z`` turns NaN while ``y`` stays finite (a quantised
 #: sensor hiding a NaN state); 2 ``doStep`` logs an error and returns fmi2Discard;
-#: 3 it logs an error and returns OK.
+#: 3 it logs an error and returns OK; 4 every ``doStep`` computes (in Python, so signals
+#: are handled inside the FMU's code) for ``busy`` seconds, and creates the file
+#: ``marker`` when the first one starts.
 ADVERSARY = textwrap.dedent('''
-    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+    import time
+
+    from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
     from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
 
@@ -41,6 +50,12 @@ ADVERSARY = textwrap.dedent('''
                                         variability=Fmi2Variability.fixed))
             self.register_variable(Integer("mode", causality=Fmi2Causality.parameter,
                                            variability=Fmi2Variability.fixed))
+            self.busy = 0.0
+            self.marker = ""
+            self.register_variable(Real("busy", causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed))
+            self.register_variable(String("marker", causality=Fmi2Causality.parameter,
+                                          variability=Fmi2Variability.fixed))
             self.register_variable(Real("u", causality=Fmi2Causality.input))
             self.register_variable(Real("y", causality=Fmi2Causality.output,
                                         initial=Fmi2Initial.exact))
@@ -48,6 +63,12 @@ ADVERSARY = textwrap.dedent('''
                                         initial=Fmi2Initial.exact))
 
         def do_step(self, t, h):
+            if self.mode == 4:
+                if self.marker:
+                    open(self.marker, "a").close()
+                end = time.monotonic() + self.busy
+                while time.monotonic() < end:
+                    pass
             bad = t + h >= self.t_fail - 1e-12
             self.y = self.u
             if bad and self.mode == 1:
@@ -187,3 +208,303 @@ def test_a_huge_load_step_fails_the_run_though_only_the_quantised_torque_is_reco
     r, out = run_cli(cli, write(tmp_path, sc), tmp_path, *(["--native"] if native else []))
     assert_refused(r, out, 1, "instance 'plant'")
     assert "RMS" not in r.output
+
+
+# ----------------------------------------------------------------------------- 4. bounded work
+# Every case below is refused with exit 2 before anything is run: by `validate` and `run`.
+
+
+def alias_bomb() -> str:
+    """A 9-level billion-laughs document (about 550 bytes, 9^9 leaves expanded)."""
+    lines = ["name: bomb", "time: {start: 0.0, stop: 0.05, step: 0.001}",
+             "instances: {c: {fmu: SeaController}}", "l0: &l0 [x, x, x, x, x, x, x, x, x]"]
+    for i in range(1, 9):
+        lines.append(f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]")
+    return "\n".join(lines) + "\n"
+
+
+def yaml_of(data) -> str:
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def with_time(**time):
+    return yaml_of(merged(LOOP, time={**LOOP["time"], **time}))
+
+
+YAML_CASES = [
+    ("alias-bomb", alias_bomb(), "MAX_YAML_NODES"),
+    ("recursive-alias", "a: &a [*a]\n" + yaml_of(LOOP), "recursive"),
+    ("deep-nesting", yaml_of(LOOP) + "x: " + "[" * 60 + "]" * 60 + "\n", "MAX_YAML_DEPTH"),
+    ("very-deep-nesting", yaml_of(LOOP) + "x: " + "[" * 5000 + "]" * 5000 + "\n", "(yaml)"),
+    ("deep-by-aliases", yaml_of(LOOP) + "".join(
+        f"a{i}: &a{i} [{'*a' + str(i - 1) if i else 0}]\n" for i in range(60)),
+     "MAX_YAML_DEPTH"),
+    ("integer-of-5000-digits", yaml_of(LOOP) + "x: " + "7" * 5000 + "\n", "cannot be read"),
+    ("integer-of-4000-digits", with_time().replace("stop: 0.05", "stop: " + "7" * 4000),
+     "an integer of 4000 digits"),
+    ("too-large", yaml_of(LOOP) + "# " + "x" * (1 << 20) + "\n", "MAX_SCENARIO_BYTES"),
+    ("1e15-steps", with_time(stop=1.0e9, step=1.0e-6), "MAX_STEPS"),
+    ("output-interval-1e300", with_time(output_interval=1.0e300),
+     "must not exceed stop - start"),
+    ("stop-off-grid-by-0.6-step", with_time(stop=500.0006), "whole number of steps"),
+    ("less-than-one-step", with_time(stop=1e-9), "at least one step"),
+    ("step-below-time-resolution", with_time(start=1.0e9, stop=1.0e9 + 1e-3, step=1e-9),
+     "too small for times up to"),
+    ("too-many-runs", yaml_of(merged(LOOP, sweeps=[
+        {"param": "controller.I_d", "values": [0.01 * (1 + i) for i in range(40)]},
+        {"param": "controller.B_d", "values": [0.001 * i for i in range(30)]}])), "MAX_RUNS"),
+    ("too-many-steps-in-all", yaml_of(merged(
+        LOOP, time={"start": 0.0, "stop": 5000.0, "step": 0.001, "output_interval": 1.0},
+        variants={f"v{i}": {"controller.I_d": 0.01 * (1 + i)} for i in range(11)})),
+     "MAX_TOTAL_STEPS"),
+    ("too-many-recorded-values", with_time(stop=2000.0), "MAX_RECORDED_VALUES"),
+]
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("text, culprit", [c[1:] for c in YAML_CASES],
+                         ids=[c[0] for c in YAML_CASES])
+def test_hostile_scenario_is_refused_with_exit_2_before_any_work(cli, tmp_path, command,
+                                                                 text, culprit):
+    path = write(tmp_path, text)
+    if command == "validate":
+        r, out = cli.invoke(app, ["validate", str(path)]), None
+    else:
+        r, out = run_cli(cli, path, tmp_path)
+    assert_refused(r, out, 2, culprit, str(path))
+
+
+@pytest.mark.parametrize("stop, culprit", [
+    ("1e-9", "at least one step"), ("500.0006", "whole number of steps"),
+    ("1e9", "MAX_STEPS"), ("nan", "finite"),
+])
+def test_stop_time_argument_is_checked_like_the_file(cli, tmp_path, stop, culprit):
+    r, out = run_cli(cli, write(tmp_path, LOOP), tmp_path, "--stop-time", stop)
+    assert_refused(r, out, 2, "--stop-time", culprit)
+
+
+def special_files(tmp_path):
+    """A FIFO, a device and a folder: none may be opened as a file, none may hang."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    return {"fifo": fifo, "dev-zero": Path("/dev/zero"), "folder": tmp_path}
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "folder"])
+def test_scenario_path_must_be_a_regular_file(cli, tmp_path, kind):
+    path = special_files(tmp_path)[kind]
+    r = cli.invoke(app, ["validate", str(path)])
+    assert_refused(r, None, 2, str(path), "not a regular file")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "folder"])
+def test_table_file_must_be_a_regular_file(cli, tmp_path, kind):
+    sc = merged(LOOP, sources={"controller.tau_ref": {
+        "kind": "table", "file": str(special_files(tmp_path)[kind])}})
+    r, out = run_cli(cli, write(tmp_path, sc), tmp_path)
+    assert_refused(r, out, 2, "sources['controller.tau_ref'].file", "not a regular file")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero"])
+def test_fmu_path_must_be_a_regular_file_or_folder(cli, tmp_path, kind):
+    sc = merged(LOOP)
+    sc["instances"]["plant"]["fmu"] = str(special_files(tmp_path)[kind])
+    r, out = run_cli(cli, write(tmp_path, sc), tmp_path)
+    assert_refused(r, out, 2, "instances.plant.fmu", "neither a regular file nor a folder")
+
+
+def test_a_relative_table_path_may_not_leave_the_scenario_folder(cli, tmp_path):
+    """``../../etc/passwd`` is refused and nothing of it is echoed."""
+    folder = tmp_path / "a" / "b"
+    folder.mkdir(parents=True)
+    rel = os.path.relpath("/etc/passwd", folder)
+    sc = merged(LOOP, sources={"controller.tau_ref": {"kind": "table", "file": rel}})
+    r, out = run_cli(cli, write(folder, sc), tmp_path)
+    assert_refused(r, out, 2, "leads out of the scenario's folder", "absolute path")
+    assert "root:" not in r.output
+
+
+def test_a_table_outside_given_by_an_absolute_path_is_read(cli, tmp_path):
+    other = tmp_path / "elsewhere"
+    other.mkdir()
+    (other / "ref.csv").write_text("time,tau\n0,0\n0.05,0.01\n")
+    folder = tmp_path / "scenario"
+    folder.mkdir()
+    sc = merged(LOOP, sources={"controller.tau_ref": {
+        "kind": "table", "file": str(other / "ref.csv"), "time_column": "time",
+        "value_column": "tau"}})
+    r, out = run_cli(cli, write(folder, sc), tmp_path)
+    assert r.exit_code == 0, r.output
+    assert (out / "default.csv").exists()
+
+
+def test_a_csv_error_names_the_line_of_the_file_after_comments(cli, tmp_path):
+    (tmp_path / "ref.csv").write_text("# reference torque\n# N.m\ntime,tau\n0,0\n0.01,x\n")
+    sc = merged(LOOP, sources={"controller.tau_ref": {
+        "kind": "table", "file": "ref.csv", "time_column": "time", "value_column": "tau"}})
+    r, out = run_cli(cli, write(tmp_path, sc), tmp_path)
+    assert_refused(r, out, 2, "ref.csv line 5: column 1 is not a number")
+
+
+@pytest.mark.parametrize("limit, text, culprit", [
+    ("MAX_TABLE_BYTES", "time,tau\n" + "0,0\n" * 200, "larger than the limit of 100 bytes"),
+    ("MAX_TABLE_ROWS", "".join(f"{i * 1e-3},0\n" for i in range(200)), "MAX_TABLE_ROWS = 100"),
+])
+def test_table_size_is_limited(cli, tmp_path, monkeypatch, limit, text, culprit):
+    from sea_fmu.core import sources
+
+    monkeypatch.setattr(sources, limit, 100)
+    (tmp_path / "ref.csv").write_text(text)
+    sc = merged(LOOP, sources={"controller.tau_ref": {"kind": "table", "file": "ref.csv"}})
+    r, out = run_cli(cli, write(tmp_path, sc), tmp_path)
+    assert_refused(r, out, 2, culprit)
+
+
+@pytest.mark.parametrize("setting, culprit", [
+    ("Ts=1e300", "Ts: must be <= 1"), ("Ts=1e-20", "Ts: must be >= 1e-06"),
+    ("rho=1e300", "cannot be computed for rho=1e+300"),
+    ("lam=1e300", "cannot be computed for lam=1e+300"),
+])
+def test_design_with_extreme_settings_exits_2_in_one_line(cli, setting, culprit):
+    r = cli.invoke(app, ["design", "--set", setting])
+    assert_refused(r, None, 2, culprit)
+    assert len(r.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("error, code", [(MemoryError, 1), (OverflowError, 1),
+                                         (RecursionError, 1)])
+def test_resource_errors_are_one_line_never_a_traceback(cli, tmp_path, monkeypatch, error,
+                                                        code):
+    """Whatever a limit missed: the run fails with one line and writes nothing."""
+    from sea_fmu.cosim import runner
+
+    def boom(*args, **kwargs):
+        raise error("simulated")
+
+    monkeypatch.setattr(runner, "compute_metrics", boom)
+    r, out = run_cli(cli, write(tmp_path, LOOP), tmp_path)
+    assert_refused(r, out, code, "no result was written")
+    assert len(r.output.strip().splitlines()) == 1
+
+
+# ----------------------------------------------------------------------------- signals
+
+
+def start_run(tmp_path, adversary_fmu, env=None):
+    """``sea-fmu run`` in a subprocess on the adversary in mode 4 (0.3 s per doStep, 100
+    steps); returns the process once the first doStep has started, and the paths."""
+    marker = tmp_path / "started"
+    sc = adversary_scenario(adversary_fmu, 4)
+    sc["instances"]["adv"]["parameters"].update({"busy": 0.3, "marker": str(marker)})
+    path = write(tmp_path, sc)
+    out = tmp_path / "res"
+    proc = subprocess.Popen([sys.executable, "-m", "sea_fmu.cli", "run", str(path), "--out",
+                             str(out), "--no-plots"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    for _ in range(600):  # safety net only: the FMUs are built, this takes seconds
+        if marker.exists() or proc.poll() is not None:
+            break
+        time.sleep(0.1)
+    assert marker.exists(), proc.communicate()
+    return proc, out
+
+
+@pytest.mark.parametrize("signals, code, text", [
+    ([signal.SIGINT], 130, "sea-fmu: interrupted\n"),
+    ([signal.SIGTERM], 143, "sea-fmu: interrupted (SIGTERM)\n"),
+    ([signal.SIGINT, signal.SIGINT], 130, "sea-fmu: interrupted\n"),
+    ([signal.SIGTERM, signal.SIGINT, signal.SIGTERM], 143, "interrupted (SIGTERM)"),
+], ids=["sigint", "sigterm", "two-sigints", "sigterm-then-more"])
+def test_signals_during_a_pythonfmu_step_stop_the_run_cleanly(tmp_path, adversary_fmu,
+                                                              signals, code, text):
+    """The signals arrive while the FMU's Python code runs inside doStep: the step ends,
+    every instance is freed, nothing is written and the extracted FMU is removed; a second
+    signal is never an fmi2Fatal (exit 1)."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc, out = start_run(tmp_path, adversary_fmu, env={**os.environ, "TMPDIR": str(tmp)})
+    for s in signals:
+        proc.send_signal(s)
+        time.sleep(0.05)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == code, stderr
+    assert stderr.endswith(text) or text in stderr, stderr
+    assert "Traceback" not in stderr and "Fatal" not in stderr, stderr
+    assert not out.exists()
+    assert not list(tmp_path.glob(".res.tmp-*"))
+    assert not list(tmp.iterdir())  # the extracted FMU folder is gone
+
+
+# ----------------------------------------------------------------------------- temp folders
+
+
+def dead_pid() -> int:
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_stale_temp_folders_of_killed_runs_are_removed_by_the_next_run(
+        cli, tmp_path, monkeypatch, adversary_fmu):
+    """Folders named with a process id that no longer exists go (beside --out and the
+    extracted FMUs); those of live processes and unrelated ones stay."""
+    import tempfile
+
+    from sea_fmu.cosim import master
+
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    monkeypatch.setattr(master, "_TEMP_DIRS", [])  # as in a new process
+    monkeypatch.setattr(master, "_EXTRACTED", {})
+    dead, alive = dead_pid(), os.getppid()
+    stale = [tmp_path / f".res.tmp-{dead}-abcd1234", tmp_path / f".res.probe-{dead}-x",
+             tmp / f"sea-fmu-run-{dead}-abcd1234-SeaPlant"]
+    kept = [tmp_path / f".res.tmp-{alive}-abcd1234", tmp / f"sea-fmu-run-{alive}-x-SeaPlant",
+            tmp / "sea-fmu-SeaPlant-old", tmp_path / ".other.tmp-1-x"]
+    for d in stale + kept:
+        d.mkdir()
+        (d / "file").write_text("x")
+    r, out = run_cli(cli, write(tmp_path, adversary_scenario(adversary_fmu, 0)), tmp_path)
+    assert r.exit_code == 0, r.output
+    assert not [d for d in stale if d.exists()]
+    assert all(d.exists() for d in kept)
+
+
+# ----------------------------------------------------------------------------- all or nothing
+
+
+def test_a_folder_in_place_of_metrics_json_is_exit_2_before_running(cli, tmp_path):
+    out = tmp_path / "res"
+    (out / "metrics.json").mkdir(parents=True)
+    (out / "default.csv").write_text("old\n")
+    r = cli.invoke(app, ["run", str(write(tmp_path, LOOP)), "--out", str(out), "--no-plots"])
+    assert_refused(r, None, 2, "metrics.json", "nothing was run")
+    assert (out / "default.csv").read_text() == "old\n"
+
+
+def test_a_failing_move_leaves_the_results_folder_as_it_was(cli, tmp_path, monkeypatch):
+    """The second of three moves fails: the first is undone, the old files are back."""
+    from sea_fmu.cosim import runner
+
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "default.csv").write_text("old csv\n")
+    (out / "metrics.json").write_text("old metrics\n")
+    real = os.replace
+    moves = []
+
+    def replace(src, dst):
+        if Path(src).parent.name != ".replaced" and Path(dst).parent == out:
+            moves.append(Path(dst).name)
+            if len(moves) == 2:
+                raise OSError(28, "No space left on device")
+        real(src, dst)
+
+    monkeypatch.setattr(runner.os, "replace", replace)
+    r = cli.invoke(app, ["run", str(write(tmp_path, LOOP)), "--out", str(out), "--no-plots"])
+    assert_refused(r, None, 1, "No space left on device", "as it was")
+    assert sorted(p.name for p in out.iterdir()) == ["default.csv", "metrics.json"]
+    assert (out / "default.csv").read_text() == "old csv\n"
+    assert (out / "metrics.json").read_text() == "old metrics\n"
+    assert not list(tmp_path.glob(".res.tmp-*"))

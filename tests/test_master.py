@@ -16,6 +16,7 @@ from scipy import signal as sps
 
 from sea_fmu.core.sources import Constant, Sine, Step
 from sea_fmu.core.synthesis import design_two_dof
+from sea_fmu.cosim.interrupt import Interrupted
 from sea_fmu.cosim.master import (
     Connection,
     InstanceConfig,
@@ -208,14 +209,24 @@ def test_explicit_order_is_used(fmus):
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"stop": 0.0105}, "whole number of steps"),
-    ({"stop": -1.0}, "start < stop"),
+    ({"stop": -1.0}, "must be greater than start"),
     ({"output_interval": 0.0015}, "whole multiple"),
+    ({"stop": 1e-9}, "at least one step"),
+    ({"stop": 500.0006}, "whole number of steps"),
+    ({"stop": 1e9, "step": 1e-6}, "MAX_STEPS"),
+    ({"output_interval": 1e300}, "must not exceed stop - start"),
     ({"coupling": "newton"}, "coupling"),
     ({"order": ["plant"]}, "every instance"),
 ])
 def test_bad_master_settings(fmus, kwargs, match):
+    """Refused in the constructor, before any FMU is loaded (the grid: limits.time_grid)."""
     args = {"stop": 0.01, **kwargs}
     stop = args.pop("stop")
+    if "step" in args:
+        step = args.pop("step")
+        with pytest.raises(SimulationError, match=match):
+            Master([InstanceConfig("plant", fmus["SeaPlant"])], stop=stop, step=step, **args)
+        return
     with pytest.raises(SimulationError, match=match):
         loop(fmus, Constant(0.0), stop, **args)
 
@@ -291,23 +302,33 @@ def test_keyboard_interrupt_frees_every_instance(fmus):
     assert _all_freed(m)
 
 
-@pytest.mark.skipif(not hasattr(signal, "raise_signal"), reason="needs signal.raise_signal")
-def test_ctrl_c_is_deferred_to_the_end_of_the_step(fmus):
-    """SIGINT during a run stops it cleanly after the current step, never inside an FMU."""
-    m = loop(fmus, Constant(0.0), 0.5)
-    steps = []
+@pytest.mark.parametrize("signum, count, at_call", [
+    (signal.SIGINT, 1, 2), (signal.SIGTERM, 1, 2), (signal.SIGINT, 3, 2),
+    (signal.SIGTERM, 1, -1),  # after the last step: still raised, not lost
+], ids=["sigint", "sigterm", "three-sigints", "sigterm-after-the-last-step"])
+def test_signals_are_deferred_to_the_end_of_the_step(fmus, signum, count, at_call):
+    """SIGINT or SIGTERM (however many) during a run stops it cleanly after the current
+    step with Interrupted(signum), never inside an FMU; the handlers are restored."""
+    m = loop(fmus, Constant(0.0), 0.1)
+    calls = []
 
     def progress(k):
-        steps.append(k)
-        if len(steps) == 2:
-            signal.raise_signal(signal.SIGINT)
+        calls.append(k)
+        last = sum(calls) == m.n_steps
+        if len(calls) == at_call or (at_call == -1 and last):
+            for _ in range(count):
+                signal.raise_signal(signum)
 
-    before = signal.getsignal(signal.SIGINT)
-    with pytest.raises(KeyboardInterrupt):
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    with pytest.raises(Interrupted) as info:
         m.run(progress=progress, progress_every=10)
+    assert info.value.signum == signum
+    assert isinstance(info.value, KeyboardInterrupt)
     assert _all_freed(m)
-    assert signal.getsignal(signal.SIGINT) is before
+    assert {s: signal.getsignal(s) for s in before} == before
     assert not any(lab in ("Error", "Fatal") for (_, lab, _, _) in m.log)
+    if at_call > 0:
+        assert sum(calls) == 10 * at_call  # stopped at the end of the step it arrived in
 
 
 def test_rerun_is_bit_identical_with_sensor_noise(fmus):

@@ -145,6 +145,55 @@ def test_table_missing_file(tmp_path):
         Table.from_csv(tmp_path / "nope.csv")
 
 
+@pytest.mark.parametrize("text, line", [
+    ("# c1\n# c2\ntime,x\n0,1\n\n# c3\n1,oops\n", 7),
+    ("time,x\n# c\n0,1\n# c\n0,2\n", 5),
+    ("time,x\n0,1\n1,inf\n", 3),
+    ('time,x\n0,"1\n2"\n1,1\n', 2),  # a quoted cell spanning two lines: where it starts
+])
+def test_table_errors_name_the_line_of_the_file_counting_comments(tmp_path, text, line):
+    p = tmp_path / "t.csv"
+    p.write_text(text)
+    with pytest.raises(SourceError, match=f"line {line}:"):
+        Table.from_csv(p, "time", "x")
+
+
+def test_table_must_be_a_regular_file(tmp_path):
+    """A folder, a FIFO or a device is refused before it is read (no hang, no memory)."""
+    import os
+
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    for path in (tmp_path, fifo, "/dev/zero"):
+        with pytest.raises(SourceError, match="not a regular file"):
+            Table.from_csv(path)
+
+
+@pytest.mark.parametrize("limit, value, text, match", [
+    ("MAX_TABLE_BYTES", 20, "time,x\n" + "0,1\n" * 10, "larger than the limit of 20 bytes"),
+    ("MAX_TABLE_ROWS", 3, "".join(f"{i},1\n" for i in range(5)), "more than MAX_TABLE_ROWS"),
+])
+def test_table_size_limits(tmp_path, monkeypatch, limit, value, text, match):
+    from sea_fmu.core import sources
+
+    monkeypatch.setattr(sources, limit, value)
+    p = tmp_path / "t.csv"
+    p.write_text(text)
+    with pytest.raises(SourceError, match=match):
+        Table.from_csv(p)
+
+
+@pytest.mark.parametrize("data, match", [
+    (b"time,x\n0,\xff\n", "not UTF-8"),
+    (b"time,x\n0,1\x00\n", "line 2"),
+])
+def test_table_binary_content_is_a_source_error(tmp_path, data, match):
+    p = tmp_path / "t.csv"
+    p.write_bytes(data)
+    with pytest.raises(SourceError, match=match):
+        Table.from_csv(p)
+
+
 @pytest.mark.parametrize("make, field", [
     (lambda: Ramp(1.0, duration=0.0), "duration"),
     (lambda: Sine(1.0, frequency=-1.0), "frequency"),

@@ -10,9 +10,15 @@ from typing import Any
 import numpy as np
 
 from sea_fmu.analysis.loop import summarise
-from sea_fmu.core.errors import ParameterError
+from sea_fmu.core.errors import DesignError, ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_value
 from sea_fmu.core.synthesis import TorqueDesign, design_pi, design_two_dof
+
+#: Sample times the sampled-loop analysis accepts [s]: three decades either side
+#: of the paper's 1 ms. Outside, discretising C1, C2 and the plant is not
+#: meaningful in double precision (measured: at 1e-20 s the default 2-DOF loop
+#: is reported unstable, at 1e50 s the discretisation overflows).
+TS_RANGE = (1e-6, 1.0)
 
 #: Names ``--set`` accepts, with the group each belongs to.
 SETTABLE = {
@@ -58,18 +64,33 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
         highest power first, unnormalised), ``bandwidth_hz``,
         ``phase_at_bandwidth_deg``, ``closed_loop_poles``, ``margins``,
         ``noise_gain``, ``Ts`` and the same figures for the PI under ``pi``.
+
+    Raises
+    ------
+    ParameterError
+        If a value is out of its range (``Ts`` out of :data:`TS_RANGE`).
+    DesignError
+        If a design cannot be synthesised or analysed for these values.
     """
     settings = dict(settings or {})
+    given = ", ".join(f"{k}={v:g}" for k, v in settings.items()) or "the defaults"
     groups: dict[str, dict[str, float]] = {"sea": {}, "weights": {}, "gains": {}}
     Ts = settings.pop("Ts", 1e-3)
-    Ts = check_value("Ts", Ts)
+    Ts = check_value("Ts", Ts, minimum=TS_RANGE[0], strict=False, maximum=TS_RANGE[1])
     for name, value in settings.items():
         groups[SETTABLE[name]][name] = value
-    sea = SeaParams(**groups["sea"])
-    two = design_two_dof(sea, DesignWeights(**groups["weights"]))
-    pi = design_pi(sea, PIGains(**groups["gains"]))
-    out = _figures(two, Ts)
-    out["pi"] = _figures(pi, Ts)
+    try:
+        sea = SeaParams(**groups["sea"])
+        two = design_two_dof(sea, DesignWeights(**groups["weights"]))
+        pi = design_pi(sea, PIGains(**groups["gains"]))
+        out = _figures(two, Ts)
+        out["pi"] = _figures(pi, Ts)
+    except SeaFmuError:
+        raise
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        # the synthesis or the analysis overflowed for extreme values (e.g. rho=1e300)
+        raise DesignError(f"the design cannot be computed for {given}: "
+                          f"{type(exc).__name__}: {exc}") from None
     out["Ts"] = Ts
     out["parameters"] = {**sea.as_dict(), **DesignWeights(**groups["weights"]).as_dict(),
                          **PIGains(**groups["gains"]).as_dict()}

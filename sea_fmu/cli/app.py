@@ -1,24 +1,30 @@
 """The ``sea-fmu`` command line: a thin layer over the library.
 
 Only this module prints and chooses exit codes: 0 ok, 1 simulation failed,
-2 bad input (one line per problem, no traceback).
+2 bad input (one line per problem, no traceback), 130 interrupted by Ctrl-C
+(SIGINT) and 143 by SIGTERM (``128 +`` the signal, the shell's convention),
+after ``sea-fmu: interrupted``. Every command runs inside :class:`_Guarded`:
+SIGTERM is handled like Ctrl-C (a run stops at the end of its current step,
+nothing is half written), and a ``MemoryError``, ``OverflowError`` or
+``RecursionError`` that a limit of :mod:`sea_fmu.cosim.limits` did not prevent
+is one line and exit 1, never a traceback.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperGroup
 
 from sea_fmu import __version__
 from sea_fmu.core.errors import SeaFmuError
-
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Torque and impedance control of a cable-driven SEA as FMI 2.0 FMUs.")
 
 EXIT_OK, EXIT_SIMULATION, EXIT_INPUT = 0, 1, 2
 
@@ -27,6 +33,48 @@ def fail(message: str, code: int = EXIT_INPUT) -> None:
     """Print ``message`` to stderr and exit with ``code``."""
     typer.echo(f"sea-fmu: {message}", err=True)
     raise typer.Exit(code)
+
+
+def _raise_interrupted(signum, frame):
+    from sea_fmu.cosim.interrupt import Interrupted
+
+    raise Interrupted(signum)
+
+
+class _Guarded(TyperGroup):
+    """The command group: interrupts and resource errors become a line and an exit code.
+
+    Typer itself turns a ``KeyboardInterrupt`` into a silent exit 130; here it
+    prints ``sea-fmu: interrupted`` first, and SIGTERM (by default an immediate
+    death that leaves temporary folders behind) raises the same interrupt, so
+    cleanup runs and the exit code is 143.
+    """
+
+    def invoke(self, ctx):
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGTERM, _raise_interrupted)
+        try:
+            return super().invoke(ctx)
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", signal.SIGINT)
+            how = "" if signum == signal.SIGINT else f" ({signal.Signals(signum).name})"
+            typer.echo(f"sea-fmu: interrupted{how}", err=True)
+            raise typer.Exit(128 + signum) from None
+        except MemoryError:
+            fail("out of memory; no result was written (an input asks for more than this "
+                 "machine has: please report it, a limit should have refused it)",
+                 EXIT_SIMULATION)
+        except (OverflowError, RecursionError) as exc:
+            fail(f"a number or a structure is out of range ({type(exc).__name__}: {exc}); "
+                 f"no result was written", EXIT_SIMULATION)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+
+app = typer.Typer(cls=_Guarded, add_completion=False, no_args_is_help=True,
+                  help="Torque and impedance control of a cable-driven SEA as FMI 2.0 FMUs.")
 
 
 def _version(value: bool) -> None:
@@ -206,7 +254,7 @@ def main() -> None:
     """Entry point of the ``sea-fmu`` console script."""
     try:
         app()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # outside a command (while typer parses the arguments)
         typer.echo("sea-fmu: interrupted", err=True)
         sys.exit(130)
 

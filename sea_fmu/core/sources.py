@@ -30,7 +30,11 @@ Examples
 from __future__ import annotations
 
 import csv
+import errno
+import io
 import math
+import os
+import stat
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
@@ -41,7 +45,13 @@ from .errors import ParameterError, SeaFmuError
 from .params import check_value
 
 __all__ = ["SourceError", "Source", "Sampler", "Constant", "Step", "Ramp", "Sine", "Chirp",
-           "Sum", "Table", "Noise", "grid"]
+           "Sum", "Table", "Noise", "grid", "read_regular_file", "MAX_TABLE_BYTES",
+           "MAX_TABLE_ROWS"]
+
+#: Largest table file :meth:`Table.from_csv` reads [bytes] (it is read whole).
+MAX_TABLE_BYTES = 16 << 20
+#: Most data rows :meth:`Table.from_csv` accepts.
+MAX_TABLE_ROWS = 1_000_000
 
 
 #: Integer ``kind`` codes of the SignalSource FMU (the order is its interface: append only).
@@ -60,6 +70,37 @@ def _finite(name: str, value, *, minimum: float | None = None, strict: bool = Fa
         return check_value(name, value, minimum=minimum, strict=strict)
     except ParameterError as exc:
         raise SourceError(str(exc)) from None
+
+
+def read_regular_file(path: str | Path, max_bytes: int) -> bytes:
+    """The content of a *regular* file of at most ``max_bytes`` bytes.
+
+    The file is checked with ``os.stat`` before it is opened and opened
+    non-blocking, so a FIFO, a device (``/dev/zero``) or a folder is refused
+    without reading it or waiting for a writer; at most ``max_bytes + 1`` bytes
+    are ever read, so a file that grows meanwhile is refused too.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be read, is not a regular file (``EINVAL``) or is larger
+        than ``max_bytes`` (``EFBIG``); ``strerror`` says which.
+    """
+    path = os.fspath(path)
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise OSError(errno.EINVAL, "not a regular file (a folder, FIFO or device)", path)
+    if st.st_size > max_bytes:
+        raise OSError(errno.EFBIG, f"larger than the limit of {max_bytes} bytes", path)
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+                 | getattr(os, "O_NOCTTY", 0))
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # replaced since the stat
+            raise OSError(errno.EINVAL, "not a regular file (a folder, FIFO or device)", path)
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise OSError(errno.EFBIG, f"larger than the limit of {max_bytes} bytes", path)
+    return data
 
 
 def grid(t0: float, h: float, n: int) -> np.ndarray:
@@ -298,20 +339,38 @@ class Table(Source):
 
         The first line may be a header (it is one if any of its cells is not a
         number); columns are chosen by header name or by 0-based index. Lines
-        starting with ``#`` are comments.
+        starting with ``#`` are comments. The file must be a regular UTF-8 file of
+        at most :data:`MAX_TABLE_BYTES` bytes and :data:`MAX_TABLE_ROWS` data rows;
+        errors name the line of the file (comments counted).
 
         Raises
         ------
         SourceError
-            If the file cannot be read, a column is missing or a cell is not a number.
+            If the file cannot be read, is not a regular file or too large, a
+            column is missing, a cell is not a finite number or the times do not
+            increase.
         """
         path = Path(path)
         try:
-            with path.open(newline="", encoding="utf-8") as fh:
-                rows = [r for r in csv.reader(fh)
-                        if r and not r[0].lstrip().startswith("#")]
+            text = read_regular_file(path, MAX_TABLE_BYTES).decode("utf-8-sig")
         except OSError as exc:
             raise SourceError(f"file: cannot read {path}: {exc.strerror or exc}") from None
+        except UnicodeDecodeError as exc:
+            raise SourceError(f"file: {path} is not UTF-8 text ({exc.reason} at byte "
+                              f"{exc.start})") from None
+        rows: list[tuple[int, list[str]]] = []
+        reader = csv.reader(io.StringIO(text, newline=""))
+        end = 0  # line of the file where the previous record ended
+        try:
+            for r in reader:
+                first, end = end + 1, reader.line_num
+                if r and not r[0].lstrip().startswith("#"):
+                    if len(rows) > MAX_TABLE_ROWS:
+                        raise SourceError(f"file: {path} has more than MAX_TABLE_ROWS = "
+                                          f"{MAX_TABLE_ROWS} rows")
+                    rows.append((first, r))
+        except csv.Error as exc:
+            raise SourceError(f"file: {path} line {reader.line_num}: {exc}") from None
         if not rows:
             raise SourceError(f"file: {path} has no data")
         header: list[str] | None = None
@@ -323,9 +382,11 @@ class Table(Source):
             except ValueError:
                 return False
 
-        if not all(_isnum(c) for c in rows[0]):
-            header = [c.strip() for c in rows[0]]
+        if not all(_isnum(c) for c in rows[0][1]):
+            header = [c.strip() for c in rows[0][1]]
             rows = rows[1:]
+        if not rows:
+            raise SourceError(f"file: {path} has a header line but no data")
         cols = []
         for field, col in (("time_column", time_column), ("value_column", value_column)):
             if isinstance(col, str):
@@ -334,19 +395,25 @@ class Table(Source):
                     raise SourceError(f"{field}: no column {col!r} in {path}; columns: {known}")
                 cols.append(header.index(col))
             else:
-                width = len(header) if header else len(rows[0]) if rows else 0
+                width = len(header) if header else len(rows[0][1])
                 if not 0 <= int(col) < width:
                     raise SourceError(f"{field}: column index {col} out of range (0..{width - 1})")
                 cols.append(int(col))
         data = np.empty((len(rows), 2))
-        for i, row in enumerate(rows):
+        for i, (line, row) in enumerate(rows):
             for j, c in enumerate(cols):
                 try:
-                    data[i, j] = float(row[c])
+                    x = float(row[c])
                 except (IndexError, ValueError):
-                    line = i + (2 if header else 1)
                     raise SourceError(f"file: {path} line {line}: column {c} is not a number"
                                       ) from None
+                if not math.isfinite(x):
+                    raise SourceError(f"file: {path} line {line}: column {c} is not finite "
+                                      f"({row[c].strip()})")
+                data[i, j] = x
+            if i and not data[i, 0] > data[i - 1, 0]:
+                raise SourceError(f"file: {path} line {line}: time must be strictly "
+                                  f"increasing; {data[i, 0]:g} follows {data[i - 1, 0]:g}")
         return cls(data[:, 0], data[:, 1], offset=offset, scale=scale)
 
     def values(self, t):

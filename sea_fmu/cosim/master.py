@@ -60,8 +60,9 @@ non-finite value (a finite output times a large ``factor``). All instances
 are terminated and freed on success, on error and on Ctrl-C (an instance
 that returned ``fmi2Error`` is freed without ``fmi2Terminate``; one that
 returned ``fmi2Fatal`` is not called again, as the standard requires).
-Ctrl-C during a run is deferred to the end of the current step, so it never
-surfaces as an FMU error.
+Ctrl-C (SIGINT) and SIGTERM during a run are deferred to the end of the
+current step (:mod:`sea_fmu.cosim.interrupt`), so they never surface as an FMU
+error, however many arrive.
 
 Speed
 -----
@@ -88,12 +89,11 @@ Examples
 
 from __future__ import annotations
 
+import array
 import atexit
 import ctypes
 import math
 import shutil
-import signal
-import tempfile
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -104,6 +104,9 @@ import numpy as np
 
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import Source, grid
+from sea_fmu.cosim.interrupt import Interrupted, deferred
+from sea_fmu.cosim.limits import LimitError, check_fmu_file, time_grid
+from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["SimulationError", "InstanceConfig", "Connection", "Master", "derive_order",
            "extract_fmu"]
@@ -172,6 +175,9 @@ class Connection:
 
 # ----------------------------------------------------------------------------- FMUs
 
+#: Extracted FMUs go to ``<tmp>/sea-fmu-run-<pid>-XXXXXXXX-<stem>``; folders of
+#: killed runs are removed by the next (sea_fmu.cosim.tempdirs).
+EXTRACT_PREFIX = "sea-fmu-run-"
 _EXTRACTED: dict[tuple[str, float, int], tuple[str, Any]] = {}
 _TEMP_DIRS: list[str] = []
 _LOCK = threading.Lock()
@@ -200,8 +206,11 @@ def extract_fmu(path: Path) -> tuple[str, Any]:
     path = Path(path)
     try:
         st = path.stat()
+        check_fmu_file(path)
     except OSError as exc:
         raise SimulationError(f"cannot open FMU {path}: {exc.strerror or exc}") from None
+    except LimitError as exc:
+        raise SimulationError(f"cannot use FMU {path}: {exc}") from None
     key = (str(path.resolve()), st.st_mtime, st.st_size)
     with _LOCK:
         hit = _EXTRACTED.get(key)
@@ -212,7 +221,9 @@ def extract_fmu(path: Path) -> tuple[str, Any]:
             if path.is_dir():
                 folder = str(path)
             else:
-                folder = tempfile.mkdtemp(prefix=f"sea-fmu-{path.stem}-")
+                if not _TEMP_DIRS:  # once per process: folders of killed runs
+                    remove_stale(EXTRACT_PREFIX)
+                folder = str(make_temp_dir(EXTRACT_PREFIX, suffix=f"-{path.stem}"))
                 _TEMP_DIRS.append(folder)
                 extract(str(path), folder)
         except Exception as exc:  # fmpy raises bare Exceptions
@@ -411,19 +422,11 @@ class Master:
         if len(set(dsts)) != len(dsts):
             dup = sorted({f"{d[0]}.{d[1]}" for d in dsts if dsts.count(d) > 1})
             raise SimulationError(f"an input takes one connection; several drive {', '.join(dup)}")
-        if not (math.isfinite(start) and math.isfinite(stop) and step > 0 and stop > start):
-            raise SimulationError(f"need start < stop and step > 0; got start={start!r}, "
-                                  f"stop={stop!r}, step={step!r}")
-        n = (stop - start) / step
-        if abs(n - round(n)) > 1e-6 * max(1.0, n):
-            raise SimulationError(f"stop - start = {stop - start:g} s is not a whole number "
-                                  f"of steps of {step:g} s")
-        self.t0, self.h, self.n_steps = float(start), float(step), int(round(n))
-        k = 1 if output_interval is None else output_interval / step
-        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
-            raise SimulationError(f"output_interval {output_interval!r} s is not a whole "
-                                  f"multiple of the step {step:g} s")
-        self.record_every = int(round(k))
+        try:
+            n, k = time_grid(start, stop, step, output_interval)
+        except LimitError as exc:
+            raise SimulationError(f"bad time grid: {exc}") from None
+        self.t0, self.h, self.n_steps, self.record_every = float(start), float(step), n, k
         if coupling not in ("gauss-seidel", "jacobi"):
             raise SimulationError(f"coupling must be 'gauss-seidel' or 'jacobi', got {coupling!r}")
         self.coupling = coupling
@@ -439,7 +442,7 @@ class Master:
         self.log: list[tuple[str, str, str, str]] = []
         self._errors: list[tuple[str, str]] = []
         self._callbacks = None
-        self._interrupted = [False]   # set by the SIGINT handler, read by the step loop
+        self._interrupted = [0]   # the signal received (sea_fmu.cosim.interrupt), polled
         #: Source of the step loop compiled for the last run (for inspection).
         self.loop_source = ""
 
@@ -566,31 +569,22 @@ class Master:
         ------
         SimulationError
             If an FMU fails or produces NaN/inf; see the module notes.
-        KeyboardInterrupt
-            On Ctrl-C (after terminating and freeing every instance).
+        sea_fmu.cosim.interrupt.Interrupted
+            A ``KeyboardInterrupt``, on SIGINT (Ctrl-C) or SIGTERM, raised at the end
+            of the step during which the signal arrived, after terminating and
+            freeing every instance.
         """
         self.log.clear()
         self._errors.clear()
-        self._interrupted[0] = False
         self._callbacks = _callbacks()
         _ACTIVE.append(self)
-        previous = None
-        if threading.current_thread() is threading.main_thread():
-            def on_sigint(signum, frame):
-                if self._interrupted[0]:
-                    raise KeyboardInterrupt
-                self._interrupted[0] = True
+        with deferred() as deferral:
+            self._interrupted = deferral.flag
             try:
-                previous = signal.signal(signal.SIGINT, on_sigint)
-            except ValueError:  # pragma: no cover - not in the main interpreter
-                previous = None
-        try:
-            return self._run(progress, progress_every)
-        finally:
-            self._shutdown()
-            _ACTIVE.remove(self)
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
+                return self._run(progress, progress_every)
+            finally:
+                self._shutdown()
+                _ACTIVE.remove(self)
 
     def _shutdown(self) -> None:
         """Terminate (if initialised) and free every instance; never raises.
@@ -622,7 +616,7 @@ class Master:
         self._raise_logged_errors(t0)
 
         # sources, evaluated once on the whole grid (n = 0..N)
-        src_values: dict[tuple[str, str], list[float]] = {}
+        src_values: dict[tuple[str, str], array.array] = {}
         t_grid = grid(t0, h, N + 1)
         for ref, src in self.sources.items():
             inst = self._by_name[ref[0]]
@@ -634,7 +628,8 @@ class Master:
                 bad = int(np.nonzero(~np.isfinite(vals))[0][0])
                 raise SimulationError("the source is not finite", ref[0], ref[1],
                                       float(t_grid[bad]))
-            src_values[ref] = vals.tolist()
+            # 8 bytes a step (a list of floats takes 32); indexing gives a float all the same
+            src_values[ref] = array.array("d", vals.tobytes())
 
         # parameters and start values, before enterInitializationMode
         for inst in self.instances:
@@ -749,6 +744,7 @@ class Master:
         ns: dict[str, Any] = {
             "t0": self.t0, "h": self.h, "N": N, "K": k,
             "memmove": ctypes.memmove, "errors": self._errors, "flag": self._interrupted,
+            "Interrupted": Interrupted,
             "raise_logged": self._raise_logged_errors,
             "fetch": lambda t: self._fetch_extras(lay.extra_plans, t),
             "fail": lambda p, what, s, t: self._fail(p.inst, what, s, t),
@@ -847,7 +843,7 @@ class Master:
               "        if errors:",
               "            raise_logged(t)",
               "        if flag[0]:",
-              "            raise KeyboardInterrupt",
+              "            raise Interrupted(flag[0])",
               "        if n >= n_next:",
               "            if progress is not None:",
               "                progress(n + 1 - last)",

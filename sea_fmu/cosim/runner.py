@@ -20,9 +20,17 @@ Results (design.md section 5), in ``out_dir`` (default ``results/<name>/``):
   torque against handle angle for ``stiffness`` and the signal with its extrema
   for ``damping``.
 
-Files are written into a temporary folder beside ``out_dir`` and moved into it
-one by one with :func:`os.replace` only after every variant has run, so a run
-that fails or is interrupted leaves no file that looks like a result.
+Files are written into a temporary folder beside ``out_dir``
+(``.<out>.tmp-<pid>-*``) and moved into it with :func:`os.replace` only after
+every variant has run, all of them or none (every target is checked first, the
+files they replace are put back if a move fails, and signals wait until the
+moves are done), so a run that fails or is interrupted leaves no file that
+looks like a result and no mixture of old and new ones. Before a run, the
+targets are checked (exit 2 if e.g. ``metrics.json`` is a folder) and the
+temporary folders that killed runs left beside ``out_dir`` are removed.
+
+Every run is bounded before it starts (:mod:`sea_fmu.cosim.limits`): steps per
+run and in total, and the values it keeps (:func:`~.scenario.check_costs`).
 """
 
 from __future__ import annotations
@@ -32,7 +40,6 @@ import math
 import os
 import shutil
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,6 +49,7 @@ import numpy as np
 from sea_fmu import __version__
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.cosim import metrics
+from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Connection, InstanceConfig, Master
 from sea_fmu.cosim.realtime import Pacer, paced_gc
@@ -55,10 +63,13 @@ from sea_fmu.cosim.scenario import (
     StiffnessMetric,
     TrackingMetric,
     Variant,
+    check_costs,
     load_scenario,
+    recorded_refs,
     split_ref,
     validate_against_fmus,
 )
+from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["RunResult", "VariantResult", "run", "effective_parameters", "compute_metrics",
            "write_csv", "write_plots", "units_of", "build_master"]
@@ -195,18 +206,6 @@ def units_of(info: ModelInfo, name: str) -> str:
     return ""
 
 
-def _record_list(sc: Scenario, infos: dict[str, ModelInfo]) -> list[tuple[str, str]]:
-    if sc.record is not None:
-        rec = [split_ref(r) for r in sc.record]
-    else:
-        rec = [(n, name) for n in sc.instances for name in infos[n].outputs()]
-    for r in sc.metric_refs():
-        ref = split_ref(r)
-        if ref not in rec:
-            rec.append(ref)
-    return rec
-
-
 def build_master(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) -> Master:
     """The :class:`~sea_fmu.cosim.master.Master` for one variant of a validated scenario."""
     instances = [InstanceConfig(n, infos[n].path, effective_overrides(sc, variant, n))
@@ -214,7 +213,7 @@ def build_master(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) ->
     connections = [Connection(split_ref(c.from_), split_ref(c.to), c.factor, c.offset)
                    for c in sc.connections]
     t = sc.time
-    return Master(instances, connections, sc.sources_built(), _record_list(sc, infos),
+    return Master(instances, connections, sc.sources_built(), recorded_refs(sc, infos),
                   t.start, t.stop, t.step, t.output_interval, sc.coupling.method,
                   sc.coupling.order)
 
@@ -358,15 +357,21 @@ def _stiffness_theory(sc, infos, variant, m, phi, t) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- files
 
 
+#: Rows converted to text at a time by :func:`write_csv` (bounds its memory).
+CSV_CHUNK_ROWS = 1 << 14
+
+
 def write_csv(path: Path, data: np.ndarray) -> None:
     """Write a structured array as CSV (header line, ``repr`` numbers, time to 12 decimals)."""
     names = data.dtype.names
-    cols = [data[n].tolist() for n in names]
-    cols[0] = [round(x, 12) + 0.0 for x in cols[0]]
     with open(path, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(names) + "\n")
-        for row in zip(*cols, strict=True):
-            fh.write(",".join(map(repr, row)) + "\n")
+        for i in range(0, data.shape[0], CSV_CHUNK_ROWS):
+            part = data[i:i + CSV_CHUNK_ROWS]
+            cols = [part[n].tolist() for n in names]
+            cols[0] = [round(x, 12) + 0.0 for x in cols[0]]
+            fh.write("".join(",".join(map(repr, row)) + "\n"
+                             for row in zip(*cols, strict=True)))
 
 
 def _write_json(path: Path, doc: Any) -> None:
@@ -379,31 +384,90 @@ class OutputError(SeaFmuError, ValueError):
     """The results folder cannot be written (checked before anything is run)."""
 
 
+def _temp_prefixes(out_dir: Path) -> tuple[str, str]:
+    """Prefixes of the results' temporary folder and of the writability probe."""
+    name = Path(out_dir).name
+    return f".{name}.tmp-", f".{name}.probe-"
+
+
 def check_writable(out_dir: Path) -> None:
-    """Raise :class:`OutputError` unless files can be created beside ``out_dir``.
+    """Raise :class:`OutputError` unless the results can be written to ``out_dir``.
 
     Results are written into a temporary folder next to ``out_dir`` and moved in,
-    so that is where the check creates (and removes) one.
+    so that is where the check creates (and removes) one; it also removes the
+    temporary folders that killed runs left there (:mod:`sea_fmu.cosim.tempdirs`).
     """
-    parent = Path(out_dir).resolve().parent
+    out_dir = Path(out_dir)
+    parent = out_dir.resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        os.rmdir(tempfile.mkdtemp(prefix=f".{Path(out_dir).name}.probe-", dir=parent))
-        if Path(out_dir).exists() and not (Path(out_dir).is_dir()
-                                           and os.access(out_dir, os.W_OK)):
+        for prefix in _temp_prefixes(out_dir):
+            remove_stale(prefix, parent)
+        os.rmdir(make_temp_dir(_temp_prefixes(out_dir)[1], parent))
+        if out_dir.exists() and not (out_dir.is_dir() and os.access(out_dir, os.W_OK)):
             raise OSError(f"{out_dir} is not a writable folder")
     except OSError as exc:
         raise OutputError(f"cannot write results to {out_dir}: "
                           f"{exc.strerror or exc}") from None
 
 
-def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    done = []
+def check_targets(out_dir: Path, names: list[str], error: type = OutputError) -> None:
+    """Raise ``error`` if a result file cannot replace what is at its place.
+
+    Every target must be absent or a regular file (a folder or a FIFO named
+    ``metrics.json`` cannot be replaced by a file).
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise error(f"cannot write results to {out_dir}: not a folder")
     for name in names:
-        os.replace(tmp / name, out_dir / name)
-        done.append(out_dir / name)
-    return done
+        target = out_dir / name
+        if target.is_symlink() or (target.exists() and not target.is_file()):
+            raise error(f"cannot write {target}: something other than a regular file is "
+                        f"there")
+
+
+class WriteError(SeaFmuError, OSError):
+    """The results could not be moved into place after the run; none was."""
+
+
+def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
+    """Move the files ``names`` from ``tmp`` into ``out_dir``: all of them or none.
+
+    Every target is checked first; the files they replace are kept in ``tmp`` until
+    all are in place and put back if a move fails. SIGINT and SIGTERM are deferred
+    meanwhile (:mod:`sea_fmu.cosim.interrupt`), so an interrupted run never leaves
+    half of a result.
+
+    Raises
+    ------
+    WriteError
+        If a target cannot be replaced; ``out_dir`` is then as it was.
+    """
+    check_targets(out_dir, names, WriteError)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    old = tmp / ".replaced"
+    old.mkdir()
+    placed: list[str] = []  # new file in out_dir
+    saved: list[str] = []   # previous file moved to old/
+    with deferred():
+        try:
+            for name in names:
+                target = out_dir / name
+                if os.path.lexists(target):
+                    os.replace(target, old / name)
+                    saved.append(name)
+                os.replace(tmp / name, target)
+                placed.append(name)
+        except OSError as exc:
+            failed = out_dir / name
+            for done in placed:
+                (out_dir / done).unlink(missing_ok=True)
+            for kept in saved:
+                os.replace(old / kept, out_dir / kept)
+            raise WriteError(f"cannot write {failed}: {exc.strerror or exc}; the results "
+                             f"folder is as it was") from None
+    return [out_dir / name for name in names]
 
 
 # ----------------------------------------------------------------------------- run
@@ -472,6 +536,9 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
             raise ScenarioError([f"{sc.where(('variants',))}: --variant: unknown variant "
                                  f"{', '.join(map(repr, unknown))}; known: {', '.join(known)}"])
         runs = [v for v in runs if v.name in variants]
+    check_costs(sc, infos, len(runs))
+    if write:
+        check_targets(target, [f"{v.name}.csv" for v in runs] + ["units.json", "metrics.json"])
     results: dict[str, VariantResult] = {}
     bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)
     try:
@@ -522,7 +589,7 @@ def _progress_bar(enabled: bool, total: int):
 def _write_all(res: RunResult, out_dir: Path, plots: bool) -> None:
     parent = out_dir.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=parent))
+    tmp = make_temp_dir(_temp_prefixes(out_dir)[0], parent)
     try:
         names = []
         for v in res.variants.values():
@@ -804,6 +871,7 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str]]:
         try:
             sc = load_scenario(p)
             infos = validate_against_fmus(sc)
+            check_costs(sc, infos)
         except ScenarioError as exc:
             problems += exc.problems
             continue

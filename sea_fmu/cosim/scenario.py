@@ -55,6 +55,7 @@ Variables a metric reads are recorded automatically.
 from __future__ import annotations
 
 import difflib
+import errno
 import itertools
 import math
 import os
@@ -89,11 +90,14 @@ from sea_fmu.core.sources import (
     Step,
     Sum,
     Table,
+    read_regular_file,
 )
+from sea_fmu.cosim import limits
+from sea_fmu.cosim.limits import LimitError, check_fmu_file, time_grid
 
 __all__ = ["ScenarioError", "Scenario", "Variant", "ModelInfo", "BUILTIN_FMUS",
            "load_scenario", "parse_scenario", "validate_against_fmus", "split_ref",
-           "resolve_fmu", "model_info"]
+           "resolve_fmu", "model_info", "table_path", "recorded_refs", "check_costs"]
 
 #: Names of the built-in FMUs (``fmu:`` values that are not paths).
 BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource")
@@ -177,30 +181,31 @@ class TimeSpec(_Model):
 
     @model_validator(mode="after")
     def _grid(self):
-        if not self.stop > self.start:
-            raise ValueError(f"stop ({self.stop:g}) must be greater than start ({self.start:g})")
-        n = (self.stop - self.start) / self.step
-        if abs(n - round(n)) > 1e-6 * max(1.0, n):
-            raise ValueError(f"stop - start ({self.stop - self.start:g} s) must be a whole "
-                             f"number of steps of {self.step:g} s")
-        if self.output_interval is not None:
-            k = self.output_interval / self.step
-            if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
-                raise ValueError(f"output_interval ({self.output_interval:g} s) must be a "
-                                 f"whole multiple of step ({self.step:g} s)")
+        try:
+            self.grid()
+        except LimitError as exc:
+            raise ValueError(str(exc)) from None
         return self
+
+    def grid(self) -> tuple[int, int]:
+        """``(n_steps, record_every)``; see :func:`sea_fmu.cosim.limits.time_grid`."""
+        return time_grid(self.start, self.stop, self.step, self.output_interval)
 
     @property
     def n_steps(self) -> int:
         """Number of communication steps from start to stop."""
-        return int(round((self.stop - self.start) / self.step))
+        return self.grid()[0]
 
     @property
     def record_every(self) -> int:
         """Steps between two recorded rows."""
-        if self.output_interval is None:
-            return 1
-        return int(round(self.output_interval / self.step))
+        return self.grid()[1]
+
+    @property
+    def n_rows(self) -> int:
+        """Rows a run records: every ``record_every`` steps from the start, and the stop."""
+        n, k = self.grid()
+        return n // k + 1
 
 
 class InstanceSpec(_Model):
@@ -297,6 +302,31 @@ def _tuples_to_lists(v: Any) -> Any:
     return v
 
 
+def table_path(file: str, base_dir: Path) -> Path:
+    """The table file a scenario names: inside its folder, or an absolute path as written.
+
+    ``${VAR}`` is expanded first. A relative path is resolved (symbolic links
+    followed) against ``base_dir`` and must stay inside it, so a scenario from
+    elsewhere cannot read ``../../etc/passwd``; a file outside is named by an
+    absolute path, which the user then wrote.
+
+    Raises
+    ------
+    SourceError
+        If a relative path leaves ``base_dir``.
+    """
+    path = Path(os.path.expandvars(file))
+    if path.is_absolute():
+        return path
+    base = Path(base_dir).resolve()
+    full = (base / path).resolve()
+    if not full.is_relative_to(base):
+        raise SourceError(f"file: {file!r} leads out of the scenario's folder {base} (to "
+                          f"{full}); a relative table path must stay inside it, give an "
+                          f"absolute path to read a table from elsewhere")
+    return full
+
+
 class TableSpec(_SourceBase):
     """A table from a CSV ``file`` (relative to the scenario) or inline ``points``."""
 
@@ -320,11 +350,8 @@ class TableSpec(_SourceBase):
             t = [p[0] for p in self.points]
             v = [p[1] for p in self.points]
             return Table(t, v, self.offset, self.scale)
-        path = Path(os.path.expandvars(self.file))
-        if not path.is_absolute():
-            path = base_dir / path
-        return Table.from_csv(path, self.time_column, self.value_column, self.offset,
-                              self.scale)
+        return Table.from_csv(table_path(self.file, base_dir), self.time_column,
+                              self.value_column, self.offset, self.scale)
 
 
 class NoiseSpec(_SourceBase):
@@ -543,6 +570,14 @@ class Scenario(_Model):
                 out.append(b)
         return out
 
+    @property
+    def n_runs(self) -> int:
+        """Number of runs, ``max(1, variants) x values of each sweep`` (without expanding)."""
+        n = max(1, len(self.variants))
+        for sw in self.sweeps:
+            n *= len(sw.values)
+        return n
+
     def expand_variants(self) -> list[Variant]:
         """The runs: every named variant (or one ``default``) times every sweep value."""
         named: list[tuple[str | None, dict]] = (
@@ -657,6 +692,17 @@ def _clean_loc(loc: tuple, data: Any) -> tuple:
     return tuple(out)
 
 
+def _shown(value: Any) -> str:
+    """A short ``repr`` for a message (long numbers and strings are cut)."""
+    if isinstance(value, dict | list):
+        text = repr(value)
+        return text if len(text) < 60 else type(value).__name__
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10 ** 40:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:60] + "..." + text[-10:]
+
+
 def _message(err: dict) -> str:
     typ = err["type"]
     msg = err["msg"]
@@ -679,8 +725,7 @@ def _message(err: dict) -> str:
                "model_type", "model_attributes_type", "literal_error", "float_parsing",
                "int_from_float", "too_short", "greater_than", "greater_than_equal",
                "less_than", "less_than_equal", "tuple_type"):
-        shown = repr(inp) if not isinstance(inp, dict | list) or len(repr(inp)) < 60 \
-            else type(inp).__name__
+        shown = _shown(inp)
         return f"{msg[0].lower()}{msg[1:]} (got {shown})"
     return msg
 
@@ -726,18 +771,100 @@ def _line_map(node: yaml.Node, path: tuple = (), out: dict | None = None,
     return out
 
 
-def parse_scenario(text: str, file: Path | None = None) -> Scenario:
-    """Parse and validate a scenario from YAML ``text``; see :func:`load_scenario`."""
-    name = str(file) if file is not None else "<scenario>"
+#: libyaml's loader where PyYAML has it (about 6 times faster), else the Python one.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _check_node_graph(node: yaml.Node, name: str) -> None:
+    """Refuse a node graph that expands to too many nodes, too deep, or into itself.
+
+    ``yaml.compose`` shares the node of an anchor among its aliases and
+    ``yaml.safe_load`` shares the constructed object, so neither costs more than
+    the text; but validation and the line map walk the *expanded* tree, where
+    nine aliases of nine aliases of ... make billions of nodes from 500 bytes.
+    The expanded size and depth are computed here on the shared graph
+    (memoised, iteratively), without expanding it.
+    """
+    size: dict[int, int] = {}
+    depth: dict[int, int] = {}
+    on_path: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(node, False)]
+
+    def children(n):
+        if isinstance(n, yaml.MappingNode):
+            return [x for kv in n.value for x in kv]
+        if isinstance(n, yaml.SequenceNode):
+            return list(n.value)
+        return []
+
+    while stack:
+        n, done = stack.pop()
+        key = id(n)
+        if done:
+            kids = children(n)
+            size[key] = 1 + sum(size[id(c)] for c in kids)
+            depth[key] = 1 + max((depth[id(c)] for c in kids), default=0)
+            on_path.discard(key)
+            if size[key] > limits.MAX_YAML_NODES:
+                raise ScenarioError([
+                    f"{name}:{n.start_mark.line + 1}: (yaml): the document expands to more "
+                    f"than MAX_YAML_NODES = {limits.MAX_YAML_NODES} nodes (each alias "
+                    f"counts as a copy of what it refers to)"])
+            if depth[key] > limits.MAX_YAML_DEPTH:
+                raise ScenarioError([
+                    f"{name}:{n.start_mark.line + 1}: (yaml): nested deeper than "
+                    f"MAX_YAML_DEPTH = {limits.MAX_YAML_DEPTH} levels (aliases included)"])
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            raise ScenarioError([f"{name}:{n.start_mark.line + 1}: (yaml): an alias refers to "
+                                 f"a node that contains it (a recursive structure)"])
+        on_path.add(key)
+        stack.append((n, True))
+        stack.extend((c, False) for c in children(n) if id(c) not in size)
+
+
+def _load_yaml(text: str, name: str) -> tuple[Any, yaml.Node | None]:
+    """``(data, node)`` of a YAML document, within the limits of :mod:`.limits`."""
+    if len(text) > limits.MAX_SCENARIO_BYTES:
+        raise ScenarioError([f"{name}: larger than MAX_SCENARIO_BYTES = "
+                             f"{limits.MAX_SCENARIO_BYTES} bytes"])
+    loader = _LOADER(text)
     try:
-        data = yaml.safe_load(text)
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = loader.get_single_node()
+        if node is None:
+            return None, None
+        _check_node_graph(node, name)
+        return loader.construct_document(node), node
+    except ScenarioError:
+        raise
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = f":{mark.line + 1}" if mark else ""
-        raise ScenarioError([f"{name}{line}: (yaml): {exc.problem or exc}"]) from None
+        problem = " ".join(str(exc.problem or exc).split())
+        raise ScenarioError([f"{name}{line}: (yaml): {problem}"]) from None
     except yaml.YAMLError as exc:
         raise ScenarioError([f"{name}: (yaml): {exc}"]) from None
+    except RecursionError:
+        raise ScenarioError([f"{name}: (yaml): nested too deeply (the limit is "
+                             f"MAX_YAML_DEPTH = {limits.MAX_YAML_DEPTH} levels)"]) from None
+    except (ValueError, OverflowError) as exc:  # e.g. an integer of 5000 digits
+        why = str(exc).split("; use ")[0]  # not Python's advice to raise its limit
+        raise ScenarioError([f"{name}: (yaml): a value cannot be read: {why}"]) from None
+    finally:
+        loader.dispose()
+
+
+def parse_scenario(text: str, file: Path | None = None) -> Scenario:
+    """Parse and validate a scenario from YAML ``text``; see :func:`load_scenario`.
+
+    The text is limited to :data:`~sea_fmu.cosim.limits.MAX_SCENARIO_BYTES`, and
+    its alias-expanded size and depth to ``MAX_YAML_NODES`` and ``MAX_YAML_DEPTH``
+    (a recursive alias is refused), before anything walks it.
+    """
+    name = str(file) if file is not None else "<scenario>"
+    data, node = _load_yaml(text, name)
     if not isinstance(data, dict):
         raise ScenarioError([f"{name}:1: (top level): expected a mapping of scenario keys, "
                              f"got {type(data).__name__}"])
@@ -785,9 +912,12 @@ def load_scenario(path: str | Path) -> Scenario:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_regular_file(path, limits.MAX_SCENARIO_BYTES).decode("utf-8")
     except OSError as exc:
-        raise ScenarioError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+        why = exc.strerror or str(exc)
+        if exc.errno == errno.EFBIG:
+            why = f"larger than MAX_SCENARIO_BYTES = {limits.MAX_SCENARIO_BYTES} bytes"
+        raise ScenarioError([f"{path}: cannot read: {why}"]) from None
     except UnicodeDecodeError as exc:
         raise ScenarioError([f"{path}: not UTF-8 text ({exc.reason})"]) from None
     return parse_scenario(text, path)
@@ -932,6 +1062,10 @@ def _semantic_problems(sc: Scenario) -> list[str]:
                     add(("sweeps", i, "labels", j), f"label must be file-name safe, got {lab!r}")
             if len(set(sw.labels)) != len(sw.labels):
                 add(("sweeps", i, "labels"), "labels must be unique")
+    if sc.n_runs > limits.MAX_RUNS:
+        add(("sweeps",) if sc.sweeps else ("variants",),
+            f"the variants and sweeps make {sc.n_runs} runs; a scenario is limited to "
+            f"MAX_RUNS = {limits.MAX_RUNS}")
     if not out:
         runs = [v.name for v in sc.expand_variants()]
         dup = sorted({n for n in runs if runs.count(n) > 1})
@@ -1041,6 +1175,10 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
                              f"co-simulation FMU"])
     if path.is_dir() and not (path / "modelDescription.xml").exists():
         raise ScenarioError([f"FMU folder {path} has no modelDescription.xml"])
+    try:
+        check_fmu_file(path)
+    except (LimitError, OSError) as exc:
+        raise ScenarioError([f"FMU {spec!r}: {exc}"]) from None
     return path
 
 
@@ -1129,6 +1267,67 @@ def _unknown_var(info: ModelInfo, inst: str, var: str,
     close = difflib.get_close_matches(var, names, n=3, cutoff=0.6)
     hint = f"; did you mean {', '.join(close)}?" if close else ""
     return f"{inst} ({info.path.name}) has no variable {var!r}{hint}"
+
+
+def recorded_refs(sc: Scenario, infos: dict[str, ModelInfo]) -> list[tuple[str, str]]:
+    """The ``(instance, variable)`` columns a run records: ``record`` (default: every
+    output of every instance), then the variables the metrics read."""
+    if sc.record is not None:
+        rec = [split_ref(r) for r in sc.record]
+    else:
+        rec = [(n, name) for n in sc.instances for name in infos[n].outputs()]
+    for r in sc.metric_refs():
+        ref = split_ref(r)
+        if ref not in rec:
+            rec.append(ref)
+    return rec
+
+
+def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = None) -> None:
+    """Refuse runs that would exceed the step and memory limits of :mod:`.limits`.
+
+    Parameters
+    ----------
+    sc : Scenario
+        A validated scenario (its time grid is already within ``MAX_STEPS``).
+    infos : dict
+        From :func:`validate_against_fmus`.
+    n_runs : int, optional
+        Runs that will be made (default: all of the scenario's).
+
+    Raises
+    ------
+    ScenarioError
+        If all runs together exceed ``MAX_TOTAL_STEPS``, or the values one run keeps
+        (rows x every Real output, recorded column and driven input) or all runs keep
+        until the files are written (rows x recorded columns) exceed
+        ``MAX_RECORDED_VALUES``.
+    """
+    out: list[str] = []
+    runs = sc.n_runs if n_runs is None else n_runs
+    n, rows = sc.time.n_steps, sc.time.n_rows
+    if runs * n > limits.MAX_TOTAL_STEPS:
+        out.append(f"{sc.where(('time',))}: time: {runs} run{'s' if runs != 1 else ''} of {n} "
+                   f"steps make {runs * n} steps; the limit is MAX_TOTAL_STEPS = "
+                   f"{limits.MAX_TOTAL_STEPS}")
+    columns = recorded_refs(sc, infos)
+    outputs = sum(sum(1 for v in info.variables.values()
+                      if v.causality == "output" and v.type == "Real") for info in infos.values())
+    width = outputs + len(columns) + len(sc.connections) + len(sc.sources)
+    kept = runs * rows * (1 + len(columns))
+    where = sc.where(("record",)) if sc.record is not None else sc.where(("time",))
+    hint = ("record fewer variables or set a longer time.output_interval, or shorten the "
+            "run")
+    if rows * width > limits.MAX_RECORDED_VALUES:
+        out.append(f"{where}: record: one run keeps {rows} rows of up to {width} values "
+                   f"({rows * width}); the limit is MAX_RECORDED_VALUES = "
+                   f"{limits.MAX_RECORDED_VALUES}: {hint}")
+    elif kept > limits.MAX_RECORDED_VALUES:
+        out.append(f"{where}: record: {runs} runs record {rows} rows of {1 + len(columns)} "
+                   f"values ({kept}); the limit is MAX_RECORDED_VALUES = "
+                   f"{limits.MAX_RECORDED_VALUES}: {hint}")
+    if out:
+        raise ScenarioError(out)
 
 
 def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, ModelInfo]:
