@@ -19,7 +19,10 @@ Rows:
 * ``libcosimpy simulate_until``: libcosim's own loop with a constant reference
   (its best case: no Python per step);
 * ``fmpy.ssp.simulate_ssp``: the same system as an SSP archive (fmpy's
-  reference SSP simulator, Jacobi, per-variable get/set).
+  reference SSP simulator, Jacobi, per-variable get/set);
+* ``... pythonfmu's binary alone``: the bare loop and the master again on FMUs
+  built without the guard library (``CC`` pointed at no compiler), so the two
+  rows above them show what the guard's checks cost per closed-loop step.
 
 Run: ``python benchmarks/bench_master.py [--seconds 10] [--repeat 3]``. Not a test.
 """
@@ -47,6 +50,26 @@ def paths() -> dict[str, Path]:
     from sea_fmu.fmu.build import build_fmus
 
     return build_fmus(names=["SeaPlant", "SeaController"])
+
+
+def unguarded_paths(tmp: Path) -> dict[str, Path]:
+    """The two FMUs built without the guard library: pythonfmu's binary alone."""
+    import os
+    import warnings
+
+    from sea_fmu.fmu.build import GuardUnavailableWarning, build_fmus
+
+    saved = os.environ.get("CC")
+    os.environ["CC"] = str(tmp / "no-compiler")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", GuardUnavailableWarning)
+            return build_fmus(tmp / "unguarded", names=["SeaPlant", "SeaController"])
+    finally:
+        if saved is None:
+            del os.environ["CC"]
+        else:
+            os.environ["CC"] = saved
 
 
 def best_rate(fn, steps: int, repeat: int) -> float:
@@ -289,6 +312,10 @@ def main(argv=None) -> int:
     print(f"{'':52s} {'steps/s':>9s}  {'x realtime':>10s}")
     with tempfile.TemporaryDirectory() as tmp:
         rows.append(("fmpy.ssp.simulate_ssp (jacobi)", lambda: ssp_rate(p, Path(tmp))))
+        bare = unguarded_paths(Path(tmp))
+        rows += [("fmpy bare loop, pythonfmu's binary alone", lambda: bare_rate(bare)),
+                 ("master gauss-seidel tau_L, pythonfmu's binary alone",
+                  lambda: master_rate(bare, "gauss-seidel", False))]
         for label, factory in rows:
             try:
                 rate = best_rate(factory(), n, args.repeat)
