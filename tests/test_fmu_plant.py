@@ -184,3 +184,35 @@ def test_outputs_are_valid_after_initialisation(built_fmus):
     plant.free()
     assert (phi_A, phi_L) == (0.5, 0.2)
     assert tau_L == pytest.approx(SEA.K_s * 0.3, rel=1e-12)
+
+
+@pytest.mark.parametrize("m", [2, 10])
+def test_one_step_of_m_ms_is_m_steps_of_1_ms_with_the_input_held(built_fmus, m):
+    """The plant's substeps do not depend on how the host splits its steps (same max_substep)."""
+    names = list(OUTPUT_NAMES)
+    one, many = Slave(built_fmus["SeaPlant"], IDEAL), Slave(built_fmus["SeaPlant"], IDEAL)
+    for j in range(20):
+        omega = 5.0 * math.sin(j / 3)
+        one.step(j * m * 1e-3, m * 1e-3, omega_d=omega)
+        for i in range(m):
+            many.step((j * m + i) * 1e-3, 1e-3, omega_d=omega)
+        np.testing.assert_allclose(one.reals(names), many.reals(names), rtol=1e-12, atol=1e-15)
+    one.free()
+    many.free()
+
+
+def test_a_non_finite_state_fails_the_step_and_never_reaches_the_outputs(built_fmus):
+    """Issue 11 finding 1: a prescribed load step of 1e308 used to publish tau_L_meas = 0."""
+    from fmpy.fmi1 import FMICallException
+
+    s = Slave(built_fmus["SeaPlant"], {"load_mode": 1})
+    s.step(0.0, 1e-3, phi_L_in=0.01)
+    before = s.reals(list(OUTPUT_NAMES))
+    with pytest.raises(FMICallException) as info:
+        s.step(1e-3, 1e-3, phi_L_in=1e308)
+    assert info.value.status == 2                            # fmi2Discard
+    assert s.reals(list(OUTPUT_NAMES)) == before
+    errors = [m for st, _, m in s.messages if st >= 3]
+    assert errors and "t = 0.001 s" in errors[-1], errors
+    s.f.terminate()
+    s.f.freeInstance()
