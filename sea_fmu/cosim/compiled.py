@@ -1,0 +1,788 @@
+"""The master's step loop in compiled code, for runs whose every instance is a native FMU.
+
+:class:`~sea_fmu.cosim.master.Master` steps a run in (generated) Python: about
+7 us of master work per macro step, so with the native C FMUs the master, not
+the FMUs, sets the pace. Here the same run is stepped by ``cloop_src/cloop.c``,
+a C loop over the FMUs' shared libraries with no Python per step, and with the
+master's semantics: the same set-up sequence, coupling, connections (``u =
+factor * y + offset``), sources (sampled on the whole grid beforehand, as the
+master does), recording, status and NaN/inf checks, and error messages
+(instance, variable, time) word for word. :func:`compiled_plan` works out the
+plan from a :class:`~sea_fmu.cosim.master.Master` (or :func:`build_plan` from
+the arguments a Master takes), :func:`run_compiled` runs it.
+
+Only runs whose every instance is a native FMU of :mod:`sea_fmu.fmu.native` are
+accepted: those are the FMUs whose behaviour under this loop the tests compare
+with the Python master; anything else raises :class:`CompiledLoopUnsupported`,
+and the caller runs the Python master instead. The same exception says when the
+loop cannot be built (no C compiler, a platform without ``dlopen``).
+
+The loop is compiled at first use with the system C compiler (``$CC`` or
+``cc``, as :mod:`sea_fmu.fmu.native` finds it), ``-O2 -std=c99
+-ffp-contract=off`` (no fused multiply-add: the same rounding as Python), into
+``<cache root>/<version>/cloop/cloop-<hash>.so``; the hash covers the source,
+the FMI headers, the compiler and the flags, so a changed source or compiler
+gives a new file and a file in use is never replaced.
+
+Differences from the master
+---------------------------
+* Errors found without calling an FMU (an unknown variable, a source that is not
+  finite, a value that cannot be converted) are found when the plan is built and
+  raised at the point of the run where the master raises them, after the same
+  FMI calls, with the same text.
+* Ctrl-C and SIGTERM are deferred as in the master, to the end of the current
+  chunk of steps (at most ``CHUNK_STEPS`` steps, a few milliseconds) instead of
+  the end of the current step; ``progress`` is called once per chunk.
+* Messages are cut at 16 KiB (a logged message at 2 KiB, as fmpy's logger does).
+
+Examples
+--------
+>>> from sea_fmu.cosim.master import Master                     # doctest: +SKIP
+>>> master = Master(instances, connections, sources, record, 0.0, 5.0, 1e-3)  # doctest: +SKIP
+>>> plan = compiled_plan(master)   # or CompiledLoopUnsupported: use master.run()  # doctest: +SKIP
+>>> time, record = run_compiled(plan)                          # doctest: +SKIP
+>>> data = plan.to_structured(time, record)   # what master.run() returns  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import math
+import os
+import shlex
+import subprocess
+import sys
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_longlong, c_uint, c_void_p
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.sources import Source, grid
+from sea_fmu.cosim.interrupt import deferred
+from sea_fmu.cosim.master import (
+    Connection,
+    InstanceConfig,
+    Master,
+    SimulationError,
+    extract_fmu,
+)
+
+__all__ = ["CompiledLoopUnsupported", "CompiledPlan", "compiled_plan", "build_plan",
+           "run_compiled", "run_as_master", "loop_library_path", "CFLAGS", "CHUNK_STEPS"]
+
+#: Compiler flags of the loop (the compiler is ``$CC`` or ``cc``).
+CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-pedantic",
+          "-ffp-contract=off")
+LIBS = ("-ldl", "-lm")
+#: Steps per call into the loop when nobody asked for progress (Ctrl-C is acted on
+#: between two calls).
+CHUNK_STEPS = 1 << 16
+
+_ABI = 1
+_MESSAGE_SIZE = 16384
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: Marks a native FMU of sea_fmu.fmu.native in its modelDescription.xml.
+_NATIVE_TOOL = "(sea_fmu.fmu.native)"
+
+# operations of the set-up program (cloop.c)
+_CHECK_LOGGED, _SET_REAL, _SET_INTEGER, _SET_BOOLEAN, _SET_STRING = 0, 1, 2, 3, 4
+_SETUP_ENTER, _EXIT, _FAIL, _INSTANTIATE = 5, 6, 7, 8
+# return codes
+_OK, _SIMULATION_ERROR, _PLAN_OP_ERROR, _BAD_PLAN, _NO_MEMORY = 0, 1, 2, 3, 4
+
+
+class CompiledLoopUnsupported(SeaFmuError, NotImplementedError):
+    """The compiled loop cannot run this (run the Python master instead).
+
+    Attributes
+    ----------
+    reasons : list of str
+        Why, one line per instance or problem.
+    """
+
+    def __init__(self, reasons: Sequence[str]):
+        self.reasons = list(reasons)
+        super().__init__("the compiled loop cannot run this: " + "; ".join(self.reasons))
+
+
+# ----------------------------------------------------------------------------- C types
+
+
+def _ptr(ctype):
+    return POINTER(ctype)
+
+
+class _CInstance(ctypes.Structure):
+    _fields_ = [
+        ("library", c_char_p), ("model_identifier", c_char_p), ("guid", c_char_p),
+        ("resource_uri", c_char_p), ("name", c_char_p),
+        ("n_vars", c_int), ("var_names", _ptr(c_char_p)),
+        ("n_out", c_int), ("out_vr", _ptr(c_uint)), ("out_var", _ptr(c_int)), ("out_slot", c_int),
+        ("n_xr", c_int), ("xr_vr", _ptr(c_uint)), ("xr_var", _ptr(c_int)), ("xr_slot", c_int),
+        ("n_xi", c_int), ("xi_vr", _ptr(c_uint)), ("xi_slot", _ptr(c_int)),
+        ("n_xb", c_int), ("xb_vr", _ptr(c_uint)), ("xb_slot", _ptr(c_int)),
+        ("n_in", c_int), ("in_vr", _ptr(c_uint)), ("in_var", _ptr(c_int)), ("in_slot", c_int),
+        ("in_src_slot", _ptr(c_int)), ("in_factor", _ptr(c_double)),
+        ("in_offset", _ptr(c_double)), ("in_apply", _ptr(c_int)), ("in_source", _ptr(c_int)),
+        ("in_why", _ptr(c_char_p)),
+    ]
+
+
+class _COp(ctypes.Structure):
+    _fields_ = [("op", c_int), ("inst", c_int), ("vr", c_uint), ("var", c_int),
+                ("real", c_double), ("integer", c_int), ("text", c_char_p),
+                ("string", c_char_p)]
+
+
+class _CPlan(ctypes.Structure):
+    _fields_ = [
+        ("abi", c_int), ("n_inst", c_int), ("inst", _ptr(_CInstance)),
+        ("n_ops", c_int), ("ops", _ptr(_COp)),
+        ("t0", c_double), ("h", c_double), ("n_steps", c_longlong), ("record_every", c_longlong),
+        ("jacobi", c_int), ("order", _ptr(c_int)), ("width", c_int), ("out_width", c_int),
+        ("n_src", c_int), ("src", _ptr(_ptr(c_double))),
+        ("n_rec", c_int), ("rec_slot", _ptr(c_int)), ("rows", _ptr(c_double)),
+        ("h_text", c_char_p),
+    ]
+
+
+class _CError(ctypes.Structure):
+    _fields_ = [("code", c_int), ("inst", c_int), ("var", c_int), ("op", c_int),
+                ("time", c_double), ("message", c_char * _MESSAGE_SIZE)]
+
+
+def _array(ctype, values):
+    values = list(values)
+    return (ctype * max(1, len(values)))(*values)
+
+
+# ----------------------------------------------------------------------------- building
+
+
+def loop_source_dir() -> Path:
+    """Folder of ``cloop.c`` (package data ``sea_fmu/cosim/cloop_src``)."""
+    return Path(__file__).resolve().parent / "cloop_src"
+
+
+_LIB: Any = None
+_LIB_LOCK = threading.Lock()
+
+
+def loop_library_path() -> Path:
+    """The compiled loop's shared library, built first if needed.
+
+    Raises
+    ------
+    CompiledLoopUnsupported
+        If there is no C compiler, the platform has no ``dlopen`` or compiling fails.
+    """
+    from sea_fmu.fmu.build import default_cache_dir
+    from sea_fmu.fmu.native import (
+        NativeBuildError,
+        _compiler,
+        _compiler_identity,
+        native_source_dir,
+        platform_folder,
+    )
+
+    if sys.platform == "win32":
+        raise CompiledLoopUnsupported(["the compiled loop needs dlopen (not on Windows)"])
+    try:
+        cc = _compiler()
+        _, suffix = platform_folder()
+        headers = native_source_dir()
+    except NativeBuildError as exc:
+        raise CompiledLoopUnsupported([str(exc)]) from None
+    source = loop_source_dir() / "cloop.c"
+    h = hashlib.sha256(b"sea-fmu-cloop/1")
+    for part in (source.read_bytes(), (headers / "fmi2FunctionTypes.h").read_bytes(),
+                 (headers / "fmi2TypesPlatform.h").read_bytes(),
+                 _compiler_identity().encode(), " ".join(CFLAGS + LIBS).encode()):
+        h.update(hashlib.sha256(part).digest())
+    out_dir = default_cache_dir().parent / "cloop"
+    target = out_dir / f"cloop-{h.hexdigest()[:16]}{suffix}"
+    if target.is_file():
+        return target
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CompiledLoopUnsupported([f"cannot create {out_dir}: {exc.strerror or exc}"]) \
+            from None
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.{threading.get_ident()}.tmp")
+    cmd = [*cc, *CFLAGS, "-I", str(headers), str(source), "-o", str(tmp), *LIBS]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        if proc.returncode != 0:
+            raise CompiledLoopUnsupported([f"compiling the loop failed ({shlex.join(cmd)}): "
+                                           f"{proc.stderr.strip()}"])
+        os.replace(tmp, target)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise CompiledLoopUnsupported([f"cannot compile the loop: {exc}"]) from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return target
+
+
+def _library():
+    """The loaded loop library (built and loaded once per process)."""
+    global _LIB
+    with _LIB_LOCK:
+        if _LIB is None:
+            lib = ctypes.CDLL(str(loop_library_path()))
+            lib.cloop_abi.restype = c_int
+            lib.cloop_abi.argtypes = []
+            if lib.cloop_abi() != _ABI:  # pragma: no cover - a stale build under the same hash
+                raise CompiledLoopUnsupported([f"the loop library has ABI {lib.cloop_abi()}, "
+                                               f"this module needs {_ABI}"])
+            lib.cloop_new.restype = c_void_p
+            lib.cloop_new.argtypes = [POINTER(_CPlan), POINTER(_CError)]
+            for name in ("cloop_init", "cloop_finish"):
+                getattr(lib, name).restype = c_int
+                getattr(lib, name).argtypes = [c_void_p, POINTER(_CError)]
+            lib.cloop_step.restype = c_int
+            lib.cloop_step.argtypes = [c_void_p, c_longlong, POINTER(c_longlong),
+                                       POINTER(_CError)]
+            lib.cloop_log_size.restype = c_longlong
+            lib.cloop_log_size.argtypes = [c_void_p]
+            lib.cloop_log_entry.restype = c_int
+            lib.cloop_log_entry.argtypes = [c_void_p, c_longlong, POINTER(c_int),
+                                            POINTER(c_int), POINTER(c_char_p),
+                                            POINTER(c_char_p)]
+            lib.cloop_free.restype = None
+            lib.cloop_free.argtypes = [c_void_p]
+            _LIB = lib
+        return _LIB
+
+
+# ----------------------------------------------------------------------------- the plan
+
+
+class _Stop(Exception):
+    """The set-up program ends here: the master raises at this point."""
+
+
+class CompiledPlan:
+    """Everything the compiled loop needs for one run (build it with :func:`compiled_plan`).
+
+    Attributes
+    ----------
+    names : list of str
+        Instance names, in declaration order.
+    columns : list of (str, str)
+        The recorded ``(instance, variable)``, in record order.
+    t0, h : float
+        Start time and step [s].
+    n_steps, record_every : int
+        Steps of the run and steps between recorded rows.
+    coupling : str
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    order : list of str
+        Stepping order.
+    """
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.columns: list[tuple[str, str]] = []
+        self.t0 = 0.0
+        self.h = 0.0
+        self.n_steps = 0
+        self.record_every = 1
+        self.coupling = "gauss-seidel"
+        self.order: list[str] = []
+        self._var_names: list[list[str]] = []
+        self._ops: list[dict[str, Any]] = []
+        self._failures: dict[int, BaseException] = {}
+        self._keep: list[Any] = []
+        self._c: _CPlan | None = None
+
+    @property
+    def n_rows(self) -> int:
+        """Rows of the record (the row at ``t0`` included)."""
+        return self.n_steps // self.record_every + 1
+
+    def to_structured(self, time: np.ndarray, record: np.ndarray) -> np.ndarray:
+        """The record as :meth:`Master.run <sea_fmu.cosim.master.Master.run>` returns it.
+
+        Parameters
+        ----------
+        time : numpy.ndarray
+            The times of the rows [s] (as :func:`run_compiled` returns them).
+        record : numpy.ndarray
+            ``(rows, columns)`` values.
+
+        Returns
+        -------
+        numpy.ndarray
+            Structured array, field ``time`` first, then ``"inst.var"``.
+        """
+        dtype = [("time", "f8")] + [(f"{i}.{v}", "f8") for i, v in self.columns]
+        out = np.empty(len(time), dtype=dtype)
+        out["time"] = time
+        for j, (i, v) in enumerate(self.columns):
+            out[f"{i}.{v}"] = record[:, j]
+        return out
+
+
+def build_plan(instances: Sequence[InstanceConfig], connections: Sequence[Connection] = (),
+               sources: Mapping[tuple[str, str], Source] | None = None,
+               record: Sequence[tuple[str, str]] | None = None,
+               start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
+               output_interval: float | None = None, coupling: str = "gauss-seidel",
+               order: Sequence[str] | None = None) -> CompiledPlan:
+    """The plan of the run a :class:`~sea_fmu.cosim.master.Master` with these arguments makes.
+
+    The arguments are those of :class:`~sea_fmu.cosim.master.Master` (which checks them
+    and derives the Gauss-Seidel order); see :func:`compiled_plan`.
+
+    Raises
+    ------
+    SimulationError
+        On inconsistent settings, as the Master does.
+    CompiledLoopUnsupported
+        If an instance is not a native FMU.
+    """
+    return compiled_plan(Master(instances, connections, sources, record, start, stop, step,
+                                output_interval, coupling, order))
+
+
+def compiled_plan(master: Master) -> CompiledPlan:
+    """The plan of ``master``'s run for :func:`run_compiled`.
+
+    Nothing is instantiated: the FMUs are read (extracted once per process, as the
+    master does) and the sources are sampled on the grid.
+
+    Parameters
+    ----------
+    master : Master
+        A master, as constructed (its checks done, its order derived); not run.
+
+    Returns
+    -------
+    CompiledPlan
+
+    Raises
+    ------
+    CompiledLoopUnsupported
+        If an instance is not a native FMU of :mod:`sea_fmu.fmu.native` (or cannot be
+        read: the master then reports why), or its binary for this platform is missing.
+    """
+    from fmpy import platform as fmpy_platform
+    from fmpy import sharedLibraryExtension
+
+    reasons = []
+    read = []
+    for inst in master.instances:
+        cfg = inst.cfg
+        try:
+            folder, md = extract_fmu(cfg.path)
+        except SimulationError as exc:
+            reasons.append(f"instance {cfg.name!r}: {exc}")
+            continue
+        tool = md.generationTool or ""
+        if not (tool.startswith("sea-fmu ") and tool.endswith(_NATIVE_TOOL)):
+            reasons.append(f"instance {cfg.name!r}: {cfg.path} is not a native sea-fmu FMU "
+                           f"(generated by {tool or 'an unnamed tool'})")
+            continue
+        ident = md.coSimulation.modelIdentifier
+        lib = Path(folder, "binaries", fmpy_platform, ident + sharedLibraryExtension).absolute()
+        if not lib.is_file():
+            reasons.append(f"instance {cfg.name!r}: {cfg.path} has no binary for "
+                           f"{fmpy_platform} ({lib.name})")
+            continue
+        read.append((cfg, folder, md, lib))
+    if reasons:
+        raise CompiledLoopUnsupported(reasons)
+    return _Builder(master, read).plan
+
+
+class _Builder:
+    """Mirrors Master._run and _Layout, emitting the set-up program and the layout."""
+
+    def __init__(self, master: Master, read):
+        self.m = master
+        self.plan = p = CompiledPlan()
+        p.names = [i.name for i in master.instances]
+        p.t0, p.h, p.n_steps, p.record_every = master.t0, master.h, master.n_steps, \
+            master.record_every
+        p.coupling, p.order = master.coupling, list(master.order)
+        self.cfgs = {cfg.name: cfg for cfg, *_ in read}
+        self.read = read
+        self.vars = {cfg.name: {v.name: v for v in md.modelVariables} for cfg, _, md, _ in read}
+        self.mds = {cfg.name: md for cfg, _, md, _ in read}
+        self.index_of = {n: i for i, n in enumerate(p.names)}
+        p._var_names = [[v.name for v in md.modelVariables] for _, _, md, _ in read]
+        self.var_index = [{n: k for k, n in enumerate(names)} for names in p._var_names]
+        self.src_values: dict[tuple[str, str], np.ndarray] = {}
+        self.layout: dict[str, Any] | None = None
+        try:
+            self._program()
+            self.layout = self._layout()
+        except _Stop:
+            pass
+        self._to_c()
+
+    # -- the set-up program ----------------------------------------------------------
+    def op(self, kind: int, inst: str | None = None, **kw) -> None:
+        d = {"op": kind, "inst": -1 if inst is None else self.index_of[inst]}
+        d.update(kw)
+        self.plan._ops.append(d)
+
+    def fail(self, exc: BaseException):
+        self.plan._failures[len(self.plan._ops)] = exc
+        self.op(_FAIL)
+        raise _Stop
+
+    def var(self, inst: str, name: str):
+        v = self.vars[inst].get(name)
+        if v is None:
+            self.fail(SimulationError(f"no such variable in {self.cfgs[inst].path.name}", inst,
+                                      name, self.m.t0))
+        return v
+
+    def _program(self) -> None:
+        m, t0, h, N = self.m, self.m.t0, self.m.h, self.m.n_steps
+        for name in self.plan.names:
+            self.op(_INSTANTIATE, name)
+        self.op(_CHECK_LOGGED)
+        t_grid = grid(t0, h, N + 1)
+        for ref, src in m.sources.items():
+            v = self.var(ref[0], ref[1])
+            if v.type != "Real" or v.causality != "input":
+                self.fail(SimulationError("a source must drive a Real input", ref[0], ref[1], t0))
+            vals = np.ascontiguousarray(src.on_grid(t0, h, N + 1), dtype=np.float64)
+            if not np.all(np.isfinite(vals)):
+                bad = int(np.nonzero(~np.isfinite(vals))[0][0])
+                self.fail(SimulationError("the source is not finite", ref[0], ref[1],
+                                          float(t_grid[bad])))
+            self.src_values[ref] = vals
+        for inst in m.instances:
+            for name, value in inst.cfg.parameters.items():
+                self.set_value(inst.name, name, value)
+        driven_by_conn = {c.dst for c in m.connections}
+        for ref, vals in self.src_values.items():
+            if ref not in driven_by_conn:
+                self.set_value(ref[0], ref[1], float(vals[0]))
+        self.op(_CHECK_LOGGED)
+        for name in self.plan.names:
+            self.op(_SETUP_ENTER, name)
+        for name in self.plan.names:
+            self.op(_EXIT, name)
+        self.op(_CHECK_LOGGED)
+
+    def set_value(self, inst: str, name: str, value: Any) -> None:
+        """Master._set_value: the FMI call as an operation, or the error it would raise."""
+        v = self.var(inst, name)
+        t0 = self.m.t0
+        common = {"vr": v.valueReference, "var": self.var_index[self.index_of[inst]][name]}
+        try:
+            if v.type == "Real":
+                x = (c_double * 1)(*[float(value)])[0]
+                self.op(_SET_REAL, inst, real=x, text=f"setting it to {value!r}: fmi2SetReal",
+                        **common)
+            elif v.type in ("Integer", "Enumeration"):
+                x = (c_int * 1)(*[int(value)])[0]
+                self.op(_SET_INTEGER, inst, integer=x,
+                        text=f"setting it to {value!r}: fmi2SetInteger", **common)
+            elif v.type == "Boolean":
+                x = (c_int * 1)(*[bool(value)])[0]
+                self.op(_SET_BOOLEAN, inst, integer=x,
+                        text=f"setting it to {value!r}: fmi2SetBoolean", **common)
+            elif v.type == "String":
+                s = str(value).encode("utf-8")
+                self.op(_SET_STRING, inst, string=s,
+                        text=f"setting it to {value!r}: fmi2SetString", **common)
+            else:
+                self.fail(SimulationError(f"cannot set a {v.type} variable", inst, name, t0))
+        except (TypeError, ValueError) as exc:
+            self.fail(SimulationError(f"cannot set it to {value!r}: {exc}", inst, name, t0))
+        except _Stop:
+            raise
+        except Exception as exc:  # what the master lets through (e.g. int(inf)), at this point
+            self.fail(exc)
+
+    # -- the layout (Master's _Layout) -----------------------------------------------
+    def _layout(self) -> dict[str, Any]:
+        m, t0 = self.m, self.m.t0
+        names = self.plan.names
+        by_dst = {c.dst: c for c in m.connections}
+        conn_out: dict[str, list[str]] = {n: [] for n in names}
+        for c in m.connections:
+            v = self.var(c.src[0], c.src[1])
+            if v.type != "Real" or v.causality != "output":
+                self.fail(SimulationError("a connection must start at a Real output", c.src[0],
+                                          c.src[1], t0))
+            dv = self.var(c.dst[0], c.dst[1])
+            if dv.type != "Real" or dv.causality != "input":
+                self.fail(SimulationError("a connection must end at a Real input", c.dst[0],
+                                          c.dst[1], t0))
+            if c.src[1] not in conn_out[c.src[0]]:
+                conn_out[c.src[0]].append(c.src[1])
+        if m.record is None:
+            columns = [(n, v.name) for n in names for v in self.mds[n].modelVariables
+                       if v.causality == "output"]
+        else:
+            columns = list(m.record)
+        rec_by: dict[str, list[str]] = {n: [] for n in names}
+        for inst_name, var in columns:
+            v = self.var(inst_name, var)
+            if v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+                self.fail(SimulationError(f"cannot record a {v.type} variable", inst_name, var,
+                                          t0))
+            rec_by[inst_name].append(var)
+        driven: dict[str, list[str]] = {n: [] for n in names}
+        for ref in list(by_dst) + list(self.src_values):
+            if ref[1] not in driven[ref[0]]:
+                driven[ref[0]].append(ref[1])
+        every: dict[str, list[str]] = {}
+        extras: dict[str, list[str]] = {}
+        rank = {"Real": 0, "Integer": 1, "Enumeration": 1, "Boolean": 2}
+        for n in names:
+            outs = list(conn_out[n])
+            for v in self.mds[n].modelVariables:
+                if v.causality == "output" and v.type == "Real" and v.name not in outs:
+                    outs.append(v.name)
+            every[n] = outs
+            ex = [x for x in rec_by[n] if x not in outs and x not in driven[n]]
+            extras[n] = sorted(ex, key=lambda x, n=n: rank[self.vars[n][x].type])
+        index: dict[tuple[str, str], int] = {}
+        starts: dict[str, dict[str, int]] = {n: {} for n in names}
+        pos = 0
+        for n in names:
+            starts[n]["out"] = pos
+            for x in every[n]:
+                index[(n, x)] = pos
+                pos += 1
+        for n in names:
+            starts[n]["extra"] = pos
+            for x in extras[n]:
+                index[(n, x)] = pos
+                pos += 1
+        out_width = pos
+        for n in names:
+            starts[n]["in"] = pos
+            for x in driven[n]:
+                index[(n, x)] = pos
+                pos += 1
+        self.plan.columns = [tuple(c) for c in columns]
+        return {"by_dst": by_dst, "every": every, "extras": extras, "driven": driven,
+                "index": index, "starts": starts, "out_width": out_width,
+                "width": max(pos, 1), "columns": columns}
+
+    # -- the C structures ----------------------------------------------------------------
+    def _to_c(self) -> None:
+        p, m = self.plan, self.m
+        keep = p._keep
+        lay = self.layout
+        src_refs = list(self.src_values)
+        src_index = {ref: j for j, ref in enumerate(src_refs)}
+        insts = (_CInstance * len(self.read))()
+        for i, (cfg, folder, md, lib) in enumerate(self.read):
+            ci = insts[i]
+            name = cfg.name
+            vi = self.var_index[i]
+            vars_ = self.vars[name]
+            ci.library = os.fsencode(str(lib))
+            ci.model_identifier = md.coSimulation.modelIdentifier.encode("utf-8")
+            ci.guid = md.guid.encode("utf-8")
+            ci.resource_uri = Path(folder, "resources").as_uri().encode("utf-8")
+            ci.name = name.encode("utf-8")
+            names_arr = _array(c_char_p, [s.encode("utf-8") for s in p._var_names[i]])
+            keep.append(names_arr)
+            ci.n_vars, ci.var_names = len(p._var_names[i]), names_arr
+            if lay is None:
+                continue
+            st = lay["starts"][name]
+
+            def vrs(xs, vars_=vars_):
+                return _array(c_uint, [vars_[x].valueReference for x in xs])
+
+            outs = lay["every"][name]
+            ci.n_out, ci.out_slot = len(outs), st["out"]
+            ci.out_vr, ci.out_var = vrs(outs), _array(c_int, [vi[x] for x in outs])
+            ex = lay["extras"][name]
+            real = [x for x in ex if vars_[x].type == "Real"]
+            ints = [x for x in ex if vars_[x].type in ("Integer", "Enumeration")]
+            bools = [x for x in ex if vars_[x].type == "Boolean"]
+            index = lay["index"]
+            ci.n_xr, ci.xr_slot = len(real), st["extra"]
+            ci.xr_vr, ci.xr_var = vrs(real), _array(c_int, [vi[x] for x in real])
+            ci.n_xi, ci.xi_vr = len(ints), vrs(ints)
+            ci.xi_slot = _array(c_int, [index[(name, x)] for x in ints])
+            ci.n_xb, ci.xb_vr = len(bools), vrs(bools)
+            ci.xb_slot = _array(c_int, [index[(name, x)] for x in bools])
+            ins = lay["driven"][name]
+            ci.n_in, ci.in_slot = len(ins), st["in"]
+            ci.in_vr, ci.in_var = vrs(ins), _array(c_int, [vi[x] for x in ins])
+            src_slot, factor, offset, apply, source, why = [], [], [], [], [], []
+            for x in ins:
+                ref = (name, x)
+                c = lay["by_dst"].get(ref)
+                if c is None:
+                    src_slot.append(-1)
+                    factor.append(1.0)
+                    offset.append(0.0)
+                    apply.append(0)
+                    why.append("its source")
+                else:
+                    src_slot.append(index[c.src])
+                    factor.append(float(c.factor))
+                    offset.append(float(c.offset))
+                    apply.append((1 if c.factor != 1.0 else 0) | (2 if c.offset != 0.0 else 0))
+                    why.append(f"{c.factor!r} * {c.src[0]}.{c.src[1]} + {c.offset!r}"
+                               + (" plus its source" if ref in m.sources else ""))
+                source.append(src_index.get(ref, -1))
+            ci.in_src_slot = _array(c_int, src_slot)
+            ci.in_factor, ci.in_offset = _array(c_double, factor), _array(c_double, offset)
+            ci.in_apply, ci.in_source = _array(c_int, apply), _array(c_int, source)
+            ci.in_why = _array(c_char_p, [w.encode("utf-8") for w in why])
+        ops = (_COp * max(1, len(p._ops)))()
+        for k, d in enumerate(p._ops):
+            o = ops[k]
+            o.op, o.inst = d["op"], d["inst"]
+            o.vr, o.var = d.get("vr", 0), d.get("var", -1)
+            o.real, o.integer = d.get("real", 0.0), d.get("integer", 0)
+            o.text = d["text"].encode("utf-8") if "text" in d else None
+            o.string = d.get("string")
+        c = _CPlan()
+        c.abi, c.n_inst, c.inst = _ABI, len(self.read), insts
+        c.n_ops, c.ops = len(p._ops), ops
+        c.t0, c.h, c.n_steps, c.record_every = p.t0, p.h, p.n_steps, p.record_every
+        c.jacobi = 1 if p.coupling == "jacobi" else 0
+        c.order = _array(c_int, [self.index_of[n] for n in p.order])
+        c.width = lay["width"] if lay is not None else 1
+        c.out_width = lay["out_width"] if lay is not None else 0
+        arrays = [self.src_values[ref] for ref in src_refs] if lay is not None else []
+        c.n_src = len(arrays)
+        c.src = _array(_ptr(c_double), [a.ctypes.data_as(_ptr(c_double)) for a in arrays])
+        keep.extend(arrays)
+        rec = [lay["index"][tuple(col)] for col in lay["columns"]] if lay is not None else []
+        c.n_rec, c.rec_slot = len(rec), _array(c_int, rec)
+        c.h_text = format(p.h, "g").encode("ascii")
+        keep.extend([insts, ops])
+        p._c = c
+        if lay is None:
+            p.columns = [tuple(col) for col in (m.record or [])]
+
+
+# ----------------------------------------------------------------------------- running
+
+
+def _raise(plan: CompiledPlan, err: _CError):
+    code = err.code
+    if code == _PLAN_OP_ERROR:
+        raise plan._failures[err.op]
+    message = err.message.decode("utf-8", "replace")
+    if code == _SIMULATION_ERROR:
+        inst = plan.names[err.inst] if 0 <= err.inst < len(plan.names) else None
+        var = plan._var_names[err.inst][err.var] if inst is not None and err.var >= 0 else None
+        t = err.time if math.isfinite(err.time) else None
+        raise SimulationError(message, inst, var, t)
+    if code == _NO_MEMORY:
+        raise MemoryError(message)
+    raise RuntimeError(f"the compiled loop refused its plan (a bug in "  # pragma: no cover
+                       f"sea_fmu.cosim.compiled): {message}")
+
+
+def _collect_log(lib, run, plan: CompiledPlan, log: list) -> None:
+    inst, status = c_int(), c_int()
+    category, message = c_char_p(), c_char_p()
+    for k in range(lib.cloop_log_size(run)):
+        if lib.cloop_log_entry(run, k, byref(inst), byref(status), byref(category),
+                               byref(message)):
+            s = status.value
+            label = _STATUS[s] if 0 <= s < len(_STATUS) else str(s)
+            log.append((plan.names[inst.value], label,
+                        (category.value or b"").decode("utf-8", "replace"),
+                        (message.value or b"").decode("utf-8", "replace")))
+
+
+def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = None,
+                 progress_every: int = 0, log: list | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Run ``plan`` in the compiled loop.
+
+    Parameters
+    ----------
+    plan : CompiledPlan
+        From :func:`compiled_plan` (a plan may be run any number of times).
+    progress : callable, optional
+        Called with the number of steps done since the previous call.
+    progress_every : int
+        Steps between progress calls (default: about 1 % of the run).
+    log : list, optional
+        Receives ``(instance, status, category, message)`` for every message the
+        FMUs logged (as :attr:`Master.log <sea_fmu.cosim.master.Master.log>`), also
+        when the run fails.
+
+    Returns
+    -------
+    time : numpy.ndarray
+        ``(rows,)`` times of the recorded rows [s], ``t0`` first.
+    record : numpy.ndarray
+        ``(rows, len(plan.columns))`` recorded values (row ``r`` as the master's).
+
+    Raises
+    ------
+    SimulationError
+        If an FMU fails or produces NaN/inf, with the master's message.
+    sea_fmu.cosim.interrupt.Interrupted
+        On SIGINT or SIGTERM, between two chunks of steps, after terminating and
+        freeing every instance.
+    CompiledLoopUnsupported
+        If the loop cannot be built.
+    """
+    lib = _library()
+    c = plan._c
+    rows = np.zeros((plan.n_rows, 1 + c.n_rec))
+    c.rows = rows.ctypes.data_as(_ptr(c_double))
+    err = _CError()
+    N = plan.n_steps
+    if progress is not None:
+        chunk = int(progress_every) if progress_every > 0 else max(1, N // 100)
+    else:
+        chunk = CHUNK_STEPS
+    with deferred() as deferral:
+        run = lib.cloop_new(byref(c), byref(err))
+        if not run:
+            _raise(plan, err)
+        try:
+            if lib.cloop_init(run, byref(err)) != _OK:
+                _raise(plan, err)
+            done, last = c_longlong(0), 0
+            while done.value < N:
+                if lib.cloop_step(run, chunk, byref(done), byref(err)) != _OK:
+                    _raise(plan, err)
+                deferral.raise_if_signalled()
+                if progress is not None:
+                    progress(done.value - last)
+                    last = done.value
+            if lib.cloop_finish(run, byref(err)) != _OK:
+                _raise(plan, err)
+        finally:
+            if log is not None:
+                _collect_log(lib, run, plan, log)
+            lib.cloop_free(run)
+            c.rows = None
+    return rows[:, 0], rows[:, 1:]
+
+
+def run_as_master(master: Master, progress: Callable[[int], None] | None = None,
+                  progress_every: int = 0) -> np.ndarray:
+    """``master.run()`` in the compiled loop: the same array, ``master.log`` filled alike.
+
+    Raises
+    ------
+    CompiledLoopUnsupported
+        Before anything runs, if the loop cannot run ``master``'s instances.
+    SimulationError, sea_fmu.cosim.interrupt.Interrupted
+        As :meth:`Master.run <sea_fmu.cosim.master.Master.run>`.
+    """
+    plan = compiled_plan(master)
+    master.log.clear()
+    time, record = run_compiled(plan, progress, progress_every, log=master.log)
+    return plan.to_structured(time, record)
