@@ -13,7 +13,18 @@ from scipy import signal
 from sea_fmu.core.errors import ParameterError
 from sea_fmu.core.model import load_tf, plant_tf
 from sea_fmu.core.params import MechanismParams, SeaParams
-from sea_fmu.core.plant import OUTPUT_NAMES, LoadMode, SeaPlantModel
+from sea_fmu.core.plant import (
+    MAX_SUBSTEPS,
+    OUTPUT_NAMES,
+    RK4_MARGIN,
+    RK4_RADIUS,
+    LoadMode,
+    NonFiniteError,
+    SeaPlantModel,
+    mode_polynomials,
+    substep_count,
+    substep_limit,
+)
 
 SEA = SeaParams()                       # paper Table 1
 IDEAL = MechanismParams(encoder_resolution=0.0)
@@ -461,7 +472,7 @@ def test_bad_reset(field, kwargs):
 
 def test_huge_but_finite_inputs_are_accepted():
     plant = ideal_plant(LoadMode.PRESCRIBED)
-    plant.step(0.0, 1e-3, 1e308, 1e308, 1e308)   # the fast finiteness sum overflows
+    plant.step(0.0, 1e-3, 1e308, 1.0, 1e308)   # the fast finiteness sum overflows
     assert plant.omega_cmd == SEA.omega_max
 
 
@@ -485,3 +496,144 @@ def test_state_from_other_load_mode_rejected():
 def test_bad_bytes(data):
     with pytest.raises(ParameterError, match="state"):
         SeaPlantModel.from_bytes(data)
+
+
+# --------------------------------------------------------------------------- limits
+def _rk4(z):
+    """The RK4 stability polynomial R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24."""
+    return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+
+
+def _linearised_A(sea: SeaParams, mech: MechanismParams, load_mode, K: float) -> np.ndarray:
+    """State matrix of the plant with tangent spring stiffness K (the model docstring)."""
+    cs, cw, cz = K / sea.J_A, (sea.K_pv + sea.b_f) / sea.J_A, sea.K_iv / sea.J_A
+    if load_mode == LoadMode.FREE:
+        sl, bl = K / mech.J_L, mech.b_L / mech.J_L
+        return np.array([[0, 1, 0, 0, 0], [-cs, -cw, cz, cs, 0], [0, -1, 0, 0, 0],
+                         [0, 0, 0, 0, 1], [sl, 0, 0, -sl, -bl]], dtype=float)
+    return np.array([[0, 1, 0], [-cs, -cw, cz], [0, -1, 0]], dtype=float)
+
+
+@pytest.mark.parametrize("load_mode", list(LoadMode))
+@pytest.mark.parametrize("sea", [SEA, SeaParams(K_s=5.0, J_A=1e-5)], ids=["paper", "stiff"])
+def test_mode_polynomials_are_the_linearised_plant(load_mode, sea):
+    """The roots of each polynomial, plus 0, are the eigenvalues of the state matrix."""
+    mech = MechanismParams()
+    states = mode_polynomials(sea, mech, load_mode)
+    assert len(states) == 5
+    for _, K, poly in states:
+        eig = np.sort_complex(np.linalg.eigvals(_linearised_A(sea, mech, load_mode, K)))
+        roots = np.sort_complex(np.append(np.roots(poly), 0.0))
+        scale = np.max(np.abs(eig))
+        assert np.allclose(roots, eig, rtol=0, atol=1e-9 * scale)
+
+
+def test_rk4_radius_is_the_stability_boundary_in_the_left_half_plane():
+    """|R(z)| <= 1 on the left half-disc of radius RK4_RADIUS, and not on a slightly larger one."""
+    theta = np.linspace(np.pi / 2, 3 * np.pi / 2, 4001)
+    rho = np.linspace(0.0, RK4_RADIUS, 401)[:, None]
+    assert np.max(np.abs(_rk4(rho * np.exp(1j * theta)))) <= 1.0 + 1e-12
+    assert np.max(np.abs(_rk4(1.0002 * RK4_RADIUS * np.exp(1j * theta)))) > 1.0
+    assert abs(_rk4(-2.785)) < 1.0 < abs(_rk4(-2.786))  # the real-axis limit, for reference
+
+
+@pytest.mark.parametrize("load_mode", list(LoadMode))
+def test_substep_limit_is_the_fastest_mode_with_the_margin(load_mode):
+    sea, mech = SeaParams(K_s=5.0), MechanismParams()
+    lim = substep_limit(sea, mech, load_mode)
+    top = max(np.max(np.abs(np.roots(poly))) for _, _, poly in mode_polynomials(sea, mech,
+                                                                               load_mode))
+    assert abs(lim.eigenvalue) == pytest.approx(top, rel=1e-12)
+    assert lim.max_substep == pytest.approx(RK4_RADIUS / (RK4_MARGIN * top), rel=1e-12)
+    assert "end stop" in lim.springs      # the stop's stiffness is the fastest here
+    # the limit is what RK4 needs: the substep at the limit is stable on every mode,
+    # twice the limit is at the boundary of the (left half-disc) bound
+    for _, _, poly in mode_polynomials(sea, mech, load_mode):
+        assert np.all(np.abs(_rk4(np.roots(poly) * lim.max_substep)) <= 1.0)
+
+
+@pytest.mark.parametrize("load_mode", list(LoadMode))
+@pytest.mark.parametrize("change", [dict(K_s=1.0e6), dict(J_A=1.0e-15)],
+                         ids=["K_s=1e6", "J_A=1e-15"])
+def test_unresolvable_parameters_are_refused_naming_the_limit(load_mode, change):
+    """Issue 11: these made RK4 unstable (NaN at 9 ms) and were published as 0."""
+    sea = SEA.with_(**change)
+    lim = substep_limit(sea, IDEAL, load_mode)
+    with pytest.raises(ParameterError) as info:
+        SeaPlantModel(sea, IDEAL, load_mode=load_mode)
+    assert info.value.field == "max_substep"
+    text = str(info.value)
+    assert f"RK4 substep limit is {lim.max_substep:.4g} s" in text
+    assert "margin 2" in text and lim.springs in text
+
+
+@pytest.mark.parametrize("load_mode", list(LoadMode))
+def test_just_inside_the_limit_runs_finite_and_just_outside_is_refused(load_mode):
+    sea = SEA.with_(K_s=50.0)            # 1000 x the paper's springs: the limit binds
+    mech = MechanismParams()
+    lim = substep_limit(sea, mech, load_mode).max_substep
+    with pytest.raises(ParameterError, match=f"limit is {lim:.4g} s"):
+        SeaPlantModel(sea, mech, load_mode=load_mode, max_substep=1.01 * lim)
+    plant = SeaPlantModel(sea, mech, load_mode=load_mode, max_substep=0.99 * lim)
+    # drive into the end stops: full command against a handle moved far (or free)
+    rows = run(plant, 1e-3, 300, lambda i: 50.0 if (i // 50) % 2 else -50.0,
+               phi_L_in=lambda i: 12.0 * math.sin(2 * math.pi * 2.0 * i * 1e-3))
+    values = np.array([[row[k] for k in OUTPUT_NAMES] for row in rows])
+    assert np.all(np.isfinite(values))
+
+
+@pytest.mark.parametrize("h, max_substep", [(1.0e4, 1e-4), (1e-3, 1e-12)])
+def test_too_many_substeps_are_refused_before_any_work(h, max_substep):
+    """Issue 11: ``max_substep: 1e-12`` or a 1e4 s step hung for a minute."""
+    plant = ideal_plant(max_substep=max_substep)
+    before = plant.get_state()
+    with pytest.raises(ParameterError) as info:
+        plant.step(0.0, h, 1.0)
+    assert info.value.field == "h"
+    assert f"at most {MAX_SUBSTEPS} are allowed per step" in str(info.value)
+    assert plant.get_state() == before
+    assert substep_count(MAX_SUBSTEPS * max_substep, max_substep) == MAX_SUBSTEPS
+
+
+@pytest.mark.parametrize("load_mode, inputs", [
+    (LoadMode.PRESCRIBED, dict(phi_L_in=1e308)),
+    (LoadMode.FREE, dict(tau_h=1e308)),
+])
+def test_a_non_finite_step_is_refused_and_changes_nothing(load_mode, inputs):
+    """Issue 11: ``phi_L_in`` of 1e308 was published as garbage, then NaN."""
+    plant = ideal_plant(load_mode)
+    run(plant, 1e-3, 10, lambda i: 1.0)
+    before, outputs = plant.get_state(), plant.outputs()
+    args = dict(t=0.01, h=1e-3, omega_d=1.0, phi_L_in=0.0, tau_h=0.0) | inputs
+    with pytest.raises(NonFiniteError) as info:
+        plant.step(**args)
+    assert info.value.variable in ("z", *OUTPUT_NAMES)
+    assert info.value.time == pytest.approx(0.011)
+    assert isinstance(info.value, FloatingPointError)
+    name, value = next(iter(inputs.items()))
+    assert f"{name} = {value!r}" in str(info.value) and "the step is refused" in str(info.value)
+    assert plant.get_state() == before and plant.outputs() == outputs
+    plant.step(0.01, 1e-3, 1.0)           # and the plant goes on from where it was
+    assert all(math.isfinite(v) for v in plant.outputs().values())
+
+
+def test_the_quantiser_does_not_turn_nan_into_zero():
+    """``round(e/res)*res if e > 0.0 else 0.0`` made tau_L_meas 0.0 from a NaN state."""
+    plant = SeaPlantModel(load_mode=LoadMode.PRESCRIBED)
+    plant._pa = math.nan               # a state gone bad (what an unstable RK4 did)
+    with pytest.raises(NonFiniteError, match="tau_L|phi_A"):
+        plant.step(0.0, 1e-3, 0.0)
+    assert plant.tau_L_meas == 0.0 and plant.time == 0.0   # nothing published
+
+
+@pytest.mark.parametrize("path, value", [(("x", "omega_A"), math.nan),
+                                         (("outputs", "tau_L_meas"), math.inf),
+                                         (("flags", "slack"), 7)])
+def test_state_with_bad_values_is_refused(path, value):
+    plant = _busy_plant(LoadMode.FREE)
+    state = json.loads(json.dumps(plant.get_state()))
+    state[path[0]][path[1]] = value
+    before = plant.get_state()
+    with pytest.raises(ParameterError, match="state"):
+        plant.set_state(state)
+    assert plant.get_state() == before

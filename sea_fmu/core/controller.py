@@ -10,6 +10,20 @@ Each sample, with the inputs read at the sample instant:
 ``omega_L_est`` is the filtered derivative ``s/(T_f s + 1)`` of the measured load
 angle (the controller has no velocity input). The command is held over the next
 sample (the FMU outputs it for ``[t, t + Ts)``).
+
+Inputs out of range
+-------------------
+A linear controller passes an input spike into its state: one ``tau_meas`` of 1e100
+would hold the command saturated for seconds, one of 1e308 would make it NaN for
+ever. So a sample is refused (:class:`~sea_fmu.core.errors.ParameterError` naming the
+largest input, the controller state left as it was) when the command it asks for
+before saturation is not finite or exceeds :data:`COMMAND_LIMIT_RATIO` ``* omega_max``,
+either at this sample or, through the new state, at the next sample with the inputs
+held (which catches a block without direct feedthrough, e.g. ``C2`` with ZOH). Inputs
+are finite numbers below ``COMMAND_LIMIT_RATIO`` times anything the paper's SEA
+sees, so a sample that passes leaves a state the controller recovers from. While
+``|tau_ref| + |phi_L_ref| + |tau_meas| + |phi_L_meas| <= 1e3`` the sample runs without
+the snapshot (the fast path) and only this sample's command is checked.
 """
 
 from __future__ import annotations
@@ -29,6 +43,14 @@ from .impedance import CompensatorKind, compensator
 from .model import Rational
 from .params import DesignWeights, PIGains, SeaParams, check_value
 from .synthesis import Structure, TorqueDesign, design
+
+#: A sample whose command before saturation exceeds this multiple of ``omega_max`` is
+#: refused: its inputs are far outside any range the design was made for (the paper's
+#: 0.033 N.m reference step asks for about 66 rad/s, 1.3 omega_max).
+COMMAND_LIMIT_RATIO = 1e6
+#: Below this sum of the inputs' magnitudes a sample takes the fast path (no snapshot).
+_FAST_INPUTS = 1e3
+_INPUT_NAMES = ("tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas")
 
 
 class Mode(IntEnum):
@@ -168,6 +190,8 @@ class SeaControllerModel:
                                       config.Ts, config.method)
         self.omega_d = 0.0
         self.tau_d = 0.0
+        #: Largest command magnitude before saturation a sample may ask for [rad/s].
+        self.command_limit = COMMAND_LIMIT_RATIO * config.sea.omega_max
 
     def step(self, tau_ref: float, phi_L_ref: float, tau_meas: float, phi_L_meas: float) -> float:
         """One sample: read the inputs, return the saturated command ``omega_d`` [rad/s].
@@ -186,13 +210,23 @@ class SeaControllerModel:
         Raises
         ------
         ParameterError
-            If an input is not finite (names the input).
+            If an input is not finite, or asks for a command beyond
+            :attr:`command_limit` (names the input; see the module notes); the state is
+            unchanged. Naming ``state`` if the controller's own state was out of range.
         """
-        if not math.isfinite(tau_ref + phi_L_ref + tau_meas + phi_L_meas):
-            for name, v in (("tau_ref", tau_ref), ("phi_L_ref", phi_L_ref),
-                            ("tau_meas", tau_meas), ("phi_L_meas", phi_L_meas)):
-                if not math.isfinite(v):
-                    raise ParameterError(name, f"input must be finite, got {v!r}")
+        if not abs(tau_ref) + abs(phi_L_ref) + abs(tau_meas) + abs(phi_L_meas) <= _FAST_INPUTS:
+            return self._guarded_step(tau_ref, phi_L_ref, tau_meas, phi_L_meas)
+        u = self._sample(tau_ref, phi_L_ref, tau_meas, phi_L_meas)
+        if not -self.command_limit <= u <= self.command_limit:
+            raise ParameterError("state", f"the controller state asks for a command of {u:g} "
+                                 f"rad/s, beyond {COMMAND_LIMIT_RATIO:g} x omega_max = "
+                                 f"{self.command_limit:g} rad/s, with inputs of normal size: "
+                                 "the state was out of range before this sample")
+        return self.omega_d
+
+    def _sample(self, tau_ref: float, phi_L_ref: float, tau_meas: float,
+                phi_L_meas: float) -> float:
+        """Run one sample; return the command before saturation [rad/s]."""
         cfg = self.config
         omega_L = self.velocity.step(phi_L_meas)
         if cfg.mode is Mode.IMPEDANCE:
@@ -201,8 +235,41 @@ class SeaControllerModel:
             self.tau_d = tau_ref
         comp = self.compensator.step(phi_L_meas)
         r = self.tau_d - comp if cfg.compensator else self.tau_d
-        self.omega_d = self.torque.step(r, tau_meas).omega_d
-        return self.omega_d
+        out = self.torque.step(r, tau_meas)
+        self.omega_d = out.omega_d
+        return out.unsaturated
+
+    def _guarded_step(self, tau_ref: float, phi_L_ref: float, tau_meas: float,
+                      phi_L_meas: float) -> float:
+        """A sample with large or non-finite inputs: checked, refused with the state kept."""
+        inputs = (tau_ref, phi_L_ref, tau_meas, phi_L_meas)
+        for name, v in zip(_INPUT_NAMES, inputs, strict=True):
+            if not math.isfinite(v):
+                raise ParameterError(name, f"input must be finite, got {v!r}")
+        before = self._snapshot()
+        lim = self.command_limit
+        with np.errstate(all="ignore"):
+            u = self._sample(*inputs)
+            where = "at this sample"
+            if -lim <= u <= lim:
+                after = self._snapshot()
+                u = self._sample(*inputs)
+                where = "at the next sample with the inputs held (through the controller state)"
+                self._restore(after)
+        if -lim <= u <= lim:
+            return self.omega_d
+        self._restore(before)
+        name, value = max(zip(_INPUT_NAMES, inputs, strict=True), key=lambda nv: abs(nv[1]))
+        raise ParameterError(name, f"input {value:g} asks for a command of {u:g} rad/s {where}, "
+                             f"beyond {COMMAND_LIMIT_RATIO:g} x omega_max = {lim:g} rad/s; the "
+                             "sample is refused and the controller state is unchanged")
+
+    def _snapshot(self) -> tuple:
+        return (self.torque.x, self.compensator.x, self.velocity.x, self.omega_d, self.tau_d)
+
+    def _restore(self, snap: tuple) -> None:
+        (self.torque.x, self.compensator.x, self.velocity.x, self.omega_d,
+         self.tau_d) = snap
 
     def get_state(self) -> dict:
         """Complete internal state (a deep copy) for rollback."""
@@ -210,11 +277,34 @@ class SeaControllerModel:
                               "velocity": self.velocity.x, "omega_d": self.omega_d,
                               "tau_d": self.tau_d})
 
-    def set_state(self, state: dict) -> None:
-        """Restore a state from :meth:`get_state`."""
-        state = copy.deepcopy(state)
-        self.torque.x = state["torque"]
-        self.compensator.x = state["compensator"]
-        self.velocity.x = state["velocity"]
-        self.omega_d = state["omega_d"]
-        self.tau_d = state["tau_d"]
+    def set_state(self, state: Mapping[str, Any]) -> None:
+        """Restore a state from :meth:`get_state`.
+
+        Raises
+        ------
+        ParameterError
+            Naming ``state`` if it is malformed: a missing key, a block state of the
+            wrong size, or a value that is not a finite number. The controller is left
+            unchanged.
+        """
+        blocks = {"torque": self.torque, "compensator": self.compensator,
+                  "velocity": self.velocity}
+        try:
+            xs = {}
+            for key, block in blocks.items():
+                x = np.array(state[key], dtype=float)
+                if x.shape != block.x.shape:
+                    raise ParameterError("state", f"{key} has shape {x.shape}, this controller's "
+                                         f"has {block.x.shape}")
+                xs[key] = x
+            scalars = {key: float(state[key]) for key in ("omega_d", "tau_d")}
+        except ParameterError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParameterError("state", f"malformed controller state ({exc!r})") from None
+        for key, value in (*xs.items(), *scalars.items()):
+            if not np.all(np.isfinite(value)):
+                raise ParameterError("state", f"{key} is not finite: {value!r}")
+        for key, block in blocks.items():
+            block.x = xs[key]
+        self.omega_d, self.tau_d = scalars["omega_d"], scalars["tau_d"]

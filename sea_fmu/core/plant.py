@@ -60,6 +60,28 @@ up to rounding), and falls back to substep-by-substep RK4 with the nonlinear
 springs for any chunk that may touch a kink (slack or end stop). All arithmetic on
 the hot path uses plain Python floats, which for three to five states is several
 times faster than small numpy arrays.
+
+Limits (refused, never a wrong result)
+--------------------------------------
+* **Stability of the substep.** The plant is refused at construction if
+  ``max_substep`` exceeds :func:`substep_limit`: RK4 must resolve the fastest mode
+  of the linearised plant in every state the two springs can be in (both taut, one
+  cable slack, one spring at its end stop; the end stop's stiffness
+  ``stop_stiffness_ratio * k`` is usually the fastest). RK4 is stable for every
+  ``lambda dt`` in the left half-plane with ``|lambda dt| <= RK4_RADIUS`` (2.6155: the
+  smallest radius of its stability region's boundary there; 2.785 on the negative real
+  axis, 2.828 on the imaginary axis) and the limit keeps a factor ``RK4_MARGIN = 2``::
+
+      max_substep <= RK4_RADIUS / (RK4_MARGIN * max |lambda|)
+
+  The eigenvalues are the roots of the characteristic polynomial of each spring
+  state (:func:`mode_polynomials`).
+* **Bounded work.** One step takes at most :data:`MAX_SUBSTEPS` RK4 substeps; a
+  longer step (or a tinier ``max_substep``) is refused naming ``h``.
+* **Finite results.** After every step the states and the outputs are checked; if
+  any is not finite (an input of 1e308, say) the step raises
+  :class:`NonFiniteError` naming the variable and the time, and the plant keeps the
+  state and outputs it had before the step.
 """
 
 from __future__ import annotations
@@ -67,20 +89,212 @@ from __future__ import annotations
 import json
 import math
 import numbers
+from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import ParameterError, SeaFmuError
 from .params import MechanismParams, SeaParams, check_value
 
-__all__ = ["LoadMode", "SeaPlantModel", "OUTPUT_NAMES"]
+__all__ = ["LoadMode", "SeaPlantModel", "OUTPUT_NAMES", "NonFiniteError", "SubstepLimit",
+           "substep_limit", "substep_count", "mode_polynomials", "MAX_SUBSTEPS",
+           "RK4_RADIUS", "RK4_MARGIN"]
 
 #: Names of the plant outputs, in the order of :meth:`SeaPlantModel.outputs`.
 OUTPUT_NAMES = ("tau_L", "tau_L_meas", "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd")
 
 _STATE_VERSION = 1
+
+#: Most RK4 substeps one :meth:`SeaPlantModel.step` may take (bounds the work of a step:
+#: 10 s at the default 0.1 ms substep; about 0.3 s of Python in the nonlinear worst case).
+MAX_SUBSTEPS = 100_000
+#: RK4 is stable for every ``z = lambda dt`` with ``Re z <= 0`` and ``|z| <= RK4_RADIUS``:
+#: the smallest distance from 0 of the boundary ``|1 + z + z^2/2 + z^3/6 + z^4/24| = 1`` in
+#: the left half-plane (2.61558..., at arg z = 2.142 rad; rounded down).
+RK4_RADIUS = 2.6155
+#: Safety factor of :func:`substep_limit` on the stable substep.
+RK4_MARGIN = 2.0
+
+
+class NonFiniteError(SeaFmuError, FloatingPointError):
+    """A step made a state or output of the plant non-finite; the step was refused.
+
+    Attributes
+    ----------
+    variable : str
+        Name of the state or output (``tau_L``, ``omega_A``, ...).
+    time : float
+        End time of the refused step [s].
+    """
+
+    def __init__(self, variable: str, time: float, message: str):
+        self.variable = variable
+        self.time = time
+        super().__init__(f"{variable}: {message}")
+
+
+@dataclass(frozen=True)
+class SubstepLimit:
+    """The largest RK4 substep that resolves the plant's fastest mode (:func:`substep_limit`).
+
+    Attributes
+    ----------
+    max_substep : float
+        Largest admissible ``max_substep`` [s], margin included (0 if a rate overflows).
+    eigenvalue : complex
+        The fastest eigenvalue of the linearised plant [1/s].
+    springs : str
+        The spring state in which that mode occurs.
+    stiffness : float
+        Tangent stiffness of the springs at the winch in that state [N.m/rad].
+    """
+
+    max_substep: float
+    eigenvalue: complex
+    springs: str
+    stiffness: float
+
+    def describe(self) -> str:
+        """One line naming the limit, the mode and the margin (used in error messages)."""
+        lam = self.eigenvalue
+        return (f"the RK4 substep limit is {self.max_substep:.4g} s: the fastest mode, "
+                f"lambda = {lam.real:.4g}{lam.imag:+.4g}j 1/s with {self.springs} "
+                f"(tangent stiffness {self.stiffness:.4g} N.m/rad), needs "
+                f"|lambda dt| <= {RK4_RADIUS:g} / {RK4_MARGIN:g} (RK4 stability, margin "
+                f"{RK4_MARGIN:g})")
+
+
+#: Spring states of the pair: (description, per-spring stiffnesses in units of (k, k_stop)).
+#: Both springs at their end stops at once needs a pretension beyond the travel (refused by
+#: MechanismParams); both cables slack needs no pretension. Every other pair is listed,
+#: whether or not the geometry reaches it (conservative).
+_SPRING_STATES = (
+    ("both cables slack", (0, 0)),
+    ("one cable slack", (1, 0)),
+    ("both springs taut", (2, 0)),
+    ("one spring at its end stop, the other cable slack", (1, 1)),
+    ("one spring at its end stop, the other taut", (2, 1)),
+)
+
+
+def mode_polynomials(sea: SeaParams, mech: MechanismParams, load_mode: LoadMode | int
+                     ) -> list[tuple[str, float, np.ndarray]]:
+    """Characteristic polynomials of the linearised plant, one per spring state.
+
+    With ``cs = K/J_A``, ``cw = (K_pv + b_f)/J_A``, ``cz = K_iv/J_A`` (``K`` the tangent
+    stiffness at the winch of the spring state) the clamped plant (load modes 0 and 1)
+    has ``s (s^2 + cw s + cs + cz)``; the free handle, with ``sl = K/J_L`` and
+    ``bl = b_L/J_L``, ``s (s^4 + (cw + bl) s^3 + (cz + bl cw + cs + sl) s^2
+    + (bl cz + bl cs + sl cw) s + sl cz)``. The root at 0 (the servo integrator, or
+    the rigid motion of actuator and handle) is left out.
+
+    Parameters
+    ----------
+    sea : SeaParams
+        Drive, servo and spring parameters.
+    mech : MechanismParams
+        End stop, handle and spring geometry.
+    load_mode : LoadMode or int
+        0 fixed, 1 prescribed, 2 free handle.
+
+    Returns
+    -------
+    list of (str, float, numpy.ndarray)
+        ``(spring state, tangent stiffness [N.m/rad], coefficients highest power first)``.
+    """
+    mode = _load_mode(load_mode)
+    r2k = sea.K_s / 2.0                      # r^2 k: one taut spring at the winch [N.m/rad]
+    cw, cz = (sea.K_pv + sea.b_f) / sea.J_A, sea.K_iv / sea.J_A
+    out = []
+    for name, (n_k, n_stop) in _SPRING_STATES:
+        K = r2k * (n_k + n_stop * mech.stop_stiffness_ratio)
+        cs = K / sea.J_A
+        if mode is LoadMode.FREE:
+            sl, bl = K / mech.J_L, mech.b_L / mech.J_L
+            poly = np.array([1.0, cw + bl, cz + bl * cw + cs + sl, bl * cz + bl * cs + sl * cw,
+                             sl * cz])
+        else:
+            poly = np.array([1.0, cw, cs + cz])
+        out.append((name, K, poly))
+    return out
+
+
+def substep_limit(sea: SeaParams, mech: MechanismParams, load_mode: LoadMode | int
+                  ) -> SubstepLimit:
+    """The largest RK4 substep that resolves the plant's fastest mode, with a margin.
+
+    ``max_substep = RK4_RADIUS / (RK4_MARGIN * max |lambda|)`` over the roots of
+    :func:`mode_polynomials` (every spring state). :class:`SeaPlantModel` refuses a
+    larger ``max_substep``; the native SeaPlant computes the same limit in C.
+
+    Parameters
+    ----------
+    sea : SeaParams
+        Drive, servo and spring parameters.
+    mech : MechanismParams
+        End stop, handle and spring geometry.
+    load_mode : LoadMode or int
+        0 fixed, 1 prescribed, 2 free handle.
+
+    Returns
+    -------
+    SubstepLimit
+        The limit [s] and the mode that sets it; ``max_substep = 0`` if a rate of the
+        model overflows a double.
+
+    Examples
+    --------
+    >>> lim = substep_limit(SeaParams(), MechanismParams(), LoadMode.FREE)
+    >>> lim.max_substep > 1e-4          # the default substep is well inside
+    True
+    >>> substep_limit(SeaParams(K_s=1e6), MechanismParams(), 0).max_substep < 1e-6
+    True
+    """
+    worst = SubstepLimit(math.inf, 0j, "", 0.0)
+    top = 0.0
+    for name, K, poly in mode_polynomials(sea, mech, load_mode):
+        if not np.all(np.isfinite(poly)):
+            return SubstepLimit(0.0, complex(math.inf), name, K)
+        with np.errstate(all="ignore"):
+            roots = np.roots(poly)
+        if roots.size == 0 or not np.all(np.isfinite(roots)):
+            return SubstepLimit(0.0, complex(math.inf), name, K)
+        i = int(np.argmax(np.abs(roots)))
+        mag = float(abs(roots[i]))
+        if mag > top:
+            top = mag
+            worst = SubstepLimit(RK4_RADIUS / (RK4_MARGIN * mag), complex(roots[i]), name, K)
+    return worst
+
+
+def substep_count(h: float, max_substep: float) -> int:
+    """RK4 substeps of one step: ``ceil(h / max_substep)``, at most :data:`MAX_SUBSTEPS`.
+
+    Parameters
+    ----------
+    h : float
+        Communication step size [s], > 0.
+    max_substep : float
+        Largest RK4 substep [s], > 0.
+
+    Returns
+    -------
+    int
+        The number of substeps (>= 1).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``h`` if the step needs more than :data:`MAX_SUBSTEPS` substeps.
+    """
+    q = h / max_substep
+    if not q - 1e-9 <= MAX_SUBSTEPS:
+        raise ParameterError("h", f"a step of {h:g} s needs {q:.4g} RK4 substeps of at most "
+                             f"max_substep = {max_substep:g} s; at most {MAX_SUBSTEPS} are "
+                             f"allowed per step (h <= {MAX_SUBSTEPS * max_substep:g} s)")
+    return max(1, math.ceil(q - 1e-9))
 
 
 class LoadMode(IntEnum):
@@ -152,7 +366,9 @@ class SeaPlantModel:
     Raises
     ------
     ParameterError
-        If a parameter is invalid; the message starts with the field name.
+        If a parameter is invalid; the message starts with the field name. A
+        ``max_substep`` above :func:`substep_limit` is refused naming ``max_substep``
+        and the limit.
 
     Examples
     --------
@@ -162,6 +378,16 @@ class SeaPlantModel:
     >>> round(plant.tau_L, 4)
     0.0045
     """
+
+    # Slots: attribute access on the hot path is a fixed-offset load (faster, and not
+    # dependent on the hash seed as a 40-key instance dict is).
+    __slots__ = ("sea", "mech", "load_mode", "noise_variance", "seed", "max_substep", "limit",
+                 "_r", "_k", "_e0", "_travel", "_k_stop", "_res", "_noise_sd", "_d_lin",
+                 "_map_cache", "_h", "_n", "_dt", "_maps", "_wmax", "_prescribed", "_free",
+                 "_coef", "_coef_l", "_K_s", "_rk", "_pa", "_w", "_z", "_pl", "_wl", "_u",
+                 "_th", "_prev_in", "_has_prev", "_rng", "time", "tau_L", "tau_L_meas",
+                 "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd", "slack", "at_stop",
+                 "_use_linear_map")
 
     def __init__(self, sea: SeaParams = SeaParams(), mech: MechanismParams = MechanismParams(),
                  load_mode: LoadMode = LoadMode.FIXED, noise_variance: float = 0.0,
@@ -176,6 +402,11 @@ class SeaPlantModel:
         self.noise_variance = check_value("noise_variance", noise_variance, strict=False)
         self.seed = _seed(seed)
         self.max_substep = check_value("max_substep", max_substep)
+        self.limit = limit = substep_limit(sea, mech, self.load_mode)
+        if not self.max_substep <= limit.max_substep:
+            raise ParameterError("max_substep", f"{self.max_substep:g} s is too large for "
+                                 f"these parameters: {limit.describe()}; lower "
+                                 "max_substep or check J_A, K_s, J_L, stop_stiffness_ratio")
 
         r = sea.r_winch
         self._r = r
@@ -199,6 +430,7 @@ class SeaPlantModel:
         self._K_s = sea.K_s
         self._rk = r * self._k
         self._free = self.load_mode is LoadMode.FREE
+        self._use_linear_map = True   # False: substep RK4 only (tests compare both paths)
         self.reset()
 
     # ------------------------------------------------------------------ physics
@@ -239,9 +471,13 @@ class SeaPlantModel:
         """
         phi_A0 = check_value("phi_A0", phi_A0, minimum=None)
         phi_L0 = check_value("phi_L0", phi_L0, minimum=None)
+        z0 = self._spring(phi_A0 - phi_L0) / self.sea.K_iv
+        if not math.isfinite(z0):
+            raise ParameterError("phi_A0", f"phi_A0 - phi_L0 = {phi_A0 - phi_L0:g} rad gives a "
+                                 "non-finite spring torque")
         self._pa = phi_A0
         self._w = 0.0
-        self._z = self._spring(phi_A0 - phi_L0) / self.sea.K_iv
+        self._z = z0
         self._pl = phi_L0
         self._wl = 0.0
         self._u = 0.0          # held omega_cmd
@@ -251,8 +487,9 @@ class SeaPlantModel:
         self.time = 0.0
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
         self.omega_cmd = 0.0
-        self.omega_L = 0.0
-        self._update_outputs()
+        bad = self._update_outputs(0.0)
+        if bad is not None:
+            raise ParameterError("phi_A0", f"the initial state gives a non-finite {bad[0]}")
 
     def step(self, t: float, h: float, omega_d: float, phi_L_in: float = 0.0,
              tau_h: float = 0.0) -> None:
@@ -274,7 +511,11 @@ class SeaPlantModel:
         Raises
         ------
         ParameterError
-            If an input is not finite or ``h <= 0``; the message names the input.
+            If an input is not finite, ``h <= 0`` or the step needs more than
+            :data:`MAX_SUBSTEPS` substeps; the message names the input.
+        NonFiniteError
+            If a state or output would not be finite after the step (names it and the
+            time). The plant is left as it was before the step.
         """
         omega_d = float(omega_d)
         phi_L_in = float(phi_L_in)
@@ -286,20 +527,32 @@ class SeaPlantModel:
             self._set_step_size(h)
         wmax = self._wmax
         u = wmax if omega_d > wmax else (-wmax if omega_d < -wmax else omega_d)
+        saved = self._pa, self._w, self._z, self._pl, self._wl
         if self._free:
             self._advance_free(u, tau_h)
+            omega_L = self._wl
         else:
             if self._prescribed:
-                self.omega_L = (phi_L_in - self._prev_in) / h if self._has_prev else 0.0
-                self._prev_in = phi_L_in
-                self._has_prev = True
+                omega_L = (phi_L_in - self._prev_in) / h if self._has_prev else 0.0
                 self._pl = phi_L_in
+            else:
+                omega_L = 0.0
             self._advance_clamped(u)
+        bad = self._update_outputs(omega_L)
+        if bad is not None:
+            self._pa, self._w, self._z, self._pl, self._wl = saved
+            name, value = bad
+            raise NonFiniteError(name, t + h, f"would be {value!r} after the step from "
+                                 f"t = {t!r} s to {t + h!r} s (inputs omega_d = {omega_d!r}, "
+                                 f"phi_L_in = {phi_L_in!r}, tau_h = {tau_h!r}); the step is "
+                                 "refused and the plant keeps its state")
+        if self._prescribed:
+            self._prev_in = phi_L_in
+            self._has_prev = True
         self._u = u
         self._th = tau_h
         self.omega_cmd = u
         self.time = t + h
-        self._update_outputs()
 
     def _check_inputs(self, t, h, omega_d, phi_L_in, tau_h) -> None:
         check_value("t", t, minimum=None)
@@ -318,13 +571,12 @@ class SeaPlantModel:
     # from linear interpolation; otherwise the chunk is redone by substep RK4 with the
     # nonlinear springs. Both paths are the same RK4 up to rounding.
     _CHUNK = 1e-3
-    _use_linear_map = True
 
     def _set_step_size(self, h: float) -> None:
         """Substep count, substep and chunk maps for the communication step ``h``."""
         cached = self._map_cache.get(h)
         if cached is None:
-            n = max(1, math.ceil(h / self.max_substep - 1e-9))
+            n = substep_count(h, self.max_substep)
             dt = h / n
             cached = (n, dt, self._linear_maps(n, dt))
             if len(self._map_cache) >= 16:
@@ -548,8 +800,12 @@ class SeaPlantModel:
             wl += dt6 * (b1 + 2.0 * (b2 + b3) + b4)
         self._pa, self._w, self._z, self._pl, self._wl = pa, w, z, pl, wl
 
-    def _update_outputs(self) -> None:
-        """Spring torque, flags and sensor reading at the current state."""
+    def _update_outputs(self, omega_L: float) -> tuple[str, float] | None:
+        """Check the state, then publish spring torque, flags and sensor reading.
+
+        Returns ``None``, or ``(name, value)`` of a non-finite state or output, in which
+        case nothing is published and no noise is drawn.
+        """
         r = self._r
         e0 = self._e0
         travel = self._travel
@@ -561,28 +817,51 @@ class SeaPlantModel:
         e2 = e0 - delta
         tension = self._tension
         if -self._d_lin < d < self._d_lin:
-            self.tau_L = self._K_s * d
-            self.slack = self.at_stop = 0
+            tau_L = self._K_s * d   # finite, and so are phi_A and phi_L
+            slack = at_stop = 0
         else:
-            self.tau_L = r * (tension(e1) - tension(e2))
-            self.slack = 1 if e1 < 0.0 else (2 if e2 < 0.0 else 0)
-            self.at_stop = 1 if e1 > travel else (2 if e2 > travel else 0)
+            tau_L = r * (tension(e1) - tension(e2))
+            if tau_L - tau_L != 0.0:  # NaN or inf (from phi_A or phi_L): before the quantiser
+                return self._non_finite(tau_L, 0.0, omega_L)
+            slack = 1 if e1 < 0.0 else (2 if e2 < 0.0 else 0)
+            at_stop = 1 if e1 > travel else (2 if e2 > travel else 0)
         res = self._res
         if res > 0.0:
-            e1 = round(e1 / res) * res if e1 > 0.0 else 0.0
-            e2 = round(e2 / res) * res if e2 > 0.0 else 0.0
+            try:
+                e1 = round(e1 / res) * res if e1 > 0.0 else 0.0
+                e2 = round(e2 / res) * res if e2 > 0.0 else 0.0
+            except OverflowError:   # the encoder count overflows a double
+                return ("tau_L_meas", math.inf)
         if 0.0 < e1 <= travel and 0.0 < e2 <= travel:
             meas = self._rk * (e1 - e2)
         else:
             meas = r * (tension(e1) - tension(e2))
+        w = self._w
+        check = w + self._z + self._wl + meas + omega_L   # tau_L, phi_A, phi_L: checked above
+        if check - check != 0.0:
+            bad = self._non_finite(tau_L, meas, omega_L)
+            if bad is not None:
+                return bad
         if self._noise_sd > 0.0:
             meas += self._noise_sd * self._rng.standard_normal()
+        self.tau_L = tau_L
+        self.slack = slack
+        self.at_stop = at_stop
         self.tau_L_meas = meas
         self.phi_A = pa
-        self.omega_A = self._w
+        self.omega_A = w
         self.phi_L = pl
-        if self._free:
-            self.omega_L = self._wl
+        self.omega_L = omega_L
+        return None
+
+    def _non_finite(self, tau_L: float, meas: float, omega_L: float) -> tuple[str, float] | None:
+        """The first non-finite state or output, or None (a sum overflowed, nothing else)."""
+        for name, value in (("phi_A", self._pa), ("omega_A", self._w), ("z", self._z),
+                            ("phi_L", self._pl), ("omega_L", self._wl if self._free else omega_L),
+                            ("tau_L", tau_L), ("tau_L_meas", meas)):
+            if not math.isfinite(value):
+                return name, value
+        return None
 
     # ------------------------------------------------------------------ outputs
     def outputs(self) -> dict[str, float]:
@@ -638,7 +917,8 @@ class SeaPlantModel:
         Raises
         ------
         ParameterError
-            If the state is malformed or was saved in another load mode.
+            If the state is malformed (a missing or non-finite value, a bad flag) or was
+            saved in another load mode; the plant is left unchanged.
         """
         try:
             if state["version"] != _STATE_VERSION:
@@ -656,6 +936,15 @@ class SeaPlantModel:
             slack, at_stop = int(state["flags"]["slack"]), int(state["flags"]["at_stop"])
             rng = np.random.Generator(np.random.PCG64())
             rng.bit_generator.state = state["rng"]
+            values = {"phi_A": pa, "omega_A": w, "z": z, "phi_L": pl, "omega_L": wl,
+                      "omega_cmd": u, "tau_h": th, "prev_phi_L_in": prev_in, "time": time,
+                      **{f"outputs.{k}": v for k, v in outs.items()}}
+            for name, value in values.items():
+                if not math.isfinite(value):
+                    raise ParameterError("state", f"{name} is {value!r}: not a state of a plant")
+            if slack not in (0, 1, 2) or at_stop not in (0, 1, 2):
+                raise ParameterError("state", f"flags slack {slack}, at_stop {at_stop}: "
+                                     "each must be 0, 1 or 2")
         except ParameterError:
             raise
         except (KeyError, TypeError, ValueError) as exc:
