@@ -508,3 +508,95 @@ def test_a_failing_move_leaves_the_results_folder_as_it_was(cli, tmp_path, monke
     assert (out / "default.csv").read_text() == "old csv\n"
     assert (out / "metrics.json").read_text() == "old metrics\n"
     assert not list(tmp_path.glob(".res.tmp-*"))
+
+
+# ----------------------------------------------------------------------------- 5. validate
+
+
+def with_parameters(instance, **params):
+    sc = merged(LOOP)
+    sc["instances"][instance]["parameters"].update(params)
+    return sc
+
+
+BAD_PARAMETERS = [
+    ("K_s-negative", with_parameters("plant", K_s=-1.0),
+     "instances.plant.parameters.K_s: plant (SeaPlant): K_s: must be > 0"),
+    ("J_A-zero", with_parameters("plant", J_A=0.0), "plant (SeaPlant): J_A: must be > 0"),
+    ("structure-minus-3", with_parameters("controller", structure=-3),
+     "instances.controller.parameters.structure: controller (SeaController): structure: "),
+    ("K_s-too-stiff-for-the-substep", with_parameters("plant", K_s=1.0e6),
+     "plant (SeaPlant): max_substep"),
+    ("step-not-a-whole-number-of-samples", with_parameters("controller", Ts=0.0007),
+     "not a whole number of samples Ts = 0.0007 s"),
+    ("step-shorter-than-the-sample", with_parameters("controller", Ts=0.002),
+     "h/Ts = 0.5"),
+    ("bad-value-in-one-variant-only", merged(LOOP, variants={
+        "ok": {"controller.Kp": 204.0}, "bad": {"controller.rho": -1.0}}),
+     "variants.bad['controller.rho']: controller (SeaController): rho: must be > 0, got -1 "
+     "(in run bad)"),
+    ("arm-frequency-negative", merged(LOOP, instances={
+        **LOOP["instances"], "arm": {"fmu": "HumanArm", "parameters": {"frequency": -2.0}}}),
+     "arm (HumanArm): frequency: must be >= 0"),
+]
+
+
+@pytest.mark.parametrize("command", ["validate", "run"])
+@pytest.mark.parametrize("data, culprit", [c[1:] for c in BAD_PARAMETERS],
+                         ids=[c[0] for c in BAD_PARAMETERS])
+def test_validate_refuses_what_the_fmus_would_refuse_at_run_time(cli, tmp_path, command,
+                                                                 data, culprit):
+    """The built-in FMUs' parameters in every run go through the core's own checks, and
+    the controller's step rule is checked: validate fails (exit 2), and so does run,
+    before running."""
+    path = write(tmp_path, data)
+    if command == "validate":
+        r, out = cli.invoke(app, ["validate", str(path)]), None
+    else:
+        r, out = run_cli(cli, path, tmp_path)
+    assert_refused(r, out, 2, culprit)
+
+
+def test_every_bad_parameter_is_named_not_only_the_first(cli, tmp_path):
+    r = cli.invoke(app, ["validate", str(write(tmp_path, with_parameters(
+        "plant", K_s=-1.0, J_A=0.0, b_f=-1.0)))])
+    assert_refused(r, None, 2, "K_s: must be > 0", "J_A: must be > 0", "b_f: must be >= 0")
+
+
+@pytest.mark.parametrize("native, code", [(False, 0), (True, 2)], ids=["pythonfmu", "native"])
+def test_a_step_of_two_samples_is_valid_for_the_multirate_controller_only(
+        cli, tmp_path, native, code):
+    """The pythonfmu SeaController runs m = h/Ts samples a step; the native one m = 1."""
+    sc = with_parameters("controller", Ts=0.0005)
+    for spec in sc["instances"].values():
+        spec["native"] = native
+    r = cli.invoke(app, ["validate", str(write(tmp_path, sc))])
+    assert r.exit_code == code, r.output
+    if native:
+        assert "must equal Ts = 0.0005 s" in r.output
+
+
+@pytest.mark.parametrize("source, culprit", [
+    ({"kind": "chirp", "amplitude": 0.001, "f0": 0.0, "f1": 1.0e6, "duration": 0.05},
+     "sources['controller.tau_ref'].f1: a chirp up to 1e+06 Hz is above the Nyquist frequency "
+     "500 Hz"),
+    ({"kind": "sum", "terms": [{"kind": "constant", "value": 0.0},
+                               {"kind": "sine", "amplitude": 0.001, "frequency": 600.0}]},
+     "sources['controller.tau_ref'].terms[1].frequency: a sine up to 600 Hz"),
+    ({"kind": "table", "points": [[0.0, 0.0], [1e-4, 0.01]]},
+     "table points 0.0001 s apart are closer than the step 0.001 s"),
+], ids=["chirp-to-1MHz", "sine-in-a-sum", "dense-table"])
+def test_content_above_nyquist_is_a_warning_not_an_error(cli, tmp_path, source, culprit):
+    path = write(tmp_path, merged(LOOP, sources={"controller.tau_ref": source}))
+    r = cli.invoke(app, ["validate", str(path)])
+    assert r.exit_code == 0, r.output
+    assert f"warning: {path}:" in r.output and culprit in r.output
+    r, out = run_cli(cli, path, tmp_path)
+    assert r.exit_code == 0 and culprit in r.output, r.output
+
+
+def test_the_paper_scenarios_have_no_warning(cli):
+    scenarios = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+    r = cli.invoke(app, ["validate", *map(str, scenarios)])
+    assert r.exit_code == 0, r.output
+    assert "warning" not in r.output

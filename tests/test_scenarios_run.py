@@ -101,13 +101,14 @@ def _sine_scenario(tmp_path, plant_params=None, extra_instances=None, connection
     return path
 
 
-def test_failing_fmu_exits_1_naming_it_and_writes_nothing(cli, tmp_path):
+def test_a_parameter_the_fmu_would_refuse_exits_2_before_running(cli, tmp_path):
+    """K_s = -1 is refused by the core's own check (what the FMU runs at initialisation)
+    before anything runs: exit 2 naming the instance, the parameter and its line."""
     path = _sine_scenario(tmp_path, {"K_s": -1.0})
     out = tmp_path / "res"
     r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.2", "--out", str(out)])
-    assert r.exit_code == 1, r.output
-    assert "instance 'plant'" in r.output and "variable 'K_s'" in r.output
-    assert "t = 0 s" in r.output
+    assert r.exit_code == 2, r.output
+    assert "instances.plant.parameters.K_s: plant (SeaPlant): K_s: must be > 0" in r.output
     assert "Traceback" not in r.output
     assert not out.exists()
     assert not list(tmp_path.glob(".res.tmp-*"))

@@ -220,9 +220,11 @@ def validate_command(
     """Check scenario files, and their variables against the FMUs, without running."""
     from sea_fmu.cosim.runner import validate_files
 
-    ok, problems = validate_files(scenarios)
+    ok, problems, warnings = validate_files(scenarios)
     for line in ok:
         typer.echo(line)
+    for line in warnings:
+        typer.echo(f"warning: {line}", err=True)
     for line in problems:
         typer.echo(line, err=True)
     if problems:

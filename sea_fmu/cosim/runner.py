@@ -64,8 +64,10 @@ from sea_fmu.cosim.scenario import (
     TrackingMetric,
     Variant,
     check_costs,
+    effective_parameters,
     load_scenario,
     recorded_refs,
+    scenario_warnings,
     split_ref,
     validate_against_fmus,
 )
@@ -127,6 +129,8 @@ class RunResult:
     out_dir: Path | None = None
     files: list[Path] = field(default_factory=list)
     units: dict[str, str] = field(default_factory=dict)
+    #: What is valid but probably not meant (:func:`~.scenario.scenario_warnings`).
+    warnings: list[str] = field(default_factory=list)
 
     def __getitem__(self, name: str) -> VariantResult:
         return self.variants[name]
@@ -157,39 +161,6 @@ class RunResult:
 def _jsonable(x: Any) -> Any:
     """metrics.json convention: non-finite figures become ``null``."""
     return jsonable(x, nonfinite=lambda v: None)
-
-
-def _start_value(v) -> Any:
-    """A ScalarVariable's start value as a Python value of its type."""
-    s = v.start
-    if s is None:
-        return None
-    try:
-        if v.type == "Real":
-            return float(s)
-        if v.type in ("Integer", "Enumeration"):
-            return int(s)
-        if v.type == "Boolean":
-            return s if isinstance(s, bool) else str(s).lower() in ("true", "1")
-    except (TypeError, ValueError):
-        return None
-    return s
-
-
-def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], variant: Variant,
-                         instance: str) -> dict[str, Any]:
-    """Every parameter of ``instance`` as this variant runs it.
-
-    FMU start values, overlaid with the instance's ``parameters``, overlaid with
-    the variant's overrides.
-    """
-    out = {name: _start_value(v) for name, v in infos[instance].variables.items()
-           if v.causality == "parameter"}
-    out.update(scenario.instances[instance].parameters)
-    for (inst, name), value in variant.overrides.items():
-        if inst == instance:
-            out[name] = value
-    return out
 
 
 def units_of(info: ModelInfo, name: str) -> str:
@@ -571,7 +542,7 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
     for n in next(iter(results.values())).data.dtype.names[1:]:
         inst, var = split_ref(n)
         units[n] = units_of(infos[inst], var)
-    res = RunResult(sc, results, None, [], units)
+    res = RunResult(sc, results, None, [], units, scenario_warnings(sc, infos))
     if write:
         _write_all(res, target, plots)
     return res
@@ -846,8 +817,8 @@ def summary_lines(res: RunResult) -> list[str]:
 
 
 def warning_lines(res: RunResult) -> list[str]:
-    """The FMUs' warnings of a run, each once."""
-    seen: list[str] = []
+    """The scenario's warnings and the FMUs' warnings of a run, each once."""
+    seen: list[str] = [f"warning: {w}" for w in res.warnings]
     for v in res.variants.values():
         for inst, label, msg in v.messages:
             line = f"{label.lower()}: {inst}: {msg}"
@@ -856,8 +827,13 @@ def warning_lines(res: RunResult) -> list[str]:
     return seen
 
 
-def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str]]:
+def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str], list[str]]:
     """Validate scenario files against their FMUs (the body of ``sea-fmu validate``).
+
+    Everything ``run`` checks before it starts is checked: the file, the
+    variables against the FMUs, the built-in FMUs' parameters in every run
+    (:func:`~sea_fmu.cosim.scenario.builtin_problems`) and the costs
+    (:func:`~sea_fmu.cosim.scenario.check_costs`).
 
     Returns
     -------
@@ -865,8 +841,11 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str]]:
         One ``ok`` line per valid file.
     problems : list of str
         Every problem of every invalid file.
+    warnings : list of str
+        What is valid but probably not meant
+        (:func:`~sea_fmu.cosim.scenario.scenario_warnings`).
     """
-    ok, problems = [], []
+    ok, problems, warnings = [], [], []
     for p in paths:
         try:
             sc = load_scenario(p)
@@ -875,8 +854,9 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str]]:
         except ScenarioError as exc:
             problems += exc.problems
             continue
+        warnings += scenario_warnings(sc, infos)
         runs = sc.expand_variants()
         ok.append(f"ok: {p}: {len(infos)} instance{'s' if len(infos) != 1 else ''}, "
                   f"{len(runs)} variant{'s' if len(runs) != 1 else ''}, "
                   f"{sc.time.n_steps} steps of {sc.time.step:g} s")
-    return ok, problems
+    return ok, problems, warnings

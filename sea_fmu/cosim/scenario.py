@@ -49,7 +49,13 @@ Variables a metric reads are recorded automatically.
 :func:`load_scenario` reports *every* problem it finds, each as
 ``file:line: path.to.field: message``, in one :class:`ScenarioError`;
 :func:`validate_against_fmus` then checks each variable against the FMUs'
-``modelDescription.xml``.
+``modelDescription.xml`` and, for sea-fmu's own FMUs, the parameters of every
+run with the core's own checks and the controller's step rule
+(:func:`builtin_problems`), so that ``validate`` refuses what ``run`` would.
+:func:`check_costs` bounds what the runs may cost and :func:`scenario_warnings`
+lists what is valid but probably not meant (sources above the Nyquist
+frequency of the step). Files, YAML, tables and grids are bounded by the
+limits of :mod:`sea_fmu.cosim.limits`, checked before anything is run.
 """
 
 from __future__ import annotations
@@ -97,7 +103,9 @@ from sea_fmu.cosim.limits import LimitError, check_fmu_file, time_grid
 
 __all__ = ["ScenarioError", "Scenario", "Variant", "ModelInfo", "BUILTIN_FMUS",
            "load_scenario", "parse_scenario", "validate_against_fmus", "split_ref",
-           "resolve_fmu", "model_info", "table_path", "recorded_refs", "check_costs"]
+           "resolve_fmu", "model_info", "table_path", "recorded_refs", "check_costs",
+           "effective_parameters", "builtin_problems", "check_builtin_parameters",
+           "scenario_warnings"]
 
 #: Names of the built-in FMUs (``fmu:`` values that are not paths).
 BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource")
@@ -1269,6 +1277,261 @@ def _unknown_var(info: ModelInfo, inst: str, var: str,
     return f"{inst} ({info.path.name}) has no variable {var!r}{hint}"
 
 
+def _start_value(v) -> Any:
+    """A ScalarVariable's start value as a Python value of its type."""
+    s = v.start
+    if s is None:
+        return None
+    try:
+        if v.type == "Real":
+            return float(s)
+        if v.type in ("Integer", "Enumeration"):
+            return int(s)
+        if v.type == "Boolean":
+            return s if isinstance(s, bool) else str(s).lower() in ("true", "1")
+    except (TypeError, ValueError):
+        return None
+    return s
+
+
+def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], variant: Variant,
+                         instance: str) -> dict[str, Any]:
+    """Every parameter of ``instance`` as this variant runs it.
+
+    FMU start values, overlaid with the instance's ``parameters``, overlaid with
+    the variant's overrides.
+    """
+    out = {name: _start_value(v) for name, v in infos[instance].variables.items()
+           if v.causality == "parameter"}
+    out.update(scenario.instances[instance].parameters)
+    for (inst, name), value in variant.overrides.items():
+        if inst == instance:
+            out[name] = value
+    return out
+
+
+#: Built-in models whose parameters :func:`builtin_problems` checks with the core.
+CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm")
+#: The SeaController FMU's step rule (``fmu_src/seafmu_controller.py``): a step is a
+#: whole number ``m`` of samples Ts, ``|h - m Ts| <= CONTROLLER_STEP_RTOL h``, ``1 <= m
+#: <= CONTROLLER_MAX_SAMPLES``; the native build takes ``m = 1`` only.
+CONTROLLER_STEP_RTOL = 1e-9
+CONTROLLER_MAX_SAMPLES = 100_000
+
+
+def builtin_model(info: ModelInfo) -> str | None:
+    """``SeaPlant``, ``SeaController`` or ``HumanArm`` if the FMU is a build of sea-fmu's."""
+    name = getattr(info.description, "modelName", None)
+    if name in CHECKED_MODELS and "sea_fmu_version" in info.variables:
+        return name
+    return None
+
+
+def _pick(target, values: dict[str, Any], skip: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The items of ``values`` that ``target`` (a dataclass or a function) takes."""
+    import dataclasses
+    import inspect
+
+    if dataclasses.is_dataclass(target):
+        names = [f.name for f in dataclasses.fields(target)]
+    else:
+        names = list(inspect.signature(target).parameters)
+    return {n: values[n] for n in names if n in values and n not in skip}
+
+
+def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
+    """Build the core objects a built-in FMU builds from ``values`` at initialisation.
+
+    The ranges are the core's own (:mod:`sea_fmu.core.params` and the plant,
+    controller and arm constructors), so ``validate`` refuses what the FMU would
+    refuse when it leaves initialisation mode.
+
+    Raises
+    ------
+    SeaFmuError, ValueError, ArithmeticError
+        What the core raises (a ``ParameterError`` names the field).
+    """
+    from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
+    from sea_fmu.core.human import HumanArmModel
+    from sea_fmu.core.params import MechanismParams, SeaParams
+    from sea_fmu.core.plant import SeaPlantModel
+
+    if model == "SeaPlant":
+        plant = SeaPlantModel(sea=SeaParams(**_pick(SeaParams, values)),
+                              mech=MechanismParams(**_pick(MechanismParams, values)),
+                              **_pick(SeaPlantModel.__init__, values, ("self", "sea", "mech")))
+        plant.reset(**_pick(plant.reset, values))
+    elif model == "SeaController":
+        SeaControllerModel(ControllerConfig.from_values(values))
+    elif model == "HumanArm":
+        HumanArmModel(**_pick(HumanArmModel, values))
+
+
+def _controller_step_problem(h: float, Ts: Any, native: bool) -> str | None:
+    """Why a SeaController with sample time ``Ts`` refuses steps of ``h``, or ``None``."""
+    if isinstance(Ts, bool) or not isinstance(Ts, int | float) or not Ts > 0:
+        return None  # reported by the parameter check
+    ratio = h / Ts
+    m = round(ratio) if ratio < CONTROLLER_MAX_SAMPLES + 0.5 else CONTROLLER_MAX_SAMPLES + 1
+    if native and not (m == 1 and abs(h - Ts) <= CONTROLLER_STEP_RTOL * h):
+        return (f"the native SeaController steps at its sample time only: time.step h = "
+                f"{h:g} s must equal Ts = {Ts:g} s")
+    if m > CONTROLLER_MAX_SAMPLES:
+        return (f"time.step h = {h:g} s is {ratio:.6g} samples of Ts = {Ts:g} s; a step may "
+                f"run at most {CONTROLLER_MAX_SAMPLES}")
+    if m < 1 or not abs(h - m * Ts) <= CONTROLLER_STEP_RTOL * h:
+        return (f"time.step h = {h:g} s is not a whole number of samples Ts = {Ts:g} s "
+                f"(h/Ts = {ratio:.12g}); the controller steps h = m Ts, m = 1, 2, ...")
+    return None
+
+
+def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, Any],
+                       h: float, native: bool) -> list[tuple[str, str]]:
+    """``(parameter or "", message)`` of every problem the core finds in ``values``.
+
+    The core stops at the first bad parameter; that one is then put back to its
+    default and the check repeated, so each bad parameter is named once.
+    """
+    values = dict(values)
+    out: list[tuple[str, str]] = []
+    for _ in range(len(values) + 1):
+        try:
+            check_builtin_parameters(model, values)
+        except (SeaFmuError, ValueError, ArithmeticError) as exc:
+            name = getattr(exc, "field", "")
+            out.append((name if name in values else "", str(exc) or type(exc).__name__))
+            if name in values and name in defaults and values[name] != defaults[name]:
+                values[name] = defaults[name]
+                continue
+            return out
+        break
+    if model == "SeaController":
+        msg = _controller_step_problem(h, values.get("Ts"), native)
+        if msg is not None:
+            out.append(("Ts", msg))
+    return out
+
+
+def _parameter_location(sc: Scenario, inst: str, name: str, variant: Variant) -> tuple:
+    """Where the value of ``inst.name`` in ``variant`` comes from in the file."""
+    ref = f"{inst}.{name}"
+    if name and (inst, name) in variant.overrides:
+        for i, sw in enumerate(sc.sweeps):
+            if sw.param == ref:
+                return ("sweeps", i, "values")
+        value = variant.overrides[(inst, name)]
+        for vn, over in sc.variants.items():
+            if ref in over and over[ref] == value:
+                return ("variants", vn, ref)
+    if name and name in sc.instances[inst].parameters:
+        return ("instances", inst, "parameters", name)
+    return ("instances", inst)
+
+
+def builtin_problems(sc: Scenario, infos: dict[str, ModelInfo]) -> list[str]:
+    """Check the parameters of every built-in instance, in every run, with the core.
+
+    For each run (variant and sweep value) and each instance of a sea-fmu model
+    (:func:`builtin_model`), its effective parameters (:func:`effective_parameters`)
+    go through :func:`check_builtin_parameters`, and a SeaController's ``Ts`` is
+    checked against the communication step. Identical parameter sets are
+    checked once; each problem is reported once, naming the runs that have it
+    (unless all do).
+    """
+    models = {n: builtin_model(infos[n]) for n in sc.instances if n in infos}
+    models = {n: m for n, m in models.items() if m is not None}
+    if not models:
+        return []
+    h = sc.time.step
+    found: dict[tuple[str, str, str], list[str]] = {}
+    checked: dict[tuple, list[tuple[str, str]]] = {}
+    for variant in sc.expand_variants():
+        for inst, model in models.items():
+            values = effective_parameters(sc, infos, variant, inst)
+            key = (inst, tuple(sorted((k, repr(v)) for k, v in values.items())))
+            if key not in checked:
+                defaults = {name: _start_value(v) for name, v in infos[inst].variables.items()
+                            if v.causality == "parameter"}
+                native = sc.instances[inst].native or "native" in str(
+                    getattr(infos[inst].description, "generationTool", ""))
+                checked[key] = _instance_problems(model, values, defaults, h, native)
+            for name, msg in checked[key]:
+                found.setdefault((inst, name, msg), []).append(variant)
+    out = []
+    n_runs = sc.n_runs
+    for (inst, name, msg), variants in found.items():
+        runs = [v.name for v in variants]
+        loc = _parameter_location(sc, inst, name, variants[0])
+        which = "" if len(runs) == n_runs else \
+            f" (in run{'s' if len(runs) > 1 else ''} {', '.join(runs[:5])}" \
+            f"{', ...' if len(runs) > 5 else ''})"
+        out.append(f"{sc.where(loc)}: {_fmt_loc(loc)}: {inst} ({models[inst]}): {msg}{which}")
+    return _by_line(out)
+
+
+def _source_frequencies(spec, path: tuple) -> list[tuple[tuple, str, float]]:
+    """``(location, what, highest frequency [Hz])`` of a source spec and its terms."""
+    if isinstance(spec, SineSpec):
+        return [(path + ("frequency",), "a sine", spec.frequency)]
+    if isinstance(spec, ChirpSpec):
+        key = "f1" if spec.f1 >= spec.f0 else "f0"
+        return [(path + (key,), "a chirp", max(spec.f0, spec.f1))]
+    if isinstance(spec, SumSpec):
+        return [x for i, t in enumerate(spec.terms)
+                for x in _source_frequencies(t, path + ("terms", i))]
+    return []
+
+
+def scenario_warnings(sc: Scenario, infos: dict[str, ModelInfo] | None = None) -> list[str]:
+    """What is valid but probably not meant: content above the Nyquist frequency.
+
+    The master samples every source on the communication grid, so a sine or
+    chirp above ``1 / (2 step)`` is aliased to a lower frequency; so is a
+    HumanArm's intended motion (evaluated at the communication points), and a
+    table with points closer than a step loses what lies between.
+
+    Returns
+    -------
+    list of str
+        ``file:line: path: message`` lines (empty if nothing is suspicious).
+    """
+    h = sc.time.step
+    nyquist = 0.5 / h
+    out: list[str] = []
+
+    def warn(loc, msg):
+        out.append(f"{sc.where(loc)}: {_fmt_loc(loc)}: {msg}")
+
+    for ref, spec in sc.sources.items():
+        for loc, what, f in _source_frequencies(spec, ("sources", ref)):
+            if f > nyquist:
+                warn(loc, f"{what} up to {f:g} Hz is above the Nyquist frequency {nyquist:g} Hz "
+                          f"of the step {h:g} s: it is sampled as an alias of a lower "
+                          f"frequency")
+        if isinstance(spec, TableSpec):
+            try:
+                times = spec.build(sc.base_dir).time
+            except (SourceError, OSError):
+                continue  # a problem, reported by the validation
+            dt = float(min(times[1:] - times[:-1])) if times.size > 1 else 0.0
+            if 0 < dt < h:
+                warn(("sources", ref, "points" if spec.points is not None else "file"),
+                     f"table points {dt:g} s apart are closer than the step {h:g} s: the "
+                     f"master samples the table every step, what lies between is lost")
+    for inst in sc.instances:
+        if infos is None or inst not in infos or builtin_model(infos[inst]) != "HumanArm":
+            continue
+        for variant in sc.expand_variants():
+            f = effective_parameters(sc, infos, variant, inst).get("frequency")
+            if isinstance(f, int | float) and f > nyquist:
+                loc = ("instances", inst, "parameters", "frequency")
+                warn(loc if "frequency" in sc.instances[inst].parameters else
+                     ("instances", inst), f"the intended motion at {f:g} Hz is above the "
+                     f"Nyquist frequency {nyquist:g} Hz of the step {h:g} s")
+                break
+    return _by_line(out)
+
+
 def recorded_refs(sc: Scenario, infos: dict[str, ModelInfo]) -> list[tuple[str, str]]:
     """The ``(instance, variable)`` columns a run records: ``record`` (default: every
     output of every instance), then the variables the metrics read."""
@@ -1429,6 +1692,8 @@ def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, M
                     add(("metrics", i, key), f"{ref} is {v.type}; metrics need Real signals")
         if isinstance(m, StiffnessMetric) and isinstance(m.target, str):
             var_of(("metrics", i, "target"), m.target, ("parameter",))
+    if not out:
+        out += builtin_problems(sc, infos)
     if out:
         raise ScenarioError(out)
     return infos
