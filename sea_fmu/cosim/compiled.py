@@ -253,8 +253,9 @@ def _library():
             lib.cloop_log_entry.argtypes = [c_void_p, c_longlong, POINTER(c_int),
                                             POINTER(c_int), POINTER(c_char_p),
                                             POINTER(c_char_p)]
-            lib.cloop_free.restype = None
-            lib.cloop_free.argtypes = [c_void_p]
+            for name in ("cloop_shutdown", "cloop_free"):
+                getattr(lib, name).restype = None
+                getattr(lib, name).argtypes = [c_void_p]
             _LIB = lib
         return _LIB
 
@@ -374,7 +375,7 @@ def compiled_plan(master: Master) -> CompiledPlan:
     from fmpy import platform as fmpy_platform
     from fmpy import sharedLibraryExtension
 
-    reasons = []
+    reasons = [] if master.instances else ["the run has no instances"]
     read = []
     for inst in master.instances:
         cfg = inst.cfg
@@ -764,6 +765,7 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
             if lib.cloop_finish(run, byref(err)) != _OK:
                 _raise(plan, err)
         finally:
+            lib.cloop_shutdown(run)  # first: what the FMUs log while terminating is kept
             if log is not None:
                 _collect_log(lib, run, plan, log)
             lib.cloop_free(run)

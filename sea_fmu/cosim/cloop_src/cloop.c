@@ -1088,12 +1088,12 @@ int cloop_log_entry(const cl_run *r, long long k, int *inst, int *status, const 
     return 1;
 }
 
-/* Terminate (if initialised and not failed) and free every instance, close the
- * libraries, release the run. Safe at any stage; never fails. */
-void cloop_free(cl_run *r)
+/* Terminate (if initialised and not failed) and free every instance (Master._shutdown:
+ * one that returned fmi2Fatal is not called again) and close the libraries. What the
+ * FMUs log meanwhile is kept. Safe at any stage and more than once; never fails. */
+void cloop_shutdown(cl_run *r)
 {
     int i;
-    long long k;
     if (r == NULL) {
         return;
     }
@@ -1107,13 +1107,30 @@ void cloop_free(cl_run *r)
         }
         q->comp = NULL;
         q->instantiated = q->initialized = 0;
-        free(q->xi_buf);
-        free(q->xb_buf);
     }
     for (i = 0; i < r->n_libs; i++) {
         if (r->libs[i].handle != NULL) {
             dlclose(r->libs[i].handle);
+            r->libs[i].handle = NULL;
         }
+    }
+    if (r->stage != STAGE_FAILED) {
+        r->stage = STAGE_DONE;
+    }
+}
+
+/* cloop_shutdown, then release the run and its log. */
+void cloop_free(cl_run *r)
+{
+    int i;
+    long long k;
+    if (r == NULL) {
+        return;
+    }
+    cloop_shutdown(r);
+    for (i = 0; i < r->plan.n_inst; i++) {
+        free(r->inst[i].xi_buf);
+        free(r->inst[i].xb_buf);
     }
     for (k = 0; k < r->n_log; k++) {
         free(r->log[k].category);
