@@ -492,8 +492,9 @@ def test_serialised_state_of_another_model_is_rejected(native):
     with pytest.raises(FMICallException):
         ctrl.fmu.deSerializeFMUstate(blob)
     assert "not a serialised state" in ctrl.messages[-1][1]
+    assert "made by another model or build" in ctrl.messages[-1][1]
     plant.free()
-    ctrl.free()
+    ctrl.fmu.freeInstance()  # in the error state: fmi2Terminate is not allowed
 
 
 def test_two_instances_are_independent(native):
@@ -622,22 +623,30 @@ def test_nan_input_is_an_error_naming_the_variable(native, model, name):
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.0, H)
     assert f"input {name} must be finite" in _errors(s)[-1]
-    s.free()
+    s.fmu.freeInstance()
 
 
 def test_wrong_communication_point_and_step_size_are_rejected(native):
+    """A refused doStep puts the instance in the error state; a saved state resumes it."""
     ctrl = Slave(native["SeaController"])
-    with pytest.raises(FMICallException):
-        ctrl.fmu.doStep(0.0, 2e-3)
-    assert "communication step size 0.002 s is not the sample time Ts = 0.001 s" \
-        in _errors(ctrl)[-1]
     ctrl.fmu.doStep(0.0, H)
+    saved = ctrl.fmu.getFMUstate()
+    with pytest.raises(FMICallException):
+        ctrl.fmu.doStep(0.001, 1.5e-3)
+    assert "communication step size 0.0015 s is not a whole number of samples " \
+           "Ts = 0.001 s (h/Ts = 1.5" in _errors(ctrl)[-1]
+    with pytest.raises(FMICallException):
+        ctrl.fmu.doStep(0.001, H)
+    assert "must not be called in the error state, which the instance entered after: " \
+           "communication step size 0.0015 s" in _errors(ctrl)[-1]
+    ctrl.fmu.setFMUstate(saved)          # FMI 2.0: restart from a state saved before
+    ctrl.fmu.doStep(0.001, H)
     with pytest.raises(FMICallException):
         ctrl.fmu.doStep(0.005, H)
-    assert "currentCommunicationPoint = 0.005 s, but the FMU is at t = 0.001 s" \
+    assert "currentCommunicationPoint = 0.005 s, but the FMU is at t = 0.002 s" \
         in _errors(ctrl)[-1]
-    ctrl.fmu.doStep(0.001, H)  # still usable after a rejected step
-    ctrl.free()
+    ctrl.fmu.freeFMUstate(saved)
+    ctrl.fmu.freeInstance()
     plant = Slave(native["SeaPlant"])
     for k in range(3):        # variable step sizes: t = t_base + n h
         plant.fmu.doStep(k * 1e-3, 1e-3)
@@ -646,18 +655,17 @@ def test_wrong_communication_point_and_step_size_are_rejected(native):
     with pytest.raises(FMICallException):
         plant.fmu.doStep(7e-3, 1e-3)
     assert "but the FMU is at t = 0.008 s" in _errors(plant)[-1]
-    plant.free()
+    plant.fmu.freeInstance()
 
 
-def test_fixed_parameter_cannot_change_after_initialisation(native):
+@pytest.mark.parametrize("name, message", [("K_s", "K_s is a fixed parameter"),
+                                           ("tau_L", "tau_L is an output and cannot be set")])
+def test_fixed_parameter_cannot_change_after_initialisation(native, name, message):
     s = Slave(native["SeaPlant"])
     with pytest.raises(FMICallException):
-        s.fmu.setReal([s.vr["K_s"]], [0.05])
-    assert "K_s is a fixed parameter" in _errors(s)[-1]
-    with pytest.raises(FMICallException):
-        s.fmu.setReal([s.vr["tau_L"]], [1.0])
-    assert "tau_L is an output and cannot be set" in _errors(s)[-1]
-    s.free()
+        s.fmu.setReal([s.vr[name]], [0.05])
+    assert message in _errors(s)[-1]
+    s.fmu.freeInstance()
 
 
 def test_wrong_guid_is_refused(native):

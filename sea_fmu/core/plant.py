@@ -159,23 +159,25 @@ class SubstepLimit:
     def describe(self) -> str:
         """One line naming the limit, the mode and the margin (used in error messages)."""
         lam = self.eigenvalue
+        mode = f"{lam.real:.4g} +/- {abs(lam.imag):.4g}j" if lam.imag else f"{lam.real:.4g}"
         return (f"the RK4 substep limit is {self.max_substep:.4g} s: the fastest mode, "
-                f"lambda = {lam.real:.4g}{lam.imag:+.4g}j 1/s with {self.springs} "
+                f"lambda = {mode} 1/s with {self.springs} "
                 f"(tangent stiffness {self.stiffness:.4g} N.m/rad), needs "
                 f"|lambda dt| <= {RK4_RADIUS:g} / {RK4_MARGIN:g} (RK4 stability, margin "
                 f"{RK4_MARGIN:g})")
 
 
-#: Spring states of the pair: (description, per-spring stiffnesses in units of (k, k_stop)).
+#: Spring states of the pair: (description, number of taut springs, number at the stop).
 #: Both springs at their end stops at once needs a pretension beyond the travel (refused by
 #: MechanismParams); both cables slack needs no pretension. Every other pair is listed,
-#: whether or not the geometry reaches it (conservative).
+#: whether or not the geometry reaches it (conservative). Of modes within 1e-9 of each
+#: other the first listed is reported.
 _SPRING_STATES = (
-    ("both cables slack", (0, 0)),
-    ("one cable slack", (1, 0)),
     ("both springs taut", (2, 0)),
+    ("one cable slack", (1, 0)),
     ("one spring at its end stop, the other cable slack", (1, 1)),
     ("one spring at its end stop, the other taut", (2, 1)),
+    ("both cables slack", (0, 0)),
 )
 
 
@@ -263,9 +265,12 @@ def substep_limit(sea: SeaParams, mech: MechanismParams, load_mode: LoadMode | i
             return SubstepLimit(0.0, complex(math.inf), name, K)
         i = int(np.argmax(np.abs(roots)))
         mag = float(abs(roots[i]))
-        if mag > top:
+        if mag > top * (1.0 + 1e-9):
             top = mag
-            worst = SubstepLimit(RK4_RADIUS / (RK4_MARGIN * mag), complex(roots[i]), name, K)
+            lam = complex(roots[i])
+            if abs(lam.imag) <= 1e-12 * mag:  # a real root, up to rounding
+                lam = complex(lam.real, 0.0)
+            worst = SubstepLimit(RK4_RADIUS / (RK4_MARGIN * mag), lam, name, K)
     return worst
 
 

@@ -50,10 +50,25 @@ Differences from the pythonfmu FMUs
   to about 1e-13).
 * Rejections follow FMI 2.0: a bad parameter, a changed build-time parameter, a
   non-finite input (named), a ``doStep`` at the wrong communication point or
-  (controller) of a size other than ``Ts`` (both values named) return
-  ``fmi2Error`` and are logged through the FMI logger; setting a fixed
-  parameter after initialisation returns ``fmi2Error``. (The pythonfmu FMUs
-  return ``fmi2Discard`` or ignore, a limitation of the pythonfmu wrapper.)
+  (controller) of a size that is not a whole number of samples ``Ts`` (both
+  values named), a step that would make a state or output non-finite, a call
+  not allowed in the current state of the FMI 2.0 state machine, a NULL
+  argument, an unknown value reference, a fixed parameter set after
+  initialisation, an FMU state that is not one of the instance's own live states
+  or a serialised state that is not this binary's: each returns ``fmi2Error``
+  with a logged reason, and the instance enters the error state (then
+  ``fmi2Reset``, ``fmi2SetFMUstate`` of a state saved earlier, the getters and
+  ``fmi2FreeInstance`` are allowed). (The pythonfmu FMUs return ``fmi2Discard``
+  or ignore, a limitation of the pythonfmu wrapper.)
+
+Multi-rate controller
+---------------------
+The native SeaController accepts a communication step ``h = m Ts`` for any whole
+``m >= 1`` (``|h/Ts - m| <= 1e-9 m``, ``m <= 100000``), and ``h`` may change from
+step to step (``canHandleVariableCommunicationStepSize="true"``): ``doStep(t, m Ts)``
+runs the ``m`` samples at ``t + k Ts`` (``k = 0 .. m-1``) with the inputs held over
+the step and publishes the last sample's outputs. Any other ``h`` is refused with
+a message naming ``h`` and ``Ts``. The pythonfmu SeaController follows the same rule.
 
 The default output folder is ``<cache root>/<version>/native`` beside the
 pythonfmu FMUs' ``fmus`` folder (:func:`sea_fmu.fmu.build.default_cache_dir`), with a
@@ -72,7 +87,7 @@ import subprocess
 import sys
 import tempfile
 import uuid
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.etree import ElementTree as ET
@@ -116,7 +131,10 @@ MAX_ORDER = 8
 _STAMP_FORMAT = b"sea-fmu-native/1"
 _FIXED_NOTE = ("; fixed at build time in the native FMU (rebuild with "
                "sea-fmu build --native --set {name}=...)")
-_VARIABLE_STEP = {"SeaPlant": True, "SeaController": False, "HumanArm": True}
+_VARIABLE_STEP = {"SeaPlant": True, "SeaController": True, "HumanArm": True}
+_MULTI_RATE_RULE = ("; every communication step must be a whole number m >= 1 of samples Ts "
+                    "(h/Ts integral to 1e-9, m <= 100000): doStep runs the m samples with the "
+                    "inputs held and outputs the last sample's omega_d and tau_d")
 
 
 class NativeBuildError(BuildError):
@@ -461,7 +479,8 @@ def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
     desc, (stop, step) = interface.MODEL_INFO[name]
     if name == "SeaController":
         step = float(fixed["Ts"])
-        desc = desc.replace("synthesised at initialisation", "synthesised at build time")
+        desc = desc.replace("synthesised at initialisation",
+                            "synthesised at build time") + _MULTI_RATE_RULE
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": name, "guid": guid,
         "description": f"{desc}. Native C implementation, no Python needed",
@@ -545,9 +564,13 @@ def _compiler() -> list[str]:
     return cc
 
 
-def compile_command(source_dir: Path, sources: Iterable[str], output: Path) -> list[str]:
-    """The compiler call that builds ``output`` from ``sources`` in ``source_dir``."""
-    return [*_compiler(), *CFLAGS, "-I", str(source_dir),
+def compile_command(source_dir: Path, sources: Iterable[str], output: Path,
+                    extra_cflags: Sequence[str] = ()) -> list[str]:
+    """The compiler call that builds ``output`` from ``sources`` in ``source_dir``.
+
+    ``extra_cflags`` come after :data:`CFLAGS` (e.g. ``-fsanitize=address,undefined``).
+    """
+    return [*_compiler(), *CFLAGS, *extra_cflags, "-I", str(source_dir),
             *(str(source_dir / s) for s in sources), "-o", str(output), *LIBS]
 
 
@@ -584,7 +607,8 @@ def _digest(parts: Iterable[bytes]) -> str:
 
 
 def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
-               design_c: str | None, compiler_id: str, force: bool) -> Path:
+               design_c: str | None, compiler_id: str, force: bool,
+               extra_cflags: Sequence[str] = ()) -> Path:
     fixed = fixed if name == "SeaController" else {}
     spec = _files(name, fixed, design_c)
     files, compiled = spec["files"], spec["compiled"]
@@ -593,7 +617,8 @@ def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
     content = _digest([name.encode(), sea_fmu.__version__.encode(),
                        *(k.encode() + b"\0" + v for k, v in sorted(as_bytes.items()))])
     guid = "{" + str(uuid.UUID(content[:32])) + "}"
-    stamp = _digest([content.encode(), compiler_id.encode(), " ".join(CFLAGS + LIBS).encode()])
+    stamp = _digest([content.encode(), compiler_id.encode(),
+                     " ".join((*CFLAGS, *extra_cflags, *LIBS)).encode()])
     target, stamp_file = out / f"{name}.fmu", out / f"{name}.stamp"
     try:
         if (not force and target.is_file()
@@ -609,7 +634,7 @@ def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
         for rel, data in as_bytes.items():
             (src_dir / rel).write_bytes(data)
         lib = Path(tmp) / f"{name}{suffix}"
-        cmd = compile_command(src_dir, compiled, lib)
+        cmd = compile_command(src_dir, compiled, lib, extra_cflags)
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         except (OSError, subprocess.SubprocessError) as exc:
@@ -643,7 +668,8 @@ def native_cache_dir(settings: Mapping[str, object] | None = None) -> Path:
 def build_native_fmus(out_dir: Path | str | None = None,
                       names: Iterable[str] | None = ("SeaPlant", "SeaController", "HumanArm"),
                       force: bool = False,
-                      settings: Mapping[str, object] | None = None) -> dict[str, Path]:
+                      settings: Mapping[str, object] | None = None,
+                      extra_cflags: Sequence[str] = ()) -> dict[str, Path]:
     """Build the native FMUs, reusing those that are up to date.
 
     Parameters
@@ -657,6 +683,10 @@ def build_native_fmus(out_dir: Path | str | None = None,
     settings : mapping, optional
         Build-time SeaController parameters, ``name -> value`` for names in
         :data:`BUILD_FIXED` (default: the interface defaults, paper Table 1).
+    extra_cflags : sequence of str
+        Compiler flags added after :data:`CFLAGS`, for instance
+        ``("-fsanitize=address,undefined", "-fno-omit-frame-pointer")`` (part of the
+        stamp; the default folder gets a ``cflags-<hash>`` subfolder).
 
     Returns
     -------
@@ -683,7 +713,14 @@ def build_native_fmus(out_dir: Path | str | None = None,
         raise NativeBuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
                                f"known: {', '.join(NATIVE_MODELS)}")
     fixed = resolve_settings(settings)
-    out = Path(out_dir).expanduser() if out_dir is not None else native_cache_dir(settings)
+    extra_cflags = tuple(str(f) for f in extra_cflags)
+    if out_dir is not None:
+        out = Path(out_dir).expanduser()
+    else:
+        out = native_cache_dir(settings)
+        if extra_cflags:
+            key = hashlib.sha256("\0".join(extra_cflags).encode()).hexdigest()[:12]
+            out = out / f"cflags-{key}"
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -693,7 +730,8 @@ def build_native_fmus(out_dir: Path | str | None = None,
     design_c = _design_c(controller_design(fixed)) if "SeaController" in wanted else None
     # one compiler process per FMU, run side by side
     with ThreadPoolExecutor(max_workers=len(wanted) or 1) as pool:
-        jobs = {name: pool.submit(_build_one, name, out, fixed, design_c, compiler_id, force)
+        jobs = {name: pool.submit(_build_one, name, out, fixed, design_c, compiler_id, force,
+                                  extra_cflags)
                 for name in wanted}
     paths = {}
     for name, job in jobs.items():

@@ -7,15 +7,14 @@
  * next doStep rejects that input and names it).
  */
 #include <math.h>
+#include <stdio.h>
 
 #include "fmi2_cs.h"
 
-#define V(name) (comp->s.value[VR_##name])
+#define V(name) (s->value[VR_##name])
 
-fmi2Status model_initialize(ModelInstance *comp)
+static void read_params(const InstanceState *s, HumanArm *arm)
 {
-    HumanArm *arm = &comp->s.model;
-    char msg[1024];
     arm->K_h = V(K_h);
     arm->B_h = V(B_h);
     arm->amplitude = V(amplitude);
@@ -24,16 +23,22 @@ fmi2Status model_initialize(ModelInstance *comp)
     arm->pulse_time = V(pulse_time);
     arm->pulse_amplitude = V(pulse_amplitude);
     arm->pulse_duration = V(pulse_duration);
-    if (!human_arm_check(arm, msg, sizeof msg)) {
+}
+
+fmi2Status model_initialize(ModelInstance *comp)
+{
+    InstanceState *s = &comp->s;
+    char msg[1024];
+    read_params(s, &s->model);
+    if (!human_arm_check(&s->model, msg, sizeof msg)) {
         log_message(comp, fmi2Error, "bad parameter: %s", msg);
         return fmi2Error;
     }
     return fmi2OK;
 }
 
-double model_fixed_step(const ModelInstance *comp)
+double model_sample_time(void)
 {
-    (void)comp;
     return 0.0;
 }
 
@@ -47,7 +52,21 @@ fmi2Status model_do_step(ModelInstance *comp, double t, double h)
 
 void model_refresh(ModelInstance *comp)
 {
+    InstanceState *s = &comp->s;
     if (isfinite(V(phi_L)) && isfinite(V(omega_L))) {
-        V(tau_h) = human_arm_torque(&comp->s.model, instance_time(comp), V(phi_L), V(omega_L));
+        V(tau_h) = human_arm_torque(&s->model, instance_time(comp), V(phi_L), V(omega_L));
     }
+}
+
+int model_check_state(InstanceState *s, char *msg, size_t size)
+{
+    read_params(s, &s->model);
+    if (!human_arm_check(&s->model, msg, size)) {
+        return 0;
+    }
+    if (!isfinite(V(tau_h))) {
+        snprintf(msg, size, "tau_h is not finite");
+        return 0;
+    }
+    return 1;
 }

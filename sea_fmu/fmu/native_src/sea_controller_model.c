@@ -19,6 +19,11 @@
  * The inverse compensator is affine in I_d, C_L = A(s) + I_d B(s) with one
  * denominator, so its discrete B and D are B_A + I_d B_B and D_A + I_d D_B:
  * I_d stays changeable at run time although the blocks were made at build time.
+ *
+ * Inputs out of range (as in controller.py): a sample is refused, the state kept,
+ * when the command it asks for before saturation is not finite or exceeds
+ * SC_COMMAND_LIMIT_RATIO omega_max, at this sample or (when the inputs' magnitudes
+ * sum to more than SC_FAST_INPUTS) at the next sample with the inputs held.
  */
 #include <math.h>
 #include <stdio.h>
@@ -139,8 +144,9 @@ static double siso_step(SisoBlock *b, double u)
     return y;
 }
 
-/* The torque loop: returns sat(u) and advances its state. */
-static double torque_step(SeaController *ctl, double r, double y)
+/* The torque loop: returns sat(u), the command before saturation in *unsat, and
+ * advances its state. */
+static double torque_step(SeaController *ctl, double r, double y, double *unsat)
 {
     const DiscreteSS *t = &ctl->torque;
     double *x = ctl->x_torque;
@@ -153,11 +159,14 @@ static double torque_step(SeaController *ctl, double r, double y)
     u = v / (1.0 - du);
     if (u > lim) {
         us = lim;
+        u = v + du * lim;
     } else if (u < -lim) {
         us = -lim;
+        u = v - du * lim;
     } else {
         us = u;
     }
+    *unsat = u;
     in[0] = r;
     in[1] = y;
     in[2] = us;
@@ -172,12 +181,13 @@ static double torque_step(SeaController *ctl, double r, double y)
     return us;
 }
 
-double sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref,
-                           double tau_meas, double phi_L_meas)
+/* One sample; returns the command before saturation. */
+static double sample(SeaController *ctl, double tau_ref, double phi_L_ref, double tau_meas,
+                     double phi_L_meas)
 {
     const ControllerSettings *c = &ctl->c;
     double omega_L = siso_step(&ctl->velocity, phi_L_meas);
-    double comp, r;
+    double comp, r, u;
     if (c->mode == MODE_IMPEDANCE) {
         ctl->tau_d = c->I_d * (phi_L_ref - phi_L_meas) - c->B_d * omega_L;
     } else {
@@ -185,6 +195,114 @@ double sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref,
     }
     comp = siso_step(&ctl->compensator, phi_L_meas);
     r = c->compensator ? ctl->tau_d - comp : ctl->tau_d;
-    ctl->omega_d = torque_step(ctl, r, tau_meas);
-    return ctl->omega_d;
+    ctl->omega_d = torque_step(ctl, r, tau_meas, &u);
+    return u;
+}
+
+/* The state of the running controller (what a refused sample restores). */
+typedef struct {
+    double x_torque[SC_MAX_ORDER], x_comp[SC_MAX_ORDER], x_vel[SC_MAX_ORDER];
+    double omega_d, tau_d;
+} ControllerSnapshot;
+
+static void snapshot(const SeaController *ctl, ControllerSnapshot *snap)
+{
+    memcpy(snap->x_torque, ctl->x_torque, sizeof snap->x_torque);
+    memcpy(snap->x_comp, ctl->compensator.x, sizeof snap->x_comp);
+    memcpy(snap->x_vel, ctl->velocity.x, sizeof snap->x_vel);
+    snap->omega_d = ctl->omega_d;
+    snap->tau_d = ctl->tau_d;
+}
+
+static void restore(SeaController *ctl, const ControllerSnapshot *snap)
+{
+    memcpy(ctl->x_torque, snap->x_torque, sizeof snap->x_torque);
+    memcpy(ctl->compensator.x, snap->x_comp, sizeof snap->x_comp);
+    memcpy(ctl->velocity.x, snap->x_vel, sizeof snap->x_vel);
+    ctl->omega_d = snap->omega_d;
+    ctl->tau_d = snap->tau_d;
+}
+
+static void format_g(char *buf, size_t size, double x)
+{
+    if (isnan(x)) {
+        snprintf(buf, size, "nan");
+    } else {
+        snprintf(buf, size, "%g", x);
+    }
+}
+
+int sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref, double tau_meas,
+                        double phi_L_meas, char *msg, size_t size)
+{
+    static const char *names[4] = {"tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas"};
+    double in[4], lim = SC_COMMAND_LIMIT_RATIO * ctl->c.omega_max, u, magnitude = 0.0;
+    const char *where = "at this sample";
+    char a[40], b[40];
+    ControllerSnapshot before;
+    int i, worst = 0;
+    in[0] = tau_ref;
+    in[1] = phi_L_ref;
+    in[2] = tau_meas;
+    in[3] = phi_L_meas;
+    for (i = 0; i < 4; i++) {
+        if (!isfinite(in[i])) {
+            snprintf(msg, size, "%s: input must be finite, got %s", names[i],
+                     isnan(in[i]) ? "nan" : "inf");
+            return 0;
+        }
+        magnitude += fabs(in[i]);
+        if (fabs(in[i]) > fabs(in[worst])) {
+            worst = i;
+        }
+    }
+    snapshot(ctl, &before);
+    u = sample(ctl, tau_ref, phi_L_ref, tau_meas, phi_L_meas);
+    if (magnitude <= SC_FAST_INPUTS) {
+        if (-lim <= u && u <= lim) {
+            return 1;
+        }
+        restore(ctl, &before);
+        format_g(a, sizeof a, u);
+        snprintf(msg, size, "state: the controller state asks for a command of %s rad/s, "
+                 "beyond %g x omega_max = %g rad/s, with inputs of normal size: the state was "
+                 "out of range before this sample", a, SC_COMMAND_LIMIT_RATIO, lim);
+        return 0;
+    }
+    if (-lim <= u && u <= lim) {
+        SeaController trial = *ctl;
+        u = sample(&trial, tau_ref, phi_L_ref, tau_meas, phi_L_meas);
+        where = "at the next sample with the inputs held (through the controller state)";
+        if (-lim <= u && u <= lim) {
+            return 1;
+        }
+    }
+    restore(ctl, &before);
+    format_g(a, sizeof a, in[worst]);
+    format_g(b, sizeof b, u);
+    snprintf(msg, size, "%s: input %s asks for a command of %s rad/s %s, beyond %g x "
+             "omega_max = %g rad/s; the sample is refused and the controller state is "
+             "unchanged", names[worst], a, b, where, SC_COMMAND_LIMIT_RATIO, lim);
+    return 0;
+}
+
+int sea_controller_restore(SeaController *ctl, const ControllerSettings *c,
+                           const ControllerDesign *d, char *msg, size_t size)
+{
+    ControllerSnapshot snap;
+    int i;
+    snapshot(ctl, &snap);
+    sea_controller_reset(ctl, c, d);   /* the blocks, from the design and the settings */
+    restore(ctl, &snap);
+    for (i = 0; i < SC_MAX_ORDER; i++) {
+        if (!isfinite(snap.x_torque[i]) || !isfinite(snap.x_comp[i]) || !isfinite(snap.x_vel[i])) {
+            snprintf(msg, size, "a controller state is not finite");
+            return 0;
+        }
+    }
+    if (!isfinite(snap.omega_d) || !isfinite(snap.tau_d)) {
+        snprintf(msg, size, "the controller's outputs are not finite");
+        return 0;
+    }
+    return 1;
 }

@@ -75,6 +75,13 @@ typedef struct {
     double tau_d;    /* desired torque of the last sample [N.m] */
 } SeaController;
 
+/* A sample whose command before saturation exceeds this multiple of omega_max is
+ * refused (COMMAND_LIMIT_RATIO of sea_fmu/core/controller.py). */
+#define SC_COMMAND_LIMIT_RATIO 1e6
+/* Below this sum of the inputs' magnitudes only this sample's command is checked
+ * (_FAST_INPUTS of controller.py); above it, also the next sample's with the inputs held. */
+#define SC_FAST_INPUTS 1e3
+
 /* Check the settings against the design; on problems write them to msg and return 0. */
 int sea_controller_check(const ControllerSettings *c, const ControllerDesign *d, char *msg,
                          size_t size);
@@ -83,8 +90,16 @@ int sea_controller_check(const ControllerSettings *c, const ControllerDesign *d,
 void sea_controller_reset(SeaController *ctl, const ControllerSettings *c,
                           const ControllerDesign *d);
 
-/* One sample with the inputs at the sample instant; returns omega_d [rad/s]. */
-double sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref,
-                           double tau_meas, double phi_L_meas);
+/* A controller restored from a saved state, with the (checked) settings c: rebuild
+ * the blocks from the design keeping their states. Returns 0 (msg written) if the
+ * state is not finite. */
+int sea_controller_restore(SeaController *ctl, const ControllerSettings *c,
+                           const ControllerDesign *d, char *msg, size_t size);
+
+/* One sample with the inputs at the sample instant (omega_d in ctl->omega_d). Returns
+ * 0 (msg written, the controller as it was) if the command it asks for is not finite
+ * or beyond SC_COMMAND_LIMIT_RATIO omega_max (see controller.py). */
+int sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref, double tau_meas,
+                        double phi_L_meas, char *msg, size_t size);
 
 #endif /* SEA_CONTROLLER_MODEL_H */

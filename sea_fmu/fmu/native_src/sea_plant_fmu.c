@@ -1,20 +1,22 @@
 /*
  * sea_plant_fmu.c - SeaPlant glue: FMI variables <-> sea_plant_model.c.
  *
- * No physics and no FMI calls: the four hooks of fmi2_cs.h read the
- * parameters and inputs from the value table and write the outputs back.
- * After doStep(t, h) the outputs are the plant's at t + h; the inputs are
- * held over [t, t + h]. Any communication step size is accepted.
+ * No physics and no FMI calls: the hooks of fmi2_cs.h read the parameters and
+ * inputs from the value table and write the outputs back. After doStep(t, h)
+ * the outputs are the plant's at t + h; the inputs are held over [t, t + h].
+ * Any communication step size is accepted, up to SEA_PLANT_MAX_SUBSTEPS
+ * substeps of max_substep; a step that would make a state or output
+ * non-finite fails (fmi2Error, logged) with the plant as it was.
  */
 #include <math.h>
 
 #include "fmi2_cs.h"
 
-#define V(name) (comp->s.value[VR_##name])
+#define V(name) (s->value[VR_##name])
 
-static void publish(ModelInstance *comp)
+static void publish(InstanceState *s)
 {
-    const SeaPlant *plant = &comp->s.model;
+    const SeaPlant *plant = &s->model;
     V(tau_L) = plant->tau_L;
     V(tau_L_meas) = plant->tau_L_meas;
     V(phi_A) = plant->phi_A;
@@ -26,28 +28,34 @@ static void publish(ModelInstance *comp)
     V(at_stop) = (double)plant->at_stop;
 }
 
+static void read_params(const InstanceState *s, SeaPlantParams *p)
+{
+    p->J_A = V(J_A);
+    p->b_f = V(b_f);
+    p->K_s = V(K_s);
+    p->K_pv = V(K_pv);
+    p->K_iv = V(K_iv);
+    p->omega_max = V(omega_max);
+    p->r_winch = V(r_winch);
+    p->load_mode = (int)V(load_mode);
+    p->J_L = V(J_L);
+    p->b_L = V(b_L);
+    p->spring_free_length = V(spring_free_length);
+    p->spring_max_length = V(spring_max_length);
+    p->spring_pretension = V(spring_pretension);
+    p->stop_stiffness_ratio = V(stop_stiffness_ratio);
+    p->encoder_resolution = V(encoder_resolution);
+    p->noise_variance = V(noise_variance);
+    p->seed = V(seed);
+    p->max_substep = V(max_substep);
+}
+
 fmi2Status model_initialize(ModelInstance *comp)
 {
+    InstanceState *s = &comp->s;
     SeaPlantParams p;
     char msg[1024];
-    p.J_A = V(J_A);
-    p.b_f = V(b_f);
-    p.K_s = V(K_s);
-    p.K_pv = V(K_pv);
-    p.K_iv = V(K_iv);
-    p.omega_max = V(omega_max);
-    p.r_winch = V(r_winch);
-    p.load_mode = (int)V(load_mode);
-    p.J_L = V(J_L);
-    p.b_L = V(b_L);
-    p.spring_free_length = V(spring_free_length);
-    p.spring_max_length = V(spring_max_length);
-    p.spring_pretension = V(spring_pretension);
-    p.stop_stiffness_ratio = V(stop_stiffness_ratio);
-    p.encoder_resolution = V(encoder_resolution);
-    p.noise_variance = V(noise_variance);
-    p.seed = V(seed);
-    p.max_substep = V(max_substep);
+    read_params(s, &p);
     if (!sea_plant_check(&p, msg, sizeof msg)) {
         log_message(comp, fmi2Error, "bad parameter: %s", msg);
         return fmi2Error;
@@ -57,26 +65,43 @@ fmi2Status model_initialize(ModelInstance *comp)
                     isfinite(V(phi_A0)) ? "phi_L0" : "phi_A0");
         return fmi2Error;
     }
-    sea_plant_reset(&comp->s.model, &p, V(phi_A0), V(phi_L0));
-    publish(comp);
+    if (!sea_plant_reset(&s->model, &p, V(phi_A0), V(phi_L0), msg, sizeof msg)) {
+        log_message(comp, fmi2Error, "bad parameter: %s", msg);
+        return fmi2Error;
+    }
+    publish(s);
     return fmi2OK;
 }
 
-double model_fixed_step(const ModelInstance *comp)
+double model_sample_time(void)
 {
-    (void)comp;
     return 0.0;
 }
 
 fmi2Status model_do_step(ModelInstance *comp, double t, double h)
 {
-    (void)t;
-    sea_plant_step(&comp->s.model, h, V(omega_d), V(phi_L_in), V(tau_h));
-    publish(comp);
+    InstanceState *s = &comp->s;
+    char msg[1024];
+    if (!sea_plant_step(&s->model, t, h, V(omega_d), V(phi_L_in), V(tau_h), msg, sizeof msg)) {
+        log_message(comp, fmi2Error, "doStep failed: %s", msg);
+        return fmi2Error;
+    }
+    publish(s);
     return fmi2OK;
 }
 
 void model_refresh(ModelInstance *comp)
 {
     (void)comp;  /* no direct feedthrough */
+}
+
+int model_check_state(InstanceState *s, char *msg, size_t size)
+{
+    SeaPlantParams p;
+    read_params(s, &p);
+    if (!sea_plant_check(&p, msg, size) || !sea_plant_restore(&s->model, &p, msg, size)) {
+        return 0;
+    }
+    publish(s);
+    return 1;
 }

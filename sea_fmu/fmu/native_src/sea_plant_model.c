@@ -50,9 +50,20 @@
  *                               v = ((K_pv u + K_s phi_L) / J_A, u)
  *     free handle:              x = (phi_A, omega_A, z, phi_L, omega_L),
  *                               v = (K_pv u / J_A, u, tau_h / J_L)
+ *
+ * Limits, as in plant.py (refused, never a wrong result):
+ * - max_substep above the substep limit is refused by sea_plant_check: RK4 must
+ *   resolve the fastest mode of the linearised plant in every spring state,
+ *   |lambda dt| <= RK4_RADIUS / RK4_MARGIN; lambda are the roots of the
+ *   characteristic polynomials of mode_polynomials() in plant.py (found here by
+ *   Durand-Kerner iteration on the scaled polynomial).
+ * - A step of more than SEA_PLANT_MAX_SUBSTEPS substeps is refused.
+ * - After every step the states and outputs are checked before they are
+ *   published; a non-finite one fails the step and the plant keeps its state.
  */
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "sea_plant_model.h"
@@ -129,6 +140,177 @@ static int check_positive(char *msg, size_t size, const char *name, double v, in
     return 1;
 }
 
+/* ------------------------------------------------------------------ substep limit */
+
+typedef struct {
+    double re, im;
+} Complex;
+
+static Complex c_sub(Complex a, Complex b)
+{
+    Complex r;
+    r.re = a.re - b.re;
+    r.im = a.im - b.im;
+    return r;
+}
+
+static Complex c_mul(Complex a, Complex b)
+{
+    Complex r;
+    r.re = a.re * b.re - a.im * b.im;
+    r.im = a.re * b.im + a.im * b.re;
+    return r;
+}
+
+static Complex c_div(Complex a, Complex b)
+{
+    Complex r;
+    double d = b.re * b.re + b.im * b.im;
+    r.re = (a.re * b.re + a.im * b.im) / d;
+    r.im = (a.im * b.re - a.re * b.im) / d;
+    return r;
+}
+
+/* The root of largest modulus of x^n + a[0] x^(n-1) + ... + a[n-1] (1 <= n <= 4):
+ * Durand-Kerner iteration on the polynomial scaled to roots of modulus <= 2.
+ * Returns 0 if a coefficient is not finite. */
+static int largest_root(const double *a, int n, Complex *root)
+{
+    double scale = 0.0, b[4], best = -1.0;
+    Complex z[4], guess = {0.4, 0.9};
+    int i, j, k, iter;
+    root->re = root->im = 0.0;
+    for (i = 0; i < n; i++) {
+        if (!isfinite(a[i])) {
+            return 0;
+        }
+        scale = fmax(scale, pow(fabs(a[i]), 1.0 / (i + 1)));
+    }
+    if (!(scale > 0.0)) {
+        return isfinite(scale);
+    }
+    for (i = 0; i < n; i++) {   /* b_i = a_i / scale^(i+1), without overflow */
+        b[i] = a[i];
+        for (j = 0; j <= i; j++) {
+            b[i] /= scale;
+        }
+    }
+    z[0].re = 1.0;
+    z[0].im = 0.0;
+    for (k = 1; k < n; k++) {
+        z[k] = c_mul(z[k - 1], guess);
+    }
+    for (iter = 0; iter < 500; iter++) {
+        double change = 0.0;
+        for (k = 0; k < n; k++) {
+            Complex p = {1.0, 0.0}, q = {1.0, 0.0}, step;
+            for (i = 0; i < n; i++) {            /* Horner: p(z_k) */
+                p = c_mul(p, z[k]);
+                p.re += b[i];
+            }
+            for (j = 0; j < n; j++) {
+                if (j != k) {
+                    q = c_mul(q, c_sub(z[k], z[j]));
+                }
+            }
+            if (q.re == 0.0 && q.im == 0.0) {
+                q.re = 1e-300;
+            }
+            step = c_div(p, q);
+            z[k] = c_sub(z[k], step);
+            change = fmax(change, hypot(step.re, step.im));
+        }
+        if (change <= 1e-15) {
+            break;
+        }
+    }
+    for (k = 0; k < n; k++) {
+        double m = hypot(z[k].re, z[k].im);
+        if (m > best) {
+            best = m;
+            root->re = scale * z[k].re;
+            root->im = scale * z[k].im;
+        }
+    }
+    return isfinite(root->re) && isfinite(root->im);
+}
+
+/* Spring states of the pair (the order of _SPRING_STATES in plant.py): name, number of
+ * taut springs, number at their end stop. */
+static const struct {
+    const char *name;
+    int taut, stop;
+} SPRING_STATES[] = {
+    {"both springs taut", 2, 0},
+    {"one cable slack", 1, 0},
+    {"one spring at its end stop, the other cable slack", 1, 1},
+    {"one spring at its end stop, the other taut", 2, 1},
+    {"both cables slack", 0, 0},
+};
+
+SeaPlantSubstepLimit sea_plant_substep_limit(const SeaPlantParams *p)
+{
+    SeaPlantSubstepLimit lim;
+    double cw = (p->K_pv + p->b_f) / p->J_A, cz = p->K_iv / p->J_A, top = 0.0;
+    int i;
+    lim.max_substep = INFINITY;
+    lim.re = lim.im = 0.0;
+    lim.springs = "";
+    lim.stiffness = 0.0;
+    for (i = 0; i < (int)(sizeof SPRING_STATES / sizeof SPRING_STATES[0]); i++) {
+        double K = 0.5 * p->K_s * (SPRING_STATES[i].taut
+                                   + SPRING_STATES[i].stop * p->stop_stiffness_ratio);
+        double cs = K / p->J_A, a[4], mag;
+        int n;
+        Complex root;
+        if (p->load_mode == LOAD_FREE) {
+            double sl = K / p->J_L, bl = p->b_L / p->J_L;
+            a[0] = cw + bl;
+            a[1] = cz + bl * cw + cs + sl;
+            a[2] = bl * cz + bl * cs + sl * cw;
+            a[3] = sl * cz;
+            n = 4;
+        } else {
+            a[0] = cw;
+            a[1] = cs + cz;
+            n = 2;
+        }
+        if (!largest_root(a, n, &root)) {
+            lim.max_substep = 0.0;
+            lim.re = INFINITY;
+            lim.im = 0.0;
+            lim.springs = SPRING_STATES[i].name;
+            lim.stiffness = K;
+            return lim;
+        }
+        mag = hypot(root.re, root.im);
+        if (mag > top * (1.0 + 1e-9)) {
+            top = mag;
+            lim.max_substep = SEA_PLANT_RK4_RADIUS / (SEA_PLANT_RK4_MARGIN * mag);
+            lim.re = root.re;
+            lim.im = fabs(root.im) <= 1e-12 * mag ? 0.0 : root.im;
+            lim.springs = SPRING_STATES[i].name;
+            lim.stiffness = K;
+        }
+    }
+    return lim;
+}
+
+/* The text of SubstepLimit.describe() in plant.py. */
+static void describe_limit(const SeaPlantSubstepLimit *lim, char *out, size_t size)
+{
+    char mode[80];
+    if (lim->im != 0.0) {
+        snprintf(mode, sizeof mode, "%.4g +/- %.4gj", lim->re, fabs(lim->im));
+    } else {
+        snprintf(mode, sizeof mode, "%.4g", lim->re);
+    }
+    snprintf(out, size, "the RK4 substep limit is %.4g s: the fastest mode, lambda = %s 1/s "
+             "with %s (tangent stiffness %.4g N.m/rad), needs |lambda dt| <= %g / %g (RK4 "
+             "stability, margin %g)", lim->max_substep, mode, lim->springs, lim->stiffness,
+             SEA_PLANT_RK4_RADIUS, SEA_PLANT_RK4_MARGIN, SEA_PLANT_RK4_MARGIN);
+}
+
 int sea_plant_check(const SeaPlantParams *p, char *msg, size_t size)
 {
     int ok = 1;
@@ -167,7 +349,39 @@ int sea_plant_check(const SeaPlantParams *p, char *msg, size_t size)
     ok &= check_positive(msg, size, "noise_variance", p->noise_variance, 0);
     ok &= check_positive(msg, size, "seed", p->seed, 0);
     ok &= check_positive(msg, size, "max_substep", p->max_substep, 1);
+    if (ok) {
+        SeaPlantSubstepLimit lim = sea_plant_substep_limit(p);
+        if (!(p->max_substep <= lim.max_substep)) {
+            char text[600];
+            size_t used = strlen(msg);
+            describe_limit(&lim, text, sizeof text);
+            snprintf(msg + used, size - used, "%smax_substep: %g s is too large for these "
+                     "parameters: %s; lower max_substep or check J_A, K_s, J_L, "
+                     "stop_stiffness_ratio", used ? "; " : "", p->max_substep, text);
+            ok = 0;
+        }
+    }
     return ok;
+}
+
+/* Shortest text of x that reads back ("nan", "inf" as such), like Python's repr. */
+static void repr_double(char *buf, size_t size, double x)
+{
+    int precision;
+    if (isnan(x)) {
+        snprintf(buf, size, "nan");
+        return;
+    }
+    if (isinf(x)) {
+        snprintf(buf, size, x > 0 ? "inf" : "-inf");
+        return;
+    }
+    for (precision = 15; precision <= 17; precision++) {
+        snprintf(buf, size, "%.*g", precision, x);
+        if (strtod(buf, NULL) == x) {
+            return;
+        }
+    }
 }
 
 /* ------------------------------------------------------------------ springs */
@@ -204,20 +418,50 @@ static double spring_torque(const SeaPlant *s, double d)
     return cable_torque(s, d);
 }
 
-/* Spring torque, slack and end-stop flags and the sensor reading at the state. */
-static void update_outputs(SeaPlant *s)
+/* The first non-finite state or output (the order of _non_finite in plant.py), or NULL. */
+static const char *non_finite(const SeaPlant *s, double tau_L, double meas, double omega_L,
+                              double *value)
+{
+    const char *names[7] = {"phi_A", "omega_A", "z", "phi_L", "omega_L", "tau_L", "tau_L_meas"};
+    double values[7];
+    int i;
+    values[0] = s->phi_A;
+    values[1] = s->omega_A;
+    values[2] = s->z;
+    values[3] = s->phi_L;
+    values[4] = s->p.load_mode == LOAD_FREE ? s->omega_L : omega_L;
+    values[5] = tau_L;
+    values[6] = meas;
+    for (i = 0; i < 7; i++) {
+        if (!isfinite(values[i])) {
+            *value = values[i];
+            return names[i];
+        }
+    }
+    return NULL;
+}
+
+/* Check the state, then set spring torque, flags and the sensor reading. Returns
+ * NULL, or the name of a non-finite state or output (its value in *bad), in which
+ * case nothing is set and no noise is drawn. */
+static const char *update_outputs(SeaPlant *s, double omega_L, double *bad)
 {
     double r = s->p.r_winch, e0 = s->p.spring_pretension, res = s->p.encoder_resolution;
     double d = s->phi_A - s->phi_L;
-    double e1 = e0 + r * d, e2 = e0 - r * d, meas;
+    double e1 = e0 + r * d, e2 = e0 - r * d, meas, tau_L, check;
+    int slack, at_stop;
+    const char *name;
     if (-s->d_lin < d && d < s->d_lin) {
-        s->tau_L = s->p.K_s * d;
-        s->slack = 0;
-        s->at_stop = 0;
+        tau_L = s->p.K_s * d;   /* finite, and so are phi_A and phi_L */
+        slack = 0;
+        at_stop = 0;
     } else {
-        s->tau_L = r * (tension(s, e1) - tension(s, e2));
-        s->slack = e1 < 0.0 ? 1 : (e2 < 0.0 ? 2 : 0);
-        s->at_stop = e1 > s->travel ? 1 : (e2 > s->travel ? 2 : 0);
+        tau_L = r * (tension(s, e1) - tension(s, e2));
+        if (!isfinite(tau_L)) {  /* NaN or inf (from phi_A or phi_L): before the quantiser */
+            return non_finite(s, tau_L, 0.0, omega_L, bad);
+        }
+        slack = e1 < 0.0 ? 1 : (e2 < 0.0 ? 2 : 0);
+        at_stop = e1 > s->travel ? 1 : (e2 > s->travel ? 2 : 0);
     }
     if (res > 0.0) {
         e1 = e1 > 0.0 ? nearbyint(e1 / res) * res : 0.0;
@@ -228,34 +472,81 @@ static void update_outputs(SeaPlant *s)
     } else {
         meas = r * (tension(s, e1) - tension(s, e2));
     }
+    check = s->omega_A + s->z + s->omega_L + meas + omega_L;  /* tau_L etc.: checked above */
+    if (!isfinite(check) && (name = non_finite(s, tau_L, meas, omega_L, bad)) != NULL) {
+        return name;
+    }
     if (s->noise_sd > 0.0) {
         meas += s->noise_sd * noise_normal(&s->rng);
     }
+    s->tau_L = tau_L;
+    s->slack = slack;
+    s->at_stop = at_stop;
     s->tau_L_meas = meas;
-    if (s->p.load_mode == LOAD_FREE) {
-        s->omega_L_out = s->omega_L;
-    }
+    s->omega_L_out = omega_L;
+    return NULL;
 }
 
 /* ------------------------------------------------------------------ reset */
 
-void sea_plant_reset(SeaPlant *s, const SeaPlantParams *p, double phi_A0, double phi_L0)
+/* What derives from the parameters alone. */
+static void derive(SeaPlant *s, const SeaPlantParams *p)
 {
     double r = p->r_winch, e0 = p->spring_pretension;
-    memset(s, 0, sizeof *s);
     s->p = *p;
     s->k = p->K_s / (2.0 * r * r);
     s->travel = p->spring_max_length - p->spring_free_length;
     s->k_stop = p->stop_stiffness_ratio * s->k;
     s->d_lin = fmin(e0, s->travel - e0) / r;
     s->noise_sd = sqrt(p->noise_variance);
+    s->map_h = 0.0;   /* substeps and chunk maps: made by the next step */
+}
+
+int sea_plant_reset(SeaPlant *s, const SeaPlantParams *p, double phi_A0, double phi_L0,
+                    char *msg, size_t size)
+{
+    double bad;
+    const char *name;
+    memset(s, 0, sizeof *s);
+    derive(s, p);
     s->phi_A = phi_A0;
     s->phi_L = phi_L0;
     /* servo integrator balancing the initial spring torque: at rest with omega_d = 0 */
     s->z = cable_torque(s, phi_A0 - phi_L0) / p->K_iv;
+    if (!isfinite(s->z)) {
+        snprintf(msg, size, "phi_A0: phi_A0 - phi_L0 = %g rad gives a non-finite spring "
+                 "torque", phi_A0 - phi_L0);
+        return 0;
+    }
     s->prev_phi_L_in = phi_L0;
     noise_seed(&s->rng, (uint64_t)p->seed);
-    update_outputs(s);
+    name = update_outputs(s, 0.0, &bad);
+    if (name != NULL) {
+        snprintf(msg, size, "phi_A0: the initial state gives a non-finite %s", name);
+        return 0;
+    }
+    return 1;
+}
+
+int sea_plant_restore(SeaPlant *s, const SeaPlantParams *p, char *msg, size_t size)
+{
+    const double x[] = {s->phi_A, s->omega_A, s->z, s->phi_L, s->omega_L, s->prev_phi_L_in,
+                        s->tau_L, s->tau_L_meas, s->omega_L_out, s->omega_cmd};
+    int i;
+    derive(s, p);
+    for (i = 0; i < (int)(sizeof x / sizeof x[0]); i++) {
+        if (!isfinite(x[i])) {
+            snprintf(msg, size, "a plant state or output is not finite (%g)", x[i]);
+            return 0;
+        }
+    }
+    if ((s->has_prev != 0 && s->has_prev != 1) || s->slack < 0 || s->slack > 2
+        || s->at_stop < 0 || s->at_stop > 2) {
+        snprintf(msg, size, "the plant's flags (has_prev %d, slack %d, at_stop %d) are not "
+                 "valid", s->has_prev, s->slack, s->at_stop);
+        return 0;
+    }
+    return 1;
 }
 
 /* ------------------------------------------------------------------ integration */
@@ -404,16 +695,24 @@ static void compose(ChunkMap *c, int size, double dt, int m, int k, double Md[5]
     memcpy(c->N, N, sizeof N);
 }
 
-/* Substeps and chunk maps for the communication step size h. */
-static void set_step_size(SeaPlant *s, double h)
+/* Substeps and chunk maps for the communication step size h; 0 (msg written) if the
+ * step needs more than SEA_PLANT_MAX_SUBSTEPS substeps (substep_count of plant.py). */
+static int set_step_size(SeaPlant *s, double h, char *msg, size_t size)
 {
     const SeaPlantParams *p = &s->p;
     double cs = p->K_s / p->J_A, cw = (p->K_pv + p->b_f) / p->J_A, cz = p->K_iv / p->J_A;
     double A[5][5], B[5][3], X[5][5], X2[5][5], X3[5][5], X4[5][5], Md[5][5], Nd[5][3];
     double S[5][5];
     int free_load = p->load_mode == LOAD_FREE, m = free_load ? 5 : 3, k = free_load ? 3 : 2;
-    int n = (int)ceil(h / p->max_substep - 1e-9), k_max, i, j, l;
-    double dt;
+    double q = h / p->max_substep, dt;
+    int n, k_max, i, j, l;
+    if (!(q - 1e-9 <= SEA_PLANT_MAX_SUBSTEPS)) {
+        snprintf(msg, size, "h: a step of %g s needs %.4g RK4 substeps of at most max_substep "
+                 "= %g s; at most %d are allowed per step (h <= %g s)", h, q, p->max_substep,
+                 SEA_PLANT_MAX_SUBSTEPS, SEA_PLANT_MAX_SUBSTEPS * p->max_substep);
+        return 0;
+    }
+    n = (int)ceil(q - 1e-9);
     if (n < 1) {
         n = 1;
     }
@@ -477,6 +776,7 @@ static void set_step_size(SeaPlant *s, double h)
         s->rest.size = 0;
     }
     s->map_h = h;
+    return 1;
 }
 
 /* Chunk i of the step (n_full full chunks, then the rest), or NULL past the end. */
@@ -590,24 +890,56 @@ static void advance_free(SeaPlant *s, double u, double tau_h)
 
 /* ------------------------------------------------------------------ step */
 
-void sea_plant_step(SeaPlant *s, double h, double omega_d, double phi_L_in, double tau_h)
+int sea_plant_step(SeaPlant *s, double t, double h, double omega_d, double phi_L_in,
+                   double tau_h, char *msg, size_t size)
 {
     double wmax = s->p.omega_max;
     double u = omega_d > wmax ? wmax : (omega_d < -wmax ? -wmax : omega_d);
-    if (h != s->map_h) {
-        set_step_size(s, h);
+    double saved[5], omega_L, bad;
+    const char *name;
+    if (h != s->map_h && !set_step_size(s, h, msg, size)) {
+        return 0;
     }
+    saved[0] = s->phi_A;
+    saved[1] = s->omega_A;
+    saved[2] = s->z;
+    saved[3] = s->phi_L;
+    saved[4] = s->omega_L;
     if (s->p.load_mode == LOAD_FREE) {
         advance_free(s, u, tau_h);
+        omega_L = s->omega_L;
     } else {
         if (s->p.load_mode == LOAD_PRESCRIBED) {
-            s->omega_L_out = s->has_prev ? (phi_L_in - s->prev_phi_L_in) / h : 0.0;
-            s->prev_phi_L_in = phi_L_in;
-            s->has_prev = 1;
+            omega_L = s->has_prev ? (phi_L_in - s->prev_phi_L_in) / h : 0.0;
             s->phi_L = phi_L_in;
+        } else {
+            omega_L = 0.0;
         }
         advance_clamped(s, u);
     }
+    name = update_outputs(s, omega_L, &bad);
+    if (name != NULL) {
+        char v[40], a[40], b[40], w[40], x[40], y[40];
+        s->phi_A = saved[0];
+        s->omega_A = saved[1];
+        s->z = saved[2];
+        s->phi_L = saved[3];
+        s->omega_L = saved[4];
+        repr_double(v, sizeof v, bad);
+        repr_double(a, sizeof a, t);
+        repr_double(b, sizeof b, t + h);
+        repr_double(w, sizeof w, omega_d);
+        repr_double(x, sizeof x, phi_L_in);
+        repr_double(y, sizeof y, tau_h);
+        snprintf(msg, size, "%s: would be %s after the step from t = %s s to %s s (inputs "
+                 "omega_d = %s, phi_L_in = %s, tau_h = %s); the step is refused and the plant "
+                 "keeps its state", name, v, a, b, w, x, y);
+        return 0;
+    }
+    if (s->p.load_mode == LOAD_PRESCRIBED) {
+        s->prev_phi_L_in = phi_L_in;
+        s->has_prev = 1;
+    }
     s->omega_cmd = u;
-    update_outputs(s);
+    return 1;
 }

@@ -42,6 +42,22 @@ typedef struct {
     double max_substep;           /* largest RK4 substep [s] */
 } SeaPlantParams;
 
+/* Largest RK4 substeps per step (bounded work; MAX_SUBSTEPS of sea_fmu/core/plant.py). */
+#define SEA_PLANT_MAX_SUBSTEPS 100000
+/* RK4 is stable for every z = lambda dt with Re z <= 0 and |z| <= RK4_RADIUS (the smallest
+ * radius of its stability boundary in the left half-plane, 2.61558..., rounded down); the
+ * substep limit keeps a factor RK4_MARGIN on it (RK4_RADIUS, RK4_MARGIN of plant.py). */
+#define SEA_PLANT_RK4_RADIUS 2.6155
+#define SEA_PLANT_RK4_MARGIN 2.0
+
+/* The largest RK4 substep that resolves the fastest mode (substep_limit of plant.py). */
+typedef struct {
+    double max_substep;      /* [s], margin included; 0 if a rate overflows */
+    double re, im;           /* the fastest eigenvalue [1/s] */
+    const char *springs;     /* the spring state of that mode */
+    double stiffness;        /* tangent stiffness of the springs at the winch [N.m/rad] */
+} SeaPlantSubstepLimit;
+
 typedef struct {
     uint64_t s[4];
 } NoiseGenerator;
@@ -80,15 +96,28 @@ typedef struct {
     int slack, at_stop;
 } SeaPlant;
 
-/* Check the parameters; on a problem write "name: reason" to msg and return 0. */
+/* The substep limit of the (otherwise valid) parameters p. */
+SeaPlantSubstepLimit sea_plant_substep_limit(const SeaPlantParams *p);
+
+/* Check the parameters, max_substep against the substep limit included; on
+ * problems write "name: reason" for each to msg and return 0. */
 int sea_plant_check(const SeaPlantParams *p, char *msg, size_t size);
 
 /* Set the parameters (checked) and put the plant at rest in equilibrium at
- * (phi_A0, phi_L0), the noise generator re-seeded. */
-void sea_plant_reset(SeaPlant *plant, const SeaPlantParams *p, double phi_A0, double phi_L0);
+ * (phi_A0, phi_L0), the noise generator re-seeded. Returns 0 (msg written) if the
+ * initial state is not finite. */
+int sea_plant_reset(SeaPlant *plant, const SeaPlantParams *p, double phi_A0, double phi_L0,
+                    char *msg, size_t size);
 
-/* Advance by h [s] with the inputs held: omega_d [rad/s], phi_L_in [rad]
- * (load_mode 1) and tau_h [N.m] (load_mode 2). */
-void sea_plant_step(SeaPlant *plant, double h, double omega_d, double phi_L_in, double tau_h);
+/* Advance from t by h [s] with the inputs held: omega_d [rad/s], phi_L_in [rad]
+ * (load_mode 1) and tau_h [N.m] (load_mode 2). Returns 0 (msg written, the plant
+ * as it was before the call) if the step needs more than SEA_PLANT_MAX_SUBSTEPS
+ * substeps or would make a state or output non-finite. */
+int sea_plant_step(SeaPlant *plant, double t, double h, double omega_d, double phi_L_in,
+                   double tau_h, char *msg, size_t size);
+
+/* A plant restored from a saved state, with the (checked) parameters p: rebuild what
+ * derives from p, check the state. Returns 0 (msg written) if the state is not valid. */
+int sea_plant_restore(SeaPlant *plant, const SeaPlantParams *p, char *msg, size_t size);
 
 #endif /* SEA_PLANT_MODEL_H */
