@@ -155,6 +155,19 @@ typedef struct {
     char message[CL_MESSAGE_SIZE];
 } cl_error;
 
+/* The API, in calling order (compiled.py declares the same with ctypes). */
+typedef struct cl_run cl_run;
+int cloop_abi(void);
+cl_run *cloop_new(const cl_plan *plan, cl_error *err);
+int cloop_init(cl_run *r, cl_error *err);
+int cloop_step(cl_run *r, long long max_steps, long long *done, cl_error *err);
+int cloop_finish(cl_run *r, cl_error *err);
+void cloop_shutdown(cl_run *r);
+long long cloop_log_size(const cl_run *r);
+int cloop_log_entry(const cl_run *r, long long k, int *inst, int *status, const char **category,
+                    const char **message);
+void cloop_free(cl_run *r);
+
 /* ------------------------------------------------------------------ run state */
 
 typedef struct {
@@ -192,7 +205,7 @@ typedef struct {
     char *message;
 } LogEntry;
 
-typedef struct cl_run {
+struct cl_run {
     cl_plan plan;
     Instance *inst;
     Library *libs;
@@ -210,7 +223,7 @@ typedef struct cl_run {
     int n_rec_out, n_rec_in;
     int stage;             /* STAGE_* */
     cl_error saved;        /* the error that ended the run, returned again if called */
-} cl_run;
+};
 
 #define STAGE_NEW 0
 #define STAGE_STEPPING 1
@@ -792,9 +805,11 @@ int cloop_init(cl_run *r, cl_error *err)
     int k, i, code;
     double t0;
     if (r == NULL || r->stage != STAGE_NEW) {
-        return r != NULL && r->stage == STAGE_FAILED
-            ? (*err = r->saved, err->code)
-            : set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "cloop_init called twice");
+        if (r != NULL && r->stage == STAGE_FAILED) {
+            *err = r->saved;
+            return err->code;
+        }
+        return set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "cloop_init called twice");
     }
     t0 = r->plan.t0;
     for (k = 0; k < r->plan.n_ops; k++) {
