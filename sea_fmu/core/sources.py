@@ -29,6 +29,7 @@ Examples
 
 from __future__ import annotations
 
+import array
 import csv
 import errno
 import io
@@ -358,23 +359,6 @@ class Table(Source):
         except UnicodeDecodeError as exc:
             raise SourceError(f"file: {path} is not UTF-8 text ({exc.reason} at byte "
                               f"{exc.start})") from None
-        rows: list[tuple[int, list[str]]] = []
-        reader = csv.reader(io.StringIO(text, newline=""))
-        end = 0  # line of the file where the previous record ended
-        try:
-            for r in reader:
-                first, end = end + 1, reader.line_num
-                if r and not r[0].lstrip().startswith("#"):
-                    if len(rows) > MAX_TABLE_ROWS:
-                        raise SourceError(f"file: {path} has more than MAX_TABLE_ROWS = "
-                                          f"{MAX_TABLE_ROWS} rows")
-                    rows.append((first, r))
-        except csv.Error as exc:
-            raise SourceError(f"file: {path} line {reader.line_num}: {exc}") from None
-        if not rows:
-            raise SourceError(f"file: {path} has no data")
-        header: list[str] | None = None
-
         def _isnum(cell: str) -> bool:
             try:
                 float(cell)
@@ -382,38 +366,65 @@ class Table(Source):
             except ValueError:
                 return False
 
-        if not all(_isnum(c) for c in rows[0][1]):
-            header = [c.strip() for c in rows[0][1]]
-            rows = rows[1:]
-        if not rows:
-            raise SourceError(f"file: {path} has a header line but no data")
-        cols = []
-        for field, col in (("time_column", time_column), ("value_column", value_column)):
-            if isinstance(col, str):
-                if header is None or col not in header:
-                    known = ", ".join(header) if header else "none (no header line)"
-                    raise SourceError(f"{field}: no column {col!r} in {path}; columns: {known}")
-                cols.append(header.index(col))
-            else:
-                width = len(header) if header else len(rows[0][1])
-                if not 0 <= int(col) < width:
-                    raise SourceError(f"{field}: column index {col} out of range (0..{width - 1})")
-                cols.append(int(col))
-        data = np.empty((len(rows), 2))
-        for i, (line, row) in enumerate(rows):
-            for j, c in enumerate(cols):
-                try:
-                    x = float(row[c])
-                except (IndexError, ValueError):
-                    raise SourceError(f"file: {path} line {line}: column {c} is not a number"
-                                      ) from None
-                if not math.isfinite(x):
-                    raise SourceError(f"file: {path} line {line}: column {c} is not finite "
-                                      f"({row[c].strip()})")
-                data[i, j] = x
-            if i and not data[i, 0] > data[i - 1, 0]:
-                raise SourceError(f"file: {path} line {line}: time must be strictly "
-                                  f"increasing; {data[i, 0]:g} follows {data[i - 1, 0]:g}")
+        def _columns(first: list[str], header: list[str] | None) -> list[int]:
+            cols = []
+            for field, col in (("time_column", time_column), ("value_column", value_column)):
+                if isinstance(col, str):
+                    if header is None or col not in header:
+                        known = ", ".join(header) if header else "none (no header line)"
+                        raise SourceError(f"{field}: no column {col!r} in {path}; columns: "
+                                          f"{known}")
+                    cols.append(header.index(col))
+                else:
+                    width = len(header) if header is not None else len(first)
+                    if not 0 <= int(col) < width:
+                        raise SourceError(f"{field}: column index {col} out of range "
+                                          f"(0..{width - 1})")
+                    cols.append(int(col))
+            return cols
+
+        # one pass, each row parsed as it is read (no list of string rows is kept)
+        times, values = array.array("d"), array.array("d")
+        header: list[str] | None = None
+        cols: list[int] | None = None
+        seen_header = False
+        reader = csv.reader(io.StringIO(text, newline=""))
+        end = 0  # line of the file where the previous record ended
+        try:
+            for row in reader:
+                line, end = end + 1, reader.line_num
+                if not row or row[0].lstrip().startswith("#"):
+                    continue
+                if cols is None and not seen_header and not all(_isnum(c) for c in row):
+                    header, seen_header = [c.strip() for c in row], True
+                    continue
+                if cols is None:
+                    cols = _columns(row, header)
+                if len(times) >= MAX_TABLE_ROWS:
+                    raise SourceError(f"file: {path} has more than MAX_TABLE_ROWS = "
+                                      f"{MAX_TABLE_ROWS} rows")
+                pair = []
+                for c in cols:
+                    try:
+                        x = float(row[c])
+                    except (IndexError, ValueError):
+                        raise SourceError(f"file: {path} line {line}: column {c} is not a "
+                                          f"number") from None
+                    if not math.isfinite(x):
+                        raise SourceError(f"file: {path} line {line}: column {c} is not "
+                                          f"finite ({row[c].strip()})")
+                    pair.append(x)
+                if times and not pair[0] > times[-1]:
+                    raise SourceError(f"file: {path} line {line}: time must be strictly "
+                                      f"increasing; {pair[0]:g} follows {times[-1]:g}")
+                times.append(pair[0])
+                values.append(pair[1])
+        except csv.Error as exc:
+            raise SourceError(f"file: {path} line {reader.line_num}: {exc}") from None
+        if not times:
+            raise SourceError(f"file: {path} has {'a header line but ' if header else ''}"
+                              f"no data")
+        data = np.array([np.frombuffer(times), np.frombuffer(values)]).T
         return cls(data[:, 0], data[:, 1], offset=offset, scale=scale)
 
     def values(self, t):

@@ -10,8 +10,9 @@ runs 21 000 steps and records 1e5 values) and far below what exhausts a machine.
 =============================  ===============  ==============================================
 limit                          value            reason
 =============================  ===============  ==============================================
-MAX_SCENARIO_BYTES             1 MiB            a scenario is read whole and parsed in Python
-                                                (about 1 s per MiB with libyaml)
+MAX_SCENARIO_BYTES             1 MiB            a scenario is read whole and parsed
+                                                (measured: 1.5 s per MiB with libyaml, 7 s
+                                                with PyYAML's pure-Python parser)
 MAX_YAML_NODES                 100 000          nodes *after* alias expansion: validation
                                                 walks the expanded tree, so a 500-byte alias
                                                 bomb would cost billions of nodes
@@ -19,7 +20,8 @@ MAX_YAML_DEPTH                 50               nesting after alias expansion (s
                                                 6 deep); recursive aliases are refused
 MAX_TABLE_BYTES                16 MiB           a table file is read whole; it must be a
                                                 regular file (not a FIFO or a device)
-MAX_TABLE_ROWS                 1 000 000        rows of a table file (about 100 MB parsed)
+MAX_TABLE_ROWS                 1 000 000        rows of a table file (measured: 1.2 s and
+                                                100 MB to read 1e6 rows)
 MAX_FMU_BYTES                  1 GiB            an FMU archive, and the sum of its members'
                                                 declared sizes, extracted into a temp folder
 MAX_MODEL_DESCRIPTION_BYTES    64 MiB           modelDescription.xml, parsed whole
