@@ -217,7 +217,12 @@ def run_command(
 def validate_command(
     scenarios: Annotated[list[Path], typer.Argument(help="Scenario files (YAML).")],
 ):
-    """Check scenario files, and their variables against the FMUs, without running."""
+    """Check scenario files as run does, without running.
+
+    The file, its variables against the FMUs, the built-in FMUs' parameters in
+    every run, the controller's step rule and the limits; warns of sources above
+    the Nyquist frequency of the step.
+    """
     from sea_fmu.cosim.runner import validate_files
 
     ok, problems, warnings = validate_files(scenarios)
