@@ -623,7 +623,7 @@ class Scenario(_Model):
             new = Scenario.model_validate(data)
         except ValidationError as exc:
             name = str(self._file) if self._file is not None else "<scenario>"
-            raise ScenarioError([f"{name}: --stop-time {stop:g}: {_message(e)}"
+            raise ScenarioError([f"{name}: --stop-time {stop:.12g}: {_message(e)}"
                                  for e in exc.errors()]) from None
         new._file, new._lines = self._file, self._lines
         return new
