@@ -11,6 +11,9 @@ exchanged. Figures:
 * fmpy, list API: the same loop through ``setReal``/``getReal`` with Python lists.
 * sea_fmu master: :class:`sea_fmu.cosim.master.Master`, if present.
 * C host: ``tests/c_host/sea_host.c`` (no Python in the process), native only.
+* core models: microseconds per ``SeaPlantModel.step`` (each load mode) and per
+  ``SeaControllerModel.step`` in plain Python (what the pythonfmu FMUs run per step,
+  with their finiteness and range checks), best of ``--repeats``.
 
 Goals (issue 7): native >= 5x pythonfmu in the fmpy loop; >= 1,000,000 closed-loop
 steps/s in the C host. Run: ``python benchmarks/bench_native.py [--seconds S]``.
@@ -139,6 +142,35 @@ def c_host(native: dict, work: Path, repeats: int) -> float:
     return float(line.split(":")[1])
 
 
+def core_steps(n_steps: int, repeats: int) -> dict[str, float]:
+    """Microseconds per step of the core plant (each load mode) and controller."""
+    from sea_fmu.core.controller import SeaControllerModel
+    from sea_fmu.core.plant import LoadMode, SeaPlantModel
+
+    w = 2.0 * math.pi * 2.0
+    out = {}
+    for mode in LoadMode:
+        plant = SeaPlantModel(load_mode=mode)
+        best = math.inf
+        for _ in range(repeats):
+            plant.reset()
+            t0 = time.perf_counter()
+            for k in range(n_steps):
+                plant.step(k * H, H, math.sin(w * k * H), 0.01 * math.sin(w * k * H), 0.0)
+            best = min(best, time.perf_counter() - t0)
+        out[f"SeaPlantModel.step, load_mode {int(mode)} ({mode.name.lower()})"] = \
+            1e6 * best / n_steps
+    ctrl = SeaControllerModel()
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(n_steps):
+            ctrl.step(0.033 * math.sin(w * k * H), 0.0, 0.001, 0.0)
+        best = min(best, time.perf_counter() - t0)
+    out["SeaControllerModel.step (2-DOF)"] = 1e6 * best / n_steps
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0,
@@ -166,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         host = c_host(native, Path(tmp), repeats=100 * args.repeats)
     print(f"{'C host (no Python)':34s} {'-':>12s} {host:12,.0f}")
+    for label, us in core_steps(n_py, args.repeats).items():
+        print(f"{'core ' + label:50s} {us:8.2f} us/step")
     py, nat = figures["fmpy FMU2Slave, preallocated"]
     print(f"goal native >= 5x pythonfmu in fmpy: {nat / py:.1f}x "
           f"({'met' if nat >= 5 * py else 'NOT met'})")

@@ -706,7 +706,8 @@ static int check_instance_state(const ModelInstance *comp, InstanceState *s, cha
         double x = s->value[vr];
         if ((v->type == TYPE_INTEGER && !integral(x, (double)INT_MIN, (double)INT_MAX))
             || (v->type == TYPE_BOOLEAN && x != 0.0 && x != 1.0)) {
-            snprintf(msg, size, "%s has the value %g, not a %s", v->name, x, type_name(v->type));
+            snprintf(msg, size, "%s has the value %g, not a valid %s value", v->name, x,
+                     type_name(v->type));
             return 0;
         }
     }
@@ -950,6 +951,9 @@ static long samples_in_step(double h, double ts, char *msg, size_t size)
 {
     char a[40], b[40], q[40];
     double ratio = h / ts, m = nearbyint(ratio);
+    if (m >= 1.0 && fabs(ratio - m) <= STEP_RTOL * m && m <= MAX_SAMPLES) {
+        return (long)m;
+    }
     format_double(a, sizeof a, h);
     format_double(b, sizeof b, ts);
     format_double(q, sizeof q, ratio);
