@@ -278,6 +278,7 @@ def test_fmpy_fails_loudly_on_a_last_step_that_is_not_a_multiple_of_Ts(all_fmus,
     with pytest.raises(FMICallException):
         fmpy.simulate_fmu(str(all_fmus["SeaController"]), stop_time=0.0105,
                           output_interval=1e-3)
-    printed = capsys.readouterr().out
+    captured = capsys.readouterr()
+    printed = captured.out + captured.err  # fmpy's logger, or the master's if it was set up first
     assert "not a whole multiple of the sample time Ts = 0.001 s" in printed
     assert "0.0005" in printed
