@@ -563,17 +563,27 @@ def test_every_bad_parameter_is_named_not_only_the_first(cli, tmp_path):
     assert_refused(r, None, 2, "K_s: must be > 0", "J_A: must be > 0", "b_f: must be >= 0")
 
 
-@pytest.mark.parametrize("native, code", [(False, 0), (True, 2)], ids=["pythonfmu", "native"])
-def test_a_step_of_two_samples_is_valid_for_the_multirate_controller_only(
-        cli, tmp_path, native, code):
-    """The pythonfmu SeaController runs m = h/Ts samples a step; the native one m = 1."""
-    sc = with_parameters("controller", Ts=0.0005)
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
+def test_a_step_of_two_samples_is_valid_and_runs(cli, tmp_path, native):
+    """Both SeaController builds run m = h/Ts samples a step: validate and run agree."""
+    sc = merged(LOOP, time={**LOOP["time"], "step": 0.002})
     for spec in sc["instances"].values():
         spec["native"] = native
+    path = write(tmp_path, sc)
+    r = cli.invoke(app, ["validate", str(path)])
+    assert r.exit_code == 0, r.output
+    r, out = run_cli(cli, path, tmp_path)
+    assert r.exit_code == 0, r.output
+
+
+def test_a_design_parameter_of_the_native_controller_is_fixed_at_build_time(cli, tmp_path):
+    """The native FMU refuses a Ts other than the one it was built with: so does validate."""
+    sc = with_parameters("controller", Ts=0.0005)
+    for spec in sc["instances"].values():
+        spec["native"] = True
     r = cli.invoke(app, ["validate", str(write(tmp_path, sc))])
-    assert r.exit_code == code, r.output
-    if native:
-        assert "must equal Ts = 0.0005 s" in r.output
+    assert_refused(r, None, 2, "instances.controller.parameters.Ts", "fixed at build time",
+                   "--native --set Ts=0.0005")
 
 
 @pytest.mark.parametrize("source, culprit", [

@@ -1312,9 +1312,9 @@ def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], varian
 
 #: Built-in models whose parameters :func:`builtin_problems` checks with the core.
 CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm")
-#: The SeaController FMU's step rule (``fmu_src/seafmu_controller.py``): a step is a
-#: whole number ``m`` of samples Ts, ``|h - m Ts| <= CONTROLLER_STEP_RTOL h``, ``1 <= m
-#: <= CONTROLLER_MAX_SAMPLES``; the native build takes ``m = 1`` only.
+#: The SeaController FMUs' step rule (``fmu_src/seafmu_controller.py`` and
+#: ``sea_fmu/fmu/native_src/fmi2_cs.c``): a step is a whole number ``m`` of samples
+#: Ts, ``|h - m Ts| <= CONTROLLER_STEP_RTOL h``, ``1 <= m <= CONTROLLER_MAX_SAMPLES``.
 CONTROLLER_STEP_RTOL = 1e-9
 CONTROLLER_MAX_SAMPLES = 100_000
 
@@ -1367,15 +1367,12 @@ def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
         HumanArmModel(**_pick(HumanArmModel, values))
 
 
-def _controller_step_problem(h: float, Ts: Any, native: bool) -> str | None:
+def _controller_step_problem(h: float, Ts: Any) -> str | None:
     """Why a SeaController with sample time ``Ts`` refuses steps of ``h``, or ``None``."""
     if isinstance(Ts, bool) or not isinstance(Ts, int | float) or not Ts > 0:
         return None  # reported by the parameter check
     ratio = h / Ts
     m = round(ratio) if ratio < CONTROLLER_MAX_SAMPLES + 0.5 else CONTROLLER_MAX_SAMPLES + 1
-    if native and not (m == 1 and abs(h - Ts) <= CONTROLLER_STEP_RTOL * h):
-        return (f"the native SeaController steps at its sample time only: time.step h = "
-                f"{h:g} s must equal Ts = {Ts:g} s")
     if m > CONTROLLER_MAX_SAMPLES:
         return (f"time.step h = {h:g} s is {ratio:.6g} samples of Ts = {Ts:g} s; a step may "
                 f"run at most {CONTROLLER_MAX_SAMPLES}")
@@ -1385,15 +1382,43 @@ def _controller_step_problem(h: float, Ts: Any, native: bool) -> str | None:
     return None
 
 
+def _native_fixed_problems(values: dict[str, Any],
+                           defaults: dict[str, Any]) -> list[tuple[str, str]]:
+    """A native SeaController's design parameters must keep their built value.
+
+    The rule of the native FMU (``build_fixed_ok`` in ``fmi2_cs.c``): equal to the
+    start value within 1e-14 relative.
+    """
+    from sea_fmu.fmu.native import BUILD_FIXED
+
+    out = []
+    for name in BUILD_FIXED:
+        if name not in values or name not in defaults:
+            continue
+        given, built = values[name], defaults[name]
+        try:
+            same = abs(float(given) - float(built)) <= 1e-14 * abs(float(built))
+        except (TypeError, ValueError):
+            same = given == built
+        if not same:
+            out.append((name, f"{name} is fixed at build time in the native FMU (built with "
+                              f"{built!r}, set to {given!r}); rebuild with sea-fmu build "
+                              f"--native --set {name}={given!r}"))
+    return out
+
+
 def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, Any],
-                       h: float, native: bool) -> list[tuple[str, str]]:
+                       h: float, native: bool = False) -> list[tuple[str, str]]:
     """``(parameter or "", message)`` of every problem the core finds in ``values``.
 
     The core stops at the first bad parameter; that one is then put back to its
-    default and the check repeated, so each bad parameter is named once.
+    default and the check repeated, so each bad parameter is named once. A native
+    SeaController also refuses a change of a parameter fixed at build time.
     """
     values = dict(values)
     out: list[tuple[str, str]] = []
+    if native and model == "SeaController":
+        out += _native_fixed_problems(values, defaults)
     for _ in range(len(values) + 1):
         try:
             check_builtin_parameters(model, values)
@@ -1406,7 +1431,7 @@ def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, A
             return out
         break
     if model == "SeaController":
-        msg = _controller_step_problem(h, values.get("Ts"), native)
+        msg = _controller_step_problem(h, values.get("Ts"))
         if msg is not None:
             out.append(("Ts", msg))
     return out
@@ -1452,7 +1477,7 @@ def builtin_problems(sc: Scenario, infos: dict[str, ModelInfo]) -> list[str]:
             if key not in checked:
                 defaults = {name: _start_value(v) for name, v in infos[inst].variables.items()
                             if v.causality == "parameter"}
-                native = sc.instances[inst].native or "native" in str(
+                native = "sea_fmu.fmu.native" in str(
                     getattr(infos[inst].description, "generationTool", ""))
                 checked[key] = _instance_problems(model, values, defaults, h, native)
             for name, msg in checked[key]:
