@@ -39,6 +39,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -393,9 +394,14 @@ def check_targets(out_dir: Path, names: list[str], error: type = OutputError) ->
         raise error(f"cannot write results to {out_dir}: not a folder")
     for name in names:
         target = out_dir / name
-        if target.is_symlink() or (target.exists() and not target.is_file()):
-            raise error(f"cannot write {target}: something other than a regular file is "
-                        f"there")
+        try:
+            mode = os.lstat(target).st_mode
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise error(f"cannot write {target}: {exc.strerror or exc}") from None
+        if not (stat.S_ISREG(mode) or stat.S_ISLNK(mode)):  # a link itself is replaced
+            raise error(f"cannot write {target}: a folder or another non-file is there")
 
 
 class WriteError(SeaFmuError, OSError):
