@@ -5,8 +5,9 @@ C1, C2 and C_L are synthesised when the FMU leaves initialisation mode, from
 its own parameters.
 
 Multi-rate rule: a communication step ``h`` must be a whole number ``m >= 1``
-of samples, ``m = round(h / Ts)`` with ``|h - m Ts| <= 1e-9 h`` (at most
-:data:`MAX_SAMPLES` samples per step); ``doStep(t, h)`` runs ``m`` samples
+of samples, ``m = round(h / Ts)`` with ``|h / Ts - m| <= 1e-9 m`` (at most
+:data:`MAX_SAMPLES` samples per step; the native controller applies the same
+rule); ``doStep(t, h)`` runs ``m`` samples
 with the inputs set before it held over the step, as a sampled controller
 sees the signals of a host with a coarser step, and the outputs after it are
 those of the last sample. Any other ``h`` is refused (``fmi2Discard``, the
@@ -78,14 +79,14 @@ class SeaController(SeaSlaveBase):
         Ts = self._core.config.Ts
         if not 0.0 < h < math.inf:
             return f"communication step size must be finite and > 0, got {h!r} s"
-        ratio = h / Ts
-        m = round(ratio) if ratio < MAX_SAMPLES + 0.5 else MAX_SAMPLES + 1
+        ratio = h / Ts  # the native controller's rule, operation for operation
+        m = round(ratio) if math.isfinite(ratio) else 0
+        if m < 1 or not abs(ratio - m) <= STEP_RTOL * m:
+            return (f"communication step size {h!r} s is not a whole multiple of the sample "
+                    f"time Ts = {Ts!r} s (h/Ts = {ratio:.12g})")
         if m > MAX_SAMPLES:
             return (f"communication step size {h!r} s is {ratio:.6g} samples of Ts = {Ts!r} s, "
                     f"more than the {MAX_SAMPLES} one step may run")
-        if m < 1 or not abs(h - m * Ts) <= STEP_RTOL * h:
-            return (f"communication step size {h!r} s is not a whole multiple of the sample "
-                    f"time Ts = {Ts!r} s (h/Ts = {ratio:.12g})")
         self._m = m
         return super()._check_step(t, h)
 
