@@ -39,6 +39,7 @@ import os
 import tempfile
 import zipfile
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
@@ -303,113 +304,10 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     PosixPath('fig9.ssp')
     """
     sc = load_scenario(scenario_path)
-    run = choose_variant(sc, variant)
-    infos = validate_against_fmus(sc)
+    plan = _Plan.of(sc, choose_variant(sc, variant), validate_against_fmus(sc))
+    resources, src_info = _resources(plan)
+    ssd = _ssd(plan, src_info, system_outputs)
     out_path = Path(out_path)
-
-    connected = {split_ref(c.to): c for c in sc.connections}
-    sources = {}
-    for ref, spec in sc.sources.items():
-        key = split_ref(ref)
-        where = f"{sc.where(('sources', ref))}: sources.{ref}"
-        if key in connected:
-            raise SspExportError(f"{where}: the input also has a connection; the master adds "
-                                 "the two, an SSP connection cannot (give the source alone)")
-        sources[key] = source_parameters(spec, where)
-    names = set(sc.instances)
-    src_names = {}
-    for inst, var in sources:
-        base = f"src_{inst}_{var}"
-        name, i = base, 2
-        while name in names:
-            name, i = f"{base}_{i}", i + 1
-        names.add(name)
-        src_names[(inst, var)] = name
-
-    # one FMU copy per component, carrying its parameter values as start values
-    resources: dict[str, bytes] = {}
-    params_of: dict[str, dict[str, Any]] = {}
-    for inst, spec in sc.instances.items():
-        params = dict(spec.parameters)
-        params.update({p: v for (i, p), v in run.overrides.items() if i == inst})
-        where = f"{sc.where(('instances', inst))}: instances.{inst}"
-        if params and spec.native:
-            raise SspExportError(f"{where}: a native FMU's start values are compiled in, so an "
-                                 "importer that ignores parameter bindings would not apply "
-                                 f"{', '.join(sorted(params))}; export the pythonfmu FMU "
-                                 "(native: false)")
-        path = Path(resolve_fmu(spec.fmu, sc.base_dir, native=spec.native)).resolve()
-        resources[f"resources/{inst}.fmu"] = with_start_values(_fmu_bytes(path), params, where)
-        params_of[inst] = params
-    src_info = None
-    if sources:
-        src_path = build_source_fmu()
-        src_info = model_info(src_path)
-        for key, params in sources.items():
-            resources[f"resources/{src_names[key]}.fmu"] = with_start_values(
-                src_path.read_bytes(), params, f"sources.{key[0]}.{key[1]}")
-
-    ET.register_namespace("ssd", _NS["ssd"])
-    ET.register_namespace("ssc", _NS["ssc"])
-    ET.register_namespace("ssv", _NS["ssv"])
-    root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=sc.name)
-    system = ET.SubElement(root, _q("ssd", "System"), name=sc.name,
-                           description=f"{sc.name}, variant {run.name}")
-    # the recorded signals (default: every output) as the system's outputs, so an importer
-    # that exposes only the system interface (fmucontainer) still shows them
-    exposed = _system_outputs(sc, infos, connected, src_names) if system_outputs else {}
-    if exposed:
-        sys_conns = ET.SubElement(system, _q("ssd", "Connectors"))
-        for name, (inst, var) in exposed.items():
-            info = src_info if inst not in infos else infos[inst]
-            c = ET.SubElement(sys_conns, _q("ssd", "Connector"), name=name, kind="output")
-            v = next(v for v in info.description.modelVariables if v.name == var)
-            ET.SubElement(c, _q("ssc", v.type), {"unit": v.unit} if getattr(v, "unit", None)
-                          else {})
-    elements = ET.SubElement(system, _q("ssd", "Elements"))
-    for inst in sc.instances:
-        info = infos[inst]
-        md = info.description
-        # only the inputs that something drives: fmpy 0.3's get_connections wires an
-        # undriven input connector to the source of the input before it
-        used = ([v.name for v in md.modelVariables if v.causality == "input"
-                 and ((inst, v.name) in connected or (inst, v.name) in sources)]
-                + info.outputs())
-        comp = ET.SubElement(elements, _q("ssd", "Component"), name=inst, type=_FMU_TYPE,
-                             source=f"resources/{inst}.fmu")
-        _connectors(comp, md, used)
-        _bindings(comp, inst, params_of[inst], md)
-    for key, params in sources.items():
-        comp = ET.SubElement(elements, _q("ssd", "Component"), name=src_names[key],
-                             type=_FMU_TYPE, source=f"resources/{src_names[key]}.fmu")
-        _connectors(comp, src_info.description, ["y"])
-        _bindings(comp, src_names[key], params, src_info.description)
-
-    conns = ET.SubElement(system, _q("ssd", "Connections"))
-    for c in sc.connections:
-        (si, sv), (di, dv) = split_ref(c.from_), split_ref(c.to)
-        e = ET.SubElement(conns, _q("ssd", "Connection"), startElement=si, startConnector=sv,
-                          endElement=di, endConnector=dv)
-        if c.factor != 1.0 or c.offset != 0.0:
-            ET.SubElement(e, _q("ssc", "LinearTransformation"), factor=_fmt(float(c.factor)),
-                          offset=_fmt(float(c.offset)))
-    for (di, dv), name in src_names.items():
-        ET.SubElement(conns, _q("ssd", "Connection"), startElement=name, startConnector="y",
-                      endElement=di, endConnector=dv)
-
-    for name, (inst, var) in exposed.items():
-        ET.SubElement(conns, _q("ssd", "Connection"), startElement=inst, startConnector=var,
-                      endConnector=name)
-
-    t = sc.time
-    exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_fmt(float(t.start)),
-                        stopTime=_fmt(float(t.stop)))
-    anns = ET.SubElement(exp, _q("ssd", "Annotations"))
-    ann = ET.SubElement(anns, _q("ssc", "Annotation"), type=_ANNOTATION)
-    ET.SubElement(ann, "Experiment", stepSize=_fmt(float(t.step)),
-                  coupling=sc.coupling.method, variant=run.name)
-    ssd = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
-
     out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.{os.getpid()}.tmp")
     try:
@@ -424,6 +322,134 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
         if tmp.exists():
             tmp.unlink()
     return out_path
+
+
+@dataclass
+class _Plan:
+    """What the archive of one variant holds, checked: components, sources, connections."""
+
+    sc: Scenario
+    run: Any
+    infos: dict
+    connected: dict          # (instance, input) -> ConnectionSpec
+    sources: dict            # (instance, input) -> SignalSource parameters
+    src_names: dict          # (instance, input) -> component name of its SignalSource
+    params: dict             # instance -> parameter values of the variant
+
+    @classmethod
+    def of(cls, sc: Scenario, run, infos) -> _Plan:
+        connected = {split_ref(c.to): c for c in sc.connections}
+        sources = {}
+        for ref, spec in sc.sources.items():
+            key = split_ref(ref)
+            where = f"{sc.where(('sources', ref))}: sources.{ref}"
+            if key in connected:
+                raise SspExportError(f"{where}: the input also has a connection; the master "
+                                     "adds the two, an SSP connection cannot (give the "
+                                     "source alone)")
+            sources[key] = source_parameters(spec, where)
+        names, src_names = set(sc.instances), {}
+        for inst, var in sources:
+            base = f"src_{inst}_{var}"
+            name, i = base, 2
+            while name in names:
+                name, i = f"{base}_{i}", i + 1
+            names.add(name)
+            src_names[(inst, var)] = name
+        params = {}
+        for inst, spec in sc.instances.items():
+            params[inst] = dict(spec.parameters)
+            params[inst].update({p: v for (i, p), v in run.overrides.items() if i == inst})
+            if params[inst] and spec.native:
+                raise SspExportError(
+                    f"{sc.where(('instances', inst))}: instances.{inst}: a native FMU's start "
+                    "values are compiled in, so an importer that ignores parameter bindings "
+                    f"would not apply {', '.join(sorted(params[inst]))}; export the pythonfmu "
+                    "FMU (native: false)")
+        return cls(sc, run, infos, connected, sources, src_names, params)
+
+    def driven(self, inst: str, var: str) -> bool:
+        return (inst, var) in self.connected or (inst, var) in self.sources
+
+
+def _resources(plan: _Plan):
+    """``resources/<component>.fmu`` -> bytes (one copy per component, its parameters as
+    start values), and the SignalSource's model info (``None`` without sources)."""
+    sc, resources = plan.sc, {}
+    for inst, spec in sc.instances.items():
+        where = f"{sc.where(('instances', inst))}: instances.{inst}"
+        path = Path(resolve_fmu(spec.fmu, sc.base_dir, native=spec.native)).resolve()
+        resources[f"resources/{inst}.fmu"] = with_start_values(_fmu_bytes(path),
+                                                               plan.params[inst], where)
+    if not plan.sources:
+        return resources, None
+    src_path = build_source_fmu()
+    for key, params in plan.sources.items():
+        resources[f"resources/{plan.src_names[key]}.fmu"] = with_start_values(
+            src_path.read_bytes(), params, f"sources.{key[0]}.{key[1]}")
+    return resources, model_info(src_path)
+
+
+def _ssd(plan: _Plan, src_info, system_outputs: bool) -> bytes:
+    """The ``SystemStructure.ssd`` of the plan."""
+    sc, infos = plan.sc, plan.infos
+    for prefix in ("ssd", "ssc", "ssv"):
+        ET.register_namespace(prefix, _NS[prefix])
+    root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=sc.name)
+    system = ET.SubElement(root, _q("ssd", "System"), name=sc.name,
+                           description=f"{sc.name}, variant {plan.run.name}")
+    # the recorded signals (default: every output) as the system's outputs, so an importer
+    # that exposes only the system interface (fmucontainer) still shows them
+    exposed = (_system_outputs(sc, infos, plan.connected, plan.src_names)
+               if system_outputs else {})
+    if exposed:
+        sys_conns = ET.SubElement(system, _q("ssd", "Connectors"))
+        for name, (inst, var) in exposed.items():
+            md = (infos[inst] if inst in infos else src_info).description
+            c = ET.SubElement(sys_conns, _q("ssd", "Connector"), name=name, kind="output")
+            v = next(v for v in md.modelVariables if v.name == var)
+            ET.SubElement(c, _q("ssc", v.type), {"unit": v.unit} if getattr(v, "unit", None)
+                          else {})
+    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    for inst, info in infos.items():
+        md = info.description
+        # only the inputs that something drives: fmpy 0.3's get_connections wires an
+        # undriven input connector to the source of the input before it
+        used = ([v.name for v in md.modelVariables
+                 if v.causality == "input" and plan.driven(inst, v.name)] + info.outputs())
+        comp = ET.SubElement(elements, _q("ssd", "Component"), name=inst, type=_FMU_TYPE,
+                             source=f"resources/{inst}.fmu")
+        _connectors(comp, md, used)
+        _bindings(comp, inst, plan.params[inst], md)
+    for key, params in plan.sources.items():
+        comp = ET.SubElement(elements, _q("ssd", "Component"), name=plan.src_names[key],
+                             type=_FMU_TYPE, source=f"resources/{plan.src_names[key]}.fmu")
+        _connectors(comp, src_info.description, ["y"])
+        _bindings(comp, plan.src_names[key], params, src_info.description)
+
+    conns = ET.SubElement(system, _q("ssd", "Connections"))
+    for c in sc.connections:
+        (si, sv), (di, dv) = split_ref(c.from_), split_ref(c.to)
+        e = ET.SubElement(conns, _q("ssd", "Connection"), startElement=si, startConnector=sv,
+                          endElement=di, endConnector=dv)
+        if c.factor != 1.0 or c.offset != 0.0:
+            ET.SubElement(e, _q("ssc", "LinearTransformation"), factor=_fmt(float(c.factor)),
+                          offset=_fmt(float(c.offset)))
+    for (di, dv), name in plan.src_names.items():
+        ET.SubElement(conns, _q("ssd", "Connection"), startElement=name, startConnector="y",
+                      endElement=di, endConnector=dv)
+    for name, (inst, var) in exposed.items():
+        ET.SubElement(conns, _q("ssd", "Connection"), startElement=inst, startConnector=var,
+                      endConnector=name)
+
+    t = sc.time
+    exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_fmt(float(t.start)),
+                        stopTime=_fmt(float(t.stop)))
+    anns = ET.SubElement(exp, _q("ssd", "Annotations"))
+    ann = ET.SubElement(anns, _q("ssc", "Annotation"), type=_ANNOTATION)
+    ET.SubElement(ann, "Experiment", stepSize=_fmt(float(t.step)),
+                  coupling=sc.coupling.method, variant=plan.run.name)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
 # ----------------------------------------------------------------------------- FMU copies
