@@ -209,7 +209,8 @@ SEA_CONTROLLER: tuple[Variable, ...] = (
     _par("Kp", _PI.Kp, "rad/(N.m.s)", "Proportional gain of the PI torque controller"),
     _par("Ki", _PI.Ki, "rad/(N.m.s2)", "Integral gain of the PI torque controller"),
     *_sea_parameters(" used for the design"),
-    _par("Ts", _CTRL.Ts, "s", "Sample time; every communication step must equal it"),
+    _par("Ts", _CTRL.Ts, "s", "Sample time; a communication step must be a whole number of "
+         "samples (inputs held over the step)"),
     _par("I_d", _CTRL.I_d, "N.m/rad", "Virtual stiffness of the impedance mode"),
     _par("B_d", _CTRL.B_d, "N.m.s/rad", "Virtual damping of the impedance mode"),
     Variable("compensator", "parameter", "fixed", "Boolean", bool(_CTRL.compensator), None,
