@@ -1314,7 +1314,7 @@ def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], varian
 CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm")
 #: The SeaController FMUs' step rule (``fmu_src/seafmu_controller.py`` and
 #: ``sea_fmu/fmu/native_src/fmi2_cs.c``): a step is a whole number ``m`` of samples
-#: Ts, ``|h - m Ts| <= CONTROLLER_STEP_RTOL h``, ``1 <= m <= CONTROLLER_MAX_SAMPLES``.
+#: Ts, ``|h/Ts - m| <= CONTROLLER_STEP_RTOL m``, ``1 <= m <= CONTROLLER_MAX_SAMPLES``.
 CONTROLLER_STEP_RTOL = 1e-9
 CONTROLLER_MAX_SAMPLES = 100_000
 
@@ -1368,17 +1368,21 @@ def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
 
 
 def _controller_step_problem(h: float, Ts: Any) -> str | None:
-    """Why a SeaController with sample time ``Ts`` refuses steps of ``h``, or ``None``."""
+    """Why a SeaController with sample time ``Ts`` refuses steps of ``h``, or ``None``.
+
+    The FMUs' rule operation for operation: ``m = round(h / Ts)``, ``m >= 1``,
+    ``|h / Ts - m| <= CONTROLLER_STEP_RTOL m`` and ``m <= CONTROLLER_MAX_SAMPLES``.
+    """
     if isinstance(Ts, bool) or not isinstance(Ts, int | float) or not Ts > 0:
         return None  # reported by the parameter check
     ratio = h / Ts
-    m = round(ratio) if ratio < CONTROLLER_MAX_SAMPLES + 0.5 else CONTROLLER_MAX_SAMPLES + 1
+    m = round(ratio) if math.isfinite(ratio) else 0
+    if m < 1 or not abs(ratio - m) <= CONTROLLER_STEP_RTOL * m:
+        return (f"time.step h = {h:g} s is not a whole number of samples Ts = {Ts:g} s "
+                f"(h/Ts = {ratio:.12g}); the controller steps h = m Ts, m = 1, 2, ...")
     if m > CONTROLLER_MAX_SAMPLES:
         return (f"time.step h = {h:g} s is {ratio:.6g} samples of Ts = {Ts:g} s; a step may "
                 f"run at most {CONTROLLER_MAX_SAMPLES}")
-    if m < 1 or not abs(h - m * Ts) <= CONTROLLER_STEP_RTOL * h:
-        return (f"time.step h = {h:g} s is not a whole number of samples Ts = {Ts:g} s "
-                f"(h/Ts = {ratio:.12g}); the controller steps h = m Ts, m = 1, 2, ...")
     return None
 
 
