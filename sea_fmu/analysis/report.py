@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -455,12 +454,14 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
         The numbers of every section (also written as ``numbers.json``).
     """
     from sea_fmu.cosim.runner import check_writable, run
+    from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
     src = Path(scenario_dir) if scenario_dir is not None else scenarios_dir()
     out_dir = Path(out_dir)
     check_writable(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out_dir.parent))
+    remove_stale(".report-", out_dir.parent)  # folders of killed reports
+    tmp = make_temp_dir(".report-", out_dir.parent)
     try:
         stops = {"load_fixed_sine": 2.5, "chirp": None, "chirp_wide": None, "impedance": 2.0,
                  "impulse": 2.0} if quick else {}

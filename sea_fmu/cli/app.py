@@ -17,6 +17,7 @@ import json
 import signal
 import sys
 import threading
+import warnings
 from pathlib import Path
 from typing import Annotated
 
@@ -140,13 +141,17 @@ def build(
             paths = build_native_fmus(out, names=names or None, force=force,
                                       settings=settings or None)
         else:
-            from sea_fmu.fmu.build import build_fmus
+            from sea_fmu.fmu.build import GuardUnavailableWarning, build_fmus
 
-            paths = build_fmus(out, names=names or None, force=force)
+            with warnings.catch_warnings():  # said once below, from paths.notes
+                warnings.simplefilter("ignore", GuardUnavailableWarning)
+                paths = build_fmus(out, names=names or None, force=force)
     except (SeaFmuError, ValueError, OSError) as exc:
         fail(str(exc))
     for name, path in paths.items():
         typer.echo(f"{name}: {path}")
+    for note in getattr(paths, "notes", ()):
+        typer.echo(f"sea-fmu: note: {note}", err=True)
 
 
 # -- commands registered by other modules go below this line --

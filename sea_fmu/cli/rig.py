@@ -8,6 +8,7 @@ ended (the controller went silent or sent STOP, or Ctrl-C), 2 on bad options
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 from typing import Annotated
 
@@ -62,10 +63,11 @@ def rig(
                f"safe stop after {timeout:g} s without a request); Ctrl-C to stop")
     try:
         report = server.serve()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (raised alike by the CLI)
         server.stop()
         report = server.report
-        report.reason = report.reason or "interrupted (Ctrl-C)"
+        name = signal.Signals(getattr(exc, "signum", signal.SIGINT)).name
+        report.reason = report.reason or f"interrupted ({name})"
     finally:
         server.close()
     typer.echo(f"rig stopped: {report.reason or 'done'}; {report.steps} steps, "

@@ -1,1 +1,4 @@
-"""C source of the compiled co-simulation loop (package data read by :mod:`sea_fmu.cosim.compiled`; no Python here)."""
+"""C source of the compiled co-simulation loop.
+
+Package data read by :mod:`sea_fmu.cosim.compiled`; no Python here.
+"""
