@@ -1,6 +1,6 @@
 """SignalSource FMU: one signal of :mod:`sea_fmu.core.sources` as an output (no maths here).
 
-SSP has no signal sources, so :mod:`sea_fmu.fmu.ssp` exports each scenario source
+SSP has no signal sources, so :mod:`sea_fmu.cosim.ssp` exports each scenario source
 as an instance of this FMU. Its parameters describe the source (``kind`` picks
 the class of :mod:`sea_fmu.core.sources`, the others are that class's arguments;
 those a kind does not use are ignored). The output ``y`` is the source at the

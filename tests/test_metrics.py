@@ -1,4 +1,4 @@
-"""Metrics on synthetic signals with known answers (sea_fmu.cosim.metrics)."""
+"""Metrics on synthetic signals with known answers (sea_fmu.analysis.metrics)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from sea_fmu.analysis import metrics
 from sea_fmu.core.sources import Chirp, Noise, grid
-from sea_fmu.cosim import metrics
 
 H = 1e-3
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from sea_fmu.analysis.loop import bandwidth
-from sea_fmu.analysis.report import PAPER_C1, PAPER_C2, build_report
 from sea_fmu.core.impedance import compensator, largest_passive_stiffness
 from sea_fmu.core.synthesis import design_two_dof
+from sea_fmu.report.paper import PAPER_C1, PAPER_C2, build_report
 
 
 @pytest.fixture(scope="module")

@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sea_fmu.fmu.ssp import SspExportError, export_ssp, source_parameters
+from sea_fmu.cosim.ssp import SspExportError, export_ssp, source_parameters
 
 H = 1e-3
 STOP = 0.5
@@ -262,7 +262,7 @@ def test_undriven_inputs_are_not_connectors(exported):
 
 
 def test_start_values_reject_what_the_fmu_does_not_have(exported):
-    from sea_fmu.fmu.ssp import with_start_values
+    from sea_fmu.cosim.ssp import with_start_values
 
     _, ssp = exported
     with zipfile.ZipFile(ssp) as z:
@@ -377,7 +377,7 @@ SOURCE_CASES = [
 
 @pytest.fixture(scope="module")
 def source_fmu(folder):
-    from sea_fmu.fmu.ssp import build_source_fmu
+    from sea_fmu.cosim.ssp import build_source_fmu
 
     return build_source_fmu(folder / "fmus")
 

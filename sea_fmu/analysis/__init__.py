@@ -1,5 +1,5 @@
-"""Analysis of designs and runs.
+"""Analysis of designs and of recorded runs (no co-simulation here).
 
 Loop analysis (:mod:`.loop`), the design table (:mod:`.design_report`) and the
-paper's report (:mod:`.report`).
+metrics computed from recorded signals (:mod:`.metrics`).
 """

@@ -248,7 +248,7 @@ def report_command(
     native: Annotated[bool, typer.Option("--native", help="Use the native C FMUs.")] = False,
 ):
     """Run the paper's scenarios and write a Markdown report with figures."""
-    from sea_fmu.analysis.report import build_report
+    from sea_fmu.report.paper import build_report
 
     with _run_errors("the paper's scenarios", "report"):
         build_report(out, quick=quick, progress=True, native=native)

@@ -31,7 +31,7 @@ def export_ssp_cmd(
     """Export a scenario as an SSP 1.0 archive (FMUs, connections, parameters)."""
     from sea_fmu.core.errors import SeaFmuError
     from sea_fmu.cosim.scenario import ScenarioError
-    from sea_fmu.fmu.ssp import export_ssp, importer_notes
+    from sea_fmu.cosim.ssp import export_ssp, importer_notes
 
     try:
         path = export_ssp(scenario, output, variant, system_outputs=system_outputs)

@@ -48,8 +48,8 @@ from typing import Any
 import numpy as np
 
 from sea_fmu import __version__
+from sea_fmu.analysis import metrics
 from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.cosim import metrics
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Connection, InstanceConfig, Master

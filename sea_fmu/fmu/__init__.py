@@ -1,5 +1,2 @@
-"""Building FMUs.
-
-pythonfmu bundles (:mod:`.build`), native C FMUs (:mod:`.native`) and SSP
-archives (:mod:`.ssp`).
-"""
+"""Building FMUs: pythonfmu bundles with a guard library (:mod:`.build`) and native C
+FMUs (:mod:`.native`)."""

@@ -143,7 +143,7 @@ RECIPES = {
                              ("hil/__init__.py", "hil/protocol.py", "hil/bridge.py"),
                              (("canHandleVariableCommunicationStepSize", True),
                               ("canGetAndSetFMUstate", False), ("canSerializeFMUstate", False))),
-    # one FMU for every signal source of an SSP export (sea_fmu.fmu.ssp)
+    # one FMU for every signal source of an SSP export (sea_fmu.cosim.ssp)
     "SignalSource": Recipe("seafmu_source.py",
                            options=(("canHandleVariableCommunicationStepSize", True),)),
 }
