@@ -28,6 +28,7 @@ import math
 import os
 import re
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -605,3 +606,182 @@ def test_sanitized_case_matches_the_plain_build(sanitized, unzipped, host, tmp_p
         assert run.returncode == 0, run.stderr
         runs[label] = np.loadtxt(out, delimiter=",", skiprows=1)
     assert np.allclose(runs["plain"], runs["sanitized"], rtol=1e-12, atol=1e-15)
+
+
+# ----------------------------------------------------------------------------- stateful
+# Random FMI call sequences against one native FMU, in a subprocess (a crash is a signal
+# death there, not of pytest). An independent model of the FMI 2.0 co-simulation state
+# machine (FMI 2.0.4 section 4.2.4, the states these FMUs enter) predicts every status.
+STATEFUL = r'''
+import ctypes, math, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
+from hypothesis import HealthCheck, settings, strategies as st
+from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
+
+path, model, examples, steps = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+md = read_model_description(path)
+folder = extract(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+fixed = [v for v in md.modelVariables if v.causality == "parameter" and v.type == "Real"][0]
+TS = float(md.defaultExperiment.stepSize) if model == "SeaController" else 0.0
+UNIT = 5e-4     # every step size used is a multiple: the expected time is exact
+OK, DISCARD, ERROR = 0, 2, 3
+INST, INIT, STEP, TERM, ERR = "instantiated", "init", "step", "terminated", "error"
+
+
+class Fmi(RuleBasedStateMachine):
+    def __init__(self):
+        super().__init__()
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName="m")
+        self.fmu.instantiate(loggingOn=False)
+        self.f, self.c = self.fmu._functions, self.fmu.component
+        self.phase, self.k, self.nan_input = INST, 0, False
+        self.live = []     # (state, the model's (phase, time, NaN input) when saved)
+
+    def teardown(self):
+        self.f["fmi2FreeInstance"](self.c)
+
+    def expect(self, status, allowed, ok=OK):
+        want = ok if allowed else ERROR
+        assert status == want, f"status {status}, expected {want} in {self.phase}"
+        if not allowed:
+            self.phase = ERR
+        return allowed
+
+    @rule()
+    def setup_experiment(self):
+        st_ = self.f["fmi2SetupExperiment"](self.c, 0, 0.0, 0.0, 0, 0.0)
+        self.expect(st_, self.phase == INST)
+
+    @rule()
+    def enter_init(self):
+        if self.expect(self.f["fmi2EnterInitializationMode"](self.c), self.phase == INST):
+            self.phase = INIT
+
+    @rule()
+    def exit_init(self):
+        if self.expect(self.f["fmi2ExitInitializationMode"](self.c), self.phase == INIT):
+            self.phase, self.k = STEP, 0
+
+    @rule(m=st.sampled_from([1, 2, 3, 10]), kind=st.sampled_from(["good", "time", "h", "rate"]))
+    def do_step(self, m, kind):
+        h = m * (TS or UNIT)
+        t = self.k * UNIT
+        if kind == "time":
+            t += 7 * UNIT
+        elif kind == "h":
+            h = -h
+        elif kind == "rate":
+            h *= 1.5
+        good = kind == "good" or (kind == "rate" and not TS)
+        allowed = self.phase == STEP and good and not self.nan_input
+        if self.expect(self.f["fmi2DoStep"](self.c, t, h, 1), allowed):
+            self.k += round(h / UNIT)
+
+    @rule(name=st.sampled_from(inputs), value=st.sampled_from([0.0, 0.01, -0.5, math.nan]))
+    def set_input(self, name, value):
+        v = (ctypes.c_uint * 1)(vr[name])
+        x = (ctypes.c_double * 1)(value)
+        if self.expect(self.f["fmi2SetReal"](self.c, v, 1, x), self.phase in (INST, INIT, STEP)):
+            self.nan_input = math.isnan(value)
+
+    @rule()
+    def set_fixed_parameter(self):
+        v = (ctypes.c_uint * 1)(fixed.valueReference)
+        x = (ctypes.c_double * 1)(float(fixed.start))
+        self.expect(self.f["fmi2SetReal"](self.c, v, 1, x), self.phase in (INST, INIT))
+
+    @rule(unknown=st.booleans())
+    def get_output(self, unknown):
+        v = (ctypes.c_uint * 1)(9999 if unknown else vr[outputs[0]])
+        x = (ctypes.c_double * 1)()
+        st_ = self.f["fmi2GetReal"](self.c, v, 1, x)
+        if self.expect(st_, self.phase in (INIT, STEP, TERM, ERR) and not unknown):
+            assert math.isfinite(x[0]), x[0]
+
+    @rule()
+    def terminate(self):
+        if self.expect(self.f["fmi2Terminate"](self.c), self.phase == STEP):
+            self.phase = TERM
+
+    @rule()
+    def reset(self):
+        self.expect(self.f["fmi2Reset"](self.c), True)
+        self.phase, self.k, self.nan_input = INST, 0, False
+
+    @rule()
+    def get_state(self):
+        s = fmi2FMUstate()
+        self.expect(self.f["fmi2GetFMUstate"](self.c, ctypes.byref(s)), True)
+        self.live.append((s, (self.phase, self.k, self.nan_input)))
+
+    @rule(data=st.data())
+    def set_state(self, data):
+        i = data.draw(st.integers(-1, len(self.live) - 1))   # -1: NULL
+        state = self.live[i][0] if i >= 0 else None
+        if self.expect(self.f["fmi2SetFMUstate"](self.c, state), i >= 0):
+            self.phase, self.k, self.nan_input = self.live[i][1]
+
+    @precondition(lambda self: self.live)
+    @rule(data=st.data(), then=st.sampled_from(["nothing", "set it", "free it again"]))
+    def free_state(self, data, then):
+        # the freed address is used at once, before any allocation could reuse it
+        i = data.draw(st.integers(0, len(self.live) - 1))
+        s, _ = self.live.pop(i)
+        dangling = fmi2FMUstate(s.value)
+        self.expect(self.f["fmi2FreeFMUstate"](self.c, ctypes.byref(s)), True)
+        assert not s.value
+        if then == "set it":
+            self.expect(self.f["fmi2SetFMUstate"](self.c, dangling), False)
+        elif then == "free it again":
+            self.expect(self.f["fmi2FreeFMUstate"](self.c, ctypes.byref(dangling)), False)
+
+    @precondition(lambda self: self.live)
+    @rule(data=st.data(), damage=st.sampled_from(["none", "truncate", "flip"]))
+    def serialise_round_trip(self, data, damage):
+        s, saved = data.draw(st.sampled_from(self.live))
+        size = ctypes.c_size_t()
+        self.expect(self.f["fmi2SerializedFMUstateSize"](self.c, s, ctypes.byref(size)), True)
+        buf = ctypes.create_string_buffer(size.value)
+        self.expect(self.f["fmi2SerializeFMUstate"](self.c, s, buf, size), True)
+        blob = bytearray(buf.raw)
+        if damage == "truncate":
+            blob = blob[:-1]
+        elif damage == "flip":
+            blob[-2] ^= 0x21
+        raw = (ctypes.c_char * len(blob)).from_buffer(blob)
+        out = fmi2FMUstate()
+        st_ = self.f["fmi2DeSerializeFMUstate"](self.c, raw, len(blob), ctypes.byref(out))
+        if self.expect(st_, damage == "none"):
+            self.live.append((out, saved))
+
+    @invariant()
+    def time_is_known(self):
+        if self.phase in (STEP, TERM):
+            t = ctypes.c_double()
+            assert self.f["fmi2GetRealStatus"](self.c, 2, ctypes.byref(t)) == OK
+            assert abs(t.value - self.k * UNIT) <= 1e-9 * max(1.0, t.value), (t.value, self.k)
+
+
+Fmi.TestCase.settings = settings(max_examples=examples, stateful_step_count=steps,
+                                 deadline=None, derandomize=True, database=None,
+                                 suppress_health_check=list(HealthCheck))
+import unittest
+result = unittest.TextTestRunner(verbosity=0).run(
+    unittest.defaultTestLoader.loadTestsFromTestCase(Fmi.TestCase))
+sys.exit(0 if result.wasSuccessful() else 1)
+'''
+
+
+@pytest.mark.parametrize("model", ["SeaPlant", "SeaController", "HumanArm"])
+def test_random_fmi_call_sequences_give_the_allowed_statuses(native, model):
+    """Issue 11.2: hypothesis drives random call sequences; no crash, every status predicted."""
+    pytest.importorskip("hypothesis")
+    run = subprocess.run([sys.executable, "-c", STATEFUL, str(native[model]), model, "60",
+                          "40"], capture_output=True, text=True, timeout=600)
+    assert run.returncode >= 0, f"killed by signal {-run.returncode}: {run.stderr[-3000:]}"
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[:6000]

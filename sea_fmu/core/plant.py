@@ -124,13 +124,14 @@ class NonFiniteError(SeaFmuError, FloatingPointError):
     Attributes
     ----------
     variable : str
-        Name of the state or output (``tau_L``, ``omega_A``, ...).
+        Name of the state or output (``tau_L``, ``omega_A``, ...); also as ``field``,
+        like :class:`~sea_fmu.core.errors.ParameterError`.
     time : float
         End time of the refused step [s].
     """
 
     def __init__(self, variable: str, time: float, message: str):
-        self.variable = variable
+        self.variable = self.field = variable
         self.time = time
         super().__init__(f"{variable}: {message}")
 
