@@ -29,8 +29,6 @@ import contextlib
 from pythonfmu.enums import Fmi2Status
 from seafmu_slave_base import SeaSlaveBase
 
-from sea_fmu.core import interface
-from sea_fmu.core.interface import BRIDGE_INFO, BRIDGE_MODEL, SEA_PLANT_BRIDGE
 from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.protocol import BridgeInputError, HilError, load_key
 
@@ -38,10 +36,7 @@ from sea_fmu.hil.protocol import BridgeInputError, HilError, load_key
 class SeaPlantBridge(SeaSlaveBase):
     """Hardware-in-the-loop stand-in for SeaPlant (FMI 2.0 co-simulation)."""
 
-    MODEL = BRIDGE_MODEL
-    TABLE = SEA_PLANT_BRIDGE
-    INFO = BRIDGE_INFO
-    FEEDTHROUGH = interface.FEEDTHROUGH.get("SeaPlant", {})  # same outputs, same dependencies
+    MODEL = "SeaPlantBridge"
 
     # ------------------------------------------------------------ life cycle
     def _build(self) -> None:

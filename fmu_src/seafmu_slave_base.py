@@ -211,23 +211,17 @@ _PYTHONFMU_TYPE = {"Real": _UnitReal, "Integer": Integer, "Boolean": Boolean, "S
 class SeaSlaveBase(Fmi2Slave):
     """Base of the SeaPlant, SeaController and HumanArm slaves (see the module notes)."""
 
-    #: Key of the table in :data:`sea_fmu.core.interface.FMUS`; set by the subclass.
+    #: Name of the model in :data:`sea_fmu.core.interface.MODELS`; set by the subclass.
     MODEL = ""
-    #: A slave whose table is not in :mod:`sea_fmu.core.interface` sets these instead:
-    #: its table, ``(description, (stop time, step size))`` and feedthrough map.
-    TABLE: tuple | None = None
-    INFO: tuple | None = None
-    FEEDTHROUGH: dict | None = None
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         if "logger" in kwargs:  # created by the pythonfmu binary, not the builder
             _compensate_stolen_reference(type(self))
             _guard_exit(self.resources, self.modelName)
-        table = self.TABLE if self.TABLE is not None else interface.variables(self.MODEL)
-        info = self.INFO if self.INFO is not None else interface.MODEL_INFO[self.MODEL]
-        description, (stop, step) = info
-        self.description = description
+        model = interface.MODELS[self.MODEL]
+        table, (stop, step) = model.table, model.experiment
+        self.description = model.description
         self.author = "sea-fmu developers"
         self.license = "MIT"
         self.version = __version__
@@ -281,8 +275,7 @@ class SeaSlaveBase(Fmi2Slave):
                 SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
         root.insert(1, units)  # schema order: CoSimulation, UnitDefinitions, ...
         index = {v.name: i + 1 for i, v in enumerate(self._table)}  # 1-based, as in FMI
-        feedthrough = (self.FEEDTHROUGH if self.FEEDTHROUGH is not None
-                       else interface.FEEDTHROUGH.get(self.MODEL, {}))
+        feedthrough = interface.MODELS[self.MODEL].feedthrough
         for unknown in root.findall("ModelStructure/Outputs/Unknown"):
             name = self._table[int(unknown.get("index")) - 1].name
             unknown.set("dependencies", " ".join(str(index[i]) for i in feedthrough.get(name, ())))

@@ -15,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 from seafmu_slave_base import SeaSlaveBase, check_finite
 
-from sea_fmu.core.interface import Variable
 from sea_fmu.core.sources import (
     CHIRP_METHODS,
     SOURCE_KINDS,
@@ -29,47 +28,12 @@ from sea_fmu.core.sources import (
 )
 
 KINDS, METHODS = SOURCE_KINDS, CHIRP_METHODS
-_SAME = "same unit as the input it drives"
-
-
-def _p(name, start, unit, text) -> Variable:
-    return Variable(name, "parameter", "fixed", "Real", float(start), unit,
-                    f"{text} [{unit or _SAME}]")
-
-
-#: Variables (value reference = row; append only).
-TABLE: tuple[Variable, ...] = (
-    Variable("y", "output", "continuous", "Real", 0.0, None,
-             f"The source's value at the communication point [{_SAME}]"),
-    Variable("kind", "parameter", "fixed", "Integer", 0, None,
-             "Source kind: " + ", ".join(f"{i} {k}" for i, k in enumerate(KINDS)) + " [1]"),
-    _p("value", 0.0, None, "Value of a constant"),
-    _p("height", 0.0, None, "Height of a step or ramp"),
-    _p("amplitude", 0.0, None, "Amplitude of a sine or chirp"),
-    _p("frequency", 0.0, "Hz", "Frequency of a sine, >= 0"),
-    _p("f0", 0.0, "Hz", "Start frequency of a chirp, >= 0 (> 0 logarithmic)"),
-    _p("f1", 0.0, "Hz", "End frequency of a chirp, >= 0 (> 0 logarithmic)"),
-    _p("duration", 1.0, "s", "Duration of a ramp or chirp, > 0"),
-    Variable("method", "parameter", "fixed", "Integer", 0, None,
-             "Chirp law: " + ", ".join(f"{i} {m}" for i, m in enumerate(METHODS)) + " [1]"),
-    _p("phase", 0.0, "rad", "Phase of a sine or chirp"),
-    _p("offset", 0.0, None, "Offset (mean of noise) of every kind but constant"),
-    _p("start", 0.0, "s", "Start time of a step, ramp, sine or chirp"),
-    _p("std", 0.0, None, "Standard deviation of each noise sample, >= 0"),
-    Variable("seed", "parameter", "fixed", "Integer", 0, None,
-             "Seed of the noise generator PCG64(seed), >= 0 [1]"),
-)
-INFO = ("Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP export",
-        (10.0, 1e-3))
 
 
 class SignalSource(SeaSlaveBase):
     """A signal ``y(t)`` of :mod:`sea_fmu.core.sources` (FMI 2.0 co-simulation)."""
 
     MODEL = "SignalSource"
-    TABLE = TABLE
-    INFO = INFO
-    FEEDTHROUGH: dict = {}
 
     def _build(self) -> None:
         v = self._v

@@ -245,7 +245,7 @@ def test_model_structure_declares_the_direct_feedthrough(built_fmus, model):
     for u in unknowns:
         output = names[int(u.get("index")) - 1]
         deps = {names[int(i) - 1] for i in u.get("dependencies").split()}
-        assert deps == set(interface.FEEDTHROUGH[model].get(output, ())), output
+        assert deps == set(interface.MODELS[model].feedthrough.get(output, ())), output
 
 
 def test_integer_codes_are_documented():
@@ -405,3 +405,9 @@ def test_read_model_description_of_every_fmu(built_fmus):
     for model in MODELS:
         md = read_model_description(str(built_fmus[model].path), validate=True)
         assert md.defaultExperiment.stopTime == "1.0"
+
+
+def test_every_model_of_the_interface_has_a_recipe():
+    """The models and their capabilities are listed once, in sea_fmu.core.interface."""
+    assert tuple(RECIPES) == tuple(interface.MODELS)
+    assert interface.DEFAULT_BUILD == MODELS

@@ -1,7 +1,9 @@
-"""The FMI interface of the three FMUs, declared once (design.md section 3).
+"""The FMUs and their FMI interface, declared once (design.md section 3).
 
-One table of variables per FMU. The pythonfmu slaves in ``fmu_src/`` register
-their variables from these tables, :func:`interface_markdown` renders the docs
+:data:`MODELS` lists every FMU sea-fmu builds, with its table of variables, its
+description, default experiment, feedthrough and capabilities; nothing else
+keeps a list of models. One table of variables per FMU. The pythonfmu slaves in
+``fmu_src/`` register their variables from these tables, :func:`interface_markdown` renders the docs
 from them, and the tests check the built ``modelDescription.xml`` against them.
 This module is pure data: it imports neither pythonfmu nor fmpy.
 
@@ -40,11 +42,12 @@ from .human import HumanArmModel
 from .impedance import CompensatorKind
 from .params import DesignWeights, MechanismParams, PIGains, SeaParams
 from .plant import LoadMode, SeaPlantModel
+from .sources import CHIRP_METHODS, SOURCE_KINDS
 from .synthesis import Structure
 
-__all__ = ["Variable", "FMUS", "MODEL_INFO", "FEEDTHROUGH", "UNITS", "SEA_PLANT", "SEA_CONTROLLER",
-           "BRIDGE_MODEL", "SEA_PLANT_BRIDGE", "BRIDGE_INFO", "BRIDGE_OWN",
-           "HUMAN_ARM", "METHOD_CODES", "variables", "variable", "units_used",
+__all__ = ["Variable", "Model", "MODELS", "FMUS", "MODEL_INFO", "DEFAULT_BUILD", "NATIVE",
+           "UNITS", "SEA_PLANT", "SEA_CONTROLLER", "HUMAN_ARM", "SEA_PLANT_BRIDGE",
+           "BRIDGE_OWN", "SIGNAL_SOURCE", "METHOD_CODES", "variables", "variable", "units_used",
            "interface_markdown"]
 
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -253,35 +256,8 @@ HUMAN_ARM: tuple[Variable, ...] = (
           "Torque of the arm on the handle at the current time and inputs"),
 )
 
-#: Model name -> table. The model name is the FMU's modelIdentifier and file stem.
-FMUS: dict[str, tuple[Variable, ...]] = {
-    "SeaPlant": SEA_PLANT,
-    "SeaController": SEA_CONTROLLER,
-    "HumanArm": HUMAN_ARM,
-}
-
-#: Direct feedthrough (FMI ModelStructure ``dependencies``): output -> the inputs it
-#: depends on at the same instant. Unlisted outputs change only in ``doStep``.
-FEEDTHROUGH: dict[str, dict[str, tuple[str, ...]]] = {
-    "SeaPlant": {},
-    "SeaController": {},
-    "HumanArm": {"tau_h": ("phi_L", "omega_L")},
-}
-
-#: Model name -> (description, default experiment (stop time [s], step size [s])).
-MODEL_INFO: dict[str, tuple[str, tuple[float, float]]] = {
-    "SeaPlant": ("Cable-driven series elastic actuator: velocity servo, motor, two "
-                 "pretensioned cable springs, handle and torque sensor (Zou et al.)",
-                 (1.0, 1e-3)),
-    "SeaController": ("Sampled 2-DOF H2 / PI torque and impedance controller of the SEA, "
-                      "synthesised at initialisation (Zou et al.)", (1.0, _CTRL.Ts)),
-    "HumanArm": ("Human arm at the SEA handle: impedance around an intended motion plus "
-                 "a torque pulse", (1.0, 1e-3)),
-}
-
-
 def variables(model: str) -> tuple[Variable, ...]:
-    """The table of ``model`` (``SeaPlant``, ``SeaController`` or ``HumanArm``).
+    """The table of ``model`` (a name of :data:`MODELS`).
 
     Raises
     ------
@@ -289,9 +265,9 @@ def variables(model: str) -> tuple[Variable, ...]:
         If the model is unknown.
     """
     try:
-        return FMUS[model]
+        return MODELS[model].table
     except KeyError:
-        raise KeyError(f"unknown FMU {model!r}; known: {', '.join(FMUS)}") from None
+        raise KeyError(f"unknown FMU {model!r}; known: {', '.join(MODELS)}") from None
 
 
 def variable(model: str, name: str) -> tuple[int, Variable]:
@@ -334,8 +310,8 @@ def interface_markdown(models: list[str] | None = None) -> str:
         start | unit | description`` per FMU.
     """
     out = ["Value references are the row numbers below; the tables are append-only.", ""]
-    for model in models or list(FMUS):
-        desc, _ = MODEL_INFO[model]
+    for model in models or list(MODELS):
+        desc = MODELS[model].description
         out += [f"### {model}", "", desc + ".", "",
                 "| vr | name | causality | variability | type | start | unit | description |",
                 "|---:|---|---|---|---|---|---|---|"]
@@ -359,8 +335,6 @@ def interface_document() -> str:
 # the bridge: swapping the two FMUs in a scenario is one path), then its own
 # parameters and diagnostics appended. SeaPlant's parameters are kept so a scenario
 # that sets them still loads; the bridge does not use them, the rig's own values apply.
-
-BRIDGE_MODEL = "SeaPlantBridge"
 
 _IGNORED = " (ignored by the bridge: the rig's own value applies)"
 
@@ -403,10 +377,115 @@ BRIDGE_OWN: tuple[Variable, ...] = (
 #: SeaPlantBridge: SeaPlant's table (parameters marked unused) + BRIDGE_OWN.
 SEA_PLANT_BRIDGE: tuple[Variable, ...] = (*(_mark_ignored(v) for v in SEA_PLANT), *BRIDGE_OWN)
 
-#: (description, default experiment) of the bridge, as in interface.MODEL_INFO.
-BRIDGE_INFO: tuple[str, tuple[float, float]] = (
-    "Hardware-in-the-loop bridge with SeaPlant's inputs and outputs: one UDP datagram "
-    "exchange per step with a rig (sea_fmu.hil protocol)", MODEL_INFO["SeaPlant"][1])
+# ------------------------------------------------------------- SignalSource (SSP export)
+_SAME = "same unit as the input it drives"
+
+
+def _src(name, start, unit, text) -> Variable:
+    return Variable(name, "parameter", "fixed", "Real", float(start), unit,
+                    f"{text} [{unit or _SAME}]")
+
+
+#: SignalSource: one signal of :mod:`sea_fmu.core.sources` (``kind`` picks the class,
+#: the others are its arguments; those a kind does not use are ignored).
+SIGNAL_SOURCE: tuple[Variable, ...] = (
+    Variable("y", "output", "continuous", "Real", 0.0, None,
+             f"The source's value at the communication point [{_SAME}]"),
+    Variable("kind", "parameter", "fixed", "Integer", 0, None,
+             "Source kind: " + ", ".join(f"{i} {k}" for i, k in enumerate(SOURCE_KINDS))
+             + " [1]"),
+    _src("value", 0.0, None, "Value of a constant"),
+    _src("height", 0.0, None, "Height of a step or ramp"),
+    _src("amplitude", 0.0, None, "Amplitude of a sine or chirp"),
+    _src("frequency", 0.0, "Hz", "Frequency of a sine, >= 0"),
+    _src("f0", 0.0, "Hz", "Start frequency of a chirp, >= 0 (> 0 logarithmic)"),
+    _src("f1", 0.0, "Hz", "End frequency of a chirp, >= 0 (> 0 logarithmic)"),
+    _src("duration", 1.0, "s", "Duration of a ramp or chirp, > 0"),
+    Variable("method", "parameter", "fixed", "Integer", 0, None,
+             "Chirp law: " + ", ".join(f"{i} {m}" for i, m in enumerate(CHIRP_METHODS))
+             + " [1]"),
+    _src("phase", 0.0, "rad", "Phase of a sine or chirp"),
+    _src("offset", 0.0, None, "Offset (mean of noise) of every kind but constant"),
+    _src("start", 0.0, "s", "Start time of a step, ramp, sine or chirp"),
+    _src("std", 0.0, None, "Standard deviation of each noise sample, >= 0"),
+    Variable("seed", "parameter", "fixed", "Integer", 0, None,
+             "Seed of the noise generator PCG64(seed), >= 0 [1]"),
+)
+
+
+# ------------------------------------------------------------- the models
+@dataclass(frozen=True)
+class Model:
+    """One FMU: its variables, what it is, and what it can do.
+
+    Attributes
+    ----------
+    table : tuple of Variable
+        Its variables (value reference = row; append-only).
+    description : str
+        The modelDescription's ``description``.
+    experiment : (float, float)
+        Default experiment: stop time [s], step size [s].
+    feedthrough : dict
+        Direct feedthrough (ModelStructure ``dependencies``): output -> the inputs it
+        depends on at the same instant; unlisted outputs change only in ``doStep``.
+    variable_step : bool
+        ``canHandleVariableCommunicationStepSize``.
+    state : bool
+        ``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` (a rig cannot be rolled back).
+    native : bool
+        Has a native C build (``sea-fmu build --native``).
+    default_build : bool
+        Built by a plain ``sea-fmu build``.
+    """
+
+    table: tuple[Variable, ...]
+    description: str
+    experiment: tuple[float, float]
+    feedthrough: dict[str, tuple[str, ...]]
+    variable_step: bool = True
+    state: bool = True
+    native: bool = False
+    default_build: bool = False
+
+    def capabilities(self) -> dict[str, bool]:
+        """The capability flags of the ``CoSimulation`` element."""
+        return {"canHandleVariableCommunicationStepSize": self.variable_step,
+                "canGetAndSetFMUstate": self.state, "canSerializeFMUstate": self.state,
+                "canBeInstantiatedOnlyOncePerProcess": False}
+
+
+#: Every FMU sea-fmu builds; the name is the FMU's modelIdentifier and file stem.
+MODELS: dict[str, Model] = {
+    "SeaPlant": Model(
+        SEA_PLANT, "Cable-driven series elastic actuator: velocity servo, motor, two "
+        "pretensioned cable springs, handle and torque sensor (Zou et al.)", (1.0, 1e-3), {},
+        native=True, default_build=True),
+    # variable_step: any whole number of samples Ts per step, which may change between steps
+    "SeaController": Model(
+        SEA_CONTROLLER, "Sampled 2-DOF H2 / PI torque and impedance controller of the SEA, "
+        "synthesised at initialisation (Zou et al.)", (1.0, _CTRL.Ts), {},
+        native=True, default_build=True),
+    "HumanArm": Model(
+        HUMAN_ARM, "Human arm at the SEA handle: impedance around an intended motion plus "
+        "a torque pulse", (1.0, 1e-3), {"tau_h": ("phi_L", "omega_L")},
+        native=True, default_build=True),
+    "SeaPlantBridge": Model(
+        SEA_PLANT_BRIDGE, "Hardware-in-the-loop bridge with SeaPlant's inputs and outputs: one "
+        "UDP datagram exchange per step with a rig (sea_fmu.hil protocol)", (1.0, 1e-3), {},
+        state=False),
+    "SignalSource": Model(
+        SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
+        "export", (10.0, 1e-3), {}),
+}
+#: Model name -> table.
+FMUS: dict[str, tuple[Variable, ...]] = {name: m.table for name, m in MODELS.items()}
+#: Model name -> (description, default experiment), for the native build.
+MODEL_INFO: dict[str, tuple[str, tuple[float, float]]] = {
+    name: (m.description, m.experiment) for name, m in MODELS.items()}
+#: The models a plain ``sea-fmu build`` builds, and those with a native C build.
+DEFAULT_BUILD = tuple(name for name, m in MODELS.items() if m.default_build)
+NATIVE = tuple(name for name, m in MODELS.items() if m.native)
 
 
 if __name__ == "__main__":

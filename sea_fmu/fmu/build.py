@@ -70,6 +70,7 @@ from xml.dom.minidom import parseString
 from xml.etree.ElementTree import tostring
 
 import sea_fmu
+from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["BuildError", "GuardUnavailableWarning", "BuiltFmus", "RECIPES", "MODEL_FMUS",
@@ -96,8 +97,6 @@ _PYTHONFMU_INIT = (
 #: Environment variable overriding the cache root.
 CACHE_ENV = "SEA_FMU_CACHE"
 
-_COMMON_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
-                   "canBeInstantiatedOnlyOncePerProcess": False}
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _STAMP_FORMAT = b"sea-fmu-build/3"
 #: Compiler flags of the guard library (the compiler is ``$CC`` or ``cc``).
@@ -108,7 +107,7 @@ _GUARD_SOURCE = "fmi2_guard.c"
 
 @dataclass(frozen=True)
 class Recipe:
-    """How one FMU is built: its slave script, what it bundles besides the core, its options.
+    """How one FMU of :data:`sea_fmu.core.interface.MODELS` is built.
 
     Attributes
     ----------
@@ -118,37 +117,28 @@ class Recipe:
         Modules of :mod:`sea_fmu` outside the core the FMU also bundles, as paths
         relative to the package (``"hil/protocol.py"``); they import the core and
         each other relatively.
-    options : tuple of (str, bool)
-        Capability flags of the ``CoSimulation`` element, over the common ones.
     """
 
     script: str
     extra: tuple[str, ...] = ()
-    options: tuple[tuple[str, bool], ...] = ()
-
-    def all_options(self) -> dict[str, bool]:
-        return {**_COMMON_OPTIONS, **dict(self.options)}
 
 
-#: FMU name (modelIdentifier, and the slave class's name) -> recipe.
+#: FMU name (modelIdentifier, and the slave class's name) -> recipe; the models and
+#: their capabilities are :data:`sea_fmu.core.interface.MODELS`.
 RECIPES = {
-    "SeaPlant": Recipe("seafmu_plant.py",
-                       options=(("canHandleVariableCommunicationStepSize", True),)),
-    "SeaController": Recipe("seafmu_controller.py",
-                            options=(("canHandleVariableCommunicationStepSize", True),)),
-    "HumanArm": Recipe("seafmu_human.py",
-                       options=(("canHandleVariableCommunicationStepSize", True),)),
-    # the HIL stand-in for SeaPlant (sea_fmu.hil): no state rollback of a real rig
+    "SeaPlant": Recipe("seafmu_plant.py"),
+    "SeaController": Recipe("seafmu_controller.py"),
+    "HumanArm": Recipe("seafmu_human.py"),
     "SeaPlantBridge": Recipe("seafmu_bridge.py",
-                             ("hil/__init__.py", "hil/protocol.py", "hil/bridge.py"),
-                             (("canHandleVariableCommunicationStepSize", True),
-                              ("canGetAndSetFMUstate", False), ("canSerializeFMUstate", False))),
-    # one FMU for every signal source of an SSP export (sea_fmu.cosim.ssp)
-    "SignalSource": Recipe("seafmu_source.py",
-                           options=(("canHandleVariableCommunicationStepSize", True),)),
+                             ("hil/__init__.py", "hil/protocol.py", "hil/bridge.py")),
+    "SignalSource": Recipe("seafmu_source.py"),
 }
 #: The models a plain ``sea-fmu build`` builds.
-MODEL_FMUS = ("SeaPlant", "SeaController", "HumanArm")
+MODEL_FMUS = interface.DEFAULT_BUILD
+
+
+def _options(name: str) -> dict[str, bool]:
+    return interface.MODELS[name].capabilities()
 
 
 class BuildError(SeaFmuError, RuntimeError):
@@ -261,7 +251,7 @@ def fingerprint(name: str) -> str:
         raise BuildError(f"unknown FMU {name!r}; known: {', '.join(RECIPES)}")
     h = hashlib.sha256(_STAMP_FORMAT)
     pfmu = _pythonfmu()
-    options = RECIPES[name].all_options()
+    options = _options(name)
     for part in (name, sea_fmu.__version__, pfmu.__version__, repr(sorted(options.items())),
                  RECIPES[name].script):
         h.update(b"\0" + part.encode())
@@ -347,7 +337,7 @@ def _compile_guard(name: str, stamp: str) -> bytes:
     BuildError
         If the compiler fails (its messages quoted).
     """
-    options = RECIPES[name].all_options()
+    options = _options(name)
     cc = shlex.split(os.environ.get("CC", "cc"))
     defines = [f'-DSEAFMU_MODEL="{name}"', f'-DSEAFMU_GUID="{_guid(stamp)}"',
                f"-DSEAFMU_CAN_GET_SET_STATE={int(options['canGetAndSetFMUstate'])}",
@@ -539,7 +529,6 @@ def write_atomic(path: Path, data: bytes | None = None,
 
 def _model_description(name: str, top: str, files: Mapping[str, bytes], stamp: str) -> bytes:
     """The slave class's own modelDescription.xml, with a guid derived from ``stamp``."""
-    recipe = RECIPES[name]
     before = set(sys.modules)
     with tempfile.TemporaryDirectory(prefix="sea-fmu-build-") as tmp:
         stage = Path(tmp)
@@ -552,7 +541,7 @@ def _model_description(name: str, top: str, files: Mapping[str, bytes], stamp: s
         try:
             module = importlib.import_module(top)
             slave = getattr(module, name)(instance_name="build", resources=str(stage))
-            xml = slave.to_xml({k: str(v).lower() for k, v in recipe.all_options().items()})
+            xml = slave.to_xml({k: str(v).lower() for k, v in _options(name).items()})
         except Exception as exc:
             raise BuildError(f"the {name} slave failed to describe itself: "
                              f"{type(exc).__name__}: {exc}") from exc
@@ -565,7 +554,7 @@ def _model_description(name: str, top: str, files: Mapping[str, bytes], stamp: s
     xml.set("guid", _guid(stamp))
     xml.attrib.pop("generationDateAndTime", None)
     cosim = xml.find("CoSimulation")
-    for option, value in recipe.all_options().items():
+    for option, value in _options(name).items():
         cosim.set(option, str(value).lower())
     return parseString(tostring(xml, "UTF-8")).toprettyxml(encoding="UTF-8")
 
