@@ -121,7 +121,7 @@ void log_message(const ModelInstance *comp, fmi2Status status, const char *fmt, 
 /* Log an error, remember it, enter the error state and return fmi2Error. */
 static fmi2Status fail(ModelInstance *comp, const char *fmt, ...)
 #if defined(__GNUC__)
-    __attribute__((format(printf, 2, 3)))
+    __attribute__((format(printf, 2, 3), cold, noinline))
 #endif
     ;
 
@@ -181,16 +181,31 @@ static int live(fmi2Component c)
                     | IN(PHASE_ERROR))
 #define SET_PHASES (IN(PHASE_INSTANTIATED) | IN(PHASE_INITIALIZATION) | IN(PHASE_STEP_COMPLETE))
 
+#if defined(__GNUC__)
+#define COLD __attribute__((cold, noinline))
+#else
+#define COLD
+#endif
+
+static fmi2Status phase_error(fmi2Component c, const char *function) COLD;
+
 /* fmi2OK if comp is a live instance of this model in one of the allowed phases;
  * otherwise fmi2Error, logged, and (for a live instance) the error state. */
-static fmi2Status check_phase(fmi2Component c, const char *function, unsigned allowed)
+static inline fmi2Status check_phase(fmi2Component c, const char *function, unsigned allowed)
+{
+    const ModelInstance *comp = (const ModelInstance *)c;
+    if (comp != NULL && comp->magic == INSTANCE_MAGIC && comp->guid == THIS_GUID
+        && (allowed & IN(comp->s.phase))) {
+        return fmi2OK;
+    }
+    return phase_error(c, function);
+}
+
+static fmi2Status phase_error(fmi2Component c, const char *function)
 {
     ModelInstance *comp = (ModelInstance *)c;
     if (!live(c)) {
         return fmi2Error;
-    }
-    if (allowed & IN(comp->s.phase)) {
-        return fmi2OK;
     }
     if (comp->s.phase == PHASE_ERROR) {
         log_message(comp, fmi2Error, "%s must not be called in the error state, which the "
@@ -239,8 +254,9 @@ static fmi2Status check_vr(ModelInstance *comp, const char *function, fmi2ValueR
 }
 
 /* Checks shared by the getters and setters: phase, and the arrays when nvr > 0. */
-static fmi2Status check_access(fmi2Component c, const char *function, unsigned phases,
-                               const fmi2ValueReference vr[], size_t nvr, const void *value)
+static inline fmi2Status check_access(fmi2Component c, const char *function, unsigned phases,
+                                      const fmi2ValueReference vr[], size_t nvr,
+                                      const void *value)
 {
     ModelInstance *comp = (ModelInstance *)c;
     if (check_phase(c, function, phases) != fmi2OK) {

@@ -68,7 +68,7 @@ fmi2Status model_do_step(ModelInstance *comp, double t, double h)
     long m = (long)nearbyint(h / ts), k;  /* a whole number, checked by the plumbing */
     SeaController before;
     char msg[1024];
-    if (m > 1) {
+    if (m > 1) {  /* a refused sample after the first leaves the controller as before the step */
         memcpy(&before, &s->model, sizeof before);
     }
     for (k = 0; k < m; k++) {

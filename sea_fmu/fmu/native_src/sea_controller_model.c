@@ -256,19 +256,19 @@ int sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref, do
             worst = i;
         }
     }
-    snapshot(ctl, &before);
-    u = sample(ctl, tau_ref, phi_L_ref, tau_meas, phi_L_meas);
-    if (magnitude <= SC_FAST_INPUTS) {
+    if (magnitude <= SC_FAST_INPUTS) {  /* the fast path: no snapshot (as controller.py) */
+        u = sample(ctl, tau_ref, phi_L_ref, tau_meas, phi_L_meas);
         if (-lim <= u && u <= lim) {
             return 1;
         }
-        restore(ctl, &before);
         format_g(a, sizeof a, u);
         snprintf(msg, size, "state: the controller state asks for a command of %s rad/s, "
                  "beyond %g x omega_max = %g rad/s, with inputs of normal size: the state was "
                  "out of range before this sample", a, SC_COMMAND_LIMIT_RATIO, lim);
         return 0;
     }
+    snapshot(ctl, &before);
+    u = sample(ctl, tau_ref, phi_L_ref, tau_meas, phi_L_meas);
     if (-lim <= u && u <= lim) {
         SeaController trial = *ctl;
         u = sample(&trial, tau_ref, phi_L_ref, tau_meas, phi_L_meas);

@@ -97,8 +97,10 @@ int sea_controller_restore(SeaController *ctl, const ControllerSettings *c,
                            const ControllerDesign *d, char *msg, size_t size);
 
 /* One sample with the inputs at the sample instant (omega_d in ctl->omega_d). Returns
- * 0 (msg written, the controller as it was) if the command it asks for is not finite
- * or beyond SC_COMMAND_LIMIT_RATIO omega_max (see controller.py). */
+ * 0 (msg written) if the command it asks for is not finite or beyond
+ * SC_COMMAND_LIMIT_RATIO omega_max (see controller.py): the controller is as it was,
+ * except on the fast path (inputs summing to at most SC_FAST_INPUTS), where the
+ * state was already out of range and the sample is not undone. */
 int sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref, double tau_meas,
                         double phi_L_meas, char *msg, size_t size);
 
