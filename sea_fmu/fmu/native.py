@@ -60,6 +60,17 @@ Differences from the pythonfmu FMUs
   ``fmi2Reset``, ``fmi2SetFMUstate`` of a state saved earlier, the getters and
   ``fmi2FreeInstance`` are allowed). (The pythonfmu FMUs return ``fmi2Discard``
   or ignore, a limitation of the pythonfmu wrapper.)
+* An FMU state belongs to the instance that made it (``fmi2GetFMUstate`` or
+  ``fmi2DeSerializeFMUstate``) until freed; another instance refuses it without
+  reading it. To move a state between instances or processes, serialise it: the
+  bytes carry magic, format, the GUID, the size and a checksum, and a restored
+  state is validated (phase, clock, integer values, parameters against the
+  substep limit; sizes and matrices are rebuilt from the parameters).
+* Limits (see :mod:`sea_fmu.core.plant` and :mod:`sea_fmu.core.controller`, which
+  the C code mirrors): the plant refuses a ``max_substep`` above the RK4 substep
+  limit of its parameters, more than 100000 substeps per step and a step that
+  would make a state or output non-finite; the controller refuses a sample whose
+  command exceeds ``1e6 omega_max``. A refused step leaves the model as it was.
 
 Multi-rate controller
 ---------------------
