@@ -409,5 +409,8 @@ def test_read_model_description_of_every_fmu(built_fmus):
 
 def test_every_model_of_the_interface_has_a_recipe():
     """The models and their capabilities are listed once, in sea_fmu.core.interface."""
+    from sea_fmu.fmu.native import NATIVE_MODELS
+
     assert tuple(RECIPES) == tuple(interface.MODELS)
     assert interface.DEFAULT_BUILD == MODELS
+    assert tuple(NATIVE_MODELS) == interface.NATIVE

@@ -192,6 +192,12 @@ class DiscreteTorqueController:
         self._v = np.zeros(n + 3)
 
     @property
+    def feedthrough(self) -> tuple[float, float, float]:
+        """The direct feedthrough ``(D_r, D_y, D_u)`` of the observer form: the command
+        before saturation is ``C x + D_r r + D_y y + D_u sat(u)`` [1]."""
+        return self._Dr, self._Dy, self._Du
+
+    @property
     def x(self) -> np.ndarray:
         """The state (a copy)."""
         return self._v[:-3].copy()

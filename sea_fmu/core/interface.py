@@ -45,7 +45,7 @@ from .plant import LoadMode, SeaPlantModel
 from .sources import CHIRP_METHODS, SOURCE_KINDS
 from .synthesis import Structure
 
-__all__ = ["Variable", "Model", "MODELS", "FMUS", "MODEL_INFO", "DEFAULT_BUILD", "NATIVE",
+__all__ = ["Variable", "Model", "MODELS", "FMUS", "DEFAULT_BUILD", "NATIVE",
            "UNITS", "SEA_PLANT", "SEA_CONTROLLER", "HUMAN_ARM", "SEA_PLANT_BRIDGE",
            "BRIDGE_OWN", "SIGNAL_SOURCE", "METHOD_CODES", "variables", "variable", "units_used",
            "interface_markdown"]
@@ -480,9 +480,6 @@ MODELS: dict[str, Model] = {
 }
 #: Model name -> table.
 FMUS: dict[str, tuple[Variable, ...]] = {name: m.table for name, m in MODELS.items()}
-#: Model name -> (description, default experiment), for the native build.
-MODEL_INFO: dict[str, tuple[str, tuple[float, float]]] = {
-    name: (m.description, m.experiment) for name, m in MODELS.items()}
 #: The models a plain ``sea-fmu build`` builds, and those with a native C build.
 DEFAULT_BUILD = tuple(name for name, m in MODELS.items() if m.default_build)
 NATIVE = tuple(name for name, m in MODELS.items() if m.native)

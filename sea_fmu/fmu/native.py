@@ -45,9 +45,9 @@ Differences from the pythonfmu FMUs
 * Sensor noise: the C plant draws it from its own seeded generator
   (xoshiro256** with Box-Muller), not numpy's PCG64; same variance, different
   sequence. Trajectories are compared with the noise off.
-* The plant integrates with plain RK4 substeps; the Python plant applies the same
-  RK4 through precomputed affine maps while the springs are linear (they agree
-  to about 1e-13).
+* The plant integrates with the same RK4 substeps as the Python plant, through
+  the same precomputed affine maps while the springs are linear; the two agree
+  to about 1e-13 (summation order).
 * Rejections follow FMI 2.0: a bad parameter, a changed build-time parameter, a
   non-finite input (named), a ``doStep`` at the wrong communication point or
   (controller) of a size that is not a whole number of samples ``Ts`` (both
@@ -120,7 +120,8 @@ __all__ = ["NativeBuildError", "NativeSettingsError", "NATIVE_MODELS", "BUILD_FI
            "build_native_fmus", "native_fmu_path", "native_cache_dir", "resolve_settings",
            "controller_design", "native_source_dir", "platform_folder", "compile_command"]
 
-#: Model name -> (model header, model struct, hand-written C sources).
+#: Model name -> (model header, model struct, hand-written C sources), for the models of
+#: :data:`sea_fmu.core.interface.NATIVE` (a test keeps the two the same).
 NATIVE_MODELS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "SeaPlant": ("sea_plant_model.h", "SeaPlant", ("sea_plant_model.c", "sea_plant_fmu.c")),
     "SeaController": ("sea_controller_model.h", "SeaController",
@@ -142,7 +143,6 @@ MAX_ORDER = 8
 _STAMP_FORMAT = b"sea-fmu-native/1"
 _FIXED_NOTE = ("; fixed at build time in the native FMU (rebuild with "
                "sea-fmu build --native --set {name}=...)")
-_VARIABLE_STEP = {"SeaPlant": True, "SeaController": True, "HumanArm": True}
 _MULTI_RATE_RULE = ("; every communication step must be a whole number m >= 1 of samples Ts "
                     "(h/Ts integral to 1e-9, m <= 100000): doStep runs the m samples with the "
                     "inputs held and outputs the last sample's omega_d and tau_d")
@@ -307,7 +307,7 @@ def controller_design(settings: Mapping[str, object] | None = None) -> dict:
             torque = DiscreteTorqueController(d, Ts, cfg.sea.omega_max, method)
             # the observer-form realisation of sea_fmu.core.discrete: x+ = A x + B (r, y, sat u)
             entry["torque"] = _ss(torque.A, torque.B, torque.C,
-                                  [torque._Dr, torque._Dy, torque._Du])
+                                  list(torque.feedthrough))
             entry["paper"] = _block(DiscreteBlock(compensator(d, CompensatorKind.PAPER),
                                                   Ts, method))
         except ValueError as exc:  # DesignError, ParameterError
@@ -487,7 +487,8 @@ def native_description(v: interface.Variable, fixed: Iterable[str]) -> str:
 
 def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
                        sources: list[str]) -> bytes:
-    desc, (stop, step) = interface.MODEL_INFO[name]
+    model = interface.MODELS[name]
+    desc, (stop, step) = model.description, model.experiment
     if name == "SeaController":
         step = float(fixed["Ts"])
         desc = desc.replace("synthesised at initialisation",
@@ -498,13 +499,19 @@ def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
         "author": "sea-fmu developers", "license": "MIT", "version": sea_fmu.__version__,
         "generationTool": f"sea-fmu {sea_fmu.__version__} (sea_fmu.fmu.native)",
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    caps = model.capabilities()
     cs = ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": name, "needsExecutionTool": "false",
-        "canHandleVariableCommunicationStepSize": str(_VARIABLE_STEP[name]).lower(),
+        "canHandleVariableCommunicationStepSize":
+            str(caps["canHandleVariableCommunicationStepSize"]).lower(),
         "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
-        "canRunAsynchronuously": "false", "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+        "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess":
+            str(caps["canBeInstantiatedOnlyOncePerProcess"]).lower(),
+        "canNotUseMemoryManagementFunctions": "true",
+        "canGetAndSetFMUstate": str(caps["canGetAndSetFMUstate"]).lower(),
+        "canSerializeFMUstate": str(caps["canSerializeFMUstate"]).lower(),
+        "providesDirectionalDerivative": "false"})
     files = ET.SubElement(cs, "SourceFiles")
     for src in sources:
         ET.SubElement(files, "File", {"name": src})
