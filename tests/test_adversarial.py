@@ -450,13 +450,13 @@ def test_stale_temp_folders_of_killed_runs_are_removed_by_the_next_run(
     extracted FMUs); those of live processes and unrelated ones stay."""
     import tempfile
 
-    from sea_fmu.cosim import master
+    from sea_fmu.cosim import fmi
 
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(tmp))
-    monkeypatch.setattr(master, "_TEMP_DIRS", [])  # as in a new process
-    monkeypatch.setattr(master, "_EXTRACTED", {})
+    monkeypatch.setattr(fmi, "_TEMP_DIRS", [])  # as in a new process
+    monkeypatch.setattr(fmi, "_FOLDERS", {})
     dead, alive = dead_pid(), os.getppid()
     stale = [tmp_path / f".res.tmp-{dead}-abcd1234", tmp_path / f".res.probe-{dead}-x",
              tmp / f"sea-fmu-run-{dead}-abcd1234-SeaPlant"]

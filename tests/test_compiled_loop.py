@@ -22,13 +22,9 @@ from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import Constant, Sine, Step, Sum
 from sea_fmu.cosim import compiled
 from sea_fmu.cosim.interrupt import Interrupted
-from sea_fmu.cosim.master import (
-    Connection,
-    InstanceConfig,
-    Master,
-    SimulationError,
-    extract_fmu,
-)
+from sea_fmu.cosim import fmi
+from sea_fmu.cosim.master import Master
+from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError
 from sea_fmu.cosim.runner import build_master
 from sea_fmu.cosim.scenario import load_scenario, validate_against_fmus
 from sea_fmu.fmu.build import default_cache_dir
@@ -90,11 +86,23 @@ def outcome(run):
 
 def both(make, fmus):
     """Run the Python master and the compiled loop on fresh Masters; return both outcomes
-    and both logs."""
-    py, c = make(fmus), make(fmus)
-    a = outcome(py.run)
-    b = outcome(lambda: compiled.run_as_master(c))
-    return a, b, py.log, c.log
+    and both logs (a plan refused when the Master is made is the same refusal for both)."""
+    made = []
+
+    def run_python():
+        made.append(make(fmus))
+        return made[-1].run()
+
+    def run_compiled():
+        made.append(make(fmus))
+        return compiled.run_as_master(made[-1])
+
+    a = outcome(run_python)
+    logs = [made[-1].log if made else []]
+    n = len(made)
+    b = outcome(run_compiled)
+    logs.append(made[-1].log if len(made) > n else [])
+    return a, b, logs[0], logs[1]
 
 
 # ----------------------------------------------------------------------------- trajectories
@@ -213,7 +221,7 @@ def test_a_mid_run_failure_names_instance_variable_and_time(fmus):
     _, (cls, text, inst, var, t), _, _ = both(FAILURES["huge-load-step-mid-run"], fmus)
     assert cls is SimulationError
     assert inst == "plant"
-    assert var in {v.name for v in extract_fmu(fmus["SeaPlant"])[1].modelVariables}
+    assert var in {v.name for v in fmi.model_info(fmus["SeaPlant"]).description.modelVariables}
     assert 0.01 - 1e-12 <= t <= 0.011 + 1e-12
     assert text.startswith(f"instance 'plant', variable '{var}', t = {t:.9g} s: ")
 
@@ -236,11 +244,11 @@ def test_a_non_native_fmu_is_refused_with_a_reason(fmus, nan_fmu):
     assert "not a native sea-fmu FMU" in info.value.reasons[0]
 
 
-def test_an_unreadable_fmu_is_left_to_the_master(fmus, tmp_path):
-    """A missing file is refused as unsupported; the master then reports it itself."""
-    master = Master([InstanceConfig("plant", tmp_path / "missing.fmu")], stop=0.01, step=H)
-    with pytest.raises(compiled.CompiledLoopUnsupported, match="instance 'plant'"):
-        compiled.compiled_plan(master)
+def test_an_unreadable_fmu_is_refused_by_the_plan(tmp_path):
+    """A missing file: the plan (which both loops run) refuses it, naming the instance,
+    before anything is instantiated."""
+    with pytest.raises(SimulationError, match="instance 'plant'.*cannot open FMU"):
+        Master([InstanceConfig("plant", tmp_path / "missing.fmu")], stop=0.01, step=H)
 
 
 # ----------------------------------------------------------------------------- progress, signals

@@ -17,14 +17,9 @@ from scipy import signal as sps
 from sea_fmu.core.sources import Constant, Sine, Step
 from sea_fmu.core.synthesis import design_two_dof
 from sea_fmu.cosim.interrupt import Interrupted
-from sea_fmu.cosim.master import (
-    Connection,
-    InstanceConfig,
-    Master,
-    SimulationError,
-    derive_order,
-    extract_fmu,
-)
+from sea_fmu.cosim import fmi
+from sea_fmu.cosim.master import Master
+from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError, derive_order
 from sea_fmu.fmu.build import fmu_path
 
 H = 1e-3  # communication step = controller sample time Ts [s]
@@ -172,7 +167,8 @@ def test_two_instances_of_one_fmu_are_independent(fmus):
     d = m.run()
     np.testing.assert_array_equal(d["p1.tau_L"], d["p2.tau_L"])
     assert d["p1.tau_L"][-1] > 0.5 * STEP
-    assert extract_fmu(fmus["SeaPlant"]) == extract_fmu(fmus["SeaPlant"])  # extracted once
+    assert fmi.extract(fmus["SeaPlant"]) == fmi.extract(fmus["SeaPlant"])  # extracted once
+    assert fmi.model_info(fmus["SeaPlant"]) is fmi.model_info(fmus["SeaPlant"])  # read once
 
 
 def test_derive_order_breaks_cycles_by_declaration_order():

@@ -20,7 +20,11 @@ from sea_fmu.fmu.build import fmu_path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
-SHORT = 0.6  # [s] --stop-time for the smoke runs
+#: --stop-time of each smoke run [s]: the first metric window starts at 1 s (``after``),
+#: so 1.5 s leaves half a second (a period of the 2 Hz signals) in it; the chirps and the
+#: impulse run to their own stop (a frf needs the whole sweep, the decay its swings).
+STOPS = {"load_fixed_sine": 1.5, "custom_plant": 1.5, "impedance": 1.5, "impulse": None,
+         "chirp": None, "chirp_wide": None}
 
 
 @pytest.fixture(scope="module")
@@ -34,16 +38,29 @@ def test_there_are_the_paper_scenarios():
             "custom_plant"} <= names
 
 
+def test_every_scenario_has_a_smoke_stop():
+    assert set(STOPS) == {p.stem for p in SCENARIOS}
+
+
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_scenario_validates_and_runs(cli, tmp_path, path):
+    """Validates, runs with every metric computed (none skipped, none with an error)."""
     v = cli.invoke(app_(), ["validate", str(path)])
     assert v.exit_code == 0, v.output
     assert v.output.startswith(f"ok: {path}")
     out = tmp_path / "res"
-    r = cli.invoke(app_(), ["run", str(path), "--stop-time", str(SHORT), "--out", str(out)])
+    stop = STOPS[path.stem]
+    args = ["--stop-time", str(stop)] if stop is not None else []
+    r = cli.invoke(app_(), ["run", str(path), *args, "--out", str(out)])
     assert r.exit_code == 0, r.output
     assert "Traceback" not in r.output
+    assert "skipped" not in r.output and "not computed" not in r.output, r.output
     doc = json.loads((out / "metrics.json").read_text())
+    scenario_metrics = yaml.safe_load(path.read_text()).get("metrics", [])
+    for name, variant in doc["variants"].items():
+        assert len(variant["metrics"]) == len(scenario_metrics), name
+        failed = {k: m["error"] for k, m in variant["metrics"].items() if "error" in m}
+        assert not failed, (name, failed)
     scenario = yaml.safe_load(path.read_text())
     assert doc["scenario"] == scenario["name"]
     assert scenario["description"].strip()
@@ -55,7 +72,8 @@ def test_scenario_validates_and_runs(cli, tmp_path, path):
         assert header[0] == "time" and all("." in h for h in header[1:])
         assert set(header) <= set(units)
         data = np.genfromtxt(csv, delimiter=",", skip_header=1)
-        assert data[-1, 0] == pytest.approx(SHORT)
+        assert data[-1, 0] == pytest.approx(stop if stop is not None
+                                            else scenario["time"]["stop"])
         assert np.all(np.isfinite(data))
     assert list(out.glob("*.png")), "plots are written by default"
     assert not list(tmp_path.glob(".res.tmp-*")), "the temporary folder is removed"
@@ -241,3 +259,50 @@ def test_unwritable_out_exits_2_before_running(cli, tmp_path, command):
     assert "Traceback" not in r.output
     assert target.read_text() == "keep me"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["not_a_folder"]
+
+
+def test_a_stop_time_before_the_metric_windows_skips_them_and_says_so_first(cli, tmp_path):
+    """``--stop-time 0.5`` on Fig. 9 (every window starts at 1 s): each metric is named as
+    skipped, on stderr, before the run's summary; exit 0; metrics.json has none of them.
+    The same stop written in the file is refused (exit 2), as before."""
+    path = ROOT / "scenarios" / "load_fixed_sine.yaml"
+    out = tmp_path / "res"
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.5", "--out", str(out),
+                            "--no-plots"])
+    assert r.exit_code == 0, r.output
+    names = [m.get("name") or m["kind"] for m in yaml.safe_load(path.read_text())["metrics"]]
+    notes = [line for line in r.output.splitlines() if line.startswith("note: ")]
+    assert len(notes) == len(names)
+    for note, name in zip(notes, names, strict=True):
+        assert f": {name}: skipped: --stop-time 0.5 ends the run before its window" in note
+        assert note.startswith(f"note: {path}:")
+    assert r.output.index(notes[-1]) < r.output.index("results: ")
+    doc = json.loads((out / "metrics.json").read_text())
+    assert all(v["metrics"] == {} for v in doc["variants"].values())
+    text = path.read_text().replace("stop: 5.0", "stop: 0.5")
+    assert "stop: 0.5" in text
+    short = tmp_path / "short.yaml"
+    short.write_text(text)
+    refused = cli.invoke(app_(), ["run", str(short), "--out", str(out), "--no-plots"])
+    assert refused.exit_code == 2
+    assert "metrics[0].after: must lie in [start, stop)" in refused.output
+
+
+def test_other_checks_apply_to_a_shortened_scenario_as_to_the_file(cli, tmp_path):
+    """A stop that is not a whole number of steps is refused with --stop-time too."""
+    path = ROOT / "scenarios" / "load_fixed_sine.yaml"
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.5005", "--out",
+                            str(tmp_path / "res")])
+    assert r.exit_code == 2
+    assert "--stop-time 0.5005" in r.output and "whole number of steps" in r.output
+
+
+def test_native_runs_step_in_the_compiled_loop_and_others_in_python():
+    """``native=True``: every instance is a native FMU, so the compiled loop steps the
+    run (bit for bit the master's record, tests/test_compiled_loop.py); pythonfmu FMUs
+    fall back to the Python master."""
+    path = ROOT / "scenarios" / "load_fixed_sine.yaml"
+    native = run(path, stop_time=0.05, write=False, progress=False, native=True)
+    python = run(path, stop_time=0.05, write=False, progress=False)
+    assert {v.engine for v in native.variants.values()} == {"compiled"}
+    assert {v.engine for v in python.variants.values()} == {"python"}

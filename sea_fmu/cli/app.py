@@ -168,7 +168,7 @@ def _run_errors(source: str, product: str):
     product : str
         What would have been written (``"result"``, ``"report"``).
     """
-    from sea_fmu.cosim.master import SimulationError
+    from sea_fmu.cosim.plan import SimulationError
     from sea_fmu.cosim.runner import OutputError
     from sea_fmu.cosim.scenario import ScenarioError
 
@@ -184,6 +184,21 @@ def _run_errors(source: str, product: str):
         fail(f"simulation failed: {exc}; no {product} was written", EXIT_SIMULATION)
     except (SeaFmuError, OSError) as exc:
         fail(f"run failed: {exc}; no {product} was written", EXIT_SIMULATION)
+
+
+@contextlib.contextmanager
+def _fmu_log_to_stderr():
+    """Print the FMU messages that no run claims (logged outside a run) to stderr."""
+    from sea_fmu.cosim import fmi
+
+    def show(instance, status, category, message):
+        typer.echo(f"[{status}] {instance}: {message}", err=True)
+
+    previous = fmi.set_unclaimed_handler(show)
+    try:
+        yield
+    finally:
+        fmi.set_unclaimed_handler(previous)
 
 
 @app.command("run")
@@ -205,11 +220,14 @@ def run_command(
         help="With --realtime: overruns allowed before the run fails.")] = 10,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
-    from sea_fmu.cosim.runner import run, summary_lines, warning_lines
+    from sea_fmu.cosim.runner import prepare, run, summary_lines, warning_lines
 
-    with _run_errors(str(scenario), "result"):
-        res = run(scenario, out_dir=out, stop_time=stop_time, plots=not no_plots,
-                  variants=variant or None, native=native, realtime=realtime,
+    with _run_errors(str(scenario), "result"), _fmu_log_to_stderr():
+        prepared = prepare(scenario, out_dir=out, stop_time=stop_time,
+                           variants=variant or None, native=native)
+        for line in prepared.skipped:  # before simulating: a short run is a quick look
+            typer.echo(f"note: {line}", err=True)
+        res = run(prepared, plots=not no_plots, realtime=realtime,
                   overrun_budget=overrun_budget)
     for line in warning_lines(res):
         typer.echo(line, err=True)

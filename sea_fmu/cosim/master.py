@@ -90,278 +90,41 @@ Examples
 from __future__ import annotations
 
 import array
-import atexit
 import ctypes
 import math
-import shutil
-import threading
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.core.sources import Source, grid
+from sea_fmu.core.sources import Source
+from sea_fmu.cosim import fmi
+from sea_fmu.cosim.fmi import STATUS, status_label
 from sea_fmu.cosim.interrupt import Interrupted, deferred
-from sea_fmu.cosim.limits import LimitError, check_fmu_file, time_grid
-from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
+from sea_fmu.cosim.plan import (
+    Connection,
+    InstanceConfig,
+    PlannedInstance,
+    RunPlan,
+    SimulationError,
+    plan_from_arguments,
+)
 
-__all__ = ["SimulationError", "InstanceConfig", "Connection", "Master", "derive_order",
-           "extract_fmu"]
-
-_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
-
-
-class SimulationError(SeaFmuError, RuntimeError):
-    """A co-simulation failed.
-
-    Attributes
-    ----------
-    instance : str or None
-        The instance that failed.
-    variable : str or None
-        The variable involved, where known.
-    time : float or None
-        Simulation time of the failure [s].
-    """
-
-    def __init__(self, message: str, instance: str | None = None,
-                 variable: str | None = None, time: float | None = None):
-        self.instance = instance
-        self.variable = variable
-        self.time = time
-        where = []
-        if instance is not None:
-            where.append(f"instance {instance!r}")
-        if variable is not None:
-            where.append(f"variable {variable!r}")
-        if time is not None:
-            where.append(f"t = {time:.9g} s")
-        super().__init__(f"{', '.join(where)}: {message}" if where else message)
-
-
-@dataclass(frozen=True)
-class InstanceConfig:
-    """One FMU instance.
-
-    Parameters
-    ----------
-    name : str
-        Unique instance name (also the FMI ``instanceName``).
-    path : Path
-        The ``.fmu`` file or an extracted FMU folder.
-    parameters : mapping
-        Variable name -> value of parameters and start values, set before
-        ``enterInitializationMode``. Python ``float``/``int``/``bool``/``str``
-        select fmi2SetReal/Integer/Boolean/String by the variable's type.
-    """
-
-    name: str
-    path: Path
-    parameters: Mapping[str, Any] = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class Connection:
-    """``dst = factor * src + offset``, with ``src``/``dst`` as ``(instance, variable)``."""
-
-    src: tuple[str, str]
-    dst: tuple[str, str]
-    factor: float = 1.0
-    offset: float = 0.0
-
-
-# ----------------------------------------------------------------------------- FMUs
-
-#: Extracted FMUs go to ``<tmp>/sea-fmu-run-<pid>-XXXXXXXX-<stem>``; folders of
-#: killed runs are removed by the next (sea_fmu.cosim.tempdirs).
-EXTRACT_PREFIX = "sea-fmu-run-"
-_EXTRACTED: dict[tuple[str, float, int], tuple[str, Any]] = {}
-_TEMP_DIRS: list[str] = []
-_LOCK = threading.Lock()
-
-
-def _cleanup_temp_dirs() -> None:
-    for d in _TEMP_DIRS:
-        shutil.rmtree(d, ignore_errors=True)
-
-
-atexit.register(_cleanup_temp_dirs)
-
-
-def extract_fmu(path: Path) -> tuple[str, Any]:
-    """Extract ``path`` once per process (per file version); return ``(folder, description)``.
-
-    An extracted folder is used in place.
-
-    Raises
-    ------
-    SimulationError
-        If the FMU cannot be read or is not FMI 2.0 co-simulation.
-    """
-    from fmpy import extract, read_model_description
-
-    path = Path(path)
-    try:
-        st = path.stat()
-        check_fmu_file(path)
-    except OSError as exc:
-        raise SimulationError(f"cannot open FMU {path}: {exc.strerror or exc}") from None
-    except LimitError as exc:
-        raise SimulationError(f"cannot use FMU {path}: {exc}") from None
-    key = (str(path.resolve()), st.st_mtime, st.st_size)
-    with _LOCK:
-        hit = _EXTRACTED.get(key)
-        if hit is not None:
-            return hit
-        try:
-            md = read_model_description(str(path), validate=False)
-            if path.is_dir():
-                folder = str(path)
-            else:
-                if not _TEMP_DIRS:  # once per process: folders of killed runs
-                    remove_stale(EXTRACT_PREFIX)
-                folder = str(make_temp_dir(EXTRACT_PREFIX, suffix=f"-{path.stem}"))
-                _TEMP_DIRS.append(folder)
-                extract(str(path), folder)
-        except Exception as exc:  # fmpy raises bare Exceptions
-            raise SimulationError(f"cannot extract FMU {path}: {exc}") from None
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise SimulationError(f"{path} is not an FMI 2.0 co-simulation FMU")
-        _EXTRACTED[key] = (folder, md)
-        return folder, md
-
-
-def derive_order(names: Sequence[str], connections: Sequence[Connection],
-                 prefer: Sequence[str] = ()) -> list[str]:
-    """Gauss-Seidel order: producers before consumers, cycles broken deliberately.
-
-    Kahn's topological sort on the graph ``src instance -> dst instance``. When
-    every remaining instance waits on another (a loop), the loop is broken at
-    the first declared instance in ``prefer`` that feeds another remaining
-    instance, else at the first declared one. The master prefers *sampled*
-    instances, those whose connected outputs all have ``variability =
-    "discrete"`` (a controller's held command): stepping it first lets it read
-    the plant at ``t_n`` and hand the plant the command for ``[t_n, t_n+1]``.
-
-    Examples
-    --------
-    >>> c = [Connection(("ctrl", "u"), ("plant", "u")), Connection(("plant", "y"), ("ctrl", "y")),
-    ...      Connection(("plant", "y"), ("scope", "y"))]
-    >>> derive_order(["scope", "ctrl", "plant"], c)
-    ['ctrl', 'plant', 'scope']
-    >>> derive_order(["scope", "plant", "ctrl"], c, prefer=["ctrl"])
-    ['ctrl', 'plant', 'scope']
-    """
-    names = list(names)
-    preds: dict[str, set[str]] = {n: set() for n in names}
-    for c in connections:
-        if c.src[0] != c.dst[0] and c.src[0] in preds and c.dst[0] in preds:
-            preds[c.dst[0]].add(c.src[0])
-    order: list[str] = []
-    remaining = list(names)
-    while remaining:
-        ready = [n for n in remaining if not (preds[n] - set(order))]
-        if ready:
-            pick = ready[0]
-        else:
-            in_loop = [n for n in remaining if any(n in preds[m] for m in remaining)]
-            pick = next((n for n in in_loop if n in prefer), in_loop[0])
-        order.append(pick)
-        remaining.remove(pick)
-    return order
-
-
-def _sampled(instances: Sequence[InstanceConfig], connections: Sequence[Connection]) -> list[str]:
-    """Instances whose connected outputs are all discrete-time (sampled controllers)."""
-    out = []
-    for cfg in instances:
-        used = {c.src[1] for c in connections if c.src[0] == cfg.name}
-        if not used:
-            continue
-        try:
-            _, md = extract_fmu(cfg.path)
-        except SimulationError:
-            continue  # reported when the run starts
-        var = {v.name: v for v in md.modelVariables}
-        if all(n in var and var[n].variability == "discrete" for n in used):
-            out.append(cfg.name)
-    return out
-
-
-# ----------------------------------------------------------------------------- logging
-
-#: Masters currently running; the logger routes each message to the one that
-#: owns the instance name.
-_ACTIVE: list[Master] = []
-_CALLBACKS: Any = None
-_LOGGER_FUNC: Any = None  # the ctypes function object, kept alive for the process
-
-
-def _log_message(env, instance_name, status, category, message) -> None:
-    try:
-        inst = (instance_name or b"").decode("utf-8", "replace")
-        msg = (message or b"").decode("utf-8", "replace")
-        cat = (category or b"").decode("utf-8", "replace")
-        for master in reversed(_ACTIVE):
-            if inst in master._by_name:
-                master._on_log(inst, int(status), cat, msg)
-                return
-        import sys
-
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        print(f"[{label}] {inst}: {msg}", file=sys.stderr)
-    except Exception:  # a logger must never raise into C
-        pass
-
-
-def _callbacks():
-    """The process-wide FMI callbacks, created once and never freed.
-
-    fmpy's C helper that formats the FMU's variadic log messages keeps *one*
-    global pointer to the Python logger, so a logger that is garbage collected
-    while an FMU can still log would leave it dangling: there is exactly one,
-    and it dispatches to the running masters by instance name.
-    """
-    global _CALLBACKS, _LOGGER_FUNC
-    if _CALLBACKS is None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-
-        cb = fmi2CallbackFunctions()
-        _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_log_message)
-        cb.logger = _LOGGER_FUNC
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - fmpy without its logging helper
-            pass
-        _CALLBACKS = cb
-    return _CALLBACKS
+__all__ = ["Master", "SimulationError", "InstanceConfig", "Connection"]
 
 
 # ----------------------------------------------------------------------------- master
 
 
 class _Instance:
-    """Runtime data of one instance (buffers, value references, FMU object)."""
+    """Runtime data of one instance (FMU object, FMI state)."""
 
-    def __init__(self, cfg: InstanceConfig):
+    def __init__(self, cfg: PlannedInstance):
         self.cfg = cfg
         self.name = cfg.name
         self.fmu: Any = None
-        self.md: Any = None
-        self.vars: dict[str, Any] = {}
+        self.md: Any = cfg.info.description
+        self.vars: dict[str, Any] = cfg.info.variables
         self.instantiated = False
         self.initialized = False
         self.failed = False   # returned fmi2Error: only fmi2FreeInstance is allowed then
@@ -399,56 +162,40 @@ class Master:
         On inconsistent settings (unknown instance, duplicate name, bad grid).
     """
 
-    def __init__(self, instances: Sequence[InstanceConfig],
+    def __init__(self, instances: Sequence[InstanceConfig] | RunPlan,
                  connections: Sequence[Connection] = (),
                  sources: Mapping[tuple[str, str], Source] | None = None,
                  record: Sequence[tuple[str, str]] | None = None,
                  start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
                  output_interval: float | None = None, coupling: str = "gauss-seidel",
                  order: Sequence[str] | None = None):
-        self.instances = [_Instance(c) for c in instances]
-        names = [i.name for i in self.instances]
-        if len(set(names)) != len(names):
-            dup = sorted({n for n in names if names.count(n) > 1})
-            raise SimulationError(f"instance names must be unique; repeated: {', '.join(dup)}")
-        self._by_name = {i.name: i for i in self.instances}
-        self.connections = list(connections)
-        self.sources = dict(sources or {})
-        for ref in [c.src for c in self.connections] + [c.dst for c in self.connections] \
-                + list(self.sources) + list(record or []):
-            if ref[0] not in self._by_name:
-                raise SimulationError(f"unknown instance {ref[0]!r} in {ref[0]}.{ref[1]}")
-        dsts = [c.dst for c in self.connections]
-        if len(set(dsts)) != len(dsts):
-            dup = sorted({f"{d[0]}.{d[1]}" for d in dsts if dsts.count(d) > 1})
-            raise SimulationError(f"an input takes one connection; several drive {', '.join(dup)}")
-        try:
-            n, k = time_grid(start, stop, step, output_interval)
-        except LimitError as exc:
-            raise SimulationError(f"bad time grid: {exc}") from None
-        self.t0, self.h, self.n_steps, self.record_every = float(start), float(step), n, k
-        if coupling not in ("gauss-seidel", "jacobi"):
-            raise SimulationError(f"coupling must be 'gauss-seidel' or 'jacobi', got {coupling!r}")
-        self.coupling = coupling
-        if order is not None:
-            if sorted(order) != sorted(names):
-                raise SimulationError(f"order {list(order)} must list every instance once")
-            self.order = list(order)
+        if isinstance(instances, RunPlan):
+            plan = instances
         else:
-            self.order = derive_order(names, self.connections,
-                                      _sampled(instances, self.connections))
-        self.record = None if record is None else [tuple(r) for r in record]
+            plan = plan_from_arguments(instances, connections, sources, record, start, stop,
+                                       step, output_interval, coupling, order)
+        #: The plan this master runs (:class:`~sea_fmu.cosim.plan.RunPlan`).
+        self.plan = plan
+        self.instances = [_Instance(p) for p in plan.instances]
+        self._by_name = {i.name: i for i in self.instances}
+        self.connections = list(plan.connections)
+        #: ``(instance, input) -> values`` on the grid (the plan's).
+        self.sources = plan.sources
+        self.t0, self.h, self.n_steps, self.record_every = (plan.t0, plan.h, plan.n_steps,
+                                                           plan.record_every)
+        self.coupling = plan.coupling
+        self.order = list(plan.order)
+        self.record = list(plan.columns)
         #: Messages logged by the FMUs: (instance, status, category, message).
         self.log: list[tuple[str, str, str, str]] = []
         self._errors: list[tuple[str, str]] = []
-        self._callbacks = None
         self._interrupted = [0]   # the signal received (sea_fmu.cosim.interrupt), polled
         #: Source of the step loop compiled for the last run (for inspection).
         self.loop_source = ""
 
     # -- logging ------------------------------------------------------------------
     def _on_log(self, inst: str, status: int, category: str, message: str) -> None:
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        label = status_label(status)
         self.log.append((inst, label, category, message))
         if status >= 3:
             self._errors.append((inst, message))
@@ -466,7 +213,7 @@ class Master:
 
     def _fail(self, inst: _Instance, what: str, status: int, t: float,
               variable: str | None = None) -> None:
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else f"status {status}"
+        label = status_label(status) if 0 <= status < len(STATUS) else f"status {status}"
         if status == 1:
             return
         if status == 4:
@@ -496,30 +243,17 @@ class Master:
         return v
 
     def _instantiate(self, inst: _Instance) -> None:
-        from fmpy.fmi2 import FMU2Slave
-
-        folder, md = extract_fmu(inst.cfg.path)
-        inst.md = md
-        inst.vars = {v.name: v for v in md.modelVariables}
         try:
-            inst.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
-                                 modelIdentifier=md.coSimulation.modelIdentifier,
-                                 instanceName=inst.name)
-            inst.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            inst.fmu = fmi.instantiate(inst.cfg.info, inst.name)
+        except fmi.FmuReadError as exc:
+            raise SimulationError(str(exc), inst.name, None, self.t0) from None
         except Exception as exc:
-            if inst.fmu is not None:
-                try:
-                    inst.fmu.freeLibrary()
-                except Exception:
-                    pass
-                inst.fmu = None
             raise SimulationError(f"fmi2Instantiate failed: {exc}{self._logged(inst.name)}",
                                   inst.name, None, self.t0) from None
         inst.instantiated = True
 
     def _set_value(self, inst: _Instance, name: str, value: Any) -> None:
-        from fmpy.fmi1 import FMICallException
-
+        FMICallException = fmi.call_exception()
         v = self._var(inst, name)
         vr = [v.valueReference]
         try:
@@ -542,8 +276,7 @@ class Master:
                                   self.t0) from None
 
     def _call(self, inst: _Instance, what: str, func: Callable, t: float, *args) -> None:
-        from fmpy.fmi1 import FMICallException
-
+        FMICallException = fmi.call_exception()
         try:
             func(*args)
         except FMICallException as exc:
@@ -576,15 +309,12 @@ class Master:
         """
         self.log.clear()
         self._errors.clear()
-        self._callbacks = _callbacks()
-        _ACTIVE.append(self)
-        with deferred() as deferral:
+        with fmi.log_route(self._by_name, self._on_log), deferred() as deferral:
             self._interrupted = deferral.flag
             try:
                 return self._run(progress, progress_every)
             finally:
                 self._shutdown()
-                _ACTIVE.remove(self)
 
     def _shutdown(self) -> None:
         """Terminate (if initialised) and free every instance; never raises.
@@ -605,7 +335,6 @@ class Master:
                 pass
             inst.fmu = None
             inst.instantiated = inst.initialized = False
-        self._callbacks = None
 
     # -- the run ------------------------------------------------------------------
     def _run(self, progress, progress_every) -> np.ndarray:
@@ -615,21 +344,10 @@ class Master:
             self._instantiate(inst)
         self._raise_logged_errors(t0)
 
-        # sources, evaluated once on the whole grid (n = 0..N)
-        src_values: dict[tuple[str, str], array.array] = {}
-        t_grid = grid(t0, h, N + 1)
-        for ref, src in self.sources.items():
-            inst = self._by_name[ref[0]]
-            v = self._var(inst, ref[1])
-            if v.type != "Real" or v.causality != "input":
-                raise SimulationError("a source must drive a Real input", ref[0], ref[1], t0)
-            vals = np.asarray(src.values(t_grid), dtype=float)
-            if not np.all(np.isfinite(vals)):
-                bad = int(np.nonzero(~np.isfinite(vals))[0][0])
-                raise SimulationError("the source is not finite", ref[0], ref[1],
-                                      float(t_grid[bad]))
-            # 8 bytes a step (a list of floats takes 32); indexing gives a float all the same
-            src_values[ref] = array.array("d", vals.tobytes())
+        # sources, sampled on the whole grid (n = 0..N) by the plan; 8 bytes a step (a list
+        # of floats takes 32); indexing gives a float all the same
+        src_values: dict[tuple[str, str], array.array] = {
+            ref: array.array("d", vals.tobytes()) for ref, vals in self.sources.items()}
 
         # parameters and start values, before enterInitializationMode
         for inst in self.instances:
@@ -863,19 +581,16 @@ class _Plan:
         self.inst = inst
         self.name = inst.name
         self.layout = layout
-        fmu = inst.fmu
-        self.comp = fmu.component
-        self.set_real = fmu._functions["fmi2SetReal"]
-        self.get_real = fmu._functions["fmi2GetReal"]
-        self.get_int = fmu._functions["fmi2GetInteger"]
-        self.get_bool = fmu._functions["fmi2GetBoolean"]
-        self.do_step = fmu._functions["fmi2DoStep"]
+        raw = fmi.raw_functions(inst.fmu)
+        self.comp = raw.component
+        self.set_real = raw.set_real
+        self.get_real = raw.get_real
+        self.get_int = raw.get_int
+        self.get_bool = raw.get_bool
+        self.do_step = raw.do_step
 
     def vrs(self, names: Sequence[str]):
-        from fmpy.fmi2 import fmi2ValueReference
-
-        v = self.inst.vars
-        return (fmi2ValueReference * max(1, len(names)))(*[v[n].valueReference for n in names])
+        return fmi.value_references(self.inst.cfg.info, list(names))
 
     def eval_inputs(self, n: int, plans: dict[str, _Plan], src_values) -> None:
         """Inputs from the current outputs and the sources at step ``n`` (no setReal)."""
@@ -902,33 +617,17 @@ class _Layout:
     """
 
     def __init__(self, master: Master, src_values):
-        from fmpy.fmi2 import fmi2Boolean, fmi2Integer, fmi2Real
-
+        # the plan is checked: connections run from Real outputs to Real inputs, the
+        # recorded columns exist and are not Strings
         self.by_dst = {c.dst: c for c in master.connections}
         insts = master.instances
         conn_out: dict[str, list[str]] = {i.name: [] for i in insts}
         for c in master.connections:
-            v = master._var(master._by_name[c.src[0]], c.src[1])
-            if v.type != "Real" or v.causality != "output":
-                raise SimulationError("a connection must start at a Real output", c.src[0],
-                                      c.src[1], master.t0)
-            dv = master._var(master._by_name[c.dst[0]], c.dst[1])
-            if dv.type != "Real" or dv.causality != "input":
-                raise SimulationError("a connection must end at a Real input", c.dst[0],
-                                      c.dst[1], master.t0)
             if c.src[1] not in conn_out[c.src[0]]:
                 conn_out[c.src[0]].append(c.src[1])
-        if master.record is None:
-            columns = [(i.name, v.name) for i in insts for v in i.md.modelVariables
-                       if v.causality == "output"]
-        else:
-            columns = list(master.record)
+        columns = list(master.record)
         rec_by: dict[str, list[str]] = {i.name: [] for i in insts}
         for inst_name, var in columns:
-            v = master._var(master._by_name[inst_name], var)
-            if v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
-                raise SimulationError(f"cannot record a {v.type} variable", inst_name, var,
-                                      master.t0)
             rec_by[inst_name].append(var)
         driven: dict[str, list[str]] = {i.name: [] for i in insts}
         for ref in list(self.by_dst) + list(src_values):
@@ -966,13 +665,14 @@ class _Layout:
                 self.index[(inst.name, n)] = pos
                 pos += 1
         self.width = max(pos, 1)
-        self.state = (fmi2Real * self.width)()
+        self.state = fmi.real_array(self.width)
+        real_type = type(self.state)._type_
 
         def view(names, inst_name):
             if not names:
-                return (fmi2Real * 1)()
+                return fmi.real_array(1)
             first = self.index[(inst_name, names[0])]
-            return (fmi2Real * len(names)).from_buffer(self.state, 8 * first)
+            return (real_type * len(names)).from_buffer(self.state, 8 * first)
 
         self.plans_by_name: dict[str, _Plan] = {}
         for inst in insts:
@@ -1000,10 +700,10 @@ class _Layout:
             p.extra_real_vr = p.vrs(real)
             p.extra_real_buf = view(real, inst.name)
             p.extra_int_vr = p.vrs(ints)
-            p.extra_int_buf = (fmi2Integer * max(1, len(ints)))()
+            p.extra_int_buf = fmi.int_array(len(ints))
             p.extra_int_slots = [self.index[(inst.name, n)] for n in ints]
             p.extra_bool_vr = p.vrs(bools)
-            p.extra_bool_buf = (fmi2Boolean * max(1, len(bools)))()
+            p.extra_bool_buf = fmi.bool_array(len(bools))
             p.extra_bool_slots = [self.index[(inst.name, n)] for n in bools]
             p.n_extra = len(ex)
             self.plans_by_name[inst.name] = p

@@ -50,14 +50,15 @@ import numpy as np
 from sea_fmu import __version__
 from sea_fmu.analysis import metrics
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.cosim.compiled import CompiledLoopUnsupported, run_as_master
+from sea_fmu.cosim.fmi import ModelInfo
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
-from sea_fmu.cosim.master import Connection, InstanceConfig, Master
+from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.realtime import Pacer, paced_gc
 from sea_fmu.cosim.scenario import (
     DampingMetric,
     FrfMetric,
-    ModelInfo,
     NoiseMetric,
     Scenario,
     ScenarioError,
@@ -67,15 +68,15 @@ from sea_fmu.cosim.scenario import (
     check_costs,
     effective_parameters,
     load_scenario,
-    recorded_refs,
+    run_plan,
     scenario_warnings,
     split_ref,
     validate_against_fmus,
 )
 from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
-__all__ = ["RunResult", "VariantResult", "run", "effective_parameters", "compute_metrics",
-           "write_csv", "write_plots", "units_of", "build_master"]
+__all__ = ["RunResult", "VariantResult", "Prepared", "prepare", "run", "effective_parameters",
+           "compute_metrics", "write_csv", "write_plots", "build_master"]
 
 
 @dataclass
@@ -97,6 +98,9 @@ class VariantResult:
         Metric name -> arrays for plots (FRF estimates, theory curves, fits).
     messages : list of tuple
         ``(instance, status, message)`` of every non-OK message the FMUs logged.
+    engine : str
+        What stepped the run: ``"compiled"`` (:mod:`sea_fmu.cosim.compiled`, every
+        instance a native FMU) or ``"python"`` (:class:`~sea_fmu.cosim.master.Master`).
     """
 
     name: str
@@ -105,6 +109,7 @@ class VariantResult:
     metrics: dict[str, Any] = field(default_factory=dict)
     extras: dict[str, Any] = field(default_factory=dict)
     messages: list[tuple[str, str, str]] = field(default_factory=list)
+    engine: str = "python"
 
 
 @dataclass
@@ -132,6 +137,8 @@ class RunResult:
     units: dict[str, str] = field(default_factory=dict)
     #: What is valid but probably not meant (:func:`~.scenario.scenario_warnings`).
     warnings: list[str] = field(default_factory=list)
+    #: Metrics the run skipped, and why (:meth:`~.scenario.Scenario.skipped_metrics`).
+    skipped: list[str] = field(default_factory=list)
 
     def __getitem__(self, name: str) -> VariantResult:
         return self.variants[name]
@@ -164,39 +171,10 @@ def _jsonable(x: Any) -> Any:
     return jsonable(x, nonfinite=lambda v: None)
 
 
-def units_of(info: ModelInfo, name: str) -> str:
-    """Unit of a variable: its ``unit`` attribute, else the ``[...]`` ending its description."""
-    v = info.variables.get(name)
-    if v is None:
-        return ""
-    unit = getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None), "unit", None)
-    if unit:
-        return str(unit)
-    desc = (v.description or "").rstrip()
-    if desc.endswith("]") and "[" in desc:
-        return desc[desc.rindex("[") + 1:-1]
-    return ""
-
-
 def build_master(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) -> Master:
-    """The :class:`~sea_fmu.cosim.master.Master` for one variant of a validated scenario."""
-    instances = [InstanceConfig(n, infos[n].path, effective_overrides(sc, variant, n))
-                 for n in sc.instances]
-    connections = [Connection(split_ref(c.from_), split_ref(c.to), c.factor, c.offset)
-                   for c in sc.connections]
-    t = sc.time
-    return Master(instances, connections, sc.sources_built(), recorded_refs(sc, infos),
-                  t.start, t.stop, t.step, t.output_interval, sc.coupling.method,
-                  sc.coupling.order)
-
-
-def effective_overrides(sc: Scenario, variant: Variant, instance: str) -> dict[str, Any]:
-    """The values the master sets on ``instance``: its parameters plus the variant's."""
-    params = dict(sc.instances[instance].parameters)
-    for (inst, name), value in variant.overrides.items():
-        if inst == instance:
-            params[name] = value
-    return params
+    """The :class:`~sea_fmu.cosim.master.Master` for one variant of a checked scenario
+    (on its :func:`~.scenario.run_plan`)."""
+    return Master(run_plan(sc, infos, variant))
 
 
 # ----------------------------------------------------------------------------- metrics
@@ -233,7 +211,7 @@ def compute_metrics(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant,
     """
     figures: dict[str, Any] = {}
     extras: dict[str, Any] = {}
-    for name, m in zip(sc.metric_names(), sc.metrics, strict=True):
+    for name, m in sc.active_metrics():
         try:
             figures[name], extras[name] = _one_metric(sc, infos, variant, data, m)
         except (metrics.MetricError, SeaFmuError, ValueError, KeyError) as exc:
@@ -450,50 +428,51 @@ def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
 # ----------------------------------------------------------------------------- run
 
 
-def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = None,
-        stop_time: float | None = None, plots: bool = True, progress: bool = True,
-        variants: list[str] | None = None, write: bool = True,
-        native: bool = False, realtime: bool = False, overrun_budget: int = 10) -> RunResult:
-    """Run every variant of a scenario and write its results.
+@dataclass
+class Prepared:
+    """A scenario checked once, completely, with every command-line change applied.
 
-    Parameters
+    Attributes
     ----------
-    scenario_or_path : Scenario or path
-        A scenario from :func:`~sea_fmu.cosim.scenario.load_scenario`, or its file.
-    out_dir : path, optional
-        Results folder (default ``results/<scenario name>/``).
-    stop_time : float, optional
-        Override the scenario's stop time [s].
-    plots : bool
-        Write PNG plots.
-    progress : bool
-        Show a progress bar on stderr (only when it is a terminal).
-    variants : list of str, optional
-        Run only these variants (by name).
+    scenario : Scenario
+        The scenario as it will run (``stop_time`` and ``native`` applied).
+    infos : dict
+        Instance name -> :class:`~sea_fmu.cosim.fmi.ModelInfo`.
+    runs : list of Variant
+        The variants that will run (``variants`` applied).
+    target : Path
+        The results folder.
     write : bool
-        Write the files (``False``: return the results only).
-    native : bool
-        Use the native C builds of the built-in FMUs (as ``native: true`` on
-        every built-in instance).
-    realtime : bool
-        Pace the steps to the wall clock (:class:`sea_fmu.cosim.realtime.Pacer`); the
-        lateness figures go into each variant's metrics as ``realtime``.
-    overrun_budget : int
-        With ``realtime``: overruns allowed before the run fails with
-        :class:`~sea_fmu.cosim.realtime.RealtimeError`.
+        Whether the files will be written.
+    skipped : list of str
+        Metrics the run will skip, and why (say so before running).
+    """
 
-    Returns
-    -------
-    RunResult
+    scenario: Scenario
+    infos: dict[str, ModelInfo]
+    runs: list[Variant]
+    target: Path
+    write: bool = True
+    skipped: list[str] = field(default_factory=list)
+
+
+def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = None,
+            stop_time: float | None = None, variants: list[str] | None = None,
+            write: bool = True, native: bool = False) -> Prepared:
+    """Check a scenario with the command line's changes, before anything runs.
+
+    Every change (``stop_time``, ``native``, ``variants``) is applied first and the
+    result checked as a file that says the same would be (a ``stop_time`` that
+    leaves a metric without samples skips the metric:
+    :attr:`Prepared.skipped`); then the FMUs, the built-in parameters of every
+    run, the costs and the results folder.
 
     Raises
     ------
     ScenarioError
-        If the scenario is invalid (every problem listed).
-    SimulationError
-        If a run fails; no result file is written then.
-    KeyboardInterrupt
-        On Ctrl-C; no result file is written then.
+        Listing every problem.
+    OutputError
+        If the results cannot be written to ``out_dir``.
     """
     sc = scenario_or_path if isinstance(scenario_or_path, Scenario) \
         else load_scenario(scenario_or_path)
@@ -516,42 +495,108 @@ def run(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = No
     check_costs(sc, infos, len(runs))
     if write:
         check_targets(target, [f"{v.name}.csv" for v in runs] + ["units.json", "metrics.json"])
+    return Prepared(sc, infos, runs, target, write, sc.skipped_metrics())
+
+
+def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path | None = None,
+        stop_time: float | None = None, plots: bool = True, progress: bool = True,
+        variants: list[str] | None = None, write: bool = True,
+        native: bool = False, realtime: bool = False, overrun_budget: int = 10) -> RunResult:
+    """Run every variant of a scenario and write its results.
+
+    Parameters
+    ----------
+    scenario_or_path : Prepared, Scenario or path
+        From :func:`prepare` (then ``out_dir``, ``stop_time``, ``variants``,
+        ``write`` and ``native`` were given there), a scenario from
+        :func:`~sea_fmu.cosim.scenario.load_scenario`, or its file.
+    out_dir : path, optional
+        Results folder (default ``results/<scenario name>/``).
+    stop_time : float, optional
+        Override the scenario's stop time [s]; metrics it leaves without samples are
+        skipped (:attr:`RunResult.skipped`).
+    plots : bool
+        Write PNG plots.
+    progress : bool
+        Show a progress bar on stderr (only when it is a terminal).
+    variants : list of str, optional
+        Run only these variants (by name).
+    write : bool
+        Write the files (``False``: return the results only).
+    native : bool
+        Use the native C builds of the built-in FMUs (as ``native: true`` on
+        every built-in instance).
+    realtime : bool
+        Pace the steps to the wall clock (:class:`sea_fmu.cosim.realtime.Pacer`); the
+        lateness figures go into each variant's metrics as ``realtime``.
+    overrun_budget : int
+        With ``realtime``: overruns allowed before the run fails with
+        :class:`~sea_fmu.cosim.realtime.RealtimeError`.
+
+    Without ``realtime``, a run whose every instance is a native FMU is stepped by
+    the compiled loop (:func:`sea_fmu.cosim.compiled.run_as_master`: the same
+    record bit for bit), any other by the Python master
+    (:attr:`VariantResult.engine` says which).
+
+    Returns
+    -------
+    RunResult
+
+    Raises
+    ------
+    ScenarioError
+        If the scenario is invalid (every problem listed).
+    SimulationError
+        If a run fails; no result file is written then.
+    KeyboardInterrupt
+        On Ctrl-C; no result file is written then.
+    """
+    prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
+        scenario_or_path, out_dir, stop_time, variants, write, native)
+    sc, infos, runs = prep.scenario, prep.infos, prep.runs
     results: dict[str, VariantResult] = {}
     bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)
+    update = bar.update if bar is not None else None
     try:
         for variant in runs:
             if bar is not None:
                 bar.set_description(variant.name)
             master = build_master(sc, infos, variant)
-            if realtime:
-                pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget)
-
-                def tick(n, pacer=pacer):
-                    pacer(n)
-                    if bar is not None:
-                        bar.update(n)
-                with paced_gc():
-                    data = master.run(progress=tick, progress_every=1)
-            else:
-                data = master.run(progress=bar.update if bar is not None else None)
+            pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget) if realtime else None
+            data, engine = _step(master, pacer, update)
             figures, extras = compute_metrics(sc, infos, variant, data)
-            if realtime:
+            if pacer is not None:
                 figures["realtime"] = {"kind": "realtime", **pacer.stats()}
             overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
             messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
             results[variant.name] = VariantResult(variant.name, overrides, data, figures,
-                                                  extras, messages)
+                                                  extras, messages, engine)
     finally:
         if bar is not None:
             bar.close()
     units = {"time": "s"}
     for n in next(iter(results.values())).data.dtype.names[1:]:
         inst, var = split_ref(n)
-        units[n] = units_of(infos[inst], var)
-    res = RunResult(sc, results, None, [], units, scenario_warnings(sc, infos))
-    if write:
-        _write_all(res, target, plots)
+        units[n] = infos[inst].unit(var)
+    res = RunResult(sc, results, None, [], units, scenario_warnings(sc, infos), prep.skipped)
+    if prep.write:
+        _write_all(res, prep.target, plots)
     return res
+
+
+def _step(master: Master, pacer: Pacer | None, update) -> tuple[np.ndarray, str]:
+    """Run ``master``: paced in Python, else compiled where it can, else in Python."""
+    if pacer is not None:
+        def tick(n):
+            pacer(n)
+            if update is not None:
+                update(n)
+        with paced_gc():
+            return master.run(progress=tick, progress_every=1), "python"
+    try:
+        return run_as_master(master, progress=update), "compiled"
+    except CompiledLoopUnsupported:
+        return master.run(progress=update), "python"
 
 
 def _progress_bar(enabled: bool, total: int):
@@ -618,7 +663,7 @@ def write_plots(res: RunResult, folder: Path) -> list[str]:
     matplotlib.use("Agg", force=False)
     names: list[str] = []
     sc = res.scenario
-    for name, m in zip(sc.metric_names(), sc.metrics, strict=True):
+    for name, m in sc.active_metrics():
         if isinstance(m, StiffnessMetric):
             fname = f"{name}.png"
             if _plot_stiffness(res, name, m, folder / fname):

@@ -99,7 +99,19 @@ from sea_fmu.core.sources import (
     read_regular_file,
 )
 from sea_fmu.cosim import limits
+from sea_fmu.cosim.fmi import FmuReadError, ModelInfo
+from sea_fmu.cosim.fmi import model_info as _read_model
 from sea_fmu.cosim.limits import LimitError, check_fmu_file, time_grid
+from sea_fmu.cosim.plan import (
+    Connection,
+    PlannedInstance,
+    RunPlan,
+    make_plan,
+    order_problems,
+    recordable_problem,
+    settable_problem,
+    variable_problem,
+)
 
 __all__ = ["ScenarioError", "Scenario", "Variant", "ModelInfo", "BUILTIN_FMUS",
            "load_scenario", "parse_scenario", "validate_against_fmus", "split_ref",
@@ -539,6 +551,10 @@ class Scenario(_Model):
 
     _file: Path | None = PrivateAttr(default=None)
     _lines: dict[tuple, int] = PrivateAttr(default_factory=dict)
+    #: The sources, built once by the checks: (instance, input) -> Source.
+    _built: dict[tuple[str, str], Source] | None = PrivateAttr(default=None)
+    #: Metrics a command-line change leaves without samples: index -> why.
+    _skipped: dict[int, str] = PrivateAttr(default_factory=dict)
 
     @field_validator("coupling", mode="before")
     @classmethod
@@ -563,8 +579,22 @@ class Scenario(_Model):
         return _where(self._file, self._lines, loc)
 
     def sources_built(self) -> dict[tuple[str, str], Source]:
-        """``(instance, input) -> Source``."""
-        return {split_ref(k): v.build(self.base_dir) for k, v in self.sources.items()}
+        """``(instance, input) -> Source``, as the checks built them (once)."""
+        if self._built is None:
+            self._built = {split_ref(k): v.build(self.base_dir) for k, v in self.sources.items()}
+        return dict(self._built)
+
+    def active_metrics(self) -> list[tuple[str, Any]]:
+        """``(name, spec)`` of the metrics a run computes (all but :meth:`skipped_metrics`)."""
+        return [(n, m) for i, (n, m) in enumerate(zip(self.metric_names(), self.metrics,
+                                                      strict=True)) if i not in self._skipped]
+
+    def skipped_metrics(self) -> list[str]:
+        """``file:line: metrics[i]: name: skipped: why`` of each metric a command-line change
+        (``--stop-time``) leaves without samples; a run skips them."""
+        names = self.metric_names()
+        return [f"{self.where(('metrics', i))}: metrics[{i}]: {names[i]}: skipped: {why}"
+                for i, why in sorted(self._skipped.items())]
 
     def metric_names(self) -> list[str]:
         """Name of each metric: its ``name``, else its kind (numbered if repeated)."""
@@ -607,25 +637,49 @@ class Scenario(_Model):
         return runs
 
     def with_native(self) -> Scenario:
-        """A copy in which every built-in instance uses its native C FMU."""
-        new = self.model_copy(deep=True)
-        for spec in new.instances.values():
-            if spec.fmu in NATIVE_FMUS:
-                spec.native = True
-        new._file, new._lines = self._file, self._lines
-        return new
+        """A copy in which every built-in instance uses its native C FMU (checked again,
+        as every change is)."""
+        data = self._data()
+        for spec in data["instances"].values():
+            if spec["fmu"] in NATIVE_FMUS:
+                spec["native"] = True
+        return self._changed(data, "--native")
 
     def with_stop(self, stop: float) -> Scenario:
-        """A copy with ``time.stop`` replaced (validated)."""
-        data = self.model_dump(by_alias=True, exclude_unset=False)
+        """A copy with ``time.stop`` replaced, checked as a file that says the same.
+
+        One difference: a metric whose window the new stop leaves without samples
+        (``after`` at or past the stop) is not an error but skipped
+        (:meth:`skipped_metrics`), so a short run is a quick look.
+
+        Raises
+        ------
+        ScenarioError
+            Listing every problem of the changed scenario.
+        """
+        data = self._data()
         data["time"]["stop"] = stop
+        return self._changed(data, f"--stop-time {stop:.12g}", skip_windows=True)
+
+    def _data(self) -> dict[str, Any]:
+        return self.model_dump(by_alias=True, exclude_unset=False)
+
+    def _changed(self, data: dict[str, Any], change: str, skip_windows: bool = False
+                 ) -> Scenario:
+        """``data`` (this scenario changed by ``change``) through every check again."""
         try:
             new = Scenario.model_validate(data)
         except ValidationError as exc:
             name = str(self._file) if self._file is not None else "<scenario>"
-            raise ScenarioError([f"{name}: --stop-time {stop:.12g}: {_message(e)}"
+            raise ScenarioError([f"{name}: {change}: {_message(e)}"
                                  for e in exc.errors()]) from None
         new._file, new._lines = self._file, self._lines
+        same_sources = data.get("sources") == self._data().get("sources")
+        new._built = self._built if same_sources else None
+        new._skipped = dict(self._skipped)
+        problems = _semantic_problems(new, change if skip_windows else None)
+        if problems:
+            raise ScenarioError(_by_line(problems))
         return new
 
     def metric_refs(self) -> list[str]:
@@ -985,8 +1039,13 @@ def _semantic_problems_raw(data: dict, file: Path | None, lines: dict) -> list[s
     return out
 
 
-def _semantic_problems(sc: Scenario) -> list[str]:
-    """Cross-reference checks on a structurally valid scenario."""
+def _semantic_problems(sc: Scenario, skip_change: str | None = None) -> list[str]:
+    """Cross-reference checks on a structurally valid scenario.
+
+    The sources are built here, once (:meth:`Scenario.sources_built` returns them).
+    With ``skip_change`` (a command-line change such as ``--stop-time 0.5``), a metric
+    whose ``after`` lies at or past the stop is marked skipped instead of refused.
+    """
     out: list[str] = []
 
     def add(loc, msg):
@@ -1018,28 +1077,25 @@ def _semantic_problems(sc: Scenario) -> list[str]:
         else:
             inputs_fed[dst] = i
     base = sc.base_dir
+    built: dict[tuple[str, str], Source] = {}
     for k, spec in sc.sources.items():
         p = _ref_problem(k, names)
         if p:
             add(("sources", k), p)
+        if sc._built is not None:
+            continue
         try:
-            spec.build(base)
+            built[split_ref(k)] = spec.build(base)
         except SourceError as exc:
             msg = str(exc)
             fld, _, rest = msg.partition(": ")
             loc = ("sources", k, fld) if fld in type(spec).model_fields else ("sources", k)
             add(loc, rest if loc[-1] == fld else msg)
+    if sc._built is None and len(built) == len(sc.sources):
+        sc._built = built
     if sc.coupling.order is not None:
-        order = sc.coupling.order
-        for i, n in enumerate(order):
-            if n not in names:
-                add(("coupling", "order", i), f"unknown instance {n!r}")
-        missing = [n for n in sc.instances if n not in order]
-        dup = sorted({n for n in order if order.count(n) > 1})
-        if missing:
-            add(("coupling", "order"), f"must list every instance; missing {', '.join(missing)}")
-        if dup:
-            add(("coupling", "order"), f"lists {', '.join(dup)} more than once")
+        for i, msg in order_problems(sc.coupling.order, list(sc.instances)):
+            add(("coupling", "order") + (() if i is None else (i,)), msg)
     if sc.record is not None:
         seen = set()
         for i, r in enumerate(sc.record):
@@ -1100,8 +1156,12 @@ def _semantic_problems(sc: Scenario) -> list[str]:
                 add(("metrics", i, key), f"unknown instance {val!r}")
         if m.after is not None and m.until is not None and not m.until > m.after:
             add(("metrics", i, "until"), f"must be after 'after' ({m.after:g})")
-        if m.after is not None and not t0 <= m.after < t1:
-            add(("metrics", i, "after"), f"must lie in [start, stop) = [{t0:g}, {t1:g})")
+        if m.after is not None and not t0 <= m.after < t1 and i not in sc._skipped:
+            if skip_change is not None and m.after >= t1:
+                sc._skipped[i] = (f"{skip_change} ends the run before its window starts "
+                                  f"(after = {m.after:g} s)")
+            else:
+                add(("metrics", i, "after"), f"must lie in [start, stop) = [{t0:g}, {t1:g})")
     mnames = sc.metric_names()
     for i, m in enumerate(sc.metrics):
         if m.name is not None and mnames.count(m.name) > 1:
@@ -1190,108 +1250,18 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
     return path
 
 
-@dataclass
-class ModelInfo:
-    """What the master needs to know about one FMU instance's model.
-
-    Attributes
-    ----------
-    path : Path
-        The FMU file or folder.
-    description : fmpy.model_description.ModelDescription
-        Its parsed ``modelDescription.xml``.
-    variables : dict
-        Variable name -> ``fmpy`` ScalarVariable.
-    """
-
-    path: Path
-    description: Any
-    variables: dict[str, Any]
-
-    def outputs(self) -> list[str]:
-        return [v.name for v in self.description.modelVariables if v.causality == "output"]
-
-
-_MD_CACHE: dict[tuple[str, float, int], Any] = {}
-
-
 def model_info(path: Path) -> ModelInfo:
-    """Read (once per file version) the model description of an FMU.
+    """The model description of an FMU (:func:`sea_fmu.cosim.fmi.model_info`, one cache).
 
     Raises
     ------
     ScenarioError
         If the FMU cannot be read or is not an FMI 2.0 co-simulation FMU.
     """
-    from fmpy import read_model_description
-
-    path = Path(path)
-    st = path.stat()
-    key = (str(path.resolve()), st.st_mtime, st.st_size)
-    md = _MD_CACHE.get(key)
-    if md is None:
-        try:
-            md = read_model_description(str(path), validate=False)
-        except Exception as exc:  # fmpy raises bare Exceptions on bad archives
-            raise ScenarioError([f"cannot read the model description of {path}: {exc}"]
-                                ) from None
-        if md.fmiVersion != "2.0":
-            raise ScenarioError([f"{path} is an FMI {md.fmiVersion} FMU; the master runs "
-                                 f"FMI 2.0 only"])
-        if md.coSimulation is None:
-            raise ScenarioError([f"{path} does not support co-simulation"])
-        _MD_CACHE[key] = md
-    return ModelInfo(path, md, {v.name: v for v in md.modelVariables})
-
-
-_TYPE_OK = {
-    "Real": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
-    "Integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "Enumeration": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "Boolean": lambda v: isinstance(v, bool),
-    "String": lambda v: isinstance(v, str),
-}
-_TYPE_WORD = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
-              "Boolean": "true or false", "String": "a string"}
-
-
-def _check_settable(info: ModelInfo, inst: str, var: str, value: Any) -> str | None:
-    v = info.variables.get(var)
-    if v is None:
-        return _unknown_var(info, inst, var, ("parameter", "input"))
-    if v.causality not in ("parameter", "input") or v.variability == "constant":
-        return (f"{inst}.{var} is a {v.variability} {v.causality}; only parameters and inputs "
-                f"(start values) can be set")
-    if not _TYPE_OK.get(v.type, lambda _: False)(value):
-        return f"{inst}.{var} is {v.type}: expected {_TYPE_WORD.get(v.type, v.type)}, " \
-               f"got {value!r}"
-    return None
-
-
-def _unknown_var(info: ModelInfo, inst: str, var: str,
-                 causalities: Iterable[str] | None = None) -> str:
-    names = [n for n, v in info.variables.items()
-             if causalities is None or v.causality in causalities]
-    close = difflib.get_close_matches(var, names, n=3, cutoff=0.6)
-    hint = f"; did you mean {', '.join(close)}?" if close else ""
-    return f"{inst} ({info.path.name}) has no variable {var!r}{hint}"
-
-
-def _start_value(v) -> Any:
-    """A ScalarVariable's start value as a Python value of its type."""
-    s = v.start
-    if s is None:
-        return None
     try:
-        if v.type == "Real":
-            return float(s)
-        if v.type in ("Integer", "Enumeration"):
-            return int(s)
-        if v.type == "Boolean":
-            return s if isinstance(s, bool) else str(s).lower() in ("true", "1")
-    except (TypeError, ValueError):
-        return None
-    return s
+        return _read_model(path)
+    except FmuReadError as exc:
+        raise ScenarioError([str(exc)]) from None
 
 
 def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], variant: Variant,
@@ -1301,9 +1271,15 @@ def effective_parameters(scenario: Scenario, infos: dict[str, ModelInfo], varian
     FMU start values, overlaid with the instance's ``parameters``, overlaid with
     the variant's overrides.
     """
-    out = {name: _start_value(v) for name, v in infos[instance].variables.items()
-           if v.causality == "parameter"}
-    out.update(scenario.instances[instance].parameters)
+    out = infos[instance].parameter_starts()
+    out.update(set_values(scenario, variant, instance))
+    return out
+
+
+def set_values(scenario: Scenario, variant: Variant, instance: str) -> dict[str, Any]:
+    """The values a run sets on ``instance``: its ``parameters``, overlaid with the
+    variant's overrides (what :func:`effective_parameters` lays over the start values)."""
+    out = dict(scenario.instances[instance].parameters)
     for (inst, name), value in variant.overrides.items():
         if inst == instance:
             out[name] = value
@@ -1479,8 +1455,7 @@ def builtin_problems(sc: Scenario, infos: dict[str, ModelInfo]) -> list[str]:
             values = effective_parameters(sc, infos, variant, inst)
             key = (inst, tuple(sorted((k, repr(v)) for k, v in values.items())))
             if key not in checked:
-                defaults = {name: _start_value(v) for name, v in infos[inst].variables.items()
-                            if v.causality == "parameter"}
+                defaults = infos[inst].parameter_starts()
                 native = "sea_fmu.fmu.native" in str(
                     getattr(infos[inst].description, "generationTool", ""))
                 checked[key] = _instance_problems(model, values, defaults, h, native)
@@ -1539,7 +1514,7 @@ def scenario_warnings(sc: Scenario, infos: dict[str, ModelInfo] | None = None) -
                           f"frequency")
         if isinstance(spec, TableSpec):
             try:
-                times = spec.build(sc.base_dir).time
+                times = sc.sources_built()[split_ref(ref)].time
             except (SourceError, OSError):
                 continue  # a problem, reported by the validation
             dt = float(min(times[1:] - times[:-1])) if times.size > 1 else 0.0
@@ -1573,6 +1548,28 @@ def recorded_refs(sc: Scenario, infos: dict[str, ModelInfo]) -> list[tuple[str, 
         if ref not in rec:
             rec.append(ref)
     return rec
+
+
+def run_plan(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) -> RunPlan:
+    """The :class:`~sea_fmu.cosim.plan.RunPlan` of one run of a checked scenario.
+
+    What the checks resolved is handed on and not checked again: the time grid,
+    the model infos, the connections, the sources as built by the checks (sampled
+    on the grid here) and the recorded columns (:func:`recorded_refs`).
+
+    Raises
+    ------
+    SimulationError
+        If a source is not finite somewhere on the grid.
+    """
+    t = sc.time
+    n, k = t.grid()
+    instances = [PlannedInstance(name, infos[name], set_values(sc, variant, name))
+                 for name in sc.instances]
+    connections = [Connection(split_ref(c.from_), split_ref(c.to), c.factor, c.offset)
+                   for c in sc.connections]
+    return make_plan(instances, connections, sc.sources_built(), recorded_refs(sc, infos),
+                     t.start, t.step, n, k, sc.coupling.method, sc.coupling.order)
 
 
 def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = None) -> None:
@@ -1668,23 +1665,16 @@ def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, M
         info = infos.get(inst)
         if info is None:
             return None
-        v = info.variables.get(var)
-        if v is None:
-            add(loc, _unknown_var(info, inst, var, causalities))
+        problem = variable_problem(info, (inst, var), causalities, real)
+        if problem is not None:
+            add(loc, problem)
             return None
-        if causalities and v.causality not in causalities:
-            add(loc, f"{ref} is a{'n' if v.causality[0] in 'aeiou' else ''} {v.causality}; "
-                     f"expected {' or '.join(causalities)}")
-            return None
-        if real and v.type != "Real":
-            add(loc, f"{ref} is {v.type}; connections and sources carry Real values only")
-            return None
-        return v
+        return info.variables[var]
 
     for n, spec in sc.instances.items():
         if n in infos:
             for var, value in spec.parameters.items():
-                p = _check_settable(infos[n], n, var, value)
+                p = settable_problem(infos[n], n, var, value)
                 if p:
                     add(("instances", n, "parameters", var), p)
     for i, c in enumerate(sc.connections):
@@ -1693,22 +1683,23 @@ def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, M
     for k in sc.sources:
         var_of(("sources", k), k, ("input",), real=True)
     for i, r in enumerate(sc.record or []):
-        v = var_of(("record", i), r)
-        if v is not None and v.type == "String":
-            add(("record", i), f"{r} is a String; only Real, Integer and Boolean variables "
-                               f"can be recorded")
+        inst, var = split_ref(r)
+        if inst in infos:
+            problem = recordable_problem(infos[inst], (inst, var))
+            if problem is not None:
+                add(("record", i), problem)
     for vn, over in sc.variants.items():
         for k, value in over.items():
             inst, var = split_ref(k)
             if inst in infos:
-                p = _check_settable(infos[inst], inst, var, value)
+                p = settable_problem(infos[inst], inst, var, value)
                 if p:
                     add(("variants", vn, k), p)
     for i, sw in enumerate(sc.sweeps):
         inst, var = split_ref(sw.param)
         if inst in infos:
             for j, value in enumerate(sw.values):
-                p = _check_settable(infos[inst], inst, var, value)
+                p = settable_problem(infos[inst], inst, var, value)
                 if p:
                     add(("sweeps", i, "values", j), p)
                     break

@@ -46,6 +46,7 @@ from xml.etree import ElementTree as ET
 
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import CHIRP_METHODS, SOURCE_KINDS
+from sea_fmu.cosim.fmi import declared_unit
 from sea_fmu.cosim.scenario import (
     ChirpSpec,
     ConstantSpec,
@@ -57,6 +58,7 @@ from sea_fmu.cosim.scenario import (
     load_scenario,
     model_info,
     resolve_fmu,
+    set_values,
     split_ref,
     validate_against_fmus,
 )
@@ -203,10 +205,9 @@ def _connectors(comp: ET.Element, md, names: list[str]) -> None:
         v = by_name[name]
         c = ET.SubElement(conns, _q("ssd", "Connector"), name=name, kind=v.causality)
         attrs = {}
-        unit = getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None),
-                                                   "unit", None)
+        unit = declared_unit(v)
         if v.type == "Real" and unit:
-            attrs["unit"] = str(unit)
+            attrs["unit"] = unit
         ET.SubElement(c, _q("ssc", v.type if v.type != "Enumeration" else "Integer"), attrs)
 
 
@@ -358,8 +359,7 @@ class _Plan:
             src_names[(inst, var)] = name
         params = {}
         for inst, spec in sc.instances.items():
-            params[inst] = dict(spec.parameters)
-            params[inst].update({p: v for (i, p), v in run.overrides.items() if i == inst})
+            params[inst] = set_values(sc, run, inst)
             if params[inst] and spec.native:
                 raise SspExportError(
                     f"{sc.where(('instances', inst))}: instances.{inst}: a native FMU's start "

@@ -1,0 +1,412 @@
+"""The one adapter between sea-fmu and fmpy: model descriptions, archives, callbacks.
+
+Everything the co-simulation layer takes from fmpy goes through here, so a change
+of fmpy breaks one module (and ``tests/test_fmi_adapter.py``), not five:
+
+* :func:`model_info` reads an FMU's ``modelDescription.xml`` once per file version
+  (one cache for the scenario checks, the plan and the master);
+* :func:`extract` unpacks an archive once per process (per file version) into a
+  temporary folder removed at exit (``<tmp>/sea-fmu-run-<pid>-XXXXXXXX-<stem>``;
+  the folders of killed runs are removed by the next, :mod:`.tempdirs`);
+* :func:`callbacks` are the process-wide FMI callbacks, whose one logger routes
+  each message to the run that owns the instance (:func:`log_route`); a message
+  no run claims goes to :func:`set_unclaimed_handler`'s handler (nothing here
+  prints);
+* :func:`raw_functions` is the *private* part of fmpy the loop uses
+  (``FMU2Slave._functions``: the ctypes functions without fmpy's per-call Python
+  wrapper), and :data:`RAW_FUNCTIONS` the names taken from it.
+
+The fmpy versions this is tested with are the range in ``pyproject.toml``.
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import ctypes
+import shutil
+import threading
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.cosim.limits import LimitError, check_fmu_file
+from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
+
+__all__ = ["FmuReadError", "ModelInfo", "model_info", "extract", "callbacks", "log_route",
+           "set_unclaimed_handler", "raw_functions", "RawFunctions", "RAW_FUNCTIONS",
+           "start_value", "unit_of", "declared_unit", "STATUS", "status_label", "EXTRACT_PREFIX"]
+
+#: FMI 2.0 status names by value.
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+#: Extracted FMUs go to ``<tmp>/sea-fmu-run-<pid>-XXXXXXXX-<stem>``.
+EXTRACT_PREFIX = "sea-fmu-run-"
+#: The entries of fmpy's private ``FMU2Slave._functions`` the step loop calls.
+RAW_FUNCTIONS = ("fmi2SetReal", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean",
+                 "fmi2DoStep")
+
+
+class FmuReadError(SeaFmuError, ValueError):
+    """An FMU cannot be read, or is not an FMI 2.0 co-simulation FMU."""
+
+
+def status_label(status: int) -> str:
+    """``"OK"`` ... ``"Pending"`` for an FMI status value, else the number."""
+    return STATUS[status] if 0 <= status < len(STATUS) else str(status)
+
+
+# ----------------------------------------------------------------------------- descriptions
+
+
+def start_value(v) -> Any:
+    """A ScalarVariable's start value as a Python value of its type (``None`` if none)."""
+    s = v.start
+    if s is None:
+        return None
+    try:
+        if v.type == "Real":
+            return float(s)
+        if v.type in ("Integer", "Enumeration"):
+            return int(s)
+        if v.type == "Boolean":
+            return s if isinstance(s, bool) else str(s).lower() in ("true", "1")
+    except (TypeError, ValueError):
+        return None
+    return s
+
+
+def declared_unit(v) -> str | None:
+    """A ScalarVariable's declared unit: its ``unit`` attribute, else its type's."""
+    unit = getattr(v, "unit", None) or getattr(getattr(v, "declaredType", None), "unit", None)
+    return str(unit) if unit else None
+
+
+def unit_of(v) -> str:
+    """A ScalarVariable's unit: its :func:`declared_unit`, else the ``[...]`` ending its
+    description, else ``""``."""
+    if v is None:
+        return ""
+    unit = declared_unit(v)
+    if unit:
+        return unit
+    desc = (v.description or "").rstrip()
+    if desc.endswith("]") and "[" in desc:
+        return desc[desc.rindex("[") + 1:-1]
+    return ""
+
+
+@dataclass
+class ModelInfo:
+    """What the scenario checks, the plan and the master know of one FMU.
+
+    Attributes
+    ----------
+    path : Path
+        The FMU file or folder.
+    description : fmpy.model_description.ModelDescription
+        Its parsed ``modelDescription.xml``.
+    variables : dict
+        Variable name -> ``fmpy`` ScalarVariable.
+    """
+
+    path: Path
+    description: Any
+    variables: dict[str, Any]
+
+    def outputs(self) -> list[str]:
+        """Names of the outputs, in declaration order."""
+        return [v.name for v in self.description.modelVariables if v.causality == "output"]
+
+    def parameter_starts(self) -> dict[str, Any]:
+        """Parameter name -> start value (:func:`start_value`)."""
+        return {name: start_value(v) for name, v in self.variables.items()
+                if v.causality == "parameter"}
+
+    def unit(self, name: str) -> str:
+        """Unit of a variable (:func:`unit_of`; ``""`` if unknown)."""
+        return unit_of(self.variables.get(name))
+
+
+_INFOS: dict[tuple[str, float, int], ModelInfo] = {}
+_FOLDERS: dict[tuple[str, float, int], str] = {}
+_TEMP_DIRS: list[str] = []
+_LOCK = threading.RLock()
+
+
+def _key(path: Path) -> tuple[str, float, int]:
+    try:
+        st = path.stat()
+        check_fmu_file(path)
+    except OSError as exc:
+        raise FmuReadError(f"cannot open FMU {path}: {exc.strerror or exc}") from None
+    except LimitError as exc:
+        raise FmuReadError(f"cannot use FMU {path}: {exc}") from None
+    return str(path.resolve()), st.st_mtime, st.st_size
+
+
+def model_info(path: str | Path) -> ModelInfo:
+    """The model description of an FMU, read once per file version.
+
+    Raises
+    ------
+    FmuReadError
+        If the FMU cannot be read or is not an FMI 2.0 co-simulation FMU.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path)
+    key = _key(path)
+    with _LOCK:
+        info = _INFOS.get(key)
+        if info is not None:
+            return info
+        try:
+            md = read_model_description(str(path), validate=False)
+        except Exception as exc:  # fmpy raises bare Exceptions on bad archives
+            raise FmuReadError(f"cannot read the model description of {path}: {exc}"
+                               ) from None
+        if md.fmiVersion != "2.0":
+            raise FmuReadError(f"{path} is an FMI {md.fmiVersion} FMU; the master runs "
+                               f"FMI 2.0 only")
+        if md.coSimulation is None:
+            raise FmuReadError(f"{path} does not support co-simulation")
+        info = ModelInfo(path, md, {v.name: v for v in md.modelVariables})
+        _INFOS[key] = info
+        return info
+
+
+def _cleanup_temp_dirs() -> None:
+    for d in _TEMP_DIRS:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+atexit.register(_cleanup_temp_dirs)
+
+
+def extract(path: str | Path) -> str:
+    """The folder of an FMU's files: an extracted folder as it is, an archive unpacked
+    once per process (per file version).
+
+    Raises
+    ------
+    FmuReadError
+        If the FMU cannot be read or unpacked.
+    """
+    from fmpy import extract as fmpy_extract
+
+    path = Path(path)
+    key = _key(path)
+    with _LOCK:
+        folder = _FOLDERS.get(key)
+        if folder is not None:
+            return folder
+        if path.is_dir():
+            folder = str(path)
+        else:
+            if not _TEMP_DIRS:  # once per process: folders of killed runs
+                remove_stale(EXTRACT_PREFIX)
+            folder = str(make_temp_dir(EXTRACT_PREFIX, suffix=f"-{path.stem}"))
+            _TEMP_DIRS.append(folder)
+            try:
+                fmpy_extract(str(path), folder)
+            except Exception as exc:  # fmpy raises bare Exceptions
+                raise FmuReadError(f"cannot extract FMU {path}: {exc}") from None
+        _FOLDERS[key] = folder
+        return folder
+
+
+def forget_extracted() -> None:
+    """Forget the extracted folders (as in a new process; for tests)."""
+    with _LOCK:
+        _FOLDERS.clear()
+        _TEMP_DIRS.clear()
+
+
+# ----------------------------------------------------------------------------- logging
+
+#: Runs currently stepping FMUs: (instance names, handler), newest last.
+_ROUTES: list[tuple[frozenset[str], Callable[[str, int, str, str], None]]] = []
+_CALLBACKS: Any = None
+_LOGGER_FUNC: Any = None  # the ctypes function object, kept alive for the process
+#: Messages no run claimed, (instance, status label, category, message), newest last.
+UNCLAIMED: list[tuple[str, str, str, str]] = []
+_UNCLAIMED_MAX = 1000
+_unclaimed_handler: Callable[[str, str, str, str], None] | None = None
+
+
+def set_unclaimed_handler(handler: Callable[[str, str, str, str], None] | None):
+    """Route messages that no run claims to ``handler(instance, status, category,
+    message)`` (``None``: keep the last 1000 in :data:`UNCLAIMED`); returns the
+    previous handler."""
+    global _unclaimed_handler
+    previous, _unclaimed_handler = _unclaimed_handler, handler
+    return previous
+
+
+def _log_message(env, instance_name, status, category, message) -> None:
+    try:
+        inst = (instance_name or b"").decode("utf-8", "replace")
+        msg = (message or b"").decode("utf-8", "replace")
+        cat = (category or b"").decode("utf-8", "replace")
+        for names, handler in reversed(_ROUTES):
+            if inst in names:
+                handler(inst, int(status), cat, msg)
+                return
+        if _unclaimed_handler is not None:
+            _unclaimed_handler(inst, status_label(status), cat, msg)
+        else:
+            UNCLAIMED.append((inst, status_label(status), cat, msg))
+            del UNCLAIMED[:-_UNCLAIMED_MAX]
+    except Exception:  # a logger must never raise into C
+        pass
+
+
+@contextlib.contextmanager
+def log_route(names: Iterable[str], handler: Callable[[str, int, str, str], None]
+              ) -> Iterator[None]:
+    """Send the messages of the instances ``names`` to ``handler(instance, status,
+    category, message)`` while the block runs."""
+    route = (frozenset(names), handler)
+    _ROUTES.append(route)
+    try:
+        yield
+    finally:
+        _ROUTES.remove(route)
+
+
+def callbacks():
+    """The process-wide FMI callbacks, created once and never freed.
+
+    fmpy's C helper that formats the FMU's variadic log messages keeps *one*
+    global pointer to the Python logger, so a logger that is garbage collected
+    while an FMU can still log would leave it dangling: there is exactly one,
+    and it dispatches to the running masters by instance name.
+    """
+    global _CALLBACKS, _LOGGER_FUNC
+    if _CALLBACKS is None:
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+
+        cb = fmi2CallbackFunctions()
+        _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_log_message)
+        cb.logger = _LOGGER_FUNC
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(cb))
+        except Exception:  # pragma: no cover - fmpy without its logging helper
+            pass
+        _CALLBACKS = cb
+    return _CALLBACKS
+
+
+# ----------------------------------------------------------------------------- instances
+
+
+def instantiate(info: ModelInfo, name: str):
+    """An ``fmpy.fmi2.FMU2Slave`` of ``info``'s FMU, instantiated with logging on.
+
+    Raises
+    ------
+    FmuReadError
+        If the archive cannot be unpacked.
+    Exception
+        What fmpy raises when the library cannot be loaded or ``fmi2Instantiate``
+        fails (the FMU object is freed first).
+    """
+    from fmpy.fmi2 import FMU2Slave
+
+    folder = extract(info.path)
+    md = info.description
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    try:
+        fmu.instantiate(callbacks=callbacks(), loggingOn=True)
+    except Exception:
+        with contextlib.suppress(Exception):
+            fmu.freeLibrary()
+        raise
+    return fmu
+
+
+@dataclass(frozen=True)
+class RawFunctions:
+    """The ctypes FMI functions of one instance (``status = f(component, ...)``)."""
+
+    component: Any
+    set_real: Any
+    get_real: Any
+    get_int: Any
+    get_bool: Any
+    do_step: Any
+
+
+def raw_functions(fmu) -> RawFunctions:
+    """The instance's FMI functions without fmpy's per-call wrapper (private fmpy API:
+    ``FMU2Slave._functions``, a dict of ctypes functions by FMI name)."""
+    f = fmu._functions
+    return RawFunctions(fmu.component, f["fmi2SetReal"], f["fmi2GetReal"],
+                        f["fmi2GetInteger"], f["fmi2GetBoolean"], f["fmi2DoStep"])
+
+
+def value_references(info: ModelInfo, names: list[str]):
+    """A ctypes array of the value references of ``names`` (at least one element)."""
+    from fmpy.fmi2 import fmi2ValueReference
+
+    v = info.variables
+    return (fmi2ValueReference * max(1, len(names)))(*[v[n].valueReference for n in names])
+
+
+def real_array(n: int):
+    """A zeroed ctypes ``fmi2Real[n]``."""
+    from fmpy.fmi2 import fmi2Real
+
+    return (fmi2Real * n)()
+
+
+def int_array(n: int):
+    """A zeroed ctypes ``fmi2Integer[max(1, n)]``."""
+    from fmpy.fmi2 import fmi2Integer
+
+    return (fmi2Integer * max(1, n))()
+
+
+def bool_array(n: int):
+    """A zeroed ctypes ``fmi2Boolean[max(1, n)]``."""
+    from fmpy.fmi2 import fmi2Boolean
+
+    return (fmi2Boolean * max(1, n))()
+
+
+def call_exception() -> type[Exception]:
+    """fmpy's exception for an FMI call that returned an error status (``.status``,
+    ``.function``)."""
+    from fmpy.fmi1 import FMICallException
+
+    return FMICallException
+
+
+def platform_library(info: ModelInfo) -> Path:
+    """The path the FMU's shared library for this platform has once extracted."""
+    from fmpy import platform as fmpy_platform
+    from fmpy import sharedLibraryExtension
+
+    ident = info.description.coSimulation.modelIdentifier
+    return Path(extract(info.path), "binaries", fmpy_platform,
+                ident + sharedLibraryExtension).absolute()
+
+
+def platform_name() -> str:
+    """fmpy's name of this platform (``linux64``, ...)."""
+    from fmpy import platform as fmpy_platform
+
+    return fmpy_platform
