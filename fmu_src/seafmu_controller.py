@@ -6,8 +6,8 @@ its own parameters.
 
 Multi-rate rule: a communication step ``h`` must be a whole number ``m >= 1``
 of samples, ``m = round(h / Ts)`` with ``|h / Ts - m| <= 1e-9 m`` (at most
-:data:`MAX_SAMPLES` samples per step; the native controller applies the same
-rule); ``doStep(t, h)`` runs ``m`` samples
+``sea_fmu.core.controller.MAX_SAMPLES_PER_STEP`` per step: the rule is
+``samples_per_step`` there, and the native controller's); ``doStep(t, h)`` runs ``m`` samples
 with the inputs set before it held over the step, as a sampled controller
 sees the signals of a host with a coarser step, and the outputs after it are
 those of the last sample. Any other ``h`` is refused (``fmi2Discard``, the
@@ -30,20 +30,17 @@ more than a third of a sample.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from seafmu_slave_base import STEP_RTOL, SeaSlaveBase, check_finite
+from seafmu_slave_base import SeaSlaveBase, check_finite
 
-from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
+from sea_fmu.core.controller import (
+    STEP_RULE,
+    ControllerConfig,
+    SeaControllerModel,
+    samples_per_step,
+)
 
 _ARRAYS = ("torque", "compensator", "velocity")
-#: Most samples one communication step may run (bounded work per doStep).
-MAX_SAMPLES = 100_000
-#: The rule above, as the model description states it.
-RULE = ("Communication steps: any whole number m >= 1 of samples Ts (h/Ts an integer "
-        f"within a relative {STEP_RTOL:g}, m <= {MAX_SAMPLES}); the inputs are held over the "
-        "step and the outputs are those of its last sample; other steps are refused.")
 
 
 class SeaController(SeaSlaveBase):
@@ -53,7 +50,7 @@ class SeaController(SeaSlaveBase):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.description = f"{self.description}. {RULE}"
+        self.description = f"{self.description}. {STEP_RULE}"
         self._m = 1
 
     def _build(self) -> None:
@@ -76,17 +73,9 @@ class SeaController(SeaSlaveBase):
         return self._core.config.Ts  # the clock counts samples: t = t0 + n Ts
 
     def _check_step(self, t: float, h: float) -> str | None:
-        Ts = self._core.config.Ts
-        if not 0.0 < h < math.inf:
-            return f"communication step size must be finite and > 0, got {h!r} s"
-        ratio = h / Ts  # the native controller's rule, operation for operation
-        m = round(ratio) if math.isfinite(ratio) else 0
-        if m < 1 or not abs(ratio - m) <= STEP_RTOL * m:
-            return (f"communication step size {h!r} s is not a whole multiple of the sample "
-                    f"time Ts = {Ts!r} s (h/Ts = {ratio:.12g})")
-        if m > MAX_SAMPLES:
-            return (f"communication step size {h!r} s is {ratio:.6g} samples of Ts = {Ts!r} s, "
-                    f"more than the {MAX_SAMPLES} one step may run")
+        m, problem = samples_per_step(h, self._core.config.Ts)
+        if problem is not None:
+            return problem
         self._m = m
         return super()._check_step(t, h)
 

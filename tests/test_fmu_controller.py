@@ -280,5 +280,5 @@ def test_fmpy_fails_loudly_on_a_last_step_that_is_not_a_multiple_of_Ts(all_fmus,
                           output_interval=1e-3)
     captured = capsys.readouterr()
     printed = captured.out + captured.err  # fmpy's logger, or the master's if it was set up first
-    assert "not a whole multiple of the sample time Ts = 0.001 s" in printed
+    assert "not a whole number of samples Ts = 0.001 s" in printed
     assert "0.0005" in printed

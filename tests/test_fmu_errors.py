@@ -221,7 +221,7 @@ def test_controller_takes_any_whole_number_of_samples_per_step(built_fmus, m):
 def test_controller_refuses_a_step_that_is_not_a_multiple_of_Ts(built_fmus, h):
     s = Slave(built_fmus["SeaController"])
     text = expect(s, lambda: s.step(0.0, h), FMI_DISCARD, repr(h), "Ts = 0.001",
-                  "whole multiple")
+                  "whole number of samples")
     assert "step size" in text
     s.f.terminate()
     s.f.freeInstance()

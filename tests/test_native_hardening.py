@@ -156,9 +156,10 @@ def _logged_slave(path: Path, name: str = "x"):
 def test_controller_says_it_takes_whole_numbers_of_samples(native):
     md = read_model_description(str(native["SeaController"]))
     assert md.coSimulation.canHandleVariableCommunicationStepSize is True
-    assert "every communication step must be a whole number m >= 1 of samples Ts" \
-        in md.description
-    assert "outputs the last sample's omega_d and tau_d" in md.description
+    from sea_fmu.core.controller import STEP_RULE
+
+    assert md.description.endswith(STEP_RULE)  # the same rule text as the pythonfmu FMU
+    assert "any whole number m >= 1 of samples Ts" in STEP_RULE
 
 
 def _controller_inputs(k: int) -> list[float]:

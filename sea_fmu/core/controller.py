@@ -53,6 +53,47 @@ _FAST_INPUTS = 1e3
 _INPUT_NAMES = ("tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas")
 
 
+#: A communication step of the sampled controller is a whole number ``m`` of samples:
+#: ``m = round(h / Ts)``, ``|h / Ts - m| <= SAMPLE_RTOL m``, ``1 <= m <= MAX_SAMPLES_PER_STEP``
+#: (the native controller, ``fmi2_cs.c``, applies the same arithmetic in C).
+SAMPLE_RTOL = 1e-9
+#: Most samples one communication step may run (bounded work per step).
+MAX_SAMPLES_PER_STEP = 100_000
+#: The rule, as the FMUs' model descriptions state it.
+STEP_RULE = ("Communication steps: any whole number m >= 1 of samples Ts (h/Ts an integer "
+             f"within a relative {SAMPLE_RTOL:g}, m <= {MAX_SAMPLES_PER_STEP}); the inputs are "
+             "held over the step and the outputs are those of its last sample; other steps "
+             "are refused.")
+
+
+def samples_per_step(h: float, Ts: float) -> tuple[int, str | None]:
+    """How many samples ``Ts`` a communication step ``h`` holds (:data:`STEP_RULE`).
+
+    Parameters
+    ----------
+    h : float
+        Communication step size [s].
+    Ts : float
+        Sample time [s], > 0.
+
+    Returns
+    -------
+    (int, str or None)
+        ``(m, None)`` for a step of ``m`` samples, else ``(0, reason)``.
+    """
+    if not 0.0 < h < math.inf:
+        return 0, f"communication step size must be finite and > 0, got {h!r} s"
+    ratio = h / Ts
+    m = round(ratio) if math.isfinite(ratio) else 0
+    if m < 1 or not abs(ratio - m) <= SAMPLE_RTOL * m:
+        return 0, (f"communication step size {h!r} s is not a whole number of samples "
+                   f"Ts = {Ts!r} s (h/Ts = {ratio:.12g})")
+    if m > MAX_SAMPLES_PER_STEP:
+        return 0, (f"communication step size {h!r} s is {ratio:.6g} samples of Ts = {Ts!r} s, "
+                   f"more than the {MAX_SAMPLES_PER_STEP} one step may run")
+    return m, None
+
+
 class Mode(IntEnum):
     """Controller mode (the SeaController FMU's ``mode`` code)."""
 

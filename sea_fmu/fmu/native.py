@@ -107,7 +107,7 @@ import numpy as np
 
 import sea_fmu
 from sea_fmu.core import interface
-from sea_fmu.core.controller import ControllerConfig
+from sea_fmu.core.controller import STEP_RULE, ControllerConfig
 from sea_fmu.core.discrete import DiscreteBlock, DiscreteTorqueController, discretise
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.impedance import CompensatorKind, compensator
@@ -143,9 +143,6 @@ MAX_ORDER = 8
 _STAMP_FORMAT = b"sea-fmu-native/1"
 _FIXED_NOTE = ("; fixed at build time in the native FMU (rebuild with "
                "sea-fmu build --native --set {name}=...)")
-_MULTI_RATE_RULE = ("; every communication step must be a whole number m >= 1 of samples Ts "
-                    "(h/Ts integral to 1e-9, m <= 100000): doStep runs the m samples with the "
-                    "inputs held and outputs the last sample's omega_d and tau_d")
 
 
 class NativeBuildError(BuildError):
@@ -492,7 +489,7 @@ def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
     if name == "SeaController":
         step = float(fixed["Ts"])
         desc = desc.replace("synthesised at initialisation",
-                            "synthesised at build time") + _MULTI_RATE_RULE
+                            "synthesised at build time") + ". " + STEP_RULE
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": name, "guid": guid,
         "description": f"{desc}. Native C implementation, no Python needed",
