@@ -489,10 +489,11 @@ def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
     if name == "SeaController":
         step = float(fixed["Ts"])
         desc = desc.replace("synthesised at initialisation",
-                            "synthesised at build time") + ". " + STEP_RULE
+                            "synthesised at build time")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": name, "guid": guid,
-        "description": f"{desc}. Native C implementation, no Python needed",
+        "description": f"{desc}. Native C implementation, no Python needed"
+                       + (f". {STEP_RULE}" if name == "SeaController" else ""),
         "author": "sea-fmu developers", "license": "MIT", "version": sea_fmu.__version__,
         "generationTool": f"sea-fmu {sea_fmu.__version__} (sea_fmu.fmu.native)",
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
