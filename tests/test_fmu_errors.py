@@ -83,8 +83,9 @@ def test_the_guard_compiles_without_a_warning(tmp_path):
 
     cc = guard_status()[0].partition("|")[0].split()
     src = build._package_dir() / "fmu" / "guard_src"
+    headers = build._package_dir() / "fmu" / "native_src"  # the FMI headers, shared
     run = subprocess.run([*cc, *GUARD_CFLAGS, "-Werror", '-DSEAFMU_MODEL="M"',
-                          '-DSEAFMU_GUID="{g}"', "-o", str(tmp_path / "g.so"),
+                          '-DSEAFMU_GUID="{g}"', "-I", str(headers), "-o", str(tmp_path / "g.so"),
                           str(src / "fmi2_guard.c"), "-ldl", "-pthread"],
                          capture_output=True, text=True)
     assert run.returncode == 0 and run.stderr == "", run.stderr

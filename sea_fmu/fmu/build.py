@@ -283,13 +283,41 @@ def _binaries(pfmu) -> list[Path]:
 _COMPILER_IDS: dict[str, str | None] = {}
 
 
+#: The FMI 2.0 headers the guard includes, shared with the native FMUs (native_src/).
+_FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+
+
 def _guard_files() -> list[Path]:
     folder = _package_dir() / "fmu" / "guard_src"
-    files = sorted(folder.glob("*.[ch]"))
     if not (folder / _GUARD_SOURCE).is_file():
         raise BuildError(f"the guard library's source {folder / _GUARD_SOURCE} is missing; "
                          "reinstall sea-fmu")
-    return files
+    headers = _package_dir() / "fmu" / "native_src"
+    return [folder / _GUARD_SOURCE, *(headers / h for h in _FMI_HEADERS)]
+
+
+def c_compiler() -> list[str] | None:
+    """The C compiler command (``$CC``, else ``cc``), or ``None`` if it is not on the PATH."""
+    cc = shlex.split(os.environ.get("CC", "cc"))
+    return cc if cc and shutil.which(cc[0]) is not None else None
+
+
+def compiler_identity(cc: list[str]) -> str | None:
+    """``"<command>|<first line of its --version>"``, or ``None`` if it does not run.
+
+    Cached per command: it goes into the fingerprints of everything compiled.
+    """
+    key = " ".join(cc)
+    if key not in _COMPILER_IDS:
+        ident = None
+        try:
+            out = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
+            if out.returncode == 0:
+                ident = key + "|" + (out.stdout.splitlines() or [""])[0]
+        except (OSError, subprocess.SubprocessError):
+            ident = None
+        _COMPILER_IDS[key] = ident
+    return _COMPILER_IDS[key]
 
 
 def guard_status() -> tuple[str | None, str]:
@@ -298,30 +326,19 @@ def guard_status() -> tuple[str | None, str]:
     Returns
     -------
     (str or None, str)
-        The compiler's identity (its command and the first line of its
-        ``--version``) and ``""``, or ``None`` and the reason there is no guard:
-        not a Linux x86-64 machine, or no C compiler (``$CC``, else ``cc``).
+        The compiler's identity (:func:`compiler_identity`) and ``""``, or ``None``
+        and the reason there is no guard: not a Linux x86-64 machine, or no C
+        compiler (``$CC``, else ``cc``).
     """
     if not (sys.platform.startswith("linux") and platform.machine() in ("x86_64", "AMD64")):
         return None, (f"the guard library is built for linux64 on Linux x86-64 only, not on "
                       f"{sys.platform} {platform.machine()}")
-    cc = shlex.split(os.environ.get("CC", "cc"))
-    key = " ".join(cc)
-    if key not in _COMPILER_IDS:
-        ident = None
-        if cc and shutil.which(cc[0]) is not None:
-            try:
-                out = subprocess.run([*cc, "--version"], capture_output=True, text=True,
-                                     timeout=60)
-                if out.returncode == 0:
-                    ident = key + "|" + (out.stdout.splitlines() or [""])[0]
-            except (OSError, subprocess.SubprocessError):
-                ident = None
-        _COMPILER_IDS[key] = ident
-    ident = _COMPILER_IDS[key]
+    cc = c_compiler()
+    ident = compiler_identity(cc) if cc is not None else None
     if ident is None:
-        return None, (f"no C compiler: {cc[0] if cc else '$CC'!r} is not on the PATH or does "
-                      "not run (set CC or install cc)")
+        name = os.environ.get("CC", "cc")
+        return None, (f"no C compiler: {name!r} is not on the PATH or does not run "
+                      "(set CC or install cc)")
     return ident, ""
 
 
@@ -338,7 +355,7 @@ def _compile_guard(name: str, stamp: str) -> bytes:
         If the compiler fails (its messages quoted).
     """
     options = _options(name)
-    cc = shlex.split(os.environ.get("CC", "cc"))
+    cc = c_compiler() or ["cc"]
     defines = [f'-DSEAFMU_MODEL="{name}"', f'-DSEAFMU_GUID="{_guid(stamp)}"',
                f"-DSEAFMU_CAN_GET_SET_STATE={int(options['canGetAndSetFMUstate'])}",
                f"-DSEAFMU_CAN_SERIALIZE={int(options['canSerializeFMUstate'])}"]

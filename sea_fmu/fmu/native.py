@@ -93,7 +93,6 @@ from __future__ import annotations
 import hashlib
 import os
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -114,7 +113,13 @@ from sea_fmu.core.impedance import CompensatorKind, compensator
 from sea_fmu.core.model import Rational
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
 from sea_fmu.core.synthesis import Structure, design
-from sea_fmu.fmu.build import BuildError, default_cache_dir, write_atomic
+from sea_fmu.fmu.build import (
+    BuildError,
+    c_compiler,
+    compiler_identity,
+    default_cache_dir,
+    write_atomic,
+)
 
 __all__ = ["NativeBuildError", "NativeSettingsError", "NATIVE_MODELS", "BUILD_FIXED",
            "build_native_fmus", "native_fmu_path", "native_cache_dir", "resolve_settings",
@@ -573,9 +578,10 @@ def platform_folder() -> tuple[str, str]:
 
 
 def _compiler() -> list[str]:
-    cc = shlex.split(os.environ.get("CC", "cc"))
-    if not cc or shutil.which(cc[0]) is None:
-        raise NativeBuildError(f"no C compiler: {cc[0] if cc else '$CC'!r} is not on the PATH "
+    cc = c_compiler()
+    if cc is None:
+        name = os.environ.get("CC", "cc")
+        raise NativeBuildError(f"no C compiler: {name!r} is not on the PATH "
                                "(set CC or install cc)")
     return cc
 
@@ -592,11 +598,7 @@ def compile_command(source_dir: Path, sources: Iterable[str], output: Path,
 
 def _compiler_identity() -> str:
     cc = _compiler()
-    try:
-        out = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
-        return " ".join(cc) + "|" + (out.stdout.splitlines() or [""])[0]
-    except (OSError, subprocess.SubprocessError):
-        return " ".join(cc)
+    return compiler_identity(cc) or " ".join(cc)
 
 
 def _files(name: str, fixed: Mapping[str, float | int], design_c: str | None) -> dict:
