@@ -1,0 +1,205 @@
+"""The one module of :mod:`sea_fmu.sweep` that calls :mod:`sea_fmu.cosim`.
+
+Everything the sweep needs from the co-simulation layer goes through here, so a
+change there is a change in this file only:
+
+* reading a scenario file and its YAML with line numbers (the scenario module's
+  loader and error-location helpers, re-exported under plain names);
+* :func:`prepare`: a scenario checked once, completely (FMUs, every variant's
+  parameters, costs), through :func:`sea_fmu.cosim.runner.prepare`;
+* :func:`parameter_info`: what a swept parameter is (causality, type, nominal value);
+* :func:`run_sample`: one (sample, variant) run through
+  :func:`sea_fmu.cosim.runner.run`, its metrics flattened to ``metric.figure``
+  columns, and a failed or unstable run turned into a status and a message.
+
+A sample is run as a variant of its own: the variant's overrides with the
+sample's values laid over them (a swept parameter is never also set by a
+variant: :mod:`.spec` refuses that), in a copy of the prepared scenario whose
+only run it is. The sample's values are not checked again by the core before
+the run (that costs as much as the run): the FMUs check them at
+initialisation, and a value they refuse is a failed row with their message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.sources import read_regular_file
+from sea_fmu.cosim import limits, runner
+from sea_fmu.cosim.master import SimulationError
+from sea_fmu.cosim.runner import Prepared
+from sea_fmu.cosim.scenario import (
+    Scenario,
+    ScenarioError,
+    Variant,
+    builtin_model,
+    parse_scenario,
+)
+from sea_fmu.cosim.scenario import _by_line as by_line
+from sea_fmu.cosim.scenario import _clean_loc as clean_loc
+from sea_fmu.cosim.scenario import _fmt_loc as fmt_loc
+from sea_fmu.cosim.scenario import _line_map as line_map
+from sea_fmu.cosim.scenario import _load_yaml as load_yaml
+from sea_fmu.cosim.scenario import _message as pydantic_message
+from sea_fmu.cosim.scenario import _where as where
+
+__all__ = ["Prepared", "Scenario", "ScenarioError", "SeaFmuError", "MAX_SCENARIO_BYTES",
+           "read_text", "load_yaml", "line_map", "where", "fmt_loc", "clean_loc",
+           "pydantic_message", "by_line", "parse_scenario", "prepare", "variant_names",
+           "metric_names", "parameter_info", "native_fixed", "run_sample", "STATUSES"]
+
+#: Largest scenario file (the scenario loader's limit).
+MAX_SCENARIO_BYTES = limits.MAX_SCENARIO_BYTES
+
+#: Row statuses: a run that finished with every metric finite; one that failed (the
+#: FMU or master message); one with a non-finite figure; one with a metric that could
+#: not be computed; one whose worker process died while running it.
+STATUSES = ("ok", "failed", "nonfinite", "metric-error", "crashed")
+
+
+def read_text(path: Path) -> str:
+    """The text of a scenario file, read as the scenario loader reads it.
+
+    Raises
+    ------
+    ScenarioError
+        If it cannot be read, is larger than ``MAX_SCENARIO_BYTES`` or is not UTF-8.
+    """
+    try:
+        return read_regular_file(Path(path), MAX_SCENARIO_BYTES).decode("utf-8")
+    except OSError as exc:
+        raise ScenarioError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError([f"{path}: not UTF-8 text ({exc.reason})"]) from None
+
+
+def prepare(scenario: Scenario, native: bool = False, stop_time: float | None = None) -> Prepared:
+    """Check ``scenario`` once for runs that write nothing (every variant, FMUs built).
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem.
+    """
+    return runner.prepare(scenario, None, stop_time, None, write=False, native=native)
+
+
+def variant_names(prepared: Prepared) -> list[str]:
+    """The names of the scenario's runs (its variants times its ``sweeps:``), in order."""
+    return [v.name for v in prepared.runs]
+
+
+def metric_names(prepared: Prepared) -> list[str]:
+    """The names of the scenario's metrics (the first part of a ``metric.figure`` column)."""
+    return prepared.scenario.metric_names()
+
+
+def parameter_info(prepared: Prepared, ref: str) -> tuple[str, str, Any] | None:
+    """``(causality, type, nominal value)`` of ``instance.variable``, or ``None`` if unknown.
+
+    The nominal value is the instance's ``parameters`` entry, else the FMU's start
+    value (``None`` if it has none).
+    """
+    inst, _, name = ref.partition(".")
+    info = prepared.infos.get(inst)
+    var = info.variables.get(name) if info is not None else None
+    if var is None:
+        return None
+    given = prepared.scenario.instances[inst].parameters
+    nominal = given[name] if name in given else info.parameter_starts().get(name)
+    return var.causality, var.type, nominal
+
+
+def native_fixed(prepared: Prepared, ref: str) -> bool:
+    """Whether ``ref`` is a design parameter fixed at build time in a native SeaController."""
+    from sea_fmu.fmu.native import BUILD_FIXED
+
+    inst, _, name = ref.partition(".")
+    info = prepared.infos.get(inst)
+    if info is None or builtin_model(info) != "SeaController":
+        return False
+    native = "sea_fmu.fmu.native" in str(getattr(info.description, "generationTool", ""))
+    return native and name in BUILD_FIXED
+
+
+def _flatten(prefix: str, figures: dict[str, Any], out: dict[str, float | int]) -> None:
+    """Numeric figures of a metric as ``prefix.key`` columns (nested dicts as ``a.b.c``)."""
+    for key, value in figures.items():
+        if isinstance(value, bool):
+            out[f"{prefix}.{key}"] = int(value)
+        elif isinstance(value, int):
+            out[f"{prefix}.{key}"] = value
+        elif isinstance(value, float):
+            out[f"{prefix}.{key}"] = value
+        elif isinstance(value, dict):
+            _flatten(f"{prefix}.{key}", value, out)
+
+
+def run_sample(prepared: Prepared, overrides: dict[str, Any], variant: str) -> dict[str, Any]:
+    """Run ``variant`` of the prepared scenario with ``overrides`` laid over it.
+
+    Parameters
+    ----------
+    prepared : Prepared
+        From :func:`prepare`.
+    overrides : dict
+        ``"instance.parameter" -> value`` of the sample (noise seeds included).
+    variant : str
+        One of :func:`variant_names`.
+
+    Returns
+    -------
+    dict
+        ``status`` (one of :data:`STATUSES`), ``error`` (``""`` when ok),
+        ``metrics`` (``"metric.figure" -> float``, figures of every metric that
+        could be computed; a missing figure is ``None`` in the table) and
+        ``engine`` (``compiled`` or ``python``).
+
+    Raises
+    ------
+    KeyError
+        If ``variant`` is not a run of the scenario.
+    KeyboardInterrupt
+        On Ctrl-C or SIGTERM (the run is not a row then).
+    """
+    base = next((v for v in prepared.runs if v.name == variant), None)
+    if base is None:
+        raise KeyError(f"unknown variant {variant!r}; known: {variant_names(prepared)}")
+    over = dict(base.overrides)
+    for ref, value in overrides.items():
+        inst, _, name = ref.partition(".")
+        over[(inst, name)] = value
+    one = dataclasses.replace(prepared, runs=[Variant(base.name, over)], write=False)
+    try:
+        result = runner.run(one, plots=False, progress=False)[base.name]
+    except SimulationError as exc:
+        return {"status": "failed", "error": " ".join(str(exc).split()), "metrics": {},
+                "engine": ""}
+    except (SeaFmuError, ArithmeticError, ValueError, OSError) as exc:
+        # the FMUs or the core refused the sample's values (e.g. a negative inertia)
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        return {"status": "failed", "error": f"{type(exc).__name__}: {text}", "metrics": {},
+                "engine": ""}
+    flat: dict[str, float] = {}
+    errors: list[str] = []
+    bad: list[str] = []
+    for name, figures in result.metrics.items():
+        if "error" in figures:
+            errors.append(f"{name}: {figures['error']}")
+        mine: dict[str, float] = {}
+        _flatten(name, figures, mine)
+        if "note" not in figures:  # a note explains a NaN (e.g. no oscillation to measure)
+            bad += [k for k, v in mine.items() if not math.isfinite(v)]
+        flat.update(mine)
+    status, error = "ok", ""
+    if errors:
+        status, error = "metric-error", "; ".join(errors)
+    elif bad:
+        status = "nonfinite"
+        error = "not finite: " + ", ".join(f"{k} = {flat[k]!r}" for k in bad)
+    return {"status": status, "error": error, "metrics": flat,
+            "engine": getattr(result, "engine", "")}

@@ -1,0 +1,536 @@
+"""Run a sweep: every (sample, variant) on local worker processes or a Dask cluster.
+
+:func:`run_sweep` is the API behind ``sea-fmu sweep``::
+
+    >>> from sea_fmu.sweep.spec import load_sweep                  # doctest: +SKIP
+    >>> from sea_fmu.sweep.run import run_sweep, LocalExecutor     # doctest: +SKIP
+    >>> sweep = load_sweep("scenarios/robustness.yaml", native=True)  # doctest: +SKIP
+    >>> res = run_sweep(sweep, "results/robustness/sweep", LocalExecutor(2))  # doctest: +SKIP
+
+Executors
+---------
+:class:`LocalExecutor` (the default): a ``ProcessPoolExecutor`` of ``workers``
+processes started with ``spawn`` (a fresh interpreter each: no state inherited
+from the caller, and the same start on every platform). Each worker reads the
+scenario text it is sent, checks it once and builds or loads the FMUs through
+the normal per-version cache (the caller has filled it first), then runs the
+(sample, variant) jobs it is given, at most ``2 x workers`` at a time. If a
+worker dies (killed, out of memory, a crash inside an FMU), the pool is started
+again and the jobs that were in flight are run again; a job in flight at
+:data:`MAX_ATTEMPTS` deaths is a ``crashed`` row.
+
+:class:`DaskExecutor`: ``"local"`` starts a ``distributed.LocalCluster`` of
+``workers`` worker processes (one thread each); any other address
+(``tcp://host:8786``) connects to a running scheduler. Workers need sea-fmu
+installed, the same version as the client (checked before any job is sent), and
+a C compiler for native FMUs. They share no file system with the client: the
+scenario's text travels with the jobs and each worker builds the built-in FMUs
+from its installed sea-fmu into its own cache (``$SEA_FMU_CACHE`` or its
+default), the first time it needs them; an FMU named by a path in the scenario,
+and a table file, must exist at the same absolute path on every worker. The
+scheduler reruns the jobs of a worker that dies; a job that has killed
+``distributed.scheduler.allowed-failures`` workers is a ``crashed`` row.
+
+Every worker runs its numerical libraries on one thread (``OMP_NUM_THREADS``,
+``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` = 1, as Dask's nanny sets them), so
+a sum is split the same way everywhere: the same sweep gives the same table,
+figure for figure, on every executor. The metrics are computed in the worker
+processes only, never in the caller (``--only`` too runs in one worker).
+
+The rows go into the journal as they come back (:mod:`.results`), a progress bar
+with an ETA shows on stderr when it is a terminal, and at the end the table, the
+plots and ``sweep.json`` are written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import platform
+import socket
+import sys
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sea_fmu import __version__
+from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.sweep import adapter
+from sea_fmu.sweep.results import JOURNAL, Journal, Table, build_table, pass_rates, write_atomic
+from sea_fmu.sweep.spec import Sweep, SweepError
+
+__all__ = ["Job", "LocalExecutor", "DaskExecutor", "SweepResult", "run_sweep", "run_only",
+           "execute", "WorkerError", "MAX_ATTEMPTS", "THREAD_ENV"]
+
+#: Worker deaths a job may be in flight for before it is a ``crashed`` row.
+MAX_ATTEMPTS = 3
+#: Set in every worker: one thread for the numerical libraries (see the module docstring).
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
+
+
+class WorkerError(SeaFmuError, RuntimeError):
+    """A worker cannot run the sweep (another sea-fmu version, the scenario unreadable)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run: sample ``index`` (its ``overrides``: values and noise seeds) in ``variant``."""
+
+    index: int
+    variant: str
+    overrides: dict[str, Any]
+
+
+def context(sweep: Sweep) -> dict[str, Any]:
+    """What a worker needs to prepare the scenario itself (small, picklable)."""
+    return {"text": sweep.text, "file": str(sweep.file), "native": sweep.native,
+            "stop_time": sweep.stop_time, "fingerprint": sweep.fingerprint,
+            "version": __version__}
+
+
+# ----------------------------------------------------------------------------- worker side
+
+_PREPARED: dict[str, Any] = {}
+
+
+def _prepared(ctx: dict[str, Any]):
+    prep = _PREPARED.get(ctx["fingerprint"])
+    if prep is None:
+        if ctx["version"] != __version__:
+            raise WorkerError(f"worker {socket.gethostname()}:{os.getpid()} has sea-fmu "
+                              f"{__version__}, the sweep was made with {ctx['version']}")
+        try:
+            sc = adapter.parse_scenario(ctx["text"], Path(ctx["file"]))
+            prep = adapter.prepare(sc, native=ctx["native"], stop_time=ctx["stop_time"])
+        except adapter.ScenarioError as exc:
+            raise WorkerError(f"worker {socket.gethostname()}:{os.getpid()} cannot prepare "
+                              f"the scenario: " + "; ".join(exc.problems)) from None
+        _PREPARED.clear()
+        _PREPARED[ctx["fingerprint"]] = prep
+    return prep
+
+
+def execute(ctx: dict[str, Any], job: Job) -> dict[str, Any]:
+    """Run one job in this process; return its journal row."""
+    prep = _prepared(ctx)
+    t0 = time.perf_counter()
+    out = adapter.run_sample(prep, job.overrides, job.variant)
+    seeds = {k: v for k, v in job.overrides.items() if k in _seed_refs(ctx)}
+    return {"sample": job.index, "variant": job.variant, "status": out["status"],
+            "error": out["error"],
+            "parameters": {k: v for k, v in job.overrides.items() if k not in seeds},
+            "seeds": seeds, "metrics": out["metrics"], "engine": out["engine"],
+            "seconds": time.perf_counter() - t0,
+            "worker": f"{socket.gethostname()}:{os.getpid()}"}
+
+
+def _seed_refs(ctx: dict[str, Any]) -> tuple[str, ...]:
+    return tuple(ctx.get("seed_refs", ()))
+
+
+_CTX: dict[str, Any] = {}
+
+
+def _init_local(ctx: dict[str, Any]) -> None:
+    _CTX.clear()
+    _CTX.update(ctx)
+    _prepared(ctx)
+
+
+def _execute_local(job: Job) -> dict[str, Any]:
+    return execute(_CTX, job)
+
+
+def _worker_version() -> str:
+    return __version__
+
+
+def _crashed(job: Job, seed_refs: tuple[str, ...], why: str) -> dict[str, Any]:
+    seeds = {k: v for k, v in job.overrides.items() if k in seed_refs}
+    return {"sample": job.index, "variant": job.variant, "status": "crashed", "error": why,
+            "parameters": {k: v for k, v in job.overrides.items() if k not in seeds},
+            "seeds": seeds, "metrics": {}, "engine": "", "seconds": 0.0, "worker": ""}
+
+
+# ----------------------------------------------------------------------------- executors
+
+
+@contextlib.contextmanager
+def _thread_env() -> Iterator[None]:
+    """:data:`THREAD_ENV` in ``os.environ`` while worker processes are started."""
+    saved = {k: os.environ.get(k) for k in THREAD_ENV}
+    os.environ.update(THREAD_ENV)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class LocalExecutor:
+    """Worker processes on this machine (see the module docstring).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Processes (default: every core, ``os.cpu_count()``).
+    """
+
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        #: The pids of the current pool's workers (tests kill one of them).
+        self.pids: list[int] = []
+
+    def describe(self) -> dict[str, Any]:
+        return {"kind": "local", "workers": self.workers, "start_method": "spawn"}
+
+    def run(self, ctx: dict[str, Any], jobs: list[Job],
+            on_row: Callable[[dict[str, Any]], None]) -> None:
+        import multiprocessing
+
+        seed_refs = _seed_refs(ctx)
+        todo = list(jobs)
+        attempts: dict[tuple[int, str], int] = {}
+        mp = multiprocessing.get_context("spawn")
+        while todo:
+            pool = ProcessPoolExecutor(self.workers, mp_context=mp, initializer=_init_local,
+                                       initargs=(ctx,))
+            in_flight: dict[Any, Job] = {}
+            lost: list[Job] = []  # in flight when the pool broke
+            limit = 2 * self.workers
+            try:
+                with _thread_env():  # the workers are started by the first submissions
+                    while todo and len(in_flight) < limit:
+                        job = todo.pop()
+                        in_flight[pool.submit(_execute_local, job)] = job
+                self.pids = list(getattr(pool, "_processes", None) or {})
+                while in_flight and not lost:
+                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        job = in_flight.pop(fut)
+                        try:
+                            row = fut.result()
+                        except BrokenProcessPool:
+                            lost.append(job)
+                            continue
+                        on_row(row)
+                    while not lost and todo and len(in_flight) < limit:
+                        job = todo.pop()
+                        in_flight[pool.submit(_execute_local, job)] = job
+            except BaseException:
+                _kill(pool)
+                raise
+            if not lost:
+                pool.shutdown(wait=True)
+                continue
+            # a worker died: the pool is gone; what was in flight is run again in a new one
+            _kill(pool)
+            for job in lost + list(in_flight.values()):
+                key = (job.index, job.variant)
+                attempts[key] = attempts.get(key, 0) + 1
+                if attempts[key] >= MAX_ATTEMPTS:
+                    on_row(_crashed(job, seed_refs, f"the worker process died while running "
+                                                    f"it, {attempts[key]} times"))
+                else:
+                    todo.append(job)
+        self.pids = []
+
+
+def _kill(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool's worker processes now (they are ours: started by this pool)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(5)
+
+
+class DaskExecutor:
+    """A Dask distributed cluster (see the module docstring).
+
+    Parameters
+    ----------
+    address : str
+        ``"local"`` (start a ``LocalCluster``) or a scheduler address.
+    workers : int, optional
+        With ``"local"``: worker processes (default: every core).
+    """
+
+    def __init__(self, address: str, workers: int | None = None):
+        self.address = address
+        self.workers = max(1, int(workers or os.cpu_count() or 1))
+
+    def describe(self) -> dict[str, Any]:
+        if self.address == "local":
+            return {"kind": "dask", "address": "local", "workers": self.workers}
+        return {"kind": "dask", "address": self.address}
+
+    @contextlib.contextmanager
+    def _client(self):
+        from distributed import Client, LocalCluster
+
+        if self.address == "local":
+            with _thread_env(), LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                             processes=True, dashboard_address=None,
+                                             silence_logs=40) as cluster, \
+                    Client(cluster) as client:
+                yield client
+        else:
+            try:
+                client = Client(self.address, timeout="20s")
+            except (OSError, TimeoutError) as exc:
+                raise WorkerError(f"cannot reach the Dask scheduler at {self.address}: "
+                                  f"{exc}") from None
+            with client:
+                yield client
+
+    def run(self, ctx: dict[str, Any], jobs: list[Job],
+            on_row: Callable[[dict[str, Any]], None]) -> None:
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        seed_refs = _seed_refs(ctx)
+        with self._client() as client:
+            versions = client.run(_worker_version)
+            wrong = {w: v for w, v in versions.items() if v != __version__}
+            if wrong:
+                raise WorkerError(f"Dask workers with another sea-fmu version than this "
+                                  f"client's {__version__}: " +
+                                  ", ".join(f"{w} ({v})" for w, v in wrong.items()))
+            if not versions:
+                raise WorkerError(f"the Dask cluster at {self.address} has no workers")
+            shared = client.scatter(ctx, broadcast=True)
+            tag = ctx["fingerprint"][:12]
+            futures = {client.submit(execute, shared, job, pure=False,
+                                     key=f"sea-fmu-sweep-{tag}-{job.index}-{job.variant}"): job
+                       for job in jobs}
+            try:
+                for fut in as_completed(futures):
+                    job = futures[fut]
+                    try:
+                        row = fut.result()
+                    except KilledWorker as exc:
+                        row = _crashed(job, seed_refs, f"the Dask workers running it died "
+                                                       f"({exc})")
+                    on_row(row)
+                    fut.release()
+            except BaseException:
+                client.cancel(list(futures))
+                raise
+
+
+# ----------------------------------------------------------------------------- the sweep
+
+
+@dataclass
+class SweepResult:
+    """A finished sweep.
+
+    Attributes
+    ----------
+    table : Table
+        Every row, sorted.
+    out_dir : Path
+        Where the files went.
+    files : list of Path
+        The files written.
+    counts : dict
+        Status -> rows.
+    pass_rates : list of dict
+        Per ``spec:`` limit and variant.
+    ran : int
+        Runs made by this call (the others came from the journal).
+    seconds : float
+        Wall time of the runs made by this call [s].
+    """
+
+    table: Table
+    out_dir: Path | None
+    files: list[Path] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    pass_rates: list[dict[str, Any]] = field(default_factory=list)
+    ran: int = 0
+    seconds: float = 0.0
+
+
+def _jobs(sweep: Sweep, indices) -> list[Job]:
+    return [Job(i, v, sweep.overrides(i)) for i in indices for v in sweep.variants]
+
+
+def _ctx(sweep: Sweep) -> dict[str, Any]:
+    return {**context(sweep), "seed_refs": list(sweep.section.noise_seeds)}
+
+
+def _bar(enabled: bool, total: int, initial: int):
+    if not enabled or not sys.stderr.isatty():
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True,
+                leave=False, smoothing=0.1)
+
+
+def run_only(sweep: Sweep, index: int, executor: LocalExecutor | DaskExecutor | None = None
+             ) -> list[dict[str, Any]]:
+    """Run sample ``index`` alone (every variant), in one worker; return its rows.
+
+    Raises
+    ------
+    SweepError
+        If ``index`` is not a sample of the sweep.
+    """
+    if not 0 <= index < sweep.n_samples:
+        raise SweepError([f"{sweep.where(('sweep',))}: sweep: --only {index}: the sweep has "
+                          f"samples 0 to {sweep.n_samples - 1}"])
+    rows: list[dict[str, Any]] = []
+    (executor or LocalExecutor(1)).run(_ctx(sweep), _jobs(sweep, [index]), rows.append)
+    order = {v: i for i, v in enumerate(sweep.variants)}
+    return sorted(rows, key=lambda r: order[r["variant"]])
+
+
+def _versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {"sea_fmu": __version__, "python": platform.python_version(),
+           "platform": platform.platform()}
+    for dist in ("numpy", "scipy", "fmpy", "pydantic", "pyarrow", "dask", "distributed",
+                 "matplotlib"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = ""
+    return out
+
+
+def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskExecutor
+              | None = None, resume: bool = False, progress: bool = True, plots: bool = True,
+              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+    """Run every (sample, variant) not yet in the journal, then write the results.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        From :func:`sea_fmu.sweep.spec.load_sweep`.
+    out_dir : path
+        Output folder: ``rows.jsonl``, ``sweep.csv``, ``sweep.parquet``,
+        ``sweep.json`` and the PNG plots.
+    executor : LocalExecutor or DaskExecutor, optional
+        Default: :class:`LocalExecutor` on every core.
+    resume : bool
+        Continue the journal in ``out_dir`` (only the missing runs are made).
+    progress : bool
+        A progress bar on stderr (when it is a terminal).
+    plots : bool
+        Write the PNG plots (:mod:`.plots`).
+    on_row : callable, optional
+        Called with each journal row as it arrives (after it is in the journal).
+
+    Returns
+    -------
+    SweepResult
+
+    Raises
+    ------
+    JournalError
+        If the journal is another sweep's, damaged, or there without ``resume``.
+    SweepError
+        If a ``spec:`` limit names a figure no run has (after the runs: fix it and
+        ``resume``, nothing is run again).
+    WorkerError
+        If a worker cannot run the sweep.
+    KeyboardInterrupt
+        On Ctrl-C or SIGTERM; the finished rows are in the journal.
+    """
+    out_dir = Path(out_dir)
+    executor = executor or LocalExecutor()
+    started = time.time()
+    t0 = time.perf_counter()
+    with Journal(out_dir / JOURNAL, sweep.fingerprint, resume) as journal:
+        done = set(journal.rows)
+        jobs = [j for j in _jobs(sweep, range(sweep.n_samples))
+                if (j.index, j.variant) not in done]
+        jobs.reverse()  # the executors pop from the end: samples run in order
+        bar = _bar(progress, sweep.n_runs, len(done))
+
+        def arrived(row):
+            journal.append(row)
+            if bar is not None:
+                bar.update(1)
+            if on_row is not None:
+                on_row(row)
+
+        try:
+            if jobs:
+                executor.run(_ctx(sweep), jobs, arrived)
+        finally:
+            if bar is not None:
+                bar.close()
+        rows = list(journal.rows.values())
+    seconds = time.perf_counter() - t0
+    table = build_table(rows, sweep.variants, sweep.refs, list(sweep.section.noise_seeds))
+    _check_spec_columns(sweep, table)
+    counts: dict[str, int] = {}
+    for r in table.rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    rates = pass_rates(table, sweep.section.spec, sweep.variants)
+    res = SweepResult(table, out_dir, [], counts, rates, len(jobs), seconds)
+    table.write_csv(out_dir / "sweep.csv")
+    table.write_parquet(out_dir / "sweep.parquet")
+    res.files += [out_dir / "sweep.csv", out_dir / "sweep.parquet"]
+    if plots:
+        from sea_fmu.sweep.plots import write_plots
+
+        res.files += [out_dir / n for n in write_plots(table, sweep, rates, out_dir)]
+    run_seconds = [r.get("seconds", 0.0) for r in rows]
+    doc = {"definition": sweep.definition(), "versions": _versions(),
+           "executor": executor.describe(),
+           "timings": {"started": started, "finished": time.time(),
+                       "wall_seconds": seconds, "runs_made": len(jobs),
+                       "runs_per_second": len(jobs) / seconds if jobs and seconds else None,
+                       "run_seconds_total": sum(run_seconds),
+                       "run_seconds_mean": sum(run_seconds) / len(rows) if rows else None,
+                       "engines": sorted({r.get("engine", "") for r in rows} - {""})},
+           "counts": counts, "pass_rates": rates,
+           "files": [p.name for p in res.files] + [JOURNAL]}
+    text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
+    write_atomic(out_dir / "sweep.json", lambda p: p.write_text(text, encoding="utf-8"))
+    res.files.append(out_dir / "sweep.json")
+    return res
+
+
+def _json_safe(x: Any) -> Any:
+    """Non-finite floats become ``null`` (sweep.json is strict JSON)."""
+    if isinstance(x, float):
+        return x if x == x and x not in (float("inf"), float("-inf")) else None
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def _check_spec_columns(sweep: Sweep, table: Table) -> None:
+    if not any(r["status"] == "ok" for r in table.rows):
+        return
+    out = []
+    for i, lim in enumerate(sweep.section.spec):
+        if lim.metric not in table.metrics:
+            head = lim.metric.partition(".")[0]
+            figs = [m.partition(".")[2] for m in table.metrics if m.partition(".")[0] == head]
+            out.append(f"{sweep.where(('sweep', 'spec', i, 'metric'))}: sweep.spec[{i}].metric: "
+                       f"no run has the figure {lim.metric!r}; figures of {head!r}: "
+                       f"{', '.join(figs) or 'none'} (fix it and --resume: nothing runs again)")
+    if out:
+        raise SweepError(out)

@@ -1,0 +1,637 @@
+"""The ``sweep:`` section of a scenario: what to vary, how to sample it, what passes.
+
+A sweep runs a scenario many times, every variant once per *sample*; a sample is
+one value of each swept parameter. The section sits at the top level of the
+scenario file, beside ``instances:`` and ``variants:``::
+
+    sweep:
+      method: lhs              # grid (full factorial) | random | lhs | sobol
+      samples: 500             # not with grid (the grid has the product of its axes)
+      seed: 2024               # samples and noise seeds derive from it
+      noise_seeds: [plant.seed]   # Integer parameters given a seed per sample
+      parameters:              # instance.parameter -> its variation
+        plant.J_A: {kind: uniform, relative: 0.2}        # nominal x [0.8, 1.2]
+        plant.b_f: {kind: uniform, low: 0.004, high: 0.008}
+        plant.K_s: {kind: normal, relative_std: 0.05}    # mean: the nominal value
+        plant.K_pv: {kind: loguniform, relative: 0.2}
+        plant.K_iv: {kind: values, values: [1.2, 1.3455, 1.5]}
+        controller.I_d: {kind: linspace, start: 0.00968, stop: 0.06776, num: 4}
+      spec:                    # limits a run must meet to pass (pass rate per variant)
+        - {metric: tracking.rms_error, variant: two_dof, max: 0.01}
+
+Variations (``kind``: fields): ``values``: values (any type the parameter takes);
+``linspace``: start, stop, num; ``uniform``: low and high, or relative ``r``
+(``nominal x [1 - r, 1 + r]``); ``normal``: std or relative_std (``x |nominal|``),
+mean (default: the nominal value); ``loguniform``: low and high (> 0), or
+relative ``r < 1`` (``nominal x [1 - r, 1 + r]``, log-uniform between). The nominal
+value of ``instance.parameter`` is the instance's ``parameters`` entry, else the
+FMU's start value. Distributions need a Real parameter; ``grid`` takes only
+``values`` and ``linspace``; ``sobol`` needs a power of two samples.
+
+Sampling is reproducible: ``random`` draws from ``numpy.random.Generator(PCG64(
+SeedSequence(seed)))``, ``lhs`` and ``sobol`` are ``scipy.stats.qmc`` (scrambled)
+with that generator; each draws points in the unit cube that the variations map
+by their inverse distribution functions (a ``values`` or ``linspace`` axis by
+equal bins). Sample ``i`` gives the parameter named ``k``-th in ``noise_seeds``
+the value ``SeedSequence([seed, i]).generate_state(K)[k] >> 1`` (a non-negative
+32-bit integer), the same for every variant of the sample (common random
+numbers: the variants of a sample see the same sensor noise), so any sample can
+be rerun alone (``sea-fmu sweep SCENARIO --only i``) and gives the same numbers.
+
+The study this is made for is *model mismatch*: the plant and the controller are
+separate instances, so perturbing the plant's parameters while the controller's
+design parameters stay nominal asks how a design holds up when the real actuator
+is not the one it was designed for.
+
+:func:`load_sweep` reads the file, takes the ``sweep:`` section out (the rest is
+an ordinary scenario, read by the scenario loader with the same line numbers),
+checks the section, and reports every problem as ``file:line: sweep.path:
+message`` in one :class:`SweepError`.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import itertools
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
+
+from sea_fmu import __version__
+from sea_fmu.sweep import adapter
+from sea_fmu.sweep.adapter import ScenarioError
+
+__all__ = ["SweepError", "SweepSection", "Sweep", "load_sweep", "parse_sweep", "MAX_SAMPLES",
+           "noise_seed_values", "unit_samples"]
+
+#: Largest number of samples of one sweep (each runs every variant).
+MAX_SAMPLES = 1_000_000
+#: Unit-cube coordinates are kept this far inside (0, 1), so that an inverse
+#: distribution function (the normal's) stays finite.
+_UNIT_MARGIN = 2.0 ** -53
+
+
+class SweepError(ScenarioError):
+    """The ``sweep:`` section (or the scenario around it) is invalid; see ``problems``."""
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError(f"must be finite, got {v!r}")
+    return v
+
+
+Finite = Annotated[float, AfterValidator(_finite)]
+
+
+def _check_ref(v: str) -> str:
+    inst, dot, name = v.partition(".")
+    if not (dot and inst.isidentifier() and name):
+        raise ValueError(f"expected 'instance.parameter', got {v!r}")
+    return v
+
+
+Ref = Annotated[str, AfterValidator(_check_ref)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+
+class _Variation(_Model):
+    def discrete(self) -> list[Any] | None:
+        """The values of a discrete axis (``None`` for a distribution)."""
+        return None
+
+    def resolve(self, nominal: Any) -> dict[str, float]:  # pragma: no cover - overridden
+        """Absolute parameters of the distribution, given the nominal value."""
+        raise NotImplementedError
+
+    def needs_nominal(self) -> bool:
+        return False
+
+
+class ValuesVariation(_Variation):
+    """Explicit values."""
+
+    kind: Literal["values"]
+    values: Annotated[list[bool | int | Finite | str], Field(min_length=1)]
+
+    def discrete(self):
+        return list(self.values)
+
+
+class LinspaceVariation(_Variation):
+    """``num`` equally spaced values from ``start`` to ``stop`` (both included)."""
+
+    kind: Literal["linspace"]
+    start: Finite
+    stop: Finite
+    num: Annotated[int, Field(ge=1, le=MAX_SAMPLES)]
+
+    def discrete(self):
+        return [float(x) for x in np.linspace(self.start, self.stop, self.num)]
+
+
+class _Bounded(_Variation):
+    low: Finite | None = None
+    high: Finite | None = None
+    relative: Annotated[Finite, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if self.relative is None:
+            if self.low is None or self.high is None:
+                raise ValueError("give 'low' and 'high', or 'relative'")
+            if not self.high > self.low:
+                raise ValueError(f"high ({self.high:g}) must exceed low ({self.low:g})")
+        elif self.low is not None or self.high is not None:
+            raise ValueError("give 'low' and 'high', or 'relative', not both")
+        return self
+
+    def needs_nominal(self):
+        return self.relative is not None
+
+    def resolve(self, nominal):
+        if self.relative is None:
+            return {"low": self.low, "high": self.high}
+        lo, hi = nominal * (1 - self.relative), nominal * (1 + self.relative)
+        return {"low": min(lo, hi), "high": max(lo, hi)}
+
+
+class UniformVariation(_Bounded):
+    """Uniform on ``[low, high]`` or on ``nominal x [1 - relative, 1 + relative]``."""
+
+    kind: Literal["uniform"]
+
+
+class LogUniformVariation(_Bounded):
+    """Log-uniform on ``[low, high]`` (both > 0) or ``nominal x [1 - r, 1 + r]``, r < 1."""
+
+    kind: Literal["loguniform"]
+
+    @model_validator(mode="after")
+    def _positive(self):
+        if self.relative is not None and not self.relative < 1:
+            raise ValueError(f"relative must be below 1 (got {self.relative:g}): the "
+                             f"lower bound nominal x (1 - relative) must stay positive")
+        if self.low is not None and not self.low > 0:
+            raise ValueError(f"low must be positive for a log-uniform (got {self.low:g})")
+        return self
+
+
+class NormalVariation(_Variation):
+    """Gaussian with ``mean`` (default: the nominal) and ``std`` or ``relative_std``."""
+
+    kind: Literal["normal"]
+    mean: Finite | None = None
+    std: Annotated[Finite, Field(gt=0)] | None = None
+    relative_std: Annotated[Finite, Field(gt=0)] | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.std is None) == (self.relative_std is None):
+            raise ValueError("give exactly one of 'std' or 'relative_std'")
+        return self
+
+    def needs_nominal(self):
+        return self.mean is None or self.relative_std is not None
+
+    def resolve(self, nominal):
+        mean = self.mean if self.mean is not None else float(nominal)
+        std = self.std if self.std is not None else self.relative_std * abs(float(nominal))
+        return {"mean": mean, "std": std}
+
+
+Variation = Annotated[ValuesVariation | LinspaceVariation | UniformVariation
+                      | LogUniformVariation | NormalVariation, Field(discriminator="kind")]
+
+
+class SpecLimit(_Model):
+    """A limit a run must meet: ``min <= metric <= max`` (one or both), in one variant or all."""
+
+    metric: Annotated[str, Field(min_length=1)]
+    variant: str | None = None
+    min: Finite | None = None
+    max: Finite | None = None
+
+    @model_validator(mode="after")
+    def _bound(self):
+        if self.min is None and self.max is None:
+            raise ValueError("give 'min', 'max' or both")
+        if self.min is not None and self.max is not None and not self.max >= self.min:
+            raise ValueError(f"max ({self.max:g}) is below min ({self.min:g})")
+        return self
+
+    def label(self) -> str:
+        """``tracking.rms_error <= 0.01`` (the variant is shown apart)."""
+        if self.min is not None and self.max is not None:
+            return f"{self.min:g} <= {self.metric} <= {self.max:g}"
+        if self.max is not None:
+            return f"{self.metric} <= {self.max:g}"
+        return f"{self.metric} >= {self.min:g}"
+
+    def passes(self, value: float | None) -> bool:
+        """Whether ``value`` meets the limit (a missing or NaN value does not)."""
+        if value is None or not math.isfinite(value):
+            return False
+        return ((self.min is None or value >= self.min)
+                and (self.max is None or value <= self.max))
+
+
+class SweepSection(_Model):
+    """The validated ``sweep:`` section; see the module docstring."""
+
+    parameters: Annotated[dict[Ref, Variation], Field(min_length=1)]
+    method: Literal["grid", "random", "lhs", "sobol"] = "lhs"
+    samples: Annotated[int, Field(ge=1, le=MAX_SAMPLES)] | None = None
+    seed: Annotated[int, Field(ge=0, lt=2 ** 63)] = 0
+    noise_seeds: list[Ref] = []
+    spec: list[SpecLimit] = []
+
+
+_FIELDS = sorted({f for m in (SweepSection, ValuesVariation, LinspaceVariation,
+                              UniformVariation, LogUniformVariation, NormalVariation, SpecLimit)
+                  for f in m.model_fields})
+
+
+# ----------------------------------------------------------------------------- sampling
+
+
+def unit_samples(method: str, n: int, d: int, seed: int) -> np.ndarray:
+    """``(n, d)`` points in the open unit cube, reproducible from ``seed``."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    if method == "random":
+        u = rng.random((n, d))
+    elif method == "lhs":
+        from scipy.stats import qmc
+
+        u = qmc.LatinHypercube(d=d, rng=rng).random(n)
+    elif method == "sobol":
+        from scipy.stats import qmc
+
+        u = qmc.Sobol(d=d, scramble=True, rng=rng).random_base2(int(n).bit_length() - 1)
+    else:  # pragma: no cover - the schema allows no other
+        raise ValueError(f"unknown method {method!r}")
+    return np.clip(u, _UNIT_MARGIN, 1.0 - _UNIT_MARGIN)
+
+
+def _map_axis(var: _Variation, u: np.ndarray, resolved: dict[str, float]) -> list[Any]:
+    """Map unit coordinates ``u`` to values of one variation."""
+    values = var.discrete()
+    if values is not None:
+        idx = np.minimum((u * len(values)).astype(np.int64), len(values) - 1)
+        return [values[i] for i in idx]
+    if isinstance(var, UniformVariation):
+        x = resolved["low"] + u * (resolved["high"] - resolved["low"])
+    elif isinstance(var, LogUniformVariation):
+        lo, hi = math.log(resolved["low"]), math.log(resolved["high"])
+        x = np.exp(lo + u * (hi - lo))
+    else:
+        from scipy.special import ndtri
+
+        x = resolved["mean"] + resolved["std"] * ndtri(u)
+    return [float(v) for v in x]
+
+
+def noise_seed_values(seed: int, index: int, refs: list[str]) -> dict[str, int]:
+    """The noise seeds of sample ``index``: ``SeedSequence([seed, index])`` words >> 1."""
+    if not refs:
+        return {}
+    words = np.random.SeedSequence([seed, index]).generate_state(len(refs), np.uint32)
+    return {ref: int(w) >> 1 for ref, w in zip(refs, words, strict=True)}
+
+
+# ----------------------------------------------------------------------------- the sweep
+
+
+@dataclass
+class Sweep:
+    """A checked sweep: the scenario, the samples, and what a worker needs to rerun them.
+
+    Attributes
+    ----------
+    file : Path
+        The scenario file.
+    text : str
+        Its text with the ``sweep:`` section blanked out (same line numbers): what
+        the workers parse.
+    section : SweepSection
+        The ``sweep:`` section.
+    prepared : adapter.Prepared
+        The scenario checked once (``native`` and ``stop_time`` applied).
+    native : bool
+        Every built-in instance runs its native FMU.
+    stop_time : float or None
+        The stop time override.
+    refs : list of str
+        The swept parameters, in file order.
+    resolved : dict
+        ``ref ->`` absolute parameters of its variation (bounds, mean and std), or
+        its values.
+    nominal : dict
+        ``ref ->`` nominal value.
+    samples : list of dict
+        Per sample: ``ref -> value`` (noise seeds not included).
+    variants : list of str
+        The scenario's runs, in order; every sample runs each.
+    fingerprint : str
+        SHA-256 of everything that decides the rows (the scenario text, the
+        section, the options, the sea-fmu version).
+    """
+
+    file: Path
+    text: str
+    section: SweepSection
+    prepared: Any
+    native: bool
+    stop_time: float | None
+    refs: list[str]
+    resolved: dict[str, dict[str, Any]]
+    nominal: dict[str, Any]
+    samples: list[dict[str, Any]]
+    variants: list[str]
+    fingerprint: str = ""
+    lines: dict[tuple, int] = field(default_factory=dict, repr=False)
+
+    @property
+    def n_samples(self) -> int:
+        return len(self.samples)
+
+    @property
+    def n_runs(self) -> int:
+        """Rows of the table: samples x variants."""
+        return len(self.samples) * len(self.variants)
+
+    def seeds(self, index: int) -> dict[str, int]:
+        """The noise seeds of sample ``index``."""
+        return noise_seed_values(self.section.seed, index, self.section.noise_seeds)
+
+    def overrides(self, index: int) -> dict[str, Any]:
+        """Everything sample ``index`` sets: its values and its noise seeds."""
+        return {**self.samples[index], **self.seeds(index)}
+
+    def where(self, loc: tuple) -> str:
+        """``file:line`` of ``("sweep", ...)``."""
+        return adapter.where(self.file, self.lines, loc)
+
+    def definition(self) -> dict[str, Any]:
+        """What ``sweep.json`` records of the definition."""
+        return {"scenario": str(self.file), "name": self.prepared.scenario.name,
+                "section": self.section.model_dump(mode="json", exclude_none=True),
+                "resolved": self.resolved, "nominal": self.nominal,
+                "samples": self.n_samples, "variants": self.variants,
+                "native": self.native, "stop_time": self.stop_time,
+                "fingerprint": self.fingerprint}
+
+
+def _format(exc: ValidationError, file: Path, lines: dict, data: Any) -> list[str]:
+    out: dict[tuple, list[str]] = {}
+    for err in exc.errors():
+        loc = adapter.clean_loc(tuple(err["loc"]), data)
+        if err["type"] == "extra_forbidden":
+            key = str(err["loc"][-1])
+            close = difflib.get_close_matches(key, _FIELDS, n=1, cutoff=0.7)
+            msg = f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
+        else:
+            msg = adapter.pydantic_message(err)
+        msgs = out.setdefault(loc, [])
+        if msg not in msgs:
+            msgs.append(msg)
+    return [f"{adapter.where(file, lines, ('sweep',) + loc)}: "
+            f"{adapter.fmt_loc(('sweep',) + loc)}: {'; or '.join(msgs)}"
+            for loc, msgs in out.items()]
+
+
+def _blank(text: str, start: int, end: int) -> str:
+    """``text`` with ``[start, end)`` replaced by spaces, its line breaks kept."""
+    part = "".join(c if c in "\r\n" else " " for c in text[start:end])
+    return text[:start] + part + text[end:]
+
+
+def _split(text: str, file: Path) -> tuple[dict, str, dict[tuple, int], list]:
+    """``(sweep data, scenario text without it, line map, duplicate keys)``."""
+    name = str(file)
+    data, node = adapter.load_yaml(text, name)
+    if not isinstance(data, dict) or node is None:
+        adapter.parse_scenario(text, file)  # says what is wrong with the top level
+        raise SweepError([f"{name}:1: (top level): expected a mapping of scenario keys"])
+    dups: list = []
+    lines = adapter.line_map(node, (), None, dups)
+    keys = [(k, v) for k, v in node.value if getattr(k, "value", None) == "sweep"]
+    if not keys:
+        raise SweepError([f"{name}:1: sweep: the scenario has no 'sweep:' section (see "
+                          f"sea_fmu.sweep.spec for its format)"])
+    if node.flow_style:
+        raise SweepError([f"{name}:1: sweep: write the scenario's top level in block style "
+                          f"(one key per line) to give it a 'sweep:' section"])
+    stripped = text
+    for k, v in keys:
+        stripped = _blank(stripped, k.start_mark.index, v.end_mark.index)
+    dup_lines = [(p, line) for p, line in dups if p[:1] == ("sweep",)]
+    return data["sweep"], stripped, lines, dup_lines
+
+
+def _semantics(sec: SweepSection, prep, file: Path, lines: dict) -> tuple[list[str], dict, dict]:
+    """Problems the schema cannot see, and the nominal values and resolved variations."""
+    out: list[str] = []
+
+    def add(loc, msg):
+        out.append(f"{adapter.where(file, lines, ('sweep',) + loc)}: "
+                   f"{adapter.fmt_loc(('sweep',) + loc)}: {msg}")
+
+    sc = prep.scenario
+    instances = sorted(sc.instances)
+    nominal: dict[str, Any] = {}
+    resolved: dict[str, dict[str, Any]] = {}
+    variant_refs = {ref: name for name, over in sc.variants.items() for ref in over}
+    variant_refs.update({sw.param: "sweeps" for sw in sc.sweeps})
+
+    def known(loc, ref, types) -> tuple | None:
+        inst = ref.partition(".")[0]
+        if inst not in sc.instances:
+            add(loc, f"unknown instance {inst!r} (instances: {', '.join(instances)})")
+            return None
+        info = adapter.parameter_info(prep, ref)
+        if info is None:
+            add(loc, f"{ref}: the FMU of {inst!r} has no variable "
+                     f"{ref.partition('.')[2]!r}")
+            return None
+        causality, typ, _ = info
+        if causality not in ("parameter", "input"):
+            add(loc, f"{ref} is a{'n' if causality[0] in 'aeiou' else ''} {causality}; a "
+                     f"sweep varies parameters (or inputs)")
+            return None
+        if typ not in types:
+            add(loc, f"{ref} is {typ}; this needs {' or '.join(types)}")
+            return None
+        if adapter.native_fixed(prep, ref):
+            add(loc, f"{ref} is fixed at build time in the native SeaController: every run "
+                     f"would fail; sweep the plant's parameters (the model-mismatch study) or "
+                     f"run without native")
+            return None
+        if ref in variant_refs:
+            where = variant_refs[ref]
+            add(loc, f"{ref} is also set by {'the sweeps' if where == 'sweeps' else 'variant'}"
+                     f"{'' if where == 'sweeps' else ' ' + repr(where)}: the sample's value "
+                     f"would replace it; vary it in one place")
+            return None
+        return info
+
+    for ref, var in sec.parameters.items():
+        loc = ("parameters", ref)
+        types = ("Real", "Integer", "Boolean", "String", "Enumeration") \
+            if isinstance(var, ValuesVariation) else ("Real",)
+        info = known(loc, ref, types)
+        if info is None:
+            continue
+        nominal[ref] = info[2]
+        if var.discrete() is not None:
+            resolved[ref] = {"values": var.discrete()}
+            continue
+        if var.needs_nominal():
+            nom = info[2]
+            if not isinstance(nom, int | float) or isinstance(nom, bool) or \
+                    not math.isfinite(nom):
+                add(loc, f"{ref} has no numeric nominal value ({nom!r}) to be relative to")
+                continue
+            if nom == 0 and (getattr(var, "relative", None) is not None
+                             or getattr(var, "relative_std", None) is not None):
+                add(loc, f"a variation relative to {ref}'s nominal value 0 has no width; "
+                         f"give absolute bounds")
+                continue
+            if isinstance(var, LogUniformVariation) and nom < 0:
+                add(loc, f"a log-uniform relative to the negative nominal value {nom:g} of "
+                         f"{ref}: give absolute bounds")
+                continue
+        resolved[ref] = var.resolve(info[2])
+    for i, ref in enumerate(sec.noise_seeds):
+        loc = ("noise_seeds", i)
+        if ref in sec.parameters:
+            add(loc, f"{ref} is swept in parameters too; a noise seed is set by the sweep")
+            continue
+        if sec.noise_seeds.index(ref) != i:
+            add(loc, f"{ref} is listed twice")
+            continue
+        known(loc, ref, ("Integer",))
+    discrete = {ref: v.discrete() for ref, v in sec.parameters.items()}
+    if sec.method == "grid":
+        cont = [ref for ref, vals in discrete.items() if vals is None]
+        for ref in cont:
+            add(("parameters", ref), f"method grid takes values and linspace only (a "
+                                     f"{sec.parameters[ref].kind} has no grid); use method "
+                                     f"random, lhs or sobol")
+        if not cont:
+            n = math.prod(len(v) for v in discrete.values())
+            if sec.samples is not None and sec.samples != n:
+                add(("samples",), f"method grid makes {n} samples (the product of the "
+                                  f"axes); leave samples out or give {n}")
+            elif n > MAX_SAMPLES:
+                add(("parameters",), f"the grid has {n} samples; the limit is MAX_SAMPLES = "
+                                     f"{MAX_SAMPLES}")
+    elif sec.samples is None:
+        add(("samples",), f"method {sec.method} needs a number of samples")
+    elif sec.method == "sobol" and sec.samples & (sec.samples - 1):
+        below = 1 << (sec.samples.bit_length() - 1)
+        add(("samples",), f"method sobol needs a power of two samples (its balance "
+                          f"properties), got {sec.samples}; e.g. {below} or {2 * below}")
+    runs = adapter.variant_names(prep)
+    metrics = adapter.metric_names(prep)
+    for i, lim in enumerate(sec.spec):
+        if lim.variant is not None and lim.variant not in runs:
+            add(("spec", i, "variant"), f"unknown variant {lim.variant!r} (runs: "
+                                        f"{', '.join(runs)})")
+        head, dot, rest = lim.metric.partition(".")
+        if not dot or not rest:
+            add(("spec", i, "metric"), f"expected 'metric.figure' (e.g. "
+                                       f"{(metrics or ['tracking'])[0]}.rms_error), got "
+                                       f"{lim.metric!r}")
+        elif head not in metrics:
+            add(("spec", i, "metric"), f"unknown metric {head!r} (metrics: "
+                                       f"{', '.join(metrics) or 'none'})")
+    return out, nominal, resolved
+
+
+def _samples(sec: SweepSection, resolved: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
+    refs = list(sec.parameters)
+    if sec.method == "grid":
+        axes = [sec.parameters[r].discrete() for r in refs]
+        return [dict(zip(refs, combo, strict=True)) for combo in itertools.product(*axes)]
+    u = unit_samples(sec.method, sec.samples, len(refs), sec.seed)
+    cols = [_map_axis(sec.parameters[r], u[:, j], resolved[r]) for j, r in enumerate(refs)]
+    return [dict(zip(refs, row, strict=True)) for row in zip(*cols, strict=True)]
+
+
+def fingerprint(text: str, section: SweepSection, native: bool, stop_time: float | None) -> str:
+    """SHA-256 of what decides the rows of a sweep."""
+    doc = json.dumps({"text": text, "section": section.model_dump(mode="json"),
+                      "native": native, "stop_time": stop_time, "version": __version__},
+                     sort_keys=True)
+    return hashlib.sha256(doc.encode()).hexdigest()
+
+
+def parse_sweep(text: str, file: Path, native: bool = False,
+                stop_time: float | None = None) -> Sweep:
+    """Check a scenario text with a ``sweep:`` section and draw its samples.
+
+    Parameters
+    ----------
+    text : str
+        The scenario file's text.
+    file : Path
+        Its path (for messages and relative paths).
+    native : bool
+        Run every built-in instance's native FMU.
+    stop_time : float, optional
+        Override the scenario's stop time [s].
+
+    Raises
+    ------
+    SweepError
+        Every problem of the section (and of the scenario), as ``file:line: path:
+        message``.
+    """
+    file = Path(file)
+    raw, stripped, lines, dups = _split(text, file)
+    problems = [f"{file}:{line}: {adapter.fmt_loc(p)}: duplicate key" for p, line in dups]
+    section = None
+    try:
+        section = SweepSection.model_validate(raw)
+    except ValidationError as exc:
+        problems += _format(exc, file, lines, raw)
+    try:
+        sc = adapter.parse_scenario(stripped, file)
+        prep = adapter.prepare(sc, native=native, stop_time=stop_time)
+    except ScenarioError as exc:
+        raise SweepError(adapter.by_line(problems + exc.problems)) from None
+    if section is None or problems:
+        raise SweepError(adapter.by_line(problems))
+    more, nominal, resolved = _semantics(section, prep, file, lines)
+    if more:
+        raise SweepError(adapter.by_line(more))
+    return Sweep(file, stripped, section, prep, native, stop_time, list(section.parameters),
+                 resolved, nominal, _samples(section, resolved), adapter.variant_names(prep),
+                 fingerprint(stripped, section, native, stop_time), lines)
+
+
+def load_sweep(path: str | Path, native: bool = False, stop_time: float | None = None) -> Sweep:
+    """Read a scenario file with a ``sweep:`` section; see :func:`parse_sweep`."""
+    path = Path(path)
+    try:
+        text = adapter.read_text(path)
+    except ScenarioError as exc:
+        raise SweepError(exc.problems) from None
+    return parse_sweep(text, path, native, stop_time)
