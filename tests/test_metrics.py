@@ -9,6 +9,8 @@ import pytest
 from scipy import signal
 
 from sea_fmu.analysis import metrics
+from sea_fmu.analysis.metrics.noise import noise
+from sea_fmu.analysis.metrics.tracking import tracking
 from sea_fmu.core.sources import Chirp, Noise, grid
 
 H = 1e-3
@@ -18,7 +20,7 @@ def test_tracking_of_a_known_error():
     t = grid(0.0, H, 4000)
     ref = 0.033 * np.sin(2 * np.pi * 2 * t)
     out = ref - 0.001 * np.sign(np.sin(2 * np.pi * 7 * t + 0.1))  # |e| = 1e-3 everywhere
-    f = metrics.tracking(ref, out)
+    f = tracking(ref, out)
     assert f.rms_error == pytest.approx(1e-3, rel=1e-12)
     assert f.max_error == pytest.approx(1e-3, rel=1e-12)
     assert f.rms_reference == pytest.approx(0.033 / math.sqrt(2), rel=1e-3)
@@ -30,11 +32,11 @@ def test_noise_removes_the_sinusoid_at_the_given_frequency():
     t = grid(0.0, H, 5000)
     n = Noise(std=0.002, seed=5).values(t)
     x = 0.3 + 0.033 * np.sin(2 * np.pi * 2 * t + 0.4) + n
-    assert metrics.noise(x, t=t, frequency=2.0) == pytest.approx(np.std(n), rel=2e-3)
-    assert metrics.noise(x + 1.0, reference=np.full_like(x, 1.0), t=t,
+    assert noise(x, t=t, frequency=2.0) == pytest.approx(np.std(n), rel=2e-3)
+    assert noise(x + 1.0, reference=np.full_like(x, 1.0), t=t,
                          frequency=2.0) == pytest.approx(np.std(n), rel=2e-3)
     # without a frequency only a line is removed: the sine counts as "noise"
-    assert metrics.noise(x) > 10 * np.std(n)
+    assert noise(x) > 10 * np.std(n)
 
 
 def _chirp_record(f0=0.2, f1=40.0, method="logarithmic", T=20.0, settle=1.0):
@@ -143,4 +145,4 @@ def test_select_window():
 
 def test_signals_of_different_length_are_rejected():
     with pytest.raises(metrics.MetricError, match="lengths"):
-        metrics.tracking(np.zeros(3), np.zeros(4))
+        tracking(np.zeros(3), np.zeros(4))

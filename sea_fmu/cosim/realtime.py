@@ -111,3 +111,16 @@ class Pacer:
                 "lateness_p50": float(np.percentile(late, 50)),
                 "lateness_p99": float(np.percentile(late, 99)),
                 "lateness_max": float(np.max(late)), "budget": self.budget}
+
+
+def realtime_summary(f: dict) -> str:
+    """The line ``sea-fmu run --realtime`` prints for a run's :meth:`Pacer.stats`."""
+    def ms(x):
+        return "n/a" if x is None or x != x else format(1e3 * x, ".3f")
+
+    text = f"{f['steps']} steps paced, {f['overruns']} overruns"
+    if f["steps"]:
+        text += (f" (budget {f['budget']}); lateness p50 {ms(f['lateness_p50'])} ms, p99 "
+                 f"{ms(f['lateness_p99'])} ms, max {ms(f['lateness_max'])} ms "
+                 "(negative: finished early)")
+    return text

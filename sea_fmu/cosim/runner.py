@@ -36,7 +36,6 @@ run and in total, and the values it keeps (:func:`~.scenario.check_costs`).
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import stat
@@ -55,15 +54,10 @@ from sea_fmu.cosim.fmi import ModelInfo
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
-from sea_fmu.cosim.realtime import Pacer, paced_gc
+from sea_fmu.cosim.realtime import Pacer, paced_gc, realtime_summary
 from sea_fmu.cosim.scenario import (
-    DampingMetric,
-    FrfMetric,
-    NoiseMetric,
     Scenario,
     ScenarioError,
-    StiffnessMetric,
-    TrackingMetric,
     Variant,
     check_costs,
     effective_parameters,
@@ -180,27 +174,9 @@ def build_master(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) ->
 # ----------------------------------------------------------------------------- metrics
 
 
-def _theory_design(params: dict[str, Any]):
-    """The torque design a SeaController with these parameters synthesises."""
-    from sea_fmu.core.controller import ControllerConfig
-    from sea_fmu.core.synthesis import design
-
-    cfg = ControllerConfig.from_values(params)
-    return design(cfg.structure, cfg.sea, cfg.weights, cfg.gains)
-
-
-def _window(data: np.ndarray, m) -> np.ndarray:
-    mask = metrics.select(data["time"], m.after, m.until)
-    if not np.any(mask):
-        t = data["time"]
-        raise metrics.MetricError(f"no samples in the window [{m.after}, {m.until}] "
-                                  f"(the run covers {t[0]:g} to {t[-1]:g} s)")
-    return mask
-
-
 def compute_metrics(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant,
                     data: np.ndarray) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Compute the scenario's metrics on one variant's recorded data.
+    """Compute the scenario's metrics (all but the skipped) on one variant's recorded data.
 
     Returns
     -------
@@ -209,99 +185,16 @@ def compute_metrics(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant,
     extras : dict
         Metric name -> arrays for the plots.
     """
+    context = metrics.Context(lambda inst: effective_parameters(sc, infos, variant, inst))
     figures: dict[str, Any] = {}
     extras: dict[str, Any] = {}
     for name, m in sc.active_metrics():
         try:
-            figures[name], extras[name] = _one_metric(sc, infos, variant, data, m)
+            figures[name], extras[name] = metrics.compute(m, data, context)
         except (metrics.MetricError, SeaFmuError, ValueError, KeyError) as exc:
             figures[name] = {"kind": m.kind, "error": str(exc)}
             extras[name] = None
     return figures, extras
-
-
-def _one_metric(sc, infos, variant, data, m) -> tuple[dict, Any]:
-    w = _window(data, m)
-    t = data["time"][w]
-    if isinstance(m, TrackingMetric):
-        f = metrics.tracking(data[m.reference][w], data[m.output][w])
-        out = {"kind": "tracking", "reference": m.reference, "output": m.output, **f.as_dict()}
-        if m.command:
-            cmd = data[m.command][w]
-            out["command_rms"] = float(np.sqrt(np.mean(cmd * cmd)))
-            out["command_max_abs"] = float(np.max(np.abs(cmd)))
-        return out, {"t": t}
-    if isinstance(m, NoiseMetric):
-        ref = data[m.reference][w] if m.reference else None
-        return {"kind": "noise", "signal": m.signal, "reference": m.reference,
-                "frequency_removed_hz": m.frequency,
-                "std": metrics.noise(data[m.signal][w], ref, t, m.frequency)}, None
-    if isinstance(m, FrfMetric):
-        est = metrics.frf_estimate(t, data[m.input][w], data[m.output][w], m.f_min, m.f_max,
-                                   m.method, m.nperseg)
-        f_b, ph_b, ref = metrics.frf_bandwidth(est.f, est.H, m.reference_gain)
-        out = {"kind": "frf", "input": m.input, "output": m.output, "method": est.method,
-               "band_hz": [float(est.f[0]), float(est.f[-1])], "n_bins": int(est.f.size),
-               "reference_gain": ref, "bandwidth_hz": f_b, "phase_at_bandwidth_deg": ph_b}
-        if math.isnan(f_b):
-            out["note"] = (f"|H| stays above -3 dB up to {est.f[-1]:.3g} Hz: the bandwidth "
-                           f"lies beyond the excited band and is not extrapolated")
-        extra = {"estimate": est, "theory": None}
-        if m.theory:
-            from sea_fmu.analysis.loop import bandwidth
-
-            des = _theory_design(effective_parameters(sc, infos, variant, m.theory))
-            wb, phb = bandwidth(des.G1)
-            Hth = des.G1(2j * np.pi * est.f)
-            err_db = 20 * np.log10(np.abs(est.H) / np.abs(Hth))
-            err_ph = np.degrees(np.angle(est.H / Hth))
-            out["theory"] = {"transfer": "G1", "bandwidth_hz": wb / (2 * np.pi),
-                             "phase_at_bandwidth_deg": phb,
-                             "max_gain_error_db": float(np.max(np.abs(err_db))),
-                             "max_phase_error_deg": float(np.max(np.abs(err_ph)))}
-            extra["theory"] = des.G1
-        return out, extra
-    if isinstance(m, StiffnessMetric):
-        phi, tau = data[m.angle][w], data[m.torque][w]
-        fit = metrics.rendered_stiffness(phi, tau)
-        out = {"kind": "stiffness", "torque": m.torque, "angle": m.angle, **fit.as_dict()}
-        target = m.target
-        if isinstance(target, str):
-            inst, par = split_ref(target)
-            target = effective_parameters(sc, infos, variant, inst)[par]
-        if target is not None:
-            out["target"] = float(target)
-            out["ratio"] = fit.K / float(target) if target else math.nan
-        if m.theory:
-            out["theory"] = _stiffness_theory(sc, infos, variant, m, phi, t)
-        return out, {"phi": phi, "tau": tau, "fit": fit, "target": out.get("target")}
-    if isinstance(m, DampingMetric):
-        x = data[m.signal][w]
-        d = metrics.decay(t, x, threshold=m.threshold)
-        out = {"kind": "damping", "signal": m.signal, **d.as_dict()}
-        if math.isnan(d.damping_ratio):
-            out["note"] = (f"no second swing above {m.threshold:g} of the first: no decaying "
-                           f"oscillation (damping ratio at least {d.damping_ratio_min:.2f})")
-        return out, {"t": t, "x": x, "decay": d}
-    raise metrics.MetricError(f"unknown metric kind {m.kind!r}")  # pragma: no cover
-
-
-def _stiffness_theory(sc, infos, variant, m, phi, t) -> dict[str, Any]:
-    """``Re Z(jw)`` at the dominant frequency of the angle (sea_fmu.core.impedance)."""
-    from sea_fmu.core import impedance
-
-    params = effective_parameters(sc, infos, variant, m.theory)
-    des = _theory_design(params)
-    h = float(np.median(np.diff(t)))
-    spec = np.abs(np.fft.rfft(phi - np.mean(phi)))
-    f = np.fft.rfftfreq(phi.size, h)
-    f_motion = float(f[1 + int(np.argmax(spec[1:]))]) if phi.size > 2 else math.nan
-    C_L = None
-    if params.get("compensator", True):
-        C_L = impedance.compensator(des, params.get("compensator_kind", 0), params["I_d"],
-                                    params.get("compensator_cutoff_hz", 50.0))
-    K = impedance.rendered_stiffness(des, params["I_d"], C_L, f_motion, params.get("B_d", 0.0))
-    return {"K": K, "frequency_hz": f_motion, "formula": "Re Z(j 2 pi f), sea_fmu.core.impedance"}
 
 
 # ----------------------------------------------------------------------------- files
@@ -632,192 +525,25 @@ def _write_all(res: RunResult, out_dir: Path, plots: bool) -> None:
 # ----------------------------------------------------------------------------- plots
 
 
-def _figure(nrows: int = 1, ncols: int = 1, height: float = 2.6, width: float = 8.0,
-            sharex: bool = True):
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height * nrows), layout="constrained")
-    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
-    return fig, axes
-
-
-def _label(res: RunResult, ref: str) -> str:
-    unit = res.units.get(ref, "")
-    return f"{ref} [{unit}]" if unit else ref
-
-
 def write_plots(res: RunResult, folder: Path) -> list[str]:
     """Write the PNG plots the scenario's metrics call for; return the file names.
 
-    * ``tracking``: ``<variant>_<metric>.png`` — reference and output, command,
-      error against time;
-    * ``frf``: ``<variant>_<metric>.png`` — Bode plot of the estimate and of the
-      theoretical ``G1``, with the -3 dB level and both bandwidths;
-    * ``stiffness``: ``<metric>.png`` — torque against angle for every variant,
-      with the least-squares line and the target;
-    * ``damping``: ``<variant>_<metric>.png`` — the signal after the pulse with
-      the extrema used.
+    Each metric kind draws its own (``plot`` of its module in
+    :mod:`sea_fmu.analysis.metrics`): ``<variant>_<metric>.png`` for tracking,
+    frf and damping, one ``<metric>.png`` over all variants for stiffness.
     """
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     names: list[str] = []
-    sc = res.scenario
-    for name, m in sc.active_metrics():
-        if isinstance(m, StiffnessMetric):
-            fname = f"{name}.png"
-            if _plot_stiffness(res, name, m, folder / fname):
-                names.append(fname)
-            continue
-        for v in res.variants.values():
-            extra = v.extras.get(name)
-            if extra is None and not isinstance(m, TrackingMetric):
-                continue  # nothing to draw without the metric's result
-            fname = f"{v.name}_{name}.png"
-            path = folder / fname
-            if isinstance(m, TrackingMetric):
-                _plot_tracking(res, v, name, m, path)
-            elif isinstance(m, FrfMetric):
-                _plot_bode(res, v, name, m, extra, path)
-            elif isinstance(m, DampingMetric):
-                _plot_damping(res, v, name, m, extra, path)
-            else:
-                continue
-            names.append(fname)
+    runs = list(res.variants.values())
+    for name, m in res.scenario.active_metrics():
+        names += metrics.KINDS[m.kind].plot(m, name, runs, folder, res.scenario.name,
+                                            res.units)
     return names
 
 
-def _plot_tracking(res, v, name, m, path):
-    d = v.data
-    t = d["time"]
-    rows = 3 if m.command else 2
-    fig, ax = _figure(rows)
-    ax[0, 0].plot(t, d[m.reference], lw=1.0, label=m.reference)
-    ax[0, 0].plot(t, d[m.output], lw=1.0, label=m.output)
-    ax[0, 0].set_ylabel(res.units.get(m.output, ""))
-    ax[0, 0].legend(loc="upper right", fontsize=8)
-    f = v.metrics.get(name, {})
-    title = f"{res.scenario.name} / {v.name}: tracking"
-    if "rms_error" in f:
-        title += f" (RMS error {f['rms_error']:.3g}, max {f['max_error']:.3g})"
-    ax[0, 0].set_title(title, fontsize=10)
-    if m.command:
-        ax[1, 0].plot(t, d[m.command], lw=0.8, color="tab:green")
-        ax[1, 0].set_ylabel(_label(res, m.command), fontsize=8)
-    e = d[m.reference] - d[m.output]
-    ax[-1, 0].plot(t, e, lw=0.8, color="tab:red")
-    ax[-1, 0].set_ylabel(f"error [{res.units.get(m.output, '')}]", fontsize=8)
-    ax[-1, 0].set_xlabel("time [s]")
-    for a in ax[:, 0]:
-        a.grid(True, alpha=0.3)
-        if m.after is not None:
-            a.axvline(m.after, color="0.6", lw=0.8, ls=":")
-    fig.savefig(path, dpi=110)
-
-
-def _plot_bode(res, v, name, m, extra, path):
-    est = extra["estimate"]
-    G1 = extra["theory"]
-    f = v.metrics[name]
-    fig, ax = _figure(2, height=3.0)
-    ax[0, 0].semilogx(est.f, est.magnitude_db, ".", ms=3, label="estimate (co-simulation)")
-    ax[1, 0].semilogx(est.f, est.phase_deg, ".", ms=3)
-    if G1 is not None:
-        ff = np.logspace(np.log10(max(est.f[0], 1e-2)), np.log10(est.f[-1]), 400)
-        H = G1(2j * np.pi * ff)
-        ax[0, 0].semilogx(ff, 20 * np.log10(np.abs(H)), "-", lw=1.2, label="theory G1")
-        ax[1, 0].semilogx(ff, np.degrees(np.unwrap(np.angle(H))), "-", lw=1.2)
-    level = 20 * np.log10(f["reference_gain"] / math.sqrt(2))
-    ax[0, 0].axhline(level, color="0.5", ls="--", lw=0.8, label="-3 dB")
-    if f.get("bandwidth_hz") is not None and not math.isnan(f["bandwidth_hz"]):
-        for a in ax[:, 0]:
-            a.axvline(f["bandwidth_hz"], color="tab:blue", ls=":", lw=0.9)
-    th = f.get("theory") or {}
-    if th.get("bandwidth_hz") is not None and th["bandwidth_hz"] <= est.f[-1]:
-        for a in ax[:, 0]:
-            a.axvline(th["bandwidth_hz"], color="tab:orange", ls=":", lw=0.9)
-    bw = f.get("bandwidth_hz")
-    title = f"{res.scenario.name} / {v.name}: {m.output} / {m.input}"
-    title += (f", -3 dB at {bw:.3g} Hz, phase {f['phase_at_bandwidth_deg']:.0f} deg"
-              if bw is not None and not math.isnan(bw) else ", -3 dB not reached in band")
-    ax[0, 0].set_title(title, fontsize=10)
-    ax[0, 0].set_ylabel("magnitude [dB]")
-    ax[1, 0].set_ylabel("phase [deg]")
-    ax[1, 0].set_xlabel("frequency [Hz]")
-    ax[0, 0].legend(loc="lower left", fontsize=8)
-    for a in ax[:, 0]:
-        a.grid(True, which="both", alpha=0.3)
-    fig.savefig(path, dpi=110)
-
-
-def _plot_stiffness(res, name, m, path) -> bool:
-    items = []
-    for v in res.variants.values():
-        e = v.extras.get(name)
-        if e is None:  # the metric failed (e.g. an empty window): draw the raw data
-            e = {"phi": v.data[m.angle], "tau": v.data[m.torque], "fit": None, "target": None}
-        items.append((v, e))
-    if not items:
-        return False
-    ncols = min(4, len(items))
-    nrows = math.ceil(len(items) / ncols)
-    fig, ax = _figure(nrows, ncols, height=2.6, width=3.0 * ncols, sharex=False)
-    for k, (v, e) in enumerate(items):
-        a = ax[k // ncols, k % ncols]
-        phi, tau = e["phi"], e["tau"]
-        a.plot(phi, tau, lw=0.6, color="tab:blue")
-        xs = np.array([phi.min(), phi.max()])
-        if e["fit"] is not None:
-            a.plot(xs, -e["fit"].K * xs + e["fit"].intercept, color="tab:red", lw=1.0,
-                   label=f"fit K = {e['fit'].K:.4g}")
-        if e["target"] is not None:
-            a.plot(xs, -e["target"] * xs, color="0.3", ls="--", lw=1.0,
-                   label=f"target {e['target']:.4g}")
-        a.set_title(v.name, fontsize=9)
-        if e["fit"] is not None or e["target"] is not None:
-            a.legend(fontsize=7, loc="upper right")
-        a.grid(True, alpha=0.3)
-        a.set_xlabel(_label(res, m.angle), fontsize=8)
-        a.set_ylabel(_label(res, m.torque), fontsize=8)
-    for k in range(len(items), nrows * ncols):
-        ax[k // ncols, k % ncols].set_visible(False)
-    fig.suptitle(f"{res.scenario.name}: rendered stiffness [N.m/rad]", fontsize=10)
-    fig.savefig(path, dpi=100)
-    return True
-
-
-def _plot_damping(res, v, name, m, extra, path):
-    t, x = extra["t"], extra["x"]
-    f = v.metrics[name]
-    fig, ax = _figure(1, height=3.2)
-    a = ax[0, 0]
-    d = v.data
-    a.plot(d["time"], d[m.signal], lw=0.9, color="0.6", label=m.signal)
-    a.plot(t, x, lw=1.1, color="tab:blue", label="analysed")
-    dec = extra["decay"]
-    a.plot(dec.extrema_t, dec.extrema_x, "o", ms=4, mfc="none", color="tab:red",
-           label="extrema used")
-    title = f"{res.scenario.name} / {v.name}: {m.signal}"
-    if f.get("damping_ratio") is not None and not math.isnan(f["damping_ratio"]):
-        title += (f": decay ratio {f['decay_ratio']:.3g}/period, zeta {f['damping_ratio']:.3g},"
-                  f" {f['frequency_hz']:.3g} Hz")
-    elif "damping_ratio_min" in f:
-        title += f": no oscillation, zeta >= {f['damping_ratio_min']:.2f}"
-    a.set_title(title, fontsize=10)
-    a.set_xlabel("time [s]")
-    a.set_ylabel(_label(res, m.signal))
-    a.grid(True, alpha=0.3)
-    a.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-
-
 # ----------------------------------------------------------------------------- CLI bodies
-
-
-def _fmt(x: Any, spec: str = ".4g") -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "n/a"
-    return format(x, spec)
 
 
 def summary_lines(res: RunResult) -> list[str]:
@@ -828,41 +554,10 @@ def summary_lines(res: RunResult) -> list[str]:
             kind = f.get("kind")
             if "error" in f:
                 text = f"not computed: {f['error']}"
-            elif kind == "tracking":
-                text = (f"RMS error {_fmt(f['rms_error'])}, max {_fmt(f['max_error'])} "
-                        f"({_fmt(100 * f['relative_rms'], '.3g')} % of the reference RMS)")
-            elif kind == "noise":
-                text = f"std {_fmt(f['std'])}"
-            elif kind == "frf":
-                th = f.get("theory") or {}
-                text = (f"-3 dB bandwidth {_fmt(f['bandwidth_hz'])} Hz, phase "
-                        f"{_fmt(f['phase_at_bandwidth_deg'], '.1f')} deg")
-                if th:
-                    text += (f" (theory G1: {_fmt(th['bandwidth_hz'])} Hz, "
-                             f"{_fmt(th['phase_at_bandwidth_deg'], '.1f')} deg)")
-            elif kind == "stiffness":
-                text = f"K = {_fmt(f['K'])} N.m/rad"
-                if "target" in f:
-                    text += f", target {_fmt(f['target'])} (ratio {_fmt(f['ratio'], '.3f')})"
-                if isinstance(f.get("theory"), dict):
-                    text += f", theory {_fmt(f['theory']['K'])}"
-            elif kind == "damping":
-                if f.get("damping_ratio") is None or math.isnan(f["damping_ratio"]):
-                    text = f"no oscillation (zeta >= {_fmt(f['damping_ratio_min'], '.2f')})"
-                else:
-                    text = (f"zeta {_fmt(f['damping_ratio'], '.3f')}, decay ratio "
-                            f"{_fmt(f['decay_ratio'], '.3f')}/period at "
-                            f"{_fmt(f['frequency_hz'], '.3g')} Hz")
             elif kind == "realtime":
-                text = f"{f['steps']} steps paced, {f['overruns']} overruns"
-                if f["steps"]:
-                    text += (f" (budget {f['budget']}); lateness p50 "
-                             f"{_fmt(1e3 * f['lateness_p50'], '.3f')} ms, p99 "
-                             f"{_fmt(1e3 * f['lateness_p99'], '.3f')} ms, max "
-                             f"{_fmt(1e3 * f['lateness_max'], '.3f')} ms "
-                             "(negative: finished early)")
-            else:  # pragma: no cover
-                text = json.dumps(_jsonable(f))
+                text = realtime_summary(f)
+            else:
+                text = metrics.KINDS[kind].summary(f)
             out.append(f"{v.name}: {name}: {text}")
     return out
 

@@ -66,6 +66,7 @@ import itertools
 import math
 import os
 import re
+import typing
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,7 +77,6 @@ from pydantic import (
     AfterValidator,
     BaseModel,
     BeforeValidator,
-    ConfigDict,
     Field,
     PrivateAttr,
     ValidationError,
@@ -84,6 +84,8 @@ from pydantic import (
     model_validator,
 )
 
+from sea_fmu.analysis.metrics import MetricSpecUnion
+from sea_fmu.analysis.metrics.base import REF, Finite, StrictModel, VarRef
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import (
     Chirp,
@@ -126,7 +128,7 @@ NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm")
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+-]*$")
-_REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.(\S+)$")
+_REF = REF
 
 
 class ScenarioError(SeaFmuError, ValueError):
@@ -156,12 +158,6 @@ def split_ref(ref: str) -> tuple[str, str]:
 # ----------------------------------------------------------------------------- models
 
 
-def _check_ref(value: str) -> str:
-    if not _REF.match(value):
-        raise ValueError(f"expected 'instance.variable', got {value!r}")
-    return value
-
-
 def _check_param_value(value: Any) -> Any:
     if isinstance(value, bool | int | str):
         return value
@@ -172,23 +168,11 @@ def _check_param_value(value: Any) -> Any:
     raise ValueError(f"must be a number, a boolean or a string, got {type(value).__name__}")
 
 
-#: ``"instance.variable"``.
-VarRef = Annotated[str, AfterValidator(_check_ref)]
 #: A parameter value: a number, a boolean or a string.
 ParamValue = Annotated[Any, AfterValidator(_check_param_value)]
 
 
-def _finite(v: float) -> float:
-    if not math.isfinite(v):
-        raise ValueError(f"must be finite, got {v!r}")
-    return v
-
-
-Finite = Annotated[float, AfterValidator(_finite)]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+_Model = StrictModel
 
 
 class TimeSpec(_Model):
@@ -420,102 +404,8 @@ class SweepSpec(_Model):
     labels: list[str] | None = None
 
 
-class _MetricBase(_Model):
-    name: str | None = None
-    after: Finite | None = None
-    until: Finite | None = None
-
-    def refs(self) -> list[str]:
-        """Variables this metric reads (recorded automatically)."""
-        return []
-
-
-class TrackingMetric(_MetricBase):
-    """RMS and maximum of ``reference - output``; ``command`` is plotted too."""
-
-    kind: Literal["tracking"]
-    reference: VarRef
-    output: VarRef
-    command: VarRef | None = None
-
-    def refs(self):
-        return [r for r in (self.reference, self.output, self.command) if r]
-
-
-class NoiseMetric(_MetricBase):
-    """Std of the residual of ``signal``.
-
-    The residual is ``signal - reference`` if a reference is given, minus the
-    least-squares sinusoid at ``frequency`` [Hz] (with offset) if one is given,
-    else minus the least-squares line.
-    """
-
-    kind: Literal["noise"]
-    signal: VarRef
-    reference: VarRef | None = None
-    frequency: Annotated[Finite, Field(gt=0)] | None = None
-
-    def refs(self):
-        return [r for r in (self.signal, self.reference) if r]
-
-
-class FrfMetric(_MetricBase):
-    """FRF estimate ``output/input`` in ``[f_min, f_max]`` Hz, its -3 dB bandwidth and phase.
-
-    ``theory`` names a SeaController instance whose parameters give the design
-    whose ``G1`` is drawn and reported beside the estimate.
-    """
-
-    kind: Literal["frf"]
-    input: VarRef
-    output: VarRef
-    f_min: Annotated[Finite, Field(ge=0)]
-    f_max: Annotated[Finite, Field(gt=0)]
-    method: Literal["etfe", "h1"] = "etfe"
-    nperseg: Annotated[int, Field(ge=16)] | None = None
-    reference_gain: Annotated[Finite, Field(gt=0)] | None = None
-    theory: str | None = None
-
-    @model_validator(mode="after")
-    def _band(self):
-        if not self.f_max > self.f_min:
-            raise ValueError(f"f_max ({self.f_max:g}) must exceed f_min ({self.f_min:g})")
-        return self
-
-    def refs(self):
-        return [self.input, self.output]
-
-
-class StiffnessMetric(_MetricBase):
-    """Rendered stiffness ``-d torque/d angle`` by least squares, beside ``target``.
-
-    ``target`` is a number [N.m/rad] or ``"instance.parameter"`` (read from the
-    variant's parameters or the FMU's start value).
-    """
-
-    kind: Literal["stiffness"]
-    torque: VarRef
-    angle: VarRef
-    target: Finite | VarRef | None = None
-    theory: str | None = None
-
-    def refs(self):
-        return [self.torque, self.angle]
-
-
-class DampingMetric(_MetricBase):
-    """Log decrement, decay ratio and damping ratio of ``signal`` after ``after``."""
-
-    kind: Literal["damping"]
-    signal: VarRef
-    threshold: Annotated[Finite, Field(gt=0, lt=1)] = 0.02
-
-    def refs(self):
-        return [self.signal]
-
-
-MetricSpec = Annotated[TrackingMetric | NoiseMetric | FrfMetric | StiffnessMetric
-                       | DampingMetric, Field(discriminator="kind")]
+#: A metric entry: one of the kinds of :mod:`sea_fmu.analysis.metrics` (its registry).
+MetricSpec = MetricSpecUnion
 
 
 @dataclass(frozen=True)
@@ -701,12 +591,27 @@ def _fmt_value(v: Any) -> str:
 
 # ----------------------------------------------------------------------------- errors
 
-_ALL_FIELDS = sorted({f for m in (Scenario, TimeSpec, InstanceSpec, ConnectionSpec,
-                                  ConstantSpec, StepSpec, RampSpec, SineSpec, ChirpSpec,
-                                  TableSpec, NoiseSpec, SumSpec, CouplingSpec, SweepSpec,
-                                  TrackingMetric, NoiseMetric, FrfMetric, StiffnessMetric,
-                                  DampingMetric)
-                      for f in m.model_fields} | {"from"})
+def _models_in(annotation: Any, seen: list) -> None:
+    """Every pydantic model reachable from a field annotation (unions, lists, dicts)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        if annotation not in seen:
+            seen.append(annotation)
+            for f in annotation.model_fields.values():
+                _models_in(f.annotation, seen)
+        return
+    for arg in typing.get_args(annotation):
+        _models_in(arg, seen)
+
+
+def _all_fields() -> list[str]:
+    """Every key the schema knows (for "did you mean" hints)."""
+    models: list = []
+    _models_in(Scenario, models)
+    return sorted({a for m in models for name, f in m.model_fields.items()
+                   for a in (name, f.alias) if a})
+
+
+_ALL_FIELDS = _all_fields()
 
 
 def _fmt_loc(loc: Iterable) -> str:
@@ -1139,20 +1044,12 @@ def _semantic_problems(sc: Scenario, skip_change: str | None = None) -> list[str
             add(("variants",), "'units' and 'metrics' are reserved file names")
     t0, t1 = sc.time.start, sc.time.stop
     for i, m in enumerate(sc.metrics):
-        for key in type(m).model_fields:
-            val = getattr(m, key)
-            if key in ("reference", "output", "command", "signal", "input", "torque",
-                       "angle") and isinstance(val, str):
-                p = _ref_problem(val, names)
-                if p:
-                    add(("metrics", i, key), p)
-        if isinstance(m, StiffnessMetric) and isinstance(m.target, str):
-            p = _ref_problem(m.target, names)
+        for key, ref in {**m.signals(), **m.parameter_refs()}.items():
+            p = _ref_problem(ref, names)
             if p:
-                add(("metrics", i, "target"), p)
-        for key in ("theory",):
-            val = getattr(m, key, None)
-            if val is not None and val not in names:
+                add(("metrics", i, key), p)
+        for key, val in m.instance_refs().items():
+            if val not in names:
                 add(("metrics", i, key), f"unknown instance {val!r}")
         if m.after is not None and m.until is not None and not m.until > m.after:
             add(("metrics", i, "until"), f"must be after 'after' ({m.after:g})")
@@ -1704,14 +1601,12 @@ def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, M
                     add(("sweeps", i, "values", j), p)
                     break
     for i, m in enumerate(sc.metrics):
-        for key in ("reference", "output", "command", "signal", "input", "torque", "angle"):
-            ref = getattr(m, key, None)
-            if isinstance(ref, str):
-                v = var_of(("metrics", i, key), ref)
-                if v is not None and v.type != "Real":
-                    add(("metrics", i, key), f"{ref} is {v.type}; metrics need Real signals")
-        if isinstance(m, StiffnessMetric) and isinstance(m.target, str):
-            var_of(("metrics", i, "target"), m.target, ("parameter",))
+        for key, ref in m.signals().items():
+            v = var_of(("metrics", i, key), ref)
+            if v is not None and v.type != "Real":
+                add(("metrics", i, key), f"{ref} is {v.type}; metrics need Real signals")
+        for key, ref in m.parameter_refs().items():
+            var_of(("metrics", i, key), ref, ("parameter",))
     if not out:
         out += builtin_problems(sc, infos)
     if out:

@@ -1,0 +1,191 @@
+"""What every metric kind shares: the spec's base and field types, windows, plot helpers.
+
+A metric kind is one module of :mod:`sea_fmu.analysis.metrics` with
+
+* ``Spec``: its pydantic model in the scenario file (a :class:`MetricSpec` with a
+  ``kind`` literal); the scenario schema takes the union of every kind's ``Spec``;
+* ``compute(spec, data, window, context) -> (figures, extras)``: JSON-ready figures
+  and the arrays its plot needs, from a run's recorded data;
+* ``plot(spec, name, runs, folder, title, units) -> list of file names``;
+* ``summary(figures) -> str``: the line ``sea-fmu run`` prints.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar
+
+import numpy as np
+from pydantic import AfterValidator, BaseModel, ConfigDict
+
+from sea_fmu.core.errors import SeaFmuError
+
+__all__ = ["MetricError", "MetricSpec", "Context", "StrictModel", "Finite", "VarRef", "REF",
+           "select", "window", "figure", "label", "fmt", "per_run"]
+
+#: ``instance.variable`` (the variable name may contain dots).
+REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.(\S+)$")
+
+
+class MetricError(SeaFmuError, ValueError):
+    """A metric cannot be computed from the data given (too short, no excitation...)."""
+
+
+# ----------------------------------------------------------------------------- spec fields
+
+
+def _check_ref(value: str) -> str:
+    if not REF.match(value):
+        raise ValueError(f"expected 'instance.variable', got {value!r}")
+    return value
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError(f"must be finite, got {v!r}")
+    return v
+
+
+#: ``"instance.variable"``.
+VarRef = Annotated[str, AfterValidator(_check_ref)]
+#: A finite float (an integer is accepted).
+Finite = Annotated[float, AfterValidator(_finite)]
+
+
+class StrictModel(BaseModel):
+    """Scenario models: unknown keys refused, nothing coerced but int -> float."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+
+
+class MetricSpec(StrictModel):
+    """Fields every metric takes: a ``name`` and the window ``after``/``until`` [s]."""
+
+    name: str | None = None
+    after: Finite | None = None
+    until: Finite | None = None
+    #: Fields holding the ``instance.variable`` of a Real signal the metric reads.
+    SIGNALS: ClassVar[tuple[str, ...]] = ()
+
+    def signals(self) -> dict[str, str]:
+        """Field -> ``instance.variable`` of every signal the metric reads."""
+        return {k: getattr(self, k) for k in self.SIGNALS if isinstance(getattr(self, k), str)}
+
+    def refs(self) -> list[str]:
+        """Variables this metric reads (recorded automatically)."""
+        return list(self.signals().values())
+
+    def parameter_refs(self) -> dict[str, str]:
+        """Field -> ``instance.parameter`` the metric reads from the run's parameters."""
+        return {}
+
+    def instance_refs(self) -> dict[str, str]:
+        """Field -> instance name the metric reads (e.g. ``theory``)."""
+        return {}
+
+
+# ----------------------------------------------------------------------------- computing
+
+
+@dataclass(frozen=True)
+class Context:
+    """What a metric may ask of the run besides its data.
+
+    Attributes
+    ----------
+    parameters : callable
+        ``parameters(instance)`` -> every parameter of that instance as the run set
+        it (FMU start values, the scenario's values, the variant's overrides).
+    """
+
+    parameters: Callable[[str], dict[str, Any]]
+
+
+def select(t: np.ndarray, after: float | None = None, until: float | None = None) -> np.ndarray:
+    """Boolean mask of the samples with ``after <= t <= until`` (either bound optional)."""
+    t = np.asarray(t, dtype=float)
+    mask = np.ones(t.shape, dtype=bool)
+    if after is not None:
+        mask &= t >= after - 1e-12
+    if until is not None:
+        mask &= t <= until + 1e-12
+    return mask
+
+
+def window(data: np.ndarray, spec: MetricSpec) -> np.ndarray:
+    """The mask of ``spec``'s window in a run's data.
+
+    Raises
+    ------
+    MetricError
+        If no sample lies in the window.
+    """
+    mask = select(data["time"], spec.after, spec.until)
+    if not np.any(mask):
+        t = data["time"]
+        raise MetricError(f"no samples in the window [{spec.after}, {spec.until}] "
+                          f"(the run covers {t[0]:g} to {t[-1]:g} s)")
+    return mask
+
+
+def _arrays(*arrays: np.ndarray) -> list[np.ndarray]:
+    out = [np.asarray(a, dtype=float).ravel() for a in arrays]
+    n = out[0].size
+    for a in out[1:]:
+        if a.size != n:
+            raise MetricError(f"signals have different lengths ({n} and {a.size})")
+    return out
+
+
+def _sample_time(t: np.ndarray) -> float:
+    if t.size < 2:
+        raise MetricError("need at least two samples")
+    dt = np.diff(t)
+    h = float(np.median(dt))
+    if not h > 0 or np.max(np.abs(dt - h)) > 1e-6 * h:
+        raise MetricError("samples are not uniformly spaced in time")
+    return h
+
+
+# ----------------------------------------------------------------------------- text, plots
+
+
+def fmt(x: Any, spec: str = ".4g") -> str:
+    """A figure for a summary line (``n/a`` for None and NaN)."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    return format(x, spec)
+
+
+def figure(nrows: int = 1, ncols: int = 1, height: float = 2.6, width: float = 8.0,
+           sharex: bool = True):
+    """A matplotlib figure (no pyplot state) and its axes array."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height * nrows), layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    return fig, axes
+
+
+def label(units: dict[str, str], ref: str) -> str:
+    """``ref [unit]`` (or ``ref`` without a unit)."""
+    unit = units.get(ref, "")
+    return f"{ref} [{unit}]" if unit else ref
+
+
+def per_run(draw: Callable, spec: MetricSpec, name: str, runs, folder, title: str,
+            units: dict[str, str], always: bool = False) -> list[str]:
+    """``<run>_<name>.png`` for each run through ``draw(spec, name, run, extra, path, title,
+    units)``; runs whose metric failed are left out unless ``always``."""
+    names = []
+    for v in runs:
+        extra = v.extras.get(name)
+        if extra is None and not always:
+            continue  # nothing to draw without the metric's result
+        fname = f"{v.name}_{name}.png"
+        draw(spec, name, v, extra, folder / fname, title, units)
+        names.append(fname)
+    return names

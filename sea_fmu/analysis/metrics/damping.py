@@ -1,0 +1,232 @@
+"""Metric ``damping``: log decrement, decay ratio and damping ratio of a decaying oscillation.
+
+From successive extrema of the signal after ``after`` (e.g. the impulse of paper
+Fig. 12).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from sea_fmu.analysis.metrics.base import (
+    Context,
+    Finite,
+    MetricError,
+    MetricSpec,
+    VarRef,
+    _arrays,
+    figure,
+    fmt,
+    label,
+    per_run,
+)
+
+__all__ = ["Spec", "Decay", "decay", "overshoot_zeta", "compute", "plot", "summary"]
+
+KIND = "damping"
+
+
+class Spec(MetricSpec):
+    """Log decrement, decay ratio and damping ratio of ``signal`` after ``after``."""
+
+    kind: Literal["damping"]
+    signal: VarRef
+    threshold: Annotated[Finite, Field(gt=0, lt=1)] = 0.02
+    SIGNALS = ("signal",)
+
+
+@dataclass(frozen=True)
+class Decay:
+    """Decay of an oscillation from its successive extrema.
+
+    Attributes
+    ----------
+    log_decrement : float
+        ``delta = ln(A_k / A_{k+1})`` per period [1] (``nan`` if no oscillation).
+    decay_ratio : float
+        ``A_{k+1} / A_k = exp(-delta)`` per period [1].
+    damping_ratio : float
+        ``zeta = delta / sqrt(4 pi^2 + delta^2)`` [1] (``nan`` if no oscillation).
+    damping_ratio_min : float
+        A lower bound on ``zeta``: ``damping_ratio`` if measured; without a
+        second swing above the noise floor, the ``zeta`` whose half-cycle
+        overshoot ``exp(-pi zeta / sqrt(1 - zeta^2))`` equals the threshold.
+    frequency_hz : float
+        Damped frequency from the spacing of the extrema [Hz].
+    n_extrema : int
+        Extrema used.
+    first_amplitude : float
+        The first half-cycle swing (peak to next extremum) [unit].
+    extrema_t, extrema_x : tuple of float
+        The extrema used (for plots; not in :meth:`as_dict`).
+    """
+
+    log_decrement: float
+    decay_ratio: float
+    damping_ratio: float
+    damping_ratio_min: float
+    frequency_hz: float
+    n_extrema: int
+    first_amplitude: float
+    extrema_t: tuple[float, ...] = field(default=(), repr=False)
+    extrema_x: tuple[float, ...] = field(default=(), repr=False)
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("extrema_t")
+        d.pop("extrema_x")
+        return d
+
+
+def overshoot_zeta(ratio: float) -> float:
+    """Damping ratio whose half-cycle overshoot ``exp(-pi z / sqrt(1 - z^2))`` is ``ratio``."""
+    if not 0 < ratio < 1:
+        raise MetricError(f"overshoot ratio must be in (0, 1), got {ratio!r}")
+    a = math.log(ratio) / math.pi
+    return float(-a / math.sqrt(1.0 + a * a))
+
+
+def _refine(t: np.ndarray, x: np.ndarray, i: int) -> tuple[float, float]:
+    """Parabolic interpolation of an extremum at sample ``i``."""
+    if i <= 0 or i >= x.size - 1:
+        return float(t[i]), float(x[i])
+    y0, y1, y2 = x[i - 1], x[i], x[i + 1]
+    den = y0 - 2.0 * y1 + y2
+    if den == 0:
+        return float(t[i]), float(y1)
+    p = 0.5 * (y0 - y2) / den
+    h = t[i + 1] - t[i]
+    return float(t[i] + p * h), float(y1 - 0.25 * (y0 - y2) * p)
+
+
+def decay(t: np.ndarray, x: np.ndarray, threshold: float = 0.02,
+          max_extrema: int = 12) -> Decay:
+    """Log decrement and damping ratio of a decaying oscillation.
+
+    The extrema (alternating maxima and minima) of ``x`` are located and
+    refined by parabolic interpolation; the half-cycle swings
+    ``d_i = |x(e_{i+1}) - x(e_i)|`` do not depend on the equilibrium value and,
+    for ``x = c + A exp(-sigma t) sin(w t + phi)``, fall by ``exp(-delta/2)``
+    per half cycle exactly. ``delta`` is twice minus the slope of the
+    least-squares line of ``ln d_i`` against ``i``.
+
+    A response with fewer than two swings above ``threshold`` times the first
+    (over- or nearly critically damped) has no measurable decrement: the result
+    then holds ``nan`` for ``delta`` and ``zeta`` and the lower bound on
+    ``zeta`` that the threshold implies.
+
+    Parameters
+    ----------
+    t, x : array_like
+        Time [s] and the oscillating signal, starting at or after the excitation.
+    threshold : float
+        Swings below this fraction of the first one are not used (noise floor).
+    max_extrema : int
+        At most this many extrema are used.
+
+    Raises
+    ------
+    MetricError
+        If the signal has no extremum at all (it does not move or only drifts).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(0, 3, 1e-3)
+    >>> zeta, wn = 0.1, 2 * np.pi * 3
+    >>> x = np.exp(-zeta * wn * t) * np.cos(wn * np.sqrt(1 - zeta**2) * t)
+    >>> round(decay(t, x).damping_ratio, 6)
+    0.1
+    """
+    t, x = _arrays(t, x)
+    if x.size < 5:
+        raise MetricError("need at least five samples")
+    sign = np.sign(np.diff(x))
+    nz = np.nonzero(sign)[0]
+    if nz.size == 0:
+        raise MetricError("the signal does not move")
+    # carry the last non-zero slope over flat stretches (quantised signals)
+    idx = np.maximum.accumulate(np.where(sign != 0, np.arange(sign.size), 0))
+    filled = sign[idx]
+    filled[:nz[0]] = sign[nz[0]]
+    turn = np.nonzero(filled[1:] != filled[:-1])[0] + 1
+    ext = [_refine(t, x, int(i)) for i in turn]
+    if not ext:
+        raise MetricError("the signal has no extremum: no oscillation to measure")
+    te = np.array([e[0] for e in ext])
+    xe = np.array([e[1] for e in ext])
+    swings = np.abs(np.diff(xe))
+    if swings.size:
+        keep = swings >= threshold * swings[0]
+        stop = int(np.argmin(keep)) if not np.all(keep) else swings.size
+        swings = swings[:min(stop, max_extrema - 1)]
+    if swings.size < 2:
+        # the swing after the first one is below the floor: overshoot < threshold
+        first = float(swings[0]) if swings.size else float(abs(xe[0] - x[-1]))
+        return Decay(math.nan, math.nan, math.nan, overshoot_zeta(threshold), math.nan,
+                     int(min(len(ext), 2)), first, tuple(te[:2]), tuple(xe[:2]))
+    k = np.arange(swings.size, dtype=float)
+    slope = float(np.polyfit(k, np.log(swings), 1)[0])
+    delta = -2.0 * slope
+    used = swings.size + 1
+    period = 2.0 * float(np.mean(np.diff(te[:used])))
+    zeta = delta / math.sqrt(4.0 * math.pi ** 2 + delta ** 2)
+    return Decay(delta, math.exp(-delta), zeta, zeta, 1.0 / period, used, float(swings[0]),
+                 tuple(te[:used]), tuple(xe[:used]))
+
+
+def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
+            ) -> tuple[dict[str, Any], Any]:
+    """Figures of ``spec`` on the window ``w`` of a run's ``data``."""
+    t = data["time"][w]
+    x = data[spec.signal][w]
+    d = decay(t, x, threshold=spec.threshold)
+    out = {"kind": "damping", "signal": spec.signal, **d.as_dict()}
+    if math.isnan(d.damping_ratio):
+        out["note"] = (f"no second swing above {spec.threshold:g} of the first: no decaying "
+                       f"oscillation (damping ratio at least {d.damping_ratio_min:.2f})")
+    return out, {"t": t, "x": x, "decay": d}
+
+
+def summary(f: dict[str, Any]) -> str:
+    """The line ``sea-fmu run`` prints."""
+    if f.get("damping_ratio") is None or math.isnan(f["damping_ratio"]):
+        return f"no oscillation (zeta >= {fmt(f['damping_ratio_min'], '.2f')})"
+    return (f"zeta {fmt(f['damping_ratio'], '.3f')}, decay ratio "
+            f"{fmt(f['decay_ratio'], '.3f')}/period at "
+            f"{fmt(f['frequency_hz'], '.3g')} Hz")
+
+
+def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
+    """``<run>_<name>.png``: the signal after the pulse with the extrema used."""
+    return per_run(_draw, spec, name, runs, folder, title, units)
+
+
+def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
+    t, x = extra["t"], extra["x"]
+    f = v.metrics[name]
+    fig, ax = figure(1, height=3.2)
+    a = ax[0, 0]
+    d = v.data
+    a.plot(d["time"], d[m.signal], lw=0.9, color="0.6", label=m.signal)
+    a.plot(t, x, lw=1.1, color="tab:blue", label="analysed")
+    dec = extra["decay"]
+    a.plot(dec.extrema_t, dec.extrema_x, "o", ms=4, mfc="none", color="tab:red",
+           label="extrema used")
+    title = f"{scenario} / {v.name}: {m.signal}"
+    if f.get("damping_ratio") is not None and not math.isnan(f["damping_ratio"]):
+        title += (f": decay ratio {f['decay_ratio']:.3g}/period, zeta {f['damping_ratio']:.3g},"
+                  f" {f['frequency_hz']:.3g} Hz")
+    elif "damping_ratio_min" in f:
+        title += f": no oscillation, zeta >= {f['damping_ratio_min']:.2f}"
+    a.set_title(title, fontsize=10)
+    a.set_xlabel("time [s]")
+    a.set_ylabel(label(units, m.signal))
+    a.grid(True, alpha=0.3)
+    a.legend(fontsize=8)
+    fig.savefig(path, dpi=110)

@@ -1,0 +1,303 @@
+"""Metric ``frf``: a frequency response estimate, its -3 dB bandwidth, and the design's G1.
+
+The estimate is the empirical transfer function (ratio of FFTs) or the H1
+estimator ``Pxy/Pxx`` (Welch-averaged cross spectra) of an excitation (a chirp)
+and the response.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+from scipy import signal as _signal
+
+from sea_fmu.analysis.metrics.base import (
+    Context,
+    Finite,
+    MetricError,
+    MetricSpec,
+    VarRef,
+    _arrays,
+    _sample_time,
+    figure,
+    fmt,
+    per_run,
+)
+
+__all__ = ["Spec", "FrfEstimate", "frf_estimate", "frf_bandwidth", "theory_design",
+           "compute", "plot", "summary"]
+
+KIND = "frf"
+
+
+class Spec(MetricSpec):
+    """FRF estimate ``output/input`` in ``[f_min, f_max]`` Hz, its -3 dB bandwidth and phase.
+
+    ``theory`` names a SeaController instance whose parameters give the design
+    whose ``G1`` is drawn and reported beside the estimate.
+    """
+
+    kind: Literal["frf"]
+    input: VarRef
+    output: VarRef
+    f_min: Annotated[Finite, Field(ge=0)]
+    f_max: Annotated[Finite, Field(gt=0)]
+    method: Literal["etfe", "h1"] = "etfe"
+    nperseg: Annotated[int, Field(ge=16)] | None = None
+    reference_gain: Annotated[Finite, Field(gt=0)] | None = None
+    theory: str | None = None
+    SIGNALS = ("input", "output")
+
+    @model_validator(mode="after")
+    def _band(self):
+        if not self.f_max > self.f_min:
+            raise ValueError(f"f_max ({self.f_max:g}) must exceed f_min ({self.f_min:g})")
+        return self
+
+    def instance_refs(self) -> dict[str, str]:
+        return {"theory": self.theory} if self.theory is not None else {}
+
+
+@dataclass(frozen=True)
+class FrfEstimate:
+    """An estimated frequency response ``H(j 2 pi f)``.
+
+    Attributes
+    ----------
+    f : numpy.ndarray
+        Frequencies [Hz].
+    H : numpy.ndarray
+        Complex response (output unit per input unit).
+    coherence : numpy.ndarray or None
+        Magnitude-squared coherence (H1 estimator only).
+    method : str
+        ``"etfe"`` or ``"h1"``.
+    """
+
+    f: np.ndarray
+    H: np.ndarray
+    coherence: np.ndarray | None
+    method: str
+
+    @property
+    def magnitude_db(self) -> np.ndarray:
+        return 20.0 * np.log10(np.abs(self.H))
+
+    @property
+    def phase_deg(self) -> np.ndarray:
+        """Unwrapped phase [deg], anchored so the first point is in (-180, 180]."""
+        return np.degrees(np.unwrap(np.angle(self.H)))
+
+
+def frf_estimate(t: np.ndarray, u: np.ndarray, y: np.ndarray, f_min: float, f_max: float,
+                 method: str = "etfe", nperseg: int | None = None,
+                 min_excitation: float = 0.01) -> FrfEstimate:
+    """Estimate ``H = Y/U`` from an excitation ``u`` and a response ``y``.
+
+    Parameters
+    ----------
+    t, u, y : array_like
+        Uniformly sampled time [s], input and output.
+    f_min, f_max : float
+        Band of the excitation [Hz]; the estimate is returned inside it only.
+    method : {"etfe", "h1"}
+        ``"etfe"``: ratio of the FFTs of the whole (mean-free) records, the
+        empirical transfer function estimate; exact for a linear system whose
+        record starts and ends at rest, and the natural choice for a single
+        sweep. ``"h1"``: ``Pxy/Pxx`` from :func:`scipy.signal.csd` and
+        :func:`scipy.signal.welch` (Hann windows, 50 % overlap), with coherence;
+        robust to output noise.
+    nperseg : int, optional
+        Welch segment length (H1 only; default: a quarter of the record, at
+        least 256 samples).
+    min_excitation : float
+        Bins where the input spectrum (magnitude for ETFE, power for H1) is
+        below this fraction of its peak are dropped: there is no excitation
+        there and the ratio is meaningless.
+
+    Returns
+    -------
+    FrfEstimate
+
+    Raises
+    ------
+    MetricError
+        If the record is too short or the band holds no excited bin.
+    """
+    t, u, y = _arrays(t, u, y)
+    h = _sample_time(t)
+    if not 0 <= f_min < f_max:
+        raise MetricError(f"need 0 <= f_min < f_max, got {f_min:g}, {f_max:g}")
+    u = u - np.mean(u)
+    y = y - np.mean(y)
+    coh = None
+    if method == "etfe":
+        U = np.fft.rfft(u)
+        Y = np.fft.rfft(y)
+        f = np.fft.rfftfreq(u.size, h)
+        level = np.abs(U)
+    elif method == "h1":
+        if nperseg is None:
+            nperseg = max(256, u.size // 4)
+        nperseg = min(int(nperseg), u.size)
+        f, Pxy = _signal.csd(u, y, fs=1.0 / h, nperseg=nperseg)
+        _, Pxx = _signal.welch(u, fs=1.0 / h, nperseg=nperseg)
+        _, Pyy = _signal.welch(y, fs=1.0 / h, nperseg=nperseg)
+        U, Y = Pxx, Pxy
+        level = Pxx
+        with np.errstate(divide="ignore", invalid="ignore"):
+            coh = np.abs(Pxy) ** 2 / (Pxx * Pyy)
+    else:
+        raise MetricError(f"method: must be 'etfe' or 'h1', got {method!r}")
+    band = (f >= f_min) & (f <= f_max) & (f > 0)
+    if not np.any(band):
+        raise MetricError(f"no frequency bin in [{f_min:g}, {f_max:g}] Hz "
+                          f"(resolution {f[1] if f.size > 1 else math.nan:g} Hz)")
+    peak = np.max(level[f > 0]) if np.any(f > 0) else 0.0
+    keep = band & (level >= min_excitation * peak) if peak > 0 else band & False
+    if not np.any(keep):
+        raise MetricError("the input has no excitation in the band")
+    H = Y[keep] / U[keep]
+    return FrfEstimate(f[keep], H, None if coh is None else coh[keep], method)
+
+
+def frf_bandwidth(f: np.ndarray, H: np.ndarray, reference_gain: float | None = None,
+                  ) -> tuple[float, float, float]:
+    """The -3 dB bandwidth of an estimated FRF and the phase there.
+
+    The first frequency where ``|H|`` falls below ``reference_gain / sqrt(2)``,
+    interpolated linearly in (log f, dB) between the bracketing bins; the phase
+    (unwrapped from the lowest bin) is interpolated the same way.
+
+    Parameters
+    ----------
+    f, H : array_like
+        Frequencies [Hz] (increasing) and complex response.
+    reference_gain : float, optional
+        Low-frequency gain the -3 dB level is taken from; default ``|H|`` at the
+        lowest bin.
+
+    Returns
+    -------
+    f_b : float
+        Bandwidth [Hz] (``nan`` if ``|H|`` never falls below the level: the band
+        does not reach the bandwidth, nothing is extrapolated).
+    phase_deg : float
+        Phase at ``f_b`` [deg] (``nan`` likewise).
+    reference_gain : float
+        The gain used.
+    """
+    f = np.asarray(f, dtype=float)
+    H = np.asarray(H, dtype=complex)
+    if f.size == 0:
+        raise MetricError("empty frequency response")
+    mag = np.abs(H)
+    ref = float(mag[0]) if reference_gain is None else float(reference_gain)
+    level = ref / math.sqrt(2.0)
+    below = np.nonzero(mag < level)[0]
+    if below.size == 0 or below[0] == 0:
+        return math.nan, math.nan, ref
+    i = int(below[0])
+    db = 20.0 * np.log10(mag[i - 1:i + 1])
+    target = 20.0 * math.log10(level)
+    lf = np.log(f[i - 1:i + 1])
+    w = (db[0] - target) / (db[0] - db[1])
+    f_b = float(np.exp(lf[0] + w * (lf[1] - lf[0])))
+    ph = np.degrees(np.unwrap(np.angle(H[:i + 1])))
+    phase = float(ph[i - 1] + w * (ph[i] - ph[i - 1]))
+    return f_b, phase, ref
+
+
+def theory_design(params: dict[str, Any]):
+    """The torque design a SeaController with these parameters synthesises."""
+    from sea_fmu.core.controller import ControllerConfig
+    from sea_fmu.core.synthesis import design
+
+    cfg = ControllerConfig.from_values(params)
+    return design(cfg.structure, cfg.sea, cfg.weights, cfg.gains)
+
+
+def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
+            ) -> tuple[dict[str, Any], Any]:
+    """Figures of ``spec`` on the window ``w`` of a run's ``data``."""
+    t = data["time"][w]
+    est = frf_estimate(t, data[spec.input][w], data[spec.output][w], spec.f_min, spec.f_max,
+                       spec.method, spec.nperseg)
+    f_b, ph_b, ref = frf_bandwidth(est.f, est.H, spec.reference_gain)
+    out = {"kind": "frf", "input": spec.input, "output": spec.output, "method": est.method,
+           "band_hz": [float(est.f[0]), float(est.f[-1])], "n_bins": int(est.f.size),
+           "reference_gain": ref, "bandwidth_hz": f_b, "phase_at_bandwidth_deg": ph_b}
+    if math.isnan(f_b):
+        out["note"] = (f"|H| stays above -3 dB up to {est.f[-1]:.3g} Hz: the bandwidth "
+                       f"lies beyond the excited band and is not extrapolated")
+    extra = {"estimate": est, "theory": None}
+    if spec.theory:
+        from sea_fmu.analysis.loop import bandwidth
+
+        des = theory_design(context.parameters(spec.theory))
+        wb, phb = bandwidth(des.G1)
+        Hth = des.G1(2j * np.pi * est.f)
+        err_db = 20 * np.log10(np.abs(est.H) / np.abs(Hth))
+        err_ph = np.degrees(np.angle(est.H / Hth))
+        out["theory"] = {"transfer": "G1", "bandwidth_hz": wb / (2 * np.pi),
+                         "phase_at_bandwidth_deg": phb,
+                         "max_gain_error_db": float(np.max(np.abs(err_db))),
+                         "max_phase_error_deg": float(np.max(np.abs(err_ph)))}
+        extra["theory"] = des.G1
+    return out, extra
+
+
+def summary(f: dict[str, Any]) -> str:
+    """The line ``sea-fmu run`` prints."""
+    th = f.get("theory") or {}
+    text = (f"-3 dB bandwidth {fmt(f['bandwidth_hz'])} Hz, phase "
+            f"{fmt(f['phase_at_bandwidth_deg'], '.1f')} deg")
+    if th:
+        text += (f" (theory G1: {fmt(th['bandwidth_hz'])} Hz, "
+                 f"{fmt(th['phase_at_bandwidth_deg'], '.1f')} deg)")
+    return text
+
+
+def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
+    """``<run>_<name>.png``: Bode plot of the estimate and of the theoretical ``G1``, with
+    the -3 dB level and both bandwidths."""
+    return per_run(_draw, spec, name, runs, folder, title, units)
+
+
+def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
+    est = extra["estimate"]
+    G1 = extra["theory"]
+    f = v.metrics[name]
+    fig, ax = figure(2, height=3.0)
+    ax[0, 0].semilogx(est.f, est.magnitude_db, ".", ms=3, label="estimate (co-simulation)")
+    ax[1, 0].semilogx(est.f, est.phase_deg, ".", ms=3)
+    if G1 is not None:
+        ff = np.logspace(np.log10(max(est.f[0], 1e-2)), np.log10(est.f[-1]), 400)
+        H = G1(2j * np.pi * ff)
+        ax[0, 0].semilogx(ff, 20 * np.log10(np.abs(H)), "-", lw=1.2, label="theory G1")
+        ax[1, 0].semilogx(ff, np.degrees(np.unwrap(np.angle(H))), "-", lw=1.2)
+    level = 20 * np.log10(f["reference_gain"] / math.sqrt(2))
+    ax[0, 0].axhline(level, color="0.5", ls="--", lw=0.8, label="-3 dB")
+    if f.get("bandwidth_hz") is not None and not math.isnan(f["bandwidth_hz"]):
+        for a in ax[:, 0]:
+            a.axvline(f["bandwidth_hz"], color="tab:blue", ls=":", lw=0.9)
+    th = f.get("theory") or {}
+    if th.get("bandwidth_hz") is not None and th["bandwidth_hz"] <= est.f[-1]:
+        for a in ax[:, 0]:
+            a.axvline(th["bandwidth_hz"], color="tab:orange", ls=":", lw=0.9)
+    bw = f.get("bandwidth_hz")
+    title = f"{scenario} / {v.name}: {m.output} / {m.input}"
+    title += (f", -3 dB at {bw:.3g} Hz, phase {f['phase_at_bandwidth_deg']:.0f} deg"
+              if bw is not None and not math.isnan(bw) else ", -3 dB not reached in band")
+    ax[0, 0].set_title(title, fontsize=10)
+    ax[0, 0].set_ylabel("magnitude [dB]")
+    ax[1, 0].set_ylabel("phase [deg]")
+    ax[1, 0].set_xlabel("frequency [Hz]")
+    ax[0, 0].legend(loc="lower left", fontsize=8)
+    for a in ax[:, 0]:
+        a.grid(True, which="both", alpha=0.3)
+    fig.savefig(path, dpi=110)

@@ -1,0 +1,101 @@
+"""Metric ``noise``: the standard deviation of a residual (output noise)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from sea_fmu.analysis.metrics.base import (
+    Context,
+    Finite,
+    MetricError,
+    MetricSpec,
+    VarRef,
+    _arrays,
+    fmt,
+)
+
+__all__ = ["Spec", "noise", "compute", "plot", "summary"]
+
+KIND = "noise"
+
+
+class Spec(MetricSpec):
+    """Std of the residual of ``signal``.
+
+    The residual is ``signal - reference`` if a reference is given, minus the
+    least-squares sinusoid at ``frequency`` [Hz] (with offset) if one is given,
+    else minus the least-squares line.
+    """
+
+    kind: Literal["noise"]
+    signal: VarRef
+    reference: VarRef | None = None
+    frequency: Annotated[Finite, Field(gt=0)] | None = None
+    SIGNALS = ("signal", "reference")
+
+
+def noise(signal: np.ndarray, reference: np.ndarray | None = None, t: np.ndarray | None = None,
+          frequency: float | None = None) -> float:
+    """Standard deviation of the residual of ``signal``.
+
+    Parameters
+    ----------
+    signal : array_like
+        The noisy signal.
+    reference : array_like, optional
+        Subtracted first.
+    t : array_like, optional
+        Times [s] (needed with ``frequency``).
+    frequency : float, optional
+        If given, the least-squares fit ``c + a sin(2 pi f t) + b cos(2 pi f t)``
+        is removed (the deterministic response to a sinusoidal reference);
+        otherwise the least-squares line (mean and drift).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(1000) * 1e-3
+    >>> x = 0.5 * np.sin(2 * np.pi * 2 * t) + 0.01 * np.where(np.arange(1000) % 2, 1.0, -1.0)
+    >>> round(noise(x, t=t, frequency=2.0), 6)
+    0.01
+    """
+    (x,) = _arrays(signal)
+    if x.size < 4:
+        raise MetricError("need at least four samples")
+    if reference is not None:
+        x, r = _arrays(x, reference)
+        x = x - r
+    if frequency is not None:
+        if t is None:
+            raise MetricError("removing a sinusoid needs the times t")
+        (tt,) = _arrays(t)
+        w = 2.0 * np.pi * frequency * tt
+        A = np.column_stack([np.ones_like(tt), np.sin(w), np.cos(w)])
+    else:
+        k = np.arange(x.size, dtype=float)
+        A = np.column_stack([np.ones_like(k), k])
+    coef, *_ = np.linalg.lstsq(A, x, rcond=None)
+    return float(np.std(x - A @ coef))
+
+
+def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
+            ) -> tuple[dict[str, Any], Any]:
+    """Figures of ``spec`` on the window ``w`` of a run's ``data``."""
+    t = data["time"][w]
+    ref = data[spec.reference][w] if spec.reference else None
+    return {"kind": "noise", "signal": spec.signal, "reference": spec.reference,
+            "frequency_removed_hz": spec.frequency,
+            "std": noise(data[spec.signal][w], ref, t, spec.frequency)}, None
+
+
+def summary(f: dict[str, Any]) -> str:
+    """The line ``sea-fmu run`` prints."""
+    return f"std {fmt(f['std'])}"
+
+
+def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
+    """No plot (the signal is in the CSV)."""
+    return []

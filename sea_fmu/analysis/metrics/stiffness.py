@@ -1,0 +1,179 @@
+"""Metric ``stiffness``: the rendered stiffness ``-d torque/d angle`` beside its target."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from sea_fmu.analysis.metrics.base import (
+    Context,
+    Finite,
+    MetricError,
+    MetricSpec,
+    VarRef,
+    _arrays,
+    figure,
+    fmt,
+    label,
+)
+from sea_fmu.analysis.metrics.frf import theory_design
+
+__all__ = ["Spec", "Stiffness", "rendered_stiffness", "compute", "plot", "summary"]
+
+KIND = "stiffness"
+
+
+class Spec(MetricSpec):
+    """Rendered stiffness ``-d torque/d angle`` by least squares, beside ``target``.
+
+    ``target`` is a number [N.m/rad] or ``"instance.parameter"`` (read from the
+    variant's parameters or the FMU's start value).
+    """
+
+    kind: Literal["stiffness"]
+    torque: VarRef
+    angle: VarRef
+    target: Finite | VarRef | None = None
+    theory: str | None = None
+    SIGNALS = ("torque", "angle")
+
+    def parameter_refs(self) -> dict[str, str]:
+        return {"target": self.target} if isinstance(self.target, str) else {}
+
+    def instance_refs(self) -> dict[str, str]:
+        return {"theory": self.theory} if self.theory is not None else {}
+
+
+@dataclass(frozen=True)
+class Stiffness:
+    """Least-squares fit ``tau = -K phi + c``.
+
+    Attributes
+    ----------
+    K : float
+        Rendered stiffness, minus the slope [N.m/rad].
+    intercept : float
+        ``c`` [N.m].
+    r2 : float
+        Coefficient of determination of the line [1].
+    """
+
+    K: float
+    intercept: float
+    r2: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def rendered_stiffness(angle: np.ndarray, torque: np.ndarray) -> Stiffness:
+    """Rendered stiffness ``K = -d tau / d phi`` by least squares.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> phi = np.linspace(-1, 1, 11)
+    >>> round(rendered_stiffness(phi, 0.5 - 0.03 * phi).K, 12)
+    0.03
+    """
+    x, y = _arrays(angle, torque)
+    if x.size < 2 or np.ptp(x) == 0:
+        raise MetricError("the angle does not vary: no stiffness can be fitted")
+    A = np.column_stack([x, np.ones_like(x)])
+    (slope, c), *_ = np.linalg.lstsq(A, y, rcond=None)
+    res = y - (slope * x + c)
+    ss = float(np.sum((y - np.mean(y)) ** 2))
+    r2 = 1.0 - float(np.sum(res * res)) / ss if ss > 0 else math.nan
+    return Stiffness(float(-slope), float(c), r2)
+
+
+def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
+            ) -> tuple[dict[str, Any], Any]:
+    """Figures of ``spec`` on the window ``w`` of a run's ``data``."""
+    t = data["time"][w]
+    phi, tau = data[spec.angle][w], data[spec.torque][w]
+    fit = rendered_stiffness(phi, tau)
+    out = {"kind": "stiffness", "torque": spec.torque, "angle": spec.angle, **fit.as_dict()}
+    target = spec.target
+    if isinstance(target, str):
+        inst, _, par = target.partition(".")
+        target = context.parameters(inst)[par]
+    if target is not None:
+        out["target"] = float(target)
+        out["ratio"] = fit.K / float(target) if target else math.nan
+    if spec.theory:
+        out["theory"] = _theory(context.parameters(spec.theory), phi, t)
+    return out, {"phi": phi, "tau": tau, "fit": fit, "target": out.get("target")}
+
+
+def _theory(params: dict[str, Any], phi: np.ndarray, t: np.ndarray) -> dict[str, Any]:
+    """``Re Z(jw)`` at the dominant frequency of the angle (sea_fmu.core.impedance)."""
+    from sea_fmu.core import impedance
+
+    des = theory_design(params)
+    h = float(np.median(np.diff(t)))
+    spec = np.abs(np.fft.rfft(phi - np.mean(phi)))
+    f = np.fft.rfftfreq(phi.size, h)
+    f_motion = float(f[1 + int(np.argmax(spec[1:]))]) if phi.size > 2 else math.nan
+    C_L = None
+    if params.get("compensator", True):
+        C_L = impedance.compensator(des, params.get("compensator_kind", 0), params["I_d"],
+                                    params.get("compensator_cutoff_hz", 50.0))
+    K = impedance.rendered_stiffness(des, params["I_d"], C_L, f_motion, params.get("B_d", 0.0))
+    return {"K": K, "frequency_hz": f_motion, "formula": "Re Z(j 2 pi f), sea_fmu.core.impedance"}
+
+
+def summary(f: dict[str, Any]) -> str:
+    """The line ``sea-fmu run`` prints."""
+    text = f"K = {fmt(f['K'])} N.m/rad"
+    if "target" in f:
+        text += f", target {fmt(f['target'])} (ratio {fmt(f['ratio'], '.3f')})"
+    if isinstance(f.get("theory"), dict):
+        text += f", theory {fmt(f['theory']['K'])}"
+    return text
+
+
+def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
+    """``<name>.png``: torque against angle for every run, with the least-squares line and
+    the target (the raw data of a run whose fit failed)."""
+    items = []
+    for v in runs:
+        e = v.extras.get(name)
+        if e is None:  # the metric failed (e.g. an empty window): draw the raw data
+            e = {"phi": v.data[spec.angle], "tau": v.data[spec.torque], "fit": None,
+                 "target": None}
+        items.append((v, e))
+    if not items:
+        return []
+    ncols = min(4, len(items))
+    nrows = math.ceil(len(items) / ncols)
+    fig, ax = figure(nrows, ncols, height=2.6, width=3.0 * ncols, sharex=False)
+    for k, (v, e) in enumerate(items):
+        _panel(ax[k // ncols, k % ncols], spec, v, e, units)
+    for k in range(len(items), nrows * ncols):
+        ax[k // ncols, k % ncols].set_visible(False)
+    fig.suptitle(f"{title}: rendered stiffness [N.m/rad]", fontsize=10)
+    fname = f"{name}.png"
+    fig.savefig(folder / fname, dpi=100)
+    return [fname]
+
+
+def _panel(a, spec: Spec, v, e, units) -> None:
+    phi, tau = e["phi"], e["tau"]
+    a.plot(phi, tau, lw=0.6, color="tab:blue")
+    xs = np.array([phi.min(), phi.max()])
+    if e["fit"] is not None:
+        a.plot(xs, -e["fit"].K * xs + e["fit"].intercept, color="tab:red", lw=1.0,
+               label=f"fit K = {e['fit'].K:.4g}")
+    if e["target"] is not None:
+        a.plot(xs, -e["target"] * xs, color="0.3", ls="--", lw=1.0,
+               label=f"target {e['target']:.4g}")
+    a.set_title(v.name, fontsize=9)
+    if e["fit"] is not None or e["target"] is not None:
+        a.legend(fontsize=7, loc="upper right")
+    a.grid(True, alpha=0.3)
+    a.set_xlabel(label(units, spec.angle), fontsize=8)
+    a.set_ylabel(label(units, spec.torque), fontsize=8)
