@@ -1,0 +1,66 @@
+"""The fmpy adapter (sea_fmu.cosim.fmi): the private fmpy API it relies on is still there.
+
+``raw_functions`` reads fmpy's private ``FMU2Slave._functions``; these tests fail if
+an fmpy release renames or drops it, and check that the installed fmpy is in the
+range ``pyproject.toml`` declares (the range the suite runs with).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+from importlib.metadata import version
+from pathlib import Path
+
+import pytest
+
+from sea_fmu.cosim import fmi
+from sea_fmu.fmu.native import build_native_fmus
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _range() -> tuple[tuple[int, ...], tuple[int, ...]]:
+    text = (ROOT / "pyproject.toml").read_text()
+    m = re.search(r'"fmpy>=([0-9.]+),<([0-9.]+)"', text)
+    assert m, "pyproject.toml pins fmpy to a range 'fmpy>=X,<Y'"
+    return tuple(map(int, m.group(1).split("."))), tuple(map(int, m.group(2).split(".")))
+
+
+def test_the_installed_fmpy_is_in_the_declared_range():
+    low, high = _range()
+    installed = tuple(int(x) for x in re.findall(r"\d+", version("fmpy"))[:3])
+    assert low <= installed < high
+
+
+def test_raw_functions_are_fmpys_ctypes_functions_and_step_an_instance():
+    """Instantiate a native SeaPlant, take its raw functions and make one step through
+    them: each is a ctypes function, and the statuses are fmi2OK."""
+    info = fmi.model_info(build_native_fmus(names=["SeaPlant"])["SeaPlant"])
+    fmu = fmi.instantiate(info, "plant")
+    try:
+        assert set(fmi.RAW_FUNCTIONS) <= set(fmu._functions)
+        raw = fmi.raw_functions(fmu)
+        for f in (raw.set_real, raw.get_real, raw.get_int, raw.get_bool, raw.do_step):
+            assert isinstance(f, ctypes._CFuncPtr)
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        names = ["tau_L"]
+        vr, buf = fmi.value_references(info, names), fmi.real_array(1)
+        assert raw.do_step(raw.component, 0.0, 1e-3, 1) == 0
+        assert raw.get_real(raw.component, vr, 1, buf) == 0
+        assert buf[0] == pytest.approx(0.0, abs=1e-9)
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+
+
+def test_messages_no_run_claims_go_to_the_handler_not_to_a_stream():
+    got = []
+    previous = fmi.set_unclaimed_handler(lambda *a: got.append(a))
+    try:
+        fmi._log_message(None, b"nobody", 3, b"logError", b"lost")
+    finally:
+        fmi.set_unclaimed_handler(previous)
+    assert got == [("nobody", "Error", "logError", "lost")]
