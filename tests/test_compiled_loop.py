@@ -20,9 +20,8 @@ import pytest
 
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import Constant, Sine, Step, Sum
-from sea_fmu.cosim import compiled
+from sea_fmu.cosim import compiled, fmi
 from sea_fmu.cosim.interrupt import Interrupted
-from sea_fmu.cosim import fmi
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError
 from sea_fmu.cosim.runner import build_master

@@ -16,8 +16,8 @@ from scipy import signal as sps
 
 from sea_fmu.core.sources import Constant, Sine, Step
 from sea_fmu.core.synthesis import design_two_dof
-from sea_fmu.cosim.interrupt import Interrupted
 from sea_fmu.cosim import fmi
+from sea_fmu.cosim.interrupt import Interrupted
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError, derive_order
 from sea_fmu.fmu.build import fmu_path

@@ -20,11 +20,20 @@ from sea_fmu.fmu.build import fmu_path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
-#: --stop-time of each smoke run [s]: the first metric window starts at 1 s (``after``),
-#: so 1.5 s leaves half a second (a period of the 2 Hz signals) in it; the chirps and the
-#: impulse run to their own stop (a frf needs the whole sweep, the decay its swings).
-STOPS = {"load_fixed_sine": 1.5, "custom_plant": 1.5, "impedance": 1.5, "impulse": None,
-         "chirp": None, "chirp_wide": None}
+#: Time a smoke run keeps after the latest metric window opens [s]: a period of the
+#: 2 Hz signals of the paper's experiments.
+SMOKE_WINDOW = 0.5
+
+
+def smoke_stop(doc: dict) -> float | None:
+    """--stop-time of a scenario's smoke run: ``SMOKE_WINDOW`` past the latest ``after``,
+    or ``None`` (its own stop) if that is not shorter, or if a metric needs the whole
+    run (``frf`` the whole sweep, ``damping`` every swing)."""
+    ms = doc.get("metrics", [])
+    if any(m["kind"] in ("frf", "damping") for m in ms):
+        return None
+    stop = max([m.get("after") or 0.0 for m in ms] + [0.0]) + SMOKE_WINDOW
+    return stop if stop < doc["time"]["stop"] else None
 
 
 @pytest.fixture(scope="module")
@@ -38,10 +47,6 @@ def test_there_are_the_paper_scenarios():
             "custom_plant"} <= names
 
 
-def test_every_scenario_has_a_smoke_stop():
-    assert set(STOPS) == {p.stem for p in SCENARIOS}
-
-
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_scenario_validates_and_runs(cli, tmp_path, path):
     """Validates, runs with every metric computed (none skipped, none with an error)."""
@@ -49,7 +54,7 @@ def test_scenario_validates_and_runs(cli, tmp_path, path):
     assert v.exit_code == 0, v.output
     assert v.output.startswith(f"ok: {path}")
     out = tmp_path / "res"
-    stop = STOPS[path.stem]
+    stop = smoke_stop(yaml.safe_load(path.read_text()))
     args = ["--stop-time", str(stop)] if stop is not None else []
     r = cli.invoke(app_(), ["run", str(path), *args, "--out", str(out)])
     assert r.exit_code == 0, r.output

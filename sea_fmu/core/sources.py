@@ -301,6 +301,61 @@ class _SumSampler(Sampler):
         return float(out[0])
 
 
+def _read_table_text(path: Path) -> str:
+    """The text of a table file (regular, UTF-8, at most MAX_TABLE_BYTES)."""
+    try:
+        return read_regular_file(path, MAX_TABLE_BYTES).decode("utf-8-sig")
+    except OSError as exc:
+        raise SourceError(f"file: cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SourceError(f"file: {path} is not UTF-8 text ({exc.reason} at byte "
+                          f"{exc.start})") from None
+
+
+def _isnum(cell: str) -> bool:
+    try:
+        float(cell)
+        return True
+    except ValueError:
+        return False
+
+
+def _csv_columns(first: list[str], header: list[str] | None, time_column: str | int,
+                 value_column: str | int, path: Path) -> list[int]:
+    """Indices of the time and value columns, by header name or index."""
+    cols = []
+    for field, col in (("time_column", time_column), ("value_column", value_column)):
+        if isinstance(col, str):
+            if header is None or col not in header:
+                known = ", ".join(header) if header else "none (no header line)"
+                raise SourceError(f"{field}: no column {col!r} in {path}; columns: "
+                                  f"{known}")
+            cols.append(header.index(col))
+        else:
+            width = len(header) if header is not None else len(first)
+            if not 0 <= int(col) < width:
+                raise SourceError(f"{field}: column index {col} out of range "
+                                  f"(0..{width - 1})")
+            cols.append(int(col))
+    return cols
+
+
+def _csv_pair(row: list[str], cols: list[int], line: int, path: Path) -> tuple[float, float]:
+    """The (finite) time and value of a data row."""
+    pair = []
+    for c in cols:
+        try:
+            x = float(row[c])
+        except (IndexError, ValueError):
+            raise SourceError(f"file: {path} line {line}: column {c} is not a "
+                              f"number") from None
+        if not math.isfinite(x):
+            raise SourceError(f"file: {path} line {line}: column {c} is not "
+                              f"finite ({row[c].strip()})")
+        pair.append(x)
+    return pair[0], pair[1]
+
+
 class Table(Source):
     """Linear interpolation in a table ``(time, value)``; holds the end values outside.
 
@@ -352,42 +407,11 @@ class Table(Source):
             increase.
         """
         path = Path(path)
-        try:
-            text = read_regular_file(path, MAX_TABLE_BYTES).decode("utf-8-sig")
-        except OSError as exc:
-            raise SourceError(f"file: cannot read {path}: {exc.strerror or exc}") from None
-        except UnicodeDecodeError as exc:
-            raise SourceError(f"file: {path} is not UTF-8 text ({exc.reason} at byte "
-                              f"{exc.start})") from None
-        def _isnum(cell: str) -> bool:
-            try:
-                float(cell)
-                return True
-            except ValueError:
-                return False
-
-        def _columns(first: list[str], header: list[str] | None) -> list[int]:
-            cols = []
-            for field, col in (("time_column", time_column), ("value_column", value_column)):
-                if isinstance(col, str):
-                    if header is None or col not in header:
-                        known = ", ".join(header) if header else "none (no header line)"
-                        raise SourceError(f"{field}: no column {col!r} in {path}; columns: "
-                                          f"{known}")
-                    cols.append(header.index(col))
-                else:
-                    width = len(header) if header is not None else len(first)
-                    if not 0 <= int(col) < width:
-                        raise SourceError(f"{field}: column index {col} out of range "
-                                          f"(0..{width - 1})")
-                    cols.append(int(col))
-            return cols
-
+        text = _read_table_text(path)
         # one pass, each row parsed as it is read (no list of string rows is kept)
         times, values = array.array("d"), array.array("d")
         header: list[str] | None = None
         cols: list[int] | None = None
-        seen_header = False
         reader = csv.reader(io.StringIO(text, newline=""))
         end = 0  # line of the file where the previous record ended
         try:
@@ -395,30 +419,20 @@ class Table(Source):
                 line, end = end + 1, reader.line_num
                 if not row or row[0].lstrip().startswith("#"):
                     continue
-                if cols is None and not seen_header and not all(_isnum(c) for c in row):
-                    header, seen_header = [c.strip() for c in row], True
+                if cols is None and header is None and not all(_isnum(c) for c in row):
+                    header = [c.strip() for c in row]
                     continue
                 if cols is None:
-                    cols = _columns(row, header)
+                    cols = _csv_columns(row, header, time_column, value_column, path)
                 if len(times) >= MAX_TABLE_ROWS:
                     raise SourceError(f"file: {path} has more than MAX_TABLE_ROWS = "
                                       f"{MAX_TABLE_ROWS} rows")
-                pair = []
-                for c in cols:
-                    try:
-                        x = float(row[c])
-                    except (IndexError, ValueError):
-                        raise SourceError(f"file: {path} line {line}: column {c} is not a "
-                                          f"number") from None
-                    if not math.isfinite(x):
-                        raise SourceError(f"file: {path} line {line}: column {c} is not "
-                                          f"finite ({row[c].strip()})")
-                    pair.append(x)
-                if times and not pair[0] > times[-1]:
+                t, y = _csv_pair(row, cols, line, path)
+                if times and not t > times[-1]:
                     raise SourceError(f"file: {path} line {line}: time must be strictly "
-                                      f"increasing; {pair[0]:g} follows {times[-1]:g}")
-                times.append(pair[0])
-                values.append(pair[1])
+                                      f"increasing; {t:g} follows {times[-1]:g}")
+                times.append(t)
+                values.append(y)
         except csv.Error as exc:
             raise SourceError(f"file: {path} line {reader.line_num}: {exc}") from None
         if not times:

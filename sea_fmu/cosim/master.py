@@ -485,46 +485,9 @@ class Master:
                        f"ov{q}": p.out_vr, f"ob{q}": p.out_buf})
 
         def set_inputs(q: int, p: _Plan, ind: str) -> list[str]:
-            out = []
-            for j, name in enumerate(p.in_names):
-                ref = (p.name, name)
-                conn = lay.by_dst.get(ref)
-                terms = []
-                if conn is not None:
-                    src_q = q_of[conn.src[0]]
-                    i = lay.plans[src_q].out_names.index(conn.src[1])
-                    expr = f"ob{src_q}[{i}]"
-                    if conn.factor != 1.0:
-                        expr += f" * {float(conn.factor)!r}"
-                    if conn.offset != 0.0:
-                        expr += f" + {float(conn.offset)!r}"
-                    terms.append(expr)
-                if ref in src_names:
-                    terms.append(f"{src_names[ref]}[n]")
-                out.append(f"{ind}ib{q}[{j}] = {' + '.join(terms)}")
-            if p.n_in:
-                total = " + ".join(f"ib{q}[{j}]" for j in range(p.n_in))
-                out += [f"{ind}x = {total}",
-                        f"{ind}if x - x != 0.0:",
-                        f"{ind}    check_in(P{q}, t)",
-                        f"{ind}s = set{q}(c{q}, iv{q}, {p.n_in}, ib{q})",
-                        f"{ind}if s:",
-                        f"{ind}    fail(P{q}, 'fmi2SetReal', s, t)"]
-            return out
+            return _set_inputs_code(q, p, ind, lay, q_of, src_names)
 
-        def step_and_get(q: int, p: _Plan, ind: str) -> list[str]:
-            out = [f"{ind}s = do{q}(c{q}, t, h, 1)",
-                   f"{ind}if s:",
-                   f"{ind}    fail_do(P{q}, s, t)"]
-            if p.n_out:
-                total = " + ".join(f"ob{q}[{i}]" for i in range(p.n_out))
-                out += [f"{ind}s = get{q}(c{q}, ov{q}, {p.n_out}, ob{q})",
-                        f"{ind}if s:",
-                        f"{ind}    fail(P{q}, 'fmi2GetReal', s, t0 + (n + 1) * h)",
-                        f"{ind}x = {total}",
-                        f"{ind}if x - x != 0.0:",
-                        f"{ind}    check(P{q}, t0 + (n + 1) * h)"]
-            return out
+        step_and_get = _step_code
 
         ind = " " * 8
         L = ["def _loop(progress, every):",
@@ -572,6 +535,52 @@ class Master:
         self.loop_source = "\n".join(L) + "\n"
         exec(compile(self.loop_source, "<sea_fmu.cosim.master step loop>", "exec"), ns)
         return ns["_loop"]
+
+
+def _set_inputs_code(q: int, p: _Plan, ind: str, lay: _Layout, q_of: dict[str, int],
+                     src_names: dict[tuple[str, str], str]) -> list[str]:
+    """The loop's lines that compute and set the inputs of plan ``q``."""
+    out = []
+    for j, name in enumerate(p.in_names):
+        ref = (p.name, name)
+        conn = lay.by_dst.get(ref)
+        terms = []
+        if conn is not None:
+            src_q = q_of[conn.src[0]]
+            i = lay.plans[src_q].out_names.index(conn.src[1])
+            expr = f"ob{src_q}[{i}]"
+            if conn.factor != 1.0:
+                expr += f" * {float(conn.factor)!r}"
+            if conn.offset != 0.0:
+                expr += f" + {float(conn.offset)!r}"
+            terms.append(expr)
+        if ref in src_names:
+            terms.append(f"{src_names[ref]}[n]")
+        out.append(f"{ind}ib{q}[{j}] = {' + '.join(terms)}")
+    if p.n_in:
+        total = " + ".join(f"ib{q}[{j}]" for j in range(p.n_in))
+        out += [f"{ind}x = {total}",
+                f"{ind}if x - x != 0.0:",
+                f"{ind}    check_in(P{q}, t)",
+                f"{ind}s = set{q}(c{q}, iv{q}, {p.n_in}, ib{q})",
+                f"{ind}if s:",
+                f"{ind}    fail(P{q}, 'fmi2SetReal', s, t)"]
+    return out
+
+def _step_code(q: int, p: _Plan, ind: str) -> list[str]:
+    """The loop's lines that step plan ``q`` and read and check its outputs."""
+    out = [f"{ind}s = do{q}(c{q}, t, h, 1)",
+           f"{ind}if s:",
+           f"{ind}    fail_do(P{q}, s, t)"]
+    if p.n_out:
+        total = " + ".join(f"ob{q}[{i}]" for i in range(p.n_out))
+        out += [f"{ind}s = get{q}(c{q}, ov{q}, {p.n_out}, ob{q})",
+                f"{ind}if s:",
+                f"{ind}    fail(P{q}, 'fmi2GetReal', s, t0 + (n + 1) * h)",
+                f"{ind}x = {total}",
+                f"{ind}if x - x != 0.0:",
+                f"{ind}    check(P{q}, t0 + (n + 1) * h)"]
+    return out
 
 
 class _Plan:
@@ -650,63 +659,62 @@ class _Layout:
             extras[inst.name] = sorted(ex, key=lambda n, i=inst: rank[i.vars[n].type])
         # offsets in the state array
         self.index: dict[tuple[str, str], int] = {}
-        pos = 0
-        for inst in insts:
-            for n in every[inst.name]:
-                self.index[(inst.name, n)] = pos
-                pos += 1
-        for inst in insts:
-            for n in extras[inst.name]:
-                self.index[(inst.name, n)] = pos
-                pos += 1
+        pos = self._place(insts, every, 0)
+        pos = self._place(insts, extras, pos)
         self.out_width = pos
-        for inst in insts:
-            for n in driven[inst.name]:
-                self.index[(inst.name, n)] = pos
-                pos += 1
+        pos = self._place(insts, driven, pos)
         self.width = max(pos, 1)
         self.state = fmi.real_array(self.width)
-        real_type = type(self.state)._type_
+        self.real_type = type(self.state)._type_
 
+        self.plans_by_name: dict[str, _Plan] = {}
+        for inst in insts:
+            self.plans_by_name[inst.name] = self._plan(inst, every[inst.name],
+                                                       driven[inst.name], extras[inst.name])
+        self.plans = [self.plans_by_name[i.name] for i in insts]
+        self.extra_plans = [p for p in self.plans if p.n_extra]
+        self.columns = columns
+
+    def _place(self, insts, names: dict[str, list[str]], pos: int) -> int:
+        """Give each instance's ``names`` the next slots of ``state`` from ``pos``."""
+        for inst in insts:
+            for n in names[inst.name]:
+                self.index[(inst.name, n)] = pos
+                pos += 1
+        return pos
+
+    def _plan(self, inst: _Instance, outs: list[str], ins: list[str], ex: list[str]) -> _Plan:
+        """The plan of one instance: views of ``state`` for its outputs, extras and inputs."""
         def view(names, inst_name):
             if not names:
                 return fmi.real_array(1)
             first = self.index[(inst_name, names[0])]
-            return (real_type * len(names)).from_buffer(self.state, 8 * first)
+            return (self.real_type * len(names)).from_buffer(self.state, 8 * first)
 
-        self.plans_by_name: dict[str, _Plan] = {}
-        for inst in insts:
-            p = _Plan(inst, self)
-            p.out_names = every[inst.name]
-            p.n_out = len(p.out_names)
-            p.out_vr = p.vrs(p.out_names)
-            p.out_buf = view(p.out_names, inst.name)
-            p.in_names = driven[inst.name]
-            p.n_in = len(p.in_names)
-            p.in_vr = p.vrs(p.in_names)
-            p.in_buf = view(p.in_names, inst.name)
-            for j, name in enumerate(p.in_names):  # start values until the first step
-                start = inst.vars[name].start
-                try:
-                    p.in_buf[j] = float(start) if start is not None else 0.0
-                except (TypeError, ValueError):
-                    p.in_buf[j] = 0.0
-            ex = extras[inst.name]
-            real = [n for n in ex if inst.vars[n].type == "Real"]
-            ints = [n for n in ex if inst.vars[n].type in ("Integer", "Enumeration")]
-            bools = [n for n in ex if inst.vars[n].type == "Boolean"]
-            p.extra_real_names = real
-            p.n_extra_real = len(real)
-            p.extra_real_vr = p.vrs(real)
-            p.extra_real_buf = view(real, inst.name)
-            p.extra_int_vr = p.vrs(ints)
-            p.extra_int_buf = fmi.int_array(len(ints))
-            p.extra_int_slots = [self.index[(inst.name, n)] for n in ints]
-            p.extra_bool_vr = p.vrs(bools)
-            p.extra_bool_buf = fmi.bool_array(len(bools))
-            p.extra_bool_slots = [self.index[(inst.name, n)] for n in bools]
-            p.n_extra = len(ex)
-            self.plans_by_name[inst.name] = p
-        self.plans = [self.plans_by_name[i.name] for i in insts]
-        self.extra_plans = [p for p in self.plans if p.n_extra]
-        self.columns = columns
+        p = _Plan(inst, self)
+        p.out_names = outs
+        p.n_out = len(p.out_names)
+        p.out_vr = p.vrs(p.out_names)
+        p.out_buf = view(p.out_names, inst.name)
+        p.in_names = ins
+        p.n_in = len(p.in_names)
+        p.in_vr = p.vrs(p.in_names)
+        p.in_buf = view(p.in_names, inst.name)
+        for j, name in enumerate(p.in_names):  # start values until the first step
+            start = fmi.start_value(inst.vars[name])
+            p.in_buf[j] = start if start is not None else 0.0
+        real = [n for n in ex if inst.vars[n].type == "Real"]
+        ints = [n for n in ex if inst.vars[n].type in ("Integer", "Enumeration")]
+        bools = [n for n in ex if inst.vars[n].type == "Boolean"]
+        p.extra_real_names = real
+        p.n_extra_real = len(real)
+        p.extra_real_vr = p.vrs(real)
+        p.extra_real_buf = view(real, inst.name)
+        p.extra_int_vr = p.vrs(ints)
+        p.extra_int_buf = fmi.int_array(len(ints))
+        p.extra_int_slots = [self.index[(inst.name, n)] for n in ints]
+        p.extra_bool_vr = p.vrs(bools)
+        p.extra_bool_buf = fmi.bool_array(len(bools))
+        p.extra_bool_slots = [self.index[(inst.name, n)] for n in bools]
+        p.n_extra = len(ex)
+        return p

@@ -905,6 +905,20 @@ def _ref_problem(ref: Any, instances: set[str]) -> str | None:
     return None
 
 
+def _raw_refs(data: dict) -> list[tuple[tuple, Any]]:
+    """``(location, value)`` of every ``instance.variable`` in the raw data's connections,
+    sources and record."""
+    refs: list[tuple[tuple, Any]] = []
+    for i, c in enumerate(data.get("connections") or []):
+        if isinstance(c, dict):
+            refs += [(("connections", i, key), c.get(key)) for key in ("from", "to")]
+    if isinstance(data.get("sources"), dict):
+        refs += [(("sources", k), k) for k in data["sources"]]
+    if isinstance(data.get("record"), list):
+        refs += [(("record", i), r) for i, r in enumerate(data["record"])]
+    return refs
+
+
 def _semantic_problems_raw(data: dict, file: Path | None, lines: dict) -> list[str]:
     """Cross-reference checks on raw data (run when the structure has errors too)."""
     out: list[str] = []
@@ -924,24 +938,142 @@ def _semantic_problems_raw(data: dict, file: Path | None, lines: dict) -> list[s
                 resolve_fmu(fmu, base, build=False)
             except ScenarioError as exc:
                 add(("instances", n, "fmu"), exc.problems[0])
-    for i, c in enumerate(data.get("connections") or []):
-        if isinstance(c, dict):
-            for key in ("from", "to"):
-                p = _ref_problem(c.get(key), names)
-                if p:
-                    add(("connections", i, key), p)
-    if isinstance(data.get("sources"), dict):
-        for k in data["sources"]:
-            p = _ref_problem(k, names)
+    for loc, ref in _raw_refs(data):
+        p = _ref_problem(ref, names)
+        if p:
+            add(loc, p)
+    return out
+
+
+def _check_instances(sc: Scenario, add, names: set[str]) -> None:
+    if not _SAFE.match(sc.name):
+        add(("name",), f"must be a file-name-safe word (letters, digits, _ . = + -), "
+                       f"got {sc.name!r}")
+    for n, spec in sc.instances.items():
+        if not _IDENT.match(n):
+            add(("instances", n), f"instance name must be an identifier (letters, digits, _; "
+                                  f"no dots), got {n!r}")
+        if spec.fmu not in BUILTIN_FMUS:
+            try:
+                resolve_fmu(spec.fmu, sc.base_dir, build=False)
+            except ScenarioError as exc:
+                add(("instances", n, "fmu"), exc.problems[0])
+
+
+def _check_connections(sc: Scenario, add, names: set[str]) -> None:
+    inputs_fed: dict[tuple[str, str], int] = {}
+    for i, c in enumerate(sc.connections):
+        for key, ref in (("from", c.from_), ("to", c.to)):
+            p = _ref_problem(ref, names)
             if p:
-                add(("sources", k), p)
-    rec = data.get("record")
-    if isinstance(rec, list):
-        for i, r in enumerate(rec):
+                add(("connections", i, key), p)
+        dst = split_ref(c.to)
+        if dst in inputs_fed:
+            add(("connections", i, "to"), f"{c.to} is already driven by connections"
+                                          f"[{inputs_fed[dst]}]; an input takes one connection")
+        else:
+            inputs_fed[dst] = i
+
+
+def _check_sources(sc: Scenario, add, names: set[str]) -> None:
+    """Refs of the sources, and the sources built (once: kept for the runs)."""
+    built: dict[tuple[str, str], Source] = {}
+    for k, spec in sc.sources.items():
+        p = _ref_problem(k, names)
+        if p:
+            add(("sources", k), p)
+        if sc._built is not None:
+            continue
+        try:
+            built[split_ref(k)] = spec.build(sc.base_dir)
+        except SourceError as exc:
+            msg = str(exc)
+            fld, _, rest = msg.partition(": ")
+            loc = ("sources", k, fld) if fld in type(spec).model_fields else ("sources", k)
+            add(loc, rest if loc[-1] == fld else msg)
+    if sc._built is None and len(built) == len(sc.sources):
+        sc._built = built
+
+
+def _check_coupling_and_record(sc: Scenario, add, names: set[str]) -> None:
+    if sc.coupling.order is not None:
+        for i, msg in order_problems(sc.coupling.order, list(sc.instances)):
+            add(("coupling", "order") + (() if i is None else (i,)), msg)
+    if sc.record is not None:
+        seen = set()
+        for i, r in enumerate(sc.record):
             p = _ref_problem(r, names)
             if p:
                 add(("record", i), p)
-    return out
+            if r in seen:
+                add(("record", i), f"{r} is recorded twice")
+            seen.add(r)
+
+
+def _check_variants(sc: Scenario, add, names: set[str]) -> None:
+    for vn, over in sc.variants.items():
+        if not _SAFE.match(vn):
+            add(("variants", vn), f"variant name must be file-name safe, got {vn!r}")
+        for k in over:
+            p = _ref_problem(k, names) if _REF.match(k) else \
+                f"expected 'instance.parameter', got {k!r}"
+            if p:
+                add(("variants", vn, k), p)
+
+
+def _check_sweeps(sc: Scenario, add, names: set[str]) -> None:
+    for i, sw in enumerate(sc.sweeps):
+        p = _ref_problem(sw.param, names)
+        if p:
+            add(("sweeps", i, "param"), p)
+        if sw.labels is None:
+            continue
+        if len(sw.labels) != len(sw.values):
+            add(("sweeps", i, "labels"), f"has {len(sw.labels)} labels for "
+                                         f"{len(sw.values)} values")
+        for j, lab in enumerate(sw.labels):
+            if not _SAFE.match(lab):
+                add(("sweeps", i, "labels", j), f"label must be file-name safe, got {lab!r}")
+        if len(set(sw.labels)) != len(sw.labels):
+            add(("sweeps", i, "labels"), "labels must be unique")
+    if sc.n_runs > limits.MAX_RUNS:
+        add(("sweeps",) if sc.sweeps else ("variants",),
+            f"the variants and sweeps make {sc.n_runs} runs; a scenario is limited to "
+            f"MAX_RUNS = {limits.MAX_RUNS}")
+
+
+def _check_run_names(sc: Scenario, add) -> None:
+    runs = [v.name for v in sc.expand_variants()]
+    dup = sorted({n for n in runs if runs.count(n) > 1})
+    if dup:
+        add(("variants",), f"several runs are named {', '.join(dup)}")
+    if "units" in runs or "metrics" in runs:
+        add(("variants",), "'units' and 'metrics' are reserved file names")
+
+
+def _check_metrics(sc: Scenario, add, names: set[str], skip_change: str | None) -> None:
+    t0, t1 = sc.time.start, sc.time.stop
+    for i, m in enumerate(sc.metrics):
+        for key, ref in {**m.signals(), **m.parameter_refs()}.items():
+            p = _ref_problem(ref, names)
+            if p:
+                add(("metrics", i, key), p)
+        for key, val in m.instance_refs().items():
+            if val not in names:
+                add(("metrics", i, key), f"unknown instance {val!r}")
+        if m.after is not None and m.until is not None and not m.until > m.after:
+            add(("metrics", i, "until"), f"must be after 'after' ({m.after:g})")
+        if m.after is None or t0 <= m.after < t1 or i in sc._skipped:
+            continue
+        if skip_change is not None and m.after >= t1:
+            sc._skipped[i] = (f"{skip_change} ends the run before its window starts "
+                              f"(after = {m.after:g} s)")
+        else:
+            add(("metrics", i, "after"), f"must lie in [start, stop) = [{t0:g}, {t1:g})")
+    mnames = sc.metric_names()
+    for i, m in enumerate(sc.metrics):
+        if m.name is not None and mnames.count(m.name) > 1:
+            add(("metrics", i, "name"), f"metric name {m.name!r} is used twice")
 
 
 def _semantic_problems(sc: Scenario, skip_change: str | None = None) -> list[str]:
@@ -957,112 +1089,12 @@ def _semantic_problems(sc: Scenario, skip_change: str | None = None) -> list[str
         out.append(f"{sc.where(loc)}: {_fmt_loc(loc)}: {msg}")
 
     names = set(sc.instances)
-    if not _SAFE.match(sc.name):
-        add(("name",), f"must be a file-name-safe word (letters, digits, _ . = + -), "
-                       f"got {sc.name!r}")
-    for n, spec in sc.instances.items():
-        if not _IDENT.match(n):
-            add(("instances", n), f"instance name must be an identifier (letters, digits, _; "
-                                  f"no dots), got {n!r}")
-        if spec.fmu not in BUILTIN_FMUS:
-            try:
-                resolve_fmu(spec.fmu, sc.base_dir, build=False)
-            except ScenarioError as exc:
-                add(("instances", n, "fmu"), exc.problems[0])
-    inputs_fed: dict[tuple[str, str], int] = {}
-    for i, c in enumerate(sc.connections):
-        for key, ref in (("from", c.from_), ("to", c.to)):
-            p = _ref_problem(ref, names)
-            if p:
-                add(("connections", i, key), p)
-        dst = split_ref(c.to)
-        if dst in inputs_fed:
-            add(("connections", i, "to"), f"{c.to} is already driven by connections"
-                                          f"[{inputs_fed[dst]}]; an input takes one connection")
-        else:
-            inputs_fed[dst] = i
-    base = sc.base_dir
-    built: dict[tuple[str, str], Source] = {}
-    for k, spec in sc.sources.items():
-        p = _ref_problem(k, names)
-        if p:
-            add(("sources", k), p)
-        if sc._built is not None:
-            continue
-        try:
-            built[split_ref(k)] = spec.build(base)
-        except SourceError as exc:
-            msg = str(exc)
-            fld, _, rest = msg.partition(": ")
-            loc = ("sources", k, fld) if fld in type(spec).model_fields else ("sources", k)
-            add(loc, rest if loc[-1] == fld else msg)
-    if sc._built is None and len(built) == len(sc.sources):
-        sc._built = built
-    if sc.coupling.order is not None:
-        for i, msg in order_problems(sc.coupling.order, list(sc.instances)):
-            add(("coupling", "order") + (() if i is None else (i,)), msg)
-    if sc.record is not None:
-        seen = set()
-        for i, r in enumerate(sc.record):
-            p = _ref_problem(r, names)
-            if p:
-                add(("record", i), p)
-            if r in seen:
-                add(("record", i), f"{r} is recorded twice")
-            seen.add(r)
-    for vn, over in sc.variants.items():
-        if not _SAFE.match(vn):
-            add(("variants", vn), f"variant name must be file-name safe, got {vn!r}")
-        for k in over:
-            p = _ref_problem(k, names) if _REF.match(k) else \
-                f"expected 'instance.parameter', got {k!r}"
-            if p:
-                add(("variants", vn, k), p)
-    for i, sw in enumerate(sc.sweeps):
-        p = _ref_problem(sw.param, names)
-        if p:
-            add(("sweeps", i, "param"), p)
-        if sw.labels is not None:
-            if len(sw.labels) != len(sw.values):
-                add(("sweeps", i, "labels"), f"has {len(sw.labels)} labels for "
-                                             f"{len(sw.values)} values")
-            for j, lab in enumerate(sw.labels):
-                if not _SAFE.match(lab):
-                    add(("sweeps", i, "labels", j), f"label must be file-name safe, got {lab!r}")
-            if len(set(sw.labels)) != len(sw.labels):
-                add(("sweeps", i, "labels"), "labels must be unique")
-    if sc.n_runs > limits.MAX_RUNS:
-        add(("sweeps",) if sc.sweeps else ("variants",),
-            f"the variants and sweeps make {sc.n_runs} runs; a scenario is limited to "
-            f"MAX_RUNS = {limits.MAX_RUNS}")
+    for check in (_check_instances, _check_connections, _check_sources,
+                  _check_coupling_and_record, _check_variants, _check_sweeps):
+        check(sc, add, names)
     if not out:
-        runs = [v.name for v in sc.expand_variants()]
-        dup = sorted({n for n in runs if runs.count(n) > 1})
-        if dup:
-            add(("variants",), f"several runs are named {', '.join(dup)}")
-        if "units" in runs or "metrics" in runs:
-            add(("variants",), "'units' and 'metrics' are reserved file names")
-    t0, t1 = sc.time.start, sc.time.stop
-    for i, m in enumerate(sc.metrics):
-        for key, ref in {**m.signals(), **m.parameter_refs()}.items():
-            p = _ref_problem(ref, names)
-            if p:
-                add(("metrics", i, key), p)
-        for key, val in m.instance_refs().items():
-            if val not in names:
-                add(("metrics", i, key), f"unknown instance {val!r}")
-        if m.after is not None and m.until is not None and not m.until > m.after:
-            add(("metrics", i, "until"), f"must be after 'after' ({m.after:g})")
-        if m.after is not None and not t0 <= m.after < t1 and i not in sc._skipped:
-            if skip_change is not None and m.after >= t1:
-                sc._skipped[i] = (f"{skip_change} ends the run before its window starts "
-                                  f"(after = {m.after:g} s)")
-            else:
-                add(("metrics", i, "after"), f"must lie in [start, stop) = [{t0:g}, {t1:g})")
-    mnames = sc.metric_names()
-    for i, m in enumerate(sc.metrics):
-        if m.name is not None and mnames.count(m.name) > 1:
-            add(("metrics", i, "name"), f"metric name {m.name!r} is used twice")
+        _check_run_names(sc, add)
+    _check_metrics(sc, add, names, skip_change)
     return out
 
 
@@ -1516,6 +1548,87 @@ def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = 
         raise ScenarioError(out)
 
 
+def _read_models(sc: Scenario, build: bool, add) -> dict[str, ModelInfo]:
+    """Each instance's model description (the FMU resolved, built if need be)."""
+    infos: dict[str, ModelInfo] = {}
+    for n, spec in sc.instances.items():
+        try:
+            infos[n] = model_info(resolve_fmu(spec.fmu, sc.base_dir, build=build,
+                                              native=spec.native))
+        except ScenarioError as exc:
+            add(("instances", n, "fmu"), exc.problems[0])
+        except (SeaFmuError, OSError) as exc:
+            add(("instances", n, "fmu"), f"cannot provide the FMU: {exc}")
+    return infos
+
+
+def _var_of(infos: dict[str, ModelInfo], add, loc: tuple, ref: str, causalities=None,
+            real: bool = False):
+    """The ScalarVariable ``ref`` names, or ``None`` after adding why it cannot be used."""
+    inst, var = split_ref(ref)
+    info = infos.get(inst)
+    if info is None:
+        return None
+    problem = variable_problem(info, (inst, var), causalities, real)
+    if problem is not None:
+        add(loc, problem)
+        return None
+    return info.variables[var]
+
+
+def _check_parameters(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
+    for n, spec in sc.instances.items():
+        if n in infos:
+            for var, value in spec.parameters.items():
+                p = settable_problem(infos[n], n, var, value)
+                if p:
+                    add(("instances", n, "parameters", var), p)
+
+
+def _check_signals(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
+    """Connections and sources (Real outputs to Real inputs) and the recorded variables."""
+    for i, c in enumerate(sc.connections):
+        _var_of(infos, add, ("connections", i, "from"), c.from_, ("output",), real=True)
+        _var_of(infos, add, ("connections", i, "to"), c.to, ("input",), real=True)
+    for k in sc.sources:
+        _var_of(infos, add, ("sources", k), k, ("input",), real=True)
+    for i, r in enumerate(sc.record or []):
+        inst, var = split_ref(r)
+        if inst in infos:
+            problem = recordable_problem(infos[inst], (inst, var))
+            if problem is not None:
+                add(("record", i), problem)
+
+
+def _check_overrides(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
+    """Variant overrides and sweep values against the FMUs' variables."""
+    for vn, over in sc.variants.items():
+        for k, value in over.items():
+            inst, var = split_ref(k)
+            if inst in infos:
+                p = settable_problem(infos[inst], inst, var, value)
+                if p:
+                    add(("variants", vn, k), p)
+    for i, sw in enumerate(sc.sweeps):
+        inst, var = split_ref(sw.param)
+        if inst in infos:
+            for j, value in enumerate(sw.values):
+                p = settable_problem(infos[inst], inst, var, value)
+                if p:
+                    add(("sweeps", i, "values", j), p)
+                    break
+
+
+def _check_metric_signals(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
+    for i, m in enumerate(sc.metrics):
+        for key, ref in m.signals().items():
+            v = _var_of(infos, add, ("metrics", i, key), ref)
+            if v is not None and v.type != "Real":
+                add(("metrics", i, key), f"{ref} is {v.type}; metrics need Real signals")
+        for key, ref in m.parameter_refs().items():
+            _var_of(infos, add, ("metrics", i, key), ref, ("parameter",))
+
+
 def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, ModelInfo]:
     """Check every variable a scenario names against its FMU's model description.
 
@@ -1547,66 +1660,11 @@ def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, M
     def add(loc, msg):
         out.append(f"{sc.where(loc)}: {_fmt_loc(loc)}: {msg}")
 
-    infos: dict[str, ModelInfo] = {}
-    for n, spec in sc.instances.items():
-        try:
-            infos[n] = model_info(resolve_fmu(spec.fmu, sc.base_dir, build=build,
-                                              native=spec.native))
-        except ScenarioError as exc:
-            add(("instances", n, "fmu"), exc.problems[0])
-        except (SeaFmuError, OSError) as exc:
-            add(("instances", n, "fmu"), f"cannot provide the FMU: {exc}")
-
-    def var_of(loc, ref, causalities=None, real=False):
-        inst, var = split_ref(ref)
-        info = infos.get(inst)
-        if info is None:
-            return None
-        problem = variable_problem(info, (inst, var), causalities, real)
-        if problem is not None:
-            add(loc, problem)
-            return None
-        return info.variables[var]
-
-    for n, spec in sc.instances.items():
-        if n in infos:
-            for var, value in spec.parameters.items():
-                p = settable_problem(infos[n], n, var, value)
-                if p:
-                    add(("instances", n, "parameters", var), p)
-    for i, c in enumerate(sc.connections):
-        var_of(("connections", i, "from"), c.from_, ("output",), real=True)
-        var_of(("connections", i, "to"), c.to, ("input",), real=True)
-    for k in sc.sources:
-        var_of(("sources", k), k, ("input",), real=True)
-    for i, r in enumerate(sc.record or []):
-        inst, var = split_ref(r)
-        if inst in infos:
-            problem = recordable_problem(infos[inst], (inst, var))
-            if problem is not None:
-                add(("record", i), problem)
-    for vn, over in sc.variants.items():
-        for k, value in over.items():
-            inst, var = split_ref(k)
-            if inst in infos:
-                p = settable_problem(infos[inst], inst, var, value)
-                if p:
-                    add(("variants", vn, k), p)
-    for i, sw in enumerate(sc.sweeps):
-        inst, var = split_ref(sw.param)
-        if inst in infos:
-            for j, value in enumerate(sw.values):
-                p = settable_problem(infos[inst], inst, var, value)
-                if p:
-                    add(("sweeps", i, "values", j), p)
-                    break
-    for i, m in enumerate(sc.metrics):
-        for key, ref in m.signals().items():
-            v = var_of(("metrics", i, key), ref)
-            if v is not None and v.type != "Real":
-                add(("metrics", i, key), f"{ref} is {v.type}; metrics need Real signals")
-        for key, ref in m.parameter_refs().items():
-            var_of(("metrics", i, key), ref, ("parameter",))
+    infos = _read_models(sc, build, add)
+    _check_parameters(sc, infos, add)
+    _check_signals(sc, infos, add)
+    _check_overrides(sc, infos, add)
+    _check_metric_signals(sc, infos, add)
     if not out:
         out += builtin_problems(sc, infos)
     if out:
