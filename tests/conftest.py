@@ -43,3 +43,27 @@ def nan_fmu(tmp_path_factory):
     finally:
         sys.path[:] = saved
         sys.modules.pop("seatest_nan_master", None)
+
+
+@pytest.fixture(scope="session")
+def cli():
+    """typer's CliRunner for ``sea_fmu.cli.app``."""
+    from typer.testing import CliRunner
+
+    return CliRunner()
+
+
+@pytest.fixture(scope="session")
+def python_fmus():
+    """The built-in pythonfmu FMUs (built into the per-version cache if need be)."""
+    from sea_fmu.fmu.build import fmu_path
+
+    return {n: fmu_path(n) for n in ("SeaPlant", "SeaController", "HumanArm")}
+
+
+@pytest.fixture(scope="session")
+def native_fmus():
+    """The native C FMUs (built into the per-version cache if need be)."""
+    from sea_fmu.fmu.native import build_native_fmus
+
+    return build_native_fmus()

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-from typer.testing import CliRunner
 
 from sea_fmu.cli.app import app
 
@@ -97,11 +96,6 @@ def adversary_fmu(tmp_path_factory):
     finally:
         sys.path[:] = saved
         sys.modules.pop("seatest_adversary", None)
-
-
-@pytest.fixture(scope="module")
-def cli():
-    return CliRunner()
 
 
 #: The load-fixed 2-DOF loop of paper Fig. 9, shortened.

@@ -27,15 +27,10 @@ from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError
 from sea_fmu.cosim.runner import build_master
 from sea_fmu.cosim.scenario import load_scenario, validate_against_fmus
 from sea_fmu.fmu.build import default_cache_dir
-from sea_fmu.fmu.native import build_native_fmus, native_source_dir
+from sea_fmu.fmu.native import native_source_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
-
-
-@pytest.fixture(scope="module")
-def fmus() -> dict[str, Path]:
-    return build_native_fmus()
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -43,7 +38,7 @@ def fmus() -> dict[str, Path]:
 
 def scenario_master(name: str, variant: str, coupling: str | None = None):
     """A factory of fresh Masters for one variant of a scenario file, on native FMUs."""
-    def make(fmus):
+    def make(native_fmus):
         sc = load_scenario(ROOT / "scenarios" / f"{name}.yaml").with_native()
         if coupling is not None:
             copy = sc.model_copy(deep=True)
@@ -67,9 +62,9 @@ def loop(ctrl=None, plant=None, connections=None, sources=None, record=(), stop=
     srcs = sources if sources is not None else {("ctrl", "tau_ref"): Sine(0.01, 2.0)}
     rec = None if record is None else (list(record) or [("plant", "tau_L"), ("ctrl", "omega_d")])
 
-    def make(fmus):
-        return Master([InstanceConfig("ctrl", fmus["SeaController"], ctrl or {"mode": 0}),
-                       InstanceConfig("plant", fmus["SeaPlant"], plant or {"load_mode": 0})],
+    def make(native_fmus):
+        return Master([InstanceConfig("ctrl", native_fmus["SeaController"], ctrl or {"mode": 0}),
+                       InstanceConfig("plant", native_fmus["SeaPlant"], plant or {"load_mode": 0})],
                       conns, srcs, rec, 0.0, stop, step, output_interval, coupling)
     return make
 
@@ -83,17 +78,17 @@ def outcome(run):
                 getattr(exc, "variable", None), getattr(exc, "time", None))
 
 
-def both(make, fmus):
+def both(make, native_fmus):
     """Run the Python master and the compiled loop on fresh Masters; return both outcomes
     and both logs (a plan refused when the Master is made is the same refusal for both)."""
     made = []
 
     def run_python():
-        made.append(make(fmus))
+        made.append(make(native_fmus))
         return made[-1].run()
 
     def run_compiled():
-        made.append(make(fmus))
+        made.append(make(native_fmus))
         return compiled.run_as_master(made[-1])
 
     a = outcome(run_python)
@@ -140,10 +135,10 @@ TRAJECTORIES = {
 
 
 @pytest.mark.parametrize("make", TRAJECTORIES.values(), ids=TRAJECTORIES.keys())
-def test_the_compiled_loop_gives_the_masters_record_bit_for_bit(fmus, make):
+def test_the_compiled_loop_gives_the_masters_record_bit_for_bit(native_fmus, make):
     """Same columns, same times, every value bit-identical (stronger than the 1e-12 of
     range issue 13 asks for), and the same FMU log."""
-    (ok_a, a), (ok_b, b), log_a, log_b = both(make, fmus)
+    (ok_a, a), (ok_b, b), log_a, log_b = both(make, native_fmus)
     assert (ok_a, ok_b) == ("ok", "ok"), (a, b)
     assert a.dtype == b.dtype
     assert len(a) == len(b)
@@ -152,10 +147,10 @@ def test_the_compiled_loop_gives_the_masters_record_bit_for_bit(fmus, make):
     assert log_b == log_a
 
 
-def test_run_compiled_returns_time_and_record_rows(fmus):
+def test_run_compiled_returns_time_and_record_rows(native_fmus):
     """``run_compiled``: ``time`` is ``t0 + r k h`` and ``record`` holds the columns in
     record order, as the plan's ``to_structured`` turns them into the master's array."""
-    master = loop(output_interval=2e-3, stop=0.05)(fmus)
+    master = loop(output_interval=2e-3, stop=0.05)(native_fmus)
     plan = compiled.compiled_plan(master)
     time, record = compiled.run_compiled(plan)
     rows = 0.05 / 2e-3 + 1
@@ -205,22 +200,22 @@ FAILURES = {
 
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 @pytest.mark.parametrize("make", FAILURES.values(), ids=FAILURES.keys())
-def test_a_failing_run_fails_with_the_masters_error(fmus, make):
+def test_a_failing_run_fails_with_the_masters_error(native_fmus, make):
     """The same exception class, text, instance, variable and time, and the same log."""
-    a, b, log_a, log_b = both(make, fmus)
+    a, b, log_a, log_b = both(make, native_fmus)
     assert a[0] != "ok", "the case must fail"
     assert b == a
     assert log_b == log_a
 
 
-def test_a_mid_run_failure_names_instance_variable_and_time(fmus):
+def test_a_mid_run_failure_names_instance_variable_and_time(native_fmus):
     """The mid-run case spelled out, so the comparison above cannot pass on two empty
     messages: the plant, one of its variables and the time of the load step, in the
     text and in the attributes."""
-    _, (cls, text, inst, var, t), _, _ = both(FAILURES["huge-load-step-mid-run"], fmus)
+    _, (cls, text, inst, var, t), _, _ = both(FAILURES["huge-load-step-mid-run"], native_fmus)
     assert cls is SimulationError
     assert inst == "plant"
-    assert var in {v.name for v in fmi.model_info(fmus["SeaPlant"]).description.modelVariables}
+    assert var in fmi.model_info(native_fmus["SeaPlant"]).variables
     assert 0.01 - 1e-12 <= t <= 0.011 + 1e-12
     assert text.startswith(f"instance 'plant', variable '{var}', t = {t:.9g} s: ")
 
@@ -228,10 +223,10 @@ def test_a_mid_run_failure_names_instance_variable_and_time(fmus):
 # ----------------------------------------------------------------------------- refusals
 
 
-def test_a_non_native_fmu_is_refused_with_a_reason(fmus, nan_fmu):
+def test_a_non_native_fmu_is_refused_with_a_reason(native_fmus, nan_fmu):
     """A pythonfmu FMU: CompiledLoopUnsupported (a SeaFmuError and NotImplementedError)
     naming the instance, before anything is instantiated."""
-    master = Master([InstanceConfig("plant", fmus["SeaPlant"], {"load_mode": 0}),
+    master = Master([InstanceConfig("plant", native_fmus["SeaPlant"], {"load_mode": 0}),
                      InstanceConfig("nan", Path(nan_fmu))],
                     [Connection(("plant", "tau_L"), ("nan", "u"))], stop=0.01, step=H)
     with pytest.raises(compiled.CompiledLoopUnsupported) as info:
@@ -253,8 +248,8 @@ def test_an_unreadable_fmu_is_refused_by_the_plan(tmp_path):
 # ----------------------------------------------------------------------------- progress, signals
 
 
-def test_progress_reports_every_step_once(fmus):
-    master = loop(stop=0.1)(fmus)
+def test_progress_reports_every_step_once(native_fmus):
+    master = loop(stop=0.1)(native_fmus)
     calls = []
     compiled.run_compiled(compiled.compiled_plan(master), progress=calls.append,
                           progress_every=7)
@@ -262,10 +257,10 @@ def test_progress_reports_every_step_once(fmus):
     assert calls[:-1] == [7] * (len(calls) - 1)
 
 
-def test_ctrl_c_stops_the_run_between_chunks_and_frees_the_instances(fmus):
+def test_ctrl_c_stops_the_run_between_chunks_and_frees_the_instances(native_fmus):
     """SIGINT arrives during the first chunk: Interrupted after it, the instances freed
     (the same plan then runs to the end)."""
-    plan = compiled.compiled_plan(loop(stop=0.1)(fmus))
+    plan = compiled.compiled_plan(loop(stop=0.1)(native_fmus))
 
     def interrupt(n):
         os.kill(os.getpid(), signal.SIGINT)

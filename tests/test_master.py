@@ -20,18 +20,12 @@ from sea_fmu.cosim import fmi
 from sea_fmu.cosim.interrupt import Interrupted
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError, derive_order
-from sea_fmu.fmu.build import fmu_path
 
 H = 1e-3  # communication step = controller sample time Ts [s]
 STEP = 0.01  # [N.m], small enough that omega_d stays below the 50 rad/s saturation
 
 
-@pytest.fixture(scope="module")
-def fmus():
-    return {n: fmu_path(n) for n in ("SeaPlant", "SeaController", "HumanArm")}
-
-
-def loop(fmus, source, stop, coupling="gauss-seidel", record=None, plant=None, ctrl=None,
+def loop(python_fmus, source, stop, coupling="gauss-seidel", record=None, plant=None, ctrl=None,
          connections=None, **kwargs) -> Master:
     """The load-fixed torque loop of paper Fig. 9 (controller declared first)."""
     conns = connections if connections is not None else [
@@ -39,8 +33,8 @@ def loop(fmus, source, stop, coupling="gauss-seidel", record=None, plant=None, c
         Connection(("plant", "tau_L_meas"), ("controller", "tau_meas")),
         Connection(("plant", "phi_L"), ("controller", "phi_L_meas")),
     ]
-    return Master([InstanceConfig("controller", fmus["SeaController"], ctrl or {"mode": 0}),
-                   InstanceConfig("plant", fmus["SeaPlant"], plant or {"load_mode": 0})],
+    return Master([InstanceConfig("controller", python_fmus["SeaController"], ctrl or {"mode": 0}),
+                   InstanceConfig("plant", python_fmus["SeaPlant"], plant or {"load_mode": 0})],
                   conns, sources={("controller", "tau_ref"): source},
                   record=record if record is not None else [("plant", "tau_L"),
                                                            ("controller", "omega_d")],
@@ -58,8 +52,8 @@ def g1_step(t, t_step, height):
 # ----------------------------------------------------------------------------- (a)
 
 
-def test_step_response_matches_G1_within_half_a_percent(fmus):
-    data = loop(fmus, Step(STEP, start=0.01), 0.4).run()
+def test_step_response_matches_G1_within_half_a_percent(python_fmus):
+    data = loop(python_fmus, Step(STEP, start=0.01), 0.4).run()
     t = data["time"]
     err = np.max(np.abs(data["plant.tau_L"] - g1_step(t, 0.01, STEP))) / STEP
     assert err < 0.005, err            # measured 1.7e-4 (Tustin C1/C2 + ZOH at 1 ms)
@@ -67,9 +61,9 @@ def test_step_response_matches_G1_within_half_a_percent(fmus):
     assert data["plant.tau_L"][-1] == pytest.approx(STEP, rel=2e-3)
 
 
-def test_sine_response_matches_G1_within_two_percent_rms(fmus):
+def test_sine_response_matches_G1_within_two_percent_rms(python_fmus):
     f = 2.0
-    data = loop(fmus, Sine(STEP, f), 1.5).run()
+    data = loop(python_fmus, Sine(STEP, f), 1.5).run()
     t = data["time"]
     Hj = design_two_dof().G1(2j * np.pi * f)
     theory = STEP * abs(Hj) * np.sin(2 * np.pi * f * t + np.angle(Hj))
@@ -85,7 +79,7 @@ def test_sine_response_matches_G1_within_two_percent_rms(fmus):
 
 @pytest.mark.parametrize("source, stop", [(Step(STEP, start=0.01), 0.3), (Sine(STEP, 2.0), 1.0)],
                          ids=["step", "sine"])
-def test_jacobi_and_gauss_seidel_agree_within_one_step_of_delay(fmus, source, stop):
+def test_jacobi_and_gauss_seidel_agree_within_one_step_of_delay(python_fmus, source, stop):
     """Jacobi differs from Gauss-Seidel by one communication step of delay.
 
     Under Gauss-Seidel (controller first) the plant integrates over [t_n, t_n+1]
@@ -96,8 +90,8 @@ def test_jacobi_and_gauss_seidel_agree_within_one_step_of_delay(fmus, source, st
     reaction), and the one-step-shifted responses agree to 0.2 % of the
     amplitude (measured 0.005 %: the feedforward C1 dominates the response).
     """
-    gs = loop(fmus, source, stop, "gauss-seidel").run()["plant.tau_L"]
-    ja = loop(fmus, source, stop, "jacobi").run()["plant.tau_L"]
+    gs = loop(python_fmus, source, stop, "gauss-seidel").run()["plant.tau_L"]
+    ja = loop(python_fmus, source, stop, "jacobi").run()["plant.tau_L"]
     one_step = np.max(np.abs(np.diff(gs)))
     assert np.max(np.abs(ja - gs)) <= 1.05 * one_step
     assert np.max(np.abs(ja[1:] - gs[:-1])) <= 2e-3 * STEP
@@ -107,8 +101,8 @@ def test_jacobi_and_gauss_seidel_agree_within_one_step_of_delay(fmus, source, st
 # ----------------------------------------------------------------------------- semantics
 
 
-def test_recording_rows_times_and_inputs(fmus):
-    m = loop(fmus, Sine(STEP, 2.0), 0.1, record=[
+def test_recording_rows_times_and_inputs(python_fmus):
+    m = loop(python_fmus, Sine(STEP, 2.0), 0.1, record=[
         ("controller", "tau_ref"), ("plant", "omega_d"), ("controller", "omega_d"),
         ("plant", "tau_L"), ("plant", "slack"), ("controller", "Ts")])
     data = m.run()
@@ -125,26 +119,26 @@ def test_recording_rows_times_and_inputs(fmus):
     assert np.all(data["plant.slack"] == 0) and np.all(data["controller.Ts"] == H)
 
 
-def test_jacobi_feeds_the_previous_outputs(fmus):
-    data = loop(fmus, Sine(STEP, 2.0), 0.05, "jacobi",
+def test_jacobi_feeds_the_previous_outputs(python_fmus):
+    data = loop(python_fmus, Sine(STEP, 2.0), 0.05, "jacobi",
                 record=[("plant", "omega_d"), ("controller", "omega_d")]).run()
     np.testing.assert_array_equal(data["plant.omega_d"], data["controller.omega_d"])
 
 
-def test_output_interval_records_every_kth_step(fmus):
-    full = loop(fmus, Sine(STEP, 2.0), 0.1).run()
-    sparse = loop(fmus, Sine(STEP, 2.0), 0.1, output_interval=0.005).run()
+def test_output_interval_records_every_kth_step(python_fmus):
+    full = loop(python_fmus, Sine(STEP, 2.0), 0.1).run()
+    sparse = loop(python_fmus, Sine(STEP, 2.0), 0.1, output_interval=0.005).run()
     assert sparse.size == 21
     np.testing.assert_array_equal(sparse["time"], full["time"][::5])
     np.testing.assert_array_equal(sparse["plant.tau_L"], full["plant.tau_L"][::5])
 
 
-def test_connection_factor_offset_and_summed_source(fmus):
+def test_connection_factor_offset_and_summed_source(python_fmus):
     conns = [Connection(("controller", "omega_d"), ("plant", "omega_d")),
              Connection(("plant", "tau_L_meas"), ("controller", "tau_meas"), 2.0, 0.001),
              Connection(("plant", "phi_L"), ("controller", "phi_L_meas"))]
-    m = Master([InstanceConfig("controller", fmus["SeaController"]),
-                InstanceConfig("plant", fmus["SeaPlant"])], conns,
+    m = Master([InstanceConfig("controller", python_fmus["SeaController"]),
+                InstanceConfig("plant", python_fmus["SeaPlant"])], conns,
                sources={("controller", "tau_ref"): Step(STEP, start=0.005),
                         ("controller", "phi_L_meas"): Constant(0.25)},
                record=[("plant", "tau_L_meas"), ("controller", "tau_meas"), ("plant", "phi_L"),
@@ -154,9 +148,10 @@ def test_connection_factor_offset_and_summed_source(fmus):
     np.testing.assert_array_equal(d["controller.phi_L_meas"], d["plant.phi_L"] + 0.25)
 
 
-def test_two_instances_of_one_fmu_are_independent(fmus):
-    inst = [InstanceConfig("c1", fmus["SeaController"]), InstanceConfig("p1", fmus["SeaPlant"]),
-            InstanceConfig("c2", fmus["SeaController"]), InstanceConfig("p2", fmus["SeaPlant"])]
+def test_two_instances_of_one_fmu_are_independent(python_fmus):
+    ctrl, plant = python_fmus["SeaController"], python_fmus["SeaPlant"]
+    inst = [InstanceConfig("c1", ctrl), InstanceConfig("p1", plant),
+            InstanceConfig("c2", ctrl), InstanceConfig("p2", plant)]
     conns = []
     for k in ("1", "2"):
         conns += [Connection(("c" + k, "omega_d"), ("p" + k, "omega_d")),
@@ -167,8 +162,8 @@ def test_two_instances_of_one_fmu_are_independent(fmus):
     d = m.run()
     np.testing.assert_array_equal(d["p1.tau_L"], d["p2.tau_L"])
     assert d["p1.tau_L"][-1] > 0.5 * STEP
-    assert fmi.extract(fmus["SeaPlant"]) == fmi.extract(fmus["SeaPlant"])  # extracted once
-    assert fmi.model_info(fmus["SeaPlant"]) is fmi.model_info(fmus["SeaPlant"])  # read once
+    assert fmi.extract(plant) == fmi.extract(plant)  # extracted once
+    assert fmi.model_info(plant) is fmi.model_info(plant)  # read once
 
 
 def test_derive_order_breaks_cycles_by_declaration_order():
@@ -184,21 +179,21 @@ def test_derive_order_breaks_cycles_by_declaration_order():
     assert derive_order(["dst", "mid", "src"], chain) == ["src", "mid", "dst"]
 
 
-def test_the_sampled_controller_steps_first_whatever_the_declaration_order(fmus):
+def test_the_sampled_controller_steps_first_whatever_the_declaration_order(python_fmus):
     """SeaController's omega_d is a discrete output: loops are broken there."""
-    m = Master([InstanceConfig("plant", fmus["SeaPlant"]),
-                InstanceConfig("controller", fmus["SeaController"])],
+    m = Master([InstanceConfig("plant", python_fmus["SeaPlant"]),
+                InstanceConfig("controller", python_fmus["SeaController"])],
                [Connection(("controller", "omega_d"), ("plant", "omega_d")),
                 Connection(("plant", "tau_L_meas"), ("controller", "tau_meas"))],
                sources={("controller", "tau_ref"): Step(STEP, start=0.01)},
                record=[("plant", "tau_L")], stop=0.1, step=H)
     assert m.order == ["controller", "plant"]
-    ref = loop(fmus, Step(STEP, start=0.01), 0.1).run()
+    ref = loop(python_fmus, Step(STEP, start=0.01), 0.1).run()
     assert np.array_equal(m.run()["plant.tau_L"], ref["plant.tau_L"])
 
 
-def test_explicit_order_is_used(fmus):
-    m = loop(fmus, Constant(0.0), 0.01, order=["plant", "controller"])
+def test_explicit_order_is_used(python_fmus):
+    m = loop(python_fmus, Constant(0.0), 0.01, order=["plant", "controller"])
     assert m.order == ["plant", "controller"]
     m.run()
 
@@ -214,24 +209,25 @@ def test_explicit_order_is_used(fmus):
     ({"coupling": "newton"}, "coupling"),
     ({"order": ["plant"]}, "every instance"),
 ])
-def test_bad_master_settings(fmus, kwargs, match):
+def test_bad_master_settings(python_fmus, kwargs, match):
     """Refused in the constructor, before any FMU is loaded (the grid: limits.time_grid)."""
     args = {"stop": 0.01, **kwargs}
     stop = args.pop("stop")
     if "step" in args:
         step = args.pop("step")
         with pytest.raises(SimulationError, match=match):
-            Master([InstanceConfig("plant", fmus["SeaPlant"])], stop=stop, step=step, **args)
+            Master([InstanceConfig("plant", python_fmus["SeaPlant"])], stop=stop, step=step, **args)
         return
     with pytest.raises(SimulationError, match=match):
-        loop(fmus, Constant(0.0), stop, **args)
+        loop(python_fmus, Constant(0.0), stop, **args)
 
 
-def test_duplicate_instance_names_and_unknown_instances(fmus):
+def test_duplicate_instance_names_and_unknown_instances(python_fmus):
     with pytest.raises(SimulationError, match="unique"):
-        Master([InstanceConfig("a", fmus["SeaPlant"]), InstanceConfig("a", fmus["SeaPlant"])])
+        plant = python_fmus["SeaPlant"]
+        Master([InstanceConfig("a", plant), InstanceConfig("a", plant)])
     with pytest.raises(SimulationError, match="unknown instance 'b'"):
-        Master([InstanceConfig("a", fmus["SeaPlant"])], record=[("b", "x")])
+        Master([InstanceConfig("a", python_fmus["SeaPlant"])], record=[("b", "x")])
 
 
 # ----------------------------------------------------------------------------- errors
@@ -241,8 +237,8 @@ def _all_freed(m: Master) -> bool:
     return all(i.fmu is None and not i.instantiated for i in m.instances)
 
 
-def test_bad_parameter_fails_at_initialisation_naming_instance_and_variable(fmus):
-    m = loop(fmus, Constant(0.0), 0.05, plant={"load_mode": 0, "K_s": -1.0})
+def test_bad_parameter_fails_at_initialisation_naming_instance_and_variable(python_fmus):
+    m = loop(python_fmus, Constant(0.0), 0.05, plant={"load_mode": 0, "K_s": -1.0})
     with pytest.raises(SimulationError) as exc:
         m.run()
     e = exc.value
@@ -251,8 +247,8 @@ def test_bad_parameter_fails_at_initialisation_naming_instance_and_variable(fmus
     assert _all_freed(m)
 
 
-def test_wrong_step_for_the_controller_is_an_error_naming_it(fmus):
-    m = loop(fmus, Constant(0.0), 0.05, ctrl={"mode": 0, "Ts": 2e-3})
+def test_wrong_step_for_the_controller_is_an_error_naming_it(python_fmus):
+    m = loop(python_fmus, Constant(0.0), 0.05, ctrl={"mode": 0, "Ts": 2e-3})
     with pytest.raises(SimulationError) as exc:
         m.run()
     assert exc.value.instance == "controller"
@@ -261,10 +257,10 @@ def test_wrong_step_for_the_controller_is_an_error_naming_it(fmus):
     assert _all_freed(m)
 
 
-def test_nan_output_is_an_error_naming_instance_variable_and_time(fmus, nan_fmu):
-    m = Master([InstanceConfig("controller", fmus["SeaController"]),
+def test_nan_output_is_an_error_naming_instance_variable_and_time(python_fmus, nan_fmu):
+    m = Master([InstanceConfig("controller", python_fmus["SeaController"]),
                 InstanceConfig("bad", nan_fmu, {"t_nan": 0.02}),
-                InstanceConfig("plant", fmus["SeaPlant"])],
+                InstanceConfig("plant", python_fmus["SeaPlant"])],
                [Connection(("controller", "omega_d"), ("bad", "u")),
                 Connection(("bad", "y"), ("plant", "omega_d")),
                 Connection(("plant", "tau_L_meas"), ("controller", "tau_meas"))],
@@ -278,7 +274,7 @@ def test_nan_output_is_an_error_naming_instance_variable_and_time(fmus, nan_fmu)
     assert _all_freed(m)
 
 
-def test_recorded_nan_is_caught_at_the_recording_step(fmus, nan_fmu):
+def test_recorded_nan_is_caught_at_the_recording_step(python_fmus, nan_fmu):
     m = Master([InstanceConfig("bad", nan_fmu, {"t_nan": 0.03})], record=[("bad", "y")],
                stop=0.1, step=H, output_interval=0.01)
     with pytest.raises(SimulationError) as exc:
@@ -287,8 +283,8 @@ def test_recorded_nan_is_caught_at_the_recording_step(fmus, nan_fmu):
     assert exc.value.time == pytest.approx(0.03)
 
 
-def test_keyboard_interrupt_frees_every_instance(fmus):
-    m = loop(fmus, Constant(0.0), 0.5)
+def test_keyboard_interrupt_frees_every_instance(python_fmus):
+    m = loop(python_fmus, Constant(0.0), 0.5)
 
     def progress(_):
         raise KeyboardInterrupt
@@ -302,10 +298,10 @@ def test_keyboard_interrupt_frees_every_instance(fmus):
     (signal.SIGINT, 1, 2), (signal.SIGTERM, 1, 2), (signal.SIGINT, 3, 2),
     (signal.SIGTERM, 1, -1),  # after the last step: still raised, not lost
 ], ids=["sigint", "sigterm", "three-sigints", "sigterm-after-the-last-step"])
-def test_signals_are_deferred_to_the_end_of_the_step(fmus, signum, count, at_call):
+def test_signals_are_deferred_to_the_end_of_the_step(python_fmus, signum, count, at_call):
     """SIGINT or SIGTERM (however many) during a run stops it cleanly after the current
     step with Interrupted(signum), never inside an FMU; the handlers are restored."""
-    m = loop(fmus, Constant(0.0), 0.1)
+    m = loop(python_fmus, Constant(0.0), 0.1)
     calls = []
 
     def progress(k):
@@ -327,10 +323,10 @@ def test_signals_are_deferred_to_the_end_of_the_step(fmus, signum, count, at_cal
         assert sum(calls) == 10 * at_call  # stopped at the end of the step it arrived in
 
 
-def test_rerun_is_bit_identical_with_sensor_noise(fmus):
-    a = loop(fmus, Sine(0.033, 2.0), 0.2, plant={"load_mode": 0, "noise_variance": 0.01,
+def test_rerun_is_bit_identical_with_sensor_noise(python_fmus):
+    a = loop(python_fmus, Sine(0.033, 2.0), 0.2, plant={"load_mode": 0, "noise_variance": 0.01,
                                                   "seed": 3}).run()
-    b = loop(fmus, Sine(0.033, 2.0), 0.2, plant={"load_mode": 0, "noise_variance": 0.01,
+    b = loop(python_fmus, Sine(0.033, 2.0), 0.2, plant={"load_mode": 0, "noise_variance": 0.01,
                                                   "seed": 3}).run()
     assert a.tobytes() == b.tobytes()
     assert not math.isclose(float(np.std(np.diff(a["plant.tau_L"]))), 0.0)

@@ -10,7 +10,6 @@ import shutil
 import numpy as np
 import pytest
 import yaml
-from typer.testing import CliRunner
 
 from sea_fmu.cli.app import app
 from sea_fmu.core.sources import Sum
@@ -167,11 +166,6 @@ def write(tmp_path, scenario, name="scenario.yaml"):
     path = tmp_path / name
     path.write_text(scenario if isinstance(scenario, str) else dump(scenario))
     return path
-
-
-@pytest.fixture(scope="module")
-def cli():
-    return CliRunner()
 
 
 def test_base_scenario_is_valid(tmp_path):

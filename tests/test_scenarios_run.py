@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from typer.testing import CliRunner
 
 from sea_fmu.cosim.runner import run
 from sea_fmu.fmu.build import fmu_path
@@ -34,11 +33,6 @@ def smoke_stop(doc: dict) -> float | None:
         return None
     stop = max([m.get("after") or 0.0 for m in ms] + [0.0]) + SMOKE_WINDOW
     return stop if stop < doc["time"]["stop"] else None
-
-
-@pytest.fixture(scope="module")
-def cli():
-    return CliRunner()
 
 
 def test_there_are_the_paper_scenarios():
