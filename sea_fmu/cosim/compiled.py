@@ -26,10 +26,11 @@ gives a new file and a file in use is never replaced.
 
 Differences from the master
 ---------------------------
-* Errors found without calling an FMU (an unknown variable, a source that is not
-  finite, a value that cannot be converted) are found when the plan is built and
-  raised at the point of the run where the master raises them, after the same
-  FMI calls, with the same text.
+* Both run the same checked :class:`~sea_fmu.cosim.plan.RunPlan` (the master's
+  ``plan``), so what needs no FMU (an unknown variable, a source that is not
+  finite) was refused before either starts; a value that cannot be converted is
+  raised at the point of the run where the master raises it, after the same FMI
+  calls, with the same text.
 * Ctrl-C and SIGTERM are deferred as in the master, to the end of the current
   chunk of steps (at most ``CHUNK_STEPS`` steps, a few milliseconds) instead of
   the end of the current step; ``progress`` is called once per chunk.

@@ -1,5 +1,10 @@
 """A fixed-step co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
 
+It steps a :class:`~sea_fmu.cosim.plan.RunPlan` (built from a checked scenario,
+or from the arguments below by :func:`~sea_fmu.cosim.plan.plan_from_arguments`),
+trusts it, and checks only what needs a live FMU; fmpy is reached through
+:mod:`sea_fmu.cosim.fmi` only.
+
 The master runs N instances of any FMI 2.0 CS FMUs (each archive is extracted
 once per process, however many instances use it), connected output to input
 with the SSP linear transformation ``u = factor * y + offset``, plus signal
