@@ -38,7 +38,7 @@ from typing import Any
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["JournalError", "Journal", "Table", "build_table", "write_atomic", "JOURNAL",
-           "FSYNC_INTERVAL", "pass_rates"]
+           "FSYNC_INTERVAL", "pass_rates", "sensitivities"]
 
 #: The journal's file name in the output folder.
 JOURNAL = "rows.jsonl"
@@ -278,4 +278,40 @@ def pass_rates(table: Table, limits: list, variants: list[str]) -> list[dict[str
             out.append({"metric": lim.metric, "variant": v, "min": lim.min, "max": lim.max,
                         "limit": lim.label(), "runs": n, "passed": passed,
                         "rate": passed / n if n else math.nan})
+    return out
+
+
+def sensitivities(table: Table, variants: list[str], metrics: list[str]
+                  ) -> dict[str, dict[str, dict[str, float]]]:
+    """Spearman rank correlation of each metric with each numeric swept parameter.
+
+    Returns
+    -------
+    dict
+        ``variant -> metric -> parameter -> rho`` over the ``ok`` rows (NaN where a
+        column does not vary); the parameter with the largest ``|rho|`` is the one
+        the metric is most sensitive to, in the sense of a monotonic relation.
+    """
+    import numpy as np
+    from scipy.stats import spearmanr
+
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for v in variants:
+        rows = [r for r in table.rows if r["variant"] == v and r["status"] == "ok"]
+        params = [p for p in table.parameters
+                  if rows and all(isinstance(r.get(p), int | float)
+                                  and not isinstance(r.get(p), bool) for r in rows)]
+        out[v] = {}
+        for m in metrics:
+            y = np.array([r.get(m) if isinstance(r.get(m), int | float) else np.nan
+                          for r in rows], dtype=float)
+            res = {}
+            for p in params:
+                x = np.array([r[p] for r in rows], dtype=float)
+                ok = np.isfinite(y)
+                if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+                    res[p] = math.nan
+                else:
+                    res[p] = float(spearmanr(x[ok], y[ok]).statistic)
+            out[v][m] = res
     return out

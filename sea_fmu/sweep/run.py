@@ -48,8 +48,10 @@ import contextlib
 import json
 import os
 import platform
+import signal
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -61,7 +63,15 @@ from typing import Any
 from sea_fmu import __version__
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.sweep import adapter
-from sea_fmu.sweep.results import JOURNAL, Journal, Table, build_table, pass_rates, write_atomic
+from sea_fmu.sweep.results import (
+    JOURNAL,
+    Journal,
+    Table,
+    build_table,
+    pass_rates,
+    sensitivities,
+    write_atomic,
+)
 from sea_fmu.sweep.spec import Sweep, SweepError
 
 __all__ = ["Job", "LocalExecutor", "DaskExecutor", "SweepResult", "run_sweep", "run_only",
@@ -69,6 +79,8 @@ __all__ = ["Job", "LocalExecutor", "DaskExecutor", "SweepResult", "run_sweep", "
 
 #: Worker deaths a job may be in flight for before it is a ``crashed`` row.
 MAX_ATTEMPTS = 3
+#: Seconds between two checks of a local worker that the sweep's process still lives.
+PARENT_POLL = 0.5
 #: Set in every worker: one thread for the numerical libraries (see the module docstring).
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
@@ -138,9 +150,21 @@ _CTX: dict[str, Any] = {}
 
 
 def _init_local(ctx: dict[str, Any]) -> None:
+    # Ctrl-C reaches the whole process group: an idle worker ignores it (the caller
+    # stops the pool); a run in progress still defers it (sea_fmu.cosim.interrupt)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True,
+                     name="sea-fmu-sweep-parent-watch").start()
     _CTX.clear()
     _CTX.update(ctx)
     _prepared(ctx)
+
+
+def _exit_with_parent(parent: int) -> None:
+    """End this worker when the sweep that started it is gone (killed: its queues live on)."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL)
+    os._exit(1)
 
 
 def _execute_local(job: Job) -> dict[str, Any]:
@@ -189,6 +213,8 @@ class LocalExecutor:
         self.workers = max(1, int(workers or os.cpu_count() or 1))
         #: The pids of the current pool's workers (tests kill one of them).
         self.pids: list[int] = []
+        #: Pools started by :meth:`run` (one more after each worker death).
+        self.pools_started = 0
 
     def describe(self) -> dict[str, Any]:
         return {"kind": "local", "workers": self.workers, "start_method": "spawn"}
@@ -204,16 +230,26 @@ class LocalExecutor:
         while todo:
             pool = ProcessPoolExecutor(self.workers, mp_context=mp, initializer=_init_local,
                                        initargs=(ctx,))
+            self.pools_started += 1
             in_flight: dict[Any, Job] = {}
             lost: list[Job] = []  # in flight when the pool broke
-            limit = 2 * self.workers
+            broken = False
+
+            def fill(pool=pool, in_flight=in_flight):
+                nonlocal broken
+                while not broken and todo and len(in_flight) < 2 * self.workers:
+                    job = todo.pop()
+                    try:
+                        in_flight[pool.submit(_execute_local, job)] = job
+                    except BrokenProcessPool:
+                        todo.append(job)
+                        broken = True
+
             try:
                 with _thread_env():  # the workers are started by the first submissions
-                    while todo and len(in_flight) < limit:
-                        job = todo.pop()
-                        in_flight[pool.submit(_execute_local, job)] = job
+                    fill()
                 self.pids = list(getattr(pool, "_processes", None) or {})
-                while in_flight and not lost:
+                while in_flight and not broken:
                     done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                     for fut in done:
                         job = in_flight.pop(fut)
@@ -221,15 +257,14 @@ class LocalExecutor:
                             row = fut.result()
                         except BrokenProcessPool:
                             lost.append(job)
+                            broken = True
                             continue
                         on_row(row)
-                    while not lost and todo and len(in_flight) < limit:
-                        job = todo.pop()
-                        in_flight[pool.submit(_execute_local, job)] = job
+                    fill()
             except BaseException:
                 _kill(pool)
                 raise
-            if not lost:
+            if not broken:
                 pool.shutdown(wait=True)
                 continue
             # a worker died: the pool is gone; what was in flight is run again in a new one
@@ -354,6 +389,9 @@ class SweepResult:
         Runs made by this call (the others came from the journal).
     seconds : float
         Wall time of the runs made by this call [s].
+    sensitivity : dict
+        ``variant -> metric -> parameter ->`` Spearman rank correlation
+        (:func:`~.results.sensitivities`).
     """
 
     table: Table
@@ -363,6 +401,7 @@ class SweepResult:
     pass_rates: list[dict[str, Any]] = field(default_factory=list)
     ran: int = 0
     seconds: float = 0.0
+    sensitivity: dict[str, Any] = field(default_factory=dict)
 
 
 def _jobs(sweep: Sweep, indices) -> list[Job]:
@@ -485,7 +524,10 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     for r in table.rows:
         counts[r["status"]] = counts.get(r["status"], 0) + 1
     rates = pass_rates(table, sweep.section.spec, sweep.variants)
-    res = SweepResult(table, out_dir, [], counts, rates, len(jobs), seconds)
+    from sea_fmu.sweep.plots import varying_metrics
+
+    sens = sensitivities(table, sweep.variants, varying_metrics(table))
+    res = SweepResult(table, out_dir, [], counts, rates, len(jobs), seconds, sens)
     table.write_csv(out_dir / "sweep.csv")
     table.write_parquet(out_dir / "sweep.parquet")
     res.files += [out_dir / "sweep.csv", out_dir / "sweep.parquet"]
@@ -502,7 +544,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
                        "run_seconds_total": sum(run_seconds),
                        "run_seconds_mean": sum(run_seconds) / len(rows) if rows else None,
                        "engines": sorted({r.get("engine", "") for r in rows} - {""})},
-           "counts": counts, "pass_rates": rates,
+           "counts": counts, "pass_rates": rates, "sensitivity": sens,
            "files": [p.name for p in res.files] + [JOURNAL]}
     text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
     write_atomic(out_dir / "sweep.json", lambda p: p.write_text(text, encoding="utf-8"))

@@ -445,124 +445,144 @@ def _split(text: str, file: Path) -> tuple[dict, str, dict[tuple, int], list]:
     return data["sweep"], stripped, lines, dup_lines
 
 
-def _semantics(sec: SweepSection, prep, file: Path, lines: dict) -> tuple[list[str], dict, dict]:
-    """Problems the schema cannot see, and the nominal values and resolved variations."""
-    out: list[str] = []
+class _Checker:
+    """The checks the schema cannot make: against the scenario and its FMUs."""
 
-    def add(loc, msg):
-        out.append(f"{adapter.where(file, lines, ('sweep',) + loc)}: "
-                   f"{adapter.fmt_loc(('sweep',) + loc)}: {msg}")
+    def __init__(self, sec: SweepSection, prep, file: Path, lines: dict):
+        self.sec, self.prep, self.file, self.lines = sec, prep, file, lines
+        self.out: list[str] = []
+        self.nominal: dict[str, Any] = {}
+        self.resolved: dict[str, dict[str, Any]] = {}
+        sc = prep.scenario
+        self.set_by: dict[str, str] = {}  # ref -> the first variant that sets it
+        for name, over in sc.variants.items():
+            for ref in over:
+                self.set_by.setdefault(ref, repr(name))
+        self.set_by.update({sw.param: "sweeps" for sw in sc.sweeps})
 
-    sc = prep.scenario
-    instances = sorted(sc.instances)
-    nominal: dict[str, Any] = {}
-    resolved: dict[str, dict[str, Any]] = {}
-    variant_refs = {ref: name for name, over in sc.variants.items() for ref in over}
-    variant_refs.update({sw.param: "sweeps" for sw in sc.sweeps})
+    def add(self, loc: tuple, msg: str) -> None:
+        self.out.append(f"{adapter.where(self.file, self.lines, ('sweep',) + loc)}: "
+                        f"{adapter.fmt_loc(('sweep',) + loc)}: {msg}")
 
-    def known(loc, ref, types) -> tuple | None:
-        inst = ref.partition(".")[0]
+    def known(self, loc: tuple, ref: str, types: tuple[str, ...]) -> tuple | None:
+        """``parameter_info`` of ``ref`` if it can be swept with these types, else ``None``."""
+        sc = self.prep.scenario
+        inst, _, name = ref.partition(".")
+        info = adapter.parameter_info(self.prep, ref) if inst in sc.instances else None
+        causality, typ = (info[0], info[1]) if info else ("", "")
         if inst not in sc.instances:
-            add(loc, f"unknown instance {inst!r} (instances: {', '.join(instances)})")
-            return None
-        info = adapter.parameter_info(prep, ref)
-        if info is None:
-            add(loc, f"{ref}: the FMU of {inst!r} has no variable "
-                     f"{ref.partition('.')[2]!r}")
-            return None
-        causality, typ, _ = info
-        if causality not in ("parameter", "input"):
-            add(loc, f"{ref} is a{'n' if causality[0] in 'aeiou' else ''} {causality}; a "
-                     f"sweep varies parameters (or inputs)")
-            return None
-        if typ not in types:
-            add(loc, f"{ref} is {typ}; this needs {' or '.join(types)}")
-            return None
-        if adapter.native_fixed(prep, ref):
-            add(loc, f"{ref} is fixed at build time in the native SeaController: every run "
-                     f"would fail; sweep the plant's parameters (the model-mismatch study) or "
-                     f"run without native")
-            return None
-        if ref in variant_refs:
-            where = variant_refs[ref]
-            add(loc, f"{ref} is also set by {'the sweeps' if where == 'sweeps' else 'variant'}"
-                     f"{'' if where == 'sweeps' else ' ' + repr(where)}: the sample's value "
-                     f"would replace it; vary it in one place")
-            return None
-        return info
+            msg = f"unknown instance {inst!r} (instances: {', '.join(sorted(sc.instances))})"
+        elif info is None:
+            msg = f"{ref}: the FMU of {inst!r} has no variable {name!r}"
+        elif causality not in ("parameter", "input"):
+            msg = (f"{ref} is a{'n' if causality[0] in 'aeiou' else ''} {causality}; a sweep "
+                   f"varies parameters (or inputs)")
+        elif typ not in types:
+            msg = f"{ref} is {typ}; this needs {' or '.join(types)}"
+        elif adapter.native_fixed(self.prep, ref):
+            msg = (f"{ref} is fixed at build time in the native SeaController: every run would "
+                   f"fail; sweep the plant's parameters (the model-mismatch study) or run "
+                   f"without native")
+        elif ref in self.set_by:
+            who = self.set_by[ref]
+            msg = (f"{ref} is also set by {'the sweeps' if who == 'sweeps' else 'variant ' + who}"
+                   f": the sample's value would replace it; vary it in one place")
+        else:
+            return info
+        self.add(loc, msg)
+        return None
 
-    for ref, var in sec.parameters.items():
+    def parameter(self, ref: str, var: _Variation) -> None:
         loc = ("parameters", ref)
         types = ("Real", "Integer", "Boolean", "String", "Enumeration") \
             if isinstance(var, ValuesVariation) else ("Real",)
-        info = known(loc, ref, types)
+        info = self.known(loc, ref, types)
         if info is None:
-            continue
-        nominal[ref] = info[2]
+            return
+        nom = self.nominal[ref] = info[2]
         if var.discrete() is not None:
-            resolved[ref] = {"values": var.discrete()}
-            continue
+            self.resolved[ref] = {"values": var.discrete()}
+            return
         if var.needs_nominal():
-            nom = info[2]
+            relative = getattr(var, "relative", None) is not None \
+                or getattr(var, "relative_std", None) is not None
             if not isinstance(nom, int | float) or isinstance(nom, bool) or \
                     not math.isfinite(nom):
-                add(loc, f"{ref} has no numeric nominal value ({nom!r}) to be relative to")
-                continue
-            if nom == 0 and (getattr(var, "relative", None) is not None
-                             or getattr(var, "relative_std", None) is not None):
-                add(loc, f"a variation relative to {ref}'s nominal value 0 has no width; "
-                         f"give absolute bounds")
-                continue
+                self.add(loc, f"{ref} has no numeric nominal value ({nom!r}) to be relative to")
+                return
+            if nom == 0 and relative:
+                self.add(loc, f"a variation relative to {ref}'s nominal value 0 has no width; "
+                              f"give absolute bounds")
+                return
             if isinstance(var, LogUniformVariation) and nom < 0:
-                add(loc, f"a log-uniform relative to the negative nominal value {nom:g} of "
-                         f"{ref}: give absolute bounds")
-                continue
-        resolved[ref] = var.resolve(info[2])
-    for i, ref in enumerate(sec.noise_seeds):
-        loc = ("noise_seeds", i)
-        if ref in sec.parameters:
-            add(loc, f"{ref} is swept in parameters too; a noise seed is set by the sweep")
-            continue
-        if sec.noise_seeds.index(ref) != i:
-            add(loc, f"{ref} is listed twice")
-            continue
-        known(loc, ref, ("Integer",))
-    discrete = {ref: v.discrete() for ref, v in sec.parameters.items()}
-    if sec.method == "grid":
-        cont = [ref for ref, vals in discrete.items() if vals is None]
-        for ref in cont:
-            add(("parameters", ref), f"method grid takes values and linspace only (a "
-                                     f"{sec.parameters[ref].kind} has no grid); use method "
-                                     f"random, lhs or sobol")
-        if not cont:
-            n = math.prod(len(v) for v in discrete.values())
-            if sec.samples is not None and sec.samples != n:
-                add(("samples",), f"method grid makes {n} samples (the product of the "
-                                  f"axes); leave samples out or give {n}")
-            elif n > MAX_SAMPLES:
-                add(("parameters",), f"the grid has {n} samples; the limit is MAX_SAMPLES = "
-                                     f"{MAX_SAMPLES}")
-    elif sec.samples is None:
-        add(("samples",), f"method {sec.method} needs a number of samples")
-    elif sec.method == "sobol" and sec.samples & (sec.samples - 1):
-        below = 1 << (sec.samples.bit_length() - 1)
-        add(("samples",), f"method sobol needs a power of two samples (its balance "
-                          f"properties), got {sec.samples}; e.g. {below} or {2 * below}")
-    runs = adapter.variant_names(prep)
-    metrics = adapter.metric_names(prep)
-    for i, lim in enumerate(sec.spec):
-        if lim.variant is not None and lim.variant not in runs:
-            add(("spec", i, "variant"), f"unknown variant {lim.variant!r} (runs: "
-                                        f"{', '.join(runs)})")
-        head, dot, rest = lim.metric.partition(".")
-        if not dot or not rest:
-            add(("spec", i, "metric"), f"expected 'metric.figure' (e.g. "
-                                       f"{(metrics or ['tracking'])[0]}.rms_error), got "
-                                       f"{lim.metric!r}")
-        elif head not in metrics:
-            add(("spec", i, "metric"), f"unknown metric {head!r} (metrics: "
-                                       f"{', '.join(metrics) or 'none'})")
-    return out, nominal, resolved
+                self.add(loc, f"a log-uniform relative to the negative nominal value {nom:g} "
+                              f"of {ref}: give absolute bounds")
+                return
+        self.resolved[ref] = var.resolve(nom)
+
+    def noise_seeds(self) -> None:
+        for i, ref in enumerate(self.sec.noise_seeds):
+            loc = ("noise_seeds", i)
+            if ref in self.sec.parameters:
+                self.add(loc, f"{ref} is swept in parameters too; a noise seed is set by the "
+                              f"sweep")
+            elif self.sec.noise_seeds.index(ref) != i:
+                self.add(loc, f"{ref} is listed twice")
+            else:
+                self.known(loc, ref, ("Integer",))
+
+    def method(self) -> None:
+        sec = self.sec
+        if sec.method != "grid":
+            if sec.samples is None:
+                self.add(("samples",), f"method {sec.method} needs a number of samples")
+            elif sec.method == "sobol" and sec.samples & (sec.samples - 1):
+                below = 1 << (sec.samples.bit_length() - 1)
+                self.add(("samples",), f"method sobol needs a power of two samples (its "
+                                       f"balance properties), got {sec.samples}; e.g. {below} "
+                                       f"or {2 * below}")
+            return
+        axes = {ref: v.discrete() for ref, v in sec.parameters.items()}
+        for ref in (r for r, vals in axes.items() if vals is None):
+            self.add(("parameters", ref), f"method grid takes values and linspace only (a "
+                                          f"{sec.parameters[ref].kind} has no grid); use "
+                                          f"method random, lhs or sobol")
+        if any(v is None for v in axes.values()):
+            return
+        n = math.prod(len(v) for v in axes.values())
+        if sec.samples is not None and sec.samples != n:
+            self.add(("samples",), f"method grid makes {n} samples (the product of the axes); "
+                                   f"leave samples out or give {n}")
+        elif n > MAX_SAMPLES:
+            self.add(("parameters",), f"the grid has {n} samples; the limit is MAX_SAMPLES = "
+                                      f"{MAX_SAMPLES}")
+
+    def spec(self) -> None:
+        runs = adapter.variant_names(self.prep)
+        metrics = adapter.metric_names(self.prep)
+        for i, lim in enumerate(self.sec.spec):
+            if lim.variant is not None and lim.variant not in runs:
+                self.add(("spec", i, "variant"), f"unknown variant {lim.variant!r} (runs: "
+                                                 f"{', '.join(runs)})")
+            head, dot, rest = lim.metric.partition(".")
+            if not dot or not rest:
+                self.add(("spec", i, "metric"), f"expected 'metric.figure' (e.g. "
+                                                f"{(metrics or ['tracking'])[0]}.rms_error), "
+                                                f"got {lim.metric!r}")
+            elif head not in metrics:
+                self.add(("spec", i, "metric"), f"unknown metric {head!r} (metrics: "
+                                                f"{', '.join(metrics) or 'none'})")
+
+
+def _semantics(sec: SweepSection, prep, file: Path, lines: dict) -> tuple[list[str], dict, dict]:
+    """Problems the schema cannot see, and the nominal values and resolved variations."""
+    check = _Checker(sec, prep, file, lines)
+    for ref, var in sec.parameters.items():
+        check.parameter(ref, var)
+    check.noise_seeds()
+    check.method()
+    check.spec()
+    return check.out, check.nominal, check.resolved
 
 
 def _samples(sec: SweepSection, resolved: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:

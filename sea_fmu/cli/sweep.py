@@ -1,0 +1,113 @@
+"""``sea-fmu sweep``: run a scenario's ``sweep:`` section (robustness, Monte Carlo).
+
+A typer command function; :mod:`sea_fmu.cli.app` registers it
+(``app.command("sweep")(sweep_cmd)``). Like the rest of the CLI it only prints
+and picks exit codes: 0 every row written (failed runs are rows, and do not
+change the exit code), 1 a worker could not run the sweep, 2 bad input (the
+scenario or its ``sweep:`` section, one ``file:line: path: message`` line per
+problem; a journal of another sweep; an output folder that cannot be written).
+Ctrl-C keeps the finished rows in ``rows.jsonl`` (``--resume`` continues).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["sweep_cmd"]
+
+
+def _fmt(x) -> str:
+    return f"{x:.6g}" if isinstance(x, float) else str(x)
+
+
+def sweep_cmd(
+    scenario: Annotated[Path, typer.Argument(help="Scenario YAML file with a sweep: section.")],
+    out: Annotated[Path | None, typer.Option(
+        "--out", help="Output folder (default results/<scenario name>/sweep/).")] = None,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", min=1, help="Worker processes (default: every core); with --dask local, "
+        "the cluster's workers.")] = None,
+    dask: Annotated[str | None, typer.Option(
+        "--dask", metavar="ADDRESS|local", help="Run on a Dask cluster: a scheduler address "
+        "(tcp://host:8786) or 'local' (start a LocalCluster).")] = None,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Continue the sweep in --out: run only the missing rows.")] = False,
+    native: Annotated[bool, typer.Option(
+        "--native", help="Use the native C builds of the built-in FMUs.")] = False,
+    only: Annotated[int | None, typer.Option(
+        "--only", metavar="INDEX", min=0, help="Run sample INDEX alone (every variant) and "
+        "print its rows; writes nothing.")] = None,
+    stop_time: Annotated[float | None, typer.Option(
+        "--stop-time", help="Override the scenario's stop time, in seconds.")] = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")]
+    = False,
+):
+    """Run every sample of a scenario's sweep: section in every variant; write the table."""
+    from sea_fmu.core.errors import SeaFmuError
+    from sea_fmu.sweep.adapter import ScenarioError
+    from sea_fmu.sweep.results import JournalError
+    from sea_fmu.sweep.run import (
+        DaskExecutor,
+        LocalExecutor,
+        WorkerError,
+        run_only,
+        run_sweep,
+    )
+    from sea_fmu.sweep.spec import SweepError, load_sweep
+
+    def fail(lines, code):
+        for line in lines:
+            typer.echo(f"sea-fmu: {' '.join(str(line).split())}", err=True)
+        raise typer.Exit(code)
+
+    try:
+        sweep = load_sweep(scenario, native=native, stop_time=stop_time)
+        executor = DaskExecutor(dask, workers) if dask else LocalExecutor(workers)
+        if only is not None:
+            rows = run_only(sweep, only, executor if dask else None)
+            for r in rows:
+                values = ", ".join(f"{k}={_fmt(v)}" for k, v in
+                                   {**r["parameters"], **r["seeds"]}.items())
+                typer.echo(f"sample {r['sample']} {r['variant']}: {r['status']}"
+                           + (f" ({r['error']})" if r["error"] else "") + f"; {values}")
+                for k, v in r["metrics"].items():
+                    typer.echo(f"  {k} = {v!r}")
+            return
+        target = out if out is not None else Path("results") / sweep.prepared.scenario.name \
+            / "sweep"
+        typer.echo(f"{sweep.n_samples} samples x {len(sweep.variants)} variants "
+                   f"({', '.join(sweep.variants)}) = {sweep.n_runs} runs on "
+                   f"{'Dask ' + dask if dask else f'{executor.workers} local processes'}", err=True)
+        try:
+            res = run_sweep(sweep, target, executor, resume=resume, plots=not no_plots)
+        except KeyboardInterrupt:
+            typer.echo(f"sea-fmu: the finished rows are in {target}/rows.jsonl; --resume "
+                       f"continues", err=True)
+            raise
+    except (SweepError, ScenarioError) as exc:
+        fail(exc.problems, 2)
+    except JournalError as exc:
+        fail([exc], 2)
+    except WorkerError as exc:
+        fail([exc], 1)
+    except (SeaFmuError, OSError) as exc:
+        fail([exc], 2)
+    counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
+    rate = f" ({res.ran / res.seconds:.1f} runs/s)" if res.ran and res.seconds else ""
+    typer.echo(f"{len(res.table.rows)} rows: {counts}; {res.ran} run now in "
+               f"{res.seconds:.1f} s{rate}")
+    for r in res.pass_rates:
+        typer.echo(f"pass: {r['variant']}: {r['limit']}: {r['passed']}/{r['runs']} "
+                   f"({100 * r['rate']:.1f} %)" if r["runs"] else
+                   f"pass: {r['variant']}: {r['limit']}: no runs")
+    for v, per_metric in res.sensitivity.items():
+        for m, rho in per_metric.items():
+            finite = {p: r for p, r in rho.items() if r == r}
+            if finite:
+                p = max(finite, key=lambda k: abs(finite[k]))
+                typer.echo(f"sensitivity: {v}: {m}: most to {p} (Spearman {finite[p]:+.2f})")
+    typer.echo(f"wrote {target}/sweep.csv, sweep.parquet, sweep.json"
+               + (f" and {len(res.files) - 3} plots" if len(res.files) > 3 else ""))
