@@ -438,6 +438,9 @@ class Scenario(_Model):
     variants: dict[str, dict[str, ParamValue]] = {}
     sweeps: list[SweepSpec] = []
     metrics: list[MetricSpec] = []
+    #: The ``sweep:`` section of ``sea-fmu sweep`` (sampled parameter variations), checked
+    #: by :mod:`sea_fmu.sweep.spec`, which sits above this layer; a run ignores it.
+    sweep: dict[str, Any] | None = None
 
     _file: Path | None = PrivateAttr(default=None)
     _lines: dict[tuple, int] = PrivateAttr(default_factory=dict)
