@@ -64,3 +64,14 @@ def test_messages_no_run_claims_go_to_the_handler_not_to_a_stream():
     finally:
         fmi.set_unclaimed_handler(previous)
     assert got == [("nobody", "Error", "logError", "lost")]
+
+
+def test_without_a_handler_messages_go_to_fmpys_own_logger(capsys):
+    """fmpy keeps one global logger pointer: an FMU fmpy runs itself in this process logs
+    through sea-fmu's logger, which hands the message to fmpy's default printer."""
+    previous = fmi.set_unclaimed_handler(None)
+    try:
+        fmi._log_message(None, b"nobody", 3, b"logError", b"lost")
+    finally:
+        fmi.set_unclaimed_handler(previous)
+    assert "[ERROR] lost" in capsys.readouterr().out

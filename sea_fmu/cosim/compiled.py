@@ -372,7 +372,12 @@ def compiled_plan(master: Master) -> CompiledPlan:
     read = []
     for inst in master.instances:
         cfg = inst.cfg
-        md = cfg.info.description
+        try:
+            info = fmi.model_info(cfg.path)  # as it is now, as the master instantiates it
+        except fmi.FmuReadError as exc:
+            reasons.append(f"instance {cfg.name!r}: {exc}")
+            continue
+        md = info.description
         tool = md.generationTool or ""
         if not (tool.startswith("sea-fmu ") and tool.endswith(_NATIVE_TOOL)):
             reasons.append(f"instance {cfg.name!r}: {cfg.path} is not a native sea-fmu FMU "
@@ -383,7 +388,7 @@ def compiled_plan(master: Master) -> CompiledPlan:
         except fmi.FmuReadError as exc:
             reasons.append(f"instance {cfg.name!r}: {exc}")
             continue
-        lib = fmi.platform_library(cfg.info)
+        lib = fmi.platform_library(info)
         if not lib.is_file():
             reasons.append(f"instance {cfg.name!r}: {cfg.path} has no binary for "
                            f"{fmi.platform_name()} ({lib.name})")

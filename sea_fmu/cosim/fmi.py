@@ -230,16 +230,18 @@ def forget_extracted() -> None:
 _ROUTES: list[tuple[frozenset[str], Callable[[str, int, str, str], None]]] = []
 _CALLBACKS: Any = None
 _LOGGER_FUNC: Any = None  # the ctypes function object, kept alive for the process
-#: Messages no run claimed, (instance, status label, category, message), newest last.
-UNCLAIMED: list[tuple[str, str, str, str]] = []
-_UNCLAIMED_MAX = 1000
 _unclaimed_handler: Callable[[str, str, str, str], None] | None = None
 
 
 def set_unclaimed_handler(handler: Callable[[str, str, str, str], None] | None):
     """Route messages that no run claims to ``handler(instance, status, category,
-    message)`` (``None``: keep the last 1000 in :data:`UNCLAIMED`); returns the
-    previous handler."""
+    message)``; returns the previous handler.
+
+    ``None`` (the default) hands them to fmpy's own default logger, as if sea-fmu's
+    callbacks were not there: fmpy keeps one global pointer to the Python logger
+    that formats variadic messages, so once :func:`callbacks` exist, an FMU that
+    fmpy runs in the same process (``fmpy.simulate_fmu``) logs through here.
+    """
     global _unclaimed_handler
     previous, _unclaimed_handler = _unclaimed_handler, handler
     return previous
@@ -257,8 +259,10 @@ def _log_message(env, instance_name, status, category, message) -> None:
         if _unclaimed_handler is not None:
             _unclaimed_handler(inst, status_label(status), cat, msg)
         else:
-            UNCLAIMED.append((inst, status_label(status), cat, msg))
-            del UNCLAIMED[:-_UNCLAIMED_MAX]
+            from fmpy.fmi1 import printLogMessage
+
+            printLogMessage(env, instance_name or b"", status, category or b"",
+                            message or b"")
     except Exception:  # a logger must never raise into C
         pass
 
@@ -315,6 +319,9 @@ def callbacks():
 def instantiate(info: ModelInfo, name: str):
     """An ``fmpy.fmi2.FMU2Slave`` of ``info``'s FMU, instantiated with logging on.
 
+    The FMU is read again if the file changed since ``info`` was read (a rebuild
+    of a built-in FMU), so the GUID and the binary always belong together.
+
     Raises
     ------
     FmuReadError
@@ -325,6 +332,9 @@ def instantiate(info: ModelInfo, name: str):
     """
     from fmpy.fmi2 import FMU2Slave
 
+    # the file as it is now (a build may have replaced it since it was checked): its
+    # description and its binary belong together, the GUID is checked by the FMU
+    info = model_info(info.path)
     folder = extract(info.path)
     md = info.description
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
