@@ -17,7 +17,10 @@ the normal per-version cache (the caller has filled it first), then runs the
 (sample, variant) jobs it is given, at most ``2 x workers`` at a time. If a
 worker dies (killed, out of memory, a crash inside an FMU), the pool is started
 again and the jobs that were in flight are run again; a job in flight at
-:data:`MAX_ATTEMPTS` deaths is a ``crashed`` row.
+:data:`MAX_ATTEMPTS` deaths is a ``crashed`` row. A worker ends itself when the
+sweep's process is gone (a killed sweep leaves no idle workers behind). As with
+any ``spawn`` pool, a script that calls :func:`run_sweep` must do so under
+``if __name__ == "__main__":`` (the workers import the script's module).
 
 :class:`DaskExecutor`: ``"local"`` starts a ``distributed.LocalCluster`` of
 ``workers`` worker processes (one thread each); any other address
