@@ -275,9 +275,11 @@ def report_command(
 
 from sea_fmu.cli.rig import rig  # noqa: E402
 from sea_fmu.cli.ssp import export_ssp_cmd  # noqa: E402
+from sea_fmu.cli.sweep import sweep_cmd  # noqa: E402
 
 app.command()(rig)
 app.command("export-ssp")(export_ssp_cmd)
+app.command("sweep")(sweep_cmd)
 
 
 def main() -> None:
