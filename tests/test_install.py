@@ -41,3 +41,14 @@ def test_the_installed_package_carries_what_the_builds_need():
     assert (scenarios_dir() / "load_fixed_sine.yaml").is_file()
     native = Path(sea_fmu.__file__).resolve().parent / "fmu" / "native_src"
     assert (native / "fmi2_cs.c").is_file() and (native / "fmi2Functions.h").is_file()
+
+
+def test_every_package_of_the_source_tree_is_installed():
+    """pyproject.toml lists the packages by hand (fmu_src/ and scenarios/ are mapped into
+    the package): a subpackage missing from that list installs nothing."""
+    source = sorted(p.parent.relative_to(ROOT).as_posix().replace("/", ".")
+                    for p in (ROOT / "sea_fmu").rglob("__init__.py"))
+    installed = Path(sea_fmu.__file__).resolve().parent
+    missing = [name for name in source
+               if not (installed.parent / name.replace(".", "/") / "__init__.py").is_file()]
+    assert missing == []
