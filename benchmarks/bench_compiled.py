@@ -43,8 +43,10 @@ from pathlib import Path
 from sea_fmu.core.sources import Constant
 from sea_fmu.cosim import compiled
 from sea_fmu.cosim.master import Master
-from sea_fmu.cosim.runner import build_master, effective_overrides
-from sea_fmu.cosim.scenario import load_scenario, validate_against_fmus
+from sea_fmu.cosim.runner import build_master
+from sea_fmu.cosim.scenario.checks import validate_against_fmus
+from sea_fmu.cosim.scenario.fmus import set_values
+from sea_fmu.cosim.scenario.load import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "load_fixed_sine.yaml"
@@ -83,7 +85,7 @@ class Fig9:
         """Parameters of ``instance`` in this variant, typed by the FMU's variables."""
         out = {}
         variables = self.infos[instance].variables
-        for name, value in effective_overrides(self.sc, self.variant, instance).items():
+        for name, value in set_values(self.sc, self.variant, instance).items():
             kind = variables[name].type
             out[name] = (float(value) if kind == "Real" else bool(value) if kind == "Boolean"
                          else int(value))

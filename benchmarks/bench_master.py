@@ -39,6 +39,8 @@ import zipfile
 from ctypes import c_double, c_uint
 from pathlib import Path
 
+from sea_fmu.cosim.fmi import raw_functions
+
 H = 1e-3
 AMP, FREQ = 0.033, 2.0
 CONNECTIONS = [("controller", "omega_d", "plant", "omega_d"),
@@ -93,6 +95,7 @@ def master_rate(p, coupling: str, record_all: bool):
                       stop=n * H, step=H, coupling=coupling)
 
     def run(n):
+        make(1).run()  # warm the model-description and extraction caches first
         t = time.perf_counter()
         make(1).run()
         setup = time.perf_counter() - t
@@ -124,10 +127,9 @@ def bare_rate(p):
         with tempfile.TemporaryDirectory() as tmp:
             c, cv = open_fmu(p["SeaController"], "controller", tmp + "/c")
             pl, pv = open_fmu(p["SeaPlant"], "plant", tmp + "/p")
-            cset, cdo, cget = (c._functions[k] for k in ("fmi2SetReal", "fmi2DoStep",
-                                                          "fmi2GetReal"))
-            pset, pdo, pget = (pl._functions[k] for k in ("fmi2SetReal", "fmi2DoStep",
-                                                           "fmi2GetReal"))
+            cf, pf = raw_functions(c), raw_functions(pl)  # the one adapter of private fmpy
+            cset, cdo, cget = cf.set_real, cf.do_step, cf.get_real
+            pset, pdo, pget = pf.set_real, pf.do_step, pf.get_real
             cc, pc = c.component, pl.component
             cin = (c_uint * 3)(cv["tau_ref"], cv["tau_meas"], cv["phi_L_meas"])
             cinb = (c_double * 3)()

@@ -25,7 +25,8 @@ from sea_fmu.cosim.interrupt import Interrupted
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError
 from sea_fmu.cosim.runner import build_master
-from sea_fmu.cosim.scenario import load_scenario, validate_against_fmus
+from sea_fmu.cosim.scenario.checks import validate_against_fmus
+from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.fmu.build import default_cache_dir
 from sea_fmu.fmu.native import native_source_dir
 

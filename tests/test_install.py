@@ -33,7 +33,7 @@ def test_the_tests_import_the_installed_package():
 
 
 def test_the_installed_package_carries_what_the_builds_need():
-    from sea_fmu.cosim.scenario import scenarios_dir
+    from sea_fmu.cosim.scenario.fmus import scenarios_dir
     from sea_fmu.fmu.build import RECIPES, fmu_source_dir
 
     src = fmu_source_dir()

@@ -13,15 +13,10 @@ import yaml
 
 from sea_fmu.cli.app import app
 from sea_fmu.core.sources import Sum
-from sea_fmu.cosim.scenario import (
-    ScenarioError,
-    Variant,
-    load_scenario,
-    parse_scenario,
-    resolve_fmu,
-    split_ref,
-    validate_against_fmus,
-)
+from sea_fmu.cosim.scenario.checks import validate_against_fmus
+from sea_fmu.cosim.scenario.fmus import resolve_fmu
+from sea_fmu.cosim.scenario.load import load_scenario, parse_scenario
+from sea_fmu.cosim.scenario.schema import ScenarioError, Variant, split_ref
 
 BASE = {
     "name": "base",

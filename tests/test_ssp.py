@@ -346,7 +346,7 @@ def test_fmpy_ssp_ignores_the_linear_transformation(folder):
 def test_unexportable_sources_are_rejected(spec, message):
     from pydantic import TypeAdapter
 
-    from sea_fmu.cosim.scenario import SourceSpec
+    from sea_fmu.cosim.scenario.schema import SourceSpec
 
     with pytest.raises(SspExportError, match=message):
         source_parameters(TypeAdapter(SourceSpec).validate_python(spec))
@@ -390,7 +390,7 @@ def test_signal_source_reproduces_the_master_sources(source_fmu, tmp_path, spec)
     from fmpy.fmi2 import FMU2Slave
     from pydantic import TypeAdapter
 
-    from sea_fmu.cosim.scenario import SourceSpec
+    from sea_fmu.cosim.scenario.schema import SourceSpec
 
     parsed = TypeAdapter(SourceSpec).validate_python(spec)
     expected = parsed.build(Path(".")).on_grid(0.0, H, 201)

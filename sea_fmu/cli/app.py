@@ -170,7 +170,7 @@ def _run_errors(source: str, product: str):
     """
     from sea_fmu.cosim.plan import SimulationError
     from sea_fmu.cosim.runner import OutputError
-    from sea_fmu.cosim.scenario import ScenarioError
+    from sea_fmu.cosim.scenario.schema import ScenarioError
 
     try:
         yield

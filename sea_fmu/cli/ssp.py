@@ -30,7 +30,7 @@ def export_ssp_cmd(
 ):
     """Export a scenario as an SSP 1.0 archive (FMUs, connections, parameters)."""
     from sea_fmu.core.errors import SeaFmuError
-    from sea_fmu.cosim.scenario import ScenarioError
+    from sea_fmu.cosim.scenario.schema import ScenarioError
     from sea_fmu.cosim.ssp import export_ssp, importer_notes
 
     try:

@@ -55,18 +55,10 @@ from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.realtime import Pacer, paced_gc, realtime_summary
-from sea_fmu.cosim.scenario import (
-    Scenario,
-    ScenarioError,
-    Variant,
-    check_costs,
-    effective_parameters,
-    load_scenario,
-    run_plan,
-    scenario_warnings,
-    split_ref,
-    validate_against_fmus,
-)
+from sea_fmu.cosim.scenario.checks import check_costs, scenario_warnings, validate_against_fmus
+from sea_fmu.cosim.scenario.fmus import effective_parameters, run_plan
+from sea_fmu.cosim.scenario.load import load_scenario
+from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant, split_ref
 from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["RunResult", "VariantResult", "Prepared", "prepare", "run", "effective_parameters",
@@ -402,7 +394,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     scenario_or_path : Prepared, Scenario or path
         From :func:`prepare` (then ``out_dir``, ``stop_time``, ``variants``,
         ``write`` and ``native`` were given there), a scenario from
-        :func:`~sea_fmu.cosim.scenario.load_scenario`, or its file.
+        :func:`~sea_fmu.cosim.scenario.load.load_scenario`, or its file.
     out_dir : path, optional
         Results folder (default ``results/<scenario name>/``).
     stop_time : float, optional
@@ -578,8 +570,8 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str], list[
 
     Everything ``run`` checks before it starts is checked: the file, the
     variables against the FMUs, the built-in FMUs' parameters in every run
-    (:func:`~sea_fmu.cosim.scenario.builtin_problems`) and the costs
-    (:func:`~sea_fmu.cosim.scenario.check_costs`).
+    (:func:`~sea_fmu.cosim.scenario.checks.builtin_problems`) and the costs
+    (:func:`~sea_fmu.cosim.scenario.checks.check_costs`).
 
     Returns
     -------
@@ -589,7 +581,7 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str], list[
         Every problem of every invalid file.
     warnings : list of str
         What is valid but probably not meant
-        (:func:`~sea_fmu.cosim.scenario.scenario_warnings`).
+        (:func:`~sea_fmu.cosim.scenario.checks.scenario_warnings`).
     """
     ok, problems, warnings = [], [], []
     for p in paths:

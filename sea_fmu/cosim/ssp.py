@@ -47,7 +47,10 @@ from xml.etree import ElementTree as ET
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import CHIRP_METHODS, SOURCE_KINDS
 from sea_fmu.cosim.fmi import declared_unit
-from sea_fmu.cosim.scenario import (
+from sea_fmu.cosim.scenario.checks import validate_against_fmus
+from sea_fmu.cosim.scenario.fmus import model_info, resolve_fmu, set_values
+from sea_fmu.cosim.scenario.load import load_scenario
+from sea_fmu.cosim.scenario.schema import (
     ChirpSpec,
     ConstantSpec,
     NoiseSpec,
@@ -55,12 +58,7 @@ from sea_fmu.cosim.scenario import (
     Scenario,
     SineSpec,
     StepSpec,
-    load_scenario,
-    model_info,
-    resolve_fmu,
-    set_values,
     split_ref,
-    validate_against_fmus,
 )
 from sea_fmu.fmu import build
 
@@ -165,7 +163,7 @@ def source_parameters(spec: Any, where: str = "source") -> dict[str, int | float
 
 
 def choose_variant(sc: Scenario, variant: str | None):
-    """The :class:`~sea_fmu.cosim.scenario.Variant` to export (the only one if ``None``).
+    """The :class:`~sea_fmu.cosim.scenario.schema.Variant` to export (the only one if ``None``).
 
     Raises
     ------

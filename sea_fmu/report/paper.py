@@ -28,7 +28,7 @@ from sea_fmu.core.impedance import (
 from sea_fmu.core.params import SeaParams
 from sea_fmu.core.synthesis import TorqueDesign, design_pi, design_two_dof
 from sea_fmu.cosim.jsonsafe import jsonable
-from sea_fmu.cosim.scenario import scenarios_dir
+from sea_fmu.cosim.scenario.fmus import scenarios_dir
 
 #: The paper's printed 2-DOF controller (Section IV-A), for comparison only.
 PAPER_C1 = {"num": [6.90e-4, 0.0517, 1.40, 0.0651], "den": [3.45e-7, 5.07e-5, 0.00346, 0.0651]}

@@ -32,20 +32,11 @@ from sea_fmu.core.sources import read_regular_file
 from sea_fmu.cosim import limits, runner
 from sea_fmu.cosim.master import SimulationError
 from sea_fmu.cosim.runner import Prepared
-from sea_fmu.cosim.scenario import (
-    Scenario,
-    ScenarioError,
-    Variant,
-    builtin_model,
-    parse_scenario,
-)
-from sea_fmu.cosim.scenario import _by_line as by_line
-from sea_fmu.cosim.scenario import _clean_loc as clean_loc
-from sea_fmu.cosim.scenario import _fmt_loc as fmt_loc
-from sea_fmu.cosim.scenario import _line_map as line_map
-from sea_fmu.cosim.scenario import _load_yaml as load_yaml
-from sea_fmu.cosim.scenario import _message as pydantic_message
-from sea_fmu.cosim.scenario import _where as where
+from sea_fmu.cosim.scenario.checks import builtin_model
+from sea_fmu.cosim.scenario.load import parse_scenario
+from sea_fmu.cosim.scenario.location import by_line, clean_loc, fmt_loc, line_map, load_yaml, where
+from sea_fmu.cosim.scenario.location import message as pydantic_message
+from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant
 
 __all__ = ["Prepared", "Scenario", "ScenarioError", "SeaFmuError", "MAX_SCENARIO_BYTES",
            "read_text", "load_yaml", "line_map", "where", "fmt_loc", "clean_loc",
