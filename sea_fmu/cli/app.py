@@ -25,15 +25,8 @@ import typer
 from typer.core import TyperGroup
 
 from sea_fmu import __version__
+from sea_fmu.cli.errors import EXIT_SIMULATION, fail, run_errors
 from sea_fmu.core.errors import SeaFmuError
-
-EXIT_OK, EXIT_SIMULATION, EXIT_INPUT = 0, 1, 2
-
-
-def fail(message: str, code: int = EXIT_INPUT) -> None:
-    """Print ``message`` to stderr and exit with ``code``."""
-    typer.echo(f"sea-fmu: {message}", err=True)
-    raise typer.Exit(code)
 
 
 def _raise_interrupted(signum, frame):
@@ -158,35 +151,6 @@ def build(
 
 
 @contextlib.contextmanager
-def _run_errors(source: str, product: str):
-    """Exit codes of the commands that co-simulate: bad input 2, failed run 1.
-
-    Parameters
-    ----------
-    source : str
-        What was read (named with the scenario problems).
-    product : str
-        What would have been written (``"result"``, ``"report"``).
-    """
-    from sea_fmu.cosim.plan import SimulationError
-    from sea_fmu.cosim.runner import OutputError
-    from sea_fmu.cosim.scenario.schema import ScenarioError
-
-    try:
-        yield
-    except ScenarioError as exc:
-        for line in exc.problems:
-            typer.echo(line, err=True)
-        fail(f"{len(exc.problems)} problem(s) in {source}; nothing was run")
-    except OutputError as exc:
-        fail(f"--out: {exc}; nothing was run")
-    except SimulationError as exc:
-        fail(f"simulation failed: {exc}; no {product} was written", EXIT_SIMULATION)
-    except (SeaFmuError, OSError) as exc:
-        fail(f"run failed: {exc}; no {product} was written", EXIT_SIMULATION)
-
-
-@contextlib.contextmanager
 def _fmu_log_to_stderr():
     """Print the FMU messages that no run claims (logged outside a run) to stderr."""
     from sea_fmu.cosim import fmi
@@ -222,7 +186,7 @@ def run_command(
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.cosim.runner import prepare, run, summary_lines, warning_lines
 
-    with _run_errors(str(scenario), "result"), _fmu_log_to_stderr():
+    with run_errors(str(scenario), "result"), _fmu_log_to_stderr():
         prepared = prepare(scenario, out_dir=out, stop_time=stop_time,
                            variants=variant or None, native=native)
         for line in prepared.skipped:  # before simulating: a short run is a quick look
@@ -268,7 +232,7 @@ def report_command(
     """Run the paper's scenarios and write a Markdown report with figures."""
     from sea_fmu.report.paper import build_report
 
-    with _run_errors("the paper's scenarios", "report"):
+    with run_errors("the paper's scenarios", "report"):
         build_report(out, quick=quick, progress=True, native=native)
     typer.echo(f"report: {out / 'report.md'}")
 

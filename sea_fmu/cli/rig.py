@@ -14,6 +14,8 @@ from typing import Annotated
 
 import typer
 
+from sea_fmu.cli.errors import fail
+
 __all__ = ["rig"]
 
 
@@ -54,8 +56,7 @@ def rig(
         server = VirtualRig(plant, host=host, port=port, realtime=realtime, timeout=timeout,
                             wait=wait, key=key)
     except (SeaFmuError, OSError) as exc:
-        typer.echo(f"sea-fmu: {exc}", err=True)
-        raise typer.Exit(2) from None
+        fail(str(exc))
     address = f"{server.address[0]}:{server.port}"
     typer.echo(f"virtual rig listening on udp://{address} "
                f"({'real time' if realtime else 'as fast as possible'}, "

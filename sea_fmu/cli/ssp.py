@@ -14,6 +14,8 @@ from typing import Annotated
 
 import typer
 
+from sea_fmu.cli.errors import fail_lines
+
 __all__ = ["export_ssp_cmd"]
 
 
@@ -37,13 +39,9 @@ def export_ssp_cmd(
         path = export_ssp(scenario, output, variant, system_outputs=system_outputs)
         notes = importer_notes(scenario)
     except ScenarioError as exc:
-        for line in exc.problems:
-            typer.echo(f"sea-fmu: {line}", err=True)
-        raise typer.Exit(2) from None
+        fail_lines(exc.problems)
     except (SeaFmuError, OSError) as exc:
-        text = " ".join(str(exc).split())
-        typer.echo(f"sea-fmu: {text}", err=True)
-        raise typer.Exit(2) from None
+        fail_lines([exc])
     typer.echo(f"wrote {path}")
     typer.echo("importers (run in the tests):")
     for line in notes:

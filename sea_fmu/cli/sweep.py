@@ -16,6 +16,8 @@ from typing import Annotated
 
 import typer
 
+from sea_fmu.cli.errors import EXIT_INPUT, EXIT_SIMULATION, fail_lines
+
 __all__ = ["sweep_cmd"]
 
 
@@ -58,11 +60,6 @@ def sweep_cmd(
     )
     from sea_fmu.sweep.spec import SweepError, load_sweep
 
-    def fail(lines, code):
-        for line in lines:
-            typer.echo(f"sea-fmu: {' '.join(str(line).split())}", err=True)
-        raise typer.Exit(code)
-
     try:
         sweep = load_sweep(scenario, native=native, stop_time=stop_time)
         executor = DaskExecutor(dask, workers) if dask else LocalExecutor(workers)
@@ -88,13 +85,13 @@ def sweep_cmd(
                        f"continues", err=True)
             raise
     except (SweepError, ScenarioError) as exc:
-        fail(exc.problems, 2)
+        fail_lines(exc.problems, EXIT_INPUT)
     except JournalError as exc:
-        fail([exc], 2)
+        fail_lines([exc], EXIT_INPUT)
     except WorkerError as exc:
-        fail([exc], 1)
+        fail_lines([exc], EXIT_SIMULATION)
     except (SeaFmuError, OSError) as exc:
-        fail([exc], 2)
+        fail_lines([exc], EXIT_INPUT)
     counts = ", ".join(f"{n} {s}" for s, n in sorted(res.counts.items()))
     rate = f" ({res.ran / res.seconds:.1f} runs/s)" if res.ran and res.seconds else ""
     typer.echo(f"{len(res.table.rows)} rows: {counts}; {res.ran} run now in "
