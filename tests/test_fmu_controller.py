@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from fmu_harness import Slave, session_fmus
 from scipy import signal
-from test_fmus import Slave, session_fmus
 
 from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
 from sea_fmu.core.discrete import Method

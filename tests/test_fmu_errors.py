@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from test_fmus import BuiltFmu, Slave, session_fmus
+from fmu_harness import BuiltFmu, Slave, session_fmus
 
 from sea_fmu.core.sources import SOURCE_KINDS
 from sea_fmu.fmu.build import GUARD_CFLAGS, GuardUnavailableWarning, build_fmus, guard_status

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from fmu_harness import Slave, session_fmus
 from scipy import signal
-from test_fmus import Slave, session_fmus
 
 from sea_fmu.core.model import load_polynomials, plant_polynomials
 from sea_fmu.core.params import MechanismParams, SeaParams

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from test_fmus import Slave, session_fmus
+from fmu_harness import Slave, session_fmus
 
 
 @pytest.fixture(scope="session")
