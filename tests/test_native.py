@@ -28,25 +28,19 @@ import subprocess
 import sys
 import textwrap
 import zipfile
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description  # noqa: E402
+from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import (  # noqa: E402
     FMU2Slave,
-    calloc,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    free,
 )
 from fmpy.validation import validate_fmu  # noqa: E402
+from native_harness import CASE_BY_NAME, CASES, K_S, Case, H, Slave, _extracted, errors  # noqa: E402
 
 from sea_fmu.core import interface  # noqa: E402
 from sea_fmu.core.controller import ControllerConfig, SeaControllerModel  # noqa: E402
@@ -66,69 +60,10 @@ if shutil.which(os.environ.get("CC", "cc").split()[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)
 
 TESTS = Path(__file__).resolve().parent
-H = 1e-3
-K_S = SeaParams().K_s
 MODELS = ("SeaPlant", "SeaController", "HumanArm")
 COLUMNS = ("time", *(f"plant.{n}" for n in OUTPUT_NAMES), "controller.omega_d",
            "controller.tau_d")
 RTOL = 1e-6
-
-
-# ----------------------------------------------------------------------------- cases
-@dataclass(frozen=True)
-class Case:
-    """A closed-loop run: parameters by FMU variable name, reference signals, duration."""
-
-    name: str
-    plant: dict = field(default_factory=dict)
-    controller: dict = field(default_factory=dict)
-    arm: dict | None = None
-    tau: tuple = ("none", 0.0, 0.0, 0.0)   # kind (none/sine/chirp), amplitude [N.m], f0, f1 [Hz]
-    phi: tuple = ("none", 0.0, 0.0)        # kind (none/sine), amplitude [rad], f [Hz]
-    stop: float = 1.0
-
-    def tau_ref(self, t: float) -> float:
-        kind, amp, f0, f1 = self.tau
-        if kind == "sine":
-            return amp * math.sin(2.0 * math.pi * f0 * t)
-        if kind == "chirp":
-            return amp * math.sin(2.0 * math.pi * (f0 * t + (f1 - f0) * t * t / (2.0 * self.stop)))
-        return 0.0
-
-    def phi_in(self, t: float) -> float:
-        kind, amp, f = self.phi
-        return amp * math.sin(2.0 * math.pi * f * t) if kind == "sine" else 0.0
-
-    def host_args(self) -> list[str]:
-        """The same run as ``key=value`` arguments of the C host."""
-        args = [f"stop={self.stop!r}", f"h={H!r}", f"tau_ref={self.tau[0]}",
-                f"tau_amp={self.tau[1]!r}", f"tau_f0={self.tau[2]!r}", f"tau_f1={self.tau[3]!r}",
-                f"phi_in={self.phi[0]}", f"phi_amp={self.phi[1]!r}", f"phi_f={self.phi[2]!r}"]
-        for prefix, params in (("p", self.plant), ("c", self.controller), ("a", self.arm or {})):
-            args += [f"{prefix}.{k}={float(v)!r}" for k, v in params.items()]
-        return args
-
-
-# Paper scenarios (Zou et al.): Fig. 9 load-fixed 0.033 N.m at 2 Hz, 2-DOF and PI;
-# Fig. 10 chirp 0 -> 5 Hz; Fig. 8 impedance with 2 Hz handle motion, I_d = 0.2 and
-# 1.4 K_s, with the paper's and the inverse compensator; a free handle driven by the
-# human arm (with a torque pulse, cf. Fig. 12); an end-stop case that leaves the
-# linear region (slack cable and spring stop).
-SINE = ("sine", 0.033, 2.0, 0.0)
-CASES = [
-    Case("sine_2dof", controller={"structure": 0}, tau=SINE),
-    Case("sine_pi", controller={"structure": 1}, tau=SINE),
-    Case("chirp_2dof", controller={"structure": 0}, tau=("chirp", 0.033, 0.0, 5.0), stop=2.0),
-    *(Case(f"impedance_{f}Ks_kind{kind}", plant={"load_mode": 1},
-           controller={"mode": 1, "I_d": f * K_S, "compensator_kind": kind},
-           phi=("sine", 1.0, 2.0))
-      for f in (0.2, 1.4) for kind in (0, 1)),
-    Case("free_handle_arm", plant={"load_mode": 2}, controller={"mode": 1, "I_d": K_S},
-         arm={"pulse_time": 0.5, "pulse_amplitude": 0.02, "pulse_duration": 0.05}),
-    Case("end_stop", plant={"load_mode": 1}, controller={"mode": 1, "I_d": 1.4 * K_S},
-         phi=("sine", 12.0, 2.0), stop=0.5),
-]
-CASE_BY_NAME = {c.name: c for c in CASES}
 
 
 # ----------------------------------------------------------------------------- loops
@@ -170,65 +105,6 @@ def run_core(case: Case) -> np.ndarray:
         y = plant.outputs()
         rows[k + 1] = [(k + 1) * H, *(y[k2] for k2 in OUTPUT_NAMES), ctrl.omega_d, ctrl.tau_d]
     return rows
-
-
-_EXTRACTED: dict[str, tuple] = {}
-
-
-def _extracted(path: Path):
-    key = str(path)
-    if key not in _EXTRACTED:
-        md = read_model_description(key)
-        _EXTRACTED[key] = (md, extract(key))
-    return _EXTRACTED[key]
-
-
-class Slave:
-    """An fmpy FMU2Slave with a logger that keeps the messages."""
-
-    def __init__(self, path: Path, name: str = "x", params: dict | None = None,
-                 initialise: bool = True):
-        md, unzipped = _extracted(path)
-        self.md = md
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.type = {v.name: v.type for v in md.modelVariables}
-        self.messages: list[tuple[int, str]] = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._on_log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._cb = cb
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=cb, loggingOn=True)
-        self.set(params or {})
-        if initialise:
-            self.initialise()
-
-    def _on_log(self, env, instance, status, category, message):
-        self.messages.append((status, message.decode("utf-8")))
-
-    def set(self, params: dict) -> None:
-        for name, value in params.items():
-            kind = self.type[name]
-            if kind == "Real":
-                self.fmu.setReal([self.vr[name]], [float(value)])
-            elif kind == "Integer":
-                self.fmu.setInteger([self.vr[name]], [int(value)])
-            else:
-                self.fmu.setBoolean([self.vr[name]], [bool(value)])
-
-    def initialise(self) -> None:
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def get(self, *names: str) -> list[float]:
-        return self.fmu.getReal([self.vr[n] for n in names])
-
-    def free(self) -> None:
-        self.fmu.terminate()
-        self.fmu.freeInstance()
 
 
 def run_fmus(paths: dict, case: Case) -> np.ndarray:
@@ -553,10 +429,6 @@ def test_sensor_noise_is_seeded_with_the_paper_variance(native):
 
 
 # ----------------------------------------------------------------------------- rejections
-def _errors(slave: Slave) -> list[str]:
-    return [m for status, m in slave.messages if status >= 3]
-
-
 @pytest.mark.parametrize("model, params, words", [
     ("SeaPlant", {"K_s": -1.0}, ["bad parameter", "K_s", "must be > 0"]),
     ("SeaPlant", {"load_mode": 7}, ["load_mode", "must be 0 (fixed)"]),
@@ -571,7 +443,7 @@ def test_bad_parameter_fails_initialisation_with_a_message(native, model, params
     s.fmu.enterInitializationMode()
     with pytest.raises(FMICallException):
         s.fmu.exitInitializationMode()
-    assert all(w in _errors(s)[-1] for w in words), s.messages
+    assert all(w in errors(s)[-1] for w in words), s.messages
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.0, H)
     s.fmu.freeInstance()
@@ -586,7 +458,7 @@ def test_changing_a_build_time_parameter_is_an_error(native, name, value):
     with pytest.raises(FMICallException):
         s.fmu.exitInitializationMode()
     built = resolve_settings()[name]
-    message = _errors(s)[-1]
+    message = errors(s)[-1]
     assert f"{name} is fixed at build time (built with {built:.15g}, set to {value:.15g})" \
         in message
     assert f"rebuild with sea-fmu build --native --set {name}=" in message
@@ -600,7 +472,7 @@ def test_every_initialisation_problem_is_reported_at_once(native):
     s.fmu.enterInitializationMode()
     with pytest.raises(FMICallException):
         s.fmu.exitInitializationMode()
-    text = " | ".join(_errors(s))
+    text = " | ".join(errors(s))
     for word in ("Ts is fixed at build time", "T_f is fixed at build time", "I_d:", "mode:"):
         assert word in text, text
     s.fmu.freeInstance()
@@ -622,7 +494,7 @@ def test_nan_input_is_an_error_naming_the_variable(native, model, name):
     s.fmu.setReal([s.vr[name]], [float("nan")])
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.0, H)
-    assert f"input {name} must be finite" in _errors(s)[-1]
+    assert f"input {name} must be finite" in errors(s)[-1]
     s.fmu.freeInstance()
 
 
@@ -634,17 +506,17 @@ def test_wrong_communication_point_and_step_size_are_rejected(native):
     with pytest.raises(FMICallException):
         ctrl.fmu.doStep(0.001, 1.5e-3)
     assert "communication step size 0.0015 s is not a whole number of samples " \
-           "Ts = 0.001 s (h/Ts = 1.5" in _errors(ctrl)[-1]
+           "Ts = 0.001 s (h/Ts = 1.5" in errors(ctrl)[-1]
     with pytest.raises(FMICallException):
         ctrl.fmu.doStep(0.001, H)
     assert "must not be called in the error state, which the instance entered after: " \
-           "communication step size 0.0015 s" in _errors(ctrl)[-1]
+           "communication step size 0.0015 s" in errors(ctrl)[-1]
     ctrl.fmu.setFMUstate(saved)          # FMI 2.0: restart from a state saved before
     ctrl.fmu.doStep(0.001, H)
     with pytest.raises(FMICallException):
         ctrl.fmu.doStep(0.005, H)
     assert "currentCommunicationPoint = 0.005 s, but the FMU is at t = 0.002 s" \
-        in _errors(ctrl)[-1]
+        in errors(ctrl)[-1]
     ctrl.fmu.freeFMUstate(saved)
     ctrl.fmu.freeInstance()
     plant = Slave(native["SeaPlant"])
@@ -654,7 +526,7 @@ def test_wrong_communication_point_and_step_size_are_rejected(native):
     plant.fmu.doStep(5.5e-3, 2.5e-3)
     with pytest.raises(FMICallException):
         plant.fmu.doStep(7e-3, 1e-3)
-    assert "but the FMU is at t = 0.008 s" in _errors(plant)[-1]
+    assert "but the FMU is at t = 0.008 s" in errors(plant)[-1]
     plant.fmu.freeInstance()
 
 
@@ -664,7 +536,7 @@ def test_fixed_parameter_cannot_change_after_initialisation(native, name, messag
     s = Slave(native["SeaPlant"])
     with pytest.raises(FMICallException):
         s.fmu.setReal([s.vr[name]], [0.05])
-    assert message in _errors(s)[-1]
+    assert message in errors(s)[-1]
     s.fmu.freeInstance()
 
 

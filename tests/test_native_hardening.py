@@ -47,7 +47,7 @@ from fmpy.fmi2 import (  # noqa: E402
     fmi2CallbackLoggerTYPE,
     free,
 )
-from test_native import CASE_BY_NAME, TESTS, Slave, _errors, _extracted  # noqa: E402
+from native_harness import CASE_BY_NAME, Slave, _extracted, errors  # noqa: E402
 
 from sea_fmu.core import interface  # noqa: E402
 from sea_fmu.core.controller import (  # noqa: E402
@@ -60,6 +60,7 @@ from sea_fmu.core.params import MechanismParams, SeaParams  # noqa: E402
 from sea_fmu.core.plant import MAX_SUBSTEPS, OUTPUT_NAMES, substep_limit  # noqa: E402
 from sea_fmu.fmu.native import build_native_fmus, native_source_dir  # noqa: E402
 
+TESTS = Path(__file__).resolve().parent
 TS = interface.variable("SeaController", "Ts")[1].start
 SANITIZE = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer",
             "-fno-sanitize-recover=all", "-g")
@@ -217,7 +218,7 @@ def test_a_step_that_is_not_a_whole_number_of_samples_is_refused(native, h):
     ctrl = Slave(native["SeaController"])
     with pytest.raises(FMICallException):
         ctrl.fmu.doStep(0.0, h)
-    message = _errors(ctrl)[-1]
+    message = errors(ctrl)[-1]
     assert f"communication step size {h!r} s is not a whole number of samples " \
            f"Ts = {TS!r} s (h/Ts = " in message
     ctrl.fmu.freeInstance()
@@ -298,7 +299,7 @@ def _refused_at_init(path: Path, params: dict) -> str:
     s.fmu.enterInitializationMode()
     with pytest.raises(FMICallException):
         s.fmu.exitInitializationMode()
-    message = _errors(s)[-1]
+    message = errors(s)[-1]
     s.fmu.freeInstance()
     return message
 
@@ -340,7 +341,7 @@ def test_native_plant_bounds_the_substeps_of_a_step(native, params, h):
     plant = Slave(native["SeaPlant"], params=params)
     with pytest.raises(FMICallException):
         plant.fmu.doStep(0.0, h)
-    assert f"at most {MAX_SUBSTEPS} are allowed per step" in _errors(plant)[-1]
+    assert f"at most {MAX_SUBSTEPS} are allowed per step" in errors(plant)[-1]
     plant.fmu.freeInstance()
 
 
@@ -355,7 +356,7 @@ def test_native_plant_fails_a_non_finite_step_and_keeps_its_state(native, load_m
     plant.fmu.setReal([plant.vr[name]], [1e308])
     with pytest.raises(FMICallException):
         plant.fmu.doStep(5e-3, 1e-3)
-    message = _errors(plant)[-1]
+    message = errors(plant)[-1]
     assert re.search(r"doStep failed: \w+: would be (nan|-?inf) after the step from "
                      r"t = 0\.005 s to 0\.006 s", message), message
     assert f"{name} = 1e+308" in message and "the plant keeps its state" in message
@@ -378,7 +379,7 @@ def test_native_controller_refuses_an_out_of_range_tau_meas(native, spike):
     ctrl.fmu.setReal(vr, [0.02, spike])
     with pytest.raises(FMICallException):
         ctrl.fmu.doStep(10 * TS, TS)
-    message = _errors(ctrl)[-1]
+    message = errors(ctrl)[-1]
     assert f"tau_meas: input {spike:g} asks for a command of" in message
     assert "the sample is refused and the controller state is unchanged" in message
     ctrl.fmu.setFMUstate(saved)
@@ -434,7 +435,7 @@ def test_a_call_not_allowed_now_is_an_error_with_a_reason(native, label, initial
     with pytest.raises(FMICallException) as info:
         call(s)
     assert info.value.status == 3          # fmi2Error
-    assert message in _errors(s)[-1]
+    assert message in errors(s)[-1]
     s.fmu.freeInstance()
 
 
@@ -445,7 +446,7 @@ def test_after_an_error_only_reset_getters_setstate_and_free_are_allowed(native)
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.0, 1e-3)
     assert "which the instance entered after: fmi2GetReal: value reference 9999" \
-        in _errors(s)[-1]
+        in errors(s)[-1]
     assert s.get("tau_L") == [0.0]         # getters stay allowed in the error state
     s.fmu.reset()
     s.initialise()
@@ -480,7 +481,7 @@ def test_a_foreign_freed_or_null_state_is_refused_without_being_read(native, sou
         owner, state = _state_of(native, source)
     with pytest.raises(FMICallException):
         plant.fmu.setFMUstate(state)
-    assert words in _errors(plant)[-1]
+    assert words in errors(plant)[-1]
     plant.fmu.freeInstance()
     if owner is not None:
         owner.free()
@@ -519,7 +520,7 @@ def test_bad_serialised_data_is_refused_with_a_reason(native, label, make, reaso
     plant = _new(native)
     with pytest.raises(FMICallException):
         plant.fmu.deSerializeFMUstate(data)
-    message = _errors(plant)[-1]
+    message = errors(plant)[-1]
     assert "are not a serialised state of this SeaPlant binary" in message
     assert reason in message
     plant.fmu.freeInstance()
