@@ -1,9 +1,9 @@
 """Fixtures shared by several test files."""
 
-import sys
 import textwrap
 
 import pytest
+from fmu_harness import build_script_fmu
 
 NAN_SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
@@ -32,17 +32,7 @@ NAN_SLAVE = textwrap.dedent('''
 
 @pytest.fixture(scope="session")
 def nan_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
-    folder = tmp_path_factory.mktemp("nanfmu")
-    script = folder / "seatest_nan_master.py"
-    script.write_text(NAN_SLAVE)
-    saved = list(sys.path)
-    try:
-        return FmuBuilder.build_FMU(script, dest=folder / "out")
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop("seatest_nan_master", None)
+    return build_script_fmu(tmp_path_factory, "seatest_nan_master", NAN_SLAVE)
 
 
 @pytest.fixture(scope="session")

@@ -7,14 +7,13 @@ over fmpy's ``FMU2Slave`` that captures the FMU's log messages.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import fmpy
 import numpy as np
-import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -135,15 +134,16 @@ class Slave:
         self.f.freeInstance()
 
 
-def expect_rejection(slave: Slave, call, *words: str) -> str:
-    """``call()`` must fail with a discarded doStep and log an error naming ``words``."""
-    n = len(slave.messages)
-    with pytest.raises(FMICallException) as info:
-        call()
-    assert info.value.status == FMI_DISCARD
-    new = [(s, c, m) for s, c, m in slave.messages[n:] if s >= 3]
-    text = "\n".join(m for _, _, m in new)
-    assert new and all(c == "logStatusError" for _, c, _ in new), slave.messages[n:]
-    for word in words:
-        assert word in text, (word, text)
-    return text
+def build_script_fmu(tmp_path_factory, module: str, source: str):
+    """A test FMU built with pythonfmu's own builder from ``source`` (module ``module``)."""
+    from pythonfmu.builder import FmuBuilder
+
+    folder = tmp_path_factory.mktemp(module)
+    script = folder / f"{module}.py"
+    script.write_text(source)
+    saved = list(sys.path)
+    try:
+        return FmuBuilder.build_FMU(script, dest=folder / "out")
+    finally:
+        sys.path[:] = saved
+        sys.modules.pop(module, None)

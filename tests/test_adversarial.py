@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from fmu_harness import build_script_fmu
 
 from sea_fmu.cli.app import app
 
@@ -85,17 +86,7 @@ ADVERSARY = textwrap.dedent('''
 
 @pytest.fixture(scope="session")
 def adversary_fmu(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
-
-    folder = tmp_path_factory.mktemp("adversary")
-    script = folder / "seatest_adversary.py"
-    script.write_text(ADVERSARY)
-    saved = list(sys.path)
-    try:
-        return FmuBuilder.build_FMU(script, dest=folder / "out")
-    finally:
-        sys.path[:] = saved
-        sys.modules.pop("seatest_adversary", None)
+    return build_script_fmu(tmp_path_factory, "seatest_adversary", ADVERSARY)
 
 
 #: The load-fixed 2-DOF loop of paper Fig. 9, shortened.

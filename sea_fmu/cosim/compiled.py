@@ -18,7 +18,7 @@ and the caller runs the Python master instead. The same exception says when the
 loop cannot be built (no C compiler, a platform without ``dlopen``).
 
 The loop is compiled at first use with the system C compiler (``$CC`` or
-``cc``, as :mod:`sea_fmu.fmu.native` finds it), ``-O2 -std=c99
+``cc``, as :func:`sea_fmu.fmu.build.c_compiler` finds it), ``-O2 -std=c99
 -ffp-contract=off`` (no fused multiply-add: the same rounding as Python), into
 ``<cache root>/<version>/cloop/cloop-<hash>.so``; the hash covers the source,
 the FMI headers, the compiler and the flags, so a changed source or compiler
@@ -177,19 +177,17 @@ def loop_library_path() -> Path:
     CompiledLoopUnsupported
         If there is no C compiler, the platform has no ``dlopen`` or compiling fails.
     """
-    from sea_fmu.fmu.build import default_cache_dir
-    from sea_fmu.fmu.native import (
-        NativeBuildError,
-        _compiler,
-        _compiler_identity,
-        native_source_dir,
-        platform_folder,
-    )
+    from sea_fmu.fmu.build import c_compiler, compiler_identity, default_cache_dir
+    from sea_fmu.fmu.native import NativeBuildError, native_source_dir, platform_folder
 
     if sys.platform == "win32":
         raise CompiledLoopUnsupported(["the compiled loop needs dlopen (not on Windows)"])
+    cc = c_compiler()
+    ident = compiler_identity(cc) if cc is not None else None
+    if ident is None:
+        raise CompiledLoopUnsupported(["no C compiler: $CC or cc is not on the PATH or does "
+                                       "not run (set CC or install cc)"])
     try:
-        cc = _compiler()
         _, suffix = platform_folder()
         headers = native_source_dir()
     except NativeBuildError as exc:
@@ -198,7 +196,7 @@ def loop_library_path() -> Path:
     h = hashlib.sha256(b"sea-fmu-cloop/1")
     for part in (source.read_bytes(), (headers / "fmi2FunctionTypes.h").read_bytes(),
                  (headers / "fmi2TypesPlatform.h").read_bytes(),
-                 _compiler_identity().encode(), " ".join(CFLAGS + LIBS).encode()):
+                 ident.encode(), " ".join(CFLAGS + LIBS).encode()):
         h.update(hashlib.sha256(part).digest())
     out_dir = default_cache_dir().parent / "cloop"
     target = out_dir / f"cloop-{h.hexdigest()[:16]}{suffix}"
