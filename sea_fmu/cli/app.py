@@ -237,6 +237,7 @@ def report_command(
     typer.echo(f"report: {out / 'report.md'}")
 
 
+from sea_fmu.cli.identify import identify_cmd  # noqa: E402
 from sea_fmu.cli.rig import rig  # noqa: E402
 from sea_fmu.cli.ssp import export_ssp_cmd  # noqa: E402
 from sea_fmu.cli.sweep import sweep_cmd  # noqa: E402
@@ -244,6 +245,7 @@ from sea_fmu.cli.sweep import sweep_cmd  # noqa: E402
 app.command()(rig)
 app.command("export-ssp")(export_ssp_cmd)
 app.command("sweep")(sweep_cmd)
+app.command("identify")(identify_cmd)
 
 
 def main() -> None:

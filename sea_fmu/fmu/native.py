@@ -113,6 +113,7 @@ from sea_fmu.core.impedance import CompensatorKind, compensator
 from sea_fmu.core.model import Rational
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
 from sea_fmu.core.synthesis import Structure, design
+from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.build import (
     BuildError,
     c_compiler,
@@ -635,7 +636,7 @@ def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
     content = _digest([name.encode(), sea_fmu.__version__.encode(),
                        *(k.encode() + b"\0" + v for k, v in sorted(as_bytes.items()))])
     guid = "{" + str(uuid.UUID(content[:32])) + "}"
-    stamp = _digest([content.encode(), compiler_id.encode(),
+    stamp = _digest([content.encode(), compiler_id.encode(), crossbuild.identity().encode(),
                      " ".join((*CFLAGS, *extra_cflags, *LIBS)).encode()])
     target, stamp_file = out / f"{name}.fmu", out / f"{name}.stamp"
     try:
@@ -663,6 +664,7 @@ def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
         members = {f"sources/{rel}": data for rel, data in as_bytes.items()}
         members["modelDescription.xml"] = _model_description(name, guid, fixed, compiled)
         members[f"binaries/{folder}/{name}{suffix}"] = lib.read_bytes()
+        members.update(crossbuild.cross_binaries(name, src_dir, compiled))
         write_atomic(target, members=members)
     write_atomic(stamp_file, stamp.encode())
     return target
