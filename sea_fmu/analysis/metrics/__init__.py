@@ -9,7 +9,8 @@ so a new kind is a new module listed here.
 * :mod:`.noise` — standard deviation of a residual (output noise);
 * :mod:`.frf` — frequency response estimate (ETFE or H1), -3 dB bandwidth, G1;
 * :mod:`.stiffness` — least-squares slope of torque against angle, target, theory;
-* :mod:`.damping` — log decrement, decay ratio and damping ratio.
+* :mod:`.damping` — log decrement, decay ratio and damping ratio;
+* :mod:`.saturation` — time and fraction a command spends at its limit.
 
 The numerical functions take plain arrays sampled on a uniform grid and return
 floats or small frozen dataclasses with an ``as_dict`` for ``metrics.json``.
@@ -23,26 +24,29 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from sea_fmu.analysis.metrics import damping, frf, noise, stiffness, tracking
+from sea_fmu.analysis.metrics import damping, frf, noise, saturation, stiffness, tracking
 from sea_fmu.analysis.metrics.base import Context, MetricError, MetricSpec, select, window
 from sea_fmu.analysis.metrics.damping import Decay, decay, overshoot_zeta
 from sea_fmu.analysis.metrics.frf import FrfEstimate, frf_bandwidth, frf_estimate
 from sea_fmu.analysis.metrics.noise import noise as noise_std
+from sea_fmu.analysis.metrics.saturation import Saturation
+from sea_fmu.analysis.metrics.saturation import saturation as saturation_time
 from sea_fmu.analysis.metrics.stiffness import Stiffness, rendered_stiffness
 from sea_fmu.analysis.metrics.tracking import TrackingFigures
 from sea_fmu.analysis.metrics.tracking import tracking as tracking_error
 
 __all__ = ["KINDS", "MetricSpecUnion", "MetricSpec", "MetricError", "Context", "compute",
            "select", "window", "tracking_error", "noise_std", "frf_estimate", "frf_bandwidth",
-           "rendered_stiffness", "decay", "overshoot_zeta", "TrackingFigures", "FrfEstimate",
-           "Stiffness", "Decay"]
+           "rendered_stiffness", "decay", "overshoot_zeta", "saturation_time",
+           "TrackingFigures", "FrfEstimate", "Stiffness", "Decay", "Saturation"]
 
 #: Kind name -> its module (``Spec``, ``compute``, ``plot``, ``summary``).
-KINDS: dict[str, ModuleType] = {m.KIND: m for m in (tracking, noise, frf, stiffness, damping)}
+KINDS: dict[str, ModuleType] = {m.KIND: m for m in (tracking, noise, frf, stiffness, damping,
+                                                        saturation)}
 
 #: The scenario schema's ``metrics`` entry: one of the kinds' specs, by ``kind``.
 MetricSpecUnion = Annotated[tracking.Spec | noise.Spec | frf.Spec | stiffness.Spec
-                            | damping.Spec, Field(discriminator="kind")]
+                            | damping.Spec | saturation.Spec, Field(discriminator="kind")]
 
 
 def compute(spec: MetricSpec, data: np.ndarray, context: Context
