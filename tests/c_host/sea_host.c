@@ -1,13 +1,19 @@
 /*
  * sea_host.c - a minimal FMI 2.0 co-simulation host in C, with no Python in the
- * process: it dlopens the native SeaPlant and SeaController FMUs (and HumanArm
+ * process: it loads the native SeaPlant and SeaController FMUs (and HumanArm
  * for the free handle), runs the closed loop at a fixed step and writes a CSV.
  *
  * Build:  cc -std=c99 -O2 -I<dir with fmi2Functions.h> sea_host.c -o sea_host -ldl -lm
+ * win64:  x86_64-w64-mingw32-gcc -std=c99 -O2 -static-libgcc -I<dir> sea_host.c \
+ *             -o sea_host.exe -lm        (runs on Windows, or under wine64)
+ *
+ * On Linux (and other POSIX systems) it loads binaries/linux64/<id>.so with dlopen;
+ * built for Windows (_WIN32) it loads binaries/win64/<id>.dll with LoadLibrary.
  *
  * Usage:  sea_host plant=DIR controller=DIR [arm=DIR] [key=value ...]
  *
- *   DIR              an extracted FMU (modelDescription.xml, binaries/linux64/<id>.so)
+ *   DIR              an extracted FMU (modelDescription.xml, binaries/linux64/<id>.so
+ *                    or, on Windows, binaries/win64/<id>.dll)
  *   stop=1.0 h=0.001 stop time and communication step [s]
  *   tau_ref=none|sine|chirp  tau_amp=0.033 tau_f0=2 tau_f1=5
  *                    torque reference: A sin(2 pi f0 t), or the chirp
@@ -37,16 +43,104 @@
  * 2 bad usage.
  */
 #define _POSIX_C_SOURCE 200809L
+#ifdef _WIN32
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#include <time.h>
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "fmi2Functions.h"
+
+/* ------------------------------------------------------------------ platform */
+
+#ifdef _WIN32
+#define PLATFORM_FOLDER "win64"
+#define LIBRARY_SUFFIX ".dll"
+
+/* LoadLibrary wants an absolute path with backslashes to load exactly that file. */
+static void *library_open(const char *path, char *why, size_t size)
+{
+    char native[4400], full[4400];
+    size_t i;
+    HMODULE lib;
+    DWORD n;
+    snprintf(native, sizeof native, "%s", path);
+    for (i = 0; native[i] != '\0'; i++) {
+        if (native[i] == '/') {
+            native[i] = '\\';
+        }
+    }
+    n = GetFullPathNameA(native, (DWORD)sizeof full, full, NULL);
+    if (n == 0 || n >= sizeof full) {
+        snprintf(why, size, "GetFullPathName failed (error %lu)", (unsigned long)GetLastError());
+        return NULL;
+    }
+    lib = LoadLibraryExA(full, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+    if (lib == NULL) {
+        snprintf(why, size, "LoadLibrary(%s) failed (error %lu)", full,
+                 (unsigned long)GetLastError());
+    }
+    return (void *)lib;
+}
+
+static void *library_symbol(void *lib, const char *name)
+{
+    FARPROC f = GetProcAddress((HMODULE)lib, name);
+    void *p;
+    memcpy(&p, &f, sizeof p);  /* a function pointer as void *, without a cast warning */
+    return p;
+}
+
+static void library_close(void *lib)
+{
+    FreeLibrary((HMODULE)lib);
+}
+
+static double seconds_now(void)
+{
+    LARGE_INTEGER count, frequency;
+    QueryPerformanceCounter(&count);
+    QueryPerformanceFrequency(&frequency);
+    return (double)count.QuadPart / (double)frequency.QuadPart;
+}
+#else
+#define PLATFORM_FOLDER "linux64"
+#define LIBRARY_SUFFIX ".so"
+
+static void *library_open(const char *path, char *why, size_t size)
+{
+    /* RTLD_LOCAL: every FMU resolves its own fmi2* symbols */
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (lib == NULL) {
+        snprintf(why, size, "%s", dlerror());
+    }
+    return lib;
+}
+
+static void *library_symbol(void *lib, const char *name)
+{
+    return dlsym(lib, name);
+}
+
+static void library_close(void *lib)
+{
+    dlclose(lib);
+}
+
+static double seconds_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+#endif
 
 #define MAX_VARS 128
 #define MAX_ARGS 64
@@ -205,7 +299,7 @@ static fmi2ValueReference vr_of(const Fmu *fmu, const char *name)
 
 static void *symbol(Fmu *fmu, const char *name)
 {
-    void *f = dlsym(fmu->lib, name);
+    void *f = library_symbol(fmu->lib, name);
     if (f == NULL) {
         die("%s: missing %s", fmu->label, name);
     }
@@ -214,15 +308,15 @@ static void *symbol(Fmu *fmu, const char *name)
 
 static void load(Fmu *fmu, const char *label, const char *dir)
 {
-    char identifier[128], path[4400];
+    char identifier[128], path[4400], why[4600];
     memset(fmu, 0, sizeof *fmu);
     fmu->label = label;
     read_description(fmu, dir, identifier, sizeof identifier);
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, identifier);
-    /* RTLD_LOCAL: every FMU resolves its own fmi2* symbols */
-    fmu->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    snprintf(path, sizeof path, "%s/binaries/" PLATFORM_FOLDER "/%s" LIBRARY_SUFFIX, dir,
+             identifier);
+    fmu->lib = library_open(path, why, sizeof why);
     if (fmu->lib == NULL) {
-        die("cannot load %s: %s", path, dlerror());
+        die("cannot load %s: %s", path, why);
     }
     snprintf(fmu->resources, sizeof fmu->resources, "file://%s/resources", dir);
     fmu->instantiate = (fmi2InstantiateTYPE *)symbol(fmu, "fmi2Instantiate");
@@ -1055,21 +1149,18 @@ int main(int argc, char **argv)
         fprintf(stderr, "sea_host: mode must be run, state or hostile, got %s\n", mode);
         return 2;
     } else if ((repeats = (long)number("bench", 0.0)) > 0) {
-        struct timespec t0, t1;
-        double seconds;
-        clock_gettime(CLOCK_MONOTONIC, &t0);
+        double t0 = seconds_now(), seconds;
         for (r = 0; r < repeats; r++) {
             total += run(&plant, &ctrl, arm_dir ? &arm : NULL, NULL);
         }
-        clock_gettime(CLOCK_MONOTONIC, &t1);
-        seconds = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+        seconds = seconds_now() - t0;
         printf("closed-loop steps: %ld\nseconds: %.6f\nclosed-loop steps/s: %.0f\n", total,
                seconds, (double)total / seconds);
         status = 0;
     } else {
         out = option("out", NULL);
         if (out) {
-            FILE *csv = fopen(out, "w");
+            FILE *csv = fopen(out, "wb");  /* the same bytes on every platform */
             if (csv == NULL) {
                 die("cannot write %s", out);
             }
@@ -1080,10 +1171,10 @@ int main(int argc, char **argv)
         }
         status = 0;
     }
-    dlclose(plant.lib);
-    dlclose(ctrl.lib);
+    library_close(plant.lib);
+    library_close(ctrl.lib);
     if (arm_dir) {
-        dlclose(arm.lib);
+        library_close(arm.lib);
     }
     return status;
 }
