@@ -1,8 +1,9 @@
 """``sea-fmu sweep``: definitions, samples, executors, the journal, failed and rerun samples.
 
 A short Fig. 9 loop (native FMUs, 1.2 s) keeps every sweep here to a few seconds;
-the pools are the real ones (spawned worker processes, a Dask ``LocalCluster``
-with two worker processes).
+the pools are the real ones (forked and spawned worker processes, a Dask
+``LocalCluster`` with two worker processes), and the batches of runs per task are
+forced above one where it matters (a small sweep would send one run per task).
 """
 
 from __future__ import annotations
@@ -23,7 +24,14 @@ import typer
 from typer.testing import CliRunner
 
 from sea_fmu.sweep.results import JOURNAL, JournalError
-from sea_fmu.sweep.run import DaskExecutor, LocalExecutor, run_only, run_sweep
+from sea_fmu.sweep.run import (
+    DaskExecutor,
+    LocalExecutor,
+    batch_size,
+    default_start_method,
+    run_only,
+    run_sweep,
+)
 from sea_fmu.sweep.spec import SweepError, load_sweep, noise_seed_values
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -215,7 +223,8 @@ def test_table_has_every_row_sorted_and_written(reference):
     assert t.num_rows == 12 and t.column("tracking.rms_error").to_pylist() == \
         [float(r["tracking.rms_error"]) for r in rows]
     doc = json.loads((out / "sweep.json").read_text())
-    assert doc["executor"] == {"kind": "local", "workers": 2, "start_method": "spawn"}
+    assert doc["executor"] == {"kind": "local", "workers": 2,
+                               "start_method": default_start_method()}
     assert doc["counts"] == {"ok": 12}
     assert doc["pass_rates"][0]["runs"] == 6 and doc["pass_rates"][0]["variant"] == "two_dof"
     assert doc["definition"]["fingerprint"] == sweep.fingerprint
@@ -225,7 +234,7 @@ def test_table_has_every_row_sorted_and_written(reference):
 
 def test_dask_local_cluster_gives_the_same_table(reference, tmp_path):
     sweep, _, out = reference
-    res = run_sweep(sweep, tmp_path / "dask", DaskExecutor("local", 2), progress=False,
+    res = run_sweep(sweep, tmp_path / "dask", DaskExecutor("local", 2, batch=5), progress=False,
                     plots=False)
     assert res.ran == 12
     assert (tmp_path / "dask" / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
@@ -236,9 +245,27 @@ def test_dask_local_cluster_gives_the_same_table(reference, tmp_path):
     assert len(workers) == 2, "both Dask workers ran jobs"
 
 
-def test_a_killed_worker_does_not_lose_a_row(reference, tmp_path):
+@pytest.mark.skipif(default_start_method() != "fork", reason="spawn is the only start here")
+def test_spawned_workers_give_the_same_table(reference, tmp_path):
+    """Forked workers inherit the caller's checked scenario and libraries; spawned ones
+    start afresh: the same table."""
     sweep, _, out = reference
-    ex = LocalExecutor(2)
+    ex = LocalExecutor(2, start_method="spawn", batch=4)
+    res = run_sweep(sweep, tmp_path / "spawn", ex, progress=False, plots=False)
+    assert res.ran == 12 and ex.describe()["start_method"] == "spawn"
+    assert (tmp_path / "spawn" / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
+
+
+@pytest.mark.parametrize(("n_jobs", "workers", "size"), [
+    (12, 2, 1), (1024, 2, 16), (200, 2, 12), (5, 8, 1), (10_000, 1, 16)])
+def test_batch_size_keeps_eight_tasks_per_worker_at_most_max_batch(n_jobs, workers, size):
+    assert batch_size(n_jobs, workers) == size
+
+
+@pytest.mark.parametrize("batch", [None, 3], ids=["one-run-tasks", "batches-of-3"])
+def test_a_killed_worker_does_not_lose_a_row(reference, tmp_path, batch):
+    sweep, _, out = reference
+    ex = LocalExecutor(2, batch=batch)
     killed: list[int] = []
 
     def kill_one(row):

@@ -10,17 +10,27 @@
 Executors
 ---------
 :class:`LocalExecutor` (the default): a ``ProcessPoolExecutor`` of ``workers``
-processes started with ``spawn`` (a fresh interpreter each: no state inherited
-from the caller, and the same start on every platform). Each worker reads the
-scenario text it is sent, checks it once and builds or loads the FMUs through
-the normal per-version cache (the caller has filled it first), then runs the
-(sample, variant) jobs it is given, at most ``2 x workers`` at a time. If a
-worker dies (killed, out of memory, a crash inside an FMU), the pool is started
-again and the jobs that were in flight are run again; a job in flight at
-:data:`MAX_ATTEMPTS` deaths is a ``crashed`` row. A worker ends itself when the
-sweep's process is gone (a killed sweep leaves no idle workers behind). As with
-any ``spawn`` pool, a script that calls :func:`run_sweep` must do so under
-``if __name__ == "__main__":`` (the workers import the script's module).
+processes. On Linux they are started with ``fork`` from the sweep's process,
+which has already imported sea-fmu and checked the scenario: a worker starts in
+milliseconds with the checked scenario in its memory (``spawn`` costs each
+worker a fresh interpreter, about 1.5 s of imports, and a check of its own).
+The forked worker first sets the numerical libraries it inherited to one thread
+(OpenBLAS, through its ``*_set_num_threads``; see below); where that cannot be
+done, and on other platforms, the workers are started with ``spawn`` and read
+the scenario text they are sent, check it once and build or load the FMUs
+through the normal per-version cache (the caller has filled it first).
+``start_method`` chooses explicitly. The jobs go to the workers in batches of
+up to :data:`MAX_BATCH` (sample, variant) runs, at most ``2 x workers`` batches
+at a time, so the cost of a task (pickling, the pipe, a wake-up of the pool's
+threads) is paid once per batch and not once per run; each batch's rows go into
+the journal when it comes back. If a worker dies (killed, out of memory, a crash
+inside an FMU), the pool is started again and the jobs that were in flight are
+run again, each alone in its task from then on (so the one that kills its worker
+is found and the others finish); a job in flight at :data:`MAX_ATTEMPTS` deaths
+is a ``crashed`` row. A worker ends itself when the sweep's process is gone (a
+killed sweep leaves no idle workers behind). With ``spawn``, a script that calls
+:func:`run_sweep` must do so under ``if __name__ == "__main__":`` (the workers
+import the script's module).
 
 :class:`DaskExecutor`: ``"local"`` starts a ``distributed.LocalCluster`` of
 ``workers`` worker processes (one thread each); any other address
@@ -31,11 +41,13 @@ scenario's text travels with the jobs and each worker builds the built-in FMUs
 from its installed sea-fmu into its own cache (``$SEA_FMU_CACHE`` or its
 default), the first time it needs them; an FMU named by a path in the scenario,
 and a table file, must exist at the same absolute path on every worker. The
-scheduler reruns the jobs of a worker that dies; a job that has killed
-``distributed.scheduler.allowed-failures`` workers is a ``crashed`` row.
+scheduler reruns the jobs of a worker that dies; a batch that has killed
+``distributed.scheduler.allowed-failures`` workers is sent again one job per
+task, and a job that kills that many workers alone is a ``crashed`` row.
 
 Every worker runs its numerical libraries on one thread (``OMP_NUM_THREADS``,
-``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` = 1, as Dask's nanny sets them), so
+``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS`` = 1, as Dask's nanny sets them, and
+in a forked worker OpenBLAS's own setter), so
 a sum is split the same way everywhere: the same sweep gives the same table,
 figure for figure, on every executor. The metrics are computed in the worker
 processes only, never in the caller (``--only`` too runs in one worker).
@@ -78,10 +90,13 @@ from sea_fmu.sweep.results import (
 from sea_fmu.sweep.spec import Sweep, SweepError
 
 __all__ = ["Job", "LocalExecutor", "DaskExecutor", "SweepResult", "run_sweep", "run_only",
-           "execute", "WorkerError", "MAX_ATTEMPTS", "THREAD_ENV"]
+           "execute", "execute_batch", "batch_size", "default_start_method", "WorkerError",
+           "MAX_ATTEMPTS", "MAX_BATCH", "THREAD_ENV"]
 
 #: Worker deaths a job may be in flight for before it is a ``crashed`` row.
 MAX_ATTEMPTS = 3
+#: Most (sample, variant) runs sent to a worker in one task.
+MAX_BATCH = 16
 #: Seconds between two checks of a local worker that the sweep's process still lives.
 PARENT_POLL = 0.5
 #: Set in every worker: one thread for the numerical libraries (see the module docstring).
@@ -145,6 +160,16 @@ def execute(ctx: dict[str, Any], job: Job) -> dict[str, Any]:
             "worker": f"{socket.gethostname()}:{os.getpid()}"}
 
 
+def execute_batch(ctx: dict[str, Any], jobs: list[Job]) -> list[dict[str, Any]]:
+    """Run ``jobs`` one after the other in this process; return their journal rows."""
+    return [execute(ctx, job) for job in jobs]
+
+
+def batch_size(n_jobs: int, workers: int) -> int:
+    """Runs per task: at least eight tasks per worker, 1 to :data:`MAX_BATCH` runs each."""
+    return max(1, min(MAX_BATCH, n_jobs // (8 * max(1, workers))))
+
+
 def _seed_refs(ctx: dict[str, Any]) -> tuple[str, ...]:
     return tuple(ctx.get("seed_refs", ()))
 
@@ -152,15 +177,73 @@ def _seed_refs(ctx: dict[str, Any]) -> tuple[str, ...]:
 _CTX: dict[str, Any] = {}
 
 
-def _init_local(ctx: dict[str, Any]) -> None:
+def _init_local(ctx: dict[str, Any], forked: bool = False) -> None:
     # Ctrl-C reaches the whole process group: an idle worker ignores it (the caller
     # stops the pool); a run in progress still defers it (sea_fmu.cosim.interrupt)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if forked:  # the libraries the caller loaded run on its thread counts: one thread here
+        os.environ.update(THREAD_ENV)
+        for set_threads in _blas_thread_setters() or ():
+            set_threads(1)
     threading.Thread(target=_exit_with_parent, args=(os.getppid(),), daemon=True,
                      name="sea-fmu-sweep-parent-watch").start()
     _CTX.clear()
     _CTX.update(ctx)
-    _prepared(ctx)
+    _prepared(ctx)  # forked: the caller's, already in _PREPARED
+
+
+#: Symbols that set OpenBLAS's thread count (plain, 64-bit-integer and SciPy builds).
+_OPENBLAS_SETTERS = ("openblas_set_num_threads", "openblas_set_num_threads64_",
+                     "scipy_openblas_set_num_threads", "scipy_openblas_set_num_threads64_")
+#: Loaded libraries whose thread count is fixed when they are loaded unless set at run time.
+_THREADED = ("blas", "lapack", "mkl", "gomp", "iomp", "omp.so")
+
+
+def _blas_thread_setters() -> list[Callable[[int], Any]] | None:
+    """The thread-count setters of the threaded numerical libraries loaded in this process.
+
+    ``None`` if one of them has none that is known (only OpenBLAS's are), or if the
+    loaded libraries cannot be listed (``/proc/self/maps``, Linux): a forked worker
+    could not be set to one thread then.
+    """
+    import ctypes
+
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return None
+    paths = sorted({line.split()[-1] for line in maps.splitlines()
+                    if line.split()[-1:] and line.split()[-1].startswith("/")})
+    setters = []
+    for path in paths:
+        if not any(k in Path(path).name.lower() for k in _THREADED):
+            continue
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            return None
+        found = [getattr(lib, n) for n in _OPENBLAS_SETTERS if hasattr(lib, n)]
+        if not found:
+            return None
+        setters.append(found[0])
+    return setters
+
+
+def default_start_method() -> str:
+    """``fork`` on Linux when a forked worker can be set to one thread, else ``spawn``."""
+    import multiprocessing
+
+    if (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+            and _blas_thread_setters() is not None):
+        return "fork"
+    return "spawn"
+
+
+def _seed_prepared(sweep: Sweep) -> None:
+    """Put the caller's checked scenario where :func:`_prepared` looks (forked workers
+    inherit it: the same :func:`adapter.prepare` of the same text a worker would make)."""
+    _PREPARED.clear()
+    _PREPARED[sweep.fingerprint] = sweep.prepared
 
 
 def _exit_with_parent(parent: int) -> None:
@@ -170,8 +253,8 @@ def _exit_with_parent(parent: int) -> None:
     os._exit(1)
 
 
-def _execute_local(job: Job) -> dict[str, Any]:
-    return execute(_CTX, job)
+def _execute_local(jobs: list[Job]) -> list[dict[str, Any]]:
+    return execute_batch(_CTX, jobs)
 
 
 def _worker_version() -> str:
@@ -210,17 +293,24 @@ class LocalExecutor:
     ----------
     workers : int, optional
         Processes (default: every core, ``os.cpu_count()``).
+    start_method : {"fork", "spawn", "forkserver"}, optional
+        How the workers are started (default :func:`default_start_method`).
+    batch : int, optional
+        Runs per task (default :func:`batch_size` of the jobs and workers).
     """
 
-    def __init__(self, workers: int | None = None):
+    def __init__(self, workers: int | None = None, start_method: str | None = None,
+                 batch: int | None = None):
         self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self.start_method = start_method or default_start_method()
+        self.batch = batch
         #: The pids of the current pool's workers (tests kill one of them).
         self.pids: list[int] = []
         #: Pools started by :meth:`run` (one more after each worker death).
         self.pools_started = 0
 
     def describe(self) -> dict[str, Any]:
-        return {"kind": "local", "workers": self.workers, "start_method": "spawn"}
+        return {"kind": "local", "workers": self.workers, "start_method": self.start_method}
 
     def run(self, ctx: dict[str, Any], jobs: list[Job],
             on_row: Callable[[dict[str, Any]], None]) -> None:
@@ -228,24 +318,27 @@ class LocalExecutor:
 
         seed_refs = _seed_refs(ctx)
         todo = list(jobs)
+        size = self.batch or batch_size(len(jobs), self.workers)
+        alone: set[tuple[int, str]] = set()  # in flight at a worker death: one per task
         attempts: dict[tuple[int, str], int] = {}
-        mp = multiprocessing.get_context("spawn")
+        mp = multiprocessing.get_context(self.start_method)
+        forked = self.start_method == "fork"
         while todo:
             pool = ProcessPoolExecutor(self.workers, mp_context=mp, initializer=_init_local,
-                                       initargs=(ctx,))
+                                       initargs=(ctx, forked))
             self.pools_started += 1
-            in_flight: dict[Any, Job] = {}
+            in_flight: dict[Any, list[Job]] = {}
             lost: list[Job] = []  # in flight when the pool broke
             broken = False
 
             def fill(pool=pool, in_flight=in_flight):
                 nonlocal broken
                 while not broken and todo and len(in_flight) < 2 * self.workers:
-                    job = todo.pop()
+                    batch = _take(todo, size, alone)
                     try:
-                        in_flight[pool.submit(_execute_local, job)] = job
+                        in_flight[pool.submit(_execute_local, batch)] = batch
                     except BrokenProcessPool:
-                        todo.append(job)
+                        todo.extend(reversed(batch))
                         broken = True
 
             try:
@@ -255,14 +348,15 @@ class LocalExecutor:
                 while in_flight and not broken:
                     done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
                     for fut in done:
-                        job = in_flight.pop(fut)
+                        batch = in_flight.pop(fut)
                         try:
-                            row = fut.result()
+                            rows = fut.result()
                         except BrokenProcessPool:
-                            lost.append(job)
+                            lost += batch
                             broken = True
                             continue
-                        on_row(row)
+                        for row in rows:
+                            on_row(row)
                     fill()
             except BaseException:
                 _kill(pool)
@@ -270,17 +364,42 @@ class LocalExecutor:
             if not broken:
                 pool.shutdown(wait=True)
                 continue
-            # a worker died: the pool is gone; what was in flight is run again in a new one
+            # a worker died: the pool is gone; what was in flight is run again in a new
+            # one, each job alone in its task (the one that kills its worker is found)
             _kill(pool)
-            for job in lost + list(in_flight.values()):
-                key = (job.index, job.variant)
-                attempts[key] = attempts.get(key, 0) + 1
-                if attempts[key] >= MAX_ATTEMPTS:
-                    on_row(_crashed(job, seed_refs, f"the worker process died while running "
-                                                    f"it, {attempts[key]} times"))
-                else:
-                    todo.append(job)
+            todo.extend(_again(lost + [j for b in in_flight.values() for j in b], attempts, alone,
+                           lambda job, n: on_row(_crashed(
+                               job, seed_refs, f"the worker process died while running it, "
+                                               f"{n} times"))))
         self.pids = []
+
+
+def _take(todo: list[Job], size: int, alone: set[tuple[int, str]]) -> list[Job]:
+    """The next batch from the end of ``todo``: up to ``size`` jobs, a job of ``alone`` by
+    itself."""
+    batch = [todo.pop()]
+    if (batch[0].index, batch[0].variant) in alone:
+        return batch
+    while todo and len(batch) < size and (todo[-1].index, todo[-1].variant) not in alone:
+        batch.append(todo.pop())
+    return batch
+
+
+def _again(lost: list[Job], attempts: dict[tuple[int, str], int],
+           alone: set[tuple[int, str]], crashed: Callable[[Job, int], None]) -> list[Job]:
+    """Jobs in flight at a worker death: counted, marked to run alone, given up on
+    (``crashed(job, attempts)``) at :data:`MAX_ATTEMPTS`; the rest to run again, first
+    sample last (``todo`` is popped from the end)."""
+    again = []
+    for job in lost:
+        key = (job.index, job.variant)
+        attempts[key] = attempts.get(key, 0) + 1
+        alone.add(key)
+        if attempts[key] >= MAX_ATTEMPTS:
+            crashed(job, attempts[key])
+        else:
+            again.append(job)
+    return sorted(again, key=lambda j: (j.index, j.variant), reverse=True)
 
 
 def _kill(pool: ProcessPoolExecutor) -> None:
@@ -304,11 +423,14 @@ class DaskExecutor:
         ``"local"`` (start a ``LocalCluster``) or a scheduler address.
     workers : int, optional
         With ``"local"``: worker processes (default: every core).
+    batch : int, optional
+        Runs per task (default :func:`batch_size` of the jobs and the cluster's workers).
     """
 
-    def __init__(self, address: str, workers: int | None = None):
+    def __init__(self, address: str, workers: int | None = None, batch: int | None = None):
         self.address = address
         self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self.batch = batch
 
     def describe(self) -> dict[str, Any]:
         if self.address == "local":
@@ -351,18 +473,32 @@ class DaskExecutor:
                 raise WorkerError(f"the Dask cluster at {self.address} has no workers")
             shared = client.scatter(ctx, broadcast=True)
             tag = ctx["fingerprint"][:12]
-            futures = {client.submit(execute, shared, job, pure=False,
-                                     key=f"sea-fmu-sweep-{tag}-{job.index}-{job.variant}"): job
-                       for job in jobs}
+            size = self.batch or batch_size(len(jobs), len(versions))
+
+            def submit(batch: list[Job]):
+                first = batch[0]
+                key = f"sea-fmu-sweep-{tag}-{first.index}-{first.variant}-{len(batch)}"
+                return client.submit(execute_batch, shared, batch, pure=False, key=key)
+
+            batches = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+            futures = {submit(b): b for b in batches}
+            pending = as_completed(list(futures))
             try:
-                for fut in as_completed(futures):
-                    job = futures[fut]
+                for fut in pending:
+                    batch = futures.pop(fut)
                     try:
-                        row = fut.result()
+                        rows = fut.result()
                     except KilledWorker as exc:
-                        row = _crashed(job, seed_refs, f"the Dask workers running it died "
-                                                       f"({exc})")
-                    on_row(row)
+                        if len(batch) > 1:  # again, one job per task: find the one
+                            for job in batch:
+                                one = submit([job])
+                                futures[one] = [job]
+                                pending.add(one)
+                            continue
+                        rows = [_crashed(batch[0], seed_refs, f"the Dask workers running it "
+                                                              f"died ({exc})")]
+                    for row in rows:
+                        on_row(row)
                     fut.release()
             except BaseException:
                 client.cancel(list(futures))
@@ -437,6 +573,7 @@ def run_only(sweep: Sweep, index: int, executor: LocalExecutor | DaskExecutor | 
         raise SweepError([f"{sweep.where(('sweep',))}: sweep: --only {index}: the sweep has "
                           f"samples 0 to {sweep.n_samples - 1}"])
     rows: list[dict[str, Any]] = []
+    _seed_prepared(sweep)
     (executor or LocalExecutor(1)).run(_ctx(sweep), _jobs(sweep, [index]), rows.append)
     order = {v: i for i, v in enumerate(sweep.variants)}
     return sorted(rows, key=lambda r: order[r["variant"]])
@@ -515,6 +652,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
 
         try:
             if jobs:
+                _seed_prepared(sweep)
                 executor.run(_ctx(sweep), jobs, arrived)
         finally:
             if bar is not None:
