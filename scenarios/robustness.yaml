@@ -11,8 +11,9 @@ description: >
   variants with the same sensor-noise seed (derived from the sweep seed and the
   sample index). Run as a plain scenario it is the nominal sample
   (load_fixed_sine with native FMUs); `sea-fmu sweep scenarios/robustness.yaml`
-  runs the sweep. Saturation: the command saturates at +-50 rad/s (omega_max);
-  tracking.command_max_abs reaching 50 marks a run that saturated.
+  runs the sweep. Saturation: the controller clips its command omega_d at
+  +-omega_max; the saturation metric measures the time [s] and the fraction of the
+  window it spends there, against the controller's own omega_max parameter.
 
 time: {start: 0.0, stop: 5.0, step: 0.001}
 
@@ -49,6 +50,9 @@ metrics:
   - {kind: noise, name: command_noise, signal: controller.omega_d, frequency: 2.0, after: 1.0}
   # noise left on the true torque once the 2 Hz response is removed
   - {kind: noise, name: torque_noise, signal: plant.tau_L, frequency: 2.0, after: 1.0}
+  # time the command spends at the controller's limit
+  - {kind: saturation, name: saturation, signal: controller.omega_d,
+     limit: controller.omega_max, after: 1.0}
 
 sweep:
   method: lhs
@@ -64,3 +68,6 @@ sweep:
   spec:
     # the issue's example limit: tracking RMS below 0.01 N.m
     - {metric: tracking.rms_error, max: 0.01}
+    # the command at its limit at most 1 % of the time (a loop that lives in saturation
+    # no longer behaves as designed)
+    - {metric: saturation.fraction, max: 0.01}
