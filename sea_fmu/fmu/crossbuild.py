@@ -24,9 +24,12 @@ binary, with:
   never ld's "export everything" fallback, so the export table is exactly the
   FMI 2.0 co-simulation API (:data:`FMI2_CS_FUNCTIONS`; the tests read it back with
   ``x86_64-w64-mingw32-objdump -p``);
-* ``-Wl,--no-insert-timestamp -s``: no link time in the PE header and no symbol
-  table, so the same sources give the same bytes (the FMUs are byte-identical
-  from build to build).
+* ``-Wl,--no-insert-timestamp -Wl,--disable-auto-image-base -s``: no link time in
+  the PE header, the default image base instead of one hashed from the output path,
+  and no symbol table, so the same sources give the same bytes wherever they are
+  built (the FMUs are byte-identical from build to build). The DLL is relocatable
+  (``DYNAMIC_BASE``, ASLR), so several FMU DLLs with the same preferred base load
+  side by side.
 
 The DLL imports only Windows system DLLs (:data:`SYSTEM_DLLS`): ``KERNEL32.dll``
 (critical sections, TLS and virtual-memory calls of the mingw-w64 start-up code)
@@ -133,7 +136,7 @@ WIN64 = CrossTarget(
     platform="win64", suffix=".dll", env="SEA_FMU_WIN64_CC",
     default="x86_64-w64-mingw32-gcc",
     cflags=("-shared", "-O2", "-std=c99", "-static-libgcc", "-Wl,--exclude-all-symbols",
-            "-Wl,--no-insert-timestamp", "-s"),
+            "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base", "-s"),
     libs=("-lm",),
     package="the mingw-w64 cross compiler (Debian/Ubuntu: apt-get install "
             "gcc-mingw-w64-x86-64; Fedora: dnf install mingw64-gcc; macOS: brew install "
