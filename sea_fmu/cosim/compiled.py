@@ -64,7 +64,7 @@ import numpy as np
 
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import Source
-from sea_fmu.cosim import fmi
+from sea_fmu.cosim import fmi, record
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.plan import Connection, InstanceConfig, SimulationError
@@ -80,7 +80,7 @@ LIBS = ("-ldl", "-lm")
 #: between two calls).
 CHUNK_STEPS = 1 << 16
 
-_ABI = 1
+_ABI = 2
 _MESSAGE_SIZE = 16384
 #: Marks a native FMU of sea_fmu.fmu.native in its modelDescription.xml.
 _NATIVE_TOOL = "(sea_fmu.fmu.native)"
@@ -241,6 +241,9 @@ def _library():
             lib.cloop_step.restype = c_int
             lib.cloop_step.argtypes = [c_void_p, c_longlong, POINTER(c_longlong),
                                        POINTER(_CError)]
+            lib.cloop_set_chunk.restype = c_int
+            lib.cloop_set_chunk.argtypes = [c_void_p, _ptr(c_double), c_longlong,
+                                            POINTER(_CError)]
             lib.cloop_log_size.restype = c_longlong
             lib.cloop_log_size.argtypes = [c_void_p]
             lib.cloop_log_entry.restype = c_int
@@ -293,6 +296,7 @@ class CompiledPlan:
         self._ops: list[dict[str, Any]] = []
         self._failures: dict[int, BaseException] = {}
         self._keep: list[Any] = []
+        self._src_arrays: list[Any] = []
         self._c: _CPlan | None = None
 
     @property
@@ -454,7 +458,7 @@ class _Builder:
         driven_by_conn = {c.dst for c in m.connections}
         for ref, vals in self.src_values.items():
             if ref not in driven_by_conn:
-                self.set_value(ref[0], ref[1], float(vals[0]))
+                self.set_value(ref[0], ref[1], record.first_value(vals))
         self.op(_CHECK_LOGGED)
         for name in self.plan.names:
             self.op(_SETUP_ENTER, name)
@@ -631,8 +635,10 @@ class _Builder:
         c.out_width = lay["out_width"] if lay is not None else 0
         arrays = [self.src_values[ref] for ref in src_refs] if lay is not None else []
         c.n_src = len(arrays)
-        c.src = _array(_ptr(c_double), [a.ctypes.data_as(_ptr(c_double)) for a in arrays])
+        c.src = _array(_ptr(c_double), [a.ctypes.data_as(_ptr(c_double))
+                                        if isinstance(a, np.ndarray) else None for a in arrays])
         keep.extend(arrays)
+        p._src_arrays = arrays
         rec = [lay["index"][tuple(col)] for col in lay["columns"]] if lay is not None else []
         c.n_rec, c.rec_slot = len(rec), _array(c_int, rec)
         c.h_text = format(p.h, "g").encode("ascii")
@@ -675,9 +681,14 @@ def _collect_log(lib, run, plan: CompiledPlan, log: list) -> None:
 
 
 def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = None,
-                 progress_every: int = 0, log: list | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+                 progress_every: int = 0, log: list | None = None, sink: Any = None
+                 ) -> Any:
     """Run ``plan`` in the compiled loop.
+
+    The loop records into a buffer of :data:`~sea_fmu.cosim.record.CHUNK_ROWS` rows,
+    handed to ``sink`` whenever a call into the loop returns (the sources are read
+    :data:`CHUNK_STEPS` steps at a time likewise), so the run's memory does not grow
+    with its length.
 
     Parameters
     ----------
@@ -691,6 +702,9 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
         Receives ``(instance, status, category, message)`` for every message the
         FMUs logged (as :attr:`Master.log <sea_fmu.cosim.master.Master.log>`), also
         when the run fails.
+    sink : optional
+        Receives the record in chunks, as structured arrays (:mod:`sea_fmu.cosim.record`);
+        then its ``result()`` is returned instead of ``(time, record)``.
 
     Returns
     -------
@@ -711,14 +725,23 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
     """
     lib = _library()
     c = plan._c
-    rows = np.zeros((plan.n_rows, 1 + c.n_rec))
-    c.rows = rows.ctypes.data_as(_ptr(c_double))
-    err = _CError()
-    N = plan.n_steps
+    pairs = sink is None
+    dtype = record.record_dtype(plan.columns)
+    if pairs:
+        sink = record.ArraySink(dtype, plan.n_rows)
+    N, k = plan.n_steps, plan.record_every
     if progress is not None:
         chunk = int(progress_every) if progress_every > 0 else max(1, N // 100)
     else:
         chunk = CHUNK_STEPS
+    cap_rows = min(record.CHUNK_ROWS, plan.n_rows)
+    chunk = max(1, min(chunk, cap_rows * k, CHUNK_STEPS))  # a call writes at most cap_rows rows
+    rows = np.zeros((cap_rows, 1 + c.n_rec))
+    rows_ptr = rows.ctypes.data_as(_ptr(c_double))
+    feed = _CSources(plan, chunk)
+    hand_over = _HandOver(rows, dtype, sink)
+    c.rows = rows_ptr
+    err = _CError()
     with deferred() as deferral:
         run = lib.cloop_new(byref(c), byref(err))
         if not run:
@@ -728,26 +751,79 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
                 _raise(plan, err)
             done, last = c_longlong(0), 0
             while done.value < N:
+                feed.refill(done.value, min(N, done.value + chunk) + 1)
+                if lib.cloop_set_chunk(run, rows_ptr, feed.base, byref(err)) != _OK:
+                    _raise(plan, err)  # pragma: no cover - the arguments are checked here
                 if lib.cloop_step(run, chunk, byref(done), byref(err)) != _OK:
                     _raise(plan, err)
+                hand_over(-(-done.value // k) - (-(-last // k)))
                 deferral.raise_if_signalled()
                 if progress is not None:
                     progress(done.value - last)
-                    last = done.value
+                last = done.value
+            feed.refill(N, N + 1)
+            if lib.cloop_set_chunk(run, rows_ptr, feed.base, byref(err)) != _OK:
+                _raise(plan, err)  # pragma: no cover
             if lib.cloop_finish(run, byref(err)) != _OK:
                 _raise(plan, err)
+            hand_over(1 if N % k == 0 else 0)
         finally:
             lib.cloop_shutdown(run)  # first: what the FMUs log while terminating is kept
             if log is not None:
                 _collect_log(lib, run, plan, log)
             lib.cloop_free(run)
             c.rows = None
-    return rows[:, 0], rows[:, 1:]
+    out = sink.result()
+    if pairs:
+        values = [out[n] for n in dtype.names[1:]]
+        return out["time"].copy(), (np.column_stack(values) if values
+                                    else np.empty((out.shape[0], 0)))
+    return out
+
+
+class _HandOver:
+    """The first rows of the loop's buffer, as the record's structured rows, to the sink."""
+
+    def __init__(self, rows: np.ndarray, dtype: np.dtype, sink: Any):
+        self.rows, self.sink = rows, sink
+        self.block = np.empty(rows.shape[0], dtype=dtype)
+
+    def __call__(self, n_rows: int) -> None:
+        if n_rows:
+            part = self.block[:n_rows]
+            for j, name in enumerate(self.block.dtype.names):
+                part[name] = self.rows[:n_rows, j]
+            self.sink.write(part)
+
+
+class _CSources:
+    """The plan's sources for the loop: the sampled arrays themselves (``base`` 0), or
+    buffers refilled in place from lazy :class:`~sea_fmu.cosim.record.GridSignal`\\ s."""
+
+    def __init__(self, plan: CompiledPlan, chunk: int):
+        self.arrays = plan._src_arrays
+        self.lazy = any(isinstance(a, record.GridSignal) for a in self.arrays)
+        self.base = 0
+        self.buffers = [np.zeros(chunk + 1) for _ in self.arrays] if self.lazy else []
+        if self.lazy:
+            for m, buf in enumerate(self.buffers):
+                plan._c.src[m] = buf.ctypes.data_as(_ptr(c_double))
+
+    def refill(self, first: int, stop: int) -> None:
+        """Steps ``first .. stop-1`` into the buffers (nothing for sampled arrays)."""
+        if not self.lazy:
+            return
+        self.base = first
+        for vals, buf in zip(self.arrays, self.buffers, strict=True):
+            buf[:stop - first] = record.source_chunk(vals, first, stop)
 
 
 def run_as_master(master: Master, progress: Callable[[int], None] | None = None,
-                  progress_every: int = 0) -> np.ndarray:
+                  progress_every: int = 0, sink: Any = None) -> Any:
     """``master.run()`` in the compiled loop: the same array, ``master.log`` filled alike.
+
+    ``sink`` receives the record in chunks, as :meth:`Master.run
+    <sea_fmu.cosim.master.Master.run>`'s does (then its ``result()`` is returned).
 
     Raises
     ------
@@ -758,5 +834,6 @@ def run_as_master(master: Master, progress: Callable[[int], None] | None = None,
     """
     plan = compiled_plan(master)
     master.log.clear()
-    time, record = run_compiled(plan, progress, progress_every, log=master.log)
-    return plan.to_structured(time, record)
+    if sink is None:
+        sink = record.ArraySink(record.record_dtype(plan.columns), plan.n_rows)
+    return run_compiled(plan, progress, progress_every, log=master.log, sink=sink)

@@ -103,7 +103,7 @@ from typing import Any
 import numpy as np
 
 from sea_fmu.core.sources import Source
-from sea_fmu.cosim import fmi
+from sea_fmu.cosim import fmi, record
 from sea_fmu.cosim.fmi import STATUS, status_label
 from sea_fmu.cosim.interrupt import Interrupted, deferred
 from sea_fmu.cosim.plan import (
@@ -288,7 +288,7 @@ class Master:
             self._fail(inst, what, exc.status, t)
 
     def run(self, progress: Callable[[int], None] | None = None,
-            progress_every: int = 0) -> np.ndarray:
+            progress_every: int = 0, sink: Any = None) -> Any:
         """Run from start to stop and return the recorded structured array.
 
         Parameters
@@ -297,11 +297,16 @@ class Master:
             Called with the number of steps done since the previous call.
         progress_every : int
             Steps between progress calls (default: about 1 % of the run).
+        sink : optional
+            Receives the record in chunks of :data:`~sea_fmu.cosim.record.CHUNK_ROWS`
+            rows (:mod:`sea_fmu.cosim.record`); default an
+            :class:`~sea_fmu.cosim.record.ArraySink` of the whole record.
 
         Returns
         -------
         numpy.ndarray
-            Structured array, field ``time`` first, then ``"inst.var"``.
+            Structured array, field ``time`` first, then ``"inst.var"``
+            (with a ``sink``: its ``result()``).
 
         Raises
         ------
@@ -317,7 +322,7 @@ class Master:
         with fmi.log_route(self._by_name, self._on_log), deferred() as deferral:
             self._interrupted = deferral.flag
             try:
-                return self._run(progress, progress_every)
+                return self._run(progress, progress_every, sink)
             finally:
                 self._shutdown()
 
@@ -342,17 +347,16 @@ class Master:
             inst.instantiated = inst.initialized = False
 
     # -- the run ------------------------------------------------------------------
-    def _run(self, progress, progress_every) -> np.ndarray:
+    def _run(self, progress, progress_every, sink) -> Any:
         t0, h, N, k = self.t0, self.h, self.n_steps, self.record_every
         t_stop = t0 + N * h
         for inst in self.instances:
             self._instantiate(inst)
         self._raise_logged_errors(t0)
 
-        # sources, sampled on the whole grid (n = 0..N) by the plan; 8 bytes a step (a list
-        # of floats takes 32); indexing gives a float all the same
-        src_values: dict[tuple[str, str], array.array] = {
-            ref: array.array("d", vals.tobytes()) for ref, vals in self.sources.items()}
+        # sources: read SOURCE_CHUNK steps at a time into fixed buffers (the plan's
+        # sampled arrays or lazy GridSignals); 8 bytes a step, and indexing gives a float
+        src_values = dict(self.sources)
 
         # parameters and start values, before enterInitializationMode
         for inst in self.instances:
@@ -361,7 +365,7 @@ class Master:
         driven_by_conn = {c.dst for c in self.connections}
         for ref, vals in src_values.items():
             if ref not in driven_by_conn:
-                self._set_value(self._by_name[ref[0]], ref[1], vals[0])
+                self._set_value(self._by_name[ref[0]], ref[1], record.first_value(vals))
         self._raise_logged_errors(t0)
         for inst in self.instances:
             fmu = inst.fmu
@@ -374,30 +378,36 @@ class Master:
 
         lay = _Layout(self, src_values)
         n_rows = N // k + 1
-        data = np.zeros((n_rows, lay.width))
+        dtype = record.record_dtype(lay.columns)
+        if sink is None:
+            sink = record.ArraySink(dtype, n_rows)
+        chunk_rows = min(record.CHUNK_ROWS, n_rows)
+        data = np.zeros((chunk_rows, lay.width))
+        writer = _ChunkWriter(self, lay, data, dtype, sink)
         for p in lay.plans:  # initial outputs at t0
             self._get_outputs(p, t0)
         if progress_every <= 0:
             progress_every = max(1, N // 100)
-        loop = self._compile(lay, data, src_values)
-        loop(progress, int(progress_every))
+        feed = _SourceFeed(src_values, N)
+        loop = self._compile(lay, data, feed, writer)
+        filled = loop(progress, int(progress_every))
         # final row: outputs at stop; inputs evaluated from them (no step is taken)
         if N % k == 0:
             self._fetch_extras(lay.plans, t_stop)
+            last = feed.last()
             for p in lay.plans:
-                p.eval_inputs(N, lay.plans_by_name, src_values)
+                p.eval_inputs(lay.plans_by_name, last)
                 self._check_inputs(p, t_stop)
-            data[N // k, :] = np.frombuffer(lay.state, dtype=np.float64)
+            if filled == chunk_rows:
+                writer.flush(filled)
+                filled = 0
+            data[filled, :] = np.frombuffer(lay.state, dtype=np.float64)
+            filled += 1
+        writer.flush(filled)
         for inst in self.instances:
             self._call(inst, "fmi2Terminate", inst.fmu.terminate, t_stop)
             inst.initialized = False
-        columns = lay.columns
-        dtype = [("time", "f8")] + [(f"{i}.{v}", "f8") for i, v in columns]
-        out = np.empty(n_rows, dtype=dtype)
-        out["time"] = t0 + (np.arange(n_rows) * k) * h
-        for (i, v) in columns:
-            out[f"{i}.{v}"] = data[:, lay.index[(i, v)]]
-        return out
+        return sink.result()
 
     def _get_outputs(self, p: _Plan, t: float) -> None:
         if p.n_out:
@@ -453,7 +463,8 @@ class Master:
                                       p.name, name, t)
 
     # -- the compiled step loop ---------------------------------------------------
-    def _compile(self, lay: _Layout, data: np.ndarray, src_values) -> Callable:
+    def _compile(self, lay: _Layout, data: np.ndarray, feed: _SourceFeed,
+                 writer: _ChunkWriter) -> Callable:
         """Generate the step loop for this wiring (straight-line code per step).
 
         The loop is the hot path: 1 kHz control means 10,000 macro steps per
@@ -478,11 +489,13 @@ class Master:
             "data_addr": data.ctypes.data, "state_addr": ctypes.addressof(lay.state),
             "OUT_BYTES": 8 * lay.out_width, "IN_BYTES": 8 * (lay.width - lay.out_width),
             "STRIDE": 8 * lay.width, "_data": data, "_state": lay.state,
+            "CHUNK_ROWS": data.shape[0], "flush": writer.flush, "refill": feed.refill,
+            "SOURCE_CHUNK": record.SOURCE_CHUNK,
         }
         src_names: dict[tuple[str, str], str] = {}
-        for m, (ref, vals) in enumerate(src_values.items()):
+        for m, ref in enumerate(feed.refs):
             src_names[ref] = f"S{m}"
-            ns[f"S{m}"] = vals
+            ns[f"S{m}"] = feed.buffers[m]
         q_of = {p.name: q for q, p in enumerate(lay.plans)}
         for q, p in enumerate(lay.plans):
             ns.update({f"P{q}": p, f"c{q}": p.comp, f"set{q}": p.set_real, f"do{q}": p.do_step,
@@ -494,25 +507,29 @@ class Master:
 
         step_and_get = _step_code
 
-        ind = " " * 8
+        ind = " " * 12
         L = ["def _loop(progress, every):",
              "    n_next = every - 1",
              "    last = 0",
              "    rc = 0",
              "    row = data_addr",
-             "    for n in range(N):",
-             "        t = t0 + n * h"]
+             "    filled = 0",
+             "    for a in range(0, N, SOURCE_CHUNK):",
+             "        refill(a)",
+             "        for j in range(min(SOURCE_CHUNK, N - a)):",
+             "            n = a + j",
+             "            t = t0 + n * h"]
         if k == 1:
-            L += ["        rec = True"]
+            L += ["            rec = True"]
         else:
-            L += ["        rec = rc == 0",
-                  "        if rec:",
-                  "            rc = K",
-                  "        rc -= 1"]
-        L += ["        if rec:"]
+            L += ["            rec = rc == 0",
+                  "            if rec:",
+                  "                rc = K",
+                  "            rc -= 1"]
+        L += ["            if rec:"]
         if lay.extra_plans:
-            L += ["            fetch(t)"]
-        L += ["            memmove(row, state_addr, OUT_BYTES)"]
+            L += ["                fetch(t)"]
+        L += ["                memmove(row, state_addr, OUT_BYTES)"]
         order = [(q_of[name], self._by_name[name]) for name in self.order]
         if self.coupling == "jacobi":
             for q, _ in order:
@@ -523,20 +540,27 @@ class Master:
             for q, _ in order:
                 L += set_inputs(q, lay.plans[q], ind)
                 L += step_and_get(q, lay.plans[q], ind)
-        L += ["        if rec:",
-              "            memmove(row + OUT_BYTES, state_addr + OUT_BYTES, IN_BYTES)",
-              "            row += STRIDE",
-              "        if errors:",
-              "            raise_logged(t)",
-              "        if flag[0]:",
-              "            raise Interrupted(flag[0])",
-              "        if n >= n_next:",
-              "            if progress is not None:",
-              "                progress(n + 1 - last)",
-              "            last = n + 1",
-              "            n_next += every",
+        L += ["            if rec:",
+              "                memmove(row + OUT_BYTES, state_addr + OUT_BYTES, IN_BYTES)",
+              "                filled += 1",
+              "                if filled == CHUNK_ROWS:",
+              "                    flush(filled)",
+              "                    filled = 0",
+              "                    row = data_addr",
+              "                else:",
+              "                    row += STRIDE",
+              "            if errors:",
+              "                raise_logged(t)",
+              "            if flag[0]:",
+              "                raise Interrupted(flag[0])",
+              "            if n >= n_next:",
+              "                if progress is not None:",
+              "                    progress(n + 1 - last)",
+              "                last = n + 1",
+              "                n_next += every",
               "    if progress is not None and N > last:",
-              "        progress(N - last)"]
+              "        progress(N - last)",
+              "    return filled"]
         self.loop_source = "\n".join(L) + "\n"
         exec(compile(self.loop_source, "<sea_fmu.cosim.master step loop>", "exec"), ns)
         return ns["_loop"]
@@ -560,7 +584,7 @@ def _set_inputs_code(q: int, p: _Plan, ind: str, lay: _Layout, q_of: dict[str, i
                 expr += f" + {float(conn.offset)!r}"
             terms.append(expr)
         if ref in src_names:
-            terms.append(f"{src_names[ref]}[n]")
+            terms.append(f"{src_names[ref]}[j]")
         out.append(f"{ind}ib{q}[{j}] = {' + '.join(terms)}")
     if p.n_in:
         total = " + ".join(f"ib{q}[{j}]" for j in range(p.n_in))
@@ -588,6 +612,53 @@ def _step_code(q: int, p: _Plan, ind: str) -> list[str]:
     return out
 
 
+class _SourceFeed:
+    """The sources' values for the loop, :data:`~sea_fmu.cosim.record.SOURCE_CHUNK` steps
+    at a time, in one ``array.array`` per source (indexing gives a float)."""
+
+    def __init__(self, src_values: Mapping, n_steps: int):
+        self.refs = list(src_values)
+        self.values = [src_values[r] for r in self.refs]
+        self.n_steps = n_steps
+        self.buffers = [array.array("d", bytes(8 * record.SOURCE_CHUNK)) for _ in self.refs]
+
+    def refill(self, first: int) -> None:
+        """Steps ``first .. first + SOURCE_CHUNK - 1`` (or to the end) into the buffers."""
+        stop = min(first + record.SOURCE_CHUNK, self.n_steps)
+        for vals, buf in zip(self.values, self.buffers, strict=True):
+            part = np.ascontiguousarray(record.source_chunk(vals, first, stop), dtype=np.float64)
+            ctypes.memmove(buf.buffer_info()[0], part.ctypes.data, 8 * (stop - first))
+
+    def last(self) -> dict:
+        """``ref -> value`` at the stop time (step ``n_steps``; read after every chunk)."""
+        n = self.n_steps
+        return {ref: float(record.source_chunk(vals, n, n + 1)[0])
+                for ref, vals in zip(self.refs, self.values, strict=True)}
+
+
+class _ChunkWriter:
+    """Converts the loop's buffer rows (the whole state) to the record's rows for the sink."""
+
+    def __init__(self, master: Master, lay: _Layout, data: np.ndarray, dtype: np.dtype, sink):
+        self.t0, self.h, self.k = master.t0, master.h, master.record_every
+        self.data = data
+        self.sink = sink
+        self.block = np.empty(data.shape[0], dtype=dtype)
+        self.fields = [(f"{i}.{v}", lay.index[(i, v)]) for i, v in lay.columns]
+        self.rows = 0
+
+    def flush(self, filled: int) -> None:
+        """Hand the first ``filled`` rows of the buffer to the sink."""
+        if filled <= 0:
+            return
+        block = self.block[:filled]
+        block["time"] = record.row_times(self.t0, self.h, self.k, self.rows, self.rows + filled)
+        for name, col in self.fields:
+            block[name] = self.data[:filled, col]
+        self.rows += filled
+        self.sink.write(block)
+
+
 class _Plan:
     """Buffers, value references and wiring of one instance for the step loop."""
 
@@ -606,8 +677,8 @@ class _Plan:
     def vrs(self, names: Sequence[str]):
         return fmi.value_references(self.inst.cfg.info, list(names))
 
-    def eval_inputs(self, n: int, plans: dict[str, _Plan], src_values) -> None:
-        """Inputs from the current outputs and the sources at step ``n`` (no setReal)."""
+    def eval_inputs(self, plans: dict[str, _Plan], src_now: dict) -> None:
+        """Inputs from the current outputs and the sources' values ``src_now`` (no setReal)."""
         by_dst = self.layout.by_dst
         for j, name in enumerate(self.in_names):
             ref = (self.name, name)
@@ -616,8 +687,8 @@ class _Plan:
             if c is not None:
                 src = plans[c.src[0]]
                 value = src.out_buf[src.out_names.index(c.src[1])] * c.factor + c.offset
-            if ref in src_values:
-                value = value + src_values[ref][n] if c is not None else src_values[ref][n]
+            if ref in src_now:
+                value = value + src_now[ref] if c is not None else src_now[ref]
             self.in_buf[j] = value
 
 

@@ -40,6 +40,7 @@ import os
 import shutil
 import stat
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,7 @@ import numpy as np
 
 from sea_fmu import __version__
 from sea_fmu.analysis import metrics
+from sea_fmu.analysis.metrics.base import Grid
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.cosim.compiled import CompiledLoopUnsupported, run_as_master
 from sea_fmu.cosim.fmi import ModelInfo
@@ -55,6 +57,7 @@ from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.realtime import Pacer, paced_gc, realtime_summary
+from sea_fmu.cosim.record import ArraySink, CsvSink, DecimatedSink, NpySink, Tee, record_dtype
 from sea_fmu.cosim.scenario.checks import check_costs, scenario_warnings, validate_against_fmus
 from sea_fmu.cosim.scenario.fmus import effective_parameters, run_plan
 from sea_fmu.cosim.scenario.load import load_scenario
@@ -84,6 +87,9 @@ class VariantResult:
         Metric name -> arrays for plots (FRF estimates, theory curves, fits).
     messages : list of tuple
         ``(instance, status, message)`` of every non-OK message the FMUs logged.
+    decimation : int
+        ``1``: ``data`` is the whole record (or its map); ``d > 1``: a streamed run's
+        copy of every ``d``-th row and the last (the CSV holds every row).
     engine : str
         What stepped the run: ``"compiled"`` (:mod:`sea_fmu.cosim.compiled`, every
         instance a native FMU) or ``"python"`` (:class:`~sea_fmu.cosim.master.Master`).
@@ -96,6 +102,7 @@ class VariantResult:
     extras: dict[str, Any] = field(default_factory=dict)
     messages: list[tuple[str, str, str]] = field(default_factory=list)
     engine: str = "python"
+    decimation: int = 1
 
 
 @dataclass
@@ -197,16 +204,14 @@ CSV_CHUNK_ROWS = 1 << 14
 
 
 def write_csv(path: Path, data: np.ndarray) -> None:
-    """Write a structured array as CSV (header line, ``repr`` numbers, time to 12 decimals)."""
-    names = data.dtype.names
-    with open(path, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write(",".join(names) + "\n")
+    """Write a structured array as CSV (header line, ``repr`` numbers, time to 12 decimals);
+    the bytes a run's streamed :class:`~sea_fmu.cosim.record.CsvSink` writes."""
+    sink = CsvSink(path, data.dtype.names)
+    try:
         for i in range(0, data.shape[0], CSV_CHUNK_ROWS):
-            part = data[i:i + CSV_CHUNK_ROWS]
-            cols = [part[n].tolist() for n in names]
-            cols[0] = [round(x, 12) + 0.0 for x in cols[0]]
-            fh.write("".join(",".join(map(repr, row)) + "\n"
-                             for row in zip(*cols, strict=True)))
+            sink.write(data[i:i + CSV_CHUNK_ROWS])
+    finally:
+        sink.close()
 
 
 def _write_json(path: Path, doc: Any) -> None:
@@ -386,8 +391,19 @@ def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None 
 def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path | None = None,
         stop_time: float | None = None, plots: bool = True, progress: bool = True,
         variants: list[str] | None = None, write: bool = True,
-        native: bool = False, realtime: bool = False, overrun_budget: int = 10) -> RunResult:
+        native: bool = False, realtime: bool = False, overrun_budget: int = 10,
+        memmap: str | Path | None = None,
+        status: Callable[[str], None] | None = None) -> RunResult:
     """Run every variant of a scenario and write its results.
+
+    The record is streamed (:mod:`sea_fmu.cosim.record`): each variant's CSV grows in
+    the temporary results folder while it runs. A record of at most
+    :data:`IN_MEMORY_BYTES` is also kept whole (:attr:`VariantResult.data`), and its
+    metrics and plots are computed from it; a longer one, when written or mapped, is
+    not: its metrics come from streaming passes (each kind's ``Stream``) and its plots
+    and :attr:`VariantResult.data` from a copy of every ``d``-th row
+    (:attr:`VariantResult.decimation`, at most :data:`PLOT_ROWS` rows), so the run's
+    memory does not grow with its length.
 
     Parameters
     ----------
@@ -417,6 +433,14 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     overrun_budget : int
         With ``realtime``: overruns allowed before the run fails with
         :class:`~sea_fmu.cosim.realtime.RealtimeError`.
+    memmap : path, optional
+        A folder: each variant's whole record is streamed into
+        ``<memmap>/<variant>.npy`` and :attr:`VariantResult.data` is a read-only
+        :class:`numpy.memmap` of it, whatever its length (use it with ``write=False``
+        for runs too long to keep in memory; the files stay, the caller removes them).
+    status : callable, optional
+        With ``realtime``: receives a status line every 10 s of wall time
+        (:meth:`~sea_fmu.cosim.realtime.Pacer.status_line`), for long paced runs.
 
     Without ``realtime``, a run whose every instance is a native FMU is stepped by
     the compiled loop (:func:`sea_fmu.cosim.compiled.run_as_master`: the same
@@ -442,34 +466,120 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     results: dict[str, VariantResult] = {}
     bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)
     update = bar.update if bar is not None else None
+    tmp = None
+    if prep.write:
+        parent = prep.target.resolve().parent
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = make_temp_dir(_temp_prefixes(prep.target)[0], parent)
+    if memmap is not None:
+        Path(memmap).mkdir(parents=True, exist_ok=True)
     try:
         for variant in runs:
             if bar is not None:
                 bar.set_description(variant.name)
             master = build_master(sc, infos, variant)
-            pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget) if realtime else None
-            data, engine = _step(master, pacer, update)
-            figures, extras = compute_metrics(sc, infos, variant, data)
+            pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget,
+                          status=status) if realtime else None
+            rec = _Recording(sc, infos, variant, master, tmp, memmap)
+            try:
+                data, engine = _step(master, pacer, update, rec.sink)
+            finally:
+                rec.close()
+            figures, extras = rec.metrics(data)
             if pacer is not None:
                 figures["realtime"] = {"kind": "realtime", **pacer.stats()}
             overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
             messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
-            results[variant.name] = VariantResult(variant.name, overrides, data, figures,
-                                                  extras, messages, engine)
+            results[variant.name] = VariantResult(variant.name, overrides, rec.data(data),
+                                                  figures, extras, messages, engine,
+                                                  rec.decimation)
+        units = {"time": "s"}
+        for n in next(iter(results.values())).data.dtype.names[1:]:
+            inst, var = split_ref(n)
+            units[n] = infos[inst].unit(var)
+        res = RunResult(sc, results, None, [], units, scenario_warnings(sc, infos),
+                        prep.skipped)
+        if tmp is not None:
+            _write_all(res, prep.target, plots, tmp)
     finally:
         if bar is not None:
             bar.close()
-    units = {"time": "s"}
-    for n in next(iter(results.values())).data.dtype.names[1:]:
-        inst, var = split_ref(n)
-        units[n] = infos[inst].unit(var)
-    res = RunResult(sc, results, None, [], units, scenario_warnings(sc, infos), prep.skipped)
-    if prep.write:
-        _write_all(res, prep.target, plots)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
     return res
 
 
-def _step(master: Master, pacer: Pacer | None, update) -> tuple[np.ndarray, str]:
+#: A record of at most this many bytes (rows x (1 + columns) x 8) is kept whole in
+#: memory by :func:`run`; a longer one that is written or mapped is streamed only.
+IN_MEMORY_BYTES = 8 << 20
+#: Rows of the decimated copy of a streamed record (plots, :attr:`VariantResult.data`).
+PLOT_ROWS = 1 << 15
+
+
+class _Recording:
+    """Where one variant's record goes: the CSV (streamed), the whole array, a ``.npy``
+    map, or (a long run) a decimated copy and the metrics' streaming passes."""
+
+    def __init__(self, sc: Scenario, infos, variant: Variant, master: Master,
+                 tmp: Path | None, memmap: str | Path | None):
+        self.sc, self.infos, self.variant = sc, infos, variant
+        dtype = record_dtype(master.record)
+        n_rows = master.plan.n_rows
+        self.whole = (memmap is None
+                      and (tmp is None or n_rows * len(dtype.names) * 8 <= IN_MEMORY_BYTES))
+        self.decimation = 1
+        self.mapped = memmap is not None
+        sinks: list[Any] = []
+        self.streams: dict[str, Any] = {}
+        self.decimated = None
+        if memmap is not None:
+            sinks.append(NpySink(Path(memmap) / f"{variant.name}.npy", dtype, n_rows))
+        elif self.whole:
+            sinks.append(ArraySink(dtype, n_rows))
+        if not self.whole:
+            self.decimated = DecimatedSink(dtype, n_rows, PLOT_ROWS)
+            self.decimation = self.decimated.every
+            sinks.append(self.decimated)
+            grid = Grid(sc.time.start, sc.time.step, master.record_every, n_rows)
+            for name, m in sc.active_metrics():
+                self.streams[name] = metrics.KINDS[m.kind].Stream(m, grid)
+            sinks += list(self.streams.values())
+        self.csv = None
+        if tmp is not None:
+            self.csv = CsvSink(tmp / f"{variant.name}.csv", dtype.names)
+            sinks.append(self.csv)
+        self.sink = Tee(sinks)
+
+    def close(self) -> None:
+        if self.csv is not None:
+            self.csv.close()
+
+    def data(self, result: Any) -> np.ndarray:
+        """What :attr:`VariantResult.data` holds: the record, its map, or the copy."""
+        if self.whole or self.mapped:
+            return result
+        return self.decimated.result()
+
+    def metrics(self, result: Any) -> tuple[dict[str, Any], dict[str, Any]]:
+        """The figures and plot data: from the whole record, or the streaming passes."""
+        if self.whole:
+            return compute_metrics(self.sc, self.infos, self.variant, result)
+        context = metrics.Context(
+            lambda inst: effective_parameters(self.sc, self.infos, self.variant, inst))
+        figures: dict[str, Any] = {}
+        extras: dict[str, Any] = {}
+        copy = self.decimated.result()
+        for name, m in self.sc.active_metrics():
+            try:
+                figures[name], extras[name] = self.streams[name].finish(context, copy)
+            except (metrics.MetricError, SeaFmuError, ValueError, KeyError) as exc:
+                figures[name] = {"kind": m.kind, "error": str(exc)}
+                extras[name] = None
+        return figures, extras
+
+
+def _step(master: Master, pacer: Pacer | None, update, sink: Any = None
+          ) -> tuple[Any, str]:
     """Run ``master``: paced in Python, else compiled where it can, else in Python."""
     if pacer is not None:
         def tick(n):
@@ -477,11 +587,11 @@ def _step(master: Master, pacer: Pacer | None, update) -> tuple[np.ndarray, str]
             if update is not None:
                 update(n)
         with paced_gc():
-            return master.run(progress=tick, progress_every=1), "python"
+            return master.run(progress=tick, progress_every=1, sink=sink), "python"
     try:
-        return run_as_master(master, progress=update), "compiled"
+        return run_as_master(master, progress=update, sink=sink), "compiled"
     except CompiledLoopUnsupported:
-        return master.run(progress=update), "python"
+        return master.run(progress=update, sink=sink), "python"
 
 
 def _progress_bar(enabled: bool, total: int):
@@ -493,15 +603,10 @@ def _progress_bar(enabled: bool, total: int):
                 dynamic_ncols=True)
 
 
-def _write_all(res: RunResult, out_dir: Path, plots: bool) -> None:
-    parent = out_dir.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = make_temp_dir(_temp_prefixes(out_dir)[0], parent)
+def _write_all(res: RunResult, out_dir: Path, plots: bool, tmp: Path) -> None:
+    """The results beside the CSVs already streamed into ``tmp``, then all moved in."""
     try:
-        names = []
-        for v in res.variants.values():
-            write_csv(tmp / f"{v.name}.csv", v.data)
-            names.append(f"{v.name}.csv")
+        names = [f"{v.name}.csv" for v in res.variants.values()]
         _write_json(tmp / "units.json", res.units)
         names.append("units.json")
         if plots:

@@ -7,7 +7,13 @@ A metric kind is one module of :mod:`sea_fmu.analysis.metrics` with
 * ``compute(spec, data, window, context) -> (figures, extras)``: JSON-ready figures
   and the arrays its plot needs, from a run's recorded data;
 * ``plot(spec, name, runs, folder, title, units) -> list of file names``;
-* ``summary(figures) -> str``: the line ``sea-fmu run`` prints.
+* ``summary(figures) -> str``: the line ``sea-fmu run`` prints;
+* ``Stream(spec, grid)``: the same figures from a streaming pass over the record as
+  the run writes it (a :class:`WindowedStream`: ``write(block)`` per chunk of rows, then
+  ``finish(context, decimated)``), for runs too long to keep; its memory does not grow
+  with the run. The figures agree with ``compute``'s to rounding (sums in another
+  order, least squares by sequential QR), not bit for bit: ``compute`` stays the one
+  used for records that are kept whole.
 """
 
 from __future__ import annotations
@@ -24,7 +30,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["MetricError", "MetricSpec", "Context", "StrictModel", "Finite", "VarRef", "REF",
-           "select", "window", "figure", "label", "fmt", "per_run"]
+           "select", "window", "figure", "label", "fmt", "per_run", "Grid", "WindowedStream",
+           "SequentialLstsq", "Moments"]
 
 #: ``instance.variable`` (the variable name may contain dots).
 REF = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.(\S+)$")
@@ -189,3 +196,146 @@ def per_run(draw: Callable, spec: MetricSpec, name: str, runs, folder, title: st
         draw(spec, name, v, extra, folder / fname, title, units)
         names.append(fname)
     return names
+
+
+# ----------------------------------------------------------------------------- streaming
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The rows a run will record: ``t_r = t0 + (r k) h``, ``r = 0 .. n_rows - 1``.
+
+    A streaming pass (``Stream`` of a kind's module) is built from it before the run,
+    so that it knows the length of its window (:meth:`window_rows`) ahead of the data.
+    """
+
+    t0: float
+    h: float
+    k: int
+    n_rows: int
+
+    def time(self, r: int) -> float:
+        """Time of row ``r`` [s], as the record has it."""
+        return float(self.t0 + (np.int64(r) * self.k) * self.h)
+
+    def window_rows(self, after: float | None, until: float | None) -> tuple[int, int]:
+        """Rows ``first .. stop-1`` that :func:`select` keeps (``first == stop``: none)."""
+        def first_true(pred) -> int:
+            lo, hi = 0, self.n_rows
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if pred(self.time(mid)):
+                    hi = mid
+                else:
+                    lo = mid + 1
+            return lo
+
+        first = 0 if after is None else first_true(lambda t: t >= after - 1e-12)
+        stop = self.n_rows if until is None else first_true(lambda t: t > until + 1e-12)
+        return first, max(first, stop)
+
+
+class WindowedStream:
+    """Base of the kinds' streaming passes: feeds the rows of ``spec``'s window to
+    :meth:`take` (``block`` already cut to the window) and counts them.
+
+    Subclasses implement ``take(block)`` and ``figures(context, decimated)``;
+    :meth:`finish` raises the error :func:`window` raises for an empty window.
+    """
+
+    def __init__(self, spec: MetricSpec, grid: Grid):
+        self.spec = spec
+        self.grid = grid
+        self.first, self.stop = grid.window_rows(spec.after, spec.until)
+        self.n = 0
+        self._row = 0
+
+    def write(self, block: np.ndarray) -> None:
+        r0, r1 = self._row, self._row + block.shape[0]
+        self._row = r1
+        a, b = max(r0, self.first), min(r1, self.stop)
+        if a < b:
+            part = block[a - r0:b - r0]
+            self.take(part)
+            self.n += part.shape[0]
+
+    def take(self, block: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def result(self) -> WindowedStream:
+        """The sink protocol's result (:mod:`sea_fmu.cosim.record`): the pass itself."""
+        return self
+
+    def finish(self, context: Context, decimated: np.ndarray | None = None
+               ) -> tuple[dict[str, Any], Any]:
+        """Figures and plot data, as the kind's ``compute`` gives them.
+
+        Raises
+        ------
+        MetricError
+            If the window is empty or the data do not allow the metric.
+        """
+        if self.n == 0:
+            raise MetricError(f"no samples in the window [{self.spec.after}, {self.spec.until}] "
+                              f"(the run covers {self.grid.time(0):g} to "
+                              f"{self.grid.time(self.grid.n_rows - 1):g} s)")
+        return self.figures(context, decimated)
+
+    def figures(self, context: Context, decimated):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def decimated_window(self, decimated: np.ndarray) -> np.ndarray:
+        """The rows of a decimated copy of the record inside the window (for plots)."""
+        return decimated[select(decimated["time"], self.spec.after, self.spec.until)]
+
+
+class SequentialLstsq:
+    """Least squares ``min |A c - y|`` over rows given a chunk at a time (sequential QR).
+
+    The triangular factor ``R`` and ``Q^T y`` of the rows so far are stacked on each
+    new chunk and factorised again; the residual of every stacked problem adds up to
+    the residual sum of squares of the whole problem. Memory: ``p x p``.
+    """
+
+    def __init__(self, p: int):
+        self.p = p
+        self.R = np.zeros((0, p))
+        self.z = np.zeros(0)
+        self.rss = 0.0
+        self.n = 0
+
+    def add(self, A: np.ndarray, y: np.ndarray) -> None:
+        M = np.vstack([self.R, A])
+        v = np.concatenate([self.z, y])
+        Q, R = np.linalg.qr(M)
+        z = Q.T @ v
+        r = v - Q @ z
+        self.rss += float(r @ r)
+        self.R, self.z = R, z
+        self.n += A.shape[0]
+
+    def solve(self) -> np.ndarray:
+        """The coefficients (least-norm where ``A`` is rank deficient)."""
+        coef, *_ = np.linalg.lstsq(self.R, self.z, rcond=None)
+        return coef
+
+
+class Moments:
+    """Count, mean and sum of squared deviations of a stream (Chan et al.'s merge)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.mean = 0.0
+        self.m2 = 0.0
+
+    def add(self, x: np.ndarray) -> None:
+        m = x.size
+        if m == 0:
+            return
+        mean = float(np.mean(x))
+        m2 = float(np.sum((x - mean) ** 2))
+        n = self.n + m
+        d = mean - self.mean
+        self.mean += d * m / n
+        self.m2 += m2 + d * d * self.n * m / n
+        self.n = n

@@ -16,9 +16,11 @@ from pydantic import Field
 from sea_fmu.analysis.metrics.base import (
     Context,
     Finite,
+    Grid,
     MetricError,
     MetricSpec,
     VarRef,
+    WindowedStream,
     _arrays,
     figure,
     fmt,
@@ -26,7 +28,7 @@ from sea_fmu.analysis.metrics.base import (
     per_run,
 )
 
-__all__ = ["Spec", "Decay", "decay", "overshoot_zeta", "compute", "plot", "summary"]
+__all__ = ["Spec", "Decay", "decay", "overshoot_zeta", "compute", "plot", "summary", "Stream"]
 
 KIND = "damping"
 
@@ -158,6 +160,12 @@ def decay(t: np.ndarray, x: np.ndarray, threshold: float = 0.02,
     ext = [_refine(t, x, int(i)) for i in turn]
     if not ext:
         raise MetricError("the signal has no extremum: no oscillation to measure")
+    return _decay_from_extrema(ext, float(x[-1]), threshold, max_extrema, len(ext))
+
+
+def _decay_from_extrema(ext: list[tuple[float, float]], x_last: float, threshold: float,
+                        max_extrema: int, n_ext: int) -> Decay:
+    """:func:`decay` from the (first) refined extrema, the last sample and their count."""
     te = np.array([e[0] for e in ext])
     xe = np.array([e[1] for e in ext])
     swings = np.abs(np.diff(xe))
@@ -167,9 +175,9 @@ def decay(t: np.ndarray, x: np.ndarray, threshold: float = 0.02,
         swings = swings[:min(stop, max_extrema - 1)]
     if swings.size < 2:
         # the swing after the first one is below the floor: overshoot < threshold
-        first = float(swings[0]) if swings.size else float(abs(xe[0] - x[-1]))
+        first = float(swings[0]) if swings.size else float(abs(xe[0] - x_last))
         return Decay(math.nan, math.nan, math.nan, overshoot_zeta(threshold), math.nan,
-                     int(min(len(ext), 2)), first, tuple(te[:2]), tuple(xe[:2]))
+                     int(min(n_ext, 2)), first, tuple(te[:2]), tuple(xe[:2]))
     k = np.arange(swings.size, dtype=float)
     slope = float(np.polyfit(k, np.log(swings), 1)[0])
     delta = -2.0 * slope
@@ -230,3 +238,58 @@ def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
     a.grid(True, alpha=0.3)
     a.legend(fontsize=8)
     fig.savefig(path, dpi=110)
+
+
+class Stream(WindowedStream):
+    """:func:`decay` from a streaming pass: the extrema are found chunk by chunk (the
+    slope carried over flat stretches and chunk boundaries, each refined with its two
+    neighbours exactly as :func:`decay` does), the first ``keep`` of them kept; then
+    the same fit on the same extrema."""
+
+    keep = 32
+
+    def __init__(self, spec: Spec, grid: Grid):
+        super().__init__(spec, grid)
+        self.tail_t = np.zeros(0)
+        self.tail_x = np.zeros(0)
+        self.last_sign = 0.0     # last non-zero slope sign seen (0: none yet)
+        self.ext: list[tuple[float, float]] = []
+        self.n_ext = 0
+
+    def take(self, block: np.ndarray) -> None:
+        t = np.concatenate([self.tail_t, np.asarray(block["time"], dtype=float)])
+        x = np.concatenate([self.tail_x, np.asarray(block[self.spec.signal], dtype=float)])
+        # diffs 0 .. len-2 of this piece; diff j is x[j+1] - x[j]; the piece repeats the
+        # last two samples of the previous one, whose diff was already seen
+        start = 1 if self.tail_x.size == 2 else 0
+        sign = np.sign(np.diff(x))[start:]
+        nzi = np.nonzero(sign)[0]
+        if nzi.size:
+            s = sign[nzi]
+            prev = np.concatenate([[self.last_sign], s[:-1]])
+            turns = nzi[(s != prev) & (prev != 0)] + start
+            for i in turns:
+                self.n_ext += 1
+                if len(self.ext) < self.keep:
+                    self.ext.append(_refine(t, x, int(i)))
+            self.last_sign = float(s[-1])
+        self.tail_t, self.tail_x = t[-2:], x[-2:]
+        self.x_last = float(x[-1])
+
+    def figures(self, context: Context, decimated) -> tuple[dict[str, Any], Any]:
+        spec = self.spec
+        if self.n < 5:
+            raise MetricError("need at least five samples")
+        if self.last_sign == 0:
+            raise MetricError("the signal does not move")
+        if not self.ext:
+            raise MetricError("the signal has no extremum: no oscillation to measure")
+        d = _decay_from_extrema(self.ext, self.x_last, spec.threshold, 12, self.n_ext)
+        out = {"kind": "damping", "signal": spec.signal, **d.as_dict()}
+        if math.isnan(d.damping_ratio):
+            out["note"] = (f"no second swing above {spec.threshold:g} of the first: no "
+                           f"decaying oscillation (damping ratio at least "
+                           f"{d.damping_ratio_min:.2f})")
+        part = self.decimated_window(decimated) if decimated is not None else None
+        return out, {"t": None if part is None else part["time"],
+                     "x": None if part is None else part[spec.signal], "decay": d}

@@ -18,9 +18,11 @@ from scipy import signal as _signal
 from sea_fmu.analysis.metrics.base import (
     Context,
     Finite,
+    Grid,
     MetricError,
     MetricSpec,
     VarRef,
+    WindowedStream,
     _arrays,
     _sample_time,
     figure,
@@ -29,7 +31,7 @@ from sea_fmu.analysis.metrics.base import (
 )
 
 __all__ = ["Spec", "FrfEstimate", "frf_estimate", "frf_bandwidth", "theory_design",
-           "compute", "plot", "summary"]
+           "compute", "plot", "summary", "Stream"]
 
 KIND = "frf"
 
@@ -153,6 +155,12 @@ def frf_estimate(t: np.ndarray, u: np.ndarray, y: np.ndarray, f_min: float, f_ma
             coh = np.abs(Pxy) ** 2 / (Pxx * Pyy)
     else:
         raise MetricError(f"method: must be 'etfe' or 'h1', got {method!r}")
+    return _select_band(f, U, Y, level, coh, f_min, f_max, method, min_excitation)
+
+
+def _select_band(f, U, Y, level, coh, f_min: float, f_max: float, method: str,
+                 min_excitation: float = 0.01) -> FrfEstimate:
+    """The estimate in the band, at the bins whose input ``level`` is excited."""
     band = (f >= f_min) & (f <= f_max) & (f > 0)
     if not np.any(band):
         raise MetricError(f"no frequency bin in [{f_min:g}, {f_max:g}] Hz "
@@ -227,6 +235,11 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
     t = data["time"][w]
     est = frf_estimate(t, data[spec.input][w], data[spec.output][w], spec.f_min, spec.f_max,
                        spec.method, spec.nperseg)
+    return _figures(spec, est, context)
+
+
+def _figures(spec: Spec, est: FrfEstimate, context: Context) -> tuple[dict[str, Any], Any]:
+    """Figures and plot data of an estimate."""
     f_b, ph_b, ref = frf_bandwidth(est.f, est.H, spec.reference_gain)
     out = {"kind": "frf", "input": spec.input, "output": spec.output, "method": est.method,
            "band_hz": [float(est.f[0]), float(est.f[-1])], "n_bins": int(est.f.size),
@@ -301,3 +314,109 @@ def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
     for a in ax[:, 0]:
         a.grid(True, which="both", alpha=0.3)
     fig.savefig(path, dpi=110)
+
+
+class Stream(WindowedStream):
+    """:func:`frf_estimate` and :func:`compute`'s figures from a streaming pass.
+
+    ``etfe``: the DFT of the whole window at its bins ``k / (n h)`` up to ``f_max``,
+    summed chunk by chunk (each chunk's part by a chirp z-transform, shifted by its
+    start); the mean of a record changes no bin but ``f = 0``, which is never used;
+    the level below which bins are dropped is taken from the peak up to ``f_max``
+    (the whole-record estimate looks up to the Nyquist frequency). ``h1``: Welch's
+    averages over the same Hann segments with 50 % overlap, one segment at a time.
+    Memory: the bins up to ``f_max`` (ETFE) or two segments (H1).
+    """
+
+    etfe_chunk = 1 << 16
+
+    def __init__(self, spec: Spec, grid: Grid):
+        super().__init__(spec, grid)
+        n = self.stop - self.first
+        self.size = n
+        self.h = grid.h * grid.k
+        if spec.method == "etfe":
+            self.k_max = min(n // 2, int(math.floor(spec.f_max * n * self.h + 1e-9)))
+            self.U = np.zeros(max(self.k_max, 0), dtype=complex)
+            self.Y = np.zeros_like(self.U)
+        else:
+            nperseg = spec.nperseg if spec.nperseg is not None else max(256, n // 4)
+            self.nperseg = max(1, min(int(nperseg), n))
+            self.hop = self.nperseg - self.nperseg // 2
+            self.Pxy = self.Pxx = self.Pyy = None
+            self.segments = 0
+        self.bu: list[np.ndarray] = []
+        self.by: list[np.ndarray] = []
+        self.buffered = 0
+        self.offset = 0          # window samples consumed (ETFE) / next segment start (H1)
+        self.ref = None          # (u, y) of the first sample: subtracted (no bin but 0 moves)
+        self.t_first = self.t_last = math.nan
+        self.h_check: list[float] = []
+
+    def take(self, block: np.ndarray) -> None:
+        u = np.asarray(block[self.spec.input], dtype=float)
+        y = np.asarray(block[self.spec.output], dtype=float)
+        if self.ref is None:
+            self.ref = (float(u[0]), float(y[0]))
+            self.t_first = float(block["time"][0])
+        self.t_last = float(block["time"][-1])
+        self.bu.append(u - self.ref[0])
+        self.by.append(y - self.ref[1])
+        self.buffered += u.size
+        need = self.etfe_chunk if self.spec.method == "etfe" else self.nperseg
+        if self.buffered >= need:
+            self._drain(final=False)
+
+    def _drain(self, final: bool) -> None:
+        u, y = np.concatenate(self.bu), np.concatenate(self.by)
+        if self.spec.method == "etfe":
+            if self.k_max > 0:
+                n = self.size
+                w = np.exp(-2j * np.pi / n)
+                shift = np.exp(-2j * np.pi * np.arange(1, self.k_max + 1) * self.offset / n)
+                self.U += shift * _signal.czt(u, m=self.k_max, w=w, a=1.0 / w)
+                self.Y += shift * _signal.czt(y, m=self.k_max, w=w, a=1.0 / w)
+            self.offset += u.size
+            self.bu, self.by, self.buffered = [], [], 0
+            return
+        L, start = self.nperseg, 0
+        while u.size - start >= L:
+            self._segment(u[start:start + L], y[start:start + L])
+            start += self.hop
+        self.bu, self.by = [u[start:]], [y[start:]]
+        self.buffered = u.size - start
+
+    def _segment(self, u: np.ndarray, y: np.ndarray) -> None:
+        fs = 1.0 / self.h
+        L = self.nperseg
+        self.f, pxy = _signal.csd(u, y, fs=fs, nperseg=L, noverlap=0)
+        _, pxx = _signal.welch(u, fs=fs, nperseg=L, noverlap=0)
+        _, pyy = _signal.welch(y, fs=fs, nperseg=L, noverlap=0)
+        if self.Pxy is None:
+            self.Pxy, self.Pxx, self.Pyy = pxy, pxx, pyy
+        else:
+            self.Pxy, self.Pxx, self.Pyy = self.Pxy + pxy, self.Pxx + pxx, self.Pyy + pyy
+        self.segments += 1
+
+    def estimate(self) -> FrfEstimate:
+        """The estimate of the whole window."""
+        spec = self.spec
+        if self.size < 2:
+            raise MetricError("need at least two samples")
+        self._drain(final=True)
+        if spec.method == "etfe":
+            f = np.arange(1, self.k_max + 1) / (self.size * self.h)
+            U, Y, level, coh = self.U, self.Y, np.abs(self.U), None
+        else:
+            if self.segments == 0:
+                raise MetricError("the window is shorter than one Welch segment")
+            f = self.f
+            U = self.Pxx / self.segments
+            Y = self.Pxy / self.segments
+            level = U
+            with np.errstate(divide="ignore", invalid="ignore"):
+                coh = np.abs(Y) ** 2 / (U * (self.Pyy / self.segments))
+        return _select_band(f, U, Y, level, coh, spec.f_min, spec.f_max, spec.method)
+
+    def figures(self, context: Context, decimated) -> tuple[dict[str, Any], Any]:
+        return _figures(self.spec, self.estimate(), context)

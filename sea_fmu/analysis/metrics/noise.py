@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -10,14 +11,17 @@ from pydantic import Field
 from sea_fmu.analysis.metrics.base import (
     Context,
     Finite,
+    Grid,
     MetricError,
     MetricSpec,
+    SequentialLstsq,
     VarRef,
+    WindowedStream,
     _arrays,
     fmt,
 )
 
-__all__ = ["Spec", "noise", "compute", "plot", "summary"]
+__all__ = ["Spec", "noise", "compute", "plot", "summary", "Stream"]
 
 KIND = "noise"
 
@@ -99,3 +103,34 @@ def summary(f: dict[str, Any]) -> str:
 def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
     """No plot (the signal is in the CSV)."""
     return []
+
+
+class Stream(WindowedStream):
+    """:func:`noise` from a streaming pass: the fit by sequential QR
+    (:class:`~.base.SequentialLstsq`); the residual has zero mean (the fit has an
+    offset), so its standard deviation is ``sqrt(rss / n)``."""
+
+    def __init__(self, spec: Spec, grid: Grid):
+        super().__init__(spec, grid)
+        self.ls = SequentialLstsq(3 if spec.frequency is not None else 2)
+
+    def take(self, block: np.ndarray) -> None:
+        s = self.spec
+        x = np.asarray(block[s.signal], dtype=float)
+        if s.reference:
+            x = x - np.asarray(block[s.reference], dtype=float)
+        if s.frequency is not None:
+            w = 2.0 * np.pi * s.frequency * np.asarray(block["time"], dtype=float)
+            A = np.column_stack([np.ones_like(w), np.sin(w), np.cos(w)])
+        else:
+            k = np.arange(self.n, self.n + x.size, dtype=float)
+            A = np.column_stack([np.ones_like(k), k])
+        self.ls.add(A, x)
+
+    def figures(self, context: Context, decimated) -> tuple[dict[str, Any], Any]:
+        s = self.spec
+        if self.n < 4:
+            raise MetricError("need at least four samples")
+        return {"kind": "noise", "signal": s.signal, "reference": s.reference,
+                "frequency_removed_hz": s.frequency,
+                "std": math.sqrt(self.ls.rss / self.n)}, None

@@ -11,9 +11,13 @@ import numpy as np
 from sea_fmu.analysis.metrics.base import (
     Context,
     Finite,
+    Grid,
     MetricError,
     MetricSpec,
+    Moments,
+    SequentialLstsq,
     VarRef,
+    WindowedStream,
     _arrays,
     figure,
     fmt,
@@ -21,7 +25,7 @@ from sea_fmu.analysis.metrics.base import (
 )
 from sea_fmu.analysis.metrics.frf import theory_design
 
-__all__ = ["Spec", "Stiffness", "rendered_stiffness", "compute", "plot", "summary"]
+__all__ = ["Spec", "Stiffness", "rendered_stiffness", "compute", "plot", "summary", "Stream"]
 
 KIND = "stiffness"
 
@@ -177,3 +181,47 @@ def _panel(a, spec: Spec, v, e, units) -> None:
     a.grid(True, alpha=0.3)
     a.set_xlabel(label(units, spec.angle), fontsize=8)
     a.set_ylabel(label(units, spec.torque), fontsize=8)
+
+
+class Stream(WindowedStream):
+    """:func:`compute`'s figures from a streaming pass: the line by sequential QR, ``r2``
+    from merged moments of the torque; the theory's dominant frequency of the angle from
+    the decimated copy of the record (its spectrum has the same bins below the copy's
+    Nyquist frequency)."""
+
+    def __init__(self, spec: Spec, grid: Grid):
+        super().__init__(spec, grid)
+        self.ls = SequentialLstsq(2)
+        self.tau = Moments()
+        self.lo, self.hi = math.inf, -math.inf
+
+    def take(self, block: np.ndarray) -> None:
+        x = np.asarray(block[self.spec.angle], dtype=float)
+        y = np.asarray(block[self.spec.torque], dtype=float)
+        self.ls.add(np.column_stack([x, np.ones_like(x)]), y)
+        self.tau.add(y)
+        self.lo, self.hi = min(self.lo, float(np.min(x))), max(self.hi, float(np.max(x)))
+
+    def figures(self, context: Context, decimated) -> tuple[dict[str, Any], Any]:
+        spec = self.spec
+        if self.n < 2 or self.hi - self.lo == 0:
+            raise MetricError("the angle does not vary: no stiffness can be fitted")
+        slope, c = (float(v) for v in self.ls.solve())
+        ss = self.tau.m2
+        fit = Stiffness(-slope, c, 1.0 - self.ls.rss / ss if ss > 0 else math.nan)
+        out = {"kind": "stiffness", "torque": spec.torque, "angle": spec.angle,
+               **fit.as_dict()}
+        target = spec.target
+        if isinstance(target, str):
+            inst, _, par = target.partition(".")
+            target = context.parameters(inst)[par]
+        if target is not None:
+            out["target"] = float(target)
+            out["ratio"] = fit.K / float(target) if target else math.nan
+        part = self.decimated_window(decimated) if decimated is not None else None
+        if spec.theory and part is not None:
+            out["theory"] = _theory(context.parameters(spec.theory), part[spec.angle],
+                                    part["time"])
+        phi = part[spec.angle] if part is not None else np.zeros(0)
+        tau = part[spec.torque] if part is not None else np.zeros(0)
+        return out, {"phi": phi, "tau": tau, "fit": fit, "target": out.get("target")}

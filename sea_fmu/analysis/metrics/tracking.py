@@ -10,9 +10,11 @@ import numpy as np
 
 from sea_fmu.analysis.metrics.base import (
     Context,
+    Grid,
     MetricError,
     MetricSpec,
     VarRef,
+    WindowedStream,
     _arrays,
     figure,
     fmt,
@@ -20,7 +22,7 @@ from sea_fmu.analysis.metrics.base import (
     per_run,
 )
 
-__all__ = ["Spec", "TrackingFigures", "tracking", "compute", "plot", "summary"]
+__all__ = ["Spec", "TrackingFigures", "tracking", "compute", "plot", "summary", "Stream"]
 
 KIND = "tracking"
 
@@ -133,3 +135,35 @@ def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
         if m.after is not None:
             a.axvline(m.after, color="0.6", lw=0.8, ls=":")
     fig.savefig(path, dpi=110)
+
+
+class Stream(WindowedStream):
+    """:func:`compute`'s figures from a streaming pass (sums of squares, maxima)."""
+
+    def __init__(self, spec: Spec, grid: Grid):
+        super().__init__(spec, grid)
+        self.see = self.srr = self.scc = 0.0
+        self.emax = self.cmax = 0.0
+
+    def take(self, block: np.ndarray) -> None:
+        s = self.spec
+        r = np.asarray(block[s.reference], dtype=float)
+        e = r - np.asarray(block[s.output], dtype=float)
+        self.see += float(np.sum(e * e))
+        self.srr += float(np.sum(r * r))
+        self.emax = max(self.emax, float(np.max(np.abs(e))))
+        if s.command:
+            c = np.asarray(block[s.command], dtype=float)
+            self.scc += float(np.sum(c * c))
+            self.cmax = max(self.cmax, float(np.max(np.abs(c))))
+
+    def figures(self, context: Context, decimated) -> tuple[dict[str, Any], Any]:
+        s, n = self.spec, self.n
+        rms_e, rms_r = math.sqrt(self.see / n), math.sqrt(self.srr / n)
+        f = TrackingFigures(rms_e, self.emax, rms_r, rms_e / rms_r if rms_r > 0 else math.nan, n)
+        out = {"kind": "tracking", "reference": s.reference, "output": s.output, **f.as_dict()}
+        if s.command:
+            out["command_rms"] = math.sqrt(self.scc / n)
+            out["command_max_abs"] = self.cmax
+        t = self.decimated_window(decimated)["time"] if decimated is not None else None
+        return out, {"t": t}

@@ -31,7 +31,9 @@
  *     fmi2Error is only freed, one that returned fmi2Fatal is not called again).
  *
  * The run is stepped in chunks (cloop_step), so the caller can report progress
- * and act on Ctrl-C between two steps. There is no global mutable state: the
+ * and act on Ctrl-C between two steps, and hand each chunk's rows to its writer
+ * (cloop_set_chunk points the loop at a fresh buffer, and at the sources' next
+ * samples): a run of any length records in a buffer of fixed size. There is no global mutable state: the
  * FMI logger finds its run through componentEnvironment, so runs may proceed in
  * several threads at once.
  *
@@ -51,7 +53,7 @@
 /* ------------------------------------------------------------------ the plan (ABI) */
 
 /* Bump when a struct below changes; compiled.py checks it. */
-#define CL_ABI 1
+#define CL_ABI 2
 
 /* Return codes. */
 #define CL_OK 0
@@ -139,10 +141,11 @@ typedef struct {
     int width;        /* slots of the state array */
     int out_width;    /* slots below this are outputs (recorded before the step) */
     int n_src;
-    const double *const *src; /* each n_steps + 1 values, sample n at t_n */
+    const double *const *src; /* sample n at t_n is src[m][n - src_base] (cloop_set_chunk) */
     int n_rec;
     const int *rec_slot;
-    double *rows;      /* (n_steps / record_every + 1) x (1 + n_rec): time, values */
+    double *rows;      /* rows x (1 + n_rec): time, values; room for the rows of each
+                          cloop_step call (cloop_set_chunk moves it between calls) */
     const char *h_text; /* the step as Python's format(h, "g") */
 } cl_plan;
 
@@ -162,6 +165,7 @@ cl_run *cloop_new(const cl_plan *plan, cl_error *err);
 int cloop_init(cl_run *r, cl_error *err);
 int cloop_step(cl_run *r, long long max_steps, long long *done, cl_error *err);
 int cloop_finish(cl_run *r, cl_error *err);
+int cloop_set_chunk(cl_run *r, double *rows, long long src_base, cl_error *err);
 void cloop_shutdown(cl_run *r);
 long long cloop_log_size(const cl_run *r);
 int cloop_log_entry(const cl_run *r, long long k, int *inst, int *status, const char **category,
@@ -218,7 +222,8 @@ struct cl_run {
     int log_overflow;      /* a message could not be stored (out of memory) */
     long long n;           /* steps done */
     long long countdown;   /* steps to the next recorded row */
-    double *row;
+    double *row;           /* where the next recorded row goes */
+    long long src_base;    /* sample n of source m is plan.src[m][n - src_base] */
     int *rec_out, *rec_in; /* indices into rec_slot: output part, input part */
     int n_rec_out, n_rec_in;
     int stage;             /* STAGE_* */
@@ -904,10 +909,10 @@ static int set_inputs(cl_run *r, int i, long long n, double t, cl_error *err)
                 v = v + p->in_offset[j];
             }
             if (m >= 0) {
-                v = v + r->plan.src[m][n];
+                v = v + r->plan.src[m][n - r->src_base];
             }
         } else {
-            v = r->plan.src[m][n];
+            v = r->plan.src[m][n - r->src_base];
         }
         in[j] = v;
         bad |= !isfinite(v);
@@ -1045,7 +1050,8 @@ int cloop_finish(cl_run *r, cl_error *err)
     pl = &r->plan;
     t_stop = pl->t0 + (double)pl->n_steps * pl->h;
     if (pl->n_steps % pl->record_every == 0) {
-        double *row = pl->rows + (pl->n_steps / pl->record_every) * (1 + pl->n_rec);
+        double *row = r->row; /* the row after the last one written */
+        long long last = pl->n_steps - r->src_base;
         if ((code = fetch_extras(r, t_stop, err)) != CL_OK) {
             return end_with(r, code, err);
         }
@@ -1059,7 +1065,7 @@ int cloop_finish(cl_run *r, cl_error *err)
                     v = r->state[c] * p->in_factor[j] + p->in_offset[j];
                 }
                 if (m >= 0) {
-                    v = c >= 0 ? v + pl->src[m][pl->n_steps] : pl->src[m][pl->n_steps];
+                    v = c >= 0 ? v + pl->src[m][last] : pl->src[m][last];
                 }
                 in[j] = v;
             }
@@ -1081,6 +1087,20 @@ int cloop_finish(cl_run *r, cl_error *err)
         q->initialized = 0;
     }
     r->stage = STAGE_DONE;
+    return CL_OK;
+}
+
+/* Record the rows of the next cloop_step (or cloop_finish) call from `rows` on, and read
+ * sample n of source m at plan.src[m][n - src_base] (the caller refills the sources'
+ * buffers in place between calls). Streamed recording: the caller hands the rows of
+ * each call to its writer and points the loop at the start of the buffer again. */
+int cloop_set_chunk(cl_run *r, double *rows, long long src_base, cl_error *err)
+{
+    if (r == NULL || rows == NULL || src_base < 0) {
+        return set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "cloop_set_chunk: bad arguments");
+    }
+    r->row = rows;
+    r->src_base = src_base;
     return CL_OK;
 }
 
