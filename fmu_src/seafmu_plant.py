@@ -22,7 +22,7 @@ from seafmu_slave_base import SeaSlaveBase, check_finite
 from sea_fmu.core.params import MechanismParams, SeaParams
 from sea_fmu.core.plant import OUTPUT_NAMES, SeaPlantModel
 
-_SEA = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "r_winch")
+_SEA = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "r_winch", "T_d")
 _MECH = ("spring_free_length", "spring_max_length", "spring_pretension",
          "stop_stiffness_ratio", "J_L", "b_L", "encoder_resolution")
 #: Plant attributes published as FMI outputs (and the two flags, as locals).

@@ -42,7 +42,7 @@ from .errors import ParameterError
 from .impedance import CompensatorKind, compensator
 from .model import Rational
 from .params import DesignWeights, PIGains, SeaParams, check_value
-from .synthesis import Structure, TorqueDesign, design
+from .synthesis import PADE_ORDER, Structure, TorqueDesign, check_pade_order, design
 
 #: A sample whose command before saturation exceeds this multiple of ``omega_max`` is
 #: refused: its inputs are far outside any range the design was made for (the paper's
@@ -134,6 +134,10 @@ class ControllerConfig:
         Discretisation, Tustin or ZOH.
     T_f : float
         Time constant of the velocity estimate's filter [s].
+    pade_order : int
+        Order of the Pade approximant of the plant's input delay ``sea.T_d`` in the
+        design (1 to :data:`~sea_fmu.core.synthesis.PADE_ORDER_MAX`; unused for
+        ``T_d = 0``).
     """
 
     mode: Mode = Mode.TORQUE
@@ -149,6 +153,7 @@ class ControllerConfig:
     compensator_cutoff_hz: float = 100.0
     method: Method = Method.TUSTIN
     T_f: float = 2e-3
+    pade_order: int = PADE_ORDER
 
     def __post_init__(self):
         for name, enum in (("mode", Mode), ("structure", Structure),
@@ -163,6 +168,7 @@ class ControllerConfig:
         object.__setattr__(self, "I_d", check_value("I_d", self.I_d, strict=False))
         object.__setattr__(self, "B_d", check_value("B_d", self.B_d, strict=False))
         object.__setattr__(self, "T_f", check_value("T_f", self.T_f))
+        object.__setattr__(self, "pade_order", check_pade_order(self.pade_order))
         object.__setattr__(self, "compensator_cutoff_hz",
                            check_value("compensator_cutoff_hz", self.compensator_cutoff_hz))
         try:
@@ -181,7 +187,8 @@ class ControllerConfig:
             FMU parameter name -> value (``J_A`` ... ``omega_max``, ``rho``, ``lam``,
             ``k``, ``Kp``, ``Ki``, ``mode``, ``structure``, ``Ts``, ``I_d``, ``B_d``,
             ``compensator``, ``compensator_kind``, ``compensator_cutoff_hz``,
-            ``method`` as its Integer code or name, ``T_f``); missing names take the
+            ``method`` as its Integer code or name, ``T_f``, ``T_d``, ``pade_order``);
+            missing names take the
             defaults, unknown ones are ignored.
 
         Raises
@@ -221,7 +228,7 @@ class SeaControllerModel:
     def __init__(self, config: ControllerConfig = ControllerConfig()):
         self.config = config
         self.design: TorqueDesign = design(config.structure, config.sea, config.weights,
-                                           config.gains)
+                                           config.gains, config.pade_order)
         self.torque = DiscreteTorqueController(self.design, config.Ts, config.sea.omega_max,
                                                config.method)
         C_L = compensator(self.design, config.compensator_kind, config.I_d,

@@ -40,10 +40,10 @@ from .controller import ControllerConfig, Mode
 from .discrete import METHOD_CODES
 from .human import HumanArmModel
 from .impedance import CompensatorKind
-from .params import DesignWeights, MechanismParams, PIGains, SeaParams
+from .params import T_D_MAX, DesignWeights, MechanismParams, PIGains, SeaParams
 from .plant import LoadMode, SeaPlantModel
 from .sources import CHIRP_METHODS, SOURCE_KINDS
-from .synthesis import Structure
+from .synthesis import PADE_ORDER_MAX, Structure
 
 __all__ = ["Variable", "Model", "MODELS", "FMUS", "DEFAULT_BUILD", "NATIVE",
            "UNITS", "SEA_PLANT", "SEA_CONTROLLER", "HUMAN_ARM", "SEA_PLANT_BRIDGE",
@@ -191,6 +191,8 @@ SEA_PLANT: tuple[Variable, ...] = (
              "Slack cable: 0 both taut, 1 or 2 the slack side [1]"),
     Variable("at_stop", "local", "discrete", "Integer", 0, None,
              "Spring end stop: 0 both inside their travel, 1 or 2 the side at its stop [1]"),
+    _par("T_d", _SEA.T_d, "s", f"Pure input delay of the servo on omega_d, exact for the "
+         f"piecewise-constant command (0 to {T_D_MAX:g}; omega_cmd is before the delay)"),
 )
 
 _CTRL = ControllerConfig()
@@ -235,6 +237,11 @@ SEA_CONTROLLER: tuple[Variable, ...] = (
           variability="discrete"),
     _real("tau_d", "output", 0.0, "N.m", "Desired torque (tau_ref, or the impedance law)",
           variability="discrete"),
+    _par("T_d", _SEA.T_d, "s", f"Input delay of the plant used for the design (0 to "
+         f"{T_D_MAX:g}; the synthesis uses its Pade approximant)"),
+    _int_par("pade_order", _CTRL.pade_order,
+             f"Order of the Pade approximant of the delay T_d in the design "
+             f"(1 to {PADE_ORDER_MAX}; unused for T_d = 0)"),
 )
 
 _ARM = HumanArmModel()

@@ -7,11 +7,12 @@ Every dataclass validates itself on construction and raises
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from .errors import ParameterError
+from .errors import ParameterError, SeaFmuError
 
 
 def check_value(name: str, value: Any, *, minimum: float | None = 0.0,
@@ -54,6 +55,16 @@ def check_value(name: str, value: Any, *, minimum: float | None = 0.0,
     return v
 
 
+#: Largest input delay ``T_d`` a plant or a design accepts [s]. An SEA's servo and bus
+#: latency is of the order of milliseconds; 50 ms is about the largest delay the
+#: highest-order Pade approximant a design may use (order 4) represents within 1 deg
+#: at the paper's 12.2 Hz bandwidth (``w T_d`` = 3.8 of at most 4.56; see
+#: :data:`sea_fmu.core.synthesis.PADE_ORDER_MAX`); beyond it a value is more likely
+#: milliseconds entered as seconds than a rig. It also bounds the plant's delay line:
+#: at most ``T_D_MAX / h + 2`` pending commands for a communication step ``h``.
+T_D_MAX = 0.05
+
+
 class _Validated:
     """Mixin: ``replace`` with validation and a plain-dict view."""
 
@@ -92,6 +103,11 @@ class SeaParams(_Validated):
         Radius of the cable winch [m].
     gear_ratio : float
         Gear head ratio [1] (informative; the model is at the winch).
+    T_d : float
+        Pure input delay of the actuator on the velocity command ``omega_d`` [s]
+        (servo and communication latency; 0 in the paper's model), ``0 <= T_d <=``
+        :data:`T_D_MAX`. The plant delays ``omega_d`` by exactly ``T_d``; a
+        controller designed for these parameters uses a Pade approximation of it.
     """
 
     J_A: float = 6.90e-4
@@ -102,13 +118,15 @@ class SeaParams(_Validated):
     omega_max: float = 50.0
     r_winch: float = 7.25e-3
     gear_ratio: float = 14.0
+    T_d: float = 0.0
 
     def __post_init__(self):
         for f in fields(self):
-            minimum, strict = (0.0, False) if f.name == "b_f" else (0.0, True)
+            strict = f.name not in ("b_f", "T_d")
+            maximum = T_D_MAX if f.name == "T_d" else None
             object.__setattr__(self, f.name,
                                check_value(f.name, getattr(self, f.name),
-                                           minimum=minimum, strict=strict))
+                                           minimum=0.0, strict=strict, maximum=maximum))
 
 
 @dataclass(frozen=True)
@@ -204,3 +222,124 @@ class PIGains(_Validated):
     def __post_init__(self):
         object.__setattr__(self, "Kp", check_value("Kp", self.Kp))
         object.__setattr__(self, "Ki", check_value("Ki", self.Ki, strict=False))
+
+
+# ---------------------------------------------------------------------------- parameter files
+#: ``format`` and ``version`` of a parameter file (written by ``sea-fmu identify``).
+PARAM_FILE_FORMAT = "sea-fmu-params"
+PARAM_FILE_VERSION = 1
+#: Names a parameter file may give: the plant parameters an identification estimates.
+PARAM_FILE_NAMES = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "T_d")
+
+
+class ParameterFileError(SeaFmuError, ValueError):
+    """A parameter file cannot be read; the message names the file and the key.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    key : str
+        The offending key (``parameters.J_A``, ``format``, ...; empty for the file itself).
+    """
+
+    def __init__(self, path: Any, key: str, message: str):
+        self.path = str(path)
+        self.key = key
+        super().__init__(f"{self.path}: {key}: {message}" if key else f"{self.path}: {message}")
+
+
+def load_param_file(path: Any) -> dict[str, float]:
+    """Read a parameter file: the plant parameters it gives, by name.
+
+    The format (JSON, written by ``sea-fmu identify``)::
+
+        {"format": "sea-fmu-params", "version": 1,
+         "parameters": {"J_A": ..., "b_f": ..., "K_pv": ..., "K_iv": ..., "K_s": ...,
+                        "T_d": ...},
+         "intervals": {...}, "source": {...}}
+
+    ``parameters`` holds some or all of :data:`PARAM_FILE_NAMES` (SI units: kg.m2,
+    N.m.s/rad, N.m.s/rad, N.m/rad, N.m/rad, s); ``intervals`` and ``source`` are
+    informative (confidence intervals, where the estimate came from) and are not read
+    beyond being objects.
+
+    A file describes a *plant*. Given to a plant (SeaPlant, ``sea-fmu rig``) it sets
+    that plant's parameters; given to a controller (SeaController, ``sea-fmu design``,
+    ``sea-fmu build --native``) it sets the plant the controller is *designed for*:
+    the controller's design parameters have the same names, so the same values apply
+    ("design for this plant").
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The JSON file.
+
+    Returns
+    -------
+    dict of str to float
+        ``name -> value`` for the names the file gives, each checked against the
+        range of :class:`SeaParams`.
+
+    Raises
+    ------
+    ParameterFileError
+        If the file cannot be read or is not JSON, ``format`` or ``version`` is not
+        this format's, ``parameters`` is missing or empty, a name is unknown or a
+        value is not a finite number in its range (the file and the key are named).
+
+    Examples
+    --------
+    >>> import json, tempfile, os
+    >>> with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+    ...     json.dump({"format": "sea-fmu-params", "version": 1,
+    ...                "parameters": {"J_A": 7e-4, "T_d": 0.0015}}, f)
+    >>> load_param_file(f.name)
+    {'J_A': 0.0007, 'T_d': 0.0015}
+    >>> os.unlink(f.name)
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterFileError(path, "", f"cannot be read ({exc})") from None
+    try:
+        blob = json.loads(text, parse_constant=_refuse_constant)
+    except ValueError as exc:
+        raise ParameterFileError(path, "", f"is not JSON ({exc})") from None
+    if not isinstance(blob, dict):
+        raise ParameterFileError(path, "", f"expected a JSON object, got {type(blob).__name__}")
+    if blob.get("format") != PARAM_FILE_FORMAT:
+        raise ParameterFileError(path, "format", f"expected {PARAM_FILE_FORMAT!r}, got "
+                                 f"{blob.get('format')!r}: not a sea-fmu parameter file")
+    version = blob.get("version")
+    if isinstance(version, bool) or version != PARAM_FILE_VERSION:
+        raise ParameterFileError(path, "version", f"expected {PARAM_FILE_VERSION}, got "
+                                 f"{version!r}: written by another version of sea-fmu")
+    unknown = sorted(set(blob) - {"format", "version", "parameters", "intervals", "source"})
+    if unknown:
+        raise ParameterFileError(path, unknown[0], "unknown key; known: format, version, "
+                                 "parameters, intervals, source")
+    for key in ("intervals", "source"):
+        if key in blob and not isinstance(blob[key], dict):
+            raise ParameterFileError(path, key, f"expected an object, got "
+                                     f"{type(blob[key]).__name__}")
+    params = blob.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise ParameterFileError(path, "parameters", f"expected a non-empty object of "
+                                 f"{', '.join(PARAM_FILE_NAMES)}, got {params!r}")
+    out: dict[str, float] = {}
+    for name, value in params.items():
+        key = f"parameters.{name}"
+        if name not in PARAM_FILE_NAMES:
+            raise ParameterFileError(path, key, f"unknown parameter; known: "
+                                     f"{', '.join(PARAM_FILE_NAMES)}")
+        try:
+            out[name] = getattr(SeaParams(**{name: value}), name)
+        except ParameterError as exc:
+            raise ParameterFileError(path, key, str(exc).partition(": ")[2]) from None
+    return out
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a number JSON allows")

@@ -6,11 +6,19 @@ expressed as rotation about the cable winch (radius ``r``, ``x = r * phi``).
 
 Equations
 ---------
-Velocity servo (ESCON PI loop) with command saturation::
+Velocity servo (ESCON PI loop) with command saturation and a pure input delay
+``T_d`` (``SeaParams.T_d``, servo and bus latency; 0 by default)::
 
     omega_cmd = clip(omega_d, -omega_max, +omega_max)
-    dz/dt     = omega_cmd - omega_A                      (servo integrator [rad])
-    tau_A     = K_pv (omega_cmd - omega_A) + K_iv z
+    u(t)      = omega_cmd(t - T_d)                       (0 before the first command)
+    dz/dt     = u - omega_A                              (servo integrator [rad])
+    tau_A     = K_pv (u - omega_A) + K_iv z
+
+The delay is exact for the piecewise-constant command of a co-simulation: the
+command of the step from ``t_k`` acts from ``t_k + T_d``, and a step in which such
+an instant falls is integrated in two (or more) segments split at that instant, not
+at a rounded one (instants within ``1e-9 h`` of a step's end are taken at the end).
+The output ``omega_cmd`` is the saturated command as received, before the delay.
 
 Motor and gear, reflected to the winch (paper eq. 1)::
 
@@ -51,15 +59,15 @@ extension, quantised to the encoder resolution ``res``::
 the initial time) from ``numpy.random.Generator(PCG64(seed))``. Inside the travel
 ``|tau_L_meas - v - tau_L| <= r k res``.
 
-Integration: ``step`` advances by ``h`` with ``n = ceil(h / max_substep)`` fixed
-classical Runge-Kutta (RK4) substeps of ``dt = h / n``; inputs are held over the
-step. While both cables are taut and inside their travel the plant is linear, and
-RK4 on a linear system is an affine map per substep; the model then applies the
-precomputed composition of those maps over chunks of at most 1 ms (the same RK4,
-up to rounding), and falls back to substep-by-substep RK4 with the nonlinear
-springs for any chunk that may touch a kink (slack or end stop). All arithmetic on
-the hot path uses plain Python floats, which for three to five states is several
-times faster than small numpy arrays.
+Integration: ``step`` advances by ``h`` (each segment of it, with a delay) with ``n
+= ceil(h / max_substep)`` fixed classical Runge-Kutta (RK4) substeps of ``dt = h /
+n``; inputs are held over the step. While both cables are taut and inside their
+travel the plant is linear, and RK4 on a linear system is an affine map per substep;
+the model then applies the precomputed composition of those maps over chunks of at
+most 1 ms (the same RK4, up to rounding), and falls back to substep-by-substep RK4
+with the nonlinear springs for any chunk that may touch a kink (slack or end stop).
+All arithmetic on the hot path uses plain Python floats, which for three to five
+states is several times faster than small numpy arrays.
 
 Limits (refused, never a wrong result)
 --------------------------------------
@@ -89,6 +97,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
+from collections import deque
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
@@ -393,7 +402,7 @@ class SeaPlantModel:
                  "_coef", "_coef_l", "_K_s", "_rk", "_pa", "_w", "_z", "_pl", "_wl", "_u",
                  "_th", "_prev_in", "_has_prev", "_rng", "time", "tau_L", "tau_L_meas",
                  "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd", "slack", "at_stop",
-                 "_use_linear_map")
+                 "_use_linear_map", "_delay", "_pending", "_ud")
 
     def __init__(self, sea: SeaParams = SeaParams(), mech: MechanismParams = MechanismParams(),
                  load_mode: LoadMode = LoadMode.FIXED, noise_variance: float = 0.0,
@@ -437,6 +446,7 @@ class SeaPlantModel:
         self._rk = r * self._k
         self._free = self.load_mode is LoadMode.FREE
         self._use_linear_map = True   # False: substep RK4 only (tests compare both paths)
+        self._delay = sea.T_d
         self.reset()
 
     # ------------------------------------------------------------------ physics
@@ -490,6 +500,8 @@ class SeaPlantModel:
         self._th = 0.0         # held tau_h
         self._prev_in = phi_L0  # previous phi_L_in (PRESCRIBED)
         self._has_prev = False
+        self._pending: deque = deque()  # (instant [s], command [rad/s]) not yet applied
+        self._ud = 0.0                  # the delayed command acting now [rad/s]
         self.time = 0.0
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
         self.omega_cmd = 0.0
@@ -534,19 +546,25 @@ class SeaPlantModel:
         wmax = self._wmax
         u = wmax if omega_d > wmax else (-wmax if omega_d < -wmax else omega_d)
         saved = self._pa, self._w, self._z, self._pl, self._wl
-        if self._free:
+        if self._prescribed:
+            omega_L = (phi_L_in - self._prev_in) / h if self._has_prev else 0.0
+            self._pl = phi_L_in
+        if self._delay > 0.0:
+            delayed = self._ud, tuple(self._pending)
+            self._advance_delayed(t, h, u, tau_h)
+        elif self._free:
             self._advance_free(u, tau_h)
-            omega_L = self._wl
         else:
-            if self._prescribed:
-                omega_L = (phi_L_in - self._prev_in) / h if self._has_prev else 0.0
-                self._pl = phi_L_in
-            else:
-                omega_L = 0.0
             self._advance_clamped(u)
+        if self._free:
+            omega_L = self._wl
+        elif not self._prescribed:
+            omega_L = 0.0
         bad = self._update_outputs(omega_L)
         if bad is not None:
             self._pa, self._w, self._z, self._pl, self._wl = saved
+            if self._delay > 0.0:
+                self._ud, self._pending = delayed[0], deque(delayed[1])
             name, value = bad
             raise NonFiniteError(name, t + h, f"would be {value!r} after the step from "
                                  f"t = {t!r} s to {t + h!r} s (inputs omega_d = {omega_d!r}, "
@@ -559,6 +577,38 @@ class SeaPlantModel:
         self._th = tau_h
         self.omega_cmd = u
         self.time = t + h
+
+    def _advance_delayed(self, t: float, h: float, u: float, tau_h: float) -> None:
+        """Advance over ``[t, t + h]`` with the command ``u`` acting from ``t + T_d``.
+
+        The step is cut at every instant in it at which a delayed command starts to
+        act; each segment is integrated with the command acting in it.
+        """
+        pending = self._pending
+        pending.append((t + self._delay, u))
+        end = t + h
+        snap = 1e-9 * h
+        now = t
+        while True:
+            if pending and pending[0][0] <= now + snap:
+                self._ud = pending.popleft()[1]
+                continue
+            stop = pending[0][0] if pending and pending[0][0] < end - snap else end
+            self._advance_segment(stop - now, tau_h)
+            if stop == end:
+                return
+            now = stop
+
+    def _advance_segment(self, length: float, tau_h: float) -> None:
+        """Advance by ``length`` [s] with the delayed command held."""
+        # segment lengths differ from step to step by rounding only: one key per length
+        length = float(f"{length:.12g}")
+        if length != self._h:
+            self._set_step_size(length)
+        if self._free:
+            self._advance_free(self._ud, tau_h)
+        else:
+            self._advance_clamped(self._ud)
 
     def _check_inputs(self, t, h, omega_d, phi_L_in, tau_h) -> None:
         check_value("t", t, minimum=None)
@@ -908,6 +958,7 @@ class SeaPlantModel:
             "has_prev": self._has_prev,
             "time": self.time,
             "rng": self._rng.bit_generator.state,
+            "delay": {"acting": self._ud, "pending": [list(p) for p in self._pending]},
             "outputs": self.outputs(),
             "flags": {"slack": self.slack, "at_stop": self.at_stop},
         }
@@ -942,7 +993,10 @@ class SeaPlantModel:
             slack, at_stop = int(state["flags"]["slack"]), int(state["flags"]["at_stop"])
             rng = np.random.Generator(np.random.PCG64())
             rng.bit_generator.state = state["rng"]
-            values = {"phi_A": pa, "omega_A": w, "z": z, "phi_L": pl, "omega_L": wl,
+            ud, pending = self._delay_state(state, u)
+            values = {"delay.acting": ud,
+                      **{f"delay.pending[{i}]": v for i, p in enumerate(pending) for v in p},
+                      "phi_A": pa, "omega_A": w, "z": z, "phi_L": pl, "omega_L": wl,
                       "omega_cmd": u, "tau_h": th, "prev_phi_L_in": prev_in, "time": time,
                       **{f"outputs.{k}": v for k, v in outs.items()}}
             for name, value in values.items():
@@ -957,12 +1011,27 @@ class SeaPlantModel:
             raise ParameterError("state", f"malformed plant state ({exc!r})") from None
         self._pa, self._w, self._z, self._pl, self._wl = pa, w, z, pl, wl
         self._u, self._th = u, th
+        self._ud, self._pending = ud, deque(pending)
         self._prev_in, self._has_prev = prev_in, has_prev
         self.time = time
         self._rng = rng
         for name, value in outs.items():
             setattr(self, name, value)
         self.slack, self.at_stop = slack, at_stop
+
+    def _delay_state(self, state: dict[str, Any], held: float
+                     ) -> tuple[float, list[tuple[float, float]]]:
+        """The delay line of a saved state (a state without one: no delay, nothing pending)."""
+        if "delay" not in state:
+            if self._delay > 0.0:
+                raise ParameterError("state", "saved without the delay line; this plant has "
+                                     f"T_d = {self._delay:g} s")
+            return held, []
+        line = state["delay"]
+        pending = [(float(ts), float(v)) for ts, v in line["pending"]]
+        if pending and self._delay == 0.0:
+            raise ParameterError("state", "has pending delayed commands; this plant has T_d = 0")
+        return float(line["acting"]), pending
 
     def to_bytes(self) -> bytes:
         """Serialise parameters and state as UTF-8 JSON (floats round-trip exactly).
