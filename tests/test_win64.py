@@ -46,9 +46,9 @@ import subprocess
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
+from c_host.hosting import compile_host, far_columns, host_args, read_csv, run_host, unzip_fmus
 from native_harness import Case, H
 
 from sea_fmu.fmu import crossbuild
@@ -146,12 +146,6 @@ CASES = [scenario_case("load_fixed_sine.yaml", "two_dof"),
 
 
 # ----------------------------------------------------------------------------- fixtures
-def _unzip(path: Path, folder: Path) -> Path:
-    with zipfile.ZipFile(path) as z:
-        z.extractall(folder)
-    return folder
-
-
 @pytest.fixture(scope="module")
 def fmus(native_fmus) -> dict[str, Path]:
     """The native FMUs of the per-version cache (their stamp includes the cross compiler)."""
@@ -161,56 +155,32 @@ def fmus(native_fmus) -> dict[str, Path]:
 @pytest.fixture(scope="module")
 def unzipped(fmus, tmp_path_factory) -> Path:
     """The three FMUs extracted side by side as <root>/<model>/ (hosts run in <root>)."""
-    root = tmp_path_factory.mktemp("win64_unzipped")
-    for name, path in fmus.items():
-        _unzip(path, root / name)
-        os.chmod(root / name / "binaries" / "linux64" / f"{name}.so", 0o755)
-    return root
-
-
-def _compile(cmd: list[str]) -> None:
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
+    return unzip_fmus(fmus, tmp_path_factory.mktemp("win64_unzipped"))
 
 
 @pytest.fixture(scope="module")
 def hosts(tmp_path_factory) -> dict[str, Path]:
     """The C host for this machine and for win64 (static libgcc, like the FMUs)."""
     out = tmp_path_factory.mktemp("win64_hosts")
-    src, inc = str(TESTS / "c_host" / "sea_host.c"), str(native_source_dir())
-    cc = os.environ.get("CC", "cc").split()
-    _compile([*cc, "-std=c99", "-O2", "-Wall", "-I", inc, src, "-o", str(out / "sea_host"),
-              "-ldl", "-lm"])
-    _compile([*WIN64_CC, "-std=c99", "-O2", "-Wall", "-static-libgcc", "-I", inc, src,
-              "-o", str(out / "sea_host.exe"), "-lm"])
-    return {"linux64": out / "sea_host", "win64": out / "sea_host.exe"}
+    return {"linux64": compile_host(out / "sea_host"),
+            "win64": compile_host(out / "sea_host.exe", WIN64_CC, windows=True)}
 
 
 @pytest.fixture(scope="session")
 def wine(tmp_path_factory):
-    """Run a win64 program under Wine in a fresh prefix: ``wine(exe, args, cwd)``."""
+    """A fresh Wine prefix: ``{"prefix": command to put before a program, "env": ...}``."""
     command = _wine()
     if command is None:
         pytest.skip("Wine tests skipped: no wine64 (Debian: apt-get install wine64; "
                     ".ci/run installs it) and SEA_FMU_WINE is not set")
     env = {**os.environ, "WINEPREFIX": str(tmp_path_factory.mktemp("wineprefix")),
            "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
-
-    def run(exe: Path, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-        return subprocess.run([*command, str(exe), *args], cwd=cwd, env=env,
-                              capture_output=True, text=True, timeout=120)
-
-    yield run
+    yield {"prefix": command, "env": env}
     server = shutil.which("wineserver") or next(
         (p for p in ("/usr/lib/wine/wineserver64", "/usr/lib/wine/wineserver")
          if os.access(p, os.X_OK)), None)
     if server:  # ends this prefix's wineserver only
         subprocess.run([server, "-k"], env=env, capture_output=True, timeout=60)
-
-
-def _host_args(case: Case, out: str | None = None) -> list[str]:
-    args = ["plant=SeaPlant", "controller=SeaController", *case.host_args()]
-    return args + ([f"out={out}"] if out else [])
 
 
 # ----------------------------------------------------------------------------- the FMUs
@@ -348,40 +318,29 @@ def test_a_failing_cross_compiler_raises_naming_target_and_error(monkeypatch, tm
 
 # ----------------------------------------------------------------------------- under Wine
 @pytest.fixture(scope="module")
-def linux_runs(unzipped, hosts) -> dict[str, np.ndarray]:
+def linux_runs(unzipped, hosts) -> dict:
     out = {}
     for case in CASES:
-        csv = f"linux_{case.name}.csv"
-        run = subprocess.run([str(hosts["linux64"]), *_host_args(case, csv)], cwd=unzipped,
-                             capture_output=True, text=True, timeout=120)
-        assert run.returncode == 0, run.stderr
-        out[case.name] = np.loadtxt(unzipped / csv, delimiter=",", skiprows=1)
+        run_host(hosts["linux64"], host_args(case, f"linux_{case.name}.csv"), unzipped)
+        out[case.name] = read_csv(unzipped / f"linux_{case.name}.csv")
     return out
 
 
 @needs_working_dll
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
 def test_wine_host_reproduces_the_linux64_trajectory(wine, unzipped, hosts, linux_runs, case):
-    csv = f"win64_{case.name}.csv"
-    run = wine(hosts["win64"], _host_args(case, csv), unzipped)
-    assert run.returncode == 0, run.stderr[-2000:]
-    ours, ref = np.loadtxt(unzipped / csv, delimiter=",", skiprows=1), linux_runs[case.name]
-    assert ours.shape == ref.shape
-    header = (unzipped / csv).read_text().splitlines()[0]
-    assert header == (unzipped / f"linux_{case.name}.csv").read_text().splitlines()[0]
-    peak = np.max(np.abs(ref), axis=0)
-    err = np.max(np.abs(ours - ref), axis=0)
-    bad = [f"{col}: {e:.3g} of peak {p:.3g}" for col, e, p in zip(header.split(","), err, peak)
-           if not e <= RTOL * p]
-    assert not bad
-    assert np.max(np.abs(ref[:, 1])) > 1e-3  # the loop did something
+    run_host(hosts["win64"], host_args(case, f"win64_{case.name}.csv"), unzipped, **wine)
+    header, ours = read_csv(unzipped / f"win64_{case.name}.csv")
+    ref_header, ref = linux_runs[case.name]
+    assert header == ref_header
+    assert far_columns(header, ours, ref, RTOL) == []
+    assert abs(ref[:, 1]).max() > 1e-3  # the loop did something
 
 
 @needs_working_dll
 def test_wine_state_round_trip_is_bit_identical(wine, unzipped, hosts):
-    case = CASES[0]
-    run = wine(hosts["win64"], [*_host_args(case), "arm=HumanArm", "mode=state"], unzipped)
-    assert run.returncode == 0, run.stdout + run.stderr[-2000:]
+    run = run_host(hosts["win64"], [*host_args(CASES[0], arm=True), "mode=state"], unzipped,
+                   **wine)
     assert "rolled back identical, deserialised identical" in run.stdout
 
 
@@ -390,7 +349,7 @@ def test_wine_hostile_calls_give_what_linux_gives(wine, unzipped, hosts):
     args = ["plant=SeaPlant", "controller=SeaController", "arm=HumanArm", "mode=hostile"]
     linux = subprocess.run([str(hosts["linux64"]), *args], cwd=unzipped, capture_output=True,
                            text=True, timeout=120)
-    ours = wine(hosts["win64"], args, unzipped)
+    ours = run_host(hosts["win64"], args, unzipped, **wine)
     assert linux.returncode == 0, linux.stdout
     lines = ours.stdout.replace("\r\n", "\n").splitlines()
     assert [ln for ln in lines if ln.startswith("FAIL")] == []
