@@ -22,10 +22,11 @@ def test_report_files(report):
     out, _ = report
     text = (out / "report.md").read_text()
     for name in ("bode.png", "noise.png", "stiffness.png", "pulse.png", "passivity.png",
-                 "tradeoff.png"):
+                 "tradeoff.png", "robustness.png", "robustness_sensitivity.png"):
         assert (out / name).stat().st_size > 1000
         assert f"]({name})" in text
-    for title in ("Fig. 10", "Fig. 9", "Figs. 8 and 11", "Fig. 12", "passivity", "trade-off"):
+    for title in ("Fig. 10", "Fig. 9", "Figs. 8 and 11", "Fig. 12", "passivity", "trade-off",
+                  "robustness to model mismatch"):
         assert title in text
     assert json.loads((out / "numbers.json").read_text())
     assert not list(out.parent.glob(".report-*"))  # no temp folder left behind

@@ -365,3 +365,17 @@ def test_robustness_scenarios_are_valid_sweeps(path):
             1.2 * sw.nominal[ref])
     assert set(sw.variants) == {"two_dof", "pi"} and sw.section.spec
     assert "mismatch" in sw.prepared.scenario.description
+
+
+def test_samples_override_draws_a_smaller_study_of_the_same_definition(tmp_path):
+    path = write(tmp_path)
+    full, small = load_sweep(path), load_sweep(path, samples=3)
+    assert (small.n_samples, small.n_runs) == (3, 6) and full.n_samples == 6
+    assert small.fingerprint != full.fingerprint  # a journal of one is not the other's
+    assert small.resolved == full.resolved
+    r = CliRunner().invoke(cli_app(), [str(path), "--samples", "3", "--only", "2"])
+    assert r.exit_code == 0 and "sample 2 pi: ok" in r.output, r.output
+    grid = write(tmp_path, "sweep:\n  method: grid\n  parameters:\n"
+                           "    plant.J_A: {kind: values, values: [0.0006, 0.0007]}\n", "g.yaml")
+    with pytest.raises(SweepError, match=rf"g.yaml:{FIRST + 1}: sweep.method: .*cannot be "):
+        load_sweep(grid, samples=4)

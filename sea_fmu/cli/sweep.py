@@ -44,6 +44,9 @@ def sweep_cmd(
         "print its rows; writes nothing.")] = None,
     stop_time: Annotated[float | None, typer.Option(
         "--stop-time", help="Override the scenario's stop time, in seconds.")] = None,
+    samples: Annotated[int | None, typer.Option(
+        "--samples", min=1, help="Override the sweep's sample count (not for method grid): "
+        "a shorter or longer study, its samples drawn afresh.")] = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")]
     = False,
 ):
@@ -61,7 +64,7 @@ def sweep_cmd(
     from sea_fmu.sweep.spec import SweepError, load_sweep
 
     try:
-        sweep = load_sweep(scenario, native=native, stop_time=stop_time)
+        sweep = load_sweep(scenario, native=native, stop_time=stop_time, samples=samples)
         executor = DaskExecutor(dask, workers) if dask else LocalExecutor(workers)
         if only is not None:
             rows = run_only(sweep, only, executor if dask else None)

@@ -455,6 +455,7 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
     """
     from sea_fmu.cosim.runner import check_writable, run
     from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
+    from sea_fmu.report.robustness import robustness_section
 
     src = Path(scenario_dir) if scenario_dir is not None else scenarios_dir()
     out_dir = Path(out_dir)
@@ -483,6 +484,7 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
             pulse_section(pulse, tmp),
             passivity_section(two, tmp, 100.0),
             tradeoff_section(two.sea, tmp, Ts),
+            robustness_section(tmp, src, quick, progress=progress),
         ]
         from sea_fmu import __version__
 

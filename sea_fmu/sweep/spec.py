@@ -604,7 +604,7 @@ def fingerprint(text: str, section: SweepSection, native: bool, stop_time: float
 
 
 def parse_sweep(text: str, file: Path, native: bool = False,
-                stop_time: float | None = None) -> Sweep:
+                stop_time: float | None = None, samples: int | None = None) -> Sweep:
     """Check a scenario text with a ``sweep:`` section and draw its samples.
 
     Parameters
@@ -617,6 +617,10 @@ def parse_sweep(text: str, file: Path, native: bool = False,
         Run every built-in instance's native FMU.
     stop_time : float, optional
         Override the scenario's stop time [s].
+    samples : int, optional
+        Override the section's ``samples`` (methods random, lhs and sobol): a smaller
+        (or larger) study of the same definition; its samples are drawn afresh, not
+        the first of the file's.
 
     Raises
     ------
@@ -637,6 +641,16 @@ def parse_sweep(text: str, file: Path, native: bool = False,
         prep = adapter.prepare(sc, native=native, stop_time=stop_time)
     except ScenarioError as exc:
         raise SweepError(adapter.by_line(problems + exc.problems)) from None
+    if section is not None and samples is not None:
+        if section.method == "grid":
+            problems.append(f"{adapter.where(file, lines, ('sweep', 'method'))}: sweep.method: "
+                            f"method grid makes its own samples; the sample count cannot be "
+                            f"overridden")
+        elif not 1 <= samples <= MAX_SAMPLES:
+            problems.append(f"{adapter.where(file, lines, ('sweep',))}: sweep: the samples "
+                            f"override {samples} is outside 1 to MAX_SAMPLES = {MAX_SAMPLES}")
+        else:
+            section = section.model_copy(update={"samples": int(samples)})
     if section is None or problems:
         raise SweepError(adapter.by_line(problems))
     more, nominal, resolved = _semantics(section, prep, file, lines)
@@ -647,11 +661,12 @@ def parse_sweep(text: str, file: Path, native: bool = False,
                  fingerprint(stripped, section, native, stop_time), lines)
 
 
-def load_sweep(path: str | Path, native: bool = False, stop_time: float | None = None) -> Sweep:
+def load_sweep(path: str | Path, native: bool = False, stop_time: float | None = None,
+               samples: int | None = None) -> Sweep:
     """Read a scenario file with a ``sweep:`` section; see :func:`parse_sweep`."""
     path = Path(path)
     try:
         text = adapter.read_text(path)
     except ScenarioError as exc:
         raise SweepError(exc.problems) from None
-    return parse_sweep(text, path, native, stop_time)
+    return parse_sweep(text, path, native, stop_time, samples)

@@ -1,0 +1,370 @@
+"""The report's robustness section: 2-DOF against PI when the actuator is not Table 1.
+
+:func:`robustness_section` runs the sweeps of ``scenarios/robustness.yaml`` (the
+Fig. 9 loop: tracking RMS, command noise, saturation time) and
+``scenarios/robustness_impedance.yaml`` (the 1.0 K_s impedance task: rendered
+stiffness error) through :mod:`sea_fmu.sweep` -- the plant's parameters drawn by
+the file's method around their nominal values, the controller kept at its nominal
+design -- and turns their tables into a :class:`~sea_fmu.report.paper.Section`:
+the distributions per variant (median, 5 and 95 %, worst), the pass rates against
+the files' ``spec:`` limits, the parameter each metric is most sensitive to
+(Spearman, the sweep's own :func:`~sea_fmu.sweep.results.sensitivities`), the runs
+that failed or went non-finite, and two figures. Every figure is computed here
+from the sweeps this call runs; ``quick`` runs fewer samples and says so.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["robustness_section", "TITLE", "QUICK_SAMPLES", "FIG9", "IMPEDANCE"]
+
+#: The section's title (its key in ``numbers.json``).
+TITLE = "Beyond the paper: robustness to model mismatch, 2-DOF vs PI"
+#: Samples per sweep in ``quick`` mode (instead of the files' own count).
+QUICK_SAMPLES = 24
+#: Short names of the variants in the tables.
+_NAMES = {"two_dof": "2-DOF", "pi": "PI"}
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A column of a sweep's table as the report shows it.
+
+    ``value`` maps the column to the shown figure (e.g. ratio -> error in %);
+    ``signed`` figures have their worst case at the largest magnitude, the others
+    at the largest value.
+    """
+
+    label: str
+    column: str
+    unit: str
+    value: Callable[[np.ndarray], np.ndarray] = np.asarray
+    signed: bool = False
+    log: bool = False
+
+
+#: The Fig. 9 loop's figures (scenarios/robustness.yaml).
+FIG9 = (Figure("tracking RMS", "tracking.rms_error", "N.m"),
+        Figure("command noise std", "command_noise.std", "rad/s", log=True),
+        Figure("saturation time", "saturation.time_s", "s"))
+#: The impedance task's figure (scenarios/robustness_impedance.yaml).
+IMPEDANCE = (Figure("rendered stiffness error", "stiffness.ratio", "%",
+                    lambda r: 100.0 * (np.asarray(r) - 1.0), signed=True),)
+
+
+def _distribution(fig: Figure, table, variant: str) -> dict[str, Any]:
+    rows = [r for r in table.rows if r["variant"] == variant and r["status"] == "ok"
+            and isinstance(r.get(fig.column), int | float)]
+    if not rows:
+        return {"n": 0, "median": math.nan, "p5": math.nan, "p95": math.nan,
+                "worst": math.nan, "worst_sample": None}
+    x = fig.value(np.array([r[fig.column] for r in rows], dtype=float))
+    i = int(np.argmax(np.abs(x) if fig.signed else x))
+    p5, med, p95 = np.percentile(x, [5.0, 50.0, 95.0])
+    return {"n": len(rows), "median": float(med), "p5": float(p5), "p95": float(p95),
+            "worst": float(x[i]), "worst_sample": int(rows[i]["sample"])}
+
+
+def _run(path: Path, samples: int | None, folder: Path, workers: int | None,
+         progress: bool):
+    from sea_fmu.sweep.run import LocalExecutor, run_sweep
+    from sea_fmu.sweep.spec import load_sweep
+
+    sweep = load_sweep(path, samples=samples)
+    res = run_sweep(sweep, folder / path.stem, LocalExecutor(workers), progress=progress,
+                    plots=False)
+    return sweep, res
+
+
+def _perturbation(sweep) -> list[str]:
+    """``J_A +-20 %`` per swept parameter, from the sweep's resolved bounds."""
+    out = []
+    for ref in sweep.refs:
+        nom, r = sweep.nominal[ref], sweep.resolved[ref]
+        name = ref.partition(".")[2]
+        if "low" in r and "high" in r and nom:
+            lo, hi = 100 * (r["low"] / nom - 1), 100 * (r["high"] / nom - 1)
+            out.append(f"{name} {lo:+.0f}/{hi:+.0f} %" if abs(lo + hi) > 1e-9
+                       else f"{name} +-{hi:.0f} %")
+        elif "std" in r:
+            out.append(f"{name} std {r['std']:.3g}")
+        else:
+            out.append(name)
+    return out
+
+
+def _limit_of(sweep, fig: Figure) -> list[tuple[str | None, float, Figure]]:
+    """``(variant, shown value)`` of each spec limit on ``fig``'s column."""
+    out = []
+    for lim in sweep.section.spec:
+        if lim.metric == fig.column:
+            for bound in (lim.min, lim.max):
+                if bound is not None:
+                    out.append((lim.variant, float(fig.value(np.array([bound]))[0]), fig))
+    return out
+
+
+def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
+                       workers: int | None = None, progress: bool = False) -> Any:
+    """Run the two robustness sweeps and write their section and figures into ``out``.
+
+    Parameters
+    ----------
+    out : Path
+        Folder of the report (``robustness.png`` and ``robustness_sensitivity.png``
+        go there).
+    scenario_dir : Path
+        Folder with ``robustness.yaml`` and ``robustness_impedance.yaml``.
+    quick : bool
+        :data:`QUICK_SAMPLES` samples per sweep instead of the files' own count.
+    workers : int, optional
+        Local worker processes (default: every core).
+    progress : bool
+        Progress bars on stderr.
+
+    Returns
+    -------
+    Section
+    """
+    from sea_fmu.report.paper import Section
+
+    sec = Section(TITLE)
+    samples = QUICK_SAMPLES if quick else None
+    folder = Path(tempfile.mkdtemp(prefix="sea-fmu-report-sweeps-"))
+    try:
+        sweeps = [(_run(Path(scenario_dir) / f"{name}.yaml", samples, folder, workers,
+                        progress), figs)
+                  for name, figs in (("robustness", FIG9), ("robustness_impedance", IMPEDANCE))]
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    numbers: dict[str, Any] = {"quick": quick}
+    for (sweep, res), figs in sweeps:
+        name = sweep.prepared.scenario.name
+        numbers[name] = {
+            "samples": sweep.n_samples, "method": sweep.section.method,
+            "seed": sweep.section.seed, "runs": len(res.table.rows), "counts": res.counts,
+            "distributions": {v: {f.column: _distribution(f, res.table, v) for f in figs}
+                              for v in sweep.variants},
+            "pass_rates": res.pass_rates,
+            "sensitivity": {v: {f.column: res.sensitivity.get(v, {}).get(f.column, {})
+                                for f in figs} for v in sweep.variants}}
+    sec.numbers.update(numbers)
+    sec.text += _intro(sweeps, quick)
+    sec.text += _distribution_table(sweeps, numbers)
+    sec.text += _pass_table(sweeps)
+    sec.text += _sensitivity_table(sweeps, numbers)
+    sec.text += _failures(sweeps)
+    _plot_distributions(sweeps, out / "robustness.png")
+    _plot_sensitivity(sweeps, numbers, out / "robustness_sensitivity.png")
+    n = sum(s.n_samples for (s, _), _ in sweeps)
+    sec.figures += [
+        ("robustness.png", "Distributions over the perturbed plants (box: 25-75 %, "
+                           "whiskers: 5-95 %, points beyond; dashed: spec limits)"),
+        ("robustness_sensitivity.png", f"Spearman rank correlation of each figure with each "
+                                       f"plant parameter ({n} samples in all)")]
+    return sec
+
+
+def _name(v: str) -> str:
+    return _NAMES.get(v, v)
+
+
+def _intro(sweeps, quick: bool) -> list[str]:
+    (fig9, _), _ = sweeps[0]
+    parts = []
+    for (sweep, res), _figs in sweeps:
+        parts.append(f"`{sweep.file.name}`: {sweep.n_samples} samples "
+                     f"({sweep.section.method}, seed {sweep.section.seed}) x "
+                     f"{len(sweep.variants)} variants = {len(res.table.rows)} runs of "
+                     f"{sweep.prepared.scenario.time.stop:g} s")
+    text = [
+        "The paper measures each controller on the nominal actuator only. Here the plant "
+        "instance's " + ", ".join(_perturbation(fig9)) + " are drawn around Table 1 while "
+        "the controller instance keeps its nominal design (the model-mismatch study: the "
+        "controller was designed for an actuator the plant no longer is), and every sample "
+        "runs both controllers with the same sensor-noise seed. Sweeps run by this report "
+        f"(sea_fmu.sweep, {_kind(sweeps)} FMUs): " + "; ".join(parts) + ".",
+    ]
+    if quick:
+        text[-1] += (f" Quick mode: {QUICK_SAMPLES} samples per sweep instead of the files' "
+                     f"own count, so the tails (5/95 %, worst) rest on few runs.")
+    text += ["", _tasks(sweeps)]
+    return text
+
+
+def _kind(sweeps) -> str:
+    """``native``, ``pythonfmu`` or ``native and pythonfmu``: the FMUs the sweeps ran."""
+    kinds = {"native" if inst.native else "pythonfmu" for (sweep, _), _ in sweeps
+             for inst in sweep.prepared.scenario.instances.values()}
+    return " and ".join(sorted(kinds))
+
+
+def _tasks(sweeps) -> str:
+    """What each sweep's runs do, from their scenarios."""
+    (fig9, _), _ = sweeps[0]
+    (imp, _), _ = sweeps[1]
+    sc, sc_imp = fig9.prepared.scenario, imp.prepared.scenario
+    ref = sc.sources["controller.tau_ref"]
+    motion = sc_imp.sources["plant.phi_L_in"]
+    after = {m.after for m in (*sc.metrics, *sc_imp.metrics)}
+    I_d = sc_imp.instances["controller"].parameters["I_d"]
+    K_s = imp.nominal.get("plant.K_s") or imp.prepared.infos["plant"].parameter_starts()["K_s"]
+    noise = sc.instances["plant"].parameters.get("noise_variance", 0.0)
+    return (f"Fig. 9 loop: torque reference {ref.amplitude:g} N.m at {ref.frequency:g} Hz, load "
+            f"fixed, feedback noise of variance {noise:g} N.m^2; saturation time: omega_d at the "
+            f"controller's omega_max. Impedance task: I_d = {I_d / K_s:.2g} K_s (nominal K_s), "
+            f"handle motion {motion.amplitude:g} rad at {motion.frequency:g} Hz; the error is "
+            f"rendered stiffness / I_d - 1. Figures after "
+            f"{' / '.join(f'{a:g}' for a in sorted(a for a in after if a is not None))} s.")
+
+
+def _distribution_table(sweeps, numbers) -> list[str]:
+    from sea_fmu.report.paper import md_table
+
+    rows = []
+    for (sweep, _res), figs in sweeps:
+        d = numbers[sweep.prepared.scenario.name]["distributions"]
+        for f in figs:
+            for v in sweep.variants:
+                x = d[v][f.column]
+                rows.append([f"{f.label} [{f.unit}]", _name(v), x["median"], x["p5"], x["p95"],
+                             x["worst"], f"{x['worst_sample']}" if x["n"] else "n/a", x["n"]])
+    return ["", *md_table(["figure", "controller", "median", "5 %", "95 %", "worst",
+                           "worst sample", "runs"], rows)]
+
+
+def _pass_table(sweeps) -> list[str]:
+    from sea_fmu.report.paper import md_table
+
+    rows = [[f"`{sweep.file.name}`", r["limit"], _name(r["variant"]),
+             f"{r['passed']}/{r['runs']}", f"{100 * r['rate']:.1f} %" if r["runs"] else "n/a"]
+            for (sweep, res), _ in sweeps for r in res.pass_rates]
+    if not rows:
+        return []
+    return ["", "Pass rates against the scenario files' `spec:` limits (a run that failed "
+            "does not pass):", "", *md_table(["sweep", "limit", "controller", "passed",
+                                              "rate"], rows)]
+
+
+def _most(rho: dict[str, float]) -> tuple[str | None, float]:
+    finite = {p: r for p, r in rho.items() if r == r}
+    if not finite:
+        return None, math.nan
+    p = max(finite, key=lambda k: abs(finite[k]))
+    return p, finite[p]
+
+
+def _sensitivity_table(sweeps, numbers) -> list[str]:
+    from sea_fmu.report.paper import md_table
+
+    (first, _), _ = sweeps[0]
+    params = list(first.refs)
+    rows, most = [], []
+    for (sweep, _res), figs in sweeps:
+        s = numbers[sweep.prepared.scenario.name]["sensitivity"]
+        for f in figs:
+            for v in sweep.variants:
+                rho = s[v][f.column]
+                p, r = _most(rho)
+                cells = [("**" + f"{rho[q]:+.2f}" + "**" if q == p else f"{rho[q]:+.2f}")
+                         if rho.get(q, math.nan) == rho.get(q, math.nan) else "n/a"
+                         for q in params]
+                rows.append([f.label, _name(v), *cells,
+                             p.partition(".")[2] if p else "none (constant)"])
+                if p:
+                    most.append(f"{_name(v)} {f.label}: {p.partition('.')[2]} "
+                                f"({r:+.2f})")
+    return ["", "Sensitivity: Spearman rank correlation of each figure with each plant "
+            "parameter over the runs that finished (sea_fmu.sweep.results.sensitivities); "
+            "bold: the largest magnitude, the parameter the figure is most sensitive to in "
+            "the sense of a monotonic relation. 'n/a': the figure does not vary.", "",
+            *md_table(["figure", "controller", *[q.partition(".")[2] for q in params],
+                       "most sensitive to"], rows),
+            "", "Most sensitive: " + "; ".join(most) + "."]
+
+
+def _failures(sweeps) -> list[str]:
+    lines = []
+    total, bad = 0, []
+    for (sweep, res), _ in sweeps:
+        total += len(res.table.rows)
+        bad += [(sweep.file.name, r) for r in res.table.rows if r["status"] != "ok"]
+    if not bad:
+        return ["", f"Stability: all {total} runs finished with finite figures; no sample "
+                "failed, went non-finite or tripped a check (a diverging loop ends as a failed "
+                "row: the controller's command limit and the master's finiteness checks stop "
+                "it)."]
+    counts: dict[str, int] = {}
+    for _, r in bad:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    lines += ["", f"Stability: {len(bad)} of {total} runs did not finish with finite figures ("
+              + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())) + "); the first:"]
+    for name, r in bad[:5]:
+        lines.append(f"- `{name}` sample {r['sample']} {_name(r['variant'])}: {r['status']}: "
+                     f"{r['error']}")
+    return lines
+
+
+def _plot_distributions(sweeps, path: Path) -> None:
+    from matplotlib.figure import Figure as MplFigure
+
+    panels = [(sweep, res, f) for (sweep, res), figs in sweeps for f in figs]
+    fig = MplFigure(figsize=(3.4 * len(panels), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, (sweep, res, f) in zip(axes, panels, strict=True):
+        data, labels = [], []
+        for v in sweep.variants:
+            col = [r[f.column] for r in res.table.rows if r["variant"] == v
+                   and r["status"] == "ok" and isinstance(r.get(f.column), int | float)]
+            data.append(f.value(np.array(col, dtype=float)) if col else np.array([np.nan]))
+            labels.append(_name(v))
+        ax.boxplot(data, whis=(5, 95), flierprops={"markersize": 2})
+        ax.set_xticks(range(1, len(labels) + 1), labels)
+        positive = all(np.all(d[np.isfinite(d)] > 0) for d in data)
+        if f.log and positive:
+            ax.set_yscale("log")
+        for k, (variant, value, _) in enumerate(_limit_of(sweep, f)):
+            who = "" if variant is None else " " + _name(variant)
+            ax.axhline(value, ls="--", lw=0.8, color="tab:red", label=None if k else f"spec{who}")
+        if _limit_of(sweep, f):
+            ax.legend(fontsize=7, loc="best")
+        ax.set_title(f.label, fontsize=10)
+        ax.set_ylabel(f"[{f.unit}]")
+        ax.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=110)
+
+
+def _plot_sensitivity(sweeps, numbers, path: Path) -> None:
+    from matplotlib.figure import Figure as MplFigure
+
+    (first, _), _ = sweeps[0]
+    params = list(first.refs)
+    rows, labels = [], []
+    for (sweep, _res), figs in sweeps:
+        s = numbers[sweep.prepared.scenario.name]["sensitivity"]
+        for f in figs:
+            for v in sweep.variants:
+                rows.append([s[v][f.column].get(q, math.nan) for q in params])
+                labels.append(f"{f.label}, {_name(v)}")
+    m = np.array(rows, dtype=float)
+    fig = MplFigure(figsize=(7.5, 0.45 * len(rows) + 1.4), layout="constrained")
+    ax = fig.subplots()
+    im = ax.imshow(np.ma.masked_invalid(m), cmap="RdBu_r", vmin=-1, vmax=1, aspect="auto")
+    ax.set_xticks(range(len(params)), [q.partition(".")[2] for q in params])
+    ax.set_yticks(range(len(labels)), labels, fontsize=8)
+    for i in range(m.shape[0]):
+        for j in range(m.shape[1]):
+            dark = np.isfinite(m[i, j]) and abs(m[i, j]) > 0.6
+            ax.text(j, i, "n/a" if not np.isfinite(m[i, j]) else f"{m[i, j]:+.2f}",
+                    ha="center", va="center", fontsize=7, color="white" if dark else "black")
+    fig.colorbar(im, ax=ax, label="Spearman rho")
+    fig.savefig(path, dpi=110)
