@@ -1,0 +1,239 @@
+"""Identify the actuator from a recorded experiment (load fixed): ``identify(data)``.
+
+The plant with the load clamped is the velocity servo on the motor inertia, the spring
+and a pure input delay::
+
+    tau_L(s) = P(s) e^{-s T_d} omega_d(s),
+    P(s) = K_s (K_pv s + K_iv) / (J_A s^3 + (b_f + K_pv) s^2 + (K_s + K_iv) s)
+
+:func:`identify` reads a record (:mod:`.data`), fits the exactly sampled model to it by
+output error (:mod:`.model`, :mod:`.fit`), compares it with the nonparametric Welch
+estimate (:mod:`.frf`) and returns an :class:`~.result.Identification`, whose
+:meth:`~.result.Identification.write` writes the parameter file ``params.json`` and a
+report. See ``docs/identification.md``.
+
+Examples
+--------
+>>> from sea_fmu.ident import identify                      # doctest: +SKIP
+>>> ident = identify("results/identify_chirp/noisy.csv")   # doctest: +SKIP
+>>> ident.parameters["J_A"], ident.intervals["J_A"]        # doctest: +SKIP
+>>> ident.write("results/identify_chirp/ident")            # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from sea_fmu import __version__
+from sea_fmu.core.params import MechanismParams, SeaParams
+
+from .data import MOTOR_OUTPUTS, IdentificationError, Record, load_record
+from .fit import CONFIDENCE, Fit, fit
+from .frf import compare, estimate, model_response
+from .model import PHYSICAL, coefficients
+from .result import (
+    COEFFICIENT_TEXT,
+    PARAMETERS,
+    Coefficient,
+    Identification,
+    undetermined,
+    write_param_file,
+)
+
+__all__ = ["identify", "Identification", "Coefficient", "IdentificationError",
+           "write_param_file", "identifiable_text", "scenario_context", "PARAMETERS",
+           "default_fixed"]
+
+
+def default_fixed() -> dict[str, float]:
+    """``{"K_s": <Table 1 value>}``: the spring's datasheet stiffness, fixed by default."""
+    return {"K_s": SeaParams().K_s}
+
+
+def scenario_context(scenario: str | Path | Mapping[str, Any]) -> dict[str, Any]:
+    """What a scenario tells identification: the plant instance, its nominal values.
+
+    Parameters
+    ----------
+    scenario : path or mapping
+        A scenario file (YAML) or its parsed content.
+
+    Returns
+    -------
+    dict
+        ``plant`` (instance name), ``plant_parameters`` (its parameter values),
+        ``design`` (the controller's design parameters J_A ... K_iv, the nominal model),
+        ``name``.
+
+    Raises
+    ------
+    IdentificationError
+        If the file cannot be read or names no plant instance.
+    """
+    if isinstance(scenario, (str, Path)):
+        import yaml
+
+        try:
+            doc = yaml.safe_load(Path(scenario).read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+            raise IdentificationError(str(scenario), f"cannot read the scenario: {exc}") \
+                from None
+    else:
+        doc = scenario
+    instances = (doc or {}).get("instances") if isinstance(doc, Mapping) else None
+    if not isinstance(instances, Mapping):
+        raise IdentificationError(str(scenario), "no instances in the scenario")
+    conns = doc.get("connections") or []
+    plant = design = None
+    for name, inst in instances.items():
+        fmu = str((inst or {}).get("fmu", ""))
+        if Path(fmu).stem in ("SeaPlant", "SeaPlantBridge") and plant is None:
+            plant = name
+        if Path(fmu).stem == "SeaController" and design is None:
+            design = name
+    if plant is None:   # a user's FMU: the instance the command is connected to
+        for c in conns:
+            to = str((c or {}).get("to", ""))
+            if to.endswith(".omega_d"):
+                plant = to.rpartition(".")[0]
+    if plant is None:
+        raise IdentificationError(str(scenario), "no plant instance (SeaPlant, "
+                                  "SeaPlantBridge, or an instance whose omega_d is connected)")
+    params = dict((instances[plant] or {}).get("parameters") or {})
+    dparams = dict((instances[design] or {}).get("parameters") or {}) if design else {}
+    return {"plant": plant, "plant_parameters": params, "name": doc.get("name"),
+            "design": {n: float(dparams[n]) for n in PHYSICAL if n in dparams}}
+
+
+def identifiable_text(channels: set[str], fixed: Mapping[str, float],
+                      undetermined_names: tuple[str, ...] = ()) -> str:
+    """Which combinations of the physical parameters the fitted outputs identify."""
+    torque = "tau_L" in channels
+    motor = [c for c in MOTOR_OUTPUTS if c in channels]
+    parts = ["With the load fixed, tau_L/omega_d = P(s) e^(-s T_d), P(s) = (b1 s + b0) / "
+             "(s^3 + a2 s^2 + a1 s) with b1 = K_s K_pv/J_A, b0 = K_s K_iv/J_A, "
+             "a2 = (b_f + K_pv)/J_A, a1 = (K_s + K_iv)/J_A: from the torque alone these four "
+             "combinations (and the delay T_d) are identifiable, not the five parameters; "
+             "one must be fixed (K_s, from the spring's datasheet, by default). The winch "
+             "angle gives phi_A/omega_d = P(s)/K_s (omega_A, s P(s)/K_s): K_pv/J_A, "
+             "K_iv/J_A, a2 and a1, again four. Recorded together, the torque and the winch "
+             "angle give their ratio K_s (tau_L = K_s phi_A with the load fixed), and all "
+             "five separate. Identifiable without fixing anything, from either signal: "
+             "K_iv/K_pv (the servo's zero, b0/b1), (K_s + K_iv)/J_A and (b_f + K_pv)/J_A "
+             "(the servo's poles) and T_d."]
+    used = ", ".join((["the torque"] if torque else []) + motor)
+    if torque and motor:
+        here = "all five separate"
+    else:
+        here = "four combinations are identifiable"
+    fixed_txt = ", ".join(f"{k} = {v:.6g}" for k, v in fixed.items()) or "nothing"
+    parts.append(f"Fitted here: {used}; so {here}; fixed: {fixed_txt}.")
+    if torque and motor:
+        parts.append("Note: on the rig the torque reading is the spring's deflection times "
+                     "its datasheet stiffness, so K_s from tau_L/phi_A checks that stiffness "
+                     "against the winch encoder (cable stretch, pretension), not against an "
+                     "independent torque sensor.")
+    if undetermined_names:
+        parts.append("Not determined by these data (interval wider than a factor 2, or at "
+                     "the search edge): " + ", ".join(undetermined_names)
+                     + "; excite more (amplitude, bandwidth) or record the winch angle.")
+    return " ".join(parts)
+
+
+def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float] | None = None,
+             scenario: str | Path | Mapping[str, Any] | None = None,
+             outputs: tuple[str, ...] | None = None,
+             initial: Mapping[str, float] | None = None, plant: str | None = None,
+             delay: float | None = None) -> Identification:
+    """Identify the plant (load fixed) from a recorded run.
+
+    Parameters
+    ----------
+    data : path or mapping
+        CSV written by ``sea-fmu run`` (``time``, ``<plant>.omega_d`` and at least one of
+        ``<plant>.tau_L_meas`` / ``tau_L``, ``phi_A``, ``omega_A``), or column -> array.
+    fixed : mapping, optional
+        Parameters held at a value (any of J_A, b_f, K_pv, K_iv, K_s, T_d), SI. Default
+        :func:`default_fixed` (K_s at the Table 1 value); ``{}`` frees K_s (needs the
+        torque and the winch angle or speed).
+    scenario : path or mapping, optional
+        The scenario that recorded ``data``: names the plant instance, its ``omega_max``
+        and spring geometry (checks), and the controller's design parameters (the start).
+    outputs : tuple of str, optional
+        Plant outputs to fit; default the torque (``tau_L_meas``, else ``tau_L``) and
+        ``phi_A`` (else ``omega_A``), those recorded.
+    initial : mapping, optional
+        Start of the search (default: the scenario's design parameters, else Table 1).
+    plant : str, optional
+        Plant instance name (default from the scenario, else the one recording outputs).
+    delay : float, optional
+        Start of the delay search [s] (default: 0 and 2 samples are tried).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    IdentificationError
+        If the data cannot identify the plant (the message names the column or the
+        parameter and says why); also for an unknown or non-positive fixed value.
+    """
+    ctx = scenario_context(scenario) if scenario is not None else {}
+    fixed = default_fixed() if fixed is None else dict(fixed)
+    for k, v in fixed.items():
+        if k not in PARAMETERS:
+            raise IdentificationError(k, f"not a plant parameter; fix one of "
+                                      f"{', '.join(PARAMETERS)}")
+        if not (isinstance(v, (int, float)) and v == v and abs(v) != float("inf")) or (
+                v < 0 if k in ("b_f", "T_d") else v <= 0):
+            raise IdentificationError(k, f"fixed value must be a finite number "
+                                      f"{'>= 0' if k in ('b_f', 'T_d') else '> 0'}, got {v!r}")
+    pp = ctx.get("plant_parameters", {})
+    sea_kw = {n: float(pp[n]) for n in ("omega_max", "r_winch") if n in pp}
+    sea = SeaParams(**sea_kw)
+    mech_names = ("spring_free_length", "spring_max_length", "spring_pretension")
+    mech = MechanismParams(**{n: float(pp[n]) for n in mech_names if n in pp})
+    rec = load_record(data, plant=plant or ctx.get("plant"), outputs=outputs, sea=sea,
+                      mech=mech)
+    if outputs is None and "phi_A" in rec.outputs and "omega_A" in rec.outputs:
+        rec = _drop(rec, "omega_A")     # the derivative of phi_A: no new information
+    start = SeaParams().as_dict()
+    start.update(ctx.get("design", {}))
+    start.update(dict(initial or {}))
+    f = fit(rec, {n: float(start[n]) for n in PHYSICAL}, fixed, delay=delay)
+    und = undetermined(f)
+    coef = {k: Coefficient(v, f.coefficient_intervals[k], COEFFICIENT_TEXT[k])
+            for k, v in coefficients(f.parameters).items()}
+    frfs, frf_q = {}, {}
+    for c in rec.outputs:
+        est = estimate(rec.u, rec.outputs[c], rec.h, rec.reference)
+        frfs[c] = est
+        frf_q[c] = compare(est, est.smoothed(
+            lambda ff, c=c: model_response(f.parameters, f.parameters["T_d"], rec.h, c, ff)))
+    quality = {"outputs": {c: {"nrmse": f.nrmse[c], "sigma": f.sigma[c],
+                               "offset": f.offsets[c], "column": rec.columns[c]}
+                           for c in rec.outputs},
+               "frf": frf_q, "samples": rec.n, "h": rec.h, "dof": f.dof,
+               "residual_variance": f.cost, "evaluations": f.nfev,
+               "correlation": {"names": list(f.free), "matrix": f.correlation.tolist()}}
+    source = {"tool": "sea-fmu identify", "sea_fmu_version": __version__,
+              "data": rec.source, "columns": dict(rec.columns),
+              "scenario": str(scenario) if isinstance(scenario, (str, Path)) else
+              ctx.get("name"), "method": "output error, exact ZOH model with input delay",
+              "confidence": CONFIDENCE}
+    return Identification(dict(f.parameters), dict(f.intervals), coef,
+                          identifiable_text(set(rec.outputs), fixed, und), quality,
+                          dict(fixed), und, source, rec, f, frfs)
+
+
+def _drop(rec: Record, name: str) -> Record:
+    from dataclasses import replace
+
+    return replace(rec, outputs={k: v for k, v in rec.outputs.items() if k != name},
+                   columns={k: v for k, v in rec.columns.items() if k != name})
+
+
+__all__ += ["Fit", "Record"]

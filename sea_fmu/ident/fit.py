@@ -1,0 +1,308 @@
+"""Output-error fit of the sampled plant model to a record, with confidence intervals.
+
+The model (:mod:`.model`) is simulated from the recorded command and compared with each
+recorded output; :func:`scipy.optimize.least_squares` adjusts the free parameters:
+
+* the physical ones as ``log(theta / theta_0)`` (they span five decades; relative steps
+  condition the problem), the delay as ``T_d / h`` (bounded below by 0);
+* a constant offset per output (the sensor's zero, the rest torque) is removed from the
+  residual in closed form (variable projection: the residual minus its mean);
+* each output's residual is divided by its noise level ``sigma_c``, estimated from the
+  residuals of the previous pass (iteratively reweighted: the maximum-likelihood weights of
+  Gaussian noise of unknown variance per output). A noise-free output (a model's winch
+  angle) would get an infinite weight; ``sigma_c`` is floored at :data:`PRECISION` times
+  the output's RMS, the agreement of the sampled model with the plant's integrator.
+
+The covariance of the estimate is ``s^2 (J^T J)^-1`` with the weighted Jacobian ``J`` at
+the solution and ``s^2`` the weighted residual variance (``dof = samples - parameters -
+offsets``); 95 % intervals use Student's t. Physical parameters get ``theta
+exp(+-t se)`` (the interval of the log), the delay ``T_d +- t se`` (clipped at 0).
+
+The output error is consistent in closed loop too: the residual at the true parameters is
+the sensor noise, and the simulated outputs depend only on past commands (the sampled
+plant has no feedthrough), which the present noise sample has not yet influenced.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import t as student_t
+
+from .data import MOTOR_OUTPUTS, IdentificationError, Record
+from .model import PHYSICAL, coefficients, simulate
+
+__all__ = ["Fit", "fit", "PRECISION", "MAX_DELAY_SAMPLES", "CONFIDENCE"]
+
+#: Relative floor of each output's noise level (the sampled model reproduces the plant's
+#: RK4 integration to about 1e-9 of the signal; the floor keeps a margin above that).
+PRECISION = 1e-4
+#: Largest input delay searched, in samples of the record.
+MAX_DELAY_SAMPLES = 50
+#: Search range of each physical parameter around its starting value, as ``|log|``
+#: (a factor of 1000 either way); an estimate at the edge is reported as not determined.
+SEARCH_SPAN = float(np.log(1e3))
+#: Level of the confidence intervals.
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True)
+class Fit:
+    """The outcome of :func:`fit` (all values SI)."""
+
+    parameters: dict[str, float]
+    intervals: dict[str, tuple[float, float]]
+    free: tuple[str, ...]
+    fixed: dict[str, float]
+    sigma: dict[str, float]
+    nrmse: dict[str, float]
+    offsets: dict[str, float]
+    covariance: np.ndarray
+    correlation: np.ndarray
+    coefficients: dict[str, float]
+    coefficient_intervals: dict[str, tuple[float, float]]
+    simulated: dict[str, np.ndarray]
+    dof: int
+    cost: float
+    nfev: int
+    start: dict[str, float]
+    h: float
+
+
+def identifiable_free(channels: set[str], free: list[str]) -> None:
+    """Refuse a set of free parameters the outputs cannot separate.
+
+    From the torque alone, and from the winch angle or speed alone, only four
+    combinations of the five physical parameters are identifiable; with both the fifth
+    (``K_s``, the gain from the winch angle to the torque) separates.
+    """
+    phys = [n for n in free if n in PHYSICAL]
+    both = "tau_L" in channels and any(c in channels for c in MOTOR_OUTPUTS)
+    if len(phys) == len(PHYSICAL) and not both:
+        have = "the torque" if "tau_L" in channels else "the winch angle/speed"
+        raise IdentificationError(
+            "K_s", f"from {have} alone only four combinations of J_A, b_f, K_pv, K_iv, K_s "
+            "are identifiable (the coefficients of P(s)); fix one of them, K_s from the "
+            "spring's datasheet by default (--fix K_s=VALUE), or record the torque and "
+            "phi_A/omega_A together")
+
+
+def fit(rec: Record, initial: dict[str, float], fixed: dict[str, float],
+        delay: float | None = None) -> Fit:
+    """Fit the model to ``rec``.
+
+    Parameters
+    ----------
+    rec : Record
+        The checked record.
+    initial : dict
+        Starting values of the five physical parameters (SI).
+    fixed : dict
+        Parameters held at the given value (any of :data:`~.model.PHYSICAL` and ``T_d``).
+    delay : float, optional
+        Starting delay [s]; by default a few starts from 0 to 4 samples are tried.
+
+    Raises
+    ------
+    IdentificationError
+        If the outputs cannot separate the free parameters, or the data leave a
+        combination undetermined (singular information matrix).
+    """
+    free = [n for n in PHYSICAL if n not in fixed] + ([] if "T_d" in fixed else ["T_d"])
+    if not free:
+        raise IdentificationError("fixed", "every parameter is fixed; nothing to identify")
+    identifiable_free(set(rec.outputs), free)
+    base = {n: float(fixed.get(n, initial[n])) for n in PHYSICAL}
+    h = rec.h
+    channels = list(rec.outputs)
+    ys = {c: rec.outputs[c] - rec.outputs[c].mean() for c in channels}
+    rms = {c: float(np.sqrt(np.mean(ys[c] ** 2))) for c in channels}
+    sigma = dict(rms)
+    k_d = free.index("T_d") if "T_d" in free else None
+
+    def unpack(x):
+        p = dict(base)
+        for i, n in enumerate(free):
+            if n != "T_d":
+                p[n] = base[n] * np.exp(x[i])
+        T_d = float(fixed.get("T_d", 0.0)) if k_d is None else float(x[k_d]) * h
+        return p, T_d
+
+    def residual(x, sig):
+        p, T_d = unpack(x)
+        sim = simulate(p, T_d, rec.u, h, tuple(channels))
+        parts = []
+        for c in channels:
+            r = ys[c] - sim[c]
+            parts.append((r - r.mean()) / sig[c])
+        return np.concatenate(parts)
+
+    lo = np.full(len(free), -SEARCH_SPAN)
+    hi = np.full(len(free), SEARCH_SPAN)
+    if k_d is not None:
+        lo[k_d], hi[k_d] = 0.0, float(MAX_DELAY_SAMPLES)
+
+    def solve(x0, sig, tight):
+        return levenberg_marquardt(lambda z: residual(z, sig), x0, lo, hi,
+                                   max_iter=100 if tight else 15,
+                                   rtol=1e-10 if tight else 1e-6)
+
+    starts = [float(delay) / h] if delay is not None else [0.0, 2.0]
+    best = None
+    for d0 in starts if k_d is not None else [0.0]:
+        x0 = np.zeros(len(free))
+        if k_d is not None:
+            x0[k_d] = min(d0, MAX_DELAY_SAMPLES - 1.0)
+        sol = solve(x0, sigma, tight=False)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    x = best.x
+    nfev = best.nfev
+    for _ in range(6):                      # reweight: sigma_c from the residuals, refit
+        r = residual(x, {c: 1.0 for c in channels})
+        new = {c: max(float(np.sqrt(np.mean(r[i * rec.n:(i + 1) * rec.n] ** 2))),
+                      PRECISION * rms[c]) for i, c in enumerate(channels)}
+        settled = all(abs(np.log(new[c] / sigma[c])) < 1e-3 for c in channels)
+        sigma = new
+        sol = solve(x, sigma, tight=True)
+        nfev += sol.nfev
+        moved = float(np.max(np.abs(sol.x - x)))
+        x = sol.x
+        if settled and moved < 1e-9:
+            break
+    return _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels,
+                    nfev)
+
+
+def _sumsq(r: np.ndarray) -> float:
+    """``sum(r**2)`` without BLAS (a threaded ``ddot`` can be 100 times slower on a busy
+    machine than this loop)."""
+    return float(np.sum(r * r))
+
+
+@dataclass(frozen=True)
+class _Solution:
+    x: np.ndarray
+    cost: float
+    nfev: int
+
+
+def levenberg_marquardt(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
+                        max_iter: int = 100, rtol: float = 1e-14) -> _Solution:
+    """Minimise ``|fun(x)|^2`` in the box ``lo <= x <= hi`` (Levenberg-Marquardt).
+
+    Marquardt's diagonal scaling, steps clipped to the box, central-difference Jacobian.
+    Written here instead of :func:`scipy.optimize.least_squares` because that one's
+    trust-region solver spends most of its time on the SVD of the full (samples x
+    parameters) Jacobian; the normal equations are a 6 x 6 system.
+    """
+    x = np.clip(np.asarray(x0, dtype=float), lo, hi)
+    r = fun(x)
+    cost = _sumsq(r)
+    nfev = 1
+    mu = 1e-3
+    for _ in range(max_iter):
+        r, J = _jacobian(fun, x, lo, hi)
+        nfev += 2 * x.size
+        g = J.T @ r
+        H = J.T @ J
+        d = np.maximum(np.diag(H), 1e-300)
+        while True:
+            try:
+                dx = np.linalg.solve(H + mu * np.diag(d), -g)
+            except np.linalg.LinAlgError:
+                dx = np.zeros_like(x)
+            xn = np.clip(x + dx, lo, hi)
+            rn = fun(xn)
+            nfev += 1
+            cn = _sumsq(rn)
+            if cn <= cost:
+                break
+            mu *= 4.0
+            if mu > 1e12:
+                return _Solution(x, cost / 2, nfev)
+        mu = max(mu / 3.0, 1e-12)
+        step = float(np.max(np.abs(xn - x)))
+        gain = cost - cn
+        x, cost = xn, cn
+        if gain <= rtol * cost or step < 1e-10:
+            break
+    return _Solution(x, cost / 2, nfev)
+
+
+def _jacobian(fun, x, lo, hi):
+    """Central differences of ``fun`` at ``x`` (one-sided at a bound)."""
+    f0 = fun(x)
+    J = np.empty((f0.size, x.size))
+    for i in range(x.size):
+        step = 1e-5 * max(1.0, abs(x[i]))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += step
+        xm[i] -= step
+        if xm[i] < lo[i]:
+            J[:, i] = (fun(xp) - f0) / step
+        elif xp[i] > hi[i]:
+            J[:, i] = (f0 - fun(xm)) / step
+        else:
+            J[:, i] = (fun(xp) - fun(xm)) / (2 * step)
+    return f0, J
+
+
+def _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels, nfev) -> Fit:
+    lo = np.array([0.0 if n == "T_d" else -SEARCH_SPAN for n in free])
+    hi = np.array([float(MAX_DELAY_SAMPLES) if n == "T_d" else SEARCH_SPAN for n in free])
+    r, J = _jacobian(lambda z: residual(z, sigma), x, lo, hi)
+    dof = r.size - len(free) - len(channels)
+    # the weights are the noise levels, floored at PRECISION: below the floor the residual
+    # is the model's own rounding, not noise, and does not narrow the intervals further
+    s2 = max(_sumsq(r) / max(dof, 1), 1.0)
+    info = J.T @ J
+    w, V = np.linalg.eigh(info)
+    if not w[0] > 1e-12 * w[-1]:
+        comb = " + ".join(f"{v:+.2f} {n}" for v, n in zip(V[:, 0], free, strict=True)
+                          if abs(v) > 0.1)
+        raise IdentificationError("data", f"do not determine the parameters: the combination "
+                                  f"{comb} (log scale) is not excited (information matrix "
+                                  f"singular, eigenvalue ratio {w[0] / w[-1]:.2g}); excite "
+                                  "more frequencies, or fix a parameter")
+    cov = s2 * np.linalg.inv(info)
+    se = np.sqrt(np.diag(cov))
+    tq = float(student_t.ppf(0.5 + CONFIDENCE / 2, max(dof, 1)))
+    p, T_d = unpack(x)
+    params = {n: float(p[n]) for n in PHYSICAL}
+    params["T_d"] = T_d
+    intervals = {}
+    for i, n in enumerate(free):
+        if n == "T_d":
+            intervals[n] = (max(T_d - tq * se[i] * rec.h, 0.0), T_d + tq * se[i] * rec.h)
+        else:
+            intervals[n] = (params[n] * float(np.exp(-tq * se[i])),
+                            params[n] * float(np.exp(tq * se[i])))
+    for n, v in fixed.items():
+        params[n] = float(v)
+        intervals[n] = (float(v), float(v))
+    coef = coefficients(params)
+    # delta method on log(coefficient) with respect to the free (log) parameters
+    G = np.empty((len(coef), len(free)))
+    for i in range(len(free)):
+        step = 1e-6
+        xp = x.copy()
+        xp[i] += step
+        cp = coefficients(unpack(xp)[0])
+        G[:, i] = [(np.log(cp[k]) - np.log(coef[k])) / step for k in coef]
+    cse = np.sqrt(np.einsum("ij,jk,ik->i", G, cov, G))
+    cint = {k: (coef[k] * float(np.exp(-tq * s)), coef[k] * float(np.exp(tq * s)))
+            for k, s in zip(coef, cse, strict=True)}
+    sim = simulate(params, T_d, rec.u, rec.h, tuple(channels))
+    nrmse, offsets, full = {}, {}, {}
+    for c in channels:
+        res = rec.outputs[c] - sim[c]
+        offsets[c] = float(res.mean())
+        full[c] = sim[c] + offsets[c]
+        e = rec.outputs[c] - full[c]
+        nrmse[c] = float(np.sqrt(np.mean(e ** 2)) / rms[c])
+    d = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(d, d)
+    return Fit(params, intervals, tuple(free), dict(fixed), dict(sigma), nrmse, offsets, cov,
+               corr, coef, cint, full, dof, s2, nfev, dict(base), rec.h)
