@@ -219,7 +219,7 @@ def test_dropped_replies_are_counted_and_tolerated(fmus):
 def test_late_replies_are_counted_and_discarded():
     # timeout < delay < 2 timeout: step k times out, the late reply k arrives
     # while the bridge waits for step k + 1, whose reply is then in time
-    rig = VirtualRig(timeout=2.0, delay_every=10, delay=0.15).start()
+    rig = VirtualRig(timeout=2.0, reply_delay_every=10, reply_delay=0.15).start()
     with BridgeClient(LOOPBACK, rig.port, timeout=0.1, max_missed=3) as client:
         client.hello()
         replies = [client.exchange(k * H, H, 1.0) for k in range(45)]

@@ -83,25 +83,79 @@ def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
     pass
 
 
+_PARAMS_HELP = ("Parameter file (sea-fmu-params JSON, e.g. from sea-fmu identify): design "
+                "for the plant it describes (its J_A, b_f, K_s, K_pv, K_iv, T_d become the "
+                "design's plant parameters); --set overrides it.")
+
+
+def _file_settings(params: Path | None, accepted) -> dict[str, float]:
+    """A parameter file's values as design settings (the same names: design for this plant).
+
+    ``T_d = 0`` is the designs' default and is dropped where ``accepted`` lacks ``T_d``;
+    any other value the command cannot take is refused by the caller's own check.
+    """
+    if params is None:
+        return {}
+    from sea_fmu.core.params import load_param_file
+
+    values = load_param_file(params)
+    return {k: v for k, v in values.items() if k in accepted or not (k == "T_d" and v == 0.0)}
+
+
+def _delay_lines(settings: dict[str, float]) -> tuple[list[str], dict | None]:
+    """What the delay costs (core.synthesis.delay_cost), for a design with ``T_d > 0``."""
+    if not settings.get("T_d"):
+        return [], None
+    from dataclasses import asdict
+
+    from sea_fmu.core.params import DesignWeights, SeaParams
+    from sea_fmu.core.synthesis import PADE_ORDER, delay_cost
+
+    sea = SeaParams(**{k: v for k, v in settings.items()
+                       if k in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "T_d")})
+    weights = DesignWeights(**{k: v for k, v in settings.items() if k in ("rho", "lam", "k")})
+    cost = delay_cost(sea, weights, pade_order=int(settings.get("pade_order", PADE_ORDER)))
+    return cost.describe(), asdict(cost)
+
+
 @app.command()
 def design(
     set_: Annotated[list[str] | None, typer.Option(
         "--set", metavar="NAME=VALUE",
         help="Override J_A, b_f, K_s, K_pv, K_iv, rho, lam, k, Kp, Ki or Ts (SI units).")] = None,
+    params: Annotated[Path | None, typer.Option("--params", metavar="FILE",
+                                                help=_PARAMS_HELP)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ):
     """Synthesise the 2-DOF H2 and PI torque controllers and print their figures."""
-    from sea_fmu.analysis.design_report import design_figures, format_table, parse_settings
+    from sea_fmu.analysis.design_report import (
+        SETTABLE,
+        design_figures,
+        format_table,
+        parse_settings,
+    )
     from sea_fmu.cosim.jsonsafe import jsonable
 
     try:
-        fig = design_figures(parse_settings(set_ or []))
+        settings = {**_file_settings(params, SETTABLE), **parse_settings(set_ or [])}
+        unknown = [k for k in settings if k not in SETTABLE]
+        if unknown:
+            fail(f"{params}: parameters.{unknown[0]} = {settings[unknown[0]]:g}: sea-fmu design "
+                 f"cannot design for it yet (it takes {', '.join(SETTABLE)})")
+        fig = design_figures(settings)
+        lines, cost = _delay_lines(settings)
     except SeaFmuError as exc:
         fail(str(exc))
     if as_json:
+        if cost is not None:
+            fig["delay_cost"] = cost
         typer.echo(json.dumps(jsonable(fig), indent=2, allow_nan=False))
     else:
         typer.echo(format_table(fig), nl=False)
+        if lines:
+            typer.echo("== what the input delay costs ==")
+            for line in lines:
+                typer.echo(f"  {line}")
 
 
 @app.command()
@@ -118,16 +172,21 @@ def build(
         "--set", metavar="NAME=VALUE",
         help="With --native: a design parameter fixed at build time (J_A, b_f, K_s, K_pv, "
              "K_iv, rho, lam, k, Kp, Ki, Ts, T_f, method, compensator_cutoff_hz).")] = None,
+    params: Annotated[Path | None, typer.Option(
+        "--params", metavar="FILE", help="With --native: " + _PARAMS_HELP)] = None,
 ):
     """Build the FMUs (default: SeaPlant, SeaController and HumanArm)."""
-    if set_ and not native:
-        fail("--set: design parameters are fixed at build time only in native FMUs "
-             "(--native); the Python FMUs take them as parameters")
+    if (set_ or params) and not native:
+        fail(f"{'--set' if set_ else '--params'}: design parameters are fixed at build time "
+             "only in native FMUs (--native); the Python FMUs take them as parameters")
     try:
         if native:
+            from sea_fmu.fmu import native as native_mod
             from sea_fmu.fmu.native import build_native_fmus
 
-            settings = dict(item.partition("=")[::2] for item in set_ or [])
+            accepted = getattr(native_mod, "DESIGN_PARAMETERS", native_mod.BUILD_FIXED)
+            settings = {**_file_settings(params, accepted),
+                        **dict(item.partition("=")[::2] for item in set_ or [])}
             bad = [item for item in set_ or [] if "=" not in item]
             if bad:
                 fail(f"--set {bad[0]}: expected NAME=VALUE")

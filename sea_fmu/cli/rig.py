@@ -4,6 +4,12 @@ A typer command function; :mod:`sea_fmu.cli.app` registers it (``app.command()(r
 Like the rest of the CLI it only prints and picks exit codes: 0 after a session
 ended (the controller went silent or sent STOP, or Ctrl-C), 2 on bad options
 (including a non-loopback ``--host`` without ``--key-file``, or an unusable key file).
+
+The plant need not be the model: ``--params FILE`` (a parameter file, e.g. from
+``sea-fmu identify``), then ``--set NAME=VALUE`` (any SeaPlant parameter, SI units),
+then ``--delay`` (the input delay ``T_d``), ``--fig9-noise`` and the other plant
+options apply in that order; naming one parameter both in ``--set`` and in its own
+option is refused.
 """
 
 from __future__ import annotations
@@ -17,6 +23,40 @@ import typer
 from sea_fmu.cli.errors import fail
 
 __all__ = ["rig"]
+
+_OPTION_OF = {"load_mode": "--load-mode", "noise_variance": "--noise-variance",
+              "seed": "--seed", "T_d": "--delay"}
+
+
+def _rig_plant(items: list[str], params: Path | None, options: dict, fig9_noise: bool):
+    """The rig's plant: the file, then --set, then the options (one name given once)."""
+    from sea_fmu.core.errors import ParameterError
+    from sea_fmu.core.params import load_param_file
+    from sea_fmu.hil.rig import FIG9_NOISE_VARIANCE, rig_plant
+
+    values: dict = dict(load_param_file(params)) if params is not None else {}
+    given: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ParameterError(item, "--set expects NAME=VALUE")
+        if name in given:
+            raise ParameterError(name, f"given twice in --set ({given[name]!r} and {value!r})")
+        given[name] = value
+    if fig9_noise:
+        if options["noise_variance"] is not None:
+            raise ParameterError("noise_variance", "--fig9-noise and --noise-variance: "
+                                 "give one")
+        options = {**options, "noise_variance": FIG9_NOISE_VARIANCE}
+    for name, value in options.items():
+        if value is not None and name in given:
+            option = "--fig9-noise" if fig9_noise and name == "noise_variance" else \
+                _OPTION_OF[name]
+            raise ParameterError(name, f"given both by --set and by {option}: give one")
+    values.update(given)
+    values.update({k: v for k, v in options.items() if v is not None})
+    return rig_plant(values)
 
 
 def rig(
@@ -38,26 +78,57 @@ def rig(
     wait: Annotated[float | None, typer.Option(
         help="Give up after this many seconds without a first request (default: "
         "wait).")] = None,
-    load_mode: Annotated[int, typer.Option(
-        help="Plant load mode: 0 fixed, 1 prescribed (phi_L_in), 2 free (tau_h).")] = 0,
-    noise_variance: Annotated[float, typer.Option(
-        help="Variance of the sensor noise on tau_L_meas [N.m^2].")] = 0.0,
-    seed: Annotated[int, typer.Option(help="Seed of the sensor noise.")] = 0,
+    load_mode: Annotated[int | None, typer.Option(
+        help="Plant load mode: 0 fixed, 1 prescribed (phi_L_in), 2 free (tau_h) "
+             "(default 0).", show_default=False)] = None,
+    noise_variance: Annotated[float | None, typer.Option(
+        help="Variance of the sensor noise on tau_L_meas, in N.m^2 (default 0).",
+        show_default=False)] = None,
+    seed: Annotated[int | None, typer.Option(
+        help="Seed of the sensor noise (default 0).", show_default=False)] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="NAME=VALUE",
+        help="A SeaPlant parameter of the rig (repeatable; SI units, the FMU's names: "
+             "J_A, b_f, K_s, K_pv, K_iv, T_d, omega_max, J_L, ...).")] = None,
+    params: Annotated[Path | None, typer.Option(
+        "--params", metavar="FILE",
+        help="Parameter file (sea-fmu-params JSON, e.g. from sea-fmu identify) with the "
+             "rig's plant parameters; --set and the options below override it.")] = None,
+    delay: Annotated[float | None, typer.Option(
+        "--delay", metavar="SECONDS",
+        help="Input delay T_d of the servo on omega_d, in seconds (the plant parameter T_d). "
+             "Not --reply-delay.")] = None,
+    fig9_noise: Annotated[bool, typer.Option(
+        "--fig9-noise", help="The sensor noise of the paper's Fig. 9 (noise_variance = "
+        "0.01 N.m^2 on tau_L_meas).")] = False,
+    reply_delay: Annotated[float, typer.Option(
+        "--reply-delay", metavar="SECONDS", help="Test mode: send every "
+        "--reply-delay-every-th reply this many seconds late.")] = 0.0,
+    reply_delay_every: Annotated[int, typer.Option(
+        "--reply-delay-every", metavar="N", help="Test mode: which replies --reply-delay "
+        "delays (0: none).")] = 0,
 ):
     """Serve the SEA plant model as a rig for the SeaPlantBridge FMU (UDP, protocol v2)."""
     from sea_fmu.core.errors import SeaFmuError
-    from sea_fmu.core.plant import SeaPlantModel
     from sea_fmu.hil.protocol import load_key
     from sea_fmu.hil.rig import VirtualRig
 
+    options = {"load_mode": load_mode, "noise_variance": noise_variance, "seed": seed,
+               "T_d": delay}
     try:
         key = None if key_file is None else load_key(key_file)
-        plant = SeaPlantModel(load_mode=load_mode, noise_variance=noise_variance, seed=seed)
-        server = VirtualRig(plant, host=host, port=port, realtime=realtime, timeout=timeout,
-                            wait=wait, key=key)
+        built = _rig_plant(set_ or [], params, options, fig9_noise)
+        server = VirtualRig(built.plant, host=host, port=port, realtime=realtime,
+                            timeout=timeout, wait=wait, key=key,
+                            initial=(built.phi_A0, built.phi_L0),
+                            reply_delay=reply_delay, reply_delay_every=reply_delay_every)
     except (SeaFmuError, OSError) as exc:
         fail(str(exc))
     address = f"{server.address[0]}:{server.port}"
+    changed = built.differences()
+    typer.echo("plant: " + (", ".join(f"{k}={v:g}" for k, v in changed.items())
+                            + " (the rest as SeaPlant's defaults, paper Table 1)"
+                            if changed else "SeaPlant's defaults (paper Table 1)"))
     typer.echo(f"virtual rig listening on udp://{address} "
                f"({'real time' if realtime else 'as fast as possible'}, "
                f"{'HMAC key' if key else 'no key'}, "

@@ -334,6 +334,8 @@ def load_param_file(path: Any) -> dict[str, float]:
         if name not in PARAM_FILE_NAMES:
             raise ParameterFileError(path, key, f"unknown parameter; known: "
                                      f"{', '.join(PARAM_FILE_NAMES)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ParameterFileError(path, key, f"expected a number, got {value!r}")
         try:
             out[name] = getattr(SeaParams(**{name: value}), name)
         except ParameterError as exc:

@@ -1,18 +1,29 @@
 """A virtual rig: :class:`~sea_fmu.core.plant.SeaPlantModel` served on a UDP port.
 
 The protocol, its session rules and its security model are in :mod:`.protocol`.
+The plant served need not be the model: :func:`rig_plant` builds it from any of
+SeaPlant's parameters (:data:`RIG_PARAMETERS`, the FMU's names and units), a
+parameter file (:func:`~sea_fmu.core.params.load_param_file`) and an input delay,
+so a test or a user can stand up an actuator that differs from Table 1 in known
+ways.
 """
 
 from __future__ import annotations
 
+import inspect
 import math
+import numbers
 import secrets
 import socket
 import threading
 import time
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
 
-from ..core.errors import SeaFmuError
+from ..core.errors import ParameterError, SeaFmuError
+from ..core.interface import SEA_PLANT
+from ..core.params import MechanismParams, SeaParams, check_value
 from ..core.plant import SeaPlantModel
 from .protocol import (
     _SEQ_MOD,
@@ -39,10 +50,101 @@ from .protocol import (
     is_loopback,
 )
 
-__all__ = ["RigReport", "VirtualRig", "MAX_LOG"]
+__all__ = ["RigReport", "VirtualRig", "MAX_LOG", "RIG_PARAMETERS", "FIG9_NOISE_VARIANCE",
+           "RigPlant", "rig_plant"]
 
 #: Messages kept in :attr:`RigReport.log` (a flood of bad datagrams cannot grow it further).
 MAX_LOG = 100
+
+#: Every parameter of the SeaPlant FMU, by name: what ``sea-fmu rig --set`` accepts.
+RIG_PARAMETERS: dict[str, Any] = {v.name: v for v in SEA_PLANT if v.causality == "parameter"}
+#: Variance of the sensor noise of the paper's Fig. 9 experiment [N.m^2] (white Gaussian
+#: noise of variance 0.01 added to the torque feedback; scenarios/load_fixed_sine.yaml).
+FIG9_NOISE_VARIANCE = 0.01
+
+
+@dataclass(frozen=True)
+class RigPlant:
+    """What :func:`rig_plant` built: the plant and the angles a session starts from.
+
+    Attributes
+    ----------
+    plant : SeaPlantModel
+        The plant to serve.
+    phi_A0, phi_L0 : float
+        Initial winch and load angles [rad] (each session resets the plant to them).
+    values : dict
+        Every SeaPlant parameter of the plant, by name (the defaults included).
+    """
+
+    plant: SeaPlantModel
+    phi_A0: float
+    phi_L0: float
+    values: dict[str, float | int]
+
+    def differences(self) -> dict[str, float | int]:
+        """The parameters that differ from the SeaPlant FMU's defaults (paper Table 1)."""
+        return {name: value for name, value in self.values.items()
+                if value != RIG_PARAMETERS[name].start}
+
+
+def rig_plant(values: Mapping[str, Any] | None = None) -> RigPlant:
+    """A plant from SeaPlant parameter values (names and units of the FMU).
+
+    Parameters
+    ----------
+    values : mapping, optional
+        ``name -> value`` for names of :data:`RIG_PARAMETERS` (``J_A``, ``b_f``,
+        ``K_s``, ``K_pv``, ``K_iv``, ``T_d``, ``noise_variance``, ``load_mode``, ...);
+        values may be numbers or strings (from ``--set NAME=VALUE``). Missing names
+        take the FMU's defaults.
+
+    Returns
+    -------
+    RigPlant
+
+    Raises
+    ------
+    ParameterError
+        Naming an unknown parameter, a malformed value (an Integer that is not whole)
+        or the first value the plant refuses.
+
+    Examples
+    --------
+    >>> built = rig_plant({"J_A": 9e-4, "T_d": "1.5e-3"})
+    >>> built.plant.sea.J_A, built.plant.sea.T_d
+    (0.0009, 0.0015)
+    >>> sorted(built.differences())
+    ['J_A', 'T_d']
+    """
+    merged: dict[str, float | int] = {name: v.start for name, v in RIG_PARAMETERS.items()}
+    for name, raw in (values or {}).items():
+        var = RIG_PARAMETERS.get(name)
+        if var is None:
+            raise ParameterError(name, "not a parameter of SeaPlant; known: "
+                                 + ", ".join(RIG_PARAMETERS))
+        merged[name] = _parameter_value(name, var.type, raw)
+    sea = SeaParams(**{f.name: merged[f.name] for f in fields(SeaParams) if f.name in merged})
+    mech = MechanismParams(**{f.name: merged[f.name] for f in fields(MechanismParams)})
+    init = inspect.signature(SeaPlantModel.__init__).parameters
+    kwargs = {n: merged[n] for n in init if n in merged}
+    plant = SeaPlantModel(sea=sea, mech=mech, **kwargs)
+    plant.reset(merged["phi_A0"], merged["phi_L0"])
+    return RigPlant(plant, float(merged["phi_A0"]), float(merged["phi_L0"]), merged)
+
+
+def _parameter_value(name: str, type_: str, raw: Any) -> float | int:
+    """``raw`` (a number or a string) as the Real or Integer the parameter is."""
+    if isinstance(raw, str):
+        try:
+            raw = float(raw.strip())
+        except ValueError:
+            raise ParameterError(name, f"expected a number, got {raw!r}") from None
+    if type_ == "Integer":
+        if isinstance(raw, bool) or not isinstance(raw, numbers.Real) or raw != int(raw):
+            raise ParameterError(name, f"expected a whole number, got {raw!r}")
+        return int(raw)
+    return check_value(name, raw, minimum=None)
 
 
 @dataclass
@@ -58,7 +160,7 @@ class RigReport:
     dropped : int
         Replies dropped on purpose (``drop_every``).
     delayed : int
-        Replies delayed on purpose (``delay_every``).
+        Replies sent late on purpose (``reply_delay_every``).
     replays : int
         Repeated sequence numbers (and repeated HELLOs) answered from the stored reply.
     time_gaps : int
@@ -158,12 +260,15 @@ class VirtualRig:
         How long to wait for the first HELLO [s]; ``None`` waits forever.
     reset_on_hello : bool
         Reset the plant (at rest, angles 0) when a session starts.
-    drop_every, delay_every : int
-        Test modes: drop (resp. delay by ``delay`` seconds) every N-th reply; 0 off.
-    delay : float
-        Delay of the delayed replies [s].
+    drop_every, reply_delay_every : int
+        Test modes: drop (resp. send ``reply_delay`` seconds late) every N-th reply;
+        0 off. (Not the plant's input delay ``T_d``: that is a plant parameter.)
+    reply_delay : float
+        How late the delayed replies are sent [s].
     max_steps : int or None
         Stop (safely) after this many plant steps.
+    initial : (float, float)
+        Winch and load angles a session resets the plant to [rad].
     key : bytes or None
         Pre-shared key (:func:`~.protocol.load_key`): every datagram is then
         authenticated (HMAC-SHA256); ``None``: no key, loopback only.
@@ -181,8 +286,9 @@ class VirtualRig:
     def __init__(self, plant: SeaPlantModel | None = None, host: str = "127.0.0.1",
                  port: int = 0, realtime: bool = False, timeout: float = 1.0,
                  wait: float | None = 10.0, reset_on_hello: bool = True, drop_every: int = 0,
-                 delay_every: int = 0, delay: float = 0.0, max_steps: int | None = None,
-                 key: bytes | None = None):
+                 reply_delay_every: int = 0, reply_delay: float = 0.0,
+                 max_steps: int | None = None, key: bytes | None = None,
+                 initial: tuple[float, float] = (0.0, 0.0)):
         self.key = check_key(key)
         if self.key is None and not is_loopback(host):
             raise HilError(f"{host!r} is not a loopback address: a rig binds other "
@@ -193,8 +299,10 @@ class VirtualRig:
         self.timeout = _check_positive("timeout", timeout)
         self.wait = None if wait is None else _check_positive("wait", wait)
         self.reset_on_hello = reset_on_hello
-        self.drop_every, self.delay_every = int(drop_every), int(delay_every)
-        self.delay = float(delay)
+        self.drop_every, self.reply_delay_every = int(drop_every), int(reply_delay_every)
+        self.reply_delay = float(reply_delay)
+        self.initial = (check_value("phi_A0", initial[0], minimum=None),
+                        check_value("phi_L0", initial[1], minimum=None))
         self.max_steps = max_steps
         self.command = 0.0  # command held by the servo [rad/s]
         self.report = RigReport()
@@ -338,7 +446,7 @@ class VirtualRig:
         else:
             status = STATUS_OK
             if self.reset_on_hello:
-                self.plant.reset()
+                self.plant.reset(*self.initial)
         if restart:
             rep.note(f"session restarted by a new HELLO from {peer}")
         self._hello_reply = self._outputs_reply(0, status, nonce=req.session)
@@ -406,9 +514,9 @@ class VirtualRig:
         n = self._replies
         if self.drop_every and n % self.drop_every == 0:
             rep.dropped += 1
-        elif self.delay_every and n % self.delay_every == 0:
+        elif self.reply_delay_every and n % self.reply_delay_every == 0:
             rep.delayed += 1
-            self._halt.wait(self.delay)  # the next request waits in the socket buffer
+            self._halt.wait(self.reply_delay)  # the next request waits in the socket buffer
             self._send(data, peer)
         else:
             self._send(data, peer)

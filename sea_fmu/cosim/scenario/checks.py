@@ -36,6 +36,7 @@ from .schema import (
     TableSpec,
     Variant,
     split_ref,
+    table_path,
 )
 
 # ----------------------------------------------------------------------------- semantics
@@ -243,6 +244,30 @@ def semantic_problems(sc: Scenario, skip_change: str | None = None) -> list[str]
     if not out:
         _check_run_names(sc, add)
     _check_metrics(sc, add, names, skip_change)
+    return out
+
+
+def apply_param_files(sc: Scenario) -> list[str]:
+    """Set each instance's ``params:`` file as parameters (those written in ``parameters``
+    win); return a ``file:line: instances.X.params: message`` per unreadable file.
+
+    The file is read once, here (:func:`sea_fmu.core.params.load_param_file`: format,
+    version, names and ranges); the merged parameters are then checked with the rest.
+    """
+    from sea_fmu.core.params import ParameterFileError, load_param_file
+
+    out: list[str] = []
+    for name, spec in sc.instances.items():
+        if spec.params is None:
+            continue
+        loc = ("instances", name, "params")
+        try:
+            path = table_path(spec.params, sc.base_dir)
+            values = load_param_file(path)
+        except (SourceError, ParameterFileError) as exc:
+            out.append(f"{sc.where(loc)}: {fmt_loc(loc)}: {exc}")
+            continue
+        spec.parameters = {**values, **spec.parameters}
     return out
 
 

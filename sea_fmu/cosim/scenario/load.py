@@ -15,7 +15,7 @@ from sea_fmu.core.sources import (
 )
 from sea_fmu.cosim import limits
 
-from .checks import semantic_problems, semantic_problems_raw
+from .checks import apply_param_files, semantic_problems, semantic_problems_raw
 from .location import by_line, fmt_loc, format_errors, line_map, load_yaml
 from .schema import Scenario, ScenarioError
 
@@ -43,6 +43,7 @@ def parse_scenario(text: str, file: Path | None = None) -> Scenario:
         raise ScenarioError(by_line(problems)) from None
     scenario._file = file
     scenario._lines = lines
+    problems += apply_param_files(scenario)
     problems += semantic_problems(scenario)
     if problems:
         raise ScenarioError(by_line(problems))

@@ -130,9 +130,17 @@ class TimeSpec(_Model):
 
 
 class InstanceSpec(_Model):
-    """One FMU instance: a built-in model name or a path, and parameter/start values."""
+    """One FMU instance: a built-in model name or a path, and parameter/start values.
+
+    ``params`` names a parameter file (``sea-fmu-params`` JSON, e.g. from ``sea-fmu
+    identify``; a path relative to the scenario's folder, or absolute): its values are
+    set on the instance as parameters of the same names, and ``parameters`` given
+    here override them. A file describes a plant: on a SeaPlant it sets the plant, on
+    a SeaController the plant the controller is designed for (the same names).
+    """
 
     fmu: Annotated[str, Field(min_length=1)]
+    params: Annotated[str, Field(min_length=1)] | None = None
     parameters: dict[str, ParamValue] = {}
     description: str = ""
     #: Use the native C build of a built-in FMU (``sea-fmu build --native``).
