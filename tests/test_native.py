@@ -49,9 +49,9 @@ from sea_fmu.core.params import DesignWeights, MechanismParams, PIGains, SeaPara
 from sea_fmu.core.plant import OUTPUT_NAMES, SeaPlantModel  # noqa: E402
 from sea_fmu.fmu.native import (  # noqa: E402
     BUILD_FIXED,
+    DESIGN_PARAMETERS,
     NativeSettingsError,
     build_native_fmus,
-    native_description,
     native_source_dir,
     resolve_settings,
 )
@@ -204,10 +204,6 @@ def test_native_fmu_ships_sources_and_a_linux_binary(native, model):
     assert {"sources/fmi2_cs.h", "sources/model_config.h", "sources/fmi2Functions.h"} <= names
 
 
-def _strip_note(text: str) -> str:
-    return re.sub(r"; fixed at build time in the native FMU \(.*?\)(?= \[)", "", text)
-
-
 @pytest.mark.parametrize("model", MODELS)
 def test_model_variables_equal_the_pythonfmu_ones(native, python_fmus, model):
     ours = read_model_description(str(native[model])).modelVariables
@@ -217,19 +213,20 @@ def test_model_variables_equal_the_pythonfmu_ones(native, python_fmus, model):
         for attr in ("valueReference", "causality", "variability", "type", "start", "unit",
                      "initial"):
             assert getattr(a, attr) == getattr(b, attr), (model, a.name, attr)
-        assert _strip_note(a.description) == b.description, (model, a.name)
-        assert a.description.endswith(b.description[b.description.rfind(" ["):])
+        assert a.description == b.description, (model, a.name)
 
 
-def test_build_fixed_parameters_say_so_and_only_they(native):
-    md = read_model_description(str(native["SeaController"]))
-    noted = {v.name for v in md.modelVariables if "fixed at build time" in v.description}
-    assert noted == set(BUILD_FIXED)
-    for model in ("SeaPlant", "HumanArm"):
+def test_no_parameter_is_fixed_at_build_time(native):
+    """Issue 15: the native SeaController designs itself, so every design parameter is an
+    ordinary parameter (the interface's variability) and nothing says "build time"."""
+    assert BUILD_FIXED == ()
+    for model in MODELS:
         md = read_model_description(str(native[model]))
-        assert not any("build time" in v.description for v in md.modelVariables)
-    v = interface.variable("SeaController", "Ts")[1]
-    assert native_description(v, BUILD_FIXED).endswith("sea-fmu build --native --set Ts=...) [s]")
+        assert not any("build time" in v.description for v in md.modelVariables), model
+    variability = {v.name: v.variability
+                   for v in read_model_description(str(native["SeaController"])).modelVariables}
+    for name in DESIGN_PARAMETERS:
+        assert variability[name] == interface.variable("SeaController", name)[1].variability
 
 
 def test_fmu_rebuilds_from_its_sources_with_any_c_compiler(native, unzipped, tmp_path):
@@ -449,31 +446,31 @@ def test_bad_parameter_fails_initialisation_with_a_message(native, model, params
     s.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("name, value", [("Ts", 5e-4), ("K_s", 0.05), ("rho", 0.001),
-                                         ("method", 1), ("compensator_cutoff_hz", 50.0)])
-def test_changing_a_build_time_parameter_is_an_error(native, name, value):
-    s = Slave(native["SeaController"], params={name: value}, initialise=False)
-    s.fmu.setupExperiment(startTime=0.0)
-    s.fmu.enterInitializationMode()
-    with pytest.raises(FMICallException):
-        s.fmu.exitInitializationMode()
-    built = resolve_settings()[name]
-    message = errors(s)[-1]
-    assert f"{name} is fixed at build time (built with {built:.15g}, set to {value:.15g})" \
-        in message
-    assert f"rebuild with sea-fmu build --native --set {name}=" in message
-    s.fmu.freeInstance()
+@pytest.mark.parametrize("name, value", [("K_s", 0.05), ("rho", 0.001), ("method", 1),
+                                         ("compensator_cutoff_hz", 50.0), ("T_f", 5e-3)])
+def test_a_design_parameter_set_by_the_host_gives_the_core_design(native, name, value):
+    """Issue 15: set in the host, a design parameter changes the design as in the core."""
+    kind = 1 if name == "compensator_cutoff_hz" else 0
+    base = {"mode": 1, "I_d": 1.4 * K_S, "B_d": 2e-4, "compensator_kind": kind}
+    case = Case("x", controller=base | {name: value}, plant={"load_mode": 1},
+                phi=("sine", 1.0, 2.0), stop=0.3)
+    default = Case("d", controller=base, plant={"load_mode": 1}, phi=("sine", 1.0, 2.0),
+                   stop=0.3)
+    ours = run_fmus(native, case)
+    assert_close(ours, run_core(case))
+    assert np.max(np.abs(ours[:, -2] - run_core(default)[:, -2])) > 1e-3  # it did change
 
 
 def test_every_initialisation_problem_is_reported_at_once(native):
-    s = Slave(native["SeaController"], params={"Ts": 2e-3, "T_f": 1e-3, "I_d": -1.0,
+    s = Slave(native["SeaController"], params={"Ts": -1.0, "T_f": 0.0, "I_d": -1.0,
                                                "mode": 5}, initialise=False)
     s.fmu.setupExperiment(startTime=0.0)
     s.fmu.enterInitializationMode()
     with pytest.raises(FMICallException):
         s.fmu.exitInitializationMode()
     text = " | ".join(errors(s))
-    for word in ("Ts is fixed at build time", "T_f is fixed at build time", "I_d:", "mode:"):
+    for word in ("Ts: must be > 0, got -1", "T_f: must be > 0, got 0", "I_d: must be >= 0",
+                 "mode: must be one of"):
         assert word in text, text
     s.fmu.freeInstance()
 
@@ -559,7 +556,7 @@ def test_invalid_settings_are_all_reported():
     assert {p.split(":")[0] for p in info.value.problems} == {"Ts", "method", "K_s"}
 
 
-def test_settings_choose_the_build_time_parameters(tmp_path):
+def test_settings_choose_the_default_design_parameters(tmp_path):
     paths = build_native_fmus(tmp_path, names=["SeaPlant", "SeaController"],
                               settings={"Ts": "5e-4", "method": "zoh", "rho": 0.001})
     md = read_model_description(str(paths["SeaController"]))

@@ -12,33 +12,37 @@ Same interface
 --------------
 ``modelDescription.xml`` and the C table of variables (``model_config.h``,
 ``model_variables.c``) are generated from :mod:`sea_fmu.core.interface`, so names,
-value references, causality, variability, types, start values and units are
-those of the pythonfmu FMUs. The only difference is a note in the description of
-the parameters fixed at build time (below).
+value references, causality, variability, types, start values, units and
+descriptions are those of the pythonfmu FMUs: every parameter can be set by the
+host before initialisation, as in the pythonfmu FMUs.
 
 What is computed when
 ---------------------
-*At build time, in Python* (:func:`controller_design`), for **both** structures
-(2-DOF and PI): the H2 synthesis or the PI design (:func:`sea_fmu.core.synthesis.design`),
-the anti-windup observer form of the torque loop, the paper compensator
-``C_L = G2``, the inverse compensator split as ``C_L = A(s) + I_d B(s)`` (it is
-affine in ``I_d``), the velocity filter ``s/(T_f s + 1)``, and their
-discretisation (:func:`sea_fmu.core.discrete.discretise`). The discrete matrices are
-written to the generated ``sea_controller_design.c``.
+*When the SeaController leaves initialisation mode, in C* (``sea_synthesis.c``,
+``poly.c``, ``sea_linalg.c``, C99 and libm only): the parameter checks, then the
+design the Python core makes (:class:`sea_fmu.core.controller.SeaControllerModel`):
+the H2 2-DOF synthesis (spectral factorisations in ``sigma = s^2``, the
+Diophantine equation, C1, C2) or the PI design, the anti-windup observer form of
+the torque loop, the compensator ``C_L`` of the chosen kind (the paper's ``G2`` or
+the inverse one with its low-pass), the velocity filter ``s/(T_f s + 1)``, and
+their discretisation by Tustin or ZOH (as :func:`scipy.signal.cont2discrete`; the
+matrix exponential picks the Pade degree and scaling of :func:`scipy.linalg.expm`).
+A design the core refuses (roots on the imaginary axis, ``a`` and ``b`` not
+coprime, ``P(0) = 0``, an unstable loop, an anti-windup feedthrough >= 1) makes
+``fmi2ExitInitializationMode`` return ``fmi2Error`` with the core's reason in the
+log. ``fmi2Reset`` and new parameter values give a new design (retuning between
+runs); a parameter the interface marked ``tunable`` would be picked up by the next
+``doStep`` (the interface marks none: they are ``fixed``, as in the pythonfmu FMU).
+Roots: eigenvalues of the balanced companion matrix by the Francis double-shift QR
+iteration, polished by Newton steps (``poly.h`` states the accuracy). The design
+agrees with the Python core's to about 1e-12 relative on Table 1
+(``tests/test_native_synthesis.py``); one design takes tens of microseconds
+(``benchmarks/bench_native_synthesis.py``).
 
-*At initialisation, in C*: the parameter checks, the choice of ``structure``,
-``mode``, ``compensator`` and ``compensator_kind``, folding ``I_d`` into the
-inverse compensator (``B = B_A + I_d B_B``, ``D = D_A + I_d D_B``), ``B_d`` and
-``omega_max``; for the plant everything (it has no design); for the arm nothing.
-
-So the SeaController parameters that enter the synthesis or the discretisation
-(:data:`BUILD_FIXED`: ``J_A, b_f, K_s, K_pv, K_iv, rho, lam, k, Kp, Ki, Ts, T_f,
-method, compensator_cutoff_hz``) are **fixed at build time**: their description
-says so, their start value is the value built with, and setting another value
-makes ``fmi2ExitInitializationMode`` return ``fmi2Error`` with the message
-"X is fixed at build time (built with V, ...); rebuild with sea-fmu build
---native --set X=...". Choose them with ``settings``. Every other parameter of
-the three FMUs stays changeable, as in the pythonfmu FMUs.
+*At build time, in Python*: only the start values. ``settings`` (``sea-fmu build
+--native --set X=V``, names in :data:`DESIGN_PARAMETERS`) change the default of a
+design parameter in the model description and the C table; a host may still set
+any other value. :data:`BUILD_FIXED` is empty: no parameter is fixed at build time.
 
 Differences from the pythonfmu FMUs
 -----------------------------------
@@ -48,7 +52,7 @@ Differences from the pythonfmu FMUs
 * The plant integrates with the same RK4 substeps as the Python plant, through
   the same precomputed affine maps while the springs are linear; the two agree
   to about 1e-13 (summation order).
-* Rejections follow FMI 2.0: a bad parameter, a changed build-time parameter, a
+* Rejections follow FMI 2.0: a bad parameter or a design the core refuses, a
   non-finite input (named), a ``doStep`` at the wrong communication point or
   (controller) of a size that is not a whole number of samples ``Ts`` (both
   values named), a step that would make a state or output non-finite, a call
@@ -91,6 +95,7 @@ sources, compiler identity and flags) differs from its stamp file.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import shlex
 import subprocess
@@ -102,17 +107,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-import numpy as np
-
 import sea_fmu
 from sea_fmu.core import interface
 from sea_fmu.core.controller import STEP_RULE, ControllerConfig
-from sea_fmu.core.discrete import DiscreteBlock, DiscreteTorqueController, discretise
 from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.core.impedance import CompensatorKind, compensator
-from sea_fmu.core.model import Rational
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
-from sea_fmu.core.synthesis import Structure, design
 from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.build import (
     BuildError,
@@ -123,32 +122,37 @@ from sea_fmu.fmu.build import (
 )
 
 __all__ = ["NativeBuildError", "NativeSettingsError", "NATIVE_MODELS", "BUILD_FIXED",
-           "build_native_fmus", "native_fmu_path", "native_cache_dir", "resolve_settings",
-           "controller_design", "native_source_dir", "platform_folder", "compile_command"]
+           "DESIGN_PARAMETERS", "build_native_fmus", "native_fmu_path", "native_cache_dir",
+           "resolve_settings", "native_source_dir", "platform_folder", "compile_command"]
 
 #: Model name -> (model header, model struct, hand-written C sources), for the models of
 #: :data:`sea_fmu.core.interface.NATIVE` (a test keeps the two the same).
 NATIVE_MODELS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "SeaPlant": ("sea_plant_model.h", "SeaPlant", ("sea_plant_model.c", "sea_plant_fmu.c")),
     "SeaController": ("sea_controller_model.h", "SeaController",
-                      ("sea_controller_model.c", "sea_controller_fmu.c")),
+                      ("sea_controller_model.c", "sea_controller_fmu.c", "sea_synthesis.c",
+                       "poly.c", "sea_linalg.c")),
     "HumanArm": ("human_arm_model.h", "HumanArm", ("human_arm_model.c", "human_arm_fmu.c")),
 }
 #: Hand-written sources shipped in every FMU.
 COMMON_SOURCES = ("fmi2_cs.c", "fmi2_cs.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
                   "fmi2TypesPlatform.h")
-#: SeaController parameters baked into the generated design (see the module notes).
-BUILD_FIXED = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "rho", "lam", "k", "Kp", "Ki", "Ts", "T_f",
-               "method", "compensator_cutoff_hz")
+#: Hand-written headers a model needs besides its model header.
+MODEL_HEADERS: dict[str, tuple[str, ...]] = {
+    "SeaController": ("sea_synthesis.h", "poly.h", "sea_linalg.h"),
+}
+#: SeaController parameters fixed at build time: none, the design is made in C when the
+#: FMU leaves initialisation mode (kept for the callers that check it).
+BUILD_FIXED: tuple[str, ...] = ()
+#: SeaController parameters whose default ``settings`` may change at build time
+#: (``sea-fmu build --native --set``): the ones the design depends on.
+DESIGN_PARAMETERS = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "rho", "lam", "k", "Kp", "Ki", "Ts",
+                     "T_f", "method", "compensator_cutoff_hz")
 #: Compiler flags (the compiler is ``$CC`` or ``cc``).
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden")
 LIBS = ("-lm",)
-#: Largest state dimension of a controller block (SC_MAX_ORDER in sea_controller_model.h).
-MAX_ORDER = 8
 
-_STAMP_FORMAT = b"sea-fmu-native/1"
-_FIXED_NOTE = ("; fixed at build time in the native FMU (rebuild with "
-               "sea-fmu build --native --set {name}=...)")
+_STAMP_FORMAT = b"sea-fmu-native/2"
 
 
 class NativeBuildError(BuildError):
@@ -175,18 +179,19 @@ def _controller_table() -> dict[str, interface.Variable]:
 
 
 def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, float | int]:
-    """The build-time parameters: the interface defaults updated with ``settings``.
+    """The default design parameters: the interface defaults updated with ``settings``.
 
     Parameters
     ----------
     settings : mapping, optional
-        ``name -> value`` for names in :data:`BUILD_FIXED`; values may be numbers or
+        ``name -> value`` for names in :data:`DESIGN_PARAMETERS`; values may be numbers or
         strings (as from ``--set X=V``); ``method`` also takes ``"tustin"``/``"zoh"``.
 
     Returns
     -------
     dict
-        Every name of :data:`BUILD_FIXED` with its value (``method`` as its integer code).
+        Every name of :data:`DESIGN_PARAMETERS` with its value (``method`` as its integer
+        code).
 
     Raises
     ------
@@ -194,13 +199,13 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
         Listing every unknown name, malformed value and invalid parameter.
     """
     table = _controller_table()
-    values: dict[str, float | int] = {name: table[name].start for name in BUILD_FIXED}
+    values: dict[str, float | int] = {name: table[name].start for name in DESIGN_PARAMETERS}
     problems: list[str] = []
     codes = {name: code for code, name in interface.METHOD_CODES.items()}
     for name, raw in (settings or {}).items():
-        if name not in BUILD_FIXED:
-            problems.append(f"{name}: not a build-time parameter of the native SeaController; "
-                            f"those are {', '.join(BUILD_FIXED)}")
+        if name not in DESIGN_PARAMETERS:
+            problems.append(f"{name}: not a design parameter of the native SeaController; "
+                            f"those are {', '.join(DESIGN_PARAMETERS)}")
             continue
         try:
             if table[name].type == "Integer":
@@ -225,7 +230,7 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
 
 
 def _config_problems(values: Mapping[str, float | int]) -> list[str]:
-    """Every invalid build-time value (each part validated on its own)."""
+    """Every invalid default value (each part validated on its own)."""
     problems = []
     parts = (
         (SeaParams, {n: values[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv")}),
@@ -249,93 +254,10 @@ def _config_problems(values: Mapping[str, float | int]) -> list[str]:
     return problems
 
 
-# ---------------------------------------------------------------------------- design
-def _ss(A, B, C, D) -> dict:
-    A, B = np.atleast_2d(np.asarray(A, float)), np.asarray(B, float)
-    n = A.shape[0] if A.size else 0
-    C = np.asarray(C, float).reshape(-1)
-    D = np.asarray(D, float).reshape(-1)
-    B = B.reshape(n, D.size)
-    if n > MAX_ORDER:
-        raise NativeBuildError(f"a controller block has order {n} > {MAX_ORDER} "
-                               "(SC_MAX_ORDER in sea_controller_model.h)")
-    return {"n": n, "n_in": B.shape[1], "A": A, "B": B, "C": C, "D": D}
-
-
-def _block(block: DiscreteBlock) -> dict:
-    return _ss(block.A, block.B, block.C, [block.D])
-
-
-def _zero_ss(n_in: int) -> dict:
-    return _ss(np.zeros((0, 0)), np.zeros((0, n_in)), np.zeros(0), np.zeros(n_in))
-
-
-def _pad(poly: np.ndarray, size: int) -> np.ndarray:
-    poly = np.asarray(poly, float)
-    return np.concatenate([np.zeros(size - poly.size), poly])
-
-
-def controller_design(settings: Mapping[str, object] | None = None) -> dict:
-    """The discrete blocks the native SeaController runs, for both structures.
-
-    Parameters
-    ----------
-    settings : mapping, optional
-        Build-time parameters (see :func:`resolve_settings`).
-
-    Returns
-    -------
-    dict
-        ``{"settings": ..., "velocity": ss, "structures": [s0, s1]}``; each ``s`` has
-        ``problem`` (None or why the design failed), ``torque`` (inputs ``r, y,
-        sat(u)``), ``paper`` (``C_L = G2``), ``inverse_problem`` and ``inverse``
-        (inputs: ``phi_L`` through ``A(s)`` and through ``B(s)``, ``C_L = A + I_d B``).
-        Each ``ss`` is a dict ``n, n_in, A, B, C, D`` of discrete matrices.
-
-    Raises
-    ------
-    NativeSettingsError
-        If the settings are invalid.
-    """
-    values = resolve_settings(settings)
-    cfg = ControllerConfig.from_values(values)
-    Ts, method = cfg.Ts, cfg.method
-    velocity = DiscreteBlock(Rational(np.array([1.0, 0.0]), np.array([cfg.T_f, 1.0])), Ts, method)
-    structures = []
-    for structure in (Structure.TWO_DOF, Structure.PI):
-        entry = {"problem": None, "torque": _zero_ss(3), "paper": _zero_ss(1),
-                 "inverse_problem": None, "inverse": _zero_ss(2)}
-        try:
-            d = design(structure, cfg.sea, cfg.weights, cfg.gains)
-            torque = DiscreteTorqueController(d, Ts, cfg.sea.omega_max, method)
-            # the observer-form realisation of sea_fmu.core.discrete: x+ = A x + B (r, y, sat u)
-            entry["torque"] = _ss(torque.A, torque.B, torque.C,
-                                  list(torque.feedthrough))
-            entry["paper"] = _block(DiscreteBlock(compensator(d, CompensatorKind.PAPER),
-                                                  Ts, method))
-        except ValueError as exc:  # DesignError, ParameterError
-            entry["problem"] = f"cannot be designed with the build-time parameters: {exc}"
-            structures.append(entry)
-            continue
-        try:
-            # C_L(I_d) = A(s) + I_d B(s): one denominator, numerators affine in I_d
-            c0 = compensator(d, CompensatorKind.INVERSE, 0.0, cfg.compensator_cutoff_hz)
-            c1 = compensator(d, CompensatorKind.INVERSE, 1.0, cfg.compensator_cutoff_hz)
-            if c0.den.size != c1.den.size or not np.array_equal(c0.den, c1.den):
-                raise NativeBuildError("the inverse compensator's denominator depends on I_d")
-            size = c0.den.size
-            num_a, num_b = _pad(c0.num, size), _pad(c1.num, size) - _pad(c0.num, size)
-            entry["inverse"] = _ss(*discretise([num_a, num_b], c0.den, Ts, method))
-        except ValueError as exc:
-            entry["inverse_problem"] = f"the inverse compensator cannot be made: {exc}"
-        structures.append(entry)
-    return {"settings": values, "velocity": _block(velocity), "structures": structures}
-
-
 # ---------------------------------------------------------------------------- generated C
 def _c_double(x: float) -> str:
     x = float(x)
-    if not np.isfinite(x):
+    if not math.isfinite(x):
         raise NativeBuildError(f"non-finite value {x!r} in generated C")
     text = repr(x)
     return text if any(c in text for c in ".e") else text + ".0"
@@ -343,71 +265,6 @@ def _c_double(x: float) -> str:
 
 def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
-
-
-def _c_ss(ss: dict, indent: str) -> str:
-    """C initialiser of a DiscreteSS, one matrix row per line."""
-    inner = indent + "    "
-    align = ",\n" + inner + " " * 9  # under the first row, after "/* A */ {"
-
-    def vector(values) -> str:
-        return "{" + ", ".join(_c_double(v) for v in values) + "}"
-
-    def matrix(M) -> str:
-        return "{" + align.join(vector(row) for row in M) + "}" if len(M) else "{{0.0}}"
-
-    n = ss["n"]
-    parts = [f"{n}, {ss['n_in']}", "/* A */ " + matrix(ss["A"]), "/* B */ " + matrix(ss["B"]),
-             "/* C */ " + (vector(ss["C"]) if n else "{0.0}"), "/* D */ " + vector(ss["D"])]
-    return "{\n" + inner + (",\n" + inner).join(parts) + "\n" + indent + "}"
-
-
-def _design_c(d: dict) -> str:
-    values = d["settings"]
-    lines = [
-        "/*",
-        " * sea_controller_design.c - GENERATED by sea_fmu.fmu.native "
-        f"(sea_fmu {sea_fmu.__version__}): do not edit.",
-        " *",
-        " * The discrete controller blocks of both structures, synthesised and",
-        " * discretised in Python at build time with these parameters:",
-        " *",
-    ]
-    for name in BUILD_FIXED:
-        value = values[name]
-        shown = f"{value} ({interface.METHOD_CODES[int(value)]})" if name == "method" else value
-        lines.append(f" *     {name} = {shown}")
-    lines += [
-        " *",
-        " * Block layout: {n, n_in, A[n][n], B[n][n_in], C[n], D[n_in]} (sea_controller_model.h).",
-        " */",
-        '#include "sea_controller_model.h"',
-        "",
-        "const ControllerDesign SEA_CONTROLLER_DESIGN = {",
-        "    /* velocity estimate s / (T_f s + 1) */",
-        "    " + _c_ss(d["velocity"], "    ") + ",",
-        "    {",
-    ]
-    for i, s in enumerate(d["structures"]):
-        label = "2-DOF" if i == 0 else "PI"
-        problem = "NULL" if s["problem"] is None else _c_string(s["problem"])
-        inverse_problem = ("NULL" if s["inverse_problem"] is None
-                           else _c_string(s["inverse_problem"]))
-        lines += [
-            f"        /* structure {i}: {label} */",
-            "        {",
-            f"            {problem},",
-            "            /* torque loop, inputs (r, y, sat(u)) */",
-            "            " + _c_ss(s["torque"], "            ") + ",",
-            "            /* compensator kind 0: C_L = G2 */",
-            "            " + _c_ss(s["paper"], "            ") + ",",
-            f"            {inverse_problem},",
-            "            /* compensator kind 1: C_L = A(s) + I_d B(s), inputs (A, B) */",
-            "            " + _c_ss(s["inverse"], "            "),
-            "        }" + ("," if i == 0 else ""),
-        ]
-    lines += ["    }", "};", ""]
-    return "\n".join(lines)
 
 
 _C_TYPE = {"Real": "TYPE_REAL", "Integer": "TYPE_INTEGER", "Boolean": "TYPE_BOOLEAN",
@@ -444,7 +301,7 @@ def _variables_c(name: str, fixed: Mapping[str, float | int]) -> str:
         f" * model_variables.c - GENERATED by sea_fmu.fmu.native from sea_fmu/core/interface.py "
         f"(sea_fmu {sea_fmu.__version__}): do not edit.",
         f" * The table of variables of {name}: value reference = row.",
-        " * {name, type, causality, variability, start, string start, fixed at build time}",
+        " * {name, type, causality, variability, start, string start}",
         " */",
         '#include "fmi2_cs.h"',
         "",
@@ -458,7 +315,7 @@ def _variables_c(name: str, fixed: Mapping[str, float | int]) -> str:
             number, text = _c_double(float(start)), "NULL"
         lines.append(f"    /* {vr:2d} */ {{{_c_string(v.name)}, {_C_TYPE[v.type]}, "
                      f"CAUSALITY_{v.causality.upper()}, VARIABILITY_{v.variability.upper()}, "
-                     f"{number}, {text}, {int(v.name in fixed)}}},")
+                     f"{number}, {text}}},")
     lines += ["};", ""]
     return "\n".join(lines)
 
@@ -480,22 +337,12 @@ def _fmt_start(v: interface.Variable, start) -> str:
     return str(start)
 
 
-def native_description(v: interface.Variable, fixed: Iterable[str]) -> str:
-    """Description of ``v`` in the native FMU: the interface's, with the build-time note."""
-    if v.name not in set(fixed):
-        return v.description
-    head, sep, unit = v.description.rpartition(" [")
-    return f"{head}{_FIXED_NOTE.format(name=v.name)}{sep}{unit}"
-
-
 def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
                        sources: list[str]) -> bytes:
     model = interface.MODELS[name]
     desc, (stop, step) = model.description, model.experiment
     if name == "SeaController":
         step = float(fixed["Ts"])
-        desc = desc.replace("synthesised at initialisation",
-                            "synthesised at build time")
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": name, "guid": guid,
         "description": f"{desc}. Native C implementation, no Python needed"
@@ -537,7 +384,7 @@ def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
     outputs = []
     for vr, v in enumerate(interface.variables(name)):
         attrs = {"name": v.name, "valueReference": str(vr),
-                 "description": native_description(v, fixed),
+                 "description": v.description,
                  "causality": v.causality, "variability": v.variability}
         if v.initial is not None:
             attrs["initial"] = v.initial
@@ -602,19 +449,15 @@ def _compiler_identity() -> str:
     return compiler_identity(cc) or " ".join(cc)
 
 
-def _files(name: str, fixed: Mapping[str, float | int], design_c: str | None) -> dict:
+def _files(name: str, fixed: Mapping[str, float | int]) -> dict:
     """``sources/`` content and the C files to compile (GUID placeholder not yet set)."""
     src = native_source_dir()
     header, _, model_sources = NATIVE_MODELS[name]
     files: dict[str, str | bytes] = {}
-    for rel in (*COMMON_SOURCES, header, *model_sources):
+    for rel in (*COMMON_SOURCES, header, *MODEL_HEADERS.get(name, ()), *model_sources):
         files[rel] = (src / rel).read_bytes()
     files["model_variables.c"] = _variables_c(name, fixed)
     compiled = ["fmi2_cs.c", "model_variables.c", *model_sources]
-    if name == "SeaController":
-        assert design_c is not None
-        files["sea_controller_design.c"] = design_c
-        compiled.append("sea_controller_design.c")
     return {"files": files, "compiled": compiled}
 
 
@@ -626,10 +469,9 @@ def _digest(parts: Iterable[bytes]) -> str:
 
 
 def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
-               design_c: str | None, compiler_id: str, force: bool,
-               extra_cflags: Sequence[str] = ()) -> Path:
+               compiler_id: str, force: bool, extra_cflags: Sequence[str] = ()) -> Path:
     fixed = fixed if name == "SeaController" else {}
-    spec = _files(name, fixed, design_c)
+    spec = _files(name, fixed)
     files, compiled = spec["files"], spec["compiled"]
     as_bytes = {k: v.encode() if isinstance(v, str) else v for k, v in files.items()}
     # the GUID is a digest of the content, so identical builds get identical GUIDs
@@ -701,8 +543,9 @@ def build_native_fmus(out_dir: Path | str | None = None,
     force : bool
         Rebuild even if the stamp says the FMU is up to date.
     settings : mapping, optional
-        Build-time SeaController parameters, ``name -> value`` for names in
-        :data:`BUILD_FIXED` (default: the interface defaults, paper Table 1).
+        Default values of SeaController design parameters, ``name -> value`` for names
+        in :data:`DESIGN_PARAMETERS` (default: the interface defaults, paper Table 1);
+        a host can still set any value.
     extra_cflags : sequence of str
         Compiler flags added after :data:`CFLAGS`, for instance
         ``("-fsanitize=address,undefined", "-fno-omit-frame-pointer")`` (part of the
@@ -747,10 +590,9 @@ def build_native_fmus(out_dir: Path | str | None = None,
         raise NativeBuildError(f"cannot create the FMU folder {out}: "
                                f"{exc.strerror or exc}") from None
     compiler_id = _compiler_identity()
-    design_c = _design_c(controller_design(fixed)) if "SeaController" in wanted else None
     # one compiler process per FMU, run side by side
     with ThreadPoolExecutor(max_workers=len(wanted) or 1) as pool:
-        jobs = {name: pool.submit(_build_one, name, out, fixed, design_c, compiler_id, force,
+        jobs = {name: pool.submit(_build_one, name, out, fixed, compiler_id, force,
                                   extra_cflags)
                 for name in wanted}
     paths = {}
@@ -774,7 +616,7 @@ def native_fmu_path(name: str, out_dir: Path | str | None = None,
     out_dir : path, optional
         Folder of the FMUs; default :func:`native_cache_dir` of ``settings``.
     settings : mapping, optional
-        Build-time SeaController parameters (see :func:`build_native_fmus`).
+        Default SeaController design parameters (see :func:`build_native_fmus`).
 
     Raises
     ------

@@ -45,7 +45,7 @@
 /* Most samples one doStep may run (bounded work; the plant's MAX_SUBSTEPS alike). */
 #define MAX_SAMPLES 100000
 
-#define INSTANCE_MAGIC 0x5345414655ul  /* "SEAFU" */
+#define INSTANCE_MAGIC 0x53454146ul  /* "SEAF": fits the 32-bit unsigned long of win64 */
 #define STATE_MAGIC "SEAFMUst"
 #define STATE_FORMAT 2u
 #define SERIAL_MAGIC "SEAFMUS2"
@@ -282,39 +282,14 @@ static fmi2Status check_settable(ModelInstance *comp, const char *function,
         if (phase == PHASE_INSTANTIATED || phase == PHASE_INITIALIZATION) {
             return fmi2OK;
         }
+        if (v->variability == VARIABILITY_TUNABLE && phase == PHASE_STEP_COMPLETE) {
+            return fmi2OK;  /* the model picks the new value up at the next doStep */
+        }
         return fail(comp, "%s: %s is a fixed parameter: it cannot change after "
                     "initialisation", function, v->name);
     }
     return fail(comp, "%s: %s is %s and cannot be set", function, v->name,
                 v->causality == CAUSALITY_OUTPUT ? "an output" : "a local or a constant");
-}
-
-/* Build-time parameters must keep the value the design was generated for (up to
- * the rounding of a start value written with 16 significant digits). Writes
- * "name is fixed at build time ..." for each to msg (or logs, if msg is NULL). */
-static int build_fixed_ok(const ModelInstance *comp, const double *value, char *msg,
-                          size_t size)
-{
-    int ok = 1, vr;
-    char built[40], given[40];
-    for (vr = 0; vr < N_VARIABLES; vr++) {
-        const VariableInfo *v = &MODEL_VARIABLES[vr];
-        if (!v->build_fixed || fabs(value[vr] - v->start) <= 1e-14 * fabs(v->start)) {
-            continue;
-        }
-        format_double(built, sizeof built, v->start);
-        format_double(given, sizeof given, value[vr]);
-        if (msg != NULL) {
-            snprintf(msg, size, "%s is fixed at build time (built with %s, the state has %s)",
-                     v->name, built, given);
-        } else {
-            log_message(comp, fmi2Error, "%s is fixed at build time (built with %s, set to %s); "
-                        "rebuild with sea-fmu build --native --set %s=%s", v->name, built,
-                        given, v->name, given);
-        }
-        ok = 0;
-    }
-    return ok;
 }
 
 /* ------------------------------------------------------------------ common functions */
@@ -467,17 +442,15 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     ModelInstance *comp = (ModelInstance *)c;
-    int fixed_ok;
     if (check_phase(c, "fmi2ExitInitializationMode", IN(PHASE_INITIALIZATION)) != fmi2OK) {
         return fmi2Error;
     }
-    fixed_ok = build_fixed_ok(comp, comp->s.value, NULL, 0);  /* report every problem */
-    if (model_initialize(comp) != fmi2OK || !fixed_ok) {
+    if (model_initialize(comp) != fmi2OK) {
         return enter_error(comp, "fmi2ExitInitializationMode");
     }
     comp->s.t_base = comp->s.t0;
     comp->s.n = 0;
-    comp->s.h = model_sample_time();
+    comp->s.h = model_sample_time(&comp->s);
     comp->s.phase = PHASE_STEP_COMPLETE;
     model_refresh(comp);
     return fmi2OK;
@@ -708,6 +681,7 @@ static int check_instance_state(const ModelInstance *comp, InstanceState *s, cha
                                 size_t size)
 {
     int vr;
+    (void)comp;  /* the model's own checks are all in model_check_state */
     if (s->phase < 0 || s->phase >= N_PHASES) {
         snprintf(msg, size, "its phase code %d is not one of 0..%d", s->phase, N_PHASES - 1);
         return 0;
@@ -728,7 +702,7 @@ static int check_instance_state(const ModelInstance *comp, InstanceState *s, cha
         }
     }
     if (s->phase == PHASE_STEP_COMPLETE || s->phase == PHASE_TERMINATED) {
-        return build_fixed_ok(comp, s->value, msg, size) && model_check_state(s, msg, size);
+        return model_check_state(s, msg, size);
     }
     memset(&s->model, 0, sizeof s->model);  /* rebuilt by fmi2ExitInitializationMode */
     return 1;
@@ -1002,7 +976,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         format_double(a, sizeof a, h);
         return fail(comp, "communication step size must be finite and > 0, got %s s", a);
     }
-    ts = model_sample_time();
+    ts = model_sample_time(&comp->s);
     if (ts > 0.0 && samples_in_step(h, ts, msg, sizeof msg) == 0) {
         return fail(comp, "%s", msg);
     }

@@ -46,7 +46,6 @@ typedef struct {
     Variability variability;
     double start;              /* Real, Integer or Boolean (0/1) start value */
     const char *string_start;  /* String start value, else NULL */
-    int build_fixed;           /* 1: baked into the generated design at build time */
 } VariableInfo;
 
 #include "model_config.h"
@@ -120,9 +119,9 @@ FMU_INTERNAL void log_message(const ModelInstance *comp, fmi2Status status, cons
  * problem and return fmi2Error on any. */
 FMU_INTERNAL fmi2Status model_initialize(ModelInstance *comp);
 
-/* Sample time of the model (the controller's Ts): every communication step must
- * be a whole number of samples. 0: any step size. */
-FMU_INTERNAL double model_sample_time(void);
+/* Sample time of the model in the state s (the controller's Ts): every
+ * communication step must be a whole number of samples. 0: any step size. */
+FMU_INTERNAL double model_sample_time(const InstanceState *s);
 
 /* doStep(t, h) once the plumbing has accepted t, h and the inputs: advance the
  * model and write its outputs to value[]. On a failure log the reason, leave the

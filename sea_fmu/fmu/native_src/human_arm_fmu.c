@@ -37,8 +37,9 @@ fmi2Status model_initialize(ModelInstance *comp)
     return fmi2OK;
 }
 
-double model_sample_time(void)
+double model_sample_time(const InstanceState *s)
 {
+    (void)s;
     return 0.0;
 }
 

@@ -11,10 +11,13 @@
  * before the plant). If any sample is refused (an input out of range, see
  * sea_controller_model.c) the whole step fails with the controller as it was.
  *
- * The parameters that determine the synthesis and the discretisation are
- * fixed at build time (MODEL_VARIABLES[].build_fixed; the plumbing rejects a
- * changed value); mode, structure, I_d, B_d, compensator, compensator_kind
- * and omega_max are read here at initialisation.
+ * Every parameter is read here when the FMU leaves initialisation mode, and the
+ * controller is designed then, in C (sea_synthesis.c): the H2 2-DOF or PI design,
+ * the compensator, the velocity filter and their discretisation, from the plant
+ * parameters, weights, gains, Ts, T_f, method and cutoff the host set. A
+ * parameter whose variability is tunable (none today: the interface makes them
+ * fixed, as the pythonfmu controller's) may change between steps; the next doStep
+ * then designs again, keeping the states of blocks whose size is unchanged.
  */
 #include <math.h>
 #include <string.h>
@@ -31,13 +34,28 @@ static void publish(InstanceState *s)
 
 static void read_settings(const InstanceState *s, ControllerSettings *c)
 {
+    SynthesisParams *d = &c->design;
     c->mode = (int)V(mode);
-    c->structure = (int)V(structure);
     c->compensator = V(compensator) != 0.0;
-    c->compensator_kind = (int)V(compensator_kind);
-    c->I_d = V(I_d);
     c->B_d = V(B_d);
-    c->omega_max = V(omega_max);
+    d->J_A = V(J_A);
+    d->b_f = V(b_f);
+    d->K_s = V(K_s);
+    d->K_pv = V(K_pv);
+    d->K_iv = V(K_iv);
+    d->omega_max = V(omega_max);
+    d->rho = V(rho);
+    d->lam = V(lam);
+    d->k = V(k);
+    d->Kp = V(Kp);
+    d->Ki = V(Ki);
+    d->Ts = V(Ts);
+    d->T_f = V(T_f);
+    d->compensator_cutoff_hz = V(compensator_cutoff_hz);
+    d->I_d = V(I_d);
+    d->structure = (int)V(structure);
+    d->compensator_kind = (int)V(compensator_kind);
+    d->method = (int)V(method);
 }
 
 fmi2Status model_initialize(ModelInstance *comp)
@@ -46,28 +64,78 @@ fmi2Status model_initialize(ModelInstance *comp)
     ControllerSettings c;
     char msg[1024];
     read_settings(s, &c);
-    if (!sea_controller_check(&c, &SEA_CONTROLLER_DESIGN, msg, sizeof msg)) {
+    if (!sea_controller_check(&c, msg, sizeof msg)
+        || !sea_controller_reset(&s->model, &c, msg, sizeof msg)) {
         log_message(comp, fmi2Error, "bad parameter: %s", msg);
         return fmi2Error;
     }
-    sea_controller_reset(&s->model, &c, &SEA_CONTROLLER_DESIGN);
     publish(s);
     return fmi2OK;
 }
 
-/* The sample time the design was built for (Ts is fixed at build time). */
-double model_sample_time(void)
+/* The sample time Ts of the instance (a parameter). */
+double model_sample_time(const InstanceState *s)
 {
-    return MODEL_VARIABLES[VR_Ts].start;
+    return V(Ts);
+}
+
+static int settings_equal(const ControllerSettings *a, const ControllerSettings *b)
+{
+    const SynthesisParams *x = &a->design, *y = &b->design;
+    return a->mode == b->mode && a->compensator == b->compensator && a->B_d == b->B_d
+           && x->J_A == y->J_A && x->b_f == y->b_f && x->K_s == y->K_s && x->K_pv == y->K_pv
+           && x->K_iv == y->K_iv && x->omega_max == y->omega_max && x->rho == y->rho
+           && x->lam == y->lam && x->k == y->k && x->Kp == y->Kp && x->Ki == y->Ki
+           && x->Ts == y->Ts && x->T_f == y->T_f
+           && x->compensator_cutoff_hz == y->compensator_cutoff_hz && x->I_d == y->I_d
+           && x->structure == y->structure && x->compensator_kind == y->compensator_kind
+           && x->method == y->method;
+}
+
+/* A tunable parameter changed since the design was made: design again, keeping the
+ * states of the blocks whose size is the same. Returns 0 (logged) on a refusal, the
+ * controller unchanged. */
+static int redesign_if_changed(ModelInstance *comp, double t)
+{
+    InstanceState *s = &comp->s;
+    ControllerSettings c;
+    SeaController fresh;
+    char msg[1024];
+    read_settings(s, &c);
+    if (settings_equal(&c, &s->model.c)) {
+        return 1;
+    }
+    if (!sea_controller_check(&c, msg, sizeof msg)
+        || !sea_controller_reset(&fresh, &c, msg, sizeof msg)) {
+        log_message(comp, fmi2Error, "doStep at t = %g s: the changed parameters cannot be "
+                    "used: %s", t, msg);
+        return 0;
+    }
+    if (fresh.torque.n == s->model.torque.n) {
+        memcpy(fresh.x_torque, s->model.x_torque, sizeof fresh.x_torque);
+    }
+    if (fresh.compensator.n == s->model.compensator.n) {
+        memcpy(fresh.compensator.x, s->model.compensator.x, sizeof fresh.compensator.x);
+    }
+    if (fresh.velocity.n == s->model.velocity.n) {
+        memcpy(fresh.velocity.x, s->model.velocity.x, sizeof fresh.velocity.x);
+    }
+    fresh.omega_d = s->model.omega_d;
+    fresh.tau_d = s->model.tau_d;
+    s->model = fresh;
+    return 1;
 }
 
 fmi2Status model_do_step(ModelInstance *comp, double t, double h)
 {
     InstanceState *s = &comp->s;
-    double ts = model_sample_time();
+    double ts = model_sample_time(s);
     long m = (long)nearbyint(h / ts), k;  /* a whole number, checked by the plumbing */
     SeaController before;
     char msg[1024];
+    if (!redesign_if_changed(comp, t)) {
+        return fmi2Error;
+    }
     if (m > 1) {  /* a refused sample after the first leaves the controller as before the step */
         memcpy(&before, &s->model, sizeof before);
     }
@@ -95,8 +163,8 @@ int model_check_state(InstanceState *s, char *msg, size_t size)
 {
     ControllerSettings c;
     read_settings(s, &c);
-    if (!sea_controller_check(&c, &SEA_CONTROLLER_DESIGN, msg, size)
-        || !sea_controller_restore(&s->model, &c, &SEA_CONTROLLER_DESIGN, msg, size)) {
+    if (!sea_controller_check(&c, msg, size)
+        || !sea_controller_restore(&s->model, &c, msg, size)) {
         return 0;
     }
     publish(s);

@@ -16,10 +16,6 @@
  * wind up while the command saturates. With Tustin, sat(u) has a direct
  * feedthrough D_u: the scalar loop u = v + D_u sat(u) is solved exactly.
  *
- * The inverse compensator is affine in I_d, C_L = A(s) + I_d B(s) with one
- * denominator, so its discrete B and D are B_A + I_d B_B and D_A + I_d D_B:
- * I_d stays changeable at run time although the blocks were made at build time.
- *
  * Inputs out of range (as in controller.py): a sample is refused, the state kept,
  * when the command it asks for before saturation is not finite or exceeds
  * SC_COMMAND_LIMIT_RATIO omega_max, at this sample or (when the inputs' magnitudes
@@ -39,62 +35,67 @@ static void append(char *msg, size_t size, const char *text)
     }
 }
 
-int sea_controller_check(const ControllerSettings *c, const ControllerDesign *d, char *msg,
-                         size_t size)
+/* check_value of sea_fmu/core/params.py: finite, and > minimum (strict) or >= it. */
+static int check_value(char *msg, size_t size, const char *name, double v, int strict)
 {
-    char text[512];
+    char text[256];
+    if (!isfinite(v)) {
+        snprintf(text, sizeof text, "%s: must be finite, got %s", name,
+                 isnan(v) ? "nan" : (v > 0 ? "inf" : "-inf"));
+    } else if (strict && !(v > 0.0)) {
+        snprintf(text, sizeof text, "%s: must be > 0, got %g", name, v);
+    } else if (!strict && !(v >= 0.0)) {
+        snprintf(text, sizeof text, "%s: must be >= 0, got %g", name, v);
+    } else {
+        return 1;
+    }
+    append(msg, size, text);
+    return 0;
+}
+
+static int check_code(char *msg, size_t size, const char *name, int v, const char *codes)
+{
+    char text[256];
+    if (v == 0 || v == 1) {
+        return 1;
+    }
+    snprintf(text, sizeof text, "%s: must be one of %s; got %d", name, codes, v);
+    append(msg, size, text);
+    return 0;
+}
+
+int sea_controller_check(const ControllerSettings *c, char *msg, size_t size)
+{
+    const SynthesisParams *d = &c->design;
     int ok = 1;
     msg[0] = '\0';
-    if (c->mode != MODE_TORQUE && c->mode != MODE_IMPEDANCE) {
-        snprintf(text, sizeof text, "mode: must be one of 0 torque, 1 impedance; got %d",
-                 c->mode);
-        append(msg, size, text);
-        ok = 0;
-    }
-    if (c->structure != 0 && c->structure != 1) {
-        snprintf(text, sizeof text, "structure: must be one of 0 two_dof, 1 pi; got %d",
-                 c->structure);
-        append(msg, size, text);
-        ok = 0;
-    }
-    if (c->compensator_kind != 0 && c->compensator_kind != 1) {
-        snprintf(text, sizeof text, "compensator_kind: must be one of 0 paper, 1 inverse; "
-                 "got %d", c->compensator_kind);
-        append(msg, size, text);
-        ok = 0;
-    }
-    if (!(isfinite(c->I_d) && c->I_d >= 0.0)) {
-        snprintf(text, sizeof text, "I_d: must be finite and >= 0, got %g", c->I_d);
-        append(msg, size, text);
-        ok = 0;
-    }
-    if (!(isfinite(c->B_d) && c->B_d >= 0.0)) {
-        snprintf(text, sizeof text, "B_d: must be finite and >= 0, got %g", c->B_d);
-        append(msg, size, text);
-        ok = 0;
-    }
-    if (!(isfinite(c->omega_max) && c->omega_max > 0.0)) {
-        snprintf(text, sizeof text, "omega_max: must be finite and > 0, got %g", c->omega_max);
-        append(msg, size, text);
-        ok = 0;
-    }
-    if (ok) {
-        const StructureDesign *s = &d->structure[c->structure];
-        if (s->problem != NULL) {
-            snprintf(text, sizeof text, "structure %d: %s", c->structure, s->problem);
-            append(msg, size, text);
-            ok = 0;
-        } else if (c->compensator_kind == 1 && s->inverse_problem != NULL) {
-            snprintf(text, sizeof text, "compensator_kind 1: %s", s->inverse_problem);
-            append(msg, size, text);
-            ok = 0;
-        }
-    }
+    /* the order of ControllerConfig.from_values: method, the plant, the weights, the
+     * gains, then the controller's own fields */
+    ok &= check_code(msg, size, "method", d->method, "0 tustin, 1 zoh");
+    ok &= check_value(msg, size, "J_A", d->J_A, 1);
+    ok &= check_value(msg, size, "b_f", d->b_f, 0);
+    ok &= check_value(msg, size, "K_s", d->K_s, 1);
+    ok &= check_value(msg, size, "K_pv", d->K_pv, 1);
+    ok &= check_value(msg, size, "K_iv", d->K_iv, 1);
+    ok &= check_value(msg, size, "omega_max", d->omega_max, 1);
+    ok &= check_value(msg, size, "rho", d->rho, 1);
+    ok &= check_value(msg, size, "lam", d->lam, 1);
+    ok &= check_value(msg, size, "k", d->k, 1);
+    ok &= check_value(msg, size, "Kp", d->Kp, 1);
+    ok &= check_value(msg, size, "Ki", d->Ki, 0);
+    ok &= check_code(msg, size, "mode", c->mode, "0 torque, 1 impedance");
+    ok &= check_code(msg, size, "structure", d->structure, "0 two_dof, 1 pi");
+    ok &= check_code(msg, size, "compensator_kind", d->compensator_kind, "0 paper, 1 inverse");
+    ok &= check_value(msg, size, "Ts", d->Ts, 1);
+    ok &= check_value(msg, size, "I_d", d->I_d, 0);
+    ok &= check_value(msg, size, "B_d", c->B_d, 0);
+    ok &= check_value(msg, size, "T_f", d->T_f, 1);
+    ok &= check_value(msg, size, "compensator_cutoff_hz", d->compensator_cutoff_hz, 1);
     return ok;
 }
 
-/* Single-input block from input column j of a design block (plus scale * column k). */
-static void siso_from(SisoBlock *b, const DiscreteSS *ss, int j, int k, double scale)
+/* Single-input block from input column 0 of a design block. */
+static void siso_from(SisoBlock *b, const DiscreteSS *ss)
 {
     int i, m;
     memset(b, 0, sizeof *b);
@@ -103,25 +104,25 @@ static void siso_from(SisoBlock *b, const DiscreteSS *ss, int j, int k, double s
         for (m = 0; m < ss->n; m++) {
             b->A[i][m] = ss->A[i][m];
         }
-        b->B[i] = k < 0 ? ss->B[i][j] : ss->B[i][j] + scale * ss->B[i][k];
+        b->B[i] = ss->B[i][0];
         b->C[i] = ss->C[i];
     }
-    b->D = k < 0 ? ss->D[j] : ss->D[j] + scale * ss->D[k];
+    b->D = ss->D[0];
 }
 
-void sea_controller_reset(SeaController *ctl, const ControllerSettings *c,
-                          const ControllerDesign *d)
+int sea_controller_reset(SeaController *ctl, const ControllerSettings *c, char *msg,
+                         size_t size)
 {
-    const StructureDesign *s = &d->structure[c->structure];
+    Synthesis d;
+    if (!sea_synthesise(&c->design, &d, msg, size)) {
+        return 0;
+    }
     memset(ctl, 0, sizeof *ctl);
     ctl->c = *c;
-    ctl->torque = s->torque;
-    siso_from(&ctl->velocity, &d->velocity, 0, -1, 0.0);
-    if (c->compensator_kind == 0) {
-        siso_from(&ctl->compensator, &s->paper, 0, -1, 0.0);
-    } else {
-        siso_from(&ctl->compensator, &s->inverse, 0, 1, c->I_d);
-    }
+    ctl->torque = d.torque;
+    siso_from(&ctl->velocity, &d.velocity);
+    siso_from(&ctl->compensator, &d.compensator);
+    return 1;
 }
 
 /* y = C x + D u, then x <- A x + B u. */
@@ -150,7 +151,7 @@ static double torque_step(SeaController *ctl, double r, double y, double *unsat)
 {
     const DiscreteSS *t = &ctl->torque;
     double *x = ctl->x_torque;
-    double lim = ctl->c.omega_max, du = t->D[2], v = 0.0, u, us, in[3], next[SC_MAX_ORDER];
+    double lim = ctl->c.design.omega_max, du = t->D[2], v = 0.0, u, us, in[3], next[SC_MAX_ORDER];
     int i, m;
     for (i = 0; i < t->n; i++) {
         v += t->C[i] * x[i];
@@ -189,7 +190,7 @@ static double sample(SeaController *ctl, double tau_ref, double phi_L_ref, doubl
     double omega_L = siso_step(&ctl->velocity, phi_L_meas);
     double comp, r, u;
     if (c->mode == MODE_IMPEDANCE) {
-        ctl->tau_d = c->I_d * (phi_L_ref - phi_L_meas) - c->B_d * omega_L;
+        ctl->tau_d = c->design.I_d * (phi_L_ref - phi_L_meas) - c->B_d * omega_L;
     } else {
         ctl->tau_d = tau_ref;
     }
@@ -236,7 +237,7 @@ int sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref, do
                         double phi_L_meas, char *msg, size_t size)
 {
     static const char *names[4] = {"tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas"};
-    double in[4], lim = SC_COMMAND_LIMIT_RATIO * ctl->c.omega_max, u, magnitude = 0.0;
+    double in[4], lim = SC_COMMAND_LIMIT_RATIO * ctl->c.design.omega_max, u, magnitude = 0.0;
     const char *where = "at this sample";
     char a[40], b[40];
     ControllerSnapshot before;
@@ -286,14 +287,13 @@ int sea_controller_step(SeaController *ctl, double tau_ref, double phi_L_ref, do
     return 0;
 }
 
-int sea_controller_restore(SeaController *ctl, const ControllerSettings *c,
-                           const ControllerDesign *d, char *msg, size_t size)
+int sea_controller_restore(SeaController *ctl, const ControllerSettings *c, char *msg,
+                           size_t size)
 {
     ControllerSnapshot snap;
+    SeaController fresh;
     int i;
     snapshot(ctl, &snap);
-    sea_controller_reset(ctl, c, d);   /* the blocks, from the design and the settings */
-    restore(ctl, &snap);
     for (i = 0; i < SC_MAX_ORDER; i++) {
         if (!isfinite(snap.x_torque[i]) || !isfinite(snap.x_comp[i]) || !isfinite(snap.x_vel[i])) {
             snprintf(msg, size, "a controller state is not finite");
@@ -304,5 +304,17 @@ int sea_controller_restore(SeaController *ctl, const ControllerSettings *c,
         snprintf(msg, size, "the controller's outputs are not finite");
         return 0;
     }
+    if (!sea_controller_reset(&fresh, c, msg, size)) {  /* the blocks, from the parameters */
+        return 0;
+    }
+    if (fresh.torque.n != ctl->torque.n || fresh.compensator.n != ctl->compensator.n
+        || fresh.velocity.n != ctl->velocity.n) {
+        snprintf(msg, size, "its controller blocks have %d, %d and %d states; the parameters "
+                 "give %d, %d and %d", ctl->torque.n, ctl->compensator.n, ctl->velocity.n,
+                 fresh.torque.n, fresh.compensator.n, fresh.velocity.n);
+        return 0;
+    }
+    *ctl = fresh;
+    restore(ctl, &snap);
     return 1;
 }

@@ -1,0 +1,657 @@
+/*
+ * sea_synthesis.c - the controller design in C (see sea_synthesis.h).
+ *
+ * Each function names the Python function it mirrors; the order of the floating
+ * point operations follows the Python code where it matters (scaling before
+ * subtracting, the same divisions), so the two agree to rounding.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "sea_linalg.h"
+#include "sea_synthesis.h"
+
+#define SS_PI 3.141592653589793
+/* synthesis.AXIS_TOL: relative distance of a root to the imaginary axis below which it
+ * is "on" it. */
+#define SS_AXIS_TOL 1e-9
+
+static int refuse(char *msg, size_t size, const char *text)
+{
+    snprintf(msg, size, "%s", text);
+    return 0;
+}
+
+/* Python's format(z, ".6g") of a complex number. */
+static void format_complex(char *buf, size_t size, SpComplex z)
+{
+    snprintf(buf, size, "%.6g%+.6gj", z.re, z.im);
+}
+
+static int too_long(char *msg, size_t size)
+{
+    return refuse(msg, size, "a polynomial of the design exceeds the degree the native "
+                  "controller supports (SP_MAX_COEF in poly.h)");
+}
+
+/* Product of the polys (synthesis._pmul: starting from [1.0]). */
+static int pmul(Poly *out, int count, const Poly *p0, const Poly *p1, const Poly *p2)
+{
+    Poly acc;
+    const Poly *list[3];
+    int i;
+    list[0] = p0;
+    list[1] = p1;
+    list[2] = p2;
+    acc.n = 1;
+    acc.c[0] = 1.0;
+    for (i = 0; i < count; i++) {
+        if (!sp_mul(&acc, &acc, list[i])) {
+            return 0;
+        }
+    }
+    *out = acc;
+    return 1;
+}
+
+/* All roots in the open left half plane (np.all(np.roots(x).real < 0)). -1: the
+ * root finder failed. */
+static int hurwitz(const Poly *x)
+{
+    SpComplex r[SP_MAX_COEF];
+    int count, all_real, i;
+    if (!sp_roots(x, r, &count, &all_real)) {
+        return -1;
+    }
+    for (i = 0; i < count; i++) {
+        if (!(r[i].re < 0.0)) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static int no_roots(char *msg, size_t size)
+{
+    return refuse(msg, size, "the root finder did not converge (QR iteration)");
+}
+
+/* ------------------------------------------------------------ synthesis.spectral_factor */
+int sea_spectral_factor(const Poly *even_in, const char *name, Poly *d, char *msg, size_t size)
+{
+    Poly even = *even_in, sig;
+    SpComplex sroots[SP_MAX_COEF], roots[SP_MAX_COEF];
+    double top, lead;
+    int deg, n, i, count = 0, all_real, bad = 0;
+    char text[512], num[64];
+    sp_trim(&even);
+    deg = even.n - 1;
+    if (deg % 2) {
+        snprintf(msg, size, "%s: degree %d is odd; not of the form x(-s)x(s)", name, deg);
+        return 0;
+    }
+    top = sp_maxabs(&even);
+    for (i = 1; i < even.n; i += 2) {
+        if (fabs(even.c[i]) > 1e-10 * top) {
+            snprintf(msg, size, "%s: has odd powers of s; not of the form x(-s)x(s)", name);
+            return 0;
+        }
+    }
+    n = deg / 2;
+    sig.n = n + 1;
+    for (i = 0; i <= n; i++) {
+        sig.c[i] = even.c[2 * i];
+    }
+    lead = sig.c[0] * ((n % 2) ? -1.0 : 1.0);
+    if (lead <= 0.0) {
+        snprintf(msg, size, "%s: leading coefficient has the wrong sign for a factor", name);
+        return 0;
+    }
+    if (n > 0 && !sp_roots(&sig, sroots, &count, &all_real)) {
+        return no_roots(msg, size);
+    }
+    text[0] = '\0';
+    for (i = 0; i < count; i++) {
+        SpComplex r = sp_csqrt(sroots[i]);
+        double scale;
+        r = sp_complex(-r.re, -r.im);
+        if (r.re > 0.0) {
+            r = sp_complex(-r.re, -r.im);
+        }
+        roots[i] = r;
+        scale = sp_cabs(r) > 1e-300 ? sp_cabs(r) : 1e-300;
+        if (fabs(r.re) <= SS_AXIS_TOL * scale) {
+            size_t used = strlen(text);
+            format_complex(num, sizeof num, r);
+            snprintf(text + used, sizeof text - used, "%s%s", bad ? ", " : "", num);
+            bad++;
+        }
+    }
+    if (bad) {
+        snprintf(msg, size, "%s: roots on the imaginary axis (%s); no stable spectral factor",
+                 name, text);
+        return 0;
+    }
+    if (!sp_from_roots(d, roots, count)) {
+        snprintf(msg, size, "%s: spectral factor is not real", name);
+        return 0;
+    }
+    sp_scale(d, d, sqrt(lead));
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.check_coprime */
+static int check_coprime(const Poly *a, const Poly *b, char *msg, size_t size)
+{
+    SpComplex r[SP_MAX_COEF];
+    int count, all_real, i, j;
+    if (!sp_roots(a, r, &count, &all_real)) {
+        return no_roots(msg, size);
+    }
+    for (i = 0; i < count; i++) {
+        double mag = sp_cabs(r[i]), scale = 0.0, base = mag > 1.0 ? mag : 1.0;
+        SpComplex v = sp_ceval(b, r[i]);
+        for (j = 0; j < b->n; j++) {
+            scale += fabs(b->c[j]) * pow(base, (double)(b->n - 1 - j));
+        }
+        if (sp_cabs(v) <= 1e-8 * scale) {
+            char num[64];
+            if (all_real) {
+                snprintf(num, sizeof num, "%.6g", r[i].re);
+            } else {
+                format_complex(num, sizeof num, r[i]);
+            }
+            snprintf(msg, size, "a(s) and b(s) are not coprime: common root %s", num);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.solve_diophantine */
+static int solve_diophantine(const Poly *a_in, const Poly *b_in, const Poly *c_in, Poly *p,
+                             Poly *q, char *msg, size_t size)
+{
+    Poly a = *a_in, b = *b_in, c = *c_in;
+    SlMatrix S, rhs;
+    double colscale[SL_MAX], bpad[SL_MAX];
+    int n, m, i, j;
+    sp_trim(&a);
+    sp_trim(&b);
+    sp_trim(&c);
+    n = a.n - 1;
+    if (b.n - 1 >= n) {
+        return refuse(msg, size, "the plant must be strictly proper (deg b < deg a)");
+    }
+    if (c.n - 1 > 2 * n) {
+        snprintf(msg, size, "deg c = %d exceeds 2 deg a = %d", c.n - 1, 2 * n);
+        return 0;
+    }
+    m = 2 * n + 1;
+    if (m > SL_MAX) {
+        return too_long(msg, size);
+    }
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            S[i][j] = 0.0;
+        }
+        rhs[i][0] = 0.0;
+    }
+    for (j = 0; j <= n; j++) {          /* columns for p_j, shifting a */
+        for (i = 0; i < a.n; i++) {
+            S[j + i][j] = a.c[i];
+        }
+    }
+    for (i = 0; i <= n; i++) {          /* b as degree n (leading zeros) */
+        bpad[i] = i >= n + 1 - b.n ? b.c[i - (n + 1 - b.n)] : 0.0;
+    }
+    for (j = 0; j < n; j++) {           /* columns for q_j */
+        for (i = 0; i <= n; i++) {
+            S[j + 1 + i][n + 1 + j] = bpad[i];
+        }
+    }
+    for (i = 0; i < c.n; i++) {
+        rhs[m - c.n + i][0] = c.c[i];
+    }
+    for (j = 0; j < m; j++) {           /* column scaling */
+        double big = 0.0;
+        for (i = 0; i < m; i++) {
+            big = fabs(S[i][j]) > big ? fabs(S[i][j]) : big;
+        }
+        colscale[j] = big;
+        for (i = 0; i < m; i++) {
+            S[i][j] = S[i][j] / big;
+        }
+    }
+    if (!sl_solve(m, S, rhs, 1)) {
+        return refuse(msg, size, "LinAlgError: Singular matrix (the Diophantine equation)");
+    }
+    p->n = n + 1;
+    for (i = 0; i <= n; i++) {
+        p->c[i] = rhs[i][0] / colscale[i];
+    }
+    q->n = n;
+    for (i = 0; i < n; i++) {
+        q->c[i] = rhs[n + 1 + i][0] / colscale[n + 1 + i];
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.h2_two_dof */
+int sea_h2_two_dof(const Poly *a_in, const Poly *b_in, double rho, double lam, double k,
+                   Synthesis *out, char *msg, size_t size)
+{
+    Poly a = *a_in, b = *b_in, aa, bb, ma, mb, e1, e2, t;
+    double g;
+    int i;
+    sp_trim(&a);
+    sp_trim(&b);
+    if (fabs(b.c[b.n - 1]) <= 1e-14 * sp_maxabs(&b)) {
+        return refuse(msg, size, "b(0) = 0: the 2-DOF design needs P(0) != 0");
+    }
+    if (!check_coprime(&a, &b, msg, size)) {
+        return 0;
+    }
+    sp_mirror(&ma, &a);
+    sp_mirror(&mb, &b);
+    if (!pmul(&aa, 2, &ma, &a, NULL) || !pmul(&bb, 2, &mb, &b, NULL) || bb.n > aa.n) {
+        return too_long(msg, size);
+    }
+    if (bb.n < aa.n) {  /* bb padded to aa's length */
+        int shift = aa.n - bb.n;
+        memmove(bb.c + shift, bb.c, sizeof(double) * (size_t)bb.n);
+        for (i = 0; i < shift; i++) {
+            bb.c[i] = 0.0;
+        }
+        bb.n = aa.n;
+    }
+    g = rho * rho;
+    sp_scale(&t, &aa, g);
+    sp_add(&e1, &t, &bb, 1.0);
+    if (!sea_spectral_factor(&e1, "rho^2 a(-s)a(s) + b(-s)b(s)", &out->d_rho, msg, size)) {
+        return 0;
+    }
+    sp_scale(&t, &aa, k * k);
+    sp_scale(&e2, &bb, lam * lam);
+    sp_add(&e2, &t, &e2, 1.0);
+    if (!sea_spectral_factor(&e2, "k^2 a(-s)a(s) + lam^2 b(-s)b(s)", &out->d_lk, msg, size)) {
+        return 0;
+    }
+    if (!pmul(&out->c, 2, &out->d_rho, &out->d_lk, NULL)) {
+        return too_long(msg, size);
+    }
+    if (!solve_diophantine(&a, &b, &out->c, &out->p, &out->q, msg, size)) {
+        return 0;
+    }
+    if (fabs(out->p.c[out->p.n - 1]) <= 1e-12 * sp_maxabs(&out->p)) {
+        return refuse(msg, size, "the solution of a p + b q = d_rho d_lk is not type 0 "
+                      "(p(0) = 0)");
+    }
+    sp_scale(&out->n1, &out->d_lk, out->d_rho.c[out->d_rho.n - 1] / b.c[b.n - 1]);
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.divide_exact */
+/* 1 with the quotient in quot if factor divides num, else 0. */
+static int divide_exact(const Poly *num, const Poly *factor, Poly *quot)
+{
+    Poly q, r;
+    double top, qtop;
+    int i;
+    if (!sp_div(&q, &r, num, factor)) {
+        return 0;
+    }
+    top = sp_maxabs(num);
+    if (sp_maxabs(&r) > 1e-9 * top) {
+        return 0;
+    }
+    qtop = sp_maxabs(&q);
+    for (i = 0; i < q.n; i++) {
+        if (fabs(q.c[i]) <= 1e-12 * qtop) {
+            q.c[i] = 0.0;
+        }
+    }
+    *quot = q;
+    return 1;
+}
+
+/* synthesis._load_path: G2 = G a p / c, G's denominator divided out of a. */
+static int load_path(const SynthesisParams *in, const Poly *a, Synthesis *out)
+{
+    Poly gnum, gden, quot;
+    gnum.n = 3;
+    gnum.c[0] = in->J_A;
+    gnum.c[1] = in->b_f + in->K_pv;
+    gnum.c[2] = in->K_iv;
+    sp_scale(&gnum, &gnum, -in->K_s);
+    gden.n = 3;
+    gden.c[0] = in->J_A;
+    gden.c[1] = in->b_f + in->K_pv;
+    gden.c[2] = in->K_s + in->K_iv;
+    if (divide_exact(a, &gden, &quot)) {
+        out->G2_den = out->c;
+        return pmul(&out->G2_num, 3, &gnum, &quot, &out->p);
+    }
+    return pmul(&out->G2_num, 3, &gnum, a, &out->p) && pmul(&out->G2_den, 2, &gden, &out->c, NULL);
+}
+
+/* ------------------------------------------------------------ discrete.realise + discretise */
+int sea_discretise(const Poly *nums, int k, const Poly *den_in, double Ts, int method,
+                   DiscreteSS *out, char *msg, size_t size)
+{
+    Poly den = *den_in;
+    double monic[SP_MAX_COEF];
+    SlMatrix A, B;
+    int m, i, j, blk;
+    sp_trim(&den);
+    m = den.n - 1;
+    if (m > SS_MAX_ORDER || m + k > SL_MAX || k > SS_MAX_INPUTS) {
+        snprintf(msg, size, "a controller block has order %d > %d (SS_MAX_ORDER in "
+                 "sea_synthesis.h)", m, SS_MAX_ORDER);
+        return 0;
+    }
+    memset(out, 0, sizeof *out);
+    out->n = m;
+    out->n_in = k;
+    for (i = 0; i < den.n; i++) {
+        monic[i] = den.c[i] / den.c[0];
+    }
+    for (i = 0; i < SL_MAX; i++) {
+        for (j = 0; j < SL_MAX; j++) {
+            A[i][j] = 0.0;
+            B[i][j] = 0.0;
+        }
+    }
+    for (i = 0; i < m; i++) {
+        A[i][0] = -monic[i + 1];
+        if (i + 1 < m) {
+            A[i][i + 1] = 1.0;
+        }
+    }
+    for (blk = 0; blk < k; blk++) {
+        Poly num = nums[blk];
+        double pad[SP_MAX_COEF] = {0.0};
+        sp_trim(&num);
+        for (i = 0; i < num.n; i++) {
+            num.c[i] = num.c[i] / den.c[0];
+        }
+        if (num.n - 1 > m) {
+            snprintf(msg, size, "block %d is improper: deg num %d > deg den %d", blk,
+                     num.n - 1, m);
+            return 0;
+        }
+        for (i = 0; i <= m; i++) {
+            pad[i] = i >= m + 1 - num.n ? num.c[i - (m + 1 - num.n)] : 0.0;
+        }
+        out->D[blk] = pad[0];
+        for (i = 0; i < m; i++) {
+            B[i][blk] = pad[i + 1] - pad[0] * monic[i + 1];
+        }
+    }
+    if (m == 0) {
+        return 1;
+    }
+    if (method == 0) {  /* scipy cont2discrete gbt, alpha = 0.5 */
+        SlMatrix ima, imaT, rhs, cT;
+        double h = 0.5 * Ts;
+        for (i = 0; i < m; i++) {
+            for (j = 0; j < m; j++) {
+                double id = i == j ? 1.0 : 0.0;
+                ima[i][j] = id - h * A[i][j];
+                rhs[i][j] = id + h * A[i][j];
+            }
+            for (j = 0; j < k; j++) {
+                rhs[i][m + j] = Ts * B[i][j];
+            }
+        }
+        for (i = 0; i < m; i++) {
+            for (j = 0; j < m; j++) {
+                imaT[i][j] = ima[j][i];
+            }
+            cT[i][0] = i == 0 ? 1.0 : 0.0;
+        }
+        if (!sl_solve(m, ima, rhs, m + k) || !sl_solve(m, imaT, cT, 1)) {
+            return refuse(msg, size, "LinAlgError: Singular matrix (I - Ts A/2 in the Tustin "
+                          "discretisation)");
+        }
+        for (i = 0; i < m; i++) {
+            for (j = 0; j < m; j++) {
+                out->A[i][j] = rhs[i][j];
+            }
+            for (j = 0; j < k; j++) {
+                out->B[i][j] = rhs[i][m + j];
+            }
+            out->C[i] = cT[i][0];
+        }
+        for (j = 0; j < k; j++) {
+            out->D[j] = out->D[j] + 0.5 * out->B[0][j];
+        }
+        return 1;
+    } else {  /* zoh: expm(Ts [[A, B], [0, 0]]) */
+        SlMatrix em, E;
+        int size_em = m + k;
+        for (i = 0; i < size_em; i++) {
+            for (j = 0; j < size_em; j++) {
+                double v = 0.0;
+                if (i < m) {
+                    v = j < m ? A[i][j] : B[i][j - m];
+                }
+                em[i][j] = Ts * v;
+            }
+        }
+        if (!sl_expm(size_em, em, E)) {
+            return refuse(msg, size, "the matrix exponential of the ZOH discretisation failed");
+        }
+        for (i = 0; i < m; i++) {
+            for (j = 0; j < m; j++) {
+                out->A[i][j] = E[i][j];
+            }
+            for (j = 0; j < k; j++) {
+                out->B[i][j] = E[i][m + j];
+            }
+            out->C[i] = i == 0 ? 1.0 : 0.0;
+        }
+        return 1;
+    }
+}
+
+/* ------------------------------------------------------------ design_two_dof / design_pi */
+static int plant(const SynthesisParams *in, Synthesis *out)
+{
+    out->b.n = 2;
+    out->b.c[0] = in->K_s * in->K_pv;
+    out->b.c[1] = in->K_s * in->K_iv;
+    out->a.n = 4;
+    out->a.c[0] = in->J_A;
+    out->a.c[1] = in->b_f + in->K_pv;
+    out->a.c[2] = in->K_s + in->K_iv;
+    out->a.c[3] = 0.0;
+    sp_trim(&out->a);
+    sp_trim(&out->b);
+    return 1;
+}
+
+static int design_two_dof(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
+{
+    const Poly *a = &out->a, *b = &out->b;
+    int stable;
+    if (!sea_h2_two_dof(a, b, in->rho, in->lam, in->k, out, msg, size)) {
+        return 0;
+    }
+    sp_scale(&out->G1_num, b, out->d_rho.c[out->d_rho.n - 1] / b->c[b->n - 1]);
+    out->G1_den = out->d_rho;
+    if (!load_path(in, a, out)) {
+        return too_long(msg, size);
+    }
+    stable = hurwitz(&out->c);
+    if (stable < 0) {
+        return no_roots(msg, size);
+    }
+    if (!stable) {
+        return refuse(msg, size, "the 2-DOF design is not internally stable");
+    }
+    return 1;
+}
+
+static int design_pi(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
+{
+    Poly ap, bq;
+    int stable;
+    out->d_rho.n = out->d_lk.n = 1;
+    out->d_rho.c[0] = out->d_lk.c[0] = 0.0;
+    out->p.n = 2;
+    out->p.c[0] = 1.0;
+    out->p.c[1] = 0.0;
+    out->q.n = 2;
+    out->q.c[0] = in->Kp;
+    out->q.c[1] = in->Ki;
+    out->n1 = out->q;
+    if (!sp_mul(&ap, &out->a, &out->p) || !sp_mul(&bq, &out->b, &out->q)) {
+        return too_long(msg, size);
+    }
+    sp_add(&out->c, &ap, &bq, 1.0);
+    sp_trim(&out->c);
+    out->G1_num = bq;
+    out->G1_den = out->c;
+    if (!load_path(in, &out->a, out)) {
+        return too_long(msg, size);
+    }
+    stable = hurwitz(&out->c);
+    if (stable < 0) {
+        return no_roots(msg, size);
+    }
+    if (!stable) {
+        snprintf(msg, size, "the PI loop with Kp=%g, Ki=%g is unstable", in->Kp, in->Ki);
+        return 0;
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------ discrete.DiscreteTorqueController */
+static int torque_loop(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
+{
+    Poly p = out->p, f, nums[3];
+    double scale;
+    int i, ok;
+    sp_trim(&p);
+    if (in->structure == 0) {
+        f = out->d_rho;
+    } else {
+        f.n = 2;
+        f.c[0] = 1.0;
+        f.c[1] = out->q.c[out->q.n - 1] / out->q.c[0];
+    }
+    sp_trim(&f);
+    if (f.n != p.n) {
+        snprintf(msg, size, "anti-windup polynomial must have degree %d", p.n - 1);
+        return 0;
+    }
+    scale = p.c[0] / f.c[0];
+    sp_scale(&f, &f, scale);
+    ok = hurwitz(&f);
+    if (ok < 0) {
+        return no_roots(msg, size);
+    }
+    if (!ok) {
+        return refuse(msg, size, "anti-windup polynomial must be Hurwitz");
+    }
+    out->f = f;
+    nums[0] = out->n1;
+    sp_scale(&nums[1], &out->q, -1.0);
+    sp_add(&nums[2], &f, &p, -1.0);
+    if (!sea_discretise(nums, 3, &f, in->Ts, in->method, &out->torque, msg, size)) {
+        return 0;
+    }
+    if (out->torque.D[2] >= 1.0) {
+        snprintf(msg, size, "anti-windup feedthrough %g >= 1: pick another f",
+                 out->torque.D[2]);
+        return 0;
+    }
+    for (i = 0; i < 3; i++) {
+        if (!isfinite(out->torque.D[i])) {
+            return refuse(msg, size, "the discretised torque loop is not finite");
+        }
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------ impedance.compensator */
+static int inverse_compensator(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
+{
+    Poly n1 = out->G1_num, d1 = out->G1_den, n2 = out->G2_num, d2 = out->G2_den, rest, diff, t,
+         lp;
+    double wc = 2.0 * SS_PI * in->compensator_cutoff_hz;
+    SpComplex r[SP_MAX_COEF];
+    int count, all_real, i;
+    sp_trim(&n1);
+    sp_trim(&d1);
+    sp_trim(&n2);
+    sp_trim(&d2);
+    if (!sp_roots(&n1, r, &count, &all_real)) {
+        return no_roots(msg, size);
+    }
+    for (i = 0; i < count; i++) {
+        if (r[i].re >= 0.0) {
+            return refuse(msg, size, "G1 has zeros in the closed right half plane: it cannot "
+                          "be inverted");
+        }
+    }
+    if (!divide_exact(&d2, &d1, &rest)) {
+        if (!sp_mul(&n2, &n2, &d1)) {
+            return too_long(msg, size);
+        }
+        rest = d2;
+    }
+    sp_add(&diff, &d1, &n1, -1.0);
+    if (!pmul(&t, 2, &diff, &rest, NULL)) {
+        return too_long(msg, size);
+    }
+    sp_scale(&t, &t, in->I_d);
+    sp_add(&out->CL_num, &n2, &t, 1.0);
+    lp.n = 3;
+    lp.c[0] = 1.0 / (wc * wc);
+    lp.c[1] = 2.0 / wc;
+    lp.c[2] = 1.0;
+    if (!pmul(&out->CL_den, 3, &rest, &n1, &lp)) {
+        return too_long(msg, size);
+    }
+    sp_trim(&out->CL_num);
+    sp_trim(&out->CL_den);
+    if (out->CL_num.n > out->CL_den.n) {
+        return refuse(msg, size, "the inverse compensator is improper even with the low-pass");
+    }
+    return 1;
+}
+
+int sea_synthesise(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
+{
+    Poly vnum, vden;
+    memset(out, 0, sizeof *out);
+    msg[0] = '\0';
+    plant(in, out);
+    if (!(in->structure == 0 ? design_two_dof(in, out, msg, size)
+                             : design_pi(in, out, msg, size))) {
+        return 0;
+    }
+    if (!torque_loop(in, out, msg, size)) {
+        return 0;
+    }
+    if (in->compensator_kind == 0) {
+        out->CL_num = out->G2_num;
+        out->CL_den = out->G2_den;
+    } else if (!inverse_compensator(in, out, msg, size)) {
+        return 0;
+    }
+    if (!sea_discretise(&out->CL_num, 1, &out->CL_den, in->Ts, in->method, &out->compensator,
+                        msg, size)) {
+        return 0;
+    }
+    vnum.n = 2;
+    vnum.c[0] = 1.0;
+    vnum.c[1] = 0.0;
+    vden.n = 2;
+    vden.c[0] = in->T_f;
+    vden.c[1] = 1.0;
+    return sea_discretise(&vnum, 1, &vden, in->Ts, in->method, &out->velocity, msg, size);
+}

@@ -1,0 +1,184 @@
+/*
+ * synth_driver.c - a command-line driver of the native controller synthesis
+ * (sea_fmu/fmu/native_src/sea_synthesis.c, poly.c, sea_linalg.c) for the tests.
+ *
+ * Reads one request per line from stdin, writes the answer as lines of text
+ * (numbers with 17 significant digits) ending with a line "end":
+ *
+ *   roots N c0 .. c(N-1)                   -> "roots COUNT ALL_REAL re im re im ..."
+ *   spectral N c0 .. c(N-1)                -> "d N d0 .." or "error MESSAGE"
+ *   h2 NA a.. NB b.. rho lam k             -> polys d_rho d_lk p q n1 c, or "error ..."
+ *   synth J_A b_f K_s K_pv K_iv omega_max rho lam k Kp Ki Ts T_f cutoff_hz I_d
+ *         structure compensator_kind method
+ *                                          -> every poly and block, or "error ..."
+ *   bench REPS <the synth arguments>       -> "seconds_per_synthesis S"
+ *
+ * A poly is printed "name N c0 .. c(N-1)", a block "name n n_in" then rows "A ..",
+ * "B ..", "C ..", "D ..".
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "sea_synthesis.h"
+
+static int read_poly(Poly *p)
+{
+    int n, i;
+    if (scanf("%d", &n) != 1 || n < 1 || n > SP_MAX_COEF) {
+        return 0;
+    }
+    p->n = n;
+    for (i = 0; i < n; i++) {
+        if (scanf("%lf", &p->c[i]) != 1) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void print_poly(const char *name, const Poly *p)
+{
+    int i;
+    printf("%s %d", name, p->n);
+    for (i = 0; i < p->n; i++) {
+        printf(" %.17g", p->c[i]);
+    }
+    printf("\n");
+}
+
+static void print_block(const char *name, const DiscreteSS *b)
+{
+    int i, j;
+    printf("%s %d %d\nA", name, b->n, b->n_in);
+    for (i = 0; i < b->n; i++) {
+        for (j = 0; j < b->n; j++) {
+            printf(" %.17g", b->A[i][j]);
+        }
+    }
+    printf("\nB");
+    for (i = 0; i < b->n; i++) {
+        for (j = 0; j < b->n_in; j++) {
+            printf(" %.17g", b->B[i][j]);
+        }
+    }
+    printf("\nC");
+    for (i = 0; i < b->n; i++) {
+        printf(" %.17g", b->C[i]);
+    }
+    printf("\nD");
+    for (j = 0; j < b->n_in; j++) {
+        printf(" %.17g", b->D[j]);
+    }
+    printf("\n");
+}
+
+static int read_params(SynthesisParams *in)
+{
+    double *d[15];
+    int i;
+    d[0] = &in->J_A; d[1] = &in->b_f; d[2] = &in->K_s; d[3] = &in->K_pv; d[4] = &in->K_iv;
+    d[5] = &in->omega_max; d[6] = &in->rho; d[7] = &in->lam; d[8] = &in->k; d[9] = &in->Kp;
+    d[10] = &in->Ki; d[11] = &in->Ts; d[12] = &in->T_f; d[13] = &in->compensator_cutoff_hz;
+    d[14] = &in->I_d;
+    for (i = 0; i < 15; i++) {
+        if (scanf("%lf", d[i]) != 1) {
+            return 0;
+        }
+    }
+    return scanf("%d %d %d", &in->structure, &in->compensator_kind, &in->method) == 3;
+}
+
+int main(void)
+{
+    char cmd[32], msg[1024];
+    static Synthesis out;  /* large: not on the stack of main */
+    while (scanf("%31s", cmd) == 1) {
+        if (strcmp(cmd, "roots") == 0) {
+            Poly p;
+            SpComplex r[SP_MAX_COEF];
+            int count, all_real, i;
+            if (!read_poly(&p)) {
+                return 2;
+            }
+            if (!sp_roots(&p, r, &count, &all_real)) {
+                printf("error no convergence\n");
+            } else {
+                printf("roots %d %d", count, all_real);
+                for (i = 0; i < count; i++) {
+                    printf(" %.17g %.17g", r[i].re, r[i].im);
+                }
+                printf("\n");
+            }
+        } else if (strcmp(cmd, "spectral") == 0) {
+            Poly p, d;
+            if (!read_poly(&p)) {
+                return 2;
+            }
+            if (sea_spectral_factor(&p, "x", &d, msg, sizeof msg)) {
+                print_poly("d", &d);
+            } else {
+                printf("error %s\n", msg);
+            }
+        } else if (strcmp(cmd, "h2") == 0) {
+            Poly a, b;
+            double rho, lam, k;
+            if (!read_poly(&a) || !read_poly(&b) || scanf("%lf %lf %lf", &rho, &lam, &k) != 3) {
+                return 2;
+            }
+            memset(&out, 0, sizeof out);
+            if (sea_h2_two_dof(&a, &b, rho, lam, k, &out, msg, sizeof msg)) {
+                print_poly("d_rho", &out.d_rho);
+                print_poly("d_lk", &out.d_lk);
+                print_poly("p", &out.p);
+                print_poly("q", &out.q);
+                print_poly("n1", &out.n1);
+                print_poly("c", &out.c);
+            } else {
+                printf("error %s\n", msg);
+            }
+        } else if (strcmp(cmd, "synth") == 0 || strcmp(cmd, "bench") == 0) {
+            SynthesisParams in;
+            long reps = 0, i;
+            if ((cmd[0] == 'b' && scanf("%ld", &reps) != 1) || !read_params(&in)) {
+                return 2;
+            }
+            if (reps > 0) {
+                clock_t t0 = clock();
+                for (i = 0; i < reps; i++) {
+                    sea_synthesise(&in, &out, msg, sizeof msg);
+                }
+                printf("seconds_per_synthesis %.6g\n",
+                       (double)(clock() - t0) / CLOCKS_PER_SEC / (double)reps);
+            } else if (sea_synthesise(&in, &out, msg, sizeof msg)) {
+                print_poly("a", &out.a);
+                print_poly("b", &out.b);
+                print_poly("d_rho", &out.d_rho);
+                print_poly("d_lk", &out.d_lk);
+                print_poly("p", &out.p);
+                print_poly("n1", &out.n1);
+                print_poly("q", &out.q);
+                print_poly("c", &out.c);
+                print_poly("G1_num", &out.G1_num);
+                print_poly("G1_den", &out.G1_den);
+                print_poly("G2_num", &out.G2_num);
+                print_poly("G2_den", &out.G2_den);
+                print_poly("CL_num", &out.CL_num);
+                print_poly("CL_den", &out.CL_den);
+                print_poly("f", &out.f);
+                print_block("torque", &out.torque);
+                print_block("compensator", &out.compensator);
+                print_block("velocity", &out.velocity);
+            } else {
+                printf("error %s\n", msg);
+            }
+        } else {
+            fprintf(stderr, "unknown request %s\n", cmd);
+            return 2;
+        }
+        printf("end\n");
+        fflush(stdout);
+    }
+    return 0;
+}
