@@ -106,13 +106,13 @@ class Pacer:
     def start(self) -> None:
         """Set the wall-clock origin (called before the first step)."""
         self._t0 = self._clock()
+        if self._status is not None:
+            self._next_status = self._t0 + self._status_every
 
     def __call__(self, steps: int = 1) -> None:
         """Account for ``steps`` completed steps, waiting for the last one's deadline."""
         if self._t0 is None:
             self.start()
-            if self._status is not None:
-                self._next_status = self._t0 + self._status_every
         for _ in range(steps):
             deadline = self._t0 + (self.n + 1) * self.step
             now = self._clock()

@@ -49,7 +49,6 @@ import numpy as np
 
 from sea_fmu import __version__
 from sea_fmu.analysis import metrics
-from sea_fmu.analysis.metrics.base import Grid
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.cosim.compiled import CompiledLoopUnsupported, run_as_master
 from sea_fmu.cosim.fmi import ModelInfo
@@ -540,9 +539,11 @@ class _Recording:
             self.decimated = DecimatedSink(dtype, n_rows, PLOT_ROWS)
             self.decimation = self.decimated.every
             sinks.append(self.decimated)
-            grid = Grid(sc.time.start, sc.time.step, master.record_every, n_rows)
+            grid = metrics.Grid(sc.time.start, sc.time.step, master.record_every, n_rows)
+            context = metrics.Context(
+                lambda inst: effective_parameters(sc, infos, variant, inst))
             for name, m in sc.active_metrics():
-                self.streams[name] = metrics.KINDS[m.kind].Stream(m, grid)
+                self.streams[name] = metrics.stream(m, grid, context)
             sinks += list(self.streams.values())
         self.csv = None
         if tmp is not None:

@@ -25,7 +25,15 @@ import numpy as np
 from pydantic import Field
 
 from sea_fmu.analysis.metrics import damping, frf, noise, saturation, stiffness, tracking
-from sea_fmu.analysis.metrics.base import Context, MetricError, MetricSpec, select, window
+from sea_fmu.analysis.metrics.base import (
+    Context,
+    Grid,
+    MetricError,
+    MetricSpec,
+    WindowedStream,
+    select,
+    window,
+)
 from sea_fmu.analysis.metrics.damping import Decay, decay, overshoot_zeta
 from sea_fmu.analysis.metrics.frf import FrfEstimate, frf_bandwidth, frf_estimate
 from sea_fmu.analysis.metrics.noise import noise as noise_std
@@ -36,6 +44,7 @@ from sea_fmu.analysis.metrics.tracking import TrackingFigures
 from sea_fmu.analysis.metrics.tracking import tracking as tracking_error
 
 __all__ = ["KINDS", "MetricSpecUnion", "MetricSpec", "MetricError", "Context", "compute",
+           "stream", "Grid", "WindowedStream",
            "select", "window", "tracking_error", "noise_std", "frf_estimate", "frf_bandwidth",
            "rendered_stiffness", "decay", "overshoot_zeta", "saturation_time",
            "TrackingFigures", "FrfEstimate", "Stiffness", "Decay", "Saturation"]
@@ -59,3 +68,10 @@ def compute(spec: MetricSpec, data: np.ndarray, context: Context
         If the window is empty or the data do not allow the metric.
     """
     return KINDS[spec.kind].compute(spec, data, window(data, spec), context)
+
+
+def stream(spec: MetricSpec, grid: Grid, context: Context) -> WindowedStream:
+    """A streaming pass of ``spec`` over a run of ``grid``'s rows (its kind's ``Stream``):
+    a sink for the run's record (:mod:`sea_fmu.cosim.record`), then ``finish(context,
+    decimated)`` gives what :func:`compute` gives on the whole record, to rounding."""
+    return KINDS[spec.kind].Stream(spec, grid, context)

@@ -8,7 +8,7 @@ A metric kind is one module of :mod:`sea_fmu.analysis.metrics` with
   and the arrays its plot needs, from a run's recorded data;
 * ``plot(spec, name, runs, folder, title, units) -> list of file names``;
 * ``summary(figures) -> str``: the line ``sea-fmu run`` prints;
-* ``Stream(spec, grid)``: the same figures from a streaming pass over the record as
+* ``Stream(spec, grid, context)``: the same figures from a streaming pass over the record as
   the run writes it (a :class:`WindowedStream`: ``write(block)`` per chunk of rows, then
   ``finish(context, decimated)``), for runs too long to keep; its memory does not grow
   with the run. The figures agree with ``compute``'s to rounding (sums in another
@@ -243,9 +243,10 @@ class WindowedStream:
     :meth:`finish` raises the error :func:`window` raises for an empty window.
     """
 
-    def __init__(self, spec: MetricSpec, grid: Grid):
+    def __init__(self, spec: MetricSpec, grid: Grid, context: Context | None = None):
         self.spec = spec
         self.grid = grid
+        self.context = context
         self.first, self.stop = grid.window_rows(spec.after, spec.until)
         self.n = 0
         self._row = 0

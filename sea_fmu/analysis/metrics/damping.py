@@ -248,8 +248,8 @@ class Stream(WindowedStream):
 
     keep = 32
 
-    def __init__(self, spec: Spec, grid: Grid):
-        super().__init__(spec, grid)
+    def __init__(self, spec: Spec, grid: Grid, context: Context | None = None):
+        super().__init__(spec, grid, context)
         self.tail_t = np.zeros(0)
         self.tail_x = np.zeros(0)
         self.last_sign = 0.0     # last non-zero slope sign seen (0: none yet)

@@ -330,8 +330,8 @@ class Stream(WindowedStream):
 
     etfe_chunk = 1 << 16
 
-    def __init__(self, spec: Spec, grid: Grid):
-        super().__init__(spec, grid)
+    def __init__(self, spec: Spec, grid: Grid, context: Context | None = None):
+        super().__init__(spec, grid, context)
         n = self.stop - self.first
         self.size = n
         self.h = grid.h * grid.k
@@ -405,7 +405,7 @@ class Stream(WindowedStream):
             raise MetricError("need at least two samples")
         self._drain(final=True)
         if spec.method == "etfe":
-            f = np.arange(1, self.k_max + 1) / (self.size * self.h)
+            f = np.arange(1, self.k_max + 1) * (1.0 / (self.size * self.h))  # as rfftfreq
             U, Y, level, coh = self.U, self.Y, np.abs(self.U), None
         else:
             if self.segments == 0:

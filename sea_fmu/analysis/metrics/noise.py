@@ -110,8 +110,8 @@ class Stream(WindowedStream):
     (:class:`~.base.SequentialLstsq`); the residual has zero mean (the fit has an
     offset), so its standard deviation is ``sqrt(rss / n)``."""
 
-    def __init__(self, spec: Spec, grid: Grid):
-        super().__init__(spec, grid)
+    def __init__(self, spec: Spec, grid: Grid, context: Context | None = None):
+        super().__init__(spec, grid, context)
         self.ls = SequentialLstsq(3 if spec.frequency is not None else 2)
 
     def take(self, block: np.ndarray) -> None:

@@ -16,15 +16,17 @@ from pydantic import Field
 from sea_fmu.analysis.metrics.base import (
     Context,
     Finite,
+    Grid,
     MetricError,
     MetricSpec,
     VarRef,
+    WindowedStream,
     _arrays,
     _sample_time,
     fmt,
 )
 
-__all__ = ["Spec", "Saturation", "saturation", "compute", "plot", "summary"]
+__all__ = ["Spec", "Saturation", "saturation", "compute", "plot", "summary", "Stream"]
 
 KIND = "saturation"
 
@@ -140,3 +142,53 @@ def summary(f: dict[str, Any]) -> str:
 def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
     """No plot of its own (the command is in the CSV and in the tracking plot)."""
     return []
+
+
+class Stream(WindowedStream):
+    """:func:`saturation` from a streaming pass: counts, and the stretch at the limit
+    carried over chunk boundaries; the sample time is the record's row spacing
+    (``output_interval``), which :func:`saturation` estimates as the median spacing."""
+
+    def __init__(self, spec: Spec, grid: Grid, context: Context | None = None):
+        super().__init__(spec, grid, context)
+        self.n_sat = self.episodes = self.longest = self.run = 0
+        self.error: Exception | None = None
+        limit = spec.limit
+        try:
+            if isinstance(limit, str):
+                inst, _, par = limit.partition(".")
+                limit = context.parameters(inst)[par]
+            self.limit = float(limit)
+        except (KeyError, ValueError, TypeError) as exc:  # raised by figures(), as compute
+            self.error, self.limit = exc, 1.0
+
+    def take(self, block: np.ndarray) -> None:
+        x = np.asarray(block[self.spec.signal], dtype=float)
+        at = np.abs(x) >= self.limit * (1.0 - self.spec.tolerance)
+        self.n_sat += int(np.count_nonzero(at))
+        edges = np.diff(np.concatenate(([0], at.astype(np.int8), [0])))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        if starts.size == 0:
+            self.run = 0
+            return
+        lengths = ends - starts
+        if starts[0] == 0 and self.run:
+            lengths[0] += self.run          # continues the stretch of the previous chunk
+            self.episodes -= 1
+        self.episodes += int(starts.size)
+        self.longest = max(self.longest, int(np.max(lengths)))
+        self.run = int(lengths[-1]) if ends[-1] == x.size else 0
+
+    def figures(self, context: Context, decimated) -> tuple[dict[str, Any], Any]:
+        if self.error is not None:
+            raise self.error
+        if not (np.isfinite(self.limit) and self.limit > 0):
+            raise MetricError(f"the saturation limit must be a positive number, got "
+                              f"{self.limit!r}")
+        if self.n < 2:
+            raise MetricError("need at least two samples")
+        h = self.grid.h * self.grid.k
+        s = Saturation(self.n_sat * h, self.n_sat / self.n, self.n_sat, self.n, self.episodes,
+                       self.longest * h)
+        return {"kind": "saturation", "signal": self.spec.signal, "limit": self.limit,
+                **s.as_dict()}, None

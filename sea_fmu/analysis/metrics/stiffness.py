@@ -189,8 +189,8 @@ class Stream(WindowedStream):
     the decimated copy of the record (its spectrum has the same bins below the copy's
     Nyquist frequency)."""
 
-    def __init__(self, spec: Spec, grid: Grid):
-        super().__init__(spec, grid)
+    def __init__(self, spec: Spec, grid: Grid, context: Context | None = None):
+        super().__init__(spec, grid, context)
         self.ls = SequentialLstsq(2)
         self.tau = Moments()
         self.lo, self.hi = math.inf, -math.inf

@@ -140,8 +140,8 @@ def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
 class Stream(WindowedStream):
     """:func:`compute`'s figures from a streaming pass (sums of squares, maxima)."""
 
-    def __init__(self, spec: Spec, grid: Grid):
-        super().__init__(spec, grid)
+    def __init__(self, spec: Spec, grid: Grid, context: Context | None = None):
+        super().__init__(spec, grid, context)
         self.see = self.srr = self.scc = 0.0
         self.emax = self.cmax = 0.0
 

@@ -1,0 +1,290 @@
+"""Streamed recording (issue 16): results unchanged, streaming passes agree, memory flat.
+
+The digests below are of the files every scenario gave before recording was streamed
+(``sea-fmu run scenarios/X.yaml [--native] --out ...`` at commit f7ecdb9, the
+robustness scenarios with the saturation metric of 916190a): each CSV and
+``units.json`` byte for byte, and the ``variants`` section (every override and
+figure) of ``metrics.json``. A change of a scenario file or of the models changes
+them too: regenerate them only for a change meant to change the results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sea_fmu.analysis import metrics
+from sea_fmu.core.sources import Chirp, Noise, Sine, Sum
+from sea_fmu.cosim import plan as plan_mod
+from sea_fmu.cosim import record, runner
+from sea_fmu.cosim.compiled import run_as_master
+from sea_fmu.cosim.master import Master
+from sea_fmu.cosim.realtime import RESOLUTION, Pacer
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+DIGESTS = {
+    "chirp": "cc1fae8529aaf175e8dd7ef459812777",
+    "chirp_native": "cf367b7fe60fe95f3bd44d14c365eeac",
+    "chirp_wide": "bfd242d24816cc9366dc31e340c334f7",
+    "chirp_wide_native": "32244eb8fc143220234a08e4a0f5968d",
+    "custom_plant": "f0cb93515aefb52c0e356d756c36d078",
+    "custom_plant_native": "20737ed0ad3f71bef4f8dce8b08f0b96",
+    "impedance": "26ca1339bb71c4908be67f4a5d98ecbb",
+    "impedance_native": "2981879b89f5750f2debdd54e9ab152b",
+    "impulse": "334854c6c9ebef12f82793329a428c5d",
+    "impulse_native": "4af332f58f5791173416d716fe607449",
+    "load_fixed_sine": "02546024d813bfb7908607f9e0648b7c",
+    "load_fixed_sine_native": "1e8bc3105769c9a811f48177e6454319",
+    "robustness": "06b2ef40a7398ee106674a39000a08b9",
+    "robustness_impedance": "50ec4ede164b015b06fca94dec670567",
+    "robustness_impedance_native": "50ec4ede164b015b06fca94dec670567",
+    "robustness_native": "06b2ef40a7398ee106674a39000a08b9",
+}
+
+#: (scenario, native): every scenario on the native FMUs, two on the pythonfmu ones.
+CASES = ([(n, True) for n in sorted({k.removesuffix("_native") for k in DIGESTS})]
+         + [("load_fixed_sine", False), ("impulse", False)])
+
+
+def digest(folder: Path) -> str:
+    h = hashlib.sha256()
+    for p in sorted(Path(folder).iterdir()):
+        if p.suffix not in (".csv", ".json"):
+            continue
+        b = p.read_bytes()
+        if p.name == "metrics.json":
+            b = json.dumps(json.loads(b)["variants"], sort_keys=True).encode()
+        h.update(p.name.encode() + b"\0" + hashlib.sha256(b).digest())
+    return h.hexdigest()[:32]
+
+
+@pytest.mark.parametrize(("name", "native"), CASES)
+def test_scenario_results_are_those_before_streaming(tmp_path, name, native):
+    out = tmp_path / name
+    runner.run(SCENARIOS / f"{name}.yaml", out_dir=out, plots=False, progress=False,
+               native=native)
+    assert digest(out) == DIGESTS[name + ("_native" if native else "")]
+
+
+# ----------------------------------------------------------------------------- streaming passes
+
+
+def _close(a, b, rel):
+    if isinstance(a, dict):
+        assert set(a) == set(b)
+        for k in a:
+            _close(a[k], b[k], rel)
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            _close(x, y, rel)
+    elif isinstance(a, float) and not isinstance(b, bool):
+        assert (math.isnan(a) and math.isnan(b)) or a == pytest.approx(b, rel=rel, abs=1e-300)
+    else:
+        assert a == b
+
+
+@pytest.fixture(scope="module")
+def native_runs():
+    """Every scenario's native run, kept whole (the figures ``compute`` gives)."""
+    return {n: runner.run(SCENARIOS / f"{n}.yaml", write=False, progress=False, native=True)
+            for n, native in CASES if native}
+
+
+@pytest.mark.parametrize("name", [n for n, native in CASES if native])
+@pytest.mark.parametrize("rows", [997, 4096])
+def test_streaming_passes_give_the_figures_and_summaries_of_the_whole_record(native_runs,
+                                                                            name, rows):
+    res = native_runs[name]
+    sc = res.scenario
+    for v in res.variants.values():
+        variant = next(x for x in sc.expand_variants() if x.name == v.name)
+        context = metrics.Context(
+            lambda inst, variant=variant: runner.effective_parameters(sc, res_infos(sc),
+                                                                      variant, inst))
+        grid = metrics.Grid(sc.time.start, sc.time.step, v.data.shape[0] and
+                            sc.time.n_steps // (v.data.shape[0] - 1), v.data.shape[0])
+        for mname, m in sc.active_metrics():
+            s = metrics.stream(m, grid, context)
+            for i in range(0, v.data.shape[0], rows):
+                s.write(v.data[i:i + rows])
+            got, _ = s.finish(context, v.data)
+            want = v.metrics[mname]
+            # the ETFE's chunked transform (chirp z) agrees to ~1e-9 of the peak bin
+            _close(got, want, rel=1e-7 if m.kind == "frf" else 1e-9)
+            assert metrics.KINDS[m.kind].summary(got) == metrics.KINDS[m.kind].summary(want)
+
+
+_INFOS: dict = {}
+
+
+def res_infos(sc):
+    if sc.name not in _INFOS:
+        from sea_fmu.cosim.scenario.checks import validate_against_fmus
+
+        _INFOS[sc.name] = validate_against_fmus(sc)
+    return _INFOS[sc.name]
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_a_streamed_run_writes_the_same_csv_and_prints_the_same_figures(tmp_path, monkeypatch,
+                                                                        native):
+    path = SCENARIOS / "load_fixed_sine.yaml"
+    whole = runner.run(path, out_dir=tmp_path / "whole", plots=False, progress=False,
+                       native=native, variants=["two_dof"], stop_time=2.0)
+    monkeypatch.setattr(runner, "IN_MEMORY_BYTES", 0)
+    monkeypatch.setattr(runner, "PLOT_ROWS", 300)
+    streamed = runner.run(path, out_dir=tmp_path / "streamed", plots=True, progress=False,
+                          native=native, variants=["two_dof"], stop_time=2.0)
+    a, b = whole["two_dof"], streamed["two_dof"]
+    assert (tmp_path / "whole" / "two_dof.csv").read_bytes() == \
+        (tmp_path / "streamed" / "two_dof.csv").read_bytes()
+    assert runner.summary_lines(whole) == runner.summary_lines(streamed)
+    _close(b.metrics, a.metrics, rel=1e-9)
+    assert b.decimation == 7 and a.decimation == 1
+    assert np.array_equal(b.data[:-1], a.data[::7]) and b.data[-1] == a.data[-1]
+    assert (tmp_path / "streamed" / "two_dof_tracking.png").is_file()
+
+
+def test_memmap_returns_the_record_as_a_map_of_the_same_values(tmp_path):
+    path = SCENARIOS / "impulse.yaml"
+    whole = runner.run(path, write=False, progress=False, native=True)
+    mapped = runner.run(path, write=False, progress=False, native=True, memmap=tmp_path)
+    for name, v in whole.variants.items():
+        m = mapped[name].data
+        assert isinstance(m, np.memmap) and not m.flags.writeable
+        assert m.dtype == v.data.dtype and np.array_equal(np.asarray(m), v.data)
+        assert runner.summary_lines(whole) == runner.summary_lines(mapped)
+
+
+# ----------------------------------------------------------------------------- chunks
+
+
+def _short_sine(native: bool):
+    """load_fixed_sine for 0.3 s (two sources: the sine reference and the sensor noise)."""
+    prep = runner.prepare(SCENARIOS / "load_fixed_sine.yaml", stop_time=0.3, write=False,
+                          native=native)
+    return prep.scenario, prep.infos
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_chunks_of_any_size_give_the_same_record(monkeypatch, engine):
+    sc, infos = _short_sine(engine == "compiled")
+    variant = sc.expand_variants()[0]
+
+    def go():
+        m = runner.build_master(sc, infos, variant)
+        return m.run() if engine == "python" else run_as_master(m)
+
+    want = go()
+    monkeypatch.setattr(record, "CHUNK_ROWS", 7)
+    monkeypatch.setattr(record, "SOURCE_CHUNK", 5)
+    got = go()
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("source", [Sine(0.033, 2.0), Chirp(1.0, 0.0, 5.0, 1.0),
+                                    Noise(variance=0.01, seed=7),
+                                    Sum([Sine(1.0, 3.0), Noise(std=0.1, seed=3)], offset=0.5)],
+                         ids=["sine", "chirp", "noise", "sum"])
+def test_a_grid_signal_in_chunks_is_the_whole_grid_sampled_at_once(source):
+    whole = source.on_grid(0.25, 1e-3, 1001)
+    g = record.GridSignal(("i", "u"), source, 0.25, 1e-3, 1000)
+    parts = np.concatenate([g.chunk(a, min(a + 333, 1001)) for a in range(0, 1001, 333)])
+    assert np.array_equal(parts, whole)
+    assert record.first_value(g) == whole[0]
+
+
+@pytest.mark.parametrize("engine", ["python", "compiled"])
+def test_lazy_sources_give_the_record_of_sampled_ones(monkeypatch, engine):
+    sc, infos = _short_sine(engine == "compiled")
+    variant = sc.expand_variants()[0]
+    m = runner.build_master(sc, infos, variant)
+    want = m.run() if engine == "python" else run_as_master(m)
+    monkeypatch.setattr(record, "SOURCE_CHUNK", 64)
+    p = m.plan
+    lazy = record.lazy_sources(dict(sc.sources_built()), p.t0, p.h, p.n_steps)
+    m2 = Master(dataclasses.replace(p, sources=lazy))
+    got = m2.run() if engine == "python" else run_as_master(m2)
+    assert np.array_equal(got, want)
+
+
+def test_decimated_copy_keeps_every_dth_row_and_the_last():
+    data = np.zeros(103, dtype=[("time", "f8"), ("x", "f8")])
+    data["time"] = np.arange(103)
+    s = record.DecimatedSink(data.dtype, 103, 10)
+    for i in range(0, 103, 9):
+        s.write(data[i:i + 9])
+    assert s.every == 11
+    assert list(s.result()["time"]) == list(range(0, 103, 11)) + [102]
+
+
+# ----------------------------------------------------------------------------- memory
+
+
+def _traced_peak(tmp_path, stop):
+    out = tmp_path / f"run{stop}"
+    tracemalloc.start()
+    try:
+        runner.run(SCENARIOS / "load_fixed_sine.yaml", out_dir=out, plots=False,
+                   progress=False, native=True, variants=["two_dof"], stop_time=stop)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+def test_a_streamed_run_does_not_grow_with_its_length(tmp_path, monkeypatch):
+    def lazy(ref, src, t0, h, n):
+        g = record.GridSignal(ref, src, t0, h, n)
+        g.check()
+        return g
+
+    monkeypatch.setattr(plan_mod, "_sample", lazy)   # plan.py samples sources whole today
+    monkeypatch.setattr(runner, "IN_MEMORY_BYTES", 0)
+    monkeypatch.setattr(runner, "PLOT_ROWS", 500)
+    _traced_peak(tmp_path, 1.0)  # warm: the loop built, the modules imported
+    # both runs fill the fixed buffers (CHUNK_ROWS rows and more)
+    short = _traced_peak(tmp_path, 8.0)
+    long = _traced_peak(tmp_path, 60.0)
+    kept = 52_000 * 8 * 8  # what keeping the 52,000 more rows of 8 columns would cost
+    assert long - short < kept / 8, (short, long)
+
+
+# ----------------------------------------------------------------------------- realtime
+
+
+def test_lateness_percentiles_from_the_histogram_are_exact_to_its_resolution():
+    rng = np.random.default_rng(1)
+    late = np.concatenate([rng.uniform(-1e-3, 0, 900), rng.uniform(0, 4e-3, 100)])
+    p = Pacer(1e-3, late.size, budget=10**6)
+    for x in late:
+        p._count(float(x))
+    p.n = late.size
+    for q in (50, 99):
+        exact = float(np.percentile(late, q, method="inverted_cdf"))
+        assert exact <= p.percentile(q) <= exact + RESOLUTION * 1.0001
+    assert p.stats()["lateness_max"] == late.max()
+
+
+def test_a_long_paced_run_reports_its_status_periodically():
+    lines = []
+    t = [0.0]
+
+    def clock():
+        t[0] += 4e-4
+        return t[0]
+
+    p = Pacer(1e-3, 5000, budget=0, clock=clock, sleep=lambda dt: t.__setitem__(0, t[0] + dt),
+              status=lines.append, status_every=1.0)
+    p.start()
+    for _ in range(5000):
+        p(1)
+    assert 3 <= len(lines) <= 5 and lines[0].startswith("paced ")
