@@ -48,7 +48,16 @@ from pathlib import Path
 
 import pytest
 import yaml
-from c_host.hosting import compile_host, far_columns, host_args, read_csv, run_host, unzip_fmus
+from c_host.hosting import (
+    compile_host,
+    far_columns,
+    host_args,
+    pe_exports,
+    pe_imports,
+    read_csv,
+    run_host,
+    unzip_fmus,
+)
 from native_harness import Case, H
 
 from sea_fmu.fmu import crossbuild
@@ -147,9 +156,9 @@ CASES = [scenario_case("load_fixed_sine.yaml", "two_dof"),
 
 # ----------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def fmus(native_fmus) -> dict[str, Path]:
-    """The native FMUs of the per-version cache (their stamp includes the cross compiler)."""
-    return native_fmus
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """The native FMUs, built here (not the per-version cache another process may rewrite)."""
+    return build_native_fmus(tmp_path_factory.mktemp("win64_fmus"), names=None)
 
 
 @pytest.fixture(scope="module")
@@ -229,22 +238,6 @@ def _objdump(path: Path) -> str:
     run = subprocess.run([OBJDUMP, "-p", str(path)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     return run.stdout
-
-
-def pe_exports(text: str) -> set[str]:
-    """Names of the export table in ``objdump -p`` output ("[   0] fmi2CancelStep")."""
-    table = text.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
-    return set(re.findall(r"^\s*\[\s*\d+\]\s+(\S+)\s*$", table, re.M))
-
-
-def pe_imports(text: str) -> dict[str, list[str]]:
-    """DLL name -> imported function names, from ``objdump -p`` output."""
-    out: dict[str, list[str]] = {}
-    for block in text.split("\tDLL Name: ")[1:]:
-        name, _, rest = block.partition("\n")
-        body = rest.split("\n\n", 1)[0]
-        out[name.strip()] = re.findall(r"^\s*[0-9a-f]+\s+\d+\s+(\S+)\s*$", body, re.M)
-    return out
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -1,10 +1,12 @@
 """Helpers of the tests that build and run the C test host ``sea_host.c`` (not a test
-module): compile it for this machine or for win64, lay out extracted FMUs for it, and
-compare the trajectories it writes."""
+module): compile it for this machine or for win64, lay out extracted FMUs for it,
+compare the trajectories it writes, and read the export and import tables of a win64
+binary from ``x86_64-w64-mingw32-objdump -p``."""
 
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import zipfile
 from collections.abc import Sequence
@@ -73,3 +75,19 @@ def far_columns(header: Sequence[str], ours: np.ndarray, ref: np.ndarray,
     err = np.max(np.abs(ours - ref), axis=0)
     return [f"{col}: {e:.3g} of peak {p:.3g}" for col, e, p in zip(header, err, peak)
             if not e <= rtol * p]
+
+
+def pe_exports(text: str) -> set[str]:
+    """Names of the export table in ``objdump -p`` output ("[   0] fmi2CancelStep")."""
+    table = text.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
+    return set(re.findall(r"^\s*\[\s*\d+\]\s+(\S+)\s*$", table, re.M))
+
+
+def pe_imports(text: str) -> dict[str, list[str]]:
+    """DLL name -> imported function names, from ``objdump -p`` output."""
+    out: dict[str, list[str]] = {}
+    for block in text.split("\tDLL Name: ")[1:]:
+        name, _, rest = block.partition("\n")
+        body = rest.split("\n\n", 1)[0]
+        out[name.strip()] = re.findall(r"^\s*[0-9a-f]+\s+\d+\s+(\S+)\s*$", body, re.M)
+    return out
