@@ -21,9 +21,11 @@ subtracted where an engine has no separate stepping call. Rows:
   scenario as is).
 
 Goals (issue 13): the compiled loop at least 1,000,000 steps/s and at least 2x
-ecos, in the same run. The machine's other load shows in the numbers: compare
-the rows of one run. Install the engines with ``pip install -e '.[bench]'``
-(ecospy, tbb; libcosimpy comes with ``.[test]``).
+ecos, in the same run; both verdicts use the scenario's row (sine reference, more
+work than ecos's constant one), and the ratio on the same work is printed too. The
+machine's other load shows in the numbers: compare the rows of one run. Install the
+engines with ``pip install -e '.[bench]'`` (ecospy, tbb; libcosimpy comes with
+``.[test]``).
 
 Run: ``python benchmarks/bench_compiled.py [--seconds 1000] [--repeat 5]``. Not a test.
 """
@@ -75,8 +77,9 @@ class Fig9:
         m = build_master(sc, self.infos, self.variant)
         if coupling is None and not constant:
             return m
+        # the scenario's Source objects (m.sources holds them sampled on m's own grid)
         sources = {("controller", "tau_ref"): Constant(self.reference)} if constant \
-            else m.sources
+            else sc.sources_built()
         return Master([i.cfg for i in m.instances], m.connections, sources, m.record, 0.0,
                       n * H, H, None, coupling or m.coupling,
                       m.order if (coupling or m.coupling) == "gauss-seidel" else None)
@@ -265,6 +268,9 @@ def main(argv: list[str] | None = None) -> int:
     if c is not None and "ecos" in rates:
         ratio = c / rates["ecos"]
         print(f"compiled / ecos: {ratio:.2f}x (goal >= 2x: {'met' if ratio >= 2 else 'NOT met'})")
+    if "compiled-constant" in rates and "ecos" in rates:
+        print(f"compiled / ecos on the same work (constant reference both): "
+              f"{rates['compiled-constant'] / rates['ecos']:.2f}x")
     if c is not None and "master" in rates:
         print(f"compiled / Python master: {c / rates['master']:.1f}x")
     return 0
