@@ -440,7 +440,8 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
     out_dir : path
         Folder of the report; replaced file by file, atomically.
     quick : bool
-        Short runs (for tests): the numbers are real but from shorter records.
+        Short runs (for tests): the numbers are real but from shorter records, and
+        the robustness sweeps have fewer samples (:mod:`sea_fmu.report.robustness`).
     scenario_dir : path, optional
         Folder with the scenario files (default: the installed ones).
     progress : bool
