@@ -44,8 +44,11 @@ or drive it alone.
 
 Recording
 ---------
-Every ``record_every`` steps a row is stored in a numpy structured array
-(``time`` first, then ``"<instance>.<variable>"`` in the order asked for). Row
+Every ``record_every`` steps a row is stored in a buffer of
+:data:`~sea_fmu.cosim.record.CHUNK_ROWS` rows, handed to a sink as a numpy
+structured array (``time`` first, then ``"<instance>.<variable>"`` in the order
+asked for) whenever it is full (:mod:`sea_fmu.cosim.record`; by default the
+whole record in one array); the sources are read a chunk at a time likewise. Row
 ``t_n`` holds the outputs at ``t_n`` (after the step that ended there) and the
 input values applied over ``[t_n, t_n + h)``. The last row's inputs are
 evaluated from the outputs at the stop time (no step is taken past it).
