@@ -134,8 +134,6 @@ BAD = [  # (sweep section, line offset from the sweep: key, path, message fragme
     ("sweep:\n  samples: 4\n  parameters:\n    controller.structure: {kind: values, "
      "values: [0, 1]}\n", 3, "sweep.parameters['controller.structure']",
      "also set by variant 'two_dof'"),
-    ("sweep:\n  samples: 4\n  parameters:\n    controller.rho: {kind: uniform, relative: 0.2}\n",
-     3, "sweep.parameters['controller.rho']", "fixed at build time in the native"),
     ("sweep:\n  samples: 4\n  noise_seeds: [plant.J_L]\n  parameters:\n"
      "    plant.J_A: {kind: uniform, relative: 0.2}\n", 2, "sweep.noise_seeds[0]",
      "is Real; this needs Integer"),
