@@ -65,6 +65,8 @@ class Case:
 # human arm (with a torque pulse, cf. Fig. 12); an end-stop case that leaves the
 # linear region (slack cable and spring stop).
 SINE = ("sine", 0.033, 2.0, 0.0)
+#: A plant that is not Table 1, as an identification might give it.
+IDENTIFIED = {"J_A": 7.6e-4, "b_f": 0.0071, "K_s": 0.0512, "K_pv": 0.0431, "K_iv": 1.262}
 CASES = [
     Case("sine_2dof", controller={"structure": 0}, tau=SINE),
     Case("sine_pi", controller={"structure": 1}, tau=SINE),
@@ -77,6 +79,13 @@ CASES = [
          arm={"pulse_time": 0.5, "pulse_amplitude": 0.02, "pulse_duration": 0.05}),
     Case("end_stop", plant={"load_mode": 1}, controller={"mode": 1, "I_d": 1.4 * K_S},
          phi=("sine", 12.0, 2.0), stop=0.5),
+    # issue 15: an identified plant given only as FMU parameters, to the plant and to the
+    # controller, which designs itself for it in C when it leaves initialisation
+    Case("identified_2dof", plant=IDENTIFIED, controller=IDENTIFIED | {"rho": 8e-4}, tau=SINE),
+    Case("identified_impedance_kind1", plant=IDENTIFIED | {"load_mode": 1},
+         controller=IDENTIFIED | {"mode": 1, "I_d": 0.7 * K_S, "compensator_kind": 1,
+                                  "method": 1, "lam": 2.0},
+         phi=("sine", 1.0, 2.0)),
 ]
 CASE_BY_NAME = {c.name: c for c in CASES}
 

@@ -285,7 +285,8 @@ def test_native_closed_loop_matches_the_pythonfmu_fmus(native, pythonfmu_refs, c
 
 
 @pytest.mark.parametrize("name", ["sine_2dof", "chirp_2dof", "impedance_1.4Ks_kind1",
-                                  "free_handle_arm"])
+                                  "free_handle_arm", "identified_2dof",
+                                  "identified_impedance_kind1"])
 def test_c_host_writes_the_same_trajectory(native, unzipped, host, core_refs, tmp_path, name):
     case = CASE_BY_NAME[name]
     csv = tmp_path / f"{name}.csv"

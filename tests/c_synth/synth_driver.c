@@ -8,8 +8,8 @@
  *   roots N c0 .. c(N-1)                   -> "roots COUNT ALL_REAL re im re im ..."
  *   spectral N c0 .. c(N-1)                -> "d N d0 .." or "error MESSAGE"
  *   h2 NA a.. NB b.. rho lam k             -> polys d_rho d_lk p q n1 c, or "error ..."
- *   synth J_A b_f K_s K_pv K_iv omega_max rho lam k Kp Ki Ts T_f cutoff_hz I_d
- *         structure compensator_kind method
+ *   synth J_A b_f K_s K_pv K_iv omega_max rho lam k Kp Ki Ts T_f cutoff_hz I_d T_d
+ *         structure compensator_kind method pade_order
  *                                          -> every poly and block, or "error ..."
  *   bench REPS <the synth arguments>       -> "seconds_per_synthesis S"
  *
@@ -76,18 +76,20 @@ static void print_block(const char *name, const DiscreteSS *b)
 
 static int read_params(SynthesisParams *in)
 {
-    double *d[15];
+    double *d[16];
     int i;
     d[0] = &in->J_A; d[1] = &in->b_f; d[2] = &in->K_s; d[3] = &in->K_pv; d[4] = &in->K_iv;
     d[5] = &in->omega_max; d[6] = &in->rho; d[7] = &in->lam; d[8] = &in->k; d[9] = &in->Kp;
     d[10] = &in->Ki; d[11] = &in->Ts; d[12] = &in->T_f; d[13] = &in->compensator_cutoff_hz;
     d[14] = &in->I_d;
-    for (i = 0; i < 15; i++) {
+    d[15] = &in->T_d;
+    for (i = 0; i < 16; i++) {
         if (scanf("%lf", d[i]) != 1) {
             return 0;
         }
     }
-    return scanf("%d %d %d", &in->structure, &in->compensator_kind, &in->method) == 3;
+    return scanf("%d %d %d %d", &in->structure, &in->compensator_kind, &in->method,
+                 &in->pade_order) == 4;
 }
 
 int main(void)

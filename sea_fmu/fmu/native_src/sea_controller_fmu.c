@@ -53,6 +53,8 @@ static void read_settings(const InstanceState *s, ControllerSettings *c)
     d->T_f = V(T_f);
     d->compensator_cutoff_hz = V(compensator_cutoff_hz);
     d->I_d = V(I_d);
+    d->T_d = V(T_d);
+    d->pade_order = (int)V(pade_order);
     d->structure = (int)V(structure);
     d->compensator_kind = (int)V(compensator_kind);
     d->method = (int)V(method);
@@ -88,6 +90,7 @@ static int settings_equal(const ControllerSettings *a, const ControllerSettings 
            && x->lam == y->lam && x->k == y->k && x->Kp == y->Kp && x->Ki == y->Ki
            && x->Ts == y->Ts && x->T_f == y->T_f
            && x->compensator_cutoff_hz == y->compensator_cutoff_hz && x->I_d == y->I_d
+           && x->T_d == y->T_d && x->pade_order == y->pade_order
            && x->structure == y->structure && x->compensator_kind == y->compensator_kind
            && x->method == y->method;
 }

@@ -53,6 +53,31 @@ static int check_value(char *msg, size_t size, const char *name, double v, int s
     return 0;
 }
 
+/* check_value's maximum (only for a finite value that passed the lower bound). */
+static int check_at_most(char *msg, size_t size, const char *name, double v, double maximum)
+{
+    char text[256];
+    if (!isfinite(v) || v < 0.0 || v <= maximum) {
+        return 1;
+    }
+    snprintf(text, sizeof text, "%s: must be <= %g, got %g", name, maximum, v);
+    append(msg, size, text);
+    return 0;
+}
+
+/* synthesis.check_pade_order */
+static int check_order(char *msg, size_t size, int order)
+{
+    char text[256];
+    if (order >= 1 && order <= SS_PADE_ORDER_MAX) {
+        return 1;
+    }
+    snprintf(text, sizeof text, "pade_order: must be %s %d, got %d", order < 1 ? ">=" : "<=",
+             order < 1 ? 1 : SS_PADE_ORDER_MAX, order);
+    append(msg, size, text);
+    return 0;
+}
+
 static int check_code(char *msg, size_t size, const char *name, int v, const char *codes)
 {
     char text[256];
@@ -78,6 +103,8 @@ int sea_controller_check(const ControllerSettings *c, char *msg, size_t size)
     ok &= check_value(msg, size, "K_pv", d->K_pv, 1);
     ok &= check_value(msg, size, "K_iv", d->K_iv, 1);
     ok &= check_value(msg, size, "omega_max", d->omega_max, 1);
+    ok &= check_value(msg, size, "T_d", d->T_d, 0);
+    ok &= check_at_most(msg, size, "T_d", d->T_d, SS_T_D_MAX);
     ok &= check_value(msg, size, "rho", d->rho, 1);
     ok &= check_value(msg, size, "lam", d->lam, 1);
     ok &= check_value(msg, size, "k", d->k, 1);
@@ -90,6 +117,7 @@ int sea_controller_check(const ControllerSettings *c, char *msg, size_t size)
     ok &= check_value(msg, size, "I_d", d->I_d, 0);
     ok &= check_value(msg, size, "B_d", c->B_d, 0);
     ok &= check_value(msg, size, "T_f", d->T_f, 1);
+    ok &= check_order(msg, size, d->pade_order);
     ok &= check_value(msg, size, "compensator_cutoff_hz", d->compensator_cutoff_hz, 1);
     return ok;
 }

@@ -60,6 +60,12 @@ fmi2Status model_initialize(ModelInstance *comp)
         log_message(comp, fmi2Error, "bad parameter: %s", msg);
         return fmi2Error;
     }
+    if (V(T_d) != 0.0) {  /* the C plant has no delay line (yet): refuse, never ignore */
+        log_message(comp, fmi2Error, "bad parameter: T_d: the native SeaPlant does not model "
+                    "an input delay; only T_d = 0 is accepted (got %g s): use the pythonfmu "
+                    "SeaPlant for a delayed plant", V(T_d));
+        return fmi2Error;
+    }
     if (!isfinite(V(phi_A0)) || !isfinite(V(phi_L0))) {
         log_message(comp, fmi2Error, "bad parameter: %s: must be finite",
                     isfinite(V(phi_A0)) ? "phi_L0" : "phi_A0");

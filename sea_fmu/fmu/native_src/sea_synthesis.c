@@ -238,24 +238,71 @@ static int solve_diophantine(const Poly *a_in, const Poly *b_in, const Poly *c_i
     return 1;
 }
 
-/* ------------------------------------------------------------ synthesis.h2_two_dof */
-int sea_h2_two_dof(const Poly *a_in, const Poly *b_in, double rho, double lam, double k,
-                   Synthesis *out, char *msg, size_t size)
+/* ------------------------------------------------------------ synthesis._solve_bezout */
+/* a x + b y = c with deg y < deg a (inputs as given, not trimmed). */
+static int solve_bezout(const Poly *a, const Poly *b, const Poly *c, Poly *x, Poly *y, char *msg,
+                        size_t size)
 {
-    Poly a = *a_in, b = *b_in, aa, bb, ma, mb, e1, e2, t;
-    double g;
-    int i;
-    sp_trim(&a);
-    sp_trim(&b);
-    if (fabs(b.c[b.n - 1]) <= 1e-14 * sp_maxabs(&b)) {
-        return refuse(msg, size, "b(0) = 0: the 2-DOF design needs P(0) != 0");
-    }
-    if (!check_coprime(&a, &b, msg, size)) {
+    SlMatrix S, rhs;
+    double colscale[SL_MAX];
+    int na = a->n - 1, nb = b->n - 1, nc = c->n - 1, nx = nc - na, m = nc + 1, i, j;
+    if (nx < 0 || nb + na - 1 > nc) {
+        snprintf(msg, size, "a x + b y = c: degrees %d, %d, %d admit no solution", na, nb, nc);
         return 0;
     }
-    sp_mirror(&ma, &a);
-    sp_mirror(&mb, &b);
-    if (!pmul(&aa, 2, &ma, &a, NULL) || !pmul(&bb, 2, &mb, &b, NULL) || bb.n > aa.n) {
+    if (m > SL_MAX) {
+        return too_long(msg, size);
+    }
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            S[i][j] = 0.0;
+        }
+        rhs[i][0] = c->c[i];
+    }
+    for (j = 0; j <= nx; j++) {
+        for (i = 0; i < a->n; i++) {
+            S[j + i][j] = a->c[i];
+        }
+    }
+    for (j = 0; j < na; j++) {
+        int row = m - (nb + 1) - (na - 1 - j);
+        for (i = 0; i < b->n; i++) {
+            S[row + i][nx + 1 + j] = b->c[i];
+        }
+    }
+    for (j = 0; j < m; j++) {
+        double big = 0.0;
+        for (i = 0; i < m; i++) {
+            big = fabs(S[i][j]) > big ? fabs(S[i][j]) : big;
+        }
+        colscale[j] = big;
+        for (i = 0; i < m; i++) {
+            S[i][j] = S[i][j] / big;
+        }
+    }
+    if (!sl_solve(m, S, rhs, 1)) {
+        return refuse(msg, size, "LinAlgError: Singular matrix (the Bezout equation)");
+    }
+    x->n = nx + 1;
+    for (i = 0; i <= nx; i++) {
+        x->c[i] = rhs[i][0] / colscale[i];
+    }
+    y->n = na;
+    for (i = 0; i < na; i++) {
+        y->c[i] = rhs[nx + 1 + i][0] / colscale[nx + 1 + i];
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis._spectral_pair */
+static int spectral_pair(const Poly *a, const Poly *b, double rho, double lam, double k,
+                         Poly *d_rho, Poly *d_lk, char *msg, size_t size)
+{
+    Poly aa, bb, ma, mb, e1, e2, t;
+    int i;
+    sp_mirror(&ma, a);
+    sp_mirror(&mb, b);
+    if (!pmul(&aa, 2, &ma, a, NULL) || !pmul(&bb, 2, &mb, b, NULL) || bb.n > aa.n) {
         return too_long(msg, size);
     }
     if (bb.n < aa.n) {  /* bb padded to aa's length */
@@ -266,30 +313,228 @@ int sea_h2_two_dof(const Poly *a_in, const Poly *b_in, double rho, double lam, d
         }
         bb.n = aa.n;
     }
-    g = rho * rho;
-    sp_scale(&t, &aa, g);
+    sp_scale(&t, &aa, rho * rho);
     sp_add(&e1, &t, &bb, 1.0);
-    if (!sea_spectral_factor(&e1, "rho^2 a(-s)a(s) + b(-s)b(s)", &out->d_rho, msg, size)) {
+    if (!sea_spectral_factor(&e1, "rho^2 a(-s)a(s) + b(-s)b(s)", d_rho, msg, size)) {
         return 0;
     }
     sp_scale(&t, &aa, k * k);
     sp_scale(&e2, &bb, lam * lam);
     sp_add(&e2, &t, &e2, 1.0);
-    if (!sea_spectral_factor(&e2, "k^2 a(-s)a(s) + lam^2 b(-s)b(s)", &out->d_lk, msg, size)) {
+    return sea_spectral_factor(&e2, "k^2 a(-s)a(s) + lam^2 b(-s)b(s)", d_lk, msg, size);
+}
+
+static int type_zero(const Poly *p, char *msg, size_t size)
+{
+    if (fabs(p->c[p->n - 1]) <= 1e-12 * sp_maxabs(p)) {
+        return refuse(msg, size, "the solution of a p + b q = d_rho d_lk is not type 0 "
+                      "(p(0) = 0)");
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.h2_two_dof */
+int sea_h2_two_dof(const Poly *a_in, const Poly *b_in, double rho, double lam, double k,
+                   Synthesis *out, char *msg, size_t size)
+{
+    Poly a = *a_in, b = *b_in;
+    sp_trim(&a);
+    sp_trim(&b);
+    if (fabs(b.c[b.n - 1]) <= 1e-14 * sp_maxabs(&b)) {
+        return refuse(msg, size, "b(0) = 0: the 2-DOF design needs P(0) != 0");
+    }
+    if (!check_coprime(&a, &b, msg, size)
+        || !spectral_pair(&a, &b, rho, lam, k, &out->d_rho, &out->d_lk, msg, size)) {
         return 0;
     }
     if (!pmul(&out->c, 2, &out->d_rho, &out->d_lk, NULL)) {
         return too_long(msg, size);
     }
-    if (!solve_diophantine(&a, &b, &out->c, &out->p, &out->q, msg, size)) {
+    if (!solve_diophantine(&a, &b, &out->c, &out->p, &out->q, msg, size)
+        || !type_zero(&out->p, msg, size)) {
         return 0;
-    }
-    if (fabs(out->p.c[out->p.n - 1]) <= 1e-12 * sp_maxabs(&out->p)) {
-        return refuse(msg, size, "the solution of a p + b q = d_rho d_lk is not type 0 "
-                      "(p(0) = 0)");
     }
     sp_scale(&out->n1, &out->d_lk, out->d_rho.c[out->d_rho.n - 1] / b.c[b.n - 1]);
     return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.h2_two_dof_delayed */
+/* The design for P_d = (b n)/(a d), n/d the Pade approximant: d_rho = d d_rho0,
+ * d_lk = d d_lk0, q = d q1 with a p + b n q1 = d d_rho0 d_lk0 (= c_over_d). */
+static int h2_two_dof_delayed(const Poly *a_in, const Poly *b_in, const Poly *n_in,
+                              const Poly *d_in, double rho, double lam, double k, Synthesis *out,
+                              Poly *c_over_d, char *msg, size_t size)
+{
+    Poly a = *a_in, b = *b_in, n = *n_in, d = *d_in, d_rho0, d_lk0, bn, q1;
+    sp_trim(&a);
+    sp_trim(&b);
+    sp_trim(&n);
+    sp_trim(&d);
+    if (!spectral_pair(&a, &b, rho, lam, k, &d_rho0, &d_lk0, msg, size)) {
+        return 0;
+    }
+    if (!pmul(&out->d_rho, 2, &d, &d_rho0, NULL) || !pmul(&out->d_lk, 2, &d, &d_lk0, NULL)
+        || !pmul(c_over_d, 3, &d, &d_rho0, &d_lk0) || !pmul(&bn, 2, &b, &n, NULL)) {
+        return too_long(msg, size);
+    }
+    if (!solve_bezout(&a, &bn, c_over_d, &out->p, &q1, msg, size)
+        || !type_zero(&out->p, msg, size)) {
+        return 0;
+    }
+    if (!pmul(&out->q, 2, &d, &q1, NULL) || !pmul(&out->c, 2, &d, c_over_d, NULL)) {
+        return too_long(msg, size);
+    }
+    sp_scale(&out->n1, &out->d_lk, out->d_rho.c[out->d_rho.n - 1] / bn.c[bn.n - 1]);
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis.pade */
+void sea_pade(double T_d, int order, Poly *num, Poly *den)
+{
+    double fact[2 * SS_PADE_ORDER_MAX + 1];
+    int k, N = order;
+    num->n = den->n = 1;
+    num->c[0] = den->c[0] = 1.0;
+    if (T_d == 0.0 || N < 1 || N > SS_PADE_ORDER_MAX) {
+        return;
+    }
+    fact[0] = 1.0;
+    for (k = 1; k <= 2 * N; k++) {
+        fact[k] = fact[k - 1] * (double)k;  /* exact: 8! < 2^53 */
+    }
+    den->n = N + 1;
+    for (k = 0; k <= N; k++) {  /* c_k (s T_d)^k, highest power first */
+        double ck = (fact[2 * N - k] * fact[N]) / (fact[2 * N] * fact[k] * fact[N - k]);
+        den->c[N - k] = ck * pow(T_d, (double)k);
+    }
+    sp_mirror(num, den);
+}
+
+/* numpy's complex division (Smith's method with a reciprocal). */
+static SpComplex np_cdiv(SpComplex a, SpComplex b)
+{
+    double rat, scl;
+    if (fabs(b.re) >= fabs(b.im)) {
+        if (b.re == 0.0 && b.im == 0.0) {
+            return sp_complex(a.re / fabs(b.re), a.im / fabs(b.im));
+        }
+        rat = b.im / b.re;
+        scl = 1.0 / (b.re + b.im * rat);
+        return sp_complex((a.re + a.im * rat) * scl, (a.im - a.re * rat) * scl);
+    }
+    rat = b.re / b.im;
+    scl = 1.0 / (b.im + b.re * rat);
+    return sp_complex((a.re * rat + a.im) * scl, (a.im * rat - a.re) * scl);
+}
+
+/* |num(jw)/den(jw)| */
+static double gain_at(const Poly *num, const Poly *den, double w)
+{
+    SpComplex z = sp_complex(0.0, w);
+    return sp_cabs(np_cdiv(sp_ceval(num, z), sp_ceval(den, z)));
+}
+
+/* ------------------------------------------------------------ synthesis.bandwidth */
+double sea_bandwidth(const Poly *num, const Poly *den)
+{
+    const int points = 1401;  /* 200 a decade from 1e-2 to 1e5 rad/s */
+    double level = fabs(sp_eval(num, 0.0) / sp_eval(den, 0.0)) / sqrt(2.0);
+    double step = (5.0 - -2.0) / (double)(points - 1), lo, hi, prev = 0.0;
+    int i, it;
+    for (i = 0; i < points; i++) {
+        double w = pow(10.0, i == points - 1 ? 5.0 : (double)i * step + -2.0);
+        if (gain_at(num, den, w) < level) {
+            if (i == 0) {
+                return w;
+            }
+            lo = prev;
+            hi = w;
+            for (it = 0; it < 60; it++) {
+                double mid = 0.5 * (lo + hi);
+                if (gain_at(num, den, mid) < level) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            return 0.5 * (lo + hi);
+        }
+        prev = w;
+    }
+    return HUGE_VAL;
+}
+
+/* synthesis.phase_deg: the phase of num/den at jw [deg], unwrapped from w = 0 on 2000
+ * points (np.unwrap). */
+static double phase_deg(const Poly *num, const Poly *den, double w)
+{
+    const int points = 2000;
+    const double pi = SS_PI, period = 2.0 * SS_PI;
+    double step = w / (double)(points - 1), prev = 0.0, total = 0.0, last = 0.0;
+    int i;
+    for (i = 0; i < points; i++) {
+        double x = i == points - 1 ? w : (double)i * step;
+        SpComplex z = sp_complex(0.0, x);
+        SpComplex g = np_cdiv(sp_ceval(num, z), sp_ceval(den, z));
+        double ph = atan2(g.im, g.re);
+        if (i > 0) {
+            double dd = ph - prev, ddmod = fmod(dd + pi, period), correct;
+            if (ddmod < 0.0) {
+                ddmod += period;  /* np.mod: the sign of the divisor */
+            }
+            ddmod -= pi;
+            if (ddmod == -pi && dd > 0.0) {
+                ddmod = pi;
+            }
+            correct = fabs(dd) < pi ? 0.0 : ddmod - dd;
+            total += correct;
+        }
+        prev = ph;
+        last = ph;
+    }
+    return (last + total) * (180.0 / SS_PI);
+}
+
+static double pade_phase_error_deg(double T_d, int order, double w)
+{
+    Poly n, d;
+    sea_pade(T_d, order, &n, &d);
+    return fabs(phase_deg(&n, &d, w) + (w * T_d) * (180.0 / SS_PI));
+}
+
+/* synthesis._check_approximant: refuse a delay the approximant does not represent at
+ * the loop's bandwidth. */
+static int check_approximant(const SynthesisParams *in, const Synthesis *out, const char *what,
+                             char *msg, size_t size)
+{
+    double wb, err;
+    int need = 0, n;
+    char hint[64];
+    if (in->T_d == 0.0) {
+        return 1;
+    }
+    wb = sea_bandwidth(&out->G1_num, &out->G1_den);
+    if (!isfinite(wb)) {
+        return 1;
+    }
+    err = pade_phase_error_deg(in->T_d, in->pade_order, wb);
+    if (!(err > SS_PADE_PHASE_TOL_DEG)) {
+        return 1;
+    }
+    for (n = in->pade_order + 1; n <= SS_PADE_ORDER_MAX && !need; n++) {
+        if (pade_phase_error_deg(in->T_d, n, wb) <= SS_PADE_PHASE_TOL_DEG) {
+            need = n;
+        }
+    }
+    if (need) {
+        snprintf(hint, sizeof hint, "use pade_order >= %d", need);
+    } else {
+        snprintf(hint, sizeof hint, "no order up to %d does", SS_PADE_ORDER_MAX);
+    }
+    snprintf(msg, size, "T_d: the order-%d Pade approximant of the %g s delay is off by %.3g "
+             "deg at the %s bandwidth %.4g Hz (at most %g deg); %s", in->pade_order, in->T_d,
+             err, what, wb / (2.0 * SS_PI), SS_PADE_PHASE_TOL_DEG, hint);
+    return 0;
 }
 
 /* ------------------------------------------------------------ synthesis.divide_exact */
@@ -317,7 +562,7 @@ static int divide_exact(const Poly *num, const Poly *factor, Poly *quot)
 }
 
 /* synthesis._load_path: G2 = G a p / c, G's denominator divided out of a. */
-static int load_path(const SynthesisParams *in, const Poly *a, Synthesis *out)
+static int load_path(const SynthesisParams *in, const Poly *a, const Poly *c, Synthesis *out)
 {
     Poly gnum, gden, quot;
     gnum.n = 3;
@@ -330,10 +575,10 @@ static int load_path(const SynthesisParams *in, const Poly *a, Synthesis *out)
     gden.c[1] = in->b_f + in->K_pv;
     gden.c[2] = in->K_s + in->K_iv;
     if (divide_exact(a, &gden, &quot)) {
-        out->G2_den = out->c;
+        out->G2_den = *c;
         return pmul(&out->G2_num, 3, &gnum, &quot, &out->p);
     }
-    return pmul(&out->G2_num, 3, &gnum, a, &out->p) && pmul(&out->G2_den, 2, &gden, &out->c, NULL);
+    return pmul(&out->G2_num, 3, &gnum, a, &out->p) && pmul(&out->G2_den, 2, &gden, c, NULL);
 }
 
 /* ------------------------------------------------------------ discrete.realise + discretise */
@@ -457,33 +702,60 @@ int sea_discretise(const Poly *nums, int k, const Poly *den_in, double Ts, int m
 }
 
 /* ------------------------------------------------------------ design_two_dof / design_pi */
-static int plant(const SynthesisParams *in, Synthesis *out)
+/* P0 = b0/a0 (model.plant_polynomials), then the delayed plant b/a = (b0 n)/(a0 d)
+ * (synthesis.delayed_plant). */
+static int plant(const SynthesisParams *in, Poly *a0, Poly *b0, Synthesis *out)
 {
-    out->b.n = 2;
-    out->b.c[0] = in->K_s * in->K_pv;
-    out->b.c[1] = in->K_s * in->K_iv;
-    out->a.n = 4;
-    out->a.c[0] = in->J_A;
-    out->a.c[1] = in->b_f + in->K_pv;
-    out->a.c[2] = in->K_s + in->K_iv;
-    out->a.c[3] = 0.0;
+    Poly n, d;
+    b0->n = 2;
+    b0->c[0] = in->K_s * in->K_pv;
+    b0->c[1] = in->K_s * in->K_iv;
+    a0->n = 4;
+    a0->c[0] = in->J_A;
+    a0->c[1] = in->b_f + in->K_pv;
+    a0->c[2] = in->K_s + in->K_iv;
+    a0->c[3] = 0.0;
+    if (in->T_d == 0.0) {
+        out->a = *a0;
+        out->b = *b0;
+    } else {
+        sea_pade(in->T_d, in->pade_order, &n, &d);
+        if (!pmul(&out->b, 2, b0, &n, NULL) || !pmul(&out->a, 2, a0, &d, NULL)) {
+            return 0;
+        }
+    }
     sp_trim(&out->a);
     sp_trim(&out->b);
+    sp_trim(a0);
+    sp_trim(b0);
     return 1;
 }
 
-static int design_two_dof(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
+static int design_two_dof(const SynthesisParams *in, Synthesis *out, const Poly *a0,
+                          const Poly *b0, char *msg, size_t size)
 {
     const Poly *a = &out->a, *b = &out->b;
-    int stable;
-    if (!sea_h2_two_dof(a, b, in->rho, in->lam, in->k, out, msg, size)) {
-        return 0;
+    Poly c_over_d;
+    int stable, ok;
+    if (in->T_d > 0.0) {
+        Poly n, d;
+        sea_pade(in->T_d, in->pade_order, &n, &d);
+        if (!h2_two_dof_delayed(a0, b0, &n, &d, in->rho, in->lam, in->k, out, &c_over_d, msg,
+                                size)) {
+            return 0;
+        }
+        ok = load_path(in, a0, &c_over_d, out);
+    } else {
+        if (!sea_h2_two_dof(a, b, in->rho, in->lam, in->k, out, msg, size)) {
+            return 0;
+        }
+        ok = load_path(in, a, &out->c, out);
+    }
+    if (!ok) {
+        return too_long(msg, size);
     }
     sp_scale(&out->G1_num, b, out->d_rho.c[out->d_rho.n - 1] / b->c[b->n - 1]);
     out->G1_den = out->d_rho;
-    if (!load_path(in, a, out)) {
-        return too_long(msg, size);
-    }
     stable = hurwitz(&out->c);
     if (stable < 0) {
         return no_roots(msg, size);
@@ -491,7 +763,7 @@ static int design_two_dof(const SynthesisParams *in, Synthesis *out, char *msg, 
     if (!stable) {
         return refuse(msg, size, "the 2-DOF design is not internally stable");
     }
-    return 1;
+    return check_approximant(in, out, "2-DOF design's", msg, size);
 }
 
 static int design_pi(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
@@ -514,7 +786,7 @@ static int design_pi(const SynthesisParams *in, Synthesis *out, char *msg, size_
     sp_trim(&out->c);
     out->G1_num = bq;
     out->G1_den = out->c;
-    if (!load_path(in, &out->a, out)) {
+    if (!load_path(in, &out->a, &out->c, out)) {
         return too_long(msg, size);
     }
     stable = hurwitz(&out->c);
@@ -522,10 +794,15 @@ static int design_pi(const SynthesisParams *in, Synthesis *out, char *msg, size_
         return no_roots(msg, size);
     }
     if (!stable) {
-        snprintf(msg, size, "the PI loop with Kp=%g, Ki=%g is unstable", in->Kp, in->Ki);
+        if (in->T_d != 0.0) {
+            snprintf(msg, size, "the PI loop with Kp=%g, Ki=%g is unstable for the input delay "
+                     "T_d = %g s", in->Kp, in->Ki, in->T_d);
+        } else {
+            snprintf(msg, size, "the PI loop with Kp=%g, Ki=%g is unstable", in->Kp, in->Ki);
+        }
         return 0;
     }
-    return 1;
+    return check_approximant(in, out, "PI loop's", msg, size);
 }
 
 /* ------------------------------------------------------------ discrete.DiscreteTorqueController */
@@ -626,11 +903,13 @@ static int inverse_compensator(const SynthesisParams *in, Synthesis *out, char *
 
 int sea_synthesise(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
 {
-    Poly vnum, vden;
+    Poly vnum, vden, a0, b0;
     memset(out, 0, sizeof *out);
     msg[0] = '\0';
-    plant(in, out);
-    if (!(in->structure == 0 ? design_two_dof(in, out, msg, size)
+    if (!plant(in, &a0, &b0, out)) {
+        return too_long(msg, size);
+    }
+    if (!(in->structure == 0 ? design_two_dof(in, out, &a0, &b0, msg, size)
                              : design_pi(in, out, msg, size))) {
         return 0;
     }

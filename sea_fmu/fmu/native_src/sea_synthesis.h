@@ -18,6 +18,10 @@
 
 #define SS_MAX_ORDER 20   /* largest state dimension of a discrete block */
 #define SS_MAX_INPUTS 3
+/* synthesis.PADE_ORDER_MAX, params.T_D_MAX [s], synthesis.PADE_PHASE_TOL_DEG [deg] */
+#define SS_PADE_ORDER_MAX 4
+#define SS_T_D_MAX 0.05
+#define SS_PADE_PHASE_TOL_DEG 1.0
 
 /* Discrete block x+ = A x + B u, y = C x + D u (n states, n_in inputs). */
 typedef struct {
@@ -35,6 +39,8 @@ typedef struct {
     double rho, lam, k;                           /* 2-DOF weights */
     double Kp, Ki;                                /* PI gains */
     double Ts, T_f, compensator_cutoff_hz, I_d;
+    double T_d;            /* input delay of the plant [s], 0 .. SS_T_D_MAX */
+    int pade_order;        /* order of its Pade approximant, 1 .. SS_PADE_ORDER_MAX */
     int structure;         /* 0 2-DOF, 1 PI */
     int compensator_kind;  /* 0 C_L = G2, 1 inverse compensator */
     int method;            /* 0 Tustin, 1 ZOH */
@@ -42,7 +48,7 @@ typedef struct {
 
 /* The design: continuous polynomials and the discrete blocks the controller runs. */
 typedef struct {
-    Poly a, b;              /* plant P = b/a */
+    Poly a, b;              /* plant P = b/a, with the Pade approximant of the delay */
     Poly d_rho, d_lk;       /* spectral factors (2-DOF; [0] for the PI) */
     Poly p, n1, q, c;       /* C1 = n1/p, C2 = q/p, c = a p + b q */
     Poly G1_num, G1_den;    /* tau_d -> tau_L, loop closed */
@@ -66,6 +72,11 @@ int sea_spectral_factor(const Poly *even, const char *name, Poly *d, char *msg, 
  * d_lk, p, q, n1 and c of out. */
 int sea_h2_two_dof(const Poly *a, const Poly *b, double rho, double lam, double k,
                    Synthesis *out, char *msg, size_t size);
+/* The [N/N] Pade approximant num/den of exp(-s T_d) (synthesis.pade; 1/1 for T_d = 0). */
+void sea_pade(double T_d, int order, Poly *num, Poly *den);
+/* The -3 dB bandwidth of num/den [rad/s] (synthesis.bandwidth, w_max 1e5 rad/s):
+ * HUGE_VAL if |G| stays above the level. */
+double sea_bandwidth(const Poly *num, const Poly *den);
 /* Discrete (A, B, C, D) of the blocks nums[i]/den (i < k) at sample time Ts by
  * method 0 Tustin or 1 ZOH (scipy.signal.cont2discrete of the observable canonical
  * realisation, as discrete.discretise). */
