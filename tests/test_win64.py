@@ -22,14 +22,18 @@ Tolerance
 ---------
 Both binaries are compiled by GCC 12 from the same sources for x86-64 with SSE2
 doubles and no FMA, so the arithmetic is the same IEEE operations in the same order.
-What differs is the C library: ``sin``, ``cos`` and ``log`` (the host's reference
-signals, the arm's motion, the plant's Box-Muller noise) come from mingw-w64's
-libmingwex in the win64 builds and from glibc on Linux; each is within an ulp or so
-of the exact value, not always the same ulp. The loops are stable, so these
-differences stay at rounding level: measured at most 2.5e-14 of the peak (impedance,
-``omega_cmd``), 1.7e-15 for Fig. 9, and about half the samples bit-identical.
-``RTOL = 1e-12`` leaves a factor 40 and is still six orders below the 1e-6 the native
-FMUs are held to against the core models (``tests/test_native.py``).
+What differs is the C library: ``sin``, ``cos``, ``log``, ``exp`` (the host's
+reference signals, the arm's motion, the plant's Box-Muller noise, the controller's
+design at initialisation) come from mingw-w64's static libmingwex in the win64 builds
+and from glibc on Linux, and do not always round alike. For instance mingw-w64's
+``sin`` (x87 ``fsin``) of the double nearest pi is 0x1.1a6p-53, glibc's
+0x1.1a62633145c07p-53, so the 2 Hz reference differs by 4e-22 N.m at t = 0.25 s, where
+the first difference of Fig. 9 appears. The loops are stable, so such differences stay
+at rounding level: measured at most 2.4e-14 of the peak (impedance, ``omega_cmd``),
+1.7e-15 for Fig. 9, 88 to 100 % of the samples bit-identical (each run prints its
+figures: ``.venv/bin/pytest tests/test_win64.py -k trajectory -rA``). ``RTOL = 1e-12``
+leaves a factor 40 and is six orders below the 1e-6 the native FMUs are held to against
+the core models (``tests/test_native.py``).
 
 The tests skip, saying why, when there is no mingw-w64 cross compiler or no Wine
 (``.ci/run`` installs both from the Debian packages ``gcc-mingw-w64-x86-64`` and
@@ -40,12 +44,12 @@ makes the prefix, a few seconds), with ``WINEDEBUG=-all``.
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import subprocess
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from c_host.hosting import (
@@ -61,7 +65,7 @@ from c_host.hosting import (
 from native_harness import Case, H
 
 from sea_fmu.fmu import crossbuild
-from sea_fmu.fmu.native import build_native_fmus, native_source_dir
+from sea_fmu.fmu.native import build_native_fmus
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent
@@ -86,31 +90,6 @@ def _wine() -> list[str] | None:
         if path:
             return [path]
     return None
-
-
-def _instance_magic_defect() -> str | None:
-    """Why today's sources cannot work on win64, or None.
-
-    ``fmi2_cs.c`` stores a 40-bit ``INSTANCE_MAGIC`` in an ``unsigned long``, which is
-    32 bits on win64 (LLP64): the stored value is truncated, every later comparison
-    with the constant fails and every FMI call after ``fmi2Instantiate`` returns
-    ``fmi2Error`` without a message (gcc says so: -Woverflow, -Wtype-limits). Reported
-    to the owner of native_src/ (issue 17); the Wine runs are expected to fail until
-    the field is 64-bit (or the constant 32-bit).
-    """
-    src = native_source_dir()
-    magic = re.search(r"#define\s+INSTANCE_MAGIC\s+(0x[0-9A-Fa-f]+)",
-                      (src / "fmi2_cs.c").read_text(encoding="utf-8"))
-    field = re.search(r"\bunsigned\s+long\s+magic\s*;", (src / "fmi2_cs.h").read_text(
-        encoding="utf-8"))
-    if magic and int(magic.group(1), 16) > 0xFFFFFFFF and field:
-        return ("native_src/fmi2_cs.c: INSTANCE_MAGIC (40 bits) stored in an unsigned long "
-                "(32 bits on win64): every FMI call after fmi2Instantiate fails on Windows")
-    return None
-
-
-DEFECT = _instance_magic_defect()
-needs_working_dll = pytest.mark.xfail(DEFECT is not None, reason=str(DEFECT), strict=True)
 
 
 # ----------------------------------------------------------------------------- cases
@@ -319,25 +298,26 @@ def linux_runs(unzipped, hosts) -> dict:
     return out
 
 
-@needs_working_dll
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.name)
 def test_wine_host_reproduces_the_linux64_trajectory(wine, unzipped, hosts, linux_runs, case):
     run_host(hosts["win64"], host_args(case, f"win64_{case.name}.csv"), unzipped, **wine)
     header, ours = read_csv(unzipped / f"win64_{case.name}.csv")
     ref_header, ref = linux_runs[case.name]
     assert header == ref_header
+    rel = np.max(np.abs(ours - ref), axis=0) / np.max(np.abs(ref), axis=0).clip(1e-300)
+    worst = int(np.argmax(rel))
+    print(f"{case.name}: max |win64 - linux64| / peak = {rel[worst]:.3g} ({header[worst]}), "
+          f"{np.mean(ours == ref):.1%} of the samples bit-identical")
     assert far_columns(header, ours, ref, RTOL) == []
     assert abs(ref[:, 1]).max() > 1e-3  # the loop did something
 
 
-@needs_working_dll
 def test_wine_state_round_trip_is_bit_identical(wine, unzipped, hosts):
     run = run_host(hosts["win64"], [*host_args(CASES[0], arm=True), "mode=state"], unzipped,
                    **wine)
     assert "rolled back identical, deserialised identical" in run.stdout
 
 
-@needs_working_dll
 def test_wine_hostile_calls_give_what_linux_gives(wine, unzipped, hosts):
     args = ["plant=SeaPlant", "controller=SeaController", "arm=HumanArm", "mode=hostile"]
     linux = subprocess.run([str(hosts["linux64"]), *args], cwd=unzipped, capture_output=True,
