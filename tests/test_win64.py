@@ -22,10 +22,11 @@ Tolerance
 ---------
 Both binaries are compiled by GCC 12 from the same sources for x86-64 with SSE2
 doubles and no FMA, so the arithmetic is the same IEEE operations in the same order.
-What differs is the C library: ``sin``, ``cos``, ``log``, ``exp`` (the host's
-reference signals, the arm's motion, the plant's Box-Muller noise, the controller's
-design at initialisation) come from mingw-w64's static libmingwex in the win64 builds
-and from glibc on Linux, and do not always round alike. For instance mingw-w64's
+What differs is the C library: ``sin``, ``cos``, ``log``, ``pow``, ``atan2``, ``log2``
+(the host's reference signals, the arm's motion, the plant's Box-Muller noise, the
+controller's design at initialisation) come from mingw-w64's static libmingwex in the
+win64 builds and from glibc on Linux, and do not always round alike (``hypot`` is
+msvcrt's ``_hypot``: Wine's here, Microsoft's on Windows). For instance mingw-w64's
 ``sin`` (x87 ``fsin``) of the double nearest pi is 0x1.1a6p-53, glibc's
 0x1.1a62633145c07p-53, so the 2 Hz reference differs by 4e-22 N.m at t = 0.25 s, where
 the first difference of Fig. 9 appears. The loops are stable, so such differences stay

@@ -32,16 +32,19 @@ binary, with:
   side by side.
 
 The DLL imports only Windows system DLLs (:data:`SYSTEM_DLLS`): ``KERNEL32.dll``
-(critical sections, TLS and virtual-memory calls of the mingw-w64 start-up code)
-and ``msvcrt.dll`` (malloc, calloc, free, string functions, stdio), which every
-Windows since 2000 ships in ``System32`` as part of the operating system (it is
-not the redistributable Visual C++ runtime). A toolchain that targets the
-Universal CRT imports ``ucrtbase.dll`` / ``api-ms-win-crt-*.dll`` instead, part of
-Windows 10 and later; those are allowed too. The C99 math functions (``exp``,
-``sin``, ``nearbyint``, ...) and ``printf``-family formatting come from
-mingw-w64's static ``libmingwex`` (``-std=c99`` selects its C99 stdio), not from
-msvcrt, except the functions that library leaves to msvcrt (listed by
-``objdump -p``).
+(critical sections, TLS, ``VirtualQuery``/``VirtualProtect`` of the mingw-w64
+start-up and pseudo-relocation code, ``Sleep``, the multibyte/wide conversions of
+its stdio), present in every Windows since XP, and ``msvcrt.dll`` (malloc, calloc,
+realloc, free, memcpy and string functions, ``vfprintf``/``fwrite`` for the stdio
+layer, ``_errno``, ``_hypot``), which every Windows since 2000 ships in ``System32``
+as part of the operating system (it is not the redistributable Visual C++ runtime,
+so nothing has to be installed). A toolchain that targets the Universal CRT imports
+``ucrtbase.dll`` / ``api-ms-win-crt-*.dll`` instead, part of Windows 10 and later;
+those are allowed too. The other C99 math functions (``sin``, ``cos``, ``log``,
+``pow``, ``atan2``, ``nearbyint``, ...) and the ``printf``-family formatting come from
+mingw-w64's static ``libmingwex`` (``-std=c99`` selects its C99 stdio), so they are
+the same code on every Windows and under Wine; ``_hypot`` is the one numerical
+function taken from msvcrt.
 """
 
 from __future__ import annotations
