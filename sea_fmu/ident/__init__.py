@@ -30,7 +30,7 @@ from sea_fmu import __version__
 from sea_fmu.core.params import MechanismParams, SeaParams
 
 from .data import MOTOR_OUTPUTS, IdentificationError, Record, load_record
-from .fit import CONFIDENCE, Fit, fit
+from .fit import CONFIDENCE, Fit, output_error_fit
 from .frf import compare, estimate, model_response
 from .model import PHYSICAL, coefficients
 from .result import (
@@ -203,7 +203,7 @@ def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float]
     start = SeaParams().as_dict()
     start.update(ctx.get("design", {}))
     start.update(dict(initial or {}))
-    f = fit(rec, {n: float(start[n]) for n in PHYSICAL}, fixed, delay=delay)
+    f = output_error_fit(rec, {n: float(start[n]) for n in PHYSICAL}, fixed, delay=delay)
     und = undetermined(f)
     coef = {k: Coefficient(v, f.coefficient_intervals[k], COEFFICIENT_TEXT[k])
             for k, v in coefficients(f.parameters).items()}

@@ -11,7 +11,7 @@ recorded output; :func:`scipy.optimize.least_squares` adjusts the free parameter
   residuals of the previous pass (iteratively reweighted: the maximum-likelihood weights of
   Gaussian noise of unknown variance per output). A noise-free output (a model's winch
   angle) would get an infinite weight; ``sigma_c`` is floored at :data:`PRECISION` times
-  the output's RMS, the agreement of the sampled model with the plant's integrator.
+  the output's RMS (why that value: see there).
 
 The covariance of the estimate is ``s^2 (J^T J)^-1`` with the weighted Jacobian ``J`` at
 the solution and ``s^2`` the weighted residual variance (``dof = samples - parameters -
@@ -33,13 +33,18 @@ from scipy.stats import t as student_t
 from .data import MOTOR_OUTPUTS, IdentificationError, Record
 from .model import PHYSICAL, coefficients, simulate
 
-__all__ = ["Fit", "fit", "PRECISION", "MAX_DELAY_SAMPLES", "CONFIDENCE"]
+__all__ = ["Fit", "output_error_fit", "PRECISION", "MAX_DELAY_SAMPLES", "CONFIDENCE"]
 
-#: Relative floor of each output's noise level (the sampled model reproduces the plant's
-#: RK4 integration to about 1e-9 of the signal; the floor keeps a margin above that).
-PRECISION = 1e-4
+#: Relative floor of each output's noise level. The sampled model reproduces the plant's
+#: RK4 integration to about 1e-9 of the signal, but a noise-free output weighted by its
+#: own rounding would let the rounding of the finite-difference Jacobian pose as
+#: information (measured: at 1e-4 the interval of K_s from the noisy torque came out half
+#: the width of the plain regression tau_L_meas ~ K_s phi_A; at 1e-3 and 1e-2 both agree).
+PRECISION = 1e-3
 #: Largest input delay searched, in samples of the record.
 MAX_DELAY_SAMPLES = 50
+#: Starting delays of the search [samples] (the best start is refined).
+DELAY_STARTS = (0.0,)
 #: Search range of each physical parameter around its starting value, as ``|log|``
 #: (a factor of 1000 either way); an estimate at the edge is reported as not determined.
 SEARCH_SPAN = float(np.log(1e3))
@@ -49,7 +54,7 @@ CONFIDENCE = 0.95
 
 @dataclass(frozen=True)
 class Fit:
-    """The outcome of :func:`fit` (all values SI)."""
+    """The outcome of :func:`output_error_fit` (all values SI)."""
 
     parameters: dict[str, float]
     intervals: dict[str, tuple[float, float]]
@@ -88,7 +93,7 @@ def identifiable_free(channels: set[str], free: list[str]) -> None:
             "phi_A/omega_A together")
 
 
-def fit(rec: Record, initial: dict[str, float], fixed: dict[str, float],
+def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, float],
         delay: float | None = None) -> Fit:
     """Fit the model to ``rec``.
 
@@ -145,10 +150,10 @@ def fit(rec: Record, initial: dict[str, float], fixed: dict[str, float],
 
     def solve(x0, sig, tight):
         return levenberg_marquardt(lambda z: residual(z, sig), x0, lo, hi,
-                                   max_iter=100 if tight else 15,
-                                   rtol=1e-10 if tight else 1e-6)
+                                   max_iter=50 if tight else 15,
+                                   rtol=1e-9 if tight else 1e-6)
 
-    starts = [float(delay) / h] if delay is not None else [0.0, 2.0]
+    starts = [float(delay) / h] if delay is not None else list(DELAY_STARTS)
     best = None
     for d0 in starts if k_d is not None else [0.0]:
         x0 = np.zeros(len(free))
@@ -167,9 +172,8 @@ def fit(rec: Record, initial: dict[str, float], fixed: dict[str, float],
         sigma = new
         sol = solve(x, sigma, tight=True)
         nfev += sol.nfev
-        moved = float(np.max(np.abs(sol.x - x)))
         x = sol.x
-        if settled and moved < 1e-9:
+        if settled:
             break
     return _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels,
                     nfev)

@@ -122,9 +122,9 @@ def sampled(p: dict[str, float], T_d: float, h: float) -> Sampled:
     q = max(float(T_d), 0.0) / h
     m = int(np.floor(q))
     f = q - m
-    Phi, _ = _phi_gamma(A, B, h)
     Phi_r, Gam_r = _phi_gamma(A, B, (1.0 - f) * h)
-    _, Gam_f = _phi_gamma(A, B, f * h)
+    Phi_f, Gam_f = _phi_gamma(A, B, f * h)
+    Phi = Phi_r @ Phi_f
     B1 = Phi_r @ Gam_f          # multiplies u[n-m-1]
     B2 = Gam_r                  # multiplies u[n-m]
     # H_i(z) = C (zI - Phi)^-1 B_i = (det(zI - Phi + B_i C) - det(zI - Phi)) / det(zI - Phi)
