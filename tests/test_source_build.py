@@ -205,3 +205,22 @@ def test_cmake_cross_builds_a_win64_dll_with_the_toolchain_file(native_fmus, tmp
                              capture_output=True, text=True)
     assert objdump.returncode == 0, objdump.stderr
     assert pe_exports(objdump.stdout) == set(crossbuild.FMI2_CS_FUNCTIONS)
+
+
+@needs_cmake
+def test_fmpy_compiles_the_source_fmu_and_runs_it_like_the_shipped_one(native_fmus, tmp_path):
+    """A tool that compiles source FMUs: fmpy's build_platform_binary (its own CMake)."""
+    build = pytest.importorskip("fmpy.build")
+    model = "SeaController"
+    folder = clean_copy(native_fmus[model], tmp_path / model)
+    (tmp_path / "build").mkdir()
+    build.build_platform_binary(str(folder), build_dir=str(tmp_path / "build"))
+    assert (folder / "binaries" / "linux64" / f"{model}.so").is_file()
+    inputs = {"start_time": 0.0, "stop_time": 0.5, "output_interval": 1e-3,
+              "start_values": {"tau_meas": 0.01}}
+    ours, theirs = fmpy.simulate_fmu(str(folder), **inputs), fmpy.simulate_fmu(
+        str(native_fmus[model]), **inputs)
+    assert ours.dtype.names == theirs.dtype.names
+    for name in ours.dtype.names:
+        assert abs(ours[name] - theirs[name]).max() <= RTOL * abs(theirs[name]).max(), name
+    assert abs(theirs["omega_d"]).max() > 0  # the controller did something
