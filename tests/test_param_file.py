@@ -42,6 +42,15 @@ def test_round_trip(tmp_path):
     SeaParams(**got)  # a plant
 
 
+def test_the_identification_writes_what_the_reader_reads(tmp_path):
+    """sea_fmu.ident's writer (sea-fmu identify's params.json) against this reader."""
+    from sea_fmu.ident import write_param_file
+
+    intervals = {k: (0.99 * v, 1.01 * v) for k, v in ESTIMATE.items()}
+    path = write_param_file(tmp_path / "params.json", ESTIMATE, intervals, {"data": "x.csv"})
+    assert load_param_file(path) == ESTIMATE
+
+
 def test_a_subset_is_read_as_given(tmp_path):
     assert load_param_file(write(tmp_path / "p.json", doc({"T_d": 0.002}))) == {"T_d": 0.002}
 

@@ -456,6 +456,7 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
     """
     from sea_fmu.cosim.runner import check_writable, run
     from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
+    from sea_fmu.report import hardware_loop as _hardware_loop
     from sea_fmu.report.robustness import robustness_section
 
     src = Path(scenario_dir) if scenario_dir is not None else scenarios_dir()
@@ -486,6 +487,7 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
             passivity_section(two, tmp, 100.0),
             tradeoff_section(two.sea, tmp, Ts),
             robustness_section(tmp, src, quick, progress=progress),
+            _hardware_loop.hardware_loop_section(tmp, src, quick, progress=progress),
         ]
         from sea_fmu import __version__
 
