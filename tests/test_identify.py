@@ -366,3 +366,27 @@ def test_excitation_amplitudes_keep_out_of_saturation_and_the_spring_stops():
     assert (ak * gk).sum() <= 0.5 * NOM.omega_max
     assert (ak * gtk).sum() <= 0.6 * stop_torque
     assert np.allclose(fk * 10, np.round(fk * 10))     # whole periods in 10 s
+
+
+def test_the_chirp_scenario_runs_unchanged_against_the_bridge(tmp_path):
+    """identify_chirp.yaml with the plant's ``fmu:`` swapped for the bridge (and the rig's
+    port): a virtual rig that is RIG, with the Fig. 9 noise, is identified within the
+    issue's targets from the bridged record."""
+    from sea_fmu.cosim.runner import run
+    from sea_fmu.hil.rig import VirtualRig
+
+    doc = yaml.safe_load((ROOT / "scenarios/identify_chirp.yaml").read_text())
+    rig = VirtualRig(SeaPlantModel(RIG, load_mode=0, noise_variance=0.01, seed=3),
+                     timeout=5.0).start()
+    plant = doc["instances"]["plant"]
+    plant["fmu"] = "SeaPlantBridge"
+    plant["parameters"].update(host="127.0.0.1", port=rig.port)
+    path = tmp_path / "identify_chirp_rig.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    run(path, out_dir=tmp_path / "res", plots=False, progress=False, variants=["noisy"])
+    rig.join()
+    ident = identify(tmp_path / "res/noisy.csv", scenario=path)
+    assert ident.fit["outputs"]["tau_L"]["sigma"] == pytest.approx(0.1, rel=0.05)
+    for n, e in rel(ident, RIG).items():
+        assert abs(e) < 0.03, (n, e)
+    assert abs(ident.parameters["T_d"] - RIG.T_d) < 0.25e-3
