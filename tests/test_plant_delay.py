@@ -143,3 +143,21 @@ def test_pythonfmu_seaplant_takes_T_d(built_fmus):
     ref = run_delayed(1.5e-3, h, u)[:, 0]
     np.testing.assert_allclose(y[:, 0], ref, rtol=0, atol=1e-15)
     assert np.max(np.abs(ref - run_delayed(0.0, h, u)[:, 0])) > 0.05 * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize("model, value, refused", [
+    ("SeaPlant", 1.5e-3, True), ("SeaController", 1.5e-3, True), ("SeaPlant", 0.0, False),
+])
+def test_a_native_build_without_the_delay_refuses_T_d(model, value, refused):
+    """Until the C models implement T_d (sea_fmu.fmu.native.DELAY_MODELS), a scenario
+    that sets it on a native instance is refused, not silently run without the delay."""
+    from sea_fmu.cosim.scenario.checks import _instance_problems
+    from sea_fmu.fmu import native
+
+    problems = _instance_problems(model, {"T_d": value}, {}, 1e-3, native=True)
+    named = [msg for name, msg in problems if name == "T_d"]
+    if model in getattr(native, "DELAY_MODELS", ()):
+        assert not named
+    else:
+        assert bool(named) == refused
+        assert all("no input delay yet" in msg for msg in named)

@@ -372,6 +372,21 @@ def _native_fixed_problems(values: dict[str, Any],
     return out
 
 
+def _native_delay_problems(model: str, values: dict[str, Any]) -> list[tuple[str, str]]:
+    """A native build without the input delay refuses ``T_d != 0`` rather than ignore it.
+
+    The native models that implement ``T_d`` are listed in ``sea_fmu.fmu.native``'s
+    ``DELAY_MODELS`` (none until the C code has it).
+    """
+    from sea_fmu.fmu import native as native_fmus
+
+    value = values.get("T_d", 0.0)
+    if model in getattr(native_fmus, "DELAY_MODELS", ()) or value in (0, 0.0):
+        return []
+    return [("T_d", f"T_d = {value!r} s: the native {model} has no input delay yet (it would "
+                    "ignore it); use the pythonfmu build (native: false)")]
+
+
 def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, Any],
                        h: float, native: bool = False) -> list[tuple[str, str]]:
     """``(parameter or "", message)`` of every problem the core finds in ``values``.
@@ -384,6 +399,8 @@ def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, A
     out: list[tuple[str, str]] = []
     if native and model == "SeaController":
         out += _native_fixed_problems(values, defaults)
+    if native:
+        out += _native_delay_problems(model, values)
     for _ in range(len(values) + 1):
         try:
             check_builtin_parameters(model, values)
