@@ -146,18 +146,14 @@ def test_pythonfmu_seaplant_takes_T_d(built_fmus):
 
 
 @pytest.mark.parametrize("model, value, refused", [
-    ("SeaPlant", 1.5e-3, True), ("SeaController", 1.5e-3, True), ("SeaPlant", 0.0, False),
+    ("SeaPlant", 1.5e-3, True), ("SeaPlant", 0.0, False), ("SeaController", 1.5e-3, False),
 ])
-def test_a_native_build_without_the_delay_refuses_T_d(model, value, refused):
-    """Until the C models implement T_d (sea_fmu.fmu.native.DELAY_MODELS), a scenario
-    that sets it on a native instance is refused, not silently run without the delay."""
+def test_a_native_plant_with_T_d_is_refused_by_validate(model, value, refused):
+    """The native SeaPlant has no delay line (it refuses T_d != 0 at initialisation):
+    validate says so with the file and line; the native SeaController designs for it."""
     from sea_fmu.cosim.scenario.checks import _instance_problems
-    from sea_fmu.fmu import native
 
     problems = _instance_problems(model, {"T_d": value}, {}, 1e-3, native=True)
     named = [msg for name, msg in problems if name == "T_d"]
-    if model in getattr(native, "DELAY_MODELS", ()):
-        assert not named
-    else:
-        assert bool(named) == refused
-        assert all("no input delay yet" in msg for msg in named)
+    assert bool(named) == refused
+    assert all("has no input delay" in msg for msg in named)

@@ -373,18 +373,23 @@ def _native_fixed_problems(values: dict[str, Any],
 
 
 def _native_delay_problems(model: str, values: dict[str, Any]) -> list[tuple[str, str]]:
-    """A native build without the input delay refuses ``T_d != 0`` rather than ignore it.
+    """``T_d != 0`` on a native model without the input delay, as the FMU refuses it.
 
-    The native models that implement ``T_d`` are listed in ``sea_fmu.fmu.native``'s
-    ``DELAY_MODELS`` (none until the C code has it).
+    The native SeaController designs for the delay; the native SeaPlant has no delay
+    line and refuses ``T_d != 0`` when it leaves initialisation (``sea_plant_fmu.c``).
+    ``sea_fmu.fmu.native.DELAY_MODELS``, where defined, lists the models that have it.
     """
     from sea_fmu.fmu import native as native_fmus
 
     value = values.get("T_d", 0.0)
-    if model in getattr(native_fmus, "DELAY_MODELS", ()) or value in (0, 0.0):
+    if model in getattr(native_fmus, "DELAY_MODELS", _NATIVE_DELAY_MODELS) or value in (0, 0.0):
         return []
-    return [("T_d", f"T_d = {value!r} s: the native {model} has no input delay yet (it would "
-                    "ignore it); use the pythonfmu build (native: false)")]
+    return [("T_d", f"T_d = {value!r} s: the native {model} has no input delay; use the "
+                    "pythonfmu build (native: false) for a delayed plant")]
+
+
+#: The native models that implement the input delay T_d (the controller's design).
+_NATIVE_DELAY_MODELS = ("SeaController",)
 
 
 def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, Any],
