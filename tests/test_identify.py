@@ -277,6 +277,8 @@ def test_params_json_in_the_agreed_format_reads_back(tmp_path):
     lo, hi = doc["intervals"]["J_A"]
     assert lo <= doc["parameters"]["J_A"] <= hi
     assert load_param_file(tmp_path / "out/params.json") == doc["parameters"]
+    sea = ident.sea_params()                 # what a redesign takes
+    assert {n: getattr(sea, n) for n in doc["parameters"]} == doc["parameters"]
     assert {p.name for p in paths} == {"params.json", "identify.json", "identify.md",
                                        "identify_time.png", "identify_frf.png"}
 

@@ -124,8 +124,12 @@ def identifiable_text(channels: set[str], fixed: Mapping[str, float],
              "K_iv/K_pv (the servo's zero, b0/b1), (K_s + K_iv)/J_A and (b_f + K_pv)/J_A "
              "(the servo's poles) and T_d."]
     used = ", ".join((["the torque"] if torque else []) + motor)
-    if torque and motor:
-        here = "all five separate"
+    phys_fixed = [k for k in fixed if k != "T_d"]
+    if torque and motor and not phys_fixed:
+        here = "all five separate and are estimated"
+    elif torque and motor:
+        here = ("all five could separate; " + ", ".join(phys_fixed) + " held fixed here "
+                "(--free K_s estimates K_s)")
     else:
         here = "four combinations are identifiable"
     fixed_txt = ", ".join(f"{k} = {v:.6g}" for k, v in fixed.items()) or "nothing"

@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import t as student_t
 
+from sea_fmu.core.params import T_D_MAX
+
 from .data import MOTOR_OUTPUTS, IdentificationError, Record
 from .model import PHYSICAL, coefficients, simulate
 
@@ -50,6 +52,12 @@ DELAY_STARTS = (0.0,)
 SEARCH_SPAN = float(np.log(1e3))
 #: Level of the confidence intervals.
 CONFIDENCE = 0.95
+
+
+def max_delay_samples(h: float) -> float:
+    """Largest delay searched [samples]: :data:`MAX_DELAY_SAMPLES`, at most ``T_D_MAX``
+    (the largest delay a plant or controller accepts)."""
+    return float(min(MAX_DELAY_SAMPLES, T_D_MAX / h))
 
 
 @dataclass(frozen=True)
@@ -146,7 +154,7 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
     lo = np.full(len(free), -SEARCH_SPAN)
     hi = np.full(len(free), SEARCH_SPAN)
     if k_d is not None:
-        lo[k_d], hi[k_d] = 0.0, float(MAX_DELAY_SAMPLES)
+        lo[k_d], hi[k_d] = 0.0, max_delay_samples(h)
 
     def solve(x0, sig, tight):
         return levenberg_marquardt(lambda z: residual(z, sig), x0, lo, hi,
@@ -158,7 +166,7 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
     for d0 in starts if k_d is not None else [0.0]:
         x0 = np.zeros(len(free))
         if k_d is not None:
-            x0[k_d] = min(d0, MAX_DELAY_SAMPLES - 1.0)
+            x0[k_d] = min(d0, 0.5 * max_delay_samples(h))
         sol = solve(x0, sigma, tight=False)
         if best is None or sol.cost < best.cost:
             best = sol
@@ -255,7 +263,7 @@ def _jacobian(fun, x, lo, hi):
 
 def _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels, nfev) -> Fit:
     lo = np.array([0.0 if n == "T_d" else -SEARCH_SPAN for n in free])
-    hi = np.array([float(MAX_DELAY_SAMPLES) if n == "T_d" else SEARCH_SPAN for n in free])
+    hi = np.array([max_delay_samples(rec.h) if n == "T_d" else SEARCH_SPAN for n in free])
     r, J = _jacobian(lambda z: residual(z, sigma), x, lo, hi)
     dof = r.size - len(free) - len(channels)
     # the weights are the noise levels, floored at PRECISION: below the floor the residual

@@ -26,7 +26,7 @@ import numpy as np
 from sea_fmu.core.params import SeaParams
 
 from .data import Record
-from .fit import CONFIDENCE, MAX_DELAY_SAMPLES, SEARCH_SPAN, Fit
+from .fit import CONFIDENCE, SEARCH_SPAN, Fit, max_delay_samples
 from .frf import FrfEstimate
 
 __all__ = ["Identification", "Coefficient", "write_param_file", "PARAM_FORMAT",
@@ -144,8 +144,8 @@ class Identification:
     frf: dict[str, FrfEstimate] = field(default_factory=dict, repr=False)
 
     def sea_params(self, base: SeaParams = SeaParams()) -> SeaParams:
-        """``base`` with the identified J_A, b_f, K_pv, K_iv and K_s (for a redesign)."""
-        return base.with_(**{n: self.parameters[n] for n in PARAMETERS if n != "T_d"})
+        """``base`` with the identified J_A, b_f, K_pv, K_iv, K_s and T_d (for a redesign)."""
+        return base.with_(**{n: self.parameters[n] for n in PARAMETERS})
 
     def as_dict(self) -> dict[str, Any]:
         """Everything but the arrays, JSON-ready."""
@@ -288,7 +288,7 @@ def undetermined(fit: Fit) -> tuple[str, ...]:
         lo, hi = fit.intervals[n]
         v = fit.parameters[n]
         if n == "T_d":
-            wide = hi - lo > 10 * fit.h or v >= (MAX_DELAY_SAMPLES - 1e-6) * fit.h
+            wide = hi - lo > 10 * fit.h or v >= (max_delay_samples(fit.h) - 1e-6) * fit.h
         else:
             wide = not (lo > 0 and hi / v < UNDETERMINED_FACTOR and v / lo < UNDETERMINED_FACTOR)
             wide |= abs(abs(math.log(v / fit.start[n])) - SEARCH_SPAN) < 1e-6
