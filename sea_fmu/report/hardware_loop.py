@@ -364,6 +364,8 @@ class LoopResult:
     nominal, redesign : Verification
     via : str
         How the chirp reached the rig (``bridge`` or ``in process``).
+    Ts : float
+        The controller's sample time [s].
     """
 
     rig: Rig
@@ -372,6 +374,7 @@ class LoopResult:
     nominal: Verification
     redesign: Verification
     via: str
+    Ts: float
 
     def errors(self) -> dict[str, float]:
         """Estimate minus truth: relative for J_A, b_f, K_pv, K_iv; in seconds for T_d."""
@@ -389,8 +392,9 @@ def close_the_loop(rig: Rig, *, bridge: bool = True, scenario_dir: Path | None =
     nominal = verify(rig, "nominal", None, scenario_dir=scenario_dir, quick=quick, seed=seed)
     redesign = verify(rig, "redesign", identified, scenario_dir=scenario_dir, quick=quick,
                       seed=seed)
+    Ts = _controller(_scenario("identify_chirp", scenario_dir), None).Ts
     return LoopResult(rig, ident, identified, nominal, redesign,
-                      "bridge" if bridge else "in process")
+                      "bridge" if bridge else "in process", Ts)
 
 
 # ----------------------------------------------------------------------------- 17 Hz
@@ -464,10 +468,13 @@ def hardware_loop_section(out: Path, scenario_dir: Path | None = None, quick: bo
         "process, the rig's own plant).", ""]
     rows = [[n, rig.parameters[n], ident.parameters[n],
              f"[{ident.intervals[n][0]:.5g}, {ident.intervals[n][1]:.5g}]",
-             f"{errs[n] * 1e3:+.4f} ms" if n == "T_d" else f"{100 * errs[n]:+.3f} %"]
+             f"{errs[n] * 1e3:+.2g} ms" if n == "T_d" else f"{100 * errs[n]:+.2g} %"]
             for n in IDENTIFIED]
     sec.text += md_table(["parameter", "rig (truth)", "estimate", "95 % interval",
-                          "error"], rows) + [""]
+                          "error"], rows) + [
+        "", "The fit uses the torque sensor and the winch angle phi_A; in the model the "
+        "winch angle carries no noise (the Fig. 9 noise is on tau_L_meas only), which is "
+        "why the estimates are this close (docs/identification.md).", ""]
     sec.text += _verification_text(res) + [""] + _cost_text(res) + [""] + _paper_text()
     _plot(res, out / "hardware_loop.png")
     sec.figures.append(("hardware_loop.png", "Closed-loop FRF on the rig against each "
@@ -492,12 +499,19 @@ def _verification_text(res: LoopResult) -> list[str]:
                      "stiffness at 1.0 K_s [N.m/rad]", "error"], rows) + [
         "",
         f"FRF: ETFE of tau_L/tau_ref from the chirp (noise off), {FRF_F_MIN:g} Hz to each "
-        f"design's bandwidth. The redesign's closed loop stays within {r.frf_max_db:.2f} dB "
-        f"of its own G1 (phase within {r.frf_max_deg:.1f} deg); the nominal design misses "
-        f"its G1 by up to {n.frf_max_db:.2f} dB ({n.frf_max_deg:.1f} deg): the rig is not "
-        f"the plant it was designed for. Rendered stiffness at I_d = 1.0 K_s (paper "
-        f"compensator): {100 * n.stiffness_error:+.2f} % nominal, "
-        f"{100 * r.stiffness_error:+.2f} % redesigned."]
+        f"design's bandwidth. The redesign's closed loop stays within {r.frf_max_db:.3g} dB "
+        f"of its own G1 (phase within {r.frf_max_deg:.2g} deg; the command's hold delays "
+        f"by half a sample, {180 * r.bandwidth_hz * res.Ts:.2g} deg at the bandwidth); "
+        f"the nominal design misses its G1 by up to {n.frf_max_db:.3g} dB "
+        f"({n.frf_max_deg:.3g} deg): the rig is not the plant it was designed for. "
+        f"Rendered stiffness at I_d = 1.0 K_s (paper compensator): "
+        f"{100 * n.stiffness_error:+.2f} % nominal, {100 * r.stiffness_error:+.2f} % "
+        f"redesigned. Fig. 9 tracking: {100 * n.tracking_relative:.1f} % nominal, "
+        f"{100 * r.tracking_relative:.1f} % redesigned (relative RMS error at 2 Hz): the "
+        "redesign makes the loop the one its G1 predicts, not a faster one; G1 depends "
+        "on the plant (bandwidth "
+        f"{r.bandwidth_hz:.4g} Hz for the rig against {n.bandwidth_hz:.4g} Hz for Table 1) "
+        "and the delay adds lag."]
 
 
 def _cost_text(res: LoopResult) -> list[str]:
@@ -510,8 +524,8 @@ def _cost_text(res: LoopResult) -> list[str]:
 
 def _paper_text() -> list[str]:
     rows = delay_for_paper_bandwidth()
-    table = md_table(["parameter changed", "value", "x Table 1", "lag at 17 Hz "
-                      "without delay [deg]", "delay for 130 deg [ms]"],
+    table = md_table(["parameter changed", "value", "x Table 1", "phase at 17 Hz "
+                      "without the delay [deg]", "delay for -130 deg [ms]"],
                      [[r["name"], r["value"], r["factor"], r["phase_no_delay_deg"],
                        r["T_d"] * 1e3] for r in rows])
     return [f"Which plant and delay give the paper's {PAPER_BANDWIDTH_HZ:g} Hz at "
