@@ -56,6 +56,8 @@ variants:
   noisy: {plant.noise_variance: 0.01}
   clean: {plant.noise_variance: 0.0}
 
-metrics:
+metrics:             # the excitation is safe: time and share of the command at omega_max (0)
+  - {kind: saturation, name: saturation, signal: plant.omega_d, limit: plant.omega_max}
+  # tracking is not the aim here; its plots show the record
   - {kind: tracking, name: tracking, reference: controller.tau_ref, output: plant.tau_L,
-     command: controller.omega_d}
+     command: plant.omega_d}
