@@ -147,7 +147,7 @@ BUILD_FIXED: tuple[str, ...] = ()
 #: SeaController parameters whose default ``settings`` may change at build time
 #: (``sea-fmu build --native --set``): the ones the design depends on.
 DESIGN_PARAMETERS = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "rho", "lam", "k", "Kp", "Ki", "Ts",
-                     "T_f", "method", "compensator_cutoff_hz")
+                     "T_f", "method", "compensator_cutoff_hz", "T_d", "pade_order")
 #: Compiler flags (the compiler is ``$CC`` or ``cc``).
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=c99", "-fvisibility=hidden")
 LIBS = ("-lm",)
@@ -233,7 +233,7 @@ def _config_problems(values: Mapping[str, float | int]) -> list[str]:
     """Every invalid default value (each part validated on its own)."""
     problems = []
     parts = (
-        (SeaParams, {n: values[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv")}),
+        (SeaParams, {n: values[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "T_d")}),
         (DesignWeights, {n: values[n] for n in ("rho", "lam", "k")}),
         (PIGains, {n: values[n] for n in ("Kp", "Ki")}),
     )
@@ -246,7 +246,7 @@ def _config_problems(values: Mapping[str, float | int]) -> list[str]:
     if int(values["method"]) not in interface.METHOD_CODES:
         codes = ", ".join(f"{k} {v}" for k, v in interface.METHOD_CODES.items())
         problems.append(f"method: must be one of {codes}; got {values['method']!r}")
-    for name in ("Ts", "T_f", "compensator_cutoff_hz"):
+    for name in ("Ts", "T_f", "compensator_cutoff_hz", "pade_order"):
         try:
             ControllerConfig(**{name: values[name]})
         except ValueError as exc:
