@@ -16,7 +16,10 @@ and, for scale, one process running the samples in a loop through
 Figures per executor: *total* (rows / wall time of :func:`run_sweep`: starting the
 workers, every run, writing the journal, the table and ``sweep.json``; no plots),
 *start-up* (from the call to the first row back), and *steady* (rows after the first
-tenth / the time they took: the rate a long sweep approaches). Last, the whole
+tenth / the time they took: the rate a long sweep approaches); for local pools also
+the CPU time per run of every process (caller and workers, start-up included), and
+what it implies for idle cores (``workers / CPU per run``: an estimate for when the
+machine is shared, not the goal's figure). Last, the whole
 command ``sea-fmu sweep scenarios/robustness.yaml --no-plots`` as a user types it
 (a new process: imports, the scenario's checks, the sweep, the table), timed from
 outside. The goal's verdict is on *total* with local processes.
@@ -68,19 +71,30 @@ def _in_process(sweep, n: int) -> float:
     return len(jobs) / (time.perf_counter() - t0)
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and its reaped children so far."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _pool(sweep, executor, out: Path) -> dict:
     from sea_fmu.sweep.run import run_sweep
 
     stamps: list[float] = []
+    cpu0 = _cpu()
     t0 = time.perf_counter()
     res = run_sweep(sweep, out, executor, progress=False, plots=False,
                     on_row=lambda row: stamps.append(time.perf_counter()))
     wall = time.perf_counter() - t0
+    cpu = _cpu() - cpu0  # local pools: the workers are reaped by now
     k = max(1, len(stamps) // 10)
     steady = (len(stamps) - k) / (stamps[-1] - stamps[k - 1]) if len(stamps) > k else 0.0
     shutil.rmtree(out)
     return {"total": len(stamps) / wall, "wall": wall, "startup": stamps[0] - t0,
-            "steady": steady, "counts": res.counts}
+            "steady": steady, "counts": res.counts, "cpu_per_run": cpu / len(stamps)}
 
 
 def _command(path: Path, out: Path, workers: int) -> tuple[float, int]:
@@ -132,6 +146,10 @@ def main() -> None:
                       f"{r['wall']:6.2f} s: total {r['total']:7.1f} runs/s (start-up "
                       f"{r['startup']:5.2f} s), steady {r['steady']:7.1f} runs/s  "
                       f"{r['counts']}")
+                if name.startswith("local"):
+                    print(f"  {'':9s} {'':12s}     CPU {1e3 * r['cpu_per_run']:.2f} ms per run "
+                          f"(every process, start-up included): {args.workers} idle cores "
+                          f"would give about {args.workers / r['cpu_per_run']:.0f} runs/s")
             if native:
                 wall, rows = _command(path, tmp / "cmd", args.workers)
                 print(f"  {kind:9s} 'sea-fmu sweep --no-plots' as a new process: {rows} runs "
