@@ -208,6 +208,10 @@ def _no_output(d):
     d.pop("plant.phi_A")
 
 
+def _moving(d):
+    d["plant.omega_A"] = np.gradient(d["plant.phi_A"], H) + 1.0
+
+
 def _stops(d):
     d["plant.phi_A"] = d["plant.phi_A"] * 100.0
 
@@ -222,6 +226,7 @@ REFUSALS = [
     (_no_input, "plant.omega_d", "missing"),
     (_no_output, "<plant>.tau_L_meas", "missing"),
     (_stops, "plant.phi_A", "linear range"),
+    (_moving, "plant.omega_A", "not start at rest"),
 ]
 
 
@@ -250,6 +255,14 @@ def test_unidentifiable_settings_are_refused(outputs, fixed, field):
     with pytest.raises(IdentificationError) as exc:
         identify(_base(), outputs=outputs, fixed=fixed)
     assert exc.value.field == field
+
+
+def test_a_scenario_that_records_every_other_step_is_refused(tmp_path):
+    doc = yaml.safe_load((ROOT / "scenarios/identify_chirp.yaml").read_text())
+    doc["time"]["output_interval"] = 0.002
+    with pytest.raises(IdentificationError, match="record every step") as exc:
+        identify(_base(), scenario=doc)
+    assert exc.value.field == "time"
 
 
 def test_torque_and_angle_together_separate_K_s():

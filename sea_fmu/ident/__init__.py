@@ -101,9 +101,18 @@ def scenario_context(scenario: str | Path | Mapping[str, Any]) -> dict[str, Any]
     if plant is None:
         raise IdentificationError(str(scenario), "no plant instance (SeaPlant, "
                                   "SeaPlantBridge, or an instance whose omega_d is connected)")
+    tm = doc.get("time") or {}
+    step, every = tm.get("step"), tm.get("output_interval")
+    if step is not None and every is not None and abs(float(every) - float(step)) > \
+            1e-9 * float(step):
+        raise IdentificationError("time", f"the scenario records every {every} s with steps "
+                                  f"of {step} s: the command changes between recorded rows, "
+                                  "so the record does not give the held input; record every "
+                                  "step (no output_interval)")
     params = dict((instances[plant] or {}).get("parameters") or {})
     dparams = dict((instances[design] or {}).get("parameters") or {}) if design else {}
     return {"plant": plant, "plant_parameters": params, "name": doc.get("name"),
+            "step": None if step is None else float(step),
             "design": {n: float(dparams[n]) for n in PHYSICAL if n in dparams}}
 
 
@@ -202,6 +211,9 @@ def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float]
     mech = MechanismParams(**{n: float(pp[n]) for n in mech_names if n in pp})
     rec = load_record(data, plant=plant or ctx.get("plant"), outputs=outputs, sea=sea,
                       mech=mech)
+    if ctx.get("step") is not None and abs(rec.h - ctx["step"]) > 1e-6 * ctx["step"]:
+        raise IdentificationError("time", f"the record's step {rec.h:.9g} s is not the "
+                                  f"scenario's {ctx['step']:g} s: record every step")
     if outputs is None and "phi_A" in rec.outputs and "omega_A" in rec.outputs:
         rec = _drop(rec, "omega_A")     # the derivative of phi_A: no new information
     start = SeaParams().as_dict()

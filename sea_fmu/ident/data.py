@@ -16,7 +16,8 @@ A record is a CSV written by ``sea-fmu run`` (first column ``time``, then
 
 Refused, with :class:`IdentificationError` naming the column or the row: a missing
 column, a non-finite value, a time that is not uniform, a record too short, an input
-without excitation, a saturated command, a deflection outside the springs' linear range.
+without excitation, a record that does not start at rest, a saturated command, a
+deflection outside the springs' linear range.
 """
 
 from __future__ import annotations
@@ -46,6 +47,8 @@ MOTOR_OUTPUTS = ("phi_A", "omega_A")
 MAX_RECORD_BYTES = 256 << 20
 #: Fewest samples a record may have.
 MIN_SAMPLES = 100
+#: A recorded winch speed at the first sample above this fraction of its peak: not at rest.
+REST_TOLERANCE = 0.01
 #: Relative tolerance on the spacing of the time column.
 TIME_TOLERANCE = 1e-6
 
@@ -235,6 +238,7 @@ def load_record(data: str | Path | Mapping[str, Any], *, plant: str | None = Non
     u = columns[used["u"]]
     outs = {model: columns[col] for model, col in used.items() if model not in ("u", "cmd")}
     _check_excitation(used, u, outs, sea)
+    _check_rest(columns, plant, t)
     _check_saturation(used, columns, u, t, sea)
     _check_linear_range(used, outs, t, sea, mech)
     ref_col = _find_reference(columns)
@@ -328,6 +332,19 @@ def _check_excitation(used, u, outs, sea: SeaParams) -> None:
             raise IdentificationError(used[model], f"constant ({y[0]:g}) although the command "
                                       "varies: the output does not respond (not connected, or "
                                       "not the plant's)")
+
+
+def _check_rest(columns, plant: str, t: np.ndarray) -> None:
+    """The model starts from rest: a recorded winch speed must start at (about) zero."""
+    name = _col(plant, "omega_A")
+    if name not in columns:
+        return
+    w = columns[name]
+    top = float(np.max(np.abs(w)))
+    if top > 0 and abs(w[0]) > REST_TOLERANCE * top:
+        raise IdentificationError(name, f"{w[0]:g} rad/s at t = {t[0]:g} s: the record does "
+                                  "not start at rest (the model starts from rest, with any "
+                                  "constant offset); start recording before the excitation")
 
 
 def _check_saturation(used, columns, u, t, sea: SeaParams) -> None:
