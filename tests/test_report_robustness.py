@@ -18,7 +18,7 @@ from sea_fmu.report.robustness import (
     _failures,
     robustness_section,
 )
-from sea_fmu.sweep.run import run_only
+from sea_fmu.sweep import adapter
 from sea_fmu.sweep.spec import load_sweep
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
@@ -55,7 +55,7 @@ def test_worst_case_is_the_run_of_its_sample(section, scenario, figure):
         x = d[variant][figure.column]
         assert x["n"] == QUICK_SAMPLES
         assert x["p5"] <= x["median"] <= x["p95"]
-        row = next(r for r in run_only(sweep, x["worst_sample"]) if r["variant"] == variant)
+        row = adapter.run_sample(sweep.prepared, sweep.overrides(x["worst_sample"]), variant)
         assert float(figure.value(np.array([row["metrics"][figure.column]]))[0]) == x["worst"]
 
 
@@ -80,6 +80,20 @@ def test_pi_passes_the_noise_to_the_command_in_every_perturbed_plant(section):
     d = sec.numbers["robustness"]["distributions"]
     assert d["pi"]["command_noise.std"]["p5"] > 100 * d["two_dof"]["command_noise.std"]["p95"]
     assert d["two_dof"]["saturation.time_s"]["worst"] < d["pi"]["saturation.time_s"]["median"]
+
+
+@pytest.mark.parametrize(("variant", "make"), [("two_dof", "design_two_dof"),
+                                               ("pi", "design_pi")])
+def test_linear_check_of_the_nominal_plant_is_the_design_s_own_loop(section, variant, make):
+    """The nominal plant's closed-loop poles are those of the design's characteristic
+    polynomial (sea_fmu.core.synthesis), and every perturbed plant stays stable."""
+    from sea_fmu.core import synthesis
+
+    _, sec = section
+    st = sec.numbers["robustness"]["linear_stability"][variant]
+    own = np.max(np.roots(getattr(synthesis, make)().char_poly).real)
+    assert st["nominal_max_real"] == pytest.approx(own, rel=1e-9)
+    assert st["unstable"] == 0 and st["max_real"] < 0 and st["delay"] == 0.0
 
 
 def _table(rows):

@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["robustness_section", "TITLE", "QUICK_SAMPLES", "FIG9", "IMPEDANCE"]
+__all__ = ["robustness_section", "linear_stability", "TITLE", "QUICK_SAMPLES", "FIG9",
+           "IMPEDANCE"]
 
 #: The section's title (its key in ``numbers.json``).
 TITLE = "Beyond the paper: robustness to model mismatch, 2-DOF vs PI"
@@ -155,6 +156,9 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
             "distributions": {v: {f.column: _distribution(f, res.table, v) for f in figs}
                               for v in sweep.variants},
             "pass_rates": res.pass_rates,
+            # the torque loop of the Fig. 9 sweep (the impedance task adds its outer law)
+            **({"linear_stability": {v: linear_stability(sweep, v) for v in sweep.variants}}
+               if figs is FIG9 else {}),
             "sensitivity": {v: {f.column: res.sensitivity.get(v, {}).get(f.column, {})
                                 for f in figs} for v in sweep.variants}}
     sec.numbers.update(numbers)
@@ -163,6 +167,7 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
     sec.text += _pass_table(sweeps)
     sec.text += _sensitivity_table(sweeps, numbers)
     sec.text += _failures(sweeps)
+    sec.text += _stability_text(sweeps, numbers)
     _plot_distributions(sweeps, out / "robustness.png")
     _plot_sensitivity(sweeps, numbers, out / "robustness_sensitivity.png")
     n = sum(s.n_samples for (s, _), _ in sweeps)
@@ -312,6 +317,72 @@ def _failures(sweeps) -> list[str]:
         lines.append(f"- `{name}` sample {r['sample']} {_name(r['variant'])}: {r['status']}: "
                      f"{r['error']}")
     return lines
+
+
+def linear_stability(sweep, variant: str) -> dict[str, Any]:
+    """Closed-loop poles of the linear loop per sample: the nominal controller on the
+    sample's plant.
+
+    The controller's design is synthesised from its parameters in ``variant``
+    (:class:`~sea_fmu.core.controller.ControllerConfig`, as the FMU does); each
+    sample's plant is :func:`~sea_fmu.core.model.plant_polynomials` of the plant
+    instance's parameters with the sample's values laid over them. The loop is the
+    continuous-time one: no sampling, no saturation, no input delay.
+
+    Returns
+    -------
+    dict
+        ``max_real`` (largest real part of a closed-loop pole over the samples
+        [rad/s]), ``sample`` (where), ``nominal_max_real``, ``unstable`` (samples
+        with a pole in the right half-plane) and ``delay`` (the plant's ``T_d`` [s];
+        the check ignores it).
+    """
+    from dataclasses import fields
+
+    from sea_fmu.core.controller import ControllerConfig
+    from sea_fmu.core.model import plant_polynomials
+    from sea_fmu.core.params import SeaParams
+    from sea_fmu.core.synthesis import design
+    from sea_fmu.cosim.scenario.fmus import effective_parameters
+
+    prep = sweep.prepared
+    run = next(v for v in prep.runs if v.name == variant)
+    cfg = ControllerConfig.from_values(effective_parameters(prep.scenario, prep.infos, run,
+                                                            "controller"))
+    d = design(cfg.structure, cfg.sea, cfg.weights, cfg.gains, cfg.pade_order)
+    base = effective_parameters(prep.scenario, prep.infos, run, "plant")
+    names = {f.name for f in fields(SeaParams)}
+
+    def worst_pole(values: dict[str, Any]) -> float:
+        sea = SeaParams(**{k: float(v) for k, v in values.items() if k in names})
+        P = plant_polynomials(sea)
+        char = np.polyadd(np.polymul(P.den, d.p), np.polymul(P.num, d.q))
+        return float(np.max(np.roots(np.trim_zeros(char, "f")).real))
+
+    reals = [worst_pole({**base, **{r.partition(".")[2]: x for r, x in smp.items()
+                                    if r.partition(".")[0] == "plant"}})
+             for smp in sweep.samples]
+    i = int(np.argmax(reals))
+    return {"max_real": reals[i], "sample": i, "nominal_max_real": worst_pole(base),
+            "unstable": int(sum(r >= 0 for r in reals)), "delay": float(base.get("T_d", 0.0))}
+
+
+def _stability_text(sweeps, numbers) -> list[str]:
+    parts = []
+    for (sweep, _), _ in sweeps[:1]:  # the Fig. 9 sweep: the torque loop alone
+        for v in sweep.variants:
+            st = numbers[sweep.prepared.scenario.name]["linear_stability"][v]
+            parts.append(f"{_name(v)}: {st['unstable']} of {sweep.n_samples} samples with a "
+                         f"pole in the right half-plane, the largest real part "
+                         f"{st['max_real']:.3g} rad/s (sample {st['sample']}; nominal plant "
+                         f"{st['nominal_max_real']:.3g} rad/s)")
+    delay = {numbers[s.prepared.scenario.name]["linear_stability"][v]["delay"]
+             for (s, _), _ in sweeps[:1] for v in s.variants}
+    note = "" if delay == {0.0} else (f" The plant's input delay T_d = "
+                                     f"{', '.join(f'{x:g}' for x in sorted(delay))} s is left "
+                                     f"out of this check.")
+    return ["", "Linear check of the same samples (the nominal controller on each sample's "
+            "plant, continuous time, no saturation): " + "; ".join(parts) + "." + note]
 
 
 def _plot_distributions(sweeps, path: Path) -> None:
