@@ -153,6 +153,27 @@ def test_done_when_random_rig_within_3_percent_and_a_quarter_ms(seed):
     assert abs(ident.parameters["T_d"] - true.T_d) < 0.25e-3
 
 
+#: A 500-CPT quadrature encoder behind the 14:1 gear (paper Section II), at the winch [rad].
+ENCODER_STEP = 2 * np.pi / (500 * 4 * NOM.gear_ratio)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_quantised_winch_angle_still_meets_the_targets(seed):
+    """The model's phi_A is exact; a real one is counted by the motor encoder."""
+    rng = np.random.default_rng(2000 + seed)
+    e = rng.uniform(-0.4, 0.4, 4)
+    true = NOM.with_(**{n: getattr(NOM, n) * (1 + x) for n, x in zip(FREE4, e, strict=True)},
+                     T_d=rng.uniform(0.0, 3e-3))
+    d = closed_loop(true, 0.01, seed)
+    d["plant.phi_A"] = np.round(d["plant.phi_A"] / ENCODER_STEP) * ENCODER_STEP
+    ident = identify(d)
+    for n, err in rel(ident, true).items():
+        assert abs(err) < 0.005, (n, err)
+        lo, hi = ident.intervals[n]
+        assert lo <= getattr(true, n) <= hi, n
+    assert abs(ident.parameters["T_d"] - true.T_d) < 0.01e-3
+
+
 def test_intervals_cover_the_truth_in_30_seeded_runs():
     """K_s free: the torque (Fig. 9 noise) sets it, the winch angle the ratios; each 95 %
     interval must hold the truth in at least 27 of 30 runs (core models in closed loop)."""

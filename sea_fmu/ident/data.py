@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -97,7 +97,6 @@ class Record:
     columns: dict[str, str]
     reference: np.ndarray | None = None
     source: str = "arrays"
-    notes: list[str] = field(default_factory=list)
 
     @property
     def n(self) -> int:

@@ -1,10 +1,12 @@
 """Output-error fit of the sampled plant model to a record, with confidence intervals.
 
 The model (:mod:`.model`) is simulated from the recorded command and compared with each
-recorded output; :func:`scipy.optimize.least_squares` adjusts the free parameters:
+recorded output; a Levenberg-Marquardt search (:func:`levenberg_marquardt`) adjusts the
+free parameters:
 
 * the physical ones as ``log(theta / theta_0)`` (they span five decades; relative steps
-  condition the problem), the delay as ``T_d / h`` (bounded below by 0);
+  condition the problem) within :data:`SEARCH_SPAN`, the delay as ``T_d / h`` in
+  ``[0, max_delay_samples(h)]``, starting from :data:`DELAY_STARTS`;
 * a constant offset per output (the sensor's zero, the rest torque) is removed from the
   residual in closed form (variable projection: the residual minus its mean);
 * each output's residual is divided by its noise level ``sigma_c``, estimated from the
@@ -14,8 +16,8 @@ recorded output; :func:`scipy.optimize.least_squares` adjusts the free parameter
   the output's RMS (why that value: see there).
 
 The covariance of the estimate is ``s^2 (J^T J)^-1`` with the weighted Jacobian ``J`` at
-the solution and ``s^2`` the weighted residual variance (``dof = samples - parameters -
-offsets``); 95 % intervals use Student's t. Physical parameters get ``theta
+the solution and ``s^2`` the weighted residual variance, at least 1 (``dof = samples -
+parameters - offsets``); 95 % intervals use Student's t. Physical parameters get ``theta
 exp(+-t se)`` (the interval of the log), the delay ``T_d +- t se`` (clipped at 0).
 
 The output error is consistent in closed loop too: the residual at the true parameters is
