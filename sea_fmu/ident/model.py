@@ -60,18 +60,18 @@ def state_space(p: dict[str, float]) -> tuple[np.ndarray, np.ndarray, dict[str, 
 
 
 def _expm(M: np.ndarray) -> np.ndarray:
-    """``e^M`` by scaling and squaring of an 18-term Taylor series (``|M / 2^k| <= 1/2``).
+    """``e^M`` by scaling and squaring of a 15-term Taylor series (``|M / 2^k| <= 1/2``).
 
     For the 4 x 4 matrices here this is about fifty times faster than
     ``scipy.linalg.expm`` and agrees with it to rounding (the series' remainder is below
-    ``0.5^19 / 19!``, far below a double's precision).
+    ``0.5^15 / 15!``, 2e-17).
     """
     norm = float(np.abs(M).sum(axis=1).max())
     k = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
     X = M / 2.0 ** k
     E = np.eye(M.shape[0])
     term = np.eye(M.shape[0])
-    for j in range(1, 19):
+    for j in range(1, 15):
         term = term @ X / j
         E = E + term
     for _ in range(k):
@@ -127,14 +127,19 @@ def sampled(p: dict[str, float], T_d: float, h: float) -> Sampled:
     Phi = Phi_r @ Phi_f
     B1 = Phi_r @ Gam_f          # multiplies u[n-m-1]
     B2 = Gam_r                  # multiplies u[n-m]
-    # H_i(z) = C (zI - Phi)^-1 B_i = (det(zI - Phi + B_i C) - det(zI - Phi)) / det(zI - Phi)
-    # (the SISO identity scipy.signal.ss2tf uses); polynomials in z^-1, highest power first.
+    # H_i(z) = C (zI - Phi)^-1 B_i = (n1 z^-1 + n2 z^-2 + n3 z^-3) / (1 + a1 z^-1 + ...)
+    # with the Markov parameters C Phi^k B_i: n1 = C B, n2 = C Phi B + a1 C B,
+    # n3 = C Phi^2 B + a1 C Phi B + a2 C B (den = det(zI - Phi), highest power first).
     den = _charpoly3(Phi)
+    a1, a2 = den[1], den[2]
+    K1 = np.column_stack([B1, Phi @ B1, Phi @ (Phi @ B1)])
+    K2 = np.column_stack([B2, Phi @ B2, Phi @ (Phi @ B2)])
     nums = {}
     for name in OUTPUTS:
-        c = C[name]
-        n2 = _charpoly3(Phi - np.outer(B2, c)) - den
-        n1 = _charpoly3(Phi - np.outer(B1, c)) - den
+        m1 = C[name] @ K1
+        m2 = C[name] @ K2
+        n1 = np.array([0.0, m1[0], m1[1] + a1 * m1[0], m1[2] + a1 * m1[1] + a2 * m1[0]])
+        n2 = np.array([0.0, m2[0], m2[1] + a1 * m2[0], m2[2] + a1 * m2[1] + a2 * m2[0]])
         # (n2(z) + z^-1 n1(z)) / den(z): coefficients of z^0 ... z^-4
         nums[name] = np.append(n2, 0.0) + np.concatenate([[0.0], n1])
     return Sampled(nums, np.append(den, 0.0), m)
