@@ -17,6 +17,7 @@ from sea_fmu.report.robustness import (
     _distribution,
     _failures,
     robustness_section,
+    significance_level,
 )
 from sea_fmu.sweep import adapter
 from sea_fmu.sweep.spec import load_sweep
@@ -94,6 +95,18 @@ def test_linear_check_of_the_nominal_plant_is_the_design_s_own_loop(section, var
     own = np.max(np.roots(getattr(synthesis, make)().char_poly).real)
     assert st["nominal_max_real"] == pytest.approx(own, rel=1e-9)
     assert st["unstable"] == 0 and st["max_real"] < 0 and st["delay"] == 0.0
+
+
+@pytest.mark.parametrize("n", [30, 200])
+def test_significance_level_is_the_5_percent_tail_of_a_zero_correlation(n):
+    """Spearman rho of independent samples: about 5 % of draws exceed the level."""
+    from scipy.stats import rankdata
+
+    rng = np.random.default_rng(7)
+    x, y = (rankdata(rng.random((4000, n)), axis=1) for _ in range(2))
+    x, y = x - x.mean(axis=1, keepdims=True), y - y.mean(axis=1, keepdims=True)
+    rho = np.sum(x * y, axis=1) / np.sqrt(np.sum(x * x, axis=1) * np.sum(y * y, axis=1))
+    assert np.mean(np.abs(rho) > significance_level(n)) == pytest.approx(0.05, abs=0.012)
 
 
 def _table(rows):

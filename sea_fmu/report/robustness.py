@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["robustness_section", "linear_stability", "TITLE", "QUICK_SAMPLES", "FIG9",
-           "IMPEDANCE"]
+__all__ = ["robustness_section", "linear_stability", "significance_level", "TITLE",
+           "QUICK_SAMPLES", "FIG9", "IMPEDANCE"]
 
 #: The section's title (its key in ``numbers.json``).
 TITLE = "Beyond the paper: robustness to model mismatch, 2-DOF vs PI"
@@ -268,33 +268,56 @@ def _most(rho: dict[str, float]) -> tuple[str | None, float]:
     return p, finite[p]
 
 
+def significance_level(n: int, level: float = 0.05) -> float:
+    """``|rho|`` a Spearman correlation of ``n`` independent samples exceeds with
+    probability ``level`` when there is no relation: ``z_(1 - level/2) / sqrt(n - 1)``
+    (the large-sample normal approximation; ``nan`` below three samples)."""
+    from scipy.stats import norm
+
+    return float(norm.ppf(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
+
+
 def _sensitivity_table(sweeps, numbers) -> list[str]:
     from sea_fmu.report.paper import md_table
 
     (first, _), _ = sweeps[0]
     params = list(first.refs)
-    rows, most = [], []
+    rows, most, none = [], [], []
+    levels = set()
     for (sweep, _res), figs in sweeps:
-        s = numbers[sweep.prepared.scenario.name]["sensitivity"]
+        nums = numbers[sweep.prepared.scenario.name]
         for f in figs:
             for v in sweep.variants:
-                rho = s[v][f.column]
+                rho = nums["sensitivity"][v][f.column]
+                level = significance_level(nums["distributions"][v][f.column]["n"])
+                levels.add(round(level, 3))
                 p, r = _most(rho)
                 cells = [("**" + f"{rho[q]:+.2f}" + "**" if q == p else f"{rho[q]:+.2f}")
                          if rho.get(q, math.nan) == rho.get(q, math.nan) else "n/a"
                          for q in params]
-                rows.append([f.label, _name(v), *cells,
-                             p.partition(".")[2] if p else "none (constant)"])
-                if p:
-                    most.append(f"{_name(v)} {f.label}: {p.partition('.')[2]} "
-                                f"({r:+.2f})")
-    return ["", "Sensitivity: Spearman rank correlation of each figure with each plant "
+                if p is None:
+                    verdict = "none (constant)"
+                elif abs(r) < level:
+                    verdict = f"none significant (all below {level:.2f})"
+                    none.append(f"{_name(v)} {f.label}")
+                else:
+                    verdict = p.partition(".")[2]
+                    most.append(f"{_name(v)} {f.label}: {verdict} ({r:+.2f})")
+                rows.append([f.label, _name(v), *cells, verdict])
+    text = ["", "Sensitivity: Spearman rank correlation of each figure with each plant "
             "parameter over the runs that finished (sea_fmu.sweep.results.sensitivities); "
             "bold: the largest magnitude, the parameter the figure is most sensitive to in "
-            "the sense of a monotonic relation. 'n/a': the figure does not vary.", "",
+            "the sense of a monotonic relation, if it is significant: above the |rho| a zero "
+            "correlation exceeds with 5 % probability (1.96/sqrt(n - 1) = "
+            + " / ".join(f"{x:.3f}" for x in sorted(levels)) + " here). 'n/a': the figure "
+            "does not vary.", "",
             *md_table(["figure", "controller", *[q.partition(".")[2] for q in params],
-                       "most sensitive to"], rows),
-            "", "Most sensitive: " + "; ".join(most) + "."]
+                       "most sensitive to"], rows), ""]
+    text.append("Most sensitive: " + ("; ".join(most) if most else "none significant") + "."
+                + (f" No significant relation to any plant parameter: {', '.join(none)} "
+                   f"(over these ranges the plant does not measurably move them)." if none
+                   else ""))
+    return text
 
 
 def _failures(sweeps) -> list[str]:
