@@ -376,6 +376,10 @@ def test_roots_equal_numpys_on_random_polynomials(driver):
         ours = np.array(values[0::2]) + 1j * np.array(values[1::2])
         assert count == coeffs.size - 1
         theirs = np.roots(coeffs)
+        powers = np.arange(coeffs.size - 1, -1, -1)
+        for z in ours:  # backward error: an exact root of coefficients off by ~1 rounding
+            scale = np.sum(np.abs(coeffs) * np.abs(z) ** powers)
+            assert abs(np.polyval(coeffs, z)) <= 1e-15 * scale, (coeffs, z)
         for z in true:
             e_ours = np.min(np.abs(ours - z)) / abs(z)
             e_numpy = np.min(np.abs(theirs - z)) / abs(z)

@@ -213,8 +213,8 @@ static void balance(double a[][SP_MAX_COEF], int n)
                     r += fabs(a[i][j]);
                 }
             }
-            if (c == 0.0 || r == 0.0) {
-                continue;
+            if (c == 0.0 || r == 0.0 || !isfinite(c) || !isfinite(r)) {
+                continue;  /* (a non-finite matrix fails in hqr) */
             }
             g = r / radix;
             s = c + r;

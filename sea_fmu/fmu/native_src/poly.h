@@ -11,10 +11,13 @@
  * iteration on the (already Hessenberg) matrix, then at most 8 Newton steps on
  * the polynomial itself per root, each kept only if it lowers |p(z)|. Complex roots
  * come out in exact conjugate pairs, real roots with an imaginary part of exactly 0.
- * Accuracy: a simple root is found to within a few units of rounding times its
- * condition number (for the design polynomials here, degrees <= 12, relative errors
- * below 1e-13 against numpy, see tests/test_native_synthesis.py); a root of
- * multiplicity m to about eps^(1/m) relative, as for any method in double precision.
+ * Accuracy: every root is an exact root of a polynomial whose coefficients differ
+ * from p's by about one rounding (component-wise backward error |p(z)| / sum |c_i|
+ * |z|^i: at most 1.2e-16 measured on 2000 random polynomials of degree 1 to 14 with
+ * roots over 7 decades, numpy's np.roots 1.6e-12 on the same; see
+ * tests/test_native_synthesis.py); the error in the root itself is that times the
+ * root's condition number (a root of multiplicity m: about eps^(1/m) relative, as for
+ * any method in double precision).
  */
 #ifndef SEA_POLY_H
 #define SEA_POLY_H

@@ -901,6 +901,32 @@ static int inverse_compensator(const SynthesisParams *in, Synthesis *out, char *
     return 1;
 }
 
+static int block_finite(const DiscreteSS *b)
+{
+    int i, j;
+    for (i = 0; i < b->n; i++) {
+        for (j = 0; j < b->n; j++) {
+            if (!isfinite(b->A[i][j])) {
+                return 0;
+            }
+        }
+        for (j = 0; j < b->n_in; j++) {
+            if (!isfinite(b->B[i][j])) {
+                return 0;
+            }
+        }
+        if (!isfinite(b->C[i])) {
+            return 0;
+        }
+    }
+    for (j = 0; j < b->n_in; j++) {
+        if (!isfinite(b->D[j])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 int sea_synthesise(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
 {
     Poly vnum, vden, a0, b0;
@@ -932,5 +958,13 @@ int sea_synthesise(const SynthesisParams *in, Synthesis *out, char *msg, size_t 
     vden.n = 2;
     vden.c[0] = in->T_f;
     vden.c[1] = 1.0;
-    return sea_discretise(&vnum, 1, &vden, in->Ts, in->method, &out->velocity, msg, size);
+    if (!sea_discretise(&vnum, 1, &vden, in->Ts, in->method, &out->velocity, msg, size)) {
+        return 0;
+    }
+    if (!block_finite(&out->torque) || !block_finite(&out->compensator)
+        || !block_finite(&out->velocity)) {
+        return refuse(msg, size, "the discretised design is not finite (a parameter far "
+                      "outside its physical range)");
+    }
+    return 1;
 }
