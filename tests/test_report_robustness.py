@@ -17,9 +17,9 @@ from sea_fmu.report.robustness import (
     _distribution,
     _failures,
     robustness_section,
-    significance_level,
 )
 from sea_fmu.sweep import adapter
+from sea_fmu.sweep.results import significance_level
 from sea_fmu.sweep.spec import load_sweep
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"

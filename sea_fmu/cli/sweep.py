@@ -103,11 +103,18 @@ def sweep_cmd(
         typer.echo(f"pass: {r['variant']}: {r['limit']}: {r['passed']}/{r['runs']} "
                    f"({100 * r['rate']:.1f} %)" if r["runs"] else
                    f"pass: {r['variant']}: {r['limit']}: no runs")
+    from sea_fmu.sweep.results import significance_level
+
     for v, per_metric in res.sensitivity.items():
+        level = significance_level(sum(1 for r in res.table.rows
+                                       if r["variant"] == v and r["status"] == "ok"))
         for m, rho in per_metric.items():
             finite = {p: r for p, r in rho.items() if r == r}
             if finite:
                 p = max(finite, key=lambda k: abs(finite[k]))
-                typer.echo(f"sensitivity: {v}: {m}: most to {p} (Spearman {finite[p]:+.2f})")
+                note = "" if abs(finite[p]) >= level else \
+                    f", not significant: |rho| < {level:.2f}"
+                typer.echo(f"sensitivity: {v}: {m}: most to {p} (Spearman "
+                           f"{finite[p]:+.2f}{note})")
     typer.echo(f"wrote {target}/sweep.csv, sweep.parquet, sweep.json"
                + (f" and {len(res.files) - 3} plots" if len(res.files) > 3 else ""))

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["robustness_section", "linear_stability", "significance_level", "TITLE",
+__all__ = ["robustness_section", "linear_stability", "TITLE",
            "QUICK_SAMPLES", "FIG9", "IMPEDANCE"]
 
 #: The section's title (its key in ``numbers.json``).
@@ -268,17 +268,9 @@ def _most(rho: dict[str, float]) -> tuple[str | None, float]:
     return p, finite[p]
 
 
-def significance_level(n: int, level: float = 0.05) -> float:
-    """``|rho|`` a Spearman correlation of ``n`` independent samples exceeds with
-    probability ``level`` when there is no relation: ``z_(1 - level/2) / sqrt(n - 1)``
-    (the large-sample normal approximation; ``nan`` below three samples)."""
-    from scipy.stats import norm
-
-    return float(norm.ppf(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
-
-
 def _sensitivity_table(sweeps, numbers) -> list[str]:
     from sea_fmu.report.paper import md_table
+    from sea_fmu.sweep.results import significance_level
 
     (first, _), _ = sweeps[0]
     params = list(first.refs)

@@ -38,7 +38,7 @@ from typing import Any
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["JournalError", "Journal", "Table", "build_table", "write_atomic", "JOURNAL",
-           "FSYNC_INTERVAL", "pass_rates", "sensitivities"]
+           "FSYNC_INTERVAL", "pass_rates", "sensitivities", "significance_level"]
 
 #: The journal's file name in the output folder.
 JOURNAL = "rows.jsonl"
@@ -315,3 +315,12 @@ def sensitivities(table: Table, variants: list[str], metrics: list[str]
                     res[p] = float(spearmanr(x[ok], y[ok]).statistic)
             out[v][m] = res
     return out
+
+
+def significance_level(n: int, level: float = 0.05) -> float:
+    """``|rho|`` a Spearman correlation of ``n`` independent samples exceeds with
+    probability ``level`` when there is no relation: ``z_(1 - level/2) / sqrt(n - 1)``
+    (the large-sample normal approximation; ``nan`` below three samples)."""
+    from scipy.stats import norm
+
+    return float(norm.ppf(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
