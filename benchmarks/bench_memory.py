@@ -8,11 +8,15 @@ master). Each size runs in a fresh subprocess; its peak RSS is that process's
 ``ru_maxrss`` (interpreter, numpy, scipy and the FMUs included). Modes:
 
 * ``csv``: ``run(write=True, plots=False)``: the CSV streamed into the results
-  folder, metrics from streaming passes past ``IN_MEMORY_BYTES``;
-* ``npy``: ``run(write=False, memmap=folder)``: the record streamed into a
-  ``.npy`` file and returned as a memory map;
-* ``bare``: the same loop recording only ``time`` into a sink that keeps nothing
-  (the step rate without recording: ``npy``/``bare`` is what recording costs).
+  folder, metrics from streaming passes past ``IN_MEMORY_BYTES`` (what
+  ``sea-fmu run`` does);
+* ``map``: ``run(write=False, memmap=folder)``: the record streamed into a
+  ``.npy`` file and returned as a memory map, metrics from streaming passes;
+* ``npy``: the loop alone (no metrics), its seven columns streamed into a ``.npy`` file;
+* ``rec``: the loop alone, its seven columns recorded in chunks into a sink that
+  keeps nothing (the cost of recording itself);
+* ``bare``: the loop alone recording only ``time`` into that sink (the step rate
+  without recording: ``rec`` and ``npy`` against ``bare`` is what recording costs).
 
 The run limits of :mod:`sea_fmu.cosim.limits` (``MAX_STEPS`` = 5e6 and the
 recorded values) are raised in the subprocess, and ``--sources lazy`` (default)
@@ -25,14 +29,18 @@ runs (10^7 pythonfmu steps take about 10 minutes; skipped by default, and said).
 Goals (issue 16): peak at 10^7 steps within 50 MB of the peak at 10^4; recording
 costs at most 10 % of the step rate.
 
-Run: ``python benchmarks/bench_memory.py [--sizes 1e4,1e5,1e6,1e7] [--max-steps 1e6]
-[--sources lazy|eager] [--modes csv,npy,bare]``. Not a test.
+Steps/s count the whole ``run`` call for ``csv`` and ``map`` (checks, set-up and metrics
+included, so small runs show the set-up), and the loop from instantiation to the last
+row for the others. Run: ``python benchmarks/bench_memory.py [--sizes
+1e4,1e5,1e6,1e7] [--max-steps 1e6] [--sources lazy|eager] [--modes csv,map,npy,rec,bare]
+[--engines native,pythonfmu] [--repeat 3]``. Not a test.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import subprocess
 import sys
@@ -45,7 +53,9 @@ SCENARIO = ROOT / "scenarios" / "load_fixed_sine.yaml"
 STEP = 1e-3
 
 
-def _child(n: int, engine: str, mode: str, sources: str) -> dict:
+def _child(n: int, engine: str, mode: str, sources: str, repeat: int) -> dict:
+    import dataclasses
+
     from sea_fmu.cosim import limits, plan, record
     from sea_fmu.cosim import runner as runner_mod
 
@@ -64,18 +74,29 @@ def _child(n: int, engine: str, mode: str, sources: str) -> dict:
         if mode == "csv":
             runner_mod.run(SCENARIO, out_dir=Path(tmp) / "out", stop_time=n * STEP, plots=False,
                            progress=False, variants=["two_dof"], native=native)
-        elif mode == "npy":
+            wall = time.perf_counter() - t
+        elif mode == "map":
             runner_mod.run(SCENARIO, stop_time=n * STEP, progress=False, variants=["two_dof"],
                            write=False, native=native, memmap=Path(tmp) / "map")
+            wall = time.perf_counter() - t
         else:
             prep = runner_mod.prepare(SCENARIO, stop_time=n * STEP, variants=["two_dof"],
                                       write=False, native=native)
             rp = runner_mod.run_plan(prep.scenario, prep.infos, prep.runs[0])
-            import dataclasses
-
-            master = runner_mod.Master(dataclasses.replace(rp, columns=()))
-            runner_mod._step(master, None, None, record.NullSink())
-        wall = time.perf_counter() - t
+            if mode == "bare":
+                rp = dataclasses.replace(rp, columns=())
+            wall = math.inf
+            for _ in range(repeat):  # best of: the machine is shared
+                master = runner_mod.Master(rp)
+                if mode == "npy":
+                    sink = record.NpySink(Path(tmp) / "r.npy", record.record_dtype(rp.columns),
+                                          rp.n_rows)
+                else:
+                    sink = record.NullSink()
+                t = time.perf_counter()  # the loop alone: instantiation to the last row
+                runner_mod._step(master, None, None, sink)
+                sink.result()
+                wall = min(wall, time.perf_counter() - t)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return {"n": n, "engine": engine, "mode": mode, "peak_mb": peak, "steps_per_s": n / wall}
 
@@ -86,12 +107,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=float, default=1e6,
                     help="largest pythonfmu run (native runs every size)")
     ap.add_argument("--sources", choices=("lazy", "eager"), default="lazy")
-    ap.add_argument("--modes", default="csv,npy,bare")
+    ap.add_argument("--modes", default="csv,map,npy,rec,bare")
     ap.add_argument("--engines", default="native,pythonfmu")
-    ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rec, npy, bare: best of this many runs of the loop")
+    ap.add_argument("--child", nargs=5, help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.child:
-        print(json.dumps(_child(int(a.child[0]), a.child[1], a.child[2], a.child[3])))
+        c = a.child
+        print(json.dumps(_child(int(c[0]), c[1], c[2], c[3], int(c[4]))))
         return 0
     sizes = [int(float(s)) for s in a.sizes.split(",")]
     print(f"load_fixed_sine two_dof, h = 1 ms, sources {a.sources}; peak RSS of a fresh "
@@ -105,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                     skipped.append(f"{engine} {mode} {n}")
                     continue
                 proc = subprocess.run([sys.executable, __file__, "--child", str(n), engine, mode,
-                                       a.sources], capture_output=True, text=True)
+                                       a.sources, str(a.repeat)], capture_output=True, text=True)
                 if proc.returncode != 0:
                     print(f"{engine:>10} {mode:>5} {n:>10} failed: {proc.stderr.strip()[-400:]}")
                     continue
@@ -123,10 +147,11 @@ def main(argv: list[str] | None = None) -> int:
                       f"{mine[hi]['peak_mb'] - mine[lo]['peak_mb']:+.1f} MB (goal: within 50 MB)")
         by = {(r["mode"], r["n"]): r for r in rows if r["engine"] == engine}
         for n in sizes:
-            if ("bare", n) in by and ("npy", n) in by:
-                cost = 1 - by[("npy", n)]["steps_per_s"] / by[("bare", n)]["steps_per_s"]
-                print(f"{engine} {n}: recording (npy vs bare) costs {100 * cost:.1f} % of the "
-                      f"step rate (goal: at most 10 %)")
+            for mode in ("rec", "npy"):
+                if ("bare", n) in by and (mode, n) in by:
+                    cost = 1 - by[(mode, n)]["steps_per_s"] / by[("bare", n)]["steps_per_s"]
+                    print(f"{engine} {n}: recording ({mode} vs bare) costs {100 * cost:.1f} % "
+                          f"of the step rate (goal: at most 10 %)")
     if skipped:
         print("skipped (above --max-steps): " + ", ".join(skipped))
     return 0

@@ -1,11 +1,14 @@
 """Streamed recording (issue 16): results unchanged, streaming passes agree, memory flat.
 
-The digests below are of the files every scenario gave before recording was streamed
-(``sea-fmu run scenarios/X.yaml [--native] --out ...`` at commit f7ecdb9, the
-robustness scenarios with the saturation metric of 916190a): each CSV and
-``units.json`` byte for byte, and the ``variants`` section (every override and
+The digests below are of the files every scenario gave before recording was streamed:
+``sea-fmu run scenarios/X.yaml --native --out ...`` (and without ``--native`` for
+load_fixed_sine and impulse) with the master, compiled loop, runner and metrics of
+commit f7ecdb9 (saturation of 916190a) on the FMUs of commit a5b05c1 (the native
+controller designing itself in C); the streamed code gives the same files. Each CSV
+and ``units.json`` byte for byte, and the ``variants`` section (every override and
 figure) of ``metrics.json``. A change of a scenario file or of the models changes
-them too: regenerate them only for a change meant to change the results.
+them too: regenerate them only for a change meant to change the results, after
+checking it is the only change.
 """
 
 from __future__ import annotations
@@ -31,26 +34,22 @@ from sea_fmu.cosim.realtime import RESOLUTION, Pacer
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 
 DIGESTS = {
-    "chirp": "cc1fae8529aaf175e8dd7ef459812777",
-    "chirp_native": "cf367b7fe60fe95f3bd44d14c365eeac",
-    "chirp_wide": "bfd242d24816cc9366dc31e340c334f7",
-    "chirp_wide_native": "32244eb8fc143220234a08e4a0f5968d",
-    "custom_plant": "f0cb93515aefb52c0e356d756c36d078",
-    "custom_plant_native": "20737ed0ad3f71bef4f8dce8b08f0b96",
-    "impedance": "26ca1339bb71c4908be67f4a5d98ecbb",
-    "impedance_native": "2981879b89f5750f2debdd54e9ab152b",
+    "chirp_native": "352e677f861c6d580f91d7c18f7b3efb",
+    "chirp_wide_native": "a5095bbc0c7857cb8aab8e013c36783d",
+    "custom_plant_native": "8c2ac8cf5eecb30da573f9080cb3294f",
+    "identify_chirp_native": "5e39ef21ac9acea29da72544b4419d69",
+    "identify_multisine_native": "55f6b519844aa4e892dd1705361f26ee",
+    "impedance_native": "b29b850c14283d900f5e30803b45d5fd",
+    "impulse_native": "88724ae06dbcb10c7422a6b349efc814",
+    "load_fixed_sine_native": "75c3e53fa428a392491c86221caa9035",
+    "robustness_impedance_native": "011d9d49b8ae4d5f2231019465aa7e83",
+    "robustness_native": "92493f498c3f5e04eb98a88cecdc9b4e",
     "impulse": "334854c6c9ebef12f82793329a428c5d",
-    "impulse_native": "4af332f58f5791173416d716fe607449",
     "load_fixed_sine": "02546024d813bfb7908607f9e0648b7c",
-    "load_fixed_sine_native": "1e8bc3105769c9a811f48177e6454319",
-    "robustness": "06b2ef40a7398ee106674a39000a08b9",
-    "robustness_impedance": "50ec4ede164b015b06fca94dec670567",
-    "robustness_impedance_native": "50ec4ede164b015b06fca94dec670567",
-    "robustness_native": "06b2ef40a7398ee106674a39000a08b9",
 }
 
 #: (scenario, native): every scenario on the native FMUs, two on the pythonfmu ones.
-CASES = ([(n, True) for n in sorted({k.removesuffix("_native") for k in DIGESTS})]
+CASES = ([(k.removesuffix("_native"), True) for k in sorted(DIGESTS) if k.endswith("_native")]
          + [("load_fixed_sine", False), ("impulse", False)])
 
 
@@ -118,8 +117,7 @@ def test_streaming_passes_give_the_figures_and_summaries_of_the_whole_record(nat
                 s.write(v.data[i:i + rows])
             got, _ = s.finish(context, v.data)
             want = v.metrics[mname]
-            # the ETFE's chunked transform (chirp z) agrees to ~1e-9 of the peak bin
-            _close(got, want, rel=1e-7 if m.kind == "frf" else 1e-9)
+            _close(got, want, rel=1e-9)
             assert metrics.KINDS[m.kind].summary(got) == metrics.KINDS[m.kind].summary(want)
 
 
@@ -253,8 +251,8 @@ def test_a_streamed_run_does_not_grow_with_its_length(tmp_path, monkeypatch):
     _traced_peak(tmp_path, 1.0)  # warm: the loop built, the modules imported
     # both runs fill the fixed buffers (CHUNK_ROWS rows and more)
     short = _traced_peak(tmp_path, 8.0)
-    long = _traced_peak(tmp_path, 60.0)
-    kept = 52_000 * 8 * 8  # what keeping the 52,000 more rows of 8 columns would cost
+    long = _traced_peak(tmp_path, 40.0)
+    kept = 32_000 * 8 * 8  # what keeping the 32,000 more rows of 8 columns would cost
     assert long - short < kept / 8, (short, long)
 
 
@@ -288,3 +286,38 @@ def test_a_long_paced_run_reports_its_status_periodically():
     for _ in range(5000):
         p(1)
     assert 3 <= len(lines) <= 5 and lines[0].startswith("paced ")
+
+
+@pytest.mark.parametrize(("method", "nperseg", "rows"),
+                         [("etfe", None, 1000), ("etfe", None, 70_000), ("h1", 2048, 3000),
+                          ("h1", None, 5000)])
+def test_the_frf_stream_is_the_whole_record_estimate(method, nperseg, rows):
+    n, h = 40_001, 1e-3
+    t = np.arange(n) * h
+    rng = np.random.default_rng(5)
+    u = Chirp(1.0, 0.1, 20.0, t[-1]).values(t) + 0.01 * rng.standard_normal(n)
+    y = np.convolve(u, np.exp(-np.arange(200) * h * 30.0) * h * 30.0)[:n] + 0.3
+    data = np.zeros(n, dtype=[("time", "f8"), ("a.u", "f8"), ("a.y", "f8")])
+    data["time"], data["a.u"], data["a.y"] = t, u, y
+    spec = metrics.KINDS["frf"].Spec(kind="frf", input="a.u", output="a.y", f_min=0.5,
+                                     f_max=15.0, method=method, nperseg=nperseg, after=0.2)
+    want = metrics.frf_estimate(t[t >= 0.2 - 1e-12], u[t >= 0.2 - 1e-12], y[t >= 0.2 - 1e-12],
+                                0.5, 15.0, method, nperseg)
+    s = metrics.stream(spec, metrics.Grid(0.0, h, 1, n), None)
+    for i in range(0, n, rows):
+        s.write(data[i:i + rows])
+    got = s.estimate()
+    assert np.array_equal(got.f, want.f)
+    assert np.allclose(got.H, want.H, rtol=1e-11, atol=0)
+
+
+def test_a_grid_signal_names_the_input_and_time_where_it_is_not_finite():
+    from sea_fmu.core.sources import Constant, Step
+
+    src = Sum([Constant(1e308), Step(1e308, start=0.5)])
+    g = record.GridSignal(("ctrl", "tau_ref"), src, 0.0, 1e-3, 1000)
+    with np.errstate(over="ignore"), \
+            pytest.raises(plan_mod.SimulationError, match="not finite") as exc:
+        g.check()
+    assert (exc.value.instance, exc.value.variable) == ("ctrl", "tau_ref")
+    assert exc.value.time == pytest.approx(0.5)

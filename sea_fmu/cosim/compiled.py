@@ -782,18 +782,19 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
 
 
 class _HandOver:
-    """The first rows of the loop's buffer, as the record's structured rows, to the sink."""
+    """The first rows of the loop's buffer to the sink, as the record's structured rows.
+
+    The loop writes rows of ``1 + n_rec`` doubles (time, then the columns in record
+    order): the layout of the record's dtype, so each chunk is a view, not a copy.
+    """
 
     def __init__(self, rows: np.ndarray, dtype: np.dtype, sink: Any):
-        self.rows, self.sink = rows, sink
-        self.block = np.empty(rows.shape[0], dtype=dtype)
+        self.view = rows.view(dtype).reshape(rows.shape[0])
+        self.sink = sink
 
     def __call__(self, n_rows: int) -> None:
         if n_rows:
-            part = self.block[:n_rows]
-            for j, name in enumerate(self.block.dtype.names):
-                part[name] = self.rows[:n_rows, j]
-            self.sink.write(part)
+            self.sink.write(self.view[:n_rows])
 
 
 class _CSources:

@@ -31,7 +31,6 @@ from typing import Any, Protocol
 import numpy as np
 
 from sea_fmu.core.sources import Noise, Source, Sum
-from sea_fmu.cosim.plan import SimulationError
 
 __all__ = ["CHUNK_ROWS", "SOURCE_CHUNK", "Sink", "ArraySink", "CsvSink", "NpySink",
            "DecimatedSink", "Tee", "NullSink", "GridSignal", "lazy_sources", "source_chunk",
@@ -262,6 +261,8 @@ class GridSignal:
             vals = self.source.values(t)
         vals = np.ascontiguousarray(vals, dtype=np.float64)
         if not np.all(np.isfinite(vals)):
+            from sea_fmu.cosim.plan import SimulationError  # plan may import this module
+
             bad = int(np.nonzero(~np.isfinite(vals))[0][0])
             raise SimulationError("the source is not finite", self.ref[0], self.ref[1],
                                   float(t[bad]))

@@ -316,16 +316,47 @@ def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
     fig.savefig(path, dpi=110)
 
 
+def _partial_dft(x: np.ndarray, start: int, n: int, k_max: int) -> np.ndarray:
+    """Part of the ``n``-point DFT at bins ``1 .. k_max`` of the samples ``start ..
+    start + L - 1`` (the rows of ``x``, each of length ``L``).
+
+    ``X[k] = sum_j x[j] exp(-2 pi i k (start + j) / n)`` by Bluestein's algorithm
+    (``k j = (k^2 + j^2 - (k - j)^2) / 2``: a convolution, done by FFT), every
+    phase ``pi m^2 / n`` and ``2 pi k start / n`` reduced modulo ``2 pi`` in integers,
+    so the result is as accurate as an FFT's however large ``k``, ``j`` and ``start``.
+    """
+    from scipy import fft as _fft
+
+    L = x.shape[-1]
+    k = np.arange(1, k_max + 1, dtype=np.int64)
+    j = np.arange(L, dtype=np.int64)
+    d = np.arange(1 - L + 1, k_max + 1, dtype=np.int64) if L > 0 else k
+
+    def chirp(m):  # exp(-i pi m^2 / n), m^2 mod 2n exactly
+        return np.exp(-1j * np.pi * ((m * m) % (2 * n)) / n)
+
+    size = _fft.next_fast_len(L + k_max - 1)
+    a = _fft.fft(x * chirp(j), size, axis=-1)
+    b = _fft.fft(np.conj(chirp(d)), size)
+    conv = _fft.ifft(a * b, axis=-1)[..., L - 1:L - 1 + k_max]
+    shift = np.exp(-2j * np.pi * ((k * start) % n) / n)
+    return conv * chirp(k) * shift
+
+
 class Stream(WindowedStream):
     """:func:`frf_estimate` and :func:`compute`'s figures from a streaming pass.
 
     ``etfe``: the DFT of the whole window at its bins ``k / (n h)`` up to ``f_max``,
-    summed chunk by chunk (each chunk's part by a chirp z-transform, shifted by its
-    start); the mean of a record changes no bin but ``f = 0``, which is never used;
-    the level below which bins are dropped is taken from the peak up to ``f_max``
-    (the whole-record estimate looks up to the Nyquist frequency). ``h1``: Welch's
+    summed chunk by chunk (:func:`_partial_dft`: each chunk's part by Bluestein's
+    algorithm with the phases reduced exactly in integers, as accurate as an FFT); the
+    mean of a record changes no bin but ``f = 0``, which is never used; the level
+    below which bins are dropped is taken from the peak up to ``f_max`` (the
+    whole-record estimate looks up to the Nyquist frequency). ``h1``: Welch's
     averages over the same Hann segments with 50 % overlap, one segment at a time.
-    Memory: the bins up to ``f_max`` (ETFE) or two segments (H1).
+    The sample time is the median spacing, as :func:`frf_estimate` takes it (from the
+    counts of the few distinct spacings of the grid). Memory: the bins up to
+    ``f_max`` (ETFE) or about two segments (H1: give ``nperseg`` for a long run, its
+    default is a quarter of the window).
     """
 
     etfe_chunk = 1 << 16
@@ -350,16 +381,21 @@ class Stream(WindowedStream):
         self.buffered = 0
         self.offset = 0          # window samples consumed (ETFE) / next segment start (H1)
         self.ref = None          # (u, y) of the first sample: subtracted (no bin but 0 moves)
-        self.t_first = self.t_last = math.nan
-        self.h_check: list[float] = []
+        self.t_last = math.nan
+        self.spacings: dict[float, int] = {}   # distinct row spacing -> count
 
     def take(self, block: np.ndarray) -> None:
         u = np.asarray(block[self.spec.input], dtype=float)
         y = np.asarray(block[self.spec.output], dtype=float)
+        t = np.asarray(block["time"], dtype=float)
         if self.ref is None:
             self.ref = (float(u[0]), float(y[0]))
-            self.t_first = float(block["time"][0])
-        self.t_last = float(block["time"][-1])
+            dt = np.diff(t)
+        else:
+            dt = np.diff(np.concatenate([[self.t_last], t]))
+        self.t_last = float(t[-1])
+        for value, count in zip(*np.unique(dt, return_counts=True), strict=True):
+            self.spacings[float(value)] = self.spacings.get(float(value), 0) + int(count)
         self.bu.append(u - self.ref[0])
         self.by.append(y - self.ref[1])
         self.buffered += u.size
@@ -371,11 +407,9 @@ class Stream(WindowedStream):
         u, y = np.concatenate(self.bu), np.concatenate(self.by)
         if self.spec.method == "etfe":
             if self.k_max > 0:
-                n = self.size
-                w = np.exp(-2j * np.pi / n)
-                shift = np.exp(-2j * np.pi * np.arange(1, self.k_max + 1) * self.offset / n)
-                self.U += shift * _signal.czt(u, m=self.k_max, w=w, a=1.0 / w)
-                self.Y += shift * _signal.czt(y, m=self.k_max, w=w, a=1.0 / w)
+                U, Y = _partial_dft(np.stack([u, y]), self.offset, self.size, self.k_max)
+                self.U += U
+                self.Y += Y
             self.offset += u.size
             self.bu, self.by, self.buffered = [], [], 0
             return
@@ -387,7 +421,7 @@ class Stream(WindowedStream):
         self.buffered = u.size - start
 
     def _segment(self, u: np.ndarray, y: np.ndarray) -> None:
-        fs = 1.0 / self.h
+        fs = 1.0 / self.h   # the nominal spacing (the median's is known at the end only)
         L = self.nperseg
         self.f, pxy = _signal.csd(u, y, fs=fs, nperseg=L, noverlap=0)
         _, pxx = _signal.welch(u, fs=fs, nperseg=L, noverlap=0)
@@ -398,11 +432,26 @@ class Stream(WindowedStream):
             self.Pxy, self.Pxx, self.Pyy = self.Pxy + pxy, self.Pxx + pxx, self.Pyy + pyy
         self.segments += 1
 
+    def _sample_time(self) -> float:
+        """:func:`~.base._sample_time` of the window's times, from the spacings' counts."""
+        values = sorted(self.spacings)
+        counts = np.cumsum([self.spacings[v] for v in values])
+        total = int(counts[-1])
+        mid = [(total - 1) // 2, total // 2]   # the middle one or two of the sorted spacings
+        h = float(np.mean([values[int(np.searchsorted(counts, m, side="right"))]
+                           for m in mid]))
+        if not h > 0 or max(abs(v - h) for v in values) > 1e-6 * h:
+            raise MetricError("samples are not uniformly spaced in time")
+        return h
+
     def estimate(self) -> FrfEstimate:
         """The estimate of the whole window."""
         spec = self.spec
-        if self.size < 2:
+        if self.size < 2 or self.n < 2:
             raise MetricError("need at least two samples")
+        h = self._sample_time()
+        if spec.method == "etfe":
+            self.h = h
         self._drain(final=True)
         if spec.method == "etfe":
             f = np.arange(1, self.k_max + 1) * (1.0 / (self.size * self.h))  # as rfftfreq
@@ -410,7 +459,7 @@ class Stream(WindowedStream):
         else:
             if self.segments == 0:
                 raise MetricError("the window is shorter than one Welch segment")
-            f = self.f
+            f = np.fft.rfftfreq(self.nperseg, 1.0 / (1.0 / h))  # scipy's, at fs = 1 / h
             U = self.Pxx / self.segments
             Y = self.Pxy / self.segments
             level = U
