@@ -63,7 +63,7 @@ DRIVER = TESTS / "c_synth" / "synth_driver.c"
 SYNTH_SOURCES = ("sea_synthesis.c", "poly.c", "sea_linalg.c")
 WARNINGS = ("-Wall", "-Wextra", "-std=c99", "-pedantic", "-Werror")
 SANITIZE = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer",
-            "-fno-sanitize-recover=all", "-g")
+            "-fno-sanitize-recover=all", "-g", "-O1")
 RTOL = 1e-9
 #: The driver's argument order (synth_driver.c).
 ORDER = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "rho", "lam", "k", "Kp", "Ki", "Ts",
@@ -109,8 +109,13 @@ class Driver:
 
 
 @pytest.fixture(scope="module")
-def driver(tmp_path_factory):
-    d = Driver(_compile(tmp_path_factory.mktemp("synth") / "synth_driver"))
+def plain_exe(tmp_path_factory) -> Path:
+    return _compile(tmp_path_factory.mktemp("synth") / "synth_driver")
+
+
+@pytest.fixture(scope="module")
+def driver(plain_exe):
+    d = Driver(plain_exe)
     yield d
     code, err = d.close()
     assert code == 0, err
@@ -298,8 +303,8 @@ def test_refusals_are_the_cores_with_its_reason(driver, values, words):
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict:
-    return build_native_fmus(tmp_path_factory.mktemp("native"), names=["SeaController"])
+def fmus(native_fmus) -> dict:
+    return native_fmus  # the session's native FMUs (conftest), built once
 
 
 @pytest.mark.parametrize("values, words", REFUSALS, ids=[w for _, w in REFUSALS])
@@ -499,11 +504,11 @@ def test_a_tunable_parameter_changed_between_steps_redesigns_at_the_next_step(tu
 
 
 # ----------------------------------------------------------------------------- sanitizers
-def test_the_synthesis_runs_clean_under_address_and_undefined_sanitizers(tmp_path):
+def test_the_synthesis_runs_clean_under_address_and_undefined_sanitizers(plain_exe, tmp_path):
     """The driver built with -fsanitize=address,undefined designs Table 1, other plants
     and the refusals with no report and the answers of the plain build."""
     exe = _compile(tmp_path / "synth_sanitized", SANITIZE)
-    plain = Driver(_compile(tmp_path / "synth_plain"))
+    plain = Driver(plain_exe)
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
     sanitized = Driver(exe, env=env)
