@@ -11,10 +11,9 @@ import math
 
 import numpy as np
 import pytest
-from fmpy import read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
-from fmpy import extract
 from fmpy.validation import validate_fmu
 
 from sea_fmu.core import interface
