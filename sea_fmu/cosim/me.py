@@ -108,6 +108,15 @@ class _Held:
 _STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal")
 
 
+@dataclass(frozen=True)
+class _MeState:
+    """An ME FMU's state and the adapter's clock and next time event."""
+
+    fmu_state: Any
+    t: float
+    next_event: float | None
+
+
 class MeSlave:
     """An FMI 2.0 or 3.0 Model Exchange FMU with the co-simulation calls of ``FMU2Slave``.
 
@@ -392,6 +401,42 @@ class MeSlave:
     def set_communication_step(self, h: float) -> None:
         """The communication step the fixed-step substeps divide (default 1 ms)."""
         self._step = float(h)
+
+    # ------------------------------------------------------------------ FMU state
+    def getFMUState(self) -> _MeState:
+        """The FMU's state with the adapter's clock and next time event."""
+        get = self.fmu.getFMUState if self.fmi3 else self.fmu.getFMUstate
+        return _MeState(get(), self.t, self.next_event)
+
+    def setFMUState(self, state: _MeState) -> None:
+        """Restore a state of :meth:`getFMUState` or :meth:`deserializeFMUState`."""
+        (self.fmu.setFMUState if self.fmi3 else self.fmu.setFMUstate)(state.fmu_state)
+        self.t, self.next_event = state.t, state.next_event
+        self._get_x()
+        self._get_z(self._z)
+        if self._solver is not None:
+            self._solver.reset(self.t)
+
+    def freeFMUState(self, state: _MeState) -> None:
+        (self.fmu.freeFMUState if self.fmi3 else self.fmu.freeFMUstate)(state.fmu_state)
+
+    def serializeFMUState(self, state: _MeState) -> bytes:
+        """The FMU's serialised state after 16 bytes: the clock and the next time event
+        (NaN if none), little-endian doubles."""
+        ser = self.fmu.serializeFMUState if self.fmi3 else self.fmu.serializeFMUstate
+        head = np.array([state.t, np.nan if state.next_event is None else state.next_event],
+                        dtype="<f8").tobytes()
+        return head + bytes(ser(state.fmu_state))
+
+    def deserializeFMUState(self, data: bytes) -> _MeState:
+        """A state from :meth:`serializeFMUState` bytes (the FMU checks its part)."""
+        if len(data) < 16:
+            raise MeStepError(f"{self.instance_name}: {len(data)} bytes are not a serialised "
+                              "state (shorter than its 16-byte header)")
+        t, nxt = np.frombuffer(data[:16], dtype="<f8")
+        deser = self.fmu.deserializeFMUState if self.fmi3 else self.fmu.deSerializeFMUstate
+        return _MeState(deser(bytes(data[16:])), float(t),
+                        None if np.isnan(nxt) else float(nxt))
 
     # ------------------------------------------------------------------ raw functions
     def raw_functions(self) -> Any:
