@@ -86,6 +86,9 @@ CASES = [
          controller=IDENTIFIED | {"mode": 1, "I_d": 0.7 * K_S, "compensator_kind": 1,
                                   "method": 1, "lam": 2.0},
          phi=("sine", 1.0, 2.0)),
+    # the identified plant with an input delay: exact in the plant, Pade in the design
+    Case("delayed_2dof", plant=IDENTIFIED | {"T_d": 2e-3},
+         controller=IDENTIFIED | {"T_d": 2e-3, "rho": 8e-4}, tau=SINE),
 ]
 CASE_BY_NAME = {c.name: c for c in CASES}
 

@@ -72,7 +72,7 @@ def run_core(case: Case) -> np.ndarray:
     pv = {v.name: v.start for v in interface.variables("SeaPlant")} | case.plant
     plant = SeaPlantModel(
         sea=SeaParams(**{n: pv[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max",
-                                            "r_winch")}),
+                                            "r_winch", "T_d")}),
         mech=MechanismParams(**{n: pv[n] for n in (
             "spring_free_length", "spring_max_length", "spring_pretension",
             "stop_stiffness_ratio", "J_L", "b_L", "encoder_resolution")}),
@@ -82,7 +82,9 @@ def run_core(case: Case) -> np.ndarray:
     cv = {v.name: v.start for v in interface.variables("SeaController")} | case.controller
     ctrl = SeaControllerModel(ControllerConfig(
         mode=int(cv["mode"]), structure=int(cv["structure"]),
-        sea=SeaParams(**{n: cv[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max")}),
+        sea=SeaParams(**{n: cv[n] for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max",
+                                            "T_d")}),
+        pade_order=int(cv["pade_order"]),
         weights=DesignWeights(rho=cv["rho"], lam=cv["lam"], k=cv["k"]),
         gains=PIGains(Kp=cv["Kp"], Ki=cv["Ki"]), Ts=cv["Ts"], I_d=cv["I_d"], B_d=cv["B_d"],
         compensator=bool(cv["compensator"]), compensator_kind=int(cv["compensator_kind"]),
@@ -286,7 +288,7 @@ def test_native_closed_loop_matches_the_pythonfmu_fmus(native, pythonfmu_refs, c
 
 @pytest.mark.parametrize("name", ["sine_2dof", "chirp_2dof", "impedance_1.4Ks_kind1",
                                   "free_handle_arm", "identified_2dof",
-                                  "identified_impedance_kind1"])
+                                  "identified_impedance_kind1", "delayed_2dof"])
 def test_c_host_writes_the_same_trajectory(native, unzipped, host, core_refs, tmp_path, name):
     case = CASE_BY_NAME[name]
     csv = tmp_path / f"{name}.csv"

@@ -16,6 +16,8 @@ controller's core:
   trajectories are the core's to ``1e-9`` of their range; a tunable parameter (in a build
   whose interface marks one tunable: the released interface marks none, as the pythonfmu
   controller) changed between steps gives the design of the new value from the next step;
+* the native SeaPlant delays the command by ``T_d`` as the core plant does (the
+  closed loops with a delay are in ``tests/test_native.py``);
 * the C code compiles warning-free with ``-Wall -Wextra -std=c99 -pedantic`` and the driver
   runs clean under ``-fsanitize=address,undefined``.
 
@@ -501,6 +503,67 @@ def test_a_tunable_parameter_changed_between_steps_redesigns_at_the_next_step(tu
         s.fmu.doStep(400 * Ts, Ts)
     assert "rho: must be > 0, got -1" in errors(s)[-1]
     s.fmu.freeInstance()
+
+
+# ----------------------------------------------------------------------------- delayed plant
+def _plant_run(s: Slave, core, steps: list[float], t0: float = 0.0) -> tuple[float, float]:
+    from sea_fmu.core.plant import OUTPUT_NAMES
+
+    vr = [s.vr[n] for n in ("omega_d", "phi_L_in", "tau_h")]
+    out = [s.vr[n] for n in OUTPUT_NAMES]
+    t, err, peak = t0, 0.0, 0.0
+    for h in steps:
+        u = [30 * math.sin(2 * math.pi * 3 * t), 0.2 * math.sin(2 * math.pi * t),
+             0.01 * math.cos(5 * t)]
+        s.fmu.setReal(vr, u)
+        s.fmu.doStep(t, h)
+        core.step(t, h, *u)
+        ref = np.array([core.outputs()[n] for n in OUTPUT_NAMES])
+        err = max(err, float(np.max(np.abs(np.array(s.fmu.getReal(out)) - ref))))
+        peak = max(peak, float(np.max(np.abs(ref))))
+        t += h
+    return err, peak
+
+
+@pytest.mark.parametrize("load_mode", [0, 1, 2])
+@pytest.mark.parametrize("T_d, steps", [(1.5e-3, [1e-3]), (0.0123, [1e-3, 2e-3, 5e-4])],
+                         ids=["1.5ms", "12.3ms-variable-h"])
+def test_the_native_plant_delays_the_command_as_the_core(native_fmus, load_mode, T_d, steps):
+    """The native SeaPlant with T_d splits a step at the delayed switching instants as the
+    core plant does (same segments, same RK4): the same trajectory to rounding."""
+    from sea_fmu.core.params import SeaParams
+    from sea_fmu.core.plant import SeaPlantModel
+
+    s = Slave(native_fmus["SeaPlant"], params={"T_d": T_d, "load_mode": load_mode})
+    core = SeaPlantModel(sea=SeaParams(T_d=T_d), load_mode=load_mode)
+    err, peak = _plant_run(s, core, steps * (300 // len(steps)))
+    assert err <= 1e-11 * peak
+    s.free()
+
+
+def test_a_delayed_plant_state_rolls_back_with_its_delay_line(native_fmus):
+    """The pending commands are part of the FMU state: a serialised state restored gives
+    the same continuation bit for bit."""
+    s = Slave(native_fmus["SeaPlant"], params={"T_d": 0.0123})
+    vr = [s.vr["omega_d"]]
+    for k in range(50):
+        s.fmu.setReal(vr, [20.0 * math.sin(0.3 * k)])
+        s.fmu.doStep(k * 1e-3, 1e-3)
+    blob = s.fmu.serializeFMUstate(s.fmu.getFMUstate())
+
+    def continuation():
+        rows = []
+        for k in range(50, 80):
+            s.fmu.setReal(vr, [0.0])
+            s.fmu.doStep(k * 1e-3, 1e-3)
+            rows.append(s.get("tau_L", "omega_A"))
+        return rows
+
+    first = continuation()
+    s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(blob))
+    assert continuation() == first
+    assert first[0] != first[-1]  # the pending commands still act after the command is 0
+    s.free()
 
 
 # ----------------------------------------------------------------------------- sanitizers

@@ -48,6 +48,7 @@ static void read_params(const InstanceState *s, SeaPlantParams *p)
     p->noise_variance = V(noise_variance);
     p->seed = V(seed);
     p->max_substep = V(max_substep);
+    p->T_d = V(T_d);
 }
 
 fmi2Status model_initialize(ModelInstance *comp)
@@ -58,12 +59,6 @@ fmi2Status model_initialize(ModelInstance *comp)
     read_params(s, &p);
     if (!sea_plant_check(&p, msg, sizeof msg)) {
         log_message(comp, fmi2Error, "bad parameter: %s", msg);
-        return fmi2Error;
-    }
-    if (V(T_d) != 0.0) {  /* the C plant has no delay line (yet): refuse, never ignore */
-        log_message(comp, fmi2Error, "bad parameter: T_d: the native SeaPlant does not model "
-                    "an input delay; only T_d = 0 is accepted (got %g s): use the pythonfmu "
-                    "SeaPlant for a delayed plant", V(T_d));
         return fmi2Error;
     }
     if (!isfinite(V(phi_A0)) || !isfinite(V(phi_L0))) {

@@ -322,6 +322,14 @@ int sea_plant_check(const SeaPlantParams *p, char *msg, size_t size)
     ok &= check_positive(msg, size, "K_iv", p->K_iv, 1);
     ok &= check_positive(msg, size, "omega_max", p->omega_max, 1);
     ok &= check_positive(msg, size, "r_winch", p->r_winch, 1);
+    if (check_positive(msg, size, "T_d", p->T_d, 0) && p->T_d > SEA_PLANT_T_D_MAX) {
+        char reason[64];
+        snprintf(reason, sizeof reason, "must be <= %g", SEA_PLANT_T_D_MAX);
+        problem(msg, size, "T_d", reason, p->T_d);
+        ok = 0;
+    } else if (!(isfinite(p->T_d) && p->T_d >= 0.0)) {
+        ok = 0;
+    }
     ok &= check_positive(msg, size, "spring_free_length", p->spring_free_length, 1);
     ok &= check_positive(msg, size, "spring_max_length", p->spring_max_length, 1);
     ok &= check_positive(msg, size, "spring_pretension", p->spring_pretension, 0);
@@ -537,6 +545,22 @@ int sea_plant_restore(SeaPlant *s, const SeaPlantParams *p, char *msg, size_t si
     for (i = 0; i < (int)(sizeof x / sizeof x[0]); i++) {
         if (!isfinite(x[i])) {
             snprintf(msg, size, "a plant state or output is not finite (%g)", x[i]);
+            return 0;
+        }
+    }
+    if (s->n_pending < 0 || s->n_pending > SEA_PLANT_MAX_PENDING || s->pending_head < 0
+        || s->pending_head >= SEA_PLANT_MAX_PENDING || !isfinite(s->ud)) {
+        snprintf(msg, size, "the plant's delay line is not valid");
+        return 0;
+    }
+    if (p->T_d == 0.0 && s->n_pending > 0) {
+        snprintf(msg, size, "has pending delayed commands; this plant has T_d = 0");
+        return 0;
+    }
+    for (i = 0; i < s->n_pending; i++) {
+        int k = (s->pending_head + i) % SEA_PLANT_MAX_PENDING;
+        if (!isfinite(s->pending_t[k]) || !isfinite(s->pending_u[k])) {
+            snprintf(msg, size, "a delayed command of the plant is not finite");
             return 0;
         }
     }
@@ -890,12 +914,67 @@ static void advance_free(SeaPlant *s, double u, double tau_h)
 
 /* ------------------------------------------------------------------ step */
 
+/* One segment of a delayed step: length rounded to 12 digits (as plant.py keys its maps),
+ * the delayed command held. */
+static int advance_segment(SeaPlant *s, double length, double tau_h, char *msg, size_t size)
+{
+    char text[40];
+    snprintf(text, sizeof text, "%.12g", length);
+    length = strtod(text, NULL);
+    if (length != s->map_h && !set_step_size(s, length, msg, size)) {
+        return 0;
+    }
+    if (s->p.load_mode == LOAD_FREE) {
+        advance_free(s, s->ud, tau_h);
+    } else {
+        advance_clamped(s, s->ud);
+    }
+    return 1;
+}
+
+/* Advance over [t, t + h] with the command u acting from t + T_d (plant.py
+ * _advance_delayed): the step is cut at every instant in it at which a delayed
+ * command starts to act. */
+static int advance_delayed(SeaPlant *s, double t, double h, double u, double tau_h, char *msg,
+                           size_t size)
+{
+    const int cap = SEA_PLANT_MAX_PENDING;
+    double end = t + h, snap = 1e-9 * h, now = t;
+    if (s->n_pending == cap) {
+        snprintf(msg, size, "h: the delay T_d = %g s holds more than %d commands of steps of "
+                 "%g s (the native plant's delay line); take longer steps", s->p.T_d, cap - 2, h);
+        return 0;
+    }
+    s->pending_t[(s->pending_head + s->n_pending) % cap] = t + s->p.T_d;
+    s->pending_u[(s->pending_head + s->n_pending) % cap] = u;
+    s->n_pending++;
+    for (;;) {
+        double stop;
+        if (s->n_pending > 0 && s->pending_t[s->pending_head] <= now + snap) {
+            s->ud = s->pending_u[s->pending_head];
+            s->pending_head = (s->pending_head + 1) % cap;
+            s->n_pending--;
+            continue;
+        }
+        stop = s->n_pending > 0 && s->pending_t[s->pending_head] < end - snap
+                   ? s->pending_t[s->pending_head] : end;
+        if (!advance_segment(s, stop - now, tau_h, msg, size)) {
+            return 0;
+        }
+        if (stop == end) {
+            return 1;
+        }
+        now = stop;
+    }
+}
+
 int sea_plant_step(SeaPlant *s, double t, double h, double omega_d, double phi_L_in,
                    double tau_h, char *msg, size_t size)
 {
     double wmax = s->p.omega_max;
     double u = omega_d > wmax ? wmax : (omega_d < -wmax ? -wmax : omega_d);
-    double saved[5], omega_L, bad;
+    double saved[5], omega_L = 0.0, bad, saved_ud = s->ud;
+    int saved_head = s->pending_head, saved_n = s->n_pending;
     const char *name;
     if (h != s->map_h && !set_step_size(s, h, msg, size)) {
         return 0;
@@ -905,17 +984,29 @@ int sea_plant_step(SeaPlant *s, double t, double h, double omega_d, double phi_L
     saved[2] = s->z;
     saved[3] = s->phi_L;
     saved[4] = s->omega_L;
-    if (s->p.load_mode == LOAD_FREE) {
-        advance_free(s, u, tau_h);
-        omega_L = s->omega_L;
-    } else {
-        if (s->p.load_mode == LOAD_PRESCRIBED) {
-            omega_L = s->has_prev ? (phi_L_in - s->prev_phi_L_in) / h : 0.0;
-            s->phi_L = phi_L_in;
-        } else {
-            omega_L = 0.0;
+    if (s->p.load_mode == LOAD_PRESCRIBED) {
+        omega_L = s->has_prev ? (phi_L_in - s->prev_phi_L_in) / h : 0.0;
+        s->phi_L = phi_L_in;
+    }
+    if (s->p.T_d > 0.0) {
+        if (!advance_delayed(s, t, h, u, tau_h, msg, size)) {
+            s->phi_A = saved[0];
+            s->omega_A = saved[1];
+            s->z = saved[2];
+            s->phi_L = saved[3];
+            s->omega_L = saved[4];
+            s->ud = saved_ud;
+            s->pending_head = saved_head;
+            s->n_pending = saved_n;
+            return 0;
         }
+    } else if (s->p.load_mode == LOAD_FREE) {
+        advance_free(s, u, tau_h);
+    } else {
         advance_clamped(s, u);
+    }
+    if (s->p.load_mode == LOAD_FREE) {
+        omega_L = s->omega_L;
     }
     name = update_outputs(s, omega_L, &bad);
     if (name != NULL) {
@@ -925,6 +1016,9 @@ int sea_plant_step(SeaPlant *s, double t, double h, double omega_d, double phi_L
         s->z = saved[2];
         s->phi_L = saved[3];
         s->omega_L = saved[4];
+        s->ud = saved_ud;  /* the entries popped are still in the ring */
+        s->pending_head = saved_head;
+        s->n_pending = saved_n;
         repr_double(v, sizeof v, bad);
         repr_double(a, sizeof a, t);
         repr_double(b, sizeof b, t + h);

@@ -40,7 +40,13 @@ typedef struct {
     double noise_variance;        /* of the noise on tau_L_meas [N2.m2]; 0: none */
     double seed;                  /* noise seed, a non-negative integer [1] */
     double max_substep;           /* largest RK4 substep [s] */
+    double T_d;                   /* pure input delay of omega_cmd [s], 0 .. SEA_PLANT_T_D_MAX */
 } SeaPlantParams;
+
+/* params.T_D_MAX [s], and the capacity of the delay line (commands not yet acting): a
+ * step of h holds at most T_d / h + 2 of them, so T_d = 0.05 s allows h >= 5e-5 s. */
+#define SEA_PLANT_T_D_MAX 0.05
+#define SEA_PLANT_MAX_PENDING 1024
 
 /* Largest RK4 substeps per step (bounded work; MAX_SUBSTEPS of sea_fmu/core/plant.py). */
 #define SEA_PLANT_MAX_SUBSTEPS 100000
@@ -94,6 +100,11 @@ typedef struct {
     /* outputs after the last step (or reset) */
     double tau_L, tau_L_meas, omega_L_out, omega_cmd;
     int slack, at_stop;
+    /* the delay line (T_d > 0): the command acting now, and the commands to act at
+     * pending_t[] (a ring buffer: pending_head, n_pending) */
+    double ud;
+    int pending_head, n_pending;
+    double pending_t[SEA_PLANT_MAX_PENDING], pending_u[SEA_PLANT_MAX_PENDING];
 } SeaPlant;
 
 /* The substep limit of the (otherwise valid) parameters p. */
@@ -110,7 +121,9 @@ int sea_plant_reset(SeaPlant *plant, const SeaPlantParams *p, double phi_A0, dou
                     char *msg, size_t size);
 
 /* Advance from t by h [s] with the inputs held: omega_d [rad/s], phi_L_in [rad]
- * (load_mode 1) and tau_h [N.m] (load_mode 2). Returns 0 (msg written, the plant
+ * (load_mode 1) and tau_h [N.m] (load_mode 2). With T_d > 0 the command acts from
+ * t + T_d: the step is integrated in segments split at the instants a delayed
+ * command starts to act (sea_fmu/core/plant.py, the same splitting). Returns 0 (msg written, the plant
  * as it was before the call) if the step needs more than SEA_PLANT_MAX_SUBSTEPS
  * substeps or would make a state or output non-finite. */
 int sea_plant_step(SeaPlant *plant, double t, double h, double omega_d, double phi_L_in,
