@@ -22,7 +22,9 @@ What is computed when
 ``poly.c``, ``sea_linalg.c``, C99 and libm only): the parameter checks, then the
 design the Python core makes (:class:`sea_fmu.core.controller.SeaControllerModel`):
 the H2 2-DOF synthesis (spectral factorisations in ``sigma = s^2``, the
-Diophantine equation, C1, C2) or the PI design, the anti-windup observer form of
+Diophantine equation, C1, C2) or the PI design, for the plant with the Pade
+approximant of its input delay ``T_d`` (order ``pade_order``; the approximant's phase
+checked at the loop's bandwidth as the core does), the anti-windup observer form of
 the torque loop, the compensator ``C_L`` of the chosen kind (the paper's ``G2`` or
 the inverse one with its low-pass), the velocity filter ``s/(T_f s + 1)``, and
 their discretisation by Tustin or ZOH (as :func:`scipy.signal.cont2discrete`; the
@@ -49,6 +51,9 @@ Differences from the pythonfmu FMUs
 * Sensor noise: the C plant draws it from its own seeded generator
   (xoshiro256** with Box-Muller), not numpy's PCG64; same variance, different
   sequence. Trajectories are compared with the noise off.
+* The plant delays the command by ``T_d`` exactly as the Python plant (the step split
+  at the delayed switching instants); its delay line holds 1024 commands, so a step
+  ``h`` with ``T_d / h > 1022`` is refused naming ``h`` (the Python plant's is unbounded).
 * The plant integrates with the same RK4 substeps as the Python plant, through
   the same precomputed affine maps while the springs are linear; the two agree
   to about 1e-13 (summation order).
