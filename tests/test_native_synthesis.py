@@ -541,6 +541,17 @@ def test_the_native_plant_delays_the_command_as_the_core(native_fmus, load_mode,
     s.free()
 
 
+def test_a_delay_longer_than_the_native_delay_line_is_refused_naming_h(native_fmus):
+    s = Slave(native_fmus["SeaPlant"], params={"T_d": 0.05, "max_substep": 1e-5})
+    h, k = 1e-5, 0
+    with pytest.raises(Exception, match="fmi2DoStep"):
+        for k in range(2000):
+            s.fmu.doStep(k * h, h)
+    assert k == 1024  # the 1025th command does not fit
+    assert "h: the delay T_d = 0.05 s holds more than 1022 commands" in errors(s)[-1]
+    s.fmu.freeInstance()
+
+
 def test_a_delayed_plant_state_rolls_back_with_its_delay_line(native_fmus):
     """The pending commands are part of the FMU state: a serialised state restored gives
     the same continuation bit for bit."""
