@@ -23,7 +23,8 @@ import textwrap
 from pathlib import Path
 
 SLAVE = textwrap.dedent('''
-    from pythonfmu3 import Fmi3Slave, Fmi3Causality, Fmi3Variability, Float64, Int32, Boolean, String
+    from pythonfmu3 import (Fmi3Slave, Fmi3Causality, Fmi3Variability, Float64, Int32,
+                            Boolean, String)
     from sea_fmu.core import interface
     from sea_fmu.core.params import MechanismParams, SeaParams
     from sea_fmu.core.plant import SeaPlantModel, OUTPUT_NAMES
@@ -111,8 +112,9 @@ def main(out: Path, native_fmi2: Path) -> None:
               start_values={"load_mode": 0})
     a = simulate_fmu(str(fmu), **kw)
     b = simulate_fmu(str(native_fmi2), **kw)
-    print("max |tau_L(pythonfmu3) - tau_L(native FMI 2.0)| = %.3g N.m (peak %.3g N.m)"
-          % (np.max(np.abs(a["tau_L"] - b["tau_L"])), np.max(np.abs(b["tau_L"]))))
+    diff, peak = np.max(np.abs(a["tau_L"] - b["tau_L"])), np.max(np.abs(b["tau_L"]))
+    print(f"max |tau_L(pythonfmu3) - tau_L(native FMI 2.0)| = {diff:.3g} N.m "
+          f"(peak {peak:.3g} N.m)")
     from fmpy import extract
     from fmpy.fmi3 import FMU3Slave
     s = FMU3Slave(guid=md.instantiationToken, unzipDirectory=extract(str(fmu)),
@@ -134,7 +136,7 @@ def main(out: Path, native_fmi2: Path) -> None:
         s.setFMUState(s.deserializeFMUState(blob))
         s.doStep(tt, 1e-3)
         x2 = s.getFloat64([vr["phi_A"]])[0]
-        print("state round trip through bytes: %d bytes, replay equal: %s" % (len(blob), x1 == x2))
+        print(f"state round trip through bytes: {len(blob)} bytes, replay equal: {x1 == x2}")
     except Exception as exc:
         print("state round trip failed:", exc)
     s.terminate()
