@@ -16,7 +16,9 @@ master). Each size runs in a fresh subprocess; its peak RSS is that process's
 * ``rec``: the loop alone, its seven columns recorded in chunks into a sink that
   keeps nothing (the cost of recording itself);
 * ``bare``: the loop alone recording only ``time`` into that sink (the step rate
-  without recording: ``rec`` and ``npy`` against ``bare`` is what recording costs).
+  without recording);
+* ``pair``: ``bare`` and ``rec`` in turn in one process, best of ``--repeat`` each:
+  what recording costs, measured as fairly as a shared machine allows.
 
 The run limits of :mod:`sea_fmu.cosim.limits` (``MAX_STEPS`` = 5e6 and the
 recorded values) are raised in the subprocess, and ``--sources lazy`` (default)
@@ -69,6 +71,7 @@ def _child(n: int, engine: str, mode: str, sources: str, repeat: int) -> dict:
             return g
         plan._sample = lazy
     native = engine == "native"
+    extra: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         if mode == "csv":
@@ -83,22 +86,34 @@ def _child(n: int, engine: str, mode: str, sources: str, repeat: int) -> dict:
             prep = runner_mod.prepare(SCENARIO, stop_time=n * STEP, variants=["two_dof"],
                                       write=False, native=native)
             rp = runner_mod.run_plan(prep.scenario, prep.infos, prep.runs[0])
-            if mode == "bare":
-                rp = dataclasses.replace(rp, columns=())
-            wall = math.inf
-            for _ in range(repeat):  # best of: the machine is shared
-                master = runner_mod.Master(rp)
-                if mode == "npy":
-                    sink = record.NpySink(Path(tmp) / "r.npy", record.record_dtype(rp.columns),
-                                          rp.n_rows)
-                else:
-                    sink = record.NullSink()
-                t = time.perf_counter()  # the loop alone: instantiation to the last row
-                runner_mod._step(master, None, None, sink)
-                sink.result()
-                wall = min(wall, time.perf_counter() - t)
+            plans = {"rec": rp, "npy": rp, "bare": dataclasses.replace(rp, columns=())}
+            # "pair": bare and rec in turn in one process (the fairest comparison on a
+            # shared machine); the others alone; best of ``repeat`` each
+            kinds = ["bare", "rec"] if mode == "pair" else [mode]
+            best = dict.fromkeys(kinds, math.inf)
+            for _ in range(repeat):
+                for kind in kinds:
+                    best[kind] = min(best[kind], _loop_time(runner_mod, record, plans[kind],
+                                                            kind, Path(tmp)))
+            wall = best[kinds[-1]]
+            if mode == "pair":
+                extra = {"bare_steps_per_s": n / best["bare"]}
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    return {"n": n, "engine": engine, "mode": mode, "peak_mb": peak, "steps_per_s": n / wall}
+    return {"n": n, "engine": engine, "mode": mode, "peak_mb": peak, "steps_per_s": n / wall,
+            **extra}
+
+
+def _loop_time(runner_mod, record, rp, kind: str, tmp: Path) -> float:
+    """Seconds of one run of the loop (instantiation to the last row) into ``kind``'s sink."""
+    master = runner_mod.Master(rp)
+    if kind == "npy":
+        sink = record.NpySink(tmp / "r.npy", record.record_dtype(rp.columns), rp.n_rows)
+    else:
+        sink = record.NullSink()
+    t = time.perf_counter()
+    runner_mod._step(master, None, None, sink)
+    sink.result()
+    return time.perf_counter() - t
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=float, default=1e6,
                     help="largest pythonfmu run (native runs every size)")
     ap.add_argument("--sources", choices=("lazy", "eager"), default="lazy")
-    ap.add_argument("--modes", default="csv,map,npy,rec,bare")
+    ap.add_argument("--modes", default="csv,map,npy,rec,bare,pair")
     ap.add_argument("--engines", default="native,pythonfmu")
     ap.add_argument("--repeat", type=int, default=3,
                     help="rec, npy, bare: best of this many runs of the loop")
@@ -150,8 +165,14 @@ def main(argv: list[str] | None = None) -> int:
             for mode in ("rec", "npy"):
                 if ("bare", n) in by and (mode, n) in by:
                     cost = 1 - by[(mode, n)]["steps_per_s"] / by[("bare", n)]["steps_per_s"]
-                    print(f"{engine} {n}: recording ({mode} vs bare) costs {100 * cost:.1f} % "
-                          f"of the step rate (goal: at most 10 %)")
+                    print(f"{engine} {n}: recording ({mode} vs bare, separate processes) costs "
+                          f"{100 * cost:.1f} % of the step rate")
+            if ("pair", n) in by:
+                r = by[("pair", n)]
+                cost = 1 - r["steps_per_s"] / r["bare_steps_per_s"]
+                print(f"{engine} {n}: recording (pair: rec {r['steps_per_s']:.0f} vs bare "
+                      f"{r['bare_steps_per_s']:.0f} steps/s) costs {100 * cost:.1f} % of the "
+                      f"step rate (goal: at most 10 %)")
     if skipped:
         print("skipped (above --max-steps): " + ", ".join(skipped))
     return 0
