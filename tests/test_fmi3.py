@@ -8,6 +8,11 @@ numbers, bit for bit (noise on: the same seeded C generator).
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -196,3 +201,62 @@ def test_fmi3_state_save_restore_and_serialisation(fmus):
     with pytest.raises(Exception):
         s.fmu.deserializeFMUState(bytes(corrupt))
     s.fmu.freeInstance()
+
+
+# ---------------------------------------------------------------------------- the C host
+HOST_SRC = Path(__file__).parent / "fmi3_host" / "fmi3_host.c"
+
+
+@pytest.fixture(scope="module")
+def c_host(tmp_path_factory, fmus):
+    """tests/fmi3_host/fmi3_host.c built with the system C compiler, and the extracted
+    FMI 3.0 controller, plant and ME plant."""
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    if cc is None:
+        pytest.skip("no C compiler")
+    out = tmp_path_factory.mktemp("fmi3_host")
+    exe = out / "fmi3_host"
+    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Werror", "-I",
+                    str(native3.native3_source_dir()), str(HOST_SRC), "-o", str(exe),
+                    "-ldl", "-lm"], check=True, capture_output=True, text=True)
+    dirs = {}
+    for key, path in (("controller", fmus["3.0"]["SeaController"]),
+                      ("plant", fmus["3.0"]["SeaPlant"]),
+                      ("me", native3.build_me_fmus(versions=["3.0"])["3.0"])):
+        dirs[key] = out / key
+        with zipfile.ZipFile(path) as z:
+            z.extractall(dirs[key])
+    return exe, dirs
+
+
+def run_host(c_host, plant, *args):
+    exe, dirs = c_host
+    csv = dirs["controller"].parent / f"run-{plant}-{abs(hash(args))}.csv"
+    subprocess.run([str(exe), f"plant={dirs[plant]}", f"controller={dirs['controller']}",
+                    f"out={csv}", *args], check=True, capture_output=True, text=True,
+                   timeout=120)
+    return np.loadtxt(csv, delimiter=",", skiprows=1)
+
+
+def test_c_host_fmi3_cs_equals_fmpy_fmi2(fmus, c_host):
+    """Fig. 9 (2-DOF, noise on) in the C host with the FMI 3.0 FMUs: bit-identical to the
+    FMI 2.0 FMUs driven from Python."""
+    case, parameters, sources = CASES[0]
+    ref = cosimulate(fmus["2.0"], parameters, sources, 600)
+    host = run_host(c_host, "plant", "stop=0.6", "c.mode=0", "c.structure=0",
+                    "p.noise_variance=0.01", "p.seed=1")
+    assert np.array_equal(host[:, 1], ref[:, 0])   # plant.tau_L
+    assert np.array_equal(host[:, 4], ref[:, 6])   # controller.omega_d
+
+
+@pytest.mark.parametrize("tau_amp, tau_f, tol", [(0.033, 2.0, 1e-12), (0.8, 0.5, 1e-5)],
+                         ids=["fig9", "into_slack_and_stop"])
+def test_c_host_integrates_the_me_plant(c_host, tau_amp, tau_f, tol):
+    """The C host integrates SeaPlantME (RK4, 10 substeps, events at the substep end):
+    within tol [N.m] of the CS plant, the slack flag equal at every step."""
+    args = ("stop=1.0", "p.noise_variance=0", f"tau_amp={tau_amp}", f"tau_f={tau_f}")
+    cs = run_host(c_host, "plant", *args)
+    me = run_host(c_host, "me", *args)
+    assert np.max(np.abs(me[:, 1] - cs[:, 1])) <= tol
+    assert np.array_equal(me[:, 3], cs[:, 3])
+    assert (tau_amp < 0.1) == (not np.any(cs[:, 3] > 0))  # the big reference reaches slack
