@@ -37,6 +37,7 @@ log messages routed by the callbacks the instance was made with.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ import numpy as np
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["MeStepError", "MeSettings", "MeSlave", "SOLVERS", "RTOL", "SUBSTEPS",
-           "MAX_STEPS", "is_model_exchange"]
+           "MAX_STEPS", "is_model_exchange", "instantiate"]
 
 #: The integration methods :class:`MeSlave` offers.
 SOLVERS = ("cvode", "rk4", "euler")
@@ -320,6 +321,7 @@ class MeSlave:
             raise MeStepError(f"{self.instance_name}: doStep at t = {t:.12g} s, but the FMU "
                               f"is at t = {self.t:.12g} s")
         t_end = t + h
+        self._step = h
         self.fmu.setTime(t)
         self._get_x()
         self._get_z(self._z)  # inputs were set: indicators at t with the new inputs
@@ -394,13 +396,10 @@ class MeSlave:
 
     @property
     def _h_sub(self) -> float:
+        """Longest fixed substep: the current communication step / substeps."""
         return self._step / self.settings.substeps
 
     _step = 1e-3
-
-    def set_communication_step(self, h: float) -> None:
-        """The communication step the fixed-step substeps divide (default 1 ms)."""
-        self._step = float(h)
 
     # ------------------------------------------------------------------ FMU state
     def getFMUState(self) -> _MeState:
@@ -492,3 +491,39 @@ class MeSlave:
     def _log_error(self, message: str) -> None:
         if self.error_sink is not None:
             self.error_sink(self.instance_name, message)
+
+
+def instantiate(info, name: str, settings: MeSettings | None = None) -> MeSlave:
+    """A :class:`MeSlave` of ``info``'s Model Exchange FMU, instantiated with logging on
+    and the process-wide callbacks of :func:`sea_fmu.cosim.fmi.callbacks` (as
+    :func:`sea_fmu.cosim.fmi.instantiate` makes a co-simulation instance).
+
+    Parameters
+    ----------
+    info : sea_fmu.cosim.fmi.ModelInfo
+        The FMU (its model description must declare ModelExchange).
+    name : str
+        The instance name.
+    settings : MeSettings, optional
+        Solver and tolerances (default CVODE, rtol :data:`RTOL`).
+
+    Raises
+    ------
+    MeStepError
+        If the FMU is not Model Exchange.
+    Exception
+        What fmpy raises when the library cannot be loaded or instantiation fails.
+    """
+    from sea_fmu.cosim import fmi
+
+    slave = MeSlave(info.description, fmi.extract(info.path), name, settings)
+    try:
+        if slave.fmi3:
+            slave.instantiate(loggingOn=True)
+        else:
+            slave.instantiate(callbacks=fmi.callbacks(), loggingOn=True)
+    except Exception:
+        with contextlib.suppress(Exception):
+            slave.freeLibrary()
+        raise
+    return slave
