@@ -1,0 +1,1 @@
+"""C sources of the FMI 3.0 and Model Exchange FMUs (package data read by :mod:`sea_fmu.fmu.native3`; no Python here)."""
