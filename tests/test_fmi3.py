@@ -260,3 +260,47 @@ def test_c_host_integrates_the_me_plant(c_host, tau_amp, tau_f, tol):
     assert np.max(np.abs(me[:, 1] - cs[:, 1])) <= tol
     assert np.array_equal(me[:, 3], cs[:, 3])
     assert (tau_amp < 0.1) == (not np.any(cs[:, 3] > 0))  # the big reference reaches slack
+
+
+# ---------------------------------------------------------------------------- win64
+def _exports_so(data: bytes, tmp: Path) -> set[str]:
+    lib = tmp / "lib.so"
+    lib.write_bytes(data)
+    out = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True,
+                         text=True, check=True).stdout
+    return {line.split()[-1] for line in out.splitlines() if " T " in line}
+
+
+def _exports_dll(data: bytes, tmp: Path) -> set[str]:
+    lib = tmp / "lib.dll"
+    lib.write_bytes(data)
+    out = subprocess.run(["objdump", "-p", str(lib)], capture_output=True, text=True,
+                         check=True).stdout
+    table = out.split("[Ordinal/Name Pointer] Table", 1)[1].split("\n\n", 1)[0]
+    return {line.split()[-1] for line in table.splitlines() if line.strip().startswith("[")}
+
+
+@pytest.mark.parametrize("which", [*native3.FMI3_MODELS, "ME 2.0", "ME 3.0"])
+def test_windows_binary_exports_the_same_fmi_api(fmus, which, tmp_path):
+    """With a MinGW-w64 cross compiler (sea_fmu.fmu.crossbuild) every new FMU carries a
+    Windows DLL (binaries/x86_64-windows for FMI 3.0, win64 for FMI 2.0) exporting exactly
+    the FMI functions of the Linux library."""
+    from sea_fmu.fmu import crossbuild
+
+    if "win64" not in crossbuild.available() or not shutil.which("objdump") \
+            or not shutil.which("nm"):
+        pytest.skip("no win64 cross compiler, nm or objdump: " + "; ".join(crossbuild.notes()))
+    if which.startswith("ME"):
+        version = which.split()[1]
+        path, ident = native3.build_me_fmus(versions=[version])[version], native3.ME_MODEL
+    else:
+        path, ident, version = fmus["3.0"][which], which, "3.0"
+    linux, windows = ("x86_64-linux", "x86_64-windows") if version == "3.0" \
+        else ("linux64", "win64")
+    with zipfile.ZipFile(path) as z:
+        so = z.read(f"binaries/{linux}/{ident}.so")
+        dll = z.read(f"binaries/{windows}/{ident}.dll")
+    exports = _exports_so(so, tmp_path)
+    assert exports == _exports_dll(dll, tmp_path)
+    prefix = "fmi3" if version == "3.0" else "fmi2"
+    assert exports and all(name.startswith(prefix) for name in exports)

@@ -47,7 +47,7 @@ from xml.etree import ElementTree as ET
 import sea_fmu
 from sea_fmu.core import interface
 from sea_fmu.core.controller import STEP_RULE
-from sea_fmu.fmu import native
+from sea_fmu.fmu import crossbuild, native
 from sea_fmu.fmu.build import write_atomic
 from sea_fmu.fmu.native import (
     NativeBuildError,
@@ -425,7 +425,7 @@ def _digest(parts: Iterable[bytes]) -> str:
 
 def _compile_and_pack(identifier: str, target: Path, stamp: str, files: dict[str, bytes],
                       compiled: list[str], description, binaries: str, suffix: str,
-                      extra: Mapping[str, bytes] | None = None) -> Path:
+                      fmi3: bool) -> Path:
     stamp_file = target.with_suffix(".stamp")
     try:
         if target.is_file() and stamp_file.read_text(encoding="utf-8").strip() == stamp:
@@ -447,7 +447,14 @@ def _compile_and_pack(identifier: str, target: Path, stamp: str, files: dict[str
             raise NativeBuildError(f"compiling {identifier} failed ({shlex.join(cmd)}):\n"
                                    f"{proc.stderr.strip()}")
         members = {f"sources/{rel}": data for rel, data in files.items()}
-        members.update(extra or {})
+        # other platforms' binaries from the same sources (sea_fmu.fmu.crossbuild: win64
+        # when a MinGW-w64 compiler is found); FMI 3.0 names the folder by platform tuple
+        for name, data in crossbuild.cross_binaries(identifier, src_dir, compiled).items():
+            if fmi3:
+                folder = name.split("/")[1]
+                name = name.replace(f"binaries/{folder}/",
+                                    f"binaries/{FMI3_PLATFORM.get(folder, folder)}/")
+            members[name] = data
         members["modelDescription.xml"] = description
         members[f"binaries/{binaries}/{identifier}{suffix}"] = lib.read_bytes()
         write_atomic(target, members=members)
@@ -477,10 +484,11 @@ def _build_cs3(name: str, out: Path, fixed: Mapping[str, float | int]) -> Path:
     files["model_config.h"] = native._model_config_h(name, token).encode()
     files["buildDescription.xml"] = _build_description(name, compiled)
     stamp = _digest([content.encode(), native._compiler_identity().encode(),
+                     crossbuild.identity().encode(),
                      " ".join((*native.CFLAGS, *native.LIBS)).encode()])
     binaries, suffix = fmi3_platform_folder()
     return _compile_and_pack(name, out / f"{name}.fmu", stamp, files, compiled,
-                             _cs3_description(name, token, fixed), binaries, suffix)
+                             _cs3_description(name, token, fixed), binaries, suffix, True)
 
 
 def _build_me(version: str, out: Path) -> Path:
@@ -499,11 +507,13 @@ def _build_me(version: str, out: Path) -> Path:
     else:
         binaries, suffix = platform_folder()
     stamp = _digest([content.encode(), native._compiler_identity().encode(),
+                     crossbuild.identity().encode(),
                      " ".join((*native.CFLAGS, *native.LIBS)).encode()])
     folder = out / ("fmi2" if version == "2.0" else "fmi3")
     folder.mkdir(parents=True, exist_ok=True)
     return _compile_and_pack(ME_MODEL, folder / f"{ME_MODEL}.fmu", stamp, files, compiled,
-                             _me_description(version, token), binaries, suffix)
+                             _me_description(version, token), binaries, suffix,
+                             version == "3.0")
 
 
 def _folder(out_dir, default: Path) -> Path:
