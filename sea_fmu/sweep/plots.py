@@ -109,9 +109,11 @@ def write_plots(table: Table, sweep, rates: list[dict[str, Any]], folder: Path) 
         _save(fig, folder / fname)
         names.append(fname)
     if rates:
-        fig = Figure(figsize=(max(5.0, 1.2 * len(rates)), 3.4), layout="constrained")
+        fig = Figure(figsize=(max(5.0, 1.9 * len(rates)), 3.6), layout="constrained")
         ax = fig.subplots()
-        labels = [f"{r['limit']}\n{r['variant']}" for r in rates]
+        # the limit over two lines (metric, bound) and the variant: the labels fit their bar
+        labels = [re.sub(r" ([<>]=) ", r"\n\1 ", r["limit"]) + f"\n{r['variant']}"
+                  for r in rates]
         values = [100 * r["rate"] if r["runs"] else 0.0 for r in rates]
         cols = [colours[variants.index(r["variant"])] for r in rates]
         bars = ax.bar(range(len(rates)), values, color=cols)
