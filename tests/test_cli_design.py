@@ -66,3 +66,20 @@ def test_bad_settings_exit_2_with_one_line(arg, culprit):
     assert culprit in proc.stderr
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("order", [1, 3])
+def test_design_for_a_delayed_plant(order):
+    """--set T_d and pade_order reach the synthesis: G1 carries the approximant's N poles."""
+    plain = json.loads(run("design", "--json").stdout)
+    res = run("design", "--json", "--set", "T_d=0.0015", "--set", f"pade_order={order}")
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["parameters"]["T_d"] == 0.0015 and out["parameters"]["pade_order"] == order
+    assert len(out["G1"]["den"]) == len(plain["G1"]["den"]) + order
+    assert out["delay_cost"]["pade_order"] == order
+
+
+def test_design_refuses_a_pade_order_out_of_range():
+    res = run("design", "--set", "T_d=0.001", "--set", "pade_order=9")
+    assert res.exit_code == 2 and "pade_order" in res.output

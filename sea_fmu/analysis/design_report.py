@@ -12,7 +12,13 @@ import numpy as np
 from sea_fmu.analysis.loop import summarise
 from sea_fmu.core.errors import DesignError, ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_value
-from sea_fmu.core.synthesis import TorqueDesign, design_pi, design_two_dof
+from sea_fmu.core.synthesis import (
+    PADE_ORDER,
+    TorqueDesign,
+    check_pade_order,
+    design_pi,
+    design_two_dof,
+)
 
 #: Sample times the sampled-loop analysis accepts [s]: three decades either side
 #: of the paper's 1 ms. Outside, discretising C1, C2 and the plant is not
@@ -22,10 +28,11 @@ TS_RANGE = (1e-6, 1.0)
 
 #: Names ``--set`` accepts, with the group each belongs to.
 SETTABLE = {
-    **{n: "sea" for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv")},
+    **{n: "sea" for n in ("J_A", "b_f", "K_s", "K_pv", "K_iv", "T_d")},
     **{n: "weights" for n in ("rho", "lam", "k")},
     **{n: "gains" for n in ("Kp", "Ki")},
     "Ts": "Ts",
+    "pade_order": "pade_order",
 }
 
 
@@ -77,12 +84,13 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
     groups: dict[str, dict[str, float]] = {"sea": {}, "weights": {}, "gains": {}}
     Ts = settings.pop("Ts", 1e-3)
     Ts = check_value("Ts", Ts, minimum=TS_RANGE[0], strict=False, maximum=TS_RANGE[1])
+    order = check_pade_order(settings.pop("pade_order", PADE_ORDER))
     for name, value in settings.items():
         groups[SETTABLE[name]][name] = value
     try:
         sea = SeaParams(**groups["sea"])
-        two = design_two_dof(sea, DesignWeights(**groups["weights"]))
-        pi = design_pi(sea, PIGains(**groups["gains"]))
+        two = design_two_dof(sea, DesignWeights(**groups["weights"]), pade_order=order)
+        pi = design_pi(sea, PIGains(**groups["gains"]), pade_order=order)
         out = _figures(two, Ts)
         out["pi"] = _figures(pi, Ts)
     except SeaFmuError:
@@ -93,7 +101,7 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
                           f"{type(exc).__name__}: {exc}") from None
     out["Ts"] = Ts
     out["parameters"] = {**sea.as_dict(), **DesignWeights(**groups["weights"]).as_dict(),
-                         **PIGains(**groups["gains"]).as_dict()}
+                         **PIGains(**groups["gains"]).as_dict(), "pade_order": order}
     return out
 
 

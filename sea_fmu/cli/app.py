@@ -122,7 +122,8 @@ def _delay_lines(settings: dict[str, float]) -> tuple[list[str], dict | None]:
 def design(
     set_: Annotated[list[str] | None, typer.Option(
         "--set", metavar="NAME=VALUE",
-        help="Override J_A, b_f, K_s, K_pv, K_iv, rho, lam, k, Kp, Ki or Ts (SI units).")] = None,
+        help="Override J_A, b_f, K_s, K_pv, K_iv, T_d, rho, lam, k, Kp, Ki, Ts or "
+             "pade_order (SI units).")] = None,
     params: Annotated[Path | None, typer.Option("--params", metavar="FILE",
                                                 help=_PARAMS_HELP)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
@@ -170,15 +171,17 @@ def build(
         "--native", help="Build native C FMUs (no Python needed in the host).")] = False,
     set_: Annotated[list[str] | None, typer.Option(
         "--set", metavar="NAME=VALUE",
-        help="With --native: a design parameter fixed at build time (J_A, b_f, K_s, K_pv, "
-             "K_iv, rho, lam, k, Kp, Ki, Ts, T_f, method, compensator_cutoff_hz).")] = None,
+        help="With --native: the default of a design parameter (J_A, b_f, K_s, K_pv, K_iv, "
+             "T_d, pade_order, rho, lam, k, Kp, Ki, Ts, T_f, method, "
+             "compensator_cutoff_hz); the FMU's parameter can still be changed by the "
+             "host.")] = None,
     params: Annotated[Path | None, typer.Option(
         "--params", metavar="FILE", help="With --native: " + _PARAMS_HELP)] = None,
 ):
     """Build the FMUs (default: SeaPlant, SeaController and HumanArm)."""
     if (set_ or params) and not native:
-        fail(f"{'--set' if set_ else '--params'}: design parameters are fixed at build time "
-             "only in native FMUs (--native); the Python FMUs take them as parameters")
+        fail(f"{'--set' if set_ else '--params'}: only native FMUs (--native) take design "
+             "defaults at build time; the Python FMUs take them as parameters")
     try:
         if native:
             from sea_fmu.fmu import native as native_mod
