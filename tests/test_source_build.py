@@ -38,12 +38,12 @@ from c_host.hosting import (
     pe_exports,
     read_csv,
     run_host,
+    session_native_fmus,
     unzip_fmus,
 )
 from native_harness import CASE_BY_NAME
 
 from sea_fmu.fmu import crossbuild
-from sea_fmu.fmu.native import build_native_fmus
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
@@ -72,8 +72,7 @@ def source_files(fmu: Path) -> list[str]:
 
 @pytest.fixture(scope="module")
 def native_fmus(tmp_path_factory) -> dict[str, Path]:
-    """The native FMUs, built here (not the per-version cache another process may rewrite)."""
-    return build_native_fmus(tmp_path_factory.mktemp("fmus"), names=None)
+    return session_native_fmus(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

@@ -61,6 +61,7 @@ from c_host.hosting import (
     pe_imports,
     read_csv,
     run_host,
+    session_native_fmus,
     unzip_fmus,
 )
 from native_harness import Case, H
@@ -137,8 +138,7 @@ CASES = [scenario_case("load_fixed_sine.yaml", "two_dof"),
 # ----------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    """The native FMUs, built here (not the per-version cache another process may rewrite)."""
-    return build_native_fmus(tmp_path_factory.mktemp("win64_fmus"), names=None)
+    return session_native_fmus(tmp_path_factory)
 
 
 @pytest.fixture(scope="module")

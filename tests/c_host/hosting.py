@@ -14,9 +14,22 @@ from pathlib import Path
 
 import numpy as np
 
-from sea_fmu.fmu.native import native_source_dir
+from sea_fmu.fmu.native import build_native_fmus, native_source_dir
 
 HOST_SOURCE = Path(__file__).resolve().with_name("sea_host.c")
+_BUILT: dict[str, dict[str, Path]] = {}
+
+
+def session_native_fmus(tmp_path_factory) -> dict[str, Path]:
+    """The native FMUs built once per test session in its own temporary folder.
+
+    Not the per-version cache: another process (another checkout, another version of
+    the sources) may rewrite that while the tests read it.
+    """
+    base = str(tmp_path_factory.getbasetemp())
+    if base not in _BUILT:
+        _BUILT[base] = build_native_fmus(tmp_path_factory.mktemp("native_fmus"), names=None)
+    return _BUILT[base]
 
 
 def compile_host(exe: Path, cc: Sequence[str] | None = None, windows: bool = False) -> Path:
