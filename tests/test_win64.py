@@ -86,7 +86,8 @@ if WIN64_CC is None:
 def _wine() -> list[str] | None:
     """The command that runs a win64 program: $SEA_FMU_WINE, wine64, Debian's, or wine."""
     if os.environ.get("SEA_FMU_WINE"):
-        return os.environ["SEA_FMU_WINE"].split()
+        command = os.environ["SEA_FMU_WINE"].split()
+        return command if shutil.which(command[0]) else None
     for candidate in ("wine64", "/usr/lib/wine/wine64", "wine"):
         path = shutil.which(candidate)
         if path:
@@ -160,8 +161,9 @@ def wine(tmp_path_factory):
     """A fresh Wine prefix: ``{"prefix": command to put before a program, "env": ...}``."""
     command = _wine()
     if command is None:
-        pytest.skip("Wine tests skipped: no wine64 (Debian: apt-get install wine64; "
-                    ".ci/run installs it) and SEA_FMU_WINE is not set")
+        pytest.skip("Wine tests skipped: no wine64 on the PATH or in /usr/lib/wine (Debian: "
+                    "apt-get install wine64; .ci/run installs it), and SEA_FMU_WINE does not "
+                    "name one")
     env = {**os.environ, "WINEPREFIX": str(tmp_path_factory.mktemp("wineprefix")),
            "WINEDEBUG": "-all", "WINEDLLOVERRIDES": "mscoree,mshtml="}
     yield {"prefix": command, "env": env}
