@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import copy
 import math
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from enum import IntEnum
@@ -230,16 +229,11 @@ class SeaControllerModel:
         self.config = config
         self.design: TorqueDesign = design(config.structure, config.sea, config.weights,
                                            config.gains, config.pade_order)
-        with warnings.catch_warnings():
-            # scipy notes an ill-conditioned matrix on the canonical forms of a design for
-            # a delayed plant (Pade poles far above the loop's); the blocks keep their
-            # accuracy up to PADE_ORDER_MAX (tests/test_synthesis_delay.py measures it)
-            warnings.filterwarnings("ignore", message="An ill-conditioned matrix")
-            self.torque = DiscreteTorqueController(self.design, config.Ts,
-                                                   config.sea.omega_max, config.method)
-            C_L = compensator(self.design, config.compensator_kind, config.I_d,
-                              config.compensator_cutoff_hz)
-            self.compensator = DiscreteBlock(C_L, config.Ts, config.method)
+        self.torque = DiscreteTorqueController(self.design, config.Ts,
+                                               config.sea.omega_max, config.method)
+        C_L = compensator(self.design, config.compensator_kind, config.I_d,
+                          config.compensator_cutoff_hz)
+        self.compensator = DiscreteBlock(C_L, config.Ts, config.method)
         self.velocity = DiscreteBlock(Rational(np.array([1.0, 0.0]), np.array([config.T_f, 1.0])),
                                       config.Ts, config.method)
         self.omega_d = 0.0

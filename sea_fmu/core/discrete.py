@@ -22,6 +22,7 @@ saturated output enters with a direct feedthrough ``D_u``; the scalar loop
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -89,8 +90,13 @@ def discretise(numerators: list[np.ndarray], den: np.ndarray, Ts: float,
     A, B, C, D = realise(numerators, den)
     if A.shape[0] == 0:
         return A, B, C, D
-    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), Ts,
-                                      method="bilinear" if method is Method.TUSTIN else "zoh")
+    with warnings.catch_warnings():
+        # scipy notes an ill-conditioned matrix on the canonical forms of a design for a
+        # delayed plant (Pade poles far above the loop's); the blocks keep their accuracy
+        # up to PADE_ORDER_MAX (tests/test_synthesis_delay.py measures it)
+        warnings.filterwarnings("ignore", message="An ill-conditioned matrix")
+        Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), Ts,
+                                          method="bilinear" if method is Method.TUSTIN else "zoh")
     return Ad, Bd, Cd, Dd
 
 

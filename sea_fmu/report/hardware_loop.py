@@ -33,7 +33,6 @@ from __future__ import annotations
 import contextlib
 import math
 import tempfile
-import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -296,11 +295,9 @@ def verify(rig: Rig, label: str, design_for: SeaParams | None, *,
            scenario_dir: Path | None = None, quick: bool = False, seed: int = 1
            ) -> Verification:
     """Run a design (for ``design_for``; ``None``: Table 1) on the rig: FRF, Fig. 9, 1.0 K_s."""
-    with warnings.catch_warnings():   # scipy's rcond notes on the blocks' canonical forms
-        warnings.simplefilter("ignore")
-        frf = _frf(rig, design_for, scenario_dir)
-        track = _fig9(rig, design_for, scenario_dir, quick, seed)
-        stiff, target = _stiffness(rig, design_for, scenario_dir, quick)
+    frf = _frf(rig, design_for, scenario_dir)
+    track = _fig9(rig, design_for, scenario_dir, quick, seed)
+    stiff, target = _stiffness(rig, design_for, scenario_dir, quick)
     d = frf.pop("design")
     return Verification(label, d, frf.pop("bandwidth_hz"), frf.pop("max_db"),
                         frf.pop("rms_db"), frf.pop("max_deg"), track.rms_error,
