@@ -377,3 +377,32 @@ def test_samples_override_draws_a_smaller_study_of_the_same_definition(tmp_path)
                            "    plant.J_A: {kind: values, values: [0.0006, 0.0007]}\n", "g.yaml")
     with pytest.raises(SweepError, match=rf"g.yaml:{FIRST + 1}: sweep.method: .*cannot be "):
         load_sweep(grid, samples=4)
+
+
+def _synthetic_table(y_of_x, n=400, seed=3):
+    from sea_fmu.sweep.results import Table
+
+    rng = np.random.default_rng(seed)
+    x, z = rng.random(n), rng.random(n)
+    rows = [{"sample": i, "variant": "v", "status": "ok", "p.x": float(x[i]), "p.z": float(z[i]),
+             "m.y": float(y_of_x(x[i], rng))} for i in range(n)]
+    return Table([], rows, ["p.x", "p.z"], [], ["m.y"])
+
+
+@pytest.mark.parametrize(("shape", "x_share_above_level", "rho_x_small"), [
+    (lambda x, rng: (x - 0.5) ** 2 + 0.002 * rng.standard_normal(), True, True),  # U
+    (lambda x, rng: x + 0.1 * rng.standard_normal(), True, False),                # monotonic
+    (lambda x, rng: rng.standard_normal(), False, True),                           # none
+], ids=["minimum-inside", "monotonic", "no-relation"])
+def test_variance_share_sees_what_spearman_misses(shape, x_share_above_level, rho_x_small):
+    from sea_fmu.sweep.results import sensitivities, significance_level, variance_shares
+
+    t = _synthetic_table(shape)
+    v = variance_shares(t, ["v"], ["m.y"])["v"]
+    rho = sensitivities(t, ["v"], ["m.y"])["v"]["m.y"]
+    assert v["bins"] == 20
+    sx, sz = v["shares"]["m.y"]["p.x"], v["shares"]["m.y"]["p.z"]
+    assert (sx >= v["significant"]) == x_share_above_level
+    if x_share_above_level:  # z is unrelated: the bins' scatter only
+        assert sx > 5 * sz
+    assert (abs(rho["p.x"]) < significance_level(400)) == rho_x_small

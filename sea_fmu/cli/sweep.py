@@ -21,6 +21,18 @@ from sea_fmu.cli.errors import EXIT_INPUT, EXIT_SIMULATION, fail_lines
 __all__ = ["sweep_cmd"]
 
 
+def _variance_note(variance: dict, variant: str, metric: str) -> str:
+    """``; most variance: P (eta^2 0.84)`` if a parameter explains a significant share."""
+    v = variance.get(variant, {})
+    shares = {p: x for p, x in v.get("shares", {}).get(metric, {}).items() if x == x}
+    if not shares:
+        return ""
+    p = max(shares, key=shares.get)
+    if not shares[p] >= v.get("significant", float("nan")):
+        return ""
+    return f"; most variance: {p} (eta^2 {shares[p]:.2f})"
+
+
 def _fmt(x) -> str:
     return f"{x:.6g}" if isinstance(x, float) else str(x)
 
@@ -115,6 +127,6 @@ def sweep_cmd(
                 note = "" if abs(finite[p]) >= level else \
                     f", not significant: |rho| < {level:.2f}"
                 typer.echo(f"sensitivity: {v}: {m}: most to {p} (Spearman "
-                           f"{finite[p]:+.2f}{note})")
+                           f"{finite[p]:+.2f}{note}){_variance_note(res.variance, v, m)}")
     typer.echo(f"wrote {target}/sweep.csv, sweep.parquet, sweep.json"
                + (f" and {len(res.files) - 3} plots" if len(res.files) > 3 else ""))

@@ -160,7 +160,12 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
             **({"linear_stability": {v: linear_stability(sweep, v) for v in sweep.variants}}
                if figs is FIG9 else {}),
             "sensitivity": {v: {f.column: res.sensitivity.get(v, {}).get(f.column, {})
-                                for f in figs} for v in sweep.variants}}
+                                for f in figs} for v in sweep.variants},
+            "variance_shares": {v: {
+                "shares": {f.column: res.variance.get(v, {}).get("shares", {}).get(f.column, {})
+                           for f in figs},
+                "significant": res.variance.get(v, {}).get("significant", math.nan),
+                "bins": res.variance.get(v, {}).get("bins")} for v in sweep.variants}}
     sec.numbers.update(numbers)
     sec.text += _intro(sweeps, quick)
     sec.text += _distribution_table(sweeps, numbers)
@@ -268,44 +273,74 @@ def _most(rho: dict[str, float]) -> tuple[str | None, float]:
     return p, finite[p]
 
 
+def _largest_share(shares: dict[str, float], significant: float) -> tuple[str | None, float]:
+    """The parameter explaining the largest significant variance share, if any."""
+    finite = {p: x for p, x in shares.items() if x == x}
+    if not finite:
+        return None, math.nan
+    p = max(finite, key=finite.get)
+    return (p, finite[p]) if finite[p] >= significant else (None, finite[p])
+
+
 def _sensitivity_table(sweeps, numbers) -> list[str]:
     from sea_fmu.report.paper import md_table
     from sea_fmu.sweep.results import significance_level
 
     (first, _), _ = sweeps[0]
     params = list(first.refs)
-    rows, most, none = [], [], []
-    levels = set()
+    rows, most, none, bent = [], [], [], []
+    levels, eta_levels = set(), set()
     for (sweep, _res), figs in sweeps:
         nums = numbers[sweep.prepared.scenario.name]
         for f in figs:
             for v in sweep.variants:
                 rho = nums["sensitivity"][v][f.column]
+                var = nums["variance_shares"][v]
                 level = significance_level(nums["distributions"][v][f.column]["n"])
                 levels.add(round(level, 3))
+                eta_levels.add(round(var["significant"], 3))
                 p, r = _most(rho)
+                q_eta, eta = _largest_share(var["shares"][f.column], var["significant"])
                 cells = [("**" + f"{rho[q]:+.2f}" + "**" if q == p else f"{rho[q]:+.2f}")
                          if rho.get(q, math.nan) == rho.get(q, math.nan) else "n/a"
                          for q in params]
                 if p is None:
                     verdict = "none (constant)"
                 elif abs(r) < level:
-                    verdict = f"none significant (all below {level:.2f})"
-                    none.append(f"{_name(v)} {f.label}")
+                    verdict = "none significant"
                 else:
                     verdict = p.partition(".")[2]
-                    most.append(f"{_name(v)} {f.label}: {verdict} ({r:+.2f})")
-                rows.append([f.label, _name(v), *cells, verdict])
-    text = ["", "Sensitivity: Spearman rank correlation of each figure with each plant "
-            "parameter over the runs that finished (sea_fmu.sweep.results.sensitivities); "
-            "bold: the largest magnitude, the parameter the figure is most sensitive to in "
-            "the sense of a monotonic relation, if it is significant: above the |rho| a zero "
-            "correlation exceeds with 5 % probability (1.96/sqrt(n - 1) = "
-            + " / ".join(f"{x:.3f}" for x in sorted(levels)) + " here). 'n/a': the figure "
+                shown = (f"{q_eta.partition('.')[2]} ({eta:.2f})" if q_eta else
+                         "none significant" if p is not None else "none (constant)")
+                rows.append([f.label, _name(v), *cells, verdict, shown])
+                who = f"{_name(v)} {f.label}"
+                if q_eta:
+                    most.append(f"{who}: {q_eta.partition('.')[2]} ({100 * eta:.0f} % of its "
+                                f"variance)")
+                    if q_eta != p or abs(r) < level:
+                        bent.append(f"{who} on {q_eta.partition('.')[2]} (rho "
+                                    f"{rho.get(q_eta, math.nan):+.2f})")
+                elif p is not None and abs(r) >= level:
+                    most.append(f"{who}: {verdict} (rho {r:+.2f})")
+                elif p is not None:
+                    none.append(who)
+    text = ["", "Sensitivity, two measures over the runs that finished: Spearman's rank "
+            "correlation of the figure with each plant parameter "
+            "(sea_fmu.sweep.results.sensitivities; bold: the largest magnitude; significant "
+            "above the |rho| a zero correlation exceeds with 5 % probability, 1.96/sqrt(n - 1) "
+            "= " + " / ".join(f"{x:.3f}" for x in sorted(levels)) + " here), which sees "
+            "monotonic relations only; and the share of the figure's variance one parameter "
+            "explains alone (eta^2 over equal-count bins, "
+            "sea_fmu.sweep.results.variance_shares; significant above "
+            + " / ".join(f"{x:.3f}" for x in sorted(eta_levels)) + ", the one-way F test at "
+            "5 %), which also sees a minimum or maximum inside the range. 'n/a': the figure "
             "does not vary.", "",
             *md_table(["figure", "controller", *[q.partition(".")[2] for q in params],
-                       "most sensitive to"], rows), ""]
+                       "largest rho", "largest variance share (eta^2)"], rows), ""]
     text.append("Most sensitive: " + ("; ".join(most) if most else "none significant") + "."
+                + (f" Not monotonic (a significant variance share with a small or another "
+                   f"rho): {'; '.join(bent)}; e.g. a minimum inside the range (the vs_ plots "
+                   f"of `sea-fmu sweep` show the shape)." if bent else "")
                 + (f" No significant relation to any plant parameter: {', '.join(none)} "
                    f"(over these ranges the plant does not measurably move them)." if none
                    else ""))

@@ -38,7 +38,8 @@ from typing import Any
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["JournalError", "Journal", "Table", "build_table", "write_atomic", "JOURNAL",
-           "FSYNC_INTERVAL", "pass_rates", "sensitivities", "significance_level"]
+           "FSYNC_INTERVAL", "pass_rates", "sensitivities", "significance_level",
+           "variance_shares"]
 
 #: The journal's file name in the output folder.
 JOURNAL = "rows.jsonl"
@@ -324,3 +325,64 @@ def significance_level(n: int, level: float = 0.05) -> float:
     from scipy.stats import norm
 
     return float(norm.ppf(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
+
+
+def _share(x, y, bins: int) -> float:
+    """Correlation ratio: the share of ``y``'s variance its means over equal-count bins of
+    ``x`` explain."""
+    import numpy as np
+
+    order = np.argsort(x, kind="stable")
+    groups = np.array_split(y[order], bins)
+    total = float(np.sum((y - y.mean()) ** 2))
+    between = sum(g.size * (g.mean() - y.mean()) ** 2 for g in groups if g.size)
+    return float(between / total) if total > 0 else math.nan
+
+
+def variance_shares(table: Table, variants: list[str], metrics: list[str],
+                    level: float = 0.05) -> dict[str, Any]:
+    """Share of each metric's variance explained by each numeric swept parameter alone.
+
+    The correlation ratio ``eta^2``: the parameter's ``ok`` runs split into
+    ``round(sqrt(n))`` bins of equal count, the variance of the bins' means over
+    the metric's variance (an estimate of the first-order sensitivity index; it sees
+    a relation that is not monotonic, which Spearman's rho misses, e.g. a minimum at
+    the nominal value).
+
+    Returns
+    -------
+    dict
+        ``variant -> {"shares": metric -> parameter -> eta^2, "significant": the eta^2
+        a parameter with no relation exceeds with probability level`` (one-way
+        analysis of variance, F test), ``"bins": the bin count}``.
+    """
+    import numpy as np
+    from scipy.stats import f as f_dist
+
+    out: dict[str, Any] = {}
+    for v in variants:
+        rows = [r for r in table.rows if r["variant"] == v and r["status"] == "ok"]
+        params = [p for p in table.parameters
+                  if rows and all(isinstance(r.get(p), int | float)
+                                  and not isinstance(r.get(p), bool) for r in rows)]
+        n = len(rows)
+        k = max(2, round(math.sqrt(n)))
+        crit = math.nan
+        if n > k:
+            F = float(f_dist.ppf(1 - level, k - 1, n - k))
+            crit = F * (k - 1) / (F * (k - 1) + n - k)
+        shares: dict[str, dict[str, float]] = {}
+        for m in metrics:
+            y = np.array([r.get(m) if isinstance(r.get(m), int | float) else np.nan
+                          for r in rows], dtype=float)
+            res = {}
+            for p in params:
+                x = np.array([r[p] for r in rows], dtype=float)
+                ok = np.isfinite(y)
+                if ok.sum() <= k or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+                    res[p] = math.nan
+                else:
+                    res[p] = _share(x[ok], y[ok], k)
+            shares[m] = res
+        out[v] = {"shares": shares, "significant": crit, "bins": k}
+    return out

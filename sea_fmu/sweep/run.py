@@ -85,6 +85,7 @@ from sea_fmu.sweep.results import (
     build_table,
     pass_rates,
     sensitivities,
+    variance_shares,
     write_atomic,
 )
 from sea_fmu.sweep.spec import Sweep, SweepError
@@ -531,6 +532,9 @@ class SweepResult:
     sensitivity : dict
         ``variant -> metric -> parameter ->`` Spearman rank correlation
         (:func:`~.results.sensitivities`).
+    variance : dict
+        ``variant ->`` the share of each metric's variance each parameter explains
+        alone (:func:`~.results.variance_shares`).
     """
 
     table: Table
@@ -541,6 +545,7 @@ class SweepResult:
     ran: int = 0
     seconds: float = 0.0
     sensitivity: dict[str, Any] = field(default_factory=dict)
+    variance: dict[str, Any] = field(default_factory=dict)
 
 
 def _jobs(sweep: Sweep, indices) -> list[Job]:
@@ -667,8 +672,10 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     rates = pass_rates(table, sweep.section.spec, sweep.variants)
     from sea_fmu.sweep.plots import varying_metrics
 
-    sens = sensitivities(table, sweep.variants, varying_metrics(table))
-    res = SweepResult(table, out_dir, [], counts, rates, len(jobs), seconds, sens)
+    varying = varying_metrics(table)
+    sens = sensitivities(table, sweep.variants, varying)
+    shares = variance_shares(table, sweep.variants, varying)
+    res = SweepResult(table, out_dir, [], counts, rates, len(jobs), seconds, sens, shares)
     table.write_csv(out_dir / "sweep.csv")
     table.write_parquet(out_dir / "sweep.parquet")
     res.files += [out_dir / "sweep.csv", out_dir / "sweep.parquet"]
@@ -686,6 +693,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
                        "run_seconds_mean": sum(run_seconds) / len(rows) if rows else None,
                        "engines": sorted({r.get("engine", "") for r in rows} - {""})},
            "counts": counts, "pass_rates": rates, "sensitivity": sens,
+           "variance_shares": shares,
            "files": [p.name for p in res.files] + [JOURNAL]}
     text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
     write_atomic(out_dir / "sweep.json", lambda p: p.write_text(text, encoding="utf-8"))
