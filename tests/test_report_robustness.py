@@ -40,7 +40,8 @@ def test_section_text_figures_and_quick_note(section):
     assert f"{QUICK_SAMPLES} samples per sweep" in text
     for fig in (*FIG9, *IMPEDANCE):
         assert fig.label in text
-    assert "Pass rates" in text and "most sensitive to" in text and "Stability:" in text
+    assert "Pass rates" in text and "Most sensitive:" in text and "Stability:" in text
+    assert "largest variance share" in text and "Linear check" in text
 
 
 @pytest.mark.parametrize(("scenario", "figure"),
