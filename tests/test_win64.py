@@ -209,9 +209,31 @@ def test_win64_dll_is_what_the_fmus_own_sources_give(fmus, unzipped, model):
 
     md = read_model_description(str(fmus[model]))
     sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
-    rebuilt = crossbuild.cross_binaries(model, unzipped / model / "sources", sources)
+    rebuilt = crossbuild.cross_binaries(model, unzipped / model / "sources", sources,
+                                        cache=False)
     shipped = (unzipped / model / "binaries" / "win64" / f"{model}.dll").read_bytes()
     assert rebuilt == {f"binaries/win64/{model}.dll": shipped}
+
+
+def test_a_rebuild_takes_the_kept_library_only_for_the_same_sources(unzipped, tmp_path,
+                                                                     monkeypatch):
+    from sea_fmu.fmu.build import CACHE_ENV
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    src = tmp_path / "sources"
+    shutil.copytree(unzipped / "HumanArm" / "sources", src)
+    files = sorted(p.name for p in src.glob("*.c"))
+    member = "binaries/win64/HumanArm.dll"
+    built = crossbuild.cross_binaries("HumanArm", src, files)[member]
+    (kept,) = (tmp_path / "cache").rglob("*.dll")
+    assert kept.read_bytes() == built
+    kept.write_bytes(b"MZ kept")  # what the next call returns if it reads the cache
+    assert crossbuild.cross_binaries("HumanArm", src, files)[member] == b"MZ kept"
+    assert crossbuild.cross_binaries("HumanArm", src, files, cache=False)[member] == built
+    with open(src / files[0], "a", encoding="utf-8") as f:
+        f.write("\n/* another source */\n")
+    assert crossbuild.cross_binaries("HumanArm", src, files)[member] == built
+    assert len(list((tmp_path / "cache").rglob("*.dll"))) == 2
 
 
 def _objdump(path: Path) -> str:

@@ -31,6 +31,12 @@ binary, with:
   (``DYNAMIC_BASE``, ASLR), so several FMU DLLs with the same preferred base load
   side by side.
 
+A cross-compiled library is kept in ``<cache root>/<version>/cross/`` under the
+SHA-256 of everything that goes into it (target, compiler identity and flags, model
+name, the list of C files and the bytes of every file in ``sources/``), so building
+the same FMU again (another output folder, ``--force``) reuses it instead of
+compiling again; a cache that cannot be written is skipped.
+
 The DLL imports only Windows system DLLs (:data:`SYSTEM_DLLS`): ``KERNEL32.dll``
 (critical sections, TLS, ``VirtualQuery``/``VirtualProtect`` of the mingw-w64
 start-up and pseudo-relocation code, ``Sleep``, the multibyte/wide conversions of
@@ -49,6 +55,7 @@ function taken from msvcrt.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shlex
 import shutil
@@ -58,7 +65,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from sea_fmu.fmu.build import BuildError, compiler_identity
+from sea_fmu.fmu.build import BuildError, compiler_identity, default_cache_dir, write_atomic
 
 __all__ = ["CrossBuildError", "CrossTarget", "WIN64", "TARGETS", "FMI2_CS_FUNCTIONS",
            "SYSTEM_DLLS", "identity", "cross_binaries", "available", "notes",
@@ -183,7 +190,38 @@ def cross_compile_command(target: CrossTarget, cc: Sequence[str], source_dir: Pa
             *(str(source_dir / s) for s in sources), "-o", str(output), *target.libs]
 
 
-def cross_binaries(name: str, source_dir: Path, compiled: Sequence[str]) -> dict[str, bytes]:
+def _cache_file(target: CrossTarget, cc: Sequence[str], name: str, source_dir: Path,
+                compiled: Sequence[str]) -> Path:
+    """Where the library built from exactly these inputs is kept (see the module notes)."""
+    h = hashlib.sha256(b"sea-fmu-cross/1\0")
+    for part in (target.platform, compiler_identity(list(cc)) or "", " ".join(target.cflags),
+                 " ".join(target.libs), name, "\0".join(compiled)):
+        h.update(part.encode() + b"\0")
+    for path in sorted(p for p in source_dir.rglob("*") if p.is_file()):
+        h.update(path.relative_to(source_dir).as_posix().encode() + b"\0"
+                 + hashlib.sha256(path.read_bytes()).digest())
+    folder = default_cache_dir().parent / "cross"
+    return folder / f"{target.platform}-{name}-{h.hexdigest()[:32]}{target.suffix}"
+
+
+def _cached(path: Path) -> bytes | None:
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    return data if data[:2] == b"MZ" else None
+
+
+def _keep(path: Path, data: bytes) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, data)
+    except OSError:
+        pass  # no cache: the next build compiles again
+
+
+def cross_binaries(name: str, source_dir: Path, compiled: Sequence[str],
+                   cache: bool = True) -> dict[str, bytes]:
     """``{"binaries/<platform>/<name>.<suffix>": bytes}`` for every cross target available.
 
     Parameters
@@ -194,6 +232,9 @@ def cross_binaries(name: str, source_dir: Path, compiled: Sequence[str]) -> dict
         Folder holding the FMU's ``sources/`` files, ready to compile.
     compiled : sequence of str
         The C files in ``source_dir`` to compile.
+    cache : bool
+        Reuse (and keep) the library built from the same inputs (module notes);
+        ``False`` always compiles.
 
     Returns
     -------
@@ -207,11 +248,18 @@ def cross_binaries(name: str, source_dir: Path, compiled: Sequence[str]) -> dict
         command and its error output, and how to switch the target off.
     """
     members = {}
+    source_dir = Path(source_dir)
     for platform, cc in available().items():
         target = next(t for t in TARGETS if t.platform == platform)
+        member = f"binaries/{platform}/{name}{target.suffix}"
+        kept = _cache_file(target, cc, name, source_dir, compiled) if cache else None
+        data = _cached(kept) if kept is not None else None
+        if data is not None:
+            members[member] = data
+            continue
         with tempfile.TemporaryDirectory(prefix=f"sea-fmu-{platform}-") as tmp:
             lib = Path(tmp) / f"{name}{target.suffix}"
-            cmd = cross_compile_command(target, cc, Path(source_dir), compiled, lib)
+            cmd = cross_compile_command(target, cc, source_dir, compiled, lib)
             try:
                 proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
             except (OSError, subprocess.SubprocessError) as exc:
@@ -222,5 +270,7 @@ def cross_binaries(name: str, source_dir: Path, compiled: Sequence[str]) -> dict
                     f"cross-compiling {name} for {platform} failed ({shlex.join(cmd)}):\n"
                     f"{proc.stderr.strip()}\n(set {target.env}=none to build without "
                     f"{platform} binaries)")
-            members[f"binaries/{platform}/{name}{target.suffix}"] = lib.read_bytes()
+            members[member] = lib.read_bytes()
+        if kept is not None:
+            _keep(kept, members[member])
     return members
