@@ -21,14 +21,17 @@ from sea_fmu.cli.errors import EXIT_INPUT, EXIT_SIMULATION, fail_lines
 __all__ = ["sweep_cmd"]
 
 
-def _variance_note(variance: dict, variant: str, metric: str) -> str:
-    """``; most variance: P (eta^2 0.84)`` if a parameter explains a significant share."""
+def _variance_note(variance: dict, variant: str, metric: str, family: float) -> str:
+    """``; most variance: P (eta^2 0.84)`` if a parameter explains a significant share (at
+    the ``family`` level, like the Spearman note)."""
+    from sea_fmu.sweep.results import share_level
+
     v = variance.get(variant, {})
     shares = {p: x for p, x in v.get("shares", {}).get(metric, {}).items() if x == x}
-    if not shares:
+    if not shares or v.get("bins") is None:
         return ""
     p = max(shares, key=shares.get)
-    if not shares[p] >= v.get("significant", float("nan")):
+    if not shares[p] >= share_level(v.get("n", 0), v["bins"], family):
         return ""
     return f"; most variance: {p} (eta^2 {shares[p]:.2f})"
 
@@ -117,9 +120,10 @@ def sweep_cmd(
                    f"pass: {r['variant']}: {r['limit']}: no runs")
     from sea_fmu.sweep.results import significance_level
 
+    family = 0.05 / max(1, len(res.table.parameters))  # the largest of them is tested
     for v, per_metric in res.sensitivity.items():
         level = significance_level(sum(1 for r in res.table.rows
-                                       if r["variant"] == v and r["status"] == "ok"))
+                                       if r["variant"] == v and r["status"] == "ok"), family)
         for m, rho in per_metric.items():
             finite = {p: r for p, r in rho.items() if r == r}
             if finite:
@@ -127,6 +131,6 @@ def sweep_cmd(
                 note = "" if abs(finite[p]) >= level else \
                     f", not significant: |rho| < {level:.2f}"
                 typer.echo(f"sensitivity: {v}: {m}: most to {p} (Spearman "
-                           f"{finite[p]:+.2f}{note}){_variance_note(res.variance, v, m)}")
+                           f"{finite[p]:+.2f}{note}){_variance_note(res.variance, v, m, family)}")
     typer.echo(f"wrote {target}/sweep.csv, sweep.parquet, sweep.json"
                + (f" and {len(res.files) - 3} plots" if len(res.files) > 3 else ""))

@@ -284,10 +284,11 @@ def _largest_share(shares: dict[str, float], significant: float) -> tuple[str | 
 
 def _sensitivity_table(sweeps, numbers) -> list[str]:
     from sea_fmu.report.paper import md_table
-    from sea_fmu.sweep.results import significance_level
+    from sea_fmu.sweep.results import share_bins, share_level, significance_level
 
     (first, _), _ = sweeps[0]
     params = list(first.refs)
+    family = 0.05 / len(params)  # the largest of len(params) figures is tested: Bonferroni
     rows, most, none, bent = [], [], [], []
     levels, eta_levels = set(), set()
     for (sweep, _res), figs in sweeps:
@@ -296,11 +297,13 @@ def _sensitivity_table(sweeps, numbers) -> list[str]:
             for v in sweep.variants:
                 rho = nums["sensitivity"][v][f.column]
                 var = nums["variance_shares"][v]
-                level = significance_level(nums["distributions"][v][f.column]["n"])
+                n = nums["distributions"][v][f.column]["n"]
+                level, eta_level = significance_level(n, family), share_level(
+                    n, share_bins(n), family)
                 levels.add(round(level, 3))
-                eta_levels.add(round(var["significant"], 3))
+                eta_levels.add(round(eta_level, 3))
                 p, r = _most(rho)
-                q_eta, eta = _largest_share(var["shares"][f.column], var["significant"])
+                q_eta, eta = _largest_share(var["shares"][f.column], eta_level)
                 cells = [("**" + f"{rho[q]:+.2f}" + "**" if q == p else f"{rho[q]:+.2f}")
                          if rho.get(q, math.nan) == rho.get(q, math.nan) else "n/a"
                          for q in params]
@@ -326,15 +329,15 @@ def _sensitivity_table(sweeps, numbers) -> list[str]:
                     none.append(who)
     text = ["", "Sensitivity, two measures over the runs that finished: Spearman's rank "
             "correlation of the figure with each plant parameter "
-            "(sea_fmu.sweep.results.sensitivities; bold: the largest magnitude; significant "
-            "above the |rho| a zero correlation exceeds with 5 % probability, 1.96/sqrt(n - 1) "
-            "= " + " / ".join(f"{x:.3f}" for x in sorted(levels)) + " here), which sees "
+            "(sea_fmu.sweep.results.sensitivities; bold: the largest magnitude), which sees "
             "monotonic relations only; and the share of the figure's variance one parameter "
             "explains alone (eta^2 over equal-count bins, "
-            "sea_fmu.sweep.results.variance_shares; significant above "
-            + " / ".join(f"{x:.3f}" for x in sorted(eta_levels)) + ", the one-way F test at "
-            "5 %), which also sees a minimum or maximum inside the range. 'n/a': the figure "
-            "does not vary.", "",
+            "sea_fmu.sweep.results.variance_shares), which also sees a minimum or maximum "
+            f"inside the range. Significant: above what a parameter with no relation reaches "
+            f"with probability 5 % / {len(params)} (the largest of {len(params)} is tested): "
+            "|rho| " + " / ".join(f"{x:.3f}" for x in sorted(levels)) + ", eta^2 "
+            + " / ".join(f"{x:.3f}" for x in sorted(eta_levels)) + " (one-way F test) here. "
+            "'n/a': the figure does not vary.", "",
             *md_table(["figure", "controller", *[q.partition(".")[2] for q in params],
                        "largest rho", "largest variance share (eta^2)"], rows), ""]
     text.append("Most sensitive: " + ("; ".join(most) if most else "none significant") + "."

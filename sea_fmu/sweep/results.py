@@ -39,7 +39,7 @@ from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["JournalError", "Journal", "Table", "build_table", "write_atomic", "JOURNAL",
            "FSYNC_INTERVAL", "pass_rates", "sensitivities", "significance_level",
-           "variance_shares"]
+           "variance_shares", "share_bins", "share_level"]
 
 #: The journal's file name in the output folder.
 JOURNAL = "rows.jsonl"
@@ -327,6 +327,23 @@ def significance_level(n: int, level: float = 0.05) -> float:
     return float(norm.ppf(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
 
 
+def share_bins(n: int) -> int:
+    """Bins of :func:`variance_shares` for ``n`` runs: ``round(sqrt(n))``, at least 2."""
+    return max(2, round(math.sqrt(n)))
+
+
+def share_level(n: int, bins: int, level: float = 0.05) -> float:
+    """``eta^2`` a parameter with no relation exceeds with probability ``level`` (one-way
+    analysis of variance of ``n`` runs in ``bins`` groups, F test; ``nan`` if
+    ``n <= bins``)."""
+    from scipy.stats import f as f_dist
+
+    if n <= bins:
+        return math.nan
+    F = float(f_dist.ppf(1 - level, bins - 1, n - bins))
+    return F * (bins - 1) / (F * (bins - 1) + n - bins)
+
+
 def _share(x, y, bins: int) -> float:
     """Correlation ratio: the share of ``y``'s variance its means over equal-count bins of
     ``x`` explain."""
@@ -354,10 +371,10 @@ def variance_shares(table: Table, variants: list[str], metrics: list[str],
     dict
         ``variant -> {"shares": metric -> parameter -> eta^2, "significant": the eta^2
         a parameter with no relation exceeds with probability level`` (one-way
-        analysis of variance, F test), ``"bins": the bin count}``.
+        analysis of variance, F test; :func:`share_level`), ``"bins": the bin count,
+        "n": the runs}``.
     """
     import numpy as np
-    from scipy.stats import f as f_dist
 
     out: dict[str, Any] = {}
     for v in variants:
@@ -366,11 +383,8 @@ def variance_shares(table: Table, variants: list[str], metrics: list[str],
                   if rows and all(isinstance(r.get(p), int | float)
                                   and not isinstance(r.get(p), bool) for r in rows)]
         n = len(rows)
-        k = max(2, round(math.sqrt(n)))
-        crit = math.nan
-        if n > k:
-            F = float(f_dist.ppf(1 - level, k - 1, n - k))
-            crit = F * (k - 1) / (F * (k - 1) + n - k)
+        k = share_bins(n)
+        crit = share_level(n, k, level)
         shares: dict[str, dict[str, float]] = {}
         for m in metrics:
             y = np.array([r.get(m) if isinstance(r.get(m), int | float) else np.nan
@@ -384,5 +398,5 @@ def variance_shares(table: Table, variants: list[str], metrics: list[str],
                 else:
                     res[p] = _share(x[ok], y[ok], k)
             shares[m] = res
-        out[v] = {"shares": shares, "significant": crit, "bins": k}
+        out[v] = {"shares": shares, "significant": crit, "bins": k, "n": n}
     return out
