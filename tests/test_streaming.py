@@ -321,3 +321,18 @@ def test_a_grid_signal_names_the_input_and_time_where_it_is_not_finite():
         g.check()
     assert (exc.value.instance, exc.value.variable) == ("ctrl", "tau_ref")
     assert exc.value.time == pytest.approx(0.5)
+
+
+def test_parquet_is_streamed_beside_the_csv_with_the_same_values(tmp_path, monkeypatch):
+    import pyarrow.parquet as pq
+
+    monkeypatch.setattr(record, "CHUNK_ROWS", 300)
+    res = runner.run(SCENARIOS / "impulse.yaml", out_dir=tmp_path / "r", plots=False,
+                     progress=False, native=True, parquet=True)
+    for name, v in res.variants.items():
+        path = tmp_path / "r" / f"{name}.parquet"
+        assert path in res.files
+        table = pq.read_table(path)
+        assert table.column_names == list(v.data.dtype.names)
+        for col in table.column_names:
+            assert np.array_equal(table[col].to_numpy(), v.data[col])

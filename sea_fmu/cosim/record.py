@@ -12,6 +12,7 @@ so a run's memory does not grow with its length, whatever the sinks keep. Sinks 
 
 * :class:`ArraySink`: the whole record in one array (what ``run()`` returns by default);
 * :class:`CsvSink`: the CSV text of :func:`sea_fmu.cosim.runner.write_csv`, chunk by chunk;
+* :class:`ParquetSink`: a Parquet file (pyarrow), in row groups;
 * :class:`NpySink`: a ``.npy`` file, read back as a read-only :class:`numpy.memmap`;
 * :class:`DecimatedSink`: every ``d``-th row, at most ``max_rows`` rows, for plots;
 * :class:`Tee`: several sinks at once.
@@ -32,7 +33,8 @@ import numpy as np
 
 from sea_fmu.core.sources import Noise, Source, Sum
 
-__all__ = ["CHUNK_ROWS", "SOURCE_CHUNK", "Sink", "ArraySink", "CsvSink", "NpySink",
+__all__ = ["CHUNK_ROWS", "SOURCE_CHUNK", "Sink", "ArraySink", "CsvSink", "ParquetSink",
+           "NpySink",
            "DecimatedSink", "Tee", "NullSink", "GridSignal", "lazy_sources", "source_chunk",
            "first_value", "record_dtype", "row_times", "csv_header", "csv_text"]
 
@@ -126,6 +128,52 @@ class CsvSink:
     def close(self) -> None:
         if not self._fh.closed:
             self._fh.close()
+
+    def result(self) -> Path:
+        self.close()
+        return self.path
+
+
+class ParquetSink:
+    """The record as a Parquet file (pyarrow), ``time`` first, float64 columns named as the
+    CSV's; rows are buffered into row groups of ``group_rows`` (4 MiB for 8 columns)."""
+
+    def __init__(self, path: str | Path, dtype: np.dtype, group_rows: int = 1 << 16):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        self.path = Path(path)
+        self._pa = pa
+        self._schema = pa.schema([(n, pa.float64()) for n in dtype.names])
+        self._writer = pq.ParquetWriter(self.path, self._schema)
+        self._buf = np.empty(int(group_rows), dtype=dtype)
+        self._k = 0
+        self.n = 0
+
+    def write(self, block: np.ndarray) -> None:
+        i = 0
+        while i < block.shape[0]:
+            m = min(block.shape[0] - i, self._buf.shape[0] - self._k)
+            self._buf[self._k:self._k + m] = block[i:i + m]
+            self._k += m
+            i += m
+            if self._k == self._buf.shape[0]:
+                self._flush()
+        self.n += block.shape[0]
+
+    def _flush(self) -> None:
+        if self._k:
+            part = self._buf[:self._k]
+            self._writer.write_table(self._pa.Table.from_arrays(
+                [self._pa.array(np.ascontiguousarray(part[n])) for n in part.dtype.names],
+                schema=self._schema))
+            self._k = 0
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._flush()
+            self._writer.close()
+            self._writer = None
 
     def result(self) -> Path:
         self.close()

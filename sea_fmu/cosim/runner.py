@@ -56,7 +56,15 @@ from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.realtime import Pacer, paced_gc, realtime_summary
-from sea_fmu.cosim.record import ArraySink, CsvSink, DecimatedSink, NpySink, Tee, record_dtype
+from sea_fmu.cosim.record import (
+    ArraySink,
+    CsvSink,
+    DecimatedSink,
+    NpySink,
+    ParquetSink,
+    Tee,
+    record_dtype,
+)
 from sea_fmu.cosim.scenario.checks import check_costs, scenario_warnings, validate_against_fmus
 from sea_fmu.cosim.scenario.fmus import effective_parameters, run_plan
 from sea_fmu.cosim.scenario.load import load_scenario
@@ -392,7 +400,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         variants: list[str] | None = None, write: bool = True,
         native: bool = False, realtime: bool = False, overrun_budget: int = 10,
         memmap: str | Path | None = None,
-        status: Callable[[str], None] | None = None) -> RunResult:
+        status: Callable[[str], None] | None = None, parquet: bool = False) -> RunResult:
     """Run every variant of a scenario and write its results.
 
     The record is streamed (:mod:`sea_fmu.cosim.record`): each variant's CSV grows in
@@ -437,6 +445,9 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         ``<memmap>/<variant>.npy`` and :attr:`VariantResult.data` is a read-only
         :class:`numpy.memmap` of it, whatever its length (use it with ``write=False``
         for runs too long to keep in memory; the files stay, the caller removes them).
+    parquet : bool
+        With ``write``: also ``<variant>.parquet`` (the CSV's columns as float64,
+        pyarrow), streamed likewise and moved in with the other files.
     status : callable, optional
         With ``realtime``: receives a status line every 10 s of wall time
         (:meth:`~sea_fmu.cosim.realtime.Pacer.status_line`), for long paced runs.
@@ -479,7 +490,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
             master = build_master(sc, infos, variant)
             pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget,
                           status=status) if realtime else None
-            rec = _Recording(sc, infos, variant, master, tmp, memmap)
+            rec = _Recording(sc, infos, variant, master, tmp, memmap, parquet)
             try:
                 data, engine = _step(master, pacer, update, rec.sink)
             finally:
@@ -520,7 +531,7 @@ class _Recording:
     map, or (a long run) a decimated copy and the metrics' streaming passes."""
 
     def __init__(self, sc: Scenario, infos, variant: Variant, master: Master,
-                 tmp: Path | None, memmap: str | Path | None):
+                 tmp: Path | None, memmap: str | Path | None, parquet: bool = False):
         self.sc, self.infos, self.variant = sc, infos, variant
         dtype = record_dtype(master.record)
         n_rows = master.plan.n_rows
@@ -545,15 +556,17 @@ class _Recording:
             for name, m in sc.active_metrics():
                 self.streams[name] = metrics.stream(m, grid, context)
             sinks += list(self.streams.values())
-        self.csv = None
+        self.files: list[Any] = []
         if tmp is not None:
-            self.csv = CsvSink(tmp / f"{variant.name}.csv", dtype.names)
-            sinks.append(self.csv)
+            self.files.append(CsvSink(tmp / f"{variant.name}.csv", dtype.names))
+            if parquet:
+                self.files.append(ParquetSink(tmp / f"{variant.name}.parquet", dtype))
+            sinks += self.files
         self.sink = Tee(sinks)
 
     def close(self) -> None:
-        if self.csv is not None:
-            self.csv.close()
+        for f in self.files:
+            f.close()
 
     def data(self, result: Any) -> np.ndarray:
         """What :attr:`VariantResult.data` holds: the record, its map, or the copy."""
@@ -607,7 +620,8 @@ def _progress_bar(enabled: bool, total: int):
 def _write_all(res: RunResult, out_dir: Path, plots: bool, tmp: Path) -> None:
     """The results beside the CSVs already streamed into ``tmp``, then all moved in."""
     try:
-        names = [f"{v.name}.csv" for v in res.variants.values()]
+        names = [f"{v.name}{ext}" for v in res.variants.values() for ext in (".csv", ".parquet")
+                 if (tmp / f"{v.name}{ext}").is_file()]
         _write_json(tmp / "units.json", res.units)
         names.append("units.json")
         if plots:
