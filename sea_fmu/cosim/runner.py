@@ -21,8 +21,9 @@ Results (design.md section 5), in ``out_dir`` (default ``results/<name>/``):
   for ``damping``.
 
 Files are written into a temporary folder beside ``out_dir``
-(``.<out>.tmp-<pid>-*``) and moved into it with :func:`os.replace` only after
-every variant has run, all of them or none (every target is checked first, the
+(``.<out>.tmp-<pid>-*``; each CSV grows there chunk by chunk while its variant
+runs, :mod:`sea_fmu.cosim.record`) and moved into it with :func:`os.replace` only
+after every variant has run, all of them or none (every target is checked first, the
 files they replace are put back if a move fails, and signals wait until the
 moves are done), so a run that fails or is interrupted leaves no file that
 looks like a result and no mixture of old and new ones. Before a run, the
