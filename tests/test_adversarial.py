@@ -561,14 +561,19 @@ def test_a_step_of_two_samples_is_valid_and_runs(cli, tmp_path, native):
     assert r.exit_code == 0, r.output
 
 
-def test_a_design_parameter_of_the_native_controller_is_fixed_at_build_time(cli, tmp_path):
-    """The native FMU refuses a Ts other than the one it was built with: so does validate."""
+def test_a_design_parameter_of_the_native_controller_is_set_by_the_scenario(cli, tmp_path):
+    """The native SeaController designs itself in C, so a scenario sets its Ts like the
+    pythonfmu controller's: validate passes, and an unstable design is refused by name."""
     sc = with_parameters("controller", Ts=0.0005)
     for spec in sc["instances"].values():
         spec["native"] = True
     r = cli.invoke(app, ["validate", str(write(tmp_path, sc))])
-    assert_refused(r, None, 2, "instances.controller.parameters.Ts", "fixed at build time",
-                   "--native --set Ts=0.0005")
+    assert r.exit_code == 0, r.output
+    sc = with_parameters("controller", structure=1, Ki=0.0)
+    for spec in sc["instances"].values():
+        spec["native"] = True
+    r = cli.invoke(app, ["validate", str(write(tmp_path, sc))])
+    assert_refused(r, None, 2, "instances.controller: controller (SeaController)", "unstable")
 
 
 @pytest.mark.parametrize("source, culprit", [

@@ -170,7 +170,8 @@ NAN = float("nan")
 FAILURES = {
     # fmi2ExitInitializationMode returns fmi2Error; the variable comes from the FMU's log
     "bad-plant-parameter": loop(plant={"load_mode": 0, "J_A": -1.0}),
-    "build-time-parameter-changed": loop(ctrl={"mode": 0, "K_s": 0.05}),
+    # the controller's design (made in C when it leaves initialisation) is refused
+    "design-refused": loop(ctrl={"mode": 0, "structure": 1, "Ki": 0.0}),
     # fmi2DoStep returns fmi2Error: an input start value the plant refuses at its first step
     "nan-input-refused-by-the-plant": loop(plant={"load_mode": 0, "tau_h": NAN}),
     # fmi2DoStep returns fmi2Error: a step that is not a whole number of samples Ts

@@ -145,15 +145,12 @@ def test_pythonfmu_seaplant_takes_T_d(built_fmus):
     assert np.max(np.abs(ref - run_delayed(0.0, h, u)[:, 0])) > 0.05 * np.max(np.abs(ref))
 
 
-@pytest.mark.parametrize("model, value, refused", [
-    ("SeaPlant", 1.5e-3, True), ("SeaPlant", 0.0, False), ("SeaController", 1.5e-3, False),
-])
-def test_a_native_plant_with_T_d_is_refused_by_validate(model, value, refused):
-    """The native SeaPlant has no delay line (it refuses T_d != 0 at initialisation):
-    validate says so with the file and line; the native SeaController designs for it."""
+@pytest.mark.parametrize("model", ["SeaPlant", "SeaController"])
+def test_validate_takes_T_d_on_the_native_models(model):
+    """Both native models have the input delay (the plant's delay line, the controller's
+    design), so validate finds nothing in T_d; a T_d out of range is still refused."""
     from sea_fmu.cosim.scenario.checks import _instance_problems
 
-    problems = _instance_problems(model, {"T_d": value}, {}, 1e-3, native=True)
-    named = [msg for name, msg in problems if name == "T_d"]
-    assert bool(named) == refused
-    assert all("has no input delay" in msg for msg in named)
+    assert _instance_problems(model, {"T_d": 1.5e-3}, {}, 1e-3) == []
+    bad = _instance_problems(model, {"T_d": 1.0}, {}, 1e-3)
+    assert [name for name, _ in bad] == ["T_d"]

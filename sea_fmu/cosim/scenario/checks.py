@@ -347,65 +347,15 @@ def _controller_step_problem(h: float, Ts: Any) -> str | None:
     return None
 
 
-def _native_fixed_problems(values: dict[str, Any],
-                           defaults: dict[str, Any]) -> list[tuple[str, str]]:
-    """A native SeaController's design parameters must keep their built value.
-
-    The rule of the native FMU (``build_fixed_ok`` in ``fmi2_cs.c``): equal to the
-    start value within 1e-14 relative.
-    """
-    from sea_fmu.fmu.native import BUILD_FIXED
-
-    out = []
-    for name in BUILD_FIXED:
-        if name not in values or name not in defaults:
-            continue
-        given, built = values[name], defaults[name]
-        try:
-            same = abs(float(given) - float(built)) <= 1e-14 * abs(float(built))
-        except (TypeError, ValueError):
-            same = given == built
-        if not same:
-            out.append((name, f"{name} is fixed at build time in the native FMU (built with "
-                              f"{built!r}, set to {given!r}); rebuild with sea-fmu build "
-                              f"--native --set {name}={given!r}"))
-    return out
-
-
-def _native_delay_problems(model: str, values: dict[str, Any]) -> list[tuple[str, str]]:
-    """``T_d != 0`` on a native model without the input delay, as the FMU refuses it.
-
-    The native SeaController designs for the delay; the native SeaPlant has no delay
-    line and refuses ``T_d != 0`` when it leaves initialisation (``sea_plant_fmu.c``).
-    ``sea_fmu.fmu.native.DELAY_MODELS``, where defined, lists the models that have it.
-    """
-    from sea_fmu.fmu import native as native_fmus
-
-    value = values.get("T_d", 0.0)
-    if model in getattr(native_fmus, "DELAY_MODELS", _NATIVE_DELAY_MODELS) or value in (0, 0.0):
-        return []
-    return [("T_d", f"T_d = {value!r} s: the native {model} has no input delay; use the "
-                    "pythonfmu build (native: false) for a delayed plant")]
-
-
-#: The native models that implement the input delay T_d (the controller's design).
-_NATIVE_DELAY_MODELS = ("SeaController",)
-
-
 def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, Any],
-                       h: float, native: bool = False) -> list[tuple[str, str]]:
+                       h: float) -> list[tuple[str, str]]:
     """``(parameter or "", message)`` of every problem the core finds in ``values``.
 
     The core stops at the first bad parameter; that one is then put back to its
-    default and the check repeated, so each bad parameter is named once. A native
-    SeaController also refuses a change of a parameter fixed at build time.
+    default and the check repeated, so each bad parameter is named once.
     """
     values = dict(values)
     out: list[tuple[str, str]] = []
-    if native and model == "SeaController":
-        out += _native_fixed_problems(values, defaults)
-    if native:
-        out += _native_delay_problems(model, values)
     for _ in range(len(values) + 1):
         try:
             check_builtin_parameters(model, values)
@@ -463,9 +413,7 @@ def builtin_problems(sc: Scenario, infos: dict[str, ModelInfo]) -> list[str]:
             key = (inst, tuple(sorted((k, repr(v)) for k, v in values.items())))
             if key not in checked:
                 defaults = infos[inst].parameter_starts()
-                native = "sea_fmu.fmu.native" in str(
-                    getattr(infos[inst].description, "generationTool", ""))
-                checked[key] = _instance_problems(model, values, defaults, h, native)
+                checked[key] = _instance_problems(model, values, defaults, h)
             for name, msg in checked[key]:
                 found.setdefault((inst, name, msg), []).append(variant)
     out = []
