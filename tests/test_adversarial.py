@@ -22,6 +22,7 @@ import yaml
 from fmu_harness import build_script_fmu
 
 from sea_fmu.cli.app import app
+from sea_fmu.cosim.scenario.schema import ScenarioError
 
 #: A test FMU that misbehaves on purpose, after ``t_fail`` [s], in the way ``mode`` says:
 #: 0 never; 1 its unrecorded output ``z`` turns NaN while ``y`` stays finite (a quantised
@@ -240,9 +241,8 @@ YAML_CASES = [
         {"param": "controller.B_d", "values": [0.001 * i for i in range(30)]}])), "MAX_RUNS"),
     ("too-many-steps-in-all", yaml_of(merged(
         LOOP, time={"start": 0.0, "stop": 5000.0, "step": 0.001, "output_interval": 1.0},
-        variants={f"v{i}": {"controller.I_d": 0.01 * (1 + i)} for i in range(11)})),
+        variants={f"v{i}": {"controller.I_d": 0.01 * (1 + i)} for i in range(41)})),
      "MAX_TOTAL_STEPS"),
-    ("too-many-recorded-values", with_time(stop=2000.0), "MAX_RECORDED_VALUES"),
 ]
 
 
@@ -257,6 +257,20 @@ def test_hostile_scenario_is_refused_with_exit_2_before_any_work(cli, tmp_path, 
     else:
         r, out = run_cli(cli, path, tmp_path)
     assert_refused(r, out, 2, culprit, str(path))
+
+
+def test_a_record_kept_in_memory_is_bounded_and_a_streamed_one_is_not(tmp_path):
+    """run(write=False) keeps whole records, so their size is refused before any work
+    (naming MAX_RECORDED_VALUES and the way out); the same run streamed to files or to a
+    memory map is within the limits (only checked here, not run)."""
+    from sea_fmu.cosim.runner import prepare, run
+
+    path = write(tmp_path, with_time(stop=2000.0))
+    with pytest.raises(ScenarioError, match="MAX_RECORDED_VALUES.*memmap") as exc:
+        run(path, write=False, progress=False)
+    assert str(path) in str(exc.value)
+    assert prepare(path, tmp_path / "res").write
+    assert not prepare(path, write=False, keep_records=False).write
 
 
 @pytest.mark.parametrize("stop, culprit", [

@@ -244,6 +244,8 @@ def run_command(
     overrun_budget: Annotated[int, typer.Option(
         "--overrun-budget", min=0,
         help="With --realtime: overruns allowed before the run fails.")] = 10,
+    parquet: Annotated[bool, typer.Option(
+        "--parquet", help="Also write <variant>.parquet beside each CSV.")] = False,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.cosim.runner import prepare, run, summary_lines, warning_lines
@@ -254,7 +256,8 @@ def run_command(
         for line in prepared.skipped:  # before simulating: a short run is a quick look
             typer.echo(f"note: {line}", err=True)
         res = run(prepared, plots=not no_plots, realtime=realtime,
-                  overrun_budget=overrun_budget)
+                  overrun_budget=overrun_budget, parquet=parquet,
+                  status=(lambda line: typer.echo(line, err=True)) if realtime else None)
     for line in warning_lines(res):
         typer.echo(line, err=True)
     for line in summary_lines(res):

@@ -25,15 +25,17 @@ MAX_TABLE_ROWS                 1 000 000        rows of a table file (measured: 
 MAX_FMU_BYTES                  1 GiB            an FMU archive, and the sum of its members'
                                                 declared sizes, extracted into a temp folder
 MAX_MODEL_DESCRIPTION_BYTES    64 MiB           modelDescription.xml, parsed whole
-MAX_STEPS                      5 000 000        communication steps of one run (83 min at
-                                                1 kHz; each step is a few FMI calls, and the
-                                                sources are evaluated on the whole grid)
+MAX_STEPS                      100 000 000      communication steps of one run (27.8 h at
+                                                1 kHz; records and sources are streamed in
+                                                chunks, so memory does not grow with it:
+                                                a bound on time, about 1 min native and
+                                                1.4 h with the Python FMUs)
 MAX_RUNS                       1 000            runs of a scenario (variants x sweep values)
-MAX_TOTAL_STEPS                50 000 000       steps of all runs together (about 20
-                                                minutes of the Python FMUs)
-MAX_RECORDED_VALUES            20 000 000       values one run keeps per row times its rows,
-                                                and values kept for all runs until the files
-                                                are written (160 MB of doubles each)
+MAX_TOTAL_STEPS                200 000 000      steps of all runs together
+MAX_RECORDED_VALUES            20 000 000       values a run keeps in memory when its whole
+                                                record is returned (``write=False`` without
+                                                ``memmap``), per row times its rows, and for
+                                                all runs together (160 MB of doubles each)
 GRID_TOLERANCE                 1e-6             ``stop - start`` and ``output_interval`` must
                                                 be whole numbers of steps to this fraction of
                                                 a step (absolute, not relative to ``stop``)
@@ -67,9 +69,9 @@ MAX_YAML_NODES = 100_000
 MAX_YAML_DEPTH = 50
 MAX_FMU_BYTES = 1 << 30
 MAX_MODEL_DESCRIPTION_BYTES = 64 << 20
-MAX_STEPS = 5_000_000
+MAX_STEPS = 100_000_000
 MAX_RUNS = 1_000
-MAX_TOTAL_STEPS = 50_000_000
+MAX_TOTAL_STEPS = 200_000_000
 MAX_RECORDED_VALUES = 20_000_000
 GRID_TOLERANCE = 1e-6
 TIME_RESOLUTION_ULPS = 1_000

@@ -3,8 +3,8 @@
 A :class:`RunPlan` holds everything a run needs that no live FMU is needed for:
 the time grid as integer counts (``t_n = t0 + n h``, a row every
 ``record_every`` steps), each instance's model description and the values set
-on it, the connections, the sources sampled on the whole grid, the recorded
-columns (default: every output) and the Gauss-Seidel order. The master and the
+on it, the connections, the sources (checked on the whole grid, read a chunk at a
+time), the recorded columns (default: every output) and the Gauss-Seidel order. The master and the
 compiled loop trust it and keep only the checks that need an FMU (statuses,
 NaN outputs, non-finite inputs).
 
@@ -27,10 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.core.sources import Source, grid
+from sea_fmu.core.sources import Source
 from sea_fmu.cosim.fmi import FmuReadError, ModelInfo, model_info
 from sea_fmu.cosim.limits import LimitError, time_grid
 
@@ -265,8 +263,9 @@ class RunPlan:
     connections : tuple of Connection
         At most one per input, Real output to Real input.
     sources : dict
-        ``(instance, input) -> values`` on the grid ``t0 + n h``, ``n = 0..n_steps``
-        (finite), added to a connection on the same input.
+        ``(instance, input) ->`` :class:`~sea_fmu.cosim.record.GridSignal`: the values
+        on the grid ``t0 + n h``, ``n = 0..n_steps`` (checked finite), read a chunk at a
+        time, added to a connection on the same input.
     columns : tuple of (str, str)
         Recorded variables, in record order.
     t0, h : float
@@ -281,7 +280,7 @@ class RunPlan:
 
     instances: tuple[PlannedInstance, ...]
     connections: tuple[Connection, ...]
-    sources: dict[tuple[str, str], np.ndarray]
+    sources: dict[tuple[str, str], Any]
     columns: tuple[tuple[str, str], ...]
     t0: float
     h: float
@@ -301,13 +300,18 @@ class RunPlan:
         return self.n_steps // self.record_every + 1
 
 
-def _sample(ref: tuple[str, str], src: Source, t0: float, h: float, n: int) -> np.ndarray:
-    vals = np.ascontiguousarray(src.on_grid(t0, h, n + 1), dtype=np.float64)
-    if not np.all(np.isfinite(vals)):
-        bad = int(np.nonzero(~np.isfinite(vals))[0][0])
-        raise SimulationError("the source is not finite", ref[0], ref[1],
-                              float(grid(t0, h, n + 1)[bad]))
-    return vals
+def _sample(ref: tuple[str, str], src: Source, t0: float, h: float, n: int):
+    """The source on the grid as a :class:`~sea_fmu.cosim.record.GridSignal`.
+
+    Read a chunk at a time by the master and the compiled loop, so a run's memory does
+    not grow with its length; checked finite here, on the whole grid, before any FMU
+    starts.
+    """
+    from sea_fmu.cosim.record import GridSignal  # record imports this module lazily
+
+    signal = GridSignal(ref, src, t0, h, n)
+    signal.check()
+    return signal
 
 
 def make_plan(instances: Sequence[PlannedInstance], connections: Sequence[Connection],

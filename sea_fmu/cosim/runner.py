@@ -356,7 +356,8 @@ class Prepared:
 
 def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None = None,
             stop_time: float | None = None, variants: list[str] | None = None,
-            write: bool = True, native: bool = False) -> Prepared:
+            write: bool = True, native: bool = False,
+            keep_records: bool | None = None) -> Prepared:
     """Check a scenario with the command line's changes, before anything runs.
 
     Every change (``stop_time``, ``native``, ``variants``) is applied first and the
@@ -364,6 +365,10 @@ def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None 
     leaves a metric without samples skips the metric:
     :attr:`Prepared.skipped`); then the FMUs, the built-in parameters of every
     run, the costs and the results folder.
+
+    ``keep_records`` says whether the runs' whole records will be kept in memory,
+    which bounds their size (``MAX_RECORDED_VALUES``); default ``not write``
+    (:func:`run` passes ``False`` with ``memmap``).
 
     Raises
     ------
@@ -390,7 +395,8 @@ def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None 
             raise ScenarioError([f"{sc.where(('variants',))}: --variant: unknown variant "
                                  f"{', '.join(map(repr, unknown))}; known: {', '.join(known)}"])
         runs = [v for v in runs if v.name in variants]
-    check_costs(sc, infos, len(runs))
+    check_costs(sc, infos, len(runs), records_kept=not write if keep_records is None
+                else keep_records)
     if write:
         check_targets(target, [f"{v.name}.csv" for v in runs] + ["units.json", "metrics.json"])
     return Prepared(sc, infos, runs, target, write, sc.skipped_metrics())
@@ -472,7 +478,8 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         On Ctrl-C; no result file is written then.
     """
     prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
-        scenario_or_path, out_dir, stop_time, variants, write, native)
+        scenario_or_path, out_dir, stop_time, variants, write, native,
+        keep_records=not write and memmap is None)
     sc, infos, runs = prep.scenario, prep.infos, prep.runs
     results: dict[str, VariantResult] = {}
     bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)

@@ -491,7 +491,8 @@ def scenario_warnings(sc: Scenario, infos: dict[str, ModelInfo] | None = None) -
     return by_line(out)
 
 
-def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = None) -> None:
+def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = None,
+                records_kept: bool = False) -> None:
     """Refuse runs that would exceed the step and memory limits of :mod:`.limits`.
 
     Parameters
@@ -502,30 +503,42 @@ def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = 
         From :func:`validate_against_fmus`.
     n_runs : int, optional
         Runs that will be made (default: all of the scenario's).
+    records_kept : bool
+        Whether every run's whole record is kept in memory (the Python API's
+        ``write=False`` without ``memmap``); else records are streamed to their files
+        in chunks and only the step count is bounded.
 
     Raises
     ------
     ScenarioError
-        If all runs together exceed ``MAX_TOTAL_STEPS``, or the values one run keeps
-        (rows x every Real output, recorded column and driven input) or all runs keep
-        until the files are written (rows x recorded columns) exceed
-        ``MAX_RECORDED_VALUES``.
+        If all runs together exceed ``MAX_TOTAL_STEPS``, or, with ``records_kept``, the
+        values one run keeps (rows x every Real output, recorded column and driven
+        input) or all runs keep (rows x recorded columns) exceed ``MAX_RECORDED_VALUES``.
     """
     out: list[str] = []
     runs = sc.n_runs if n_runs is None else n_runs
-    n, rows = sc.time.n_steps, sc.time.n_rows
+    n = sc.time.n_steps
     if runs * n > limits.MAX_TOTAL_STEPS:
         out.append(f"{sc.where(('time',))}: time: {runs} run{'s' if runs != 1 else ''} of {n} "
                    f"steps make {runs * n} steps; the limit is MAX_TOTAL_STEPS = "
                    f"{limits.MAX_TOTAL_STEPS}")
+    if records_kept:
+        out += _kept_record_problems(sc, infos, runs)
+    if out:
+        raise ScenarioError(out)
+
+
+def _kept_record_problems(sc: Scenario, infos: dict[str, ModelInfo], runs: int) -> list[str]:
+    out: list[str] = []
+    rows = sc.time.n_rows
     columns = recorded_refs(sc, infos)
     outputs = sum(sum(1 for v in info.variables.values()
                       if v.causality == "output" and v.type == "Real") for info in infos.values())
     width = outputs + len(columns) + len(sc.connections) + len(sc.sources)
     kept = runs * rows * (1 + len(columns))
     where = sc.where(("record",)) if sc.record is not None else sc.where(("time",))
-    hint = ("record fewer variables or set a longer time.output_interval, or shorten the "
-            "run")
+    hint = ("record fewer variables or set a longer time.output_interval, shorten the "
+            "run, or stream the record (write the files, or run(..., memmap=FOLDER))")
     if rows * width > limits.MAX_RECORDED_VALUES:
         out.append(f"{where}: record: one run keeps {rows} rows of up to {width} values "
                    f"({rows * width}); the limit is MAX_RECORDED_VALUES = "
@@ -534,8 +547,7 @@ def check_costs(sc: Scenario, infos: dict[str, ModelInfo], n_runs: int | None = 
         out.append(f"{where}: record: {runs} runs record {rows} rows of {1 + len(columns)} "
                    f"values ({kept}); the limit is MAX_RECORDED_VALUES = "
                    f"{limits.MAX_RECORDED_VALUES}: {hint}")
-    if out:
-        raise ScenarioError(out)
+    return out
 
 
 def _read_models(sc: Scenario, build: bool, add) -> dict[str, ModelInfo]:
