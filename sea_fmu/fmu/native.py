@@ -6,7 +6,10 @@ the C sources in ``sea_fmu/fmu/native_src/`` with the system C compiler
 (``cc -shared -fPIC -O2 -std=c99``, ``-lm`` only), so Simulink, Modelica tools,
 real-time targets or a C program load them with no Python in the process. Each
 archive carries ``sources/`` (any importer, or ``fmpy compile``, can rebuild it
-for its platform) and ``binaries/<platform>/<model>.so``.
+for its platform), ``binaries/<platform>/<model>.so`` and, where a mingw-w64 cross
+compiler is installed, ``binaries/win64/<model>.dll`` built from the same
+``sources/`` (:mod:`sea_fmu.fmu.crossbuild`; the returned paths' ``notes`` say when
+it is not).
 
 Same interface
 --------------
@@ -120,6 +123,7 @@ from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
 from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.build import (
     BuildError,
+    BuiltFmus,
     c_compiler,
     compiler_identity,
     default_cache_dir,
@@ -600,13 +604,14 @@ def build_native_fmus(out_dir: Path | str | None = None,
         jobs = {name: pool.submit(_build_one, name, out, fixed, compiler_id, force,
                                   extra_cflags)
                 for name in wanted}
-    paths = {}
+    paths = BuiltFmus()
     for name, job in jobs.items():
         try:
             paths[name] = job.result()
         except OSError as exc:
             raise NativeBuildError(f"cannot write {out / (name + '.fmu')}: "
                                    f"{exc.strerror or exc}") from None
+    paths.notes = crossbuild.notes()  # e.g. no win64 binaries: no cross compiler here
     return paths
 
 
