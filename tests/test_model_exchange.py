@@ -16,7 +16,6 @@ stated in docs/fmi3_and_me.md:
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -268,37 +267,8 @@ def test_me_state_save_restore_and_serialisation(fmus, version):
 
 
 # ---------------------------------------------------------------------------- the master
-@pytest.fixture
-def master_hooks(monkeypatch):
-    """The three hooks asked of sea_fmu/cosim/fmi.py (issue 18), applied here until they
-    land there: model_info accepts a Model Exchange FMU, instantiate makes a MeSlave
-    (sea_fmu.cosim.me.instantiate) for one, raw_functions asks the MeSlave."""
-    from sea_fmu.cosim import fmi, me, plan
-
-    info0, inst0, raw0 = fmi.model_info, fmi.instantiate, fmi.raw_functions
-
-    def model_info(path):
-        md = read_model_description(str(path), validate=False)
-        if me.is_model_exchange(md):
-            return fmi.ModelInfo(Path(path), md, {v.name: v for v in md.modelVariables})
-        return info0(path)
-
-    def instantiate(info, name):
-        if me.is_model_exchange(info.description):
-            return me.instantiate(info, name)
-        return inst0(info, name)
-
-    def raw_functions(fmu):
-        return fmu.raw_functions() if isinstance(fmu, me.MeSlave) else raw0(fmu)
-
-    monkeypatch.setattr(fmi, "model_info", model_info)
-    monkeypatch.setattr(plan, "model_info", model_info)
-    monkeypatch.setattr(fmi, "instantiate", instantiate)
-    monkeypatch.setattr(fmi, "raw_functions", raw_functions)
-
-
 @pytest.mark.parametrize("structure", [0, 1], ids=["two_dof", "pi"])
-def test_master_runs_fig9_with_the_me_plant(fmus, master_hooks, structure):
+def test_master_runs_fig9_with_the_me_plant(fmus, structure):
     """sea_fmu.cosim.master.Master steps the FMI 2.0 ME plant through MeSlave (CVODE)
     in the Fig. 9 loop, within the stated tolerance of the CS plant."""
     from sea_fmu.core.sources import Sine

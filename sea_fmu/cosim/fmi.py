@@ -36,7 +36,8 @@ from sea_fmu.cosim.limits import LimitError, check_fmu_file
 from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["FmuReadError", "ModelInfo", "model_info", "extract", "callbacks", "log_route",
-           "set_unclaimed_handler", "raw_functions", "RawFunctions", "RAW_FUNCTIONS",
+           "set_unclaimed_handler", "raw_functions", "is_model_exchange", "RawFunctions",
+           "RAW_FUNCTIONS",
            "start_value", "unit_of", "declared_unit", "STATUS", "status_label", "EXTRACT_PREFIX"]
 
 #: FMI 2.0 status names by value.
@@ -49,7 +50,8 @@ RAW_FUNCTIONS = ("fmi2SetReal", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean
 
 
 class FmuReadError(SeaFmuError, ValueError):
-    """An FMU cannot be read, or is not an FMI 2.0 co-simulation FMU."""
+    """An FMU cannot be read, or is neither an FMI 2.0 co-simulation FMU nor an FMI 2.0
+    or 3.0 Model Exchange FMU (:mod:`sea_fmu.cosim.me`)."""
 
 
 def status_label(status: int) -> str:
@@ -149,10 +151,14 @@ def _key(path: Path) -> tuple[str, float, int]:
 def model_info(path: str | Path) -> ModelInfo:
     """The model description of an FMU, read once per file version.
 
+    Accepted: an FMI 2.0 co-simulation FMU, or an FMI 2.0 or 3.0 FMU with Model
+    Exchange and no co-simulation (the master integrates it through
+    :class:`sea_fmu.cosim.me.MeSlave`).
+
     Raises
     ------
     FmuReadError
-        If the FMU cannot be read or is not an FMI 2.0 co-simulation FMU.
+        If the FMU cannot be read or is none of these.
     """
     from fmpy import read_model_description
 
@@ -167,11 +173,16 @@ def model_info(path: str | Path) -> ModelInfo:
         except Exception as exc:  # fmpy raises bare Exceptions on bad archives
             raise FmuReadError(f"cannot read the model description of {path}: {exc}"
                                ) from None
-        if md.fmiVersion != "2.0":
-            raise FmuReadError(f"{path} is an FMI {md.fmiVersion} FMU; the master runs "
-                               f"FMI 2.0 only")
-        if md.coSimulation is None:
-            raise FmuReadError(f"{path} does not support co-simulation")
+        model_exchange = md.modelExchange is not None and md.coSimulation is None
+        if model_exchange:
+            if md.fmiVersion not in ("2.0", "3.0"):
+                raise FmuReadError(f"{path} is an FMI {md.fmiVersion} Model Exchange FMU; "
+                                   f"the master integrates FMI 2.0 and 3.0 ones only")
+        elif md.fmiVersion != "2.0":
+            raise FmuReadError(f"{path} is an FMI {md.fmiVersion} co-simulation FMU; the "
+                               f"master runs FMI 2.0 co-simulation (or Model Exchange) only")
+        elif md.coSimulation is None:
+            raise FmuReadError(f"{path} supports neither co-simulation nor Model Exchange")
         info = ModelInfo(path, md, {v.name: v for v in md.modelVariables})
         _INFOS[key] = info
         return info
@@ -316,8 +327,17 @@ def callbacks():
 # ----------------------------------------------------------------------------- instances
 
 
-def instantiate(info: ModelInfo, name: str):
-    """An ``fmpy.fmi2.FMU2Slave`` of ``info``'s FMU, instantiated with logging on.
+def is_model_exchange(info: ModelInfo) -> bool:
+    """True if ``info``'s FMU is Model Exchange only (run through a MeSlave)."""
+    md = info.description
+    return md.modelExchange is not None and md.coSimulation is None
+
+
+def instantiate(info: ModelInfo, name: str, settings: Any = None):
+    """An ``fmpy.fmi2.FMU2Slave`` of ``info``'s FMU, instantiated with logging on; for a
+    Model Exchange FMU a :class:`sea_fmu.cosim.me.MeSlave` (:func:`sea_fmu.cosim.me.
+    instantiate`, integrating with ``settings``, a :class:`~sea_fmu.cosim.me.MeSettings`,
+    default CVODE).
 
     The FMU is read again if the file changed since ``info`` was read (a rebuild
     of a built-in FMU), so the GUID and the binary always belong together.
@@ -335,6 +355,10 @@ def instantiate(info: ModelInfo, name: str):
     # the file as it is now (a build may have replaced it since it was checked): its
     # description and its binary belong together, the GUID is checked by the FMU
     info = model_info(info.path)
+    if is_model_exchange(info):
+        from sea_fmu.cosim import me
+
+        return me.instantiate(info, name, settings)
     folder = extract(info.path)
     md = info.description
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
@@ -362,7 +386,13 @@ class RawFunctions:
 
 def raw_functions(fmu) -> RawFunctions:
     """The instance's FMI functions without fmpy's per-call wrapper (private fmpy API:
-    ``FMU2Slave._functions``, a dict of ctypes functions by FMI name)."""
+    ``FMU2Slave._functions``, a dict of ctypes functions by FMI name); a
+    :class:`sea_fmu.cosim.me.MeSlave`'s own (:meth:`~sea_fmu.cosim.me.MeSlave.
+    raw_functions`)."""
+    from sea_fmu.cosim.me import MeSlave
+
+    if isinstance(fmu, MeSlave):
+        return fmu.raw_functions()
     f = fmu._functions
     return RawFunctions(fmu.component, f["fmi2SetReal"], f["fmi2GetReal"],
                         f["fmi2GetInteger"], f["fmi2GetBoolean"], f["fmi2DoStep"])
@@ -410,7 +440,8 @@ def platform_library(info: ModelInfo) -> Path:
     from fmpy import platform as fmpy_platform
     from fmpy import sharedLibraryExtension
 
-    ident = info.description.coSimulation.modelIdentifier
+    md = info.description
+    ident = (md.coSimulation or md.modelExchange).modelIdentifier
     return Path(extract(info.path), "binaries", fmpy_platform,
                 ident + sharedLibraryExtension).absolute()
 

@@ -5,7 +5,11 @@ or from the arguments below by :func:`~sea_fmu.cosim.plan.plan_from_arguments`),
 trusts it, and checks only what needs a live FMU; fmpy is reached through
 :mod:`sea_fmu.cosim.fmi` only.
 
-The master runs N instances of any FMI 2.0 CS FMUs (each archive is extracted
+The master runs N instances of any FMI 2.0 CS FMUs, and of FMI 2.0 or 3.0 Model
+Exchange FMUs, which :class:`sea_fmu.cosim.me.MeSlave` integrates over each
+communication step with the instance's solver (``PlannedInstance.solver``, a
+:class:`~sea_fmu.cosim.me.MeSettings`; default CVODE, rtol 1e-10), inputs held
+(each archive is extracted
 once per process, however many instances use it), connected output to input
 with the SSP linear transformation ``u = factor * y + offset``, plus signal
 sources on inputs.
@@ -252,13 +256,18 @@ class Master:
 
     def _instantiate(self, inst: _Instance) -> None:
         try:
-            inst.fmu = fmi.instantiate(inst.cfg.info, inst.name)
+            inst.fmu = fmi.instantiate(inst.cfg.info, inst.name,
+                                       getattr(inst.cfg, "solver", None))
         except fmi.FmuReadError as exc:
             raise SimulationError(str(exc), inst.name, None, self.t0) from None
         except Exception as exc:
             raise SimulationError(f"fmi2Instantiate failed: {exc}{self._logged(inst.name)}",
                                   inst.name, None, self.t0) from None
         inst.instantiated = True
+        if fmi.is_model_exchange(inst.cfg.info):
+            # a MeSlave's integration errors (solver, runaway events) reach the log
+            # as the FMU's own logged errors do
+            inst.fmu.error_sink = lambda n, m: self._on_log(n, 3, "logStatusError", m)
 
     def _set_value(self, inst: _Instance, name: str, value: Any) -> None:
         FMICallException = fmi.call_exception()

@@ -27,8 +27,12 @@ the pydantic models below, every model with ``extra="forbid"`` and strict types
       - {kind: tracking, reference: controller.tau_ref, output: plant.tau_L, after: 1.0}
 
 ``fmu`` is a built-in model name (``SeaPlant``, ``SeaController``, ``HumanArm``,
-built on demand into the per-version cache) or a path to any FMI 2.0
-co-simulation FMU (a ``.fmu`` file or an extracted folder). A relative path is
+built on demand into the per-version cache; ``SeaPlantME``, the native plant as FMI
+2.0 Model Exchange) or a path to any FMI 2.0 co-simulation FMU or FMI 2.0/3.0 Model
+Exchange FMU (a ``.fmu`` file or an extracted folder). A Model Exchange instance
+may say how the master integrates it, ``solver: {method: cvode | rk4 | euler, rtol:
+1e-10, substeps: 10}`` (the defaults; :class:`sea_fmu.cosim.me.MeSettings`), its
+inputs held over each communication step. A relative path is
 resolved against the scenario file's folder; ``${VAR}`` expands an environment
 variable and ``{builtin_dir}`` the folder of the built-in FMUs.
 

@@ -13,7 +13,7 @@ from sea_fmu.core.sources import (
     SourceError,
 )
 from sea_fmu.cosim import limits
-from sea_fmu.cosim.fmi import ModelInfo
+from sea_fmu.cosim.fmi import ModelInfo, is_model_exchange
 from sea_fmu.cosim.plan import (
     order_problems,
     recordable_problem,
@@ -271,8 +271,9 @@ def apply_param_files(sc: Scenario) -> list[str]:
     return out
 
 
-#: Built-in models whose parameters :func:`builtin_problems` checks with the core.
-CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm")
+#: Built-in models whose parameters :func:`builtin_problems` checks with the core
+#: (SeaPlantME, the Model Exchange plant, as SeaPlant, and without an input delay).
+CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantME")
 #: The SeaController FMUs' step rule (``fmu_src/seafmu_controller.py`` and
 #: ``sea_fmu/fmu/native_src/fmi2_cs.c``): a step is a whole number ``m`` of samples
 #: Ts, ``|h/Ts - m| <= CONTROLLER_STEP_RTOL m``, ``1 <= m <= CONTROLLER_MAX_SAMPLES``.
@@ -281,7 +282,8 @@ CONTROLLER_MAX_SAMPLES = 100_000
 
 
 def builtin_model(info: ModelInfo) -> str | None:
-    """``SeaPlant``, ``SeaController`` or ``HumanArm`` if the FMU is a build of sea-fmu's."""
+    """``SeaPlant``, ``SeaController``, ``HumanArm`` or ``SeaPlantME`` if the FMU is a
+    build of sea-fmu's."""
     name = getattr(info.description, "modelName", None)
     if name in CHECKED_MODELS and "sea_fmu_version" in info.variables:
         return name
@@ -317,7 +319,7 @@ def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
     from sea_fmu.core.params import MechanismParams, SeaParams
     from sea_fmu.core.plant import SeaPlantModel
 
-    if model == "SeaPlant":
+    if model in ("SeaPlant", "SeaPlantME"):
         plant = SeaPlantModel(sea=SeaParams(**_pick(SeaParams, values)),
                               mech=MechanismParams(**_pick(MechanismParams, values)),
                               **_pick(SeaPlantModel.__init__, values, ("self", "sea", "mech")))
@@ -367,6 +369,11 @@ def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, A
                 continue
             return out
         break
+    if model == "SeaPlantME":
+        T_d = values.get("T_d", 0.0)
+        if isinstance(T_d, int | float) and not isinstance(T_d, bool) and T_d != 0:
+            out.append(("T_d", f"the Model Exchange plant has no input delay (T_d must be "
+                               f"0, got {T_d:g} s); use the co-simulation SeaPlant"))
     if model == "SeaController":
         msg = _controller_step_problem(h, values.get("Ts"))
         if msg is not None:
@@ -587,6 +594,15 @@ def _check_parameters(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
                     add(("instances", n, "parameters", var), p)
 
 
+def _check_solvers(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
+    """A ``solver:`` only on a Model Exchange FMU (a co-simulation FMU integrates itself)."""
+    for n, spec in sc.instances.items():
+        if spec.solver is not None and n in infos and not is_model_exchange(infos[n]):
+            add(("instances", n, "solver"), f"{infos[n].path.name} is a co-simulation FMU "
+                                            f"(it integrates itself); a solver is for a Model "
+                                            f"Exchange FMU such as SeaPlantME")
+
+
 def _check_signals(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
     """Connections and sources (Real outputs to Real inputs) and the recorded variables."""
     for i, c in enumerate(sc.connections):
@@ -664,6 +680,7 @@ def validate_against_fmus(scenario: Scenario, build: bool = True) -> dict[str, M
 
     infos = _read_models(sc, build, add)
     _check_parameters(sc, infos, add)
+    _check_solvers(sc, infos, add)
     _check_signals(sc, infos, add)
     _check_overrides(sc, infos, add)
     _check_metric_signals(sc, infos, add)

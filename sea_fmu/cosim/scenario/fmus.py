@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +19,15 @@ from sea_fmu.cosim.plan import (
     make_plan,
 )
 
-from .schema import BUILTIN_FMUS, NATIVE_FMUS, Scenario, ScenarioError, Variant, split_ref
+from .schema import (
+    BUILTIN_FMUS,
+    ME_FMUS,
+    NATIVE_FMUS,
+    Scenario,
+    ScenarioError,
+    Variant,
+    split_ref,
+)
 
 # ----------------------------------------------------------------------------- FMUs
 
@@ -65,6 +74,10 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
     if spec in BUILTIN_FMUS:
         if not build:
             return Path(spec)
+        if spec in ME_FMUS:
+            from sea_fmu.fmu.native3 import build_me_fmus
+
+            return Path(build_me_fmus(versions=["2.0"])["2.0"])
         if native:
             from sea_fmu.fmu.native import native_fmu_path
 
@@ -91,7 +104,7 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
     if not path.exists():
         raise ScenarioError([f"FMU {spec!r} not found (looked for {path}); give a built-in "
                              f"name ({', '.join(BUILTIN_FMUS)}) or a path to an FMI 2.0 "
-                             f"co-simulation FMU"])
+                             f"co-simulation FMU or an FMI 2.0/3.0 Model Exchange FMU"])
     if path.is_dir() and not (path / "modelDescription.xml").exists():
         raise ScenarioError([f"FMU folder {path} has no modelDescription.xml"])
     try:
@@ -107,7 +120,8 @@ def model_info(path: Path) -> ModelInfo:
     Raises
     ------
     ScenarioError
-        If the FMU cannot be read or is not an FMI 2.0 co-simulation FMU.
+        If the FMU cannot be read or is neither an FMI 2.0 co-simulation FMU nor an
+        FMI 2.0/3.0 Model Exchange FMU.
     """
     try:
         return _read_model(path)
@@ -151,6 +165,25 @@ def recorded_refs(sc: Scenario, infos: dict[str, ModelInfo]) -> list[tuple[str, 
     return rec
 
 
+@dataclass(frozen=True)
+class SolvedInstance(PlannedInstance):
+    """A planned instance with the integrator of a Model Exchange FMU.
+
+    ``solver`` (:class:`sea_fmu.cosim.me.MeSettings`, ``None``: the default CVODE)
+    is what :class:`~sea_fmu.cosim.master.Master` hands
+    :func:`sea_fmu.cosim.fmi.instantiate`; a co-simulation FMU ignores it.
+    """
+
+    solver: Any = None
+
+
+def solver_settings(sc: Scenario, instance: str):
+    """The :class:`~sea_fmu.cosim.me.MeSettings` of an instance's ``solver:`` (``None``
+    if it has none)."""
+    spec = sc.instances[instance].solver
+    return None if spec is None else spec.settings()
+
+
 def run_plan(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) -> RunPlan:
     """The :class:`~sea_fmu.cosim.plan.RunPlan` of one run of a checked scenario.
 
@@ -165,8 +198,8 @@ def run_plan(sc: Scenario, infos: dict[str, ModelInfo], variant: Variant) -> Run
     """
     t = sc.time
     n, k = t.grid()
-    instances = [PlannedInstance(name, infos[name], set_values(sc, variant, name))
-                 for name in sc.instances]
+    instances = [SolvedInstance(name, infos[name], set_values(sc, variant, name),
+                                solver_settings(sc, name)) for name in sc.instances]
     connections = [Connection(split_ref(c.from_), split_ref(c.to), c.factor, c.offset)
                    for c in sc.connections]
     return make_plan(instances, connections, sc.sources_built(), recorded_refs(sc, infos),

@@ -108,7 +108,9 @@ def message(err: dict) -> str:
         msg = msg[len("Value error, "):]
     if typ == "extra_forbidden":
         key = str(err["loc"][-1])
-        close = difflib.get_close_matches(key, _ALL_FIELDS, n=1, cutoff=0.75)
+        # a key the schema knows elsewhere (``order`` of coupling) is no typo of itself
+        close = difflib.get_close_matches(key, [f for f in _ALL_FIELDS if f != key], n=1,
+                                          cutoff=0.75)
         return f"unknown key {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
     if typ == "missing":
         return "required field is missing"

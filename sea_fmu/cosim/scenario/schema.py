@@ -38,10 +38,14 @@ from sea_fmu.core.sources import (
 )
 from sea_fmu.cosim.limits import LimitError, time_grid
 
+#: Built-in Model Exchange FMUs: native C builds only (:mod:`sea_fmu.fmu.native3`; the
+#: FMI 2.0 one), integrated by the master with the instance's ``solver``.
+ME_FMUS = ("SeaPlantME",)
 #: Names of the built-in FMUs (``fmu:`` values that are not paths).
-BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource")
-#: Built-in FMUs that also have a native C build (sea_fmu.fmu.native).
-NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm")
+BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource",
+                *ME_FMUS)
+#: Built-in FMUs that also have a native C build (sea_fmu.fmu.native, native3).
+NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm", *ME_FMUS)
 
 IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+-]*$")
@@ -145,6 +149,47 @@ class InstanceSpec(_Model):
     description: str = ""
     #: Use the native C build of a built-in FMU (``sea-fmu build --native``).
     native: bool = False
+    #: How the master integrates a Model Exchange FMU (only for one).
+    solver: SolverSpec | None = None
+
+
+class SolverSpec(_Model):
+    """The integrator of a Model Exchange instance (:class:`sea_fmu.cosim.me.MeSettings`).
+
+    ``method`` ``cvode`` (SUNDIALS CVODE, BDF, relative tolerance ``rtol``), ``rk4``
+    or ``euler`` (``substeps`` fixed substeps per communication step); the inputs are
+    held over each communication step, as a co-simulation FMU holds them.
+    """
+
+    method: str = "cvode"
+    rtol: Finite = 1e-10
+    substeps: int = 10
+
+    @model_validator(mode="after")
+    def _settings(self):
+        self.settings()  # MeSettings' ValueError names the field
+        return self
+
+    def settings(self):
+        """The :class:`~sea_fmu.cosim.me.MeSettings` of this spec.
+
+        Raises
+        ------
+        ValueError
+            Naming the bad field (``solver`` is the method).
+        """
+        from sea_fmu.cosim.me import MeSettings
+
+        try:
+            return MeSettings(self.method, self.rtol, self.substeps)
+        except ValueError as exc:
+            msg = str(exc)
+            if msg.startswith("solver: "):
+                msg = "method: " + msg[len("solver: "):]
+            raise ValueError(msg) from None
+
+
+InstanceSpec.model_rebuild()
 
 
 class ConnectionSpec(_Model):

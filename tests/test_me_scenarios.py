@@ -1,0 +1,153 @@
+"""The Model Exchange plant in the co-simulation layer (issue 18): fmi.py reads and
+instantiates an ME FMU, the compiled loop refuses it (the Python master integrates it),
+scenarios name ``fmu: SeaPlantME`` with a ``solver:``, and ``sea-fmu run`` on
+scenarios/load_fixed_sine_me.yaml reproduces the co-simulation plant's Fig. 9 run.
+
+Tolerance: max |tau_L difference| <= 1e-6 N.m for CVODE at rtol 1e-10, the one stated
+for the ME plant in docs/fmi3_and_me.md and tests/test_model_exchange.py.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sea_fmu.cosim import fmi, me, runner
+from sea_fmu.cosim.compiled import CompiledLoopUnsupported, compiled_plan
+from sea_fmu.cosim.master import Master
+from sea_fmu.cosim.plan import InstanceConfig
+from sea_fmu.cosim.scenario.checks import validate_against_fmus
+from sea_fmu.cosim.scenario.load import load_scenario
+from sea_fmu.cosim.scenario.schema import ScenarioError
+from sea_fmu.fmu import native3
+
+ROOT = Path(__file__).resolve().parents[1]
+ME_SCENARIO = ROOT / "scenarios" / "load_fixed_sine_me.yaml"
+#: max |tau_L(ME, CVODE rtol 1e-10) - tau_L(CS, RK4 substeps)| [N.m]
+TOL_CVODE = 1e-6
+#: The run compared: the metrics' window (after 1 s) and half a period more [s].
+STOP = 1.5
+
+
+@pytest.fixture(scope="module")
+def me_fmus():
+    return native3.build_me_fmus()
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_model_info_reads_and_instantiate_makes_a_me_slave(me_fmus, version):
+    info = fmi.model_info(me_fmus[version])
+    assert fmi.is_model_exchange(info) and "tau_L" in info.variables
+    inst = fmi.instantiate(info, "plant", me.MeSettings("rk4", substeps=4))
+    try:
+        assert isinstance(inst, me.MeSlave) and inst.settings.solver == "rk4"
+        raw = fmi.raw_functions(inst)
+        assert raw.component == inst.component
+    finally:
+        inst.freeInstance()
+
+
+def test_an_fmi3_co_simulation_fmu_is_refused_by_name():
+    path = native3.build_fmi3_fmus(names=["HumanArm"])["HumanArm"]
+    with pytest.raises(fmi.FmuReadError, match="FMI 3.0 co-simulation FMU"):
+        fmi.model_info(path)
+
+
+def test_the_compiled_loop_refuses_a_me_plant(me_fmus):
+    m = Master([InstanceConfig("plant", me_fmus["2.0"], {})], stop=0.01)
+    with pytest.raises(CompiledLoopUnsupported, match="'plant'.*Model Exchange"):
+        compiled_plan(m)
+
+
+def _cs_twin(tmp_path: Path) -> Path:
+    """load_fixed_sine_me.yaml with the co-simulation SeaPlant (noise off as well)."""
+    doc = yaml.safe_load(ME_SCENARIO.read_text())
+    doc["name"] = "load_fixed_sine_cs_twin"
+    doc["instances"]["plant"]["fmu"] = "SeaPlant"
+    del doc["instances"]["plant"]["solver"]
+    path = tmp_path / "cs.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_run_me_scenario_reproduces_the_co_simulation_plant(tmp_path):
+    """Fig. 9 (2-DOF and PI), native controller: SeaPlantME (CVODE) against SeaPlant."""
+    kw = {"stop_time": STOP, "plots": False, "progress": False, "native": True}
+    got = runner.run(ME_SCENARIO, out_dir=tmp_path / "me", **kw)
+    ref = runner.run(_cs_twin(tmp_path), out_dir=tmp_path / "cs", **kw)
+    assert sorted(got.variants) == sorted(ref.variants) == ["pi", "two_dof"]
+    for name, v in got.variants.items():
+        assert v.engine == "python"      # the compiled loop refuses the ME plant
+        r = ref.variants[name]
+        assert np.max(np.abs(r.data["plant.tau_L"])) > 0.02
+        assert np.max(np.abs(v.data["plant.tau_L"] - r.data["plant.tau_L"])) <= TOL_CVODE
+        rms = v.metrics["tracking"]["rms_error"]
+        assert rms == pytest.approx(r.metrics["tracking"]["rms_error"], rel=1e-4)
+
+
+def _write(tmp_path: Path, plant: dict) -> Path:
+    doc = yaml.safe_load(ME_SCENARIO.read_text())
+    doc["instances"]["plant"] = plant
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+ME = {"fmu": "SeaPlantME", "parameters": {"load_mode": 0, "noise_variance": 0.0}}
+BAD = [
+    ({**ME, "solver": {"method": "bdf"}}, "solver", "instances.plant.solver",
+     "method: must be one of"),
+    ({**ME, "solver": {"rtol": 2.0}}, "solver", "instances.plant.solver",
+     "rtol: must be in (0, 1)"),
+    ({**ME, "solver": {"method": "rk4", "substeps": 0}}, "solver", "instances.plant.solver",
+     "substeps: must be a whole number >= 1"),
+    ({**ME, "solver": {"order": 2}}, "order", "instances.plant.solver.order",
+     "unknown key 'order'"),
+]
+
+
+@pytest.mark.parametrize("plant, key, path, message", BAD,
+                         ids=["method", "rtol", "substeps", "unknown-key"])
+def test_a_bad_solver_is_named_with_its_line(tmp_path, plant, key, path, message):
+    f = _write(tmp_path, plant)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(f)
+    line = next(i for i, t in enumerate(f.read_text().splitlines(), 1)
+                if t.strip().startswith(f"{key}:"))
+    assert [p for p in err.value.problems
+            if p.startswith(f"{f}:{line}: {path}: ") and message in p
+            and "did you mean" not in p], err.value.problems
+
+
+REFUSED = [
+    ({"fmu": "SeaPlant", "parameters": {"load_mode": 0}, "solver": {"method": "rk4"}},
+     "instances.plant.solver", "a solver is for a Model Exchange FMU"),
+    ({"fmu": "SeaPlantME", "parameters": {"load_mode": 0, "T_d": 0.002}},
+     "instances.plant.parameters.T_d", "no input delay"),
+    ({"fmu": "SeaPlantME", "parameters": {"load_mode": 0, "K_s": -1.0}},
+     "instances.plant.parameters.K_s", "K_s"),
+]
+
+
+@pytest.mark.parametrize("plant, path, message", REFUSED,
+                         ids=["solver-on-cs", "T_d-on-me", "shared-parameter"])
+def test_validate_refuses_what_the_me_plant_refuses(tmp_path, plant, path, message):
+    with pytest.raises(ScenarioError) as err:
+        validate_against_fmus(load_scenario(_write(tmp_path, plant)))
+    assert any(path in p and message in p for p in err.value.problems), err.value.problems
+
+
+def test_the_solver_reaches_the_master(tmp_path):
+    """An euler solver of 2 substeps is what the instance integrates with (its result
+    differs from CVODE's by more than the CVODE tolerance)."""
+    plant = {**ME, "solver": {"method": "euler", "substeps": 2}}
+    kw = {"stop_time": 0.3, "plots": False, "progress": False, "native": True,
+          "variants": ["two_dof"]}
+    euler = runner.run(_write(tmp_path, plant), out_dir=tmp_path / "e", **kw)
+    cvode = runner.run(ME_SCENARIO, out_dir=tmp_path / "c", **kw)
+    d = euler.variants["two_dof"].data["plant.tau_L"] - cvode.variants["two_dof"].data[
+        "plant.tau_L"]
+    assert np.max(np.abs(d)) > 10 * TOL_CVODE
