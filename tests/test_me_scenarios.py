@@ -151,3 +151,43 @@ def test_the_solver_reaches_the_master(tmp_path):
     d = euler.variants["two_dof"].data["plant.tau_L"] - cvode.variants["two_dof"].data[
         "plant.tau_L"]
     assert np.max(np.abs(d)) > 10 * TOL_CVODE
+
+
+# ---------------------------------------------------------------------------- sea-fmu build
+def test_build_native_fmi_both_gives_fmus_that_validate(cli, tmp_path):
+    """``sea-fmu build --native --fmi both SeaPlant SeaPlantME``: the FMI 2.0 and 3.0
+    co-simulation plant and the ME plant in both versions, each clean in fmpy."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from sea_fmu.cli.app import app
+
+    r = cli.invoke(app, ["build", "--native", "--fmi", "both", "SeaPlant", "SeaPlantME",
+                         "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    paths = dict(line.split(": ", 1) for line in r.output.splitlines()
+                 if not line.startswith("sea-fmu: "))  # notes (no win64 compiler...)
+    want = {"SeaPlant": ("2.0", "cs", tmp_path / "SeaPlant.fmu"),
+            "SeaPlant (FMI 3.0)": ("3.0", "cs", tmp_path / "fmi3" / "SeaPlant.fmu"),
+            "SeaPlantME (FMI 2.0 ME)": ("2.0", "me", tmp_path / "me" / "fmi2" / "SeaPlantME.fmu"),
+            "SeaPlantME (FMI 3.0 ME)": ("3.0", "me", tmp_path / "me" / "fmi3" / "SeaPlantME.fmu")}
+    assert sorted(paths) == sorted(want)
+    for label, (version, kind, path) in want.items():
+        assert Path(paths[label]) == path
+        md = read_model_description(str(path))
+        assert md.fmiVersion == version
+        assert (md.coSimulation is not None, md.modelExchange is not None) == \
+            ((True, False) if kind == "cs" else (False, True)), label
+        assert validate_fmu(str(path)) == [], label
+
+
+@pytest.mark.parametrize("args, culprit", [
+    (["--fmi", "3"], "--fmi 3: only the native FMUs"),
+    (["--native", "--fmi", "4"], "--fmi 4: expected 2, 3 or both"),
+], ids=["not-native", "bad-version"])
+def test_build_refuses_a_bad_fmi_switch(cli, tmp_path, args, culprit):
+    from sea_fmu.cli.app import app
+
+    r = cli.invoke(app, ["build", *args, "--out", str(tmp_path)])
+    assert r.exit_code == 2 and culprit in r.output, r.output
+    assert not list(tmp_path.iterdir())

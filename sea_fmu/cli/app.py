@@ -177,15 +177,27 @@ def build(
              "host.")] = None,
     params: Annotated[Path | None, typer.Option(
         "--params", metavar="FILE", help="With --native: " + _PARAMS_HELP)] = None,
+    fmi: Annotated[str, typer.Option(
+        "--fmi", metavar="2|3|both",
+        help="With --native: the FMI version. 2: the FMI 2.0 co-simulation FMUs; 3: the "
+             "FMI 3.0 co-simulation FMUs (in <out>/fmi3) and SeaPlantME, the plant as FMI "
+             "3.0 Model Exchange (in <out>/me/fmi3); both: all of these and SeaPlantME as "
+             "FMI 2.0 Model Exchange (<out>/me/fmi2). Name SeaPlantME to build it with "
+             "--fmi 2. FMI 3.0 and ME FMUs are rebuilt when their inputs change "
+             "(--force does not apply to them).")] = "2",
 ):
     """Build the FMUs (default: SeaPlant, SeaController and HumanArm)."""
     if (set_ or params) and not native:
         fail(f"{'--set' if set_ else '--params'}: only native FMUs (--native) take design "
              "defaults at build time; the Python FMUs take them as parameters")
+    if fmi not in ("2", "3", "both"):
+        fail(f"--fmi {fmi}: expected 2, 3 or both")
+    if fmi != "2" and not native:
+        fail(f"--fmi {fmi}: only the native FMUs (--native) are built as FMI 3.0 and Model "
+             "Exchange; the Python (pythonfmu) FMUs are FMI 2.0 co-simulation")
     try:
         if native:
             from sea_fmu.fmu import native as native_mod
-            from sea_fmu.fmu.native import build_native_fmus
 
             accepted = getattr(native_mod, "DESIGN_PARAMETERS", native_mod.BUILD_FIXED)
             settings = {**_file_settings(params, accepted),
@@ -193,8 +205,7 @@ def build(
             bad = [item for item in set_ or [] if "=" not in item]
             if bad:
                 fail(f"--set {bad[0]}: expected NAME=VALUE")
-            paths = build_native_fmus(out, names=names or None, force=force,
-                                      settings=settings or None)
+            paths = _build_native(names, out, force, settings or None, fmi)
         else:
             from sea_fmu.fmu.build import GuardUnavailableWarning, build_fmus
 
@@ -207,6 +218,41 @@ def build(
         typer.echo(f"{name}: {path}")
     for note in getattr(paths, "notes", ()):
         typer.echo(f"sea-fmu: note: {note}", err=True)
+
+
+class _Built(dict):
+    """Label -> path of what a build made, with the notes of the FMI 2.0 build."""
+
+    notes: tuple = ()
+
+
+def _build_native(names, out, force, settings, fmi) -> _Built:
+    """The native FMUs of ``sea-fmu build --native --fmi``: label -> path.
+
+    FMI 2.0 co-simulation FMUs are labelled by name (as before), the others
+    ``<name> (FMI 3.0)``, ``SeaPlantME (FMI 2.0 ME)`` and ``SeaPlantME (FMI 3.0 ME)``.
+    """
+    from sea_fmu.fmu.native import build_native_fmus
+    from sea_fmu.fmu.native3 import build_fmi3_fmus, build_me_fmus
+
+    fmi2, fmi3 = fmi in ("2", "both"), fmi in ("3", "both")
+    cs_names = None if not names else [n for n in names if n != "SeaPlantME"]
+    want_me = ("SeaPlantME" in names) if names else fmi3
+    out = Path(out) if out is not None else None
+    built = _Built()
+    if fmi2 and cs_names != []:
+        paths = build_native_fmus(out, names=cs_names, force=force, settings=settings)
+        built.update(paths)
+        built.notes = tuple(getattr(paths, "notes", ()))
+    if fmi3 and cs_names != []:
+        paths3 = build_fmi3_fmus(None if out is None else out / "fmi3",
+                                 names=cs_names, settings=settings)
+        built.update({f"{n} (FMI 3.0)": p for n, p in paths3.items()})
+    if want_me:
+        versions = (["2.0"] if fmi2 else []) + (["3.0"] if fmi3 else [])
+        me = build_me_fmus(None if out is None else out / "me", versions=versions)
+        built.update({f"SeaPlantME (FMI {v} ME)": p for v, p in me.items()})
+    return built
 
 
 # -- commands registered by other modules go below this line --
