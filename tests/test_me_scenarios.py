@@ -50,10 +50,43 @@ def test_model_info_reads_and_instantiate_makes_a_me_slave(me_fmus, version):
         inst.freeInstance()
 
 
-def test_an_fmi3_co_simulation_fmu_is_refused_by_name():
-    path = native3.build_fmi3_fmus(names=["HumanArm"])["HumanArm"]
-    with pytest.raises(fmi.FmuReadError, match="FMI 3.0 co-simulation FMU"):
-        fmi.model_info(path)
+@pytest.fixture(scope="module")
+def cs_fmus():
+    from sea_fmu.fmu import native
+
+    return {"2.0": native.build_native_fmus(), "3.0": native3.build_fmi3_fmus()}
+
+
+def _fig9_master(paths, structure: int, stop: float = 0.5) -> Master:
+    from sea_fmu.core.sources import Sine
+    from sea_fmu.cosim.plan import Connection
+
+    ctrl = {"mode": 0, "structure": structure, **({"Kp": 204.0, "Ki": 111.0}
+                                                   if structure else {})}
+    conns = [Connection(("controller", "omega_d"), ("plant", "omega_d")),
+             Connection(("plant", "tau_L_meas"), ("controller", "tau_meas")),
+             Connection(("plant", "phi_L"), ("controller", "phi_L_meas"))]
+    return Master([InstanceConfig("controller", paths["SeaController"], ctrl),
+                   InstanceConfig("plant", paths["SeaPlant"],
+                                  {"load_mode": 0, "noise_variance": 0.01, "seed": 1})],
+                  conns, sources={("controller", "tau_ref"): Sine(0.033, 2.0)},
+                  record=[("plant", "tau_L"), ("plant", "tau_L_meas"),
+                          ("controller", "omega_d"), ("plant", "slack")],
+                  start=0.0, stop=stop, step=1e-3)
+
+
+@pytest.mark.parametrize("structure", [0, 1], ids=["two_dof", "pi"])
+def test_master_runs_fig9_on_the_fmi3_fmus_as_on_the_fmi2_ones(cs_fmus, structure):
+    """FMI 3.0 co-simulation controller and plant (noise on): the same record, bit for
+    bit, as the FMI 2.0 FMUs (same model code, fixedInternalStepSize = Ts)."""
+    ref = _fig9_master(cs_fmus["2.0"], structure).run()
+    m3 = _fig9_master(cs_fmus["3.0"], structure)
+    with pytest.raises(CompiledLoopUnsupported, match="FMI 3.0 FMU"):
+        compiled_plan(m3)
+    got = m3.run()
+    assert np.max(np.abs(ref["plant.tau_L"])) > 0.02
+    for name in ref.dtype.names:
+        assert np.array_equal(got[name], ref[name]), name
 
 
 def test_the_compiled_loop_refuses_a_me_plant(me_fmus):
@@ -191,3 +224,47 @@ def test_build_refuses_a_bad_fmi_switch(cli, tmp_path, args, culprit):
     r = cli.invoke(app, ["build", *args, "--out", str(tmp_path)])
     assert r.exit_code == 2 and culprit in r.output, r.output
     assert not list(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------------------- the 1.0 K_s task
+def _impedance_1ks(tmp_path: Path, name: str, controller: str, plant: str,
+                   solver: dict | None = None) -> Path:
+    """scenarios/impedance.yaml, compensated, I_d = 1.0 K_s only, on the given FMUs."""
+    doc = yaml.safe_load((ROOT / "scenarios" / "impedance.yaml").read_text())
+    doc["name"] = name
+    doc["instances"]["controller"]["fmu"] = str(controller)
+    doc["instances"]["plant"]["fmu"] = str(plant)
+    if solver is not None:
+        doc["instances"]["plant"]["solver"] = solver
+    doc["variants"] = {"compensated": doc["variants"]["compensated"]}
+    sweep = doc["sweeps"][0]
+    k = sweep["labels"].index("Id_1.0Ks")
+    sweep["values"], sweep["labels"] = [sweep["values"][k]], [sweep["labels"][k]]
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return path
+
+
+def test_run_impedance_1ks_on_fmi3_and_me_fmus(tmp_path, cs_fmus, me_fmus):
+    """``sea-fmu run``'s runner on the 1.0 K_s impedance task: the FMI 3.0 co-simulation
+    FMUs give the FMI 2.0 record bit for bit; the FMI 3.0 ME plant (CVODE) is within
+    TOL_CVODE of it, and renders the same stiffness to 1e-4."""
+    cs2, cs3 = cs_fmus["2.0"], cs_fmus["3.0"]
+    kw = {"stop_time": STOP, "plots": False, "progress": False}
+    runs = {}
+    for name, ctl, plant, solver in [
+            ("fmi2", cs2["SeaController"], cs2["SeaPlant"], None),
+            ("fmi3", cs3["SeaController"], cs3["SeaPlant"], None),
+            ("me3", cs2["SeaController"], me_fmus["3.0"], {"method": "cvode"})]:
+        res = runner.run(_impedance_1ks(tmp_path, name, ctl, plant, solver),
+                         out_dir=tmp_path / name, **kw)
+        (runs[name],) = res.variants.values()
+    ref = runs["fmi2"]
+    assert ref.engine == "compiled" and runs["fmi3"].engine == runs["me3"].engine == "python"
+    assert np.max(np.abs(ref.data["plant.tau_L"])) > 0.02
+    for col in ref.data.dtype.names:
+        assert np.array_equal(runs["fmi3"].data[col], ref.data[col]), col
+    me_run = runs["me3"]
+    assert np.max(np.abs(me_run.data["plant.tau_L"] - ref.data["plant.tau_L"])) <= TOL_CVODE
+    assert me_run.metrics["stiffness"]["ratio"] == pytest.approx(
+        ref.metrics["stiffness"]["ratio"], rel=1e-4)

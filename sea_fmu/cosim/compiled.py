@@ -367,7 +367,7 @@ def compiled_plan(master: Master) -> CompiledPlan:
     Raises
     ------
     CompiledLoopUnsupported
-        If an instance is a Model Exchange FMU, is not a native FMU of
+        If an instance is a Model Exchange or FMI 3.0 FMU, is not a native FMU of
         :mod:`sea_fmu.fmu.native` (or cannot be read: the master then reports why), or
         its binary for this platform is missing.
     """
@@ -386,6 +386,11 @@ def compiled_plan(master: Master) -> CompiledPlan:
             reasons.append(f"instance {cfg.name!r}: {cfg.path} is a Model Exchange FMU "
                            f"(the compiled loop steps co-simulation FMUs only; the Python "
                            f"master integrates it)")
+            continue
+        if md.fmiVersion != "2.0":
+            reasons.append(f"instance {cfg.name!r}: {cfg.path} is an FMI {md.fmiVersion} "
+                           f"FMU (the compiled loop calls the FMI 2.0 API; the Python "
+                           f"master steps it)")
             continue
         if not (tool.startswith("sea-fmu ") and tool.endswith(_NATIVE_TOOL)):
             reasons.append(f"instance {cfg.name!r}: {cfg.path} is not a native sea-fmu FMU "

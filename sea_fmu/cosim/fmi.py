@@ -37,7 +37,7 @@ from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["FmuReadError", "ModelInfo", "model_info", "extract", "callbacks", "log_route",
            "set_unclaimed_handler", "raw_functions", "is_model_exchange", "RawFunctions",
-           "RAW_FUNCTIONS",
+           "RAW_FUNCTIONS", "Fmu3Slave", "fmi3_logger", "FMI3_TYPES",
            "start_value", "unit_of", "declared_unit", "STATUS", "status_label", "EXTRACT_PREFIX"]
 
 #: FMI 2.0 status names by value.
@@ -50,8 +50,8 @@ RAW_FUNCTIONS = ("fmi2SetReal", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean
 
 
 class FmuReadError(SeaFmuError, ValueError):
-    """An FMU cannot be read, or is neither an FMI 2.0 co-simulation FMU nor an FMI 2.0
-    or 3.0 Model Exchange FMU (:mod:`sea_fmu.cosim.me`)."""
+    """An FMU cannot be read, or is neither an FMI 2.0 or 3.0 co-simulation FMU nor an
+    FMI 2.0 or 3.0 Model Exchange FMU (:mod:`sea_fmu.cosim.me`)."""
 
 
 def status_label(status: int) -> str:
@@ -151,9 +151,11 @@ def _key(path: Path) -> tuple[str, float, int]:
 def model_info(path: str | Path) -> ModelInfo:
     """The model description of an FMU, read once per file version.
 
-    Accepted: an FMI 2.0 co-simulation FMU, or an FMI 2.0 or 3.0 FMU with Model
-    Exchange and no co-simulation (the master integrates it through
-    :class:`sea_fmu.cosim.me.MeSlave`).
+    Accepted: an FMI 2.0 or 3.0 co-simulation FMU (an FMI 3.0 one with scalar Float64,
+    Int32, Boolean, String or Enumeration variables, whose ``type`` is given as the FMI
+    2.0 name: ``Real``, ``Integer``, ...; stepped through :class:`Fmu3Slave`), or an
+    FMI 2.0 or 3.0 FMU with Model Exchange and no co-simulation (the master integrates
+    it through :class:`sea_fmu.cosim.me.MeSlave`).
 
     Raises
     ------
@@ -174,18 +176,49 @@ def model_info(path: str | Path) -> ModelInfo:
             raise FmuReadError(f"cannot read the model description of {path}: {exc}"
                                ) from None
         model_exchange = md.modelExchange is not None and md.coSimulation is None
-        if model_exchange:
-            if md.fmiVersion not in ("2.0", "3.0"):
-                raise FmuReadError(f"{path} is an FMI {md.fmiVersion} Model Exchange FMU; "
-                                   f"the master integrates FMI 2.0 and 3.0 ones only")
-        elif md.fmiVersion != "2.0":
-            raise FmuReadError(f"{path} is an FMI {md.fmiVersion} co-simulation FMU; the "
-                               f"master runs FMI 2.0 co-simulation (or Model Exchange) only")
-        elif md.coSimulation is None:
+        if md.fmiVersion not in ("2.0", "3.0"):
+            raise FmuReadError(f"{path} is an FMI {md.fmiVersion} FMU; the master runs FMI "
+                               f"2.0 and 3.0 FMUs only")
+        if not model_exchange and md.coSimulation is None:
             raise FmuReadError(f"{path} supports neither co-simulation nor Model Exchange")
-        info = ModelInfo(path, md, {v.name: v for v in md.modelVariables})
+        variables = {v.name: v for v in md.modelVariables}
+        if md.fmiVersion == "3.0":
+            variables = _fmi2_typed(path, variables)
+        info = ModelInfo(path, md, variables)
         _INFOS[key] = info
         return info
+
+
+#: FMI 3.0 variable types the master handles, as the FMI 2.0 types it treats them as.
+FMI3_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean",
+              "String": "String", "Enumeration": "Enumeration"}
+
+
+def _fmi2_typed(path: Path, variables: dict[str, Any]) -> dict[str, Any]:
+    """FMI 3.0 variables as FMI 2.0 ScalarVariables: copies whose ``type`` is the FMI 2.0
+    name (``Float64`` -> ``Real``, ``Int32`` -> ``Integer``), so the plan, the checks and
+    the master treat both versions alike.
+
+    Raises
+    ------
+    FmuReadError
+        If a variable has a type without an FMI 2.0 counterpart (Float32, Int64, Binary,
+        Clock, ...) or is an array.
+    """
+    import copy
+
+    out = {}
+    for name, v in variables.items():
+        kind = FMI3_TYPES.get(v.type)
+        if kind is None or getattr(v, "dimensions", None):
+            what = "an array" if kind is not None else f"of type {v.type}"
+            raise FmuReadError(f"{path}: variable {name!r} is {what}; the master runs FMI "
+                               f"3.0 FMUs whose variables are scalar Float64, Int32, Boolean, "
+                               f"String or Enumeration")
+        c = copy.copy(v)
+        c.type = kind
+        out[name] = c
+    return out
 
 
 def _cleanup_temp_dirs() -> None:
@@ -334,10 +367,10 @@ def is_model_exchange(info: ModelInfo) -> bool:
 
 
 def instantiate(info: ModelInfo, name: str, settings: Any = None):
-    """An ``fmpy.fmi2.FMU2Slave`` of ``info``'s FMU, instantiated with logging on; for a
-    Model Exchange FMU a :class:`sea_fmu.cosim.me.MeSlave` (:func:`sea_fmu.cosim.me.
-    instantiate`, integrating with ``settings``, a :class:`~sea_fmu.cosim.me.MeSettings`,
-    default CVODE).
+    """An ``fmpy.fmi2.FMU2Slave`` of ``info``'s FMU, instantiated with logging on; for an
+    FMI 3.0 co-simulation FMU an :class:`Fmu3Slave`; for a Model Exchange FMU a
+    :class:`sea_fmu.cosim.me.MeSlave` (:func:`sea_fmu.cosim.me.instantiate`, integrating
+    with ``settings``, a :class:`~sea_fmu.cosim.me.MeSettings`, default CVODE).
 
     The FMU is read again if the file changed since ``info`` was read (a rebuild
     of a built-in FMU), so the GUID and the binary always belong together.
@@ -359,6 +392,15 @@ def instantiate(info: ModelInfo, name: str, settings: Any = None):
         from sea_fmu.cosim import me
 
         return me.instantiate(info, name, settings)
+    if info.description.fmiVersion == "3.0":
+        slave = Fmu3Slave(info.description, extract(info.path), name)
+        try:
+            slave.instantiate()
+        except Exception:
+            with contextlib.suppress(Exception):
+                slave.freeLibrary()
+            raise
+        return slave
     folder = extract(info.path)
     md = info.description
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
@@ -391,11 +433,130 @@ def raw_functions(fmu) -> RawFunctions:
     raw_functions`)."""
     from sea_fmu.cosim.me import MeSlave
 
-    if isinstance(fmu, MeSlave):
+    if isinstance(fmu, MeSlave | Fmu3Slave):
         return fmu.raw_functions()
     f = fmu._functions
     return RawFunctions(fmu.component, f["fmi2SetReal"], f["fmi2GetReal"],
                         f["fmi2GetInteger"], f["fmi2GetBoolean"], f["fmi2DoStep"])
+
+
+def fmi3_logger(name: str) -> Callable[[Any, int, bytes, bytes], None]:
+    """An FMI 3.0 ``logMessage`` callback for the instance ``name``: its messages go
+    where an FMI 2.0 instance's go (:func:`log_route`; FMI 3.0 messages carry no
+    instance name, so the callback adds it)."""
+    encoded = name.encode("utf-8")
+
+    def log(env, status, category, message) -> None:
+        _log_message(env, encoded, status, category, message)
+
+    return log
+
+
+class Fmu3Slave:
+    """An FMI 3.0 co-simulation FMU (fmpy's ``FMU3Slave``) with the calls the master
+    makes of an ``FMU2Slave``.
+
+    ``setReal``/``getReal`` are ``fmi3SetFloat64``/``fmi3GetFloat64``,
+    ``setInteger``/``getInteger`` ``Int32``; ``setupExperiment`` keeps the start and
+    stop time for ``fmi3EnterInitializationMode``; ``doStep`` is ``fmi3DoStep``
+    (no event mode, no early return: the FMU was instantiated without them), and
+    an FMU that asks to terminate is an error.
+    """
+
+    def __init__(self, md, unzip_dir: str, instance_name: str):
+        from fmpy.fmi3 import FMU3Slave
+
+        self.md = md
+        self.instance_name = instance_name
+        self.fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=unzip_dir,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self._times: tuple[Any, float, Any] = (None, 0.0, None)
+
+    def instantiate(self) -> None:
+        self.fmu.instantiate(loggingOn=True, logMessage=fmi3_logger(self.instance_name))
+
+    @property
+    def component(self):
+        return self.fmu.component
+
+    def setupExperiment(self, tolerance=None, startTime: float = 0.0, stopTime=None) -> None:
+        self._times = (tolerance, float(startTime), stopTime)
+
+    def enterInitializationMode(self) -> None:
+        tol, start, stop = self._times
+        self.fmu.enterInitializationMode(tolerance=tol, startTime=start, stopTime=stop)
+
+    def exitInitializationMode(self) -> None:
+        self.fmu.exitInitializationMode()
+
+    def terminate(self) -> None:
+        self.fmu.terminate()
+
+    def freeInstance(self) -> None:
+        self.fmu.freeInstance()  # fmpy frees the library too
+
+    def freeLibrary(self) -> None:
+        self.fmu.freeLibrary()
+
+    def setReal(self, vr, values) -> None:
+        self.fmu.setFloat64(vr, values)
+
+    def getReal(self, vr) -> list[float]:
+        return self.fmu.getFloat64(vr)
+
+    def setInteger(self, vr, values) -> None:
+        self.fmu.setInt32(vr, values)
+
+    def getInteger(self, vr) -> list[int]:
+        return self.fmu.getInt32(vr)
+
+    def setBoolean(self, vr, values) -> None:
+        self.fmu.setBoolean(vr, values)
+
+    def getBoolean(self, vr) -> list[bool]:
+        return self.fmu.getBoolean(vr)
+
+    def setString(self, vr, values) -> None:
+        self.fmu.setString(vr, values)
+
+    def raw_functions(self) -> RawFunctions:
+        """The FMI 3.0 ctypes functions in the FMI 2.0 shapes the step loop calls
+        (``nValues`` added; Boolean values converted from ``fmi3Boolean``)."""
+        f = self.fmu._functions
+        set_f, get_f = f["fmi3SetFloat64"], f["fmi3GetFloat64"]
+        get_i, get_b, step = f["fmi3GetInt32"], f["fmi3GetBoolean"], f["fmi3DoStep"]
+        event, stop, early, last = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(),
+                                    ctypes.c_double())
+        out = [ctypes.byref(x) for x in (event, stop, early, last)]
+
+        def set_real(c, vr, n, buf):
+            return set_f(c, vr, n, buf, n)
+
+        def get_real(c, vr, n, buf):
+            return get_f(c, vr, n, buf, n)
+
+        def get_int(c, vr, n, buf):
+            return get_i(c, vr, n, buf, n)
+
+        def get_bool(c, vr, n, buf):
+            tmp = (ctypes.c_bool * max(1, n))()
+            status = get_b(c, vr, n, tmp, n)
+            for i in range(n):
+                buf[i] = 1 if tmp[i] else 0
+            return status
+
+        def do_step(c, t, h, flag):
+            status = step(c, t, h, bool(flag), *out)
+            if status <= 1 and stop.value:
+                _log_message(None, self.instance_name.encode("utf-8"), 3, b"logStatusError",
+                             f"fmi3DoStep at t = {t:.9g} s asked to terminate the "
+                             f"simulation".encode())
+                return 3
+            return status
+
+        return RawFunctions(self.fmu.component, set_real, get_real, get_int, get_bool,
+                            do_step)
 
 
 def value_references(info: ModelInfo, names: list[str]):
