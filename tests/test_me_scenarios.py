@@ -268,3 +268,16 @@ def test_run_impedance_1ks_on_fmi3_and_me_fmus(tmp_path, cs_fmus, me_fmus):
     assert np.max(np.abs(me_run.data["plant.tau_L"] - ref.data["plant.tau_L"])) <= TOL_CVODE
     assert me_run.metrics["stiffness"]["ratio"] == pytest.approx(
         ref.metrics["stiffness"]["ratio"], rel=1e-4)
+
+
+@pytest.mark.parametrize("kind", ["cs3", "me3"])
+def test_an_fmi3_fmu_s_error_reaches_the_master_by_name(cs_fmus, me_fmus, kind):
+    """A refused parameter: the FMU's own message, routed to the run by instance name."""
+    from sea_fmu.cosim.plan import SimulationError
+
+    path = cs_fmus["3.0"]["SeaPlant"] if kind == "cs3" else me_fmus["3.0"]
+    m = Master([InstanceConfig("plant", path, {"T_d": -1.0})], stop=0.01)
+    with pytest.raises(SimulationError, match="T_d") as err:
+        m.run()
+    assert err.value.instance == "plant"
+    assert any(i == "plant" and "T_d" in msg for i, _, _, msg in m.log), m.log

@@ -518,8 +518,8 @@ def instantiate(info, name: str, settings: MeSettings | None = None) -> MeSlave:
 
     slave = MeSlave(info.description, fmi.extract(info.path), name, settings)
     try:
-        if slave.fmi3:
-            slave.instantiate(loggingOn=True)
+        if slave.fmi3:  # its messages routed by instance name, as FMI 2.0 ones are
+            slave.instantiate(loggingOn=True, logMessage=fmi.fmi3_logger(name))
         else:
             slave.instantiate(callbacks=fmi.callbacks(), loggingOn=True)
     except Exception:
