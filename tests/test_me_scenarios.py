@@ -281,3 +281,56 @@ def test_an_fmi3_fmu_s_error_reaches_the_master_by_name(cs_fmus, me_fmus, kind):
         m.run()
     assert err.value.instance == "plant"
     assert any(i == "plant" and "T_d" in msg for i, _, _, msg in m.log), m.log
+
+
+# ---------------------------------------------------------------------------- sea-fmu export-ssp
+def test_export_ssp_fmi3_packs_the_fmi3_builds(cli, tmp_path):
+    """``sea-fmu export-ssp --fmi 3``: the native controller as FMI 3.0 co-simulation,
+    SeaPlantME as FMI 3.0 Model Exchange (each clean in fmpy), SSP 1.0 connector types,
+    and the source's SignalSource named as left at FMI 2.0."""
+    import io
+    import zipfile
+
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from sea_fmu.cli.app import app
+
+    doc = {"name": "fig9_fmi3", "description": "Fig. 9 loop, exported as FMI 3.0",
+           "time": {"start": 0.0, "stop": 1.0, "step": 0.001},
+           "instances": {"controller": {"fmu": "SeaController", "native": True},
+                         "plant": {"fmu": "SeaPlantME"}},
+           "connections": [{"from": "controller.omega_d", "to": "plant.omega_d"},
+                           {"from": "plant.tau_L_meas", "to": "controller.tau_meas"},
+                           {"from": "plant.phi_L", "to": "controller.phi_L_meas"}],
+           "sources": {"controller.tau_ref": {"kind": "sine", "amplitude": 0.033,
+                                              "frequency": 2.0}}}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / "s.ssp"
+    r = cli.invoke(app, ["export-ssp", str(path), "-o", str(out), "--fmi", "3"])
+    assert r.exit_code == 0, r.output
+    assert "FMI 2.0 components (no FMI 3.0 build): src_controller_tau_ref" in r.output
+    with zipfile.ZipFile(out) as z:
+        ssd = z.read("SystemStructure.ssd").decode()
+        fmus = {n: z.read(n) for n in z.namelist() if n.endswith(".fmu")}
+    want = {"resources/controller.fmu": ("3.0", "cs"), "resources/plant.fmu": ("3.0", "me"),
+            "resources/src_controller_tau_ref.fmu": ("2.0", "cs")}
+    assert sorted(fmus) == sorted(want)
+    for name, (version, kind) in want.items():
+        f = tmp_path / name.replace("/", "_")
+        f.write_bytes(fmus[name])
+        md = read_model_description(str(f))
+        assert md.fmiVersion == version and (md.modelExchange is not None) == (kind == "me")
+        if version == "3.0":
+            assert validate_fmu(str(f)) == [], name
+    assert "Float64" not in ssd and "ssc:Real" in ssd
+    assert zipfile.ZipFile(io.BytesIO(fmus["resources/plant.fmu"])).testzip() is None
+
+
+def test_export_ssp_refuses_an_unknown_fmi_version(cli, tmp_path):
+    from sea_fmu.cli.app import app
+
+    r = cli.invoke(app, ["export-ssp", str(ME_SCENARIO), "-o", str(tmp_path / "x.ssp"),
+                         "--variant", "two_dof", "--fmi", "4"])
+    assert r.exit_code == 2 and "fmi: '4' is not an FMI version" in r.output, r.output

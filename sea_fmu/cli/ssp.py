@@ -29,20 +29,26 @@ def export_ssp_cmd(
     system_outputs: Annotated[bool, typer.Option(
         "--system-outputs", help="Declare the recorded signals as outputs of the system, so "
         "fmucontainer exposes them (libcosim 0.0.6 cannot load such an archive).")] = False,
+    fmi: Annotated[str, typer.Option(
+        "--fmi", metavar="2|3", help="3: the native instances (native: true, SeaPlantME) as "
+        "their FMI 3.0 builds; the pythonfmu FMUs and the sources stay FMI 2.0.")] = "2",
 ):
     """Export a scenario as an SSP 1.0 archive (FMUs, connections, parameters)."""
     from sea_fmu.core.errors import SeaFmuError
     from sea_fmu.cosim.scenario.schema import ScenarioError
-    from sea_fmu.cosim.ssp import export_ssp, importer_notes
+    from sea_fmu.cosim.ssp import export_ssp, fmi2_components, importer_notes
 
     try:
-        path = export_ssp(scenario, output, variant, system_outputs=system_outputs)
+        path = export_ssp(scenario, output, variant, system_outputs=system_outputs, fmi=fmi)
         notes = importer_notes(scenario)
+        kept = fmi2_components(scenario, fmi) if fmi == "3" else []
     except ScenarioError as exc:
         fail_lines(exc.problems)
     except (SeaFmuError, OSError) as exc:
         fail_lines([exc])
     typer.echo(f"wrote {path}")
+    if kept:
+        typer.echo(f"FMI 2.0 components (no FMI 3.0 build): {', '.join(kept)}")
     typer.echo("importers (run in the tests):")
     for line in notes:
         typer.echo(f"  {line}")

@@ -23,6 +23,12 @@ all three step every component from ``t`` with the inputs exchanged after the
 previous step, i.e. **Jacobi** coupling, so a scenario with ``coupling:
 jacobi`` gives the master's result.
 
+With ``fmi="3"`` (``sea-fmu export-ssp --fmi 3``) the native instances are their FMI
+3.0 builds (:mod:`sea_fmu.fmu.native3`); an SSP 1.0 archive may mix FMI versions, and
+its connector types stay SSP's (``Real``, ``Integer``, ``Boolean``). Which importer
+runs FMI 3.0 components is the importer's matter: fmpy 0.3's ``simulate_ssp`` makes an
+``FMU2Slave`` of every component that is not FMI 1.0, so it cannot run them.
+
 Not exportable (:class:`SspExportError`): a source on an input that also has a
 connection (the master adds the two; an SSP connection cannot), sources of
 kind ``table`` and ``sum``, and parameter values on a native instance (a
@@ -51,6 +57,7 @@ from sea_fmu.cosim.scenario.checks import validate_against_fmus
 from sea_fmu.cosim.scenario.fmus import model_info, resolve_fmu, set_values
 from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.cosim.scenario.schema import (
+    ME_FMUS,
     ChirpSpec,
     ConstantSpec,
     NoiseSpec,
@@ -63,7 +70,8 @@ from sea_fmu.cosim.scenario.schema import (
 from sea_fmu.fmu import build
 
 __all__ = ["SspExportError", "SOURCE_NAME", "IMPORTERS", "export_ssp", "build_source_fmu",
-           "source_parameters", "with_start_values", "importer_notes", "choose_variant"]
+           "source_parameters", "with_start_values", "importer_notes", "choose_variant",
+           "FMI_VERSIONS", "fmi2_components"]
 
 SOURCE_NAME = "SignalSource"
 #: The SignalSource FMU's codes (sea_fmu.core.sources).
@@ -196,9 +204,11 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def _connectors(comp: ET.Element, md, names: list[str]) -> None:
+def _connectors(comp: ET.Element, info, names: list[str]) -> None:
+    """The component's connectors, typed by ``info.variables`` (the SSP 1.0 types: an
+    FMI 3.0 ``Float64`` is ``Real``, ``Int32`` ``Integer``)."""
     conns = ET.SubElement(comp, _q("ssd", "Connectors"))
-    by_name = {v.name: v for v in md.modelVariables}
+    by_name = info.variables
     for name in names:
         v = by_name[name]
         c = ET.SubElement(conns, _q("ssd", "Connector"), name=name, kind=v.causality)
@@ -209,10 +219,10 @@ def _connectors(comp: ET.Element, md, names: list[str]) -> None:
         ET.SubElement(c, _q("ssc", v.type if v.type != "Enumeration" else "Integer"), attrs)
 
 
-def _bindings(comp: ET.Element, name: str, params: dict[str, Any], md) -> None:
+def _bindings(comp: ET.Element, name: str, params: dict[str, Any], info) -> None:
     if not params:
         return
-    types = {v.name: v.type for v in md.modelVariables}
+    types = {n: v.type for n, v in info.variables.items()}
     pbs = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
     pb = ET.SubElement(pbs, _q("ssd", "ParameterBinding"))
     pvs = ET.SubElement(pb, _q("ssd", "ParameterValues"))
@@ -260,8 +270,13 @@ def _fmu_bytes(path: Path) -> bytes:
         return zpath.read_bytes()
 
 
+#: FMI versions :func:`export_ssp` can export the native FMUs as.
+FMI_VERSIONS = ("2", "3")
+
+
 def export_ssp(scenario_path: str | Path, out_path: str | Path,
-               variant: str | None = None, system_outputs: bool = False) -> Path:
+               variant: str | None = None, system_outputs: bool = False,
+               fmi: str = "2") -> Path:
     """Write a scenario (one variant of it) as an SSP 1.0 archive.
 
     Parameters
@@ -278,6 +293,11 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
         fmucontainer needs to expose them as the container's outputs. libcosim
         0.0.6 cannot load such an archive (its parser requires ``endElement`` on
         every connection), so this is off by default.
+    fmi : {"2", "3"}
+        ``"3"``: each native instance (``native: true``, and ``SeaPlantME``) is exported
+        as its FMI 3.0 build (:mod:`sea_fmu.fmu.native3`: co-simulation, the ME plant as
+        FMI 3.0 Model Exchange); the pythonfmu FMUs, the sources' SignalSource and FMUs
+        given by path stay as they are (:func:`fmi2_components` names them).
 
     Returns
     -------
@@ -302,8 +322,16 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     ...            variant="two_dof")  # doctest: +SKIP
     PosixPath('fig9.ssp')
     """
+    if fmi not in FMI_VERSIONS:
+        raise SspExportError(f"fmi: {fmi!r} is not an FMI version to export; give "
+                             f"{' or '.join(FMI_VERSIONS)}")
     sc = load_scenario(scenario_path)
     plan = _Plan.of(sc, choose_variant(sc, variant), validate_against_fmus(sc))
+    if fmi == "3":
+        plan.paths = {inst: p for inst in sc.instances
+                      if (p := _fmi3_path(sc, inst)) is not None}
+        plan.infos = {inst: model_info(plan.paths[inst]) if inst in plan.paths else info
+                      for inst, info in plan.infos.items()}
     resources, src_info = _resources(plan)
     ssd = _ssd(plan, src_info, system_outputs)
     out_path = Path(out_path)
@@ -323,6 +351,27 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     return out_path
 
 
+def _fmi3_path(sc: Scenario, inst: str) -> Path | None:
+    """The FMI 3.0 build of a native instance's FMU, or ``None`` (no FMI 3.0 build)."""
+    from sea_fmu.fmu import native3
+
+    spec = sc.instances[inst]
+    if spec.fmu in ME_FMUS:
+        return native3.build_me_fmus(versions=["3.0"])["3.0"]
+    if spec.native and spec.fmu in native3.FMI3_MODELS:
+        return native3.build_fmi3_fmus(names=[spec.fmu])[spec.fmu]
+    return None
+
+
+def fmi2_components(scenario_path: str | Path, fmi: str = "2") -> list[str]:
+    """The components an export with ``fmi`` leaves as FMI 2.0 FMUs (every one for
+    ``"2"``; for ``"3"`` the instances without an FMI 3.0 build and the sources)."""
+    sc = load_scenario(scenario_path)
+    names = [inst for inst, spec in sc.instances.items()
+             if fmi == "2" or not (spec.fmu in ME_FMUS or spec.native)]
+    return names + [f"src_{k.replace('.', '_')}" for k in sc.sources]
+
+
 @dataclass
 class _Plan:
     """What the archive of one variant holds, checked: components, sources, connections."""
@@ -334,6 +383,7 @@ class _Plan:
     sources: dict            # (instance, input) -> SignalSource parameters
     src_names: dict          # (instance, input) -> component name of its SignalSource
     params: dict             # instance -> parameter values of the variant
+    paths: dict | None = None  # instance -> FMU file other than the scenario's (FMI 3.0)
 
     @classmethod
     def of(cls, sc: Scenario, run, infos) -> _Plan:
@@ -358,7 +408,7 @@ class _Plan:
         params = {}
         for inst, spec in sc.instances.items():
             params[inst] = set_values(sc, run, inst)
-            if params[inst] and spec.native:
+            if params[inst] and (spec.native or spec.fmu in ME_FMUS):
                 raise SspExportError(
                     f"{sc.where(('instances', inst))}: instances.{inst}: a native FMU's start "
                     "values are compiled in, so an importer that ignores parameter bindings "
@@ -376,7 +426,9 @@ def _resources(plan: _Plan):
     sc, resources = plan.sc, {}
     for inst, spec in sc.instances.items():
         where = f"{sc.where(('instances', inst))}: instances.{inst}"
-        path = Path(resolve_fmu(spec.fmu, sc.base_dir, native=spec.native)).resolve()
+        path = (plan.paths or {}).get(inst) or resolve_fmu(spec.fmu, sc.base_dir,
+                                                            native=spec.native)
+        path = Path(path).resolve()
         resources[f"resources/{inst}.fmu"] = with_start_values(_fmu_bytes(path),
                                                                plan.params[inst], where)
     if not plan.sources:
@@ -403,9 +455,8 @@ def _ssd(plan: _Plan, src_info, system_outputs: bool) -> bytes:
     if exposed:
         sys_conns = ET.SubElement(system, _q("ssd", "Connectors"))
         for name, (inst, var) in exposed.items():
-            md = (infos[inst] if inst in infos else src_info).description
             c = ET.SubElement(sys_conns, _q("ssd", "Connector"), name=name, kind="output")
-            v = next(v for v in md.modelVariables if v.name == var)
+            v = (infos[inst] if inst in infos else src_info).variables[var]
             ET.SubElement(c, _q("ssc", v.type), {"unit": v.unit} if getattr(v, "unit", None)
                           else {})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
@@ -417,13 +468,13 @@ def _ssd(plan: _Plan, src_info, system_outputs: bool) -> bytes:
                  if v.causality == "input" and plan.driven(inst, v.name)] + info.outputs())
         comp = ET.SubElement(elements, _q("ssd", "Component"), name=inst, type=_FMU_TYPE,
                              source=f"resources/{inst}.fmu")
-        _connectors(comp, md, used)
-        _bindings(comp, inst, plan.params[inst], md)
+        _connectors(comp, info, used)
+        _bindings(comp, inst, plan.params[inst], info)
     for key, params in plan.sources.items():
         comp = ET.SubElement(elements, _q("ssd", "Component"), name=plan.src_names[key],
                              type=_FMU_TYPE, source=f"resources/{plan.src_names[key]}.fmu")
-        _connectors(comp, src_info.description, ["y"])
-        _bindings(comp, plan.src_names[key], params, src_info.description)
+        _connectors(comp, src_info, ["y"])
+        _bindings(comp, plan.src_names[key], params, src_info)
 
     conns = ET.SubElement(system, _q("ssd", "Connections"))
     for c in sc.connections:
