@@ -5,14 +5,15 @@ or from the arguments below by :func:`~sea_fmu.cosim.plan.plan_from_arguments`),
 trusts it, and checks only what needs a live FMU; fmpy is reached through
 :mod:`sea_fmu.cosim.fmi` only.
 
-The master runs N instances of any FMI 2.0 CS FMUs, and of FMI 2.0 or 3.0 Model
-Exchange FMUs, which :class:`sea_fmu.cosim.me.MeSlave` integrates over each
-communication step with the instance's solver (``PlannedInstance.solver``, a
-:class:`~sea_fmu.cosim.me.MeSettings`; default CVODE, rtol 1e-10), inputs held
-(each archive is extracted
+The master runs N instances of any FMI 2.0 CS FMUs (each archive is extracted
 once per process, however many instances use it), connected output to input
 with the SSP linear transformation ``u = factor * y + offset``, plus signal
-sources on inputs.
+sources on inputs. FMI 3.0 CS FMUs are stepped through
+:class:`sea_fmu.cosim.fmi.Fmu3Slave` (``Float64``/``Int32`` as ``Real``/``Integer``);
+FMI 2.0 and 3.0 Model Exchange FMUs are integrated over each communication step,
+inputs held, by :class:`sea_fmu.cosim.me.MeSlave` with the instance's solver
+(``cfg.solver`` of a :class:`sea_fmu.cosim.scenario.fmus.SolvedInstance`, a
+:class:`~sea_fmu.cosim.me.MeSettings`; default CVODE, rtol 1e-10).
 
 Life cycle per instance (FMI 2.0, section 4.2.4)::
 
