@@ -217,7 +217,8 @@ def test_build_native_fmi_both_gives_fmus_that_validate(cli, tmp_path):
 @pytest.mark.parametrize("args, culprit", [
     (["--fmi", "3"], "--fmi 3: only the native FMUs"),
     (["--native", "--fmi", "4"], "--fmi 4: expected 2, 3 or both"),
-], ids=["not-native", "bad-version"])
+    (["SeaPlantME"], "SeaPlantME: the Model Exchange plant is a native C FMU only"),
+], ids=["not-native", "bad-version", "me-not-native"])
 def test_build_refuses_a_bad_fmi_switch(cli, tmp_path, args, culprit):
     from sea_fmu.cli.app import app
 

@@ -163,7 +163,8 @@ def design(
 def build(
     names: Annotated[list[str] | None, typer.Argument(
         help="FMUs to build (default: SeaPlant SeaController HumanArm; also "
-             "SeaPlantBridge, SignalSource).", show_default=False)] = None,
+             "SeaPlantBridge, SignalSource; with --native SeaPlantME, the Model Exchange "
+             "plant).", show_default=False)] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for the FMUs "
                                              "(default: the per-version cache).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Rebuild even if up to date.")] = False,
@@ -190,6 +191,9 @@ def build(
     if (set_ or params) and not native:
         fail(f"{'--set' if set_ else '--params'}: only native FMUs (--native) take design "
              "defaults at build time; the Python FMUs take them as parameters")
+    if not native and "SeaPlantME" in (names or []):
+        fail("SeaPlantME: the Model Exchange plant is a native C FMU only; build it with "
+             "--native")
     if fmi not in ("2", "3", "both"):
         fail(f"--fmi {fmi}: expected 2, 3 or both")
     if fmi != "2" and not native:
