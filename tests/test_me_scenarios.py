@@ -335,3 +335,13 @@ def test_export_ssp_refuses_an_unknown_fmi_version(cli, tmp_path):
     r = cli.invoke(app, ["export-ssp", str(ME_SCENARIO), "-o", str(tmp_path / "x.ssp"),
                          "--variant", "two_dof", "--fmi", "4"])
     assert r.exit_code == 2 and "fmi: '4' is not an FMI version" in r.output, r.output
+
+
+def test_export_ssp_refuses_parameters_on_the_me_plant(cli, tmp_path):
+    """Its start values are compiled in, as a native FMU's: the message says what to do."""
+    from sea_fmu.cli.app import app
+
+    r = cli.invoke(app, ["export-ssp", str(ME_SCENARIO), "-o", str(tmp_path / "x.ssp"),
+                         "--variant", "two_dof"])
+    assert r.exit_code == 2, r.output
+    assert "instances.plant" in r.output and "export the plant as SeaPlant" in r.output

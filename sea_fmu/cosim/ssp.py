@@ -412,8 +412,10 @@ class _Plan:
                 raise SspExportError(
                     f"{sc.where(('instances', inst))}: instances.{inst}: a native FMU's start "
                     "values are compiled in, so an importer that ignores parameter bindings "
-                    f"would not apply {', '.join(sorted(params[inst]))}; export the pythonfmu "
-                    "FMU (native: false)")
+                    f"would not apply {', '.join(sorted(params[inst]))}; "
+                    + ("SeaPlantME has no pythonfmu build: export the plant as SeaPlant"
+                       if spec.fmu in ME_FMUS else
+                       "export the pythonfmu FMU (native: false)"))
         return cls(sc, run, infos, connected, sources, src_names, params)
 
     def driven(self, inst: str, var: str) -> bool:
