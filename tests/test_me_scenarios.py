@@ -345,3 +345,17 @@ def test_export_ssp_refuses_parameters_on_the_me_plant(cli, tmp_path):
                          "--variant", "two_dof"])
     assert r.exit_code == 2, r.output
     assert "instances.plant" in r.output and "export the plant as SeaPlant" in r.output
+
+
+def test_sea_fmu_run_accepts_fmi3_paths(cli, tmp_path, cs_fmus, me_fmus):
+    """The CLI: a scenario naming the FMI 3.0 controller and the FMI 3.0 ME plant by path."""
+    from sea_fmu.cli.app import app
+
+    path = _impedance_1ks(tmp_path, "cli3", cs_fmus["3.0"]["SeaController"], me_fmus["3.0"],
+                          {"method": "rk4", "substeps": 10})
+    v = cli.invoke(app, ["validate", str(path)])
+    assert v.exit_code == 0 and v.output.startswith(f"ok: {path}"), v.output
+    r = cli.invoke(app, ["run", str(path), "--stop-time", "1.2", "--out", str(tmp_path / "o"),
+                         "--no-plots"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "o" / "compensated-Id_1.0Ks.csv").is_file()
