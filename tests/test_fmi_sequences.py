@@ -487,12 +487,15 @@ def make_machine(path: str, other_path: str, model: str, kind: str, unzip: str):
         @rule(which=st.sampled_from(["NULL", "another instance's", "freed", "junk"]),
               function=st.sampled_from(["Set", "Serialize", "Free"]))
         def a_bad_state(self, which, function):
-            live = {entry[0].value for entry in self.states}
-            freed = [a for a in self.freed if a not in live]  # an address may be reused
-            if which == "freed" and not freed:
+            if which == "freed" and not self.freed:
                 return
+            # the allocator may hand a freed address to a live state again; then junk stands
+            # in (refused alike), so the calls made never depend on the allocator: a
+            # replay by hypothesis must make the same calls (else FlakyStrategyDefinition)
+            live = {entry[0].value for entry in self.states}
+            freed = [a for a in self.freed if a not in live]
             address = {"NULL": None, "another instance's": peer_state.value,
-                       "freed": freed[-1] if freed else None,
+                       "freed": freed[-1] if freed else ctypes.addressof(junk),
                        "junk": ctypes.addressof(junk)}[which]
             state = fmi2FMUstate(address)
             what = f"fmi2{function}FMUstate({which})"
