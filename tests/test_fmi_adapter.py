@@ -75,3 +75,30 @@ def test_without_a_handler_messages_go_to_fmpys_own_logger(capsys):
     finally:
         fmi.set_unclaimed_handler(previous)
     assert "[ERROR] lost" in capsys.readouterr().out
+
+
+def test_an_fmu_rewritten_in_place_is_checked_again(tmp_path, monkeypatch):
+    """The archive check runs once per file version: a second read of the same file does
+    not scan it again, and a file replaced at the same path (another size and mtime) is
+    checked anew, so a too-large archive is refused even after a good one was read."""
+    import os
+    import shutil
+
+    src = build_native_fmus(names=["SeaPlant"])["SeaPlant"]
+    path = tmp_path / "SeaPlant.fmu"
+    shutil.copyfile(src, path)
+    calls = []
+    monkeypatch.setattr(fmi, "check_fmu_file", lambda p: calls.append(p))
+    fmi.model_info(path)
+    fmi.model_info(path)
+    assert len(calls) == 1
+    monkeypatch.undo()
+    with open(path, "ab") as f:
+        f.write(b"\0" * 16)
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    from sea_fmu.cosim import limits
+
+    monkeypatch.setattr(limits, "MAX_FMU_BYTES", 1)
+    with pytest.raises(fmi.FmuReadError, match="MAX_FMU_BYTES"):
+        fmi.model_info(path)

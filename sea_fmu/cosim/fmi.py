@@ -25,6 +25,7 @@ import atexit
 import contextlib
 import ctypes
 import shutil
+import stat
 import threading
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -137,15 +138,25 @@ _TEMP_DIRS: list[str] = []
 _LOCK = threading.RLock()
 
 
+#: Archives that passed :func:`check_fmu_file`, by (path, device, inode, mtime, size):
+#: a sweep asks for the same two FMUs several times a run, and scanning a zip's
+#: directory each time cost a quarter of a native run; a rebuilt file is a new key.
+_CHECKED: set[tuple] = set()
+
+
 def _key(path: Path) -> tuple[str, float, int]:
     try:
         st = path.stat()
-        check_fmu_file(path)
+        version = (str(path.resolve()), st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+        if not stat.S_ISREG(st.st_mode) or version not in _CHECKED:
+            check_fmu_file(path)
+            if stat.S_ISREG(st.st_mode):
+                _CHECKED.add(version)
     except OSError as exc:
         raise FmuReadError(f"cannot open FMU {path}: {exc.strerror or exc}") from None
     except LimitError as exc:
         raise FmuReadError(f"cannot use FMU {path}: {exc}") from None
-    return str(path.resolve()), st.st_mtime, st.st_size
+    return version[0], st.st_mtime, st.st_size
 
 
 def model_info(path: str | Path) -> ModelInfo:
