@@ -129,7 +129,7 @@ def test_native_settings_from_a_file(tmp_path):
     from sea_fmu.cli.app import _file_settings
     from sea_fmu.fmu import native
 
-    accepted = getattr(native, "DESIGN_PARAMETERS", native.BUILD_FIXED)
+    accepted = native.DESIGN_PARAMETERS
     path = write(tmp_path / "p.json", doc({**ESTIMATE, "T_d": 0.0}))
     settings = _file_settings(path, accepted)
     resolved = native.resolve_settings(settings)

@@ -203,7 +203,7 @@ def build(
         if native:
             from sea_fmu.fmu import native as native_mod
 
-            accepted = getattr(native_mod, "DESIGN_PARAMETERS", native_mod.BUILD_FIXED)
+            accepted = native_mod.DESIGN_PARAMETERS
             settings = {**_file_settings(params, accepted),
                         **dict(item.partition("=")[::2] for item in set_ or [])}
             bad = [item for item in set_ or [] if "=" not in item]

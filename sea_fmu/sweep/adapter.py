@@ -32,7 +32,6 @@ from sea_fmu.core.sources import read_regular_file
 from sea_fmu.cosim import limits, runner
 from sea_fmu.cosim.master import SimulationError
 from sea_fmu.cosim.runner import Prepared
-from sea_fmu.cosim.scenario.checks import builtin_model
 from sea_fmu.cosim.scenario.load import parse_scenario
 from sea_fmu.cosim.scenario.location import by_line, clean_loc, fmt_loc, line_map, load_yaml, where
 from sea_fmu.cosim.scenario.location import message as pydantic_message
@@ -41,7 +40,7 @@ from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant
 __all__ = ["Prepared", "Scenario", "ScenarioError", "SeaFmuError", "MAX_SCENARIO_BYTES",
            "read_text", "load_yaml", "line_map", "where", "fmt_loc", "clean_loc",
            "pydantic_message", "by_line", "parse_scenario", "prepare", "variant_names",
-           "metric_names", "parameter_info", "native_fixed", "run_sample", "STATUSES"]
+           "metric_names", "parameter_info", "run_sample", "STATUSES"]
 
 #: Largest scenario file (the scenario loader's limit).
 MAX_SCENARIO_BYTES = limits.MAX_SCENARIO_BYTES
@@ -103,18 +102,6 @@ def parameter_info(prepared: Prepared, ref: str) -> tuple[str, str, Any] | None:
     given = prepared.scenario.instances[inst].parameters
     nominal = given[name] if name in given else info.parameter_starts().get(name)
     return var.causality, var.type, nominal
-
-
-def native_fixed(prepared: Prepared, ref: str) -> bool:
-    """Whether ``ref`` is a design parameter fixed at build time in a native SeaController."""
-    from sea_fmu.fmu.native import BUILD_FIXED
-
-    inst, _, name = ref.partition(".")
-    info = prepared.infos.get(inst)
-    if info is None or builtin_model(info) != "SeaController":
-        return False
-    native = "sea_fmu.fmu.native" in str(getattr(info.description, "generationTool", ""))
-    return native and name in BUILD_FIXED
 
 
 def _flatten(prefix: str, figures: dict[str, Any], out: dict[str, float | int]) -> None:

@@ -479,10 +479,6 @@ class _Checker:
                    f"varies parameters (or inputs)")
         elif typ not in types:
             msg = f"{ref} is {typ}; this needs {' or '.join(types)}"
-        elif adapter.native_fixed(self.prep, ref):
-            msg = (f"{ref} is fixed at build time in the native SeaController: every run would "
-                   f"fail; sweep the plant's parameters (the model-mismatch study) or run "
-                   f"without native")
         elif ref in self.set_by:
             who = self.set_by[ref]
             msg = (f"{ref} is also set by {'the sweeps' if who == 'sweeps' else 'variant ' + who}"
