@@ -35,7 +35,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 
 from sea_fmu.fmu.build import build_fmus
-from sea_fmu.fmu.native import build_native_fmus, native_source_dir
+from sea_fmu.fmu.native import build_native_fmus, header_dir
 
 H = 1e-3
 ROOT = Path(__file__).resolve().parents[1]
@@ -130,7 +130,7 @@ def c_host(native: dict, work: Path, repeats: int) -> float:
         os.chmod(dirs[name] / "binaries" / "linux64" / f"{name}.so", 0o755)
     exe = work / "sea_host"
     cc = os.environ.get("CC", "cc").split()
-    subprocess.run([*cc, "-std=c99", "-O2", "-I", str(native_source_dir()),
+    subprocess.run([*cc, "-std=c99", "-O2", "-I", str(header_dir("2.0")),
                     str(ROOT / "tests" / "c_host" / "sea_host.c"), "-o", str(exe), "-ldl",
                     "-lm"], check=True)
     out = subprocess.run([str(exe), f"plant={dirs['SeaPlant']}",

@@ -28,7 +28,7 @@ from sea_fmu.cosim.runner import build_master
 from sea_fmu.cosim.scenario.checks import validate_against_fmus
 from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.fmu.build import default_cache_dir
-from sea_fmu.fmu.native import native_source_dir
+from sea_fmu.fmu.native import header_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
@@ -286,7 +286,7 @@ def _compilers() -> list[str]:
 def test_the_loop_compiles_without_warnings(cc, tmp_path):
     """C99, -Wall -Wextra -pedantic, every warning an error, with each compiler found."""
     source = compiled.loop_source_dir() / "cloop.c"
-    cmd = [cc, *compiled.CFLAGS, "-Werror", "-I", str(native_source_dir()), str(source),
+    cmd = [cc, *compiled.CFLAGS, "-Werror", "-I", str(header_dir("2.0")), str(source),
            "-o", str(tmp_path / "cloop.so"), *compiled.LIBS]
     run = subprocess.run(cmd, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr

@@ -217,7 +217,7 @@ def c_host(tmp_path_factory, fmus):
     out = tmp_path_factory.mktemp("fmi3_host")
     exe = out / "fmi3_host"
     subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Werror", "-I",
-                    str(native3.native3_source_dir()), str(HOST_SRC), "-o", str(exe),
+                    str(native.header_dir("3.0")), str(HOST_SRC), "-o", str(exe),
                     "-ldl", "-lm"], check=True, capture_output=True, text=True)
     dirs = {}
     for key, path in (("controller", fmus["3.0"]["SeaController"]),

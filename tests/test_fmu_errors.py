@@ -83,7 +83,7 @@ def test_the_guard_compiles_without_a_warning(tmp_path):
 
     cc = guard_status()[0].partition("|")[0].split()
     src = build._package_dir() / "fmu" / "guard_src"
-    headers = build._package_dir() / "fmu" / "native_src"  # the FMI headers, shared
+    headers = build._package_dir() / "fmu" / "c" / "headers" / "fmi2"  # shared FMI headers
     run = subprocess.run([*cc, *GUARD_CFLAGS, "-Werror", '-DSEAFMU_MODEL="M"',
                           '-DSEAFMU_GUID="{g}"', "-I", str(headers), "-o", str(tmp_path / "g.so"),
                           str(src / "fmi2_guard.c"), "-ldl", "-pthread"],

@@ -39,8 +39,9 @@ def test_the_installed_package_carries_what_the_builds_need():
     src = fmu_source_dir()
     assert all((src / r.script).is_file() for r in RECIPES.values())
     assert (scenarios_dir() / "load_fixed_sine.yaml").is_file()
-    native = Path(sea_fmu.__file__).resolve().parent / "fmu" / "native_src"
-    assert (native / "fmi2_cs.c").is_file() and (native / "fmi2Functions.h").is_file()
+    c_tree = Path(sea_fmu.__file__).resolve().parent / "fmu" / "c"
+    assert (c_tree / "fmi2" / "fmi2_cs.c").is_file()
+    assert (c_tree / "headers" / "fmi2" / "fmi2Functions.h").is_file()
 
 
 def test_every_package_of_the_source_tree_is_installed():

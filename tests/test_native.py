@@ -52,7 +52,7 @@ from sea_fmu.fmu.native import (  # noqa: E402
     DESIGN_PARAMETERS,
     NativeSettingsError,
     build_native_fmus,
-    native_source_dir,
+    header_dir,
     resolve_settings,
 )
 
@@ -182,7 +182,7 @@ def host(tmp_path_factory) -> Path:
     """The C host, compiled with the system compiler (no Python linked)."""
     exe = tmp_path_factory.mktemp("host") / "sea_host"
     cc = os.environ.get("CC", "cc").split()
-    cmd = [*cc, "-std=c99", "-O2", "-Wall", "-I", str(native_source_dir()),
+    cmd = [*cc, "-std=c99", "-O2", "-Wall", "-I", str(header_dir("2.0")),
            str(TESTS / "c_host" / "sea_host.c"), "-o", str(exe), "-ldl", "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr

@@ -58,7 +58,7 @@ from sea_fmu.core.controller import (  # noqa: E402
 from sea_fmu.core.errors import ParameterError  # noqa: E402
 from sea_fmu.core.params import MechanismParams, SeaParams  # noqa: E402
 from sea_fmu.core.plant import MAX_SUBSTEPS, OUTPUT_NAMES, substep_limit  # noqa: E402
-from sea_fmu.fmu.native import build_native_fmus, native_source_dir  # noqa: E402
+from sea_fmu.fmu.native import build_native_fmus, header_dir  # noqa: E402
 
 TESTS = Path(__file__).resolve().parent
 TS = interface.variable("SeaController", "Ts")[1].start
@@ -87,7 +87,7 @@ def _unzip(paths: dict, folder: Path) -> dict:
 
 
 def _host(exe: Path, flags: tuple[str, ...] = ()) -> Path:
-    cmd = [*CC, "-std=c99", "-O2", "-Wall", *flags, "-I", str(native_source_dir()),
+    cmd = [*CC, "-std=c99", "-O2", "-Wall", *flags, "-I", str(header_dir("2.0")),
            str(TESTS / "c_host" / "sea_host.c"), "-o", str(exe), "-ldl", "-lm"]
     run = subprocess.run(cmd, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr

@@ -178,7 +178,7 @@ def loop_library_path() -> Path:
         If there is no C compiler, the platform has no ``dlopen`` or compiling fails.
     """
     from sea_fmu.fmu.build import c_compiler, compiler_identity, default_cache_dir
-    from sea_fmu.fmu.native import NativeBuildError, native_source_dir, platform_folder
+    from sea_fmu.fmu.native import NativeBuildError, header_dir, platform_folder
 
     if sys.platform == "win32":
         raise CompiledLoopUnsupported(["the compiled loop needs dlopen (not on Windows)"])
@@ -189,7 +189,7 @@ def loop_library_path() -> Path:
                                        "not run (set CC or install cc)"])
     try:
         _, suffix = platform_folder()
-        headers = native_source_dir()
+        headers = header_dir("2.0")
     except NativeBuildError as exc:
         raise CompiledLoopUnsupported([str(exc)]) from None
     source = loop_source_dir() / "cloop.c"

@@ -283,7 +283,7 @@ def _binaries(pfmu) -> list[Path]:
 _COMPILER_IDS: dict[str, str | None] = {}
 
 
-#: The FMI 2.0 headers the guard includes, shared with the native FMUs (native_src/).
+#: The FMI 2.0 headers the guard includes, shared with the native FMUs (c/headers/fmi2/).
 _FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 
 
@@ -292,7 +292,7 @@ def _guard_files() -> list[Path]:
     if not (folder / _GUARD_SOURCE).is_file():
         raise BuildError(f"the guard library's source {folder / _GUARD_SOURCE} is missing; "
                          "reinstall sea-fmu")
-    headers = _package_dir() / "fmu" / "native_src"
+    headers = _package_dir() / "fmu" / "c" / "headers" / "fmi2"
     return [folder / _GUARD_SOURCE, *(headers / h for h in _FMI_HEADERS)]
 
 

@@ -2,7 +2,8 @@
 
 The pythonfmu FMUs of :mod:`sea_fmu.fmu.build` run only inside a Python process that
 has numpy and scipy. The FMUs built here are plain shared libraries compiled from
-the C sources in ``sea_fmu/fmu/native_src/`` with the system C compiler
+the C sources in ``sea_fmu/fmu/c/`` (``model/`` equations and glue, ``fmi2/``
+plumbing, ``headers/fmi2``) with the system C compiler
 (``cc -shared -fPIC -O2 -std=c99``, ``-lm`` only), so Simulink, Modelica tools,
 real-time targets or a C program load them with no Python in the process. Each
 archive carries ``sources/`` (any importer, or ``fmpy compile``, can rebuild it
@@ -132,7 +133,8 @@ from sea_fmu.fmu.build import (
 
 __all__ = ["NativeBuildError", "NativeSettingsError", "NATIVE_MODELS", "BUILD_FIXED",
            "DESIGN_PARAMETERS", "build_native_fmus", "native_fmu_path", "native_cache_dir",
-           "resolve_settings", "native_source_dir", "platform_folder", "compile_command"]
+           "resolve_settings", "native_source_dir", "header_dir", "source_file",
+           "c_source_root", "c_include_flags", "platform_folder", "compile_command"]
 
 #: Model name -> (model header, model struct, hand-written C sources), for the models of
 #: :data:`sea_fmu.core.interface.NATIVE` (a test keeps the two the same).
@@ -413,13 +415,48 @@ def _model_description(name: str, guid: str, fixed: Mapping[str, float | int],
 
 
 # ---------------------------------------------------------------------------- build
-def native_source_dir() -> Path:
-    """Folder of the hand-written C sources (package data ``sea_fmu/fmu/native_src``)."""
-    folder = Path(__file__).resolve().parent / "native_src"
-    if not (folder / "fmi2_cs.c").is_file():
-        raise NativeBuildError(f"the native C sources are missing from {folder}; "
+#: The C tree by role (package data ``sea_fmu/fmu/c``): ``model/`` the equations and the
+#: glue, ``fmi2/`` and ``fmi3/`` the FMI plumbing, ``headers/fmi2`` and ``headers/fmi3``
+#: the standards' headers. File names are unique across it: an FMU's ``sources/`` is flat.
+C_ROLES = ("model", "core", "fmi2", "fmi3", "headers/fmi2", "headers/fmi3")
+
+
+def c_source_root() -> Path:
+    """Root of the C tree (package data ``sea_fmu/fmu/c``)."""
+    root = Path(__file__).resolve().parent / "c"
+    if not (root / "headers" / "fmi2" / "fmi2Functions.h").is_file():
+        raise NativeBuildError(f"the native C sources are missing from {root}; "
                                "reinstall sea-fmu")
-    return folder
+    return root
+
+
+def native_source_dir() -> Path:
+    """Folder of the models' C sources (``sea_fmu/fmu/c/model``: equations and glue)."""
+    return c_source_root() / "model"
+
+
+def header_dir(fmi_version: str = "2.0") -> Path:
+    """Folder of the FMI headers of ``fmi_version`` (``"2.0"`` or ``"3.0"``)."""
+    major = {"2.0": "fmi2", "3.0": "fmi3"}.get(str(fmi_version))
+    if major is None:
+        raise NativeBuildError(f"unknown FMI version {fmi_version!r}; known: '2.0', '3.0'")
+    return c_source_root() / "headers" / major
+
+
+def source_file(name: str) -> Path:
+    """The C file ``name`` wherever it lives in the C tree (names are unique)."""
+    root = c_source_root()
+    found = [root / role / name for role in C_ROLES if (root / role / name).is_file()]
+    if len(found) != 1:
+        raise NativeBuildError(f"C source {name!r}: {len(found)} files of that name in "
+                               f"{root} (expected 1)")
+    return found[0]
+
+
+def c_include_flags() -> list[str]:
+    """``-I`` flags for compiling from the C tree itself (the FMUs' ``sources/`` is flat)."""
+    root = c_source_root()
+    return [flag for role in C_ROLES for flag in ("-I", str(root / role))]
 
 
 def platform_folder() -> tuple[str, str]:
@@ -460,11 +497,10 @@ def _compiler_identity() -> str:
 
 def _files(name: str, fixed: Mapping[str, float | int]) -> dict:
     """``sources/`` content and the C files to compile (GUID placeholder not yet set)."""
-    src = native_source_dir()
     header, _, model_sources = NATIVE_MODELS[name]
     files: dict[str, str | bytes] = {}
     for rel in (*COMMON_SOURCES, header, *MODEL_HEADERS.get(name, ()), *model_sources):
-        files[rel] = (src / rel).read_bytes()
+        files[rel] = source_file(rel).read_bytes()
     files["model_variables.c"] = _variables_c(name, fixed)
     compiled = ["fmi2_cs.c", "model_variables.c", *model_sources]
     return {"files": files, "compiled": compiled}

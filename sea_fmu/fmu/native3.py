@@ -3,11 +3,11 @@
 Beside the FMI 2.0 co-simulation FMUs of :mod:`sea_fmu.fmu.native` (unchanged),
 this module builds, from the same interface table
 (:data:`sea_fmu.core.interface.MODELS`) and the same C model and glue files
-(``sea_fmu/fmu/native_src``):
+(``sea_fmu/fmu/c``):
 
 * **FMI 3.0 co-simulation** ``SeaPlant``, ``SeaController`` and ``HumanArm``
   (:func:`build_fmi3_fmus`): the glue's hooks of ``fmi2_cs.h`` wrapped by the
-  FMI 3.0 plumbing of ``sea_fmu/fmu/native3_src`` (``fmi3_common.c``,
+  FMI 3.0 plumbing of ``sea_fmu/fmu/c/fmi3`` (``fmi3_common.c``,
   ``fmi3_cs.c``) instead of ``fmi2_cs.c``. Same names and value references;
   ``Real`` becomes ``Float64``, ``Integer`` ``Int32``, ``Boolean`` ``Boolean``;
   ``variableNamingConvention="structured"``. The controller's sample period is
@@ -23,7 +23,7 @@ this module builds, from the same interface table
   ``x.phi_A, x.omega_A, x.z, x.phi_L, x.omega_L`` with their derivatives
   ``der(x.*)``, and the four event indicators ``spring1.extension``,
   ``spring1.over_travel``, ``spring2.extension``, ``spring2.over_travel``. The
-  equations are in ``native3_src/sea_plant_me.c``.
+  equations are in ``c/model/sea_plant_me.c``.
 
 Output folders: ``<native cache>/fmi3`` and ``<native cache>/me`` (see
 :func:`sea_fmu.fmu.native.native_cache_dir`), FMI 2.0 ME FMUs as
@@ -53,13 +53,13 @@ from sea_fmu.fmu.native import (
     NativeBuildError,
     compile_command,
     native_cache_dir,
-    native_source_dir,
     platform_folder,
     resolve_settings,
+    source_file,
 )
 
 __all__ = ["FMI3_MODELS", "ME_MODEL", "ME_EXTRA", "FMI3_PLATFORM", "build_fmi3_fmus",
-           "build_me_fmus", "me_variables", "native3_source_dir", "fmi3_platform_folder"]
+           "build_me_fmus", "me_variables", "fmi3_platform_folder"]
 
 #: The co-simulation models built as FMI 3.0 (those of :data:`native.NATIVE_MODELS`).
 FMI3_MODELS = tuple(native.NATIVE_MODELS)
@@ -139,15 +139,6 @@ _INDICATORS = ("spring1.extension", "spring1.over_travel", "spring2.extension",
 def me_variables() -> list:
     """The ME plant's variables: SeaPlant's table, then :data:`ME_EXTRA` (value ref = row)."""
     return [*interface.variables("SeaPlant"), *ME_EXTRA]
-
-
-def native3_source_dir() -> Path:
-    """Folder of the FMI 3.0 and ME C sources (package data ``sea_fmu/fmu/native3_src``)."""
-    folder = Path(__file__).resolve().parent / "native3_src"
-    if not (folder / "fmi3_cs.c").is_file():
-        raise NativeBuildError(f"the FMI 3.0 C sources are missing from {folder}; "
-                               "reinstall sea-fmu")
-    return folder
 
 
 def fmi3_platform_folder() -> tuple[str, str]:
@@ -468,16 +459,15 @@ def _token(name: str, version: str, files: Mapping[str, bytes]) -> str:
     return "{" + str(uuid.UUID(content[:32])) + "}", content
 
 
-def _read(folder: Path, names: Iterable[str]) -> dict[str, bytes]:
-    return {rel: (folder / rel).read_bytes() for rel in names}
+def _read(names: Iterable[str]) -> dict[str, bytes]:
+    return {rel: source_file(rel).read_bytes() for rel in names}
 
 
 def _build_cs3(name: str, out: Path, fixed: Mapping[str, float | int]) -> Path:
     fixed = fixed if name == "SeaController" else {}
     header, _, model_sources = native.NATIVE_MODELS[name]
-    files = _read(native_source_dir(), (*FMI2_HEADERS, header,
-                                        *native.MODEL_HEADERS.get(name, ()), *model_sources))
-    files.update(_read(native3_source_dir(), FMI3_COMMON + ("fmi3_cs.c",)))
+    files = _read((*FMI2_HEADERS, header, *native.MODEL_HEADERS.get(name, ()), *model_sources))
+    files.update(_read(FMI3_COMMON + ("fmi3_cs.c",)))
     files["model_variables.c"] = native._variables_c(name, fixed).encode()
     compiled = ["fmi3_common.c", "fmi3_cs.c", "model_variables.c", *model_sources]
     token, content = _token(name, "3.0", files)
@@ -493,10 +483,10 @@ def _build_cs3(name: str, out: Path, fixed: Mapping[str, float | int]) -> Path:
 
 def _build_me(version: str, out: Path) -> Path:
     plant_files = ("sea_plant_model.h", "sea_plant_model.c")
-    files = _read(native_source_dir(), (*FMI2_HEADERS, *plant_files))
+    files = _read((*FMI2_HEADERS, *plant_files))
     mine = ["sea_plant_me.h", "sea_plant_me.c", "sea_plant_me_fmu.c", "sea_plant_me_hooks.h"]
     mine += [*FMI3_COMMON, "fmi3_me.c"] + (["fmi2_me.c"] if version == "2.0" else [])
-    files.update(_read(native3_source_dir(), mine))
+    files.update(_read(mine))
     files["model_variables.c"] = _me_variables_c().encode()
     compiled = _me_compiled(version)
     token, content = _token(ME_MODEL, version, files)

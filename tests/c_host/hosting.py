@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sea_fmu.fmu.native import build_native_fmus, native_source_dir
+from sea_fmu.fmu.native import build_native_fmus, header_dir
 
 HOST_SOURCE = Path(__file__).resolve().with_name("sea_host.c")
 _BUILT: dict[str, dict[str, Path]] = {}
@@ -39,7 +39,7 @@ def compile_host(exe: Path, cc: Sequence[str] | None = None, windows: bool = Fal
     """
     cc = list(cc) if cc is not None else os.environ.get("CC", "cc").split()
     libs = ["-static-libgcc", "-lm"] if windows else ["-ldl", "-lm"]
-    cmd = [*cc, "-std=c99", "-O2", "-Wall", "-I", str(native_source_dir()), str(HOST_SOURCE),
+    cmd = [*cc, "-std=c99", "-O2", "-Wall", "-I", str(header_dir("2.0")), str(HOST_SOURCE),
            "-o", str(exe), *libs]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
