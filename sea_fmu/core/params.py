@@ -9,40 +9,106 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from .errors import ParameterError, SeaFmuError
 
+#: Range of an FMI Integer parameter (``fmi2Integer`` is a C ``int``; FMI 3.0 ``Int32``).
+INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
+#: FMI types :func:`check_typed` knows (an Enumeration is set as an Integer).
+VALUE_TYPES = ("Real", "Integer", "Enumeration", "Boolean", "String")
+
+
+def shown(value: Any) -> str:
+    """A short ``repr`` of ``value`` for a message (huge integers and long texts are cut).
+
+    Examples
+    --------
+    >>> shown(10 ** 5000)
+    'an integer of 5001 digits'
+    >>> shown("x" * 100)
+    "'xxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxxx...xxxxxxxx' (100 characters)"
+    """
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        # len(str(value)) itself fails beyond sys.get_int_max_str_digits(): count by logs
+        digits = int(value.bit_length() * 0.30102999566398120) + 1
+        if abs(value) < 10 ** (digits - 1):
+            digits -= 1
+        return f"an integer of {digits} digits"
+    if isinstance(value, str) and len(value) > 80:
+        return f"{repr(value[:60])[:-1]}...{repr(value[-8:])[1:]} ({len(value)} characters)"
+    text = repr(value)
+    return text if len(text) <= 80 else f"{text[:60]}...{text[-8:]} (a {type(value).__name__})"
+
+
+def _is_bool(value: Any) -> bool:
+    """A Python or numpy boolean (``numpy.bool_`` is no ``bool`` nor a ``numbers.Number``)."""
+    return isinstance(value, bool) or type(value).__name__ in ("bool_", "bool")
+
 
 def check_value(name: str, value: Any, *, minimum: float | None = 0.0,
-                strict: bool = True, maximum: float | None = None) -> float:
-    """Return ``value`` as a float if it is finite and within bounds.
+                strict: bool = True, maximum: float | None = None,
+                text: bool = True) -> float:
+    """Return ``value`` as a float if it is a finite real number within bounds.
+
+    The one check of a Real setting, whatever its source (a parameter file, a
+    scenario, ``--set NAME=VALUE``, an option, an FMU parameter): a boolean is
+    not a number (``true`` is refused, not read as 1.0), nor is a list or
+    ``None``; an integer too large for a float, ``nan`` and ``inf`` are refused
+    as not finite. Messages have one shape, ``name: what is wrong, got value``.
 
     Parameters
     ----------
     name : str
         Field name used in the error message.
-    value : float
-        Value to check.
+    value : float, int or str
+        Value to check; a string (command-line text) is parsed as a float when
+        ``text`` is true.
     minimum : float or None
         Lower bound (``None`` for none).
     strict : bool
         If true the lower bound is exclusive.
     maximum : float or None
         Inclusive upper bound (``None`` for none).
+    text : bool
+        Whether a string is parsed (command-line values) or refused (a value of
+        a typed file or an FMU, where ``"1.5"`` is a string, not a number).
 
     Raises
     ------
     ParameterError
         If the value is not a finite real number or lies out of bounds.
+
+    Examples
+    --------
+    >>> check_value("K_s", "0.05")
+    0.05
+    >>> check_value("K_s", True)
+    Traceback (most recent call last):
+    ...
+    sea_fmu.core.errors.ParameterError: K_s: expected a number, got True
     """
-    if isinstance(value, bool):
-        raise ParameterError(name, f"expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"expected a number, got {value!r}") from None
+    if _is_bool(value) or (isinstance(value, str) and not text):
+        raise ParameterError(name, f"expected a number, got {shown(value)}")
+    if isinstance(value, str):
+        try:
+            v = float(value.strip())
+        except ValueError:
+            raise ParameterError(name, f"expected a number, got {shown(value)}") from None
+        if not math.isfinite(v):
+            raise ParameterError(name, f"must be finite, got {shown(value)}")
+    else:
+        if not isinstance(value, numbers.Real):
+            raise ParameterError(name, f"expected a number, got {shown(value)}")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ParameterError(name, f"expected a number, got {shown(value)}") from None
+        except OverflowError:
+            raise ParameterError(name, f"must be finite, got {shown(value)} (too large "
+                                 f"for a float)") from None
     if not math.isfinite(v):
         raise ParameterError(name, f"must be finite, got {v!r}")
     if minimum is not None:
@@ -53,6 +119,165 @@ def check_value(name: str, value: Any, *, minimum: float | None = 0.0,
     if maximum is not None and v > maximum:
         raise ParameterError(name, f"must be <= {maximum:g}, got {v:g}")
     return v
+
+
+def check_integer(name: str, value: Any, *, minimum: int | None = INT32_MIN,
+                  maximum: int | None = INT32_MAX, text: bool = True) -> int:
+    """Return ``value`` as an int if it is a whole number within bounds.
+
+    The one check of an Integer setting (the rules of :func:`check_value`, and
+    the value must be integral: ``2.0`` is 2; ``2.5``, ``true`` and ``"two"`` are refused).
+    The default bounds are those of an FMI Integer (:data:`INT32_MIN`,
+    :data:`INT32_MAX`).
+
+    Raises
+    ------
+    ParameterError
+        If the value is not a whole number or lies out of bounds.
+
+    Examples
+    --------
+    >>> check_integer("load_mode", "2")
+    2
+    >>> check_integer("seed", 2.5)
+    Traceback (most recent call last):
+    ...
+    sea_fmu.core.errors.ParameterError: seed: expected an integer, got 2.5
+    """
+    wrong = ParameterError(name, f"expected an integer, got {shown(value)}")
+    if _is_bool(value) or (isinstance(value, str) and not text):
+        raise wrong
+    if isinstance(value, numbers.Integral):
+        v = int(value)
+    else:
+        try:
+            v = int(value.strip()) if isinstance(value, str) else None
+        except ValueError:
+            v = None
+        if v is None:
+            try:
+                x = check_value(name, value, minimum=None, text=text)
+            except ParameterError as exc:
+                raise (wrong if "expected a number" in str(exc) else exc) from None
+            if x != int(x):
+                raise wrong
+            v = int(x)
+    if minimum is not None and v < minimum:
+        raise ParameterError(name, f"must be >= {minimum}, got {shown(v)}")
+    if maximum is not None and v > maximum:
+        raise ParameterError(name, f"must be <= {maximum}, got {shown(v)}")
+    return v
+
+
+def _bound(raw: Any) -> float | None:
+    """A declared ``min``/``max`` (an FMU's attribute is text) as a float, or ``None``."""
+    if raw is None or _is_bool(raw):
+        return None
+    try:
+        v = float(raw)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def check_typed(name: str, value: Any, type_: str, *, minimum: Any = None,
+                maximum: Any = None, text: bool = False) -> float | int | bool | str:
+    """Check ``value`` against an FMI type and its declared range; return it in that type.
+
+    The one rule for a value set on an FMU variable, from any source (a
+    scenario's ``parameters`` and ``variants``, a sweep's values, the command
+    line): Real by :func:`check_value`, Integer and Enumeration by
+    :func:`check_integer` (within the FMI Integer range), Boolean only ``True``
+    or ``False`` (not 0 or 1), String only a string. ``minimum``/``maximum`` are
+    the variable's declared ``min``/``max`` (inclusive; text or numbers, ``None``
+    for none).
+
+    Parameters
+    ----------
+    name : str
+        What the value is (``instance.variable``), named in the message.
+    value : Any
+        The value.
+    type_ : str
+        One of :data:`VALUE_TYPES`.
+    minimum, maximum : float, str or None
+        Declared bounds (inclusive).
+    text : bool
+        Whether ``value`` may be command-line text (``"1.5"``, ``"true"``), which is
+        then parsed; else a string is only a String's value.
+
+    Raises
+    ------
+    ParameterError
+        ``name: expected ..., got ...`` or ``name: must be >= ..., got ...``.
+
+    Examples
+    --------
+    >>> check_typed("plant.K_s", 0.05, "Real", minimum="0")
+    0.05
+    >>> check_typed("plant.K_s", True, "Real")
+    Traceback (most recent call last):
+    ...
+    sea_fmu.core.errors.ParameterError: plant.K_s: expected a number, got True
+    """
+    lo, hi = _bound(minimum), _bound(maximum)
+    if type_ == "Real":
+        return check_value(name, value, minimum=lo, strict=False, maximum=hi, text=text)
+    if type_ in ("Integer", "Enumeration"):
+        ilo = INT32_MIN if lo is None else max(INT32_MIN, math.ceil(lo))
+        ihi = INT32_MAX if hi is None else min(INT32_MAX, math.floor(hi))
+        return check_integer(name, value, minimum=ilo, maximum=ihi, text=text)
+    if type_ == "Boolean":
+        if _is_bool(value):
+            return bool(value)
+        if text and isinstance(value, str) and value.strip().lower() in ("true", "false"):
+            return value.strip().lower() == "true"
+        raise ParameterError(name, f"expected true or false, got {shown(value)}")
+    if type_ == "String":
+        if isinstance(value, str):
+            return value
+        raise ParameterError(name, f"expected a string, got {shown(value)}")
+    raise ParameterError(name, f"cannot be set: its type {type_!r} is none of "
+                         f"{', '.join(VALUE_TYPES)}")
+
+
+def check_variable_value(variable: Any, value: Any, name: str | None = None, *,
+                         text: bool = False) -> float | int | bool | str:
+    """:func:`check_typed` against an FMU variable's declared type, ``min`` and ``max``.
+
+    Parameters
+    ----------
+    variable : object
+        An FMU variable as fmpy reads it (``name``, ``type``, and ``min``/``max``
+        on it or on its ``declaredType``), or a
+        :class:`sea_fmu.core.interface.Variable`.
+    value : Any
+        The value to set.
+    name : str, optional
+        How the message names it (default: the variable's name), e.g.
+        ``"plant.K_s"``.
+    text : bool
+        See :func:`check_typed`.
+
+    Returns
+    -------
+    float, int, bool or str
+        The value as the variable's type.
+
+    Raises
+    ------
+    ParameterError
+        If the value does not fit the type or the declared range.
+    """
+    declared = getattr(variable, "declaredType", None)
+
+    def attr(key):
+        own = getattr(variable, key, None)
+        return own if own is not None else getattr(declared, key, None)
+
+    return check_typed(name or getattr(variable, "name", "value"), value,
+                       str(getattr(variable, "type", "")), minimum=attr("min"),
+                       maximum=attr("max"), text=text)
 
 
 #: Largest input delay ``T_d`` a plant or a design accepts [s]. An SEA's servo and bus

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.errors import ParameterError, SeaFmuError
+from sea_fmu.core.params import check_variable_value
 from sea_fmu.core.sources import Source
 from sea_fmu.cosim.fmi import FmuReadError, ModelInfo, model_info
 from sea_fmu.cosim.limits import LimitError, time_grid
@@ -135,17 +136,6 @@ def variable_problem(info: ModelInfo, ref: tuple[str, str],
     return None
 
 
-_TYPE_OK = {
-    "Real": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
-    "Integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "Enumeration": lambda v: isinstance(v, int) and not isinstance(v, bool),
-    "Boolean": lambda v: isinstance(v, bool),
-    "String": lambda v: isinstance(v, str),
-}
-_TYPE_WORD = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
-              "Boolean": "true or false", "String": "a string"}
-
-
 def settable_problem(info: ModelInfo, inst: str, var: str, value: Any) -> str | None:
     """Why ``value`` cannot be set on ``inst.var`` before initialisation, or ``None``."""
     v = info.variables.get(var)
@@ -154,9 +144,10 @@ def settable_problem(info: ModelInfo, inst: str, var: str, value: Any) -> str | 
     if v.causality not in ("parameter", "input") or v.variability == "constant":
         return (f"{inst}.{var} is a {v.variability} {v.causality}; only parameters and inputs "
                 f"(start values) can be set")
-    if not _TYPE_OK.get(v.type, lambda _: False)(value):
-        return f"{inst}.{var} is {v.type}: expected {_TYPE_WORD.get(v.type, v.type)}, " \
-               f"got {value!r}"
+    try:  # the one check of a value against a variable's type and range
+        check_variable_value(v, value, f"{inst}.{var}")
+    except ParameterError as exc:
+        return f"{inst}.{var} is {v.type}: {str(exc).partition(': ')[2]}"
     return None
 
 
