@@ -269,50 +269,60 @@ static char *copy_string(const char *s)
 
 /* ------------------------------------------------------------------ logging */
 
-static void logger(fmi2ComponentEnvironment env, fmi2String instance_name, fmi2Status status,
-                   fmi2String category, fmi2String message, ...)
+/* The index of this run's instance called `name`; -1 if none (or no run). */
+static int instance_index(const cl_run *r, const char *name)
 {
-    cl_run *r = (cl_run *)env;
-    char text[CL_LOG_MESSAGE_SIZE];
-    const char *name = instance_name != NULL ? instance_name : "";
-    va_list args;
-    int i, found = -1;
-    LogEntry *e;
-    if (message != NULL) {
-        va_start(args, message);
-        vsnprintf(text, sizeof text, message, args);
-        va_end(args);
+    int i;
+    if (r == NULL) {
+        return -1;
+    }
+    for (i = 0; i < r->plan.n_inst; i++) {
+        if (strcmp(r->plan.inst[i].name, name) == 0) {
+            return i;
+        }
+    }
+    return -1;
+}
+
+/* A message of an instance that is not one of this run's: the master prints it. */
+static void print_foreign_message(const char *name, fmi2Status status, const char *text)
+{
+    if ((int)status >= 0 && (int)status <= 5) {
+        fprintf(stderr, "[%s] %s: %s\n", STATUS_LABEL[status], name, text);
     } else {
-        text[0] = '\0';
+        fprintf(stderr, "[%d] %s: %s\n", (int)status, name, text);
     }
-    if (r != NULL) {
-        for (i = 0; i < r->plan.n_inst; i++) {
-            if (strcmp(r->plan.inst[i].name, name) == 0) {
-                found = i;
-                break;
-            }
-        }
+}
+
+/* Room for one more log entry; 0 (and log_overflow) when out of memory. */
+static int reserve_log_entry(cl_run *r)
+{
+    long long capacity;
+    LogEntry *grown;
+    if (r->n_log < r->log_capacity) {
+        return 1;
     }
-    if (found < 0) { /* not one of this run's instances: the master prints it */
-        if ((int)status >= 0 && (int)status <= 5) {
-            fprintf(stderr, "[%s] %s: %s\n", STATUS_LABEL[status], name, text);
-        } else {
-            fprintf(stderr, "[%d] %s: %s\n", (int)status, name, text);
-        }
+    capacity = r->log_capacity ? 2 * r->log_capacity : 16;
+    grown = (LogEntry *)realloc(r->log, (size_t)capacity * sizeof *grown);
+    if (grown == NULL) {
+        r->log_overflow = 1;
+        return 0;
+    }
+    r->log = grown;
+    r->log_capacity = capacity;
+    return 1;
+}
+
+/* Append a message of instance i to the log (log_overflow when out of memory). */
+static void store_log_entry(cl_run *r, int i, fmi2Status status, fmi2String category,
+                            const char *text)
+{
+    LogEntry *e;
+    if (!reserve_log_entry(r)) {
         return;
     }
-    if (r->n_log == r->log_capacity) {
-        long long capacity = r->log_capacity ? 2 * r->log_capacity : 16;
-        LogEntry *grown = (LogEntry *)realloc(r->log, (size_t)capacity * sizeof *grown);
-        if (grown == NULL) {
-            r->log_overflow = 1;
-            return;
-        }
-        r->log = grown;
-        r->log_capacity = capacity;
-    }
     e = &r->log[r->n_log];
-    e->inst = found;
+    e->inst = i;
     e->status = (int)status;
     e->category = copy_string(category != NULL ? category : "");
     e->message = copy_string(text);
@@ -326,6 +336,30 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance_name, fmi2S
         r->first_error = r->n_log;
     }
     r->n_log++;
+}
+
+/* The FMI logger: the message of one of this run's instances goes into its log. */
+static void logger(fmi2ComponentEnvironment env, fmi2String instance_name, fmi2Status status,
+                   fmi2String category, fmi2String message, ...)
+{
+    cl_run *r = (cl_run *)env;
+    char text[CL_LOG_MESSAGE_SIZE];
+    const char *name = instance_name != NULL ? instance_name : "";
+    va_list args;
+    int found;
+    if (message != NULL) {
+        va_start(args, message);
+        vsnprintf(text, sizeof text, message, args);
+        va_end(args);
+    } else {
+        text[0] = '\0';
+    }
+    found = instance_index(r, name);
+    if (found < 0) {
+        print_foreign_message(name, status, text);
+        return;
+    }
+    store_log_entry(r, found, status, category, text);
 }
 
 /* "; FMU log: a | b" with the last five non-OK messages of instance i (Master._logged). */
@@ -359,6 +393,58 @@ static int is_space(char c)
     return c == ' ' || (c >= '\t' && c <= '\r') || (c >= '\x1c' && c <= '\x1f');
 }
 
+/* What ends a word of a logged message: white space, ':', ',' and '\''. */
+static int is_word_separator(char c)
+{
+    return is_space(c) || c == ':' || c == ',' || c == '\'';
+}
+
+/* Copy the next word of *m (after the separators before it) into word, move *m past it;
+ * its length (0: no word left). */
+static size_t next_word(const char **m, char *word)
+{
+    const char *s = *m;
+    size_t n = 0;
+    while (*s != '\0' && is_word_separator(*s)) {
+        s++;
+    }
+    while (*s != '\0' && !is_word_separator(*s)) {
+        word[n++] = *s++;
+    }
+    word[n] = '\0';
+    *m = s;
+    return n;
+}
+
+/* The index of the variable of p called `word`; -1 if none. */
+static int variable_named(const cl_instance *p, const char *word)
+{
+    int v;
+    for (v = 0; v < p->n_vars; v++) {
+        if (strcmp(p->var_names[v], word) == 0) {
+            return v;
+        }
+    }
+    return -1;
+}
+
+/* The first word of message m that is a variable of p; -1 if none. */
+static int variable_in_message(const cl_instance *p, const char *m)
+{
+    char word[CL_LOG_MESSAGE_SIZE];
+    while (*m != '\0') {
+        int v;
+        if (next_word(&m, word) == 0) {
+            break;
+        }
+        v = variable_named(p, word);
+        if (v >= 0) {
+            return v;
+        }
+    }
+    return -1;
+}
+
 /* The variable a logged message names (Master._variable_from_log): the first word,
  * with ':', ',' and '\'' as separators too, of the latest non-OK message of the
  * instance that is one of its variables; -1 if none. */
@@ -366,30 +452,14 @@ static int variable_from_log(const cl_run *r, int i)
 {
     const cl_instance *p = &r->plan.inst[i];
     long long k;
-    char word[CL_LOG_MESSAGE_SIZE];
     for (k = r->n_log - 1; k >= 0; k--) {
-        const char *m = r->log[k].message;
+        int v;
         if (r->log[k].inst != i || r->log[k].status == fmi2OK) {
             continue;
         }
-        while (*m != '\0') {
-            size_t n = 0;
-            int v;
-            while (*m != '\0' && (is_space(*m) || *m == ':' || *m == ',' || *m == '\'')) {
-                m++;
-            }
-            while (*m != '\0' && !(is_space(*m) || *m == ':' || *m == ',' || *m == '\'')) {
-                word[n++] = *m++;
-            }
-            word[n] = '\0';
-            if (n == 0) {
-                break;
-            }
-            for (v = 0; v < p->n_vars; v++) {
-                if (strcmp(p->var_names[v], word) == 0) {
-                    return v;
-                }
-            }
+        v = variable_in_message(p, r->log[k].message);
+        if (v >= 0) {
+            return v;
         }
     }
     return -1;
@@ -489,11 +559,39 @@ static int symbol(Library *lib, const char *name, void *fn, char *why, size_t si
     return 1;
 }
 
+/* The functions that create, initialise, step, terminate and free an instance. */
+static int load_lifecycle_symbols(Library *lib, char *why, size_t size)
+{
+    int ok = 1;
+    ok = ok && symbol(lib, "fmi2Instantiate", &lib->instantiate, why, size);
+    ok = ok && symbol(lib, "fmi2FreeInstance", &lib->free_instance, why, size);
+    ok = ok && symbol(lib, "fmi2SetupExperiment", &lib->setup_experiment, why, size);
+    ok = ok && symbol(lib, "fmi2EnterInitializationMode", &lib->enter_init, why, size);
+    ok = ok && symbol(lib, "fmi2ExitInitializationMode", &lib->exit_init, why, size);
+    ok = ok && symbol(lib, "fmi2Terminate", &lib->terminate, why, size);
+    ok = ok && symbol(lib, "fmi2DoStep", &lib->do_step, why, size);
+    return ok;
+}
+
+/* The functions that get and set variables. */
+static int load_access_symbols(Library *lib, char *why, size_t size)
+{
+    int ok = 1;
+    ok = ok && symbol(lib, "fmi2GetReal", &lib->get_real, why, size);
+    ok = ok && symbol(lib, "fmi2GetInteger", &lib->get_integer, why, size);
+    ok = ok && symbol(lib, "fmi2GetBoolean", &lib->get_boolean, why, size);
+    ok = ok && symbol(lib, "fmi2SetReal", &lib->set_real, why, size);
+    ok = ok && symbol(lib, "fmi2SetInteger", &lib->set_integer, why, size);
+    ok = ok && symbol(lib, "fmi2SetBoolean", &lib->set_boolean, why, size);
+    ok = ok && symbol(lib, "fmi2SetString", &lib->set_string, why, size);
+    return ok;
+}
+
 /* Load the library (first use of its file) and its functions; 0 with `why` on failure. */
 static int load_library(Library *lib, char *why, size_t size)
 {
     const char *e;
-    int ok = 1;
+    int ok;
     if (lib->handle != NULL) {
         return 1;
     }
@@ -505,20 +603,7 @@ static int load_library(Library *lib, char *why, size_t size)
                  e != NULL ? e : "");
         return 0;
     }
-    ok = ok && symbol(lib, "fmi2Instantiate", &lib->instantiate, why, size);
-    ok = ok && symbol(lib, "fmi2FreeInstance", &lib->free_instance, why, size);
-    ok = ok && symbol(lib, "fmi2SetupExperiment", &lib->setup_experiment, why, size);
-    ok = ok && symbol(lib, "fmi2EnterInitializationMode", &lib->enter_init, why, size);
-    ok = ok && symbol(lib, "fmi2ExitInitializationMode", &lib->exit_init, why, size);
-    ok = ok && symbol(lib, "fmi2Terminate", &lib->terminate, why, size);
-    ok = ok && symbol(lib, "fmi2DoStep", &lib->do_step, why, size);
-    ok = ok && symbol(lib, "fmi2GetReal", &lib->get_real, why, size);
-    ok = ok && symbol(lib, "fmi2GetInteger", &lib->get_integer, why, size);
-    ok = ok && symbol(lib, "fmi2GetBoolean", &lib->get_boolean, why, size);
-    ok = ok && symbol(lib, "fmi2SetReal", &lib->set_real, why, size);
-    ok = ok && symbol(lib, "fmi2SetInteger", &lib->set_integer, why, size);
-    ok = ok && symbol(lib, "fmi2SetBoolean", &lib->set_boolean, why, size);
-    ok = ok && symbol(lib, "fmi2SetString", &lib->set_string, why, size);
+    ok = load_lifecycle_symbols(lib, why, size) && load_access_symbols(lib, why, size);
     if (!ok) {
         dlclose(lib->handle);
         lib->handle = NULL;
@@ -533,11 +618,25 @@ static int slot_ok(const cl_plan *pl, int slot, int n)
     return n == 0 || (slot >= 0 && n >= 0 && slot + n <= pl->width);
 }
 
-static int check_plan(const cl_plan *pl, cl_error *err)
+/* The first of n slots that lies outside a state array of `width`; -1 if none does. */
+static int first_slot_outside(const int *slots, int n, int width)
 {
-    int i, j;
-    char *seen;
+    int j;
+    for (j = 0; j < n; j++) {
+        if (slots[j] < 0 || slots[j] >= width) {
+            return j;
+        }
+    }
+    return -1;
+}
+
+/* A plan problem: CL_BAD_PLAN with the message, from the check functions below (each
+ * has `pl` and `err`). */
 #define BAD(...) return set_error(err, CL_BAD_PLAN, -1, -1, pl->t0, __VA_ARGS__)
+
+/* The ABI, the instances, the time grid and the state array's width. */
+static int check_plan_grid(const cl_plan *pl, cl_error *err)
+{
     if (pl->abi != CL_ABI) {
         BAD("plan ABI %d, library ABI %d: rebuild the loop", pl->abi, CL_ABI);
     }
@@ -550,21 +649,33 @@ static int check_plan(const cl_plan *pl, cl_error *err)
     if (pl->width < 1 || pl->out_width < 0 || pl->out_width > pl->width) {
         BAD("bad state width");
     }
+    return CL_OK;
+}
+
+/* The plan's own arrays: the record, the recorded slots, the operations, the sources. */
+static int check_plan_arrays(const cl_plan *pl, cl_error *err)
+{
+    int j;
     if (pl->rows == NULL || pl->h_text == NULL || (pl->n_rec > 0 && pl->rec_slot == NULL)
         || (pl->n_ops > 0 && pl->ops == NULL) || (pl->n_src > 0 && pl->src == NULL)) {
         BAD("missing arrays");
     }
-    for (j = 0; j < pl->n_rec; j++) {
-        if (pl->rec_slot[j] < 0 || pl->rec_slot[j] >= pl->width) {
-            BAD("recorded slot %d out of range", pl->rec_slot[j]);
-        }
+    if ((j = first_slot_outside(pl->rec_slot, pl->n_rec, pl->width)) >= 0) {
+        BAD("recorded slot %d out of range", pl->rec_slot[j]);
     }
     for (j = 0; j < pl->n_src; j++) {
         if (pl->src[j] == NULL) {
             BAD("source %d has no values", j);
         }
     }
-    seen = (char *)calloc((size_t)pl->n_inst, 1);
+    return CL_OK;
+}
+
+/* The stepping order is a permutation of the instances. */
+static int check_plan_order(const cl_plan *pl, cl_error *err)
+{
+    int i;
+    char *seen = (char *)calloc((size_t)pl->n_inst, 1);
     if (seen == NULL) {
         return set_error(err, CL_NO_MEMORY, -1, -1, pl->t0, "out of memory");
     }
@@ -577,56 +688,131 @@ static int check_plan(const cl_plan *pl, cl_error *err)
         seen[o] = 1;
     }
     free(seen);
-    for (i = 0; i < pl->n_inst; i++) {
-        const cl_instance *p = &pl->inst[i];
-        if (p->library == NULL || p->guid == NULL || p->resource_uri == NULL
-            || p->name == NULL || p->model_identifier == NULL
-            || (p->n_vars > 0 && p->var_names == NULL)) {
-            BAD("instance %d: missing strings", i);
-        }
-        if (!slot_ok(pl, p->out_slot, p->n_out) || !slot_ok(pl, p->xr_slot, p->n_xr)
-            || !slot_ok(pl, p->in_slot, p->n_in) || p->n_xi < 0 || p->n_xb < 0) {
-            BAD("instance %d: slots out of range", i);
-        }
-        if ((p->n_out && (!p->out_vr || !p->out_var)) || (p->n_xr && (!p->xr_vr || !p->xr_var))
-            || (p->n_xi && (!p->xi_vr || !p->xi_slot)) || (p->n_xb && (!p->xb_vr || !p->xb_slot))
-            || (p->n_in && (!p->in_vr || !p->in_var || !p->in_src_slot || !p->in_factor
-                            || !p->in_offset || !p->in_apply || !p->in_source || !p->in_why))) {
-            BAD("instance %d: missing arrays", i);
-        }
-        for (j = 0; j < p->n_xi; j++) {
-            if (p->xi_slot[j] < 0 || p->xi_slot[j] >= pl->width) {
-                BAD("instance %d: integer slot out of range", i);
-            }
-        }
-        for (j = 0; j < p->n_xb; j++) {
-            if (p->xb_slot[j] < 0 || p->xb_slot[j] >= pl->width) {
-                BAD("instance %d: boolean slot out of range", i);
-            }
-        }
-        for (j = 0; j < p->n_in; j++) {
-            if (p->in_src_slot[j] >= pl->out_width || p->in_source[j] >= pl->n_src
-                || (p->in_src_slot[j] < 0 && p->in_source[j] < 0) || p->in_why[j] == NULL) {
-                BAD("instance %d: input %d has a bad driver", i, j);
-            }
-        }
-        for (j = 0; j < p->n_out; j++) {
-            if (p->out_var[j] < -1 || p->out_var[j] >= p->n_vars) {
-                BAD("instance %d: bad variable index", i);
-            }
+    return CL_OK;
+}
+
+/* n values are described by the arrays a and b, and one of them is missing. */
+static int pair_missing(int n, const void *a, const void *b)
+{
+    return n && (!a || !b);
+}
+
+/* Instance p has inputs and one of their arrays is missing. */
+static int input_arrays_missing(const cl_instance *p)
+{
+    return p->n_in && (!p->in_vr || !p->in_var || !p->in_src_slot || !p->in_factor
+                       || !p->in_offset || !p->in_apply || !p->in_source || !p->in_why);
+}
+
+/* Instance i's strings: its library, model, GUID, resources, name and variables. */
+static int check_instance_strings(const cl_plan *pl, int i, cl_error *err)
+{
+    const cl_instance *p = &pl->inst[i];
+    if (p->library == NULL || p->guid == NULL || p->resource_uri == NULL
+        || p->name == NULL || p->model_identifier == NULL
+        || (p->n_vars > 0 && p->var_names == NULL)) {
+        BAD("instance %d: missing strings", i);
+    }
+    return CL_OK;
+}
+
+/* Instance i's slot ranges and the arrays that describe its values. */
+static int check_instance_arrays(const cl_plan *pl, int i, cl_error *err)
+{
+    const cl_instance *p = &pl->inst[i];
+    if (!slot_ok(pl, p->out_slot, p->n_out) || !slot_ok(pl, p->xr_slot, p->n_xr)
+        || !slot_ok(pl, p->in_slot, p->n_in) || p->n_xi < 0 || p->n_xb < 0) {
+        BAD("instance %d: slots out of range", i);
+    }
+    if (pair_missing(p->n_out, p->out_vr, p->out_var)
+        || pair_missing(p->n_xr, p->xr_vr, p->xr_var)
+        || pair_missing(p->n_xi, p->xi_vr, p->xi_slot)
+        || pair_missing(p->n_xb, p->xb_vr, p->xb_slot) || input_arrays_missing(p)) {
+        BAD("instance %d: missing arrays", i);
+    }
+    return CL_OK;
+}
+
+/* Instance i's Integer and Boolean slots lie in the state array. */
+static int check_instance_extra_slots(const cl_plan *pl, int i, cl_error *err)
+{
+    const cl_instance *p = &pl->inst[i];
+    if (first_slot_outside(p->xi_slot, p->n_xi, pl->width) >= 0) {
+        BAD("instance %d: integer slot out of range", i);
+    }
+    if (first_slot_outside(p->xb_slot, p->n_xb, pl->width) >= 0) {
+        BAD("instance %d: boolean slot out of range", i);
+    }
+    return CL_OK;
+}
+
+/* Every input of instance i is driven by an output and/or a source, and every output
+ * names a variable of the instance (or none). */
+static int check_instance_wiring(const cl_plan *pl, int i, cl_error *err)
+{
+    const cl_instance *p = &pl->inst[i];
+    int j;
+    for (j = 0; j < p->n_in; j++) {
+        if (p->in_src_slot[j] >= pl->out_width || p->in_source[j] >= pl->n_src
+            || (p->in_src_slot[j] < 0 && p->in_source[j] < 0) || p->in_why[j] == NULL) {
+            BAD("instance %d: input %d has a bad driver", i, j);
         }
     }
+    for (j = 0; j < p->n_out; j++) {
+        if (p->out_var[j] < -1 || p->out_var[j] >= p->n_vars) {
+            BAD("instance %d: bad variable index", i);
+        }
+    }
+    return CL_OK;
+}
+
+static int check_plan_instances(const cl_plan *pl, cl_error *err)
+{
+    int i, code;
+    for (i = 0; i < pl->n_inst; i++) {
+        if ((code = check_instance_strings(pl, i, err)) != CL_OK
+            || (code = check_instance_arrays(pl, i, err)) != CL_OK
+            || (code = check_instance_extra_slots(pl, i, err)) != CL_OK
+            || (code = check_instance_wiring(pl, i, err)) != CL_OK) {
+            return code;
+        }
+    }
+    return CL_OK;
+}
+
+/* Operation op is unknown, names no instance where it needs one, or lacks its text. */
+static int op_malformed(const cl_plan *pl, const cl_op *op)
+{
+    return op->op < OP_CHECK_LOGGED || op->op > OP_INSTANTIATE
+           || (op->op != OP_CHECK_LOGGED && op->op != OP_FAIL
+               && (op->inst < 0 || op->inst >= pl->n_inst))
+           || ((op->op >= OP_SET_REAL && op->op <= OP_SET_STRING) && op->text == NULL)
+           || (op->op == OP_SET_STRING && op->string == NULL);
+}
+
+static int check_plan_ops(const cl_plan *pl, cl_error *err)
+{
+    int j;
     for (j = 0; j < pl->n_ops; j++) {
-        const cl_op *op = &pl->ops[j];
-        if (op->op < OP_CHECK_LOGGED || op->op > OP_INSTANTIATE
-            || (op->op != OP_CHECK_LOGGED && op->op != OP_FAIL
-                && (op->inst < 0 || op->inst >= pl->n_inst))
-            || ((op->op >= OP_SET_REAL && op->op <= OP_SET_STRING) && op->text == NULL)
-            || (op->op == OP_SET_STRING && op->string == NULL)) {
+        if (op_malformed(pl, &pl->ops[j])) {
             BAD("operation %d is malformed", j);
         }
     }
+    return CL_OK;
+}
+
 #undef BAD
+
+/* The plan, section by section; the first problem found. */
+static int check_plan(const cl_plan *pl, cl_error *err)
+{
+    int code;
+    if ((code = check_plan_grid(pl, err)) != CL_OK || (code = check_plan_arrays(pl, err)) != CL_OK
+        || (code = check_plan_order(pl, err)) != CL_OK
+        || (code = check_plan_instances(pl, err)) != CL_OK
+        || (code = check_plan_ops(pl, err)) != CL_OK) {
+        return code;
+    }
     return CL_OK;
 }
 
@@ -637,11 +823,93 @@ int cloop_abi(void)
     return CL_ABI;
 }
 
+/* Free what a run holds (its instances' buffers, its log, its arrays) and the run; the
+ * instances must be shut down. Safe on a run cloop_new could not complete. */
+static void release_run(cl_run *r)
+{
+    int i;
+    long long k;
+    if (r->inst) {
+        for (i = 0; i < r->plan.n_inst; i++) {
+            free(r->inst[i].xi_buf);
+            free(r->inst[i].xb_buf);
+        }
+    }
+    for (k = 0; k < r->n_log; k++) {
+        free(r->log[k].category);
+        free(r->log[k].message);
+    }
+    free(r->log);
+    free(r->inst);
+    free(r->libs);
+    free(r->state);
+    free(r->rec_out);
+    free(r->rec_in);
+    free(r);
+}
+
+/* The run's arrays, sized from its plan; 0 when out of memory. */
+static int allocate_run_arrays(cl_run *r)
+{
+    const cl_plan *plan = &r->plan;
+    r->inst = (Instance *)calloc((size_t)plan->n_inst, sizeof *r->inst);
+    r->libs = (Library *)calloc((size_t)plan->n_inst, sizeof *r->libs);
+    r->state = (double *)calloc((size_t)plan->width, sizeof *r->state);
+    r->rec_out = (int *)calloc((size_t)plan->n_rec + 1, sizeof *r->rec_out);
+    r->rec_in = (int *)calloc((size_t)plan->n_rec + 1, sizeof *r->rec_in);
+    return r->inst && r->libs && r->state && r->rec_out && r->rec_in;
+}
+
+/* The run's library of the file `path`: one handle per library file. */
+static Library *library_for(cl_run *r, const char *path)
+{
+    int k;
+    for (k = 0; k < r->n_libs; k++) {
+        if (strcmp(r->libs[k].path, path) == 0) {
+            return &r->libs[k];
+        }
+    }
+    r->libs[k].path = path;
+    r->n_libs++;
+    return &r->libs[k];
+}
+
+/* Each instance's plan, buffers and library; 0 when out of memory. */
+static int attach_instances(cl_run *r)
+{
+    int i;
+    for (i = 0; i < r->plan.n_inst; i++) {
+        const cl_instance *p = &r->plan.inst[i];
+        Instance *q = &r->inst[i];
+        q->p = p;
+        q->xi_buf = (fmi2Integer *)calloc((size_t)p->n_xi + 1, sizeof *q->xi_buf);
+        q->xb_buf = (fmi2Boolean *)calloc((size_t)p->n_xb + 1, sizeof *q->xb_buf);
+        if (!q->xi_buf || !q->xb_buf) {
+            return 0;
+        }
+        q->lib = library_for(r, p->library);
+    }
+    return 1;
+}
+
+/* The recorded slots that are outputs (recorded before the step) and inputs (after). */
+static void split_recorded_slots(cl_run *r)
+{
+    const cl_plan *plan = &r->plan;
+    int j;
+    for (j = 0; j < plan->n_rec; j++) {
+        if (plan->rec_slot[j] < plan->out_width) {
+            r->rec_out[r->n_rec_out++] = j;
+        } else {
+            r->rec_in[r->n_rec_in++] = j;
+        }
+    }
+}
+
 /* A run of `plan` (which must outlive it); NULL with err on a bad plan. */
 cl_run *cloop_new(const cl_plan *plan, cl_error *err)
 {
     cl_run *r;
-    int i, j, k;
     memset(err, 0, sizeof *err);
     err->inst = err->var = err->op = -1;
     if (plan == NULL) {
@@ -658,41 +926,12 @@ cl_run *cloop_new(const cl_plan *plan, cl_error *err)
     }
     r->plan = *plan;
     r->first_error = -1;
-    r->inst = (Instance *)calloc((size_t)plan->n_inst, sizeof *r->inst);
-    r->libs = (Library *)calloc((size_t)plan->n_inst, sizeof *r->libs);
-    r->state = (double *)calloc((size_t)plan->width, sizeof *r->state);
-    r->rec_out = (int *)calloc((size_t)plan->n_rec + 1, sizeof *r->rec_out);
-    r->rec_in = (int *)calloc((size_t)plan->n_rec + 1, sizeof *r->rec_in);
-    if (!r->inst || !r->libs || !r->state || !r->rec_out || !r->rec_in) {
-        goto nomem;
+    if (!allocate_run_arrays(r) || !attach_instances(r)) {
+        release_run(r);
+        set_error(err, CL_NO_MEMORY, -1, -1, plan->t0, "out of memory");
+        return NULL;
     }
-    for (i = 0; i < plan->n_inst; i++) {
-        const cl_instance *p = &plan->inst[i];
-        Instance *q = &r->inst[i];
-        q->p = p;
-        q->xi_buf = (fmi2Integer *)calloc((size_t)p->n_xi + 1, sizeof *q->xi_buf);
-        q->xb_buf = (fmi2Boolean *)calloc((size_t)p->n_xb + 1, sizeof *q->xb_buf);
-        if (!q->xi_buf || !q->xb_buf) {
-            goto nomem;
-        }
-        for (k = 0; k < r->n_libs; k++) { /* one handle per library file */
-            if (strcmp(r->libs[k].path, p->library) == 0) {
-                break;
-            }
-        }
-        if (k == r->n_libs) {
-            r->libs[k].path = p->library;
-            r->n_libs++;
-        }
-        q->lib = &r->libs[k];
-    }
-    for (j = 0; j < plan->n_rec; j++) {
-        if (plan->rec_slot[j] < plan->out_width) {
-            r->rec_out[r->n_rec_out++] = j;
-        } else {
-            r->rec_in[r->n_rec_in++] = j;
-        }
-    }
+    split_recorded_slots(r);
     r->callbacks.logger = logger;
     r->callbacks.allocateMemory = calloc;
     r->callbacks.freeMemory = free;
@@ -701,21 +940,6 @@ cl_run *cloop_new(const cl_plan *plan, cl_error *err)
     r->row = plan->rows;
     r->stage = STAGE_NEW;
     return r;
-nomem:
-    if (r->inst) {
-        for (i = 0; i < plan->n_inst; i++) {
-            free(r->inst[i].xi_buf);
-            free(r->inst[i].xb_buf);
-        }
-    }
-    free(r->inst);
-    free(r->libs);
-    free(r->state);
-    free(r->rec_out);
-    free(r->rec_in);
-    free(r);
-    set_error(err, CL_NO_MEMORY, -1, -1, plan->t0, "out of memory");
-    return NULL;
 }
 
 static int end_with(cl_run *r, int code, cl_error *err)
@@ -725,6 +949,16 @@ static int end_with(cl_run *r, int code, cl_error *err)
         r->saved = *err;
     }
     return code;
+}
+
+/* A call out of its stage: the error that ended the run if one did, else CL_BAD_PLAN. */
+static int wrong_stage(const cl_run *r, const char *message, cl_error *err)
+{
+    if (r != NULL && r->stage == STAGE_FAILED) {
+        *err = r->saved;
+        return err->code;
+    }
+    return set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "%s", message);
 }
 
 static int instantiate(cl_run *r, int i, cl_error *err)
@@ -749,12 +983,54 @@ static int instantiate(cl_run *r, int i, cl_error *err)
     return CL_OK;
 }
 
+/* OP_SET_*: set the operation's variable; the status. */
+static fmi2Status set_variable(Instance *q, const cl_op *op)
+{
+    switch (op->op) {
+    case OP_SET_REAL:
+        return q->lib->set_real(q->comp, &op->vr, 1, &op->real);
+    case OP_SET_INTEGER:
+        return q->lib->set_integer(q->comp, &op->vr, 1, &op->integer);
+    case OP_SET_BOOLEAN:
+        return q->lib->set_boolean(q->comp, &op->vr, 1, &op->integer);
+    default:
+        return q->lib->set_string(q->comp, &op->vr, 1, &op->string);
+    }
+}
+
+/* OP_SETUP_ENTER: fmi2SetupExperiment over the plan's grid, fmi2EnterInitializationMode. */
+static int setup_and_enter(cl_run *r, const cl_op *op, cl_error *err)
+{
+    const cl_plan *pl = &r->plan;
+    double t0 = pl->t0, t_stop = pl->t0 + (double)pl->n_steps * pl->h;
+    Instance *q = &r->inst[op->inst];
+    fmi2Status s = q->lib->setup_experiment(q->comp, fmi2False, 0.0, t0, fmi2True, t_stop);
+    if ((int)s > fmi2Warning) {
+        return fail(r, op->inst, "fmi2SetupExperiment", (int)s, t0, -1, err);
+    }
+    s = q->lib->enter_init(q->comp);
+    if ((int)s > fmi2Warning) {
+        return fail(r, op->inst, "fmi2EnterInitializationMode", (int)s, t0, -1, err);
+    }
+    q->initialized = 1;
+    return CL_OK;
+}
+
+/* OP_EXIT: fmi2ExitInitializationMode. */
+static int exit_initialization(cl_run *r, const cl_op *op, cl_error *err)
+{
+    Instance *q = &r->inst[op->inst];
+    fmi2Status s = q->lib->exit_init(q->comp);
+    if ((int)s > fmi2Warning) {
+        return fail(r, op->inst, "fmi2ExitInitializationMode", (int)s, r->plan.t0, -1, err);
+    }
+    return CL_OK;
+}
+
 static int run_op(cl_run *r, int k, cl_error *err)
 {
     const cl_op *op = &r->plan.ops[k];
-    const cl_plan *pl = &r->plan;
-    double t0 = pl->t0, t_stop = pl->t0 + (double)pl->n_steps * pl->h;
-    Instance *q = op->op == OP_CHECK_LOGGED || op->op == OP_FAIL ? NULL : &r->inst[op->inst];
+    double t0 = r->plan.t0;
     fmi2Status s;
     switch (op->op) {
     case OP_CHECK_LOGGED:
@@ -766,34 +1042,15 @@ static int run_op(cl_run *r, int k, cl_error *err)
     case OP_INSTANTIATE:
         return instantiate(r, op->inst, err);
     case OP_SET_REAL:
-        s = q->lib->set_real(q->comp, &op->vr, 1, &op->real);
-        break;
     case OP_SET_INTEGER:
-        s = q->lib->set_integer(q->comp, &op->vr, 1, &op->integer);
-        break;
     case OP_SET_BOOLEAN:
-        s = q->lib->set_boolean(q->comp, &op->vr, 1, &op->integer);
-        break;
     case OP_SET_STRING:
-        s = q->lib->set_string(q->comp, &op->vr, 1, &op->string);
+        s = set_variable(&r->inst[op->inst], op);
         break;
     case OP_SETUP_ENTER:
-        s = q->lib->setup_experiment(q->comp, fmi2False, 0.0, t0, fmi2True, t_stop);
-        if ((int)s > fmi2Warning) {
-            return fail(r, op->inst, "fmi2SetupExperiment", (int)s, t0, -1, err);
-        }
-        s = q->lib->enter_init(q->comp);
-        if ((int)s > fmi2Warning) {
-            return fail(r, op->inst, "fmi2EnterInitializationMode", (int)s, t0, -1, err);
-        }
-        q->initialized = 1;
-        return CL_OK;
+        return setup_and_enter(r, op, err);
     case OP_EXIT:
-        s = q->lib->exit_init(q->comp);
-        if ((int)s > fmi2Warning) {
-            return fail(r, op->inst, "fmi2ExitInitializationMode", (int)s, t0, -1, err);
-        }
-        return CL_OK;
+        return exit_initialization(r, op, err);
     default:
         return set_error(err, CL_BAD_PLAN, -1, -1, t0, "unknown operation %d", op->op);
     }
@@ -810,11 +1067,7 @@ int cloop_init(cl_run *r, cl_error *err)
     int k, i, code;
     double t0;
     if (r == NULL || r->stage != STAGE_NEW) {
-        if (r != NULL && r->stage == STAGE_FAILED) {
-            *err = r->saved;
-            return err->code;
-        }
-        return set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "cloop_init called twice");
+        return wrong_stage(r, "cloop_init called twice", err);
     }
     t0 = r->plan.t0;
     for (k = 0; k < r->plan.n_ops; k++) {
@@ -959,66 +1212,95 @@ static int step_and_get(cl_run *r, int i, long long n, double t, cl_error *err)
     return CL_OK;
 }
 
+/* Row start: the time and the recorded outputs at t (before the step). */
+static void record_outputs(cl_run *r, double t)
+{
+    const cl_plan *pl = &r->plan;
+    int k;
+    r->row[0] = t;
+    for (k = 0; k < r->n_rec_out; k++) {
+        int j = r->rec_out[k];
+        r->row[1 + j] = r->state[pl->rec_slot[j]];
+    }
+}
+
+/* Row end: the recorded inputs applied over the step; move to the next row. */
+static void record_inputs(cl_run *r)
+{
+    const cl_plan *pl = &r->plan;
+    int k;
+    for (k = 0; k < r->n_rec_in; k++) {
+        int j = r->rec_in[k];
+        r->row[1 + j] = r->state[pl->rec_slot[j]];
+    }
+    r->row += 1 + pl->n_rec;
+}
+
+/* Every instance sets its inputs and steps from t_n: Jacobi (all set, then all step) or
+ * Gauss-Seidel (each in turn, from the latest outputs). */
+static int step_instances(cl_run *r, long long n, double t, cl_error *err)
+{
+    const cl_plan *pl = &r->plan;
+    int code = CL_OK, k;
+    if (pl->jacobi) {
+        for (k = 0; k < pl->n_inst && code == CL_OK; k++) {
+            code = set_inputs(r, pl->order[k], n, t, err);
+        }
+        for (k = 0; k < pl->n_inst && code == CL_OK; k++) {
+            code = step_and_get(r, pl->order[k], n, t, err);
+        }
+    } else {
+        for (k = 0; k < pl->n_inst && code == CL_OK; k++) {
+            code = set_inputs(r, pl->order[k], n, t, err);
+            if (code == CL_OK) {
+                code = step_and_get(r, pl->order[k], n, t, err);
+            }
+        }
+    }
+    return code;
+}
+
+/* Step n: record (at recording steps), step every instance, stop at a logged error. */
+static int take_step(cl_run *r, long long n, cl_error *err)
+{
+    const cl_plan *pl = &r->plan;
+    double t = pl->t0 + (double)n * pl->h;
+    int code, rec = r->countdown == 0;
+    if (rec) {
+        r->countdown = pl->record_every;
+    }
+    r->countdown--;
+    if (rec) {
+        if ((code = fetch_extras(r, t, err)) != CL_OK) {
+            return code;
+        }
+        record_outputs(r, t);
+    }
+    if ((code = step_instances(r, n, t, err)) != CL_OK) {
+        return code;
+    }
+    if (rec) {
+        record_inputs(r);
+    }
+    if (r->first_error >= 0) {
+        return check_logged(r, t, err);
+    }
+    return CL_OK;
+}
+
 /* Take up to max_steps steps; *done receives the steps taken in total. */
 int cloop_step(cl_run *r, long long max_steps, long long *done, cl_error *err)
 {
     const cl_plan *pl;
     long long n, end;
-    int code = CL_OK, k, stride;
+    int code = CL_OK;
     if (r == NULL || r->stage != STAGE_STEPPING) {
-        if (r != NULL && r->stage == STAGE_FAILED) {
-            *err = r->saved;
-            return err->code;
-        }
-        return set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "cloop_step outside the stepping stage");
+        return wrong_stage(r, "cloop_step outside the stepping stage", err);
     }
     pl = &r->plan;
-    stride = 1 + pl->n_rec;
     end = max_steps > pl->n_steps - r->n ? pl->n_steps : r->n + max_steps;
     for (n = r->n; n < end; n++) {
-        double t = pl->t0 + (double)n * pl->h;
-        int rec = r->countdown == 0;
-        if (rec) {
-            r->countdown = pl->record_every;
-        }
-        r->countdown--;
-        if (rec) {
-            if ((code = fetch_extras(r, t, err)) != CL_OK) {
-                break;
-            }
-            r->row[0] = t;
-            for (k = 0; k < r->n_rec_out; k++) {
-                int j = r->rec_out[k];
-                r->row[1 + j] = r->state[pl->rec_slot[j]];
-            }
-        }
-        if (pl->jacobi) {
-            for (k = 0; k < pl->n_inst && code == CL_OK; k++) {
-                code = set_inputs(r, pl->order[k], n, t, err);
-            }
-            for (k = 0; k < pl->n_inst && code == CL_OK; k++) {
-                code = step_and_get(r, pl->order[k], n, t, err);
-            }
-        } else {
-            for (k = 0; k < pl->n_inst && code == CL_OK; k++) {
-                code = set_inputs(r, pl->order[k], n, t, err);
-                if (code == CL_OK) {
-                    code = step_and_get(r, pl->order[k], n, t, err);
-                }
-            }
-        }
-        if (code != CL_OK) {
-            break;
-        }
-        if (rec) {
-            for (k = 0; k < r->n_rec_in; k++) {
-                int j = r->rec_in[k];
-                r->row[1 + j] = r->state[pl->rec_slot[j]];
-            }
-            r->row += stride;
-        }
-        if (r->first_error >= 0) {
-            code = check_logged(r, t, err);
+        if ((code = take_step(r, n, err)) != CL_OK) {
             break;
         }
     }
@@ -1033,50 +1315,68 @@ int cloop_step(cl_run *r, long long max_steps, long long *done, cl_error *err)
     return end_with(r, code, err);
 }
 
+/* eval_inputs at the stop time (factor and offset always, the sources' sample `last`),
+ * each instance's checked. */
+static int evaluate_final_inputs(cl_run *r, long long last, double t_stop, cl_error *err)
+{
+    const cl_plan *pl = &r->plan;
+    int i, j, code;
+    for (i = 0; i < pl->n_inst; i++) {
+        const cl_instance *p = &pl->inst[i];
+        double *in = r->state + p->in_slot;
+        for (j = 0; j < p->n_in; j++) {
+            int c = p->in_src_slot[j], m = p->in_source[j];
+            double v = 0.0;
+            if (c >= 0) {
+                v = r->state[c] * p->in_factor[j] + p->in_offset[j];
+            }
+            if (m >= 0) {
+                v = c >= 0 ? v + pl->src[m][last] : pl->src[m][last];
+            }
+            in[j] = v;
+        }
+        if ((code = check_inputs(r, i, t_stop, err)) != CL_OK) {
+            return code;
+        }
+    }
+    return CL_OK;
+}
+
+/* The row of the stop time: the recorded values, the inputs from the final outputs. */
+static int record_final_row(cl_run *r, double t_stop, cl_error *err)
+{
+    const cl_plan *pl = &r->plan;
+    double *row = r->row; /* the row after the last one written */
+    long long last = pl->n_steps - r->src_base;
+    int j, code;
+    if ((code = fetch_extras(r, t_stop, err)) != CL_OK) {
+        return code;
+    }
+    if ((code = evaluate_final_inputs(r, last, t_stop, err)) != CL_OK) {
+        return code;
+    }
+    row[0] = t_stop;
+    for (j = 0; j < pl->n_rec; j++) {
+        row[1 + j] = r->state[pl->rec_slot[j]];
+    }
+    return CL_OK;
+}
+
 /* After the last step: the final row (if the stop time is a recording time), then
  * fmi2Terminate for every instance. */
 int cloop_finish(cl_run *r, cl_error *err)
 {
     const cl_plan *pl;
     double t_stop;
-    int i, j, code;
+    int i, code;
     if (r == NULL || r->stage != STAGE_STEPPING || r->n != r->plan.n_steps) {
-        if (r != NULL && r->stage == STAGE_FAILED) {
-            *err = r->saved;
-            return err->code;
-        }
-        return set_error(err, CL_BAD_PLAN, -1, -1, 0.0, "cloop_finish before the last step");
+        return wrong_stage(r, "cloop_finish before the last step", err);
     }
     pl = &r->plan;
     t_stop = pl->t0 + (double)pl->n_steps * pl->h;
-    if (pl->n_steps % pl->record_every == 0) {
-        double *row = r->row; /* the row after the last one written */
-        long long last = pl->n_steps - r->src_base;
-        if ((code = fetch_extras(r, t_stop, err)) != CL_OK) {
-            return end_with(r, code, err);
-        }
-        for (i = 0; i < pl->n_inst; i++) { /* eval_inputs: factor and offset always */
-            const cl_instance *p = &pl->inst[i];
-            double *in = r->state + p->in_slot;
-            for (j = 0; j < p->n_in; j++) {
-                int c = p->in_src_slot[j], m = p->in_source[j];
-                double v = 0.0;
-                if (c >= 0) {
-                    v = r->state[c] * p->in_factor[j] + p->in_offset[j];
-                }
-                if (m >= 0) {
-                    v = c >= 0 ? v + pl->src[m][last] : pl->src[m][last];
-                }
-                in[j] = v;
-            }
-            if ((code = check_inputs(r, i, t_stop, err)) != CL_OK) {
-                return end_with(r, code, err);
-            }
-        }
-        row[0] = t_stop;
-        for (j = 0; j < pl->n_rec; j++) {
-            row[1 + j] = r->state[pl->rec_slot[j]];
-        }
+    if (pl->n_steps % pl->record_every == 0
+        && (code = record_final_row(r, t_stop, err)) != CL_OK) {
+        return end_with(r, code, err);
     }
     for (i = 0; i < pl->n_inst; i++) {
         Instance *q = &r->inst[i];
@@ -1157,25 +1457,9 @@ void cloop_shutdown(cl_run *r)
 /* cloop_shutdown, then release the run and its log. */
 void cloop_free(cl_run *r)
 {
-    int i;
-    long long k;
     if (r == NULL) {
         return;
     }
     cloop_shutdown(r);
-    for (i = 0; i < r->plan.n_inst; i++) {
-        free(r->inst[i].xi_buf);
-        free(r->inst[i].xb_buf);
-    }
-    for (k = 0; k < r->n_log; k++) {
-        free(r->log[k].category);
-        free(r->log[k].message);
-    }
-    free(r->log);
-    free(r->inst);
-    free(r->libs);
-    free(r->state);
-    free(r->rec_out);
-    free(r->rec_in);
-    free(r);
+    release_run(r);
 }
