@@ -940,7 +940,9 @@ static int advance_delayed(SeaPlant *s, double t, double h, double u, double tau
 {
     const int cap = SEA_PLANT_MAX_PENDING;
     double end = t + h, snap = 1e-9 * h, now = t;
-    if (s->n_pending == cap) {
+    /* the rule validate checks (scenario.checks.delay_line_problem: T_d / h <= cap - 2),
+     * before any step; the ring's fill check stays as a guard */
+    if (s->p.T_d / h > cap - 2 || s->n_pending == cap) {
         snprintf(msg, size, "h: the delay T_d = %g s holds more than %d commands of steps of "
                  "%g s (the native plant's delay line); take longer steps", s->p.T_d, cap - 2, h);
         return 0;

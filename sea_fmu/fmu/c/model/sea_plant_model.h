@@ -46,7 +46,7 @@ typedef struct {
 /* params.T_D_MAX [s], and the capacity of the delay line (commands not yet acting): a
  * step of h holds at most T_d / h + 2 of them, so T_d = 0.05 s allows h >= 5e-5 s. */
 #define SEA_PLANT_T_D_MAX 0.05
-#define SEA_PLANT_MAX_PENDING 1024
+#define SEA_PLANT_MAX_PENDING 1024  /* = interface.NATIVE_DELAY_LINE (a test keeps them equal) */
 
 /* Largest RK4 substeps per step (bounded work; MAX_SUBSTEPS of sea_fmu/core/plant.py). */
 #define SEA_PLANT_MAX_SUBSTEPS 100000

@@ -927,11 +927,39 @@ static int block_finite(const DiscreteSS *b)
     return 1;
 }
 
+/* synthesis.PADE_T_D_MIN and check_delay_order: the shortest delay each Pade order takes
+ * [s] (index = order). Below it the approximant's poles (about 2N/T_d rad/s) are so far
+ * from the plant's that the controller blocks' canonical realisations lose their accuracy
+ * in double precision: measured over Ts = 1e-4 .. 1e-2 s, both discretisations and
+ * structures, the C and Python designs then disagree on accepting them and the sampled
+ * loop is reported unstable. */
+static const double pade_t_d_min[SS_PADE_ORDER_MAX + 1] = {0.0, 0.0, 1e-7, 1e-5, 1e-4};
+
+static int check_delay_order(const SynthesisParams *in, char *msg, size_t size)
+{
+    int lower = in->pade_order - 1;
+    if (in->T_d == 0.0 || in->pade_order < 1 || in->pade_order > SS_PADE_ORDER_MAX
+        || !(in->T_d < pade_t_d_min[in->pade_order])) {
+        return 1;
+    }
+    while (lower > 1 && in->T_d < pade_t_d_min[lower]) {
+        lower--;
+    }
+    snprintf(msg, size, "T_d: the %g s delay is too short for the order-%d Pade approximant "
+             "(it needs T_d >= %g s: the controller cannot be realised accurately in double "
+             "precision below); use pade_order <= %d, or T_d = 0", in->T_d, in->pade_order,
+             pade_t_d_min[in->pade_order], lower);
+    return 0;
+}
+
 int sea_synthesise(const SynthesisParams *in, Synthesis *out, char *msg, size_t size)
 {
     Poly vnum, vden, a0, b0;
     memset(out, 0, sizeof *out);
     msg[0] = '\0';
+    if (!check_delay_order(in, msg, size)) {
+        return 0;
+    }
     if (!plant(in, &a0, &b0, out)) {
         return too_long(msg, size);
     }
