@@ -4,6 +4,7 @@ accepted by ``sea-fmu design``, ``sea-fmu build --native`` and scenarios."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -81,7 +82,9 @@ def test_bad_files_are_refused_naming_file_and_key(tmp_path, content, key, words
     path = write(tmp_path / "params.json", content)
     with pytest.raises(ParameterFileError, match=words) as info:
         load_param_file(path)
-    assert str(info.value).startswith(f"{path}: " + (f"{key}: " if key else ""))
+    # the file, then its line where the parser knows it (``path:1:``), then the key
+    assert re.match(re.escape(str(path)) + r"(:\d+)?: " + (re.escape(f"{key}: ") if key else ""),
+                    str(info.value))
     assert info.value.key == key and info.value.path == str(path)
     assert isinstance(info.value, ValueError)
 

@@ -7,13 +7,13 @@ Every dataclass validates itself on construction and raises
 
 from __future__ import annotations
 
-import json
 import math
 import numbers
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from .errors import ParameterError, SeaFmuError
+from .errors import ParameterError
+from .inputfile import MAX_PARAM_FILE_BYTES, InputFileError, read_json
 
 #: Range of an FMI Integer parameter (``fmi2Integer`` is a C ``int``; FMI 3.0 ``Int32``).
 INT32_MIN, INT32_MAX = -(2 ** 31), 2 ** 31 - 1
@@ -457,7 +457,7 @@ PARAM_FILE_VERSION = 1
 PARAM_FILE_NAMES = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "T_d")
 
 
-class ParameterFileError(SeaFmuError, ValueError):
+class ParameterFileError(InputFileError):
     """A parameter file cannot be read; the message names the file and the key.
 
     Attributes
@@ -466,12 +466,13 @@ class ParameterFileError(SeaFmuError, ValueError):
         The file.
     key : str
         The offending key (``parameters.J_A``, ``format``, ...; empty for the file itself).
+    line : int or None
+        The line of the file, where the reader knows it.
     """
 
-    def __init__(self, path: Any, key: str, message: str):
-        self.path = str(path)
+    def __init__(self, path: Any, key: str, message: str, line: int | None = None):
         self.key = key
-        super().__init__(f"{self.path}: {key}: {message}" if key else f"{self.path}: {message}")
+        super().__init__(path, f"{key}: {message}" if key else message, line)
 
 
 def load_param_file(path: Any) -> dict[str, float]:
@@ -524,14 +525,9 @@ def load_param_file(path: Any) -> dict[str, float]:
     >>> os.unlink(f.name)
     """
     try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterFileError(path, "", f"cannot be read ({exc})") from None
-    try:
-        blob = json.loads(text, parse_constant=_refuse_constant)
-    except ValueError as exc:
-        raise ParameterFileError(path, "", f"is not JSON ({exc})") from None
+        blob = read_json(path, MAX_PARAM_FILE_BYTES, "MAX_PARAM_FILE_BYTES")
+    except InputFileError as exc:
+        raise ParameterFileError(path, "", exc.reason, exc.line) from None
     if not isinstance(blob, dict):
         raise ParameterFileError(path, "", f"expected a JSON object, got {type(blob).__name__}")
     if blob.get("format") != PARAM_FILE_FORMAT:
@@ -559,14 +555,10 @@ def load_param_file(path: Any) -> dict[str, float]:
         if name not in PARAM_FILE_NAMES:
             raise ParameterFileError(path, key, f"unknown parameter; known: "
                                      f"{', '.join(PARAM_FILE_NAMES)}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ParameterFileError(path, key, f"expected a number, got {value!r}")
         try:
+            check_value(name, value, minimum=None, text=False)  # a number, not "0.1"
             out[name] = getattr(SeaParams(**{name: value}), name)
         except ParameterError as exc:
             raise ParameterFileError(path, key, str(exc).partition(": ")[2]) from None
     return out
 
-
-def _refuse_constant(name: str):
-    raise ValueError(f"{name} is not a number JSON allows")

@@ -31,11 +31,8 @@ from __future__ import annotations
 
 import array
 import csv
-import errno
 import io
 import math
-import os
-import stat
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
@@ -43,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ParameterError, SeaFmuError
+from .inputfile import read_regular_file
 from .params import check_value
 
 __all__ = ["SourceError", "Source", "Sampler", "Constant", "Step", "Ramp", "Sine", "Chirp",
@@ -71,37 +69,6 @@ def _finite(name: str, value, *, minimum: float | None = None, strict: bool = Fa
         return check_value(name, value, minimum=minimum, strict=strict)
     except ParameterError as exc:
         raise SourceError(str(exc)) from None
-
-
-def read_regular_file(path: str | Path, max_bytes: int) -> bytes:
-    """The content of a *regular* file of at most ``max_bytes`` bytes.
-
-    The file is checked with ``os.stat`` before it is opened and opened
-    non-blocking, so a FIFO, a device (``/dev/zero``) or a folder is refused
-    without reading it or waiting for a writer; at most ``max_bytes + 1`` bytes
-    are ever read, so a file that grows meanwhile is refused too.
-
-    Raises
-    ------
-    OSError
-        If the file cannot be read, is not a regular file (``EINVAL``) or is larger
-        than ``max_bytes`` (``EFBIG``); ``strerror`` says which.
-    """
-    path = os.fspath(path)
-    st = os.stat(path)
-    if not stat.S_ISREG(st.st_mode):
-        raise OSError(errno.EINVAL, "not a regular file (a folder, FIFO or device)", path)
-    if st.st_size > max_bytes:
-        raise OSError(errno.EFBIG, f"larger than the limit of {max_bytes} bytes", path)
-    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
-                 | getattr(os, "O_NOCTTY", 0))
-    with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # replaced since the stat
-            raise OSError(errno.EINVAL, "not a regular file (a folder, FIFO or device)", path)
-        data = fh.read(max_bytes + 1)
-    if len(data) > max_bytes:
-        raise OSError(errno.EFBIG, f"larger than the limit of {max_bytes} bytes", path)
-    return data
 
 
 def grid(t0: float, h: float, n: int) -> np.ndarray:

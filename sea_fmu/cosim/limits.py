@@ -18,6 +18,11 @@ MAX_YAML_NODES                 100 000          nodes *after* alias expansion: v
                                                 bomb would cost billions of nodes
 MAX_YAML_DEPTH                 50               nesting after alias expansion (scenarios nest
                                                 6 deep); recursive aliases are refused
+MAX_PARAM_FILE_BYTES           1 MiB            a parameter file (JSON) is read whole; it
+                                                must be a regular file; like every JSON file,
+                                                within MAX_YAML_NODES and MAX_YAML_DEPTH
+MAX_INT_DIGITS                 400              digits of an integer in a JSON file (a float
+                                                holds 309; Python refuses 4300 with an error)
 MAX_TABLE_BYTES                16 MiB           a table file is read whole; it must be a
                                                 regular file (not a FIFO or a device)
 MAX_TABLE_ROWS                 1 000 000        rows of a table file (measured: 1.2 s and
@@ -57,16 +62,18 @@ import zipfile
 from pathlib import Path
 
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.inputfile import MAX_DEPTH, MAX_INT_DIGITS, MAX_NODES, MAX_PARAM_FILE_BYTES
 from sea_fmu.core.sources import MAX_TABLE_BYTES, MAX_TABLE_ROWS
 
 __all__ = ["LimitError", "MAX_SCENARIO_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH",
+           "MAX_PARAM_FILE_BYTES", "MAX_INT_DIGITS",
            "MAX_TABLE_BYTES", "MAX_TABLE_ROWS", "MAX_FMU_BYTES", "MAX_MODEL_DESCRIPTION_BYTES",
            "MAX_STEPS", "MAX_RUNS", "MAX_TOTAL_STEPS", "MAX_RECORDED_VALUES", "GRID_TOLERANCE",
            "TIME_RESOLUTION_ULPS", "LIMITS", "time_grid", "check_fmu_file"]
 
 MAX_SCENARIO_BYTES = 1 << 20
-MAX_YAML_NODES = 100_000
-MAX_YAML_DEPTH = 50
+MAX_YAML_NODES = MAX_NODES  # the bounds of every structured file (core.inputfile)
+MAX_YAML_DEPTH = MAX_DEPTH
 MAX_FMU_BYTES = 1 << 30
 MAX_MODEL_DESCRIPTION_BYTES = 64 << 20
 MAX_STEPS = 100_000_000

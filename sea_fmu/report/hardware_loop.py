@@ -218,8 +218,9 @@ def _bridge_chirp(rig: Rig, sc, noise: dict) -> dict[str, np.ndarray]:
     import yaml
 
     from sea_fmu.cosim.runner import run
+    from sea_fmu.cosim.scenario.load import read_scenario_data
 
-    doc = yaml.safe_load(Path(sc.file).read_text())
+    doc = read_scenario_data(sc.file)  # the checked scenario, read within the same limits
     built = rig.plant(load_mode=0, **noise)
     server = VirtualRig(built.plant, timeout=5.0, wait=30.0).start()
     try:

@@ -3,16 +3,14 @@ checked completely (schema, then cross-references)."""
 
 from __future__ import annotations
 
-import errno
 from pathlib import Path
+from typing import Any
 
 from pydantic import (
     ValidationError,
 )
 
-from sea_fmu.core.sources import (
-    read_regular_file,
-)
+from sea_fmu.core.inputfile import InputFileError, read_text
 from sea_fmu.cosim import limits
 
 from .checks import apply_param_files, semantic_problems, semantic_problems_raw
@@ -50,6 +48,41 @@ def parse_scenario(text: str, file: Path | None = None) -> Scenario:
     return scenario
 
 
+def read_scenario_text(path: str | Path) -> str:
+    """The text of a scenario file, read by the one reader of input files.
+
+    A regular UTF-8 file of at most :data:`~sea_fmu.cosim.limits.MAX_SCENARIO_BYTES`
+    (:func:`sea_fmu.core.inputfile.read_text`: a FIFO, a device or a folder is
+    refused without blocking).
+
+    Raises
+    ------
+    ScenarioError
+        ``<path>: cannot be read: <why>``.
+    """
+    try:
+        return read_text(path, limits.MAX_SCENARIO_BYTES, "MAX_SCENARIO_BYTES")
+    except InputFileError as exc:
+        raise ScenarioError([str(exc)]) from None
+
+
+def read_scenario_data(path: str | Path) -> Any:
+    """A scenario file as plain data (``yaml.safe_load`` of it), not validated.
+
+    For code that rewrites a scenario (a checked one: :func:`load_scenario` it
+    first); the file is read and parsed within the same limits as by
+    :func:`load_scenario` (size, nodes after alias expansion, depth).
+
+    Raises
+    ------
+    ScenarioError
+        If the file cannot be read or is not YAML within the limits.
+    """
+    path = Path(path)
+    data, _ = load_yaml(read_scenario_text(path), str(path))
+    return data
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
 
@@ -68,13 +101,4 @@ def load_scenario(path: str | Path) -> Scenario:
         Listing every problem as ``file:line: path.to.field: message``.
     """
     path = Path(path)
-    try:
-        text = read_regular_file(path, limits.MAX_SCENARIO_BYTES).decode("utf-8")
-    except OSError as exc:
-        why = exc.strerror or str(exc)
-        if exc.errno == errno.EFBIG:
-            why = f"larger than MAX_SCENARIO_BYTES = {limits.MAX_SCENARIO_BYTES} bytes"
-        raise ScenarioError([f"{path}: cannot read: {why}"]) from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError([f"{path}: not UTF-8 text ({exc.reason})"]) from None
-    return parse_scenario(text, path)
+    return parse_scenario(read_scenario_text(path), path)

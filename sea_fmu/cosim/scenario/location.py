@@ -16,6 +16,7 @@ from pydantic import (
     ValidationError,
 )
 
+from sea_fmu.core.inputfile import TreeLimitError, check_tree
 from sea_fmu.cosim import limits
 
 from .schema import Scenario, ScenarioError
@@ -175,6 +176,14 @@ def line_map(node: yaml.Node, path: tuple = (), out: dict | None = None,
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+def _node_children(n: yaml.Node) -> list:
+    if isinstance(n, yaml.MappingNode):
+        return [x for kv in n.value for x in kv]
+    if isinstance(n, yaml.SequenceNode):
+        return list(n.value)
+    return []
+
+
 def _check_node_graph(node: yaml.Node, name: str) -> None:
     """Refuse a node graph that expands to too many nodes, too deep, or into itself.
 
@@ -182,47 +191,22 @@ def _check_node_graph(node: yaml.Node, name: str) -> None:
     ``yaml.safe_load`` shares the constructed object, so neither costs more than
     the text; but validation and the line map walk the *expanded* tree, where
     nine aliases of nine aliases of ... make billions of nodes from 500 bytes.
-    The expanded size and depth are computed here on the shared graph
-    (memoised, iteratively), without expanding it.
+    :func:`sea_fmu.core.inputfile.check_tree` (the walk every structured file
+    gets) computes the expanded size and depth on the shared graph, without
+    expanding it.
     """
-    size: dict[int, int] = {}
-    depth: dict[int, int] = {}
-    on_path: set[int] = set()
-    stack: list[tuple[yaml.Node, bool]] = [(node, False)]
-
-    def children(n):
-        if isinstance(n, yaml.MappingNode):
-            return [x for kv in n.value for x in kv]
-        if isinstance(n, yaml.SequenceNode):
-            return list(n.value)
-        return []
-
-    while stack:
-        n, done = stack.pop()
-        key = id(n)
-        if done:
-            kids = children(n)
-            size[key] = 1 + sum(size[id(c)] for c in kids)
-            depth[key] = 1 + max((depth[id(c)] for c in kids), default=0)
-            on_path.discard(key)
-            if size[key] > limits.MAX_YAML_NODES:
-                raise ScenarioError([
-                    f"{name}:{n.start_mark.line + 1}: (yaml): the document expands to more "
-                    f"than MAX_YAML_NODES = {limits.MAX_YAML_NODES} nodes (each alias "
-                    f"counts as a copy of what it refers to)"])
-            if depth[key] > limits.MAX_YAML_DEPTH:
-                raise ScenarioError([
-                    f"{name}:{n.start_mark.line + 1}: (yaml): nested deeper than "
-                    f"MAX_YAML_DEPTH = {limits.MAX_YAML_DEPTH} levels (aliases included)"])
-            continue
-        if key in size:
-            continue
-        if key in on_path:
-            raise ScenarioError([f"{name}:{n.start_mark.line + 1}: (yaml): an alias refers to "
-                                 f"a node that contains it (a recursive structure)"])
-        on_path.add(key)
-        stack.append((n, True))
-        stack.extend((c, False) for c in children(n) if id(c) not in size)
+    try:
+        check_tree(node, _node_children, max_nodes=limits.MAX_YAML_NODES,
+                   max_depth=limits.MAX_YAML_DEPTH)
+    except TreeLimitError as exc:
+        at = f"{name}:{exc.node.start_mark.line + 1}: (yaml)"
+        why = {"nodes": f"the document expands to more than MAX_YAML_NODES = "
+                        f"{limits.MAX_YAML_NODES} nodes (each alias counts as a copy of what "
+                        f"it refers to)",
+               "depth": f"nested deeper than MAX_YAML_DEPTH = {limits.MAX_YAML_DEPTH} levels "
+                        f"(aliases included)",
+               "cycle": "an alias refers to a node that contains it (a recursive structure)"}
+        raise ScenarioError([f"{at}: {why[exc.kind]}"]) from None
 
 
 def load_yaml(text: str, name: str) -> tuple[Any, yaml.Node | None]:
