@@ -514,27 +514,20 @@ static void free_categories(Instance *in)
     in->n_categories = 0;
 }
 
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation,
-                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
-                              fmi2Boolean loggingOn)
+/* fmi2Instantiate's arguments: a UTF-8 instance name, co-simulation, this build's GUID;
+ * 1 (with the reason said through the host's logger) when they are refused. */
+static int instantiate_refused(const fmi2CallbackFunctions *functions, fmi2String instanceName,
+                               fmi2Type fmuType, fmi2String fmuGUID)
 {
-    char why[4300];
-    char resources[4096];
-    Instance *in;
-
-    if (functions == NULL || functions->logger == NULL) {
-        return NULL; /* the standard requires a logger; nothing to report through */
-    }
     if (instanceName == NULL || !utf8_ok(instanceName)) {
         say(functions, NULL, "%s: fmi2Instantiate: the instance name is %s", SEAFMU_MODEL,
             instanceName == NULL ? "NULL" : "not UTF-8");
-        return NULL;
+        return 1;
     }
     if (fmuType != fmi2CoSimulation) {
         say(functions, instanceName, "%s '%s': fmi2Instantiate: this FMU supports "
             "co-simulation only (fmuType = %d)", SEAFMU_MODEL, instanceName, (int)fmuType);
-        return NULL;
+        return 1;
     }
     if (fmuGUID == NULL || strcmp(fmuGUID, SEAFMU_GUID) != 0) {
         say(functions, instanceName, "%s '%s': fmi2Instantiate: wrong GUID %s%s%s; this FMU's "
@@ -542,41 +535,61 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             fmuGUID == NULL ? "" : "'", fmuGUID == NULL ? "NULL" :
             (utf8_ok(fmuGUID) ? fmuGUID : "(not UTF-8)"), fmuGUID == NULL ? "" : "'",
             SEAFMU_GUID);
-        return NULL;
+        return 1;
     }
-    if (fmuResourceLocation == NULL) { /* the FMU's own resources/, from this library's path */
-        const char *self = own_path();
-        resources[0] = '\0';
-        if (self != NULL) {
-            const char *cut = self + strlen(self);
-            int slashes = 0;
-            while (cut > self && slashes < 3) {
-                if (*--cut == '/') {
-                    slashes++;
-                }
-            }
-            if (slashes == 3 && (size_t)(cut - self) + sizeof "/resources" < sizeof resources) {
-                memcpy(resources, self, (size_t)(cut - self));
-                strcpy(resources + (cut - self), "/resources");
+    return 0;
+}
+
+/* The FMU's own resources/ folder, from this library's path (three folders up, the
+ * FMU's root: <root>/binaries/<platform>/<library>); "" when it cannot be found. */
+static void own_resources(char *resources, size_t size)
+{
+    const char *self = own_path();
+    resources[0] = '\0';
+    if (self != NULL) {
+        const char *cut = self + strlen(self);
+        int slashes = 0;
+        while (cut > self && slashes < 3) {
+            if (*--cut == '/') {
+                slashes++;
             }
         }
+        if (slashes == 3 && (size_t)(cut - self) + sizeof "/resources" < size) {
+            memcpy(resources, self, (size_t)(cut - self));
+            strcpy(resources + (cut - self), "/resources");
+        }
+    }
+}
+
+/* The resource location to hand on: the host's (UTF-8), or with none the FMU's own
+ * (written into `resources`); NULL (said) when neither will do. */
+static fmi2String resource_location(const fmi2CallbackFunctions *functions,
+                                    fmi2String instanceName, fmi2String fmuResourceLocation,
+                                    char *resources, size_t size)
+{
+    if (fmuResourceLocation == NULL) {
+        own_resources(resources, size);
         if (resources[0] == '\0') {
             say(functions, instanceName, "%s '%s': fmi2Instantiate: no fmuResourceLocation "
                 "and the FMU's folder cannot be found", SEAFMU_MODEL, instanceName);
             return NULL;
         }
-        fmuResourceLocation = resources;
-    } else if (!utf8_ok(fmuResourceLocation)) {
+        return resources;
+    }
+    if (!utf8_ok(fmuResourceLocation)) {
         say(functions, instanceName, "%s '%s': fmi2Instantiate: fmuResourceLocation is not "
             "UTF-8", SEAFMU_MODEL, instanceName);
         return NULL;
     }
-    if (!load_inner(why, sizeof why)) {
-        say(functions, instanceName, "%s '%s': fmi2Instantiate: %s", SEAFMU_MODEL, instanceName,
-            why);
-        return NULL;
-    }
-    in = (Instance *)calloc(1, sizeof *in);
+    return fmuResourceLocation;
+}
+
+/* A new guard instance in M_INSTANTIATED, its logger between pythonfmu and the host's;
+ * NULL (said) when out of memory. */
+static Instance *new_instance(const fmi2CallbackFunctions *functions, fmi2String instanceName,
+                              fmi2Boolean loggingOn)
+{
+    Instance *in = (Instance *)calloc(1, sizeof *in);
     if (in == NULL || (in->name = copy_string(instanceName)) == NULL) {
         free(in);
         say(functions, instanceName, "%s '%s': fmi2Instantiate: out of memory", SEAFMU_MODEL,
@@ -590,6 +603,38 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     in->logging_on = loggingOn != fmi2False;
     in->mode = M_INSTANTIATED;
     in->worst = fmi2OK;
+    return in;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    char why[4300];
+    char resources[4096];
+    Instance *in;
+
+    if (functions == NULL || functions->logger == NULL) {
+        return NULL; /* the standard requires a logger; nothing to report through */
+    }
+    if (instantiate_refused(functions, instanceName, fmuType, fmuGUID)) {
+        return NULL;
+    }
+    fmuResourceLocation = resource_location(functions, instanceName, fmuResourceLocation,
+                                            resources, sizeof resources);
+    if (fmuResourceLocation == NULL) {
+        return NULL;
+    }
+    if (!load_inner(why, sizeof why)) {
+        say(functions, instanceName, "%s '%s': fmi2Instantiate: %s", SEAFMU_MODEL, instanceName,
+            why);
+        return NULL;
+    }
+    in = new_instance(functions, instanceName, loggingOn);
+    if (in == NULL) {
+        return NULL;
+    }
     in->inner = api.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &in->mine,
                                 visible, fmi2True);
     if (in->inner == NULL) {
