@@ -933,7 +933,7 @@ static int block_finite(const DiscreteSS *b)
  * in double precision: measured over Ts = 1e-4 .. 1e-2 s, both discretisations and
  * structures, the C and Python designs then disagree on accepting them and the sampled
  * loop is reported unstable. */
-static const double pade_t_d_min[SS_PADE_ORDER_MAX + 1] = {0.0, 0.0, 1e-7, 1e-5, 1e-4};
+static const double pade_t_d_min[SS_PADE_ORDER_MAX + 1] = {0.0, 0.0, 1e-7, 1e-5, 2e-4};
 
 static int check_delay_order(const SynthesisParams *in, char *msg, size_t size)
 {

@@ -1,0 +1,98 @@
+"""How sea-fmu waits: in slices of at most :data:`WAIT_SLICE`, so a signal is acted on.
+
+Every blocking wait of sea-fmu (the HIL bridge waiting for the rig's reply, the
+rig waiting for a request, pacing its replies or joining its threads, the
+real-time pacer waiting for a step's deadline) waits in slices of at most
+:data:`WAIT_SLICE` = 0.1 s. Between two slices
+
+* the Python signal handlers have run: a slice interrupted by a signal returns
+  to the interpreter, and a signal the kernel gave to another thread is handled
+  by the main thread at the latest when its slice ends;
+* the wait asks whether a *deferred* signal is pending (:func:`pending_signal`)
+  and, if one is, ends at once.
+
+A run of sea-fmu defers SIGINT and SIGTERM (:mod:`sea_fmu.cosim.interrupt`): the
+handler it installs records the signal instead of raising, so that no FMI call
+is interrupted, and the run stops at the end of the step. A wait inside an FMU
+call (the bridge's) would hold that step for as long as the wait lasts; asking
+the handler lets the wait end within one slice instead. The handler is found
+through :func:`signal.getsignal`, not through module state: an FMU runs its own
+copy of this package (:mod:`sea_fmu.fmu.build` bundles the core under a name of
+its own) in the host's interpreter, so modules are not shared with the host but
+the process's signal handlers are. A handler that defers carries the attribute
+:data:`PENDING_ATTRIBUTE` (``pending_signal``: the signal it recorded, 0 if none);
+any other handler (Python's default, a handler that raises) reports nothing.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+
+__all__ = ["WAIT_SLICE", "SIGNALS", "PENDING_ATTRIBUTE", "pending_signal", "sleep",
+           "wait_event", "join_thread"]
+
+#: Longest single blocking call of any wait [s]: a signal is acted on within it.
+WAIT_SLICE = 0.1
+#: The signals a run defers (the ones a user or a job scheduler sends to stop it).
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: Attribute of a deferring signal handler: the signal it recorded (0: none).
+PENDING_ATTRIBUTE = "pending_signal"
+
+
+def pending_signal() -> int:
+    """The signal a deferring handler of SIGINT or SIGTERM has recorded, or 0.
+
+    Examples
+    --------
+    >>> pending_signal()
+    0
+    """
+    for sig in SIGNALS:
+        n = getattr(signal.getsignal(sig), PENDING_ATTRIBUTE, 0)
+        if n:
+            return int(n)
+    return 0
+
+
+def sleep(seconds: float) -> int:
+    """Sleep ``seconds`` in slices of at most :data:`WAIT_SLICE`.
+
+    Returns
+    -------
+    int
+        0 after the full time; the pending signal if one ended the sleep early.
+    """
+    end = time.monotonic() + seconds
+    while True:
+        n = pending_signal()
+        if n:
+            return n
+        left = end - time.monotonic()
+        if left <= 0.0:
+            return 0
+        time.sleep(min(left, WAIT_SLICE))
+
+
+def wait_event(event: threading.Event, seconds: float) -> bool:
+    """``event.wait(seconds)`` in slices; True if the event is set, False on timeout or
+    when a pending signal ended the wait early."""
+    end = time.monotonic() + seconds
+    while not event.is_set():
+        left = end - time.monotonic()
+        if left <= 0.0 or pending_signal():
+            break
+        event.wait(min(left, WAIT_SLICE))
+    return event.is_set()
+
+
+def join_thread(thread: threading.Thread, seconds: float) -> bool:
+    """``thread.join(seconds)`` in slices; True if the thread has ended."""
+    end = time.monotonic() + seconds
+    while thread.is_alive():
+        left = end - time.monotonic()
+        if left <= 0.0:
+            break
+        thread.join(min(left, WAIT_SLICE))
+    return not thread.is_alive()
