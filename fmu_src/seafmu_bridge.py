@@ -17,6 +17,14 @@ at ``t + h`` (protocol version 2: :mod:`sea_fmu.hil.protocol`).
 * A reply with the rig's stopped, time gap, bad input or not-stepped bit, or
   whose time is not ``t + h``, fails the step the same way (STOP sent, reason
   logged with the bits).
+* ``timeout`` (at most 30 s) and ``max_missed`` (at most 1000) are checked by
+  :func:`sea_fmu.hil.bridge.check_settings` when the FMU leaves initialisation
+  (a scenario's checks use the same function); a bad value fails the
+  initialisation naming it.
+* The wait for a reply (and for the HELLO's) is made of slices of at most 0.1 s;
+  when the host's run has a deferred SIGINT or SIGTERM pending, it ends at once:
+  STOP sent, the step (or the initialisation) fails with the reason, and the
+  host's run stops as interrupted (``sea-fmu`` exits 130 or 143).
 
 There is no physics here and the FMU state cannot be rolled back (a rig
 cannot be).

@@ -90,6 +90,11 @@ Limits (refused, never a wrong result)
   any is not finite (an input of 1e308, say) the step raises
   :class:`NonFiniteError` naming the variable and the time, and the plant keeps the
   state and outputs it had before the step.
+* **Delay line of constant cost.** The commands waiting out ``T_d`` are a ring
+  buffer of doubles (:class:`DelayLine`, 16 bytes a command): a step appends one,
+  takes those that start to act, and is undone (a refused step) by moving two
+  indices back, so a step costs the same whatever ``T_d / h`` (it copied the
+  whole queue before: 53 s against 5 s for a long delay).
 """
 
 from __future__ import annotations
@@ -97,7 +102,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
-from collections import deque
+from array import array
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
@@ -109,7 +114,7 @@ from .params import MechanismParams, SeaParams, check_value
 
 __all__ = ["LoadMode", "SeaPlantModel", "OUTPUT_NAMES", "NonFiniteError", "SubstepLimit",
            "substep_limit", "substep_count", "mode_polynomials", "MAX_SUBSTEPS",
-           "RK4_RADIUS", "RK4_MARGIN"]
+           "RK4_RADIUS", "RK4_MARGIN", "DelayLine"]
 
 #: Names of the plant outputs, in the order of :meth:`SeaPlantModel.outputs`.
 OUTPUT_NAMES = ("tau_L", "tau_L_meas", "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd")
@@ -125,6 +130,86 @@ MAX_SUBSTEPS = 100_000
 RK4_RADIUS = 2.6155
 #: Safety factor of :func:`substep_limit` on the stable substep.
 RK4_MARGIN = 2.0
+
+
+class DelayLine:
+    """The commands waiting out the input delay: a FIFO of ``(instant, command)``.
+
+    Two ring buffers of doubles (16 bytes a command, grown by doubling), so
+    :meth:`append`, :meth:`first` and :meth:`popleft` are O(1) and a step is
+    undone in O(1): :meth:`mark` just after the step's :meth:`append`, then
+    :meth:`undo` removes that command and puts back every command taken since
+    (their slots are not written until the next append).
+
+    Parameters
+    ----------
+    entries : iterable of (float, float), optional
+        Initial ``(instant [s], command [rad/s])`` pairs, oldest first.
+
+    Examples
+    --------
+    >>> line = DelayLine()
+    >>> line.append(0.001, 2.0); m = line.mark(); line.popleft()
+    2.0
+    >>> line.undo(m); len(line)
+    0
+    """
+
+    __slots__ = ("_t", "_u", "_head", "_n", "_mask")
+
+    def __init__(self, entries=()):
+        self._t = array("d", bytes(8 * 8))
+        self._u = array("d", bytes(8 * 8))
+        self._head = 0
+        self._n = 0
+        self._mask = 7
+        for instant, command in entries:
+            self.append(instant, command)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, instant: float, command: float) -> None:
+        """Add a command acting from ``instant`` (the latest instant so far)."""
+        if self._n > self._mask:
+            self._grow()
+        i = (self._head + self._n) & self._mask
+        self._t[i] = instant
+        self._u[i] = command
+        self._n += 1
+
+    def first(self) -> float:
+        """The instant of the oldest command; ``inf`` if none is waiting."""
+        return self._t[self._head] if self._n else math.inf
+
+    def popleft(self) -> float:
+        """Remove the oldest command and return it [rad/s]."""
+        i = self._head
+        self._head = (i + 1) & self._mask
+        self._n -= 1
+        return self._u[i]
+
+    def mark(self) -> tuple[int, int]:
+        """A point to :meth:`undo` to, taken just after an :meth:`append`."""
+        return self._head, self._n
+
+    def undo(self, mark: tuple[int, int]) -> None:
+        """Back to just before the :meth:`append` that ``mark`` followed."""
+        self._head, self._n = mark[0], mark[1] - 1
+
+    def entries(self) -> list[list[float]]:
+        """``[[instant, command], ...]``, oldest first (for a saved state)."""
+        m, h, t, u = self._mask, self._head, self._t, self._u
+        return [[t[(h + k) & m], u[(h + k) & m]] for k in range(self._n)]
+
+    def _grow(self) -> None:
+        old = self.entries()
+        size = 2 * (self._mask + 1)
+        self._t = array("d", bytes(8 * size))
+        self._u = array("d", bytes(8 * size))
+        self._head, self._n, self._mask = 0, 0, size - 1
+        for instant, command in old:
+            self.append(instant, command)
 
 
 class NonFiniteError(SeaFmuError, FloatingPointError):
@@ -500,7 +585,7 @@ class SeaPlantModel:
         self._th = 0.0         # held tau_h
         self._prev_in = phi_L0  # previous phi_L_in (PRESCRIBED)
         self._has_prev = False
-        self._pending: deque = deque()  # (instant [s], command [rad/s]) not yet applied
+        self._pending = DelayLine()  # (instant [s], command [rad/s]) not yet applied
         self._ud = 0.0                  # the delayed command acting now [rad/s]
         self.time = 0.0
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
@@ -550,8 +635,9 @@ class SeaPlantModel:
             omega_L = (phi_L_in - self._prev_in) / h if self._has_prev else 0.0
             self._pl = phi_L_in
         if self._delay > 0.0:
-            delayed = self._ud, tuple(self._pending)
-            self._advance_delayed(t, h, u, tau_h)
+            self._pending.append(t + self._delay, u)
+            delayed = self._ud, self._pending.mark()
+            self._advance_delayed(t, h, tau_h)
         elif self._free:
             self._advance_free(u, tau_h)
         else:
@@ -564,7 +650,8 @@ class SeaPlantModel:
         if bad is not None:
             self._pa, self._w, self._z, self._pl, self._wl = saved
             if self._delay > 0.0:
-                self._ud, self._pending = delayed[0], deque(delayed[1])
+                self._ud = delayed[0]
+                self._pending.undo(delayed[1])
             name, value = bad
             raise NonFiniteError(name, t + h, f"would be {value!r} after the step from "
                                  f"t = {t!r} s to {t + h!r} s (inputs omega_d = {omega_d!r}, "
@@ -578,22 +665,22 @@ class SeaPlantModel:
         self.omega_cmd = u
         self.time = t + h
 
-    def _advance_delayed(self, t: float, h: float, u: float, tau_h: float) -> None:
-        """Advance over ``[t, t + h]`` with the command ``u`` acting from ``t + T_d``.
+    def _advance_delayed(self, t: float, h: float, tau_h: float) -> None:
+        """Advance over ``[t, t + h]``; the step's command was appended to the line.
 
         The step is cut at every instant in it at which a delayed command starts to
         act; each segment is integrated with the command acting in it.
         """
         pending = self._pending
-        pending.append((t + self._delay, u))
         end = t + h
         snap = 1e-9 * h
         now = t
         while True:
-            if pending and pending[0][0] <= now + snap:
-                self._ud = pending.popleft()[1]
+            first = pending.first()  # inf when empty
+            if first <= now + snap:
+                self._ud = pending.popleft()
                 continue
-            stop = pending[0][0] if pending and pending[0][0] < end - snap else end
+            stop = first if first < end - snap else end
             self._advance_segment(stop - now, tau_h)
             if stop == end:
                 return
@@ -958,7 +1045,7 @@ class SeaPlantModel:
             "has_prev": self._has_prev,
             "time": self.time,
             "rng": self._rng.bit_generator.state,
-            "delay": {"acting": self._ud, "pending": [list(p) for p in self._pending]},
+            "delay": {"acting": self._ud, "pending": self._pending.entries()},
             "outputs": self.outputs(),
             "flags": {"slack": self.slack, "at_stop": self.at_stop},
         }
@@ -1011,7 +1098,7 @@ class SeaPlantModel:
             raise ParameterError("state", f"malformed plant state ({exc!r})") from None
         self._pa, self._w, self._z, self._pl, self._wl = pa, w, z, pl, wl
         self._u, self._th = u, th
-        self._ud, self._pending = ud, deque(pending)
+        self._ud, self._pending = ud, DelayLine(pending)
         self._prev_in, self._has_prev = prev_in, has_prev
         self.time = time
         self._rng = rng

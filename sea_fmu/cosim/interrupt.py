@@ -7,8 +7,16 @@ code, which pythonfmu turns into ``fmi2Fatal``. So while a run steps,
 *record* the signal; the master polls :attr:`Deferral.signum` after every
 macro step and raises :class:`Interrupted` there, between FMI calls, and the
 deferral raises it on leaving if the run had ended meanwhile. A second signal
-is recorded like the first (it never raises inside an FMU call either); a
-single communication step is bounded by the FMUs themselves.
+is recorded like the first (it never raises inside an FMU call either).
+
+A wait inside an FMU call (the HIL bridge waiting for its rig's reply) would
+hold the step for as long as it waits; every wait of sea-fmu waits in slices
+of at most 0.1 s and asks the installed handler whether a signal is pending
+(:mod:`sea_fmu.core.waiting`: the recording handler carries the attribute
+``pending_signal``), so it ends within a slice. Such an FMU then fails its
+step, and a run that fails while a signal is pending stops as interrupted: on
+leaving :func:`deferred`, :class:`Interrupted` replaces any ``Exception`` on its
+way out (chained to it) when a signal arrived.
 
 :class:`Interrupted` is a ``KeyboardInterrupt`` that carries the signal number:
 ``sea-fmu`` exits with ``128 + signum`` (130 for SIGINT, 143 for SIGTERM) after
@@ -22,10 +30,9 @@ import signal
 import threading
 from collections.abc import Iterator
 
-__all__ = ["Interrupted", "Deferral", "deferred", "SIGNALS"]
+from sea_fmu.core.waiting import SIGNALS
 
-#: The signals a run defers (the ones a user or a job scheduler sends to stop it).
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
+__all__ = ["Interrupted", "Deferral", "deferred", "SIGNALS"]
 
 
 class Interrupted(KeyboardInterrupt):
@@ -43,11 +50,26 @@ class Interrupted(KeyboardInterrupt):
 
 
 class Deferral:
-    """The state of :func:`deferred`: the first signal received (0: none)."""
+    """The state of :func:`deferred`: the first signal received (0: none).
+
+    It is also the handler :func:`deferred` installs: calling it records the
+    signal, and its ``pending_signal`` attribute
+    (:data:`sea_fmu.core.waiting.PENDING_ATTRIBUTE`) tells a wait that one is
+    pending.
+    """
 
     def __init__(self):
         #: ``[signum]``: a one-element list, so generated code can poll ``flag[0]``.
         self.flag = [0]
+
+    def __call__(self, signum, frame) -> None:
+        if not self.flag[0]:
+            self.flag[0] = signum
+
+    @property
+    def pending_signal(self) -> int:
+        """The signal recorded (0: none), for :func:`sea_fmu.core.waiting.pending_signal`."""
+        return self.flag[0]
 
     @property
     def signum(self) -> int:
@@ -64,9 +86,12 @@ class Deferral:
 def deferred() -> Iterator[Deferral]:
     """Record SIGINT and SIGTERM instead of acting on them, for the ``with`` block.
 
-    On leaving, the previous handlers are restored and, if a signal arrived and
-    no other exception is on its way out, :class:`Interrupted` is raised. Outside
-    the main thread (where handlers cannot be set) nothing is deferred.
+    On leaving, the previous handlers are restored and, if a signal arrived,
+    :class:`Interrupted` is raised, in place of an ``Exception`` on its way out
+    (a failure while a signal is pending is reported as the interruption, the
+    failure chained as its cause; a ``KeyboardInterrupt`` or ``SystemExit`` goes
+    on). Outside the main thread (where handlers cannot be set) nothing is
+    deferred.
 
     Examples
     --------
@@ -78,16 +103,17 @@ def deferred() -> Iterator[Deferral]:
     state = Deferral()
     previous: dict[int, object] = {}
     if threading.current_thread() is threading.main_thread():
-        def record(signum, frame):
-            if not state.flag[0]:
-                state.flag[0] = signum
         try:
             for sig in SIGNALS:
-                previous[sig] = signal.signal(sig, record)
+                previous[sig] = signal.signal(sig, state)
         except ValueError:  # pragma: no cover - not the main interpreter
             pass
     try:
         yield state
+    except Exception as exc:
+        if state.flag[0]:
+            raise Interrupted(state.flag[0]) from exc
+        raise
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, signal.SIG_DFL if handler is None else handler)

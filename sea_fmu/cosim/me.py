@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -47,15 +48,24 @@ import numpy as np
 
 from sea_fmu.core.errors import SeaFmuError
 
-__all__ = ["MeStepError", "MeSettings", "MeSlave", "SOLVERS", "RTOL", "SUBSTEPS",
-           "MAX_STEPS", "is_model_exchange", "instantiate"]
+__all__ = ["MeStepError", "MeSettings", "MeSlave", "SOLVERS", "RTOL", "RTOL_MIN", "SUBSTEPS",
+           "MAX_SUBSTEPS", "MAX_STEPS", "is_model_exchange", "instantiate"]
 
 #: The integration methods :class:`MeSlave` offers.
 SOLVERS = ("cvode", "rk4", "euler")
 #: Default relative tolerance of CVODE.
 RTOL = 1e-10
+#: Smallest relative tolerance: about 45 units in the last place of a double; a
+#: tighter one cannot be met in double precision, and CVODE would only spend its
+#: :data:`MAX_STEPS` internal steps per call failing to meet it.
+RTOL_MIN = 1e-14
 #: Default fixed substeps per communication step (rk4, euler).
 SUBSTEPS = 10
+#: Most fixed substeps per communication step: a step then costs at most about 2 s
+#: (measured: 0.22 ms per RK4 substep of SeaPlantME, 0.08 ms per Euler substep, on
+#: a busy 2-core machine), well inside the 30 s a step may take; 10 000 substeps of a
+#: 1 ms step are 0.1 us, a thousand times finer than the plant's own RK4 (0.1 ms).
+MAX_SUBSTEPS = 10_000
 #: Most CVODE internal steps per call (between two events or communication points).
 MAX_STEPS = 20000
 #: Most events handled in one communication step (a runaway event loop is an error).
@@ -75,9 +85,16 @@ class MeSettings:
     solver : str
         One of :data:`SOLVERS`.
     rtol : float
-        CVODE's relative tolerance [1].
+        CVODE's relative tolerance [1], in ``[RTOL_MIN, 1)``.
     substeps : int
-        Fixed substeps per communication step for ``rk4`` and ``euler``.
+        Fixed substeps per communication step for ``rk4`` and ``euler``, in
+        ``1..MAX_SUBSTEPS``.
+
+    Raises
+    ------
+    ValueError
+        Naming the field (``solver: ...``, ``rtol: ...``, ``substeps: ...``); a
+        boolean is not a number, a float ``substeps`` must be whole.
     """
 
     solver: str = "cvode"
@@ -85,13 +102,27 @@ class MeSettings:
     substeps: int = SUBSTEPS
 
     def __post_init__(self):
-        if self.solver not in SOLVERS:
+        if not isinstance(self.solver, str) or self.solver not in SOLVERS:
             raise ValueError(f"solver: must be one of {', '.join(SOLVERS)}; got {self.solver!r}")
-        if not (0.0 < self.rtol < 1.0):
-            raise ValueError(f"rtol: must be in (0, 1); got {self.rtol!r}")
-        if isinstance(self.substeps, bool) or int(self.substeps) != self.substeps \
-                or self.substeps < 1:
-            raise ValueError(f"substeps: must be a whole number >= 1; got {self.substeps!r}")
+        rtol = self.rtol
+        if isinstance(rtol, bool) or not isinstance(rtol, numbers.Real) \
+                or not (0.0 < rtol < 1.0):
+            raise ValueError(f"rtol: must be in (0, 1); got {rtol!r}")
+        if rtol < RTOL_MIN:
+            raise ValueError(f"rtol: must be in (0, 1) and at least RTOL_MIN = {RTOL_MIN:g} "
+                             f"(a tighter tolerance cannot be met in double precision); "
+                             f"got {rtol!r}")
+        n = self.substeps
+        whole = isinstance(n, numbers.Integral) or (isinstance(n, numbers.Real)
+                                                     and float(n).is_integer())
+        if isinstance(n, bool) or not whole or n < 1:
+            raise ValueError(f"substeps: must be a whole number >= 1; got {n!r}")
+        if n > MAX_SUBSTEPS:
+            raise ValueError(f"substeps: must be a whole number >= 1 and at most MAX_SUBSTEPS "
+                             f"= {MAX_SUBSTEPS} (the work of one communication step); "
+                             f"got {n!r}")
+        object.__setattr__(self, "rtol", float(rtol))
+        object.__setattr__(self, "substeps", int(n))
 
 
 def is_model_exchange(md) -> bool:

@@ -14,6 +14,12 @@ past the deadline (beyond: one overflow bin), so the percentiles are exact to
 that lasts longer than ``status_every`` seconds of wall time hands a status line
 (steps done, overruns, worst lateness so far) to ``status`` every
 ``status_every`` seconds.
+
+The wait for a deadline sleeps in slices of at most
+:data:`~sea_fmu.core.waiting.WAIT_SLICE` (0.1 s) and ends early when the run has a
+deferred SIGINT or SIGTERM pending (:func:`sea_fmu.core.waiting.pending_signal`), so
+a run paced with a long step stops within 0.1 s of the signal, at the end of the
+step.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.waiting import WAIT_SLICE, pending_signal
 
 
 @contextlib.contextmanager
@@ -130,10 +137,24 @@ class Pacer:
                         f"{self.n * self.step:.6g} s finished {late * 1e3:.3f} ms after its "
                         f"deadline; {self.overruns} overruns exceed the budget of {self.budget}")
                 continue
-            if -late > self.spin:
-                self._sleep(-late - self.spin)
-            while self._clock() < deadline:
-                pass
+            self._wait(deadline)  # early if a signal is pending: the run stops after the step
+
+    def _wait(self, deadline: float) -> int:
+        """Sleep in slices until ``spin`` before ``deadline``, then poll the clock.
+
+        Returns the pending signal that ended the wait early, or 0.
+        """
+        while True:
+            signum = pending_signal()
+            if signum:
+                return signum
+            left = deadline - self._clock() - self.spin
+            if left <= 0.0:
+                break
+            self._sleep(min(left, WAIT_SLICE))
+        while self._clock() < deadline:
+            pass
+        return 0
 
     def _count(self, late: float) -> None:
         b = math.ceil((late - self._low) / RESOLUTION)

@@ -100,10 +100,19 @@ def csv_header(names: Sequence[str]) -> str:
 
 
 def csv_text(block: np.ndarray) -> str:
-    """The CSV lines of a structured block: ``repr`` numbers, time rounded to 12 decimals."""
+    """The CSV lines of a structured block: every number, time included, as its ``repr``.
+
+    Python's ``repr`` of a float is the shortest text that reads back to the same
+    double, so the CSV's time column parses to exactly the times the run used (and
+    the Parquet file holds): a grid that ``validate`` accepts keeps its distinct
+    times however fine (rounding to 12 decimals merged them below 1e-12 s), and
+    the text is shorter than 17 significant digits and cheaper to make (measured
+    on 1e6 rows of time and seven columns, on a shared 2-core machine: 17.2 s and
+    146 MB, against 18.2 s and 145 MB rounded to 12 decimals and 20.4 s and 154 MB
+    with 17 significant digits).
+    """
     names = block.dtype.names
     cols = [block[n].tolist() for n in names]
-    cols[0] = [round(x, 12) + 0.0 for x in cols[0]]
     return "".join(",".join(map(repr, row)) + "\n" for row in zip(*cols, strict=True))
 
 

@@ -10,9 +10,9 @@
 Results (design.md section 5), in ``out_dir`` (default ``results/<name>/``):
 
 * ``<variant>.csv`` — first column ``time`` [s], then ``<instance>.<variable>``;
-  numbers are written as the shortest text that reads back to the same float
-  (Python ``repr``), the time rounded to 12 decimals; the same scenario and
-  seeds give byte-identical files;
+  numbers, time included, are written as the shortest text that reads back to
+  the same float (Python ``repr``), so the times are those of the Parquet record
+  exactly; the same scenario and seeds give byte-identical files;
 * ``units.json`` — column name -> unit (from the FMUs' model descriptions);
 * ``metrics.json`` — per variant: its parameter overrides and every metric;
 * PNG plots, chosen by the metrics: tracking/command/error for ``tracking``,
@@ -212,7 +212,7 @@ CSV_CHUNK_ROWS = 1 << 14
 
 
 def write_csv(path: Path, data: np.ndarray) -> None:
-    """Write a structured array as CSV (header line, ``repr`` numbers, time to 12 decimals);
+    """Write a structured array as CSV (header line, ``repr`` numbers, the time's too);
     the bytes a run's streamed :class:`~sea_fmu.cosim.record.CsvSink` writes."""
     sink = CsvSink(path, data.dtype.names)
     try:

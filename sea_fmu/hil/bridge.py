@@ -2,6 +2,31 @@
 
 It runs inside the ``SeaPlantBridge`` FMU; the protocol (version 2: session id,
 sequence window, optional HMAC key) is :mod:`.protocol`.
+
+Bounded waits
+-------------
+=================  ========  =====================================================
+setting            limit     reason
+=================  ========  =====================================================
+``timeout``        30 s      :data:`MAX_TIMEOUT`: one step waits at most this for
+                             its reply, so no step of a run is held longer than
+                             the 30 s a step may take; a rig answers within one
+                             step (at most ``H_MAX`` = 1 s) plus the link
+``max_missed``     1000      :data:`MAX_MISSED`: steps in a row with held outputs
+                             before the bridge stops (1 s at 1 kHz; more is a
+                             lost rig, not a lossy link)
+HELLO handshake    30 s      :data:`MAX_HELLO_WAIT`: the HELLO is sent up to
+                             ``max_missed`` times, but no more often than fits in
+                             this, so initialisation is held at most 30 s too
+=================  ========  =====================================================
+
+:func:`check_settings` is the one check of the two settings (the client's, so
+the FMU's when it leaves initialisation, and a scenario's for a SeaPlantBridge
+instance). The wait for a reply is made of slices of at most
+:data:`sea_fmu.core.waiting.WAIT_SLICE` (0.1 s); between slices it asks whether
+the host's run has a deferred SIGINT or SIGTERM pending
+(:func:`sea_fmu.core.waiting.pending_signal`) and, if so, sends a STOP and raises
+:class:`WaitInterrupted` at once instead of waiting out the timeout.
 """
 
 from __future__ import annotations
@@ -12,6 +37,8 @@ import socket
 import time
 from dataclasses import dataclass
 
+from ..core.errors import ParameterError
+from ..core.waiting import WAIT_SLICE, pending_signal
 from .protocol import (
     _SEQ_MOD,
     FLAG_HELLO,
@@ -30,7 +57,6 @@ from .protocol import (
     RigStatusError,
     RigStoppedError,
     _check_port,
-    _check_positive,
     check_key,
     decode_reply,
     encode_request,
@@ -39,7 +65,71 @@ from .protocol import (
     status_text,
 )
 
-__all__ = ["BridgeStats", "BridgeClient"]
+__all__ = ["BridgeStats", "BridgeClient", "BridgeSettingError", "WaitInterrupted",
+           "MAX_TIMEOUT", "MAX_MISSED", "MAX_HELLO_WAIT", "check_settings"]
+
+#: Longest wait for one reply [s] (see the module's table).
+MAX_TIMEOUT = 30.0
+#: Most steps in a row without a reply that may be tolerated.
+MAX_MISSED = 1000
+#: Longest HELLO handshake [s]: HELLOs sent at most ``max(1, MAX_HELLO_WAIT // timeout)``.
+MAX_HELLO_WAIT = 30.0
+
+
+class BridgeSettingError(HilError, ParameterError):
+    """``timeout`` or ``max_missed`` is not a number in its range (names the field)."""
+
+
+class WaitInterrupted(HilError):
+    """The wait for the rig's reply ended early: the host's run has a signal pending.
+
+    Attributes
+    ----------
+    signum : int
+        The pending signal.
+    """
+
+    def __init__(self, signum: int, message: str):
+        self.signum = int(signum)
+        super().__init__(message)
+
+
+def check_settings(timeout, max_missed) -> tuple[float, int]:
+    """The bridge's ``timeout`` [s] and ``max_missed`` [1], checked; the one rule.
+
+    Returns
+    -------
+    (float, int)
+        The checked values.
+
+    Raises
+    ------
+    BridgeSettingError
+        Naming the field: ``timeout`` must be a finite number in
+        ``(0, MAX_TIMEOUT]``, ``max_missed`` an integer in ``1..MAX_MISSED`` (a
+        boolean is neither).
+
+    Examples
+    --------
+    >>> check_settings(0.1, 3)
+    (0.1, 3)
+    """
+    if isinstance(timeout, bool) or not isinstance(timeout, int | float):
+        raise BridgeSettingError("timeout", f"must be a number of seconds, got {timeout!r}")
+    try:
+        t = float(timeout)
+    except OverflowError:  # an integer beyond the floats
+        t = math.inf
+    if not (math.isfinite(t) and 0.0 < t <= MAX_TIMEOUT):
+        raise BridgeSettingError("timeout", f"must be finite, > 0 and at most MAX_TIMEOUT = "
+                                 f"{MAX_TIMEOUT:g} s (the longest a step may wait for its "
+                                 f"reply), got {timeout!r}")
+    if isinstance(max_missed, bool) or not isinstance(max_missed, int) \
+            or not 1 <= max_missed <= MAX_MISSED:
+        raise BridgeSettingError("max_missed", f"must be an integer in 1..{MAX_MISSED} "
+                                 f"(MAX_MISSED: steps in a row with held outputs), got "
+                                 f"{max_missed!r}")
+    return t, int(max_missed)
 
 
 @dataclass
@@ -120,10 +210,7 @@ class BridgeClient:
     def __init__(self, host: str = "127.0.0.1", port: int = 50007, timeout: float = 0.1,
                  max_missed: int = 3, key: bytes | None = None):
         self.port = _check_port(port, allow_zero=False)
-        self.timeout = _check_positive("timeout", timeout)
-        if isinstance(max_missed, bool) or not isinstance(max_missed, int) or max_missed < 1:
-            raise HilError(f"max_missed must be an integer >= 1, got {max_missed!r}")
-        self.max_missed = max_missed
+        self.timeout, self.max_missed = check_settings(timeout, max_missed)
         self.key = check_key(key)
         self.host = str(host)
         if self.key is None and not is_loopback(self.host):
@@ -154,19 +241,29 @@ class BridgeClient:
     def _receive(self, seq: int, nonce: int | None = None) -> Reply | None:
         """The reply of ``seq`` (or of the HELLO with ``nonce``) within the timeout.
 
-        Counts late replies of the session and rejected datagrams; None if missed.
+        Waits in slices of at most ``WAIT_SLICE``. Counts late replies of the
+        session and rejected datagrams; None if missed.
+
+        Raises
+        ------
+        WaitInterrupted
+            If the host's run has a signal pending (checked between slices).
         """
         deadline = time.monotonic() + self.timeout
         stats = self.stats
         while True:
+            signum = pending_signal()
+            if signum:
+                raise WaitInterrupted(signum, f"the wait for the rig's reply was interrupted "
+                                              f"(signal {signum} pending in the host)")
             left = deadline - time.monotonic()
             if left <= 0.0:
                 return None
-            self._sock.settimeout(left)
+            self._sock.settimeout(min(left, WAIT_SLICE))
             try:
                 data = self._sock.recv(2048)
             except TimeoutError:
-                return None
+                continue  # a slice ended: the deadline and the signals are checked again
             except OSError:  # ICMP port unreachable on loopback: no rig yet
                 time.sleep(min(left, 0.005))
                 continue
@@ -197,8 +294,9 @@ class BridgeClient:
     def hello(self) -> Reply:
         """Start a session: the rig re-arms and returns its current outputs.
 
-        Sends a HELLO with a fresh random nonce, up to ``max_missed`` times; the
-        reply gives the session id every later datagram carries.
+        Sends a HELLO with a fresh random nonce, up to ``max_missed`` times (but
+        no more than fit in :data:`MAX_HELLO_WAIT`, and at least once); the reply
+        gives the session id every later datagram carries.
 
         Raises
         ------
@@ -206,12 +304,15 @@ class BridgeClient:
             If the rig does not answer.
         RigStoppedError
             If the rig answers that it is stopped.
+        WaitInterrupted
+            If the host's run has a signal pending.
         """
         self._seq = 0
         self.session = None
         nonce = secrets.randbits(64) or 1
         req = Request(0, FLAG_HELLO, 0.0, 0.0, 0.0, session=nonce)
-        for _ in range(self.max_missed):
+        tries = self.hello_tries
+        for _ in range(tries):
             self._send(req)
             rep = self._receive(0, nonce=nonce)
             if rep is not None:
@@ -221,10 +322,16 @@ class BridgeClient:
                     self._stopped(rep, 0.0)
                 return rep
         raise BridgeTimeoutError(
-            f"no answer from the rig at {self.host}:{self.port} to {self.max_missed} "
-            f"HELLO requests (timeout {self.timeout:g} s each); is the rig running, "
+            f"no answer from the rig at {self.host}:{self.port} to {tries} "
+            f"HELLO request{'s' if tries > 1 else ''} (timeout {self.timeout:g} s each); "
+            "is the rig running, "
             "free (not serving another controller), speaking protocol version 2 and "
             "using the same key?")
+
+    @property
+    def hello_tries(self) -> int:
+        """HELLOs :meth:`hello` sends at most: ``max_missed``, as fit in ``MAX_HELLO_WAIT``."""
+        return max(1, min(self.max_missed, int(MAX_HELLO_WAIT // self.timeout)))
 
     def exchange(self, t: float, h: float, omega_d: float, phi_L_in: float = 0.0,
                  tau_h: float = 0.0) -> Reply | None:
@@ -249,6 +356,9 @@ class BridgeClient:
         RigStatusError
             If the reply reports a time gap, a bad input or a step not made, or
             its time is not ``t + h`` (after sending a STOP).
+        WaitInterrupted
+            If the host's run has a signal pending while waiting (after sending
+            a STOP).
         HilError
             Before :meth:`hello`.
         """
@@ -265,7 +375,12 @@ class BridgeClient:
         self._seq = (self._seq + 1) % _SEQ_MOD
         self._send(Request(self._seq, 0, t, h, omega_d, phi_L_in, tau_h, self.session))
         self.stats.sent += 1
-        rep = self._receive(self._seq)
+        try:
+            rep = self._receive(self._seq)
+        except WaitInterrupted as exc:
+            self.stop(t)
+            raise WaitInterrupted(exc.signum, f"{exc} at t = {t!r} s; sent omega_d = "
+                                              "0") from None
         if rep is None:
             s = self.stats
             s.missed += 1

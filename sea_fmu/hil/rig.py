@@ -5,14 +5,15 @@ The plant served need not be the model: :func:`rig_plant` builds it from any of
 SeaPlant's parameters (:data:`RIG_PARAMETERS`, the FMU's names and units), a
 parameter file (:func:`~sea_fmu.core.params.load_param_file`) and an input delay,
 so a test or a user can stand up an actuator that differs from Table 1 in known
-ways.
+ways. Every wait of the rig (for a request, pacing a reply, a delayed reply of the
+test modes, joining its threads) is made of slices of at most 0.1 s
+(:mod:`sea_fmu.core.waiting`), so Ctrl-C and SIGTERM stop it at once.
 """
 
 from __future__ import annotations
 
 import inspect
 import math
-import numbers
 import secrets
 import socket
 import threading
@@ -23,8 +24,15 @@ from typing import Any
 
 from ..core.errors import ParameterError, SeaFmuError
 from ..core.interface import SEA_PLANT
-from ..core.params import MechanismParams, SeaParams, check_value
+from ..core.params import (
+    MechanismParams,
+    SeaParams,
+    check_integer,
+    check_typed,
+    check_value,
+)
 from ..core.plant import SeaPlantModel
+from ..core.waiting import join_thread, wait_event
 from .protocol import (
     _SEQ_MOD,
     FLAG_HELLO,
@@ -134,17 +142,11 @@ def rig_plant(values: Mapping[str, Any] | None = None) -> RigPlant:
 
 
 def _parameter_value(name: str, type_: str, raw: Any) -> float | int:
-    """``raw`` (a number or a string) as the Real or Integer the parameter is."""
-    if isinstance(raw, str):
-        try:
-            raw = float(raw.strip())
-        except ValueError:
-            raise ParameterError(name, f"expected a number, got {raw!r}") from None
-    if type_ == "Integer":
-        if isinstance(raw, bool) or not isinstance(raw, numbers.Real) or raw != int(raw):
-            raise ParameterError(name, f"expected a whole number, got {raw!r}")
-        return int(raw)
-    return check_value(name, raw, minimum=None)
+    """``raw`` (a number or ``--set`` text) as the Real or Integer the parameter is.
+
+    :func:`sea_fmu.core.params.check_typed`, the check of every FMU parameter.
+    """
+    return check_typed(name, raw, type_, text=True)
 
 
 @dataclass
@@ -299,8 +301,10 @@ class VirtualRig:
         self.timeout = _check_positive("timeout", timeout)
         self.wait = None if wait is None else _check_positive("wait", wait)
         self.reset_on_hello = reset_on_hello
-        self.drop_every, self.reply_delay_every = int(drop_every), int(reply_delay_every)
-        self.reply_delay = float(reply_delay)
+        self.drop_every = check_integer("drop_every", drop_every, minimum=0)
+        self.reply_delay_every = check_integer("reply_delay_every", reply_delay_every,
+                                               minimum=0)
+        self.reply_delay = check_value("reply_delay", reply_delay, strict=False)
         self.initial = (check_value("phi_A0", initial[0], minimum=None),
                         check_value("phi_L0", initial[1], minimum=None))
         self.max_steps = max_steps
@@ -507,7 +511,7 @@ class VirtualRig:
             ahead = due - now
             if ahead > 0.0:  # pacing (at most h <= H_MAX) is not "busy" for the watchdog
                 self._deadline = due + self.timeout
-                self._halt.wait(ahead)
+                wait_event(self._halt, ahead)
             elif ahead < -1e-3:
                 rep.overruns += 1
         self._replies += 1
@@ -516,7 +520,7 @@ class VirtualRig:
             rep.dropped += 1
         elif self.reply_delay_every and n % self.reply_delay_every == 0:
             rep.delayed += 1
-            self._halt.wait(self.reply_delay)  # the next request waits in the socket buffer
+            wait_event(self._halt, self.reply_delay)  # the next request waits in the buffer
             self._send(data, peer)
         else:
             self._send(data, peer)
@@ -571,7 +575,7 @@ class VirtualRig:
                 self._safe_stop("rig stopped by its operator")
         finally:
             done.set()
-            watchdog.join(1.0)
+            join_thread(watchdog, 1.0)
             with self._lock:
                 self.command = 0.0
         return rep
@@ -591,7 +595,7 @@ class VirtualRig:
     def join(self, timeout: float = 5.0) -> RigReport:
         """Wait for the serving thread to end (bounded); return the report."""
         if self._thread is not None:
-            self._thread.join(timeout)
+            join_thread(self._thread, timeout)
         return self.report
 
     def close(self) -> None:
