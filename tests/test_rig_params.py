@@ -49,7 +49,7 @@ def test_set_reaches_the_plant(name):
 
 @pytest.mark.parametrize("values, words", [
     ({"J_X": 1.0}, "J_X: not a parameter of SeaPlant"),
-    ({"load_mode": "1.5"}, "load_mode: expected a whole number"),
+    ({"load_mode": "1.5"}, "load_mode: expected an integer"),
     ({"J_A": "heavy"}, "J_A: expected a number"),
     ({"J_A": "-1"}, "J_A: must be > 0"),
     ({"T_d": "0.2"}, "T_d: must be <="),

@@ -162,10 +162,11 @@ def check_integer(name: str, value: Any, *, minimum: int | None = INT32_MIN,
             if x != int(x):
                 raise wrong
             v = int(x)
+    got = shown(value if isinstance(value, str) else v)
     if minimum is not None and v < minimum:
-        raise ParameterError(name, f"must be >= {minimum}, got {shown(v)}")
+        raise ParameterError(name, f"must be >= {minimum}, got {got}")
     if maximum is not None and v > maximum:
-        raise ParameterError(name, f"must be <= {maximum}, got {shown(v)}")
+        raise ParameterError(name, f"must be <= {maximum}, got {got}")
     return v
 
 
