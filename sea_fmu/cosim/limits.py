@@ -48,10 +48,27 @@ TIME_RESOLUTION_ULPS           1 000            a step must span this many units
                                                 place of the largest time, so that the grid
                                                 times ``start + n step`` are distinct and
                                                 accurate to 0.1 % of a step
+me.MAX_SUBSTEPS                10 000           ``solver: substeps`` of a Model Exchange
+                                                instance: a step of at most ~2 s (0.22 ms per
+                                                RK4 substep measured), inside the 30 s a step
+                                                may take
+me.RTOL_MIN                    1e-14            ``solver: rtol`` (and < 1): tighter cannot be
+                                                met in double precision
+bridge.MAX_TIMEOUT             30 s             SeaPlantBridge ``timeout``: the longest one
+                                                step waits for the rig's reply (and the HELLO
+                                                handshake, ``bridge.MAX_HELLO_WAIT``, in all)
+bridge.MAX_MISSED              1 000            SeaPlantBridge ``max_missed``: steps in a row
+                                                with held outputs (1 s at 1 kHz)
+waiting.WAIT_SLICE             0.1 s            longest single blocking call of any wait
+                                                (bridge, rig, pacer): a deferred SIGINT or
+                                                SIGTERM ends the wait within it
 =============================  ===============  ==============================================
 
 :func:`time_grid` is the one check of a time grid (the scenario's ``time`` and the
-master's arguments both use it).
+master's arguments both use it). The last five limits are defined beside what they
+bound (:mod:`sea_fmu.cosim.me`, :mod:`sea_fmu.hil.bridge`, :mod:`sea_fmu.core.waiting`)
+and checked where the value enters by one function each, which the scenario's checks
+call too (:class:`sea_fmu.cosim.me.MeSettings`, :func:`sea_fmu.hil.bridge.check_settings`).
 """
 
 from __future__ import annotations

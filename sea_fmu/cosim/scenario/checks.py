@@ -273,7 +273,7 @@ def apply_param_files(sc: Scenario) -> list[str]:
 
 #: Built-in models whose parameters :func:`builtin_problems` checks with the core
 #: (SeaPlantME, the Model Exchange plant, as SeaPlant, and without an input delay).
-CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantME")
+CHECKED_MODELS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantME", "SeaPlantBridge")
 #: The SeaController FMUs' step rule (``fmu_src/seafmu_controller.py`` and
 #: ``sea_fmu/fmu/native_src/fmi2_cs.c``): a step is a whole number ``m`` of samples
 #: Ts, ``|h/Ts - m| <= CONTROLLER_STEP_RTOL m``, ``1 <= m <= CONTROLLER_MAX_SAMPLES``.
@@ -328,6 +328,10 @@ def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
         SeaControllerModel(ControllerConfig.from_values(values))
     elif model == "HumanArm":
         HumanArmModel(**_pick(HumanArmModel, values))
+    elif model == "SeaPlantBridge":  # its bounded waits, by the client's own rule
+        from sea_fmu.hil.bridge import check_settings
+
+        check_settings(values.get("timeout"), values.get("max_missed"))
 
 
 def _controller_step_problem(h: float, Ts: Any) -> str | None:
