@@ -927,6 +927,110 @@ static int block_finite(const DiscreteSS *b)
     return 1;
 }
 
+/* ------------------------------------------------------------ discrete.check_sampled_loop */
+/* discrete.SCHUR_SQUARINGS, SCHUR_GROWTH, SCHUR_DECAY */
+#define SS_SCHUR_SQUARINGS 64
+#define SS_SCHUR_GROWTH 1e150
+#define SS_SCHUR_DECAY 1e-150
+
+/* max |M| over the n x n matrix; NaN if an entry is NaN (np.max's answer). */
+static double max_abs(int n, SlMatrix M)
+{
+    double m = 0.0;
+    int i, j;
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) {
+            if (isnan(M[i][j])) {
+                return M[i][j];
+            }
+            m = fabs(M[i][j]) > m ? fabs(M[i][j]) : m;
+        }
+    }
+    return m;
+}
+
+static void square(int n, SlMatrix M)
+{
+    SlMatrix T;
+    int i, j, k;
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) {
+            double sum = 0.0;
+            for (k = 0; k < n; k++) {
+                sum += M[i][k] * M[k][j];
+            }
+            T[i][j] = sum;
+        }
+    }
+    memcpy(M, T, sizeof T);
+}
+
+/* discrete.is_schur_stable: A^(2^i) -> 0 by repeated squaring (M is overwritten). */
+static int schur_stable(int n, SlMatrix M)
+{
+    int it;
+    for (it = 0; it < SS_SCHUR_SQUARINGS; it++) {
+        double m = max_abs(n, M);
+        if (!(m <= SS_SCHUR_GROWTH)) {
+            return 0;
+        }
+        if (m < SS_SCHUR_DECAY) {
+            return 1;
+        }
+        square(n, M);
+    }
+    return 0;
+}
+
+/* discrete.sampled_loop's A: the plant ZOH-discretised, the controller [C1, -C2] by the
+ * method, u = Cc xc + dr r + dy Cp xp. */
+static int sampled_loop_matrix(const Synthesis *out, const SynthesisParams *in, SlMatrix A,
+                               int *n, char *msg, size_t size)
+{
+    DiscreteSS P, K;
+    Poly nums[2];
+    int i, j, np_;
+    nums[0] = out->n1;
+    sp_scale(&nums[1], &out->q, -1.0);
+    if (!sea_discretise(&out->b, 1, &out->a, in->Ts, 1, &P, msg, size)
+        || !sea_discretise(nums, 2, &out->p, in->Ts, in->method, &K, msg, size)) {
+        return 0;
+    }
+    np_ = P.n;
+    *n = P.n + K.n;
+    if (*n > SL_MAX) {
+        return too_long(msg, size);
+    }
+    for (i = 0; i < *n; i++) {
+        for (j = 0; j < *n; j++) {
+            if (i < np_) {
+                A[i][j] = j < np_ ? P.A[i][j] + K.D[1] * P.B[i][0] * P.C[j]
+                                  : P.B[i][0] * K.C[j - np_];
+            } else {
+                A[i][j] = j < np_ ? K.B[i - np_][1] * P.C[j] : K.A[i - np_][j - np_];
+            }
+        }
+    }
+    return 1;
+}
+
+static int check_sampled_loop(const SynthesisParams *in, const Synthesis *out, char *msg,
+                              size_t size)
+{
+    SlMatrix A;
+    int n;
+    if (!sampled_loop_matrix(out, in, A, &n, msg, size)) {
+        return 0;
+    }
+    if (!schur_stable(n, A)) {
+        snprintf(msg, size, "Ts: the loop sampled at Ts = %g s (%s) is unstable: the "
+                 "discretised controller does not stabilise the sampled plant; shorten Ts or "
+                 "detune the design", in->Ts, in->method == 1 ? "zoh" : "tustin");
+        return 0;
+    }
+    return 1;
+}
+
 /* synthesis.PADE_T_D_MIN and check_delay_order: the shortest delay each Pade order takes
  * [s] (index = order). Below it the approximant's poles (about 2N/T_d rad/s) are so far
  * from the plant's that the controller blocks' canonical realisations lose their accuracy
@@ -965,6 +1069,9 @@ int sea_synthesise(const SynthesisParams *in, Synthesis *out, char *msg, size_t 
     }
     if (!(in->structure == 0 ? design_two_dof(in, out, &a0, &b0, msg, size)
                              : design_pi(in, out, msg, size))) {
+        return 0;
+    }
+    if (!check_sampled_loop(in, out, msg, size)) {
         return 0;
     }
     if (!torque_loop(in, out, msg, size)) {
