@@ -120,7 +120,9 @@ def read_regular_file(path: str | Path, max_bytes: int) -> bytes:
     with os.fdopen(fd, "rb") as fh:
         if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):  # replaced since the stat
             raise OSError(errno.EINVAL, _NOT_REGULAR, path)
-        data = fh.read(max_bytes + 1)
+        data = fh.read(min(max_bytes, st.st_size) + 1)  # read(n) allocates n bytes first
+        if len(data) > st.st_size:                        # grown since the stat
+            data += fh.read(max_bytes + 1 - len(data))
     if len(data) > max_bytes:
         raise OSError(errno.EFBIG, f"larger than the limit of {max_bytes} bytes", path)
     return data
