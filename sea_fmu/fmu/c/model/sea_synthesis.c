@@ -1023,9 +1023,10 @@ static int check_sampled_loop(const SynthesisParams *in, const Synthesis *out, c
         return 0;
     }
     if (!schur_stable(n, A)) {
-        snprintf(msg, size, "Ts: the loop sampled at Ts = %g s (%s) is unstable: the "
+        snprintf(msg, size, "Ts: the %s loop sampled at Ts = %g s (%s) is unstable: the "
                  "discretised controller does not stabilise the sampled plant; shorten Ts or "
-                 "detune the design", in->Ts, in->method == 1 ? "zoh" : "tustin");
+                 "detune the design", in->structure == 0 ? "2-DOF" : "PI", in->Ts,
+                 in->method == 1 ? "zoh" : "tustin");
         return 0;
     }
     return 1;
