@@ -119,8 +119,8 @@ from xml.etree import ElementTree as ET
 import sea_fmu
 from sea_fmu.core import interface
 from sea_fmu.core.controller import STEP_RULE, ControllerConfig
-from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.core.params import DesignWeights, PIGains, SeaParams
+from sea_fmu.core.errors import ParameterError, SeaFmuError
+from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_typed
 from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.build import (
     BuildError,
@@ -218,21 +218,13 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
             problems.append(f"{name}: not a design parameter of the native SeaController; "
                             f"those are {', '.join(DESIGN_PARAMETERS)}")
             continue
-        try:
-            if table[name].type == "Integer":
-                if name == "method" and isinstance(raw, str) and raw.strip().lower() in codes:
-                    values[name] = codes[raw.strip().lower()]
-                    continue
-                number = float(raw)
-                if isinstance(raw, bool) or number != int(number):
-                    raise ValueError
-                values[name] = int(number)
-            else:
-                if isinstance(raw, bool):
-                    raise ValueError
-                values[name] = float(raw)
-        except (TypeError, ValueError, OverflowError):
-            problems.append(f"{name}: expected a number, got {raw!r}")
+        if name == "method" and isinstance(raw, str) and raw.strip().lower() in codes:
+            values[name] = codes[raw.strip().lower()]
+            continue
+        try:  # the one check of a value against its FMI type (core.params)
+            values[name] = check_typed(name, raw, table[name].type, text=True)
+        except ParameterError as exc:
+            problems.append(str(exc))
     if not problems:
         problems += _config_problems(values)
     if problems:
