@@ -632,6 +632,53 @@ static void load_blob(Fmu *fmu, const fmi2Byte *blob, size_t size)
     check(fmu, fmu->free_state(fmu->c, &state), "fmi2FreeFMUstate", 0.0);
 }
 
+/* save_state for each of the three FMUs that is there. */
+static void save_states(Fmu *fmus[3], fmi2FMUstate states[3], fmi2Byte *blobs[3],
+                        size_t sizes[3])
+{
+    int i;
+    for (i = 0; i < 3; i++) {
+        if (fmus[i]) {
+            save_state(fmus[i], &states[i], &blobs[i], &sizes[i]);
+        }
+    }
+}
+
+/* Roll each FMU that is there back to its saved state, in the same instance. */
+static void roll_back(Fmu *fmus[3], fmi2FMUstate states[3])
+{
+    int i;
+    for (i = 0; i < 3; i++) {
+        if (fmus[i]) {
+            check(fmus[i], fmus[i]->set_state(fmus[i]->c, states[i]), "fmi2SetFMUstate", 0.0);
+        }
+    }
+}
+
+/* Free each saved state. */
+static void free_states(Fmu *fmus[3], fmi2FMUstate states[3])
+{
+    int i;
+    for (i = 0; i < 3; i++) {
+        if (fmus[i]) {
+            check(fmus[i], fmus[i]->free_state(fmus[i]->c, &states[i]), "fmi2FreeFMUstate",
+                  0.0);
+        }
+    }
+}
+
+/* load_blob into each FMU that is there (fresh instances), then free the bytes. */
+static void load_blobs(Fmu *fmus[3], fmi2Byte *blobs[3], const size_t sizes[3])
+{
+    int i;
+    for (i = 0; i < 3; i++) {
+        if (fmus[i]) {
+            load_blob(fmus[i], blobs[i], sizes[i]);
+            free(blobs[i]);
+        }
+    }
+}
+
 static int state_round_trip(Fmu *plant, Fmu *ctrl, Fmu *arm)
 {
     Fmu *fmus[3];
@@ -641,7 +688,7 @@ static int state_round_trip(Fmu *plant, Fmu *ctrl, Fmu *arm)
     Loop L;
     long n_steps, half;
     double *first, *again, *fresh;
-    int i, same_again, same_fresh;
+    int same_again, same_fresh;
     fmus[0] = plant;
     fmus[1] = ctrl;
     fmus[2] = arm;
@@ -655,33 +702,15 @@ static int state_round_trip(Fmu *plant, Fmu *ctrl, Fmu *arm)
         die("out of memory");
     }
     loop_steps(&L, 0, half, NULL, NULL);
-    for (i = 0; i < 3; i++) {
-        if (fmus[i]) {
-            save_state(fmus[i], &states[i], &blobs[i], &sizes[i]);
-        }
-    }
+    save_states(fmus, states, blobs, sizes);
     loop_steps(&L, half, n_steps, NULL, first);
-    for (i = 0; i < 3; i++) {               /* roll back in the same instances */
-        if (fmus[i]) {
-            check(fmus[i], fmus[i]->set_state(fmus[i]->c, states[i]), "fmi2SetFMUstate", 0.0);
-        }
-    }
+    roll_back(fmus, states);
     read_signals(&L, (double)half * L.h);
     loop_steps(&L, half, n_steps, NULL, again);
-    for (i = 0; i < 3; i++) {
-        if (fmus[i]) {
-            check(fmus[i], fmus[i]->free_state(fmus[i]->c, &states[i]), "fmi2FreeFMUstate",
-                  0.0);
-        }
-    }
+    free_states(fmus, states);
     loop_free(&L);
     loop_setup(&L, plant, ctrl, arm);      /* fresh instances, deserialised states */
-    for (i = 0; i < 3; i++) {
-        if (fmus[i]) {
-            load_blob(fmus[i], blobs[i], sizes[i]);
-            free(blobs[i]);
-        }
-    }
+    load_blobs(fmus, blobs, sizes);
     read_signals(&L, (double)half * L.h);
     loop_steps(&L, half, n_steps, NULL, fresh);
     loop_free(&L);
@@ -1109,12 +1138,10 @@ static int hostile(Fmu *plant, Fmu *ctrl, Fmu *arm)
 
 /* ------------------------------------------------------------------ main */
 
-int main(int argc, char **argv)
+/* The key=value arguments into args_key/args_value; 0, or 2 (said) on a malformed one. */
+static int parse_args(int argc, char **argv)
 {
-    static Fmu plant, ctrl, arm;
-    const char *out, *arm_dir, *mode;
-    long repeats, total = 0, r;
-    int i, status;
+    int i;
     for (i = 1; i < argc && n_args < MAX_ARGS; i++) {
         char *eq = strchr(argv[i], '=');
         if (eq == NULL) {
@@ -1126,6 +1153,73 @@ int main(int argc, char **argv)
         args_value[n_args] = eq + 1;
         n_args++;
     }
+    return 0;
+}
+
+/* mode=run bench=N: N closed-loop runs, their steps per second. */
+static int bench_runs(long repeats, Fmu *plant, Fmu *ctrl, Fmu *arm)
+{
+    long total = 0, r;
+    double t0 = seconds_now(), seconds;
+    for (r = 0; r < repeats; r++) {
+        total += run(plant, ctrl, arm, NULL);
+    }
+    seconds = seconds_now() - t0;
+    printf("closed-loop steps: %ld\nseconds: %.6f\nclosed-loop steps/s: %.0f\n", total,
+           seconds, (double)total / seconds);
+    return 0;
+}
+
+/* mode=run: one closed-loop run, its CSV to out=FILE or stdout. */
+static int run_to_csv(Fmu *plant, Fmu *ctrl, Fmu *arm)
+{
+    const char *out = option("out", NULL);
+    if (out) {
+        FILE *csv = fopen(out, "wb");  /* the same bytes on every platform */
+        if (csv == NULL) {
+            die("cannot write %s", out);
+        }
+        run(plant, ctrl, arm, csv);
+        fclose(csv);
+    } else {
+        run(plant, ctrl, arm, stdout);
+    }
+    return 0;
+}
+
+/* What mode=... asks for; its exit status (2, said, on a bad mode). */
+static int run_mode(Fmu *plant, Fmu *ctrl, Fmu *arm)
+{
+    const char *mode = option("mode", "run");
+    long repeats;
+    if (strcmp(mode, "state") == 0) {
+        return state_round_trip(plant, ctrl, arm);
+    }
+    if (strcmp(mode, "hostile") == 0) {
+        if (!arm) {
+            fprintf(stderr, "sea_host: mode=hostile needs arm=DIR\n");
+            return 2;
+        }
+        return hostile(plant, ctrl, arm);
+    }
+    if (strcmp(mode, "run") != 0) {
+        fprintf(stderr, "sea_host: mode must be run, state or hostile, got %s\n", mode);
+        return 2;
+    }
+    if ((repeats = (long)number("bench", 0.0)) > 0) {
+        return bench_runs(repeats, plant, ctrl, arm);
+    }
+    return run_to_csv(plant, ctrl, arm);
+}
+
+int main(int argc, char **argv)
+{
+    static Fmu plant, ctrl, arm;
+    const char *arm_dir;
+    int status;
+    if (parse_args(argc, argv) != 0) {
+        return 2;
+    }
     if (option("plant", NULL) == NULL || option("controller", NULL) == NULL) {
         fprintf(stderr, "usage: sea_host plant=DIR controller=DIR [arm=DIR] [key=value ...]\n");
         return 2;
@@ -1136,41 +1230,7 @@ int main(int argc, char **argv)
     if (arm_dir) {
         load(&arm, "arm", arm_dir);
     }
-    mode = option("mode", "run");
-    if (strcmp(mode, "state") == 0) {
-        status = state_round_trip(&plant, &ctrl, arm_dir ? &arm : NULL);
-    } else if (strcmp(mode, "hostile") == 0) {
-        if (!arm_dir) {
-            fprintf(stderr, "sea_host: mode=hostile needs arm=DIR\n");
-            return 2;
-        }
-        status = hostile(&plant, &ctrl, &arm);
-    } else if (strcmp(mode, "run") != 0) {
-        fprintf(stderr, "sea_host: mode must be run, state or hostile, got %s\n", mode);
-        return 2;
-    } else if ((repeats = (long)number("bench", 0.0)) > 0) {
-        double t0 = seconds_now(), seconds;
-        for (r = 0; r < repeats; r++) {
-            total += run(&plant, &ctrl, arm_dir ? &arm : NULL, NULL);
-        }
-        seconds = seconds_now() - t0;
-        printf("closed-loop steps: %ld\nseconds: %.6f\nclosed-loop steps/s: %.0f\n", total,
-               seconds, (double)total / seconds);
-        status = 0;
-    } else {
-        out = option("out", NULL);
-        if (out) {
-            FILE *csv = fopen(out, "wb");  /* the same bytes on every platform */
-            if (csv == NULL) {
-                die("cannot write %s", out);
-            }
-            run(&plant, &ctrl, arm_dir ? &arm : NULL, csv);
-            fclose(csv);
-        } else {
-            run(&plant, &ctrl, arm_dir ? &arm : NULL, stdout);
-        }
-        status = 0;
-    }
+    status = run_mode(&plant, &ctrl, arm_dir ? &arm : NULL);
     library_close(plant.lib);
     library_close(ctrl.lib);
     if (arm_dir) {

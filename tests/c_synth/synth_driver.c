@@ -92,92 +92,140 @@ static int read_params(SynthesisParams *in)
                  &in->pade_order) == 4;
 }
 
+/* The design's result (large: not on the stack). */
+static Synthesis out;
+static char msg[1024];
+
+/* roots N c0 .. c(N-1) */
+static int request_roots(void)
+{
+    Poly p;
+    SpComplex r[SP_MAX_COEF];
+    int count, all_real, i;
+    if (!read_poly(&p)) {
+        return 2;
+    }
+    if (!sp_roots(&p, r, &count, &all_real)) {
+        printf("error no convergence\n");
+    } else {
+        printf("roots %d %d", count, all_real);
+        for (i = 0; i < count; i++) {
+            printf(" %.17g %.17g", r[i].re, r[i].im);
+        }
+        printf("\n");
+    }
+    return 0;
+}
+
+/* spectral N c0 .. c(N-1) */
+static int request_spectral(void)
+{
+    Poly p, d;
+    if (!read_poly(&p)) {
+        return 2;
+    }
+    if (sea_spectral_factor(&p, "x", &d, msg, sizeof msg)) {
+        print_poly("d", &d);
+    } else {
+        printf("error %s\n", msg);
+    }
+    return 0;
+}
+
+/* h2 NA a.. NB b.. rho lam k */
+static int request_h2(void)
+{
+    Poly a, b;
+    double rho, lam, k;
+    if (!read_poly(&a) || !read_poly(&b) || scanf("%lf %lf %lf", &rho, &lam, &k) != 3) {
+        return 2;
+    }
+    memset(&out, 0, sizeof out);
+    if (sea_h2_two_dof(&a, &b, rho, lam, k, &out, msg, sizeof msg)) {
+        print_poly("d_rho", &out.d_rho);
+        print_poly("d_lk", &out.d_lk);
+        print_poly("p", &out.p);
+        print_poly("q", &out.q);
+        print_poly("n1", &out.n1);
+        print_poly("c", &out.c);
+    } else {
+        printf("error %s\n", msg);
+    }
+    return 0;
+}
+
+/* Every poly and block of a synthesis. */
+static void print_synthesis(const Synthesis *s)
+{
+    print_poly("a", &s->a);
+    print_poly("b", &s->b);
+    print_poly("d_rho", &s->d_rho);
+    print_poly("d_lk", &s->d_lk);
+    print_poly("p", &s->p);
+    print_poly("n1", &s->n1);
+    print_poly("q", &s->q);
+    print_poly("c", &s->c);
+    print_poly("G1_num", &s->G1_num);
+    print_poly("G1_den", &s->G1_den);
+    print_poly("G2_num", &s->G2_num);
+    print_poly("G2_den", &s->G2_den);
+    print_poly("CL_num", &s->CL_num);
+    print_poly("CL_den", &s->CL_den);
+    print_poly("f", &s->f);
+    print_block("torque", &s->torque);
+    print_block("compensator", &s->compensator);
+    print_block("velocity", &s->velocity);
+}
+
+/* synth <params> (bench = 0) or bench REPS <params> (bench = 1) */
+static int request_synth(int bench)
+{
+    SynthesisParams in;
+    long reps = 0, i;
+    if ((bench && scanf("%ld", &reps) != 1) || !read_params(&in)) {
+        return 2;
+    }
+    if (reps > 0) {
+        clock_t t0 = clock();
+        for (i = 0; i < reps; i++) {
+            sea_synthesise(&in, &out, msg, sizeof msg);
+        }
+        printf("seconds_per_synthesis %.6g\n",
+               (double)(clock() - t0) / CLOCKS_PER_SEC / (double)reps);
+    } else if (sea_synthesise(&in, &out, msg, sizeof msg)) {
+        print_synthesis(&out);
+    } else {
+        printf("error %s\n", msg);
+    }
+    return 0;
+}
+
+/* One request; 0, or 2 when it is unknown or its arguments cannot be read. */
+static int request(const char *cmd)
+{
+    if (strcmp(cmd, "roots") == 0) {
+        return request_roots();
+    }
+    if (strcmp(cmd, "spectral") == 0) {
+        return request_spectral();
+    }
+    if (strcmp(cmd, "h2") == 0) {
+        return request_h2();
+    }
+    if (strcmp(cmd, "synth") == 0 || strcmp(cmd, "bench") == 0) {
+        return request_synth(cmd[0] == 'b');
+    }
+    fprintf(stderr, "unknown request %s\n", cmd);
+    return 2;
+}
+
 int main(void)
 {
-    char cmd[32], msg[1024];
-    static Synthesis out;  /* large: not on the stack of main */
+    char cmd[32];
     while (scanf("%31s", cmd) == 1) {
-        if (strcmp(cmd, "roots") == 0) {
-            Poly p;
-            SpComplex r[SP_MAX_COEF];
-            int count, all_real, i;
-            if (!read_poly(&p)) {
-                return 2;
-            }
-            if (!sp_roots(&p, r, &count, &all_real)) {
-                printf("error no convergence\n");
-            } else {
-                printf("roots %d %d", count, all_real);
-                for (i = 0; i < count; i++) {
-                    printf(" %.17g %.17g", r[i].re, r[i].im);
-                }
-                printf("\n");
-            }
-        } else if (strcmp(cmd, "spectral") == 0) {
-            Poly p, d;
-            if (!read_poly(&p)) {
-                return 2;
-            }
-            if (sea_spectral_factor(&p, "x", &d, msg, sizeof msg)) {
-                print_poly("d", &d);
-            } else {
-                printf("error %s\n", msg);
-            }
-        } else if (strcmp(cmd, "h2") == 0) {
-            Poly a, b;
-            double rho, lam, k;
-            if (!read_poly(&a) || !read_poly(&b) || scanf("%lf %lf %lf", &rho, &lam, &k) != 3) {
-                return 2;
-            }
-            memset(&out, 0, sizeof out);
-            if (sea_h2_two_dof(&a, &b, rho, lam, k, &out, msg, sizeof msg)) {
-                print_poly("d_rho", &out.d_rho);
-                print_poly("d_lk", &out.d_lk);
-                print_poly("p", &out.p);
-                print_poly("q", &out.q);
-                print_poly("n1", &out.n1);
-                print_poly("c", &out.c);
-            } else {
-                printf("error %s\n", msg);
-            }
-        } else if (strcmp(cmd, "synth") == 0 || strcmp(cmd, "bench") == 0) {
-            SynthesisParams in;
-            long reps = 0, i;
-            if ((cmd[0] == 'b' && scanf("%ld", &reps) != 1) || !read_params(&in)) {
-                return 2;
-            }
-            if (reps > 0) {
-                clock_t t0 = clock();
-                for (i = 0; i < reps; i++) {
-                    sea_synthesise(&in, &out, msg, sizeof msg);
-                }
-                printf("seconds_per_synthesis %.6g\n",
-                       (double)(clock() - t0) / CLOCKS_PER_SEC / (double)reps);
-            } else if (sea_synthesise(&in, &out, msg, sizeof msg)) {
-                print_poly("a", &out.a);
-                print_poly("b", &out.b);
-                print_poly("d_rho", &out.d_rho);
-                print_poly("d_lk", &out.d_lk);
-                print_poly("p", &out.p);
-                print_poly("n1", &out.n1);
-                print_poly("q", &out.q);
-                print_poly("c", &out.c);
-                print_poly("G1_num", &out.G1_num);
-                print_poly("G1_den", &out.G1_den);
-                print_poly("G2_num", &out.G2_num);
-                print_poly("G2_den", &out.G2_den);
-                print_poly("CL_num", &out.CL_num);
-                print_poly("CL_den", &out.CL_den);
-                print_poly("f", &out.f);
-                print_block("torque", &out.torque);
-                print_block("compensator", &out.compensator);
-                print_block("velocity", &out.velocity);
-            } else {
-                printf("error %s\n", msg);
-            }
-        } else {
-            fprintf(stderr, "unknown request %s\n", cmd);
-            return 2;
+        int code = request(cmd);
+        if (code != 0) {
+            return code;
         }
         printf("end\n");
         fflush(stdout);

@@ -333,15 +333,39 @@ static void me_step(Fmu *f, double t, double h, int substeps)
     }
 }
 
-int main(int argc, char **argv)
+/* The command line's settings (defaults in options_default). */
+typedef struct {
+    const char *plant_dir, *ctl_dir, *out;
+    double stop, h, tau_amp, tau_f, phi_amp, phi_f;
+    int substeps;
+} Options;
+
+static const double two_pi = 6.283185307179586;
+
+/* One key=value setting into o; 0 if the key is unknown (p.* and c.* are known: they
+ * are parameters, set after loading). */
+static int set_option(Options *o, const char *key, const char *value)
 {
-    const char *plant_dir = NULL, *ctl_dir = NULL, *out = NULL;
-    double stop = 1.0, h = 1e-3, tau_amp = 0.033, tau_f = 2.0, phi_amp = 0.0, phi_f = 2.0;
-    int substeps = 10, i;
-    long n, steps;
-    Fmu *plant = calloc(1, sizeof(Fmu)), *ctl = calloc(1, sizeof(Fmu));
-    FILE *csv = NULL;
-    const double two_pi = 6.283185307179586;
+    if (!strcmp(key, "plant")) o->plant_dir = value;
+    else if (!strcmp(key, "controller")) o->ctl_dir = value;
+    else if (!strcmp(key, "out")) o->out = value;
+    else if (!strcmp(key, "stop")) o->stop = atof(value);
+    else if (!strcmp(key, "h")) o->h = atof(value);
+    else if (!strcmp(key, "substeps")) o->substeps = atoi(value);
+    else if (!strcmp(key, "tau_amp")) o->tau_amp = atof(value);
+    else if (!strcmp(key, "tau_f")) o->tau_f = atof(value);
+    else if (!strcmp(key, "phi_amp")) o->phi_amp = atof(value);
+    else if (!strcmp(key, "phi_f")) o->phi_f = atof(value);
+    else if (strncmp(key, "p.", 2) != 0 && strncmp(key, "c.", 2) != 0) {
+        return 0;
+    }
+    return 1;
+}
+
+/* The key=value arguments into o; 0, or 2 (said) on bad usage. */
+static int parse_options(int argc, char **argv, Options *o)
+{
+    int i;
     for (i = 1; i < argc; i++) {
         char *eq = strchr(argv[i], '=');
         if (eq == NULL) {
@@ -349,28 +373,23 @@ int main(int argc, char **argv)
             return 2;
         }
         *eq = '\0';
-        if (!strcmp(argv[i], "plant")) plant_dir = eq + 1;
-        else if (!strcmp(argv[i], "controller")) ctl_dir = eq + 1;
-        else if (!strcmp(argv[i], "out")) out = eq + 1;
-        else if (!strcmp(argv[i], "stop")) stop = atof(eq + 1);
-        else if (!strcmp(argv[i], "h")) h = atof(eq + 1);
-        else if (!strcmp(argv[i], "substeps")) substeps = atoi(eq + 1);
-        else if (!strcmp(argv[i], "tau_amp")) tau_amp = atof(eq + 1);
-        else if (!strcmp(argv[i], "tau_f")) tau_f = atof(eq + 1);
-        else if (!strcmp(argv[i], "phi_amp")) phi_amp = atof(eq + 1);
-        else if (!strcmp(argv[i], "phi_f")) phi_f = atof(eq + 1);
-        else if (strncmp(argv[i], "p.", 2) != 0 && strncmp(argv[i], "c.", 2) != 0) {
+        if (!set_option(o, argv[i], eq + 1)) {
             fprintf(stderr, "unknown key %s\n", argv[i]);
             return 2;
         }
         *eq = '=';
     }
-    if (plant_dir == NULL || ctl_dir == NULL || substeps < 1 || !(h > 0.0)) {
+    if (o->plant_dir == NULL || o->ctl_dir == NULL || o->substeps < 1 || !(o->h > 0.0)) {
         fprintf(stderr, "usage: fmi3_host plant=DIR controller=DIR [key=value ...]\n");
         return 2;
     }
-    load(plant, plant_dir);
-    load(ctl, ctl_dir);
+    return 0;
+}
+
+/* The p.NAME=V and c.NAME=V arguments: parameters of the plant and the controller. */
+static void set_params(int argc, char **argv, Fmu *plant, Fmu *ctl)
+{
+    int i;
     for (i = 1; i < argc; i++) {
         char *eq = strchr(argv[i], '=');
         if (!strncmp(argv[i], "p.", 2) || !strncmp(argv[i], "c.", 2)) {
@@ -379,19 +398,38 @@ int main(int argc, char **argv)
             *eq = '=';
         }
     }
-    if (out != NULL && (csv = fopen(out, "w")) == NULL) {
-        die("cannot write %s", out);
+}
+
+/* One communication step from t: the controller, then the plant (Gauss-Seidel). */
+static void loop_step(Fmu *plant, Fmu *ctl, const Options *o, double t)
+{
+    fmi3Boolean ev, term, early;
+    double last;
+    set_real(ctl, "tau_meas", get_real(plant, "tau_L_meas"));
+    set_real(ctl, "phi_L_meas", get_real(plant, "phi_L"));
+    set_real(ctl, "tau_ref", o->tau_amp * sin(two_pi * o->tau_f * t));
+    check(ctl->do_step(ctl->inst, t, o->h, fmi3True, &ev, &term, &early, &last),
+          "controller fmi3DoStep");
+    set_real(plant, "omega_d", get_real(ctl, "omega_d"));
+    set_real(plant, "phi_L_in", o->phi_amp * sin(two_pi * o->phi_f * t));
+    if (plant->me) {
+        me_step(plant, t, o->h, o->substeps);
+    } else {
+        check(plant->do_step(plant->inst, t, o->h, fmi3True, &ev, &term, &early, &last),
+              "plant fmi3DoStep");
     }
-    start(ctl);
-    start(plant);
+}
+
+/* The closed loop from 0 to the stop time, a CSV row at every communication point. */
+static void run_loop(Fmu *plant, Fmu *ctl, const Options *o, FILE *csv)
+{
+    long n, steps;
     if (csv) {
         fprintf(csv, "time,plant.tau_L,plant.phi_A,plant.slack,controller.omega_d\n");
     }
-    steps = lround(stop / h);
+    steps = lround(o->stop / o->h);
     for (n = 0; n <= steps; n++) {
-        double t = n * h;
-        fmi3Boolean ev, term, early;
-        double last;
+        double t = n * o->h;
         if (csv) {
             fprintf(csv, "%.17g,%.17g,%.17g,%d,%.17g\n", t, get_real(plant, "tau_L"),
                     get_real(plant, "phi_A"), get_int(plant, "slack"),
@@ -400,20 +438,27 @@ int main(int argc, char **argv)
         if (n == steps) {
             break;
         }
-        set_real(ctl, "tau_meas", get_real(plant, "tau_L_meas"));
-        set_real(ctl, "phi_L_meas", get_real(plant, "phi_L"));
-        set_real(ctl, "tau_ref", tau_amp * sin(two_pi * tau_f * t));
-        check(ctl->do_step(ctl->inst, t, h, fmi3True, &ev, &term, &early, &last),
-              "controller fmi3DoStep");
-        set_real(plant, "omega_d", get_real(ctl, "omega_d"));
-        set_real(plant, "phi_L_in", phi_amp * sin(two_pi * phi_f * t));
-        if (plant->me) {
-            me_step(plant, t, h, substeps);
-        } else {
-            check(plant->do_step(plant->inst, t, h, fmi3True, &ev, &term, &early, &last),
-                  "plant fmi3DoStep");
-        }
+        loop_step(plant, ctl, o, t);
     }
+}
+
+int main(int argc, char **argv)
+{
+    Options o = {NULL, NULL, NULL, 1.0, 1e-3, 0.033, 2.0, 0.0, 2.0, 10};
+    Fmu *plant = calloc(1, sizeof(Fmu)), *ctl = calloc(1, sizeof(Fmu));
+    FILE *csv = NULL;
+    if (parse_options(argc, argv, &o) != 0) {
+        return 2;
+    }
+    load(plant, o.plant_dir);
+    load(ctl, o.ctl_dir);
+    set_params(argc, argv, plant, ctl);
+    if (o.out != NULL && (csv = fopen(o.out, "w")) == NULL) {
+        die("cannot write %s", o.out);
+    }
+    start(ctl);
+    start(plant);
+    run_loop(plant, ctl, &o, csv);
     check(ctl->terminate(ctl->inst), "fmi3Terminate");
     check(plant->terminate(plant->inst), "fmi3Terminate");
     ctl->free_instance(ctl->inst);
