@@ -117,140 +117,182 @@ static int ell(double power_norm, double normA, double coeff, int m)
     return x > 0.0 ? (int)x : 0;
 }
 
-int sl_expm(int n, SlMatrix A, SlMatrix E)
+/* Pade coefficients b_0 .. b_m of the degrees 3, 5, 7, 9, 13 */
+static const double PADE_B3[4] = {120.0, 60.0, 12.0, 1.0};
+static const double PADE_B5[6] = {30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0};
+static const double PADE_B7[8] = {17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0,
+                                  56.0, 1.0};
+static const double PADE_B9[10] = {17643225600.0, 8821612800.0, 2075673600.0, 302702400.0,
+                                   30270240.0, 2162160.0, 110880.0, 3960.0, 90.0, 1.0};
+static const double PADE_B13[14] = {
+    64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
+    129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
+    40840800.0, 960960.0, 16380.0, 182.0, 1.0};
+/* theta_m: largest norm for which degree m is accurate to unit roundoff */
+static const double PADE_THETA[5] = {1.495585217958292e-2, 2.539398330063230e-1,
+                                     9.504178996162932e-1, 2.097847961257068e0, 4.25};
+/* |c_(2m+1)| / u constants of the backward-error bound (ell) */
+static const double PADE_COEFF[5] = {1.1191048088221578e-11, 1.1167770708198077e-06,
+                                     4.9826124310493469e-01, 6.5662862500000000e+05,
+                                     1.2573361865339437e+19};
+
+/* What sl_expm works out about A before the Pade approximant: |A| and |A|^k 1 (for the
+ * ell bounds), the even powers of A, and the norms that choose the degree. */
+typedef struct {
+    SlMatrix absA, A2, A4, A6, A8;
+    double v[SL_MAX]; /* |A|^k 1, k raised by each spin */
+    double normA, d6, d8;
+} Expm;
+
+/* |A| and v = 1; 0 if A is not finite. */
+static int expm_abs(int n, SlMatrix A, Expm *x)
 {
-    /* Pade coefficients b_0 .. b_m of the degrees 3, 5, 7, 9, 13 */
-    static const double b3[4] = {120.0, 60.0, 12.0, 1.0};
-    static const double b5[6] = {30240.0, 15120.0, 3360.0, 420.0, 30.0, 1.0};
-    static const double b7[8] = {17297280.0, 8648640.0, 1995840.0, 277200.0, 25200.0, 1512.0,
-                                 56.0, 1.0};
-    static const double b9[10] = {17643225600.0, 8821612800.0, 2075673600.0, 302702400.0,
-                                  30270240.0, 2162160.0, 110880.0, 3960.0, 90.0, 1.0};
-    static const double b13[14] = {
-        64764752532480000.0, 32382376266240000.0, 7771770303897600.0, 1187353796428800.0,
-        129060195264000.0, 10559470521600.0, 670442572800.0, 33522128640.0, 1323241920.0,
-        40840800.0, 960960.0, 16380.0, 182.0, 1.0};
-    /* theta_m: largest norm for which degree m is accurate to unit roundoff */
-    static const double theta[5] = {1.495585217958292e-2, 2.539398330063230e-1,
-                                    9.504178996162932e-1, 2.097847961257068e0, 4.25};
-    /* |c_(2m+1)| / u constants of the backward-error bound (ell) */
-    static const double coeff[5] = {1.1191048088221578e-11, 1.1167770708198077e-06,
-                                    4.9826124310493469e-01, 6.5662862500000000e+05,
-                                    1.2573361865339437e+19};
-    SlMatrix absA, A2, A4, A6, A8, U, V, T, W;
-    double v[SL_MAX], normA, d4, d6, d8, d10, eta1, eta2, temp;
-    const double *b;
-    int i, j, m, s = 0;
+    int i, j;
     for (i = 0; i < n; i++) {
         for (j = 0; j < n; j++) {
             if (!isfinite(A[i][j])) {
                 return 0;
             }
-            absA[i][j] = fabs(A[i][j]);
+            x->absA[i][j] = fabs(A[i][j]);
         }
-        v[i] = 1.0;
+        x->v[i] = 1.0;
     }
-    normA = spin(n, absA, v, 1);
-    matmul(n, A, A, A2);
-    matmul(n, A2, A2, A4);
-    matmul(n, A4, A2, A6);
-    d4 = pow(norm1(n, A4), 0.25);
-    d6 = pow(norm1(n, A6), 1.0 / 6.0);
-    eta1 = d4 > d6 ? d4 : d6;
-    temp = spin(n, absA, v, 6);                     /* |A|^7 */
-    if (eta1 < theta[0] && ell(temp, normA, coeff[0], 3) == 0) {
-        m = 3;
-    } else if ((temp = spin(n, absA, v, 4)),        /* |A|^11 */
-               eta1 < theta[1] && ell(temp, normA, coeff[1], 5) == 0) {
-        m = 5;
-    } else {
-        matmul(n, A4, A4, A8);
-        d8 = pow(norm1(n, A8), 0.125);
-        eta2 = d6 > d8 ? d6 : d8;
-        temp = spin(n, absA, v, 4);                 /* |A|^15 */
-        if (eta2 < theta[2] && ell(temp, normA, coeff[2], 7) == 0) {
-            m = 7;
-        } else if ((temp = spin(n, absA, v, 4)),    /* |A|^19 */
-                   eta2 < theta[3] && ell(temp, normA, coeff[3], 9) == 0) {
-            m = 9;
-        } else {
-            double eta3, eta4, scale, x;
-            matmul(n, A6, A4, T);
-            d10 = pow(norm1(n, T), 0.1);
-            eta3 = d8 > d10 ? d8 : d10;
-            eta4 = eta2 < eta3 ? eta2 : eta3;
-            x = ceil(log2(eta4 / theta[4]));
-            s = x > 0.0 ? (int)x : 0;
-            if (s) {  /* ell of the scaled matrix: |A / 2^s|^27 */
-                scale = ldexp(1.0, -s);
-                for (i = 0; i < n; i++) {
-                    for (j = 0; j < n; j++) {
-                        absA[i][j] *= scale;
-                    }
-                    v[i] *= ldexp(1.0, -19 * s);
-                }
-                normA *= scale;
+    return 1;
+}
+
+/* Degree 13: the scaling s (A / 2^s; A, A2, A4, A6 scaled in place) from the norms and
+ * ell of the scaled matrix. */
+static int expm_scaling(int n, SlMatrix A, Expm *x, double eta2)
+{
+    SlMatrix A10;
+    double d10, eta3, eta4, scale, temp, e;
+    int i, j, s;
+    matmul(n, x->A6, x->A4, A10);
+    d10 = pow(norm1(n, A10), 0.1);
+    eta3 = x->d8 > d10 ? x->d8 : d10;
+    eta4 = eta2 < eta3 ? eta2 : eta3;
+    e = ceil(log2(eta4 / PADE_THETA[4]));
+    s = e > 0.0 ? (int)e : 0;
+    if (s) {  /* ell of the scaled matrix: |A / 2^s|^27 */
+        scale = ldexp(1.0, -s);
+        for (i = 0; i < n; i++) {
+            for (j = 0; j < n; j++) {
+                x->absA[i][j] *= scale;
             }
-            temp = spin(n, absA, v, 8);
-            s += ell(temp, normA, coeff[4], 13);
-            m = 13;
-            if (s) {
-                double s0 = ldexp(1.0, -s), s1 = ldexp(1.0, -2 * s), s2 = ldexp(1.0, -4 * s),
-                       s3 = ldexp(1.0, -6 * s);
-                for (i = 0; i < n; i++) {
-                    for (j = 0; j < n; j++) {
-                        A[i][j] *= s0;
-                        A2[i][j] *= s1;
-                        A4[i][j] *= s2;
-                        A6[i][j] *= s3;
-                    }
-                }
+            x->v[i] *= ldexp(1.0, -19 * s);
+        }
+        x->normA *= scale;
+    }
+    temp = spin(n, x->absA, x->v, 8);
+    s += ell(temp, x->normA, PADE_COEFF[4], 13);
+    if (s) {
+        double s0 = ldexp(1.0, -s), s1 = ldexp(1.0, -2 * s), s2 = ldexp(1.0, -4 * s),
+               s3 = ldexp(1.0, -6 * s);
+        for (i = 0; i < n; i++) {
+            for (j = 0; j < n; j++) {
+                A[i][j] *= s0;
+                x->A2[i][j] *= s1;
+                x->A4[i][j] *= s2;
+                x->A6[i][j] *= s3;
             }
         }
     }
-    /* U = A (odd part), V = even part of the Pade numerator */
-    if (m == 13) {
-        b = b13;
-        for (i = 0; i < n; i++) {
-            for (j = 0; j < n; j++) {
-                T[i][j] = b[13] * A6[i][j] + b[11] * A4[i][j] + b[9] * A2[i][j];
-                W[i][j] = b[12] * A6[i][j] + b[10] * A4[i][j] + b[8] * A2[i][j];
-            }
-        }
-        matmul(n, A6, T, U);
-        matmul(n, A6, W, V);
-        for (i = 0; i < n; i++) {
-            for (j = 0; j < n; j++) {
-                double id = i == j ? 1.0 : 0.0;
-                T[i][j] = U[i][j] + b[7] * A6[i][j] + b[5] * A4[i][j] + b[3] * A2[i][j]
-                          + b[1] * id;
-                V[i][j] += b[6] * A6[i][j] + b[4] * A4[i][j] + b[2] * A2[i][j] + b[0] * id;
-            }
-        }
-    } else {
-        b = m == 3 ? b3 : m == 5 ? b5 : m == 7 ? b7 : b9;
-        for (i = 0; i < n; i++) {
-            for (j = 0; j < n; j++) {
-                double id = i == j ? 1.0 : 0.0;
-                double odd = b[1] * id + b[3] * A2[i][j];
-                double even = b[0] * id + b[2] * A2[i][j];
-                if (m >= 5) {
-                    odd += b[5] * A4[i][j];
-                    even += b[4] * A4[i][j];
-                }
-                if (m >= 7) {
-                    odd += b[7] * A6[i][j];
-                    even += b[6] * A6[i][j];
-                }
-                if (m >= 9) {
-                    odd += b[9] * A8[i][j];
-                    even += b[8] * A8[i][j];
-                }
-                T[i][j] = odd;
-                V[i][j] = even;
-            }
+    return s;
+}
+
+/* The Pade degree m (3, 5, 7, 9 or 13) of Al-Mohy & Higham and, for 13, the scaling s;
+ * computes the powers of A the degree needs. */
+static int expm_degree(int n, SlMatrix A, Expm *x, int *s)
+{
+    double d4, eta1, eta2, temp;
+    x->normA = spin(n, x->absA, x->v, 1);
+    matmul(n, A, A, x->A2);
+    matmul(n, x->A2, x->A2, x->A4);
+    matmul(n, x->A4, x->A2, x->A6);
+    d4 = pow(norm1(n, x->A4), 0.25);
+    x->d6 = pow(norm1(n, x->A6), 1.0 / 6.0);
+    eta1 = d4 > x->d6 ? d4 : x->d6;
+    temp = spin(n, x->absA, x->v, 6);                     /* |A|^7 */
+    if (eta1 < PADE_THETA[0] && ell(temp, x->normA, PADE_COEFF[0], 3) == 0) {
+        return 3;
+    }
+    temp = spin(n, x->absA, x->v, 4);                     /* |A|^11 */
+    if (eta1 < PADE_THETA[1] && ell(temp, x->normA, PADE_COEFF[1], 5) == 0) {
+        return 5;
+    }
+    matmul(n, x->A4, x->A4, x->A8);
+    x->d8 = pow(norm1(n, x->A8), 0.125);
+    eta2 = x->d6 > x->d8 ? x->d6 : x->d8;
+    temp = spin(n, x->absA, x->v, 4);                     /* |A|^15 */
+    if (eta2 < PADE_THETA[2] && ell(temp, x->normA, PADE_COEFF[2], 7) == 0) {
+        return 7;
+    }
+    temp = spin(n, x->absA, x->v, 4);                     /* |A|^19 */
+    if (eta2 < PADE_THETA[3] && ell(temp, x->normA, PADE_COEFF[3], 9) == 0) {
+        return 9;
+    }
+    *s = expm_scaling(n, A, x, eta2);
+    return 13;
+}
+
+/* Degree 13: T (the odd part, to be multiplied by A) and V (the even part) of the Pade
+ * numerator. */
+static void pade13_parts(int n, Expm *x, SlMatrix T, SlMatrix V)
+{
+    const double *b = PADE_B13;
+    SlMatrix W, U;
+    int i, j;
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) {
+            T[i][j] = b[13] * x->A6[i][j] + b[11] * x->A4[i][j] + b[9] * x->A2[i][j];
+            W[i][j] = b[12] * x->A6[i][j] + b[10] * x->A4[i][j] + b[8] * x->A2[i][j];
         }
     }
+    matmul(n, x->A6, T, U);
+    matmul(n, x->A6, W, V);
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) {
+            double id = i == j ? 1.0 : 0.0;
+            T[i][j] = U[i][j] + b[7] * x->A6[i][j] + b[5] * x->A4[i][j] + b[3] * x->A2[i][j]
+                      + b[1] * id;
+            V[i][j] += b[6] * x->A6[i][j] + b[4] * x->A4[i][j] + b[2] * x->A2[i][j] + b[0] * id;
+        }
+    }
+}
+
+/* Degrees 3 to 9: T (the odd part, to be multiplied by A) and V (the even part). */
+static void pade_low_parts(int n, int m, Expm *x, SlMatrix T, SlMatrix V)
+{
+    const double *b = m == 3 ? PADE_B3 : m == 5 ? PADE_B5 : m == 7 ? PADE_B7 : PADE_B9;
+    int i, j;
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < n; j++) {
+            double id = i == j ? 1.0 : 0.0;
+            double odd = b[1] * id + b[3] * x->A2[i][j];
+            double even = b[0] * id + b[2] * x->A2[i][j];
+            if (m >= 5) {
+                odd += b[5] * x->A4[i][j];
+                even += b[4] * x->A4[i][j];
+            }
+            if (m >= 7) {
+                odd += b[7] * x->A6[i][j];
+                even += b[6] * x->A6[i][j];
+            }
+            if (m >= 9) {
+                odd += b[9] * x->A8[i][j];
+                even += b[8] * x->A8[i][j];
+            }
+            T[i][j] = odd;
+            V[i][j] = even;
+        }
+    }
+}
+
+/* E = ((V - U)^-1 (V + U))^(2^s) with U = A T; 0 if V - U is singular. */
+static int pade_solve(int n, SlMatrix A, SlMatrix T, SlMatrix V, int s, SlMatrix E)
+{
+    SlMatrix U, W;
+    int i, j;
     matmul(n, A, T, U);
     /* (V - U) X = (V + U) */
     for (i = 0; i < n; i++) {
@@ -272,4 +314,22 @@ int sl_expm(int n, SlMatrix A, SlMatrix E)
         }
     }
     return 1;
+}
+
+int sl_expm(int n, SlMatrix A, SlMatrix E)
+{
+    Expm x;
+    SlMatrix T, V;
+    int m, s = 0;
+    if (!expm_abs(n, A, &x)) {
+        return 0;
+    }
+    m = expm_degree(n, A, &x, &s);
+    /* U = A T (odd part), V = even part of the Pade numerator */
+    if (m == 13) {
+        pade13_parts(n, &x, T, V);
+    } else {
+        pade_low_parts(n, m, &x, T, V);
+    }
+    return pade_solve(n, A, T, V, s, E);
 }
