@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from sea_fmu.analysis.loop import summarise
+from sea_fmu.core.discrete import check_sampled_loop
 from sea_fmu.core.errors import DesignError, ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_value
 from sea_fmu.core.synthesis import (
@@ -91,6 +92,8 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
         sea = SeaParams(**groups["sea"])
         two = design_two_dof(sea, DesignWeights(**groups["weights"]), pade_order=order)
         pi = design_pi(sea, PIGains(**groups["gains"]), pade_order=order)
+        for d in (two, pi):  # the controllers' rule, at the sample time this reports
+            check_sampled_loop(d, Ts)
         out = _figures(two, Ts)
         out["pi"] = _figures(pi, Ts)
     except SeaFmuError:

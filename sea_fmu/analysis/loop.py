@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from sea_fmu.core.discrete import Method, discretise
+from sea_fmu.core.discrete import Method, sampled_loop
 from sea_fmu.core.model import Rational
 from sea_fmu.core.synthesis import TorqueDesign, _pmul
 
@@ -135,25 +135,6 @@ class NoiseGains:
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
-
-
-def sampled_loop(design: TorqueDesign, Ts: float, method: Method | str = Method.TUSTIN):
-    """Closed sampled loop ``(A, B, C, D)`` from inputs ``[r, n]`` to outputs ``[tau_L, u]``.
-
-    Plant ZOH-discretised (exact at the samples), controller as run by the FMU
-    (unsaturated), sensor noise ``n`` added to the torque feedback.
-    """
-    Ap, Bp, Cp, Dp = discretise([design.plant.num], design.plant.den, Ts, Method.ZOH)
-    Ac, Bc, Cc, Dc = discretise([design.n1, -design.q], design.p, Ts, method)
-    np_, nc = Ap.shape[0], Ac.shape[0]
-    dr, dy = Dc[0]
-    # u = Cc xc + dr r + dy (Cp xp + n)
-    A = np.block([[Ap + dy * Bp @ Cp, Bp @ Cc], [np.outer(Bc[:, 1], Cp[0]), Ac]])
-    B = np.block([[Bp * dr, Bp * dy], [Bc[:, :1], Bc[:, 1:2]]])
-    C = np.block([[Cp, np.zeros((1, nc))], [dy * Cp, Cc]])
-    D = np.array([[0.0, 0.0], [dr, dy]])
-    assert A.shape == (np_ + nc, np_ + nc)
-    return A, B, C, D
 
 
 def noise_gains(design: TorqueDesign, Ts: float, method: Method | str = Method.TUSTIN,

@@ -37,7 +37,13 @@ from typing import Any
 
 import numpy as np
 
-from .discrete import METHOD_CODES, DiscreteBlock, DiscreteTorqueController, Method
+from .discrete import (
+    METHOD_CODES,
+    DiscreteBlock,
+    DiscreteTorqueController,
+    Method,
+    check_sampled_loop,
+)
 from .errors import ParameterError
 from .impedance import CompensatorKind, compensator
 from .model import Rational
@@ -229,6 +235,7 @@ class SeaControllerModel:
         self.config = config
         self.design: TorqueDesign = design(config.structure, config.sea, config.weights,
                                            config.gains, config.pade_order)
+        check_sampled_loop(self.design, config.Ts, config.method)
         self.torque = DiscreteTorqueController(self.design, config.Ts,
                                                config.sea.omega_max, config.method)
         C_L = compensator(self.design, config.compensator_kind, config.I_d,

@@ -100,6 +100,76 @@ def discretise(numerators: list[np.ndarray], den: np.ndarray, Ts: float,
     return Ad, Bd, Cd, Dd
 
 
+#: The sampled loop's matrix is squared at most this often by :func:`is_schur_stable`.
+SCHUR_SQUARINGS = 64
+#: ``max |A^(2^i)|`` above which the loop is unstable, below which it is stable.
+SCHUR_GROWTH, SCHUR_DECAY = 1e150, 1e-150
+
+
+def sampled_loop(design: TorqueDesign, Ts: float, method: Method | str = Method.TUSTIN):
+    """Closed sampled loop ``(A, B, C, D)`` from inputs ``[r, n]`` to outputs ``[tau_L, u]``.
+
+    The design's plant (its input delay as the Pade approximant the design used)
+    ZOH-discretised, exact at the samples; the controller ``[C1, -C2]`` discretised by
+    ``method`` as the controller runs it (unsaturated); sensor noise ``n`` added to the
+    torque feedback.
+    """
+    Ap, Bp, Cp, Dp = discretise([design.plant.num], design.plant.den, Ts, Method.ZOH)
+    Ac, Bc, Cc, Dc = discretise([design.n1, -design.q], design.p, Ts, method)
+    nc = Ac.shape[0]
+    dr, dy = Dc[0]
+    # u = Cc xc + dr r + dy (Cp xp + n)
+    A = np.block([[Ap + dy * Bp @ Cp, Bp @ Cc], [np.outer(Bc[:, 1], Cp[0]), Ac]])
+    B = np.block([[Bp * dr, Bp * dy], [Bc[:, :1], Bc[:, 1:2]]])
+    C = np.block([[Cp, np.zeros((1, nc))], [dy * Cp, Cc]])
+    D = np.array([[0.0, 0.0], [dr, dy]])
+    return A, B, C, D
+
+
+def is_schur_stable(A: np.ndarray) -> bool:
+    """True if every eigenvalue of ``A`` is inside the unit circle, by repeated squaring.
+
+    ``A^(2^i)`` tends to 0 exactly when the spectral radius is below 1: stable once its
+    largest entry is below :data:`SCHUR_DECAY`, unstable once above :data:`SCHUR_GROWTH`
+    (or not finite) or if neither happens in :data:`SCHUR_SQUARINGS` squarings (a pole
+    within about 1e-19 of the circle). The native synthesis runs the same test
+    (``schur_stable`` in ``sea_synthesis.c``), so both give the same verdict.
+    """
+    M = np.array(A, dtype=float)
+    for _ in range(SCHUR_SQUARINGS):
+        m = float(np.max(np.abs(M), initial=0.0))
+        if not m <= SCHUR_GROWTH:
+            return False
+        if m < SCHUR_DECAY:
+            return True
+        M = M @ M
+    return False
+
+
+def check_sampled_loop(design: TorqueDesign, Ts: float,
+                       method: Method | str = Method.TUSTIN) -> None:
+    """Refuse a design whose loop, sampled at ``Ts`` as the controller runs, is unstable.
+
+    The rule of every place a controller is designed (:class:`~sea_fmu.core.controller.
+    SeaControllerModel`, so ``validate``, ``run`` and the pythonfmu controller;
+    ``sea-fmu design``; the native synthesis with the same test and message).
+
+    Raises
+    ------
+    DesignError
+        Naming the sample time and the discretisation.
+    """
+    method = Method(method)
+    with np.errstate(all="ignore"):
+        A = sampled_loop(design, Ts, method)[0]
+        stable = bool(np.all(np.isfinite(A))) and is_schur_stable(A)
+    if not stable:
+        what = "2-DOF" if design.structure is Structure.TWO_DOF else "PI"
+        raise DesignError(f"Ts: the {what} loop sampled at Ts = {Ts:g} s ({method.value}) is "
+                          f"unstable: the discretised controller does not stabilise the "
+                          f"sampled plant; shorten Ts or detune the design")
+
+
 class DiscreteBlock:
     """A discrete SISO block ``y = H(z) u`` with a ``step``.
 

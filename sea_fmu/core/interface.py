@@ -48,7 +48,7 @@ from .synthesis import PADE_ORDER_MAX, Structure
 __all__ = ["Variable", "Model", "MODELS", "FMUS", "DEFAULT_BUILD", "NATIVE",
            "UNITS", "SEA_PLANT", "SEA_CONTROLLER", "HUMAN_ARM", "SEA_PLANT_BRIDGE",
            "BRIDGE_OWN", "SIGNAL_SOURCE", "METHOD_CODES", "variables", "variable", "units_used",
-           "interface_markdown"]
+           "interface_markdown", "NATIVE_DELAY_LINE"]
 
 CAUSALITIES = ("parameter", "input", "output", "local")
 VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
@@ -490,6 +490,12 @@ FMUS: dict[str, tuple[Variable, ...]] = {name: m.table for name, m in MODELS.ite
 #: The models a plain ``sea-fmu build`` builds, and those with a native C build.
 DEFAULT_BUILD = tuple(name for name, m in MODELS.items() if m.default_build)
 NATIVE = tuple(name for name, m in MODELS.items() if m.native)
+#: Commands the native SeaPlant's delay line holds (``SEA_PLANT_MAX_PENDING`` in
+#: ``sea_fmu/fmu/c/model/sea_plant_model.h``; tests/test_adversarial_validate.py keeps the
+#: two equal). A communication step ``h`` needs ``T_d / h <= NATIVE_DELAY_LINE - 2``
+#: (the native plant refuses the first delayed step otherwise, and ``validate`` checks the
+#: same rule: :func:`sea_fmu.cosim.scenario.checks.delay_line_problem`).
+NATIVE_DELAY_LINE = 1024
 
 
 if __name__ == "__main__":

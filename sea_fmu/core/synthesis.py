@@ -55,6 +55,15 @@ PADE_ORDER_MAX = 4
 #: A design refuses a delay whose approximant is off by more than this phase at the
 #: loop's -3 dB bandwidth [deg] (raise ``pade_order``).
 PADE_PHASE_TOL_DEG = 1.0
+#: The shortest delay each Pade order takes [s] (index = order; order 1 takes any). The
+#: ``[N/N]`` approximant of a delay ``T_d`` has poles near ``2N/T_d`` rad/s; below these
+#: delays the controller blocks' canonical realisations (:mod:`sea_fmu.core.discrete`)
+#: lose their accuracy in double precision. Measured over ``Ts`` = 1e-4 .. 1e-2 s, both
+#: discretisations and structures: shorter delays made the core and the native C design
+#: disagree on accepting them (11 of 56 cases at ``Ts`` = 1 ms) and the sampled loop
+#: unstable (a 1 us delay at order 4). The native synthesis has the same table
+#: (``pade_t_d_min`` in ``sea_synthesis.c``; tests/test_adversarial_validate.py).
+PADE_T_D_MIN = (0.0, 0.0, 1e-7, 1e-5, 2e-4)
 
 
 class Structure(IntEnum):
@@ -268,8 +277,38 @@ def _check_approximant(sea: SeaParams, order: int, G1: Rational, what: str) -> N
                           f"{hint}")
 
 
+def check_delay_order(T_d: float, order: int) -> None:
+    """Refuse a delay too short for its Pade order (:data:`PADE_T_D_MIN`).
+
+    The first check of every design (the native synthesis makes it first too, with the
+    same message).
+
+    Raises
+    ------
+    DesignError
+        Naming ``T_d``, the shortest delay the order takes and the highest order that
+        takes this one.
+    """
+    if T_d == 0.0 or not 1 <= order <= PADE_ORDER_MAX or not T_d < PADE_T_D_MIN[order]:
+        return
+    lower = order - 1
+    while lower > 1 and T_d < PADE_T_D_MIN[lower]:
+        lower -= 1
+    raise DesignError(f"T_d: the {T_d:g} s delay is too short for the order-{order} Pade "
+                      f"approximant (it needs T_d >= {PADE_T_D_MIN[order]:g} s: the controller "
+                      f"cannot be realised accurately in double precision below); use "
+                      f"pade_order <= {lower}, or T_d = 0")
+
+
 def delayed_plant(sea: SeaParams, pade_order: int = PADE_ORDER) -> Rational:
-    """``P(s)`` times the Pade approximant of ``e^{-s T_d}`` (``P`` itself for ``T_d = 0``)."""
+    """``P(s)`` times the Pade approximant of ``e^{-s T_d}`` (``P`` itself for ``T_d = 0``).
+
+    Raises
+    ------
+    DesignError
+        If the delay is too short for the order (:func:`check_delay_order`).
+    """
+    check_delay_order(sea.T_d, pade_order)
     P = plant_polynomials(sea)
     if sea.T_d == 0.0:
         return P

@@ -334,6 +334,62 @@ def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
         check_settings(values.get("timeout"), values.get("max_missed"))
 
 
+def is_native_build(info: ModelInfo) -> bool:
+    """True if the FMU is one of sea-fmu's native C builds (FMI 2.0, FMI 3.0 or ME)."""
+    tool = getattr(info.description, "generationTool", None) or ""
+    return "(sea_fmu.fmu.native" in tool
+
+
+def _real(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None  # reported by the parameter check
+    return float(value)
+
+
+def delay_line_problem(T_d: Any, h: float) -> str | None:
+    """Why the native plant refuses steps of ``h`` with the delay ``T_d``, or ``None``.
+
+    Its delay line holds :data:`~sea_fmu.core.interface.NATIVE_DELAY_LINE` commands; a
+    step ``h`` needs ``T_d / h <= NATIVE_DELAY_LINE - 2`` (``advance_delayed`` of
+    ``sea_plant_model.c``: the same division, the same comparison, the same message).
+    """
+    from sea_fmu.core.interface import NATIVE_DELAY_LINE
+
+    T_d = _real(T_d)
+    if T_d is None or not T_d > 0 or not h > 0:
+        return None
+    held = NATIVE_DELAY_LINE - 2
+    if T_d / h > held:
+        return (f"h: the delay T_d = {T_d:g} s holds more than {held} commands of steps of "
+                f"{h:g} s (the native plant's delay line); take longer steps")
+    return None
+
+
+def event_budget_problem(sensor_period: Any, h: float) -> str | None:
+    """Why the Model Exchange plant's steps of ``h`` exceed the event budget, or ``None``.
+
+    :class:`~sea_fmu.cosim.me.MeSlave` handles at most :data:`~sea_fmu.cosim.me.MAX_EVENTS`
+    events in one communication step and refuses the step past them. SeaPlantME has a
+    time event at every sensor sample, ``ceil(h / sensor_period)`` of them in a step and
+    one more when rounding puts a sample of the step's end into the next: that count must
+    leave room within the budget (state events, at cable slack or an end stop, come on
+    top and cannot be foreseen: a run that has too many fails, exit 1).
+    """
+    from sea_fmu.cosim.me import MAX_EVENTS
+
+    period = _real(sensor_period)
+    if period is None or not period > 0 or not h > 0:
+        return None
+    ratio = h / period
+    samples = math.ceil(ratio * (1.0 - 1e-9)) if math.isfinite(ratio) else math.inf
+    if samples + 1 > MAX_EVENTS:
+        return (f"time.step h = {h:g} s holds {ratio:.6g} sensor samples of sensor_period = "
+                f"{period:g} s, each a time event; the Model Exchange plant handles at most "
+                f"MAX_EVENTS = {MAX_EVENTS} events in a step (at most {MAX_EVENTS - 1} "
+                f"samples): take shorter steps or a longer sensor_period")
+    return None
+
+
 def _controller_step_problem(h: float, Ts: Any) -> str | None:
     """Why a SeaController with sample time ``Ts`` refuses steps of ``h``, or ``None``.
 
@@ -354,11 +410,13 @@ def _controller_step_problem(h: float, Ts: Any) -> str | None:
 
 
 def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, Any],
-                       h: float) -> list[tuple[str, str]]:
+                       h: float, native: bool = False) -> list[tuple[str, str]]:
     """``(parameter or "", message)`` of every problem the core finds in ``values``.
 
     The core stops at the first bad parameter; that one is then put back to its
-    default and the check repeated, so each bad parameter is named once.
+    default and the check repeated, so each bad parameter is named once. Then the
+    FMUs' own limits with the step ``h``: the controller's step rule, the native
+    plant's delay line (``native``), the Model Exchange plant's event budget.
     """
     values = dict(values)
     out: list[tuple[str, str]] = []
@@ -382,6 +440,14 @@ def _instance_problems(model: str, values: dict[str, Any], defaults: dict[str, A
         msg = _controller_step_problem(h, values.get("Ts"))
         if msg is not None:
             out.append(("Ts", msg))
+    if model == "SeaPlant" and native:
+        msg = delay_line_problem(values.get("T_d"), h)
+        if msg is not None:
+            out.append(("T_d", msg))
+    if model == "SeaPlantME":
+        msg = event_budget_problem(values.get("sensor_period"), h)
+        if msg is not None:
+            out.append(("sensor_period", msg))
     return out
 
 
@@ -424,7 +490,8 @@ def builtin_problems(sc: Scenario, infos: dict[str, ModelInfo]) -> list[str]:
             key = (inst, tuple(sorted((k, repr(v)) for k, v in values.items())))
             if key not in checked:
                 defaults = infos[inst].parameter_starts()
-                checked[key] = _instance_problems(model, values, defaults, h)
+                checked[key] = _instance_problems(model, values, defaults, h,
+                                                  is_native_build(infos[inst]))
             for name, msg in checked[key]:
                 found.setdefault((inst, name, msg), []).append(variant)
     out = []
