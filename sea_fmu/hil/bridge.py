@@ -72,7 +72,7 @@ __all__ = ["BridgeStats", "BridgeClient", "BridgeSettingError", "WaitInterrupted
 MAX_TIMEOUT = 30.0
 #: Most steps in a row without a reply that may be tolerated.
 MAX_MISSED = 1000
-#: Longest HELLO handshake [s]: HELLOs sent at most ``max(1, MAX_HELLO_WAIT // timeout)``.
+#: Longest HELLO handshake [s]: at most ``MAX_HELLO_WAIT / timeout`` HELLOs (at least one).
 MAX_HELLO_WAIT = 30.0
 
 
@@ -331,7 +331,8 @@ class BridgeClient:
     @property
     def hello_tries(self) -> int:
         """HELLOs :meth:`hello` sends at most: ``max_missed``, as fit in ``MAX_HELLO_WAIT``."""
-        return max(1, min(self.max_missed, int(MAX_HELLO_WAIT // self.timeout)))
+        # "/" then a tolerance, not "//": 30 // 0.05 is 599.0 (0.05 is a hair above 1/20)
+        return max(1, min(self.max_missed, int(MAX_HELLO_WAIT / self.timeout + 1e-9)))
 
     def exchange(self, t: float, h: float, omega_d: float, phi_L_in: float = 0.0,
                  tau_h: float = 0.0) -> Reply | None:
