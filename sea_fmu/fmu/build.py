@@ -72,6 +72,7 @@ from xml.etree.ElementTree import tostring
 import sea_fmu
 from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.inputfile import read_regular_file
 
 __all__ = ["BuildError", "GuardUnavailableWarning", "BuiltFmus", "RECIPES", "MODEL_FMUS",
            "REQUIREMENTS", "GUARD_CFLAGS", "build_fmus", "fmu_path", "default_cache_dir",
@@ -530,6 +531,24 @@ def normalise_zip(members: Mapping[str, bytes], dest: Path) -> None:
             zout.writestr(info, members[member])
 
 
+#: Largest stamp file read [bytes] (a stamp is a 64-character digest).
+MAX_STAMP_BYTES = 4096
+
+
+def read_stamp(path: Path) -> str | None:
+    """The fingerprint a stamp file holds, or ``None`` if there is none to trust.
+
+    A stamp is a cache file beside its FMU (in ``--out`` or the cache), not user
+    input: one that is missing, unreadable, not a regular file (a FIFO would make
+    a plain read wait forever) or larger than :data:`MAX_STAMP_BYTES` means the
+    FMU is rebuilt, and the rebuild replaces it (:func:`write_atomic`).
+    """
+    try:
+        return read_regular_file(path, MAX_STAMP_BYTES).decode("utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
 def write_atomic(path: Path, data: bytes | None = None,
                  members: Mapping[str, bytes] | None = None) -> None:
     """Write ``data`` (or the normalised zip of ``members``) to ``path`` atomically."""
@@ -662,7 +681,7 @@ def build_fmus(out_dir: Path | str | None = None, names: Iterable[str] | None = 
         stamp_file = out / f"{name}.stamp"
         try:
             up_to_date = (not force and target.is_file()
-                          and stamp_file.read_text(encoding="utf-8").strip() == stamp)
+                          and read_stamp(stamp_file) == stamp)
         except OSError:
             up_to_date = False
         try:

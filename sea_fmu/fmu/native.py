@@ -128,6 +128,7 @@ from sea_fmu.fmu.build import (
     c_compiler,
     compiler_identity,
     default_cache_dir,
+    read_stamp,
     write_atomic,
 )
 
@@ -520,7 +521,7 @@ def _build_one(name: str, out: Path, fixed: Mapping[str, float | int],
     target, stamp_file = out / f"{name}.fmu", out / f"{name}.stamp"
     try:
         if (not force and target.is_file()
-                and stamp_file.read_text(encoding="utf-8").strip() == stamp):
+                and read_stamp(stamp_file) == stamp):
             return target
     except OSError:
         pass

@@ -48,7 +48,7 @@ import sea_fmu
 from sea_fmu.core import interface
 from sea_fmu.core.controller import STEP_RULE
 from sea_fmu.fmu import crossbuild, native
-from sea_fmu.fmu.build import write_atomic
+from sea_fmu.fmu.build import read_stamp, write_atomic
 from sea_fmu.fmu.native import (
     NativeBuildError,
     compile_command,
@@ -419,7 +419,7 @@ def _compile_and_pack(identifier: str, target: Path, stamp: str, files: dict[str
                       fmi3: bool) -> Path:
     stamp_file = target.with_suffix(".stamp")
     try:
-        if target.is_file() and stamp_file.read_text(encoding="utf-8").strip() == stamp:
+        if target.is_file() and read_stamp(stamp_file) == stamp:
             return target
     except OSError:
         pass
