@@ -40,7 +40,7 @@ def test_the_installed_package_carries_what_the_builds_need():
     assert all((src / r.script).is_file() for r in RECIPES.values())
     assert (scenarios_dir() / "load_fixed_sine.yaml").is_file()
     c_tree = Path(sea_fmu.__file__).resolve().parent / "fmu" / "c"
-    assert (c_tree / "fmi2" / "fmi2_cs.c").is_file()
+    assert (c_tree / "core" / "fmu_core.c").is_file()
     assert (c_tree / "headers" / "fmi2" / "fmi2Functions.h").is_file()
 
 

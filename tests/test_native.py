@@ -203,7 +203,7 @@ def test_native_fmu_ships_sources_and_a_linux_binary(native, model):
     sources = md.buildConfigurations[0].sourceFileSets[0].sourceFiles
     assert f"binaries/linux64/{model}.so" in names
     assert {f"sources/{s}" for s in sources} <= names
-    assert {"sources/fmi2_cs.h", "sources/model_config.h", "sources/fmi2Functions.h"} <= names
+    assert {"sources/fmu_core.h", "sources/model_config.h", "sources/fmi2Functions.h"} <= names
 
 
 @pytest.mark.parametrize("model", MODELS)

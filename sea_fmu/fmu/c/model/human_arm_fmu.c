@@ -9,7 +9,7 @@
 #include <math.h>
 #include <stdio.h>
 
-#include "fmi2_cs.h"
+#include "fmu_core.h"
 
 #define V(name) (s->value[VR_##name])
 
@@ -25,16 +25,16 @@ static void read_params(const InstanceState *s, HumanArm *arm)
     arm->pulse_duration = V(pulse_duration);
 }
 
-fmi2Status model_initialize(ModelInstance *comp)
+FmuStatus model_initialize(ModelInstance *comp)
 {
     InstanceState *s = &comp->s;
     char msg[1024];
     read_params(s, &s->model);
     if (!human_arm_check(&s->model, msg, sizeof msg)) {
-        log_message(comp, fmi2Error, "bad parameter: %s", msg);
-        return fmi2Error;
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s", msg);
+        return FMU_ERROR;
     }
-    return fmi2OK;
+    return FMU_OK;
 }
 
 double model_sample_time(const InstanceState *s)
@@ -43,12 +43,12 @@ double model_sample_time(const InstanceState *s)
     return 0.0;
 }
 
-fmi2Status model_do_step(ModelInstance *comp, double t, double h)
+FmuStatus model_do_step(ModelInstance *comp, double t, double h)
 {
     (void)comp;
     (void)t;
     (void)h;  /* stateless: the plumbing advances the clock, model_refresh the output */
-    return fmi2OK;
+    return FMU_OK;
 }
 
 void model_refresh(ModelInstance *comp)

@@ -22,7 +22,7 @@
 #include <math.h>
 #include <string.h>
 
-#include "fmi2_cs.h"
+#include "fmu_core.h"
 
 #define V(name) (s->value[VR_##name])
 
@@ -60,7 +60,7 @@ static void read_settings(const InstanceState *s, ControllerSettings *c)
     d->method = (int)V(method);
 }
 
-fmi2Status model_initialize(ModelInstance *comp)
+FmuStatus model_initialize(ModelInstance *comp)
 {
     InstanceState *s = &comp->s;
     ControllerSettings c;
@@ -68,11 +68,11 @@ fmi2Status model_initialize(ModelInstance *comp)
     read_settings(s, &c);
     if (!sea_controller_check(&c, msg, sizeof msg)
         || !sea_controller_reset(&s->model, &c, msg, sizeof msg)) {
-        log_message(comp, fmi2Error, "bad parameter: %s", msg);
-        return fmi2Error;
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s", msg);
+        return FMU_ERROR;
     }
     publish(s);
-    return fmi2OK;
+    return FMU_OK;
 }
 
 /* The sample time Ts of the instance (a parameter). */
@@ -81,18 +81,25 @@ double model_sample_time(const InstanceState *s)
     return V(Ts);
 }
 
+static int plant_equal(const SynthesisParams *x, const SynthesisParams *y)
+{
+    return x->J_A == y->J_A && x->b_f == y->b_f && x->K_s == y->K_s && x->K_pv == y->K_pv
+           && x->K_iv == y->K_iv && x->omega_max == y->omega_max && x->T_d == y->T_d;
+}
+
+static int design_equal(const SynthesisParams *x, const SynthesisParams *y)
+{
+    return x->rho == y->rho && x->lam == y->lam && x->k == y->k && x->Kp == y->Kp
+           && x->Ki == y->Ki && x->Ts == y->Ts && x->T_f == y->T_f
+           && x->compensator_cutoff_hz == y->compensator_cutoff_hz && x->I_d == y->I_d
+           && x->pade_order == y->pade_order && x->structure == y->structure
+           && x->compensator_kind == y->compensator_kind && x->method == y->method;
+}
+
 static int settings_equal(const ControllerSettings *a, const ControllerSettings *b)
 {
-    const SynthesisParams *x = &a->design, *y = &b->design;
     return a->mode == b->mode && a->compensator == b->compensator && a->B_d == b->B_d
-           && x->J_A == y->J_A && x->b_f == y->b_f && x->K_s == y->K_s && x->K_pv == y->K_pv
-           && x->K_iv == y->K_iv && x->omega_max == y->omega_max && x->rho == y->rho
-           && x->lam == y->lam && x->k == y->k && x->Kp == y->Kp && x->Ki == y->Ki
-           && x->Ts == y->Ts && x->T_f == y->T_f
-           && x->compensator_cutoff_hz == y->compensator_cutoff_hz && x->I_d == y->I_d
-           && x->T_d == y->T_d && x->pade_order == y->pade_order
-           && x->structure == y->structure && x->compensator_kind == y->compensator_kind
-           && x->method == y->method;
+           && plant_equal(&a->design, &b->design) && design_equal(&a->design, &b->design);
 }
 
 /* A tunable parameter changed since the design was made: design again, keeping the
@@ -110,7 +117,7 @@ static int redesign_if_changed(ModelInstance *comp, double t)
     }
     if (!sea_controller_check(&c, msg, sizeof msg)
         || !sea_controller_reset(&fresh, &c, msg, sizeof msg)) {
-        log_message(comp, fmi2Error, "doStep at t = %g s: the changed parameters cannot be "
+        fmu_log(comp, FMU_ERROR, "doStep at t = %g s: the changed parameters cannot be "
                     "used: %s", t, msg);
         return 0;
     }
@@ -129,7 +136,7 @@ static int redesign_if_changed(ModelInstance *comp, double t)
     return 1;
 }
 
-fmi2Status model_do_step(ModelInstance *comp, double t, double h)
+FmuStatus model_do_step(ModelInstance *comp, double t, double h)
 {
     InstanceState *s = &comp->s;
     double ts = model_sample_time(s);
@@ -137,7 +144,7 @@ fmi2Status model_do_step(ModelInstance *comp, double t, double h)
     SeaController before;
     char msg[1024];
     if (!redesign_if_changed(comp, t)) {
-        return fmi2Error;
+        return FMU_ERROR;
     }
     if (m > 1) {  /* a refused sample after the first leaves the controller as before the step */
         memcpy(&before, &s->model, sizeof before);
@@ -148,13 +155,13 @@ fmi2Status model_do_step(ModelInstance *comp, double t, double h)
             if (k > 0) {
                 memcpy(&s->model, &before, sizeof before);
             }
-            log_message(comp, fmi2Error, "doStep at t = %g s failed at sample %ld of %ld "
+            fmu_log(comp, FMU_ERROR, "doStep at t = %g s failed at sample %ld of %ld "
                         "(t = %g s): %s", t, k + 1, m, t + (double)k * ts, msg);
-            return fmi2Error;
+            return FMU_ERROR;
         }
     }
     publish(s);
-    return fmi2OK;
+    return FMU_OK;
 }
 
 void model_refresh(ModelInstance *comp)

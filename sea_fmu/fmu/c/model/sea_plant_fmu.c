@@ -1,16 +1,16 @@
 /*
  * sea_plant_fmu.c - SeaPlant glue: FMI variables <-> sea_plant_model.c.
  *
- * No physics and no FMI calls: the hooks of fmi2_cs.h read the parameters and
+ * No physics and no FMI calls: the hooks of fmu_core.h read the parameters and
  * inputs from the value table and write the outputs back. After doStep(t, h)
  * the outputs are the plant's at t + h; the inputs are held over [t, t + h].
  * Any communication step size is accepted, up to SEA_PLANT_MAX_SUBSTEPS
  * substeps of max_substep; a step that would make a state or output
- * non-finite fails (fmi2Error, logged) with the plant as it was.
+ * non-finite fails (FMU_ERROR, logged) with the plant as it was.
  */
 #include <math.h>
 
-#include "fmi2_cs.h"
+#include "fmu_core.h"
 
 #define V(name) (s->value[VR_##name])
 
@@ -51,27 +51,27 @@ static void read_params(const InstanceState *s, SeaPlantParams *p)
     p->T_d = V(T_d);
 }
 
-fmi2Status model_initialize(ModelInstance *comp)
+FmuStatus model_initialize(ModelInstance *comp)
 {
     InstanceState *s = &comp->s;
     SeaPlantParams p;
     char msg[1024];
     read_params(s, &p);
     if (!sea_plant_check(&p, msg, sizeof msg)) {
-        log_message(comp, fmi2Error, "bad parameter: %s", msg);
-        return fmi2Error;
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s", msg);
+        return FMU_ERROR;
     }
     if (!isfinite(V(phi_A0)) || !isfinite(V(phi_L0))) {
-        log_message(comp, fmi2Error, "bad parameter: %s: must be finite",
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s: must be finite",
                     isfinite(V(phi_A0)) ? "phi_L0" : "phi_A0");
-        return fmi2Error;
+        return FMU_ERROR;
     }
     if (!sea_plant_reset(&s->model, &p, V(phi_A0), V(phi_L0), msg, sizeof msg)) {
-        log_message(comp, fmi2Error, "bad parameter: %s", msg);
-        return fmi2Error;
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s", msg);
+        return FMU_ERROR;
     }
     publish(s);
-    return fmi2OK;
+    return FMU_OK;
 }
 
 double model_sample_time(const InstanceState *s)
@@ -80,16 +80,16 @@ double model_sample_time(const InstanceState *s)
     return 0.0;
 }
 
-fmi2Status model_do_step(ModelInstance *comp, double t, double h)
+FmuStatus model_do_step(ModelInstance *comp, double t, double h)
 {
     InstanceState *s = &comp->s;
     char msg[1024];
     if (!sea_plant_step(&s->model, t, h, V(omega_d), V(phi_L_in), V(tau_h), msg, sizeof msg)) {
-        log_message(comp, fmi2Error, "doStep failed: %s", msg);
-        return fmi2Error;
+        fmu_log(comp, FMU_ERROR, "doStep failed: %s", msg);
+        return FMU_ERROR;
     }
     publish(s);
-    return fmi2OK;
+    return FMU_OK;
 }
 
 void model_refresh(ModelInstance *comp)

@@ -1,15 +1,19 @@
 /*
  * sea_plant_me_fmu.c - SeaPlantME glue: FMI variables <-> sea_plant_me.c.
  *
- * No physics and no FMI calls. The hooks of fmi2_cs.h (model_initialize,
- * model_refresh, model_check_state) and of sea_plant_me_hooks.h read the
+ * No physics and no FMI calls. The hooks of fmu_core.h (model_initialize,
+ * model_refresh, model_check_state and the model-exchange ones) read the
  * parameters, inputs and time from the value table and write the outputs, the
  * states, their derivatives and the event indicators back.
  */
 #include <math.h>
 #include <string.h>
 
-#include "sea_plant_me_hooks.h"
+#include "fmu_core.h"
+
+/* The table's states and indicators (model_config.h) are the model's. */
+typedef char states_match[(MODEL_N_STATES == SEA_ME_N_STATES
+                           && MODEL_N_INDICATORS == SEA_ME_N_INDICATORS) ? 1 : -1];
 
 #define V(name) (s->value[VR_##name])
 
@@ -40,7 +44,7 @@ static void read_params(const InstanceState *s, SeaPlantParams *p)
 static void publish(InstanceState *s)
 {
     const SeaPlantME *me = &s->model;
-    double dx[ME_N_STATES], z[ME_N_INDICATORS];
+    double dx[SEA_ME_N_STATES], z[SEA_ME_N_INDICATORS];
     sea_me_derivatives(me, V(omega_d), V(phi_L_in), V(tau_h), dx);
     sea_me_indicators(me, V(phi_L_in), z);
     V(tau_L) = sea_me_torque(me, V(phi_L_in));
@@ -70,34 +74,34 @@ static void publish(InstanceState *s)
     V(spring2_over_travel) = z[3];
 }
 
-fmi2Status model_initialize(ModelInstance *comp)
+FmuStatus model_initialize(ModelInstance *comp)
 {
     InstanceState *s = &comp->s;
     SeaPlantParams p;
     char msg[1024];
     read_params(s, &p);
     if (!isfinite(V(phi_A0)) || !isfinite(V(phi_L0))) {
-        log_message(comp, fmi2Error, "bad parameter: %s: must be finite",
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s: must be finite",
                     isfinite(V(phi_A0)) ? "phi_L0" : "phi_A0");
-        return fmi2Error;
+        return FMU_ERROR;
     }
     if (V(T_d) != 0.0) {
-        log_message(comp, fmi2Error, "bad parameter: T_d: the model-exchange plant has no "
+        fmu_log(comp, FMU_ERROR, "bad parameter: T_d: the model-exchange plant has no "
                     "input delay (T_d must be 0, got %g s); use the co-simulation SeaPlant",
                     V(T_d));
-        return fmi2Error;
+        return FMU_ERROR;
     }
     msg[0] = '\0';
     if (!sea_me_reset(&s->model, &p, V(phi_A0), V(phi_L0), V(sensor_period), s->t0, msg,
                       sizeof msg)) {
-        log_message(comp, fmi2Error, "bad parameter: %s", msg);
-        return fmi2Error;
+        fmu_log(comp, FMU_ERROR, "bad parameter: %s", msg);
+        return FMU_ERROR;
     }
     s->t_base = s->t0;
     s->n = 0;
     s->h = 0.0;
     publish(s);
-    return fmi2OK;
+    return FMU_OK;
 }
 
 double model_sample_time(const InstanceState *s)
@@ -124,44 +128,44 @@ int model_check_state(InstanceState *s, char *msg, size_t size)
     return 1;
 }
 
-void me_get_states(const InstanceState *s, double x[ME_N_STATES])
+void model_get_states(const InstanceState *s, double x[])
 {
     int i;
-    for (i = 0; i < ME_N_STATES; i++) {
+    for (i = 0; i < SEA_ME_N_STATES; i++) {
         x[i] = s->model.x[i];
     }
 }
 
-void me_set_states(InstanceState *s, const double x[ME_N_STATES])
+void model_set_states(InstanceState *s, const double x[])
 {
     int i;
-    for (i = 0; i < ME_N_STATES; i++) {
+    for (i = 0; i < SEA_ME_N_STATES; i++) {
         s->model.x[i] = x[i];
     }
     publish(s);
 }
 
-void me_nominals(double nominal[ME_N_STATES])
+void model_nominals(double nominal[])
 {
     int i;
-    for (i = 0; i < ME_N_STATES; i++) {
+    for (i = 0; i < SEA_ME_N_STATES; i++) {
         nominal[i] = 1.0;
     }
 }
 
-void me_derivatives(InstanceState *s, double dx[ME_N_STATES])
+void model_derivatives(InstanceState *s, double dx[])
 {
     sea_me_derivatives(&s->model, V(omega_d), V(phi_L_in), V(tau_h), dx);
 }
 
-void me_indicators(InstanceState *s, double z[ME_N_INDICATORS])
+void model_indicators(InstanceState *s, double z[])
 {
     sea_me_indicators(&s->model, V(phi_L_in), z);
 }
 
-double me_event_update(InstanceState *s)
+int model_event_update(InstanceState *s, double *next)
 {
-    double next = sea_me_update(&s->model, s->t_base, V(phi_L_in));
+    *next = sea_me_update(&s->model, s->t_base, V(phi_L_in));
     publish(s);
-    return next;
+    return 1;  /* the next sensor sample */
 }
