@@ -78,39 +78,33 @@ static int no_roots(char *msg, size_t size)
 }
 
 /* ------------------------------------------------------------ synthesis.spectral_factor */
-int sea_spectral_factor(const Poly *even_in, const char *name, Poly *d, char *msg, size_t size)
+/* even is of the form x(-s)x(s) as far as its powers go: an even degree, no odd powers
+ * (relative to its largest coefficient); 0 with msg if not. */
+static int check_even(const Poly *even, const char *name, char *msg, size_t size)
 {
-    Poly even = *even_in, sig;
-    SpComplex sroots[SP_MAX_COEF], roots[SP_MAX_COEF];
-    double top, lead;
-    int deg, n, i, count = 0, all_real, bad = 0;
-    char text[512], num[64];
-    sp_trim(&even);
-    deg = even.n - 1;
+    double top;
+    int deg = even->n - 1, i;
     if (deg % 2) {
         snprintf(msg, size, "%s: degree %d is odd; not of the form x(-s)x(s)", name, deg);
         return 0;
     }
-    top = sp_maxabs(&even);
-    for (i = 1; i < even.n; i += 2) {
-        if (fabs(even.c[i]) > 1e-10 * top) {
+    top = sp_maxabs(even);
+    for (i = 1; i < even->n; i += 2) {
+        if (fabs(even->c[i]) > 1e-10 * top) {
             snprintf(msg, size, "%s: has odd powers of s; not of the form x(-s)x(s)", name);
             return 0;
         }
     }
-    n = deg / 2;
-    sig.n = n + 1;
-    for (i = 0; i <= n; i++) {
-        sig.c[i] = even.c[2 * i];
-    }
-    lead = sig.c[0] * ((n % 2) ? -1.0 : 1.0);
-    if (lead <= 0.0) {
-        snprintf(msg, size, "%s: leading coefficient has the wrong sign for a factor", name);
-        return 0;
-    }
-    if (n > 0 && !sp_roots(&sig, sroots, &count, &all_real)) {
-        return no_roots(msg, size);
-    }
+    return 1;
+}
+
+/* The left-half-plane square roots of the count roots sroots (in s^2) into roots; the
+ * number of them on the imaginary axis, listed (", "-separated) in text. */
+static int left_square_roots(const SpComplex *sroots, int count, SpComplex *roots, char *text,
+                             size_t text_size)
+{
+    char num[64];
+    int i, bad = 0;
     text[0] = '\0';
     for (i = 0; i < count; i++) {
         SpComplex r = sp_csqrt(sroots[i]);
@@ -124,11 +118,38 @@ int sea_spectral_factor(const Poly *even_in, const char *name, Poly *d, char *ms
         if (fabs(r.re) <= SS_AXIS_TOL * scale) {
             size_t used = strlen(text);
             format_complex(num, sizeof num, r);
-            snprintf(text + used, sizeof text - used, "%s%s", bad ? ", " : "", num);
+            snprintf(text + used, text_size - used, "%s%s", bad ? ", " : "", num);
             bad++;
         }
     }
-    if (bad) {
+    return bad;
+}
+
+int sea_spectral_factor(const Poly *even_in, const char *name, Poly *d, char *msg, size_t size)
+{
+    Poly even = *even_in, sig;
+    SpComplex sroots[SP_MAX_COEF], roots[SP_MAX_COEF];
+    double lead;
+    int n, i, count = 0, all_real;
+    char text[512];
+    sp_trim(&even);
+    if (!check_even(&even, name, msg, size)) {
+        return 0;
+    }
+    n = (even.n - 1) / 2;
+    sig.n = n + 1;
+    for (i = 0; i <= n; i++) {
+        sig.c[i] = even.c[2 * i];
+    }
+    lead = sig.c[0] * ((n % 2) ? -1.0 : 1.0);
+    if (lead <= 0.0) {
+        snprintf(msg, size, "%s: leading coefficient has the wrong sign for a factor", name);
+        return 0;
+    }
+    if (n > 0 && !sp_roots(&sig, sroots, &count, &all_real)) {
+        return no_roots(msg, size);
+    }
+    if (left_square_roots(sroots, count, roots, text, sizeof text)) {
         snprintf(msg, size, "%s: roots on the imaginary axis (%s); no stable spectral factor",
                  name, text);
         return 0;
@@ -169,52 +190,24 @@ static int check_coprime(const Poly *a, const Poly *b, char *msg, size_t size)
     return 1;
 }
 
-/* ------------------------------------------------------------ synthesis.solve_diophantine */
-static int solve_diophantine(const Poly *a_in, const Poly *b_in, const Poly *c_in, Poly *p,
-                             Poly *q, char *msg, size_t size)
+/* ------------------------------------------------------------ Sylvester systems */
+/* S (m x m) and the right-hand side rhs (m x 1) set to zero. */
+static void clear_system(int m, SlMatrix S, SlMatrix rhs)
 {
-    Poly a = *a_in, b = *b_in, c = *c_in;
-    SlMatrix S, rhs;
-    double colscale[SL_MAX], bpad[SL_MAX];
-    int n, m, i, j;
-    sp_trim(&a);
-    sp_trim(&b);
-    sp_trim(&c);
-    n = a.n - 1;
-    if (b.n - 1 >= n) {
-        return refuse(msg, size, "the plant must be strictly proper (deg b < deg a)");
-    }
-    if (c.n - 1 > 2 * n) {
-        snprintf(msg, size, "deg c = %d exceeds 2 deg a = %d", c.n - 1, 2 * n);
-        return 0;
-    }
-    m = 2 * n + 1;
-    if (m > SL_MAX) {
-        return too_long(msg, size);
-    }
+    int i, j;
     for (i = 0; i < m; i++) {
         for (j = 0; j < m; j++) {
             S[i][j] = 0.0;
         }
         rhs[i][0] = 0.0;
     }
-    for (j = 0; j <= n; j++) {          /* columns for p_j, shifting a */
-        for (i = 0; i < a.n; i++) {
-            S[j + i][j] = a.c[i];
-        }
-    }
-    for (i = 0; i <= n; i++) {          /* b as degree n (leading zeros) */
-        bpad[i] = i >= n + 1 - b.n ? b.c[i - (n + 1 - b.n)] : 0.0;
-    }
-    for (j = 0; j < n; j++) {           /* columns for q_j */
-        for (i = 0; i <= n; i++) {
-            S[j + 1 + i][n + 1 + j] = bpad[i];
-        }
-    }
-    for (i = 0; i < c.n; i++) {
-        rhs[m - c.n + i][0] = c.c[i];
-    }
-    for (j = 0; j < m; j++) {           /* column scaling */
+}
+
+/* Divide each column of S (m x m) by its largest |entry|, kept in colscale. */
+static void scale_columns(int m, SlMatrix S, double *colscale)
+{
+    int i, j;
+    for (j = 0; j < m; j++) {
         double big = 0.0;
         for (i = 0; i < m; i++) {
             big = fabs(S[i][j]) > big ? fabs(S[i][j]) : big;
@@ -224,39 +217,98 @@ static int solve_diophantine(const Poly *a_in, const Poly *b_in, const Poly *c_i
             S[i][j] = S[i][j] / big;
         }
     }
-    if (!sl_solve(m, S, rhs, 1)) {
-        return refuse(msg, size, "LinAlgError: Singular matrix (the Diophantine equation)");
-    }
-    p->n = n + 1;
-    for (i = 0; i <= n; i++) {
-        p->c[i] = rhs[i][0] / colscale[i];
-    }
-    q->n = n;
+}
+
+/* The n unknowns from row `first` of the solution of the column-scaled system as a
+ * polynomial. */
+static void unscaled_solution(SlMatrix x, const double *colscale, int first, int n, Poly *out)
+{
+    int i;
+    out->n = n;
     for (i = 0; i < n; i++) {
-        q->c[i] = rhs[n + 1 + i][0] / colscale[n + 1 + i];
+        out->c[i] = x[first + i][0] / colscale[first + i];
+    }
+}
+
+/* ------------------------------------------------------------ synthesis.solve_diophantine */
+/* The degrees of a p + b q = c admit the solution: deg b < deg a = n, deg c <= 2 n, and
+ * its system fits; 0 with msg if not. */
+static int check_diophantine_degrees(const Poly *a, const Poly *b, const Poly *c, char *msg,
+                                     size_t size)
+{
+    int n = a->n - 1;
+    if (b->n - 1 >= n) {
+        return refuse(msg, size, "the plant must be strictly proper (deg b < deg a)");
+    }
+    if (c->n - 1 > 2 * n) {
+        snprintf(msg, size, "deg c = %d exceeds 2 deg a = %d", c->n - 1, 2 * n);
+        return 0;
+    }
+    if (2 * n + 1 > SL_MAX) {
+        return too_long(msg, size);
     }
     return 1;
 }
 
-/* ------------------------------------------------------------ synthesis._solve_bezout */
-/* a x + b y = c with deg y < deg a (inputs as given, not trimmed). */
-static int solve_bezout(const Poly *a, const Poly *b, const Poly *c, Poly *x, Poly *y, char *msg,
-                        size_t size)
+/* The Sylvester system (m = 2 n + 1) of a p + b q = c: columns for p_j (a shifted) and
+ * for q_j (b as degree n, leading zeros), c at the bottom of rhs. */
+static void diophantine_system(const Poly *a, const Poly *b, const Poly *c, int n, SlMatrix S,
+                               SlMatrix rhs)
 {
+    double bpad[SL_MAX];
+    int m = 2 * n + 1, i, j;
+    clear_system(m, S, rhs);
+    for (j = 0; j <= n; j++) {          /* columns for p_j, shifting a */
+        for (i = 0; i < a->n; i++) {
+            S[j + i][j] = a->c[i];
+        }
+    }
+    for (i = 0; i <= n; i++) {          /* b as degree n (leading zeros) */
+        bpad[i] = i >= n + 1 - b->n ? b->c[i - (n + 1 - b->n)] : 0.0;
+    }
+    for (j = 0; j < n; j++) {           /* columns for q_j */
+        for (i = 0; i <= n; i++) {
+            S[j + 1 + i][n + 1 + j] = bpad[i];
+        }
+    }
+    for (i = 0; i < c->n; i++) {
+        rhs[m - c->n + i][0] = c->c[i];
+    }
+}
+
+static int solve_diophantine(const Poly *a_in, const Poly *b_in, const Poly *c_in, Poly *p,
+                             Poly *q, char *msg, size_t size)
+{
+    Poly a = *a_in, b = *b_in, c = *c_in;
     SlMatrix S, rhs;
     double colscale[SL_MAX];
-    int na = a->n - 1, nb = b->n - 1, nc = c->n - 1, nx = nc - na, m = nc + 1, i, j;
-    if (nx < 0 || nb + na - 1 > nc) {
-        snprintf(msg, size, "a x + b y = c: degrees %d, %d, %d admit no solution", na, nb, nc);
+    int n, m;
+    sp_trim(&a);
+    sp_trim(&b);
+    sp_trim(&c);
+    if (!check_diophantine_degrees(&a, &b, &c, msg, size)) {
         return 0;
     }
-    if (m > SL_MAX) {
-        return too_long(msg, size);
+    n = a.n - 1;
+    m = 2 * n + 1;
+    diophantine_system(&a, &b, &c, n, S, rhs);
+    scale_columns(m, S, colscale);          /* column scaling */
+    if (!sl_solve(m, S, rhs, 1)) {
+        return refuse(msg, size, "LinAlgError: Singular matrix (the Diophantine equation)");
     }
+    unscaled_solution(rhs, colscale, 0, n + 1, p);
+    unscaled_solution(rhs, colscale, n + 1, n, q);
+    return 1;
+}
+
+/* ------------------------------------------------------------ synthesis._solve_bezout */
+/* The system (m = deg c + 1) of a x + b y = c: columns for x_j (a shifted) and for y_j
+ * (b shifted), c in rhs. */
+static void bezout_system(const Poly *a, const Poly *b, const Poly *c, SlMatrix S, SlMatrix rhs)
+{
+    int na = a->n - 1, nb = b->n - 1, nc = c->n - 1, nx = nc - na, m = nc + 1, i, j;
+    clear_system(m, S, rhs);
     for (i = 0; i < m; i++) {
-        for (j = 0; j < m; j++) {
-            S[i][j] = 0.0;
-        }
         rhs[i][0] = c->c[i];
     }
     for (j = 0; j <= nx; j++) {
@@ -270,27 +322,29 @@ static int solve_bezout(const Poly *a, const Poly *b, const Poly *c, Poly *x, Po
             S[row + i][nx + 1 + j] = b->c[i];
         }
     }
-    for (j = 0; j < m; j++) {
-        double big = 0.0;
-        for (i = 0; i < m; i++) {
-            big = fabs(S[i][j]) > big ? fabs(S[i][j]) : big;
-        }
-        colscale[j] = big;
-        for (i = 0; i < m; i++) {
-            S[i][j] = S[i][j] / big;
-        }
+}
+
+/* a x + b y = c with deg y < deg a (inputs as given, not trimmed). */
+static int solve_bezout(const Poly *a, const Poly *b, const Poly *c, Poly *x, Poly *y, char *msg,
+                        size_t size)
+{
+    SlMatrix S, rhs;
+    double colscale[SL_MAX];
+    int na = a->n - 1, nb = b->n - 1, nc = c->n - 1, nx = nc - na, m = nc + 1;
+    if (nx < 0 || nb + na - 1 > nc) {
+        snprintf(msg, size, "a x + b y = c: degrees %d, %d, %d admit no solution", na, nb, nc);
+        return 0;
     }
+    if (m > SL_MAX) {
+        return too_long(msg, size);
+    }
+    bezout_system(a, b, c, S, rhs);
+    scale_columns(m, S, colscale);
     if (!sl_solve(m, S, rhs, 1)) {
         return refuse(msg, size, "LinAlgError: Singular matrix (the Bezout equation)");
     }
-    x->n = nx + 1;
-    for (i = 0; i <= nx; i++) {
-        x->c[i] = rhs[i][0] / colscale[i];
-    }
-    y->n = na;
-    for (i = 0; i < na; i++) {
-        y->c[i] = rhs[nx + 1 + i][0] / colscale[nx + 1 + i];
-    }
+    unscaled_solution(rhs, colscale, 0, nx + 1, x);
+    unscaled_solution(rhs, colscale, nx + 1, na, y);
     return 1;
 }
 
@@ -582,25 +636,43 @@ static int load_path(const SynthesisParams *in, const Poly *a, const Poly *c, Sy
 }
 
 /* ------------------------------------------------------------ discrete.realise + discretise */
-int sea_discretise(const Poly *nums, int k, const Poly *den_in, double Ts, int method,
-                   DiscreteSS *out, char *msg, size_t size)
+/* Block blk of the realisation: num / den[0] (padded to degree m) gives D[blk] and column
+ * blk of B; 0 with msg if num is improper. */
+static int realise_block(const Poly *num_in, int blk, int m, const Poly *den,
+                         const double *monic, SlMatrix B, DiscreteSS *out, char *msg,
+                         size_t size)
 {
-    Poly den = *den_in;
-    double monic[SP_MAX_COEF];
-    SlMatrix A, B;
-    int m, i, j, blk;
-    sp_trim(&den);
-    m = den.n - 1;
-    if (m > SS_MAX_ORDER || m + k > SL_MAX || k > SS_MAX_INPUTS) {
-        snprintf(msg, size, "a controller block has order %d > %d (SS_MAX_ORDER in "
-                 "sea_synthesis.h)", m, SS_MAX_ORDER);
+    Poly num = *num_in;
+    double pad[SP_MAX_COEF] = {0.0};
+    int i;
+    sp_trim(&num);
+    for (i = 0; i < num.n; i++) {
+        num.c[i] = num.c[i] / den->c[0];
+    }
+    if (num.n - 1 > m) {
+        snprintf(msg, size, "block %d is improper: deg num %d > deg den %d", blk,
+                 num.n - 1, m);
         return 0;
     }
-    memset(out, 0, sizeof *out);
-    out->n = m;
-    out->n_in = k;
-    for (i = 0; i < den.n; i++) {
-        monic[i] = den.c[i] / den.c[0];
+    for (i = 0; i <= m; i++) {
+        pad[i] = i >= m + 1 - num.n ? num.c[i - (m + 1 - num.n)] : 0.0;
+    }
+    out->D[blk] = pad[0];
+    for (i = 0; i < m; i++) {
+        B[i][blk] = pad[i + 1] - pad[0] * monic[i + 1];
+    }
+    return 1;
+}
+
+/* The continuous observable canonical form (A, B, C = e1, D) of the k blocks nums / den
+ * (den trimmed, of degree m); 0 with msg if a block is improper. */
+static int realise(const Poly *nums, int k, const Poly *den, int m, SlMatrix A, SlMatrix B,
+                   DiscreteSS *out, char *msg, size_t size)
+{
+    double monic[SP_MAX_COEF];
+    int i, j, blk;
+    for (i = 0; i < den->n; i++) {
+        monic[i] = den->c[i] / den->c[0];
     }
     for (i = 0; i < SL_MAX; i++) {
         for (j = 0; j < SL_MAX; j++) {
@@ -615,90 +687,115 @@ int sea_discretise(const Poly *nums, int k, const Poly *den_in, double Ts, int m
         }
     }
     for (blk = 0; blk < k; blk++) {
-        Poly num = nums[blk];
-        double pad[SP_MAX_COEF] = {0.0};
-        sp_trim(&num);
-        for (i = 0; i < num.n; i++) {
-            num.c[i] = num.c[i] / den.c[0];
-        }
-        if (num.n - 1 > m) {
-            snprintf(msg, size, "block %d is improper: deg num %d > deg den %d", blk,
-                     num.n - 1, m);
+        if (!realise_block(&nums[blk], blk, m, den, monic, B, out, msg, size)) {
             return 0;
         }
-        for (i = 0; i <= m; i++) {
-            pad[i] = i >= m + 1 - num.n ? num.c[i - (m + 1 - num.n)] : 0.0;
+    }
+    return 1;
+}
+
+/* out's A and B from X[0..m)[0..m) and X[0..m)[m..m+k). */
+static void store_a_b(DiscreteSS *out, int m, int k, SlMatrix X)
+{
+    int i, j;
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            out->A[i][j] = X[i][j];
         }
-        out->D[blk] = pad[0];
-        for (i = 0; i < m; i++) {
-            B[i][blk] = pad[i + 1] - pad[0] * monic[i + 1];
+        for (j = 0; j < k; j++) {
+            out->B[i][j] = X[i][m + j];
         }
+    }
+}
+
+/* Tustin (scipy cont2discrete gbt, alpha = 0.5) of (A, B) into out, C and D included. */
+static int tustin(int m, int k, SlMatrix A, SlMatrix B, double Ts, DiscreteSS *out, char *msg,
+                  size_t size)
+{
+    SlMatrix ima, imaT, rhs, cT;
+    double h = 0.5 * Ts;
+    int i, j;
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            double id = i == j ? 1.0 : 0.0;
+            ima[i][j] = id - h * A[i][j];
+            rhs[i][j] = id + h * A[i][j];
+        }
+        for (j = 0; j < k; j++) {
+            rhs[i][m + j] = Ts * B[i][j];
+        }
+    }
+    for (i = 0; i < m; i++) {
+        for (j = 0; j < m; j++) {
+            imaT[i][j] = ima[j][i];
+        }
+        cT[i][0] = i == 0 ? 1.0 : 0.0;
+    }
+    if (!sl_solve(m, ima, rhs, m + k) || !sl_solve(m, imaT, cT, 1)) {
+        return refuse(msg, size, "LinAlgError: Singular matrix (I - Ts A/2 in the Tustin "
+                      "discretisation)");
+    }
+    store_a_b(out, m, k, rhs);
+    for (i = 0; i < m; i++) {
+        out->C[i] = cT[i][0];
+    }
+    for (j = 0; j < k; j++) {
+        out->D[j] = out->D[j] + 0.5 * out->B[0][j];
+    }
+    return 1;
+}
+
+/* Zero-order hold of (A, B) into out: expm(Ts [[A, B], [0, 0]]); C = e1. */
+static int zoh(int m, int k, SlMatrix A, SlMatrix B, double Ts, DiscreteSS *out, char *msg,
+               size_t size)
+{
+    SlMatrix em, E;
+    int size_em = m + k, i, j;
+    for (i = 0; i < size_em; i++) {
+        for (j = 0; j < size_em; j++) {
+            double v = 0.0;
+            if (i < m) {
+                v = j < m ? A[i][j] : B[i][j - m];
+            }
+            em[i][j] = Ts * v;
+        }
+    }
+    if (!sl_expm(size_em, em, E)) {
+        return refuse(msg, size, "the matrix exponential of the ZOH discretisation failed");
+    }
+    store_a_b(out, m, k, E);
+    for (i = 0; i < m; i++) {
+        out->C[i] = i == 0 ? 1.0 : 0.0;
+    }
+    return 1;
+}
+
+int sea_discretise(const Poly *nums, int k, const Poly *den_in, double Ts, int method,
+                   DiscreteSS *out, char *msg, size_t size)
+{
+    Poly den = *den_in;
+    SlMatrix A, B;
+    int m;
+    sp_trim(&den);
+    m = den.n - 1;
+    if (m > SS_MAX_ORDER || m + k > SL_MAX || k > SS_MAX_INPUTS) {
+        snprintf(msg, size, "a controller block has order %d > %d (SS_MAX_ORDER in "
+                 "sea_synthesis.h)", m, SS_MAX_ORDER);
+        return 0;
+    }
+    memset(out, 0, sizeof *out);
+    out->n = m;
+    out->n_in = k;
+    if (!realise(nums, k, &den, m, A, B, out, msg, size)) {
+        return 0;
     }
     if (m == 0) {
         return 1;
     }
-    if (method == 0) {  /* scipy cont2discrete gbt, alpha = 0.5 */
-        SlMatrix ima, imaT, rhs, cT;
-        double h = 0.5 * Ts;
-        for (i = 0; i < m; i++) {
-            for (j = 0; j < m; j++) {
-                double id = i == j ? 1.0 : 0.0;
-                ima[i][j] = id - h * A[i][j];
-                rhs[i][j] = id + h * A[i][j];
-            }
-            for (j = 0; j < k; j++) {
-                rhs[i][m + j] = Ts * B[i][j];
-            }
-        }
-        for (i = 0; i < m; i++) {
-            for (j = 0; j < m; j++) {
-                imaT[i][j] = ima[j][i];
-            }
-            cT[i][0] = i == 0 ? 1.0 : 0.0;
-        }
-        if (!sl_solve(m, ima, rhs, m + k) || !sl_solve(m, imaT, cT, 1)) {
-            return refuse(msg, size, "LinAlgError: Singular matrix (I - Ts A/2 in the Tustin "
-                          "discretisation)");
-        }
-        for (i = 0; i < m; i++) {
-            for (j = 0; j < m; j++) {
-                out->A[i][j] = rhs[i][j];
-            }
-            for (j = 0; j < k; j++) {
-                out->B[i][j] = rhs[i][m + j];
-            }
-            out->C[i] = cT[i][0];
-        }
-        for (j = 0; j < k; j++) {
-            out->D[j] = out->D[j] + 0.5 * out->B[0][j];
-        }
-        return 1;
-    } else {  /* zoh: expm(Ts [[A, B], [0, 0]]) */
-        SlMatrix em, E;
-        int size_em = m + k;
-        for (i = 0; i < size_em; i++) {
-            for (j = 0; j < size_em; j++) {
-                double v = 0.0;
-                if (i < m) {
-                    v = j < m ? A[i][j] : B[i][j - m];
-                }
-                em[i][j] = Ts * v;
-            }
-        }
-        if (!sl_expm(size_em, em, E)) {
-            return refuse(msg, size, "the matrix exponential of the ZOH discretisation failed");
-        }
-        for (i = 0; i < m; i++) {
-            for (j = 0; j < m; j++) {
-                out->A[i][j] = E[i][j];
-            }
-            for (j = 0; j < k; j++) {
-                out->B[i][j] = E[i][m + j];
-            }
-            out->C[i] = i == 0 ? 1.0 : 0.0;
-        }
-        return 1;
+    if (method == 0) {
+        return tustin(m, k, A, B, Ts, out, msg, size);
     }
+    return zoh(m, k, A, B, Ts, out, msg, size);
 }
 
 /* ------------------------------------------------------------ design_two_dof / design_pi */
