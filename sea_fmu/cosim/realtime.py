@@ -137,21 +137,25 @@ class Pacer:
                         f"{self.n * self.step:.6g} s finished {late * 1e3:.3f} ms after its "
                         f"deadline; {self.overruns} overruns exceed the budget of {self.budget}")
                 continue
-            self._wait(deadline)  # early if a signal is pending: the run stops after the step
+            self._wait(deadline, now)  # early if a signal is pending: the run stops after it
 
-    def _wait(self, deadline: float) -> int:
+    def _wait(self, deadline: float, now: float) -> int:
         """Sleep in slices until ``spin`` before ``deadline``, then poll the clock.
 
-        Returns the pending signal that ended the wait early, or 0.
+        The clock is read as before slicing (once before the sleep, then while
+        spinning) when the sleep fits in one slice. Returns the pending signal that
+        ended the wait early, or 0.
         """
-        while True:
+        left = deadline - now - self.spin
+        while left > 0.0:
             signum = pending_signal()
             if signum:
                 return signum
-            left = deadline - self._clock() - self.spin
-            if left <= 0.0:
+            if left <= WAIT_SLICE:
+                self._sleep(left)
                 break
-            self._sleep(min(left, WAIT_SLICE))
+            self._sleep(WAIT_SLICE)
+            left = deadline - self._clock() - self.spin
         while self._clock() < deadline:
             pass
         return 0
