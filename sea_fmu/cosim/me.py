@@ -57,7 +57,9 @@ SOLVERS = ("cvode", "rk4", "euler")
 RTOL = 1e-10
 #: Smallest relative tolerance: about 45 units in the last place of a double; a
 #: tighter one cannot be met in double precision, and CVODE would only spend its
-#: :data:`MAX_STEPS` internal steps per call failing to meet it.
+#: :data:`MAX_STEPS` internal steps per call failing to meet it. At the limit a
+#: step costs 1.6 times the default's (measured on SeaPlantME, 1 ms steps of a
+#: 2 Hz command with jumps: 3.4 ms against 2.1 ms per step, worst 17 ms both).
 RTOL_MIN = 1e-14
 #: Default fixed substeps per communication step (rk4, euler).
 SUBSTEPS = 10
