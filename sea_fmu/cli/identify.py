@@ -25,13 +25,18 @@ __all__ = ["identify_cmd", "parse_fixed"]
 def parse_fixed(items: list[str], free: list[str]) -> dict[str, float]:
     """``--fix NAME=VALUE`` items over the default (K_s at its datasheet value) less ``--free``.
 
+    Each value is checked against the range that ``sea-fmu design``, ``rig`` and
+    ``build`` accept (:func:`sea_fmu.ident.ranges.check_fixed`) before anything is read.
+
     Raises
     ------
     ValueError
-        Naming the item that is not ``NAME=VALUE`` with a number, or a name both fixed
+        Naming the item that is not ``NAME=VALUE`` with a number, a name that is not a
+        plant parameter, a value out of its range (with the range), or a name both fixed
         and freed.
     """
-    from sea_fmu.ident import default_fixed
+    from sea_fmu.ident import PARAMETERS, IdentificationError, default_fixed
+    from sea_fmu.ident.ranges import check_fixed
 
     fixed = default_fixed()
     given: dict[str, float] = {}
@@ -50,10 +55,18 @@ def parse_fixed(items: list[str], free: list[str]) -> dict[str, float]:
             raise ValueError(f"--fix {name}: given twice")
         given[name] = value
     for name in free:
-        if name in given:
+        if name.strip() not in PARAMETERS:
+            raise ValueError(f"--free {name}: not a plant parameter; free one of "
+                             f"{', '.join(PARAMETERS)}")
+        if name.strip() in given:
             raise ValueError(f"--free {name}: also given to --fix; give one")
-        fixed.pop(name, None)
+        fixed.pop(name.strip(), None)
     fixed.update(given)
+    try:
+        check_fixed(fixed)
+    except IdentificationError as exc:
+        item = f"{exc.field}={given[exc.field]:g}" if exc.field in given else exc.field
+        raise ValueError(f"--fix {item}: {str(exc).partition(': ')[2]}") from None
     return fixed
 
 

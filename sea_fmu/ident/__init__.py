@@ -27,12 +27,14 @@ from pathlib import Path
 from typing import Any
 
 from sea_fmu import __version__
+from sea_fmu.core.errors import ParameterError
 from sea_fmu.core.params import MechanismParams, SeaParams
 
 from .data import MOTOR_OUTPUTS, IdentificationError, Record, load_record
 from .fit import CONFIDENCE, Fit, output_error_fit
 from .frf import compare, estimate, model_response
 from .model import PHYSICAL, coefficients
+from .ranges import check_estimates, check_fixed
 from .result import (
     COEFFICIENT_TEXT,
     PARAMETERS,
@@ -52,68 +54,77 @@ def default_fixed() -> dict[str, float]:
     return {"K_s": SeaParams().K_s}
 
 
-def scenario_context(scenario: str | Path | Mapping[str, Any]) -> dict[str, Any]:
+def scenario_context(scenario: str | Path | Mapping[str, Any],
+                     variant: str | None = None) -> dict[str, Any]:
     """What a scenario tells identification: the plant instance, its nominal values.
+
+    The scenario is read and checked as ``sea-fmu validate`` and ``run`` read it
+    (:func:`sea_fmu.cosim.scenario.load.load_scenario`: a regular file within the
+    scenario size limit, bounded YAML, the schema), so that a malformed one is refused
+    with its file, line and field.
 
     Parameters
     ----------
     scenario : path or mapping
         A scenario file (YAML) or its parsed content.
+    variant : str, optional
+        The variant that recorded the data (its overrides apply), if the scenario has it.
 
     Returns
     -------
     dict
         ``plant`` (instance name), ``plant_parameters`` (its parameter values),
         ``design`` (the controller's design parameters J_A ... K_iv, the nominal model),
-        ``name``.
+        ``name`` and ``sampling`` (``step``, ``output_interval``, ``source``).
 
     Raises
     ------
     IdentificationError
-        If the file cannot be read or names no plant instance.
+        If the scenario cannot be read or is invalid (every problem listed), or names no
+        plant instance.
     """
-    if isinstance(scenario, (str, Path)):
-        import yaml
+    import yaml
 
-        try:
-            doc = yaml.safe_load(Path(scenario).read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-            raise IdentificationError(str(scenario), f"cannot read the scenario: {exc}") \
-                from None
-    else:
-        doc = scenario
-    instances = (doc or {}).get("instances") if isinstance(doc, Mapping) else None
-    if not isinstance(instances, Mapping):
-        raise IdentificationError(str(scenario), "no instances in the scenario")
-    conns = doc.get("connections") or []
+    from sea_fmu.cosim.scenario.load import load_scenario, parse_scenario
+    from sea_fmu.cosim.scenario.schema import ScenarioError
+
+    where = str(scenario) if isinstance(scenario, (str, Path)) else "the scenario"
+    try:
+        if isinstance(scenario, (str, Path)):
+            sc = load_scenario(scenario)
+        else:
+            sc = parse_scenario(yaml.safe_dump(dict(scenario)))
+    except ScenarioError as exc:
+        raise IdentificationError(where, "invalid scenario: " + "; ".join(exc.problems)) \
+            from None
+    except yaml.YAMLError as exc:
+        raise IdentificationError(where, f"cannot be read as a scenario ({exc})") from None
     plant = design = None
-    for name, inst in instances.items():
-        fmu = str((inst or {}).get("fmu", ""))
-        if Path(fmu).stem in ("SeaPlant", "SeaPlantBridge") and plant is None:
+    for name, inst in sc.instances.items():
+        stem = Path(str(inst.fmu)).stem
+        if stem in ("SeaPlant", "SeaPlantBridge") and plant is None:
             plant = name
-        if Path(fmu).stem == "SeaController" and design is None:
+        if stem == "SeaController" and design is None:
             design = name
     if plant is None:   # a user's FMU: the instance the command is connected to
-        for c in conns:
-            to = str((c or {}).get("to", ""))
-            if to.endswith(".omega_d"):
-                plant = to.rpartition(".")[0]
+        for c in sc.connections:
+            if c.to.endswith(".omega_d"):
+                plant = c.to.rpartition(".")[0]
     if plant is None:
-        raise IdentificationError(str(scenario), "no plant instance (SeaPlant, "
-                                  "SeaPlantBridge, or an instance whose omega_d is connected)")
-    tm = doc.get("time") or {}
-    step, every = tm.get("step"), tm.get("output_interval")
-    if step is not None and every is not None and abs(float(every) - float(step)) > \
-            1e-9 * float(step):
-        raise IdentificationError("time", f"the scenario records every {every} s with steps "
-                                  f"of {step} s: the command changes between recorded rows, "
-                                  "so the record does not give the held input; record every "
-                                  "step (no output_interval)")
-    params = dict((instances[plant] or {}).get("parameters") or {})
-    dparams = dict((instances[design] or {}).get("parameters") or {}) if design else {}
-    return {"plant": plant, "plant_parameters": params, "name": doc.get("name"),
-            "step": None if step is None else float(step),
-            "design": {n: float(dparams[n]) for n in PHYSICAL if n in dparams}}
+        raise IdentificationError(where, "no plant instance (SeaPlant, SeaPlantBridge, or "
+                                  "an instance whose omega_d is connected)")
+    params = dict(sc.instances[plant].parameters or {})
+    dparams = dict(sc.instances[design].parameters or {}) if design else {}
+    for ref, value in (sc.variants.get(variant) or {}).items():
+        inst, _, name = ref.rpartition(".")
+        target = params if inst == plant else dparams if inst == design else {}
+        target[name] = value
+    return {"plant": plant, "plant_parameters": params, "name": sc.name,
+            "sampling": {"step": float(sc.time.step),
+                         "output_interval": None if sc.time.output_interval is None
+                         else float(sc.time.output_interval), "source": where},
+            "design": {n: float(dparams[n]) for n in PHYSICAL if n in dparams
+                       and isinstance(dparams[n], (int, float))}}
 
 
 def identifiable_text(channels: set[str], fixed: Mapping[str, float],
@@ -194,32 +205,26 @@ def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float]
         If the data cannot identify the plant (the message names the column or the
         parameter and says why); also for an unknown or non-positive fixed value.
     """
-    ctx = scenario_context(scenario) if scenario is not None else {}
     fixed = default_fixed() if fixed is None else dict(fixed)
-    for k, v in fixed.items():
-        if k not in PARAMETERS:
-            raise IdentificationError(k, f"not a plant parameter; fix one of "
-                                      f"{', '.join(PARAMETERS)}")
-        if not (isinstance(v, (int, float)) and v == v and abs(v) != float("inf")) or (
-                v < 0 if k in ("b_f", "T_d") else v <= 0):
-            raise IdentificationError(k, f"fixed value must be a finite number "
-                                      f"{'>= 0' if k in ('b_f', 'T_d') else '> 0'}, got {v!r}")
+    check_fixed(fixed)
+    variant = Path(data).stem if isinstance(data, (str, Path)) else None
+    ctx = scenario_context(scenario, variant) if scenario is not None else {}
     pp = ctx.get("plant_parameters", {})
-    sea_kw = {n: float(pp[n]) for n in ("omega_max", "r_winch") if n in pp}
-    sea = SeaParams(**sea_kw)
-    mech_names = ("spring_free_length", "spring_max_length", "spring_pretension")
-    mech = MechanismParams(**{n: float(pp[n]) for n in mech_names if n in pp})
+    try:
+        sea = SeaParams(**{n: pp[n] for n in ("omega_max", "r_winch") if n in pp})
+        mech_names = ("spring_free_length", "spring_max_length", "spring_pretension")
+        mech = MechanismParams(**{n: pp[n] for n in mech_names if n in pp})
+    except ParameterError as exc:
+        raise IdentificationError(str(scenario), f"plant parameter {exc}") from None
     rec = load_record(data, plant=plant or ctx.get("plant"), outputs=outputs, sea=sea,
-                      mech=mech)
-    if ctx.get("step") is not None and abs(rec.h - ctx["step"]) > 1e-6 * ctx["step"]:
-        raise IdentificationError("time", f"the record's step {rec.h:.9g} s is not the "
-                                  f"scenario's {ctx['step']:g} s: record every step")
+                      mech=mech, sampling=ctx.get("sampling"))
     if outputs is None and "phi_A" in rec.outputs and "omega_A" in rec.outputs:
         rec = _drop(rec, "omega_A")     # the derivative of phi_A: no new information
     start = SeaParams().as_dict()
     start.update(ctx.get("design", {}))
     start.update(dict(initial or {}))
     f = output_error_fit(rec, {n: float(start[n]) for n in PHYSICAL}, fixed, delay=delay)
+    check_estimates(f.parameters)      # before anything is written or compared
     und = undetermined(f)
     coef = {k: Coefficient(v, f.coefficient_intervals[k], COEFFICIENT_TEXT[k])
             for k, v in coefficients(f.parameters).items()}

@@ -35,7 +35,7 @@ from scipy.stats import t as student_t
 from sea_fmu.core.params import T_D_MAX
 
 from .data import MOTOR_OUTPUTS, IdentificationError, Record
-from .model import PHYSICAL, coefficients, simulate
+from .model import PHYSICAL, coefficients, response, sampled, simulate
 
 __all__ = ["Fit", "output_error_fit", "PRECISION", "MAX_DELAY_SAMPLES", "CONFIDENCE"]
 
@@ -131,8 +131,8 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
     base = {n: float(fixed.get(n, initial[n])) for n in PHYSICAL}
     h = rec.h
     channels = list(rec.outputs)
-    ys = {c: rec.outputs[c] - rec.outputs[c].mean() for c in channels}
-    rms = {c: float(np.sqrt(np.mean(ys[c] ** 2))) for c in channels}
+    rms = {c: float(np.std(rec.outputs[c])) for c in channels}
+    n = rec.n
     sigma = dict(rms)
     k_d = free.index("T_d") if "T_d" in free else None
 
@@ -144,14 +144,17 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
         T_d = float(fixed.get("T_d", 0.0)) if k_d is None else float(x[k_d]) * h
         return p, T_d
 
-    def residual(x, sig):
+    def residual(x, sig, out=None):
+        # in place, one output at a time: the record and the Jacobian are the memory
         p, T_d = unpack(x)
-        sim = simulate(p, T_d, rec.u, h, tuple(channels))
-        parts = []
-        for c in channels:
-            r = ys[c] - sim[c]
-            parts.append((r - r.mean()) / sig[c])
-        return np.concatenate(parts)
+        s = sampled(p, T_d, h)
+        out = np.empty(len(channels) * n) if out is None else out
+        for i, c in enumerate(channels):
+            seg = response(s, c, rec.u, out[i * n:(i + 1) * n])
+            np.subtract(rec.outputs[c], seg, out=seg)
+            seg -= seg.mean()
+            seg /= sig[c]
+        return out
 
     lo = np.full(len(free), -SEARCH_SPAN)
     hi = np.full(len(free), SEARCH_SPAN)
@@ -159,7 +162,7 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
         lo[k_d], hi[k_d] = 0.0, max_delay_samples(h)
 
     def solve(x0, sig, tight):
-        return levenberg_marquardt(lambda z: residual(z, sig), x0, lo, hi,
+        return levenberg_marquardt(lambda z, out=None: residual(z, sig, out), x0, lo, hi,
                                    max_iter=50 if tight else 15,
                                    rtol=1e-9 if tight else 1e-6)
 
@@ -178,6 +181,7 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
         r = residual(x, {c: 1.0 for c in channels})
         new = {c: max(float(np.sqrt(np.mean(r[i * rec.n:(i + 1) * rec.n] ** 2))),
                       PRECISION * rms[c]) for i, c in enumerate(channels)}
+        del r
         settled = all(abs(np.log(new[c] / sigma[c])) < 1e-3 for c in channels)
         sigma = new
         sol = solve(x, sigma, tight=True)
@@ -191,8 +195,8 @@ def output_error_fit(rec: Record, initial: dict[str, float], fixed: dict[str, fl
 
 def _sumsq(r: np.ndarray) -> float:
     """``sum(r**2)`` without BLAS (a threaded ``ddot`` can be 100 times slower on a busy
-    machine than this loop)."""
-    return float(np.sum(r * r))
+    machine than this loop) and without a temporary copy of ``r``."""
+    return float(np.einsum("i,i->", r, r))
 
 
 @dataclass(frozen=True)
@@ -212,15 +216,15 @@ def levenberg_marquardt(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
     parameters) Jacobian; the normal equations are a 6 x 6 system.
     """
     x = np.clip(np.asarray(x0, dtype=float), lo, hi)
-    r = fun(x)
-    cost = _sumsq(r)
+    cost = _sumsq(fun(x))       # no residual is kept past its use: they are 2 columns each
     nfev = 1
     mu = 1e-3
     for _ in range(max_iter):
         r, J = _jacobian(fun, x, lo, hi)
         nfev += 2 * x.size
-        g = J.T @ r
-        H = J.T @ J
+        g = J @ r
+        H = J @ J.T
+        del J, r
         d = np.maximum(np.diag(H), 1e-300)
         while True:
             try:
@@ -228,9 +232,8 @@ def levenberg_marquardt(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
             except np.linalg.LinAlgError:
                 dx = np.zeros_like(x)
             xn = np.clip(x + dx, lo, hi)
-            rn = fun(xn)
+            cn = _sumsq(fun(xn))
             nfev += 1
-            cn = _sumsq(rn)
             if cn <= cost:
                 break
             mu *= 4.0
@@ -246,32 +249,45 @@ def levenberg_marquardt(fun, x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, *,
 
 
 def _jacobian(fun, x, lo, hi):
-    """Central differences of ``fun`` at ``x`` (one-sided at a bound)."""
+    """``(fun(x), J^T)``: central differences of ``fun`` at ``x`` (one-sided at a bound).
+
+    The Jacobian is returned transposed, one row per parameter, each row written in
+    place by ``fun(z, out=row)``: besides ``J`` itself one residual of scratch.
+    """
     f0 = fun(x)
-    J = np.empty((f0.size, x.size))
+    J = np.empty((x.size, f0.size))
+    scratch = np.empty(f0.size)
     for i in range(x.size):
         step = 1e-5 * max(1.0, abs(x[i]))
         xp, xm = x.copy(), x.copy()
         xp[i] += step
         xm[i] -= step
+        row = J[i]
         if xm[i] < lo[i]:
-            J[:, i] = (fun(xp) - f0) / step
+            fun(xp, out=row)
+            row -= f0
+            row /= step
         elif xp[i] > hi[i]:
-            J[:, i] = (f0 - fun(xm)) / step
+            fun(xm, out=row)
+            np.subtract(f0, row, out=row)
+            row /= step
         else:
-            J[:, i] = (fun(xp) - fun(xm)) / (2 * step)
+            fun(xp, out=row)
+            row -= fun(xm, out=scratch)
+            row /= 2 * step
     return f0, J
 
 
 def _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels, nfev) -> Fit:
     lo = np.array([0.0 if n == "T_d" else -SEARCH_SPAN for n in free])
     hi = np.array([max_delay_samples(rec.h) if n == "T_d" else SEARCH_SPAN for n in free])
-    r, J = _jacobian(lambda z: residual(z, sigma), x, lo, hi)
+    r, J = _jacobian(lambda z, out=None: residual(z, sigma, out), x, lo, hi)
     dof = r.size - len(free) - len(channels)
     # the weights are the noise levels, floored at PRECISION: below the floor the residual
     # is the model's own rounding, not noise, and does not narrow the intervals further
     s2 = max(_sumsq(r) / max(dof, 1), 1.0)
-    info = J.T @ J
+    info = J @ J.T
+    del J, r
     w, V = np.linalg.eigh(info)
     if not w[0] > 1e-12 * w[-1]:
         comb = " + ".join(f"{v:+.2f} {n}" for v, n in zip(V[:, 0], free, strict=True)

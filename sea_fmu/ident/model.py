@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["PHYSICAL", "OUTPUTS", "state_space", "sampled", "simulate", "coefficients",
-           "from_coefficients"]
+__all__ = ["PHYSICAL", "OUTPUTS", "state_space", "sampled", "simulate", "response",
+           "coefficients", "from_coefficients"]
 
 #: The physical parameters of the linear plant, in the order used throughout.
 PHYSICAL = ("J_A", "b_f", "K_pv", "K_iv", "K_s")
@@ -169,9 +169,20 @@ def simulate(p: dict[str, float], T_d: float, u: np.ndarray, h: float,
     """
     s = sampled(p, T_d, h)
     u = np.asarray(u, dtype=float)
-    if s.shift:
-        u = np.concatenate([np.zeros(min(s.shift, u.size)), u[:max(u.size - s.shift, 0)]])
-    return {name: lfilter(s.num[name], s.den, u) for name in outputs}
+    return {name: response(s, name, u, np.empty(u.size)) for name in outputs}
+
+
+def response(s: Sampled, name: str, u: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The output ``name`` of the sampled model ``s`` to the command ``u``, into ``out``.
+
+    The whole-sample part of the delay shifts the filtered sequence (no shifted copy of
+    the command is made); ``out`` (``u.size`` floats, may be a view) is returned.
+    """
+    n, m = u.size, min(s.shift, u.size)
+    y = lfilter(s.num[name], s.den, u[:n - m] if m else u)
+    out[:m] = 0.0
+    out[m:] = y
+    return out
 
 
 def coefficients(p: dict[str, float]) -> dict[str, float]:

@@ -28,6 +28,7 @@ from sea_fmu.core.params import SeaParams
 from .data import Record
 from .fit import CONFIDENCE, SEARCH_SPAN, Fit, max_delay_samples
 from .frf import FrfEstimate
+from .ranges import check_plant
 
 __all__ = ["Identification", "Coefficient", "write_param_file", "PARAM_FORMAT",
            "PARAM_VERSION", "PARAMETERS", "COEFFICIENT_TEXT", "UNITS"]
@@ -73,7 +74,9 @@ def write_param_file(path: str | Path, parameters: dict[str, float],
     Raises
     ------
     ValueError
-        If a parameter is missing or not finite.
+        If a parameter is missing or not finite; :class:`~.data.IdentificationError`
+        (a ValueError) if the values are out of the ranges that ``sea-fmu design``,
+        ``rig`` and ``build`` accept (:func:`~.ranges.check_plant`): nothing is written.
     """
     params = {}
     for name in PARAMETERS:
@@ -83,6 +86,7 @@ def write_param_file(path: str | Path, parameters: dict[str, float],
         if not math.isfinite(v):
             raise ValueError(f"{name}: not finite ({v!r})")
         params[name] = v
+    check_plant(params, "written")
     doc = {"format": PARAM_FORMAT, "version": PARAM_VERSION, "parameters": params,
            "intervals": {n: [float(a), float(b)] for n, (a, b) in (intervals or {}).items()
                          if n in PARAMETERS and math.isfinite(a) and math.isfinite(b)},
