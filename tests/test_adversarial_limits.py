@@ -481,7 +481,7 @@ def test_delay_line_against_a_deque_through_wraps_growth_and_undo():
     for _ in range(5000):
         t += 1.0
         line.append(t, float(rng.standard_normal()))
-        model.append((t, line._u[(line._head + len(line) - 1) & line._mask]))
+        model.append((t, line._u[(line._head + len(line) - 1) % line._cap]))
         mark, before = line.mark(), list(model)
         for _ in range(int(rng.integers(0, 3))):
             if model:

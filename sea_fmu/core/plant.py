@@ -91,7 +91,7 @@ Limits (refused, never a wrong result)
   :class:`NonFiniteError` naming the variable and the time, and the plant keeps the
   state and outputs it had before the step.
 * **Delay line of constant cost.** The commands waiting out ``T_d`` are a ring
-  buffer of doubles (:class:`DelayLine`, 16 bytes a command): a step appends one,
+  buffer of doubles (:class:`DelayLine`, 16 to 20 bytes a command): a step appends one,
   takes those that start to act, and is undone (a refused step) by moving two
   indices back, so a step costs the same whatever ``T_d / h`` (it copied the
   whole queue before: 53 s against 5 s for a long delay).
@@ -135,11 +135,15 @@ RK4_MARGIN = 2.0
 class DelayLine:
     """The commands waiting out the input delay: a FIFO of ``(instant, command)``.
 
-    Two ring buffers of doubles (16 bytes a command, grown by doubling), so
-    :meth:`append`, :meth:`first` and :meth:`popleft` are O(1) and a step is
-    undone in O(1): :meth:`mark` just after the step's :meth:`append`, then
-    :meth:`undo` removes that command and puts back every command taken since
-    (their slots are not written until the next append).
+    Two ring buffers of doubles, so :meth:`append`, :meth:`first` and
+    :meth:`popleft` are O(1) and a step is undone in O(1): :meth:`mark` just
+    after the step's :meth:`append`, then :meth:`undo` removes that command and
+    puts back every command taken since (their slots are not written until the
+    next append). Memory: 16 bytes a slot, the slots grown by doubling up to
+    2**20 and by a quarter beyond, so at most 20 bytes a waiting command for a
+    long line (the plant holds at most ``T_d / h + 2`` commands and no more than
+    the run's steps: 1e8 of them, ``MAX_STEPS``, would take 1.9 GiB; a delay of
+    50 ms at 1 us steps, 1 MiB).
 
     Parameters
     ----------
@@ -155,14 +159,14 @@ class DelayLine:
     0
     """
 
-    __slots__ = ("_t", "_u", "_head", "_n", "_mask")
+    __slots__ = ("_t", "_u", "_head", "_n", "_cap")
 
     def __init__(self, entries=()):
-        self._t = array("d", bytes(8 * 8))
-        self._u = array("d", bytes(8 * 8))
+        self._cap = 8
+        self._t = array("d", bytes(8 * self._cap))
+        self._u = array("d", bytes(8 * self._cap))
         self._head = 0
         self._n = 0
-        self._mask = 7
         for instant, command in entries:
             self.append(instant, command)
 
@@ -171,9 +175,9 @@ class DelayLine:
 
     def append(self, instant: float, command: float) -> None:
         """Add a command acting from ``instant`` (the latest instant so far)."""
-        if self._n > self._mask:
+        if self._n == self._cap:
             self._grow()
-        i = (self._head + self._n) & self._mask
+        i = (self._head + self._n) % self._cap
         self._t[i] = instant
         self._u[i] = command
         self._n += 1
@@ -185,7 +189,7 @@ class DelayLine:
     def popleft(self) -> float:
         """Remove the oldest command and return it [rad/s]."""
         i = self._head
-        self._head = (i + 1) & self._mask
+        self._head = (i + 1) % self._cap
         self._n -= 1
         return self._u[i]
 
@@ -199,17 +203,20 @@ class DelayLine:
 
     def entries(self) -> list[list[float]]:
         """``[[instant, command], ...]``, oldest first (for a saved state)."""
-        m, h, t, u = self._mask, self._head, self._t, self._u
-        return [[t[(h + k) & m], u[(h + k) & m]] for k in range(self._n)]
+        c, h, t, u = self._cap, self._head, self._t, self._u
+        return [[t[(h + k) % c], u[(h + k) % c]] for k in range(self._n)]
 
     def _grow(self) -> None:
-        old = self.entries()
-        size = 2 * (self._mask + 1)
-        self._t = array("d", bytes(8 * size))
-        self._u = array("d", bytes(8 * size))
-        self._head, self._n, self._mask = 0, 0, size - 1
-        for instant, command in old:
-            self.append(instant, command)
+        """More slots, the commands moved to the front in order (8 bytes a copy each)."""
+        cap, h = self._cap, self._head
+        new = 2 * cap if cap < 1 << 20 else cap + (cap >> 2)
+        for name in ("_t", "_u"):
+            old = getattr(self, name)
+            grown = old[h:]
+            grown.extend(old[:h])
+            grown.frombytes(bytes(8 * (new - cap)))
+            setattr(self, name, grown)
+        self._head, self._cap = 0, new
 
 
 class NonFiniteError(SeaFmuError, FloatingPointError):
