@@ -547,7 +547,9 @@ def test_a_delay_longer_than_the_native_delay_line_is_refused_naming_h(native_fm
     with pytest.raises(Exception, match="fmi2DoStep"):
         for k in range(2000):
             s.fmu.doStep(k * h, h)
-    assert k == 1024  # the 1025th command does not fit
+    # T_d / h = 5000 > 1022: refused at the first step, the rule validate checks
+    # (tests/test_adversarial_validate.py), not when the 1025th command does not fit
+    assert k == 0
     assert "h: the delay T_d = 0.05 s holds more than 1022 commands" in errors(s)[-1]
     s.fmu.freeInstance()
 

@@ -370,10 +370,11 @@ def event_budget_problem(sensor_period: Any, h: float) -> str | None:
 
     :class:`~sea_fmu.cosim.me.MeSlave` handles at most :data:`~sea_fmu.cosim.me.MAX_EVENTS`
     events in one communication step and refuses the step past them. SeaPlantME has a
-    time event at every sensor sample, ``ceil(h / sensor_period)`` of them in a step and
-    one more when rounding puts a sample of the step's end into the next: that count must
-    leave room within the budget (state events, at cable slack or an end stop, come on
-    top and cannot be foreseen: a run that has too many fails, exit 1).
+    time event at every sensor sample, ``ceil(h / sensor_period)`` of them in a step (a
+    sample within ``1e-9 sensor_period`` after the step's end is taken at its end, as
+    ``sea_me_update`` does): measured, 1000 samples a step run and 1001 are refused,
+    for h = 1e-4 .. 1e-2 s. State events (cable slack, an end stop) come on top and
+    cannot be foreseen: a run that has too many fails (exit 1).
     """
     from sea_fmu.cosim.me import MAX_EVENTS
 
@@ -382,11 +383,11 @@ def event_budget_problem(sensor_period: Any, h: float) -> str | None:
         return None
     ratio = h / period
     samples = math.ceil(ratio * (1.0 - 1e-9)) if math.isfinite(ratio) else math.inf
-    if samples + 1 > MAX_EVENTS:
+    if samples > MAX_EVENTS:
         return (f"time.step h = {h:g} s holds {ratio:.6g} sensor samples of sensor_period = "
                 f"{period:g} s, each a time event; the Model Exchange plant handles at most "
-                f"MAX_EVENTS = {MAX_EVENTS} events in a step (at most {MAX_EVENTS - 1} "
-                f"samples): take shorter steps or a longer sensor_period")
+                f"MAX_EVENTS = {MAX_EVENTS} events in a step: take shorter steps or a longer "
+                f"sensor_period")
     return None
 
 
