@@ -171,14 +171,59 @@ static Complex c_div(Complex a, Complex b)
     return r;
 }
 
+/* One Durand-Kerner sweep over the n root estimates z of the monic polynomial with
+ * coefficients b; the largest correction. */
+static double durand_kerner_sweep(const double *b, int n, Complex *z)
+{
+    double change = 0.0;
+    int i, j, k;
+    for (k = 0; k < n; k++) {
+        Complex p = {1.0, 0.0}, q = {1.0, 0.0}, step;
+        for (i = 0; i < n; i++) {            /* Horner: p(z_k) */
+            p = c_mul(p, z[k]);
+            p.re += b[i];
+        }
+        for (j = 0; j < n; j++) {
+            if (j != k) {
+                q = c_mul(q, c_sub(z[k], z[j]));
+            }
+        }
+        if (q.re == 0.0 && q.im == 0.0) {
+            q.re = 1e-300;
+        }
+        step = c_div(p, q);
+        z[k] = c_sub(z[k], step);
+        change = fmax(change, hypot(step.re, step.im));
+    }
+    return change;
+}
+
+/* The n roots z of the monic polynomial with coefficients b (roots of modulus <= 2):
+ * Durand-Kerner from the powers of 0.4 + 0.9i, until no root moves more than 1e-15. */
+static void durand_kerner(const double *b, int n, Complex *z)
+{
+    Complex guess = {0.4, 0.9};
+    int k, iter;
+    z[0].re = 1.0;
+    z[0].im = 0.0;
+    for (k = 1; k < n; k++) {
+        z[k] = c_mul(z[k - 1], guess);
+    }
+    for (iter = 0; iter < 500; iter++) {
+        if (durand_kerner_sweep(b, n, z) <= 1e-15) {
+            break;
+        }
+    }
+}
+
 /* The root of largest modulus of x^n + a[0] x^(n-1) + ... + a[n-1] (1 <= n <= 4):
  * Durand-Kerner iteration on the polynomial scaled to roots of modulus <= 2.
  * Returns 0 if a coefficient is not finite. */
 static int largest_root(const double *a, int n, Complex *root)
 {
     double scale = 0.0, b[4], best = -1.0;
-    Complex z[4], guess = {0.4, 0.9};
-    int i, j, k, iter;
+    Complex z[4];
+    int i, j, k;
     root->re = root->im = 0.0;
     for (i = 0; i < n; i++) {
         if (!isfinite(a[i])) {
@@ -195,35 +240,7 @@ static int largest_root(const double *a, int n, Complex *root)
             b[i] /= scale;
         }
     }
-    z[0].re = 1.0;
-    z[0].im = 0.0;
-    for (k = 1; k < n; k++) {
-        z[k] = c_mul(z[k - 1], guess);
-    }
-    for (iter = 0; iter < 500; iter++) {
-        double change = 0.0;
-        for (k = 0; k < n; k++) {
-            Complex p = {1.0, 0.0}, q = {1.0, 0.0}, step;
-            for (i = 0; i < n; i++) {            /* Horner: p(z_k) */
-                p = c_mul(p, z[k]);
-                p.re += b[i];
-            }
-            for (j = 0; j < n; j++) {
-                if (j != k) {
-                    q = c_mul(q, c_sub(z[k], z[j]));
-                }
-            }
-            if (q.re == 0.0 && q.im == 0.0) {
-                q.re = 1e-300;
-            }
-            step = c_div(p, q);
-            z[k] = c_sub(z[k], step);
-            change = fmax(change, hypot(step.re, step.im));
-        }
-        if (change <= 1e-15) {
-            break;
-        }
-    }
+    durand_kerner(b, n, z);
     for (k = 0; k < n; k++) {
         double m = hypot(z[k].re, z[k].im);
         if (m > best) {
@@ -449,12 +466,27 @@ static const char *non_finite(const SeaPlant *s, double tau_L, double meas, doub
     return NULL;
 }
 
+/* The sensor reading (before noise) from the spring extensions e1, e2: quantised by the
+ * encoder resolution, linear while both springs are within their travel. */
+static double measured_torque(const SeaPlant *s, double e1, double e2)
+{
+    double r = s->p.r_winch, res = s->p.encoder_resolution;
+    if (res > 0.0) {
+        e1 = e1 > 0.0 ? nearbyint(e1 / res) * res : 0.0;
+        e2 = e2 > 0.0 ? nearbyint(e2 / res) * res : 0.0;
+    }
+    if (0.0 < e1 && e1 <= s->travel && 0.0 < e2 && e2 <= s->travel) {
+        return r * s->k * (e1 - e2);
+    }
+    return r * (tension(s, e1) - tension(s, e2));
+}
+
 /* Check the state, then set spring torque, flags and the sensor reading. Returns
  * NULL, or the name of a non-finite state or output (its value in *bad), in which
  * case nothing is set and no noise is drawn. */
 static const char *update_outputs(SeaPlant *s, double omega_L, double *bad)
 {
-    double r = s->p.r_winch, e0 = s->p.spring_pretension, res = s->p.encoder_resolution;
+    double r = s->p.r_winch, e0 = s->p.spring_pretension;
     double d = s->phi_A - s->phi_L;
     double e1 = e0 + r * d, e2 = e0 - r * d, meas, tau_L, check;
     int slack, at_stop;
@@ -471,15 +503,7 @@ static const char *update_outputs(SeaPlant *s, double omega_L, double *bad)
         slack = e1 < 0.0 ? 1 : (e2 < 0.0 ? 2 : 0);
         at_stop = e1 > s->travel ? 1 : (e2 > s->travel ? 2 : 0);
     }
-    if (res > 0.0) {
-        e1 = e1 > 0.0 ? nearbyint(e1 / res) * res : 0.0;
-        e2 = e2 > 0.0 ? nearbyint(e2 / res) * res : 0.0;
-    }
-    if (0.0 < e1 && e1 <= s->travel && 0.0 < e2 && e2 <= s->travel) {
-        meas = r * s->k * (e1 - e2);
-    } else {
-        meas = r * (tension(s, e1) - tension(s, e2));
-    }
+    meas = measured_torque(s, e1, e2);
     check = s->omega_A + s->z + s->omega_L + meas + omega_L;  /* tau_L etc.: checked above */
     if (!isfinite(check) && (name = non_finite(s, tau_L, meas, omega_L, bad)) != NULL) {
         return name;
@@ -536,18 +560,27 @@ int sea_plant_reset(SeaPlant *s, const SeaPlantParams *p, double phi_A0, double 
     return 1;
 }
 
-int sea_plant_restore(SeaPlant *s, const SeaPlantParams *p, char *msg, size_t size)
+/* A restored plant's states and outputs are finite; 0 (msg written) if not. */
+static int check_restored_values(const SeaPlant *s, char *msg, size_t size)
 {
     const double x[] = {s->phi_A, s->omega_A, s->z, s->phi_L, s->omega_L, s->prev_phi_L_in,
                         s->tau_L, s->tau_L_meas, s->omega_L_out, s->omega_cmd};
     int i;
-    derive(s, p);
     for (i = 0; i < (int)(sizeof x / sizeof x[0]); i++) {
         if (!isfinite(x[i])) {
             snprintf(msg, size, "a plant state or output is not finite (%g)", x[i]);
             return 0;
         }
     }
+    return 1;
+}
+
+/* A restored plant's delay line fits the buffer, matches T_d and holds finite commands;
+ * 0 (msg written) if not. */
+static int check_restored_delay_line(const SeaPlant *s, const SeaPlantParams *p, char *msg,
+                                     size_t size)
+{
+    int i;
     if (s->n_pending < 0 || s->n_pending > SEA_PLANT_MAX_PENDING || s->pending_head < 0
         || s->pending_head >= SEA_PLANT_MAX_PENDING || !isfinite(s->ud)) {
         snprintf(msg, size, "the plant's delay line is not valid");
@@ -563,6 +596,15 @@ int sea_plant_restore(SeaPlant *s, const SeaPlantParams *p, char *msg, size_t si
             snprintf(msg, size, "a delayed command of the plant is not finite");
             return 0;
         }
+    }
+    return 1;
+}
+
+int sea_plant_restore(SeaPlant *s, const SeaPlantParams *p, char *msg, size_t size)
+{
+    derive(s, p);
+    if (!check_restored_values(s, msg, size) || !check_restored_delay_line(s, p, msg, size)) {
+        return 0;
     }
     if ((s->has_prev != 0 && s->has_prev != 1) || s->slack < 0 || s->slack > 2
         || s->at_stop < 0 || s->at_stop > 2) {
@@ -719,30 +761,14 @@ static void compose(ChunkMap *c, int size, double dt, int m, int k, double Md[5]
     memcpy(c->N, N, sizeof N);
 }
 
-/* Substeps and chunk maps for the communication step size h; 0 (msg written) if the
- * step needs more than SEA_PLANT_MAX_SUBSTEPS substeps (substep_count of plant.py). */
-static int set_step_size(SeaPlant *s, double h, char *msg, size_t size)
+/* The linear dynamics x' = A x + B (u, z-input, load force) of the clamped state
+ * (phi_A, omega_A, z) and, with a free load, (phi_L, omega_L). */
+static void linear_dynamics(const SeaPlantParams *p, int free_load, double A[5][5],
+                            double B[5][3])
 {
-    const SeaPlantParams *p = &s->p;
     double cs = p->K_s / p->J_A, cw = (p->K_pv + p->b_f) / p->J_A, cz = p->K_iv / p->J_A;
-    double A[5][5], B[5][3], X[5][5], X2[5][5], X3[5][5], X4[5][5], Md[5][5], Nd[5][3];
-    double S[5][5];
-    int free_load = p->load_mode == LOAD_FREE, m = free_load ? 5 : 3, k = free_load ? 3 : 2;
-    double q = h / p->max_substep, dt;
-    int n, k_max, i, j, l;
-    if (!(q - 1e-9 <= SEA_PLANT_MAX_SUBSTEPS)) {
-        snprintf(msg, size, "h: a step of %g s needs %.4g RK4 substeps of at most max_substep "
-                 "= %g s; at most %d are allowed per step (h <= %g s)", h, q, p->max_substep,
-                 SEA_PLANT_MAX_SUBSTEPS, SEA_PLANT_MAX_SUBSTEPS * p->max_substep);
-        return 0;
-    }
-    n = (int)ceil(q - 1e-9);
-    if (n < 1) {
-        n = 1;
-    }
-    dt = h / n;
-    memset(A, 0, sizeof A);
-    memset(B, 0, sizeof B);
+    memset(A, 0, sizeof(double[5][5]));
+    memset(B, 0, sizeof(double[5][3]));
     A[0][1] = 1.0;
     A[1][0] = -cs;
     A[1][1] = -cw;
@@ -759,6 +785,15 @@ static int set_step_size(SeaPlant *s, double h, char *msg, size_t size)
         A[4][4] = -bl;
         B[4][2] = 1.0;
     }
+}
+
+/* One RK4 substep of dt on the linear dynamics as an affine map x <- Md x + Nd u
+ * (m states, k inputs). */
+static void rk4_substep_map(double A[5][5], double B[5][3], double dt, int m, int k,
+                            double Md[5][5], double Nd[5][3])
+{
+    double X[5][5], X2[5][5], X3[5][5], X4[5][5], S[5][5];
+    int i, j, l;
     for (i = 0; i < 5; i++) {
         for (j = 0; j < 5; j++) {
             X[i][j] = dt * A[i][j];
@@ -783,7 +818,14 @@ static int set_step_size(SeaPlant *s, double h, char *msg, size_t size)
             Nd[i][j] = acc;
         }
     }
-    k_max = (int)(CHUNK / dt + 1e-9);
+}
+
+/* The n substeps of dt in chunks of at most CHUNK seconds: n_full full chunk maps, then
+ * the rest. */
+static void set_chunks(SeaPlant *s, int n, double dt, int m, int k, double Md[5][5],
+                       double Nd[5][3])
+{
+    int k_max = (int)(CHUNK / dt + 1e-9);
     if (k_max > n) {
         k_max = n;
     }
@@ -799,6 +841,31 @@ static int set_step_size(SeaPlant *s, double h, char *msg, size_t size)
     } else {
         s->rest.size = 0;
     }
+}
+
+/* Substeps and chunk maps for the communication step size h; 0 (msg written) if the
+ * step needs more than SEA_PLANT_MAX_SUBSTEPS substeps (substep_count of plant.py). */
+static int set_step_size(SeaPlant *s, double h, char *msg, size_t size)
+{
+    const SeaPlantParams *p = &s->p;
+    double A[5][5], B[5][3], Md[5][5], Nd[5][3];
+    int free_load = p->load_mode == LOAD_FREE, m = free_load ? 5 : 3, k = free_load ? 3 : 2;
+    double q = h / p->max_substep, dt;
+    int n;
+    if (!(q - 1e-9 <= SEA_PLANT_MAX_SUBSTEPS)) {
+        snprintf(msg, size, "h: a step of %g s needs %.4g RK4 substeps of at most max_substep "
+                 "= %g s; at most %d are allowed per step (h <= %g s)", h, q, p->max_substep,
+                 SEA_PLANT_MAX_SUBSTEPS, SEA_PLANT_MAX_SUBSTEPS * p->max_substep);
+        return 0;
+    }
+    n = (int)ceil(q - 1e-9);
+    if (n < 1) {
+        n = 1;
+    }
+    dt = h / n;
+    linear_dynamics(p, free_load, A, B);
+    rk4_substep_map(A, B, dt, m, k, Md, Nd);
+    set_chunks(s, n, dt, m, k, Md, Nd);
     s->map_h = h;
     return 1;
 }
