@@ -1,27 +1,29 @@
 """Streamed recording (issue 16): results unchanged, streaming passes agree, memory flat.
 
-The digests below are of the files every scenario gave before recording was streamed:
-``sea-fmu run scenarios/X.yaml --native --out ...`` (and without ``--native`` for
-load_fixed_sine and impulse) with the master, compiled loop, runner and metrics of
-commit f7ecdb9 (saturation of 916190a) on the FMUs of commit a5b05c1 (the native
-controller designing itself in C); the streamed code gives the same files. Each CSV
-and ``units.json`` byte for byte, and the ``variants`` section (every override and
-figure) of ``metrics.json``. A change of a scenario file or of the models changes
-them too: regenerate them only for a change meant to change the results, after
-checking it is the only change.
+The reference results (``tests/data/scenario_reference.json``, written by
+``tests/scenario_reference.py --write``) guard the streaming refactor against a change
+of behaviour: they are the files every scenario gave before recording was streamed
+(``sea-fmu run scenarios/X.yaml --native --out ...``, and without ``--native`` for
+load_fixed_sine and impulse), and the streamed code must give the same ones. They are
+compared as numbers with the tolerances stated in :mod:`scenario_reference`, not as
+byte digests: the same code on another machine of the same kind differs in the last
+digits (issue 22), and the CSV's number of digits is a format, not a result.
+``units.json``, each CSV's header and row count, and every override, count and text
+of ``metrics.json``'s ``variants`` section are compared exactly. A change of a
+scenario file or of the models changes them too: regenerate them only for a change
+meant to change the results, after checking it is the only change.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 import math
 import tracemalloc
-from pathlib import Path
 
 import numpy as np
 import pytest
+import scenario_reference
 
 from sea_fmu.analysis import metrics
 from sea_fmu.core.sources import Chirp, Noise, Sine, Sum
@@ -31,46 +33,64 @@ from sea_fmu.cosim.compiled import run_as_master
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.realtime import RESOLUTION, Pacer
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-
-DIGESTS = {
-    "chirp_native": "352e677f861c6d580f91d7c18f7b3efb",
-    "chirp_wide_native": "a5095bbc0c7857cb8aab8e013c36783d",
-    "custom_plant_native": "8c2ac8cf5eecb30da573f9080cb3294f",
-    "identify_chirp_native": "5e39ef21ac9acea29da72544b4419d69",
-    "identify_multisine_native": "55f6b519844aa4e892dd1705361f26ee",
-    "impedance_native": "b29b850c14283d900f5e30803b45d5fd",
-    "impulse_native": "88724ae06dbcb10c7422a6b349efc814",
-    "load_fixed_sine_native": "75c3e53fa428a392491c86221caa9035",
-    "robustness_impedance_native": "011d9d49b8ae4d5f2231019465aa7e83",
-    "robustness_native": "92493f498c3f5e04eb98a88cecdc9b4e",
-    "impulse": "334854c6c9ebef12f82793329a428c5d",
-    "load_fixed_sine": "02546024d813bfb7908607f9e0648b7c",
-}
+SCENARIOS = scenario_reference.SCENARIOS
 
 #: (scenario, native): every scenario on the native FMUs, two on the pythonfmu ones.
-CASES = ([(k.removesuffix("_native"), True) for k in sorted(DIGESTS) if k.endswith("_native")]
-         + [("load_fixed_sine", False), ("impulse", False)])
+CASES = scenario_reference.CASES
 
 
-def digest(folder: Path) -> str:
-    h = hashlib.sha256()
-    for p in sorted(Path(folder).iterdir()):
-        if p.suffix not in (".csv", ".json"):
-            continue
-        b = p.read_bytes()
-        if p.name == "metrics.json":
-            b = json.dumps(json.loads(b)["variants"], sort_keys=True).encode()
-        h.update(p.name.encode() + b"\0" + hashlib.sha256(b).digest())
-    return h.hexdigest()[:32]
+@pytest.fixture(scope="module")
+def reference():
+    return scenario_reference.load()
 
 
 @pytest.mark.parametrize(("name", "native"), CASES)
-def test_scenario_results_are_those_before_streaming(tmp_path, name, native):
-    out = tmp_path / name
-    runner.run(SCENARIOS / f"{name}.yaml", out_dir=out, plots=False, progress=False,
-               native=native)
-    assert digest(out) == DIGESTS[name + ("_native" if native else "")]
+def test_scenario_results_are_those_before_streaming(tmp_path, reference, name, native):
+    got = scenario_reference.run_case(name, native, tmp_path / name)
+    problems = scenario_reference.compare(got, reference[scenario_reference.key(name, native)])
+    assert not problems, "\n".join(problems[:20])
+
+
+@pytest.mark.parametrize("change", ["row lost", "row order", "sampled value 1e-8 of range off",
+                                    "other value 1e-6 of range off", "figure 1e-6 off"])
+def test_the_reference_comparison_sees_what_a_streaming_bug_would_do(tmp_path, reference,
+                                                                     change):
+    """The tolerances are not so loose that they pass a changed result: a row lost or
+    swapped, one value changed (at a sampled row, or anywhere: the mean sees it), a
+    figure changed."""
+    out = tmp_path / "impulse"
+    scenario_reference.run_case("impulse", True, out)
+    csv = out / "Id_1.0Ks.csv"
+    lines = csv.read_text().splitlines(keepends=True)  # lines[i + 1] is row i
+    col = lines[0].rstrip("\n").split(",").index("plant.phi_L")
+    span = float(np.ptp(scenario_reference.read_csv(csv)[1][:, col]))
+    sampled = scenario_reference.sampled_rows(len(lines) - 1)
+
+    def nudge(row: int, by: float) -> None:
+        cells = lines[row + 1].rstrip("\n").split(",")
+        cells[col] = repr(float(cells[col]) + by)
+        lines[row + 1] = ",".join(cells) + "\n"
+
+    if change == "row lost":
+        del lines[1500]
+    elif change == "row order":
+        lines[1001], lines[1002] = lines[1002], lines[1001]
+    elif change.startswith("sampled"):
+        nudge(sampled[len(sampled) // 2], 1e-8 * span)
+    elif change.startswith("other"):
+        row = sampled[len(sampled) // 2] + 1
+        assert row not in sampled
+        nudge(row, 1e-6 * span)
+    else:
+        metrics_json = out / "metrics.json"
+        doc = json.loads(metrics_json.read_text())
+        decay = doc["variants"]["Id_1.0Ks"]["metrics"]["decay"]
+        decay["damping_ratio"] *= 1 + 1e-6
+        metrics_json.write_text(json.dumps(doc))
+    csv.write_text("".join(lines))
+    problems = scenario_reference.compare(scenario_reference.summarise(out),
+                                          reference["impulse_native"])
+    assert problems and all("Id_1.0Ks" in p for p in problems), problems
 
 
 # ----------------------------------------------------------------------------- streaming passes
@@ -273,18 +293,23 @@ def test_lateness_percentiles_from_the_histogram_are_exact_to_its_resolution():
 
 
 def test_a_long_paced_run_reports_its_status_periodically():
+    """On a simulated clock that moves by each step's work (0.4 ms), by each sleep and by
+    10 us per reading (the pacer's spin): the run is on time however often the pacer
+    reads the clock, and 5 s of it give a status line about every second."""
     lines = []
     t = [0.0]
 
     def clock():
-        t[0] += 4e-4
+        t[0] += 1e-5
         return t[0]
 
     p = Pacer(1e-3, 5000, budget=0, clock=clock, sleep=lambda dt: t.__setitem__(0, t[0] + dt),
               status=lines.append, status_every=1.0)
     p.start()
     for _ in range(5000):
+        t[0] += 4e-4  # the step's work
         p(1)
+    assert p.overruns == 0 and 4.999 < t[0] < 5.01
     assert 3 <= len(lines) <= 5 and lines[0].startswith("paced ")
 
 
