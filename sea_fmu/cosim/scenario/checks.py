@@ -335,9 +335,13 @@ def check_builtin_parameters(model: str, values: dict[str, Any]) -> None:
 
 
 def is_native_build(info: ModelInfo) -> bool:
-    """True if the FMU is one of sea-fmu's native C builds (FMI 2.0, FMI 3.0 or ME)."""
+    """True if the FMU is one of sea-fmu's native C builds (FMI 2.0, FMI 3.0 or ME).
+
+    Every native build names ``sea-fmu <version> (<its builder module>)`` as its
+    generation tool; the pythonfmu builds name ``PythonFMU <version>``.
+    """
     tool = getattr(info.description, "generationTool", None) or ""
-    return "(sea_fmu.fmu.native" in tool
+    return tool.startswith("sea-fmu ")
 
 
 def _real(value: Any) -> float | None:
