@@ -200,11 +200,19 @@ static int expm_scaling(int n, SlMatrix A, Expm *x, double eta2)
     return s;
 }
 
+/* After `spins` more products of v with |A|: whether degree 2 k + 3 (k = 0 .. 3) is
+ * accurate for the norm estimate eta with no extra scaling against rounding. */
+static int degree_fits(int n, Expm *x, int spins, double eta, int k)
+{
+    double temp = spin(n, x->absA, x->v, spins);
+    return eta < PADE_THETA[k] && ell(temp, x->normA, PADE_COEFF[k], 2 * k + 3) == 0;
+}
+
 /* The Pade degree m (3, 5, 7, 9 or 13) of Al-Mohy & Higham and, for 13, the scaling s;
  * computes the powers of A the degree needs. */
 static int expm_degree(int n, SlMatrix A, Expm *x, int *s)
 {
-    double d4, eta1, eta2, temp;
+    double d4, eta1, eta2;
     x->normA = spin(n, x->absA, x->v, 1);
     matmul(n, A, A, x->A2);
     matmul(n, x->A2, x->A2, x->A4);
@@ -212,23 +220,19 @@ static int expm_degree(int n, SlMatrix A, Expm *x, int *s)
     d4 = pow(norm1(n, x->A4), 0.25);
     x->d6 = pow(norm1(n, x->A6), 1.0 / 6.0);
     eta1 = d4 > x->d6 ? d4 : x->d6;
-    temp = spin(n, x->absA, x->v, 6);                     /* |A|^7 */
-    if (eta1 < PADE_THETA[0] && ell(temp, x->normA, PADE_COEFF[0], 3) == 0) {
+    if (degree_fits(n, x, 6, eta1, 0)) {      /* |A|^7 */
         return 3;
     }
-    temp = spin(n, x->absA, x->v, 4);                     /* |A|^11 */
-    if (eta1 < PADE_THETA[1] && ell(temp, x->normA, PADE_COEFF[1], 5) == 0) {
+    if (degree_fits(n, x, 4, eta1, 1)) {      /* |A|^11 */
         return 5;
     }
     matmul(n, x->A4, x->A4, x->A8);
     x->d8 = pow(norm1(n, x->A8), 0.125);
     eta2 = x->d6 > x->d8 ? x->d6 : x->d8;
-    temp = spin(n, x->absA, x->v, 4);                     /* |A|^15 */
-    if (eta2 < PADE_THETA[2] && ell(temp, x->normA, PADE_COEFF[2], 7) == 0) {
+    if (degree_fits(n, x, 4, eta2, 2)) {      /* |A|^15 */
         return 7;
     }
-    temp = spin(n, x->absA, x->v, 4);                     /* |A|^19 */
-    if (eta2 < PADE_THETA[3] && ell(temp, x->normA, PADE_COEFF[3], 9) == 0) {
+    if (degree_fits(n, x, 4, eta2, 3)) {      /* |A|^19 */
         return 9;
     }
     *s = expm_scaling(n, A, x, eta2);
