@@ -298,8 +298,14 @@ def run_command(
         "--parquet", help="Also write <variant>.parquet beside each CSV.")] = False,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
+    from sea_fmu.core.params import check_integer
+    from sea_fmu.cosim.limits import MAX_STEPS
     from sea_fmu.cosim.runner import prepare, run, summary_lines, warning_lines
 
+    try:  # at most one overrun per step: a larger budget is a typo, not a setting
+        check_integer("--overrun-budget", overrun_budget, minimum=0, maximum=MAX_STEPS)
+    except SeaFmuError as exc:
+        fail(str(exc))
     with run_errors(str(scenario), "result"), _fmu_log_to_stderr():
         prepared = prepare(scenario, out_dir=out, stop_time=stop_time,
                            variants=variant or None, native=native)

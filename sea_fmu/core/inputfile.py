@@ -237,13 +237,17 @@ _JSON_TOKEN = re.compile(r'"(?:[^"\\]|\\.)*"|[\[\]{}]', re.S)
 
 
 def _line_deeper_than(text: str, max_depth: int) -> int | None:
-    """The line where JSON ``text`` first nests deeper than ``max_depth`` (a lexical scan)."""
+    """The line where JSON ``text`` first reaches ``max_depth`` levels (a lexical scan).
+
+    Only for the message of a file already found too deep: a value inside
+    ``max_depth`` brackets is one level more (the walk counts values as levels).
+    """
     level = 0
     for m in _JSON_TOKEN.finditer(text):
         tok = m.group()
         if tok in "[{":
             level += 1
-            if level > max_depth:
+            if level >= max_depth:
                 return text.count("\n", 0, m.start()) + 1
         elif tok in "]}":
             level -= 1

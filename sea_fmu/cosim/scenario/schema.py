@@ -24,6 +24,7 @@ from pydantic import (
 from sea_fmu.analysis.metrics import MetricSpecUnion
 from sea_fmu.analysis.metrics.base import REF, Finite, StrictModel, VarRef
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.params import INT32_MAX
 from sea_fmu.core.sources import (
     Chirp,
     Constant,
@@ -332,7 +333,7 @@ class NoiseSpec(_SourceBase):
     kind: Literal["noise"]
     variance: Annotated[Finite, Field(ge=0)] | None = None
     std: Annotated[Finite, Field(ge=0)] | None = None
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0, le=INT32_MAX)] = 0  # SignalSource's seed is an Integer
     offset: Finite = 0.0
 
     @model_validator(mode="after")
