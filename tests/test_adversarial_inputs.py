@@ -490,3 +490,43 @@ def test_params_file_json_round_trip_is_accepted(tmp_path):
                                 "parameters": {"J_A": 7e-4, "T_d": 0.0015, "K_s": 1},
                                 "intervals": {"J_A": [6e-4, 8e-4]}, "source": {"n": 3}}))
     assert load_param_file(path) == {"J_A": 7e-4, "T_d": 0.0015, "K_s": 1.0}
+
+
+def test_an_input_file_error_inside_a_run_is_exit_2():
+    """A file read on the way (not by the scenario checks) is bad input, not a failed run."""
+    import typer
+
+    from sea_fmu.cli.errors import run_errors
+
+    with pytest.raises(typer.Exit) as info, run_errors("x.yaml", "result"):
+        raise InputFileError("p.json", "cannot be read: not a regular file", None)
+    assert info.value.exit_code == 2
+
+
+@pytest.mark.parametrize("kind", ["fifo", "sparse-2GB", "deep", "alias-bomb"])
+def test_a_scenario_rewritten_by_the_report_is_read_by_the_same_reader(tmp_path, kind):
+    """read_scenario_data (the hardware loop's read of a scenario) has load_scenario's limits."""
+    from sea_fmu.cosim.scenario.load import read_scenario_data
+    from sea_fmu.cosim.scenario.schema import ScenarioError
+
+    if kind in SPECIAL:
+        path, words = special_file(tmp_path, kind), SPECIAL_WORDS[kind]
+    else:
+        path = tmp_path / f"{kind}.yaml"
+        if kind == "deep":
+            path.write_text(MINI + "x: " + "[" * 60 + "]" * 60 + "\n")
+            words = "MAX_YAML_DEPTH"
+        else:
+            lines = ["a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]"]
+            lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 9)]
+            path.write_text(MINI + "\n".join(lines) + "\n")
+            words = "MAX_YAML_NODES"
+    with pytest.raises(ScenarioError) as info:
+        read_scenario_data(path)
+    assert str(path) in info.value.problems[0] and words in info.value.problems[0]
+    assert read_scenario_data(_write(tmp_path / "ok.yaml", MINI))["name"] == "mini"
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path

@@ -43,6 +43,7 @@ def run_errors(source: str, product: str):
     product : str
         What would have been written (``"result"``, ``"report"``).
     """
+    from sea_fmu.core.inputfile import InputFileError
     from sea_fmu.cosim.plan import SimulationError
     from sea_fmu.cosim.runner import OutputError
     from sea_fmu.cosim.scenario.schema import ScenarioError
@@ -55,6 +56,8 @@ def run_errors(source: str, product: str):
         fail(f"{len(exc.problems)} problem(s) in {source}; nothing was run")
     except OutputError as exc:
         fail(f"--out: {exc}; nothing was run")
+    except InputFileError as exc:  # a file read on the way (core.inputfile): bad input
+        fail(f"{exc}; no {product} was written")
     except SimulationError as exc:
         fail(f"simulation failed: {exc}; no {product} was written", EXIT_SIMULATION)
     except (SeaFmuError, OSError) as exc:
