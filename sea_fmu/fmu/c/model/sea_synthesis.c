@@ -1132,10 +1132,8 @@ static int check_sampled_loop(const SynthesisParams *in, const Synthesis *out, c
 /* synthesis.PADE_T_D_MIN and check_delay_order: the shortest delay each Pade order takes
  * [s] (index = order). Below it the approximant's poles (about 2N/T_d rad/s) are so far
  * from the plant's that the controller blocks' canonical realisations lose their accuracy
- * in double precision: measured over Ts = 1e-4 .. 1e-2 s, both discretisations and
- * structures, the C and Python designs then disagree on accepting them and the sampled
- * loop is reported unstable. */
-static const double pade_t_d_min[SS_PADE_ORDER_MAX + 1] = {0.0, 0.0, 1e-7, 1e-5, 2e-4};
+ * in double precision (synthesis.py gives the measurements). */
+static const double pade_t_d_min[SS_PADE_ORDER_MAX + 1] = {0.0, 0.0, 3e-6, 1e-4, 5e-4};
 
 static int check_delay_order(const SynthesisParams *in, char *msg, size_t size)
 {
