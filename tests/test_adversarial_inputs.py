@@ -70,9 +70,9 @@ def params_doc(value_text: str = "0.0007", key: str = "J_A") -> str:
     return head + "{" + f'"{key}": {value_text}' + "}}"
 
 
-def special_file(tmp_path: Path, kind: str) -> Path:
+def special_file(tmp_path: Path, kind: str, suffix: str = ".input") -> Path:
     """A file of the given hostile kind, named after it."""
-    path = tmp_path / f"{kind}.input"
+    path = tmp_path / f"{kind}{suffix}"
     if kind == "fifo":
         os.mkfifo(path)
     elif kind == "dev-zero":
@@ -220,6 +220,13 @@ BAD_SCENARIOS = [
 ]
 
 
+#: What the FMU check (limits.check_fmu_file) says of each special file given as an FMU.
+FMU_WORDS = {"fifo": " is neither a regular file nor a folder",
+             "dev-zero": " is neither a regular file nor a folder",
+             "folder": " has no modelDescription.xml",
+             "sparse-2GB": " is 2147483648 bytes; an FMU is limited to MAX_FMU_BYTES"}
+
+
 def _scenario_files(folder: Path) -> dict[str, tuple[Path, str]]:
     """Every bad scenario of :data:`BAD_SCENARIOS` and of the special files, by case id."""
     files: dict[str, tuple[Path, str]] = {}
@@ -237,6 +244,10 @@ def _scenario_files(folder: Path) -> dict[str, tuple[Path, str]]:
         path = folder / f"table-{kind}.yaml"
         path.write_text(scenario(**{"controller.tau_ref": f"{{kind: table, file: {special}}}"}))
         files[f"table-{kind}"] = (path, f"file: cannot read {special}")
+        fmu = special_file(folder, kind, ".fmu")  # an instance's FMU archive
+        path = folder / f"fmu-{kind}.yaml"
+        path.write_text(MINI.replace("fmu: SeaPlant\n", f"fmu: {fmu}\n"))
+        files[f"fmu-{kind}"] = (path, f"{fmu}" + FMU_WORDS[kind])
     for case, text, words in BAD_PARAM_FILES:  # a scenario instance's params: file
         pfile = folder / f"{case}.json"
         pfile.write_text(text)
@@ -257,7 +268,7 @@ def validated(tmp_path_factory):
 
 
 SCENARIO_CASES = ([c[0] for c in BAD_SCENARIOS]
-                  + [f"{where}-{kind}" for where in ("scenario", "params", "table")
+                  + [f"{where}-{kind}" for where in ("scenario", "params", "table", "fmu")
                      for kind in SPECIAL]
                   + [f"params-{c[0]}" for c in BAD_PARAM_FILES])
 
@@ -530,3 +541,10 @@ def test_a_scenario_rewritten_by_the_report_is_read_by_the_same_reader(tmp_path,
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "folder"])
+def test_rig_refuses_a_special_key_file(tmp_path, kind):
+    path = special_file(tmp_path, kind, ".key")
+    assert_refused(cli("rig", "--fast", "--wait", "1", "--key-file", str(path)),
+                   f"key file {path}: not a regular file")
