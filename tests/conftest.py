@@ -1,9 +1,23 @@
-"""Fixtures shared by several test files."""
+"""Fixtures shared by several test files, and the suite's hypothesis profile."""
 
+import os
 import textwrap
 
 import pytest
 from fmu_harness import build_script_fmu
+
+try:
+    from hypothesis import HealthCheck, settings
+except ImportError:  # the tests that use hypothesis skip without it
+    settings = None
+if settings is not None:
+    # The suite must pass on a busy machine (issue 22): no per-example deadline (the
+    # default 200 ms fails an example that a loaded machine merely runs slowly) and no
+    # "too slow" health check (it times data generation). A test's own @settings still
+    # sets everything else; HYPOTHESIS_PROFILE picks another registered profile.
+    settings.register_profile("sea-fmu", deadline=None,
+                              suppress_health_check=[HealthCheck.too_slow])
+    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "sea-fmu"))
 
 NAN_SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+import waits
 import yaml
 from fmu_harness import build_script_fmu
 
@@ -425,7 +426,7 @@ def test_signals_during_a_pythonfmu_step_stop_the_run_cleanly(tmp_path, adversar
     for s in signals:
         proc.send_signal(s)
         time.sleep(0.05)
-    stdout, stderr = proc.communicate(timeout=120)
+    stdout, stderr = proc.communicate(timeout=waits.SUBPROCESS)
     assert proc.returncode == code, stderr
     assert stderr.endswith(text) or text in stderr, stderr
     assert "Traceback" not in stderr and "Fatal" not in stderr, stderr

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import waits
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
@@ -234,7 +235,7 @@ def run_host(c_host, plant, *args):
     csv = dirs["controller"].parent / f"run-{plant}-{abs(hash(args))}.csv"
     subprocess.run([str(exe), f"plant={dirs[plant]}", f"controller={dirs['controller']}",
                     f"out={csv}", *args], check=True, capture_output=True, text=True,
-                   timeout=120)
+                   timeout=waits.SUBPROCESS)
     return np.loadtxt(csv, delimiter=",", skiprows=1)
 
 

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import waits
 from fmu_harness import Slave, session_fmus
 
 
@@ -278,7 +279,7 @@ def test_null_states_never_crash_the_host(built_fmus, tmp_path):
     """Issue 11 finding 2: pythonfmu alone returned fmi2Fatal and the host then died (SIGSEGV)."""
     run = subprocess.run([sys.executable, "-c", NULL_STATE_SCRIPT,
                           str(built_fmus["SeaPlant"].path), str(tmp_path / "u")],
-                         capture_output=True, text=True, timeout=120)
+                         capture_output=True, text=True, timeout=waits.SUBPROCESS)
     assert run.returncode == 0, (run.returncode, run.stderr[-2000:])
     assert run.stdout.splitlines()[-1].split() == ["3"] * 6, run.stdout  # Error, never Fatal
     assert "fmi2SetFMUstate: FMUstate is NULL" in run.stdout  # logged though logging is off

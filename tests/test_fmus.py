@@ -14,6 +14,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+import waits
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from fmu_harness import MODELS, BuiltFmu, Slave, session_fmus
@@ -246,7 +247,7 @@ def test_fmu_runs_its_bundled_core_without_sea_fmu_imported(built_fmus, tmp_path
     assert interface.variable("SeaController", "tau_ref")[0] == 22
     assert interface.variable("SeaController", "omega_d")[0] == 26
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                         cwd=tmp_path, timeout=60)
+                         cwd=tmp_path, timeout=waits.SUBPROCESS)
     assert run.returncode == 0, run.stderr
     omega, loaded, guarded = run.stdout.split()
     assert float(omega) > 0.0

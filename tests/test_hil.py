@@ -4,6 +4,12 @@ Reference: the SeaPlant FMU in the same closed loop (SeaController FMU, load
 fixed, 2-DOF, tau_ref = 0.033 sin(2 pi 2 t) N.m, Fig. 9 of the paper), stepped
 by the same fmpy loop (controller first, then the plant, h = Ts = 1 ms).
 
+Waits (issue 22): where a timeout is not what a test checks it is generous
+(:mod:`waits`: the rig's watchdog as long as a host may run, a reply awaited 10 s),
+and every test that checks a missed reply or a watchdog makes the event certain
+(a reply dropped, withheld or never sent) and waits :data:`waits.MISS_TIMEOUT` for
+it, so a busy machine cannot turn a reply in time into a missed one.
+
 Tolerance: *bit-identical*. The rig runs the same SeaPlantModel code on the
 same inputs (t, h, omega_d, phi_L_in, tau_h travel as IEEE float64, unchanged),
 one plant step per request, with the same noise generator and seed; its
@@ -33,6 +39,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+import waits
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
@@ -175,7 +182,18 @@ def closed_loop(plant: Inst, ctrl: Inst, n: int) -> np.ndarray:
 
 
 def bridge_params(rig, **extra):
-    return {"host": LOOPBACK, "port": rig.port, "timeout": 0.5, "max_missed": 3, **extra}
+    """The bridge's settings for ``rig``: a reply awaited waits.REPLY_TIMEOUT (a missed one
+    would hold the outputs and change the run)."""
+    return {"host": LOOPBACK, "port": rig.port, "timeout": waits.REPLY_TIMEOUT, "max_missed": 3,
+            **extra}
+
+
+def rig_for(plant=None, **kwargs) -> VirtualRig:
+    """A started virtual rig whose watchdog is not what the test checks: it outlives any
+    pause of its controller (waits.RIG_WATCHDOG) and ends at the controller's STOP."""
+    kwargs.setdefault("timeout", waits.RIG_WATCHDOG)
+    kwargs.setdefault("wait", waits.RIG_FIRST_HELLO)
+    return VirtualRig(plant, **kwargs).start()
 
 
 @pytest.mark.parametrize("noise_variance, keyed", [(0.0, False), (0.01, False), (0.01, True)],
@@ -188,14 +206,14 @@ def test_bridge_and_rig_reproduce_the_plant_fmu_bit_for_bit(fmus, tmp_path, nois
     ref_plant = Inst(fmus["SeaPlant"], plant_params)
     ref = closed_loop(ref_plant, Inst(fmus["SeaController"]), n)
     key = write_key(tmp_path / "rig.key") if keyed else None
-    rig = VirtualRig(SeaPlantModel(noise_variance=noise_variance, seed=7), timeout=2.0,
-                     key=hil.load_key(key) if key else None).start()
+    rig = rig_for(SeaPlantModel(noise_variance=noise_variance, seed=7),
+                  key=hil.load_key(key) if key else None)
     extra = {"key_file": str(key)} if key else {}
     bridge = Inst(fmus["SeaPlantBridge"], bridge_params(rig, **extra))
     got = closed_loop(bridge, Inst(fmus["SeaController"]), n)
     rejected = bridge.get_int("replies_rejected")
     bridge.free()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert np.array_equal(got, ref), np.abs(got - ref).max()
     assert np.abs(ref[:, 0]).max() > 0.02  # the loop did track the 0.033 N.m sine
     assert report.steps == n and report.stopped and "STOP" in report.reason
@@ -204,30 +222,34 @@ def test_bridge_and_rig_reproduce_the_plant_fmu_bit_for_bit(fmus, tmp_path, nois
 
 
 def test_dropped_replies_are_counted_and_tolerated(fmus):
-    n, every = 300, 50
-    rig = VirtualRig(timeout=2.0, drop_every=every).start()
-    bridge = Inst(fmus["SeaPlantBridge"], bridge_params(rig, timeout=0.05))
+    # each dropped reply costs the bridge's timeout; the others come within it
+    n, every = 300, 100
+    rig = rig_for(drop_every=every)
+    bridge = Inst(fmus["SeaPlantBridge"], bridge_params(rig, timeout=waits.MISS_TIMEOUT))
     out = closed_loop(bridge, Inst(fmus["SeaController"]), n)
     missed = bridge.get_int("replies_missed")
     bridge.free()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert report.dropped == n // every == missed
     assert np.isfinite(out).all() and report.steps == n
     assert "no reply from the rig" in bridge.log() and "outputs held" in bridge.log()
 
 
 def test_late_replies_are_counted_and_discarded():
-    # timeout < delay < 2 timeout: step k times out, the late reply k arrives
-    # while the bridge waits for step k + 1, whose reply is then in time
-    rig = VirtualRig(timeout=2.0, reply_delay_every=10, reply_delay=0.15).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=0.1, max_missed=3) as client:
+    # timeout T < delay = 1.5 T < 2 T: step k times out, the late reply k arrives while
+    # the bridge waits for step k + 1 (the rig holds request k + 1 until it has sent
+    # reply k), whose reply is then in time; the margins are T / 2 either side, so T is
+    # waits.MISS_TIMEOUT, not a time a busy machine's scheduler may take
+    timeout = waits.MISS_TIMEOUT
+    rig = rig_for(reply_delay_every=10, reply_delay=1.5 * timeout)
+    with BridgeClient(LOOPBACK, rig.port, timeout=timeout, max_missed=3) as client:
         client.hello()
-        replies = [client.exchange(k * H, H, 1.0) for k in range(45)]
+        replies = [client.exchange(k * H, H, 1.0) for k in range(25)]
         client.stop()
-    rig.join()
-    assert sum(r is None for r in replies) == 4 == client.stats.missed
+    rig.join(waits.JOIN)
+    assert sum(r is None for r in replies) == 2 == client.stats.missed
     # each late reply is seen (and discarded) while waiting for the next step's
-    assert client.stats.late == 4 and client.stats.lost == 0 and client.stats.rejected == 0
+    assert client.stats.late == 2 and client.stats.lost == 0 and client.stats.rejected == 0
     assert all(r.seq == k + 1 for k, r in enumerate(replies) if r is not None)
 
 
@@ -237,12 +259,13 @@ class FakeRig:
     Answers HELLO with a fixed session id; answers the k-th step request
     (k = 0, 1, ...) as ``script(k)`` says: ``None`` stays silent (no step),
     ``(status, t_shift)`` steps its plant and replies with that status and the
-    time ``t + h + t_shift``. Records every request (bounded: ``limit`` seconds).
+    time ``t + h + t_shift``. Records every request (bounded: ``limit`` seconds, as
+    long as a rig's watchdog, :data:`waits.RIG_WATCHDOG`; :meth:`close` ends it).
     """
 
     SESSION = 0x5EA_F00D
 
-    def __init__(self, script, key: bytes | None = None, limit: float = 5.0):
+    def __init__(self, script, key: bytes | None = None, limit: float = waits.RIG_WATCHDOG):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((LOOPBACK, 0))
         self.sock.settimeout(0.05)
@@ -256,9 +279,8 @@ class FakeRig:
     def _run(self):
         plant = SeaPlantModel()
         k = 0
-        for _ in range(int(self.limit / 0.05)):
-            if self._done.is_set():
-                break
+        end = time.monotonic() + self.limit
+        while not self._done.is_set() and time.monotonic() < end:
             try:
                 data, peer = self.sock.recvfrom(2048)
                 req = hil.decode_request(data[:hil.REQUEST.size])  # any tag ignored
@@ -287,7 +309,7 @@ class FakeRig:
     def close(self):
         """Stop the thread, then record what is still queued (e.g. a STOP just sent)."""
         self._done.set()
-        self._thread.join(2.0)
+        self._thread.join(waits.JOIN)
         self.sock.setblocking(False)
         while True:
             try:
@@ -302,9 +324,9 @@ class FakeRig:
 
 
 def test_silent_rig_makes_the_bridge_fail_with_zero_command(fmus):
-    rig = FakeRig(lambda k: (0, 0.0) if k < 20 else None)
-    bridge = Inst(fmus["SeaPlantBridge"],
-                  {"host": LOOPBACK, "port": rig.port, "timeout": 0.02, "max_missed": 3})
+    rig = FakeRig(lambda k: (0, 0.0) if k < 20 else None)  # steps 20, 21, 22: certain misses
+    bridge = Inst(fmus["SeaPlantBridge"], {"host": LOOPBACK, "port": rig.port,
+                                           "timeout": waits.MISS_TIMEOUT, "max_missed": 3})
     ctrl = Inst(fmus["SeaController"])
     with pytest.raises(FMICallException) as info:
         closed_loop(bridge, ctrl, 100)
@@ -335,27 +357,27 @@ def test_bridge_without_a_rig_fails_at_initialisation(fmus):
 
 
 def test_rig_stops_safely_when_the_controller_goes_silent():
-    rig = VirtualRig(timeout=0.2, wait=5.0).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=0.5) as client:
+    rig = rig_for(timeout=waits.WATCHDOG_FIRES)
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         for k in range(20):
             client.exchange(k * H, H, 5.0)
         assert rig.command == 5.0
-        report = rig.join(timeout=3.0)  # the controller is now silent
+        report = rig.join(waits.JOIN)  # the controller is now silent
     assert report.stopped and "silent" in report.reason and report.steps == 20
     assert rig.command == 0.0
     rig.close()
 
 
 def test_rig_answers_stopped_after_max_steps_and_the_client_stops():
-    rig = VirtualRig(timeout=0.5, max_steps=5).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=0.5) as client:
+    rig = rig_for(max_steps=5)
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         for k in range(5):
             client.exchange(k * H, H, 1.0)
         with pytest.raises(RigStoppedError, match="stopped safely"):
             client.exchange(5 * H, H, 1.0)
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert report.steps == 5 and rig.command == 0.0 and "max_steps" in report.reason
 
 
@@ -451,12 +473,12 @@ def nothing_received(sock: socket.socket) -> bool:
 
 
 def reference_run(n: int) -> list[Reply]:
-    rig = VirtualRig(timeout=2.0).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=1.0) as client:
+    rig = rig_for()
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         out = [client.exchange(k * H, H, 5.0 * math.sin(k)) for k in range(n)]
         client.stop()
-    rig.join()
+    rig.join(waits.JOIN)
     return out
 
 
@@ -492,10 +514,10 @@ def test_attack_is_dropped_counted_and_the_session_goes_on_unchanged(name):
     foreign, make, counter = ATTACKS[name]
     n = 10
     ref = reference_run(n)
-    rig = VirtualRig(timeout=2.0).start()
+    rig = rig_for()
     intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     intruder.bind((LOOPBACK, 0))
-    with BridgeClient(LOOPBACK, rig.port, timeout=1.0) as client:
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         got = [client.exchange(k * H, H, 5.0 * math.sin(k)) for k in range(5)]
         data = hil.encode_request(make(client))
@@ -506,7 +528,7 @@ def test_attack_is_dropped_counted_and_the_session_goes_on_unchanged(name):
         got += [client.exchange(k * H, H, 5.0 * math.sin(k)) for k in range(5, n)]
         assert rig.command == 5.0 * math.sin(n - 1) and not rig.report.stopped
         client.stop()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert [r.values for r in got] == [r.values for r in ref]
     assert getattr(report, counter) == 1 == report.rejected
     assert report.refused_hellos == (name == "foreign HELLO")
@@ -517,14 +539,14 @@ def test_attack_is_dropped_counted_and_the_session_goes_on_unchanged(name):
 
 
 def test_a_repeated_hello_gets_the_same_reply_and_a_new_nonce_restarts():
-    rig = VirtualRig(timeout=2.0).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=1.0) as client:
+    rig = rig_for()
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         first = client.hello()
         for k in range(3):
             client.exchange(k * H, H, 10.0)
         client._sock.send(hil.encode_request(Request(0, FLAG_HELLO, 0, 0, 0,
                                                      session=first.nonce)))
-        client._sock.settimeout(1.0)
+        client._sock.settimeout(waits.REPLY_TIMEOUT)
         again = hil.decode_reply(client._sock.recv(2048))
         assert again == first and rig.report.replays == 1  # stored reply: no reset
         assert client.exchange(3 * H, H, 10.0).t == 4 * H
@@ -532,7 +554,7 @@ def test_a_repeated_hello_gets_the_same_reply_and_a_new_nonce_restarts():
         assert second.session != first.session and second.t == 0.0
         assert second.values == first.values
         client.stop()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert report.steps == 4 and report.rejected == 0
 
 
@@ -542,8 +564,8 @@ def test_a_repeated_hello_gets_the_same_reply_and_a_new_nonce_restarts():
 def test_bad_time_or_step_is_refused_without_stepping_or_stalling(t, h):
     """Reply at once with bad input + not stepped; the rig keeps serving (h = 5000 s
     stalled the v1 rig for 96 s, h = 1e12 killed it with a MemoryError)."""
-    rig = VirtualRig(timeout=2.0).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=2.0) as client:
+    rig = rig_for()
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         client.exchange(0.0, H, 3.0)
         seq = raw_step(client, t=t, h=h)
@@ -552,7 +574,7 @@ def test_bad_time_or_step_is_refused_without_stepping_or_stalling(t, h):
         assert rep.t == H  # the plant did not move
         assert client.exchange(H, H, 3.0).t == 2 * H  # and goes on
         client.stop()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert report.steps == 2 and report.bad_input == 1 and report.errors == 0
     assert "refused" in report.log[0]
     assert f"h = {h!r} s is outside" in report.log[0] or "is not finite" in report.log[0]
@@ -560,14 +582,14 @@ def test_bad_time_or_step_is_refused_without_stepping_or_stalling(t, h):
 
 @pytest.mark.parametrize("h", [5000.0, 1e12, H_MAX * 2, math.nan])
 def test_bridge_client_refuses_a_step_the_rig_would_refuse_and_sends_nothing(h):
-    rig = VirtualRig(timeout=2.0).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=1.0) as client:
+    rig = rig_for()
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         with pytest.raises(BridgeInputError, match="nothing was sent"):
             client.exchange(0.0, h, 1.0)
         assert client.stats.sent == 0
         client.stop()
-    assert rig.join().requests == 2  # HELLO and STOP
+    assert rig.join(waits.JOIN).requests == 2  # HELLO and STOP
 
 
 class FailingPlant(SeaPlantModel):
@@ -594,7 +616,7 @@ def test_a_plant_error_never_kills_the_rig(error, stops):
     """A refused step (ParameterError) is answered with bad input and the session
     goes on; anything else leaves the plant's state unknown: the rig stops safely.
     serve() returns normally either way (no traceback)."""
-    rig = VirtualRig(FailingPlant(error), timeout=2.0)
+    rig = VirtualRig(FailingPlant(error), timeout=waits.RIG_WATCHDOG)
     raised: list[BaseException] = []
 
     def serve():
@@ -605,14 +627,14 @@ def test_a_plant_error_never_kills_the_rig(error, stops):
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=2.0) as client:
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         client.exchange(0.0, H, 1.0)
         client.exchange(H, H, 1.0)
         expected = RigStoppedError if stops else RigStatusError
         with pytest.raises(expected, match="bad input"):
             client.exchange(2 * H, H, 1.0)
-    thread.join(5.0)
+    thread.join(waits.JOIN)
     report = rig.report
     assert not raised and not thread.is_alive()
     assert report.steps == 2 and rig.command == 0.0 and report.stopped
@@ -634,64 +656,66 @@ class BlockingPlant(SeaPlantModel):
         self.calls += 1
         if self.calls == 3:
             self.entered.set()
-            self.release.wait(10.0)
+            self.release.wait(waits.JOIN)
         super().step(*args, **kwargs)
 
 
 def test_the_watchdog_stops_the_rig_while_a_request_is_still_being_computed():
     plant = BlockingPlant()
-    rig = VirtualRig(plant, timeout=0.2).start()
-    with BridgeClient(LOOPBACK, rig.port, timeout=5.0) as client:
+    rig = rig_for(plant, timeout=waits.WATCHDOG_FIRES)
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         client.exchange(0.0, H, 7.0)
         client.exchange(H, H, 7.0)
         assert rig.command == 7.0
         seq = raw_step(client, t=2 * H, omega_d=7.0)
-        assert plant.entered.wait(5.0)
-        for _ in range(500):  # bounded wait for the watchdog (timeout 0.2 s)
-            if rig.report.stopped:
-                break
-            time.sleep(0.01)
+        assert plant.entered.wait(waits.JOIN)
+        waits.until(lambda: rig.report.stopped)  # the watchdog fires after WATCHDOG_FIRES
         assert not plant.release.is_set()  # the step is still blocked ...
         assert rig.report.stopped and rig.command == 0.0  # ... and the rig stopped safely
         assert "busy" in rig.report.reason and "watchdog" in rig.report.reason
         plant.release.set()
         rep = client._receive(seq)
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert rep is not None and rep.status & STATUS_STOPPED
     assert rig.command == 0.0 and not rig._thread.is_alive()
     assert report.steps == 3
 
 
 def test_foreign_datagrams_do_not_keep_the_watchdog_alive():
-    rig = VirtualRig(timeout=0.2).start()
+    rig = rig_for(timeout=waits.WATCHDOG_FIRES)
     intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    with BridgeClient(LOOPBACK, rig.port, timeout=1.0) as client:
+    sent = [0]
+
+    def intrude() -> bool:  # the controller is silent; the intruder is not
+        if rig.report.stopped:
+            return True
+        sent[0] += 1
+        intruder.sendto(hil.encode_request(Request(sent[0] + 1, 0, H, H, 4.0,
+                                                   session=client.session)),
+                        (LOOPBACK, rig.port))
+        return False
+
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         client.exchange(0.0, H, 4.0)
-        for k in range(200):  # the controller is silent; the intruder is not
-            if rig.report.stopped:
-                break
-            intruder.sendto(hil.encode_request(Request(k + 2, 0, H, H, 4.0,
-                                                       session=client.session)),
-                            (LOOPBACK, rig.port))
-            time.sleep(0.01)
-    report = rig.join()
+        waits.until(intrude)
+    report = rig.join(waits.JOIN)
     intruder.close()
     assert report.stopped and "silent" in report.reason and rig.command == 0.0
     assert report.steps == 1 and report.foreign >= 1
 
 
 def test_version_1_and_garbage_datagrams_are_dropped_counted_and_logged_boundedly():
-    rig = VirtualRig(timeout=2.0, wait=5.0).start()
+    rig = rig_for()
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sender.sendto(hil.REQUEST_V1.pack(0, 1, FLAG_HELLO, 0, 0, 0, 0, 0), (LOOPBACK, rig.port))
     for size in range(MAX_LOG + 10):
         sender.sendto(bytes([0xA5]) * size, (LOOPBACK, rig.port))
-    with BridgeClient(LOOPBACK, rig.port, timeout=2.0) as client:
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()  # served after the flood: the datagrams are handled in order
         client.stop()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert report.bad == 1 + MAX_LOG + 10 and report.errors == 0
     assert "version 1 is no longer served" in report.log[0]
     assert len(report.log) == MAX_LOG + 1 and "not kept" in report.log[-1]
@@ -706,16 +730,14 @@ def test_version_1_and_garbage_datagrams_are_dropped_counted_and_logged_boundedl
     (None, b"A" * 32, "bad"),
 ])
 def test_a_wrong_or_missing_key_is_dropped_and_counted(rig_key, client_key, counter):
-    rig = VirtualRig(timeout=2.0, wait=3.0, key=rig_key).start()
+    rig = rig_for(key=rig_key)
+    # every HELLO (or its reply) is dropped for its key: three certain misses
     with BridgeClient(LOOPBACK, rig.port, timeout=0.05, max_missed=3, key=client_key) as client:
         with pytest.raises(BridgeTimeoutError, match="same key"):
             client.hello()
-    for _ in range(500):  # bounded wait until the rig has handled the third HELLO
-        if rig.report.rejected >= 3:
-            break
-        time.sleep(0.01)
+    waits.until(lambda: rig.report.rejected >= 3)  # the rig has handled the third HELLO
     rig.stop()
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert getattr(report, counter) == 3 == report.rejected
     assert report.requests == 0 and report.steps == 0
     assert "authentication tag" in report.log[0]
@@ -723,7 +745,10 @@ def test_a_wrong_or_missing_key_is_dropped_and_counted(rig_key, client_key, coun
 
 def test_the_bridge_drops_replies_with_a_wrong_tag():
     rig = FakeRig(lambda k: (0, 0.0), key=b"B" * 32)
-    with BridgeClient(LOOPBACK, rig.port, timeout=0.3, max_missed=2, key=b"A" * 32) as client:
+    # the replies come but are dropped for their tag: two certain misses; the client waits
+    # MISS_TIMEOUT so that each reply is read (and counted) within its HELLO's wait
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.MISS_TIMEOUT, max_missed=2,
+                      key=b"A" * 32) as client:
         with pytest.raises(BridgeTimeoutError):
             client.hello()
     rig.close()
@@ -767,7 +792,7 @@ def test_key_file_is_its_bytes_without_the_trailing_newline(tmp_path, content, k
 @pytest.mark.parametrize("name", ["omega_d", "phi_L_in", "tau_h"])
 @pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
 def test_bridge_refuses_non_finite_inputs_and_sends_nothing(fmus, name, value):
-    rig = VirtualRig(timeout=2.0).start()
+    rig = rig_for()
     bridge = Inst(fmus["SeaPlantBridge"], bridge_params(rig))
     bridge.set(**{name: value})
     with pytest.raises(FMICallException) as info:
@@ -778,7 +803,7 @@ def test_bridge_refuses_non_finite_inputs_and_sends_nothing(fmus, name, value):
     assert rig.report.requests == 1 and rig.report.steps == 0  # the HELLO only
     assert bridge.get(["tau_L", "omega_cmd"]) == [0.0, 0.0]  # the outputs at t = 0 kept
     bridge.free()  # fmi2Terminate: STOP
-    report = rig.join()
+    report = rig.join(waits.JOIN)
     assert report.steps == 0 and "STOP" in report.reason
 
 
@@ -811,7 +836,7 @@ def test_rig_error_bits_or_a_wrong_time_fail_the_bridge_step(fmus, status, shift
 def test_a_reply_time_within_the_stated_tolerance_is_accepted():
     shift = 0.5 * hil.REPLY_TIME_HFRAC * H
     rig = FakeRig(lambda k: (0, shift))
-    with BridgeClient(LOOPBACK, rig.port, timeout=1.0) as client:
+    with BridgeClient(LOOPBACK, rig.port, timeout=waits.REPLY_TIMEOUT) as client:
         client.hello()
         assert all(client.exchange(k * H, H, 0.0) is not None for k in range(3))
     rig.close()
@@ -872,7 +897,7 @@ def fig9(tmp_path_factory):
     folder = tmp_path_factory.mktemp("fig9")
 
     def bridged(port: int):
-        plant["parameters"].update(host=LOOPBACK, port=port, timeout=10.0)
+        plant["parameters"].update(host=LOOPBACK, port=port, timeout=waits.REPLY_TIMEOUT)
         swapped = folder / f"load_fixed_sine_rig_{port}.yaml"
         swapped.write_text(yaml.safe_dump(doc))
         return run(swapped, stop_time=1.5, write=False, progress=False, variants=["two_dof"])
@@ -898,13 +923,14 @@ def test_fig9_bridged_run_is_unchanged_by_an_intruder_process(fig9, intruder):
 
     plant = HookedPlant(0.5, attack if intruder else None,
                         noise_variance=params["noise_variance"], seed=params["seed"])
-    rig = VirtualRig(plant, timeout=10.0).start()
+    rig = rig_for(plant)
     try:
         got = bridged(rig.port)["two_dof"]
     finally:
         if proc is not None:
-            out, _ = proc.communicate("", timeout=30)  # closes its stdin: it reports
-    report = rig.join()
+            # closes its stdin: it reports
+            out, _ = proc.communicate("", timeout=waits.SUBPROCESS)
+    report = rig.join(waits.JOIN)
     for col in ref.data.dtype.names:
         assert np.array_equal(got.data[col], ref.data[col]), col
     rms = got.metrics["tracking"]["rms_error"]
@@ -988,9 +1014,10 @@ def test_master_scenario_swaps_the_plant_for_the_bridge_by_one_path(fmus):
         return np.column_stack([data[f"plant.{n}"] for n in OUTPUTS])
 
     ref = run(fmus["SeaPlant"]["path"], {})
-    rig = VirtualRig(SeaPlantModel(noise_variance=0.01, seed=5), timeout=2.0).start()
-    got = run(fmus["SeaPlantBridge"]["path"], {"host": LOOPBACK, "port": rig.port})
-    report = rig.join()
+    rig = rig_for(SeaPlantModel(noise_variance=0.01, seed=5))
+    got = run(fmus["SeaPlantBridge"]["path"], {"host": LOOPBACK, "port": rig.port,
+                                               "timeout": waits.REPLY_TIMEOUT})
+    report = rig.join(waits.JOIN)
     assert np.array_equal(got, ref)
     assert report.steps == 500 and rig.command == 0.0
 
@@ -1031,14 +1058,14 @@ def test_scenario_file_swaps_the_plant_for_the_bridge(tmp_path):
 
     doc = yaml.safe_load((ROOT / "scenarios" / "custom_plant.yaml").read_text())
     plant = doc["instances"]["plant"]
-    rig = VirtualRig(SeaPlantModel(noise_variance=plant["parameters"]["noise_variance"],
-                                   seed=plant["parameters"]["seed"]), timeout=2.0).start()
+    rig = rig_for(SeaPlantModel(noise_variance=plant["parameters"]["noise_variance"],
+                                seed=plant["parameters"]["seed"]))
     plant["fmu"] = "SeaPlantBridge"
-    plant["parameters"].update(host=LOOPBACK, port=rig.port)
+    plant["parameters"].update(host=LOOPBACK, port=rig.port, timeout=waits.REPLY_TIMEOUT)
     swapped = tmp_path / "custom_plant_rig.yaml"
     swapped.write_text(yaml.safe_dump(doc))
     got = run(swapped, stop_time=0.3, write=False, progress=False)
-    rig.join()
+    rig.join(waits.JOIN)
     ref = run(ROOT / "scenarios" / "custom_plant.yaml", stop_time=0.3, write=False,
               progress=False)
     a, b = ref["default"].data, got["default"].data

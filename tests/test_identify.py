@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import waits
 import yaml
 
 from sea_fmu.cli.app import app
@@ -412,15 +413,18 @@ def test_the_chirp_scenario_runs_unchanged_against_the_bridge(tmp_path):
     from sea_fmu.hil.rig import VirtualRig
 
     doc = yaml.safe_load((ROOT / "scenarios/identify_chirp.yaml").read_text())
+    # the rig's session starts at the bridge's HELLO, before the runner has initialised
+    # the other instances, and a reply missed would hold the bridge's outputs: both waits
+    # generous (tests/waits.py), the session ends at the bridge's STOP
     rig = VirtualRig(SeaPlantModel(RIG, load_mode=0, noise_variance=0.01, seed=3),
-                     timeout=5.0).start()
+                     timeout=waits.RIG_WATCHDOG, wait=waits.RIG_FIRST_HELLO).start()
     plant = doc["instances"]["plant"]
     plant["fmu"] = "SeaPlantBridge"
-    plant["parameters"].update(host="127.0.0.1", port=rig.port)
+    plant["parameters"].update(host="127.0.0.1", port=rig.port, timeout=waits.REPLY_TIMEOUT)
     path = tmp_path / "identify_chirp_rig.yaml"
     path.write_text(yaml.safe_dump(doc))
     run(path, out_dir=tmp_path / "res", plots=False, progress=False, variants=["noisy"])
-    rig.join()
+    rig.join(waits.JOIN)
     ident = identify(tmp_path / "res/noisy.csv", scenario=path)
     assert ident.fit["outputs"]["tau_L"]["sigma"] == pytest.approx(0.1, rel=0.05)
     for n, e in rel(ident, RIG).items():

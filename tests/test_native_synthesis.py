@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import waits
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -106,7 +107,7 @@ class Driver:
     def close(self) -> tuple[int, str]:
         assert self.proc.stdin is not None and self.proc.stderr is not None
         self.proc.stdin.close()
-        code = self.proc.wait(timeout=60)
+        code = self.proc.wait(timeout=waits.SUBPROCESS)
         return code, self.proc.stderr.read()
 
 

@@ -28,7 +28,9 @@ import venv
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
+import waits
 
 from sea_fmu.core.plant import SeaPlantModel
 from sea_fmu.fmu import build
@@ -150,7 +152,12 @@ def decoy(tmp_path_factory) -> Path:
 
 
 def _rig() -> VirtualRig:
-    return VirtualRig(SeaPlantModel(noise_variance=0.01, seed=3), timeout=5.0).start()
+    """A rig for one host's bridge. Its session starts at the bridge's HELLO, and its
+    first step comes after the host has loaded every FMU ordered after the bridge: on a
+    busy machine that took over 5 s, so its watchdog and its wait for the HELLO are as
+    long as the host may run (waits.RIG_WATCHDOG); the session ends at the bridge's STOP."""
+    return VirtualRig(SeaPlantModel(noise_variance=0.01, seed=3), timeout=waits.RIG_WATCHDOG,
+                      wait=waits.RIG_FIRST_HELLO).start()
 
 
 def _host(items: list[dict], tmp: Path, python: str = sys.executable,
@@ -161,14 +168,21 @@ def _host(items: list[dict], tmp: Path, python: str = sys.executable,
         if item["kind"] == "SeaPlantBridge":
             rig = _rig()
             rigs.append(rig)
-            item["parameters"] = {**item["parameters"], "port": rig.port}
+            # a reply missed would hold the bridge's outputs and change its result
+            item["parameters"] = {**item["parameters"], "port": rig.port,
+                                  "timeout": waits.REPLY_TIMEOUT}
     spec = {"fmus": items, "steps": STEPS, "h": H, "tmp": str(tmp),
             "decoys": [str(d) for d in decoys]}
     tmp.mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run([python, "-I", "-c", textwrap.dedent(HOST), json.dumps(spec)],
-                          capture_output=True, text=True, timeout=300, cwd=tmp)
-    for rig in rigs:
-        rig.join()
+    try:
+        proc = subprocess.run([python, "-I", "-c", textwrap.dedent(HOST), json.dumps(spec)],
+                              capture_output=True, text=True, timeout=waits.SUBPROCESS,
+                              cwd=tmp)
+    finally:
+        for rig in rigs:  # ended by the bridge's STOP; stopped here if the host died first
+            rig.stop()
+            rig.join(waits.JOIN)
+            rig.close()
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -253,13 +267,27 @@ def bare_python(tmp_path_factory) -> str:
     assert proc.returncode == 0, proc.stderr[-3000:]
     check = subprocess.run([str(python), "-I", "-c", "import importlib.util as u; "
                             "print(u.find_spec('sea_fmu'), u.find_spec('pythonfmu'))"],
-                           capture_output=True, text=True, timeout=60, cwd=folder)
+                           capture_output=True, text=True, timeout=waits.SUBPROCESS,
+                           cwd=folder)
     assert check.stdout.split() == ["None", "None"], check.stdout
     return str(python)
 
 
+def _agree(got: list[float], want: list[float]) -> bool:
+    """Equal to 1e-12 of the reference's range: what two builds of numpy and scipy may
+    differ by (the last digits of a LAPACK or libm result), far below any other plant
+    (the decoy's, twice as stiff, differs by order one)."""
+    want_a, got_a = np.asarray(want), np.asarray(got)
+    return got_a.shape == want_a.shape and bool(
+        np.all(np.abs(got_a - want_a) <= 1e-12 * max(np.ptp(want_a), np.abs(want_a).max())))
+
+
 def test_a_python_with_only_fmpy_numpy_scipy_runs_every_fmu(fmus, alone, bare_python, tmp_path):
+    """The bare environment installs the newest numpy and scipy, not necessarily those
+    of the environment that computed ``alone``: the results agree to a tolerance, not
+    bit for bit (the other tests here compare runs of one interpreter, bit for bit)."""
     res = _host([_item(kind, fmus[kind]) for kind in KINDS], tmp_path, python=bare_python)
     for kind in KINDS:
-        assert res["results"][kind] == alone[kind], kind
+        assert _agree(res["results"][kind], alone[kind]), (kind, res["results"][kind],
+                                                           alone[kind])
     _own_modules(res)

@@ -6,6 +6,7 @@ import json
 from dataclasses import fields
 
 import pytest
+import waits
 
 from sea_fmu.core.errors import ParameterError
 from sea_fmu.core.interface import SEA_PLANT
@@ -60,7 +61,9 @@ def test_bad_values_are_refused_naming_them(values, words):
 
 
 def exchange_all(rig, commands, h=1e-3):
-    client = BridgeClient(host=LOOPBACK, port=rig.port, timeout=2.0, max_missed=1)
+    # max_missed = 1: any reply missed fails the test, so it is awaited generously
+    client = BridgeClient(host=LOOPBACK, port=rig.port, timeout=waits.REPLY_TIMEOUT,
+                          max_missed=1)
     try:
         client.hello()
         out = [client.exchange(k * h, h, u).values for k, u in enumerate(commands)]
@@ -75,9 +78,10 @@ def test_the_rig_delays_the_command_by_T_d():
     a session starts from the initial angles set."""
     built = rig_plant({"T_d": 2.5e-3, "encoder_resolution": 0.0, "phi_A0": 0.01,
                        "phi_L0": 0.01})
-    rig = VirtualRig(built.plant, timeout=2.0, initial=(built.phi_A0, built.phi_L0)).start()
+    rig = VirtualRig(built.plant, timeout=waits.RIG_WATCHDOG, wait=waits.RIG_FIRST_HELLO,
+                     initial=(built.phi_A0, built.phi_L0)).start()
     replies = exchange_all(rig, [5.0] * 4)
-    rig.join()
+    rig.join(waits.JOIN)
     assert all(abs(r["omega_A"]) < 1e-15 for r in replies[:2])   # at rest, to rounding
     assert replies[2]["omega_A"] > 1e-3 and replies[0]["phi_A"] == pytest.approx(0.01)
     assert all(r["omega_cmd"] == 5.0 for r in replies)

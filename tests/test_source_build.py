@@ -31,6 +31,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
+import waits
 from c_host.hosting import (
     compile_host,
     far_columns,
@@ -186,7 +187,8 @@ def test_cmake_builds_a_working_binary_from_the_fmu(native_fmus, host, reference
 @needs_cmake
 def test_cmake_refuses_a_folder_that_is_not_an_extracted_fmu(tmp_path):
     run = subprocess.run(["cmake", "-S", str(CMAKE_DIR), "-B", str(tmp_path / "b"),
-                          f"-DFMU_DIR={tmp_path}"], capture_output=True, text=True, timeout=120)
+                          f"-DFMU_DIR={tmp_path}"], capture_output=True, text=True,
+                         timeout=waits.SUBPROCESS)
     assert run.returncode != 0
     assert "is not an extracted FMU" in " ".join(run.stderr.split())
 

@@ -52,6 +52,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import waits
 import yaml
 from c_host.hosting import (
     compile_host,
@@ -171,7 +172,7 @@ def wine(tmp_path_factory):
         (p for p in ("/usr/lib/wine/wineserver64", "/usr/lib/wine/wineserver")
          if os.access(p, os.X_OK)), None)
     if server:  # ends this prefix's wineserver only
-        subprocess.run([server, "-k"], env=env, capture_output=True, timeout=60)
+        subprocess.run([server, "-k"], env=env, capture_output=True, timeout=waits.SUBPROCESS)
 
 
 # ----------------------------------------------------------------------------- the FMUs
@@ -346,7 +347,7 @@ def test_wine_state_round_trip_is_bit_identical(wine, unzipped, hosts):
 def test_wine_hostile_calls_give_what_linux_gives(wine, unzipped, hosts):
     args = ["plant=SeaPlant", "controller=SeaController", "arm=HumanArm", "mode=hostile"]
     linux = subprocess.run([str(hosts["linux64"]), *args], cwd=unzipped, capture_output=True,
-                           text=True, timeout=120)
+                           text=True, timeout=waits.SUBPROCESS)
     ours = run_host(hosts["win64"], args, unzipped, **wine)
     assert linux.returncode == 0, linux.stdout
     lines = ours.stdout.replace("\r\n", "\n").splitlines()

@@ -222,11 +222,15 @@ def _bridge_chirp(rig: Rig, sc, noise: dict) -> dict[str, np.ndarray]:
 
     doc = read_scenario_data(sc.file)  # the checked scenario, read within the same limits
     built = rig.plant(load_mode=0, **noise)
-    server = VirtualRig(built.plant, timeout=5.0, wait=30.0).start()
+    # The session starts at the bridge's HELLO, before the runner has initialised the
+    # other instances, and a missed reply would hold the bridge's outputs (the record
+    # would no longer be the plant's): on a busy machine both waits must be long, so the
+    # watchdog is 300 s and a reply is awaited 10 s; the session ends at the STOP.
+    server = VirtualRig(built.plant, timeout=300.0, wait=300.0).start()
     try:
         plant = doc["instances"]["plant"]
         plant["fmu"] = "SeaPlantBridge"
-        plant["parameters"] = {"host": "127.0.0.1", "port": server.port, "timeout": 2.0}
+        plant["parameters"] = {"host": "127.0.0.1", "port": server.port, "timeout": 10.0}
         doc["variants"] = {"rig": {}}
         with tempfile.TemporaryDirectory(prefix="sea-fmu-hwloop-") as tmp:
             path = Path(tmp) / "identify_chirp_rig.yaml"
@@ -235,7 +239,7 @@ def _bridge_chirp(rig: Rig, sc, noise: dict) -> dict[str, np.ndarray]:
         data = res.variants["rig"].data
     finally:
         with contextlib.suppress(Exception):
-            server.join(timeout=5.0)
+            server.join(timeout=60.0)
         server.close()
     return {name: np.asarray(data[name]) for name in data.dtype.names}
 

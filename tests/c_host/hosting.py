@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import waits
 
 from sea_fmu.fmu.native import build_native_fmus, header_dir
 
@@ -41,7 +42,7 @@ def compile_host(exe: Path, cc: Sequence[str] | None = None, windows: bool = Fal
     libs = ["-static-libgcc", "-lm"] if windows else ["-ldl", "-lm"]
     cmd = [*cc, "-std=c99", "-O2", "-Wall", "-I", str(header_dir("2.0")), str(HOST_SOURCE),
            "-o", str(exe), *libs]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=waits.SUBPROCESS)
     assert run.returncode == 0, run.stderr
     return exe
 
@@ -68,7 +69,7 @@ def run_host(exe: Path, args: Sequence[str], cwd: Path, prefix: Sequence[str] = 
              env: dict | None = None) -> subprocess.CompletedProcess:
     """Run the host (under ``prefix``, e.g. a Wine command) in ``cwd``; must succeed."""
     run = subprocess.run([*prefix, str(exe), *args], cwd=cwd, env=env, capture_output=True,
-                         text=True, timeout=120)
+                         text=True, timeout=waits.SUBPROCESS)
     assert run.returncode == 0, (run.stdout + run.stderr)[-3000:]
     return run
 
