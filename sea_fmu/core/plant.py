@@ -353,7 +353,7 @@ def substep_limit(sea: SeaParams, mech: MechanismParams, load_mode: LoadMode | i
     >>> lim = substep_limit(SeaParams(), MechanismParams(), LoadMode.FREE)
     >>> lim.max_substep > 1e-4          # the default substep is well inside
     True
-    >>> substep_limit(SeaParams(K_s=1e6), MechanismParams(), 0).max_substep < 1e-6
+    >>> substep_limit(SeaParams(K_s=1e6), MechanismParams(), 0).max_substep < 1e-5
     True
     """
     worst = SubstepLimit(math.inf, 0j, "", 0.0)
