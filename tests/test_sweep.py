@@ -324,15 +324,20 @@ def test_resume_after_a_kill_runs_only_what_is_missing(reference, tmp_path):
 
 
 def test_a_failed_run_is_a_row_with_its_error(tmp_path):
+    """Each swept value alone is checked before any run (a negative J_A is refused:
+    tests/test_adversarial_sweep.py); a combination the plant refuses at initialisation
+    (J_A = 1e-5 kg.m2 with K_s = 100 N.m/rad needs an RK4 substep below max_substep,
+    each alone does not) is a failed row with the FMU's message."""
     sec = ("sweep:\n  method: grid\n  parameters:\n"
-           "    plant.J_A: {kind: values, values: [0.00069, -0.001]}\n")
+           "    plant.J_A: {kind: values, values: [0.00069, 0.00001]}\n"
+           "    plant.K_s: {kind: values, values: [0.0484, 100.0]}\n")
     sw = load_sweep(write(tmp_path, sec))
     res = run_sweep(sw, tmp_path / "f", LocalExecutor(1), progress=False, plots=True)
     rows = read_csv(tmp_path / "f" / "sweep.csv")
-    assert [r["status"] for r in rows] == ["ok", "ok", "failed", "failed"]
-    assert all("J_A" in r["error"] for r in rows[2:]), rows[2]["error"]
-    assert rows[2]["tracking.rms_error"] == ""
-    assert res.counts == {"ok": 2, "failed": 2}
+    assert [r["status"] for r in rows] == ["ok"] * 6 + ["failed"] * 2
+    assert all("max_substep" in r["error"] for r in rows[6:]), rows[6]["error"]
+    assert rows[6]["tracking.rms_error"] == ""
+    assert res.counts == {"ok": 6, "failed": 2}
 
 
 def test_a_sample_rerun_alone_gives_the_same_numbers(reference):

@@ -4,8 +4,11 @@ A typer command function; :mod:`sea_fmu.cli.app` registers it
 (``app.command("sweep")(sweep_cmd)``). Like the rest of the CLI it only prints
 and picks exit codes: 0 every row written (failed runs are rows, and do not
 change the exit code), 1 a worker could not run the sweep, 2 bad input (the
-scenario or its ``sweep:`` section, one ``file:line: path: message`` line per
-problem; a journal of another sweep; an output folder that cannot be written).
+scenario, a file it names or its ``sweep:`` section, one ``file:line: path:
+message`` line per problem, a swept value of the wrong type or range naming the
+sample; a sweep past ``MAX_SWEEP_RUNS`` or ``MAX_TOTAL_STEPS``; a journal that is
+not this sweep's, saying what changed or naming its ``file:line``; an output
+folder that cannot be written), always before any run.
 Ctrl-C keeps the finished rows in ``rows.jsonl`` (``--resume`` continues).
 """
 

@@ -35,8 +35,20 @@ MAX_STEPS                      100 000 000      communication steps of one run (
                                                 chunks, so memory does not grow with it:
                                                 a bound on time, about 1 min native and
                                                 1.4 h with the Python FMUs)
-MAX_RUNS                       1 000            runs of a scenario (variants x sweep values)
-MAX_TOTAL_STEPS                200 000 000      steps of all runs together
+MAX_RUNS                       1 000            runs of a scenario (variants x sweep values):
+                                                each writes its own result files
+MAX_SWEEP_RUNS                 100 000          runs of ``sea-fmu sweep`` (samples x variants;
+                                                the robustness sweeps make 1 024): a run is
+                                                no result files but one journal line and one
+                                                table row, all kept in memory (measured 4 KB
+                                                a row parsed, as much again in the table:
+                                                0.8 GB); MAX_TOTAL_STEPS bounds their time
+MAX_TOTAL_STEPS                200 000 000      steps of all runs together (a sweep's too:
+                                                samples x variants x steps)
+MAX_JOURNAL_BYTES              256 MiB          a sweep journal (``rows.jsonl``) is read whole
+                                                on ``--resume``, each line at most 1 MiB; the
+                                                robustness sweep's lines are 1.0 KB (measured),
+                                                so MAX_SWEEP_RUNS rows fit 2.5 times over
 MAX_RECORDED_VALUES            20 000 000       values a run keeps in memory when its whole
                                                 record is returned (``write=False`` without
                                                 ``memmap``), per row times its rows, and for
@@ -85,7 +97,8 @@ from sea_fmu.core.sources import MAX_TABLE_BYTES, MAX_TABLE_ROWS
 __all__ = ["LimitError", "MAX_SCENARIO_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH",
            "MAX_PARAM_FILE_BYTES", "MAX_INT_DIGITS",
            "MAX_TABLE_BYTES", "MAX_TABLE_ROWS", "MAX_FMU_BYTES", "MAX_MODEL_DESCRIPTION_BYTES",
-           "MAX_STEPS", "MAX_RUNS", "MAX_TOTAL_STEPS", "MAX_RECORDED_VALUES", "GRID_TOLERANCE",
+           "MAX_STEPS", "MAX_RUNS", "MAX_SWEEP_RUNS", "MAX_TOTAL_STEPS", "MAX_JOURNAL_BYTES",
+           "MAX_RECORDED_VALUES", "GRID_TOLERANCE",
            "TIME_RESOLUTION_ULPS", "LIMITS", "time_grid", "check_fmu_file"]
 
 MAX_SCENARIO_BYTES = 1 << 20
@@ -95,7 +108,9 @@ MAX_FMU_BYTES = 1 << 30
 MAX_MODEL_DESCRIPTION_BYTES = 64 << 20
 MAX_STEPS = 100_000_000
 MAX_RUNS = 1_000
+MAX_SWEEP_RUNS = 100_000
 MAX_TOTAL_STEPS = 200_000_000
+MAX_JOURNAL_BYTES = 256 << 20
 MAX_RECORDED_VALUES = 20_000_000
 GRID_TOLERANCE = 1e-6
 TIME_RESOLUTION_ULPS = 1_000

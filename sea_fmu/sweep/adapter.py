@@ -8,6 +8,10 @@ change there is a change in this file only:
 * :func:`prepare`: a scenario checked once, completely (FMUs, every variant's
   parameters, costs), through :func:`sea_fmu.cosim.runner.prepare`;
 * :func:`parameter_info`: what a swept parameter is (causality, type, nominal value);
+* :func:`typed_value` and :func:`builtin_problems`: a sample's values checked as
+  the scenario's own parameters are (the FMU variable's type and declared range,
+  then the core's ranges of a built-in model);
+* the file helpers :mod:`.inputs` needs (the readers, path resolution, limits);
 * :func:`run_sample`: one (sample, variant) run through
   :func:`sea_fmu.cosim.runner.run`, its metrics flattened to ``metric.figure``
   columns, and a failed or unstable run turned into a status and a message.
@@ -27,23 +31,31 @@ import math
 from pathlib import Path
 from typing import Any
 
-from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.core.sources import read_regular_file
+from sea_fmu.core.errors import ParameterError, SeaFmuError
+from sea_fmu.core.params import check_variable_value
+from sea_fmu.core.sources import MAX_TABLE_BYTES, read_regular_file
 from sea_fmu.cosim import limits, runner
 from sea_fmu.cosim.master import SimulationError
 from sea_fmu.cosim.runner import Prepared
+from sea_fmu.cosim.scenario.checks import _instance_problems, builtin_model
+from sea_fmu.cosim.scenario.fmus import resolve_fmu, set_values
 from sea_fmu.cosim.scenario.load import parse_scenario
 from sea_fmu.cosim.scenario.location import by_line, clean_loc, fmt_loc, line_map, load_yaml, where
 from sea_fmu.cosim.scenario.location import message as pydantic_message
-from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant
+from sea_fmu.cosim.scenario.schema import BUILTIN_FMUS, Scenario, ScenarioError, Variant, table_path
+from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["Prepared", "Scenario", "ScenarioError", "SeaFmuError", "MAX_SCENARIO_BYTES",
            "read_text", "load_yaml", "line_map", "where", "fmt_loc", "clean_loc",
            "pydantic_message", "by_line", "parse_scenario", "prepare", "variant_names",
-           "metric_names", "parameter_info", "run_sample", "STATUSES"]
+           "metric_names", "parameter_info", "typed_value", "builtin_problems", "run_sample",
+           "STATUSES", "read_regular_file", "resolve_fmu", "table_path", "BUILTIN_FMUS",
+           "MAX_FMU_BYTES", "MAX_TABLE_BYTES", "make_temp_dir", "remove_stale", "limits"]
 
 #: Largest scenario file (the scenario loader's limit).
 MAX_SCENARIO_BYTES = limits.MAX_SCENARIO_BYTES
+#: Largest FMU archive (or folder).
+MAX_FMU_BYTES = limits.MAX_FMU_BYTES
 
 #: Row statuses: a run that finished with every metric finite; one that failed (the
 #: FMU or master message); one with a non-finite figure; one with a metric that could
@@ -102,6 +114,59 @@ def parameter_info(prepared: Prepared, ref: str) -> tuple[str, str, Any] | None:
     given = prepared.scenario.instances[inst].parameters
     nominal = given[name] if name in given else info.parameter_starts().get(name)
     return var.causality, var.type, nominal
+
+
+def typed_value(prepared: Prepared, ref: str, value: Any) -> Any:
+    """``value`` as ``instance.variable`` takes it, checked as every setting is.
+
+    :func:`sea_fmu.core.params.check_variable_value`: the variable's declared type
+    decides (a Real takes a finite number, not a Boolean; an Integer a whole number
+    within 32 bits, ``2.0`` given as 2, ``2.5`` refused; a Boolean only true or
+    false; a String a string), then its declared ``min`` and ``max``.
+
+    Raises
+    ------
+    ParameterError
+        ``instance.variable: expected ..., got ...`` (a ``ValueError``).
+    """
+    inst, _, name = ref.partition(".")
+    info = prepared.infos.get(inst)
+    var = info.variables.get(name) if info is not None else None
+    if var is None:
+        raise ParameterError(ref, "unknown variable")
+    return check_variable_value(var, value, ref, text=False)
+
+
+def builtin_problems(prepared: Prepared, variant: str, overrides: dict[str, Any],
+                     cache: dict | None = None) -> list[tuple[str, str]]:
+    """``(instance, message)`` of what the core refuses in ``variant`` with ``overrides``.
+
+    The rule :func:`sea_fmu.cosim.scenario.checks.builtin_problems` applies to the
+    scenario's own runs (the ranges of :mod:`sea_fmu.core.params` and the models'
+    constructors, a controller's ``Ts`` against the step), applied to the instances
+    of a sea-fmu model that the overrides touch. ``cache`` (a dict the caller keeps)
+    checks equal parameter sets once.
+    """
+    cache = {} if cache is None else cache
+    sc = prepared.scenario
+    base = next(v for v in prepared.runs if v.name == variant)
+    touched = {ref.partition(".")[0] for ref in overrides}
+    out = []
+    for inst in sc.instances:
+        info = prepared.infos.get(inst)
+        model = builtin_model(info) if inst in touched and info is not None else None
+        if model is None:
+            continue
+        values = info.parameter_starts()
+        values.update(set_values(sc, base, inst))
+        values.update({ref.partition(".")[2]: v for ref, v in overrides.items()
+                       if ref.partition(".")[0] == inst})
+        key = (inst, tuple(sorted((k, repr(v)) for k, v in values.items())))
+        if key not in cache:
+            cache[key] = _instance_problems(model, values, info.parameter_starts(),
+                                            sc.time.step)
+        out += [(inst, msg) for _, msg in cache[key]]
+    return out
 
 
 def _flatten(prefix: str, figures: dict[str, Any], out: dict[str, float | int]) -> None:

@@ -7,10 +7,23 @@ one JSON line per finished (sample, variant) run, written whole with one
 ``write`` as the run comes back, and ``fsync``-ed at least every
 :data:`FSYNC_INTERVAL` seconds and when the sweep ends. A killed sweep loses only
 the runs in flight (the lines written are in the operating system's hands); a
-power cut loses at most the last ``FSYNC_INTERVAL`` seconds of rows. A line cut
-short by a kill is dropped when the journal is opened again. Numbers are written
-as the shortest text that reads back to the same float (``NaN``/``Infinity`` as
-JSON's extensions), so a row read back is the row computed.
+power cut loses at most the last ``FSYNC_INTERVAL`` seconds of rows. Numbers are
+written as the shortest text that reads back to the same float (``NaN``/``Infinity``
+as JSON's extensions), so a row read back is the row computed.
+
+A journal is evidence, not trust: ``--resume`` reads it as input. The file must be
+a regular file of at most ``MAX_JOURNAL_BYTES`` (:mod:`sea_fmu.cosim.limits`; read
+through :func:`sea_fmu.core.sources.read_regular_file`, so a FIFO or a link to
+``/dev/zero`` is refused, not waited on), each line at most
+:data:`MAX_LINE_BYTES`. The header must be this sweep's: its fingerprint, and the
+parts it was made of (:func:`sea_fmu.sweep.spec.components`), so that a refusal
+says what changed (the scenario, a file it names, ``--native``, ...). Every row
+must be one this sweep could have written (:func:`row_problem`): a sample of the
+sweep with that sample's very values and seeds, one of its variants, the fields
+and types of a row, each (sample, variant) once. The last line, if it cannot be
+read (cut short by a kill, or zeros after a power cut), is dropped, and its run
+made again; any other line that is not such a row is refused, naming the file and
+the line, and nothing is run.
 
 Table
 -----
@@ -24,11 +37,14 @@ into a temporary file beside it and moved into place with :func:`os.replace`.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import errno
 import io
 import json
 import math
 import os
+import stat
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -36,15 +52,27 @@ from pathlib import Path
 from typing import Any
 
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.sources import read_regular_file
+from sea_fmu.cosim.limits import MAX_JOURNAL_BYTES
 
 __all__ = ["JournalError", "Journal", "Table", "build_table", "write_atomic", "JOURNAL",
-           "FSYNC_INTERVAL", "pass_rates", "sensitivities", "significance_level",
+           "FSYNC_INTERVAL", "MAX_LINE_BYTES", "MAX_ERROR_CHARS", "ROW_FIELDS", "row_problem",
+           "changes", "pass_rates", "sensitivities", "significance_level",
            "variance_shares", "share_bins", "share_level"]
 
 #: The journal's file name in the output folder.
 JOURNAL = "rows.jsonl"
 #: Longest time [s] between two fsyncs of the journal while rows arrive.
 FSYNC_INTERVAL = 0.2
+#: Longest journal line [bytes]: a row is about 1 KB (the robustness sweep's four
+#: metrics); the bound keeps what one line can parse into small.
+MAX_LINE_BYTES = 1 << 20
+#: Longest error message kept in a row [characters] (an FMU's log can be long).
+MAX_ERROR_CHARS = 4000
+#: The fields of a row, and the types of their values.
+ROW_FIELDS = {"sample": (int,), "variant": (str,), "status": (str,), "error": (str,),
+              "parameters": (dict,), "seeds": (dict,), "metrics": (dict,), "engine": (str,),
+              "seconds": (int, float), "worker": (str,)}
 _MAGIC = "sea-fmu sweep journal"
 
 
@@ -54,6 +82,105 @@ class JournalError(SeaFmuError, ValueError):
 
 def _dumps(row: dict[str, Any]) -> str:
     return json.dumps(row, allow_nan=True, separators=(",", ":"), ensure_ascii=False)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal values of the same type (``True`` is not ``1``, ``1`` is not ``1.0``)."""
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, float) and a != a:
+        return b != b
+    return a == b
+
+
+def _field_types(row: dict[str, Any]) -> str | None:
+    for key, types in ROW_FIELDS.items():
+        v = row[key]
+        if isinstance(v, bool) or not isinstance(v, types):
+            return f"{key}: expected {' or '.join(t.__name__ for t in types)}, got {v!r:.80}"
+    return None
+
+
+def row_problem(row: Any, sweep) -> str | None:
+    """Why ``row`` (a parsed journal line) is not a row ``sweep`` could have written.
+
+    A row names a sample of the sweep (``0 <= sample < n_samples``) and one of its
+    variants; its ``parameters`` and ``seeds`` are that sample's, value for value and
+    type for type; it has exactly the fields of :data:`ROW_FIELDS` with their types,
+    a known status, metric figures named ``metric.figure`` after the scenario's
+    metrics with numbers for values, and a finite, non-negative ``seconds``.
+    """
+    from sea_fmu.sweep.adapter import STATUSES
+
+    if not isinstance(row, dict):
+        return f"expected a row (a JSON object), got {type(row).__name__}"
+    if set(row) != set(ROW_FIELDS):
+        missing, extra = sorted(set(ROW_FIELDS) - set(row)), sorted(set(row) - set(ROW_FIELDS))
+        return "not a row of a sweep: " + "; ".join(
+            ([f"missing {', '.join(missing)}"] if missing else [])
+            + ([f"unknown {', '.join(map(repr, extra))}"] if extra else []))
+    typed = _field_types(row)
+    if typed is not None:
+        return typed
+    i, variant = row["sample"], row["variant"]
+    if not 0 <= i < sweep.n_samples:
+        return f"sample {i} is not a sample of this sweep (it has 0 to {sweep.n_samples - 1})"
+    if variant not in sweep.variants:
+        return (f"variant {variant!r:.80} is not a variant of this sweep (its variants: "
+                f"{', '.join(sweep.variants)})")
+    if row["status"] not in STATUSES:
+        return f"status {row['status']!r:.80} is none of {', '.join(STATUSES)}"
+    for key, want in (("parameters", sweep.samples[i]), ("seeds", sweep.seeds(i))):
+        got = row[key]
+        if set(got) != set(want):
+            return (f"{key}: {', '.join(sorted(map(str, got))) or 'none'}; sample {i} of this "
+                    f"sweep sets {', '.join(want) or 'none'}")
+        for k, v in want.items():
+            if not _same(got[k], v):
+                return f"{key}: sample {i}'s {k} is {v!r} in this sweep, {got[k]!r:.80} here"
+    heads = set(sweep.prepared.scenario.metric_names())
+    for k, v in row["metrics"].items():
+        if k.partition(".")[0] not in heads or not k.partition(".")[2]:
+            return f"metrics: {k!r:.80} is no figure of this scenario's metrics"
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            return f"metrics: {k}: expected a number, got {v!r:.80}"
+    if not (math.isfinite(row["seconds"]) and row["seconds"] >= 0):
+        return f"seconds: expected a finite time >= 0, got {row['seconds']!r}"
+    return None
+
+
+#: What each part of :func:`sea_fmu.sweep.spec.components` is, for :func:`changes`.
+_PARTS = {"scenario": "the scenario (outside its sweep: section)",
+          "section": "the sweep: section", "samples": "the samples (--samples)",
+          "native": "--native", "stop_time": "--stop-time", "version": "the sea-fmu version"}
+
+
+def changes(old: Any, new: dict[str, Any]) -> list[str]:
+    """What differs between the parts a journal was made of and this sweep's."""
+    if not isinstance(old, dict):
+        return []
+    out = []
+    for key, what in _PARTS.items():
+        if old.get(key) != new.get(key):
+            shown = key not in ("scenario", "section")
+            out.append(f"{what} changed" + (f" (the journal's: {old.get(key)!r:.60}, now: "
+                                            f"{new.get(key)!r})" if shown else ""))
+    was = old.get("files") if isinstance(old.get("files"), dict) else {}
+    now = new.get("files", {})
+    for label in sorted(set(was) | set(now)):
+        a, b = was.get(label), now.get(label)
+        a_sha = a.get("sha256") if isinstance(a, dict) else None
+        b_sha = b.get("sha256") if b else None
+        if a_sha == b_sha:
+            continue
+        if b is None:
+            out.append(f"{label} no longer names a file (it named {a!r:.120})")
+        elif a is None:
+            out.append(f"{label} names {b['path']}, which the journal's sweep did not read")
+        else:
+            out.append(f"{label}: {b['path']} changed (SHA-256 {str(a_sha)[:12]} in the journal, "
+                       f"{b_sha[:12]} now)")
+    return out
 
 
 class Journal:
@@ -67,6 +194,10 @@ class Journal:
         The sweep's fingerprint; a journal of another sweep is refused.
     resume : bool
         Continue an existing journal (else an existing one is refused).
+    sweep : Sweep, optional
+        The sweep: each row read is checked against it (:func:`row_problem`) and the
+        header keeps its parts (``sweep.inputs_record``); without it rows are taken
+        as they are (tests of the file format only).
 
     Raises
     ------
@@ -74,67 +205,126 @@ class Journal:
         See the class.
     """
 
-    def __init__(self, path: Path, fingerprint: str, resume: bool = False):
+    def __init__(self, path: Path, fingerprint: str, resume: bool = False, sweep=None):
         self.path = Path(path)
+        self.sweep = sweep
         self.rows: dict[tuple[int, str], dict[str, Any]] = {}
         self._last_sync = time.monotonic()
-        if self.path.exists():
+        self._fd = -1
+        if os.path.lexists(self.path):
             if not resume:
                 raise JournalError(f"{self.path} holds the rows of a sweep: --resume continues "
                                    f"it (only the missing runs are made); remove it, or choose "
                                    f"another --out, to start again")
             good = self._read(fingerprint)
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
-            if good < self.path.stat().st_size:  # a line cut short by a kill
-                os.ftruncate(self._fd, good)
+            try:
+                self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_NONBLOCK
+                                   | getattr(os, "O_CLOEXEC", 0))
+                if not stat.S_ISREG(os.fstat(self._fd).st_mode):
+                    raise OSError(errno.EINVAL, "not a regular file")
+                if good < os.fstat(self._fd).st_size:  # a last line cut short by a kill
+                    os.ftruncate(self._fd, good)
+            except OSError as exc:
+                self.close()
+                raise JournalError(f"{self.path}: cannot continue it: "
+                                   f"{exc.strerror or exc}") from None
+            self._size = good
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_EXCL,
                                0o644)
-            os.write(self._fd, (_dumps({"journal": _MAGIC, "fingerprint": fingerprint})
-                                + "\n").encode())
+            header = {"journal": _MAGIC, "fingerprint": fingerprint}
+            if sweep is not None:
+                header["inputs"] = sweep.inputs_record
+            line = (_dumps(header) + "\n").encode()
+            os.write(self._fd, line)
             os.fsync(self._fd)
             _fsync_dir(self.path.parent)
+            self._size = len(line)
+
+    def _refuse(self, lineno: int, why: str) -> JournalError:
+        return JournalError(f"{self.path}:{lineno}: {why}; the journal is not this sweep's "
+                            f"(remove it, or choose another --out, to start again)")
 
     def _read(self, fingerprint: str) -> int:
-        """Read the rows; return the length of the file's whole, valid lines."""
-        data = self.path.read_bytes()
+        """Read and check the rows; return the length of the file's whole, valid lines."""
+        try:
+            data = read_regular_file(self.path, MAX_JOURNAL_BYTES)
+        except OSError as exc:
+            why = exc.strerror or str(exc)
+            if exc.errno == errno.EFBIG:
+                why = f"larger than MAX_JOURNAL_BYTES = {MAX_JOURNAL_BYTES} bytes"
+            raise JournalError(f"{self.path}: cannot read the journal: {why}") from None
         pos, lineno = 0, 0
         while pos < len(data):
             end = data.find(b"\n", pos)
             if end < 0:
-                break  # cut short: dropped
+                break  # a last line without its newline, cut short by a kill: dropped
+            last = end + 1 == len(data)
             lineno += 1
-            try:
-                doc = json.loads(data[pos:end])
-            except ValueError:
-                if data.find(b"\n", end + 1) < 0 and end + 1 >= len(data):
-                    break  # the last line, damaged by a kill: dropped
-                raise JournalError(f"{self.path}:{lineno}: not a journal line; the file is "
-                                   f"damaged (remove it to start again)") from None
+            doc, why = _parse(data[pos:end])
+            if why is not None:
+                if last and lineno > 1:
+                    break  # the last line, cut short by a kill (or zeros): dropped, run again
+                raise self._refuse(lineno, why)
             if lineno == 1:
-                if not isinstance(doc, dict) or doc.get("journal") != _MAGIC:
-                    raise JournalError(f"{self.path}:1: not a sea-fmu sweep journal")
-                if doc.get("fingerprint") != fingerprint:
-                    raise JournalError(
-                        f"{self.path}: made by another sweep (the scenario, its sweep: "
-                        f"section, --native, --stop-time or the sea-fmu version differ); "
-                        f"--resume continues only the same sweep: remove it or choose another "
-                        f"--out")
+                self._header(doc, fingerprint)
             else:
+                problem = row_problem(doc, self.sweep) if self.sweep is not None else (
+                    None if isinstance(doc, dict) and "sample" in doc and "variant" in doc
+                    else "not a row of a sweep")
+                if problem is not None:
+                    raise self._refuse(lineno, problem)
                 key = (doc["sample"], doc["variant"])
-                self.rows.setdefault(key, doc)
+                if key in self.rows:
+                    raise self._refuse(lineno, f"a second row of sample {key[0]} in variant "
+                                               f"{key[1]}")
+                self.rows[key] = doc
             pos = end + 1
         if lineno == 0:
             raise JournalError(f"{self.path}: empty; remove it to start again")
         return pos
 
+    def _header(self, doc: Any, fingerprint: str) -> None:
+        if not isinstance(doc, dict) or doc.get("journal") != _MAGIC:
+            raise JournalError(f"{self.path}:1: not a sea-fmu sweep journal")
+        if doc.get("fingerprint") == fingerprint:
+            return
+        what = changes(doc.get("inputs"), self.sweep.inputs_record) \
+            if self.sweep is not None else []
+        raise JournalError(
+            f"{self.path}: made by another sweep: "
+            + ("; ".join(what) if what else "the scenario, its sweep: section, a file it "
+               "names, --native, --stop-time, --samples or the sea-fmu version differ")
+            + "; --resume continues only the same sweep: remove it or choose another --out")
+
     def append(self, row: dict[str, Any]) -> None:
-        """Write ``row`` (one line, one ``write``); fsync if the last was long ago."""
+        """Write ``row`` (one line, one ``write``); fsync if the last was long ago.
+
+        An error longer than :data:`MAX_ERROR_CHARS` is shortened; a row whose line
+        would exceed :data:`MAX_LINE_BYTES` keeps no figures (a ``metric-error``).
+
+        Raises
+        ------
+        JournalError
+            If the journal would grow past ``MAX_JOURNAL_BYTES``.
+        """
         key = (row["sample"], row["variant"])
         if key in self.rows:
             return
-        os.write(self._fd, (_dumps(row) + "\n").encode())
+        if len(row.get("error", "")) > MAX_ERROR_CHARS:
+            row = {**row, "error": row["error"][:MAX_ERROR_CHARS] + " [...]"}
+        line = (_dumps(row) + "\n").encode()
+        if len(line) > MAX_LINE_BYTES:
+            row = {**row, "status": "metric-error", "metrics": {},
+                   "error": f"the row's figures make {len(line)} bytes of JSON; a journal "
+                            f"line is limited to {MAX_LINE_BYTES}"}
+            line = (_dumps(row) + "\n").encode()
+        if self._size + len(line) > MAX_JOURNAL_BYTES:
+            raise JournalError(f"{self.path}: the journal would grow past MAX_JOURNAL_BYTES = "
+                               f"{MAX_JOURNAL_BYTES} bytes; the rows so far are kept")
+        os.write(self._fd, line)
+        self._size += len(line)
         self.rows[key] = row
         now = time.monotonic()
         if now - self._last_sync >= FSYNC_INTERVAL:
@@ -144,7 +334,8 @@ class Journal:
     def close(self) -> None:
         """fsync and close."""
         if self._fd >= 0:
-            os.fsync(self._fd)
+            with contextlib.suppress(OSError):
+                os.fsync(self._fd)
             os.close(self._fd)
             self._fd = -1
 
@@ -153,6 +344,18 @@ class Journal:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _parse(line: bytes) -> tuple[Any, str | None]:
+    """``(document, None)`` of a journal line, or ``(None, why it is not one)``."""
+    if len(line) > MAX_LINE_BYTES:
+        return None, f"a line of {len(line)} bytes; a journal line is at most {MAX_LINE_BYTES}"
+    try:
+        return json.loads(line), None
+    except RecursionError:
+        return None, "not a journal line (JSON nested too deeply)"
+    except ValueError as exc:  # bad JSON, bad UTF-8, an integer of 5000 digits
+        return None, f"not a journal line ({' '.join(str(exc).split())[:120]})"
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -16,9 +16,12 @@ milliseconds with the checked scenario in its memory (``spawn`` costs each
 worker a fresh interpreter, about 1.5 s of imports, and a check of its own).
 The forked worker first sets the numerical libraries it inherited to one thread
 (OpenBLAS, through its ``*_set_num_threads``; see below); where that cannot be
-done, and on other platforms, the workers are started with ``spawn`` and read
-the scenario text they are sent, check it once and build or load the FMUs
-through the normal per-version cache (the caller has filled it first).
+done, and on other platforms, the workers are started with ``spawn`` and are
+sent the caller's checked scenario (:func:`context`), prepare it once and load
+the built-in FMUs through the normal per-version cache (the caller has filled it
+first), an FMU given by path from the caller's private copy (:mod:`.inputs`).
+No worker reads a file the scenario names: a parameter file or a table changed
+after the check changes no row of this sweep.
 ``start_method`` chooses explicitly. The jobs go to the workers in batches of
 up to :data:`MAX_BATCH` (sample, variant) runs, at most ``2 x workers`` batches
 at a time, so the cost of a task (pickling, the pipe, a wake-up of the pool's
@@ -37,10 +40,11 @@ import the script's module).
 (``tcp://host:8786``) connects to a running scheduler. Workers need sea-fmu
 installed, the same version as the client (checked before any job is sent), and
 a C compiler for native FMUs. They share no file system with the client: the
-scenario's text travels with the jobs and each worker builds the built-in FMUs
-from its installed sea-fmu into its own cache (``$SEA_FMU_CACHE`` or its
-default), the first time it needs them; an FMU named by a path in the scenario,
-and a table file, must exist at the same absolute path on every worker. The
+checked scenario travels with the jobs (its parameter files and tables read
+into it), with the bytes of each FMU given by path (a worker writes them into a
+private folder of its own, checked against their SHA-256), and each worker
+builds the built-in FMUs from its installed sea-fmu into its own cache
+(``$SEA_FMU_CACHE`` or its default), the first time it needs them. The
 scheduler reruns the jobs of a worker that dies; a batch that has killed
 ``distributed.scheduler.allowed-failures`` workers is sent again one job per
 task, and a job that kills that many workers alone is a ``crashed`` row.
@@ -77,7 +81,7 @@ from typing import Any
 
 from sea_fmu import __version__
 from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.sweep import adapter
+from sea_fmu.sweep import adapter, inputs
 from sea_fmu.sweep.results import (
     JOURNAL,
     Journal,
@@ -119,10 +123,18 @@ class Job:
 
 
 def context(sweep: Sweep) -> dict[str, Any]:
-    """What a worker needs to prepare the scenario itself (small, picklable)."""
-    return {"text": sweep.text, "file": str(sweep.file), "native": sweep.native,
-            "stop_time": sweep.stop_time, "fingerprint": sweep.fingerprint,
-            "version": __version__}
+    """What a worker needs to run the sweep: the checked inputs, never their files.
+
+    ``scenario`` is the caller's checked scenario (``--native`` and ``--stop-time``
+    applied; its parameter files merged and its table sources read, once, from the
+    copies of :mod:`.inputs`), ``fmus`` the copies of the FMUs given by path (a
+    Dask executor adds their bytes). A worker prepares that scenario for itself
+    (its FMUs loaded from those copies, the built-in ones from its installed
+    sea-fmu) and reads no file the scenario names.
+    """
+    return {"scenario": sweep.prepared.scenario, "file": str(sweep.file),
+            "fmus": sweep.inputs.fmus() if sweep.inputs is not None else {},
+            "fingerprint": sweep.fingerprint, "version": __version__}
 
 
 # ----------------------------------------------------------------------------- worker side
@@ -137,11 +149,11 @@ def _prepared(ctx: dict[str, Any]):
             raise WorkerError(f"worker {socket.gethostname()}:{os.getpid()} has sea-fmu "
                               f"{__version__}, the sweep was made with {ctx['version']}")
         try:
-            sc = adapter.parse_scenario(ctx["text"], Path(ctx["file"]))
-            prep = adapter.prepare(sc, native=ctx["native"], stop_time=ctx["stop_time"])
-        except adapter.ScenarioError as exc:
+            prep = adapter.prepare(inputs.materialise(ctx["scenario"], ctx.get("fmus", {})))
+        except (adapter.ScenarioError, OSError) as exc:
+            why = "; ".join(exc.problems) if isinstance(exc, adapter.ScenarioError) else str(exc)
             raise WorkerError(f"worker {socket.gethostname()}:{os.getpid()} cannot prepare "
-                              f"the scenario: " + "; ".join(exc.problems)) from None
+                              f"the scenario: {why}") from None
         _PREPARED.clear()
         _PREPARED[ctx["fingerprint"]] = prep
     return prep
@@ -472,6 +484,9 @@ class DaskExecutor:
                                   ", ".join(f"{w} ({v})" for w, v in wrong.items()))
             if not versions:
                 raise WorkerError(f"the Dask cluster at {self.address} has no workers")
+            # the FMU copies travel with the context: a worker shares no file with us
+            ctx = {**ctx, "fmus": {n: {**e, "data": inputs.payload(e["path"])}
+                                   for n, e in ctx.get("fmus", {}).items()}}
             shared = client.scatter(ctx, broadcast=True)
             tag = ctx["fingerprint"][:12]
             size = self.batch or batch_size(len(jobs), len(versions))
@@ -641,7 +656,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     executor = executor or LocalExecutor()
     started = time.time()
     t0 = time.perf_counter()
-    with Journal(out_dir / JOURNAL, sweep.fingerprint, resume) as journal:
+    with Journal(out_dir / JOURNAL, sweep.fingerprint, resume, sweep) as journal:
         done = set(journal.rows)
         jobs = [j for j in _jobs(sweep, range(sweep.n_samples))
                 if (j.index, j.variant) not in done]

@@ -45,8 +45,15 @@ is not the one it was designed for.
 
 :func:`load_sweep` reads the file, takes the ``sweep:`` section out (the rest is
 an ordinary scenario, read by the scenario loader with the same line numbers),
-checks the section, and reports every problem as ``file:line: sweep.path:
-message`` in one :class:`SweepError`.
+reads the files the scenario names once (:mod:`.inputs`: hashed, copied), checks
+the section, and reports every problem as ``file:line: sweep.path: message`` in
+one :class:`SweepError`. Before any run, every sample is checked as the
+scenario's own parameters are: each value against its FMU variable's declared
+type and range (a Boolean is no Real, ``2.5`` no Integer), and the instances of a
+sea-fmu model with the core's ranges in every variant (a sample with a negative
+inertia is refused, naming the sample, the field and the value); and the sweep's
+work against the limits (samples x variants at most ``MAX_SWEEP_RUNS``, and with
+the steps of a run at most ``MAX_TOTAL_STEPS``, :mod:`sea_fmu.cosim.limits`).
 """
 
 from __future__ import annotations
@@ -71,7 +78,7 @@ from pydantic import (
 )
 
 from sea_fmu import __version__
-from sea_fmu.sweep import adapter
+from sea_fmu.sweep import adapter, inputs
 from sea_fmu.sweep.adapter import ScenarioError
 
 __all__ = ["SweepError", "SweepSection", "Sweep", "load_sweep", "parse_sweep", "MAX_SAMPLES",
@@ -349,8 +356,12 @@ class Sweep:
     variants : list of str
         The scenario's runs, in order; every sample runs each.
     fingerprint : str
-        SHA-256 of everything that decides the rows (the scenario text, the
-        section, the options, the sea-fmu version).
+        SHA-256 of :attr:`inputs_record` (everything that decides the rows).
+    inputs : Inputs
+        The files the scenario names, read once and copied (:mod:`.inputs`).
+    inputs_record : dict
+        What the fingerprint covers, part by part (:func:`components`): the journal
+        keeps it, so a refused ``--resume`` says what changed.
     """
 
     file: Path
@@ -366,6 +377,8 @@ class Sweep:
     variants: list[str]
     fingerprint: str = ""
     lines: dict[tuple, int] = field(default_factory=dict, repr=False)
+    inputs: inputs.Inputs | None = field(default=None, repr=False)
+    inputs_record: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
     def n_samples(self) -> int:
@@ -395,7 +408,7 @@ class Sweep:
                 "resolved": self.resolved, "nominal": self.nominal,
                 "samples": self.n_samples, "variants": self.variants,
                 "native": self.native, "stop_time": self.stop_time,
-                "fingerprint": self.fingerprint}
+                "fingerprint": self.fingerprint, "inputs": self.inputs_record}
 
 
 def _format(exc: ValidationError, file: Path, lines: dict, data: Any) -> list[str]:
@@ -422,8 +435,8 @@ def _blank(text: str, start: int, end: int) -> str:
     return text[:start] + part + text[end:]
 
 
-def _split(text: str, file: Path) -> tuple[dict, str, dict[tuple, int], list]:
-    """``(sweep data, scenario text without it, line map, duplicate keys)``."""
+def _split(text: str, file: Path) -> tuple[dict, str, dict[tuple, int], list, Any]:
+    """``(sweep data, scenario text without it, line map, duplicate keys, YAML node)``."""
     name = str(file)
     data, node = adapter.load_yaml(text, name)
     if not isinstance(data, dict) or node is None:
@@ -442,7 +455,7 @@ def _split(text: str, file: Path) -> tuple[dict, str, dict[tuple, int], list]:
     for k, v in keys:
         stripped = _blank(stripped, k.start_mark.index, v.end_mark.index)
     dup_lines = [(p, line) for p, line in dups if p[:1] == ("sweep",)]
-    return data["sweep"], stripped, lines, dup_lines
+    return data["sweep"], stripped, lines, dup_lines, node
 
 
 class _Checker:
@@ -591,12 +604,157 @@ def _samples(sec: SweepSection, resolved: dict[str, dict[str, Any]]) -> list[dic
     return [dict(zip(refs, row, strict=True)) for row in zip(*cols, strict=True)]
 
 
-def fingerprint(text: str, section: SweepSection, native: bool, stop_time: float | None) -> str:
-    """SHA-256 of what decides the rows of a sweep."""
-    doc = json.dumps({"text": text, "section": section.model_dump(mode="json"),
-                      "native": native, "stop_time": stop_time, "version": __version__},
-                     sort_keys=True)
-    return hashlib.sha256(doc.encode()).hexdigest()
+def _sha(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()
+
+
+def components(text: str, section: SweepSection, native: bool, stop_time: float | None,
+               files: dict[str, dict[str, str]] | None = None) -> dict[str, Any]:
+    """What decides the rows of a sweep, part by part (the journal's record of it).
+
+    The scenario text (the ``sweep:`` section blanked), the section (with a
+    ``--samples`` override), ``--native``, ``--stop-time``, the sea-fmu version and
+    the SHA-256 of every file the scenario names (``files``: label -> ``{"path",
+    "sha256"}``, :meth:`.inputs.Inputs.digests`; the path is recorded for messages,
+    only the bytes count: a moved folder is the same sweep).
+    """
+    return {"scenario": _sha(text),
+            "section": _sha(json.dumps(section.model_dump(mode="json"), sort_keys=True)),
+            "samples": section.samples, "native": bool(native), "stop_time": stop_time,
+            "version": __version__, "files": dict(sorted((files or {}).items()))}
+
+
+def fingerprint(text: str, section: SweepSection, native: bool, stop_time: float | None,
+                files: dict[str, dict[str, str]] | None = None) -> str:
+    """SHA-256 of what decides the rows of a sweep (:func:`components`, paths left out)."""
+    parts = components(text, section, native, stop_time, files)
+    parts["files"] = {k: v["sha256"] for k, v in parts["files"].items()}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+
+
+def _count(sec: SweepSection) -> int:
+    """Samples the section makes (``grid``: the product of its axes)."""
+    if sec.method == "grid":
+        return math.prod(len(v.discrete() or ()) for v in sec.parameters.values())
+    return int(sec.samples or 0)
+
+
+def _limit_problems(sec: SweepSection, prep, file: Path, lines: dict) -> list[str]:
+    """The sweep's work against ``MAX_SWEEP_RUNS`` and ``MAX_TOTAL_STEPS``, before any."""
+    lim = adapter.limits
+    n, variants = _count(sec), len(adapter.variant_names(prep))
+    runs, steps = n * variants, prep.scenario.time.n_steps
+    loc = ("sweep", "samples") if sec.method != "grid" else ("sweep", "parameters")
+    at = f"{adapter.where(file, lines, loc)}: {adapter.fmt_loc(loc)}"
+    if runs > lim.MAX_SWEEP_RUNS:
+        return [f"{at}: {n} samples x {variants} variants make {runs} runs; a sweep is "
+                f"limited to MAX_SWEEP_RUNS = {lim.MAX_SWEEP_RUNS}"]
+    if runs * steps > lim.MAX_TOTAL_STEPS:
+        return [f"{at}: {n} samples x {variants} variants x {steps} steps make "
+                f"{runs * steps} steps; the limit is MAX_TOTAL_STEPS = {lim.MAX_TOTAL_STEPS} "
+                f"(fewer samples, or a shorter --stop-time)"]
+    return []
+
+
+def _typed(prep, ref: str, value: Any) -> tuple[Any, str | None]:
+    """``(value as its variable takes it, None)`` or ``(value, why it is refused)``."""
+    try:
+        return adapter.typed_value(prep, ref, value), None
+    except (adapter.SeaFmuError, ValueError) as exc:
+        return value, str(exc)
+
+
+def _value_problems(sec: SweepSection, prep, file: Path, lines: dict) -> list[str]:
+    """Each value of a ``values`` or ``linspace`` axis against its variable's type and range."""
+    out = []
+    for ref, var in sec.parameters.items():
+        for i, v in enumerate(var.discrete() or ()):
+            why = _typed(prep, ref, v)[1]
+            if why is not None:
+                loc = ("sweep", "parameters", ref) + (
+                    ("values", i) if isinstance(var, ValuesVariation) else ())
+                out.append(f"{adapter.where(file, lines, loc)}: {adapter.fmt_loc(loc)}: {why}")
+    return out
+
+
+def _refused_run(side: list[int], refused) -> int:
+    """How many of ``side`` from its start are ``refused`` (at least the first; bisection,
+    the predicate being an interval's: refused up to a bound, accepted after it)."""
+    lo, hi = 1, len(side)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if refused(side[mid]):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+def _sample_problems(sweep: Sweep) -> list[str]:
+    """Every sample's values checked as the scenario's parameters are, before any run.
+
+    A swept value goes through :func:`adapter.typed_value` (its variable's type and
+    declared range; a ``values`` axis's ``2.0`` for an Integer is set as 2) and, in
+    every variant, the core's check of the sea-fmu instance it sets
+    (:func:`adapter.builtin_problems`), the other parameters as the variant sets
+    them. Those ranges are intervals of each parameter (``J_A > 0``, ``T_d <=
+    T_D_MAX``, a declared ``min``/``max``), so a numeric axis is checked at its
+    smallest and largest value, and where one is refused the refused ones are
+    found by bisection in the sorted values: a few checks per parameter instead of
+    one per sample (the core's check of a plant costs about as much as its run).
+    What only a combination of values makes impossible is left to the FMUs, which
+    refuse it at initialisation: a ``failed`` row with their message.
+
+    Returns
+    -------
+    list of str
+        ``file:line: sweep.parameters['ref']: sample i (ref = value) is refused: why``,
+        with how many samples more the same bound refuses.
+    """
+    prep, samples, cache = sweep.prepared, sweep.samples, {}
+
+    def why(ref: str, value: Any) -> str | None:
+        typed, problem = _typed(prep, ref, value)
+        for variant in sweep.variants if problem is None else ():
+            msgs = adapter.builtin_problems(prep, variant, {ref: typed}, cache)
+            if msgs:
+                return f"in variant {variant}: {msgs[0][0]}: {msgs[0][1]}"
+        return problem
+
+    out = []
+    for ref in sweep.refs:
+        values = [s[ref] for s in samples]
+        loc = ("sweep", "parameters", ref)
+        at = f"{sweep.where(loc)}: {adapter.fmt_loc(loc)}"
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+        if not numeric:  # a values axis of Booleans or strings: each value once
+            refused = {}
+            for v in {(type(v), v) for v in values}:
+                refused[v] = why(ref, v[1])
+            bad = [i for i, v in enumerate(values) if refused[(type(v), v)] is not None]
+            if bad:
+                out.append(f"{at}: sample {bad[0]} ({ref} = {values[bad[0]]!r}) is refused: "
+                           f"{refused[(type(values[bad[0]]), values[bad[0]])]}"
+                           + (f"; {len(bad) - 1} more samples likewise" if len(bad) > 1 else ""))
+            continue
+        order = sorted(range(len(values)), key=values.__getitem__)
+        for side, op in ((order, "<="), (order[::-1], ">=")):  # the smallest, then the largest
+            first = why(ref, values[side[0]])
+            if first is None:
+                continue
+            n = _refused_run(side, lambda i, r=ref, v=values: why(r, v[i]) is not None)
+            more = f"; {n - 1} more samples are refused likewise ({ref} {op} " \
+                   f"{values[side[n - 1]]!r})" if n > 1 else ""
+            out.append(f"{at}: sample {side[0]} ({ref} = {values[side[0]]!r}) is refused: "
+                       f"{first}{more}")
+            if n == len(side):
+                break
+    for ref, var in sweep.section.parameters.items():  # a values axis's values as typed
+        if var.discrete() is not None and not out:
+            typed = {(type(v), v): _typed(prep, ref, v)[0] for v in var.discrete()}
+            for s in samples:
+                s[ref] = typed[(type(s[ref]), s[ref])]
+    return out
 
 
 def parse_sweep(text: str, file: Path, native: bool = False,
@@ -625,18 +783,26 @@ def parse_sweep(text: str, file: Path, native: bool = False,
         message``.
     """
     file = Path(file)
-    raw, stripped, lines, dups = _split(text, file)
+    raw, stripped, lines, dups, node = _split(text, file)
     problems = [f"{file}:{line}: {adapter.fmt_loc(p)}: duplicate key" for p, line in dups]
     section = None
     try:
         section = SweepSection.model_validate(raw)
     except ValidationError as exc:
         problems += _format(exc, file, lines, raw)
+    named = inputs.Inputs(stripped)
     try:
-        sc = adapter.parse_scenario(stripped, file)
+        named = inputs.snapshot(stripped, node, file, lines)  # a file unreadable: refused
+        sc = adapter.parse_scenario(named.text, file)
+        strays = named.unknown(sc)
+        if strays:  # the safety net: only the copies may be read
+            raise ScenarioError([f"{adapter.where(file, lines, loc)}: {adapter.fmt_loc(loc)}: "
+                                 f"the sweep cannot follow this name of a file ({name!r}) to "
+                                 f"read it once; write it directly (no YAML alias or merge "
+                                 f"key)" for loc, name in strays])
         prep = adapter.prepare(sc, native=native, stop_time=stop_time)
     except ScenarioError as exc:
-        raise SweepError(adapter.by_line(problems + exc.problems)) from None
+        raise SweepError(adapter.by_line(problems + named.unmap(exc.problems))) from None
     if section is not None and samples is not None:
         if section.method == "grid":
             problems.append(f"{adapter.where(file, lines, ('sweep', 'method'))}: sweep.method: "
@@ -650,11 +816,19 @@ def parse_sweep(text: str, file: Path, native: bool = False,
     if section is None or problems:
         raise SweepError(adapter.by_line(problems))
     more, nominal, resolved = _semantics(section, prep, file, lines)
+    more = more or _limit_problems(section, prep, file, lines) \
+        or _value_problems(section, prep, file, lines)
     if more:
         raise SweepError(adapter.by_line(more))
-    return Sweep(file, stripped, section, prep, native, stop_time, list(section.parameters),
-                 resolved, nominal, _samples(section, resolved), adapter.variant_names(prep),
-                 fingerprint(stripped, section, native, stop_time), lines)
+    files = named.digests()
+    sweep = Sweep(file, stripped, section, prep, native, stop_time, list(section.parameters),
+                  resolved, nominal, _samples(section, resolved), adapter.variant_names(prep),
+                  fingerprint(stripped, section, native, stop_time, files), lines, named,
+                  components(stripped, section, native, stop_time, files))
+    refused = _sample_problems(sweep)
+    if refused:
+        raise SweepError(refused)
+    return sweep
 
 
 def load_sweep(path: str | Path, native: bool = False, stop_time: float | None = None,
