@@ -277,6 +277,50 @@ def test_core_and_native_synthesis_accept_and_refuse_alike(driver, values):
     assert too_short == core.startswith("T_d: the "), (values, core)
 
 
+
+#: Closed-loop agreement of the two controllers [fraction of the torque's range]: measured
+#: at most 5e-6 at the minima (ZOH, 2-DOF; Tustin 1e-11), 6e-4 at a tenth of them.
+CLOSED_LOOP_RTOL = 1e-5
+#: The shortest accepted delay of each order (and order 1 at 1 ns), at 1 ms.
+ACCEPTED_TINY = [(1e-9, 1), *((PADE_T_D_MIN[n], n) for n in range(2, PADE_ORDER_MAX + 1))]
+
+
+def _closed_loop(controller_fmu, plant_fmu, controller: dict, T_d: float, Ts: float):
+    from sea_fmu.core.sources import Sine
+    from sea_fmu.cosim.plan import Connection
+
+    conns = [Connection(("controller", "omega_d"), ("plant", "omega_d")),
+             Connection(("plant", "tau_L_meas"), ("controller", "tau_meas")),
+             Connection(("plant", "phi_L"), ("controller", "phi_L_meas"))]
+    master = Master([InstanceConfig("controller", controller_fmu, {"mode": 0, "Ts": Ts,
+                                                                   **controller}),
+                     InstanceConfig("plant", plant_fmu, {"load_mode": 0, "noise_variance": 0.0,
+                                                         "T_d": T_d})],
+                    conns, sources={("controller", "tau_ref"): Sine(0.01, 2.0)},
+                    record=[("plant", "tau_L"), ("controller", "omega_d")],
+                    start=0.0, stop=0.3, step=Ts)
+    return master.run()
+
+
+@pytest.mark.parametrize("method", [0, 1], ids=["tustin", "zoh"])
+@pytest.mark.parametrize("T_d, order", ACCEPTED_TINY, ids=lambda x: f"{x:g}")
+def test_an_accepted_tiny_delay_runs_alike_on_both_controllers(native_fmus, python_fmus, T_d,
+                                                              order, method):
+    """The issue's symptom (one controller saturating, the other tracking) on every
+    accepted design at the edge of the rule: the pythonfmu and the native controller,
+    each on the native plant with the delay, give the same torque, and neither saturates."""
+    ctl = {"T_d": T_d, "pade_order": order, "method": method, "structure": 0}
+    runs = [_closed_loop(fmus["SeaController"], native_fmus["SeaPlant"], ctl, T_d, 1e-3)
+            for fmus in (python_fmus, native_fmus)]
+    tau = [r["plant.tau_L"] for r in runs]
+    span = float(np.ptp(tau[0]))
+    assert span > 0.01  # the 0.01 N.m sine is tracked (0.3 s: 0.6 of its period)
+    assert float(np.max(np.abs(tau[0] - tau[1]))) <= CLOSED_LOOP_RTOL * span
+    omega_max = interface.variable("SeaController", "omega_max")[1].start
+    for r in runs:
+        assert float(np.max(np.abs(r["controller.omega_d"]))) < 0.5 * omega_max
+
+
 @pytest.mark.parametrize("values", [
     {"structure": 1, "Kp": 3000.0, "Ki": 1000.0, "Ts": 0.02, "method": 0},
     {"structure": 1, "Kp": 3000.0, "Ki": 1000.0, "Ts": 0.02, "method": 1},

@@ -55,15 +55,19 @@ PADE_ORDER_MAX = 4
 #: A design refuses a delay whose approximant is off by more than this phase at the
 #: loop's -3 dB bandwidth [deg] (raise ``pade_order``).
 PADE_PHASE_TOL_DEG = 1.0
-#: The shortest delay each Pade order takes [s] (index = order; order 1 takes any). The
-#: ``[N/N]`` approximant of a delay ``T_d`` has poles near ``2N/T_d`` rad/s; below these
+#: The shortest delay each Pade order takes [s] (index = order; order 1 takes any, and
+#: represents every delay below 7.8 ms within PADE_PHASE_TOL_DEG at the paper's
+#: bandwidth, order 2 below 22 ms, so these never refuse an order a delay needs). The
+#: ``[N/N]`` approximant of a delay ``T_d`` has poles near ``2N/T_d`` rad/s; for shorter
 #: delays the controller blocks' canonical realisations (:mod:`sea_fmu.core.discrete`)
-#: lose their accuracy in double precision. Measured over ``Ts`` = 1e-4 .. 1e-2 s, both
-#: discretisations and structures: shorter delays made the core and the native C design
-#: disagree on accepting them (11 of 56 cases at ``Ts`` = 1 ms) and the sampled loop
-#: unstable (a 1 us delay at order 4). The native synthesis has the same table
+#: lose their accuracy in double precision, ZOH most. Measured over ``Ts`` = 1e-4 ..
+#: 1e-2 s: at these minima the pythonfmu and the native controller (same design, scipy's
+#: and the C matrix exponential) give closed-loop torques within 5e-6 of their range (a
+#: 2 Hz sine, ZOH, 2-DOF; Tustin within 1e-11); at a tenth of them up to 6e-4, and
+#: shorter still the two sides disagreed on accepting the design and the sampled loop
+#: was unstable (a 1 us delay at order 4). The native synthesis has the same table
 #: (``pade_t_d_min`` in ``sea_synthesis.c``; tests/test_adversarial_validate.py).
-PADE_T_D_MIN = (0.0, 0.0, 1e-7, 1e-5, 2e-4)
+PADE_T_D_MIN = (0.0, 0.0, 3e-6, 1e-4, 5e-4)
 
 
 class Structure(IntEnum):
