@@ -321,6 +321,8 @@ OPTION_CASES = [
      "load_mode: expected an integer, got 'true'"),
     ("rig-set-huge-seed", ["rig", "--fast", "--wait", "1", "--set", "seed=1e30"],
      f"seed: must be <= {INT32_MAX}, got '1e30'"),
+    ("rig-set-seed-5000-digits", ["rig", "--fast", "--wait", "1", "--set",
+                                  "seed=" + "9" * HUGE_DIGITS], f"seed: must be <= {INT32_MAX}"),
     ("rig-seed-beyond-int32", ["rig", "--fast", "--wait", "1", "--seed", "4294967296"],
      f"seed: must be <= {INT32_MAX}"),
     ("rig-delay-nan", ["rig", "--fast", "--wait", "1", "--delay", "nan"], "T_d: must be finite"),
@@ -467,7 +469,10 @@ def test_check_integer_accepts_whole_numbers(value, expected):
     ("two", "expected an integer, got 'two'"), (float("nan"), "must be finite"),
     (2 ** 31, f"must be <= {INT32_MAX}"), (-(2 ** 31) - 1, "must be >= -2147483648"),
     (10 ** 5000, "got an integer of 5001 digits"),
-], ids=["2.5", "True", "two", "nan", "2**31", "-2**31-1", "10**5000"])
+    ("9" * HUGE_DIGITS, f"must be <= {INT32_MAX}, got '999"),  # text Python cannot convert
+    ("-" + "9" * HUGE_DIGITS, "must be >= -2147483648, got '-999"),
+], ids=["2.5", "True", "two", "nan", "2**31", "-2**31-1", "10**5000", "text-5000-digits",
+        "text-minus-5000-digits"])
 def test_check_integer_refuses(value, words):
     with pytest.raises(ParameterError, match=words):
         check_integer("n", value)

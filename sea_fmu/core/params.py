@@ -154,6 +154,13 @@ def check_integer(name: str, value: Any, *, minimum: int | None = INT32_MIN,
             v = int(value.strip()) if isinstance(value, str) else None
         except ValueError:
             v = None
+            digits = value.strip()
+            if digits.lstrip("+-").isdigit():  # beyond Python's int-string limit
+                low = digits.startswith("-")
+                bound = minimum if low else maximum
+                raise ParameterError(name, (f"must be {'>=' if low else '<='} {bound}"
+                                            if bound is not None else "is too large")
+                                     + f", got {shown(value)}") from None
         if v is None:
             try:
                 x = check_value(name, value, minimum=None, text=text)
