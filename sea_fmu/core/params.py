@@ -98,7 +98,9 @@ def check_value(name: str, value: Any, *, minimum: float | None = 0.0,
         except ValueError:
             raise ParameterError(name, f"expected a number, got {shown(value)}") from None
         if not math.isfinite(v):
-            raise ParameterError(name, f"must be finite, got {shown(value)}")
+            named = value.strip().lower().lstrip("+-") in ("inf", "infinity", "nan")
+            raise ParameterError(name, f"must be finite, got {shown(value)}"
+                                 + ("" if named else " (too large for a float)"))
     else:
         if not isinstance(value, numbers.Real):
             raise ParameterError(name, f"expected a number, got {shown(value)}")
