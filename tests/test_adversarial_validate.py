@@ -419,7 +419,9 @@ def test_cli_design_refuses_what_the_controllers_refuse(args, reason):
 
 
 def test_cli_design_accepts_the_tiny_delay_at_an_order_that_takes_it():
-    done = cli("design", "--set", "T_d=1e-6", "--set", "pade_order=2", "--json")
+    # the order the refusal of order 4 names (pade_order <= 1 for 1 us)
+    assert "use pade_order <= 1," in core_verdict(DEFAULTS | {"T_d": 1e-6, "pade_order": 4})
+    done = cli("design", "--set", "T_d=1e-6", "--set", "pade_order=1", "--json")
     assert done.returncode == 0, done.stderr
     fig = yaml.safe_load(done.stdout)
     assert fig["sampled_loop_stable"] and fig["pi"]["sampled_loop_stable"]
