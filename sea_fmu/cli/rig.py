@@ -1,8 +1,9 @@
 """``sea-fmu rig``: serve the SeaPlant model as a virtual HIL rig.
 
 A typer command function; :mod:`sea_fmu.cli.app` registers it (``app.command()(rig)``).
-Like the rest of the CLI it only prints and picks exit codes: 0 after a session
-ended (the controller went silent or sent STOP, or Ctrl-C), 2 on bad options
+Like the rest of the CLI it only prints and picks exit codes: 0 when it stopped
+(Ctrl-C or SIGTERM, ``--sessions N`` sessions ended, or ``--wait`` seconds without
+a session), 2 on bad options
 (including a non-loopback ``--host`` without ``--key-file``, or an unusable key file).
 
 The plant need not be the model: ``--params FILE`` (a parameter file, e.g. from
@@ -10,6 +11,9 @@ The plant need not be the model: ``--params FILE`` (a parameter file, e.g. from
 then ``--delay`` (the input delay ``T_d``), ``--fig9-noise`` and the other plant
 options apply in that order; naming one parameter both in ``--set`` and in its own
 option is refused.
+
+It serves one session after another (a scenario's variants, one bridge each), each
+from rest, and prints one line as each ends; ``--sessions N`` exits after N.
 """
 
 from __future__ import annotations
@@ -76,8 +80,11 @@ def rig(
         "silent, or one request still being computed) the rig stops safely "
         "(omega_d = 0).")] = 1.0,
     wait: Annotated[float | None, typer.Option(
-        help="Give up after this many seconds without a first request (default: "
-        "wait).")] = None,
+        help="Exit after this many seconds without a session (at the start, and after "
+        "each session; default: wait).")] = None,
+    sessions: Annotated[int | None, typer.Option(
+        "--sessions", min=1, metavar="N", help="Exit after N sessions (default: serve "
+        "one after another until stopped).")] = None,
     load_mode: Annotated[int | None, typer.Option(
         help="Plant load mode: 0 fixed, 1 prescribed (phi_L_in), 2 free (tau_h) "
              "(default 0).", show_default=False)] = None,
@@ -121,7 +128,8 @@ def rig(
         server = VirtualRig(built.plant, host=host, port=port, realtime=realtime,
                             timeout=timeout, wait=wait, key=key,
                             initial=(built.phi_A0, built.phi_L0),
-                            reply_delay=reply_delay, reply_delay_every=reply_delay_every)
+                            reply_delay=reply_delay, reply_delay_every=reply_delay_every,
+                            sessions=sessions, on_session_end=_session_line)
     except (SeaFmuError, OSError) as exc:
         fail(str(exc))
     address = f"{server.address[0]}:{server.port}"
@@ -142,13 +150,31 @@ def rig(
         report.reason = report.reason or f"interrupted ({name})"
     finally:
         server.close()
-    typer.echo(f"rig stopped: {report.reason or 'done'}; {report.steps} steps, "
-               f"{report.requests} requests, {report.overruns} late replies, "
-               f"{report.bad_input} refused steps; command held at omega_d = "
-               f"{server.command:g} rad/s")
+    done = server.finished
+    steps = sum(r.steps for r in done)
+    why = f"--sessions {sessions} served" if report in done and sessions is not None \
+        and len(done) >= sessions else (report.reason or "done")
+    typer.echo(f"rig stopped: {why}; {len(done)} session"
+               f"{'s' if len(done) != 1 else ''}, {steps} steps; command held at "
+               f"omega_d = {server.command:g} rad/s")
+    if report not in done and report.rejected:
+        _dropped_line(report)
+
+
+def _session_line(report, number: int) -> None:
+    """The line printed when session ``number`` ends (VirtualRig.on_session_end)."""
+    peer = f"{report.peer[0]}:{report.peer[1]}" if report.peer else "-"
+    typer.echo(f"session {number} (controller {peer}) ended: {report.reason or 'done'}; "
+               f"{report.steps} steps, {report.requests} requests, {report.replays} "
+               f"replays, {report.time_gaps} time gaps, {report.overruns} late replies, "
+               f"{report.bad_input} refused steps")
     if report.rejected:
-        typer.echo(f"dropped {report.rejected} datagrams: {report.foreign} from another "
-                   f"peer ({report.refused_hellos} HELLO), {report.wrong_session} with a "
-                   f"wrong session id, {report.out_of_window} out of the sequence window, "
-                   f"{report.bad_tag} unauthenticated, {report.bad} malformed, "
-                   f"{report.errors} that raised; first: {report.log[0] if report.log else '-'}")
+        _dropped_line(report)
+
+
+def _dropped_line(report) -> None:
+    typer.echo(f"dropped {report.rejected} datagrams: {report.foreign} from another "
+               f"peer ({report.refused_hellos} HELLO), {report.wrong_session} with a "
+               f"wrong session id, {report.out_of_window} out of the sequence window, "
+               f"{report.bad_tag} unauthenticated, {report.bad} malformed, "
+               f"{report.errors} that raised; first: {report.log[0] if report.log else '-'}")

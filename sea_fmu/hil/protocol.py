@@ -88,10 +88,16 @@ Session rules (what the rig does)
 5. STOP ends the session: ``omega_d = 0`` held, no reply.
 6. Watchdog: when no new datagram of the session has been accepted for
    ``timeout`` seconds — because the controller is silent *or* because the rig
-   is still busy with one request — the rig stops safely. Replays do not
-   refresh it. Pacing a reply to the wall clock does not count as busy.
+   is still busy with one request — the rig stops safely and the session ends.
+   Replays do not refresh it. Pacing a reply to the wall clock does not count
+   as busy.
 7. Every datagram is handled inside its own error boundary: nothing a
    datagram contains ends the rig with a traceback.
+8. Sessions one after another: once a session has ended (STOP, watchdog) the
+   rig is free; the next HELLO, from any peer, opens a new session from rest
+   (the virtual rig resets its plant and re-seeds its noise). While one is
+   open, a HELLO from another peer is dropped (rule 2): a second controller
+   waits, failing to start with a message, until the first one's session ends.
 
 What the bridge checks: a reply is the one awaited only if its tag (keyed),
 session id and ``seq`` match (the HELLO reply: ``seq`` 0 and the nonce);

@@ -18,7 +18,7 @@ import secrets
 import socket
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -194,6 +194,8 @@ class RigReport:
         step also stops the rig safely).
     log : list of str
         The first :data:`MAX_LOG` messages about dropped or refused datagrams.
+    peer : tuple or None
+        ``(address, port)`` of the controller that opened the session (None: none did).
     """
 
     steps: int = 0
@@ -214,6 +216,7 @@ class RigReport:
     bad_input: int = 0
     errors: int = 0
     log: list[str] = field(default_factory=list)
+    peer: tuple[str, int] | None = None
 
     @property
     def rejected(self) -> int:
@@ -241,10 +244,22 @@ class VirtualRig:
     rig would; otherwise as soon as computed. A watchdog thread stops the rig
     safely (it holds ``omega_d = 0``) when no new request of the session has
     been accepted for ``timeout`` seconds, whether the controller is silent or
-    the rig is still busy with one request; a STOP does the same, and
-    :meth:`serve` then returns. A request that comes in the same session after
-    a stop (``max_steps``) is answered with :data:`~.protocol.STATUS_STOPPED`
-    and never steps the plant.
+    the rig is still busy with one request; a STOP does the same. Either ends
+    the session. A request that comes in the same session after a stop
+    (``max_steps``, a failed plant step) is answered with
+    :data:`~.protocol.STATUS_STOPPED` and never steps the plant.
+
+    Sessions one after another: :meth:`serve` serves ``sessions`` sessions
+    (``None``: until :meth:`stop`), each from rest (the plant reset to
+    ``initial`` and its noise re-seeded, the command 0, a fresh
+    :class:`RigReport`), so the same requests get the same replies bit for bit
+    in every session. While a session is open a HELLO from another peer is
+    dropped and counted (:attr:`RigReport.refused_hellos`), as the security
+    model requires: the rig obeys only the controller that opened the session
+    until that session ends (its STOP, or the watchdog when it went silent);
+    the next HELLO from anyone then opens the next session. A HELLO from the
+    session's own peer with a new nonce restarts that session (new id, plant
+    reset; the same session and report; a stopped session stays stopped).
 
     Parameters
     ----------
@@ -259,7 +274,15 @@ class VirtualRig:
     timeout : float
         Watchdog: time without a new accepted request that stops the rig safely [s].
     wait : float or None
-        How long to wait for the first HELLO [s]; ``None`` waits forever.
+        How long to wait for a HELLO while no session is open (at the start and
+        after each session) before :meth:`serve` returns [s]; ``None`` waits
+        forever.
+    sessions : int or None
+        Sessions :meth:`serve` serves before it returns (default 1); ``None``:
+        until :meth:`stop` (or ``wait``).
+    on_session_end : callable, optional
+        Called with the finished :class:`RigReport` and its number (1, 2, ...)
+        when a session ends, from the serving thread.
     reset_on_hello : bool
         Reset the plant (at rest, angles 0) when a session starts.
     drop_every, reply_delay_every : int
@@ -290,7 +313,8 @@ class VirtualRig:
                  wait: float | None = 10.0, reset_on_hello: bool = True, drop_every: int = 0,
                  reply_delay_every: int = 0, reply_delay: float = 0.0,
                  max_steps: int | None = None, key: bytes | None = None,
-                 initial: tuple[float, float] = (0.0, 0.0)):
+                 initial: tuple[float, float] = (0.0, 0.0), sessions: int | None = 1,
+                 on_session_end: Callable[[RigReport, int], None] | None = None):
         self.key = check_key(key)
         if self.key is None and not is_loopback(host):
             raise HilError(f"{host!r} is not a loopback address: a rig binds other "
@@ -308,8 +332,13 @@ class VirtualRig:
         self.initial = (check_value("phi_A0", initial[0], minimum=None),
                         check_value("phi_L0", initial[1], minimum=None))
         self.max_steps = max_steps
+        self.sessions = None if sessions is None else check_integer("sessions", sessions,
+                                                                    minimum=1)
+        self.on_session_end = on_session_end
         self.command = 0.0  # command held by the servo [rad/s]
-        self.report = RigReport()
+        self.report = RigReport()  # the session being served (or the last one)
+        #: Reports of the sessions that ended, in order.
+        self.finished: list[RigReport] = []
         port = _check_port(port, allow_zero=True)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -351,10 +380,13 @@ class VirtualRig:
 
     def _safe_stop(self, reason: str) -> None:
         with self._lock:
-            self.command = 0.0
-            if not self.report.stopped:
-                self.report.stopped = True
-                self.report.reason = reason
+            self._stop_locked(reason)
+
+    def _stop_locked(self, reason: str) -> None:
+        self.command = 0.0
+        if not self.report.stopped:
+            self.report.stopped = True
+            self.report.reason = reason
 
     def _accepted(self) -> None:
         """A new datagram of the session: re-arm the watchdog."""
@@ -443,6 +475,7 @@ class VirtualRig:
         restart = self._peer is not None
         self._new_session_state()
         self._peer, self._nonce = peer, req.session
+        rep.peer = peer
         self._session = secrets.randbits(64) or 1
         self._accepted()
         if rep.stopped:
@@ -530,40 +563,70 @@ class VirtualRig:
     # -- watchdog
     def _watch(self, done: threading.Event) -> None:
         while not done.wait(min(self.WATCH_PERIOD, self.timeout / 4.0)):
-            deadline = self._deadline
-            now = time.monotonic()
-            if deadline is None or now <= deadline or self._end:
-                continue
-            busy, last = self._busy, self._last_rx
-            if busy is not None:
-                reason = (f"rig busy for {now - busy:.3f} s with one request (watchdog, "
-                          f"timeout {self.timeout:g} s)")
-            else:
-                silent = now - last if last is not None else self.timeout
-                reason = f"controller silent for {silent:.3f} s (timeout {self.timeout:g} s)"
-            self._safe_stop(reason)
-            self._end = True
+            with self._lock:  # the serving thread opens and ends sessions under it too
+                deadline = self._deadline
+                now = time.monotonic()
+                if deadline is None or now <= deadline or self._end:
+                    continue
+                busy, last = self._busy, self._last_rx
+                if busy is not None:
+                    reason = (f"rig busy for {now - busy:.3f} s with one request (watchdog, "
+                              f"timeout {self.timeout:g} s)")
+                else:
+                    silent = now - last if last is not None else self.timeout
+                    reason = (f"controller silent for {silent:.3f} s (timeout "
+                              f"{self.timeout:g} s)")
+                self._stop_locked(reason)
+                self._end = True
+
+    def _end_session(self) -> None:
+        """The session ended (STOP, watchdog): keep its report, be free for the next."""
+        with self._lock:
+            self.command = 0.0
+            self._new_session_state()
+            self._end = False
+            finished = self.report
+            self.finished.append(finished)
+        if self.on_session_end is not None:
+            try:
+                self.on_session_end(finished, len(self.finished))
+            except Exception as exc:  # noqa: BLE001 - a printer's error must not end the rig
+                finished.note(f"on_session_end: {type(exc).__name__}: {exc}")
 
     def serve(self) -> RigReport:
-        """Serve one session; return when it ends (watchdog, STOP or :meth:`stop`).
+        """Serve sessions until ``sessions`` have ended, :meth:`stop`, or ``wait``.
 
-        The loop is bounded: it polls every 50 ms at most and ends after
-        ``wait`` seconds without a first HELLO, or when the watchdog stops the
-        rig. The command is 0 when it returns.
+        Each session ends with the controller's STOP or the watchdog; the next
+        one starts from rest with a new :attr:`report`. The loop is bounded: it
+        polls every 50 ms at most and returns after ``wait`` seconds without a
+        session open. The command is 0 when it returns.
+
+        Returns
+        -------
+        RigReport
+            The report of the last session (or of the wait that found none);
+            :attr:`finished` has every ended session's.
         """
         self._new_session_state()
-        started = time.monotonic()
-        rep = self.report
+        self._end = False
+        idle_since = time.monotonic()
         done = threading.Event()
         watchdog = threading.Thread(target=self._watch, args=(done,), daemon=True,
                                     name="sea-fmu-rig-watchdog")
         watchdog.start()
         try:
-            self._end = False
-            while not self._halt.is_set() and not self._end:
+            while not self._halt.is_set():
+                if self._end:
+                    self._end_session()
+                    if self.sessions is not None and len(self.finished) >= self.sessions:
+                        break
+                    self.report = RigReport()
+                    self._replies = 0
+                    idle_since = time.monotonic()
+                    continue
                 if self._peer is None and self.wait is not None \
-                        and time.monotonic() - started > self.wait:
-                    rep.reason = f"no controller within {self.wait:g} s"
+                        and time.monotonic() - idle_since > self.wait:
+                    self.report.reason = f"no controller within {self.wait:g} s"
                     break
                 self._sock.settimeout(0.05)
                 try:
@@ -571,14 +634,17 @@ class VirtualRig:
                 except OSError:  # timeout, or an ICMP error of an earlier send
                     continue
                 self._datagram(data, peer)
-            if self._halt.is_set() and not rep.stopped:
-                self._safe_stop("rig stopped by its operator")
+            if self._halt.is_set():
+                if not self.report.stopped:
+                    self._safe_stop("rig stopped by its operator")
+                if self._peer is not None:  # the session open now ends here
+                    self._end_session()
         finally:
             done.set()
             join_thread(watchdog, 1.0)
             with self._lock:
                 self.command = 0.0
-        return rep
+        return self.report
 
     # -- threading helpers (tests, embedding)
     def start(self) -> VirtualRig:
