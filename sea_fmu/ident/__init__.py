@@ -31,10 +31,10 @@ from sea_fmu.core.errors import ParameterError
 from sea_fmu.core.params import MechanismParams, SeaParams
 
 from .data import MOTOR_OUTPUTS, IdentificationError, Record, load_record
-from .fit import CONFIDENCE, Fit, output_error_fit
+from .fit import CONFIDENCE, Fit, check_residuals, output_error_fit
 from .frf import compare, estimate, model_response
 from .model import PHYSICAL, coefficients
-from .ranges import check_estimates, check_fixed
+from .ranges import check_estimates, check_fixed, realisable_delay
 from .result import (
     COEFFICIENT_TEXT,
     PARAMETERS,
@@ -203,7 +203,12 @@ def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float]
     ------
     IdentificationError
         If the data cannot identify the plant (the message names the column or the
-        parameter and says why); also for an unknown or non-positive fixed value.
+        parameter and says why): among others a record that is not one row per step
+        (:data:`~.data.MODEL_ASSUMES`; from its time column, ``omega_cmd``, held
+        outputs, the ``metrics.json`` beside it, the scenario, the fit's residual); a
+        fixed value (before anything is read) or an estimate (before anything is
+        written) that ``sea-fmu design``, ``rig`` or ``build`` would refuse
+        (:func:`~.ranges.check_plant`); an invalid scenario (every problem, file:line).
     """
     fixed = default_fixed() if fixed is None else dict(fixed)
     check_fixed(fixed)
@@ -224,7 +229,9 @@ def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float]
     start.update(ctx.get("design", {}))
     start.update(dict(initial or {}))
     f = output_error_fit(rec, {n: float(start[n]) for n in PHYSICAL}, fixed, delay=delay)
-    check_estimates(f.parameters)      # before anything is written or compared
+    check_residuals(rec, f)
+    params = dict(f.parameters, T_d=realisable_delay(f.parameters["T_d"], f.intervals["T_d"]))
+    check_estimates(params)            # before anything is written or compared
     und = undetermined(f)
     coef = {k: Coefficient(v, f.coefficient_intervals[k], COEFFICIENT_TEXT[k])
             for k, v in coefficients(f.parameters).items()}
@@ -233,19 +240,21 @@ def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float]
         est = estimate(rec.u, rec.outputs[c], rec.h, rec.reference)
         frfs[c] = est
         frf_q[c] = compare(est, est.smoothed(
-            lambda ff, c=c: model_response(f.parameters, f.parameters["T_d"], rec.h, c, ff)))
+            lambda ff, c=c: model_response(params, params["T_d"], rec.h, c, ff)))
     quality = {"outputs": {c: {"nrmse": f.nrmse[c], "sigma": f.sigma[c],
                                "offset": f.offsets[c], "column": rec.columns[c]}
                            for c in rec.outputs},
                "frf": frf_q, "samples": rec.n, "h": rec.h, "dof": f.dof,
                "residual_variance": f.cost, "evaluations": f.nfev,
                "correlation": {"names": list(f.free), "matrix": f.correlation.tolist()}}
+    if params["T_d"] != f.parameters["T_d"]:    # see ranges.realisable_delay
+        quality["T_d_fitted"] = f.parameters["T_d"]
     source = {"tool": "sea-fmu identify", "sea_fmu_version": __version__,
               "data": rec.source, "columns": dict(rec.columns),
               "scenario": str(scenario) if isinstance(scenario, (str, Path)) else
               ctx.get("name"), "method": "output error, exact ZOH model with input delay",
               "confidence": CONFIDENCE}
-    return Identification(dict(f.parameters), dict(f.intervals), coef,
+    return Identification(params, dict(f.intervals), coef,
                           identifiable_text(set(rec.outputs), fixed, und), quality,
                           dict(fixed), und, source, rec, f, frfs)
 

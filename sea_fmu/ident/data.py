@@ -17,7 +17,11 @@ A record is a CSV written by ``sea-fmu run`` (first column ``time``, then
 Refused, with :class:`IdentificationError` naming the column or the row: a missing
 column, a non-finite value, a time that is not uniform, a record too short, an input
 without excitation, a record that does not start at rest, a saturated command, a
-deflection outside the springs' linear range.
+deflection outside the springs' linear range, and a record that is not one row per
+co-simulation step (:data:`MODEL_ASSUMES`): the ``metrics.json`` beside it (or the
+scenario) says another output interval or step, ``omega_cmd`` is not the previous row's
+command, or an output repeats its previous row (held samples). After the fit,
+:func:`~.fit.check_residuals` tests the winch angle's residual against the command.
 """
 
 from __future__ import annotations

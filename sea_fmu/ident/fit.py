@@ -34,10 +34,11 @@ from scipy.stats import t as student_t
 
 from sea_fmu.core.params import T_D_MAX
 
-from .data import MOTOR_OUTPUTS, IdentificationError, Record
+from .data import MODEL_ASSUMES, MOTOR_OUTPUTS, IdentificationError, Record
 from .model import PHYSICAL, coefficients, response, sampled, simulate
 
-__all__ = ["Fit", "output_error_fit", "PRECISION", "MAX_DELAY_SAMPLES", "CONFIDENCE"]
+__all__ = ["Fit", "output_error_fit", "check_residuals", "PRECISION", "MAX_DELAY_SAMPLES",
+           "CONFIDENCE", "RESIDUAL_LAGS"]
 
 #: Relative floor of each output's noise level. The sampled model reproduces the plant's
 #: RK4 integration to about 1e-9 of the signal, but a noise-free output weighted by its
@@ -54,6 +55,13 @@ DELAY_STARTS = (0.0,)
 SEARCH_SPAN = float(np.log(1e3))
 #: Level of the confidence intervals.
 CONFIDENCE = 0.95
+#: Lags of the command (samples) against which the residual of a motor-side output is
+#: tested (:func:`check_residuals`): 20 ms at 1 kHz, beyond the largest servo time
+#: constant's share of a step response that a sampling error distorts.
+RESIDUAL_LAGS = 20
+#: A residual is "explained by the command" if the share of its variance that the lagged
+#: commands explain exceeds this many times the share chance gives (lags / samples)...
+RESIDUAL_SIGNIFICANCE = 10.0
 
 
 def max_delay_samples(h: float) -> float:
@@ -336,3 +344,51 @@ def _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels, 
     corr = cov / np.outer(d, d)
     return Fit(params, intervals, tuple(free), dict(fixed), dict(sigma), nrmse, offsets, cov,
                corr, coef, cint, full, dof, s2, nfev, dict(base), rec.h)
+
+
+def check_residuals(rec: Record, fit: Fit) -> None:
+    """Refuse a fit whose motor-side residual is explained by the command: the record is
+    not what the model assumes (typically steps missing from it).
+
+    The winch angle and speed are not fed back (the controller reads the torque), so at
+    the true model their residual is sensor noise independent of the command, closed
+    loop or not; a residual that the commands of the last :data:`RESIDUAL_LAGS` samples
+    predict is model error. Refused when the share of the residual's variance they
+    explain is :data:`RESIDUAL_SIGNIFICANCE` times what chance gives *and* that part's
+    RMS exceeds :data:`PRECISION` of the output's RMS (the fit's own floor; a record
+    made by the model itself leaves 1e-5 of it, the plant's integration error).
+    Measured: a run recorded every second step leaves 1.1e-2 in phi_A (share 0.8); every
+    step, 1e-9 (noisy torque loop) and 6e-6 (noise-free). The torque is not tested:
+    its noise is fed back into the command, so its residual correlates with it anyway.
+
+    Raises
+    ------
+    IdentificationError
+        Naming the output's column, the share and the level.
+    """
+    u = rec.u
+    n, K = u.size, min(RESIDUAL_LAGS, max(u.size // 10, 1))
+    # normal equations of e ~ sum_k c_k u[n - k], from correlations (no n x K matrix)
+    acf = np.array([float(u[k:] @ u[:n - k]) for k in range(K)])
+    R = acf[np.abs(np.subtract.outer(np.arange(K), np.arange(K)))]
+    for c in rec.outputs:
+        if c not in MOTOR_OUTPUTS:
+            continue
+        e = rec.outputs[c] - fit.simulated[c]
+        ee = float(e @ e)
+        if not ee > 0:
+            continue
+        r = np.array([float(e[k:] @ u[:n - k]) for k in range(K)])
+        try:
+            explained = float(r @ np.linalg.solve(R, r))
+        except np.linalg.LinAlgError:
+            continue
+        share = explained / ee
+        level = np.sqrt(max(explained, 0.0) / n) / max(float(np.std(rec.outputs[c])), 1e-300)
+        if share > RESIDUAL_SIGNIFICANCE * K / n and level > PRECISION:
+            raise IdentificationError(rec.columns[c], f"the fitted model leaves a residual "
+                                      f"that the command explains ({100 * share:.0f} % of "
+                                      f"its variance, {level:.2g} of the output's RMS; at "
+                                      f"most {PRECISION:g} allowed): the record is not what "
+                                      f"the model assumes: {MODEL_ASSUMES}; was it recorded "
+                                      "every step (not decimated or resampled)?")

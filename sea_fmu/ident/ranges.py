@@ -10,8 +10,9 @@
   designs can be made for it at the default Pade order
   (:data:`~sea_fmu.core.synthesis.PADE_ORDER`): the 2-DOF H2 and the PI design of
   :mod:`sea_fmu.core.synthesis`, whose checks include the Pade approximant's phase error
-  at the design's bandwidth (so ``T_d`` is at most about 22 ms at the paper's plant) and
-  the stability of the loops.
+  at the design's bandwidth (so ``T_d`` is at most about 22 ms at the paper's plant), the
+  shortest delay it realises (:data:`T_D_MIN`) and the stability of the loops,
+  continuous and sampled at the controller's default ``Ts``.
 
 :func:`check_plant` applies exactly these checks, through the same functions, to a fixed
 value before the fit (with the nominal values for the parameters still free) and to the
@@ -23,14 +24,23 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from sea_fmu.core.controller import ControllerConfig
+from sea_fmu.core.discrete import check_sampled_loop
 from sea_fmu.core.errors import DesignError, ParameterError
 from sea_fmu.core.params import T_D_MAX, SeaParams
-from sea_fmu.core.synthesis import PADE_ORDER, design_pi, design_two_dof
+from sea_fmu.core.synthesis import PADE_ORDER, PADE_T_D_MIN, design_pi, design_two_dof
 
 from .data import IdentificationError
 
-__all__ = ["check_plant", "check_fixed", "check_estimates", "PLANT_NAMES", "RANGES"]
+__all__ = ["check_plant", "check_fixed", "check_estimates", "realisable_delay", "PLANT_NAMES",
+           "RANGES", "T_D_MIN"]
 
+#: Sample time and discretisation at which the sampled loops are checked: the
+#: controller's defaults (those of ``sea-fmu design`` and of the FMUs).
+DESIGN_TS = ControllerConfig().Ts
+DESIGN_METHOD = ControllerConfig().method
+#: Shortest non-zero delay the default design realises (:data:`PADE_T_D_MIN`) [s].
+T_D_MIN = PADE_T_D_MIN[PADE_ORDER]
 #: The plant parameters a parameter file gives (the names of SeaPlant and SeaController).
 PLANT_NAMES = ("J_A", "b_f", "K_pv", "K_iv", "K_s", "T_d")
 #: The range of each, as :class:`SeaParams` checks it (for the messages).
@@ -68,8 +78,9 @@ def check_plant(values: Mapping[str, float], what: str) -> SeaParams:
                                   f"({RANGES.get(exc.field, '?')}) that sea-fmu design, rig "
                                   f"and build check: {str(exc).partition(': ')[2]}") from None
     try:
-        design_two_dof(sea, pade_order=PADE_ORDER)
-        design_pi(sea, pade_order=PADE_ORDER)
+        for design in (design_two_dof(sea, pade_order=PADE_ORDER),
+                       design_pi(sea, pade_order=PADE_ORDER)):
+            check_sampled_loop(design, DESIGN_TS, DESIGN_METHOD)
     except DesignError as exc:
         given = ", ".join(f"{n} = {getattr(sea, n):.6g}" for n in PLANT_NAMES)
         raise IdentificationError(_culprit(str(exc)), f"sea-fmu design --params would refuse "
@@ -106,3 +117,18 @@ def check_fixed(fixed: Mapping[str, object]) -> None:
 def check_estimates(parameters: Mapping[str, float]) -> SeaParams:
     """Refuse estimates that design, rig or build would refuse (see :func:`check_plant`)."""
     return check_plant(parameters, "estimated")
+
+
+def realisable_delay(T_d: float, interval: tuple[float, float]) -> float:
+    """The delay estimate as the designs take it: below :data:`T_D_MIN`, 0 or T_D_MIN.
+
+    The default design refuses a delay in ``(0, T_D_MIN)`` (its Pade approximant cannot
+    be realised in double precision). An estimate there whose interval holds the nearer
+    of 0 and ``T_D_MIN`` is taken as that value (at 1 ms samples ``T_D_MIN`` is 1e-4 of a
+    sample: the fit cannot tell them apart); otherwise it is returned unchanged, and
+    :func:`check_estimates` refuses it.
+    """
+    if not 0.0 < T_d < T_D_MIN:
+        return T_d
+    near = 0.0 if T_d < 0.5 * T_D_MIN else T_D_MIN
+    return near if interval[0] <= near <= interval[1] else T_d
