@@ -74,11 +74,14 @@ bridge.MAX_MISSED              1 000            SeaPlantBridge ``max_missed``: s
 waiting.WAIT_SLICE             0.1 s            longest single blocking call of any wait
                                                 (bridge, rig, pacer): a deferred SIGINT or
                                                 SIGTERM ends the wait within it
+sweep.run.MAX_WORKERS          256              ``sea-fmu sweep --workers``: a worker is a
+                                                Python process of 60-100 MB (256: ~20 GB)
 =============================  ===============  ==============================================
 
 :func:`time_grid` is the one check of a time grid (the scenario's ``time`` and the
-master's arguments both use it). The last five limits are defined beside what they
-bound (:mod:`sea_fmu.cosim.me`, :mod:`sea_fmu.hil.bridge`, :mod:`sea_fmu.core.waiting`)
+master's arguments both use it). The last six limits are defined beside what they
+bound (:mod:`sea_fmu.cosim.me`, :mod:`sea_fmu.hil.bridge`, :mod:`sea_fmu.core.waiting`,
+:mod:`sea_fmu.sweep.run`)
 and checked where the value enters by one function each, which the scenario's checks
 call too (:class:`sea_fmu.cosim.me.MeSettings`, :func:`sea_fmu.hil.bridge.check_settings`).
 """

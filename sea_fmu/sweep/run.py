@@ -81,6 +81,7 @@ from typing import Any
 
 from sea_fmu import __version__
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.params import check_integer
 from sea_fmu.sweep import adapter, inputs
 from sea_fmu.sweep.results import (
     JOURNAL,
@@ -102,6 +103,11 @@ __all__ = ["Job", "LocalExecutor", "DaskExecutor", "SweepResult", "run_sweep", "
 MAX_ATTEMPTS = 3
 #: Most (sample, variant) runs sent to a worker in one task.
 MAX_BATCH = 16
+#: Most worker processes of a sweep (``--workers``): each is a Python process with numpy,
+#: scipy and fmpy loaded (60-100 MB), so 256 take some 20 GB; more only exhaust the
+#: machine (``--workers 99999999999`` failed with an OverflowError, 100000 would start a
+#: process per run).
+MAX_WORKERS = 256
 #: Seconds between two checks of a local worker that the sweep's process still lives.
 PARENT_POLL = 0.5
 #: Set in every worker: one thread for the numerical libraries (see the module docstring).
@@ -299,6 +305,13 @@ def _thread_env() -> Iterator[None]:
                 os.environ[k] = v
 
 
+def _workers(workers: int | None) -> int:
+    """``workers`` checked (an integer, 1 to :data:`MAX_WORKERS`), default every core."""
+    if workers is None:
+        return max(1, min(MAX_WORKERS, os.cpu_count() or 1))
+    return check_integer("workers", workers, minimum=1, maximum=MAX_WORKERS)
+
+
 class LocalExecutor:
     """Worker processes on this machine (see the module docstring).
 
@@ -314,7 +327,7 @@ class LocalExecutor:
 
     def __init__(self, workers: int | None = None, start_method: str | None = None,
                  batch: int | None = None):
-        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self.workers = _workers(workers)
         self.start_method = start_method or default_start_method()
         self.batch = batch
         #: The pids of the current pool's workers (tests kill one of them).
@@ -442,7 +455,7 @@ class DaskExecutor:
 
     def __init__(self, address: str, workers: int | None = None, batch: int | None = None):
         self.address = address
-        self.workers = max(1, int(workers or os.cpu_count() or 1))
+        self.workers = _workers(workers)
         self.batch = batch
 
     def describe(self) -> dict[str, Any]:
