@@ -286,7 +286,15 @@ def _jacobian(fun, x, lo, hi):
     return f0, J
 
 
-def _summary(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels, nfev) -> Fit:
+def _summary(*args) -> Fit:
+    """:func:`_summarise`, where an undetermined estimate's interval may overflow to inf
+    (reported as not determined, not as a warning)."""
+    with np.errstate(over="ignore"):
+        return _summarise(*args)
+
+
+def _summarise(rec, x, free, fixed, base, sigma, rms, residual, unpack, channels,
+               nfev) -> Fit:
     lo = np.array([0.0 if n == "T_d" else -SEARCH_SPAN for n in free])
     hi = np.array([max_delay_samples(rec.h) if n == "T_d" else SEARCH_SPAN for n in free])
     r, J = _jacobian(lambda z, out=None: residual(z, sigma, out), x, lo, hi)
@@ -386,9 +394,13 @@ def check_residuals(rec: Record, fit: Fit) -> None:
         share = explained / ee
         level = np.sqrt(max(explained, 0.0) / n) / max(float(np.std(rec.outputs[c])), 1e-300)
         if share > RESIDUAL_SIGNIFICANCE * K / n and level > PRECISION:
+            held = ", ".join(f"{k} = {v:.6g}" for k, v in fit.fixed.items())
             raise IdentificationError(rec.columns[c], f"the fitted model leaves a residual "
                                       f"that the command explains ({100 * share:.0f} % of "
                                       f"its variance, {level:.2g} of the output's RMS; at "
-                                      f"most {PRECISION:g} allowed): the record is not what "
-                                      f"the model assumes: {MODEL_ASSUMES}; was it recorded "
-                                      "every step (not decimated or resampled)?")
+                                      f"most {PRECISION:g} allowed): the model does not "
+                                      f"describe the record, so its estimates would be "
+                                      f"biased. Either the record is not what the model "
+                                      f"assumes ({MODEL_ASSUMES}; was it recorded every "
+                                      f"step, not decimated or resampled?) or a value held "
+                                      f"fixed is off ({held or 'none fixed'}; free it)")
