@@ -132,8 +132,9 @@ def is_schur_stable(A: np.ndarray) -> bool:
     ``A^(2^i)`` tends to 0 exactly when the spectral radius is below 1: stable once its
     largest entry is below :data:`SCHUR_DECAY`, unstable once above :data:`SCHUR_GROWTH`
     (or not finite) or if neither happens in :data:`SCHUR_SQUARINGS` squarings (a pole
-    within about 1e-19 of the circle). The native synthesis runs the same test
-    (``schur_stable`` in ``sea_synthesis.c``), so both give the same verdict.
+    within about 2e-17 of the circle: 2^64 of its powers do not reach 1e-150). The
+    native synthesis runs the same test (``schur_stable`` in ``sea_synthesis.c``), so
+    both give the same verdict.
     """
     M = np.array(A, dtype=float)
     for _ in range(SCHUR_SQUARINGS):
