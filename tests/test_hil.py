@@ -850,6 +850,8 @@ port = int(sys.argv[1])
 rig = ("127.0.0.1", port)
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.bind(("127.0.0.1", 0))
+print("ready", flush=True)
+sys.stdin.readline()  # "go": the rig is inside its step at t = 0.5 s
 for req in (Request(0, FLAG_HELLO, 0.0, 0.0, 0.0, session=42),    # take over the rig
             Request(1, FLAG_STOP, 0.0, 0.0, 0.0),                  # stop it
             Request(2**31, 0, 0.5, 1e-3, 50.0),                    # far-ahead seq
@@ -915,15 +917,19 @@ def test_fig9_bridged_run_is_unchanged_by_an_intruder_process(fig9, intruder):
     ref, bridged, params = fig9
     proc = None
 
-    def attack():
-        nonlocal proc
-        proc = subprocess.Popen([sys.executable, "-c", INTRUDER, str(rig.port)],
-                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    def attack():  # inside the rig's step: the intruder is running already, so the
+        # step waits only for its datagrams, not for a Python to start (~5 s at load 15)
+        proc.stdin.write("go\n")
+        proc.stdin.flush()
         assert proc.stdout.readline().strip() == "sent"  # its datagrams are queued
 
     plant = HookedPlant(0.5, attack if intruder else None,
                         noise_variance=params["noise_variance"], seed=params["seed"])
     rig = rig_for(plant)
+    if intruder:
+        proc = subprocess.Popen([sys.executable, "-c", INTRUDER, str(rig.port)],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
     try:
         got = bridged(rig.port)["two_dof"]
     finally:
