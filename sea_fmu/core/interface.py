@@ -48,6 +48,7 @@ from .synthesis import PADE_ORDER_MAX, Structure
 __all__ = ["Variable", "Model", "MODELS", "FMUS", "DEFAULT_BUILD", "NATIVE",
            "UNITS", "SEA_PLANT", "SEA_CONTROLLER", "HUMAN_ARM", "SEA_PLANT_BRIDGE",
            "BRIDGE_OWN", "SIGNAL_SOURCE", "METHOD_CODES", "variables", "variable", "units_used",
+           "NativeC", "NATIVE_ONLY", "SEA_PLANT_ME_EXTRA", "native_models",
            "interface_markdown", "NATIVE_DELAY_LINE"]
 
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -70,6 +71,7 @@ UNITS: dict[str, dict[str, int]] = {
     "N2.m2": {"kg": 2, "m": 4, "s": -4},
     "rad/(N.m.s)": {"rad": 1, "kg": -1, "m": -2, "s": 1},
     "rad/(N.m.s2)": {"rad": 1, "kg": -1, "m": -2},
+    "rad/s2": {"rad": 1, "s": -2},
 }
 
 
@@ -93,20 +95,30 @@ class Variable:
         Unit of a Real (a key of :data:`UNITS`); ``None`` for the other types.
     description : str
         Ends with ``[unit]`` (``[1]`` if dimensionless).
+    derivative_of : str or None
+        A model-exchange state derivative: the name of its state.
+    indicator : bool
+        A model-exchange event indicator (a state event where it changes sign).
     """
 
     name: str
     causality: str
     variability: str
     type: str
-    start: float | int | bool | str
+    start: float | int | bool | str | None
     unit: str | None
     description: str
+    derivative_of: str | None = None
+    indicator: bool = False
 
     @property
     def initial(self) -> str | None:
-        """FMI ``initial`` attribute: ``exact`` for outputs and locals, else omitted."""
-        return "exact" if self.causality in ("output", "local") else None
+        """FMI ``initial``: ``exact`` for outputs and locals with a start value,
+        ``calculated`` without one (model-exchange states, derivatives, indicators),
+        else omitted."""
+        if self.causality not in ("output", "local"):
+            return None
+        return "exact" if self.start is not None else "calculated"
 
 
 def _arg_default(func, name: str):
@@ -422,6 +434,37 @@ SIGNAL_SOURCE: tuple[Variable, ...] = (
 
 # ------------------------------------------------------------- the models
 @dataclass(frozen=True)
+class NativeC:
+    """How the native C build of a model is made (:mod:`sea_fmu.fmu.builder`).
+
+    A model is its C file(s) and this row: the builder generates the table of variables
+    (``model_variables.c``) and the configuration (``model_config.h``) from
+    :attr:`Model.table`, adds the version-neutral core and the FMI 2.0 or 3.0 adapter of
+    ``sea_fmu/fmu/c``, and writes the model description.
+
+    Attributes
+    ----------
+    sources : tuple of str
+        The model's C files to compile (equations and the hooks of ``fmu_core.h``).
+    headers : tuple of str
+        Headers the sources need; the first declares :attr:`struct`.
+    struct : str or None
+        The model's own state (``ModelData``); None: the model keeps its state in
+        its variables.
+    interfaces : tuple of str
+        ``"cs"`` (co-simulation) and/or ``"me"`` (model exchange; needs states).
+    source_dir : str or None
+        Folder of the files; None: ``sea_fmu/fmu/c/model``.
+    """
+
+    sources: tuple[str, ...]
+    headers: tuple[str, ...] = ()
+    struct: str | None = None
+    interfaces: tuple[str, ...] = ("cs",)
+    source_dir: str | None = None
+
+
+@dataclass(frozen=True)
 class Model:
     """One FMU: its variables, what it is, and what it can do.
 
@@ -434,8 +477,10 @@ class Model:
     experiment : (float, float)
         Default experiment: stop time [s], step size [s].
     feedthrough : dict
-        Direct feedthrough (ModelStructure ``dependencies``): output -> the inputs it
-        depends on at the same instant; unlisted outputs change only in ``doStep``.
+        ModelStructure ``dependencies``: output (or, for model exchange, state
+        derivative) -> the inputs (and continuous states) it depends on at the same
+        instant; an unlisted output depends on none (``dependencies=""``): it changes
+        only in ``doStep`` (co-simulation) or at events (model exchange).
     variable_step : bool
         ``canHandleVariableCommunicationStepSize``.
     state : bool
@@ -444,6 +489,8 @@ class Model:
         Has a native C build (``sea-fmu build --native``).
     default_build : bool
         Built by a plain ``sea-fmu build``.
+    c : NativeC or None
+        The native C build (None: no native build).
     """
 
     table: tuple[Variable, ...]
@@ -454,6 +501,7 @@ class Model:
     state: bool = True
     native: bool = False
     default_build: bool = False
+    c: NativeC | None = None
 
     def capabilities(self) -> dict[str, bool]:
         """The capability flags of the ``CoSimulation`` element."""
@@ -467,16 +515,22 @@ MODELS: dict[str, Model] = {
     "SeaPlant": Model(
         SEA_PLANT, "Cable-driven series elastic actuator: velocity servo, motor, two "
         "pretensioned cable springs, handle and torque sensor (Zou et al.)", (1.0, 1e-3), {},
-        native=True, default_build=True),
+        native=True, default_build=True,
+        c=NativeC(("sea_plant_model.c", "sea_plant_fmu.c"), ("sea_plant_model.h",), "SeaPlant")),
     # variable_step: any whole number of samples Ts per step, which may change between steps
     "SeaController": Model(
         SEA_CONTROLLER, "Sampled 2-DOF H2 / PI torque and impedance controller of the SEA, "
         "synthesised at initialisation (Zou et al.)", (1.0, _CTRL.Ts), {},
-        native=True, default_build=True),
+        native=True, default_build=True,
+        c=NativeC(("sea_controller_model.c", "sea_controller_fmu.c", "sea_synthesis.c", "poly.c",
+                   "sea_linalg.c"),
+                  ("sea_controller_model.h", "sea_synthesis.h", "poly.h", "sea_linalg.h"),
+                  "SeaController")),
     "HumanArm": Model(
         HUMAN_ARM, "Human arm at the SEA handle: impedance around an intended motion plus "
         "a torque pulse", (1.0, 1e-3), {"tau_h": ("phi_L", "omega_L")},
-        native=True, default_build=True),
+        native=True, default_build=True,
+        c=NativeC(("human_arm_model.c", "human_arm_fmu.c"), ("human_arm_model.h",), "HumanArm")),
     "SeaPlantBridge": Model(
         SEA_PLANT_BRIDGE, "Hardware-in-the-loop bridge with SeaPlant's inputs and outputs: one "
         "UDP datagram exchange per step with a rig (sea_fmu.hil protocol)", (1.0, 1e-3), {},
@@ -485,6 +539,70 @@ MODELS: dict[str, Model] = {
         SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
         "export", (10.0, 1e-3), {}),
 }
+
+# Dependencies, by the FMI definition (2.0 sections 2.2.8 and 3.3.3, 3.0 section 2.4.8):
+# ``dependencies`` of an output lists the knowns (inputs; in model exchange also the
+# continuous states) it depends on *at the same instant*: those whose change changes it
+# without a doStep or an integration step. Co-simulation: SeaPlant's outputs are its
+# states and sensor samples after doStep, and SeaController's omega_d and tau_d are its
+# last sample's, computed in doStep from the inputs held over the step: setting an input
+# changes neither before the next doStep, so they declare none (``dependencies=""``, and a
+# host sees no algebraic loop in plant <-> controller). HumanArm's tau_h is computed at
+# the current time from phi_L and omega_L whenever they are set: direct feedthrough.
+# Model exchange (SeaPlantME): what sea_plant_me.c computes from the states and inputs at
+# the current instant; tau_L_meas (a sensor sample), slack and at_stop (spring modes)
+# change only at events.
+_ME_STATES = (("phi_A", "rad", "rad/s", "winch angle"),
+              ("omega_A", "rad/s", "rad/s2", "winch speed"),
+              ("z", "rad", "rad/s", "servo PI integrator (integral of omega_cmd - omega_A)"),
+              ("phi_L", "rad", "rad/s", "handle angle (load_mode 2; held in the other modes)"),
+              ("omega_L", "rad/s", "rad/s2", "handle speed (load_mode 2; 0 in the other modes)"))
+_X = tuple(f"x.{n}" for n, *_ in _ME_STATES)
+_ME_INPUTS = ("omega_d", "phi_L_in", "tau_h")
+
+
+def _me_real(name, unit, text, **kw) -> Variable:
+    return Variable(name, "local", "continuous", "Real", None, unit, f"{text} [{unit}]", **kw)
+
+
+#: Rows the model-exchange plant appends to SeaPlant's table (value references follow).
+SEA_PLANT_ME_EXTRA: tuple[Variable, ...] = (
+    _real("sensor_period", "parameter", 1e-3, "s",
+          "Sample period of the torque sensor tau_L_meas (and of omega_L in load_mode 1): "
+          "time events at t0 + k sensor_period"),
+    *(_me_real(f"x.{n}", u, f"Continuous state: {d}") for n, u, _, d in _ME_STATES),
+    *(_me_real(f"der(x.{n})", du, f"Derivative of the continuous state x.{n}",
+               derivative_of=f"x.{n}") for n, _, du, _ in _ME_STATES),
+    _me_real("spring1.extension", "m", "Event indicator: extension of spring 1, "
+             "spring_pretension + r (phi_A - phi_L); its cable is slack below 0",
+             indicator=True),
+    _me_real("spring1.over_travel", "m", "Event indicator: extension of spring 1 minus its "
+             "travel; at its end stop above 0", indicator=True),
+    _me_real("spring2.extension", "m", "Event indicator: extension of spring 2, "
+             "spring_pretension - r (phi_A - phi_L); its cable is slack below 0",
+             indicator=True),
+    _me_real("spring2.over_travel", "m", "Event indicator: extension of spring 2 minus its "
+             "travel; at its end stop above 0", indicator=True),
+)
+
+#: Models with a native build only (no pythonfmu recipe): model name -> Model.
+NATIVE_ONLY: dict[str, Model] = {
+    "SeaPlantME": Model(
+        SEA_PLANT + SEA_PLANT_ME_EXTRA, MODELS["SeaPlant"].description, (1.0, 1e-3),
+        {"tau_L": ("phi_L_in", "x.phi_A", "x.phi_L"), "phi_A": ("x.phi_A",),
+         "omega_A": ("x.omega_A",), "phi_L": ("phi_L_in", "x.phi_L"),
+         "omega_L": ("x.omega_L",), "omega_cmd": ("omega_d",),
+         **{f"der({x})": (*_ME_INPUTS, *_X) for x in _X}},
+        c=NativeC(("sea_plant_me.c", "sea_plant_me_fmu.c", "sea_plant_model.c"),
+                  ("sea_plant_me.h", "sea_plant_model.h"), "SeaPlantME", ("me",))),
+}
+
+
+def native_models() -> dict[str, Model]:
+    """Every model with a native build: those of :data:`MODELS`, then :data:`NATIVE_ONLY`."""
+    return {**{n: m for n, m in MODELS.items() if m.c is not None}, **NATIVE_ONLY}
+
+
 #: Model name -> table.
 FMUS: dict[str, tuple[Variable, ...]] = {name: m.table for name, m in MODELS.items()}
 #: The models a plain ``sea-fmu build`` builds, and those with a native C build.

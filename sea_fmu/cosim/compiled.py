@@ -82,8 +82,8 @@ CHUNK_STEPS = 1 << 16
 
 _ABI = 2
 _MESSAGE_SIZE = 16384
-#: Marks a native FMU of sea_fmu.fmu.native in its modelDescription.xml.
-_NATIVE_TOOL = "(sea_fmu.fmu.native)"
+#: Marks a native FMU (sea_fmu.fmu.builder makes them all) in its modelDescription.xml.
+_NATIVE_TOOL = "(sea_fmu.fmu.builder)"
 
 # operations of the set-up program (cloop.c)
 _CHECK_LOGGED, _SET_REAL, _SET_INTEGER, _SET_BOOLEAN, _SET_STRING = 0, 1, 2, 3, 4

@@ -1,25 +1,35 @@
-# Build the binary of a sea-fmu native FMU from the FMU's own sources/, for the
-# platform CMake targets (Linux, macOS, Windows with MSVC or mingw-w64, ...).
+# Build the binary of a sea-fmu native FMU (FMI 2.0 or 3.0, co-simulation and/or model
+# exchange) from the FMU's own sources/, for the platform CMake targets (Linux, macOS,
+# Windows with MSVC or mingw-w64, ...). Every FMU ships this file as sources/CMakeLists.txt:
 #
 #   unzip SeaPlant.fmu -d SeaPlant
-#   cmake -S docs/cmake -B build -DFMU_DIR=$PWD/SeaPlant -DCMAKE_BUILD_TYPE=Release
+#   cmake -S SeaPlant/sources -B build -DCMAKE_BUILD_TYPE=Release
 #   cmake --build build
 #   # -> build/binaries/<platform>/SeaPlant.{so,dylib,dll}; with -DFMU_INSTALL=ON the
 #   #    library is also copied into SeaPlant/binaries/<platform>/ (then zip the
 #   #    folder again to get an FMU for that platform)
 #
+# (docs/cmake/CMakeLists.txt is the same recipe for -S docs/cmake -DFMU_DIR=<folder>.)
 # Cross-compiling for win64 from Linux with mingw-w64:
-#   cmake -S docs/cmake -B build-win64 -DFMU_DIR=$PWD/SeaPlant \
+#   cmake -S SeaPlant/sources -B build-win64 \
 #         -DCMAKE_TOOLCHAIN_FILE=docs/cmake/mingw-w64-x86_64.cmake
 #
-# Everything the build needs comes from the FMU: the model identifier and the C files
-# to compile from modelDescription.xml (<CoSimulation modelIdentifier=...> and
-# <SourceFiles>), the headers from sources/. The code is plain C99 and needs only the
-# C library and libm.
+# Everything the build needs comes from the FMU: the model identifier from
+# modelDescription.xml (<CoSimulation> or <ModelExchange modelIdentifier=...>), the C
+# files to compile from sources/buildDescription.xml (<SourceFile name=...>; FMUs
+# without one: modelDescription's <SourceFiles>), the headers from sources/. The code is
+# plain C99 and needs only the C library and libm.
 cmake_minimum_required(VERSION 3.15)
-project(sea_fmu_native_fmu C)
+if(NOT DEFINED PROJECT_NAME)
+  project(sea_fmu_native_fmu C)
+endif()
 
-set(FMU_DIR "" CACHE PATH "Extracted FMU folder (holds modelDescription.xml and sources/)")
+set(default_fmu_dir "")
+if(EXISTS "${CMAKE_CURRENT_LIST_DIR}/../modelDescription.xml")
+  get_filename_component(default_fmu_dir "${CMAKE_CURRENT_LIST_DIR}/.." ABSOLUTE)
+endif()
+set(FMU_DIR "${default_fmu_dir}" CACHE PATH
+    "Extracted FMU folder (holds modelDescription.xml and sources/)")
 option(FMU_INSTALL "Also copy the library into FMU_DIR/binaries/<platform>/" OFF)
 if(NOT EXISTS "${FMU_DIR}/modelDescription.xml" OR NOT IS_DIRECTORY "${FMU_DIR}/sources")
   message(FATAL_ERROR "FMU_DIR='${FMU_DIR}' is not an extracted FMU with "
@@ -27,21 +37,32 @@ if(NOT EXISTS "${FMU_DIR}/modelDescription.xml" OR NOT IS_DIRECTORY "${FMU_DIR}/
 endif()
 
 file(READ "${FMU_DIR}/modelDescription.xml" description)
-if(NOT description MATCHES "<CoSimulation[^>]* modelIdentifier=\"([A-Za-z0-9_]+)\"")
-  message(FATAL_ERROR "${FMU_DIR}/modelDescription.xml: no co-simulation modelIdentifier")
+if(NOT description MATCHES "<(CoSimulation|ModelExchange)[^>]* modelIdentifier=\"([A-Za-z0-9_]+)\"")
+  message(FATAL_ERROR "${FMU_DIR}/modelDescription.xml: no modelIdentifier")
 endif()
-set(model "${CMAKE_MATCH_1}")
-if(NOT description MATCHES "<SourceFiles>(.*)</SourceFiles>")
-  message(FATAL_ERROR "${FMU_DIR}/modelDescription.xml: no <SourceFiles> list")
+set(model "${CMAKE_MATCH_2}")
+set(fmi3 OFF)
+if(description MATCHES "fmiVersion=\"3")
+  set(fmi3 ON)
 endif()
-string(REGEX MATCHALL "<File name=\"[^\"]+\"" entries "${CMAKE_MATCH_1}")
 set(sources "")
+if(EXISTS "${FMU_DIR}/sources/buildDescription.xml")
+  file(READ "${FMU_DIR}/sources/buildDescription.xml" build_description)
+  string(REGEX MATCHALL "<SourceFile name=\"[^\"]+\"" entries "${build_description}")
+  set(pattern "<SourceFile name=\"([^\"]+)\"")
+elseif(description MATCHES "<SourceFiles>(.*)</SourceFiles>")
+  string(REGEX MATCHALL "<File name=\"[^\"]+\"" entries "${CMAKE_MATCH_1}")
+  set(pattern "<File name=\"([^\"]+)\"")
+else()
+  message(FATAL_ERROR "${FMU_DIR}: no sources/buildDescription.xml and no <SourceFiles> list")
+endif()
 foreach(entry IN LISTS entries)
-  string(REGEX REPLACE "<File name=\"([^\"]+)\"" "\\1" file "${entry}")
+  string(REGEX REPLACE "${pattern}" "\\1" file "${entry}")
   list(APPEND sources "${FMU_DIR}/sources/${file}")
 endforeach()
 
-# FMI 2.0 platform folder: win64, linux64, darwin64 (32-bit hosts: win32, linux32, ...)
+# binaries/ folder: FMI 2.0 win64, linux64, darwin64 (32-bit hosts: win32, linux32, ...);
+# FMI 3.0 the platform tuple x86_64-windows, x86_64-linux, aarch64-darwin, ...
 if(CMAKE_SIZEOF_VOID_P EQUAL 8)
   set(bits 64)
 else()
@@ -49,10 +70,22 @@ else()
 endif()
 if(WIN32)
   set(platform "win${bits}")
+  set(os windows)
 elseif(APPLE)
   set(platform "darwin${bits}")
+  set(os darwin)
 else()
   set(platform "linux${bits}")
+  set(os linux)
+endif()
+if(fmi3)
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(aarch64|arm64|ARM64)$")
+    set(platform "aarch64-${os}")
+  elseif(bits EQUAL 64)
+    set(platform "x86_64-${os}")
+  else()
+    set(platform "x86-${os}")
+  endif()
 endif()
 
 add_library(${model} SHARED ${sources})

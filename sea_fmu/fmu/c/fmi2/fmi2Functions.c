@@ -2,8 +2,8 @@
  * fmi2Functions.c - the FMI 2.0 API (co-simulation and model exchange) over the
  * version-neutral core (core/fmu_core.h): every function converts its arguments
  * and calls the core with its own name, so messages name the fmi2 function the
- * host called. An FMU without one of the interfaces refuses its functions (the
- * core's fmu_cosim.c, fmu_me.c).
+ * host called. The binary exports the functions of the interfaces the FMU has
+ * (FMU_COSIMULATION, FMU_MODEL_EXCHANGE of model_config.h), as FMI 2.0 asks.
  */
 #include <stddef.h>
 
@@ -211,6 +211,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                     "providesDirectionalDerivative is false"));
 }
 
+#if FMU_COSIMULATION
 /* ------------------------------------------------------------------ co-simulation */
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
@@ -289,6 +290,9 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
                                                                               : fmi2Error;
 }
 
+#endif
+
+#if FMU_MODEL_EXCHANGE
 /* ------------------------------------------------------------------ model exchange */
 
 fmi2Status fmi2EnterEventMode(fmi2Component c)
@@ -366,3 +370,4 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
 {
     return status2(fmu_get_nominals(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx));
 }
+#endif

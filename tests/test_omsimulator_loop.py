@@ -1,0 +1,156 @@
+"""OpenModelica's OMSimulator runs a closed loop of native FMUs without an algebraic loop.
+
+Issue 23 item 5. The native FMUs declare in ``ModelStructure`` which inputs each output
+depends on at the same instant (:attr:`sea_fmu.core.interface.Model.feedthrough`): none
+for SeaPlant's and SeaController's outputs (they change in doStep only), ``phi_L`` and
+``omega_L`` for HumanArm's ``tau_h``. The impedance loop below (controller -> plant <->
+arm, plant -> controller, load_mode 2) then has no cycle of direct feedthrough, and
+OMSimulator (``../shared/tools/omsimulator/bin/OMSimulator``, its CLI on an SSP whose
+SSD carries OMSimulator's own ``org.openmodelica`` annotation; skipped with the reason
+where absent) runs it without its "Alg. loop" message. The same archive with the
+``dependencies`` attributes removed from the model descriptions (every output then
+depends on every input) makes OMSimulator report one: the check sees the declarations.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+OMS = ROOT.parent / "shared" / "tools" / "omsimulator" / "bin" / "OMSimulator"
+STOP = 0.5  # [s]
+LOOP_MESSAGE = re.compile(r"alg(ebraic|\.) loop", re.IGNORECASE)
+
+pytestmark = pytest.mark.skipif(not OMS.is_file(), reason=f"OMSimulator not found at {OMS} "
+                                "(../shared/tools/omsimulator, see ../shared/tools/README.md)")
+
+#: component -> (FMU, {connector: kind}, {parameter: (SSV type, value)})
+COMPONENTS = {
+    "controller": ("SeaController", {"tau_meas": "input", "phi_L_meas": "input",
+                                     "omega_d": "output"}, {"mode": ("Integer", 1)}),
+    "plant": ("SeaPlant", {"omega_d": "input", "tau_h": "input", "tau_L_meas": "output",
+                           "phi_L": "output", "omega_L": "output", "tau_L": "output"},
+              {"load_mode": ("Integer", 2)}),
+    "arm": ("HumanArm", {"phi_L": "input", "omega_L": "input", "tau_h": "output"},
+            {"amplitude": ("Real", 0.2)}),
+}
+CONNECTIONS = (("controller", "omega_d", "plant", "omega_d"),
+               ("plant", "tau_L_meas", "controller", "tau_meas"),
+               ("plant", "phi_L", "controller", "phi_L_meas"),
+               ("plant", "phi_L", "arm", "phi_L"),
+               ("plant", "omega_L", "arm", "omega_L"),
+               ("arm", "tau_h", "plant", "tau_h"))
+
+_NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
+       'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+       'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+       'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/'
+       'oms.xsd"')
+
+
+def _component(name: str) -> str:
+    fmu, connectors, parameters = COMPONENTS[name]
+    conns = "".join(f'<ssd:Connector name="{c}" kind="{k}"><ssc:Real/></ssd:Connector>'
+                    for c, k in connectors.items())
+    pars = "".join(f'<ssv:Parameter name="{p}"><ssv:{t} value="{v}"/></ssv:Parameter>'
+                   for p, (t, v) in parameters.items())
+    return (f'<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
+            f'source="resources/{fmu}.fmu"><ssd:Connectors>{conns}</ssd:Connectors>'
+            '<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
+            f'<ssv:ParameterSet version="1.0" name="{name}"><ssv:Parameters>{pars}'
+            '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>'
+            '</ssd:ParameterBindings></ssd:Component>')
+
+
+def _oms_annotation(info: str) -> str:
+    return ('<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations>'
+            f'{info}</oms:Annotations></ssc:Annotation></ssd:Annotations>')
+
+
+def ssd() -> str:
+    """The loop's SystemStructure.ssd, with OMSimulator's annotations (fixed step 1 ms)."""
+    connections = "".join(f'<ssd:Connection startElement="{a}" startConnector="{b}" '
+                          f'endElement="{c}" endConnector="{d}"/>' for a, b, c, d in CONNECTIONS)
+    master = ('<oms:SimulationInformation><oms:FixedStepMaster description="oms-ma" '
+              'stepSize="0.001" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>'
+              '</oms:SimulationInformation>')
+    experiment = '<oms:SimulationInformation resultFile="loop_res.csv" loggingInterval="0" ' \
+                 'bufferSize="10"/>'
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n'
+            f'<ssd:SystemStructureDescription {_NS} name="loop" version="1.0">'
+            '<ssd:System name="root"><ssd:Elements>'
+            + "".join(_component(n) for n in COMPONENTS)
+            + f'</ssd:Elements><ssd:Connections>{connections}</ssd:Connections>'
+            + _oms_annotation(master) + '</ssd:System>'
+            + f'<ssd:DefaultExperiment startTime="0" stopTime="{STOP}">'
+            + _oms_annotation(experiment) + '</ssd:DefaultExperiment>'
+            '</ssd:SystemStructureDescription>\n')
+
+
+def _without_dependencies(fmu: Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(fmu) as z:
+        members = {n: z.read(n) for n in z.namelist()}
+    text = members["modelDescription.xml"].decode()
+    members["modelDescription.xml"] = re.sub(r' dependencies="[^"]*"', "", text).encode()
+    return members
+
+
+def write_ssp(path: Path, fmus: dict[str, Path], declared: bool = True) -> Path:
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("SystemStructure.ssd", ssd())
+        for fmu, _, _ in COMPONENTS.values():
+            if declared:
+                z.write(fmus[fmu], f"resources/{fmu}.fmu")
+                continue
+            inner = path.parent / f"{fmu}-nodeps.fmu"
+            with zipfile.ZipFile(inner, "w", zipfile.ZIP_DEFLATED) as f:
+                for name, data in _without_dependencies(fmus[fmu]).items():
+                    f.writestr(name, data)
+            z.write(inner, f"resources/{fmu}.fmu")
+    return path
+
+
+def run_oms(ssp: Path) -> tuple[subprocess.CompletedProcess, Path]:
+    result = ssp.with_suffix(".csv")
+    # generous: the run itself takes well under a second; the FMUs are extracted first
+    run = subprocess.run([str(OMS), ssp.name, f"--stopTime={STOP}", f"--resultFile={result.name}",
+                          f"--tempDir={ssp.parent}"], cwd=ssp.parent, capture_output=True,
+                         text=True, timeout=600)
+    return run, result
+
+
+@pytest.fixture(scope="module")
+def fmus() -> dict[str, Path]:
+    from sea_fmu.fmu.native import build_native_fmus
+
+    return build_native_fmus()
+
+
+def test_omsimulator_runs_the_native_impedance_loop_without_an_algebraic_loop(fmus, tmp_path):
+    run, result = run_oms(write_ssp(tmp_path / "loop.ssp", fmus))
+    log = run.stdout + run.stderr
+    assert run.returncode == 0, log
+    assert not LOOP_MESSAGE.search(log), log
+    assert not re.search(r"^error:", log, re.MULTILINE), log
+    with result.open() as f:
+        rows = list(csv.reader(f))
+    header = [h.strip().strip('"') for h in rows[0]]
+    data = np.array([[float(x) for x in row] for row in rows[1:]])
+    assert data[-1, header.index("time")] == pytest.approx(STOP)
+    # the loop did something: the arm moved the handle, the spring saw torque
+    assert np.max(np.abs(data[:, header.index("loop.root.plant.phi_L")])) > 1e-3
+    assert np.max(np.abs(data[:, header.index("loop.root.plant.tau_L")])) > 1e-5
+    assert np.all(np.isfinite(data))
+
+
+def test_without_the_declared_dependencies_omsimulator_sees_an_algebraic_loop(fmus, tmp_path):
+    """The negative control: what the test above checks is what the FMUs declare."""
+    run, _ = run_oms(write_ssp(tmp_path / "loop.ssp", fmus, declared=False))
+    assert LOOP_MESSAGE.search(run.stdout + run.stderr), run.stdout + run.stderr
