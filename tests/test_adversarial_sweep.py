@@ -570,3 +570,90 @@ def test_runs_of_a_sweep_are_bounded_by_max_sweep_runs_not_max_runs(tmp_path):
     refused(cli(path, "--out", tmp_path / "out"),
             f"sweep.samples: {n} samples x 2 variants make {2 * n} runs; a sweep is limited "
             f"to MAX_SWEEP_RUNS = {limits.MAX_SWEEP_RUNS}")
+
+
+def test_an_fmu_folder_is_copied_whole_and_a_merge_key_followed(with_files, tmp_path):
+    """An extracted FMU folder given by path, named through a YAML merge key with the
+    parameter file: both read once and copied; emptying the folder after the check
+    changes no row."""
+    import zipfile
+
+    folder = tmp_path / "f"
+    shutil.copytree(with_files[0], folder, ignore=shutil.ignore_patterns("out"))
+    with zipfile.ZipFile(folder / "plant.fmu") as z:
+        z.extractall(folder / "plant_fmu")
+    text = (folder / "s.yaml").read_text().replace(
+        "    fmu: plant.fmu\n    params: plant.json\n",
+        "    <<: {fmu: plant_fmu, params: plant.json}\n")
+    assert "<<:" in text
+    (folder / "s.yaml").write_text(text)
+    sweep = load_sweep(folder / "s.yaml")
+    assert {f.label: f.kind for f in sweep.inputs.files} == {
+        "instances.plant.fmu": "fmu", "instances.plant.params": "params",
+        "sources['controller.tau_ref'].file": "table"}
+    shutil.rmtree(folder / "plant_fmu")
+    _spoil(folder)
+    res = run_sweep(sweep, tmp_path / "out", LocalExecutor(2), progress=False, plots=False)
+    want, got = metric(with_files[3].table.rows), metric(res.table.rows)
+    assert res.counts == {"ok": 6} and got.keys() == want.keys()
+    assert all(got[k] == pytest.approx(want[k], rel=1e-12) for k in want)
+    doc = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    assert doc["definition"]["inputs"]["files"]["instances.plant.params"] == {
+        "path": str(folder / "plant.json"), "sha256": sweep.inputs_record["files"][
+            "instances.plant.params"]["sha256"]}
+
+
+def test_two_sweeps_cannot_write_one_journal(done, tmp_path):
+    """A second ``--resume`` while the first runs would make each missing run twice."""
+    from sea_fmu.sweep.results import Journal
+
+    path, out, _ = journal_copy(done, tmp_path)
+    sweep = load_sweep(path)
+    with Journal(out / JOURNAL, sweep.fingerprint, True, sweep):
+        with pytest.raises(JournalError, match="cannot continue it: another sweep is writing "
+                                               "it now"):
+            Journal(out / JOURNAL, sweep.fingerprint, True, sweep)
+    with Journal(out / JOURNAL, sweep.fingerprint, True, sweep) as j:  # released: fine
+        assert len(j.rows) == 6
+
+
+def _held_in_worker(fd: int) -> tuple[list[int], bool]:
+    from sea_fmu.sweep import results
+
+    try:
+        os.fstat(fd)
+        open_here = True
+    except OSError:
+        open_here = False
+    return sorted(results._HELD), open_here
+
+
+@pytest.mark.skipif(default_start_method() != "fork", reason="forked workers only")
+def test_a_forked_worker_does_not_keep_the_journal_locked(done, tmp_path):
+    """A worker outliving a killed sweep (up to PARENT_POLL) must not hold its journal: the
+    forked worker closes the descriptor it inherited."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from sea_fmu.sweep.results import Journal
+    from sea_fmu.sweep.run import _init_local, _seed_prepared, context
+
+    path, out, _ = journal_copy(done, tmp_path)
+    sweep = load_sweep(path)
+    _seed_prepared(sweep)
+    with Journal(out / JOURNAL, sweep.fingerprint, True, sweep) as j:
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
+                                 initializer=_init_local, initargs=(context(sweep), True)) as pool:
+            held, open_there = pool.submit(_held_in_worker, j._fd).result()
+    assert held == [] and not open_there
+
+
+def test_a_named_file_past_its_limit_is_refused_unread(with_files, tmp_path):
+    folder = tmp_path / "f"
+    shutil.copytree(with_files[0], folder, ignore=shutil.ignore_patterns("out"))
+    with open(folder / "ref.csv", "wb") as fh:  # sparse: no disk used, never read
+        fh.truncate(limits.MAX_TABLE_BYTES + 1)
+    with pytest.raises(SweepError, match=rf"sources\['controller.tau_ref'\].file: cannot read "
+                                         rf".*ref.csv: larger than MAX_TABLE_BYTES = "
+                                         rf"{limits.MAX_TABLE_BYTES} bytes"):
+        load_sweep(folder / "s.yaml")

@@ -193,10 +193,12 @@ def _references(root) -> list[tuple[tuple, str, Any]]:
 # ----------------------------------------------------------------------------- reading
 
 
-#: Largest file of each kind read [bytes]: a parameter file as a scenario (it is JSON
-#: read whole), a table and an FMU as their own readers allow.
-LIMITS = {"params": adapter.MAX_SCENARIO_BYTES, "table": adapter.MAX_TABLE_BYTES,
+#: Largest file of each kind read [bytes]: what their own readers allow
+#: (``MAX_PARAM_FILE_BYTES``, ``MAX_TABLE_BYTES``, ``MAX_FMU_BYTES``: :mod:`sea_fmu.cosim.limits`).
+LIMITS = {"params": adapter.limits.MAX_PARAM_FILE_BYTES, "table": adapter.MAX_TABLE_BYTES,
           "fmu": adapter.MAX_FMU_BYTES}
+_LIMIT_NAMES = {"params": "MAX_PARAM_FILE_BYTES", "table": "MAX_TABLE_BYTES",
+                "fmu": "MAX_FMU_BYTES"}
 
 
 def _read(path: Path, limit: int) -> bytes:
@@ -312,7 +314,7 @@ def snapshot(text: str, root, file: Path, lines: dict) -> Inputs:
         except OSError as exc:
             why = exc.strerror or str(exc)
             if exc.errno == errno.EFBIG:
-                why = f"larger than the limit of {limit[kind]} bytes for a {kind} file"
+                why = f"larger than {_LIMIT_NAMES[kind]} = {limit[kind]} bytes"
             problems.append(f"{adapter.where(file, lines, loc)}: {adapter.fmt_loc(loc)}: "
                             f"cannot read {path}: {why}")
             continue

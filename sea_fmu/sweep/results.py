@@ -23,7 +23,8 @@ sweep with that sample's very values and seeds, one of its variants, the fields
 and types of a row, each (sample, variant) once. The last line, if it cannot be
 read (cut short by a kill, or zeros after a power cut), is dropped, and its run
 made again; any other line that is not such a row is refused, naming the file and
-the line, and nothing is run.
+the line, and nothing is run. A sweep holds its journal locked (``flock``) while it
+writes: a second sweep on the same folder is refused.
 
 Table
 -----
@@ -57,7 +58,7 @@ from sea_fmu.cosim.limits import MAX_JOURNAL_BYTES
 
 __all__ = ["JournalError", "Journal", "Table", "build_table", "write_atomic", "JOURNAL",
            "FSYNC_INTERVAL", "MAX_LINE_BYTES", "MAX_ERROR_CHARS", "ROW_FIELDS", "row_problem",
-           "changes", "pass_rates", "sensitivities", "significance_level",
+           "changes", "release_inherited", "pass_rates", "sensitivities", "significance_level",
            "variance_shares", "share_bins", "share_level"]
 
 #: The journal's file name in the output folder.
@@ -216,13 +217,17 @@ class Journal:
                 raise JournalError(f"{self.path} holds the rows of a sweep: --resume continues "
                                    f"it (only the missing runs are made); remove it, or choose "
                                    f"another --out, to start again")
-            good = self._read(fingerprint)
+            good, size = self._read(fingerprint)
             try:
                 self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_NONBLOCK
                                    | getattr(os, "O_CLOEXEC", 0))
                 if not stat.S_ISREG(os.fstat(self._fd).st_mode):
                     raise OSError(errno.EINVAL, "not a regular file")
-                if good < os.fstat(self._fd).st_size:  # a last line cut short by a kill
+                self._lock()
+                if os.fstat(self._fd).st_size != size:
+                    raise OSError(errno.EAGAIN, "it changed while it was read (another sweep "
+                                                "writing it?)")
+                if good < size:  # a last line cut short by a kill
                     os.ftruncate(self._fd, good)
             except OSError as exc:
                 self.close()
@@ -231,8 +236,14 @@ class Journal:
             self._size = good
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_EXCL,
-                               0o644)
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_EXCL
+                               | getattr(os, "O_CLOEXEC", 0), 0o644)
+            try:
+                self._lock()
+            except OSError as exc:
+                self.close()
+                raise JournalError(f"{self.path}: cannot write it: {exc.strerror or exc}"
+                                   ) from None
             header = {"journal": _MAGIC, "fingerprint": fingerprint}
             if sweep is not None:
                 header["inputs"] = sweep.inputs_record
@@ -242,12 +253,26 @@ class Journal:
             _fsync_dir(self.path.parent)
             self._size = len(line)
 
+    def _lock(self) -> None:
+        """Hold the journal for this sweep alone (``flock``; released when it is closed):
+        two sweeps appending to one journal would write each run twice."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OSError(errno.EAGAIN, "another sweep is writing it now") from None
+        _HELD.add(self._fd)
+
     def _refuse(self, lineno: int, why: str) -> JournalError:
         return JournalError(f"{self.path}:{lineno}: {why}; the journal is not this sweep's "
                             f"(remove it, or choose another --out, to start again)")
 
-    def _read(self, fingerprint: str) -> int:
-        """Read and check the rows; return the length of the file's whole, valid lines."""
+    def _read(self, fingerprint: str) -> tuple[int, int]:
+        """Read and check the rows; return the length of the file's whole, valid lines and
+        the length of what was read."""
         try:
             data = read_regular_file(self.path, MAX_JOURNAL_BYTES)
         except OSError as exc:
@@ -283,7 +308,7 @@ class Journal:
             pos = end + 1
         if lineno == 0:
             raise JournalError(f"{self.path}: empty; remove it to start again")
-        return pos
+        return pos, len(data)
 
     def _header(self, doc: Any, fingerprint: str) -> None:
         if not isinstance(doc, dict) or doc.get("journal") != _MAGIC:
@@ -336,6 +361,7 @@ class Journal:
         if self._fd >= 0:
             with contextlib.suppress(OSError):
                 os.fsync(self._fd)
+            _HELD.discard(self._fd)
             os.close(self._fd)
             self._fd = -1
 
@@ -344,6 +370,19 @@ class Journal:
 
     def __exit__(self, *exc):
         self.close()
+
+
+#: The descriptors of the journals this process holds locked.
+_HELD: set[int] = set()
+
+
+def release_inherited() -> None:
+    """In a forked worker: close the journals inherited from the sweep, so that their lock
+    ends with the sweep (a worker outliving a killed sweep must not hold it)."""
+    for fd in list(_HELD):
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
 
 
 def _parse(line: bytes) -> tuple[Any, str | None]:

@@ -89,6 +89,7 @@ from sea_fmu.sweep.results import (
     Table,
     build_table,
     pass_rates,
+    release_inherited,
     sensitivities,
     variance_shares,
     write_atomic,
@@ -201,6 +202,7 @@ def _init_local(ctx: dict[str, Any], forked: bool = False) -> None:
     # stops the pool); a run in progress still defers it (sea_fmu.cosim.interrupt)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if forked:  # the libraries the caller loaded run on its thread counts: one thread here
+        release_inherited()  # and the journal's lock is the caller's alone
         os.environ.update(THREAD_ENV)
         for set_threads in _blas_thread_setters() or ():
             set_threads(1)
