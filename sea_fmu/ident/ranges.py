@@ -6,6 +6,9 @@
 * :class:`~sea_fmu.core.params.SeaParams` accepts its values (``J_A``, ``K_s``,
   ``K_pv``, ``K_iv`` finite and > 0, ``b_f`` finite and >= 0, ``0 <= T_d <=``
   :data:`~sea_fmu.core.params.T_D_MAX`), the check of every one of the three;
+* the plant model accepts them (:class:`~sea_fmu.core.plant.SeaPlantModel`, what the
+  SeaPlant FMU and ``sea-fmu rig`` build, in each load mode: its RK4 substep must
+  resolve the fastest mode, so a tiny ``J_A`` is refused);
 * and, for ``design`` (and the controller the native FMU designs at start-up), both
   designs can be made for it at the default Pade order
   (:data:`~sea_fmu.core.synthesis.PADE_ORDER`): the 2-DOF H2 and the PI design of
@@ -28,6 +31,7 @@ from sea_fmu.core.controller import ControllerConfig
 from sea_fmu.core.discrete import check_sampled_loop
 from sea_fmu.core.errors import DesignError, ParameterError
 from sea_fmu.core.params import T_D_MAX, SeaParams
+from sea_fmu.core.plant import LoadMode, SeaPlantModel
 from sea_fmu.core.synthesis import PADE_ORDER, PADE_T_D_MIN, design_pi, design_two_dof
 
 from .data import IdentificationError
@@ -77,19 +81,30 @@ def check_plant(values: Mapping[str, float], what: str) -> SeaParams:
         raise IdentificationError(exc.field, f"{what} value {shown} is out of its range "
                                   f"({RANGES.get(exc.field, '?')}) that sea-fmu design, rig "
                                   f"and build check: {str(exc).partition(': ')[2]}") from None
+    for mode in LoadMode:
+        try:
+            SeaPlantModel(sea, load_mode=mode)
+        except ParameterError as exc:
+            raise IdentificationError(_culprit(str(exc)), f"SeaPlant (and sea-fmu rig) would "
+                                      f"refuse the plant with the {what} values "
+                                      f"({_listed(sea)}) in load mode {int(mode)} "
+                                      f"({mode.name.lower()}): {exc}") from None
     try:
         for design in (design_two_dof(sea, pade_order=PADE_ORDER),
                        design_pi(sea, pade_order=PADE_ORDER)):
             check_sampled_loop(design, DESIGN_TS, DESIGN_METHOD)
     except DesignError as exc:
-        given = ", ".join(f"{n} = {getattr(sea, n):.6g}" for n in PLANT_NAMES)
         raise IdentificationError(_culprit(str(exc)), f"sea-fmu design --params would refuse "
-                                  f"the plant with the {what} values ({given}) at its "
+                                  f"the plant with the {what} values ({_listed(sea)}) at its "
                                   f"default Pade order {PADE_ORDER}: {exc}") from None
     except (ArithmeticError, ValueError) as exc:    # a synthesis overflowed (extreme values)
         raise IdentificationError("parameters", f"no design can be made for the plant with "
                                   f"the {what} values: {exc}") from None
     return sea
+
+
+def _listed(sea: SeaParams) -> str:
+    return ", ".join(f"{n} = {getattr(sea, n):.6g}" for n in PLANT_NAMES)
 
 
 def _culprit(message: str) -> str:
