@@ -63,6 +63,31 @@ def _rig_plant(items: list[str], params: Path | None, options: dict, fig9_noise:
     return rig_plant(values)
 
 
+def _plant_line(built) -> None:
+    changed = built.differences()
+    typer.echo("plant: " + (", ".join(f"{k}={v:g}" for k, v in changed.items())
+                            + " (the rest as SeaPlant's defaults, paper Table 1)"
+                            if changed else "SeaPlant's defaults (paper Table 1)"))
+
+
+def _run_native(command: list[str]) -> int:
+    """Run the C rig (it prints its own lines); pass Ctrl-C or SIGTERM on; its exit code."""
+    import subprocess
+    import sys
+
+    sys.stdout.flush()
+    proc = subprocess.Popen(command)
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: proc.send_signal(signum))
+    try:
+        while True:
+            try:
+                return proc.wait()
+            except KeyboardInterrupt as exc:  # Ctrl-C (the rig got it too)
+                proc.send_signal(getattr(exc, "signum", signal.SIGINT))
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def rig(
     port: Annotated[int, typer.Option("--port", "-p", help="UDP port (0: pick a free one).")]
     = 50007,
@@ -114,6 +139,9 @@ def rig(
     reply_delay_every: Annotated[int, typer.Option(
         "--reply-delay-every", metavar="N", help="Test mode: which replies --reply-delay "
         "delays (0: none).")] = 0,
+    native: Annotated[bool, typer.Option(
+        "--native", help="Serve the native C plant with the C rig library (sea_fmu/hil/c, "
+        "compiled at first use; POSIX), the reference of a firmware port.")] = False,
 ):
     """Serve the SEA plant model as a rig for the SeaPlantBridge FMU (UDP, protocol v2)."""
     from sea_fmu.core.errors import SeaFmuError
@@ -125,18 +153,26 @@ def rig(
     try:
         key = None if key_file is None else load_key(key_file)
         built = _rig_plant(set_ or [], params, options, fig9_noise)
-        server = VirtualRig(built.plant, host=host, port=port, realtime=realtime,
-                            timeout=timeout, wait=wait, key=key,
-                            initial=(built.phi_A0, built.phi_L0),
-                            reply_delay=reply_delay, reply_delay_every=reply_delay_every,
-                            sessions=sessions, on_session_end=_session_line)
+        if native:
+            from sea_fmu.hil.native_rig import rig_command
+
+            command = rig_command(built, host=host, port=port, key_file=key_file, key=key,
+                                  realtime=realtime, timeout=timeout, wait=wait,
+                                  reply_delay=reply_delay, reply_delay_every=reply_delay_every,
+                                  sessions=sessions)
+        else:
+            server = VirtualRig(built.plant, host=host, port=port, realtime=realtime,
+                                timeout=timeout, wait=wait, key=key,
+                                initial=(built.phi_A0, built.phi_L0),
+                                reply_delay=reply_delay, reply_delay_every=reply_delay_every,
+                                sessions=sessions, on_session_end=_session_line)
     except (SeaFmuError, OSError) as exc:
         fail(str(exc))
+    if native:
+        _plant_line(built)
+        raise typer.Exit(_run_native(command))
     address = f"{server.address[0]}:{server.port}"
-    changed = built.differences()
-    typer.echo("plant: " + (", ".join(f"{k}={v:g}" for k, v in changed.items())
-                            + " (the rest as SeaPlant's defaults, paper Table 1)"
-                            if changed else "SeaPlant's defaults (paper Table 1)"))
+    _plant_line(built)
     typer.echo(f"virtual rig listening on udp://{address} "
                f"({'real time' if realtime else 'as fast as possible'}, "
                f"{'HMAC key' if key else 'no key'}, "
