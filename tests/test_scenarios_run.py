@@ -12,7 +12,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import waits
 import yaml
+from rig_process import RIG_COMMANDS, RigProcess
 
 from sea_fmu.cosim.runner import run
 from sea_fmu.fmu.build import fmu_path
@@ -41,16 +43,40 @@ def test_there_are_the_paper_scenarios():
             "custom_plant"} <= names
 
 
+def bridged_copy(path: Path, folder: Path, port: int) -> Path:
+    """A scenario through SeaPlantBridge with only the rig's port and the reply timeout
+    changed (waits.REPLY_TIMEOUT: a busy machine never misses a reply), in ``folder``."""
+    doc = yaml.safe_load(path.read_text())
+    doc["instances"]["plant"]["parameters"].update(port=port, timeout=waits.REPLY_TIMEOUT)
+    copy = folder / path.name
+    copy.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return copy
+
+
+#: The rig a bridged scenario needs: its plant is load_fixed_sine.yaml's (noise, seed 1).
+FIG9_RIG = ("--fig9-noise", "--seed", "1")
+
+
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_scenario_validates_and_runs(cli, tmp_path, path):
-    """Validates, runs with every metric computed (none skipped, none with an error)."""
+    """Validates, runs with every metric computed (none skipped, none with an error).
+    A scenario through the bridge runs against one ``sea-fmu rig`` serving every variant."""
     v = cli.invoke(app_(), ["validate", str(path)])
     assert v.exit_code == 0, v.output
     assert v.output.startswith(f"ok: {path}")
     out = tmp_path / "res"
     stop = smoke_stop(yaml.safe_load(path.read_text()))
     args = ["--stop-time", str(stop)] if stop is not None else []
-    r = cli.invoke(app_(), ["run", str(path), *args, "--out", str(out)])
+    doc = yaml.safe_load(path.read_text())
+    if any(i["fmu"] == "SeaPlantBridge" for i in doc["instances"].values()):
+        with RigProcess(RIG_COMMANDS["python"], *FIG9_RIG, "--sessions",
+                        str(len(doc["variants"]))) as rig:
+            r = cli.invoke(app_(), ["run", str(bridged_copy(path, tmp_path, rig.port)),
+                                    *args, "--out", str(out)])
+            code, rig_out = rig.finish()
+        assert code == 0 and f"--sessions {len(doc['variants'])} served" in rig_out, rig_out
+    else:
+        r = cli.invoke(app_(), ["run", str(path), *args, "--out", str(out)])
     assert r.exit_code == 0, r.output
     assert "Traceback" not in r.output
     assert "skipped" not in r.output and "not computed" not in r.output, r.output
@@ -150,6 +176,8 @@ def test_nan_from_an_fmu_exits_1_and_keeps_old_results_untouched(cli, tmp_path, 
 
 
 def test_a_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
+    """The first variant's files cannot be written: it is the failed variant, nothing
+    is in the results folder, no temporary folder is left."""
     from sea_fmu.cosim import runner
 
     def boom(*args):
@@ -157,11 +185,52 @@ def test_a_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner, "write_plots", boom)
     out = tmp_path / "res"
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(runner.VariantFailedError, match="variant 'two_dof': disk full") as e:
         run(ROOT / "scenarios" / "load_fixed_sine.yaml", out_dir=out, stop_time=0.05,
             progress=False)
+    assert isinstance(e.value.cause, OSError) and e.value.written == []
     assert not out.exists()
     assert not list(tmp_path.iterdir())
+
+
+def test_a_failed_variant_keeps_the_finished_ones_whole(cli, tmp_path, nan_fmu):
+    """Variant pi feeds a NaN at t = 0.1 s, two_dof never: exit 1 naming the variant,
+    the instance, the variable and the time, and listing two_dof as written; two_dof's
+    CSV, units.json and metrics.json are those of a run of two_dof alone (byte for byte
+    but for metrics.json's "incomplete", which names what was not written); a previous
+    run's pi.csv is gone (the folder never mixes two runs)."""
+    shutil.copy(nan_fmu, tmp_path / "Nan.fmu")
+    path = _sine_scenario(tmp_path, extra_instances={
+        "nan": {"fmu": "Nan.fmu", "parameters": {"t_nan": 10.0}}},
+        connections=[{"from": "nan.y", "to": "plant.tau_h"}])
+    doc = yaml.safe_load(path.read_text())
+    doc["variants"]["pi"]["nan.t_nan"] = 0.1
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "pi.csv").write_text("old\n")
+    r = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.3", "--out", str(out),
+                            "--no-plots"])
+    assert r.exit_code == 1, r.output
+    assert "variant 'pi': instance 'nan'" in r.output and "variable 'y'" in r.output
+    assert "t = 0.1 s" in r.output
+    assert "results of 1 of 2 variants written: two_dof" in r.output
+    assert "not written: pi" in r.output and "Traceback" not in r.output
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "two_dof.csv",
+                                                     "units.json"]
+    alone = tmp_path / "alone"
+    ok = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.3", "--out", str(alone),
+                             "--no-plots", "--variant", "two_dof"])
+    assert ok.exit_code == 0, ok.output
+    for name in ("two_dof.csv", "units.json"):
+        assert (out / name).read_bytes() == (alone / name).read_bytes(), name
+    got = json.loads((out / "metrics.json").read_text())
+    incomplete = got.pop("incomplete")
+    assert got == json.loads((alone / "metrics.json").read_text())
+    assert incomplete["written"] == ["two_dof"] and incomplete["not_written"] == ["pi"]
+    assert incomplete["failed"]["variant"] == "pi" and "t = 0.1 s" in \
+        incomplete["failed"]["error"]
+    assert not list(tmp_path.glob(".res.tmp-*"))
 
 
 def test_custom_plant_by_relative_path(cli, tmp_path):
@@ -181,6 +250,31 @@ def test_custom_plant_by_relative_path(cli, tmp_path):
     got = np.genfromtxt(out / "default.csv", delimiter=",", names=True)
     assert np.array_equal(got["planttau_L"], ref["plant.tau_L"])  # the same plant, by path
     assert not list(out.glob("*.png"))
+
+
+def test_hil_bridge_through_one_rig_equals_the_plant_fmu_bit_for_bit(tmp_path):
+    """scenarios/hil_bridge.yaml, both variants, against one ``sea-fmu rig`` process (one
+    session per variant, each from rest), equals load_fixed_sine.yaml on the SeaPlant
+    FMU column for column, bit for bit: the rig runs the same SeaPlantModel code with
+    the same seed on the same float64 inputs, which the datagrams carry unchanged, so
+    any difference would be a protocol or session bug (no tolerance)."""
+    stop = 0.3
+    with RigProcess(RIG_COMMANDS["python"], *FIG9_RIG, "--sessions", "2") as rig:
+        got = run(bridged_copy(ROOT / "scenarios" / "hil_bridge.yaml", tmp_path, rig.port),
+                  stop_time=stop, write=False, progress=False)
+        code, out = rig.finish()
+    assert code == 0, out
+    assert out.count("controller sent STOP") >= 2 and f"{int(stop / 1e-3)} steps" in out, out
+    ref = run(ROOT / "scenarios" / "load_fixed_sine.yaml", stop_time=stop, write=False,
+              progress=False)
+    assert list(got.variants) == list(ref.variants) == ["two_dof", "pi"]
+    for name in ref.variants:
+        a, b = ref[name].data, got[name].data
+        assert a.dtype.names == b.dtype.names
+        for col in a.dtype.names:
+            assert np.array_equal(a[col], b[col]), (name, col)
+    assert not np.array_equal(got["two_dof"].data["plant.tau_L"],
+                              got["pi"].data["plant.tau_L"])   # two different loops
 
 
 def test_variant_selection(cli, tmp_path):

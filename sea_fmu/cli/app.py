@@ -300,7 +300,13 @@ def run_command(
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.core.params import check_integer
     from sea_fmu.cosim.limits import MAX_STEPS
-    from sea_fmu.cosim.runner import prepare, run, summary_lines, warning_lines
+    from sea_fmu.cosim.runner import (
+        VariantFailedError,
+        prepare,
+        run,
+        summary_lines,
+        warning_lines,
+    )
 
     try:  # at most one overrun per step: a larger budget is a typo, not a setting
         check_integer("--overrun-budget", overrun_budget, minimum=0, maximum=MAX_STEPS)
@@ -311,14 +317,29 @@ def run_command(
                            variants=variant or None, native=native)
         for line in prepared.skipped:  # before simulating: a short run is a quick look
             typer.echo(f"note: {line}", err=True)
-        res = run(prepared, plots=not no_plots, realtime=realtime,
-                  overrun_budget=overrun_budget, parquet=parquet,
-                  status=(lambda line: typer.echo(line, err=True)) if realtime else None)
+        try:
+            res = run(prepared, plots=not no_plots, realtime=realtime,
+                      overrun_budget=overrun_budget, parquet=parquet,
+                      status=(lambda line: typer.echo(line, err=True)) if realtime else None)
+        except VariantFailedError as exc:
+            fail(_variant_failed(exc), EXIT_SIMULATION)
     for line in warning_lines(res):
         typer.echo(line, err=True)
     for line in summary_lines(res):
         typer.echo(line)
     typer.echo(f"results: {res.out_dir}")
+
+
+def _variant_failed(exc) -> str:
+    """``sea-fmu run``'s line for a failed variant: what failed, what was written."""
+    if exc.written:
+        n = len(exc.written) + len(exc.not_written)
+        kept = (f"results of {len(exc.written)} of {n} variants written: "
+                f"{', '.join(exc.written)} (in {exc.out_dir}); not written: "
+                f"{', '.join(exc.not_written)}")
+    else:
+        kept = "no result was written"
+    return f"simulation failed: {exc}; {kept}"
 
 
 @app.command("validate")

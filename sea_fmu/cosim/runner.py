@@ -22,13 +22,22 @@ Results (design.md section 5), in ``out_dir`` (default ``results/<name>/``):
 
 Files are written into a temporary folder beside ``out_dir``
 (``.<out>.tmp-<pid>-*``; each CSV grows there chunk by chunk while its variant
-runs, :mod:`sea_fmu.cosim.record`) and moved into it with :func:`os.replace` only
-after every variant has run, all of them or none (every target is checked first, the
-files they replace are put back if a move fails, and signals wait until the
-moves are done), so a run that fails or is interrupted leaves no file that
-looks like a result and no mixture of old and new ones. Before a run, the
-targets are checked (exit 2 if e.g. ``metrics.json`` is a folder) and the
-temporary folders that killed runs left beside ``out_dir`` are removed.
+runs, :mod:`sea_fmu.cosim.record`) and moved into it with :func:`os.replace` as
+soon as their variant has finished, one variant at a time (:func:`_commit`): its
+CSV (and Parquet), its plots, the plots over every variant written so far,
+``units.json``, and last ``metrics.json``, rewritten each time with every variant
+written so far. So a reader never sees a half-written file, ``metrics.json`` lists
+exactly the variants whose files are in place, and a variant that fails no longer
+discards the ones before it (:class:`VariantFailedError` names it and lists those
+written; ``metrics.json`` then says which were not, under ``"incomplete"``, a key
+that only a run that did not write every variant has). A variant's files are
+moved all or none (every target is checked first, the files they replace are put
+back if a move fails, and signals wait until the moves are done). The first
+commit also removes the previous run's files of this run's variants that are not
+written yet, so the folder never mixes two runs' results of one scenario. A run
+whose first variant fails leaves ``out_dir`` as it was. Before a run, the targets
+are checked (exit 2 if e.g. ``metrics.json`` is a folder) and the temporary folders
+that killed runs left beside ``out_dir`` are removed.
 
 Every run is bounded before it starts (:mod:`sea_fmu.cosim.limits`): steps per
 run and in total, and the values it keeps (:func:`~.scenario.check_costs`).
@@ -51,11 +60,13 @@ import numpy as np
 from sea_fmu import __version__
 from sea_fmu.analysis import metrics
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.inputfile import InputFileError
 from sea_fmu.cosim.compiled import CompiledLoopUnsupported, run_as_master
 from sea_fmu.cosim.fmi import ModelInfo
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
+from sea_fmu.cosim.plan import SimulationError
 from sea_fmu.cosim.realtime import Pacer, paced_gc, realtime_summary
 from sea_fmu.cosim.record import (
     ArraySink,
@@ -73,7 +84,8 @@ from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant, spli
 from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
 
 __all__ = ["RunResult", "VariantResult", "Prepared", "prepare", "run", "effective_parameters",
-           "compute_metrics", "write_csv", "write_plots", "build_master"]
+           "compute_metrics", "write_csv", "write_plots", "build_master",
+           "VariantFailedError"]
 
 
 @dataclass
@@ -149,9 +161,11 @@ class RunResult:
         """Variant name -> metrics."""
         return {n: v.metrics for n, v in self.variants.items()}
 
-    def metrics_document(self) -> dict[str, Any]:
-        """The content of ``metrics.json``."""
+    def metrics_document(self, incomplete: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The content of ``metrics.json`` (``incomplete``: the run did not write every
+        variant, yet or at all: ``written``, ``not_written`` and ``failed``)."""
         sc = self.scenario
+        extra = {} if incomplete is None else {"incomplete": incomplete}
         return _jsonable({
             "scenario": sc.name,
             "description": sc.description.strip(),
@@ -161,6 +175,7 @@ class RunResult:
             "coupling": sc.coupling.method,
             "variants": {n: {"overrides": v.overrides, "metrics": v.metrics}
                          for n, v in self.variants.items()},
+            **extra,
         })
 
 
@@ -281,16 +296,48 @@ def check_targets(out_dir: Path, names: list[str], error: type = OutputError) ->
 
 
 class WriteError(SeaFmuError, OSError):
-    """The results could not be moved into place after the run; none was."""
+    """A variant's results could not be moved into place; none of its files was."""
 
 
-def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
-    """Move the files ``names`` from ``tmp`` into ``out_dir``: all of them or none.
+class VariantFailedError(SimulationError):
+    """A variant failed (or its results could not be written); those before it are written.
 
-    Every target is checked first; the files they replace are kept in ``tmp`` until
-    all are in place and put back if a move fails. SIGINT and SIGTERM are deferred
-    meanwhile (:mod:`sea_fmu.cosim.interrupt`), so an interrupted run never leaves
-    half of a result.
+    The message is ``variant '<name>': <the failure>`` (instance, variable and time
+    where the failure names them).
+
+    Attributes
+    ----------
+    variant : str
+        The variant that failed.
+    written : list of str
+        The variants whose results are in :attr:`out_dir`, whole, in run order.
+    not_written : list of str
+        The failed variant and those after it.
+    out_dir : Path or None
+        The results folder (None: nothing was to be written).
+    cause : BaseException
+        The failure.
+    """
+
+    def __init__(self, variant: str, cause: BaseException, written: list[str],
+                 not_written: list[str], out_dir: Path | None):
+        self.variant, self.cause = variant, cause
+        self.written, self.not_written, self.out_dir = list(written), list(not_written), out_dir
+        super().__init__(f"variant {variant!r}: {cause}")
+        if isinstance(cause, SimulationError):
+            self.instance, self.variable, self.time = cause.instance, cause.variable, cause.time
+
+
+def _commit(tmp: Path, out_dir: Path, names: list[str], remove: tuple[str, ...] = ()
+            ) -> list[Path]:
+    """Move the files ``names`` from ``tmp`` into ``out_dir`` and remove ``remove``
+    there: all of it or none.
+
+    Every target is checked first; the files they replace (and those removed) are
+    kept in ``tmp`` until all are in place and put back if a move fails. SIGINT and
+    SIGTERM are deferred meanwhile (:mod:`sea_fmu.cosim.interrupt`), so an
+    interrupted run never leaves half of a result. Each move is an
+    :func:`os.replace`: a reader sees the old file or the new one, whole.
 
     Raises
     ------
@@ -299,12 +346,16 @@ def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
     """
     check_targets(out_dir, names, WriteError)
     out_dir.mkdir(parents=True, exist_ok=True)
-    old = tmp / ".replaced"
-    old.mkdir()
+    old = make_temp_dir(".replaced-", tmp)
     placed: list[str] = []  # new file in out_dir
     saved: list[str] = []   # previous file moved to old/
     with deferred():
+        name = ""
         try:
+            for name in [n for n in remove if n not in names]:
+                if os.path.isfile(out_dir / name) or os.path.islink(out_dir / name):
+                    os.replace(out_dir / name, old / name)
+                    saved.append(name)
             for name in names:
                 target = out_dir / name
                 if os.path.lexists(target):
@@ -472,10 +523,13 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     ------
     ScenarioError
         If the scenario is invalid (every problem listed).
-    SimulationError
-        If a run fails; no result file is written then.
+    VariantFailedError
+        If a variant fails (a :class:`~sea_fmu.cosim.plan.SimulationError`, naming the
+        variant, and instance, variable and time where known): the variants before it
+        are written whole, it and those after it are not (its ``written`` and
+        ``not_written``).
     KeyboardInterrupt
-        On Ctrl-C; no result file is written then.
+        On Ctrl-C: the variants finished before it are written whole, no other file.
     """
     prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
         scenario_or_path, out_dir, stop_time, variants, write, native,
@@ -491,40 +545,66 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         tmp = make_temp_dir(_temp_prefixes(prep.target)[0], parent)
     if memmap is not None:
         Path(memmap).mkdir(parents=True, exist_ok=True)
+    res = RunResult(sc, results, None, [], {}, scenario_warnings(sc, infos), prep.skipped)
+    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs]) \
+        if tmp is not None else None
     try:
         for variant in runs:
             if bar is not None:
                 bar.set_description(variant.name)
-            master = build_master(sc, infos, variant)
-            pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget,
-                          status=status) if realtime else None
-            rec = _Recording(sc, infos, variant, master, tmp, memmap, parquet)
             try:
-                data, engine = _step(master, pacer, update, rec.sink)
-            finally:
-                rec.close()
-            figures, extras = rec.metrics(data)
-            if pacer is not None:
-                figures["realtime"] = {"kind": "realtime", **pacer.stats()}
-            overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
-            messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
-            results[variant.name] = VariantResult(variant.name, overrides, rec.data(data),
-                                                  figures, extras, messages, engine,
-                                                  rec.decimation)
-        units = {"time": "s"}
-        for n in next(iter(results.values())).data.dtype.names[1:]:
-            inst, var = split_ref(n)
-            units[n] = infos[inst].unit(var)
-        res = RunResult(sc, results, None, [], units, scenario_warnings(sc, infos),
-                        prep.skipped)
-        if tmp is not None:
-            _write_all(res, prep.target, plots, tmp)
+                results[variant.name] = _run_variant(sc, infos, variant, realtime,
+                                                     overrun_budget, status, update, tmp,
+                                                     memmap, parquet)
+                res.units = _units(results, infos)
+                if writer is not None:
+                    writer.commit(variant.name)
+            except (ScenarioError, OutputError, InputFileError):
+                raise  # bad input (exit 2), not a failed variant
+            except (SeaFmuError, OSError) as exc:
+                results.pop(variant.name, None)
+                written = list(writer.written) if writer is not None else []
+                if writer is not None:
+                    writer.failed(variant.name, exc)
+                raise VariantFailedError(
+                    variant.name, exc, written, [v.name for v in runs][len(written):],
+                    prep.target if writer is not None else None) from exc
     finally:
         if bar is not None:
             bar.close()
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     return res
+
+
+def _run_variant(sc: Scenario, infos, variant: Variant, realtime: bool, overrun_budget: int,
+                 status, update, tmp: Path | None, memmap, parquet: bool) -> VariantResult:
+    """Run one variant: its record streamed into ``tmp``, its metrics computed."""
+    master = build_master(sc, infos, variant)
+    pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget,
+                  status=status) if realtime else None
+    rec = _Recording(sc, infos, variant, master, tmp, memmap, parquet)
+    try:
+        data, engine = _step(master, pacer, update, rec.sink)
+    finally:
+        rec.close()
+    figures, extras = rec.metrics(data)
+    if pacer is not None:
+        figures["realtime"] = {"kind": "realtime", **pacer.stats()}
+    overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
+    messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
+    return VariantResult(variant.name, overrides, rec.data(data), figures, extras, messages,
+                         engine, rec.decimation)
+
+
+def _units(results: dict[str, VariantResult], infos) -> dict[str, str]:
+    """Column -> unit of the variants run so far (their columns are the same)."""
+    units = {"time": "s"}
+    for result in results.values():
+        for n in result.data.dtype.names[1:]:
+            inst, var = split_ref(n)
+            units[n] = infos[inst].unit(var)
+    return units
 
 
 #: A record of at most this many bytes (rows x (1 + columns) x 8) is kept whole in
@@ -625,32 +705,83 @@ def _progress_bar(enabled: bool, total: int):
                 dynamic_ncols=True)
 
 
-def _write_all(res: RunResult, out_dir: Path, plots: bool, tmp: Path) -> None:
-    """The results beside the CSVs already streamed into ``tmp``, then all moved in."""
-    try:
-        names = [f"{v.name}{ext}" for v in res.variants.values() for ext in (".csv", ".parquet")
-                 if (tmp / f"{v.name}{ext}").is_file()]
+class _Writer:
+    """Moves each variant's results into ``out_dir`` when it has finished (module doc)."""
+
+    def __init__(self, res: RunResult, out_dir: Path, plots: bool, tmp: Path,
+                 planned: list[str]):
+        self.res, self.out_dir, self.plots, self.tmp = res, out_dir, plots, tmp
+        self.planned = planned
+        self.written: list[str] = []
+        self.shared: list[str] = []  # metrics whose plot covers every variant
+
+    def commit(self, name: str) -> None:
+        """Write variant ``name``'s files beside its CSV in ``tmp`` and move them in."""
+        res, tmp = self.res, self.tmp
+        names = [f"{name}{ext}" for ext in (".csv", ".parquet") if (tmp / f"{name}{ext}").is_file()]
+        if self.plots:
+            names += self._plots(name)
         _write_json(tmp / "units.json", res.units)
         names.append("units.json")
-        if plots:
-            names += write_plots(res, tmp)
-        _write_json(tmp / "metrics.json", res.metrics_document())
-        names.append("metrics.json")
-        res.files = _commit(tmp, out_dir, names)
-        res.out_dir = out_dir
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        done = self.written + [name]
+        _write_json(tmp / "metrics.json", res.metrics_document(self._incomplete(done)))
+        names.append("metrics.json")  # last: the index lists only files in place
+        remove = () if self.written else self._stale(name)
+        res.files = sorted(set(res.files) | set(_commit(tmp, self.out_dir, names, remove)))
+        res.out_dir = self.out_dir
+        self.written.append(name)
+
+    def failed(self, name: str, exc: BaseException) -> None:
+        """After variant ``name`` failed: metrics.json says so (if any variant is written)."""
+        if not self.written:
+            return  # out_dir is as it was
+        info = self._incomplete(self.written)
+        info["failed"] = {"variant": name, "error": str(exc)}
+        try:
+            _write_json(self.tmp / "metrics.json", self.res.metrics_document(info))
+            _commit(self.tmp, self.out_dir, ["metrics.json"])
+        except (OSError, SeaFmuError):
+            pass  # the previous metrics.json (written variants, "incomplete") stays
+
+    def _incomplete(self, done: list[str]) -> dict[str, Any] | None:
+        rest = [n for n in self.planned if n not in done]
+        return {"written": list(done), "not_written": rest, "failed": None} if rest else None
+
+    def _plots(self, name: str) -> list[str]:
+        """This variant's plots, and those over every variant so far drawn again."""
+        res = self.res
+        one = RunResult(res.scenario, {name: res.variants[name]}, units=res.units)
+        if not self.written:  # learn which metrics draw one plot over all variants
+            names = write_plots(one, self.tmp, [])  # (the plotting library is loaded)
+            for metric, _ in res.scenario.active_metrics():
+                drawn = write_plots(one, self.tmp, [metric])
+                if not all(f.startswith(f"{name}_") for f in drawn):
+                    self.shared.append(metric)
+                names += drawn
+            return names
+        own = [metric for metric, _ in res.scenario.active_metrics()
+               if metric not in self.shared]
+        names = write_plots(one, self.tmp, own) if own else []
+        return names + (write_plots(res, self.tmp, self.shared) if self.shared else [])
+
+    def _stale(self, name: str) -> tuple[str, ...]:
+        """The previous run's files of the variants still to run (removed at the first
+        commit, so the folder never mixes two runs)."""
+        metric_names = [metric for metric, _ in self.res.scenario.active_metrics()]
+        return tuple(f"{v}{suffix}" for v in self.planned if v != name
+                     for suffix in (".csv", ".parquet", *(f"_{m}.png" for m in metric_names)))
 
 
 # ----------------------------------------------------------------------------- plots
 
 
-def write_plots(res: RunResult, folder: Path) -> list[str]:
+def write_plots(res: RunResult, folder: Path, only: list[str] | None = None) -> list[str]:
     """Write the PNG plots the scenario's metrics call for; return the file names.
 
     Each metric kind draws its own (``plot`` of its module in
     :mod:`sea_fmu.analysis.metrics`): ``<variant>_<metric>.png`` for tracking,
     frf and damping, one ``<metric>.png`` over all variants for stiffness.
+    ``only``: the metrics (by name) to draw; default all.
     """
     import matplotlib
 
@@ -658,8 +789,9 @@ def write_plots(res: RunResult, folder: Path) -> list[str]:
     names: list[str] = []
     runs = list(res.variants.values())
     for name, m in res.scenario.active_metrics():
-        names += metrics.KINDS[m.kind].plot(m, name, runs, folder, res.scenario.name,
-                                            res.units)
+        if only is None or name in only:
+            names += metrics.KINDS[m.kind].plot(m, name, runs, folder, res.scenario.name,
+                                                res.units)
     return names
 
 
