@@ -14,6 +14,9 @@ at ``t + h`` (protocol version 2: :mod:`sea_fmu.hil.protocol`).
 * A reply missed is tolerated (outputs held, a warning logged) below
   ``max_missed`` in a row; at ``max_missed`` the bridge sends ``omega_d = 0``
   (STOP), logs the reason and every later ``doStep`` fails.
+* Link statistics, updated every step (locals, recordable): ``link_requests``,
+  ``replies_missed``, ``replies_lost``, ``replies_late``, ``replies_duplicate``,
+  ``replies_rejected`` (corrupted or foreign datagrams) and ``rtt_last`` [s].
 * A reply with the rig's stopped, time gap, bad input or not-stepped bit, or
   whose time is not ``t + h``, fails the step the same way (STOP sent, reason
   logged with the bits).
@@ -80,6 +83,10 @@ class SeaPlantBridge(SeaSlaveBase):
         v["replies_missed"] = stats.missed
         v["replies_late"] = stats.late
         v["replies_rejected"] = stats.rejected
+        v["link_requests"] = stats.sent
+        v["replies_lost"] = stats.lost
+        v["replies_duplicate"] = stats.duplicates
+        v["rtt_last"] = stats.rtt_last
 
     def _step(self, t: float, h: float) -> None:
         v = self._v

@@ -391,6 +391,16 @@ BRIDGE_OWN: tuple[Variable, ...] = (
              "Datagrams received that were not a reply of this session (malformed, wrong "
              "or missing authentication tag, other session id or sequence) and were "
              "dropped [1]"),
+    # link statistics (issue 24): locals, so the bridge keeps exactly SeaPlant's outputs
+    Variable("link_requests", "local", "discrete", "Integer", 0, None,
+             "Step requests sent to the rig [1]"),
+    Variable("replies_lost", "local", "discrete", "Integer", 0, None,
+             "Steps whose reply never came (missed and not arrived late) [1]"),
+    Variable("replies_duplicate", "local", "discrete", "Integer", 0, None,
+             "Replies received again for a step already answered (discarded) [1]"),
+    Variable("rtt_last", "local", "discrete", "Real", 0.0, "s",
+             "Round-trip time of the last step: request sent to reply accepted, wall "
+             "clock; 0 if its reply was missed [s]"),
 )
 
 #: SeaPlantBridge: SeaPlant's table (parameters marked unused) + BRIDGE_OWN.

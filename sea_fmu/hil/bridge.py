@@ -35,6 +35,7 @@ import math
 import secrets
 import socket
 import time
+from collections import deque
 from dataclasses import dataclass
 
 from ..core.errors import ParameterError
@@ -154,8 +155,15 @@ class BridgeStats:
     rejected : int
         Datagrams dropped that were not a reply of this session: malformed, a
         wrong or missing tag, another session id or nonce, a ``seq`` never sent.
+        Corrupted replies are counted here.
     bad_tag : int
         Of ``rejected``: those with a missing or wrong authentication tag.
+    duplicates : int
+        Replies of the session for a step already answered (a duplicated datagram,
+        or the rig's replay of a repeated request), discarded.
+    rtt_last : float
+        Round-trip time of the last step [s]: from sending its request to accepting
+        its reply (wall clock, ``time.perf_counter``); 0.0 if the step was missed.
     """
 
     sent: int = 0
@@ -166,11 +174,20 @@ class BridgeStats:
     max_in_a_row: int = 0
     rejected: int = 0
     bad_tag: int = 0
+    duplicates: int = 0
+    rtt_last: float = 0.0
 
     @property
     def lost(self) -> int:
         """Replies never seen (missed and not arrived late) [1]."""
         return self.missed - self.late
+
+    def counts(self) -> str:
+        """The counters as a phrase, for messages: ``"3 missed (2 lost, 1 late) of 100
+        steps, 0 duplicate, 1 rejected (1 bad tag)"``."""
+        return (f"{self.missed} missed ({self.lost} lost, {self.late} late) of {self.sent} "
+                f"steps, {self.duplicates} duplicate, {self.rejected} rejected "
+                f"({self.bad_tag} bad tag)")
 
 
 class BridgeClient:
@@ -202,10 +219,20 @@ class BridgeClient:
     A missed step (no reply in time) is tolerated below ``max_missed`` in a
     row: :meth:`exchange` returns ``None`` and the caller holds its last
     outputs. Replies of the session with an older sequence number are counted
-    as late and discarded; the rig never sees a retransmission, so a lost reply
+    as late (the first copy of a missed step's reply) or duplicate (any other
+    copy) and discarded; the rig never sees a retransmission, so a lost reply
     costs one step of stale measurements, not a repeated plant step. Any other
     datagram is dropped and counted (:attr:`BridgeStats.rejected`).
+
+    A lost *request* is not survivable: the rig then misses a plant step, and
+    the next request's ``t`` is not the rig's time; the rig answers with the
+    *time gap* bit and the bridge fails the step (STOP sent), because the
+    plant's record would no longer be that of the commands sent.
     """
+
+    #: Missed steps remembered to tell a late reply from a duplicate (older ones that
+    #: arrive after this many later misses are counted as duplicates).
+    MISSED_KEPT = MAX_MISSED
 
     def __init__(self, host: str = "127.0.0.1", port: int = 50007, timeout: float = 0.1,
                  max_missed: int = 3, key: bytes | None = None):
@@ -227,6 +254,7 @@ class BridgeClient:
         self.last_status = STATUS_OK
         self.session: int | None = None  # the rig's session id, after hello()
         self._seq = 0
+        self._missed: deque[int] = deque(maxlen=self.MISSED_KEPT)  # seqs without a reply
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.connect(self.address)  # the kernel drops datagrams from anyone else
 
@@ -287,7 +315,11 @@ class BridgeClient:
             if rep.seq == seq % _SEQ_MOD:
                 return rep
             if 0 < (seq - rep.seq) % _SEQ_MOD <= seq:  # an older one of this session
-                stats.late += 1
+                if rep.seq in self._missed:  # the first copy of a missed step's reply
+                    self._missed.remove(rep.seq)
+                    stats.late += 1
+                else:
+                    stats.duplicates += 1
             else:
                 stats.rejected += 1
 
@@ -308,6 +340,7 @@ class BridgeClient:
             If the host's run has a signal pending.
         """
         self._seq = 0
+        self._missed.clear()
         self.session = None
         nonce = secrets.randbits(64) or 1
         req = Request(0, FLAG_HELLO, 0.0, 0.0, 0.0, session=nonce)
@@ -374,6 +407,7 @@ class BridgeClient:
             raise BridgeInputError(f"h = {h!r} s at t = {t!r} s is outside (0, {H_MAX:g}] s, "
                                    "the largest step a rig executes (H_MAX); nothing was sent")
         self._seq = (self._seq + 1) % _SEQ_MOD
+        sent_at = time.perf_counter()
         self._send(Request(self._seq, 0, t, h, omega_d, phi_L_in, tau_h, self.session))
         self.stats.sent += 1
         try:
@@ -384,6 +418,8 @@ class BridgeClient:
                                               "0") from None
         if rep is None:
             s = self.stats
+            s.rtt_last = 0.0
+            self._missed.append(self._seq)
             s.missed += 1
             s.in_a_row += 1
             s.max_in_a_row = max(s.max_in_a_row, s.in_a_row)
@@ -393,8 +429,9 @@ class BridgeClient:
                     f"no reply from the rig at {self.host}:{self.port} for {s.in_a_row} "
                     f"steps in a row (max_missed = {self.max_missed}, timeout "
                     f"{self.timeout:g} s) at t = {t!r} s; sent omega_d = 0 "
-                    f"({s.missed} missed, {s.late} late of {s.sent} steps)")
+                    f"({s.counts()})")
             return None
+        self.stats.rtt_last = time.perf_counter() - sent_at
         self.stats.received += 1
         self.stats.in_a_row = 0
         self.last_status = rep.status
@@ -405,7 +442,7 @@ class BridgeClient:
         self.stop(t)
         raise RigStoppedError(f"the rig at {self.host}:{self.port} reports it stopped "
                               f"safely (status {rep.status}: {status_text(rep.status)}) at "
-                              f"t = {t!r} s; sent omega_d = 0")
+                              f"t = {t!r} s; sent omega_d = 0 ({self.stats.counts()})")
 
     def _check_step_reply(self, rep: Reply, t: float, h: float) -> None:
         if rep.status & STATUS_STOPPED:
@@ -415,14 +452,14 @@ class BridgeClient:
             raise RigStatusError(
                 f"the rig at {self.host}:{self.port} answered the step at t = {t!r} s "
                 f"(h = {h!r} s) with status {rep.status} ({status_text(rep.status)}); "
-                "sent omega_d = 0")
+                f"sent omega_d = 0 ({self.stats.counts()})")
         end = t + h
         if not reply_time_ok(rep.t, end, h):
             self.stop(t)
             raise RigStatusError(
                 f"the rig at {self.host}:{self.port} answered the step at t = {t!r} s with "
                 f"a measurement at t = {rep.t!r} s instead of t + h = {end!r} s; the clocks "
-                "disagree; sent omega_d = 0")
+                f"disagree; sent omega_d = 0 ({self.stats.counts()})")
 
     def stop(self, t: float = 0.0) -> None:
         """Send a STOP datagram: omega_d = 0, end of the session (no reply awaited)."""
