@@ -141,7 +141,17 @@ open a session before the controller does — the controller then fails to
 start, with a message), and replay of the *last* request of a session,
 which is answered from the stored reply without a second plant step (older
 requests, and datagrams of earlier sessions, are dropped; replays do not
-re-arm the watchdog). The key file must be a regular file of 16 to 4096
+re-arm the watchdog). Integrity without a key: a datagram altered on the way
+is caught only where it breaks the protocol's own fields (size, version,
+flags, session id, ``seq``, the reply's time and status bits: dropped and
+counted, or a failed step); a measurement or a command altered is *not*
+detected and would be applied (``tests/test_hil_faults.py`` shows it). That is
+acceptable only on loopback, where datagrams are copied in the kernel's memory
+and nothing alters them in transit; on any path that can alter datagrams (a
+network, a proxy, a serial tunnel) use the key, which refuses every altered
+datagram before any field is acted on. A lost or refused (altered) request
+is never applied: the rig then misses that step and answers the next request
+with the *time gap* bit, which fails the run. The key file must be a regular file of 16 to 4096
 bytes (its trailing newline is not part of the key) that other users cannot
 read or write; group access is allowed, to share a key between accounts.
 
