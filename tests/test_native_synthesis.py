@@ -1,7 +1,7 @@
 """The native SeaController's synthesis in C against the Python core (issue 15).
 
 ``tests/c_synth/synth_driver.c`` drives the C design (``sea_synthesis.c``, ``poly.c``,
-``sea_linalg.c`` of ``sea_fmu/fmu/native_src``) from stdin; these tests compare what it
+``sea_linalg.c`` of ``sea_fmu/fmu/c/model``) from stdin; these tests compare what it
 designs with :class:`sea_fmu.core.controller.SeaControllerModel`, the pythonfmu
 controller's core:
 

@@ -792,7 +792,7 @@ static uint64_t fnv1a(const unsigned char *p, size_t n)
     return h;
 }
 
-/* Serialised layout (fmi2_cs.c): 96-byte header (checksum at 88), then InstanceState:
+/* Serialised layout (core/fmu_core.c): 96-byte header (checksum at 88), then InstanceState:
  * int phase (padded to 8), t0, t_base, h, n, value[] at 40. */
 #define SERIAL_HEADER 96
 #define SERIAL_CHECKSUM 88

@@ -1,6 +1,6 @@
 /*
  * synth_driver.c - a command-line driver of the native controller synthesis
- * (sea_fmu/fmu/native_src/sea_synthesis.c, poly.c, sea_linalg.c) for the tests.
+ * (sea_fmu/fmu/c/model/sea_synthesis.c, poly.c, sea_linalg.c) for the tests.
  *
  * Reads one request per line from stdin, writes the answer as lines of text
  * (numbers with 17 significant digits) ending with a line "end":
