@@ -193,7 +193,8 @@ def test_faults_within_max_missed_are_survived_and_counted(rigs, key_file, direc
     assert stats.missed == late + lost and stats.late == late and stats.lost == lost
     if "corrupted" in name:
         assert stats.rejected == proxy.count(TO_BRIDGE, "corrupt")
-        assert stats.bad_tag == (stats.rejected if which else 0)
+        # keyed: refused by the tag (or, a version byte hit, by the version check)
+        assert (stats.bad_tag >= 1) if which else (stats.bad_tag == 0)
     assert f"; {N} steps" in line and "controller sent STOP" in line, line
     if "requests" in name:
         assert f"{dup} replays" in line, line

@@ -20,6 +20,7 @@ import math
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import waits
@@ -29,6 +30,7 @@ from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.protocol import BridgeTimeoutError
 from sea_fmu.hil.rig import VirtualRig
 
+ROOT = Path(__file__).resolve().parents[1]
 LOOPBACK = "127.0.0.1"
 H = 1e-3
 N = 200   # steps per session
@@ -133,3 +135,48 @@ def test_rig_command_serves_sessions_until_n(tmp_path):
                      r"STOP .*; 20 steps", out, re.M), out
     assert re.search(r"^session 2 .* ended: .*; 20 steps", out, re.M), out
     assert "rig stopped: --sessions 2 served; 2 sessions, 40 steps" in out, out
+
+
+def test_a_sweep_with_one_worker_runs_through_one_rig(tmp_path):
+    """``sea-fmu sweep --workers 1`` of scenarios/hil_bridge.yaml (controller.rho +-20 %,
+    2 samples x 2 variants = 4 runs, 4 sessions of one ``sea-fmu rig``) gives the rows of
+    the same sweep on the SeaPlant FMU, every figure equal (bit for bit: each session
+    starts from rest, so run k through the rig is run k on the FMU)."""
+    import csv
+
+    import yaml
+    from rig_process import RIG_COMMANDS, RigProcess
+
+    doc = yaml.safe_load((ROOT / "scenarios" / "hil_bridge.yaml").read_text())
+    doc["sweep"] = {"method": "lhs", "samples": 2, "seed": 1,
+                    "parameters": {"controller.rho": {"kind": "uniform", "relative": 0.2}}}
+
+    def sweep(doc, name) -> list[dict]:
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        r = subprocess.run([sys.executable, "-m", "sea_fmu.cli", "sweep", str(path),
+                            "--workers", "1", "--stop-time", "1.5", "--no-plots", "--out",
+                            str(tmp_path / name)], capture_output=True, text=True,
+                           timeout=waits.SUBPROCESS)
+        assert r.returncode == 0, r.stdout + r.stderr
+        with open(tmp_path / name / "sweep.csv", newline="") as fh:
+            return list(csv.DictReader(fh))
+
+    with RigProcess(RIG_COMMANDS["python"], "--fig9-noise", "--seed", "1", "--sessions",
+                    "4") as rig:
+        doc["instances"]["plant"]["parameters"].update(port=rig.port,
+                                                        timeout=waits.REPLY_TIMEOUT)
+        bridged = sweep(doc, "bridged")
+        code, out = rig.finish()
+    assert code == 0 and out.count("controller sent STOP") == 4, out
+    doc["instances"]["plant"] = {"fmu": "SeaPlant", "parameters": {
+        "load_mode": 0, "noise_variance": 0.01, "seed": 1}}
+    plain = sweep(doc, "plain")
+    assert len(bridged) == len(plain) == 4
+    assert all(row["status"] == "ok" for row in bridged + plain)
+    figures = [k for k in plain[0] if "." in k]
+    assert "tracking.rms_error" in figures
+    for a, b in zip(bridged, plain, strict=True):
+        assert (a["sample"], a["variant"]) == (b["sample"], b["variant"])
+        for k in figures:
+            assert float(a[k]) == float(b[k]), (a["sample"], a["variant"], k)
