@@ -233,6 +233,33 @@ def test_a_failed_variant_keeps_the_finished_ones_whole(cli, tmp_path, nan_fmu):
     assert not list(tmp_path.glob(".res.tmp-*"))
 
 
+def test_an_interrupted_run_keeps_the_variants_finished_before(tmp_path, monkeypatch):
+    """Ctrl-C in the second variant: the first one's files are in place, whole, and
+    metrics.json lists it with an "incomplete" entry naming the interrupted variant."""
+    from sea_fmu.cosim import runner
+
+    real = runner._run_variant
+
+    def second_interrupted(sc, infos, variant, *args):
+        if variant.name == "pi":
+            raise KeyboardInterrupt
+        return real(sc, infos, variant, *args)
+
+    monkeypatch.setattr(runner, "_run_variant", second_interrupted)
+    out = tmp_path / "res"
+    with pytest.raises(KeyboardInterrupt):
+        run(ROOT / "scenarios" / "load_fixed_sine.yaml", out_dir=out, stop_time=0.05,
+            progress=False, plots=False)
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "two_dof.csv",
+                                                     "units.json"]
+    doc = json.loads((out / "metrics.json").read_text())
+    assert list(doc["variants"]) == ["two_dof"]
+    assert doc["incomplete"] == {"written": ["two_dof"], "not_written": ["pi"],
+                                 "failed": {"variant": "pi", "error": "KeyboardInterrupt"}}
+    assert len((out / "two_dof.csv").read_text().splitlines()) == 1 + 51
+    assert not list(tmp_path.glob(".res.tmp-*"))
+
+
 def test_custom_plant_by_relative_path(cli, tmp_path):
     """HIL substitution: the plant slot takes any FMU path, relative to the scenario."""
     d = yaml.safe_load((ROOT / "scenarios" / "custom_plant.yaml").read_text())

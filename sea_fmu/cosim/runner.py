@@ -559,8 +559,10 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
                 res.units = _units(results, infos)
                 if writer is not None:
                     writer.commit(variant.name)
-            except (ScenarioError, OutputError, InputFileError):
-                raise  # bad input (exit 2), not a failed variant
+            except (ScenarioError, OutputError, InputFileError) as exc:
+                if writer is not None:  # bad input (exit 2), not a failed variant
+                    writer.failed(variant.name, exc)
+                raise
             except (SeaFmuError, OSError) as exc:
                 results.pop(variant.name, None)
                 written = list(writer.written) if writer is not None else []
@@ -569,6 +571,10 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
                 raise VariantFailedError(
                     variant.name, exc, written, [v.name for v in runs][len(written):],
                     prep.target if writer is not None else None) from exc
+            except BaseException as exc:  # Ctrl-C, MemoryError...: metrics.json says so too
+                if writer is not None:
+                    writer.failed(variant.name, exc)
+                raise
     finally:
         if bar is not None:
             bar.close()
@@ -736,7 +742,7 @@ class _Writer:
         if not self.written:
             return  # out_dir is as it was
         info = self._incomplete(self.written)
-        info["failed"] = {"variant": name, "error": str(exc)}
+        info["failed"] = {"variant": name, "error": str(exc) or type(exc).__name__}
         try:
             _write_json(self.tmp / "metrics.json", self.res.metrics_document(info))
             _commit(self.tmp, self.out_dir, ["metrics.json"])
