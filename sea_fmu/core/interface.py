@@ -526,7 +526,8 @@ MODELS: dict[str, Model] = {
         SEA_PLANT, "Cable-driven series elastic actuator: velocity servo, motor, two "
         "pretensioned cable springs, handle and torque sensor (Zou et al.)", (1.0, 1e-3), {},
         native=True, default_build=True,
-        c=NativeC(("sea_plant_model.c", "sea_plant_fmu.c"), ("sea_plant_model.h",), "SeaPlant")),
+        c=NativeC(("sea_plant_model.c", "sea_plant_fmu.c"),
+                  ("sea_plant_model.h", "sea_plant_glue.h"), "SeaPlant")),
     # variable_step: any whole number of samples Ts per step, which may change between steps
     "SeaController": Model(
         SEA_CONTROLLER, "Sampled 2-DOF H2 / PI torque and impedance controller of the SEA, "
@@ -544,7 +545,10 @@ MODELS: dict[str, Model] = {
     "SeaPlantBridge": Model(
         SEA_PLANT_BRIDGE, "Hardware-in-the-loop bridge with SeaPlant's inputs and outputs: one "
         "UDP datagram exchange per step with a rig (sea_fmu.hil protocol)", (1.0, 1e-3), {},
-        state=False),
+        state=False, native=True,
+        c=NativeC(("sea_bridge_fmu.c", "sea_bridge_link.c", "hil_protocol.c", "sha256.c"),
+                  ("sea_bridge_model.h", "sea_bridge_link.h", "hil_protocol.h", "sha256.h"),
+                  "SeaBridge")),
     "SignalSource": Model(
         SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
         "export", (10.0, 1e-3), {}),
@@ -604,7 +608,8 @@ NATIVE_ONLY: dict[str, Model] = {
          "omega_L": ("x.omega_L",), "omega_cmd": ("omega_d",),
          **{f"der({x})": (*_ME_INPUTS, *_X) for x in _X}},
         c=NativeC(("sea_plant_me.c", "sea_plant_me_fmu.c", "sea_plant_model.c"),
-                  ("sea_plant_me.h", "sea_plant_model.h"), "SeaPlantME", ("me",))),
+                  ("sea_plant_me.h", "sea_plant_model.h", "sea_plant_glue.h"), "SeaPlantME",
+                  ("me",))),
 }
 
 

@@ -91,6 +91,9 @@ FMI3_PLATFORM = {"linux64": "x86_64-linux", "darwin64": "x86_64-darwin",
 #: ``headers/fmi2`` and ``headers/fmi3`` the standards' headers. File names are unique
 #: across it: an FMU's ``sources/`` is flat.
 C_ROLES = ("model", "core", "fmi2", "fmi3", "headers/fmi2", "headers/fmi3")
+#: C shared with the rest of sea-fmu that a model may name too (the HIL protocol and
+#: SHA-256 of ``sea_fmu/hil/c``, used by the native SeaPlantBridge as they are).
+C_SHARED = (Path(__file__).resolve().parent.parent / "hil" / "c",)
 #: The core: compiled into every native FMU.
 CORE_SOURCES = ("fmu_core.c", "fmu_cosim.c", "fmu_me.c")
 CORE_FILES = (*CORE_SOURCES, "fmu_core.h")
@@ -252,6 +255,7 @@ def source_file(name: str, folder: str | Path | None = None) -> Path:
         return path
     root = c_source_root()
     found = [root / role / name for role in C_ROLES if (root / role / name).is_file()]
+    found += [d / name for d in C_SHARED if (d / name).is_file()]
     if len(found) != 1:
         raise NativeBuildError(f"C source {name!r}: {len(found)} files of that name in "
                                f"{root} (expected 1)")

@@ -147,7 +147,7 @@ WIN64 = CrossTarget(
     default="x86_64-w64-mingw32-gcc",
     cflags=("-shared", "-O2", "-std=c99", "-static-libgcc", "-Wl,--exclude-all-symbols",
             "-Wl,--no-insert-timestamp", "-Wl,--disable-auto-image-base", "-s"),
-    libs=("-lm",),
+    libs=("-lm", "-lws2_32"),  # Winsock: the native SeaPlantBridge
     package="the mingw-w64 cross compiler (Debian/Ubuntu: apt-get install "
             "gcc-mingw-w64-x86-64; Fedora: dnf install mingw64-gcc; macOS: brew install "
             "mingw-w64)")

@@ -46,7 +46,7 @@ ME_FMUS = ("SeaPlantME",)
 BUILTIN_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource",
                 *ME_FMUS)
 #: Built-in FMUs that also have a native C build (sea_fmu.fmu.native, native3).
-NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm", *ME_FMUS)
+NATIVE_FMUS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", *ME_FMUS)
 
 IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+-]*$")

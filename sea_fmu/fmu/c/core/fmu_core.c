@@ -306,6 +306,15 @@ ModelInstance *fmu_instantiate(const FmuApi *api, FmuKind kind, const char *fn,
     comp->logging_on = logging_on ? 1 : 0;
     comp->s.phase = PHASE_INSTANTIATED;
     set_start_values(comp);
+#if MODEL_RESOURCES
+    if (!model_open(comp)) {
+        fmu_log(&tmp, FMU_FATAL, "out of memory");
+        comp->magic = 0;
+        free(comp->instance_name);
+        free(comp);
+        return NULL;
+    }
+#endif
     return comp;
 }
 
@@ -326,6 +335,9 @@ void fmu_free_instance(void *c)
         free_saved(comp->states);
         comp->states = next;
     }
+#if MODEL_RESOURCES
+    model_close(comp);
+#endif
     comp->magic = 0;
     free(comp->instance_name);
     free(comp);
@@ -430,6 +442,9 @@ FmuStatus fmu_terminate(void *c, const char *fn)
     if (fmu_check_phase(c, fn, RUNNING) != FMU_OK) {
         return FMU_ERROR;
     }
+#if MODEL_RESOURCES
+    model_close((ModelInstance *)c);
+#endif
     ((ModelInstance *)c)->s.phase = PHASE_TERMINATED;
     return FMU_OK;
 }
@@ -440,10 +455,18 @@ FmuStatus fmu_reset(void *c, const char *fn)
     if (fmu_check_phase(c, fn, FMU_ANY_PHASE) != FMU_OK) {
         return FMU_ERROR;
     }
+#if MODEL_RESOURCES
+    model_close(comp);
+#endif
     memset(&comp->s, 0, sizeof comp->s);
     comp->s.phase = PHASE_INSTANTIATED;
     comp->last_error[0] = '\0';
     set_start_values(comp);
+#if MODEL_RESOURCES
+    if (!model_open(comp)) {
+        return fmu_fail(comp, "%s: out of memory", fn);
+    }
+#endif
     return FMU_OK;
 }
 
@@ -606,7 +629,11 @@ FmuStatus fmu_get_string(void *c, const char *fn, const unsigned int vr[], size_
         return FMU_ERROR;
     }
     for (i = 0; i < nvr; i++) {
+#if MODEL_RESOURCES
+        values[i] = model_get_string((const ModelInstance *)c, vr[i]);
+#else
         values[i] = MODEL_VARIABLES[vr[i]].string_start;
+#endif
     }
     return FMU_OK;
 }
@@ -663,6 +690,19 @@ FmuStatus fmu_set_string(void *c, const char *fn, const unsigned int vr[], size_
     if (check_access(c, fn, SET_PHASES, vr, nvr, values, nvalues) != FMU_OK) {
         return FMU_ERROR;
     }
+#if MODEL_RESOURCES
+    if (check_set(c, fn, vr, nvr, values, nvalues, TYPE_STRING) != FMU_OK) {
+        return FMU_ERROR;
+    }
+    {
+        size_t i;
+        for (i = 0; i < nvr; i++) {
+            if (model_set_string(comp, fn, vr[i], values[i]) != FMU_OK) {
+                return FMU_ERROR;
+            }
+        }
+    }
+#else
     if (nvr > 0) {
         if (check_vr(comp, fn, vr[0], TYPE_STRING) != FMU_OK) {
             return FMU_ERROR;
@@ -670,10 +710,19 @@ FmuStatus fmu_set_string(void *c, const char *fn, const unsigned int vr[], size_
         return fmu_fail(comp, "%s: %s is a constant and cannot be set", fn,
                     MODEL_VARIABLES[vr[0]].name);
     }
+#endif
     return FMU_OK;
 }
 
 /* ------------------------------------------------------------------ FMU state */
+
+/* A model without FMU states (MODEL_NO_FMU_STATE "<why>") refuses every state call. */
+#ifdef MODEL_NO_FMU_STATE
+#define REFUSE_WITHOUT_STATE(c, fn) \
+    return fmu_not_provided(c, fn, "canGetAndSetFMUstate is false: " MODEL_NO_FMU_STATE)
+#else
+#define REFUSE_WITHOUT_STATE(c, fn) (void)0
+#endif
 
 /* The live state `state` of this instance, or NULL (then logged, and the error state). */
 static SavedState *own_state(ModelInstance *comp, const char *fn, const void *state)
@@ -765,6 +814,7 @@ FmuStatus fmu_get_state(void *c, const char *fn, void **state)
 {
     ModelInstance *comp = (ModelInstance *)c;
     SavedState *copy;
+    REFUSE_WITHOUT_STATE(c, fn);
     if (fmu_check_phase(c, fn, FMU_ANY_PHASE) != FMU_OK
         || not_null(comp, fn, state, "FMUstate") != FMU_OK) {
         return FMU_ERROR;
@@ -784,6 +834,7 @@ FmuStatus fmu_set_state(void *c, const char *fn, void *state)
     SavedState *saved;
     InstanceState candidate;
     char msg[512];
+    REFUSE_WITHOUT_STATE(c, fn);
     if (fmu_check_phase(c, fn, FMU_ANY_PHASE) != FMU_OK
         || not_null(comp, fn, state, "the state") != FMU_OK) {
         return FMU_ERROR;
@@ -845,6 +896,7 @@ static uint64_t fnv1a(const unsigned char *p, size_t n)
 FmuStatus fmu_serialized_size(void *c, const char *fn, void *state, size_t *size)
 {
     ModelInstance *comp = (ModelInstance *)c;
+    REFUSE_WITHOUT_STATE(c, fn);
     if (fmu_check_phase(c, fn, FMU_ANY_PHASE) != FMU_OK
         || not_null(comp, fn, size, "size") != FMU_OK
         || not_null(comp, fn, state, "the state") != FMU_OK
@@ -862,6 +914,7 @@ FmuStatus fmu_serialize(void *c, const char *fn, void *state, void *bytes, size_
     unsigned char *out = (unsigned char *)bytes;
     uint32_t format = STATE_FORMAT, header = HEADER_SIZE;
     uint64_t n = sizeof(InstanceState), sum;
+    REFUSE_WITHOUT_STATE(c, fn);
     if (fmu_check_phase(c, fn, FMU_ANY_PHASE) != FMU_OK
         || not_null(comp, fn, state, "the state") != FMU_OK
         || not_null(comp, fn, bytes, "the buffer") != FMU_OK) {
@@ -933,6 +986,7 @@ FmuStatus fmu_deserialize(void *c, const char *fn, const void *bytes, size_t siz
     InstanceState candidate;
     SavedState *saved;
     const char *why;
+    REFUSE_WITHOUT_STATE(c, fn);
     if (fmu_check_phase(c, fn, FMU_ANY_PHASE) != FMU_OK
         || not_null(comp, fn, state, "FMUstate") != FMU_OK
         || not_null(comp, fn, bytes, "the data") != FMU_OK) {

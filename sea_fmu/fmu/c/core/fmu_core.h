@@ -141,6 +141,14 @@ struct ModelInstance {
     InstanceState s;
 };
 
+/* A model that holds what its state cannot (a socket, settable strings: the HIL
+ * bridge) defines MODEL_RESOURCES in its header; it then provides the hooks below.
+ * One that defines MODEL_NO_FMU_STATE "<why>" refuses the FMU-state functions with
+ * that reason (canGetAndSetFMUstate false). */
+#ifndef MODEL_RESOURCES
+#define MODEL_RESOURCES 0
+#endif
+
 /* Event information of an update of the discrete states (model exchange). */
 typedef struct {
     int need_update, terminate, nominals_changed, values_changed, next_time_defined;
@@ -303,6 +311,21 @@ FMU_INTERNAL void model_indicators(InstanceState *s, double z[]);
  * outputs refreshed. Returns 1 and the time of the next time event [s] in *next, or
  * 0 if there is none. */
 FMU_INTERNAL int model_event_update(InstanceState *s, double *next);
+#endif
+
+#if MODEL_RESOURCES
+/* At instantiation and after a reset (comp->s is at its start values): set up the
+ * model's own resources and string variables; 0 if they cannot be (out of memory). */
+FMU_INTERNAL int model_open(ModelInstance *comp);
+/* At terminate, before a reset and at freeInstance: end what the model holds (the
+ * bridge sends its STOP and closes its socket). May be called more than once. */
+FMU_INTERNAL void model_close(ModelInstance *comp);
+/* The value of the String variable vr (a row of type String), never NULL. */
+FMU_INTERNAL const char *model_get_string(const ModelInstance *comp, unsigned int vr);
+/* Set the String parameter vr (already checked: a String, settable now); FMU_ERROR
+ * with the reason logged (fmu_refuse) if the value cannot be taken. */
+FMU_INTERNAL FmuStatus model_set_string(ModelInstance *comp, const char *fn, unsigned int vr,
+                                        const char *value);
 #endif
 
 #endif /* FMU_CORE_H */
