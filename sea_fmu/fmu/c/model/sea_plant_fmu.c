@@ -11,6 +11,7 @@
 #include <math.h>
 
 #include "fmu_core.h"
+#include "sea_plant_glue.h"
 
 #define V(name) (s->value[VR_##name])
 
@@ -28,35 +29,12 @@ static void publish(InstanceState *s)
     V(at_stop) = (double)plant->at_stop;
 }
 
-static void read_params(const InstanceState *s, SeaPlantParams *p)
-{
-    p->J_A = V(J_A);
-    p->b_f = V(b_f);
-    p->K_s = V(K_s);
-    p->K_pv = V(K_pv);
-    p->K_iv = V(K_iv);
-    p->omega_max = V(omega_max);
-    p->r_winch = V(r_winch);
-    p->load_mode = (int)V(load_mode);
-    p->J_L = V(J_L);
-    p->b_L = V(b_L);
-    p->spring_free_length = V(spring_free_length);
-    p->spring_max_length = V(spring_max_length);
-    p->spring_pretension = V(spring_pretension);
-    p->stop_stiffness_ratio = V(stop_stiffness_ratio);
-    p->encoder_resolution = V(encoder_resolution);
-    p->noise_variance = V(noise_variance);
-    p->seed = V(seed);
-    p->max_substep = V(max_substep);
-    p->T_d = V(T_d);
-}
-
 FmuStatus model_initialize(ModelInstance *comp)
 {
     InstanceState *s = &comp->s;
     SeaPlantParams p;
     char msg[1024];
-    read_params(s, &p);
+    sea_plant_read_params(s, &p);
     if (!sea_plant_check(&p, msg, sizeof msg)) {
         fmu_log(comp, FMU_ERROR, "bad parameter: %s", msg);
         return FMU_ERROR;
@@ -100,7 +78,7 @@ void model_refresh(ModelInstance *comp)
 int model_check_state(InstanceState *s, char *msg, size_t size)
 {
     SeaPlantParams p;
-    read_params(s, &p);
+    sea_plant_read_params(s, &p);
     if (!sea_plant_check(&p, msg, size) || !sea_plant_restore(&s->model, &p, msg, size)) {
         return 0;
     }

@@ -10,6 +10,7 @@
 #include <string.h>
 
 #include "fmu_core.h"
+#include "sea_plant_glue.h"
 
 /* The table's states and indicators (model_config.h) are the model's. */
 typedef char states_match[(MODEL_N_STATES == SEA_ME_N_STATES
@@ -17,28 +18,12 @@ typedef char states_match[(MODEL_N_STATES == SEA_ME_N_STATES
 
 #define V(name) (s->value[VR_##name])
 
-/* Fields of SeaPlantParams this glue does not know stay 0 (their off value). */
+/* SeaPlant's parameters; the model-exchange plant has no input delay (model_initialize
+ * refuses T_d != 0), so T_d is 0 in what it builds. */
 static void read_params(const InstanceState *s, SeaPlantParams *p)
 {
-    memset(p, 0, sizeof *p);
-    p->J_A = V(J_A);
-    p->b_f = V(b_f);
-    p->K_s = V(K_s);
-    p->K_pv = V(K_pv);
-    p->K_iv = V(K_iv);
-    p->omega_max = V(omega_max);
-    p->r_winch = V(r_winch);
-    p->load_mode = (int)V(load_mode);
-    p->J_L = V(J_L);
-    p->b_L = V(b_L);
-    p->spring_free_length = V(spring_free_length);
-    p->spring_max_length = V(spring_max_length);
-    p->spring_pretension = V(spring_pretension);
-    p->stop_stiffness_ratio = V(stop_stiffness_ratio);
-    p->encoder_resolution = V(encoder_resolution);
-    p->noise_variance = V(noise_variance);
-    p->seed = V(seed);
-    p->max_substep = V(max_substep);
+    sea_plant_read_params(s, p);
+    p->T_d = 0.0;
 }
 
 static void publish(InstanceState *s)
