@@ -545,7 +545,10 @@ MODELS: dict[str, Model] = {
     "SeaPlantBridge": Model(
         SEA_PLANT_BRIDGE, "Hardware-in-the-loop bridge with SeaPlant's inputs and outputs: one "
         "UDP datagram exchange per step with a rig (sea_fmu.hil protocol)", (1.0, 1e-3), {},
-        state=False),
+        state=False, native=True,
+        c=NativeC(("sea_bridge_fmu.c", "sea_bridge_link.c", "hil_protocol.c", "sha256.c"),
+                  ("sea_bridge_model.h", "sea_bridge_link.h", "hil_protocol.h", "sha256.h"),
+                  "SeaBridge")),
     "SignalSource": Model(
         SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
         "export", (10.0, 1e-3), {}),
