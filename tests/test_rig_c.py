@@ -106,7 +106,8 @@ def compile_c(sources, out: Path, extra=()) -> Path:
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
     exe = compile_c([ROOT / "tests" / "c_hil" / "hil_driver.c", C_DIR / "sha256.c",
-                     C_DIR / "hil_protocol.c"], tmp_path_factory.mktemp("drv") / "hil_driver")
+                     C_DIR / "hil_protocol.c", C_DIR / "sea_rig.c"],
+                    tmp_path_factory.mktemp("drv") / "hil_driver")
     d = Driver(exe)
     yield d
     d.close()
@@ -322,6 +323,21 @@ def test_any_altered_byte_of_a_keyed_request_fails_in_c(driver, byte):
     data[byte] ^= 0x01
     code, _ = c_decoded_request(driver, bytes(data), key)
     assert code in (1, 2)  # the tag, or the version field if byte 4..5
+
+
+def test_the_c_rigs_messages_print_floats_as_python_repr(driver):
+    """sea_rig_repr, used in the rig's messages ("t = 0.001 s", "h = 1e+12 s"): Python's
+    repr of every double tried (round numbers, both notations and their edges, random
+    bits, non-finite)."""
+    rng = random.Random(5)
+    values = [0.0, -0.0, 1.0, 0.1, 1e-3, 1e-4, 1e-5, 1.5e-5, 5000.0, 1e12, 1e15, 1e16,
+              123456789012345.6, 9999999999999998.0, 1e22, 5e-324, 2.2250738585072014e-308,
+              1.7976931348623157e308, math.pi, -2.5, 0.30000000000000004, math.inf,
+              -math.inf, math.nan, hil.H_MAX * (1 + 1e-15)]
+    values += [struct.unpack("<d", rng.randbytes(8))[0] for _ in range(300)]
+    values += [rng.randint(0, 10**6) * 10.0**rng.randint(-8, 20) for _ in range(300)]
+    for x in values:
+        assert driver.ask("repr", bits(x)) == repr(x), x
 
 
 # ----------------------------------------------------------------------------- the C rig
@@ -620,6 +636,52 @@ def test_dropped_replies_are_counted_and_tolerated():
         report = rig.join(waits.JOIN)
     assert report.dropped == n // every == client.stats.missed == sum(r is None for r in out)
     assert report.steps == n
+
+
+def test_late_replies_are_counted_and_discarded():
+    """The test mode --reply-delay as test_hil's: timeout T < delay = 1.5 T < 2 T, so two
+    certain misses whose replies arrive during the next step's wait (counted late)."""
+    timeout = waits.MISS_TIMEOUT
+    with native_rig(reply_delay_every=10, reply_delay=1.5 * timeout) as rig, \
+            client_for(rig, timeout=timeout, max_missed=3) as client:
+        client.hello()
+        replies = [client.exchange(k * H, H, 1.0) for k in range(25)]
+        client.stop()
+        report = rig.join(waits.JOIN)
+    assert sum(r is None for r in replies) == 2 == client.stats.missed == report.delayed
+    assert client.stats.late == 2 and client.stats.lost == 0 and client.stats.rejected == 0
+    assert all(r.seq == k + 1 for k, r in enumerate(replies) if r is not None)
+
+
+def test_a_real_time_session_runs_and_paces_without_time_gaps():
+    """realtime: each reply at its wall-clock instant t + h; what is checked is the run
+    (every reply, no time gap), not the lateness (overruns depend on the machine)."""
+    n = 50
+    with native_rig(realtime=True) as rig, client_for(rig) as client:
+        client.hello()
+        out = [client.exchange(k * H, H, 2.0) for k in range(n)]
+        client.stop()
+        report = rig.join(waits.JOIN)
+    assert [r.t for r in out] == [k * H + H for k in range(n)]  # t + h, as the rig adds
+    assert report.steps == n and report.time_gaps == 0 and report.overruns <= n
+
+
+def test_sessions_follow_one_another_each_from_rest():
+    """Session rule 8: after a STOP the C rig is free; the next HELLO (another socket)
+    opens a session from rest whose replies equal the first's bit for bit."""
+    with native_rig({"noise_variance": 0.01, "seed": 3}, sessions=2) as rig:
+        runs = []
+        for _ in range(2):
+            with client_for(rig) as client:
+                first = client.hello()
+                runs.append([first, *(client.exchange(k * H, H, 5.0 * math.sin(k))
+                                      for k in range(20))])
+                client.stop()
+        report = rig.join(waits.JOIN)
+    assert [r.values for r in runs[0]] == [r.values for r in runs[1]]
+    assert runs[0][0].session != runs[1][0].session
+    assert report.steps == 20 and "--sessions 2 served" in rig.output
+    assert rig.output.count("ended: controller sent STOP") == 2
 
 
 # ----------------------------------------------------------------------------- scenarios

@@ -7,12 +7,14 @@
  *   ereq KEYHEX seq flags session t h omega_d phi_L_in tau_h  -> datagram hex
  *   erep KEYHEX seq session nonce t v1..v7 status            -> datagram hex
  *   dreq KEYHEX DATAHEX | drep KEYHEX DATAHEX                -> "ok fields" or "err CODE MSG"
+ *   repr BITS                                                -> sea_rig_repr's text
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "hil_protocol.h"
+#include "sea_rig.h"
 #include "sha256.h"
 
 #define LINE (1 << 22)
@@ -161,6 +163,13 @@ int main(void)
         char *cmd = strtok(line, " \n");
         SeaHilKey k;
         if (cmd == NULL) {
+            continue;
+        }
+        if (strcmp(cmd, "repr") == 0) {
+            char text[64];
+            sea_rig_repr(dbl(next()), text, sizeof text);
+            printf("%s\n", text);
+            fflush(stdout);
             continue;
         }
         if (strcmp(cmd, "sha") == 0 || strcmp(cmd, "sharep") == 0 || strcmp(cmd, "hmac") == 0) {
