@@ -7,21 +7,27 @@ whose per-session lines ("session K (controller ADDR:PORT) ended: REASON; N step
 :meth:`RigProcess.session_line` finds by the controller's port. Every wait is a
 safety net (:data:`waits.SUBPROCESS`): the process is killed if it outlives it.
 
-:data:`RIG_COMMANDS` is what the HIL tests are parametrised by: the Python rig today;
-the C rig is one more entry (``[..., "rig", "--native"]``) once it exists.
+:data:`RIG_COMMANDS` is what the HIL tests are parametrised by: the Python rig, and
+the C rig (``sea-fmu rig --native``) once it is in the tree.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import re
+import shutil
 import subprocess
 import sys
 import threading
 
 import waits
 
-#: Rig commands the HIL tests run against, by id.
+#: Rig commands the HIL tests run against, by id: the Python rig, and the C rig
+#: (``sea-fmu rig --native``, sea_fmu/hil/native_rig.py) where it exists and a C
+#: compiler is there to build it.
 RIG_COMMANDS = {"python": [sys.executable, "-m", "sea_fmu.cli", "rig"]}
+if importlib.util.find_spec("sea_fmu.hil.native_rig") is not None and shutil.which("cc"):
+    RIG_COMMANDS["native"] = [sys.executable, "-m", "sea_fmu.cli", "rig", "--native"]
 
 
 class RigProcess:
