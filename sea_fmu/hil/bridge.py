@@ -146,8 +146,8 @@ class BridgeStats:
     missed : int
         Steps whose reply did not come within the timeout.
     late : int
-        Replies of the session that arrived after their step timed out (discarded);
-        the lost ones are ``missed - late``.
+        Missed steps whose reply arrived after all, after the step timed out (its
+        first copy; discarded); the lost ones are ``missed - late``.
     in_a_row : int
         Current run of consecutive missed steps.
     max_in_a_row : int
