@@ -1,6 +1,6 @@
 """Every native FMU's ModelStructure is complete and valid (issue 23 item 5).
 
-For each native FMU (FMI 2.0 and 3.0 co-simulation SeaPlant, SeaController, HumanArm;
+For each native FMU (FMI 2.0 and 3.0 co-simulation: those of native.NATIVE_MODELS;
 SeaPlantME as FMI 2.0 and 3.0 model exchange): ``modelDescription.xml`` and
 ``sources/buildDescription.xml`` validate against the standard's XSDs (the copies in
 fmpy's package, ``fmpy/schema/fmi2`` and ``fmi3``) and ``fmpy validate`` finds nothing;
@@ -33,7 +33,7 @@ CASES = [(m, "2.0") for m in native.NATIVE_MODELS] + [(m, "3.0") for m in native
 
 @pytest.fixture(scope="module")
 def built() -> dict[tuple[str, str], Path]:
-    out = {(m, "2.0"): p for m, p in native.build_native_fmus().items()}
+    out = {(m, "2.0"): p for m, p in native.build_native_fmus(names=None).items()}
     out.update({(m, "3.0"): p for m, p in native3.build_fmi3_fmus().items()})
     out.update({("SeaPlantME", v): p for v, p in native3.build_me_fmus().items()})
     return out
