@@ -1,6 +1,8 @@
 """A virtual rig: :class:`~sea_fmu.core.plant.SeaPlantModel` served on a UDP port.
 
 The protocol, its session rules and its security model are in :mod:`.protocol`.
+The rig serves one session after another (a scenario's variants, a sweep's runs),
+each from rest: :class:`VirtualRig` (``sessions``), ``sea-fmu rig --sessions N``.
 The plant served need not be the model: :func:`rig_plant` builds it from any of
 SeaPlant's parameters (:data:`RIG_PARAMETERS`, the FMU's names and units), a
 parameter file (:func:`~sea_fmu.core.params.load_param_file`) and an input delay,
