@@ -116,3 +116,14 @@ def test_only_humanarm_and_the_me_plant_have_direct_feedthrough():
     assert models["HumanArm"].feedthrough == {"tau_h": ("phi_L", "omega_L")}
     me = models["SeaPlantME"].feedthrough
     assert "tau_L_meas" not in me and me["omega_cmd"] == ("omega_d",)
+
+
+@pytest.mark.parametrize("model, version", CASES)
+def test_sources_carry_the_headers_of_their_fmi_version_only(built, model, version):
+    """One copy of each standard's headers, and an FMU ships its own version's only."""
+    with zipfile.ZipFile(built[model, version]) as z:
+        sources = {n.split("/", 1)[1] for n in z.namelist() if n.startswith("sources/")}
+    ours, other = ("fmi2", "fmi3") if version == "2.0" else ("fmi3", "fmi2")
+    assert {f"{ours}Functions.h", f"{ours}Functions.c", "fmu_core.h", "fmu_core.c",
+            "buildDescription.xml", "CMakeLists.txt"} <= sources
+    assert not [s for s in sources if s.startswith(other)], sorted(sources)
