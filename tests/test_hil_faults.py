@@ -261,12 +261,14 @@ def test_without_a_key_a_corrupted_measurement_is_not_detected(rigs, key_file, d
 
 
 # ----------------------------------------------------------------------------- the FMU
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 def test_the_bridge_fmu_holds_its_outputs_and_reports_the_link_statistics(rigs, key_file,
-                                                                          tmp_path):
+                                                                          tmp_path, native):
     """scenarios/hil_bridge.yaml (two_dof) through the proxy, replies lost at a rate of
     0.1 (at most 5, 2 in a row): the run completes; at a missed step the plant's outputs
     hold the previous step's values; the recorded link statistics equal the proxy's
-    counts; up to the first loss the record equals the direct run's bit for bit."""
+    counts; up to the first loss the record equals the direct run's bit for bit. For the
+    pythonfmu bridge and the native one (tests/test_native_bridge.py)."""
     from sea_fmu.cosim.runner import run
 
     stop = 0.3
@@ -275,6 +277,8 @@ def test_the_bridge_fmu_holds_its_outputs_and_reports_the_link_statistics(rigs, 
     stats = ["link_requests", "replies_missed", "replies_lost", "replies_late",
              "replies_duplicate", "replies_rejected", "rtt_last"]
     doc["record"] += [f"plant.{s}" for s in stats]
+    for inst in doc["instances"].values():   # native: both, so the compiled loop runs it
+        inst["native"] = native
 
     def bridged(port, timeout):
         doc["instances"]["plant"]["parameters"].update(port=port, timeout=timeout)

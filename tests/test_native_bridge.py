@@ -267,24 +267,30 @@ def test_beyond_max_missed_the_native_run_fails_naming_time_and_counts(tmp_path)
 
 
 def test_sigint_ends_the_native_bridges_wait_in_the_compiled_loop(tmp_path):
-    """A rig that never answers, the bridge's timeout 30 s: a SIGINT during the HELLO
-    (inside the compiled loop's initialisation) ends the run as interrupted (exit 130),
-    and the bridge's own message names the signal, so its wait saw it."""
-    silent = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    silent.bind(("127.0.0.1", 0))
-    try:
-        path = scenario(tmp_path, silent.getsockname()[1], True, True, timeout=30.0)
-        proc = subprocess.Popen([sys.executable, "-m", "sea_fmu.cli", "run", str(path),
-                                 "--stop-time", "0.01", "--out", str(tmp_path / "out")],
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        silent.settimeout(waits.SUBPROCESS)
-        silent.recvfrom(2048)   # the HELLO: the bridge is waiting now
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=waits.SUBPROCESS)
-    finally:
-        silent.close()
+    """Every reply after the HELLO's lost, the bridge's timeout 30 s, max_missed 3: a
+    SIGINT while step 0 waits (inside one call of the compiled loop) ends the wait at
+    once: the bridge sends its STOP at t = 0 after 1 step (had the wait not seen the
+    signal, the 3rd missed step would have sent it after 3), and the run ends as
+    interrupted (exit 130, no traceback)."""
+    from udp_fault_proxy import TO_BRIDGE
+
+    with RigProcess(RIGS["c"], "--fig9-noise", "--seed", "1") as rig:
+        proxy = FaultProxy(("127.0.0.1", rig.port), to_bridge=Faults(loss=1.0, skip=1),
+                           seed=1, lifetime=waits.SUBPROCESS)
+        with proxy:
+            path = scenario(tmp_path, proxy.port, True, True, timeout=30.0)
+            proc = subprocess.Popen([sys.executable, "-m", "sea_fmu.cli", "run", str(path),
+                                     "--stop-time", "0.01", "--out", str(tmp_path / "out")],
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            # the reply of step 0 dropped: the bridge is waiting for it now
+            assert waits.until(lambda: proxy.count(TO_BRIDGE, "loss") >= 1, waits.SUBPROCESS)
+            proc.send_signal(signal.SIGINT)
+            out, _ = proc.communicate(timeout=waits.SUBPROCESS)
+            assert waits.until(lambda: rig.session_line(proxy.rig_facing_port) is not None)
+            line = rig.session_line(proxy.rig_facing_port)
     assert proc.returncode == 130, out
-    assert "Traceback" not in out, out
+    assert "Traceback" not in out and "interrupted" in out, out
+    assert "controller sent STOP at t = 0" in line and "; 1 steps" in line, line
 
 
 # ----------------------------------------------------------------------------- C hosts
