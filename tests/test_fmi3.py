@@ -54,7 +54,7 @@ MODELS = {"controller": "SeaController", "plant": "SeaPlant"}
 @pytest.fixture(scope="module")
 def fmus():
     # the default (shared, stamped) cache folders: built once per version of the sources
-    return {"2.0": native.build_native_fmus(), "3.0": native3.build_fmi3_fmus()}
+    return {"2.0": native.build_native_fmus(names=None), "3.0": native3.build_fmi3_fmus()}
 
 
 class _Slave:
