@@ -551,7 +551,8 @@ MODELS: dict[str, Model] = {
                   "SeaBridge")),
     "SignalSource": Model(
         SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
-        "export", (10.0, 1e-3), {}),
+        "export", (10.0, 1e-3), {}, native=True,
+        c=NativeC(("signal_source_fmu.c",), ("signal_source_model.h",), "SignalSource")),
 }
 
 # Dependencies, by the FMI definition (2.0 sections 2.2.8 and 3.3.3, 3.0 section 2.4.8):

@@ -53,6 +53,7 @@ from sea_fmu.core import interface
 from sea_fmu.core.controller import STEP_RULE, ControllerConfig
 from sea_fmu.core.errors import ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_typed
+from sea_fmu.core.waiting import run_process
 from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.build import (
     BuildError,
@@ -685,7 +686,7 @@ def _compile(name: str, src_dir: Path, compiled: Sequence[str], lib: Path,
              extra_cflags: Sequence[str]) -> None:
     cmd = compile_command(src_dir, compiled, lib, extra_cflags)
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        proc = run_process(cmd, timeout=300)
     except (OSError, subprocess.SubprocessError) as exc:
         raise NativeBuildError(f"cannot run the C compiler for {name}: {exc}") from None
     if proc.returncode != 0:
@@ -707,7 +708,8 @@ def _cross(name: str, src_dir: Path, compiled: Sequence[str], version: str) -> d
 
 
 def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, float | int],
-              *, force: bool = False, extra_cflags: Sequence[str] = ()) -> Path:
+              *, force: bool = False, extra_cflags: Sequence[str] = (),
+              starts: Mapping[str, float | int | bool] | None = None) -> Path:
     """Build the native FMU ``name`` for FMI ``version`` as ``target``, unless up to date.
 
     Parameters
@@ -724,6 +726,11 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         Rebuild even if the stamp says the FMU is up to date.
     extra_cflags : sequence of str
         Compiler flags after :data:`CFLAGS` (part of the stamp).
+    starts : mapping, optional
+        Start values compiled in instead of the table's (``name -> value``; the model
+        description declares the same): a copy of the model that starts from a
+        scenario's values whoever hosts it (:mod:`sea_fmu.cosim.ssp`). Names must be
+        rows of the table; values are checked by the model when it initialises.
 
     Raises
     ------
@@ -734,6 +741,10 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         raise NativeBuildError(f"unknown FMI version {version!r}; known: '2.0', '3.0'")
     model = native_model(name)
     fixed = dict(settings) if name == SETTINGS_MODEL else {}
+    unknown = sorted(set(starts or {}) - {v.name for v in model.table})
+    if unknown:
+        raise NativeBuildError(f"{name} has no variable {', '.join(unknown)}")
+    fixed.update(starts or {})
     files, compiled = _sources(name, model, version, fixed)
     # the GUID is a digest of the content, so identical builds get identical GUIDs
     content = _digest([name.encode(), version.encode(), sea_fmu.__version__.encode(),

@@ -1,0 +1,139 @@
+"""The native SignalSource (issue 25 item 1): sea_fmu/fmu/c/model/signal_source_fmu.c.
+
+Every kind the SignalSource FMU has, FMI 2.0 and 3.0 from the same C file, against
+``sea_fmu.core.sources`` (the reference, which the pythonfmu SignalSource calls) on the
+communication grid ``t0 + n h``:
+
+* constant, step, ramp and the linear-chirp polynomial are bit-identical (the same IEEE
+  operations in the same order);
+* sine and chirp differ only by the C library's ``sin``/``expm1`` against numpy's:
+  within ``SIN_TOL`` of the amplitude (a few ulp of |y| <= 1: glibc and numpy's own
+  SIMD sine are both correctly rounded to within 1 ulp; measured 0 or 1 ulp here);
+* noise is drawn by the C file's own generator (splitmix64 + the polar method), not
+  numpy's PCG64 + ziggurat, as documented there: same seed -> the same sequence in
+  FMI 2.0 and 3.0 and run after run, mean and variance those asked for (checked with
+  bounds of 5 standard errors), a different seed a different sequence.
+
+The native copy carries the scenario's values as compiled-in start values
+(``builder.build_fmu(..., starts=...)``), so no host needs to set them; a bad value
+is refused at initialisation, naming the parameter.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sea_fmu.core import sources
+from sea_fmu.fmu import builder
+
+fmpy = pytest.importorskip("fmpy")
+if shutil.which("cc") is None and shutil.which("gcc") is None:
+    pytest.skip("no C compiler", allow_module_level=True)
+
+H = 1e-3
+STOP = 0.5
+#: sin/expm1 of libm vs numpy: an absolute bound for |y| <= 1 (1 ulp of 1 is 2.2e-16).
+SIN_TOL = 4.5e-16
+
+CASES = {
+    "constant": ({"kind": 0, "value": -0.25}, sources.Constant(-0.25), 0.0),
+    "step": ({"kind": 1, "height": 0.02, "offset": -0.1, "start": 0.1},
+             sources.Step(0.02, -0.1, 0.1), 0.0),
+    "ramp": ({"kind": 2, "height": 0.5, "duration": 0.3, "offset": 0.1, "start": 0.05},
+             sources.Ramp(0.5, 0.3, 0.1, 0.05), 0.0),
+    "sine": ({"kind": 3, "amplitude": 0.033, "frequency": 2.0, "phase": 0.3, "offset": 0.01,
+              "start": 0.02}, sources.Sine(0.033, 2.0, 0.3, 0.01, 0.02), SIN_TOL),
+    "chirp_linear": ({"kind": 4, "amplitude": 1.0, "f0": 0.0, "f1": 5.0, "duration": 0.4,
+                      "method": 0, "start": 0.05},
+                     sources.Chirp(1.0, 0.0, 5.0, 0.4, "linear", 0.0, 0.0, 0.05), SIN_TOL),
+    "chirp_log": ({"kind": 4, "amplitude": 1.0, "f0": 0.5, "f1": 20.0, "duration": 0.4,
+                   "method": 1, "phase": 0.1},
+                  sources.Chirp(1.0, 0.5, 20.0, 0.4, "logarithmic", 0.1), SIN_TOL),
+}
+
+
+def _build(tmp: Path, version: str, starts: dict) -> Path:
+    tag = "_".join(f"{k}{v}" for k, v in sorted(starts.items())).replace(".", "p")
+    return builder.build_fmu("SignalSource", version, tmp / f"SignalSource_{version}_{tag}.fmu",
+                             builder.resolve_settings(None), starts=starts)
+
+
+def _run(fmu: Path, stop: float = STOP) -> np.ndarray:
+    res = fmpy.simulate_fmu(str(fmu), stop_time=stop, step_size=H, output_interval=H,
+                            output=["y"], fmi_type="CoSimulation")
+    return res
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    return tmp_path_factory.mktemp("native_source")
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("case", list(CASES))
+def test_native_source_equals_the_reference_on_the_grid(folder, case, version):
+    starts, ref, tol = CASES[case]
+    res = _run(_build(folder, version, starts))
+    n = np.arange(len(res))
+    expected = ref.values(0.0 + n * H)
+    assert len(res) == round(STOP / H) + 1
+    err = np.abs(res["y"] - expected)
+    if tol == 0.0:
+        assert np.array_equal(res["y"], expected), (case, float(err.max()))
+    else:
+        assert err.max() <= tol, (case, float(err.max()))
+        assert np.count_nonzero(err) <= len(err) // 2, case  # mostly bit-identical
+
+
+def test_noise_is_reproducible_and_has_the_asked_moments(folder):
+    starts = {"kind": 5, "std": 0.1, "offset": 0.5, "seed": 7}
+    a2 = _run(_build(folder, "2.0", starts), stop=2.0)["y"]
+    a3 = _run(_build(folder, "3.0", starts), stop=2.0)["y"]
+    again = _run(_build(folder, "2.0", starts), stop=2.0)["y"]
+    other = _run(_build(folder, "2.0", {**starts, "seed": 8}), stop=2.0)["y"]
+    assert np.array_equal(a2, a3) and np.array_equal(a2, again)
+    assert not np.array_equal(a2, other)
+    n = len(a2)
+    assert abs(a2.mean() - 0.5) < 5 * 0.1 / np.sqrt(n)
+    # variance of a sample variance of normals: 2 s^4 / (n - 1)
+    assert abs(a2.var(ddof=1) - 0.01) < 5 * np.sqrt(2 / (n - 1)) * 0.01
+    assert len(np.unique(a2)) == n  # one new draw per communication point
+
+
+@pytest.mark.parametrize("starts, culprit", [
+    ({"kind": 9}, "kind"),
+    ({"kind": 2, "duration": 0.0}, "duration"),
+    ({"kind": 3, "frequency": -1.0}, "frequency"),
+    ({"kind": 4, "method": 1, "f0": 0.0, "f1": 2.0}, "f0"),
+    ({"kind": 5, "std": -0.1}, "std"),
+])
+def test_bad_parameters_are_refused_naming_them(folder, starts, culprit):
+    fmu = _build(folder, "2.0", starts)
+    messages = []
+
+    def logger(*args):
+        messages.append(args[-1].decode() if isinstance(args[-1], bytes) else str(args[-1]))
+
+    with pytest.raises(Exception):
+        fmpy.simulate_fmu(str(fmu), stop_time=0.01, step_size=H, debug_logging=True,
+                          logger=logger)
+    assert any(culprit in m for m in messages), messages
+
+
+def test_a_native_copy_declares_its_compiled_starts(folder):
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    fmu = _build(folder, "2.0", {"kind": 3, "amplitude": 0.033, "frequency": 2.0})
+    with zipfile.ZipFile(fmu) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+        c = z.read("sources/model_variables.c").decode()
+    starts = {sv.get("name"): sv[0].get("start") for sv in root.iter("ScalarVariable")}
+    assert starts["kind"] == "3" and float(starts["amplitude"]) == 0.033
+    assert '"amplitude", TYPE_REAL, CAUSALITY_PARAMETER, VARIABILITY_FIXED, 0.033,' in c
+    with pytest.raises(builder.NativeBuildError, match="no variable nope"):
+        builder.build_fmu("SignalSource", "2.0", folder / "x.fmu", {}, starts={"nope": 1})
