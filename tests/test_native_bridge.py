@@ -330,13 +330,19 @@ def _realtime_rig(*args: str) -> subprocess.Popen:
 
 @pytest.mark.skipif(not FMUSIM.is_file(), reason=f"fmusim not found at {FMUSIM} "
                     "(../shared/tools/fmusim, see ../shared/tools/README.md)")
-def test_fmusim_runs_the_native_bridge_with_no_python_in_the_host(bridge_fmu, tmp_path):
-    """fmusim (Reference-FMUs, C) runs the bridge alone (omega_d = 0) against a real-time
-    ``sea-fmu rig`` for 1 s; no libpython is mapped in fmusim's process while it runs;
-    the record is the rig's plant at rest plus its seeded noise: equal to a pythonfmu
-    bridge's session with the same inputs on the same rig command, to the CSV's digits."""
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_fmusim_runs_the_native_bridge_with_no_python_in_the_host(bridge_fmu, tmp_path,
+                                                                  version):
+    """fmusim (Reference-FMUs, C) runs the bridge alone (omega_d = 0), FMI 2.0 and 3.0,
+    against a real-time ``sea-fmu rig`` for 1 s; no libpython is mapped in fmusim's
+    process while it runs; the record is the rig's plant at rest plus its seeded noise:
+    equal to a Python BridgeClient session with the same inputs on the same rig command,
+    to the CSV's digits."""
+    from sea_fmu.fmu.native3 import build_fmi3_fmus
     from sea_fmu.hil.bridge import BridgeClient
 
+    if version == "3.0":
+        bridge_fmu = build_fmi3_fmus(names=["SeaPlantBridge"])["SeaPlantBridge"]
     assert "libpython" not in _ldd(FMUSIM)
     lib = bridge_fmu_library(bridge_fmu, tmp_path)
     assert "libpython" not in _ldd(lib)
@@ -371,8 +377,9 @@ def test_fmusim_runs_the_native_bridge_with_no_python_in_the_host(bridge_fmu, tm
 
 def bridge_fmu_library(fmu: Path, tmp_path: Path) -> Path:
     with zipfile.ZipFile(fmu) as z:
-        z.extract("binaries/linux64/SeaPlantBridge.so", tmp_path / "x")
-    return tmp_path / "x" / "binaries" / "linux64" / "SeaPlantBridge.so"
+        member = next(n for n in z.namelist() if n.endswith("/SeaPlantBridge.so"))
+        z.extract(member, tmp_path / "x")
+    return tmp_path / "x" / member
 
 
 def _oms_ssd(port: int, stop: float) -> str:
