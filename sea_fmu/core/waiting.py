@@ -22,16 +22,26 @@ its own) in the host's interpreter, so modules are not shared with the host but
 the process's signal handlers are. A handler that defers carries the attribute
 :data:`PENDING_ATTRIBUTE` (``pending_signal``: the signal it recorded, 0 if none);
 any other handler (Python's default, a handler that raises) reports nothing.
+
+Waits outside FMU calls (a sweep waiting for its workers, a compiler run at first
+use) go through :func:`wait_for` and :func:`run_process`: they wait in the same
+slices and *raise* :class:`SignalPending` (a ``KeyboardInterrupt`` carrying the
+signal, so ``sea-fmu`` exits ``128 + signum``) when a deferred signal is pending;
+a handler that raises (outside a run) does so itself between two slices. Never
+call them inside an FMU call, where raising would break the FMU.
 """
 
 from __future__ import annotations
 
 import signal
+import subprocess
 import threading
 import time
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
-__all__ = ["WAIT_SLICE", "SIGNALS", "PENDING_ATTRIBUTE", "pending_signal", "sleep",
-           "wait_event", "join_thread"]
+__all__ = ["WAIT_SLICE", "SIGNALS", "PENDING_ATTRIBUTE", "SignalPending", "pending_signal",
+           "sleep", "wait_event", "join_thread", "wait_for", "run_process"]
 
 #: Longest single blocking call of any wait [s]: a signal is acted on within it.
 WAIT_SLICE = 0.1
@@ -39,6 +49,22 @@ WAIT_SLICE = 0.1
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 #: Attribute of a deferring signal handler: the signal it recorded (0: none).
 PENDING_ATTRIBUTE = "pending_signal"
+
+T = TypeVar("T")
+
+
+class SignalPending(KeyboardInterrupt):
+    """A wait of :func:`wait_for` or :func:`run_process` ended by a deferred signal.
+
+    Attributes
+    ----------
+    signum : int
+        The signal (``signal.SIGINT`` or ``signal.SIGTERM``).
+    """
+
+    def __init__(self, signum: int):
+        self.signum = int(signum)
+        super().__init__(signal.Signals(self.signum).name)
 
 
 def pending_signal() -> int:
@@ -96,3 +122,84 @@ def join_thread(thread: threading.Thread, seconds: float) -> bool:
             break
         thread.join(min(left, WAIT_SLICE))
     return not thread.is_alive()
+
+
+def wait_for(ready: Callable[[float], T], seconds: float | None = None) -> T | None:
+    """Wait until ``ready`` says so, in slices: the one loop of every sliced wait.
+
+    Parameters
+    ----------
+    ready : callable
+        ``ready(slice)`` blocks for at most ``slice`` seconds (<= :data:`WAIT_SLICE`)
+        and returns a true value when the wait is over (e.g.
+        ``lambda s: concurrent.futures.wait(fs, s, FIRST_COMPLETED).done``).
+    seconds : float, optional
+        Longest wait [s]; ``None``: until ``ready`` returns a true value.
+
+    Returns
+    -------
+    The first true value of ``ready``, or ``None`` when ``seconds`` have passed.
+
+    Raises
+    ------
+    SignalPending
+        When a deferred SIGINT/SIGTERM is pending (checked before every slice).
+
+    Examples
+    --------
+    >>> wait_for(lambda s: 42)
+    42
+    >>> wait_for(lambda s: time.sleep(s), 0.01) is None
+    True
+    """
+    end = None if seconds is None else time.monotonic() + seconds
+    while True:
+        n = pending_signal()
+        if n:
+            raise SignalPending(n)
+        left = WAIT_SLICE if end is None else min(end - time.monotonic(), WAIT_SLICE)
+        if left <= 0.0:
+            return None
+        result = ready(left)
+        if result:
+            return result
+
+
+def run_process(cmd: Sequence[str], timeout: float, **popen: Any) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)`` in slices.
+
+    The process is waited for in :func:`wait_for`'s slices, so a deferred signal
+    ends the wait within :data:`WAIT_SLICE` (Python's own ``subprocess.run``
+    waits in one call: under :func:`sea_fmu.cosim.interrupt.deferred` a SIGTERM
+    would wait for the compiler, up to ``timeout``). On a timeout, a signal or any
+    other exception the process is killed and reaped before the exception goes on.
+
+    Raises
+    ------
+    subprocess.TimeoutExpired
+        After ``timeout`` seconds (as ``subprocess.run``).
+    SignalPending
+        When a deferred signal is pending.
+    OSError
+        When the command cannot be started.
+    """
+    output: list[tuple[str, str]] = []
+
+    def finished(s: float) -> bool:
+        try:
+            output.append(proc.communicate(timeout=s))
+        except subprocess.TimeoutExpired:
+            return False
+        return True
+
+    with subprocess.Popen(list(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True, **popen) as proc:
+        try:
+            if not wait_for(finished, timeout):
+                raise subprocess.TimeoutExpired(list(cmd), timeout)
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+    stdout, stderr = output[0]
+    return subprocess.CompletedProcess(list(cmd), proc.returncode, stdout, stderr)

@@ -70,6 +70,7 @@ import numpy as np
 
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import Source
+from sea_fmu.core.waiting import run_process
 from sea_fmu.cosim import fmi, record
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.master import Master
@@ -216,7 +217,7 @@ def loop_library_path() -> Path:
     tmp = target.with_name(f".{target.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     cmd = [*cc, *CFLAGS, "-I", str(headers), str(source), "-o", str(tmp), *LIBS]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        proc = run_process(cmd, timeout=300)
         if proc.returncode != 0:
             raise CompiledLoopUnsupported([f"compiling the loop failed ({shlex.join(cmd)}): "
                                            f"{proc.stderr.strip()}"])

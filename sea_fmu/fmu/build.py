@@ -73,6 +73,7 @@ import sea_fmu
 from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.inputfile import read_regular_file
+from sea_fmu.core.waiting import run_process
 
 __all__ = ["BuildError", "GuardUnavailableWarning", "BuiltFmus", "RECIPES", "MODEL_FMUS",
            "REQUIREMENTS", "GUARD_CFLAGS", "build_fmus", "fmu_path", "default_cache_dir",
@@ -312,7 +313,7 @@ def compiler_identity(cc: list[str]) -> str | None:
     if key not in _COMPILER_IDS:
         ident = None
         try:
-            out = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
+            out = run_process([*cc, "--version"], timeout=60)
             if out.returncode == 0:
                 ident = key + "|" + (out.stdout.splitlines() or [""])[0]
         except (OSError, subprocess.SubprocessError):
@@ -365,7 +366,7 @@ def _compile_guard(name: str, stamp: str) -> bytes:
             (Path(tmp) / path.name).write_bytes(path.read_bytes())
         cmd = [*cc, *GUARD_CFLAGS, *defines, "-o", "guard.so", _GUARD_SOURCE, *_GUARD_LIBS]
         try:
-            run = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=300)
+            run = run_process(cmd, timeout=300, cwd=tmp)
         except (OSError, subprocess.SubprocessError) as exc:
             raise BuildError(f"{name}: cannot run the C compiler for the guard library: "
                              f"{exc}") from None

@@ -65,6 +65,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from sea_fmu.core.waiting import run_process
 from sea_fmu.fmu.build import BuildError, compiler_identity, default_cache_dir, write_atomic
 
 __all__ = ["CrossBuildError", "CrossTarget", "WIN64", "TARGETS", "FMI2_CS_FUNCTIONS",
@@ -261,7 +262,7 @@ def cross_binaries(name: str, source_dir: Path, compiled: Sequence[str],
             lib = Path(tmp) / f"{name}{target.suffix}"
             cmd = cross_compile_command(target, cc, source_dir, compiled, lib)
             try:
-                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+                proc = run_process(cmd, timeout=300)
             except (OSError, subprocess.SubprocessError) as exc:
                 raise CrossBuildError(f"cannot run the {platform} cross compiler for {name} "
                                       f"({shlex.join(cmd)}): {exc}") from None

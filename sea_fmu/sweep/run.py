@@ -82,6 +82,7 @@ from typing import Any
 from sea_fmu import __version__
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.params import check_integer
+from sea_fmu.core.waiting import WAIT_SLICE, join_thread, wait_for
 from sea_fmu.sweep import adapter, inputs
 from sea_fmu.sweep.results import (
     JOURNAL,
@@ -109,8 +110,12 @@ MAX_BATCH = 16
 #: machine (``--workers 99999999999`` failed with an OverflowError, 100000 would start a
 #: process per run).
 MAX_WORKERS = 256
-#: Seconds between two checks of a local worker that the sweep's process still lives.
-PARENT_POLL = 0.5
+#: Seconds between two checks of a local worker that the sweep's process still lives
+#: (a worker outlives a killed sweep by at most this).
+PARENT_POLL = WAIT_SLICE
+#: Longest wait for a killed pool's workers to be reaped, all of them together [s]
+#: (SIGKILL is not refused: they are gone within milliseconds unless the machine stalls).
+KILL_JOIN = 5.0
 #: Set in every worker: one thread for the numerical libraries (see the module docstring).
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
               "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
@@ -374,7 +379,8 @@ class LocalExecutor:
                     fill()
                 self.pids = list(getattr(pool, "_processes", None) or {})
                 while in_flight and not broken:
-                    done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+                    # in slices (core.waiting): a signal is acted on while a batch runs
+                    done = wait_for(lambda s, fs=in_flight: wait(fs, s, FIRST_COMPLETED).done)
                     for fut in done:
                         batch = in_flight.pop(fut)
                         try:
@@ -437,9 +443,10 @@ def _kill(pool: ProcessPoolExecutor) -> None:
         with contextlib.suppress(Exception):
             p.kill()
     pool.shutdown(wait=False, cancel_futures=True)
+    end = time.monotonic() + KILL_JOIN
     for p in procs:
         with contextlib.suppress(Exception):
-            p.join(5)
+            join_thread(p, max(0.0, end - time.monotonic()))
 
 
 class DaskExecutor:
@@ -515,7 +522,7 @@ class DaskExecutor:
             futures = {submit(b): b for b in batches}
             pending = as_completed(list(futures))
             try:
-                for fut in pending:
+                for fut in _completed(pending):
                     batch = futures.pop(fut)
                     try:
                         rows = fut.result()
@@ -534,6 +541,14 @@ class DaskExecutor:
             except BaseException:
                 client.cancel(list(futures))
                 raise
+
+
+def _completed(pending) -> Iterator[Any]:
+    """The futures of a Dask ``as_completed`` as they finish, awaited in slices
+    (core.waiting.wait_for: a signal is acted on within one, whatever the Dask version's
+    own iteration does); futures added meanwhile are awaited too."""
+    while not pending.is_empty():
+        yield from wait_for(lambda s: pending.next_batch(block=False) or time.sleep(s))
 
 
 # ----------------------------------------------------------------------------- the sweep
