@@ -24,6 +24,7 @@ messages in a C FMU that needs no Python in the host.
 from __future__ import annotations
 
 import csv
+import math
 import os
 import re
 import signal
@@ -115,8 +116,9 @@ def test_a_keyed_native_bridge_equals_the_unkeyed_one(tmp_path, bridge_fmu):
 
 
 # ----------------------------------------------------------------------------- refusals
-def _instantiate(fmu: Path, strings=None, integers=None, reals=None):
-    """The native bridge through fmpy, up to exitInitializationMode: (ok, log, fmu)."""
+def _instantiate(fmu: Path, strings=None, integers=None, reals=None, initialise=True):
+    """The native bridge through fmpy, up to exitInitializationMode (or, with
+    ``initialise=False``, just instantiated): (ok, log, slave, value references)."""
     import fmpy
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import (
@@ -148,6 +150,8 @@ def _instantiate(fmu: Path, strings=None, integers=None, reals=None):
         slave.setInteger([vr[name]], [value])
     for name, value in (reals or {}).items():
         slave.setReal([vr[name]], [value])
+    if not initialise:
+        return True, log, slave, vr
     slave.setupExperiment(startTime=0.0)
     slave.enterInitializationMode()
     try:
@@ -239,6 +243,58 @@ def test_fmi_calls_without_a_rig(bridge_fmu):
     assert "canGetAndSetFMUstate is false: the state of a hardware rig cannot be saved" \
         in log[-1], log
     slave.freeInstance()
+
+
+OUT_OF_ORDER = [  # (label, with a session, call, the core's message)
+    ("doStep before initialisation", False, lambda s, vr: s.doStep(0.0, 1e-3),
+     "fmi2DoStep must not be called in the instantiated state"),
+    ("getReal before initialisation", False, lambda s, vr: s.getReal([vr["tau_L"]]),
+     "fmi2GetReal must not be called in the instantiated state"),
+    ("terminate before initialisation", False, lambda s, vr: s.terminate(),
+     "fmi2Terminate must not be called in the instantiated state"),
+    ("doStep at the wrong time", True, lambda s, vr: s.doStep(0.5, 1e-3),
+     "doStep at currentCommunicationPoint = 0.5 s, but the FMU is at t = 0.001 s"),
+    ("a step longer than H_MAX", True, lambda s, vr: s.doStep(1e-3, 2.0),
+     "doStep at t = 0.001 s rejected: h = 2.0 s at t = 0.001 s is outside (0, 1] s, the "
+     "largest step a rig executes (H_MAX); nothing was sent"),
+    ("a non-finite input", True,
+     lambda s, vr: (s.setReal([vr["omega_d"]], [math.nan]), s.doStep(1e-3, 1e-3)),
+     "input omega_d must be finite, got nan"),
+    ("a fixed parameter while stepping", True, lambda s, vr: s.setInteger([vr["port"]], [1]),
+     "fmi2SetInteger: port is a fixed parameter: it cannot change after initialisation"),
+    ("the host while stepping", True, lambda s, vr: s.setString([vr["host"]], ["x"]),
+     "fmi2SetString: host is a fixed parameter: it cannot change after initialisation"),
+    ("terminate twice", True, lambda s, vr: (s.terminate(), s.terminate()),
+     "fmi2Terminate must not be called in the terminated state"),
+    ("get a state while stepping", True, lambda s, vr: s.getFMUstate(),
+     "canGetAndSetFMUstate is false"),
+]
+
+
+@pytest.mark.parametrize("label, session, call, message", OUT_OF_ORDER,
+                         ids=[c[0] for c in OUT_OF_ORDER])
+def test_a_call_not_allowed_now_is_an_error_with_a_reason(rig, bridge_fmu, label, session,
+                                                          call, message):
+    """The FMI state machine of the core, with the bridge's own refusals; a session the
+    host leaves (terminate, or freeInstance after an error) ends with the bridge's STOP
+    at the rig."""
+    from fmpy.fmi1 import FMICallException
+
+    ok, log, slave, vr = _instantiate(bridge_fmu, integers={"port": rig.port},
+                                      reals={"timeout": waits.REPLY_TIMEOUT},
+                                      initialise=session)
+    assert ok, log
+    ended = re.compile(r"ended: controller sent STOP at t = 0\.001 s; 1 steps")
+    before = len(ended.findall(rig.output))
+    if session:
+        slave.doStep(0.0, 1e-3)   # one good step: the session is up
+    with pytest.raises(FMICallException) as info:
+        call(slave, vr)
+    assert info.value.status == 3, log     # fmi2Error
+    assert message in log[-1], log
+    slave.freeInstance()
+    if session:   # the STOP of terminate (or of freeInstance) reached the rig
+        assert waits.until(lambda: len(ended.findall(rig.output)) == before + 1), rig.output
 
 
 # ----------------------------------------------------------------------------- failures
