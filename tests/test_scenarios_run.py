@@ -73,6 +73,7 @@ def test_scenario_validates_and_runs(cli, tmp_path, path):
                         str(len(doc["variants"]))) as rig:
             r = cli.invoke(app_(), ["run", str(bridged_copy(path, tmp_path, rig.port)),
                                     *args, "--out", str(out)])
+            assert r.exit_code == 0, r.output   # (else the rig waits for the sessions)
             code, rig_out = rig.finish()
         assert code == 0 and f"--sessions {len(doc['variants'])} served" in rig_out, rig_out
     else:
