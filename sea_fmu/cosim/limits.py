@@ -72,8 +72,19 @@ bridge.MAX_TIMEOUT             30 s             SeaPlantBridge ``timeout``: the 
 bridge.MAX_MISSED              1 000            SeaPlantBridge ``max_missed``: steps in a row
                                                 with held outputs (1 s at 1 kHz)
 waiting.WAIT_SLICE             0.1 s            longest single blocking call of any wait
-                                                (bridge, rig, pacer): a deferred SIGINT or
-                                                SIGTERM ends the wait within it
+                                                (bridge, rig, pacer, a sweep's workers, a
+                                                compiler run): a deferred SIGINT or SIGTERM
+                                                ends the wait within it
+rig.MAX_RIG_TIMEOUT            600 s            ``sea-fmu rig --timeout`` (watchdog): the
+                                                longest a silent controller leaves the plant
+                                                running; above any host's pause before its
+                                                first step (> 5 s busy; tests use 300 s)
+rig.MAX_RIG_WAIT               1 day            ``sea-fmu rig --wait`` for a HELLO; longer is
+                                                "until stopped": give no --wait
+rig.MAX_REPLY_DELAY            60 s             ``sea-fmu rig --reply-delay``: twice
+                                                bridge.MAX_TIMEOUT; a later reply is missed
+                                                by every bridge, as a dropped one, while it
+                                                holds the rig (1e9 held it for good)
 sweep.run.MAX_WORKERS          256              ``sea-fmu sweep --workers``: a worker is a
                                                 Python process of 60-100 MB (256: ~20 GB)
 =============================  ===============  ==============================================

@@ -32,9 +32,10 @@ import tempfile
 import threading
 from pathlib import Path
 
-from ..core.params import check_integer, check_value
-from .protocol import HilError, _check_port, _check_positive, check_key, is_loopback
-from .rig import RigPlant, RigReport
+from ..core.params import check_integer
+from ..core.waiting import run_process
+from .protocol import HilError, _check_port, check_key, is_loopback
+from .rig import RigPlant, RigReport, check_rig_timing
 
 __all__ = ["NativeRigError", "NativeRig", "rig_program", "rig_command", "C_DIR", "CFLAGS",
            "LIBRARY_SOURCES"]
@@ -94,7 +95,7 @@ def rig_program() -> Path:
         cmd = [*cc, *CFLAGS, "-I", str(C_DIR), "-I", str(_MODEL_DIR),
                *map(str, _PROGRAM_SOURCES), "-o", str(tmp), *LIBS]
         try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+            proc = run_process(cmd, timeout=600)
             if proc.returncode != 0:
                 raise NativeRigError(f"compiling the native rig failed ({shlex.join(cmd)}): "
                                      f"{proc.stderr.strip()}")
@@ -141,10 +142,10 @@ def rig_command(built: RigPlant, *, host: str = "127.0.0.1", port: int = 0,
         raise HilError(f"{host!r} is not a loopback address: a rig binds other addresses "
                        "only with a pre-shared key (sea-fmu rig --key-file), which "
                        "authenticates every datagram")
+    timeout, wait, reply_delay = check_rig_timing(timeout, wait, reply_delay)
     args = ["--host", _address(host), "--port", str(_check_port(port, allow_zero=True)),
-            "--timeout", repr(_check_positive("timeout", timeout)),
-            "--wait", repr(0.0 if wait is None else _check_positive("wait", wait)),
-            "--reply-delay", repr(check_value("reply_delay", reply_delay, strict=False)),
+            "--timeout", repr(timeout), "--wait", repr(0.0 if wait is None else wait),
+            "--reply-delay", repr(reply_delay),
             "--reply-delay-every", str(check_integer("reply_delay_every", reply_delay_every,
                                                      minimum=0)),
             "--drop-every", str(check_integer("drop_every", drop_every, minimum=0))]

@@ -35,6 +35,7 @@ from ..core.params import (
 )
 from ..core.plant import SeaPlantModel
 from ..core.waiting import join_thread, wait_event
+from .bridge import MAX_TIMEOUT
 from .protocol import (
     _SEQ_MOD,
     FLAG_HELLO,
@@ -53,7 +54,6 @@ from .protocol import (
     Reply,
     Request,
     _check_port,
-    _check_positive,
     check_key,
     decode_request,
     encode_reply,
@@ -61,10 +61,65 @@ from .protocol import (
 )
 
 __all__ = ["RigReport", "VirtualRig", "MAX_LOG", "RIG_PARAMETERS", "FIG9_NOISE_VARIANCE",
+           "MAX_RIG_TIMEOUT", "MAX_RIG_WAIT", "MAX_REPLY_DELAY", "check_rig_timing",
            "RigPlant", "rig_plant"]
 
 #: Messages kept in :attr:`RigReport.log` (a flood of bad datagrams cannot grow it further).
 MAX_LOG = 100
+
+#: Longest watchdog of a rig [s]: a silent controller leaves the plant running at most
+#: this long before the safe stop. Longer than any pause of a host between the HELLO and
+#: its first step (loading and initialising its other FMUs: over 5 s on a busy machine;
+#: the tests' rigs use 300 s), short enough that a rig whose host died stops by itself.
+MAX_RIG_TIMEOUT = 600.0
+#: Longest finite wait for a HELLO with no session open [s]: a day; a longer one is
+#: "until stopped", which is what no wait (``None``, the CLI's default) means.
+MAX_RIG_WAIT = 86400.0
+#: Longest test-mode reply delay [s]: twice the longest any bridge waits for a reply
+#: (:data:`~sea_fmu.hil.bridge.MAX_TIMEOUT`), so a delayed reply can still come late to
+#: every bridge; a longer one is missed by all of them, as a dropped reply
+#: (``drop_every``) is, while it holds the rig's serving (``1e9`` held it for good).
+MAX_REPLY_DELAY = 2.0 * MAX_TIMEOUT
+
+
+def check_rig_timing(timeout, wait, reply_delay) -> tuple[float, float | None, float]:
+    """A rig's ``timeout``, ``wait`` (``None``: forever) and ``reply_delay`` [s], checked.
+
+    The one rule of :class:`VirtualRig` and the C rig
+    (:func:`sea_fmu.hil.native_rig.rig_command`), so ``sea-fmu rig`` with or without
+    ``--native`` refuses alike: finite numbers (:func:`~sea_fmu.core.params.check_value`),
+    ``timeout`` and ``wait`` > 0, ``reply_delay`` >= 0, each at most its limit
+    (:data:`MAX_RIG_TIMEOUT`, :data:`MAX_RIG_WAIT`, :data:`MAX_REPLY_DELAY`, reasons there).
+
+    Raises
+    ------
+    ParameterError
+        Naming the setting, its limit and the value.
+
+    Examples
+    --------
+    >>> check_rig_timing(1.0, None, 0.0)
+    (1.0, None, 0.0)
+    >>> check_rig_timing(1.0, 10.0, 1e9)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sea_fmu.core.errors.ParameterError: reply_delay: must be <= 60 s (MAX_REPLY_DELAY: ...
+    """
+    def bounded(name, value, maximum, why, strict=True):
+        v = check_value(name, value, strict=strict)
+        if v > maximum:
+            raise ParameterError(name, f"must be <= {maximum:g} s ({why}), got {v:g}")
+        return v
+
+    return (bounded("timeout", timeout, MAX_RIG_TIMEOUT, "MAX_RIG_TIMEOUT: the longest a "
+                    "silent controller may leave the plant running"),
+            None if wait is None else bounded(
+                "wait", wait, MAX_RIG_WAIT, "MAX_RIG_WAIT: a day; no --wait waits until "
+                "stopped"),
+            bounded("reply_delay", reply_delay, MAX_REPLY_DELAY, "MAX_REPLY_DELAY: twice "
+                    "the longest a bridge waits for a reply; a later reply is missed as a "
+                    "dropped one is", strict=False))
+
 
 #: Every parameter of the SeaPlant FMU, by name: what ``sea-fmu rig --set`` accepts.
 RIG_PARAMETERS: dict[str, Any] = {v.name: v for v in SEA_PLANT if v.causality == "parameter"}
@@ -324,13 +379,12 @@ class VirtualRig:
                            "which authenticates every datagram")
         self.plant = plant if plant is not None else SeaPlantModel()
         self.realtime = bool(realtime)
-        self.timeout = _check_positive("timeout", timeout)
-        self.wait = None if wait is None else _check_positive("wait", wait)
+        self.timeout, self.wait, self.reply_delay = check_rig_timing(timeout, wait,
+                                                                      reply_delay)
         self.reset_on_hello = reset_on_hello
         self.drop_every = check_integer("drop_every", drop_every, minimum=0)
         self.reply_delay_every = check_integer("reply_delay_every", reply_delay_every,
                                                minimum=0)
-        self.reply_delay = check_value("reply_delay", reply_delay, strict=False)
         self.initial = (check_value("phi_A0", initial[0], minimum=None),
                         check_value("phi_L0", initial[1], minimum=None))
         self.max_steps = max_steps
