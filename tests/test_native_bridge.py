@@ -322,19 +322,21 @@ def test_beyond_max_missed_the_native_run_fails_naming_time_and_counts(tmp_path)
     assert "controller sent STOP" in line and "; 23 steps" in line, line
 
 
-def test_sigint_ends_the_native_bridges_wait_in_the_compiled_loop(tmp_path):
+@pytest.mark.parametrize("native_controller", [False, True], ids=["python-master",
+                                                                  "compiled-loop"])
+def test_sigint_ends_the_native_bridges_wait(tmp_path, native_controller):
     """Every reply after the HELLO's lost, the bridge's timeout 30 s, max_missed 3: a
-    SIGINT while step 0 waits (inside one call of the compiled loop) ends the wait at
-    once: the bridge sends its STOP at t = 0 after 1 step (had the wait not seen the
-    signal, the 3rd missed step would have sent it after 3), and the run ends as
-    interrupted (exit 130, no traceback)."""
+    SIGINT while step 0 waits (inside one FMI call of the Python master, or one call of
+    the compiled loop) ends the wait at once: the bridge sends its STOP at t = 0 after
+    1 step (had the wait not seen the signal, the 3rd missed step would have sent it
+    after 3), and the run ends as interrupted (exit 130, no traceback)."""
     from udp_fault_proxy import TO_BRIDGE
 
     with RigProcess(RIGS["c"], "--fig9-noise", "--seed", "1") as rig:
         proxy = FaultProxy(("127.0.0.1", rig.port), to_bridge=Faults(loss=1.0, skip=1),
                            seed=1, lifetime=waits.SUBPROCESS)
         with proxy:
-            path = scenario(tmp_path, proxy.port, True, True, timeout=30.0)
+            path = scenario(tmp_path, proxy.port, True, native_controller, timeout=30.0)
             proc = subprocess.Popen([sys.executable, "-m", "sea_fmu.cli", "run", str(path),
                                      "--stop-time", "0.01", "--out", str(tmp_path / "out")],
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -346,7 +348,9 @@ def test_sigint_ends_the_native_bridges_wait_in_the_compiled_loop(tmp_path):
             line = rig.session_line(proxy.rig_facing_port)
     assert proc.returncode == 130, out
     assert "Traceback" not in out and "interrupted" in out, out
-    assert "controller sent STOP at t = 0" in line and "; 1 steps" in line, line
+    # t = 0: the STOP of the interrupted wait (a STOP of freeInstance after a missed
+    # step 0 would say t = 0.001 s)
+    assert re.search(r"controller sent STOP at t = 0(\.0)? s; 1 steps", line), line
 
 
 # ----------------------------------------------------------------------------- C hosts

@@ -34,9 +34,9 @@ Differences from the master
 * Ctrl-C and SIGTERM are deferred as in the master, to the end of the current
   chunk of steps (at most ``CHUNK_STEPS`` steps, a few milliseconds) instead of
   the end of the current step; ``progress`` is called once per chunk. A native FMU
-  that waits inside a step (the SeaPlantBridge) sees the signal on the socket that
-  ``SEA_FMU_SIGNAL_FD`` names within one 0.1 s slice, fails that step after its STOP,
-  and the run ends as interrupted.
+  that waits inside a step (the SeaPlantBridge) sees the signal within one 0.1 s
+  slice on the socket the deferral names (:func:`sea_fmu.cosim.interrupt.deferred`),
+  fails that step after its STOP, and the run ends as interrupted.
 * Messages are cut at 16 KiB (a logged message at 2 KiB, as fmpy's logger does).
 
 Examples
@@ -50,18 +50,15 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import hashlib
 import math
 import os
 import shlex
-import signal
-import socket
 import subprocess
 import sys
 import threading
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_longlong, c_uint, c_void_p
 from pathlib import Path
 from typing import Any
@@ -698,45 +695,6 @@ def _collect_log(lib, run, plan: CompiledPlan, log: list) -> None:
                         (message.value or b"").decode("utf-8", "replace")))
 
 
-#: Environment variable naming the socket on which the run's signals are written
-#: (``SEA_LINK_SIGNAL_ENV`` of ``sea_fmu/fmu/c/model/sea_bridge_link.h``).
-SIGNAL_FD_ENV = "SEA_FMU_SIGNAL_FD"
-
-
-@contextlib.contextmanager
-def _signal_socket() -> Iterator[None]:
-    """For the run: Python's C-level signal handler writes each signal's number on a
-    socket (:func:`signal.set_wakeup_fd`) that :data:`SIGNAL_FD_ENV` names, so a native
-    FMU waiting inside a call of the loop (the SeaPlantBridge's wait for its reply, in
-    slices of 0.1 s) sees a deferred SIGINT or SIGTERM at once, while the Python
-    handler cannot run until the call returns. Outside the main thread, or on a
-    platform without it, nothing is set."""
-    if threading.current_thread() is not threading.main_thread() or os.name != "posix":
-        yield
-        return
-    reader, writer = socket.socketpair()
-    writer.setblocking(False)
-    try:
-        previous = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
-    except ValueError:  # pragma: no cover - not the main interpreter
-        reader.close()
-        writer.close()
-        yield
-        return
-    before = os.environ.get(SIGNAL_FD_ENV)
-    os.environ[SIGNAL_FD_ENV] = str(reader.fileno())
-    try:
-        yield
-    finally:
-        signal.set_wakeup_fd(previous)
-        if before is None:
-            os.environ.pop(SIGNAL_FD_ENV, None)
-        else:
-            os.environ[SIGNAL_FD_ENV] = before
-        reader.close()
-        writer.close()
-
-
 def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = None,
                  progress_every: int = 0, log: list | None = None, sink: Any = None
                  ) -> Any:
@@ -799,7 +757,7 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
     hand_over = _HandOver(rows, dtype, sink)
     c.rows = rows_ptr
     err = _CError()
-    with deferred() as deferral, _signal_socket():
+    with deferred() as deferral:
         run = lib.cloop_new(byref(c), byref(err))
         if not run:
             _raise(plan, err)

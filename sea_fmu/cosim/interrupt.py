@@ -13,7 +13,10 @@ A wait inside an FMU call (the HIL bridge waiting for its rig's reply) would
 hold the step for as long as it waits; every wait of sea-fmu waits in slices
 of at most 0.1 s and asks the installed handler whether a signal is pending
 (:mod:`sea_fmu.core.waiting`: the recording handler carries the attribute
-``pending_signal``), so it ends within a slice. Such an FMU then fails its
+``pending_signal``), so it ends within a slice. A native FMU's wait (the native
+SeaPlantBridge) cannot ask Python: while deferred, Python's C-level handler also
+writes each signal's number on a socket that the environment variable
+``SEA_FMU_SIGNAL_FD`` names, which the FMU polls with its own socket. Such an FMU then fails its
 step, and a run that fails while a signal is pending stops as interrupted: on
 leaving :func:`deferred`, :class:`Interrupted` replaces any ``Exception`` on its
 way out (chained to it) when a signal arrived.
@@ -26,13 +29,20 @@ printing ``sea-fmu: interrupted``.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import socket
 import threading
 from collections.abc import Iterator
 
 from sea_fmu.core.waiting import SIGNALS
 
-__all__ = ["Interrupted", "Deferral", "deferred", "SIGNALS"]
+__all__ = ["Interrupted", "Deferral", "deferred", "SIGNALS", "SIGNAL_FD_ENV"]
+
+#: Environment variable naming, while a run is deferred, the socket on which Python's
+#: C-level signal handler writes each signal's number (``SEA_LINK_SIGNAL_ENV`` of
+#: ``sea_fmu/fmu/c/model/sea_bridge_link.h``).
+SIGNAL_FD_ENV = "SEA_FMU_SIGNAL_FD"
 
 
 class Interrupted(KeyboardInterrupt):
@@ -83,6 +93,39 @@ class Deferral:
 
 
 @contextlib.contextmanager
+def _signal_socket() -> Iterator[None]:
+    """Python's C-level handler writes each signal's number on a socket
+    (:func:`signal.set_wakeup_fd`) that :data:`SIGNAL_FD_ENV` names: a native FMU
+    waiting inside one FMI call (the native SeaPlantBridge, in slices of 0.1 s) sees a
+    deferred SIGINT or SIGTERM at once, while no Python handler can run until the call
+    returns. POSIX, main thread only; elsewhere nothing is set."""
+    if threading.current_thread() is not threading.main_thread() or os.name != "posix":
+        yield
+        return
+    reader, writer = socket.socketpair()
+    writer.setblocking(False)
+    try:
+        previous = signal.set_wakeup_fd(writer.fileno(), warn_on_full_buffer=False)
+    except ValueError:  # pragma: no cover - not the main interpreter
+        reader.close()
+        writer.close()
+        yield
+        return
+    before = os.environ.get(SIGNAL_FD_ENV)
+    os.environ[SIGNAL_FD_ENV] = str(reader.fileno())
+    try:
+        yield
+    finally:
+        signal.set_wakeup_fd(previous)
+        if before is None:
+            os.environ.pop(SIGNAL_FD_ENV, None)
+        else:
+            os.environ[SIGNAL_FD_ENV] = before
+        reader.close()
+        writer.close()
+
+
+@contextlib.contextmanager
 def deferred() -> Iterator[Deferral]:
     """Record SIGINT and SIGTERM instead of acting on them, for the ``with`` block.
 
@@ -109,7 +152,8 @@ def deferred() -> Iterator[Deferral]:
         except ValueError:  # pragma: no cover - not the main interpreter
             pass
     try:
-        yield state
+        with _signal_socket():
+            yield state
     except Exception as exc:
         if state.flag[0]:
             raise Interrupted(state.flag[0]) from exc
