@@ -259,6 +259,8 @@ def fingerprint(name: str) -> str:
         h.update(b"\0" + part.encode())
     for rel, data in sorted(_inputs(name).items()):
         h.update(b"\0" + rel.encode() + b"\0" + hashlib.sha256(data).digest())
+    for rel, data in sorted(_documentation(name).items()):
+        h.update(b"\0" + rel.encode() + b"\0" + hashlib.sha256(data).digest())
     for binary in sorted(_binaries(pfmu)):
         h.update(b"\0" + binary.name.encode() + hashlib.sha256(binary.read_bytes()).digest())
     compiler, _ = guard_status()
@@ -596,6 +598,13 @@ def _model_description(name: str, top: str, files: Mapping[str, bytes], stamp: s
     return parseString(tostring(xml, "UTF-8")).toprettyxml(encoding="UTF-8")
 
 
+def _documentation(name: str) -> dict[str, bytes]:
+    """documentation/index.html and model.png of the pythonfmu FMU ``name`` (sea_fmu.fmu.docs)."""
+    from sea_fmu.fmu import docs
+
+    return docs.documentation(name, "2.0", ("cs",), "pythonfmu")
+
+
 def _build_one(name: str, out: Path, stamp: str) -> Path:
     top, files = _bundle(name, stamp)
     members = {f"resources/{rel}": data for rel, data in files.items()}
@@ -610,6 +619,7 @@ def _build_one(name: str, out: Path, stamp: str) -> Path:
         else:
             members[f"binaries/{folder}/{name}{binary.suffix}"] = binary.read_bytes()
     members["modelDescription.xml"] = _model_description(name, top, files, stamp)
+    members.update(_documentation(name))
     target = out / f"{name}.fmu"
     write_atomic(target, members=members)
     write_atomic(out / f"{name}.stamp", stamp.encode())

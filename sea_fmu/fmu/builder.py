@@ -54,7 +54,7 @@ from sea_fmu.core.controller import STEP_RULE, ControllerConfig
 from sea_fmu.core.errors import ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_typed
 from sea_fmu.core.waiting import run_process
-from sea_fmu.fmu import crossbuild
+from sea_fmu.fmu import crossbuild, docs
 from sea_fmu.fmu.build import (
     BuildError,
     c_compiler,
@@ -746,9 +746,12 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         raise NativeBuildError(f"{name} has no variable {', '.join(unknown)}")
     fixed.update(starts or {})
     files, compiled = _sources(name, model, version, fixed)
+    documentation = docs.documentation(name, version, model.c.interfaces, "native",
+                                       model=model, starts=fixed)
     # the GUID is a digest of the content, so identical builds get identical GUIDs
     content = _digest([name.encode(), version.encode(), sea_fmu.__version__.encode(),
-                       *(k.encode() + b"\0" + v for k, v in sorted(files.items()))])
+                       *(k.encode() + b"\0" + v for k, v in sorted(files.items())),
+                       *(k.encode() + b"\0" + v for k, v in sorted(documentation.items()))])
     guid = "{" + str(uuid.UUID(content[:32])) + "}"
     stamp = _digest([content.encode(), compiler_id().encode(), crossbuild.identity().encode(),
                      " ".join((*CFLAGS, *extra_cflags, *LIBS)).encode()])
@@ -771,6 +774,7 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         _compile(name, src_dir, compiled, lib, extra_cflags)
         members = {f"sources/{rel}": data for rel, data in files.items()}
         members["modelDescription.xml"] = description
+        members.update(documentation)
         members[f"binaries/{folder}/{name}{suffix}"] = lib.read_bytes()
         members.update(_cross(name, src_dir, compiled, version))
         write_atomic(target, members=members)
