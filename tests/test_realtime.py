@@ -1,4 +1,5 @@
-"""The wall-clock pacer, on a simulated clock (no test depends on real timing)."""
+"""The Python wall-clock pacer (the pythonfmu path), on a simulated clock (no test depends
+on real timing). The C pacer and the rule both keep: tests/test_realtime_c.py."""
 
 import pytest
 
@@ -42,7 +43,9 @@ def test_on_time_steps_wait_for_their_deadline():
     s = pacer.stats()
     assert s["overruns"] == 0 and s["steps"] == 50
     assert clock.t == pytest.approx(50 * 1e-3, abs=2e-5)  # paced to the clock
-    assert s["lateness_max"] < 0
+    # lateness: how late after its deadline the next step starts; here the spin's polling
+    # (1 us per reading: at most 2 readings past the deadline)
+    assert 0 <= s["lateness_p50"] <= s["lateness_max"] <= 2.5e-6
 
 
 def test_overruns_are_counted_and_timed():
@@ -61,13 +64,32 @@ def test_overruns_are_counted_and_timed():
 def test_budget_exceeded_fails_clearly():
     clock = FakeClock([1.5e-3] * 20)  # every step is too slow
     pacer = Pacer(1e-3, 20, budget=3, clock=spin_free(clock), sleep=clock.sleep)
-    with pytest.raises(RealtimeError, match="budget of 3") as info:
+    with pytest.raises(RealtimeError, match="budget of 3 in any 1000 steps") as info:
         run(pacer, clock, 20)
-    assert "step 4" in str(info.value)
+    assert "step 4" in str(info.value) and "4 overruns in 4 steps" in str(info.value)
+    assert info.value.figures["failed"]["step"] == 4 and info.value.figures["overruns"] == 4
 
 
-@pytest.mark.parametrize("kwargs", [{"step": 0.0, "n_steps": 1}, {"step": 1e-3, "n_steps": 1,
-                                                                    "budget": -1}])
+def test_the_budget_is_a_rate_not_a_count_from_the_first_step():
+    """One slow step in every 100 (each: 1 overrun) for 2000 steps: 20 overruns pass a
+    budget of 2 in any 100 steps, where a count from the first step would fail at the 3rd;
+    the same run with a window of 2000 steps fails there."""
+    compute = [1.5e-3 if k % 100 == 50 else 2e-4 for k in range(2000)]
+    clock = FakeClock(compute)
+    pacer = Pacer(1e-3, 2000, budget=2, window=100, clock=spin_free(clock),
+                  sleep=clock.sleep)
+    run(pacer, clock, 2000)
+    assert pacer.stats()["overruns"] == 20 and pacer.stats()["failed"] is None
+    clock = FakeClock(compute)
+    pacer = Pacer(1e-3, 2000, budget=2, window=2000, clock=spin_free(clock),
+                  sleep=clock.sleep)
+    with pytest.raises(RealtimeError, match="step 251 "):
+        run(pacer, clock, 2000)
+
+
+@pytest.mark.parametrize("kwargs", [{"step": 0.0, "n_steps": 1},
+                                    {"step": 1e-3, "n_steps": 1, "budget": -1},
+                                    {"step": 1e-3, "n_steps": 1, "window": 0}])
 def test_bad_arguments(kwargs):
     with pytest.raises(ValueError):
         Pacer(**kwargs)
@@ -83,6 +105,7 @@ def test_realtime_run_reports_its_lateness():
     res = run(path, stop_time=0.1, write=False, progress=False, variants=["two_dof"],
               realtime=True, overrun_budget=100)
     rt = res["two_dof"].metrics["realtime"]
-    assert rt["steps"] == 100 and rt["budget"] == 100
-    assert rt["lateness_p50"] <= rt["lateness_p99"] <= rt["lateness_max"]
+    assert rt["steps"] == 100 and rt["budget"] == 100 and rt["pacer"] == "Python"
+    assert rt["lateness_p50"] <= rt["lateness_p99"] <= rt["lateness_p999"] \
+        <= rt["lateness_max"]
     assert any("realtime: 100 steps paced" in line for line in summary_lines(res))

@@ -293,13 +293,22 @@ def run_command(
         "--realtime", help="Pace the steps to the wall clock; report lateness.")] = False,
     overrun_budget: Annotated[int, typer.Option(
         "--overrun-budget", min=0,
-        help="With --realtime: overruns allowed before the run fails.")] = 10,
+        help="With --realtime: overruns allowed in any --overrun-window steps; one more "
+             "fails the run.")] = 10,
+    overrun_window: Annotated[int, typer.Option(
+        "--overrun-window", min=1,
+        help="With --realtime: the window of the overrun budget, in steps.")] = 1000,
+    rt_priority: Annotated[int, typer.Option(
+        "--rt-priority", min=0, max=99,
+        help="With --realtime, native FMUs (paced in C): ask for SCHED_FIFO at this "
+             "priority and locked memory (0: no; the run says what it got).")] = 0,
     parquet: Annotated[bool, typer.Option(
         "--parquet", help="Also write <variant>.parquet beside each CSV.")] = False,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.core.params import check_integer
     from sea_fmu.cosim.limits import MAX_STEPS
+    from sea_fmu.cosim.realtime import MAX_BUDGET, MAX_RT_PRIORITY, realtime_summary
     from sea_fmu.cosim.runner import (
         VariantFailedError,
         prepare,
@@ -308,8 +317,11 @@ def run_command(
         warning_lines,
     )
 
-    try:  # at most one overrun per step: a larger budget is a typo, not a setting
-        check_integer("--overrun-budget", overrun_budget, minimum=0, maximum=MAX_STEPS)
+    try:  # at most one overrun per step: a budget above the window is a typo, not a setting
+        check_integer("--overrun-window", overrun_window, minimum=1, maximum=MAX_STEPS)
+        check_integer("--overrun-budget", overrun_budget, minimum=0,
+                      maximum=min(overrun_window, MAX_BUDGET))
+        check_integer("--rt-priority", rt_priority, minimum=0, maximum=MAX_RT_PRIORITY)
     except SeaFmuError as exc:
         fail(str(exc))
     with run_errors(str(scenario), "result"), _fmu_log_to_stderr():
@@ -319,9 +331,13 @@ def run_command(
             typer.echo(f"note: {line}", err=True)
         try:
             res = run(prepared, plots=not no_plots, realtime=realtime,
-                      overrun_budget=overrun_budget, parquet=parquet,
+                      overrun_budget=overrun_budget, overrun_window=overrun_window,
+                      rt_priority=rt_priority, parquet=parquet,
                       status=(lambda line: typer.echo(line, err=True)) if realtime else None)
         except VariantFailedError as exc:
+            paced = getattr(exc.cause, "realtime", None)
+            if paced is not None:  # a failed paced run's figures too
+                typer.echo(f"{exc.variant}: realtime: {realtime_summary(paced)}", err=True)
             fail(_variant_failed(exc), EXIT_SIMULATION)
     for line in warning_lines(res):
         typer.echo(line, err=True)

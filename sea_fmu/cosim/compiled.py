@@ -50,6 +50,7 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import math
@@ -58,6 +59,7 @@ import shlex
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from ctypes import POINTER, byref, c_char, c_char_p, c_double, c_int, c_longlong, c_uint, c_void_p
 from pathlib import Path
@@ -94,6 +96,10 @@ _CHECK_LOGGED, _SET_REAL, _SET_INTEGER, _SET_BOOLEAN, _SET_STRING = 0, 1, 2, 3, 
 _SETUP_ENTER, _EXIT, _FAIL, _INSTANTIATE = 5, 6, 7, 8
 # return codes
 _OK, _SIMULATION_ERROR, _PLAN_OP_ERROR, _BAD_PLAN, _NO_MEMORY = 0, 1, 2, 3, 4
+_REALTIME_ERROR = 5
+#: Longest wait of one paced call into the loop [s] (``WAIT_SLICE``: a signal is acted on
+#: within it).
+_PACE_SLICE = 0.1
 
 
 class CompiledLoopUnsupported(SeaFmuError, NotImplementedError):
@@ -198,7 +204,8 @@ def loop_library_path() -> Path:
         raise CompiledLoopUnsupported([str(exc)]) from None
     source = loop_source_dir() / "cloop.c"
     h = hashlib.sha256(b"sea-fmu-cloop/1")
-    for part in (source.read_bytes(), (headers / "fmi2FunctionTypes.h").read_bytes(),
+    for part in (source.read_bytes(), (loop_source_dir() / "pace.c").read_bytes(),
+                 (headers / "fmi2FunctionTypes.h").read_bytes(),
                  (headers / "fmi2TypesPlatform.h").read_bytes(),
                  ident.encode(), " ".join(CFLAGS + LIBS).encode()):
         h.update(hashlib.sha256(part).digest())
@@ -257,8 +264,185 @@ def _library():
             for name in ("cloop_shutdown", "cloop_free"):
                 getattr(lib, name).restype = None
                 getattr(lib, name).argtypes = [c_void_p]
+            _declare_pacer(lib)
             _LIB = lib
         return _LIB
+
+
+# ----------------------------------------------------------------------------- pacing
+
+
+class _CPaceConfig(ctypes.Structure):
+    _fields_ = [("step", c_double), ("budget", c_longlong), ("window", c_longlong),
+                ("rt_priority", c_int), ("signal_fd", c_int), ("slice", c_double)]
+
+
+class _CPaceStats(ctypes.Structure):
+    _fields_ = [("steps", c_longlong), ("overruns", c_longlong), ("p50", c_double),
+                ("p99", c_double), ("p999", c_double), ("max", c_double),
+                ("max_step", c_longlong), ("exceeded", c_int), ("failed_step", c_longlong),
+                ("failed_late", c_double), ("failed_span", c_longlong)]
+
+
+def _declare_pacer(lib) -> None:
+    lib.cloop_pacer_new.restype = c_void_p
+    lib.cloop_pacer_new.argtypes = [POINTER(_CPaceConfig)]
+    lib.cloop_pacer_start.restype = c_int
+    lib.cloop_pacer_start.argtypes = [c_void_p, c_char_p, ctypes.c_size_t]
+    lib.cloop_pacer_record.restype = c_int
+    lib.cloop_pacer_record.argtypes = [c_void_p, c_longlong, c_int]
+    lib.cloop_pacer_pending.restype = c_int
+    lib.cloop_pacer_pending.argtypes = [c_void_p]
+    lib.cloop_pacer_stats.restype = None
+    lib.cloop_pacer_stats.argtypes = [c_void_p, POINTER(_CPaceStats)]
+    for name in ("cloop_pacer_stop", "cloop_pacer_free"):
+        getattr(lib, name).restype = None
+        getattr(lib, name).argtypes = [c_void_p]
+    lib.cloop_attach_pacer.restype = c_int
+    lib.cloop_attach_pacer.argtypes = [c_void_p, c_void_p]
+
+
+class CPacer:
+    """The compiled loop's pacer (``cloop_src/pace.c``): histogram and overrun budget.
+
+    :func:`run_compiled` makes one per paced run; tests make one to feed it lateness
+    (:meth:`record`) without a clock. Freed by :meth:`close` (or when collected).
+
+    Parameters
+    ----------
+    step : float
+        Communication step [s].
+    pacing : sea_fmu.cosim.realtime.Pacing
+        Budget, window and real-time priority.
+    signal_fd : int
+        A descriptor that is readable once a signal arrived (-1: none).
+    """
+
+    def __init__(self, step: float, pacing: Any, signal_fd: int = -1):
+        self._lib = _library()
+        self.step, self.pacing = float(step), pacing
+        cfg = _CPaceConfig(step, min(pacing.budget, pacing.window), pacing.window,
+                           pacing.rt_priority, signal_fd, _PACE_SLICE)
+        self._p = self._lib.cloop_pacer_new(byref(cfg))
+        if not self._p:
+            raise ValueError(f"the C pacer refused step {step!r} s, budget "
+                             f"{pacing.budget!r} in {pacing.window!r} steps")
+        self.scheduling = "not started"
+
+    def start(self) -> str:
+        """Ask for the scheduling (the deadlines count from the first paced call of the
+        loop); returns what it got (``"SCHED_FIFO 80, memory locked"``, ...)."""
+        buf = ctypes.create_string_buffer(200)
+        self._lib.cloop_pacer_start(self._p, buf, len(buf))
+        self.scheduling = buf.value.decode("ascii", "replace")
+        return self.scheduling
+
+    def record(self, late: float, overrun: bool) -> bool:
+        """Account for one step's lateness [s]; True when that broke the budget."""
+        return bool(self._lib.cloop_pacer_record(self._p, round(late * 1e9), int(overrun)))
+
+    @property
+    def pending(self) -> bool:
+        """A wait for a deadline is still to be done (call the loop again)."""
+        return bool(self._lib.cloop_pacer_pending(self._p))
+
+    def stats(self) -> dict[str, Any]:
+        """The figures (:func:`sea_fmu.cosim.realtime.figures_dict`)."""
+        from sea_fmu.cosim.realtime import figures_dict
+
+        s = _CPaceStats()
+        self._lib.cloop_pacer_stats(self._p, byref(s))
+        failed = None
+        if s.exceeded:
+            failed = {"step": s.failed_step + 1, "time": (s.failed_step + 1) * self.step,
+                      "lateness": s.failed_late, "span": s.failed_span}
+        return figures_dict("C", self.scheduling, s.steps, s.overruns,
+                            (s.p50, s.p99, s.p999, s.max), self.pacing.budget,
+                            self.pacing.window, 1e-6, failed)
+
+    def error(self):
+        """The :class:`~sea_fmu.cosim.realtime.RealtimeError` of a broken budget."""
+        from sea_fmu.cosim.realtime import RealtimeError, budget_message
+
+        f = self.stats()
+        fail = f["failed"]
+        return RealtimeError(budget_message(fail["step"], self.step, fail["lateness"],
+                                            fail["span"], self.pacing.budget,
+                                            self.pacing.window), f)
+
+    def stop(self) -> None:
+        """Give the scheduling back (policy, memory lock, timer slack)."""
+        if self._p:
+            self._lib.cloop_pacer_stop(self._p)
+
+    def close(self) -> None:
+        if self._p:
+            self._lib.cloop_pacer_free(self._p)
+            self._p = None
+
+    def __del__(self):
+        self.close()
+
+
+class _PacedRun:
+    """The paced part of :func:`run_compiled`: the pacer attached to the run, the
+    status lines, the figures handed to the :class:`~sea_fmu.cosim.realtime.Pacing`."""
+
+    def __init__(self, lib, plan: CompiledPlan, pacing: Any):
+        self.lib, self.pacing, self.plan = lib, pacing, plan
+        fd = os.environ.get("SEA_FMU_SIGNAL_FD", "")
+        self.pacer = CPacer(plan.h, pacing, int(fd) if fd.isdigit() else -1)
+        self.next_status = math.inf
+
+    def start(self, run) -> None:
+        how = self.pacer.start()
+        if self.lib.cloop_attach_pacer(run, self.pacer._p) != _OK:  # pragma: no cover
+            raise RuntimeError("the compiled loop refused its pacer")
+        if self.pacing.status is not None:
+            self.pacing.status(f"realtime: C pacer, {how}")
+            self.next_status = time.monotonic() + self.pacing.status_every
+
+    def pending(self) -> bool:
+        return self.pacer.pending
+
+    def check(self, code: int) -> int:
+        """The loop's return code; the RealtimeError of a broken budget raised."""
+        if code == _REALTIME_ERROR:
+            raise self.pacer.error()
+        return code
+
+    def tick(self) -> None:
+        """Between two calls: the status line when it is due."""
+        now = time.monotonic()
+        if now >= self.next_status:
+            from sea_fmu.cosim.realtime import status_line
+
+            self.next_status = now + self.pacing.status_every
+            self.pacing.status(status_line(self.pacer.stats(), self.plan.n_steps, self.plan.h))
+
+    def close(self) -> None:
+        self.pacer.stop()
+        self.pacing.figures = self.pacer.stats()
+        self.pacer.close()
+
+
+class _Unpaced:
+    """:class:`_PacedRun`'s interface for a run that is not paced."""
+
+    def start(self, run) -> None:
+        pass
+
+    def pending(self) -> bool:
+        return False
+
+    def check(self, code: int) -> int:
+        return code
+
+    def tick(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
 
 
 # ----------------------------------------------------------------------------- the plan
@@ -696,8 +880,8 @@ def _collect_log(lib, run, plan: CompiledPlan, log: list) -> None:
 
 
 def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = None,
-                 progress_every: int = 0, log: list | None = None, sink: Any = None
-                 ) -> Any:
+                 progress_every: int = 0, log: list | None = None, sink: Any = None,
+                 pacing: Any = None) -> Any:
     """Run ``plan`` in the compiled loop.
 
     The loop records into a buffer of :data:`~sea_fmu.cosim.record.CHUNK_ROWS` rows,
@@ -720,6 +904,11 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
     sink : optional
         Receives the record in chunks, as structured arrays (:mod:`sea_fmu.cosim.record`);
         then its ``result()`` is returned instead of ``(time, record)``.
+    pacing : sea_fmu.cosim.realtime.Pacing, optional
+        Pace the steps to the wall clock in C (:class:`CPacer`, ``cloop_src/pace.c``):
+        the record is the same bit for bit; the pacer's figures go into
+        ``pacing.figures``, also when the run fails. Each call into the loop returns
+        within 0.1 s (``WAIT_SLICE``), so a signal is acted on within that.
 
     Returns
     -------
@@ -737,6 +926,8 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
         freeing every instance.
     CompiledLoopUnsupported
         If the loop cannot be built.
+    sea_fmu.cosim.realtime.RealtimeError
+        Paced, when the overruns break the budget.
     """
     lib = _library()
     c = plan._c
@@ -751,38 +942,47 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
         chunk = CHUNK_STEPS
     cap_rows = min(record.CHUNK_ROWS, plan.n_rows)
     chunk = max(1, min(chunk, cap_rows * k, CHUNK_STEPS))  # a call writes at most cap_rows rows
-    rows = np.zeros((cap_rows, 1 + c.n_rec))
-    rows_ptr = rows.ctypes.data_as(_ptr(c_double))
-    feed = _CSources(plan, chunk)
-    hand_over = _HandOver(rows, dtype, sink)
-    c.rows = rows_ptr
+    if pacing is not None:  # a paced call lasts at most a slice: read no more sources
+        chunk = min(chunk, int(_PACE_SLICE / plan.h) + 2)
+    feed = _CSources(plan, chunk) if pacing is None else _PacedSources(plan, chunk)
+    hand_over = _HandOver((cap_rows, 1 + c.n_rec), dtype, sink) if pacing is None else \
+        _BackgroundHandOver((cap_rows, 1 + c.n_rec), dtype, sink, pacing.rt_priority)
+    c.rows = hand_over.ptr
     err = _CError()
     with deferred() as deferral:
         run = lib.cloop_new(byref(c), byref(err))
         if not run:
             _raise(plan, err)
+        paced = _PacedRun(lib, plan, pacing) if pacing is not None else _Unpaced()
         try:
             if lib.cloop_init(run, byref(err)) != _OK:
                 _raise(plan, err)
             done, last = c_longlong(0), 0
-            while done.value < N:
+            paced.start(run)
+            while done.value < N or paced.pending():
                 feed.refill(done.value, min(N, done.value + chunk) + 1)
-                if lib.cloop_set_chunk(run, rows_ptr, feed.base, byref(err)) != _OK:
+                if lib.cloop_set_chunk(run, hand_over.ptr, feed.base, byref(err)) != _OK:
                     _raise(plan, err)  # pragma: no cover - the arguments are checked here
-                if lib.cloop_step(run, chunk, byref(done), byref(err)) != _OK:
+                hand_over.start()
+                if paced.check(lib.cloop_step(run, chunk, byref(done), byref(err))) != _OK:
                     _raise(plan, err)
+                paced.tick()
                 hand_over(-(-done.value // k) - (-(-last // k)))
                 deferral.raise_if_signalled()
                 if progress is not None:
                     progress(done.value - last)
                 last = done.value
             feed.refill(N, N + 1)
-            if lib.cloop_set_chunk(run, rows_ptr, feed.base, byref(err)) != _OK:
+            if lib.cloop_set_chunk(run, hand_over.ptr, feed.base, byref(err)) != _OK:
                 _raise(plan, err)  # pragma: no cover
+            hand_over.start()
             if lib.cloop_finish(run, byref(err)) != _OK:
                 _raise(plan, err)
             hand_over(1 if N % k == 0 else 0)
+            hand_over.flush()
         finally:
+            hand_over.close()
+            paced.close()
             lib.cloop_shutdown(run)  # first: what the FMUs log while terminating is kept
             if log is not None:
                 _collect_log(lib, run, plan, log)
@@ -800,16 +1000,87 @@ class _HandOver:
     """The first rows of the loop's buffer to the sink, as the record's structured rows.
 
     The loop writes rows of ``1 + n_rec`` doubles (time, then the columns in record
-    order): the layout of the record's dtype, so each chunk is a view, not a copy.
+    order) into the buffer at :attr:`ptr`: the layout of the record's dtype, so each
+    chunk is a view, not a copy.
     """
 
-    def __init__(self, rows: np.ndarray, dtype: np.dtype, sink: Any):
-        self.view = rows.view(dtype).reshape(rows.shape[0])
+    def __init__(self, shape: tuple[int, int], dtype: np.dtype, sink: Any):
+        self.rows = np.zeros(shape)
+        self.ptr = self.rows.ctypes.data_as(_ptr(c_double))
+        self.view = self.rows.view(dtype).reshape(shape[0])
         self.sink = sink
 
     def __call__(self, n_rows: int) -> None:
         if n_rows:
             self.sink.write(self.view[:n_rows])
+
+    def start(self) -> None:
+        """The loop is about to be called (the rows handed over may be written now)."""
+
+    def flush(self) -> None:
+        """Every row handed over is in the sink."""
+
+    def close(self) -> None:
+        """After the run, however it ended."""
+
+
+def _writer_priority(priority: int) -> None:
+    """The record writer of a run paced at SCHED_FIFO ``priority`` runs at SCHED_FIFO
+    too (where permitted), one below: preempted while it holds the GIL, it would hold
+    up the paced thread when that next needs the GIL (a priority inversion; on a
+    loaded machine, for tens of milliseconds)."""
+    if priority > 1 and hasattr(os, "sched_setscheduler"):
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority - 1))
+
+
+class _BackgroundHandOver:
+    """:class:`_HandOver` for a paced run: two buffers, and the sink written by a
+    thread of its own while the loop fills the other buffer (the GIL is released
+    in the loop), so that writing the record (a CSV line costs microseconds of Python)
+    is not in the paced thread's way between two calls: the rows of a call are
+    written from the :meth:`start` of the next one (just before the loop releases the
+    GIL), while the loop fills the other buffer. The rows reach the sink in order; an
+    error of the sink is raised by the call after, or :meth:`flush`."""
+
+    def __init__(self, shape: tuple[int, int], dtype: np.dtype, sink: Any,
+                 rt_priority: int = 0):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.buffers = [_HandOver(shape, dtype, sink), _HandOver(shape, dtype, sink)]
+        self.futures: list[Any] = [None, None]
+        self.cur = 0
+        self.ready: tuple[int, int] | None = None
+        self.ptr = self.buffers[0].ptr
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="sea-fmu-record",
+                                       initializer=_writer_priority, initargs=(rt_priority,))
+
+    def __call__(self, n_rows: int) -> None:
+        if not n_rows:
+            return  # the buffer is still free
+        self.ready = (self.cur, n_rows)
+        self.cur ^= 1
+        self._wait(self.cur)  # the other buffer's rows are in the sink: free to fill
+        self.ptr = self.buffers[self.cur].ptr
+
+    def start(self) -> None:
+        if self.ready is not None:
+            i, n_rows = self.ready
+            self.ready = None
+            self.futures[i] = self.pool.submit(self.buffers[i], n_rows)
+
+    def _wait(self, i: int) -> None:
+        future, self.futures[i] = self.futures[i], None
+        if future is not None:
+            future.result()
+
+    def flush(self) -> None:
+        self.start()
+        self._wait(self.cur ^ 1)
+        self._wait(self.cur)
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
 
 
 class _CSources:
@@ -834,8 +1105,29 @@ class _CSources:
             buf[:stop - first] = record.source_chunk(vals, first, stop)
 
 
+class _PacedSources(_CSources):
+    """:class:`_CSources` for a paced run, whose calls may end before their chunk's
+    last step (at the end of a slice): the buffers hold a window of steps, and a
+    refill keeps the samples it still needs and samples only the steps after the
+    window (each step once, in order, as a noise source must be read)."""
+
+    def __init__(self, plan: CompiledPlan, chunk: int):
+        super().__init__(plan, chunk)
+        self.have = 0  # the buffers hold steps base .. have-1
+
+    def refill(self, first: int, stop: int) -> None:
+        if not self.lazy or stop <= self.have:
+            return
+        keep = max(0, self.have - first)
+        for vals, buf in zip(self.arrays, self.buffers, strict=True):
+            if keep:
+                buf[:keep] = buf[first - self.base:self.have - self.base]
+            buf[keep:stop - first] = record.source_chunk(vals, first + keep, stop)
+        self.base, self.have = first, stop
+
+
 def run_as_master(master: Master, progress: Callable[[int], None] | None = None,
-                  progress_every: int = 0, sink: Any = None) -> Any:
+                  progress_every: int = 0, sink: Any = None, pacing: Any = None) -> Any:
     """``master.run()`` in the compiled loop: the same array, ``master.log`` filled alike.
 
     ``sink`` receives the record in chunks, as :meth:`Master.run
@@ -852,4 +1144,5 @@ def run_as_master(master: Master, progress: Callable[[int], None] | None = None,
     master.log.clear()
     if sink is None:
         sink = record.ArraySink(record.record_dtype(plan.columns), plan.n_rows)
-    return run_compiled(plan, progress, progress_every, log=master.log, sink=sink)
+    return run_compiled(plan, progress, progress_every, log=master.log, sink=sink,
+                        pacing=pacing)

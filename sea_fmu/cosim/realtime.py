@@ -1,11 +1,20 @@
 """Pacing a co-simulation to the wall clock, for runs against hardware or a rig.
 
-A :class:`Pacer` is handed to the master as its per-step progress callback.
+Two pacers keep the same rules: the compiled loop's, in C (``cloop_src/pace.c``,
+for runs whose every FMU is native: :func:`sea_fmu.cosim.compiled.run_compiled`
+with a :class:`Pacing`), and :class:`Pacer`, handed to the Python master as its
+per-step progress callback (the pythonfmu FMUs).
+
 Step ``n`` (0-based) has its deadline at ``t_wall0 + (n + 1) h``: after the step
-has been computed the pacer waits until then. A step that finishes after its
-deadline is an *overrun*; its lateness is how far past the deadline it finished.
-Past ``budget`` overruns the run fails with :class:`RealtimeError` rather than
-quietly falling behind the clock.
+has been computed the pacer waits until then, and the next step starts. The
+step's *lateness* is how late after its deadline the next step could start: the
+wake-up latency of the wait, or, for a step whose work ended past its deadline
+(an *overrun*), how far past it the work ended. The overrun budget is a rate:
+more than ``budget`` overruns in any ``window`` consecutive steps
+(:class:`OverrunWindow`) fail the run with :class:`RealtimeError` rather than let
+it quietly fall behind the clock; isolated overruns (the scheduler's hiccups on a
+busy machine) are counted and reported. The defaults (:data:`DEFAULT_BUDGET` in
+:data:`DEFAULT_WINDOW`) are explained there.
 
 The pacer's memory does not grow with the run: lateness is counted in a fixed
 histogram of :data:`RESOLUTION` (1 us) bins from ``-step`` to :data:`SPAN` (1 s)
@@ -28,7 +37,10 @@ import contextlib
 import gc
 import math
 import time
+from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -61,8 +73,144 @@ RESOLUTION = 1e-6
 SPAN = 1.0
 
 
+#: Overruns allowed in any :data:`DEFAULT_WINDOW` consecutive steps. Measured on this
+#: 2-core machine at a load average of 12-14 (8 helpers building and testing), Fig. 9
+#: at 1 kHz paced in C without real-time priority: isolated overruns, a few per
+#: thousand steps (a preempted step), in bursts of 2-4 when a compile takes the core;
+#: a run that cannot keep up overruns every step. 10 in 1000 steps (1 %) lets the
+#: first pass and fails the second within its first 11 steps.
+DEFAULT_BUDGET = 10
+#: The window of the overrun budget [steps] (1 s at 1 kHz).
+DEFAULT_WINDOW = 1000
+#: The largest overrun budget (the C pacer keeps the steps of the last ``budget``
+#: overruns; a larger budget is a typo, not a setting).
+MAX_BUDGET = 100_000
+#: The highest SCHED_FIFO priority (Linux: 1..99).
+MAX_RT_PRIORITY = 99
+
+
 class RealtimeError(SeaFmuError, RuntimeError):
-    """The run fell behind the wall clock more often than its overrun budget allows."""
+    """The run fell behind the wall clock more often than its overrun budget allows.
+
+    Attributes
+    ----------
+    figures : dict or None
+        The pacer's figures at the failure (as :meth:`Pacer.stats`).
+    """
+
+    def __init__(self, message: str, figures: dict[str, Any] | None = None):
+        super().__init__(message)
+        self.figures = figures
+
+
+class OverrunWindow:
+    """The overrun budget: at most ``budget`` overruns in any ``window`` consecutive steps.
+
+    The C pacer applies the same rule (``pace_budget_exceeded`` in ``pace.c``).
+
+    Parameters
+    ----------
+    budget : int
+        Overruns allowed in a window (0: none at all).
+    window : int
+        Steps of the window (>= 1). With ``window`` at least the run's steps the
+        budget is a count from the first step.
+
+    Examples
+    --------
+    >>> w = OverrunWindow(1, 10)
+    >>> [w.exceeded(n) for n in (3, 20, 25)]   # 20 and 25: two overruns in 6 steps
+    [None, None, 6]
+    """
+
+    def __init__(self, budget: int, window: int):
+        if budget < 0:
+            raise ValueError(f"overrun budget must be >= 0, got {budget!r}")
+        if window < 1:
+            raise ValueError(f"overrun window must be >= 1 step, got {window!r}")
+        self.budget, self.window = int(budget), int(window)
+        self._last: deque[int] = deque(maxlen=max(self.budget, 1))
+
+    def exceeded(self, n: int) -> int | None:
+        """An overrun at step ``n`` (increasing): ``None`` within the budget, else the
+        steps spanned by the ``budget + 1`` overruns that break it."""
+        if self.budget == 0:
+            return 1
+        if self.budget >= self.window:
+            return None  # budget + 1 overruns never fit in a window
+        if len(self._last) == self.budget and n - self._last[0] < self.window:
+            return n - self._last[0] + 1
+        self._last.append(n)
+        return None
+
+
+def budget_message(step: int, h: float, late: float, span: int, budget: int,
+                   window: int) -> str:
+    """The failure of a run whose overruns broke the budget (both pacers' words).
+
+    ``step`` is 1-based, ``late`` [s] how far past its deadline it finished, ``span``
+    the steps spanned by the ``budget + 1`` overruns."""
+    return (f"fell behind the wall clock: step {step} at t = {step * h:.6g} s finished "
+            f"{late * 1e3:.3f} ms after its deadline; {budget + 1} overruns in {span} "
+            f"step{'s' if span != 1 else ''} exceed the budget of {budget} in any "
+            f"{window} steps")
+
+
+@dataclass
+class Pacing:
+    """How a run is paced (both pacers), and what the pacer found (:attr:`figures`).
+
+    Parameters
+    ----------
+    budget, window : int
+        The overrun budget (:class:`OverrunWindow`).
+    rt_priority : int
+        C pacer only: 0 leaves the scheduling as it is; 1..99 asks for SCHED_FIFO
+        at that priority and locked memory (where permitted; :attr:`figures` says
+        which it got).
+    status : callable, optional
+        Receives the line saying how the run is paced, then a status line
+        (:func:`status_line`) every ``status_every`` seconds of wall time.
+    """
+
+    budget: int = DEFAULT_BUDGET
+    window: int = DEFAULT_WINDOW
+    rt_priority: int = 0
+    status: Callable[[str], None] | None = None
+    status_every: float = 10.0
+    #: The pacer's figures (:meth:`Pacer.stats`), also after a failed run; None before.
+    figures: dict[str, Any] | None = field(default=None)
+
+    def __post_init__(self):
+        OverrunWindow(self.budget, self.window)  # checks both
+        if not 0 <= self.rt_priority <= MAX_RT_PRIORITY:
+            raise ValueError(f"real-time priority must be 0..{MAX_RT_PRIORITY}, "
+                             f"got {self.rt_priority!r}")
+
+
+def figures_dict(pacer: str, scheduling: str, steps: int, overruns: int,
+                 percentiles: tuple[float, float, float, float], budget: int,
+                 window: int, resolution: float, failed: dict | None) -> dict[str, Any]:
+    """The ``realtime`` figures of a paced run (metrics.json), from either pacer.
+
+    ``percentiles``: lateness p50, p99, p99.9 and max [s]."""
+    out: dict[str, Any] = {"kind": "realtime", "pacer": pacer, "scheduling": scheduling,
+                           "steps": int(steps), "overruns": int(overruns),
+                           "budget": int(budget), "window": int(window)}
+    if steps:
+        p50, p99, p999, late_max = (float(x) for x in percentiles)
+        out.update(lateness_p50=p50, lateness_p99=p99, lateness_p999=p999,
+                   lateness_max=late_max, lateness_resolution=resolution)
+    out["failed"] = failed
+    return out
+
+
+def status_line(f: dict[str, Any], n_steps: int, step: float) -> str:
+    """Steps done, overruns and the worst lateness so far, from :func:`figures_dict`."""
+    worst = "n/a" if not f["steps"] else format(1e3 * f["lateness_max"], ".3f")
+    return (f"paced {f['steps']} of {n_steps} steps ({f['steps'] * step:.6g} s), "
+            f"{f['overruns']} overruns (budget {f['budget']} in any {f['window']} steps), "
+            f"worst lateness {worst} ms")
 
 
 class Pacer:
@@ -73,9 +221,10 @@ class Pacer:
     step : float
         Communication step [s].
     n_steps : int
-        Number of steps of the run (sizes the lateness record).
+        Number of steps of the run (for the status line).
     budget : int
-        Overruns allowed before :class:`RealtimeError` is raised.
+        Overruns allowed in any ``window`` consecutive steps (:class:`OverrunWindow`)
+        before :class:`RealtimeError` is raised.
     spin : float
         The last part of each wait is spent polling the clock [s], for precision.
     clock, sleep : callable
@@ -85,17 +234,21 @@ class Pacer:
         of wall time.
     status_every : float
         Wall time between status lines [s].
+    window : int
+        Steps of the budget's window.
     """
 
-    def __init__(self, step: float, n_steps: int, budget: int = 10, spin: float = 2e-4,
+    def __init__(self, step: float, n_steps: int, budget: int = DEFAULT_BUDGET,
+                 spin: float = 2e-4,
                  clock: Callable[[], float] = time.perf_counter,
                  sleep: Callable[[float], None] = time.sleep,
-                 status: Callable[[str], None] | None = None, status_every: float = 10.0):
+                 status: Callable[[str], None] | None = None, status_every: float = 10.0,
+                 window: int = DEFAULT_WINDOW):
         if not step > 0:
             raise ValueError(f"step must be > 0, got {step!r}")
-        if budget < 0:
-            raise ValueError(f"overrun budget must be >= 0, got {budget!r}")
+        self.rule = OverrunWindow(budget, window)
         self.step, self.budget, self.spin = float(step), int(budget), float(spin)
+        self.window = int(window)
         self._clock, self._sleep = clock, sleep
         self.n_steps = max(int(n_steps), 0)
         # bin b counts lateness in (low + (b-1) r, low + b r]; bin 0 anything lower,
@@ -106,6 +259,7 @@ class Pacer:
         self.late_max = -math.inf
         self.n = 0
         self.overruns = 0
+        self.failed: dict[str, Any] | None = None
         self._t0: float | None = None
         self._status, self._status_every = status, float(status_every)
         self._next_status = math.inf
@@ -123,21 +277,25 @@ class Pacer:
         for _ in range(steps):
             deadline = self._t0 + (self.n + 1) * self.step
             now = self._clock()
+            overrun = now > deadline
+            if not overrun:  # early if a signal is pending: the run stops after it
+                self._wait(deadline, now)
+                now = self._clock()
             late = now - deadline
             self._count(late)
             self.n += 1
             if now >= self._next_status:
                 self._next_status = now + self._status_every
                 self._status(self.status_line())
-            if late > 0:
+            if overrun:
                 self.overruns += 1
-                if self.overruns > self.budget:
-                    raise RealtimeError(
-                        f"fell behind the wall clock: step {self.n} at t = "
-                        f"{self.n * self.step:.6g} s finished {late * 1e3:.3f} ms after its "
-                        f"deadline; {self.overruns} overruns exceed the budget of {self.budget}")
-                continue
-            self._wait(deadline, now)  # early if a signal is pending: the run stops after it
+                span = self.rule.exceeded(self.n - 1)
+                if span is not None:
+                    self.failed = {"step": self.n, "time": self.n * self.step,
+                                   "lateness": late, "span": span}
+                    raise RealtimeError(budget_message(self.n, self.step, late, span,
+                                                       self.budget, self.window),
+                                        self.stats())
 
     def _wait(self, deadline: float, now: float) -> int:
         """Sleep in slices until ``spin`` before ``deadline``, then poll the clock.
@@ -179,29 +337,29 @@ class Pacer:
 
     def status_line(self) -> str:
         """Steps done, overruns and the worst lateness so far."""
-        worst = "n/a" if self.n == 0 else format(1e3 * self.late_max, ".3f")
-        return (f"paced {self.n} of {self.n_steps} steps ({self.n * self.step:.6g} s), "
-                f"{self.overruns} overruns (budget {self.budget}), worst lateness {worst} ms")
+        return status_line(self.stats(), self.n_steps, self.step)
 
-    def stats(self) -> dict[str, float]:
-        """Lateness percentiles [s] (negative: finished early) and the overrun count."""
-        if self.n == 0:
-            return {"steps": 0, "overruns": 0}
-        return {"steps": int(self.n), "overruns": int(self.overruns),
-                "lateness_p50": float(self.percentile(50)),
-                "lateness_p99": float(self.percentile(99)),
-                "lateness_max": float(self.late_max), "budget": self.budget,
-                "lateness_resolution": RESOLUTION}
+    def stats(self) -> dict[str, Any]:
+        """The run's figures (:func:`figures_dict`): lateness percentiles [s] and the
+        overruns, the budget, and the failure (step, time, lateness, span) if any."""
+        pct = tuple(self.percentile(q) for q in (50, 99, 99.9)) + (self.late_max,)
+        return figures_dict("Python", "SCHED_OTHER (the Python pacer)", self.n,
+                            self.overruns, pct, self.budget, self.window, RESOLUTION,
+                            self.failed)
 
 
 def realtime_summary(f: dict) -> str:
-    """The line ``sea-fmu run --realtime`` prints for a run's :meth:`Pacer.stats`."""
+    """The line ``sea-fmu run --realtime`` prints for a run's figures (:func:`figures_dict`)."""
     def ms(x):
         return "n/a" if x is None or x != x else format(1e3 * x, ".3f")
 
-    text = f"{f['steps']} steps paced, {f['overruns']} overruns"
+    how = f.get("pacer", "Python")
+    text = (f"{f['steps']} steps paced ({how} pacer, {f.get('scheduling', 'SCHED_OTHER')}), "
+            f"{f['overruns']} overruns (budget {f['budget']} in any "
+            f"{f.get('window', f['steps'])} steps)")
     if f["steps"]:
-        text += (f" (budget {f['budget']}); lateness p50 {ms(f['lateness_p50'])} ms, p99 "
-                 f"{ms(f['lateness_p99'])} ms, max {ms(f['lateness_max'])} ms "
-                 "(negative: finished early)")
+        text += (f"; lateness p50 {ms(f['lateness_p50'])} ms, p99 {ms(f['lateness_p99'])} "
+                 f"ms, p99.9 {ms(f.get('lateness_p999'))} ms, max {ms(f['lateness_max'])} ms")
+    if f.get("failed"):
+        text += f"; failed at step {f['failed']['step']}"
     return text

@@ -45,6 +45,7 @@ run and in total, and the values it keeps (:func:`~.scenario.check_costs`).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -67,7 +68,14 @@ from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.plan import SimulationError
-from sea_fmu.cosim.realtime import Pacer, paced_gc, realtime_summary
+from sea_fmu.cosim.realtime import (
+    DEFAULT_BUDGET,
+    DEFAULT_WINDOW,
+    Pacer,
+    Pacing,
+    paced_gc,
+    realtime_summary,
+)
 from sea_fmu.cosim.record import (
     ArraySink,
     CsvSink,
@@ -456,9 +464,10 @@ def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None 
 def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path | None = None,
         stop_time: float | None = None, plots: bool = True, progress: bool = True,
         variants: list[str] | None = None, write: bool = True,
-        native: bool = False, realtime: bool = False, overrun_budget: int = 10,
+        native: bool = False, realtime: bool = False, overrun_budget: int = DEFAULT_BUDGET,
         memmap: str | Path | None = None,
-        status: Callable[[str], None] | None = None, parquet: bool = False) -> RunResult:
+        status: Callable[[str], None] | None = None, parquet: bool = False,
+        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0) -> RunResult:
     """Run every variant of a scenario and write its results.
 
     The record is streamed (:mod:`sea_fmu.cosim.record`): each variant's CSV grows in
@@ -493,11 +502,17 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         Use the native C builds of the built-in FMUs (as ``native: true`` on
         every built-in instance).
     realtime : bool
-        Pace the steps to the wall clock (:class:`sea_fmu.cosim.realtime.Pacer`); the
-        lateness figures go into each variant's metrics as ``realtime``.
-    overrun_budget : int
-        With ``realtime``: overruns allowed before the run fails with
+        Pace the steps to the wall clock: in C when the compiled loop runs the variant
+        (every FMU native), else :class:`sea_fmu.cosim.realtime.Pacer`; the lateness
+        figures go into each variant's metrics as ``realtime`` (a failed variant's into
+        metrics.json's ``incomplete.failed.realtime``).
+    overrun_budget, overrun_window : int
+        With ``realtime``: more than ``overrun_budget`` overruns in any
+        ``overrun_window`` consecutive steps fail the run with
         :class:`~sea_fmu.cosim.realtime.RealtimeError`.
+    rt_priority : int
+        With ``realtime``, C pacer: 1..99 asks for SCHED_FIFO at that priority and
+        locked memory (0: the scheduling as it is).
     memmap : path, optional
         A folder: each variant's whole record is streamed into
         ``<memmap>/<variant>.npy`` and :attr:`VariantResult.data` is a read-only
@@ -510,7 +525,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         With ``realtime``: receives a status line every 10 s of wall time
         (:meth:`~sea_fmu.cosim.realtime.Pacer.status_line`), for long paced runs.
 
-    Without ``realtime``, a run whose every instance is a native FMU is stepped by
+    A run whose every instance is a native FMU is stepped by
     the compiled loop (:func:`sea_fmu.cosim.compiled.run_as_master`: the same
     record bit for bit), any other by the Python master
     (:attr:`VariantResult.engine` says which).
@@ -536,6 +551,8 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         keep_records=not write and memmap is None)
     sc, infos, runs = prep.scenario, prep.infos, prep.runs
     results: dict[str, VariantResult] = {}
+    pace = {"budget": overrun_budget, "window": overrun_window, "rt_priority": rt_priority,
+            "status": status} if realtime else None
     bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)
     update = bar.update if bar is not None else None
     tmp = None
@@ -553,8 +570,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
             if bar is not None:
                 bar.set_description(variant.name)
             try:
-                results[variant.name] = _run_variant(sc, infos, variant, realtime,
-                                                     overrun_budget, status, update, tmp,
+                results[variant.name] = _run_variant(sc, infos, variant, pace, update, tmp,
                                                      memmap, parquet)
                 res.units = _units(results, infos)
                 if writer is not None:
@@ -583,20 +599,23 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     return res
 
 
-def _run_variant(sc: Scenario, infos, variant: Variant, realtime: bool, overrun_budget: int,
-                 status, update, tmp: Path | None, memmap, parquet: bool) -> VariantResult:
+def _run_variant(sc: Scenario, infos, variant: Variant, pace: dict | None, update,
+                 tmp: Path | None, memmap, parquet: bool) -> VariantResult:
     """Run one variant: its record streamed into ``tmp``, its metrics computed."""
     master = build_master(sc, infos, variant)
-    pacer = Pacer(sc.time.step, sc.time.n_steps, overrun_budget,
-                  status=status) if realtime else None
+    pacing = Pacing(**pace) if pace is not None else None
     rec = _Recording(sc, infos, variant, master, tmp, memmap, parquet)
     try:
-        data, engine = _step(master, pacer, update, rec.sink)
+        data, engine = _step(master, pacing, update, rec.sink)
+    except BaseException as exc:  # a paced run's figures, failed or not (metrics.json)
+        if pacing is not None and pacing.figures is not None:
+            exc.realtime = pacing.figures
+        raise
     finally:
         rec.close()
     figures, extras = rec.metrics(data)
-    if pacer is not None:
-        figures["realtime"] = {"kind": "realtime", **pacer.stats()}
+    if pacing is not None:
+        figures["realtime"] = pacing.figures
     overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}
     messages = [(i, lab, msg) for (i, lab, _, msg) in master.log if lab != "OK"]
     return VariantResult(variant.name, overrides, rec.data(data), figures, extras, messages,
@@ -686,20 +705,29 @@ class _Recording:
         return figures, extras
 
 
-def _step(master: Master, pacer: Pacer | None, update, sink: Any = None
+def _step(master: Master, pacing: Pacing | None, update, sink: Any = None
           ) -> tuple[Any, str]:
-    """Run ``master``: paced in Python, else compiled where it can, else in Python."""
-    if pacer is not None:
-        def tick(n):
-            pacer(n)
-            if update is not None:
-                update(n)
+    """Run ``master``: compiled where it can (paced in C), else in Python (paced there)."""
+    try:
+        with paced_gc() if pacing is not None else contextlib.nullcontext():
+            return run_as_master(master, progress=update, sink=sink, pacing=pacing), "compiled"
+    except CompiledLoopUnsupported:
+        if pacing is None:
+            return master.run(progress=update, sink=sink), "python"
+    pacer = Pacer(master.h, master.n_steps, pacing.budget, status=pacing.status,
+                  status_every=pacing.status_every, window=pacing.window)
+
+    def tick(n):
+        pacer(n)
+        if update is not None:
+            update(n)
+    if pacing.status is not None:
+        pacing.status("realtime: Python pacer (pythonfmu FMUs), SCHED_OTHER")
+    try:
         with paced_gc():
             return master.run(progress=tick, progress_every=1, sink=sink), "python"
-    try:
-        return run_as_master(master, progress=update, sink=sink), "compiled"
-    except CompiledLoopUnsupported:
-        return master.run(progress=update, sink=sink), "python"
+    finally:
+        pacing.figures = pacer.stats()
 
 
 def _progress_bar(enabled: bool, total: int):
@@ -738,14 +766,19 @@ class _Writer:
         self.written.append(name)
 
     def failed(self, name: str, exc: BaseException) -> None:
-        """After variant ``name`` failed: metrics.json says so (if any variant is written)."""
-        if not self.written:
+        """After variant ``name`` failed: metrics.json says so (if any variant is written,
+        or the variant was paced: then with its ``realtime`` figures)."""
+        paced = getattr(exc, "realtime", None)
+        if not self.written and paced is None:
             return  # out_dir is as it was
         info = self._incomplete(self.written)
         info["failed"] = {"variant": name, "error": str(exc) or type(exc).__name__}
+        if paced is not None:
+            info["failed"]["realtime"] = paced
         try:
             _write_json(self.tmp / "metrics.json", self.res.metrics_document(info))
-            _commit(self.tmp, self.out_dir, ["metrics.json"])
+            _commit(self.tmp, self.out_dir, ["metrics.json"],
+                    () if self.written else self._stale(""))
         except (OSError, SeaFmuError):
             pass  # the previous metrics.json (written variants, "incomplete") stays
 

@@ -50,6 +50,8 @@
 
 #include "fmi2FunctionTypes.h"
 
+#include "pace.c" /* real-time pacing: cloop_pacer_*, cloop_attach_pacer */
+
 /* ------------------------------------------------------------------ the plan (ABI) */
 
 /* Bump when a struct below changes; compiled.py checks it. */
@@ -61,6 +63,7 @@
 #define CL_PLAN_OP_ERROR 2    /* err.op: an OP_FAIL of the plan was reached */
 #define CL_BAD_PLAN 3         /* err.message: the plan is inconsistent or misused */
 #define CL_NO_MEMORY 4
+#define CL_REALTIME_ERROR 5  /* the pacer's overrun budget was exceeded (cloop_pacer_stats) */
 
 /* Set-up operations, executed in order after every instance is instantiated. */
 #define OP_CHECK_LOGGED 0 /* raise the first error an FMU logged so far */
@@ -171,6 +174,7 @@ long long cloop_log_size(const cl_run *r);
 int cloop_log_entry(const cl_run *r, long long k, int *inst, int *status, const char **category,
                     const char **message);
 void cloop_free(cl_run *r);
+int cloop_attach_pacer(cl_run *r, cl_pacer *p);
 
 /* ------------------------------------------------------------------ run state */
 
@@ -228,6 +232,7 @@ struct cl_run {
     int n_rec_out, n_rec_in;
     int stage;             /* STAGE_* */
     cl_error saved;        /* the error that ended the run, returned again if called */
+    cl_pacer *pacer;       /* paced to the wall clock (owned by the caller), or NULL */
 };
 
 #define STAGE_NEW 0
@@ -1288,7 +1293,54 @@ static int take_step(cl_run *r, long long n, cl_error *err)
     return CL_OK;
 }
 
-/* Take up to max_steps steps; *done receives the steps taken in total. */
+/* Pace the run with p (started, owned by the caller, outliving the run); NULL: unpaced. */
+int cloop_attach_pacer(cl_run *r, cl_pacer *p)
+{
+    if (r == NULL || r->stage != STAGE_STEPPING || (p != NULL && !p->started)) {
+        return CL_BAD_PLAN;
+    }
+    r->pacer = p;
+    return CL_OK;
+}
+
+/* The pacer's budget was exceeded: the error (Python words it from cloop_pacer_stats). */
+static int pace_failure(cl_run *r, cl_error *err)
+{
+    cl_pace_stats s;
+    cloop_pacer_stats(r->pacer, &s);
+    return set_error(err, CL_REALTIME_ERROR, -1, -1,
+                     r->plan.t0 + (double)(s.failed_step + 1) * r->plan.h,
+                     "the overrun budget was exceeded at step %lld", s.failed_step + 1);
+}
+
+/* Paced steps up to step `end` (pace.c): the pending wait first, then each step and the
+ * wait for its deadline; returns at the end of the pacer's slice with the wait pending,
+ * and leaves the wait of the last step pending (the caller's work happens in its slack). */
+static int paced_steps(cl_run *r, long long end, cl_error *err)
+{
+    cl_pacer *p = r->pacer;
+    long long slice_end;
+    pace_origin(p);
+    slice_end = pace_now(p) + (long long)(p->cfg.slice * 1e9);
+    int exceeded = 0, code;
+    if (pace_wait(p, slice_end, &exceeded)) {
+        return CL_OK;
+    }
+    while (!exceeded && r->n < end) {
+        if ((code = take_step(r, r->n, err)) != CL_OK) {
+            return code;
+        }
+        r->n++;
+        p->pending = 1;
+        if (r->n >= end || pace_wait(p, slice_end, &exceeded)) {
+            return CL_OK;
+        }
+    }
+    return exceeded ? pace_failure(r, err) : CL_OK;
+}
+
+/* Take up to max_steps steps; *done receives the steps taken in total. Paced (a pacer
+ * attached), the call returns within the pacer's slice, perhaps with fewer steps. */
 int cloop_step(cl_run *r, long long max_steps, long long *done, cl_error *err)
 {
     const cl_plan *pl;
@@ -1299,12 +1351,17 @@ int cloop_step(cl_run *r, long long max_steps, long long *done, cl_error *err)
     }
     pl = &r->plan;
     end = max_steps > pl->n_steps - r->n ? pl->n_steps : r->n + max_steps;
-    for (n = r->n; n < end; n++) {
-        if ((code = take_step(r, n, err)) != CL_OK) {
-            break;
+    if (r->pacer != NULL) {
+        code = paced_steps(r, end, err);
+        n = r->n;
+    } else {
+        for (n = r->n; n < end; n++) {
+            if ((code = take_step(r, n, err)) != CL_OK) {
+                break;
+            }
         }
+        r->n = n;
     }
-    r->n = n;
     if (done != NULL) {
         *done = n;
     }
