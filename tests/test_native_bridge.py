@@ -442,69 +442,33 @@ def bridge_fmu_library(fmu: Path, tmp_path: Path) -> Path:
     return tmp_path / "x" / member
 
 
-def _oms_ssd(port: int, stop: float) -> str:
-    ns = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-          'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
-          'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
-          'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/'
-          'schema/oms.xsd"')
-
-    def ann(info):
-        return ('<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations>'
-                f'{info}</oms:Annotations></ssc:Annotation></ssd:Annotations>')
-
-    def component(name, fmu, connectors, parameters):
-        conns = "".join(f'<ssd:Connector name="{c}" kind="{k}"><ssc:Real/></ssd:Connector>'
-                        for c, k in connectors.items())
-        pars = "".join(f'<ssv:Parameter name="{p}"><ssv:{t} value="{v}"/></ssv:Parameter>'
-                       for p, (t, v) in parameters.items())
-        return (f'<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-                f'source="resources/{fmu}.fmu"><ssd:Connectors>{conns}</ssd:Connectors>'
-                '<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
-                f'<ssv:ParameterSet version="1.0" name="{name}"><ssv:Parameters>{pars}'
-                '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues>'
-                '</ssd:ParameterBinding></ssd:ParameterBindings></ssd:Component>')
-
-    comps = (component("controller", "SeaController",
-                       {"tau_meas": "input", "phi_L_meas": "input", "omega_d": "output"},
-                       {"Ts": ("Real", 0.001)})
-             + component("plant", "SeaPlantBridge",
-                         {"omega_d": "input", "tau_L_meas": "output", "phi_L": "output",
-                          "tau_L": "output"},
-                         {"port": ("Integer", port), "timeout": ("Real", 5.0)}))
-    conns = "".join(f'<ssd:Connection startElement="{a}" startConnector="{b}" '
-                    f'endElement="{c}" endConnector="{d}"/>' for a, b, c, d in (
-                        ("controller", "omega_d", "plant", "omega_d"),
-                        ("plant", "tau_L_meas", "controller", "tau_meas"),
-                        ("plant", "phi_L", "controller", "phi_L_meas")))
-    master = ('<oms:SimulationInformation><oms:FixedStepMaster description="oms-ma" '
-              'stepSize="0.001" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>'
-              '</oms:SimulationInformation>')
-    exp = ('<oms:SimulationInformation resultFile="loop_res.csv" loggingInterval="0" '
-           'bufferSize="10"/>')
-    return ('<?xml version="1.0" encoding="UTF-8"?>\n'
-            f'<ssd:SystemStructureDescription {ns} name="loop" version="1.0">'
-            f'<ssd:System name="root"><ssd:Elements>{comps}</ssd:Elements>'
-            f'<ssd:Connections>{conns}</ssd:Connections>{ann(master)}</ssd:System>'
-            f'<ssd:DefaultExperiment startTime="0" stopTime="{stop}">{ann(exp)}'
-            '</ssd:DefaultExperiment></ssd:SystemStructureDescription>\n')
-
-
 @pytest.mark.skipif(not OMS.is_file(), reason=f"OMSimulator not found at {OMS} "
                     "(../shared/tools/omsimulator, see ../shared/tools/README.md)")
-def test_omsimulator_runs_controller_and_native_bridge_with_no_python(bridge_fmu, tmp_path):
+def test_omsimulator_runs_controller_and_native_bridge_with_no_python(bridge_fmu, tmp_path,
+                                                                     monkeypatch):
     """OMSimulator's CLI runs native controller + native bridge (an SSP) against a
     real-time ``sea-fmu rig`` for 1 s with no libpython mapped in its process; the rig
     served the whole run and saw the STOP; the record moved (the rig's noise fed back)."""
+    import test_omsimulator_loop as oms_loop
+
     from sea_fmu.fmu.native import native_fmu_path
 
     stop = 1.0
     rig = _realtime_rig()
-    ssp = tmp_path / "loop.ssp"
-    with zipfile.ZipFile(ssp, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", _oms_ssd(rig.port, stop))
-        z.write(native_fmu_path("SeaController"), "resources/SeaController.fmu")
-        z.write(bridge_fmu, "resources/SeaPlantBridge.fmu")
+    # test_omsimulator_loop's SSP writer, with this loop's components and connections
+    monkeypatch.setattr(oms_loop, "STOP", stop)
+    monkeypatch.setattr(oms_loop, "COMPONENTS", {
+        "controller": ("SeaController", {"tau_meas": "input", "phi_L_meas": "input",
+                                         "omega_d": "output"}, {"Ts": ("Real", 0.001)}),
+        "plant": ("SeaPlantBridge", {"omega_d": "input", "tau_L_meas": "output",
+                                     "phi_L": "output", "tau_L": "output"},
+                  {"port": ("Integer", rig.port), "timeout": ("Real", 5.0)})})
+    monkeypatch.setattr(oms_loop, "CONNECTIONS", (
+        ("controller", "omega_d", "plant", "omega_d"),
+        ("plant", "tau_L_meas", "controller", "tau_meas"),
+        ("plant", "phi_L", "controller", "phi_L_meas")))
+    ssp = oms_loop.write_ssp(tmp_path / "loop.ssp", {
+        "SeaController": native_fmu_path("SeaController"), "SeaPlantBridge": bridge_fmu})
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
     proc = subprocess.Popen([str(OMS), ssp.name, f"--stopTime={stop}", "--resultFile=r.csv",
                              f"--tempDir={tmp_path}"], cwd=tmp_path, env=env,
