@@ -30,18 +30,30 @@ def export_ssp_cmd(
         "--system-outputs", help="Declare the recorded signals as outputs of the system, so "
         "fmucontainer exposes them (libcosim 0.0.6 cannot load such an archive).")] = False,
     fmi: Annotated[str, typer.Option(
-        "--fmi", metavar="2|3", help="3: the native instances (native: true, SeaPlantME) as "
-        "their FMI 3.0 builds; the pythonfmu FMUs and the sources stay FMI 2.0.")] = "2",
+        "--fmi", metavar="2|3", help="3: every component with a native build (the built-in "
+        "models and the sources) as its FMI 3.0 build, carrying the scenario's values; "
+        "implies --native.")] = "2",
+    native: Annotated[bool, typer.Option(
+        "--native", help="Every built-in instance and every source as a native C FMU "
+        "built with the scenario's values as start values: no Python in the archive.")]
+    = False,
 ):
     """Export a scenario as an SSP 1.0 archive (FMUs, connections, parameters)."""
     from sea_fmu.core.errors import SeaFmuError
     from sea_fmu.cosim.scenario.schema import ScenarioError
-    from sea_fmu.cosim.ssp import export_ssp, fmi2_components, importer_notes
+    from sea_fmu.cosim.ssp import (
+        export_ssp,
+        fmi2_components,
+        importer_notes,
+        python_components,
+    )
 
     try:
-        path = export_ssp(scenario, output, variant, system_outputs=system_outputs, fmi=fmi)
+        path = export_ssp(scenario, output, variant, system_outputs=system_outputs, fmi=fmi,
+                          native=native)
         notes = importer_notes(scenario)
-        kept = fmi2_components(scenario, fmi) if fmi == "3" else []
+        kept = fmi2_components(scenario, fmi, native) if fmi == "3" else []
+        python = python_components(scenario, fmi, native)
     except ScenarioError as exc:
         fail_lines(exc.problems)
     except (SeaFmuError, OSError) as exc:
@@ -49,6 +61,11 @@ def export_ssp_cmd(
     typer.echo(f"wrote {path}")
     if kept:
         typer.echo(f"FMI 2.0 components (no FMI 3.0 build): {', '.join(kept)}")
+    if python:
+        typer.echo(f"pythonfmu components (a C/C++ host must load libpython): "
+                   f"{', '.join(python)}")
+    else:
+        typer.echo("no Python in the archive: every component is a native C FMU")
     typer.echo("importers (run in the tests):")
     for line in notes:
         typer.echo(f"  {line}")

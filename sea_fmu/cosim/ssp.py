@@ -39,17 +39,20 @@ step size (only in the annotation; give it to the importer).
 
 from __future__ import annotations
 
+import hashlib
 import io
 import math
 import os
 import tempfile
 import zipfile
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
+from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import CHIRP_METHODS, SOURCE_KINDS
 from sea_fmu.cosim.fmi import declared_unit
@@ -71,7 +74,8 @@ from sea_fmu.fmu import build
 
 __all__ = ["SspExportError", "SOURCE_NAME", "IMPORTERS", "export_ssp", "build_source_fmu",
            "source_parameters", "with_start_values", "importer_notes", "choose_variant",
-           "FMI_VERSIONS", "fmi2_components"]
+           "FMI_VERSIONS", "fmi2_components", "python_components", "native_components",
+           "native_sources", "native_copy", "OMS_ANNOTATION"]
 
 SOURCE_NAME = "SignalSource"
 #: The SignalSource FMU's codes (sea_fmu.core.sources).
@@ -82,7 +86,12 @@ _NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
+#: The vendor annotation OMSimulator's CLI reads the system type and its master from
+#: (SSP 1.0 section 5.5: ``ssc:Annotation`` of any ``type``, content any XML; the
+#: namespace and elements are those OMSimulator's own exports write).
+OMS_ANNOTATION = "org.openmodelica"
 _FMU_TYPE = "application/x-fmu-sharedlibrary"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
@@ -276,7 +285,7 @@ FMI_VERSIONS = ("2", "3")
 
 def export_ssp(scenario_path: str | Path, out_path: str | Path,
                variant: str | None = None, system_outputs: bool = False,
-               fmi: str = "2") -> Path:
+               fmi: str = "2", native: bool = False) -> Path:
     """Write a scenario (one variant of it) as an SSP 1.0 archive.
 
     Parameters
@@ -294,10 +303,15 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
         0.0.6 cannot load such an archive (its parser requires ``endElement`` on
         every connection), so this is off by default.
     fmi : {"2", "3"}
-        ``"3"``: each native instance (``native: true``, and ``SeaPlantME``) is exported
-        as its FMI 3.0 build (:mod:`sea_fmu.fmu.native3`: co-simulation, the ME plant as
-        FMI 3.0 Model Exchange); the pythonfmu FMUs, the sources' SignalSource and FMUs
-        given by path stay as they are (:func:`fmi2_components` names them).
+        ``"3"``: every component with a native build is its FMI 3.0 build (native copies:
+        co-simulation, SeaPlantME as FMI 3.0 Model Exchange, the sources as the native
+        SignalSource); only FMUs given by path stay as they are (:func:`fmi2_components`
+        names them). ``"3"`` implies ``native``.
+    native : bool
+        Every instance of a built-in model and every source as a native C FMU
+        (:func:`native_components`): an archive with no Python in it. A scenario whose
+        instances are all native (``native: true``, SeaPlantME) gets native sources
+        without it.
 
     Returns
     -------
@@ -327,11 +341,9 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
                              f"{' or '.join(FMI_VERSIONS)}")
     sc = load_scenario(scenario_path)
     plan = _Plan.of(sc, choose_variant(sc, variant), validate_against_fmus(sc))
-    if fmi == "3":
-        plan.paths = {inst: p for inst in sc.instances
-                      if (p := _fmi3_path(sc, inst)) is not None}
-        plan.infos = {inst: model_info(plan.paths[inst]) if inst in plan.paths else info
-                      for inst, info in plan.infos.items()}
+    plan.paths, plan.native_sources = _native_copies(plan, fmi, native)
+    plan.infos = {inst: model_info(plan.paths[inst]) if inst in plan.paths else info
+                  for inst, info in plan.infos.items()}
     resources, src_info = _resources(plan)
     ssd = _ssd(plan, src_info, system_outputs)
     out_path = Path(out_path)
@@ -351,25 +363,98 @@ def export_ssp(scenario_path: str | Path, out_path: str | Path,
     return out_path
 
 
-def _fmi3_path(sc: Scenario, inst: str) -> Path | None:
-    """The FMI 3.0 build of a native instance's FMU, or ``None`` (no FMI 3.0 build)."""
-    from sea_fmu.fmu import native3
+def native_components(sc: Scenario, fmi: str = "2", native: bool = False) -> dict[str, str]:
+    """Instance -> native model, for the instances an export makes native copies of.
 
-    spec = sc.instances[inst]
-    if spec.fmu in ME_FMUS:
-        return native3.build_me_fmus(versions=["3.0"])["3.0"]
-    if spec.native and spec.fmu in native3.FMI3_MODELS:
-        return native3.build_fmi3_fmus(names=[spec.fmu])[spec.fmu]
-    return None
+    With ``native`` or ``fmi="3"`` every instance of a built-in model with a native build
+    (:func:`sea_fmu.core.interface.native_models`); otherwise the native instances
+    (``native: true``) and SeaPlantME. FMUs given by path are never copied.
+    """
+    models = interface.native_models()
+    every = native or fmi == "3"
+    return {inst: spec.fmu for inst, spec in sc.instances.items()
+            if spec.fmu in models and (every or spec.native or spec.fmu in ME_FMUS)}
 
 
-def fmi2_components(scenario_path: str | Path, fmi: str = "2") -> list[str]:
+def native_sources(sc: Scenario, fmi: str = "2", native: bool = False) -> bool:
+    """Whether the sources become native SignalSource copies: with ``native``, with
+    ``fmi="3"``, and when every instance is native."""
+    return (native or fmi == "3"
+            or len(native_components(sc, fmi, native)) == len(sc.instances))
+
+
+def native_copy(model: str, values: Mapping[str, Any], fmi: str = "2",
+                where: str = "fmu") -> Path:
+    """A native build of ``model`` whose start values are ``values`` (compiled into its C
+    table and declared in its model description: every host starts from them, whether it
+    applies parameter bindings or not); cached by content.
+
+    Raises
+    ------
+    SspExportError
+        If a name is not a variable of the model or a value does not fit its type.
+    NativeBuildError
+        If the FMU cannot be built.
+    """
+    from sea_fmu.fmu import builder
+
+    table = {v.name: v for v in interface.native_models()[model].table}
+    unknown = sorted(set(values) - set(table))
+    if unknown:
+        raise SspExportError(f"{where}: {model} has no variable {', '.join(unknown)}")
+    starts = {}
+    for name, value in values.items():
+        v = table[name]
+        if v.causality not in ("parameter", "input"):
+            raise SspExportError(f"{where}: {name} is not a parameter or input with a start "
+                                 "value")
+        text = _start_text(v.type, value, name, where)
+        starts[name] = (float(text) if v.type == "Real" else
+                        text == "true" if v.type == "Boolean" else
+                        int(text) if v.type == "Integer" else text)
+    version = "3.0" if fmi == "3" else "2.0"
+    key = hashlib.sha256(repr(sorted(starts.items())).encode()).hexdigest()[:16]
+    out = builder.make_folder(builder.native_cache_dir() / "ssp")
+    return builder.build_fmu(model, version, out / f"{model}-{version}-{key}.fmu",
+                             builder.resolve_settings(None), starts=starts)
+
+
+def _native_copies(plan: _Plan, fmi: str, native: bool) -> tuple[dict, bool]:
+    """The native copies of the instances (instance -> FMU file), built in parallel, and
+    whether the sources are native."""
+    sc = plan.sc
+    wanted = native_components(sc, fmi, native)
+    with ThreadPoolExecutor(max_workers=min(4, len(wanted) or 1)) as pool:
+        jobs = {inst: pool.submit(native_copy, model, plan.params[inst], fmi,
+                                  f"{sc.where(('instances', inst))}: instances.{inst}")
+                for inst, model in wanted.items()}
+        paths = {inst: job.result() for inst, job in jobs.items()}
+    return paths, native_sources(sc, fmi, native)
+
+
+def fmi2_components(scenario_path: str | Path, fmi: str = "2",
+                    native: bool = False) -> list[str]:
     """The components an export with ``fmi`` leaves as FMI 2.0 FMUs (every one for
-    ``"2"``; for ``"3"`` the instances without an FMI 3.0 build and the sources)."""
+    ``"2"``; for ``"3"`` the instances without a native build, i.e. FMUs given by path)."""
     sc = load_scenario(scenario_path)
-    names = [inst for inst, spec in sc.instances.items()
-             if fmi == "2" or not (spec.fmu in ME_FMUS or spec.native)]
-    return names + [f"src_{k.replace('.', '_')}" for k in sc.sources]
+    if fmi == "2":
+        return [*sc.instances, *(f"src_{k.replace('.', '_')}" for k in sc.sources)]
+    copied = native_components(sc, fmi, native)
+    return [inst for inst in sc.instances if inst not in copied]
+
+
+def python_components(scenario_path: str | Path, fmi: str = "2",
+                      native: bool = False) -> list[str]:
+    """The components an export leaves as pythonfmu FMUs (a C/C++ host needs libpython
+    for them): the instances of built-in models not copied natively, and the sources
+    unless native. FMUs given by path are not counted."""
+    sc = load_scenario(scenario_path)
+    copied = native_components(sc, fmi, native)
+    out = [inst for inst, spec in sc.instances.items()
+           if spec.fmu in interface.MODELS and inst not in copied]
+    if not native_sources(sc, fmi, native):
+        out += [f"src_{k.replace('.', '_')}" for k in sc.sources]
+    return out
 
 
 @dataclass
@@ -383,7 +468,8 @@ class _Plan:
     sources: dict            # (instance, input) -> SignalSource parameters
     src_names: dict          # (instance, input) -> component name of its SignalSource
     params: dict             # instance -> parameter values of the variant
-    paths: dict | None = None  # instance -> FMU file other than the scenario's (FMI 3.0)
+    paths: dict | None = None  # instance -> native copy with the variant's start values
+    native_sources: bool = False  # the sources as native SignalSource copies
 
     @classmethod
     def of(cls, sc: Scenario, run, infos) -> _Plan:
@@ -405,17 +491,7 @@ class _Plan:
                 name, i = f"{base}_{i}", i + 1
             names.add(name)
             src_names[(inst, var)] = name
-        params = {}
-        for inst, spec in sc.instances.items():
-            params[inst] = set_values(sc, run, inst)
-            if params[inst] and (spec.native or spec.fmu in ME_FMUS):
-                raise SspExportError(
-                    f"{sc.where(('instances', inst))}: instances.{inst}: a native FMU's start "
-                    "values are compiled in, so an importer that ignores parameter bindings "
-                    f"would not apply {', '.join(sorted(params[inst]))}; "
-                    + ("SeaPlantME has no pythonfmu build: export the plant as SeaPlant"
-                       if spec.fmu in ME_FMUS else
-                       "export the pythonfmu FMU (native: false)"))
+        params = {inst: set_values(sc, run, inst) for inst in sc.instances}
         return cls(sc, run, infos, connected, sources, src_names, params)
 
     def driven(self, inst: str, var: str) -> bool:
@@ -428,13 +504,25 @@ def _resources(plan: _Plan):
     sc, resources = plan.sc, {}
     for inst, spec in sc.instances.items():
         where = f"{sc.where(('instances', inst))}: instances.{inst}"
-        path = (plan.paths or {}).get(inst) or resolve_fmu(spec.fmu, sc.base_dir,
-                                                            native=spec.native)
-        path = Path(path).resolve()
+        if inst in (plan.paths or {}):  # a native copy: its start values compiled in
+            resources[f"resources/{inst}.fmu"] = Path(plan.paths[inst]).read_bytes()
+            continue
+        path = Path(resolve_fmu(spec.fmu, sc.base_dir, native=spec.native)).resolve()
         resources[f"resources/{inst}.fmu"] = with_start_values(_fmu_bytes(path),
                                                                plan.params[inst], where)
     if not plan.sources:
         return resources, None
+    if plan.native_sources:
+        fmi = "3" if any(model_info(p).description.fmiVersion == "3.0"
+                         for p in (plan.paths or {}).values()) else "2"
+        with ThreadPoolExecutor(max_workers=min(4, len(plan.sources))) as pool:
+            jobs = {key: pool.submit(native_copy, SOURCE_NAME, params, fmi,
+                                     f"sources.{key[0]}.{key[1]}")
+                    for key, params in plan.sources.items()}
+            copies = {key: job.result() for key, job in jobs.items()}
+        for key, path in copies.items():
+            resources[f"resources/{plan.src_names[key]}.fmu"] = path.read_bytes()
+        return resources, model_info(next(iter(copies.values())))
     src_path = build_source_fmu()
     for key, params in plan.sources.items():
         resources[f"resources/{plan.src_names[key]}.fmu"] = with_start_values(
@@ -442,10 +530,103 @@ def _resources(plan: _Plan):
     return resources, model_info(src_path)
 
 
+def _implementation(info) -> str:
+    """SSP's ``implementation`` of a component: how its FMU is to be run (co-simulation
+    where it has that interface, else model exchange); never SSP's default ``any``,
+    which hosts read as co-simulation."""
+    return "CoSimulation" if info.description.coSimulation is not None else "ModelExchange"
+
+
+def _oms_master(system: ET.Element, step: float, solvers: list[dict[str, str]]) -> None:
+    """OMSimulator's annotation of the system: a weakly coupled system stepped by its
+    fixed-step master ``oms-ma`` at the scenario's step (Jacobi), as OMSimulator's own
+    SSDs declare it (its CLI refuses a system without it), and the named solvers of the
+    Model Exchange components as its Python importer reads them."""
+    _oms_annotation(system, "FixedStepMaster", description="oms-ma", stepSize=_fmt(step),
+                    absoluteTolerance="0.0001", relativeTolerance="0.0001")
+    # the Python importer takes the attributes of each SimulationInformation as a named
+    # solver; the CLI refuses one without a master or solver element, and reads only that
+    # element: so the ME solver's settings are attributes of the master's
+    info = system.find(f"{_q('ssd', 'Annotations')}/{_q('ssc', 'Annotation')}/"
+                       f"{_q('oms', 'Annotations')}/{_q('oms', 'SimulationInformation')}")
+    for solver in solvers[:1]:
+        info.attrib.update(solver)
+
+
+#: The solver OMSimulator's Python importer gives every Model Exchange component that
+#: names none (one strongly coupled unit for all of them); declared with our settings.
+OMS_ME_SOLVER = "oms_me_solver"
+
+
+def _oms_solver(sc: Scenario, inst: str) -> dict[str, str]:
+    """The ME solver as OMSimulator's Python importer takes it (:data:`OMS_ME_SOLVER`,
+    shared by every ME component: the first ME instance's settings): CVODE at the
+    instance's ``rtol`` (``euler`` at h / substeps), steps of at most h. (Naming a solver
+    in the component's own annotation would do per instance, but OMSimulator's CLI
+    refuses a component with annotations.)"""
+    solver, h = sc.instances[inst].solver, float(sc.time.step)
+    if solver is not None and solver.method != "cvode":
+        return {"name": OMS_ME_SOLVER, "method": "euler",
+                "fixedStepSize": _fmt(h / solver.substeps)}
+    rtol = float(solver.rtol) if solver is not None else 1e-10
+    return {"name": OMS_ME_SOLVER, "method": "cvode", "relativeTolerance": _fmt(rtol),
+            "initialStepSize": _fmt(min(h, 1e-6)), "minimumStepSize": "1e-12",
+            "maximumStepSize": _fmt(h)}
+
+
+def _oms_annotation(parent: ET.Element, tag: str, **attrs: str) -> None:
+    """OMSimulator's ``org.openmodelica`` annotation with one ``SimulationInformation``."""
+    anns = ET.SubElement(parent, _q("ssd", "Annotations"))
+    ann = ET.SubElement(anns, _q("ssc", "Annotation"), type=OMS_ANNOTATION)
+    oms = ET.SubElement(ann, _q("oms", "Annotations"))
+    info = ET.SubElement(oms, _q("oms", "SimulationInformation"))
+    ET.SubElement(info, _q("oms", tag), attrs)
+
+
+def _oms_solver_system(elements: ET.Element, inst: str, info, used: list[str],
+                       sc: Scenario) -> tuple[ET.Element, str]:
+    """The system that holds a Model Exchange component, named as the instance, with the
+    same connectors wired through to it and OMSimulator's annotation of a strongly
+    coupled system integrated by its solver: OMSimulator runs an ME FMU only inside
+    one (its CLI refuses an ME component of a weakly coupled system); to other hosts it
+    is a plain SSP subsystem. The solver is the instance's: CVODE at its ``rtol``
+    (``euler``/``rk4`` as OMSimulator's fixed-step ``euler`` at h / substeps), the step
+    at most the communication step. The component inside is ``<instance>_fmu``: the
+    OMSimulator Python importer looks components up by bare name, and a component named
+    as its system takes the system's connections to its own solver unit, where it drops
+    them (docs/other_tools.md). Returns the system's elements and the component's name."""
+    system = ET.SubElement(elements, _q("ssd", "System"), name=inst,
+                           description=f"{inst} (model exchange) and its solver")
+    inner_name = f"{inst}_fmu"
+    _connectors(system, info, used)
+    inner = ET.SubElement(system, _q("ssd", "Elements"))
+    conns = ET.SubElement(system, _q("ssd", "Connections"))
+    for name in used:  # no element: the system's own connector
+        if info.variables[name].causality == "input":
+            ET.SubElement(conns, _q("ssd", "Connection"), startConnector=name,
+                          endElement=inner_name, endConnector=name)
+        else:
+            ET.SubElement(conns, _q("ssd", "Connection"), startElement=inner_name,
+                          startConnector=name, endConnector=name)
+    solver = _oms_solver(sc, inst)
+    if solver["method"] == "cvode":
+        _oms_annotation(system, "VariableStepSolver", description="cvode",
+                        absoluteTolerance=solver["relativeTolerance"],
+                        relativeTolerance=solver["relativeTolerance"],
+                        minimumStepSize=solver["minimumStepSize"],
+                        maximumStepSize=solver["maximumStepSize"],
+                        initialStepSize=solver["initialStepSize"])
+    else:
+        _oms_annotation(system, "FixedStepSolver", description="euler",
+                        stepSize=solver["fixedStepSize"], absoluteTolerance="0.0001",
+                        relativeTolerance="0.0001")
+    return inner, inner_name
+
+
 def _ssd(plan: _Plan, src_info, system_outputs: bool) -> bytes:
     """The ``SystemStructure.ssd`` of the plan."""
     sc, infos = plan.sc, plan.infos
-    for prefix in ("ssd", "ssc", "ssv"):
+    for prefix in _NS:
         ET.register_namespace(prefix, _NS[prefix])
     root = ET.Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=sc.name)
     system = ET.SubElement(root, _q("ssd", "System"), name=sc.name,
@@ -462,19 +643,27 @@ def _ssd(plan: _Plan, src_info, system_outputs: bool) -> bytes:
             ET.SubElement(c, _q("ssc", v.type), {"unit": v.unit} if getattr(v, "unit", None)
                           else {})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
+    solvers: list[dict[str, str]] = []
     for inst, info in infos.items():
         md = info.description
         # only the inputs that something drives: fmpy 0.3's get_connections wires an
         # undriven input connector to the source of the input before it
         used = ([v.name for v in md.modelVariables
                  if v.causality == "input" and plan.driven(inst, v.name)] + info.outputs())
-        comp = ET.SubElement(elements, _q("ssd", "Component"), name=inst, type=_FMU_TYPE,
-                             source=f"resources/{inst}.fmu")
+        parent, name = elements, inst
+        if _implementation(info) == "ModelExchange":
+            parent, name = _oms_solver_system(elements, inst, info, used, sc)
+        comp = ET.SubElement(parent, _q("ssd", "Component"), name=name, type=_FMU_TYPE,
+                             source=f"resources/{inst}.fmu",
+                             implementation=_implementation(info))
         _connectors(comp, info, used)
         _bindings(comp, inst, plan.params[inst], info)
+        if name != inst and not solvers:  # OMSimulator's Python importer: its ME solver
+            solvers.append(_oms_solver(sc, inst))
     for key, params in plan.sources.items():
         comp = ET.SubElement(elements, _q("ssd", "Component"), name=plan.src_names[key],
-                             type=_FMU_TYPE, source=f"resources/{plan.src_names[key]}.fmu")
+                             type=_FMU_TYPE, source=f"resources/{plan.src_names[key]}.fmu",
+                             implementation="CoSimulation")
         _connectors(comp, src_info, ["y"])
         _bindings(comp, plan.src_names[key], params, src_info)
 
@@ -494,6 +683,7 @@ def _ssd(plan: _Plan, src_info, system_outputs: bool) -> bytes:
                       endConnector=name)
 
     t = sc.time
+    _oms_master(system, float(t.step), solvers)
     exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_fmt(float(t.start)),
                         stopTime=_fmt(float(t.stop)))
     anns = ET.SubElement(exp, _q("ssd", "Annotations"))
