@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from sea_fmu.analysis.loop import summarise
+from sea_fmu.core.controller import check_sample_time
 from sea_fmu.core.discrete import check_sampled_loop
 from sea_fmu.core.errors import DesignError, ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_value
@@ -20,12 +21,6 @@ from sea_fmu.core.synthesis import (
     design_pi,
     design_two_dof,
 )
-
-#: Sample times the sampled-loop analysis accepts [s]: three decades either side
-#: of the paper's 1 ms. Outside, discretising C1, C2 and the plant is not
-#: meaningful in double precision (measured: at 1e-20 s the default 2-DOF loop
-#: is reported unstable, at 1e50 s the discretisation overflows).
-TS_RANGE = (1e-6, 1.0)
 
 #: Names ``--set`` accepts, with the group each belongs to.
 SETTABLE = {
@@ -76,7 +71,7 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
     Raises
     ------
     ParameterError
-        If a value is out of its range (``Ts`` out of :data:`TS_RANGE`).
+        If a value is out of its range (``Ts`` out of :data:`sea_fmu.core.controller.TS_RANGE`).
     DesignError
         If a design cannot be synthesised or analysed for these values.
     """
@@ -84,7 +79,7 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
     given = ", ".join(f"{k}={v:g}" for k, v in settings.items()) or "the defaults"
     groups: dict[str, dict[str, float]] = {"sea": {}, "weights": {}, "gains": {}}
     Ts = settings.pop("Ts", 1e-3)
-    Ts = check_value("Ts", Ts, minimum=TS_RANGE[0], strict=False, maximum=TS_RANGE[1])
+    Ts = check_sample_time(Ts)
     order = check_pade_order(settings.pop("pade_order", PADE_ORDER))
     for name, value in settings.items():
         groups[SETTABLE[name]][name] = value

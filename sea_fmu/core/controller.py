@@ -50,6 +50,29 @@ from .model import Rational
 from .params import DesignWeights, PIGains, SeaParams, check_value
 from .synthesis import PADE_ORDER, Structure, TorqueDesign, check_pade_order, design
 
+#: Sample times a controller accepts [s], the one rule of ``Ts`` (a SeaController's
+#: parameter, ``sea-fmu design`` and ``sea-fmu build --native --set Ts=...``): three
+#: decades either side of the paper's 1 ms. Outside, discretising C1, C2 and the plant
+#: is not meaningful in double precision (measured: at 1e-20 s the default 2-DOF loop
+#: is reported unstable, at 1e50 s the discretisation overflows).
+TS_RANGE = (1e-6, 1.0)
+
+
+def check_sample_time(Ts: Any) -> float:
+    """``Ts`` [s] checked: a finite number > 0 (:func:`~.params.check_value`), then within
+    :data:`TS_RANGE`; the native controller's C applies the same checks with the same words.
+
+    Examples
+    --------
+    >>> check_sample_time(1e-30)
+    Traceback (most recent call last):
+    ...
+    sea_fmu.core.errors.ParameterError: Ts: must be >= 1e-06, got 1e-30
+    """
+    return check_value("Ts", check_value("Ts", Ts), minimum=TS_RANGE[0], strict=False,
+                       maximum=TS_RANGE[1])
+
+
 #: A sample whose command before saturation exceeds this multiple of ``omega_max`` is
 #: refused: its inputs are far outside any range the design was made for (the paper's
 #: 0.033 N.m reference step asks for about 66 rad/s, 1.3 omega_max).
@@ -170,7 +193,7 @@ class ControllerConfig:
             except (TypeError, ValueError):
                 codes = ", ".join(f"{m.value} {m.name.lower()}" for m in enum)
                 raise ParameterError(name, f"must be one of {codes}; got {value!r}") from None
-        object.__setattr__(self, "Ts", check_value("Ts", self.Ts))
+        object.__setattr__(self, "Ts", check_sample_time(self.Ts))
         object.__setattr__(self, "I_d", check_value("I_d", self.I_d, strict=False))
         object.__setattr__(self, "B_d", check_value("B_d", self.B_d, strict=False))
         object.__setattr__(self, "T_f", check_value("T_f", self.T_f))

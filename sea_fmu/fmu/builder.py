@@ -45,14 +45,16 @@ import sys
 import tempfile
 import uuid
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import sea_fmu
 from sea_fmu.core import interface
-from sea_fmu.core.controller import STEP_RULE, ControllerConfig
+from sea_fmu.core.controller import STEP_RULE, ControllerConfig, SeaControllerModel
 from sea_fmu.core.errors import ParameterError, SeaFmuError
 from sea_fmu.core.params import DesignWeights, PIGains, SeaParams, check_typed
+from sea_fmu.core.synthesis import Structure
 from sea_fmu.core.waiting import run_process
 from sea_fmu.fmu import crossbuild, docs
 from sea_fmu.fmu.build import (
@@ -170,9 +172,28 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
             problems.append(str(exc))
     if not problems:
         problems += _config_problems(values)
+    if not problems:
+        problems += _design_problems(values)
     if problems:
         raise NativeSettingsError(problems)
     return values
+
+
+def _design_problems(values: Mapping[str, float | int]) -> list[str]:
+    """The core's design of the defaults refused, as the native FMU's initialisation
+    would refuse it (the synthesis, the Pade order's delay range, the sampled loop at
+    ``Ts``: core.controller.SeaControllerModel, the rule the native synthesis shares),
+    for both structures: the FMU's ``structure`` is chosen when it runs."""
+    config = ControllerConfig.from_values(values)
+    why: dict[str, list[str]] = {}
+    for structure in Structure:
+        try:
+            SeaControllerModel(replace(config, structure=structure))
+        except (ArithmeticError, ValueError) as exc:  # ParameterError, DesignError
+            why.setdefault(str(exc), []).append("2-DOF" if structure is Structure.TWO_DOF
+                                                else structure.name)
+    return [f"{reason} (the {' and '.join(names)} design of these defaults)"
+            for reason, names in why.items()]
 
 
 def _config_problems(values: Mapping[str, float | int]) -> list[str]:

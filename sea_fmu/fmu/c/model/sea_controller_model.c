@@ -65,6 +65,26 @@ static int check_at_most(char *msg, size_t size, const char *name, double v, dou
     return 0;
 }
 
+/* controller.check_sample_time: Ts finite, > 0 and in core.controller.TS_RANGE (the
+ * same bounds; a test reads them here and compares). */
+#define SC_TS_MIN 1e-6
+#define SC_TS_MAX 1.0
+
+static int check_sample_time(char *msg, size_t size, double Ts)
+{
+    char text[256];
+    if (!isfinite(Ts) || !(Ts > 0.0)) {
+        return check_value(msg, size, "Ts", Ts, 1);
+    }
+    if (Ts >= SC_TS_MIN && Ts <= SC_TS_MAX) {
+        return 1;
+    }
+    snprintf(text, sizeof text, Ts < SC_TS_MIN ? "Ts: must be >= %g, got %g"
+             : "Ts: must be <= %g, got %g", Ts < SC_TS_MIN ? SC_TS_MIN : SC_TS_MAX, Ts);
+    append(msg, size, text);
+    return 0;
+}
+
 /* synthesis.check_pade_order */
 static int check_order(char *msg, size_t size, int order)
 {
@@ -113,7 +133,7 @@ int sea_controller_check(const ControllerSettings *c, char *msg, size_t size)
     ok &= check_code(msg, size, "mode", c->mode, "0 torque, 1 impedance");
     ok &= check_code(msg, size, "structure", d->structure, "0 two_dof, 1 pi");
     ok &= check_code(msg, size, "compensator_kind", d->compensator_kind, "0 paper, 1 inverse");
-    ok &= check_value(msg, size, "Ts", d->Ts, 1);
+    ok &= check_sample_time(msg, size, d->Ts);
     ok &= check_value(msg, size, "I_d", d->I_d, 0);
     ok &= check_value(msg, size, "B_d", c->B_d, 0);
     ok &= check_value(msg, size, "T_f", d->T_f, 1);
