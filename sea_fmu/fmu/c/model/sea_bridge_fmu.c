@@ -211,19 +211,22 @@ static void stopped_text(SeaBridge *b, const SeaHilReply *rep, double t, char *m
 
 /* ------------------------------------------------------------------ the session */
 
+/* max(1, min(max_missed, int(MAX_HELLO_WAIT / timeout + 1e-9))), in doubles: a tiny
+ * timeout's quotient does not fit an int. */
 static int hello_tries(const SeaBridge *b)
 {
-    int fit = (int)(SEA_BRIDGE_MAX_HELLO_WAIT / b->timeout + 1e-9);
-    int n = b->max_missed < fit ? b->max_missed : fit;
+    double fit = floor(SEA_BRIDGE_MAX_HELLO_WAIT / b->timeout + 1e-9);
+    int n = (double)b->max_missed < fit ? b->max_missed : (int)fit;
     return n > 1 ? n : 1;
 }
 
 static uint64_t fresh_nonce(void)
 {
-    uint8_t r[8];
+    uint8_t r[8] = {0, 0, 0, 0, 0, 0, 0, 0};
     uint64_t x = 0;
     int i;
-    if (!sea_link_random(r, sizeof r)) {
+    if (!sea_link_random(r, sizeof r)) {  /* no OS randomness: the clock's nanoseconds */
+        memset(r, 0, sizeof r);
         x = (uint64_t)(sea_link_now() * 1e9);
     }
     for (i = 0; i < 8; i++) {
