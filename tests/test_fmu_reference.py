@@ -1,0 +1,186 @@
+"""Every FMU reproduces its Reference-FMUs cross-check files (tests/data/reference_fmus).
+
+Each model's ``<Model>_ref.csv`` is a run of the core model
+(tests/make_reference_fmus.py), with the inputs of ``<Model>_in.csv`` and the options of
+``<Model>_ref.opt``. Here the FMUs run those files in the hosts that read them: fmpy
+(pythonfmu FMU, native FMI 2.0 and FMI 3.0) and, where ``../shared/tools/fmusim`` is
+present, Reference-FMUs' own ``fmusim`` (``--input-file``, ``--output-interval``,
+``--stop-time``: the native FMUs, which need no Python in the host).
+
+Tolerances, per output column, of its range over the run (max - min, or 1 where the
+column is constant):
+
+* **1e-12** for every column but the plant's ``tau_L_meas``: the pythonfmu FMUs run the
+  same core code and the native ones the same algorithms in C, so what differs is the
+  order of sums and libm's last bits (``sin``, ``exp``) on another machine or compiler.
+  Measured here in fmpy: at most 7.8e-15 of range for the plant through saturation, slack
+  and end stop (``tau_L`` up to 2.46 N.m; pythonfmu and native alike), 2.5e-15 for the
+  native controller's ``omega_d``, 0 for the arm and the source. 1e-12 leaves a factor
+  100 for another libm and is still far below a change of the model (measured: K_s
+  0.1 % larger moves the plant's tau_L by 6.5e-4 of range, rho 0.1 % larger the
+  controller's omega_d by 8.4e-4).
+* **one encoder quantum** ``r k res`` (1.7e-5 N.m) for ``tau_L_meas``: it rounds each
+  spring's extension to the encoder resolution, so a last-bit difference of the extension
+  at a rounding boundary moves the reading by one quantum (measured: 0 here).
+
+Not here: SeaPlantBridge (its outputs are a rig's, not a model's); SeaPlantME, whose
+hosts interpolate continuous inputs between the rows of ``_in.csv`` (fmpy: measured 1 of
+range on ``omega_cmd`` against the held inputs of these files), so it needs inputs with
+repeated times at each change and a reference of the continuous-time plant (issue 25
+item 5 runs it under every ME host's solver); pythonfmu FMUs in fmusim, which needs
+libpython preloaded (issue 25 item 4). SignalSource's files are its defaults (a constant
+0): the .opt format carries no start values.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sea_fmu.core import interface
+
+DATA = Path(__file__).resolve().parent / "data" / "reference_fmus"
+MODELS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
+FMUSIM = Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmusim" / "fmusim"
+RTOL = 1e-12
+
+
+def read_opt(path: Path) -> dict[str, float]:
+    out = {}
+    for line in path.read_text(encoding="ascii").splitlines():
+        if line.strip():
+            key, _, value = line.partition(",")
+            out[key.strip()] = float(value)
+    return out
+
+
+def read_csv(path: Path) -> np.ndarray:
+    with path.open(encoding="ascii", newline="") as f:
+        rows = list(csv.reader(f))
+    names = [n.strip().strip('"') for n in rows[0]]
+    data = np.array([[float(x) for x in r] for r in rows[1:]])
+    return np.rec.fromarrays(data.T, names=names)
+
+
+def files(model: str) -> tuple[dict, np.ndarray | None, np.ndarray]:
+    folder = DATA / model
+    opt = read_opt(folder / f"{model}_ref.opt")
+    inp = folder / f"{model}_in.csv"
+    return opt, (read_csv(inp) if inp.is_file() else None), read_csv(folder / f"{model}_ref.csv")
+
+
+def tolerance(model: str, column: str, ref: np.ndarray) -> float:
+    span = float(np.max(ref) - np.min(ref)) or 1.0
+    if model == "SeaPlant" and column == "tau_L_meas":
+        v = {x.name: x.start for x in interface.variables(model)}
+        k = v["K_s"] / (2 * v["r_winch"] ** 2)
+        return v["r_winch"] * k * v["encoder_resolution"] * (1 + 1e-9)
+    return RTOL * span
+
+
+def compare(model: str, result, ref: np.ndarray, host: str) -> None:
+    names = [n for n in ref.dtype.names if n != "time"]
+    assert len(result) == len(ref), f"{host}: {len(result)} rows, reference {len(ref)}"
+    assert np.allclose(result["time"], ref["time"], rtol=0, atol=1e-12)
+    bad = []
+    for name in names:
+        err = float(np.max(np.abs(np.asarray(result[name], float) - ref[name])))
+        tol = tolerance(model, name, ref[name])
+        if not err <= tol:
+            where = int(np.argmax(np.abs(np.asarray(result[name], float) - ref[name])))
+            bad.append(f"{name}: max error {err:.3g} > {tol:.3g} (t = {ref['time'][where]})")
+    assert not bad, f"{model} in {host}: " + "; ".join(bad)
+
+
+def test_the_files_are_the_core_models_run_now(tmp_path):
+    """The committed files are what tests/make_reference_fmus.py writes from the core today
+    (within 1e-12 of range, not byte for byte): a change of a model's physics or defaults
+    fails here until the files are regenerated and the change is reviewed."""
+    import make_reference_fmus as make
+
+    assert sorted(make.MODELS) == MODELS
+    for model in MODELS:
+        fresh = make.write(model, tmp_path)
+        for suffix in ("_in.csv", "_ref.csv"):
+            path = DATA / model / f"{model}{suffix}"
+            assert path.is_file() == (fresh / path.name).is_file(), path
+            if not path.is_file():
+                continue
+            old, new = read_csv(path), read_csv(fresh / path.name)
+            assert old.dtype.names == new.dtype.names and len(old) == len(new) <= 1000
+            for name in old.dtype.names:
+                span = float(np.ptp(old[name])) or 1.0
+                assert np.max(np.abs(old[name] - new[name])) <= RTOL * span, (path, name)
+        assert read_opt(DATA / model / f"{model}_ref.opt") == read_opt(
+            fresh / f"{model}_ref.opt")
+
+
+def test_the_comparison_sees_an_error_beyond_the_tolerance():
+    _, _, ref = files("SeaPlant")
+    compare("SeaPlant", ref, ref, "itself")
+    wrong = ref.copy()
+    wrong["phi_A"][250] += 2e-12 * np.ptp(ref["phi_A"])
+    with pytest.raises(AssertionError, match=r"phi_A: max error .* \(t = 0.25\)"):
+        compare("SeaPlant", wrong, ref, "a changed row")
+    quantum = tolerance("SeaPlant", "tau_L_meas", ref["tau_L_meas"])
+    assert 1.6e-5 < quantum < 1.8e-5  # r K_s/(2 r^2) res = 0.0484 5e-6 / (2 0.00725) [N.m]
+    wrong = ref.copy()
+    wrong["tau_L_meas"][10] += 2 * quantum
+    with pytest.raises(AssertionError, match="tau_L_meas"):
+        compare("SeaPlant", wrong, ref, "two quanta off")
+
+
+@pytest.fixture(scope="module")
+def fmus() -> dict[tuple[str, str], Path]:
+    from sea_fmu.fmu.build import build_fmus
+    from sea_fmu.fmu.native import build_native_fmus
+    from sea_fmu.fmu.native3 import build_fmi3_fmus
+
+    out = {("pythonfmu", n): p for n, p in build_fmus(names=MODELS).items()}
+    out.update({("native 2.0", n): p for n, p in build_native_fmus(names=MODELS).items()})
+    out.update({("native 3.0", n): p for n, p in build_fmi3_fmus(names=MODELS).items()})
+    return out
+
+
+KINDS = ("pythonfmu", "native 2.0", "native 3.0")
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_reproduces_the_reference(fmus, model, kind):
+    from fmpy import simulate_fmu
+
+    opt, inputs, ref = files(model)
+    result = simulate_fmu(str(fmus[kind, model]), start_time=opt["StartTime"],
+                          stop_time=opt["StopTime"], step_size=opt["StepSize"],
+                          output_interval=opt["OutputInterval"],
+                          relative_tolerance=opt["RelTol"], input=inputs,
+                          output=[n for n in ref.dtype.names if n != "time"])
+    compare(model, result, ref, f"fmpy ({kind})")
+
+
+@pytest.mark.skipif(not (FMUSIM.is_file() and os.access(FMUSIM, os.X_OK)),
+                    reason=f"fmusim is not at {FMUSIM}")
+@pytest.mark.parametrize("kind", ("native 2.0", "native 3.0"))
+@pytest.mark.parametrize("model", MODELS)
+def test_fmusim_reproduces_the_reference(fmus, model, kind, tmp_path):
+    opt, inputs, ref = files(model)
+    out = tmp_path / "out.csv"
+    cmd = [str(FMUSIM), "--interface-type", "cs", "--start-time", repr(opt["StartTime"]),
+           "--stop-time", repr(opt["StopTime"]), "--output-interval",
+           repr(opt["OutputInterval"]), "--tolerance", repr(opt["RelTol"]),
+           "--output-file", str(out)]
+    if inputs is not None:
+        cmd += ["--input-file", str(DATA / model / f"{model}_in.csv")]
+    fmu = tmp_path / f"{model}.fmu"
+    shutil.copyfile(fmus[kind, model], fmu)
+    # a run of 500 steps of a native FMU: seconds; no timeout a busy machine can trip
+    run = subprocess.run([*cmd, str(fmu)], capture_output=True, text=True, cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    compare(model, read_csv(out), ref, f"fmusim ({kind})")
