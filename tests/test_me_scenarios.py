@@ -287,8 +287,9 @@ def test_an_fmi3_fmu_s_error_reaches_the_master_by_name(cs_fmus, me_fmus, kind):
 # ---------------------------------------------------------------------------- sea-fmu export-ssp
 def test_export_ssp_fmi3_packs_the_fmi3_builds(cli, tmp_path):
     """``sea-fmu export-ssp --fmi 3``: the native controller as FMI 3.0 co-simulation,
-    SeaPlantME as FMI 3.0 Model Exchange (each clean in fmpy), SSP 1.0 connector types,
-    and the source's SignalSource named as left at FMI 2.0."""
+    SeaPlantME as FMI 3.0 Model Exchange, the source as the native FMI 3.0 SignalSource
+    (each clean in fmpy; issue 25: --fmi 3 makes every component with a native build FMI
+    3.0), SSP 1.0 connector types."""
     import io
     import zipfile
 
@@ -311,12 +312,12 @@ def test_export_ssp_fmi3_packs_the_fmi3_builds(cli, tmp_path):
     out = tmp_path / "s.ssp"
     r = cli.invoke(app, ["export-ssp", str(path), "-o", str(out), "--fmi", "3"])
     assert r.exit_code == 0, r.output
-    assert "FMI 2.0 components (no FMI 3.0 build): src_controller_tau_ref" in r.output
+    assert "no Python in the archive" in r.output and "FMI 2.0 components" not in r.output
     with zipfile.ZipFile(out) as z:
         ssd = z.read("SystemStructure.ssd").decode()
         fmus = {n: z.read(n) for n in z.namelist() if n.endswith(".fmu")}
     want = {"resources/controller.fmu": ("3.0", "cs"), "resources/plant.fmu": ("3.0", "me"),
-            "resources/src_controller_tau_ref.fmu": ("2.0", "cs")}
+            "resources/src_controller_tau_ref.fmu": ("3.0", "cs")}
     assert sorted(fmus) == sorted(want)
     for name, (version, kind) in want.items():
         f = tmp_path / name.replace("/", "_")
@@ -337,14 +338,28 @@ def test_export_ssp_refuses_an_unknown_fmi_version(cli, tmp_path):
     assert r.exit_code == 2 and "fmi: '4' is not an FMI version" in r.output, r.output
 
 
-def test_export_ssp_refuses_parameters_on_the_me_plant(cli, tmp_path):
-    """Its start values are compiled in, as a native FMU's: the message says what to do."""
+def test_export_ssp_carries_parameters_on_the_me_plant(cli, tmp_path):
+    """Issue 25: the ME plant's parameters are the start values of a native copy built
+    with them (declared in its model description and compiled in)."""
+    import io
+    import zipfile
+    from xml.etree import ElementTree as ET
+
     from sea_fmu.cli.app import app
 
-    r = cli.invoke(app, ["export-ssp", str(ME_SCENARIO), "-o", str(tmp_path / "x.ssp"),
-                         "--variant", "two_dof"])
-    assert r.exit_code == 2, r.output
-    assert "instances.plant" in r.output and "export the plant as SeaPlant" in r.output
+    doc = yaml.safe_load(ME_SCENARIO.read_text())
+    doc["instances"]["plant"]["parameters"]["J_A"] = 7.0e-4  # not the default 6.9e-4
+    scenario = tmp_path / "me.yaml"
+    scenario.write_text(yaml.safe_dump(doc, sort_keys=False))
+    out = tmp_path / "x.ssp"
+    r = cli.invoke(app, ["export-ssp", str(scenario), "-o", str(out), "--variant", "two_dof"])
+    assert r.exit_code == 0, r.output
+    with zipfile.ZipFile(out) as z, zipfile.ZipFile(io.BytesIO(z.read("resources/plant.fmu"))) as f:
+        root = ET.fromstring(f.read("modelDescription.xml"))
+        table = f.read("sources/model_variables.c").decode()
+    starts = {sv.get("name"): sv[0].get("start") for sv in root.iter("ScalarVariable")}
+    assert float(starts["J_A"]) == 7.0e-4 and starts["load_mode"] == "0"
+    assert '"J_A", TYPE_REAL, CAUSALITY_PARAMETER, VARIABILITY_FIXED, 0.0007,' in table
 
 
 def test_sea_fmu_run_accepts_fmi3_paths(cli, tmp_path, cs_fmus, me_fmus):
