@@ -1,6 +1,7 @@
 """Every FMU carries documentation/index.html and its icon, generated from interface.py.
 
-The FMUs are those of ``sea-fmu build`` and ``sea-fmu build --native --fmi both``, run
+The FMUs are those of ``sea-fmu build`` (and ``sea-fmu build SeaPlantBridge SignalSource``,
+the pythonfmu FMUs it does not build by default) and ``sea-fmu build --native --fmi both``, run
 as a user runs them (the CLI in a subprocess, the per-version cache: built if stale).
 Each page must list exactly the variables of the FMU's own ``modelDescription.xml``
 with the same causality, variability, unit, start and description, and the icon must
@@ -26,7 +27,8 @@ from sea_fmu.core import interface
 from sea_fmu.fmu import docs
 
 NATIVE_CS = [n for n, m in interface.MODELS.items() if m.c is not None and "cs" in m.c.interfaces]
-EXPECTED = ([("pythonfmu", n) for n in interface.DEFAULT_BUILD]
+EXTRA_PYTHONFMU = [n for n in interface.MODELS if n not in interface.DEFAULT_BUILD]
+EXPECTED = ([("pythonfmu", n) for n in interface.MODELS]
             + [("native", n) for n in NATIVE_CS]
             + [("native", f"{n} (FMI 3.0)") for n in NATIVE_CS]
             + [("native", f"{n} (FMI {v} ME)") for n in interface.NATIVE_ONLY
@@ -50,6 +52,7 @@ def _build(*args: str) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def built() -> dict[tuple[str, str], str]:
     out = {("pythonfmu", k): v for k, v in _build().items()}
+    out.update({("pythonfmu", k): v for k, v in _build(*EXTRA_PYTHONFMU).items()})
     out.update({("native", k): v for k, v in _build("--native", "--fmi", "both").items()})
     return out
 
@@ -265,3 +268,20 @@ def test_documentation_is_reproducible_and_icons_are_distinct():
     assert len(set(icons.values())) == len(icons)
     for data in icons.values():
         assert check_png(data) == (docs.ICON_SIZE, docs.ICON_SIZE)
+
+
+def test_native_rebuild_with_its_documentation_is_byte_identical(tmp_path):
+    """The pages and icons carry no time or path: two forced builds give the same bytes
+    (FMI 3.0 HumanArm; the pythonfmu rebuild is tests/test_fmus.py's)."""
+    from sea_fmu.fmu.builder import build_fmu
+
+    paths = []
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        paths.append(build_fmu("HumanArm", "3.0", tmp_path / folder / "HumanArm.fmu", {},
+                               force=True))
+    one, two = paths
+    assert one.read_bytes() == two.read_bytes()
+    with zipfile.ZipFile(one) as z:
+        page = z.read("documentation/index.html").decode()
+    assert str(tmp_path) not in page
