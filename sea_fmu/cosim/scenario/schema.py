@@ -100,10 +100,12 @@ _Model = StrictModel
 class TimeSpec(_Model):
     """Time grid: ``t_n = start + n step`` up to ``stop``; records every ``output_interval``."""
 
-    start: Finite = 0.0
-    stop: Finite
-    step: Annotated[Finite, Field(gt=0)]
-    output_interval: Annotated[Finite, Field(gt=0)] | None = None
+    start: Finite = Field(0.0, description="Start time [s].")
+    stop: Finite = Field(description="Stop time [s]; reached exactly by the grid.")
+    step: Annotated[Finite, Field(gt=0)] = Field(description="Communication step size [s].")
+    output_interval: Annotated[Finite, Field(gt=0)] | None = Field(
+        None, description="Time between recorded rows [s], a whole number of steps "
+                          "(default: every step).")
 
     @model_validator(mode="after")
     def _grid(self):
@@ -144,14 +146,25 @@ class InstanceSpec(_Model):
     a SeaController the plant the controller is designed for (the same names).
     """
 
-    fmu: Annotated[str, Field(min_length=1)]
-    params: Annotated[str, Field(min_length=1)] | None = None
-    parameters: dict[str, ParamValue] = {}
-    description: str = ""
+    fmu: Annotated[str, Field(min_length=1)] = Field(
+        description="A built-in model name (SeaPlant, SeaController, HumanArm, SeaPlantBridge, "
+                    "SignalSource, SeaPlantME) or a path to an FMU (.fmu file or extracted "
+                    "folder), relative to the scenario's folder; ${VAR} and {builtin_dir} "
+                    "are expanded.")
+    params: Annotated[str, Field(min_length=1)] | None = Field(
+        None, description="Parameter file (sea-fmu-params JSON) whose values are set as "
+                          "parameters of the same names; relative to the scenario's folder.")
+    parameters: dict[str, ParamValue] = Field(
+        {}, description="Parameter and start values by variable name (number, boolean or "
+                        "string); they override the params file.")
+    description: str = Field("", description="Free text, for the reader.")
     #: Use the native C build of a built-in FMU (``sea-fmu build --native``).
-    native: bool = False
+    native: bool = Field(False, description="Use the native C build of a built-in FMU "
+                                            "(sea-fmu build --native).")
     #: How the master integrates a Model Exchange FMU (only for one).
-    solver: SolverSpec | None = None
+    solver: SolverSpec | None = Field(
+        None, description="How the master integrates a Model Exchange FMU (only for one; "
+                          "default cvode, rtol 1e-10).")
 
 
 class SolverSpec(_Model):
@@ -162,9 +175,10 @@ class SolverSpec(_Model):
     held over each communication step, as a co-simulation FMU holds them.
     """
 
-    method: str = "cvode"
-    rtol: Finite = 1e-10
-    substeps: int = 10
+    method: str = Field("cvode", description="Integrator: cvode, rk4 or euler.")
+    rtol: Finite = Field(1e-10, description="Relative tolerance of cvode [1].")
+    substeps: int = Field(10, description="Fixed substeps per communication step of rk4 "
+                                          "and euler [1].")
 
     @model_validator(mode="after")
     def _settings(self):
@@ -196,10 +210,10 @@ InstanceSpec.model_rebuild()
 class ConnectionSpec(_Model):
     """``to = factor * from + offset`` (the SSP linear transformation)."""
 
-    from_: VarRef = Field(alias="from")
-    to: VarRef
-    factor: Finite = 1.0
-    offset: Finite = 0.0
+    from_: VarRef = Field(alias="from", description="Source output, instance.variable.")
+    to: VarRef = Field(description="Destination input, instance.variable.")
+    factor: Finite = Field(1.0, description="Gain applied to the value [1].")
+    offset: Finite = Field(0.0, description="Added after the gain, in the input's unit.")
 
 
 class _SourceBase(_Model):
@@ -208,56 +222,57 @@ class _SourceBase(_Model):
 
 
 class ConstantSpec(_SourceBase):
-    kind: Literal["constant"]
-    value: Finite
+    kind: Literal["constant"] = Field(description="Source kind.")
+    value: Finite = Field(description="The value, in the input's unit.")
 
     def build(self, base_dir):
         return Constant(self.value)
 
 
 class StepSpec(_SourceBase):
-    kind: Literal["step"]
-    height: Finite
-    offset: Finite = 0.0
-    start: Finite = 0.0
+    kind: Literal["step"] = Field(description="Source kind.")
+    height: Finite = Field(description="Change at start, in the input's unit.")
+    offset: Finite = Field(0.0, description="Value before start, in the input's unit.")
+    start: Finite = Field(0.0, description="Time of the step [s].")
 
     def build(self, base_dir):
         return Step(self.height, self.offset, self.start)
 
 
 class RampSpec(_SourceBase):
-    kind: Literal["ramp"]
-    height: Finite
-    duration: Annotated[Finite, Field(gt=0)]
-    offset: Finite = 0.0
-    start: Finite = 0.0
+    kind: Literal["ramp"] = Field(description="Source kind.")
+    height: Finite = Field(description="Change over the ramp, in the input's unit.")
+    duration: Annotated[Finite, Field(gt=0)] = Field(description="Ramp duration [s].")
+    offset: Finite = Field(0.0, description="Value before start, in the input's unit.")
+    start: Finite = Field(0.0, description="Time the ramp begins [s].")
 
     def build(self, base_dir):
         return Ramp(self.height, self.duration, self.offset, self.start)
 
 
 class SineSpec(_SourceBase):
-    kind: Literal["sine"]
-    amplitude: Finite
-    frequency: Annotated[Finite, Field(ge=0)]
-    phase: Finite = 0.0
-    offset: Finite = 0.0
-    start: Finite = 0.0
+    kind: Literal["sine"] = Field(description="Source kind.")
+    amplitude: Finite = Field(description="Amplitude, in the input's unit.")
+    frequency: Annotated[Finite, Field(ge=0)] = Field(description="Frequency [Hz].")
+    phase: Finite = Field(0.0, description="Phase at start [rad].")
+    offset: Finite = Field(0.0, description="Added to the sine, and the value before start.")
+    start: Finite = Field(0.0, description="Time the sine begins [s].")
 
     def build(self, base_dir):
         return Sine(self.amplitude, self.frequency, self.phase, self.offset, self.start)
 
 
 class ChirpSpec(_SourceBase):
-    kind: Literal["chirp"]
-    amplitude: Finite
-    f0: Annotated[Finite, Field(ge=0)]
-    f1: Annotated[Finite, Field(ge=0)]
-    duration: Annotated[Finite, Field(gt=0)]
-    method: Literal["linear", "logarithmic"] = "linear"
-    phase: Finite = 0.0
-    offset: Finite = 0.0
-    start: Finite = 0.0
+    kind: Literal["chirp"] = Field(description="Source kind.")
+    amplitude: Finite = Field(description="Amplitude, in the input's unit.")
+    f0: Annotated[Finite, Field(ge=0)] = Field(description="Frequency at start [Hz].")
+    f1: Annotated[Finite, Field(ge=0)] = Field(description="Frequency after duration [Hz].")
+    duration: Annotated[Finite, Field(gt=0)] = Field(description="Sweep duration [s].")
+    method: Literal["linear", "logarithmic"] = Field(
+        "linear", description="Frequency law (logarithmic needs f0 > 0 and f1 > 0).")
+    phase: Finite = Field(0.0, description="Phase at start [rad].")
+    offset: Finite = Field(0.0, description="Added to the chirp, and the value before start.")
+    start: Finite = Field(0.0, description="Time the chirp begins [s].")
 
     @model_validator(mode="after")
     def _log(self):
@@ -305,14 +320,19 @@ def table_path(file: str, base_dir: Path) -> Path:
 class TableSpec(_SourceBase):
     """A table from a CSV ``file`` (relative to the scenario) or inline ``points``."""
 
-    kind: Literal["table"]
-    file: str | None = None
+    kind: Literal["table"] = Field(description="Source kind.")
+    file: str | None = Field(
+        None, description="CSV file, inside the scenario's folder or an absolute path; "
+                          "exactly one of file and points.")
     points: Annotated[list[Annotated[list[Finite], Field(min_length=2, max_length=2)]],
-                      BeforeValidator(_tuples_to_lists)] | None = None
-    time_column: str | Annotated[int, Field(ge=0)] = 0
-    value_column: str | Annotated[int, Field(ge=0)] = 1
-    offset: Finite = 0.0
-    scale: Finite = 1.0
+                      BeforeValidator(_tuples_to_lists)] | None = Field(
+        None, description="Inline [[t, y], ...] pairs (t in s); exactly one of file and points.")
+    time_column: str | Annotated[int, Field(ge=0)] = Field(
+        0, description="The file's time column [s], by header name or 0-based index.")
+    value_column: str | Annotated[int, Field(ge=0)] = Field(
+        1, description="The file's value column, by header name or 0-based index.")
+    offset: Finite = Field(0.0, description="Added to the value after scaling.")
+    scale: Finite = Field(1.0, description="Factor on the table's values [1].")
 
     @model_validator(mode="after")
     def _one(self):
@@ -330,11 +350,16 @@ class TableSpec(_SourceBase):
 
 
 class NoiseSpec(_SourceBase):
-    kind: Literal["noise"]
-    variance: Annotated[Finite, Field(ge=0)] | None = None
-    std: Annotated[Finite, Field(ge=0)] | None = None
-    seed: Annotated[int, Field(ge=0, le=INT32_MAX)] = 0  # SignalSource's seed is an Integer
-    offset: Finite = 0.0
+    kind: Literal["noise"] = Field(description="Source kind.")
+    variance: Annotated[Finite, Field(ge=0)] | None = Field(
+        None, description="Variance of the white Gaussian noise (the unit squared); "
+                          "exactly one of variance and std.")
+    std: Annotated[Finite, Field(ge=0)] | None = Field(
+        None, description="Standard deviation, in the input's unit; exactly one of variance "
+                          "and std.")
+    seed: Annotated[int, Field(ge=0, le=INT32_MAX)] = Field(  # SignalSource's seed is an Integer
+        0, description="Seed of the noise sequence (an Integer, as SignalSource's).")
+    offset: Finite = Field(0.0, description="Mean of the noise, in the input's unit.")
 
     @model_validator(mode="after")
     def _one(self):
@@ -347,9 +372,10 @@ class NoiseSpec(_SourceBase):
 
 
 class SumSpec(_SourceBase):
-    kind: Literal["sum"]
-    terms: Annotated[list[SourceSpec], Field(min_length=1)]
-    offset: Finite = 0.0
+    kind: Literal["sum"] = Field(description="Source kind.")
+    terms: Annotated[list[SourceSpec], Field(min_length=1)] = Field(
+        description="Sources added together.")
+    offset: Finite = Field(0.0, description="Added to the sum.")
 
     def build(self, base_dir):
         return Sum([t.build(base_dir) for t in self.terms], self.offset)
@@ -363,16 +389,23 @@ SumSpec.model_rebuild()
 class CouplingSpec(_Model):
     """Gauss-Seidel (ordered; ``order`` or derived from the connections) or Jacobi."""
 
-    method: Literal["gauss-seidel", "jacobi"] = "gauss-seidel"
-    order: list[str] | None = None
+    method: Literal["gauss-seidel", "jacobi"] = Field(
+        "gauss-seidel", description="Gauss-Seidel (one instance after another) or Jacobi (all "
+                                    "at once, one step more delay); a plain string is this.")
+    order: list[str] | None = Field(
+        None, description="Gauss-Seidel stepping order of the instances (default: derived "
+                          "from the connections).")
 
 
 class SweepSpec(_Model):
     """Run once per value of one parameter (``labels`` name the runs)."""
 
-    param: VarRef
-    values: Annotated[list[ParamValue], Field(min_length=1)]
-    labels: list[str] | None = None
+    param: VarRef = Field(description="The parameter, instance.parameter.")
+    values: Annotated[list[ParamValue], Field(min_length=1)] = Field(
+        description="Its values, one run each (numbers, booleans or strings).")
+    labels: list[str] | None = Field(
+        None, description="A name per value, used in the variant names (default: "
+                          "<parameter>_<value>).")
 
 
 #: A metric entry: one of the kinds of :mod:`sea_fmu.analysis.metrics` (its registry).
@@ -398,20 +431,33 @@ class Variant:
 class Scenario(_Model):
     """A validated scenario; see the module docstring for the file format."""
 
-    name: str
-    description: str = ""
-    time: TimeSpec
-    instances: Annotated[dict[str, InstanceSpec], Field(min_length=1)]
-    connections: list[ConnectionSpec] = []
-    sources: dict[str, SourceSpec] = {}
-    coupling: CouplingSpec = CouplingSpec()
-    record: list[VarRef] | None = None
-    variants: dict[str, dict[str, ParamValue]] = {}
-    sweeps: list[SweepSpec] = []
-    metrics: list[MetricSpec] = []
+    name: str = Field(description="Name of the scenario; results go to results/<name>/.")
+    description: str = Field("", description="Free text, for the reader.")
+    time: TimeSpec = Field(description="The time grid.")
+    instances: Annotated[dict[str, InstanceSpec], Field(min_length=1)] = Field(
+        description="The FMU instances by name.")
+    connections: list[ConnectionSpec] = Field(
+        [], description="Output-to-input connections, to = factor * from + offset.")
+    sources: dict[str, SourceSpec] = Field(
+        {}, description="Signals on inputs (instance.input), added to a connection on the "
+                        "same input.")
+    coupling: CouplingSpec = Field(
+        CouplingSpec(), description="How the instances are stepped; a string is the method.")
+    record: list[VarRef] | None = Field(
+        None, description="Variables to record (default: every output); the metrics' "
+                          "variables are added.")
+    variants: dict[str, dict[str, ParamValue]] = Field(
+        {}, description="Named runs, each a map of instance.parameter to value (default: "
+                        "one run, default).")
+    sweeps: list[SweepSpec] = Field(
+        [], description="Parameter lists, each multiplying the variants.")
+    metrics: list[MetricSpec] = Field(
+        [], description="Figures computed from each run's record (by kind).")
     #: The ``sweep:`` section of ``sea-fmu sweep`` (sampled parameter variations), checked
     #: by :mod:`sea_fmu.sweep.spec`, which sits above this layer; a run ignores it.
-    sweep: dict[str, Any] | None = None
+    sweep: dict[str, Any] | None = Field(
+        None, description="The sampling study of sea-fmu sweep (see the sweep: section "
+                          "below); a run ignores it.")
 
     _file: Path | None = PrivateAttr(default=None)
     _lines: dict[tuple, int] = PrivateAttr(default_factory=dict)

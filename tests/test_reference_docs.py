@@ -1,0 +1,72 @@
+"""The generated references are current, every field is described, every link resolves."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+from sea_fmu.cli import reference
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("rel", sorted(reference.DOCS))
+def test_generated_reference_is_current(rel):
+    text = getattr(reference, reference.DOCS[rel])()
+    path = ROOT / rel
+    assert path.is_file() and path.read_text() == text, \
+        f"{rel} is stale: regenerate with {reference.REGENERATE} (from the repository root)"
+
+
+def test_every_scenario_field_is_described():
+    from sea_fmu.cosim.scenario import schema
+
+    models = [m for m in vars(schema).values()
+              if isinstance(m, type) and issubclass(m, schema.StrictModel)
+              and m.__module__ == schema.__name__ and m.model_fields]
+    assert len(models) >= 14
+    missing = [f"{m.__name__}.{name}" for m in models for name, f in m.model_fields.items()
+               if not f.description]
+    assert not missing, f"fields without Field(description=...): {missing}"
+
+
+def test_cli_reference_lists_every_option():
+    import typer
+
+    from sea_fmu.cli.app import app
+
+    root = typer.main.get_command(app)
+    ctx = root.context_class(root, info_name="sea-fmu")
+    text = (ROOT / "docs" / "cli.md").read_text()
+    names = root.list_commands(ctx)
+    assert len(names) >= 9
+    for name in names:
+        assert f"## `sea-fmu {name}`" in text
+        for p in root.get_command(ctx, name).params:
+            if p.param_type_name == "option" and not p.hidden:
+                assert f"`{'/'.join(p.opts + p.secondary_opts)}" in text, (name, p.opts)
+
+
+_LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
+
+
+def _relative_links(path: Path):
+    for target in _LINK.findall(path.read_text()):
+        if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("#"):
+            continue  # a URL, or an anchor in the same page
+        yield target.split("#", 1)[0]
+
+
+_PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+@pytest.mark.parametrize("page", _PAGES, ids=[str(p.relative_to(ROOT)) for p in _PAGES])
+def test_relative_links_resolve(page):
+    broken = [t for t in _relative_links(page) if not (page.parent / t).exists()]
+    assert not broken, f"{page.relative_to(ROOT)} links to missing files: {broken}"
+
+
+def test_link_check_finds_a_broken_link(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text("[ok](page.md) [web](https://example.org) [gone](design.md#x) [a](#top)")
+    assert [t for t in _relative_links(page) if not (page.parent / t).exists()] == ["design.md"]
