@@ -472,3 +472,53 @@ def test_fig9_archive_with_system_outputs_runs_in_fmucontainer_and_fmpy(fig9, fo
     assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
     got = run_fmpy(with_outputs, folder, outputs, stop=PAPER_STOP)
     assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
+
+
+# ---------------------------------------------------------------------------- SSP schemas
+def _ssd_schemas() -> dict[str, Path]:
+    """The SSP 1.0 ``SystemStructureDescription.xsd`` of fmpy and of OMSimulator's tree."""
+    import fmpy
+
+    found = {"fmpy": Path(fmpy.__file__).parent / "ssp" / "schema"}
+    oms = ROOT.parent / "shared" / "tools" / "omsimulator" / "lib" / "x86_64-linux-gnu"
+    found["OMSimulator"] = oms / "OMSimulator" / "schema" / "ssp"
+    return {k: v / "SystemStructureDescription.xsd" for k, v in found.items()}
+
+
+EXPORTS = {  # name -> (scenario, variant, export options)
+    "fig9": ("load_fixed_sine.yaml", "two_dof", {}),
+    "fig9_native": ("load_fixed_sine.yaml", "pi", {"native": True}),
+    "fig9_fmi3": ("load_fixed_sine.yaml", "two_dof", {"fmi": "3"}),
+    "fig9_me": ("load_fixed_sine_me.yaml", "two_dof", {}),
+    "fig9_me_fmi3": ("load_fixed_sine_me.yaml", "two_dof", {"fmi": "3"}),
+    "impedance_outputs": ("impedance.yaml", "uncompensated-Id_0.6Ks", {"system_outputs": True}),
+}
+
+
+@pytest.mark.parametrize("schema", ["fmpy", "OMSimulator"])
+@pytest.mark.parametrize("case", list(EXPORTS))
+def test_every_exported_ssd_is_valid_ssp_and_says_how_to_run_each_component(folder, case,
+                                                                           schema):
+    """Valid against the SSP 1.0 XSDs (OMSimulator's annotation is an ``ssc:Annotation``,
+    whose content the schema leaves open); every component has ``implementation``, ME
+    where its FMU has no co-simulation; the system carries OMSimulator's annotation."""
+    from lxml import etree
+
+    xsd = _ssd_schemas()[schema]
+    if not xsd.is_file():
+        pytest.skip(f"no SSP schema at {xsd}")
+    scenario, variant, options = EXPORTS[case]
+    ssp = export_ssp(ROOT / "scenarios" / scenario, folder / f"xsd_{case}.ssp", variant,
+                     **options)
+    with zipfile.ZipFile(ssp) as z:
+        doc = etree.fromstring(z.read("SystemStructure.ssd"))
+    validator = etree.XMLSchema(etree.parse(str(xsd)))
+    assert validator.validate(doc), [str(e) for e in validator.error_log]
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon"}
+    comps = doc.findall(".//ssd:Component", ns)
+    kinds = {c.get("name"): c.get("implementation") for c in comps}
+    me = {"plant_fmu"} if "me" in case else set()
+    assert kinds == {n: "ModelExchange" if n in me else "CoSimulation" for n in kinds}, kinds
+    assert doc.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.openmodelica']",
+                    ns) is not None

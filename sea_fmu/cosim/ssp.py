@@ -9,13 +9,32 @@
   when that is not the identity; the ``DefaultExperiment`` (start and stop
   time). The step size and the scenario's coupling are written as an
   annotation (``org.sea-fmu.experiment``): SSP 1.0 has no place for them.
-* ``resources/<component>.fmu``: one FMU per component, a copy of the
-  instance's FMU whose ``modelDescription.xml`` declares the component's
-  parameter values as start values (:func:`with_start_values`), so an importer
-  that ignores parameter bindings (fmpy.ssp) still runs the scenario's values;
-  the pythonfmu FMUs start from their own modelDescription's start values.
-  Sources, which SSP lacks, become instances of ``SignalSource``
-  (``fmu_src/seafmu_source.py``), named ``src_<instance>_<input>``.
+* ``resources/<component>.fmu``: one FMU per component that carries the component's
+  parameter values itself, so an importer that ignores parameter bindings (fmpy.ssp)
+  still runs the scenario's values:
+
+  - a pythonfmu instance: a copy whose ``modelDescription.xml`` declares them as start
+    values (:func:`with_start_values`; the pythonfmu FMUs start from their own
+    modelDescription's start values);
+  - a native instance (``native: true``, SeaPlantME; every built-in instance with
+    ``native=True`` or ``fmi="3"``): a **native copy built with them** (:func:`native_copy`,
+    ``builder.build_fmu(starts=...)``): the values are the C table's start values *and*
+    the model description's. A native FMU starts from its compiled-in table
+    (``fmu_core.c`` copies ``MODEL_VARIABLES[].start`` at instantiation and never reads
+    its modelDescription), so rewriting only the XML would be honoured by hosts that set
+    every start value they read (OMSimulator) and silently not by those that do not
+    (fmpy.ssp, fmusim); a build with those defaults is right in every host. Copies are
+    cached by content (``<native cache>/ssp``).
+
+  Sources, which SSP lacks, become instances of ``SignalSource``, named
+  ``src_<instance>_<input>``: the pythonfmu one (``fmu_src/seafmu_source.py``), or the
+  native one (``sea_fmu/fmu/c/model/signal_source_fmu.c``) when the export is native
+  (``native``, ``fmi="3"``, or every instance native), so that archive has no Python in it.
+* OMSimulator's vendor annotation (``org.openmodelica``, :data:`OMS_ANNOTATION`) on the
+  system: its CLI reads the system type and master (``oms-ma`` at the scenario's step)
+  only from there. Each component says ``implementation="CoSimulation"`` or
+  ``"ModelExchange"``; an ME component sits in a subsystem of its own with OMSimulator's
+  solver annotation (CVODE at the instance's ``rtol``), the only way OMSimulator runs it.
 
 What the importers do with it is :data:`IMPORTERS` (measured with fmpy 0.3.32,
 libcosimpy 0.0.6 and fmu-manipulation-toolbox 2.0, see ``tests/test_ssp.py``):
@@ -30,10 +49,9 @@ runs FMI 3.0 components is the importer's matter: fmpy 0.3's ``simulate_ssp`` ma
 ``FMU2Slave`` of every component that is not FMI 1.0, so it cannot run them.
 
 Not exportable (:class:`SspExportError`): a source on an input that also has a
-connection (the master adds the two; an SSP connection cannot), sources of
-kind ``table`` and ``sum``, and parameter values on a native instance (a
-native FMU's start values are compiled in). Not carried over: ``record``,
-``metrics``, ``sweeps`` beyond the chosen variant, ``output_interval`` and the
+connection (the master adds the two; an SSP connection cannot), and sources of
+kind ``table`` and ``sum`` (neither SignalSource has a table or nesting). Not carried
+over: ``record``, ``metrics``, ``sweeps`` beyond the chosen variant, ``output_interval`` and the
 step size (only in the annotation; give it to the importer).
 """
 
