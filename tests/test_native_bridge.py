@@ -101,6 +101,25 @@ def test_the_native_bridge_gives_the_pythonfmu_bridges_records_bit_for_bit(
         assert got[variant].engine == ("compiled" if native_controller else "python")
 
 
+def test_sea_fmu_run_native_uses_the_native_bridge(rig, tmp_path):
+    """``sea-fmu run --native`` on hil_bridge.yaml (pythonfmu in the file): the scenario's
+    --native copy selects the native controller and the native bridge, and both variants
+    run through the rig, exit 0, the CSVs written whole (51 rows of 0.05 s)."""
+    path = scenario(tmp_path, rig.port, False, False)
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "sea_fmu.cli", "run", str(path), "--native",
+                          "--stop-time", "0.05", "--out", str(out), "--no-plots"],
+                         capture_output=True, text=True, timeout=waits.SUBPROCESS)
+    assert run.returncode == 0, run.stdout + run.stderr
+    for variant in ("two_dof", "pi"):
+        rows = (out / f"{variant}.csv").read_text().splitlines()
+        assert len(rows) == 1 + 51, variant
+    from sea_fmu.cosim.scenario.load import load_scenario
+
+    native = load_scenario(path).with_native()
+    assert native.instances["plant"].native and native.instances["controller"].native
+
+
 def test_a_keyed_native_bridge_equals_the_unkeyed_one(tmp_path, bridge_fmu):
     key = tmp_path / "rig.key"
     key.write_text("5a" * 32 + "\n")
