@@ -266,3 +266,15 @@ def test_a_signal_stops_a_paced_run_promptly(tmp_path, sig, code):
     assert "interrupted" in err and took < 59.0
     f = json.loads((out / "metrics.json").read_text())["incomplete"]["failed"]["realtime"]
     assert 0 < f["steps"] < 60_000 and f["failed"] is None
+
+
+def test_the_cli_defaults_are_the_library_s():
+    import inspect
+
+    from sea_fmu.cli.app import run_command
+    from sea_fmu.cosim.realtime import DEFAULT_BUDGET, DEFAULT_WINDOW
+
+    params = inspect.signature(run_command).parameters
+    assert params["overrun_budget"].default == DEFAULT_BUDGET
+    assert params["overrun_window"].default == DEFAULT_WINDOW
+    assert params["rt_priority"].default == 0

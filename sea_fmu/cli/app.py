@@ -294,7 +294,7 @@ def run_command(
     overrun_budget: Annotated[int, typer.Option(
         "--overrun-budget", min=0,
         help="With --realtime: overruns allowed in any --overrun-window steps; one more "
-             "fails the run.")] = 10,
+             "fails the run.")] = 50,
     overrun_window: Annotated[int, typer.Option(
         "--overrun-window", min=1,
         help="With --realtime: the window of the overrun budget, in steps.")] = 1000,

@@ -74,12 +74,16 @@ SPAN = 1.0
 
 
 #: Overruns allowed in any :data:`DEFAULT_WINDOW` consecutive steps. Measured on this
-#: 2-core machine at a load average of 12-14 (8 helpers building and testing), Fig. 9
-#: at 1 kHz paced in C without real-time priority: isolated overruns, a few per
-#: thousand steps (a preempted step), in bursts of 2-4 when a compile takes the core;
-#: a run that cannot keep up overruns every step. 10 in 1000 steps (1 %) lets the
-#: first pass and fails the second within its first 11 steps.
-DEFAULT_BUDGET = 10
+#: 2-core machine at a load average of 12-16 (8 other sessions building and testing),
+#: Fig. 9 at 1 kHz paced in C: with SCHED_FIFO (``--rt-priority 80``) 4-20 overruns in
+#: 10,000 steps, isolated or in bursts of up to ~12 (a stall of the whole process for
+#: up to ~10 ms: the steps missed are then run back to back, each an overrun); with
+#: SCHED_OTHER 5 % of the steps, in bursts, more than 100 in some windows of 1000
+#: steps; a run that cannot keep up at all overruns every step. 50 in 1000 (5 %)
+#: passes the SCHED_FIFO runs with room for a 50 ms stall, stops a run that cannot
+#: keep up within 51 steps, and fails a SCHED_OTHER run on a machine this busy, which
+#: does not keep the 1 kHz clock (its figures are reported all the same).
+DEFAULT_BUDGET = 50
 #: The window of the overrun budget [steps] (1 s at 1 kHz).
 DEFAULT_WINDOW = 1000
 #: The largest overrun budget (the C pacer keeps the steps of the last ``budget``

@@ -1314,8 +1314,9 @@ static int pace_failure(cl_run *r, cl_error *err)
 }
 
 /* Paced steps up to step `end` (pace.c): the pending wait first, then each step and the
- * wait for its deadline; returns at the end of the pacer's slice with the wait pending,
- * and leaves the wait of the last step pending (the caller's work happens in its slack). */
+ * wait for its deadline; returns right after the work of the first step whose deadline
+ * is past the pacer's slice, or of the chunk's last step, with its wait pending (the
+ * caller's work happens in its slack). */
 static int paced_steps(cl_run *r, long long end, cl_error *err)
 {
     cl_pacer *p = r->pacer;
@@ -1331,8 +1332,8 @@ static int paced_steps(cl_run *r, long long end, cl_error *err)
             return code;
         }
         r->n++;
-        p->pending = 1;
-        if (r->n >= end || pace_wait(p, slice_end, &exceeded)) {
+        p->pending = 1; /* its deadline: r->n h; past the slice: return with the wait */
+        if (r->n >= end || r->n * p->h_ns >= slice_end || pace_wait(p, slice_end, &exceeded)) {
             return CL_OK;
         }
     }

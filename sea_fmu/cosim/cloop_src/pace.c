@@ -20,13 +20,15 @@
  *   - the overrun budget, a rate over a window: at most `budget` overruns in any
  *     `window` consecutive steps (the steps of the last `budget` overruns, in a ring).
  *
- * A wait never lasts past the end of the current call's slice (cfg.slice, 0.1 s):
- * then cloop_step returns with the wait pending (cloop_pacer_pending) and the next
- * call resumes it, so Python's signal handlers run at least every 0.1 s; a wait also
- * ends at once when clock_nanosleep is interrupted by a signal (EINTR) or the
- * signal socket (cfg.signal_fd, Python's wakeup fd) is readable. The wait of a
- * chunk's last step is left pending likewise, so what Python does between two calls
- * (hand the rows over, progress) happens within that step's slack.
+ * A call of the loop lasts about one slice (cfg.slice, 0.1 s): the first step whose
+ * deadline falls past the end of the slice returns right after its work, with its wait
+ * pending (cloop_pacer_pending), and the next call begins with that wait; so what
+ * Python does between two calls (hand the rows over, progress, its signal handlers)
+ * happens within that step's slack, and Python's handlers run about every 0.1 s. A
+ * wait longer than the slice (a long step) returns at the end of the slice when at
+ * least PACE_MARGIN_NS (2 ms) are left, and at once when clock_nanosleep is
+ * interrupted by a signal (EINTR) or the signal socket (cfg.signal_fd, Python's
+ * wakeup fd) is readable. The wait of a chunk's last step is left pending likewise.
  *
  * With cfg.rt_priority > 0, cloop_pacer_start asks for SCHED_FIFO at that priority
  * for the calling thread and locks the process's memory (mlockall), and says which
@@ -49,6 +51,8 @@
 #define PACE_COARSE_BINS 9900       /* ... from 10 ms up to 1 s */
 #define PACE_BINS (PACE_FINE_BINS + PACE_COARSE_BINS + 1) /* + overflow */
 #define PACE_NS 1000000000LL
+/* A call ends in the middle of a wait only this long before the deadline, or more. */
+#define PACE_MARGIN_NS 2000000LL
 
 typedef struct {
     double step;       /* h [s] */
@@ -322,11 +326,13 @@ static void pace_sleep_until(const cl_pacer *p, long long at_ns, int *interrupte
 }
 
 /* Wait for the deadline of step n (pending). Returns 0 when the wait is over (the step
- * accounted for; *exceeded set when that broke the budget), 1 when it is still pending
- * at the end of the slice (slice_end_ns) or a signal arrived. */
+ * accounted for; *exceeded set when that broke the budget), 1 when a signal arrived or
+ * the slice (slice_end_ns) is over - but only with at least PACE_MARGIN_NS left before
+ * the deadline, for what the caller does before it calls again: a deadline less than
+ * that after the end of the slice is waited for in this call. */
 static int pace_wait(cl_pacer *p, long long slice_end_ns, int *exceeded)
 {
-    long long deadline = (p->n + 1) * p->h_ns, now = pace_now(p);
+    long long deadline = (p->n + 1) * p->h_ns, now = pace_now(p), at;
     int interrupted = 0;
     if (!p->pending) {
         return 0;
@@ -337,10 +343,12 @@ static int pace_wait(cl_pacer *p, long long slice_end_ns, int *exceeded)
         return 0;
     }
     while (now < deadline) {
-        if (interrupted || now >= slice_end_ns || pace_signalled(p)) {
+        int early = deadline - slice_end_ns > PACE_MARGIN_NS;
+        if (interrupted || (early && now >= slice_end_ns) || pace_signalled(p)) {
             return 1;
         }
-        pace_sleep_until(p, deadline < slice_end_ns ? deadline : slice_end_ns, &interrupted);
+        at = early ? slice_end_ns : deadline;
+        pace_sleep_until(p, at, &interrupted);
         now = pace_now(p);
     }
     p->pending = 0;
