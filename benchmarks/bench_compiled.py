@@ -20,7 +20,7 @@ subtracted where an engine has no separate stepping call. Rows:
 * ``Python master`` (:class:`sea_fmu.cosim.master.Master`, Gauss-Seidel, the
   scenario as is).
 
-Goals (issue 13): the compiled loop at least 1,000,000 steps/s and at least 2x
+Goals: the compiled loop at least 1,000,000 steps/s and at least 2x
 ecos, in the same run; both verdicts use the scenario's row (sine reference, more
 work than ecos's constant one), and the ratio on the same work is printed too. The
 machine's other load shows in the numbers: compare the rows of one run. Install the

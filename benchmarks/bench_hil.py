@@ -1,4 +1,4 @@
-"""The hardware loop's timing (issue 24, "Speed and timing"; a benchmark, not a test).
+"""The hardware loop's timing (a benchmark, not a test).
 
 The Fig. 9 loop at 1 kHz (scenarios/hil_bridge.yaml, variant two_dof: native
 SeaController + native SeaPlantBridge, stepped by the compiled loop) against the C rig
@@ -7,7 +7,7 @@ SeaController + native SeaPlantBridge, stepped by the compiled loop) against the
 1. real time, paced in C (``sea-fmu run --realtime``, SCHED_FIFO where permitted), for
    ``--seconds`` (60) with the other core idle, and with ``--load`` also with a
    CPU-bound process on the other core: lateness p50 / p99 / p99.9 / max and overruns
-   (lateness: how late after its deadline the next step starts; issue 24's goal: p99 <=
+   (lateness: how late after its deadline the next step starts; the goal: p99 <=
    100 us, max <= 1 ms, 0 overruns with the other core idle);
 2. without real time (the rig's fast mode, the run unpaced): bridged closed-loop steps
    per second, from two run lengths (the difference removes set-up and FMU loading; goal

@@ -1,4 +1,4 @@
-"""Peak memory and steps/s of runs of 10^4 to 10^7 steps: streamed recording (issue 16).
+"""Peak memory and steps/s of runs of 10^4 to 10^7 steps: streamed recording.
 
 The workload is ``scenarios/load_fixed_sine.yaml``, variant ``two_dof`` (paper
 Fig. 9's loop, seven recorded columns, four metrics), with ``--stop-time`` set to
@@ -28,7 +28,7 @@ put in place of :func:`sea_fmu.cosim.plan._sample`'s whole-grid arrays; with
 sources, as plan.py does today). Say ``--max-steps`` to skip larger pythonfmu
 runs (10^7 pythonfmu steps take about 10 minutes; skipped by default, and said).
 
-Goals (issue 16): peak at 10^7 steps within 50 MB of the peak at 10^4; recording
+Goals: peak at 10^7 steps within 50 MB of the peak at 10^4; recording
 costs at most 10 % of the step rate.
 
 Steps/s count the whole ``run`` call for ``csv`` and ``map`` (checks, set-up and metrics

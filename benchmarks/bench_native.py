@@ -15,7 +15,7 @@ exchanged. Figures:
   ``SeaControllerModel.step`` in plain Python (what the pythonfmu FMUs run per step,
   with their finiteness and range checks), best of ``--repeats``.
 
-Goals (issue 7): native >= 5x pythonfmu in the fmpy loop; >= 1,000,000 closed-loop
+Goals: native >= 5x pythonfmu in the fmpy loop; >= 1,000,000 closed-loop
 steps/s in the C host. Run: ``python benchmarks/bench_native.py [--seconds S]``.
 """
 

@@ -1,4 +1,4 @@
-"""How long the native SeaController takes to design itself (issue 15, item 4).
+"""How long the native SeaController takes to design itself.
 
 Rows, each the best of ``--repeat`` runs:
 

@@ -1,6 +1,6 @@
 """Steps/s of the Python plant with an input delay, before and after the ring-buffer delay line.
 
-Issue 22: the pythonfmu plant's delay line copied its whole queue at every step
+A queue-copying delay line copies its whole queue at every step
 (``tuple(self._pending)``, kept to undo a refused step), O(T_d / h) per step. Now
 it is a ring buffer (:class:`sea_fmu.core.plant.DelayLine`) undone by two indices.
 

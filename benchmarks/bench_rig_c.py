@@ -1,4 +1,4 @@
-"""CPU cost of the C rig library per exchange (issue 24 item 2; a benchmark, not a test).
+"""CPU cost of the C rig library per exchange (a benchmark, not a test).
 
 Compiles a small C program around sea_fmu/hil/c (sea_rig.c, hil_protocol.c, sha256.c)
 with the native builds' flags (-O2 -std=c99) whose hooks do nothing (a plant that copies

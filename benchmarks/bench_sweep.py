@@ -1,4 +1,4 @@
-"""Sweep throughput: runs per second of the 5 s Fig. 9 loop (issue 13, goal: >= 200 runs/s
+"""Sweep throughput: runs per second of the 5 s Fig. 9 loop (goal: >= 200 runs/s
 with native FMUs on a 2-core machine, start-up included).
 
 The sweep of ``scenarios/robustness.yaml`` (the plant's J_A, b_f, K_s, K_pv, K_iv
@@ -44,7 +44,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "robustness.yaml"
-GOAL = 200.0  # runs/s, native, 2 cores, start-up included (issue 13)
+GOAL = 200.0  # runs/s, native, 2 cores, start-up included
 
 
 def _scenario(folder: Path, native: bool, samples: int | None) -> Path:

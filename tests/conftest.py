@@ -11,7 +11,7 @@ try:
 except ImportError:  # the tests that use hypothesis skip without it
     settings = None
 if settings is not None:
-    # The suite must pass on a busy machine (issue 22): no per-example deadline (the
+    # The suite must pass on a busy machine: no per-example deadline (the
     # default 200 ms fails an example that a loaded machine merely runs slowly) and no
     # "too slow" health check (it times data generation). A test's own @settings still
     # sets everything else; HYPOTHESIS_PROFILE picks another registered profile.

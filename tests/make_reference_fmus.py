@@ -85,7 +85,7 @@ def plant_reference(t, u):
 
 
 def controller_inputs(t):
-    """Torque mode: a 0.01 N.m step at 0.05 s (below the saturation, design.md sec. 2)
+    """Torque mode: a 0.01 N.m step at 0.05 s (below the saturation of omega_d)
     and a 2 Hz sine; the measured torque a first-order lag of the reference."""
     ref = np.where(t >= 0.05, 0.01, 0.0) + 0.005 * np.sin(2 * math.pi * 2.0 * t)
     meas = 0.8 * ref * (1.0 - np.exp(-t / 0.02))

@@ -79,7 +79,7 @@ CASES = [
          arm={"pulse_time": 0.5, "pulse_amplitude": 0.02, "pulse_duration": 0.05}),
     Case("end_stop", plant={"load_mode": 1}, controller={"mode": 1, "I_d": 1.4 * K_S},
          phi=("sine", 12.0, 2.0), stop=0.5),
-    # issue 15: an identified plant given only as FMU parameters, to the plant and to the
+    # an identified plant given only as FMU parameters, to the plant and to the
     # controller, which designs itself for it in C when it leaves initialisation
     Case("identified_2dof", plant=IDENTIFIED, controller=IDENTIFIED | {"rho": 8e-4}, tau=SINE),
     Case("identified_impedance_kind1", plant=IDENTIFIED | {"load_mode": 1},

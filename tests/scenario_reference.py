@@ -1,12 +1,12 @@
 """Stored reference results of the scenarios, compared with stated tolerances.
 
 ``tests/test_streaming.py`` checks that every scenario still gives the results it
-gave before recording was streamed (issue 16). Those results are kept here as a
+gave before recording was streamed. Those results are kept here as a
 compact summary of each results folder (``tests/data/scenario_reference.json``,
 written by this module run as a script), not as byte digests: the same code on
 another machine of the same kind differs in the last digits (libm, BLAS and
 compiler paths; an impulse first amplitude of 0.3274554770027144 against
-0.32745547700272026, issue 22), and a digest cannot tell that from a change of
+0.32745547700272026), and a digest cannot tell that from a change of
 behaviour. The summary is read back as numbers, so it is also indifferent to how
 many digits the CSV prints.
 

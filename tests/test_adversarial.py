@@ -1,4 +1,4 @@
-"""The adversarial corpus (issue 11): hostile scenarios, arguments and runs, at the CLI.
+"""The adversarial corpus: hostile scenarios, arguments and runs, at the CLI.
 
 Every case asserts the documented outcome: the exit code (0 ok, 1 simulation failed,
 2 bad input, 130/143 interrupted), a message naming the culprit, no traceback, and
@@ -184,7 +184,7 @@ def test_an_overflowing_connection_is_exit_1_naming_the_input(cli, tmp_path, adv
 @pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 def test_a_huge_load_step_fails_the_run_though_only_the_quantised_torque_is_recorded(
         cli, tmp_path, native):
-    """Issue 11, item 1: ``phi_L_in`` steps by 1e308; the sensor quantiser would publish
+    """``phi_L_in`` steps by 1e308; the sensor quantiser would publish
     ``tau_L_meas = 0`` from a NaN state. The run must fail, never print a tracking RMS."""
     sc = merged(LOOP, sources={**LOOP["sources"],
                                "plant.phi_L_in": {"kind": "step", "height": 1.0e308,

@@ -1,4 +1,4 @@
-"""Adversarial cases for ``sea-fmu identify`` (issue 22, item 3), through the CLI.
+"""Adversarial cases for ``sea-fmu identify``, through the CLI.
 
 Each refusal runs ``python -m sea_fmu.cli identify`` in a fresh interpreter and checks
 the exit code 2, that the culprit (file, column, field, value) is named, that there is

@@ -1,4 +1,4 @@
-"""Adversarial inputs (issue 22, item 1): every file any command reads, every numeric setting.
+"""Adversarial inputs: every file any command reads, every numeric setting.
 
 Two rules are under test, each applied everywhere:
 

@@ -1,4 +1,4 @@
-"""Adversarial cases of issue 22's "hangs and unbounded work" class and exact CSV time.
+"""Adversarial cases of the "hangs and unbounded work" class and exact CSV time.
 
 * **Bounds** on the Model Exchange solver (``substeps``, ``rtol``, ``method``) and the
   HIL bridge (``timeout``, ``max_missed``): refused, naming the limit, where the value

@@ -1,4 +1,4 @@
-"""Adversarial cases for ``sea-fmu sweep`` (issue 22): what a reviewer would try.
+"""Adversarial cases for ``sea-fmu sweep``: what a reviewer would try.
 
 * the journal is evidence, not trust: every row of ``rows.jsonl`` checked against the
   sweep on ``--resume`` (sample, variant, values, fields and types, duplicates), damaged

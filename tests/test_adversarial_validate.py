@@ -1,4 +1,4 @@
-"""Adversarial: ``validate`` = ``run`` for the FMUs' own limits (issue 22 item 4).
+"""Adversarial: ``validate`` = ``run`` for the FMUs' own limits.
 
 One rule per limit, the same in ``validate``, the Python core, the pythonfmu FMUs and the
 native C code; each is attacked with a table of cases on both sides of its boundary:

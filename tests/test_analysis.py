@@ -24,7 +24,7 @@ def test_first_order_bandwidth():
 
 
 def test_two_dof_bandwidth():
-    # design.md: -3 dB bandwidth of G1 12.2 Hz, phase -85 deg there (model, not the
+    # docs/user_guide.md: -3 dB bandwidth of G1 12.2 Hz, phase -85 deg there (model, not the
     # paper's hardware estimate of 17 Hz / 130 deg)
     w, ph = bandwidth(design_two_dof().G1)
     assert w / (2 * np.pi) == pytest.approx(12.2, abs=0.05)
@@ -32,7 +32,7 @@ def test_two_dof_bandwidth():
 
 
 def test_pi_bandwidth():
-    # design.md: the PI loop on the same P(s) has a -3 dB bandwidth near 1.7 Hz
+    # the model: the PI loop on the same P(s) has a -3 dB bandwidth near 1.7 Hz
     w, _ = bandwidth(design_pi().G1)
     assert w / (2 * np.pi) == pytest.approx(1.7, abs=0.1)
 
@@ -87,7 +87,7 @@ def test_two_dof_rejects_noise_better_than_pi():
 
 
 def test_effort_high_frequency_gain():
-    # C1/(1+P C2) = G1/P -> d_rho(0)/(b(0) rho) at high frequency (design.md: ~2000)
+    # C1/(1+P C2) = G1/P -> d_rho(0)/(b(0) rho) at high frequency (~2000 for Table 1)
     d = design_two_dof()
     expected = d.spectral["d_rho"][-1] / (d.plant.num[-1] * 0.0005)
     assert control_effort(d) == pytest.approx(expected, rel=0.01)

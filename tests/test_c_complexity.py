@@ -2,7 +2,7 @@
 
 (Python's is ruff's mccabe check, ``max-complexity = 15`` in pyproject.toml.)
 
-Issue 23, item 4. lizard (from the ``test`` extra) measures every C source and header
+lizard (from the ``test`` extra) measures every C source and header
 of the repository's ``sea_fmu/`` and ``tests/`` trees, except the FMI standard's own
 headers (vendored unchanged from modelica/fmi-standard: they are not ours to split,
 and they declare types, not functions). Cyclomatic complexity as lizard counts it by

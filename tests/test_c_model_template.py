@@ -1,4 +1,4 @@
-"""A native model is one C file and its row in sea_fmu.core.interface (issue 23 item 2).
+"""A native model is one C file and its row in sea_fmu.core.interface.
 
 The test adds, in the test alone, a first-order lag ``T x' = u - x, y = x`` (one
 parameter, one input, one output, one continuous state): the C file below, written to a

@@ -1,7 +1,7 @@
 """The compiled loop (sea_fmu.cosim.compiled) against the Python master, on the native FMUs.
 
 Reference: :class:`sea_fmu.cosim.master.Master` itself, run on the same native FMUs
-with the same arguments. Issue 13 asks for trajectories within 1e-12 of each
+with the same arguments. The requirement is trajectories within 1e-12 of each
 signal's range; the loop does the master's floating-point operations in the
 master's order (no fused multiply-add), so the tests ask for more: bit-identical
 records, the same log, and the same failures with the same messages.
@@ -138,7 +138,7 @@ TRAJECTORIES = {
 @pytest.mark.parametrize("make", TRAJECTORIES.values(), ids=TRAJECTORIES.keys())
 def test_the_compiled_loop_gives_the_masters_record_bit_for_bit(native_fmus, make):
     """Same columns, same times, every value bit-identical (stronger than the 1e-12 of
-    range issue 13 asks for), and the same FMU log."""
+    range required), and the same FMU log."""
     (ok_a, a), (ok_b, b), log_a, log_b = both(make, native_fmus)
     assert (ok_a, ok_b) == ("ok", "ok"), (a, b)
     assert a.dtype == b.dtype

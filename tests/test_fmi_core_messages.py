@@ -1,6 +1,6 @@
 """The version-neutral C core names the function of the FMI version the host called.
 
-Issue 23 item 1: one core (``sea_fmu/fmu/c/core``) serves the FMI 2.0 and 3.0 adapters,
+One core (``sea_fmu/fmu/c/core``) serves the FMI 2.0 and 3.0 adapters,
 which hand it the name of the function the host called; so a refused call of an FMI 3.0
 FMU names the ``fmi3`` function (never ``fmi2DoStep``) and the FMI 3.0 words
 (``instantiationToken``, ``fmi3Reset``), and an FMI 2.0 FMU the ``fmi2`` ones. Checked on

@@ -116,7 +116,7 @@ def test_command_is_computed_from_the_inputs_at_t(built_fmus):
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
 def test_torque_step_saturates_omega_d(built_fmus, sign):
-    """design.md: a 0.033 N.m step drives C1's ~2000 rad/s per N.m past +-50 rad/s."""
+    """With Table 1's design, a 0.033 N.m step drives C1's ~2000 rad/s per N.m past +-50 rad/s."""
     ctrl = Slave(built_fmus["SeaController"])
     out = ctrl.run(0, 50, TS, lambda k: {"tau_ref": sign * 0.05}, ["omega_d"])[:, 0]
     ctrl.free()

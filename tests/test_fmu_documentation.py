@@ -226,7 +226,7 @@ def test_every_model_has_its_equations_from_the_core_docstrings(name):
     ("SeaPlant", "tau_L = r (T1 - T2)"),                     # plant.py, Equations
     ("SeaPlantME", "J_A domega_A/dt = tau_A - b_f omega_A - tau_L"),
     ("SeaController", "omega_d = sat(C1 r - C2 tau_meas)"),  # controller.py
-    ("SeaController", "a p + b q = d_rho d_lk"),             # synthesis.py, design.md sec. 2
+    ("SeaController", "a p + b q = d_rho d_lk"),             # synthesis.py, paper Sec. III-A
     ("HumanArm", "K_h (phi_int - phi_L)"),                   # human.py
     ("SignalSource", "t_n = t0 + n h"),                      # sources.py
 ])

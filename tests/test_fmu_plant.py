@@ -202,7 +202,7 @@ def test_one_step_of_m_ms_is_m_steps_of_1_ms_with_the_input_held(built_fmus, m):
 
 
 def test_a_non_finite_state_fails_the_step_and_never_reaches_the_outputs(built_fmus):
-    """Issue 11 finding 1: a prescribed load step of 1e308 used to publish tau_L_meas = 0."""
+    """A prescribed load step of 1e308 fails the step instead of publishing tau_L_meas = 0."""
     from fmpy.fmi1 import FMICallException
 
     s = Slave(built_fmus["SeaPlant"], {"load_mode": 1})

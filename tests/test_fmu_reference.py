@@ -26,9 +26,9 @@ column is constant):
 Not here: SeaPlantBridge (its outputs are a rig's, not a model's); SeaPlantME, whose
 hosts interpolate continuous inputs between the rows of ``_in.csv`` (fmpy: measured 1 of
 range on ``omega_cmd`` against the held inputs of these files), so it needs inputs with
-repeated times at each change and a reference of the continuous-time plant (issue 25
-item 5 runs it under every ME host's solver); pythonfmu FMUs in fmusim, which needs
-libpython preloaded (issue 25 item 4). SignalSource's files are its defaults (a constant
+repeated times at each change and a reference of the continuous-time plant (the
+ME hosts' tests run it under every solver); pythonfmu FMUs in fmusim, which needs
+libpython preloaded. SignalSource's files are its defaults (a constant
 0): the .opt format carries no start values.
 """
 

@@ -276,7 +276,7 @@ print(" ".join(map(str, statuses)))
 
 
 def test_null_states_never_crash_the_host(built_fmus, tmp_path):
-    """Issue 11 finding 2: pythonfmu alone returned fmi2Fatal and the host then died (SIGSEGV)."""
+    """Without the guard, pythonfmu returns fmi2Fatal and the host then dies (SIGSEGV)."""
     run = subprocess.run([sys.executable, "-c", NULL_STATE_SCRIPT,
                           str(built_fmus["SeaPlant"].path), str(tmp_path / "u")],
                          capture_output=True, text=True, timeout=waits.SUBPROCESS)

@@ -36,7 +36,7 @@ def built_fmus(tmp_path_factory) -> dict[str, BuiltFmu]:
     return session_fmus(tmp_path_factory)
 
 
-# The released interface: value reference = position. Append-only (design.md section 3):
+# The released interface: value reference = position. Append-only (sea_fmu/core/interface.py):
 # a change here means users' wiring breaks.
 RELEASED = {
     "SeaPlant": [
@@ -55,7 +55,7 @@ RELEASED = {
         "pulse_amplitude", "pulse_duration", "phi_L", "omega_L", "tau_h"],
 }
 
-# design.md section 3: inputs and outputs by causality (the public API).
+# docs/fmu_interface.md: inputs and outputs by causality (the public API).
 DESIGN_IO = {
     "SeaPlant": ({"omega_d", "phi_L_in", "tau_h"},
                  {"tau_L", "tau_L_meas", "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd"}),

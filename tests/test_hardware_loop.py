@@ -1,4 +1,4 @@
-"""Issue 14, Done when: identify a rig that is not the model, redesign for it, verify on it.
+"""Identify a rig that is not the model, redesign for it, verify on it.
 
 Rigs with errors drawn within +-40 % on J_A, b_f, K_pv, K_iv (K_s at its datasheet
 value) and a delay within 0 to 3 ms, the 10 s chirp with the Fig. 9 sensor noise. The
@@ -26,7 +26,7 @@ from sea_fmu.report.hardware_loop import (
     report_rig,
 )
 
-#: Issue 14's bounds: parameters within 3 %, the delay within 0.25 ms, the rendered
+#: The bounds: parameters within 3 %, the delay within 0.25 ms, the rendered
 #: stiffness at 1.0 K_s within 2 %, the closed-loop FRF within 1 dB of G1.
 PARAM_TOL, DELAY_TOL, STIFFNESS_TOL, FRF_TOL_DB = 0.03, 0.25e-3, 0.02, 1.0
 

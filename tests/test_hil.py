@@ -4,7 +4,7 @@ Reference: the SeaPlant FMU in the same closed loop (SeaController FMU, load
 fixed, 2-DOF, tau_ref = 0.033 sin(2 pi 2 t) N.m, Fig. 9 of the paper), stepped
 by the same fmpy loop (controller first, then the plant, h = Ts = 1 ms).
 
-Waits (issue 22): where a timeout is not what a test checks it is generous
+Waits: where a timeout is not what a test checks it is generous
 (:mod:`waits`: the rig's watchdog as long as a host may run, a reply awaited 10 s),
 and every test that checks a missed reply or a watchdog makes the event certain
 (a reply dropped, withheld or never sent) and waits :data:`waits.MISS_TIMEOUT` for
@@ -17,7 +17,7 @@ outputs come back as float64. Any difference would be a protocol bug, so the
 test asserts equality, not a tolerance. Every socket is on 127.0.0.1 and every
 wait is bounded by a timeout.
 
-The attack tests (issue 11, finding 4) send what another local process could:
+The attack tests send what another local process could:
 a HELLO, a STOP, a far-ahead sequence number, a huge ``h``, a wrong key; each
 asserts the documented outcome of protocol version 2 (sea_fmu.hil.protocol):
 dropped and counted with the run unchanged, or refused with the reason.

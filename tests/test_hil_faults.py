@@ -1,4 +1,4 @@
-"""Faults on the HIL link survived and counted (issue 24 item 5), through tests/udp_fault_proxy.py.
+"""Faults on the HIL link survived and counted, through tests/udp_fault_proxy.py.
 
 Every test runs a bridge (a :class:`~sea_fmu.hil.bridge.BridgeClient`, or the
 SeaPlantBridge FMU in the Fig. 9 loop) against a rig *command* (tests/rig_process.py:

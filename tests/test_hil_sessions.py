@@ -1,4 +1,4 @@
-"""Sessions that outlive one run (issue 24 item 3): one rig serves session after session.
+"""Sessions that outlive one run: one rig serves session after session.
 
 Each session starts from rest (the plant reset and its noise re-seeded), so the same
 requests give the same replies *bit for bit* in every session: the rig runs the same

@@ -142,7 +142,7 @@ def test_torque_alone_with_the_fig9_noise_is_reported_undetermined(fmu_records):
 
 @pytest.mark.parametrize("seed", range(6))
 def test_done_when_random_rig_within_3_percent_and_a_quarter_ms(seed):
-    """Issue 14's target: errors within +-40 % on J_A, b_f, K_pv, K_iv, delay 0-3 ms, the
+    """The target: errors within +-40 % on J_A, b_f, K_pv, K_iv, delay 0-3 ms, the
     10 s chirp with the Fig. 9 noise, K_s fixed at its datasheet value."""
     rng = np.random.default_rng(1000 + seed)
     e = rng.uniform(-0.4, 0.4, 4)

@@ -1,4 +1,4 @@
-"""The Model Exchange plant in the co-simulation layer (issue 18): fmi.py reads and
+"""The Model Exchange plant in the co-simulation layer: fmi.py reads and
 instantiates an ME FMU, the compiled loop refuses it (the Python master integrates it),
 scenarios name ``fmu: SeaPlantME`` with a ``solver:``, and ``sea-fmu run`` on
 scenarios/load_fixed_sine_me.yaml reproduces the co-simulation plant's Fig. 9 run.
@@ -288,7 +288,7 @@ def test_an_fmi3_fmu_s_error_reaches_the_master_by_name(cs_fmus, me_fmus, kind):
 def test_export_ssp_fmi3_packs_the_fmi3_builds(cli, tmp_path):
     """``sea-fmu export-ssp --fmi 3``: the native controller as FMI 3.0 co-simulation,
     SeaPlantME as FMI 3.0 Model Exchange, the source as the native FMI 3.0 SignalSource
-    (each clean in fmpy; issue 25: --fmi 3 makes every component with a native build FMI
+    (each clean in fmpy; --fmi 3 makes every component with a native build FMI
     3.0), SSP 1.0 connector types."""
     import io
     import zipfile
@@ -339,7 +339,7 @@ def test_export_ssp_refuses_an_unknown_fmi_version(cli, tmp_path):
 
 
 def test_export_ssp_carries_parameters_on_the_me_plant(cli, tmp_path):
-    """Issue 25: the ME plant's parameters are the start values of a native copy built
+    """The ME plant's parameters are the start values of a native copy built
     with them (declared in its model description and compiled in)."""
     import io
     import zipfile

@@ -10,7 +10,7 @@ from sea_fmu.core.params import DesignWeights, MechanismParams, PIGains, SeaPara
 
 def test_plant_from_table1():
     # P(s) = K_s (K_pv s + K_iv) / (J_A s^3 + (b_f+K_pv) s^2 + (K_s+K_iv) s), eq. (3),
-    # with Table 1: (3.2056 s + 94.38) / (s^3 + 74.78 s^2 + 2020.1 s), design.md.
+    # with Table 1: (3.2056 s + 94.38) / (s^3 + 74.78 s^2 + 2020.1 s), docs/user_guide.md.
     # The paper prints 74.88 and 2021; those do not follow from Table 1
     # (b_f + K_pv = 0.0516 -> 0.0516 / 6.9e-4 = 74.78), so the code uses Table 1.
     P = plant_polynomials(SeaParams())

@@ -219,7 +219,7 @@ def test_model_variables_equal_the_pythonfmu_ones(native, python_fmus, model):
 
 
 def test_no_parameter_is_fixed_at_build_time(native):
-    """Issue 15: the native SeaController designs itself, so every design parameter is an
+    """The native SeaController designs itself, so every design parameter is an
     ordinary parameter (the interface's variability) and nothing says "build time"."""
     assert BUILD_FIXED == ()
     for model in MODELS:
@@ -452,7 +452,7 @@ def test_bad_parameter_fails_initialisation_with_a_message(native, model, params
 @pytest.mark.parametrize("name, value", [("K_s", 0.05), ("rho", 0.001), ("method", 1),
                                          ("compensator_cutoff_hz", 50.0), ("T_f", 5e-3)])
 def test_a_design_parameter_set_by_the_host_gives_the_core_design(native, name, value):
-    """Issue 15: set in the host, a design parameter changes the design as in the core."""
+    """Set in the host, a design parameter changes the design as in the core."""
     kind = 1 if name == "compensator_cutoff_hz" else 0
     base = {"mode": 1, "I_d": 1.4 * K_S, "B_d": 2e-4, "compensator_kind": kind}
     case = Case("x", controller=base | {name: value}, plant={"load_mode": 1},

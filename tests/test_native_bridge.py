@@ -1,4 +1,4 @@
-"""The native SeaPlantBridge (issue 24 item 1): the pythonfmu bridge's records, rules and
+"""The native SeaPlantBridge: the pythonfmu bridge's records, rules and
 messages in a C FMU that needs no Python in the host.
 
 * ``scenarios/hil_bridge.yaml`` (both variants, 0.5 s) against ``sea-fmu rig`` (Python)

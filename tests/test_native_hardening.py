@@ -1,6 +1,6 @@
-"""Hostile input and calls: the native FMUs and the core models (issue 11; issue 10 item 4).
+"""Hostile input and calls: the native FMUs and the core models.
 
-Each finding of issue 11 about the native FMUs or the core models is reproduced here and
+Each hostile input or call found against the native FMUs or the core models is reproduced here and
 must now give its documented outcome:
 
 * parameters RK4 cannot resolve (``K_s = 1e6``, ``J_A = 1e-15``) are refused at
@@ -174,7 +174,7 @@ def _controller_inputs(k: int) -> list[float]:
                                     {"mode": 1, "I_d": 0.0677}],
                          ids=["2dof", "pi", "impedance"])
 def test_a_10ms_step_equals_ten_1ms_samples_with_held_inputs(native, params):
-    """Issue 10.4: doStep(t, 10 Ts) is exactly ten doStep(t + k Ts, Ts) with the inputs held."""
+    """doStep(t, 10 Ts) is exactly ten doStep(t + k Ts, Ts) with the inputs held."""
     coarse = Slave(native["SeaController"], "coarse", params)
     fine = Slave(native["SeaController"], "fine", params)
     names = ("tau_ref", "phi_L_ref", "tau_meas", "phi_L_meas")
@@ -233,7 +233,7 @@ def test_a_whole_number_of_samples_within_1e9_is_accepted(native):
 @pytest.mark.parametrize("output_interval", [None, 0.01])
 @pytest.mark.parametrize("model", ["SeaPlant", "SeaController", "HumanArm"])
 def test_fmpy_simulate_fmu_runs_every_native_fmu(native, model, output_interval):
-    """Issue 10.4: ``simulate_fmu(path)`` with its defaults and with ``output_interval=0.01``."""
+    """``simulate_fmu(path)`` with its defaults and with ``output_interval=0.01``."""
     result = simulate_fmu(str(native[model]), output_interval=output_interval)
     interval = output_interval or read_model_description(
         str(native[model])).defaultExperiment.stepSize
@@ -247,7 +247,7 @@ def test_fmpy_simulate_fmu_runs_every_native_fmu(native, model, output_interval)
 @pytest.mark.parametrize("method", ["tustin", "zoh"])
 @pytest.mark.parametrize("spike", [1e308, 1e100])
 def test_core_controller_refuses_an_out_of_range_tau_meas_and_keeps_its_state(method, spike):
-    """Issue 11.1: one tau_meas of 1e308 latched NaN for ever, one of 1e100 saturation."""
+    """One tau_meas of 1e308 must not latch NaN for ever, nor one of 1e100 saturation."""
     ctrl = SeaControllerModel(ControllerConfig(method=method))
     twin = SeaControllerModel(ControllerConfig(method=method))
     for k in range(20):
@@ -308,7 +308,7 @@ def _refused_at_init(path: Path, params: dict) -> str:
 @pytest.mark.parametrize("change", [{"K_s": 1.0e6}, {"J_A": 1.0e-15}], ids=["K_s", "J_A"])
 def test_native_plant_refuses_unresolvable_parameters_with_the_core_limit(native, load_mode,
                                                                           change):
-    """Issue 11.1: these went NaN at 9 ms and were published as tau_L_meas = 0."""
+    """These go NaN at 9 ms unless refused; they must not be published as tau_L_meas = 0."""
     message = _refused_at_init(native["SeaPlant"], {"load_mode": load_mode, **change})
     limit = substep_limit(SeaParams(**change), MechanismParams(), load_mode)
     assert f"max_substep: 0.0001 s is too large for these parameters: {limit.describe()}" \
@@ -337,7 +337,7 @@ def test_native_plant_just_inside_the_limit_runs_and_just_outside_is_refused(nat
 
 @pytest.mark.parametrize("params, h", [({"max_substep": 1e-12}, 1e-3), ({}, 1e4)])
 def test_native_plant_bounds_the_substeps_of_a_step(native, params, h):
-    """Issue 11.5: ``max_substep: 1e-12`` or a 1e4 s plant step hung for a minute."""
+    """``max_substep: 1e-12`` or a 1e4 s plant step is refused, not a minute's hang."""
     plant = Slave(native["SeaPlant"], params=params)
     with pytest.raises(FMICallException):
         plant.fmu.doStep(0.0, h)
@@ -347,7 +347,7 @@ def test_native_plant_bounds_the_substeps_of_a_step(native, params, h):
 
 @pytest.mark.parametrize("load_mode, name", [(1, "phi_L_in"), (2, "tau_h")])
 def test_native_plant_fails_a_non_finite_step_and_keeps_its_state(native, load_mode, name):
-    """Issue 11.1: a phi_L_in step of 1e308 was published (garbage, then NaN) with --native."""
+    """A phi_L_in step of 1e308 is not published (garbage, then NaN) with --native."""
     plant = Slave(native["SeaPlant"], params={"load_mode": load_mode})
     for k in range(5):
         plant.fmu.setReal([plant.vr["omega_d"]], [1.0])
@@ -367,7 +367,7 @@ def test_native_plant_fails_a_non_finite_step_and_keeps_its_state(native, load_m
 # ----------------------------------------------------------------------------- native controller
 @pytest.mark.parametrize("spike", [1e308, 1e100])
 def test_native_controller_refuses_an_out_of_range_tau_meas(native, spike):
-    """Issue 11.1, native side: the step fails, and a saved state resumes exactly."""
+    """Native side: the step fails, and a saved state resumes exactly."""
     ctrl = Slave(native["SeaController"], "c")
     twin = Slave(native["SeaController"], "twin")
     vr = [ctrl.vr["tau_ref"], ctrl.vr["tau_meas"]]
@@ -467,7 +467,7 @@ def _state_of(native, model):
     ("NULL", "fmi2SetFMUstate: the state is NULL"),
 ])
 def test_a_foreign_freed_or_null_state_is_refused_without_being_read(native, source, words):
-    """Issue 11.3: HumanArm's state into SeaPlant copied 1320 bytes from a 200-byte block."""
+    """HumanArm's state into SeaPlant is refused, not 1320 bytes copied from a 200-byte block."""
     plant = _new(native)
     owner = None
     if source == "freed":
@@ -781,7 +781,7 @@ sys.exit(0 if result.wasSuccessful() else 1)
 
 @pytest.mark.parametrize("model", ["SeaPlant", "SeaController", "HumanArm"])
 def test_random_fmi_call_sequences_give_the_allowed_statuses(native, model):
-    """Issue 11.2: hypothesis drives random call sequences; no crash, every status predicted."""
+    """Hypothesis drives random call sequences; no crash, every status predicted."""
     pytest.importorskip("hypothesis")
     run = subprocess.run([sys.executable, "-c", STATEFUL, str(native[model]), model, "60",
                           "40"], capture_output=True, text=True, timeout=600)

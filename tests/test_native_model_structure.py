@@ -1,4 +1,4 @@
-"""Every native FMU's ModelStructure is complete and valid (issue 23 item 5).
+"""Every native FMU's ModelStructure is complete and valid.
 
 For each native FMU (FMI 2.0 and 3.0 co-simulation: those of native.NATIVE_MODELS;
 SeaPlantME as FMI 2.0 and 3.0 model exchange): ``modelDescription.xml`` and

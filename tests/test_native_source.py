@@ -1,4 +1,4 @@
-"""The native SignalSource (issue 25 item 1): sea_fmu/fmu/c/model/signal_source_fmu.c.
+"""The native SignalSource: sea_fmu/fmu/c/model/signal_source_fmu.c.
 
 Every kind the SignalSource FMU has, FMI 2.0 and 3.0 from the same C file, against
 ``sea_fmu.core.sources`` (the reference, which the pythonfmu SignalSource calls) on the

@@ -1,4 +1,4 @@
-"""The native SeaController's synthesis in C against the Python core (issue 15).
+"""The native SeaController's synthesis in C against the Python core.
 
 ``tests/c_synth/synth_driver.c`` drives the C design (``sea_synthesis.c``, ``poly.c``,
 ``sea_linalg.c`` of ``sea_fmu/fmu/c/model``) from stdin; these tests compare what it

@@ -1,6 +1,6 @@
 """OpenModelica's OMSimulator runs a closed loop of native FMUs without an algebraic loop.
 
-Issue 23 item 5. The native FMUs declare in ``ModelStructure`` which inputs each output
+The native FMUs declare in ``ModelStructure`` which inputs each output
 depends on at the same instant (:attr:`sea_fmu.core.interface.Model.feedthrough`): none
 for SeaPlant's and SeaController's outputs (they change in doStep only), ``phi_L`` and
 ``omega_L`` for HumanArm's ``tau_h``. The impedance loop below (controller -> plant <->

@@ -1,6 +1,6 @@
 """OpenModelica's OMSimulator runs the archives ``sea-fmu export-ssp`` writes, as exported.
 
-Issue 25 item 3. OMSimulator is ``../shared/tools/omsimulator`` (built from source, see
+OMSimulator is ``../shared/tools/omsimulator`` (built from source, see
 ``../shared/tools/README.md``; every test skips with the reason where it is absent). Two
 ways in, each on the same archive with nothing added or changed:
 
@@ -191,7 +191,7 @@ def check_run(proc, master, host, tol, *, pythonfmu: bool = False) -> dict[str, 
     assert max(errors.values()) <= tol, errors
     if pythonfmu and proc.returncode in EXIT_CRASH:
         pytest.xfail(f"complete results, then pythonfmu's exit-time crash (rc "
-                     f"{proc.returncode}; issue 25 item 4)")
+                     f"{proc.returncode})")
     assert proc.returncode == 0, log
     return errors
 

@@ -18,7 +18,7 @@ from sea_fmu.core.params import (
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: What ``sea-fmu identify`` writes (issue 14): a rig with J_A +30 %, b_f -40 %,
+#: What ``sea-fmu identify`` writes for the report's rig: a rig with J_A +30 %, b_f -40 %,
 #: K_pv +15 % and a 1.5 ms delay.
 ESTIMATE = {"J_A": 6.90e-4 * 1.3, "b_f": 0.0059 * 0.6, "K_pv": 0.0457 * 1.15,
             "K_iv": 1.3455, "K_s": 0.0484, "T_d": 1.5e-3}

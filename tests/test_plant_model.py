@@ -48,7 +48,7 @@ def run(plant: SeaPlantModel, h: float, n: int, omega_d, phi_L_in=None, tau_h=No
 
 
 def tension(e: float, mech: MechanismParams) -> float:
-    """Independent closed form of a cable tension [N] (design.md section 1)."""
+    """Independent closed form of a cable tension [N] (sea_fmu/core/plant.py)."""
     k = K_LIN
     travel = mech.spring_max_length - mech.spring_free_length
     return k * max(e, 0.0) + mech.stop_stiffness_ratio * k * max(e - travel, 0.0)
@@ -556,7 +556,7 @@ def test_substep_limit_is_the_fastest_mode_with_the_margin(load_mode):
 @pytest.mark.parametrize("change", [dict(K_s=1.0e6), dict(J_A=1.0e-15)],
                          ids=["K_s=1e6", "J_A=1e-15"])
 def test_unresolvable_parameters_are_refused_naming_the_limit(load_mode, change):
-    """Issue 11: these made RK4 unstable (NaN at 9 ms) and were published as 0."""
+    """These make RK4 unstable (NaN at 9 ms): refused, never published as 0."""
     sea = SEA.with_(**change)
     lim = substep_limit(sea, IDEAL, load_mode)
     with pytest.raises(ParameterError) as info:
@@ -584,7 +584,7 @@ def test_just_inside_the_limit_runs_finite_and_just_outside_is_refused(load_mode
 
 @pytest.mark.parametrize("h, max_substep", [(1.0e4, 1e-4), (1e-3, 1e-12)])
 def test_too_many_substeps_are_refused_before_any_work(h, max_substep):
-    """Issue 11: ``max_substep: 1e-12`` or a 1e4 s step hung for a minute."""
+    """``max_substep: 1e-12`` or a 1e4 s step is refused, not a minute's hang."""
     plant = ideal_plant(max_substep=max_substep)
     before = plant.get_state()
     with pytest.raises(ParameterError) as info:
@@ -600,7 +600,7 @@ def test_too_many_substeps_are_refused_before_any_work(h, max_substep):
     (LoadMode.FREE, dict(tau_h=1e308)),
 ])
 def test_a_non_finite_step_is_refused_and_changes_nothing(load_mode, inputs):
-    """Issue 11: ``phi_L_in`` of 1e308 was published as garbage, then NaN."""
+    """``phi_L_in`` of 1e308 is refused, never published as garbage, then NaN."""
     plant = ideal_plant(load_mode)
     run(plant, 1e-3, 10, lambda i: 1.0)
     before, outputs = plant.get_state(), plant.outputs()

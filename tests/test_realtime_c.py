@@ -1,4 +1,4 @@
-"""Real-time pacing of the compiled loop in C (issue 24 item 4), checked without the wall
+"""Real-time pacing of the compiled loop in C, checked without the wall
 clock: what the pacer does to the run (nothing: the record is the same bit for bit), what
 it counts (one lateness per step), the overrun budget on fed lateness (C and Python keep
 the same rule), metrics.json of a completed and of a failed paced run, SIGTERM while paced.

@@ -1,4 +1,4 @@
-"""Streamed recording (issue 16): results unchanged, streaming passes agree, memory flat.
+"""Streamed recording: results unchanged, streaming passes agree, memory flat.
 
 The reference results (``tests/data/scenario_reference.json``, written by
 ``tests/scenario_reference.py --write``) guard the streaming refactor against a change
@@ -7,7 +7,7 @@ of behaviour: they are the files every scenario gave before recording was stream
 load_fixed_sine and impulse), and the streamed code must give the same ones. They are
 compared as numbers with the tolerances stated in :mod:`scenario_reference`, not as
 byte digests: the same code on another machine of the same kind differs in the last
-digits (issue 22), and the CSV's number of digits is a format, not a result.
+digits, and the CSV's number of digits is a format, not a result.
 ``units.json``, each CSV's header and row count, and every override, count and text
 of ``metrics.json``'s ``variants`` section are compared exactly. A change of a
 scenario file or of the models changes them too: regenerate them only for a change

@@ -32,7 +32,7 @@ def test_paper_coefficients_within_1_percent(label, ours, printed):
     np.testing.assert_allclose(ours, printed, rtol=1e-2)
 
 
-# design.md "verified numbers", computed independently from Table 1
+# reference numbers, computed independently from Table 1 of the paper
 VERIFIED = [
     ("d_rho", PAPER.spectral["d_rho"], [3.450e-7, 5.0730e-5, 3.4620e-3, 0.065122]),
     ("d_lk", PAPER.spectral["d_lk"], [6.900e-4, 0.051632, 1.39631, 0.065122]),
@@ -73,7 +73,7 @@ def test_c2_strictly_proper_type0_plant_order():
 
 
 def test_g1_closed_form():
-    # independent closed form G1 = b d_rho(0) / (b(0) d_rho), design.md section 2
+    # independent closed form G1 = b d_rho(0) / (b(0) d_rho), the paper's Section III-A
     b, d = PAPER.plant.num, PAPER.spectral["d_rho"]
     w = np.logspace(-2, 4, 50)
     s = 1j * w

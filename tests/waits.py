@@ -1,4 +1,4 @@
-"""How long the tests wait, in one place (issue 22: a suite that passes idle or busy).
+"""How long the tests wait, in one place (a suite that passes idle or busy).
 
 A test waits for one of two reasons, and the two get different limits:
 

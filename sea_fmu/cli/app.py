@@ -68,7 +68,8 @@ class _Guarded(TyperGroup):
 
 
 app = typer.Typer(cls=_Guarded, add_completion=False, no_args_is_help=True,
-                  help="Torque and impedance control of a cable-driven SEA as FMI 2.0 FMUs.")
+                  help="Torque and impedance control of a cable-driven SEA as FMUs: FMI 2.0 "
+                       "and 3.0, co-simulation and Model Exchange, native C and pythonfmu.")
 
 
 def _version(value: bool) -> None:

@@ -1,4 +1,4 @@
-"""The FMUs and their FMI interface, declared once (design.md section 3).
+"""The FMUs and their FMI interface, declared once.
 
 :data:`MODELS` lists every FMU sea-fmu builds, with its table of variables, its
 description, default experiment, feedthrough and capabilities; nothing else
@@ -391,7 +391,7 @@ BRIDGE_OWN: tuple[Variable, ...] = (
              "Datagrams received that were not a reply of this session (malformed, wrong "
              "or missing authentication tag, other session id or sequence) and were "
              "dropped [1]"),
-    # link statistics (issue 24): locals, so the bridge keeps exactly SeaPlant's outputs
+    # link statistics: locals, so the bridge keeps exactly SeaPlant's outputs
     Variable("link_requests", "local", "discrete", "Integer", 0, None,
              "Step requests sent to the rig [1]"),
     Variable("replies_lost", "local", "discrete", "Integer", 0, None,

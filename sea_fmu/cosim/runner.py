@@ -7,7 +7,7 @@
     >>> res["two_dof"].metrics["tracking"]["rms_error"]         # doctest: +SKIP
     >>> res["two_dof"].data["plant.tau_L"]                      # doctest: +SKIP
 
-Results (design.md section 5), in ``out_dir`` (default ``results/<name>/``):
+Results, in ``out_dir`` (default ``results/<name>/``):
 
 * ``<variant>.csv`` — first column ``time`` [s], then ``<instance>.<variable>``;
   numbers, time included, are written as the shortest text that reads back to

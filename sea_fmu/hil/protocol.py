@@ -158,7 +158,7 @@ read or write; group access is allowed, to share a key between accounts.
 Protocol version 1 (superseded, no longer served)
 -------------------------------------------------
 Version 1 had no session id, no tag and no sequence window: any local
-process could reset, steer or stop the rig (issue 11). A version 2 rig drops
+process could reset, steer or stop the rig. A version 2 rig drops
 version 1 datagrams (counted as malformed, logged with the version), so an
 FMU built by an older sea-fmu fails to start its session; rebuild it.
 

@@ -63,7 +63,7 @@ __all__ = ["Rig", "report_rig", "random_rig", "run_loop", "chirp_record", "ident
 
 #: Parameters identified (K_s is fixed at its datasheet value, Table 1).
 IDENTIFIED = ("J_A", "b_f", "K_pv", "K_iv", "T_d")
-#: The report's rig (issue 14): relative errors on Table 1, and the input delay [s].
+#: The report's rig: relative errors on Table 1, and the input delay [s].
 REPORT_ERRORS = {"J_A": +0.30, "b_f": -0.40, "K_pv": +0.15}
 REPORT_DELAY = 1.5e-3
 #: The Done-when rigs: relative errors up to this on J_A, b_f, K_pv, K_iv ...

@@ -6,7 +6,7 @@
  * No physics and no FMI type here: the model is reached through the hooks of
  * fmu_core.h, the host through the adapter's FmuApi and logger.
  *
- * Robustness rules (issue 11 of sea-fmu):
+ * Robustness rules:
  * - A call not allowed in the current state, a NULL argument that must not be
  *   NULL, an unknown value reference, a fixed parameter set after initialisation:
  *   FMU_ERROR with a logged reason, and the instance enters the error state ("the
