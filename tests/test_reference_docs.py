@@ -68,5 +68,5 @@ def test_relative_links_resolve(page):
 
 def test_link_check_finds_a_broken_link(tmp_path):
     page = tmp_path / "page.md"
-    page.write_text("[ok](page.md) [web](https://example.org) [gone](design.md#x) [a](#top)")
-    assert [t for t in _relative_links(page) if not (page.parent / t).exists()] == ["design.md"]
+    page.write_text("[ok](page.md) [web](https://example.org) [gone](missing.md#x) [a](#top)")
+    assert [t for t in _relative_links(page) if not (page.parent / t).exists()] == ["missing.md"]
