@@ -17,6 +17,7 @@ from the repository root (``--check`` only compares, exit 1 naming the stale fil
 from __future__ import annotations
 
 import json
+import re
 import sys
 from enum import Enum
 from pathlib import Path, PurePath
@@ -30,6 +31,12 @@ REGENERATE = "python -m sea_fmu.cli.reference"
 def _header(title: str, source: str) -> str:
     return (f"# {title}\n\nGenerated from {source} by `{REGENERATE}`; do not edit by hand "
             f"(`tests/test_reference_docs.py` fails when this file is stale).\n")
+
+
+def _md(text: str) -> str:
+    """reST text as one Markdown line: roles and double backticks become code spans."""
+    text = " ".join(text.split()).replace("``", "`")
+    return re.sub(r":\w+:`~?\.?([^`]+)`", r"`\1`", text)
 
 
 def _cell(text: Any) -> str:
@@ -165,7 +172,7 @@ class _Schema:
         if "discriminator" in s:
             key = s["discriminator"]["propertyName"]
             kinds = ", ".join(self.ref(r) for r in s["discriminator"]["mapping"].values())
-            return f"by `{key}`: {kinds}"
+            return f"one of (by `{key}`) {kinds}"
         for key in ("anyOf", "oneOf"):
             if key in s:
                 alts = [a for a in s[key] if a.get("type") != "null"]
@@ -196,7 +203,7 @@ class _Schema:
     def section(self, title: str, s: dict, level: int = 2) -> list[str]:
         out = ["", f"{'#' * level} {title}", ""]
         if s.get("description"):
-            out += [" ".join(s["description"].split()), ""]
+            out += [_md(s["description"]), ""]
         required = set(s.get("required", ()))
         out += ["| field | type | default | constraints | description |",
                 "|---|---|---|---|---|"]
@@ -223,18 +230,32 @@ def _def_titles(defs: dict) -> dict[str, str]:
     return titles
 
 
+def _prose(doc: str) -> tuple[list[str], list[str]]:
+    """A module docstring's ``::`` example block (unindented) and the Markdown paragraphs
+    after it (reST roles and double backticks turned into Markdown code)."""
+    _, _, rest = doc.partition("::\n\n")
+    block, _, after = rest.partition("\n\n")
+    while after.startswith("    "):  # a blank line inside the example
+        more, _, after = after.partition("\n\n")
+        block += "\n\n" + more
+    example = [line[4:] for line in block.splitlines()]
+    return example, [_md(para) for para in after.strip().split("\n\n")]
+
+
 def scenario_reference() -> str:
     """The whole of ``docs/scenario_format.md``, from :mod:`sea_fmu.cosim.scenario.schema`
     and the ``sweep:`` section's models (:mod:`sea_fmu.sweep.spec`)."""
     from sea_fmu.cosim.scenario import __doc__ as package_doc
     from sea_fmu.cosim.scenario.schema import Scenario
     from sea_fmu.sweep.spec import SweepSection
+    from sea_fmu.sweep.spec import __doc__ as sweep_doc
 
     scen = Scenario.model_json_schema(mode="validation")
     sweep = SweepSection.model_json_schema(mode="validation")
     defs = {**scen.get("$defs", {}), **sweep.get("$defs", {})}
     schema = _Schema({"$defs": defs}, _def_titles(defs))
-    example = package_doc.split("::", 1)[1].split("\n\n", 2)[1]
+    example, notes = _prose(package_doc)
+    sweep_example, sweep_notes = _prose(sweep_doc)
     out = [_header("Scenario file format",
                    "`sea_fmu/cosim/scenario/schema.py` and `sea_fmu/sweep/spec.py`"),
            "A scenario is a YAML file read with `yaml.safe_load` semantics; every section "
@@ -242,7 +263,8 @@ def scenario_reference() -> str:
            "a number is expected, nothing else is coerced). Every problem is reported at "
            "once as `file:line: path.to.field: message`; `sea-fmu validate` checks a file "
            "without running it. An example (from `sea_fmu/cosim/scenario/__init__.py`):", "",
-           "```yaml", *(line[4:] for line in example.splitlines()), "```"]
+           "```yaml", *example, "```", ""]
+    out += [p for n in notes for p in (n, "")][:-1]
     out += schema.section("Scenario (the top level)", scen)
     order = sorted(defs, key=lambda n: (schema.titles[n].startswith(("source", "metric",
                                                                      "sweep")),
@@ -252,7 +274,9 @@ def scenario_reference() -> str:
             continue
         out += schema.section(schema.titles[name], defs[name])
     out += ["", "## The `sweep:` section", "",
-            "Read by `sea-fmu sweep` (a run ignores it); see `sea_fmu/sweep/spec.py`."]
+            "Read by `sea-fmu sweep` (a run ignores it), from `sea_fmu/sweep/spec.py`:", "",
+            "```yaml", *sweep_example, "```", ""]
+    out += [p for n in sweep_notes for p in (n, "")][:-1]
     out += schema.section("SweepSection", sweep, level=3)[1:]
     for name in order:
         if name in sweep.get("$defs", {}):

@@ -429,7 +429,7 @@ class Variant:
 
 
 class Scenario(_Model):
-    """A validated scenario; see the module docstring for the file format."""
+    """A scenario file: its top-level sections (the format: :mod:`sea_fmu.cosim.scenario`)."""
 
     name: str = Field(description="Name of the scenario; results go to results/<name>/.")
     description: str = Field("", description="Free text, for the reader.")
