@@ -70,3 +70,31 @@ def test_link_check_finds_a_broken_link(tmp_path):
     page = tmp_path / "page.md"
     page.write_text("[ok](page.md) [web](https://example.org) [gone](missing.md#x) [a](#top)")
     assert [t for t in _relative_links(page) if not (page.parent / t).exists()] == ["missing.md"]
+
+
+def test_check_names_the_stale_file_and_the_command(tmp_path):
+    """``python -m sea_fmu.cli.reference --check`` in a fresh interpreter: exit 1 naming the
+    stale file and the command when one file differs, 0 once regenerated."""
+    import subprocess
+    import sys
+
+    (tmp_path / "docs").mkdir()
+    for rel in reference.DOCS:
+        (tmp_path / rel).write_text((ROOT / rel).read_text())
+    (tmp_path / "docs" / "cli.md").write_text("# edited by hand\n")
+    cmd = [sys.executable, "-m", "sea_fmu.cli.reference"]
+    proc = subprocess.run([*cmd, "--check"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 1
+    assert "docs/cli.md is stale: regenerate with python -m sea_fmu.cli.reference" in proc.stderr
+    assert "scenario_format" not in proc.stderr
+    assert subprocess.run(cmd, cwd=tmp_path, capture_output=True).returncode == 0
+    proc = subprocess.run([*cmd, "--check"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_readme_is_short_and_has_the_ci_test_command():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 150
+    ci_command = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
+    assert ci_command.startswith("python3 -m venv .venv")
+    assert f"```sh\n{ci_command}\n```" in readme
