@@ -26,6 +26,7 @@ bridge instead (paced by the Python pacer, SCHED_OTHER: the comparison).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import subprocess
@@ -134,18 +135,23 @@ def realtime_figures(folder: Path, port: int, seconds: float, priority: int, nat
           f"overruns {f['overruns']}", flush=True)
 
 
-def steps_per_second(folder: Path, port: int, seconds: float, native: bool) -> None:
+def steps_per_second(folder: Path, port: int, seconds: float, native: bool,
+                     repeat: int = 3) -> None:
+    """Steps/s from the best of ``repeat`` runs of two lengths, after a warm-up run (the
+    first run of a process pays for extracting and loading the FMUs)."""
     short, long_ = 1.0, max(2.0, float(seconds))
-    t = []
-    for stop in (short, long_):
-        path = scenario(folder, port, stop, native)
-        t0 = time.perf_counter()
-        v = run(path, False, 0)
-        t.append(time.perf_counter() - t0)
-    rate = (long_ - short) * 1000 / (t[1] - t[0])
+    paths = {stop: scenario(folder, port, stop, native) for stop in (0.1, short, long_)}
+    run(paths[0.1], False, 0)
+    best = {}
+    for _ in range(repeat):
+        for stop in (short, long_):
+            t0 = time.perf_counter()
+            v = run(paths[stop], False, 0)
+            best[stop] = min(best.get(stop, math.inf), time.perf_counter() - t0)
+    rate = (long_ - short) * 1000 / (best[long_] - best[short])
     print(f"fast (rig --fast, unpaced, {v.engine} loop): {rate:,.0f} bridged closed-loop "
-          f"steps/s ({int(long_ * 1000)} steps in {t[1]:.2f} s, {int(short * 1000)} in "
-          f"{t[0]:.2f} s); {load_average()}", flush=True)
+          f"steps/s ({int(long_ * 1000)} steps in {best[long_]:.2f} s, {int(short * 1000)} "
+          f"in {best[short]:.2f} s, best of {repeat}); {load_average()}", flush=True)
 
 
 def main(argv=None) -> None:

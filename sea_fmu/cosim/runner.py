@@ -722,7 +722,9 @@ def _step(master: Master, pacing: Pacing | None, update, sink: Any = None
         if update is not None:
             update(n)
     if pacing.status is not None:
-        pacing.status("realtime: Python pacer (pythonfmu FMUs), SCHED_OTHER")
+        pacing.status("realtime: Python pacer (not every FMU native), SCHED_OTHER"
+                      + (" (a real-time priority is the C pacer's only)"
+                         if pacing.rt_priority else ""))
     try:
         with paced_gc():
             return master.run(progress=tick, progress_every=1, sink=sink), "python"
