@@ -446,8 +446,8 @@ def _split(text: str, file: Path) -> tuple[dict, str, dict[tuple, int], list, An
     lines = adapter.line_map(node, (), None, dups)
     keys = [(k, v) for k, v in node.value if getattr(k, "value", None) == "sweep"]
     if not keys:
-        raise SweepError([f"{name}:1: sweep: the scenario has no 'sweep:' section (see "
-                          f"sea_fmu.sweep.spec for its format)"])
+        raise SweepError([f"{name}:1: sweep: the scenario has no 'sweep:' section (its "
+                          f"format: docs/scenario_format.md, \"The sweep: section\")"])
     if node.flow_style:
         raise SweepError([f"{name}:1: sweep: write the scenario's top level in block style "
                           f"(one key per line) to give it a 'sweep:' section"])
