@@ -552,7 +552,8 @@ MODELS: dict[str, Model] = {
     "SignalSource": Model(
         SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
         "export", (10.0, 1e-3), {}, native=True,
-        c=NativeC(("signal_source_fmu.c",), ("signal_source_model.h",), "SignalSource")),
+        c=NativeC(("signal_source_fmu.c",), ("signal_source_model.h", "sea_noise.h"),
+                  "SignalSource")),
 }
 
 # Dependencies, by the FMI definition (2.0 sections 2.2.8 and 3.3.3, 3.0 section 2.4.8):
@@ -609,7 +610,8 @@ NATIVE_ONLY: dict[str, Model] = {
          "omega_L": ("x.omega_L",), "omega_cmd": ("omega_d",),
          **{f"der({x})": (*_ME_INPUTS, *_X) for x in _X}},
         c=NativeC(("sea_plant_me.c", "sea_plant_me_fmu.c", "sea_plant_model.c"),
-                  ("sea_plant_me.h", "sea_plant_model.h", "sea_plant_glue.h"), "SeaPlantME",
+                  ("sea_plant_me.h", "sea_plant_model.h", "sea_plant_glue.h", "sea_noise.h"),
+                  "SeaPlantME",
                   ("me",))),
 }
 

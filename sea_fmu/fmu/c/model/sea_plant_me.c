@@ -6,26 +6,8 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "sea_noise.h"
 #include "sea_plant_me.h"
-
-/* ------------------------------------------------------------------ noise */
-
-static uint64_t splitmix64(uint64_t *x)
-{
-    uint64_t z = (*x += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-/* Standard normal by Box-Muller (one value per call). */
-static double normal(uint64_t *state)
-{
-    const double two_pi = 6.283185307179586;
-    double u1 = ((double)(splitmix64(state) >> 11) + 1.0) * 0x1.0p-53;  /* (0, 1] */
-    double u2 = (double)(splitmix64(state) >> 11) * 0x1.0p-53;          /* [0, 1) */
-    return sqrt(-2.0 * log(u1)) * cos(two_pi * u2);
-}
 
 /* ------------------------------------------------------------------ springs */
 
@@ -140,7 +122,7 @@ static void sample(SeaPlantME *me, double phi_L_in)
         meas = r * (tension(s, e1) - tension(s, e2));
     }
     if (s->noise_sd > 0.0) {
-        meas += s->noise_sd * normal(&me->noise);
+        meas += s->noise_sd * sea_normal(&me->noise);
     }
     me->tau_L_meas = meas;
     if (s->p.load_mode == LOAD_PRESCRIBED) {

@@ -19,10 +19,10 @@
  * reference's order, so y differs from it only by the sin/expm1 of the C library
  * against numpy's (a few ulp of the phase's sine).
  *
- * Noise: the draws come from this file's own generator (splitmix64 with the seed as
- * its start, Gaussian by the Marsaglia polar method), not numpy's PCG64 with its
- * ziggurat: with the same seed the native and the pythonfmu SignalSource draw different
- * sequences of the same mean and variance (as the native SeaPlant's sensor noise does).
+ * Noise: the draws come from sea_noise.h (splitmix64 started at the seed, Gaussian by
+ * Box-Muller; the ME plant's sensor noise is the same generator), not numpy's PCG64
+ * with its ziggurat: with the same seed the native and the pythonfmu SignalSource draw
+ * different sequences of the same mean and variance.
  * Draw n is made at step n, so a state saved and restored replays the same draws.
  */
 #include <math.h>
@@ -30,6 +30,7 @@
 #include <string.h>
 
 #include "fmu_core.h"
+#include "sea_noise.h"
 #include "signal_source_model.h"
 
 #define V(name) (s->value[VR_##name])
@@ -37,41 +38,6 @@
 enum { K_CONSTANT, K_STEP, K_RAMP, K_SINE, K_CHIRP, K_NOISE, N_KINDS };
 
 static const double TWO_PI = 2.0 * 3.141592653589793;
-
-/* ------------------------------------------------------------------ noise */
-
-static uint64_t splitmix64(uint64_t *x)
-{
-    uint64_t z = (*x += 0x9E3779B97F4A7C15ULL);
-    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-    return z ^ (z >> 31);
-}
-
-/* Uniform on (-1, 1) from the top 53 bits. */
-static double uniform_pm1(uint64_t *x)
-{
-    return (double)(splitmix64(x) >> 11) * 0x1.0p-52 - 1.0;
-}
-
-/* A standard normal (Marsaglia polar method, the second value of a pair kept). */
-static double normal_draw(SignalSource *g)
-{
-    double u, v, r2, f;
-    if (g->has_spare) {
-        g->has_spare = 0;
-        return g->spare;
-    }
-    do {
-        u = uniform_pm1(&g->rng);
-        v = uniform_pm1(&g->rng);
-        r2 = u * u + v * v;
-    } while (r2 >= 1.0 || r2 == 0.0);
-    f = sqrt(-2.0 * log(r2) / r2);
-    g->spare = v * f;
-    g->has_spare = 1;
-    return u * f;
-}
 
 /* ------------------------------------------------------------------ the laws */
 
@@ -198,7 +164,7 @@ static double next_value(ModelInstance *comp)
 {
     InstanceState *s = &comp->s;
     if ((int)V(kind) == K_NOISE) {
-        return V(offset) + V(std) * normal_draw(&s->model);
+        return V(offset) + V(std) * sea_normal(&s->model.rng);
     }
     return signal_at(s, instance_time(comp));
 }

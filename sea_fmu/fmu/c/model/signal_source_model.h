@@ -9,9 +9,7 @@
 #include <stdint.h>
 
 typedef struct {
-    uint64_t rng;       /* splitmix64 state (starts at the seed) */
-    double spare;       /* the second normal of the last polar pair */
-    int has_spare;
+    uint64_t rng;       /* splitmix64 state (starts at the seed; sea_noise.h) */
     int published;      /* y is the value at (at_base, at_n) */
     int failed;         /* the last value was not finite (the next doStep fails) */
     long long at_n;
