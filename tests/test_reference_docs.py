@@ -44,7 +44,7 @@ def test_cli_reference_lists_every_option():
         assert f"## `sea-fmu {name}`" in text
         for p in root.get_command(ctx, name).params:
             if p.param_type_name == "option" and not p.hidden:
-                assert f"`{'/'.join(p.opts + p.secondary_opts)}" in text, (name, p.opts)
+                assert f"`{reference.option_names(p)}" in text, (name, p.opts)
 
 
 _LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")

@@ -82,11 +82,17 @@ def _type(param, ctx) -> str:
     return label
 
 
+def option_names(param) -> str:
+    """``--port, -p`` (aliases) or ``--realtime/--fast`` (a flag and its negation)."""
+    names = ", ".join(param.opts)
+    return names + "".join(f"/{o}" for o in param.secondary_opts)
+
+
 def _decl(param) -> str:
     if param.param_type_name == "argument":
         name = (param.metavar or param.name).upper()
         return f"`{name}`" + (" ..." if param.nargs == -1 else "")
-    opts = "/".join(param.opts + param.secondary_opts)
+    opts = option_names(param)
     metavar = param.metavar
     if not getattr(param, "is_flag", False):
         metavar = metavar or param.display_type(None).strip("<>").upper().replace(" RANGE", "")
