@@ -9,7 +9,7 @@ communication grid ``t0 + n h``:
 * sine and chirp differ only by the C library's ``sin``/``expm1`` against numpy's:
   within ``SIN_TOL`` of the amplitude (a few ulp of |y| <= 1: glibc and numpy's own
   SIMD sine are both correctly rounded to within 1 ulp; measured 0 or 1 ulp here);
-* noise is drawn by the C file's own generator (splitmix64 + the polar method), not
+* noise is drawn by sea_noise.h's generator (splitmix64 + Box-Muller), not
   numpy's PCG64 + ziggurat, as documented there: same seed -> the same sequence in
   FMI 2.0 and 3.0 and run after run, mean and variance those asked for (checked with
   bounds of 5 standard errors), a different seed a different sequence.
