@@ -180,7 +180,7 @@ def main(argv=None) -> None:
         folder = Path(tmp)
         if not args.skip_realtime:
             realtime_figures(folder, port, args.seconds, args.rt_priority, native,
-                             "other core idle")
+                             "other core idle" if pin else "no load added (not pinned)")
             if args.load:
                 with cpu_load(pin):
                     realtime_figures(folder, port, args.seconds, args.rt_priority, native,

@@ -278,3 +278,20 @@ def test_the_cli_defaults_are_the_library_s():
     assert params["overrun_budget"].default == DEFAULT_BUDGET
     assert params["overrun_window"].default == DEFAULT_WINDOW
     assert params["rt_priority"].default == 0
+
+
+def test_the_c_paced_run_hands_out_status_lines():
+    """A status line is due every 0.05 s here; the paced run lasts at least its 0.3 s (its
+    last deadline), and a line is given between two calls once due: at least one."""
+    from sea_fmu.cosim.compiled import run_as_master
+
+    prep = runner.prepare(SINE, stop_time=0.3, write=False, native=True,
+                          variants=["two_dof"])
+    master = runner.build_master(prep.scenario, prep.infos, prep.runs[0])
+    lines: list[str] = []
+    pacing = Pacing(budget=300, window=300, status=lines.append, status_every=0.05)
+    run_as_master(master, pacing=pacing)
+    assert lines[0].startswith("realtime: C pacer, ")
+    done = [int(re.match(r"paced (\d+) of 300 steps", x).group(1)) for x in lines[1:]]
+    assert done and done == sorted(done) and done[-1] <= 300
+    assert pacing.figures["steps"] == 300

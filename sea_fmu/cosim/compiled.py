@@ -38,6 +38,12 @@ Differences from the master
   slice on the socket the deferral names (:func:`sea_fmu.cosim.interrupt.deferred`),
   fails that step after its STOP, and the run ends as interrupted.
 * Messages are cut at 16 KiB (a logged message at 2 KiB, as fmpy's logger does).
+* Paced to the wall clock (``pacing``: ``sea-fmu run --realtime``), in C
+  (``cloop_src/pace.c``, :class:`CPacer`), where the master's runs use the Python
+  :class:`~sea_fmu.cosim.realtime.Pacer`: a call into the loop lasts about 0.1 s and
+  ends right after a step's work, with that step's wait left for the next call, so
+  what Python does between two calls happens in the step's slack; the record is handed
+  to the sink by a thread of its own.
 
 Examples
 --------
