@@ -6,8 +6,9 @@ these files sit beside each model's sources, and of the FMI cross-check reposito
 where they sit beside the ``.fmu``):
 
 * ``<Model>_in.csv``: the inputs, one row per communication point (``time`` first, then
-  every input of the table, by name); a host sets the row of ``t_n`` before the step
-  from ``t_n``, so no host interpolates between rows;
+  every input of the table, by name); a co-simulation host sets the row of ``t_n`` before
+  the step from ``t_n``, so no host interpolates between rows; for model exchange
+  (:data:`ME_MODELS`) the same inputs as a staircase, each change a repeated time;
 * ``<Model>_ref.opt``: ``StartTime``, ``StopTime``, ``StepSize``, ``OutputInterval``,
   ``RelTol`` (the tolerance a model-exchange host's solver gets; co-simulation
   ignores it);
@@ -47,16 +48,21 @@ def grid() -> np.ndarray:
     return START + np.arange(N + 1) * STEP
 
 
+def table(model: str) -> tuple[interface.Variable, ...]:
+    """The interface table of ``model`` (a pythonfmu/native model or a native-only one)."""
+    return {**interface.MODELS, **interface.NATIVE_ONLY}[model].table
+
+
 def _defaults(model: str) -> dict:
-    return {v.name: v.start for v in interface.variables(model)}
+    return {v.name: v.start for v in table(model)}
 
 
 def _inputs(model: str) -> list[str]:
-    return [v.name for v in interface.variables(model) if v.causality == "input"]
+    return [v.name for v in table(model) if v.causality == "input"]
 
 
 def _outputs(model: str) -> list[str]:
-    return [v.name for v in interface.variables(model) if v.causality == "output"]
+    return [v.name for v in table(model) if v.causality == "output"]
 
 
 def plant_inputs(t: np.ndarray) -> dict[str, np.ndarray]:
@@ -133,7 +139,14 @@ MODELS = {
     "SeaController": (controller_inputs, controller_reference),
     "HumanArm": (arm_inputs, arm_reference),
     "SignalSource": (lambda t: {}, source_reference),
+    # the plant as model exchange: the same run (the co-simulation plant's RK4 is exact
+    # to ~1e-9 of range here); its inputs as a staircase (below), the solver's tolerance
+    "SeaPlantME": (plant_inputs, plant_reference),
 }
+#: Models whose hosts integrate continuous time: the relative tolerance of the solver and
+#: inputs written as a staircase (each change a repeated time: the value held over the
+#: step that ends there, then the new one), since an ME host interpolates between rows.
+ME_MODELS = {"SeaPlantME": 1e-9}
 
 
 def _csv(path: Path, names: list[str], columns: list) -> None:
@@ -152,7 +165,11 @@ def write(model: str, root: Path = ROOT) -> Path:
     rows = make_reference(t, inputs)
     folder = root / model
     folder.mkdir(parents=True, exist_ok=True)
-    if inputs:
+    if inputs and model in ME_MODELS:
+        times = np.repeat(t, 2)[1:]                                # t0 t1 t1 t2 t2 ... tN
+        held = [np.repeat(c, 2)[:-1] for c in inputs.values()]     # u0 u0 u1 u1 u2 ... uN
+        _csv(folder / f"{model}_in.csv", ["time", *inputs], [times, *held])
+    elif inputs:
         _csv(folder / f"{model}_in.csv", ["time", *inputs], [t, *inputs.values()])
     else:
         (folder / f"{model}_in.csv").unlink(missing_ok=True)
@@ -161,7 +178,8 @@ def write(model: str, root: Path = ROOT) -> Path:
          [t, *([r[name] for r in rows] for name in outputs)])
     (folder / f"{model}_ref.opt").write_text(
         f"StartTime, {START!r}\nStopTime, {STOP!r}\nStepSize, {STEP!r}\n"
-        f"OutputInterval, {STEP!r}\nRelTol, {REL_TOL!r}\n", encoding="ascii")
+        f"OutputInterval, {STEP!r}\nRelTol, {ME_MODELS.get(model, REL_TOL)!r}\n",
+        encoding="ascii")
     return folder
 
 

@@ -3,16 +3,18 @@
 Each model's ``<Model>_ref.csv`` is a run of the core model
 (tests/make_reference_fmus.py), with the inputs of ``<Model>_in.csv`` and the options of
 ``<Model>_ref.opt``. Here the FMUs run those files in the hosts that read them: fmpy
-(pythonfmu FMU, native FMI 2.0 and FMI 3.0) and, where ``../shared/tools/fmusim`` is
+(pythonfmu FMU, native FMI 2.0 and FMI 3.0; SeaPlantME as FMI 2.0 and 3.0 model
+exchange) and, where ``../shared/tools/fmusim`` is
 present, Reference-FMUs' own ``fmusim`` (``--input-file``, ``--output-interval``,
 ``--stop-time``: the native FMUs, which need no Python in the host).
 
 Tolerances, per output column, of its range over the run (max - min, or 1 where the
 column is constant):
 
-* **1e-12** for every column but the plant's ``tau_L_meas``: the pythonfmu FMUs run the
-  same core code and the native ones the same algorithms in C, so what differs is the
-  order of sums and libm's last bits (``sin``, ``exp``) on another machine or compiler.
+* **1e-12** for every co-simulation FMU's columns but the plant's ``tau_L_meas``: the
+  pythonfmu FMUs run the same core code and the native ones the same algorithms in C, so
+  what differs is the order of sums and libm's last bits (``sin``, ``exp``) on another
+  machine or compiler.
   Measured here in fmpy: at most 7.8e-15 of range for the plant through saturation, slack
   and end stop (``tau_L`` up to 2.46 N.m; pythonfmu and native alike), 2.5e-15 for the
   native controller's ``omega_d``, 0 for the arm and the source. 1e-12 leaves a factor
@@ -22,14 +24,18 @@ column is constant):
 * **one encoder quantum** ``r k res`` (1.7e-5 N.m) for ``tau_L_meas``: it rounds each
   spring's extension to the encoder resolution, so a last-bit difference of the extension
   at a rounding boundary moves the reading by one quantum (measured: 0 here).
+* **1e-6** for the model-exchange plant (SeaPlantME, fmpy's CVode at the ``RelTol`` 1e-9
+  of its .opt) against the same co-simulation run: the difference is the solver's and
+  RK4's truncation error, not rounding (measured 1.7e-7 of range on ``tau_L`` and
+  ``omega_A``, 1.9e-8 on ``phi_A``, 0 on ``tau_L_meas`` and ``omega_cmd``: the sensor is
+  sampled at the same instants); its ``_in.csv`` is a staircase (each change at a
+  repeated time), since an ME host interpolates between rows (the grid's rows
+  interpolated put ``omega_cmd`` 1 of range off). fmusim runs only the co-simulation
+  FMUs here: its CVODE fails on SeaPlantME at the end stop (issue 25 item 5).
 
-Not here: SeaPlantBridge (its outputs are a rig's, not a model's); SeaPlantME, whose
-hosts interpolate continuous inputs between the rows of ``_in.csv`` (fmpy: measured 1 of
-range on ``omega_cmd`` against the held inputs of these files), so it needs inputs with
-repeated times at each change and a reference of the continuous-time plant (the
-ME hosts' tests run it under every solver); pythonfmu FMUs in fmusim, which needs
-libpython preloaded. SignalSource's files are its defaults (a constant
-0): the .opt format carries no start values.
+Not here: SeaPlantBridge (its outputs are a rig's, not a model's); pythonfmu FMUs in
+fmusim, which needs libpython preloaded (issue 25 item 4). SignalSource's files are its
+defaults (a constant 0): the .opt format carries no start values.
 """
 
 from __future__ import annotations
@@ -40,6 +46,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import make_reference_fmus as make
 import numpy as np
 import pytest
 
@@ -49,6 +56,11 @@ DATA = Path(__file__).resolve().parent / "data" / "reference_fmus"
 MODELS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 FMUSIM = Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmusim" / "fmusim"
 RTOL = 1e-12
+#: Model exchange: of range, against the co-simulation plant's run (module docstring).
+ME_RTOL = 1e-6
+KINDS = ("pythonfmu", "native 2.0", "native 3.0")
+ME_KINDS = ("native 2.0 ME", "native 3.0 ME")
+CASES = [(m, k) for m in MODELS for k in (ME_KINDS if m in make.ME_MODELS else KINDS)]
 
 
 def read_opt(path: Path) -> dict[str, float]:
@@ -77,11 +89,11 @@ def files(model: str) -> tuple[dict, np.ndarray | None, np.ndarray]:
 
 def tolerance(model: str, column: str, ref: np.ndarray) -> float:
     span = float(np.max(ref) - np.min(ref)) or 1.0
-    if model == "SeaPlant" and column == "tau_L_meas":
-        v = {x.name: x.start for x in interface.variables(model)}
+    if model in ("SeaPlant", "SeaPlantME") and column == "tau_L_meas":
+        v = {x.name: x.start for x in interface.variables("SeaPlant")}
         k = v["K_s"] / (2 * v["r_winch"] ** 2)
         return v["r_winch"] * k * v["encoder_resolution"] * (1 + 1e-9)
-    return RTOL * span
+    return (ME_RTOL if model in make.ME_MODELS else RTOL) * span
 
 
 def compare(model: str, result, ref: np.ndarray, host: str) -> None:
@@ -113,7 +125,8 @@ def test_the_files_are_the_core_models_run_now(tmp_path):
             if not path.is_file():
                 continue
             old, new = read_csv(path), read_csv(fresh / path.name)
-            assert old.dtype.names == new.dtype.names and len(old) == len(new) <= 1000
+            assert old.dtype.names == new.dtype.names
+            assert len(old) == len(new) <= 1001, path  # a staircase _in.csv: 2 N + 1 rows
             for name in old.dtype.names:
                 span = float(np.ptp(old[name])) or 1.0
                 assert np.max(np.abs(old[name] - new[name])) <= RTOL * span, (path, name)
@@ -140,35 +153,67 @@ def test_the_comparison_sees_an_error_beyond_the_tolerance():
 def fmus() -> dict[tuple[str, str], Path]:
     from sea_fmu.fmu.build import build_fmus
     from sea_fmu.fmu.native import build_native_fmus
-    from sea_fmu.fmu.native3 import build_fmi3_fmus
+    from sea_fmu.fmu.native3 import build_fmi3_fmus, build_me_fmus
 
-    out = {("pythonfmu", n): p for n, p in build_fmus(names=MODELS).items()}
-    out.update({("native 2.0", n): p for n, p in build_native_fmus(names=MODELS).items()})
-    out.update({("native 3.0", n): p for n, p in build_fmi3_fmus(names=MODELS).items()})
+    cs = [m for m in MODELS if m not in make.ME_MODELS]
+    out = {("pythonfmu", n): p for n, p in build_fmus(names=cs).items()}
+    out.update({("native 2.0", n): p for n, p in build_native_fmus(names=cs).items()})
+    out.update({("native 3.0", n): p for n, p in build_fmi3_fmus(names=cs).items()})
+    for version, path in build_me_fmus(versions=["2.0", "3.0"]).items():
+        out[f"native {version} ME", "SeaPlantME"] = path
     return out
 
 
-KINDS = ("pythonfmu", "native 2.0", "native 3.0")
+def me_rows(model: str, result: np.ndarray, ref: np.ndarray,
+            inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A model-exchange run's rows on the reference's grid, and the reference to hold them
+    against.
+
+    fmpy records a time twice where an event happens at it (the sensor's sample, an input
+    change): the last row is the model at ``t_n`` after the event, with the inputs of
+    ``t_n`` set and the sensor sampled. An output with direct feedthrough of an input that
+    changes (``omega_cmd`` of ``omega_d``; interface ``feedthrough``) then shows the input
+    of ``t_n``, which the co-simulation reference shows at ``t_(n+1)``, after the step it
+    is held over: those columns are compared with the next reference row.
+    """
+    last = np.r_[result["time"][1:] != result["time"][:-1], True]
+    result = result[last]
+    n = np.round((result["time"] - ref["time"][0]) / (ref["time"][1] - ref["time"][0]))
+    on_grid = np.abs(result["time"] - ref["time"][0] - n * (ref["time"][1] - ref["time"][0]))
+    result = result[on_grid <= 1e-9 * ref["time"][-1]]
+    assert len(result) == len(ref), f"{len(result)} grid rows, reference {len(ref)}"
+    varying = {c for c in inputs.dtype.names[1:] if np.ptp(inputs[c]) > 0}
+    feed = interface.NATIVE_ONLY[model].feedthrough
+    shifted = ref.copy()
+    aligned = result.copy()
+    for name in ref.dtype.names[1:]:
+        if varying & set(feed.get(name, ())):
+            shifted[name][:-1] = ref[name][1:]
+            aligned[name][-1] = shifted[name][-1]  # the last row has no next step
+    return aligned, shifted
 
 
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model, kind", CASES, ids=[f"{m}-{k}" for m, k in CASES])
 def test_fmpy_reproduces_the_reference(fmus, model, kind):
     from fmpy import simulate_fmu
 
     opt, inputs, ref = files(model)
+    me = kind in ME_KINDS
+    extra = {"fmi_type": "ModelExchange", "solver": "CVode"} if me else {}
     result = simulate_fmu(str(fmus[kind, model]), start_time=opt["StartTime"],
                           stop_time=opt["StopTime"], step_size=opt["StepSize"],
                           output_interval=opt["OutputInterval"],
                           relative_tolerance=opt["RelTol"], input=inputs,
-                          output=[n for n in ref.dtype.names if n != "time"])
+                          output=[n for n in ref.dtype.names if n != "time"], **extra)
+    if me:
+        result, ref = me_rows(model, result, ref, inputs)
     compare(model, result, ref, f"fmpy ({kind})")
 
 
 @pytest.mark.skipif(not (FMUSIM.is_file() and os.access(FMUSIM, os.X_OK)),
                     reason=f"fmusim is not at {FMUSIM}")
 @pytest.mark.parametrize("kind", ("native 2.0", "native 3.0"))
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", [m for m in MODELS if m not in make.ME_MODELS])
 def test_fmusim_reproduces_the_reference(fmus, model, kind, tmp_path):
     opt, inputs, ref = files(model)
     out = tmp_path / "out.csv"
