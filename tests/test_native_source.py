@@ -137,3 +137,43 @@ def test_a_native_copy_declares_its_compiled_starts(folder):
     assert '"amplitude", TYPE_REAL, CAUSALITY_PARAMETER, VARIABILITY_FIXED, 0.033,' in c
     with pytest.raises(builder.NativeBuildError, match="no variable nope"):
         builder.build_fmu("SignalSource", "2.0", folder / "x.fmu", {}, starts={"nope": 1})
+
+
+def test_export_ssp_native_cli_gives_an_archive_with_no_python(tmp_path):
+    """``sea-fmu export-ssp --native`` (a subprocess, as a user runs it) of the pythonfmu
+    Fig. 9 scenario: every component a native C FMU built with the variant's values (the
+    pi variant's Kp = 204 in the controller's C table and model description), nothing of
+    pythonfmu in the archive, and the CLI says so; the same scenario without the flag
+    names the pythonfmu components."""
+    import io
+    import re
+    import subprocess
+    import sys
+    import zipfile
+
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "load_fixed_sine.yaml"
+    out = tmp_path / "fig9.ssp"
+    cmd = [sys.executable, "-m", "sea_fmu.cli", "export-ssp", str(scenario), "-v", "pi",
+           "-o", str(out)]
+    # generous: three native copies are compiled on a cold cache
+    r = subprocess.run([*cmd, "--native"], capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr
+    assert "no Python in the archive" in r.stdout and "pythonfmu components" not in r.stdout
+    with zipfile.ZipFile(out) as z:
+        fmus = {n: z.read(n) for n in z.namelist() if n.endswith(".fmu")}
+    assert sorted(fmus) == ["resources/controller.fmu", "resources/plant.fmu",
+                            "resources/src_controller_tau_ref.fmu"]
+    for name, data in fmus.items():
+        with zipfile.ZipFile(io.BytesIO(data)) as f:
+            members = f.namelist()
+            assert not [m for m in members if m.endswith(".py") or "pythonfmu" in m], name
+            assert "sources/model_variables.c" in members, name  # the native build's
+            if name == "resources/controller.fmu":
+                table = f.read("sources/model_variables.c").decode()
+                md = f.read("modelDescription.xml").decode()
+    assert '"Kp", TYPE_REAL, CAUSALITY_PARAMETER, VARIABILITY_FIXED, 204.0,' in table
+    assert re.search(r'name="Kp"[^>]*>\s*<Real[^>]*start="204"', md), md[:2000]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr
+    assert ("pythonfmu components (a C/C++ host must load libpython): controller, plant, "
+            "src_controller_tau_ref") in r.stdout
