@@ -285,3 +285,15 @@ def test_native_rebuild_with_its_documentation_is_byte_identical(tmp_path):
     with zipfile.ZipFile(one) as z:
         page = z.read("documentation/index.html").decode()
     assert str(tmp_path) not in page
+
+
+def test_native_pages_carry_their_c_files_notes():
+    """A native page adds the leading comment of each C file of its row (what differs from
+    the Python reference); the pythonfmu page of the same model does not."""
+    native = docs.index_html("SignalSource", "2.0", ("cs",), "native")
+    python = docs.index_html("SignalSource", "2.0", ("cs",), "pythonfmu")
+    assert "<h3>signal_source_fmu.c</h3>" in native and "splitmix64" in native
+    assert "signal_source_fmu.c" not in python and "PCG64" in python
+    c = interface.MODELS["SignalSource"].c
+    with pytest.raises(docs.DocumentationError, match="'missing.c' not found"):
+        docs.c_comment("missing.c", c)

@@ -6,7 +6,9 @@ native ones, FMI 2.0 and 3.0, co-simulation and model exchange):
 
 * ``documentation/index.html``, the entry point both standards name (FMI 2.0 section
   2.4, FMI 3.0 section 2.5): what the model does (its row's description), the FMI
-  version, interfaces and implementation, the default experiment, its equations, and
+  version, interfaces and implementation, the default experiment, its equations (and,
+  for a native build, the leading comment of each C file its row compiles, which says
+  where the C differs from the Python reference, e.g. the noise generator), and
   a table of every variable of its ``modelDescription.xml`` (name, value reference,
   causality, variability, type, unit, range, default, description);
 * the icon: ``model.png`` at the archive root (FMI 2.0 section 2.4) or
@@ -36,7 +38,8 @@ from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["DocumentationError", "EQUATIONS", "IMPLEMENTATIONS", "documentation",
-           "index_html", "icon_png", "icon_member", "value_range", "equations_text"]
+           "index_html", "icon_png", "icon_member", "value_range", "equations_text",
+           "c_comment"]
 
 
 class DocumentationError(SeaFmuError, ValueError):
@@ -119,6 +122,31 @@ def equations_text(name: str) -> list[tuple[str, str]]:
         module = "sea_fmu." + rel.removesuffix(".py").replace("/", ".")
         parts.append((module + (f" ({section})" if section else ""), sections[section]))
     return parts
+
+
+#: Where a model's C files are when its row names no folder (sea_fmu.fmu.builder's roles).
+_C_FOLDERS = ("fmu/c/model", "hil/c")
+
+
+def c_comment(source: str, c: interface.NativeC) -> str:
+    """The leading ``/* ... */`` comment of the C file ``source`` of a native row ``c``,
+    without its `` * `` margins.
+
+    Raises
+    ------
+    DocumentationError
+        If the file is not found or does not start with a comment.
+    """
+    folders = [Path(c.source_dir)] if c.source_dir else [_PKG / f for f in _C_FOLDERS]
+    found = [f / source for f in folders if (f / source).is_file()]
+    if not found:
+        raise DocumentationError(f"C source {source!r} not found in "
+                                 + ", ".join(str(f) for f in folders))
+    text = found[0].read_text(encoding="utf-8")
+    if not text.startswith("/*") or "*/" not in text:
+        raise DocumentationError(f"{found[0]} does not start with a /* comment */")
+    lines = text[2:text.index("*/")].splitlines()
+    return "\n".join(re.sub(r"^ ?\* ?", "", line) for line in lines).strip("\n")
 
 
 # ---------------------------------------------------------------------------- ranges
@@ -251,6 +279,11 @@ def index_html(name: str, fmi_version: str, interfaces: tuple[str, ...], impleme
            "</table>", "<h2>Equations</h2>"]
     for title, text in equations_text(name):
         out += [f"<h3>{e(title)}</h3>", f"<pre>{e(text)}</pre>"]
+    if implementation == "native" and model.c is not None:
+        out += ["<h2>The C implementation</h2>", "<p>The leading comment of each C file "
+                "compiled for this model (all of them are in <code>sources/</code>).</p>"]
+        for source in model.c.sources:
+            out += [f"<h3>{e(source)}</h3>", f"<pre>{e(c_comment(source, model.c))}</pre>"]
     if model.feedthrough:
         out += ["<h2>Direct feedthrough</h2>", "<ul>"]
         out += [f"<li><code>{e(k)}</code> depends on <code>{e(', '.join(d))}</code> at the "
