@@ -297,3 +297,26 @@ def test_the_loop_is_built_once_per_version_in_the_cache():
     path = compiled.loop_library_path()
     assert path.parent == default_cache_dir().parent / "cloop"
     assert compiled.loop_library_path() == path
+
+
+def test_a_noise_source_over_many_chunks_is_read_once_per_step(tmp_path):
+    """A noise source is a stream read in order: the compiled loop's chunks overlap by
+    one step, and each step's sample must still be drawn once (it failed with 'chunks
+    must be read in order' after the first chunk). The sequence equals the Python
+    master's, bit for bit (same generator, same machine, same run)."""
+    from sea_fmu.cosim.runner import run
+
+    text = (ROOT / "scenarios/load_fixed_sine.yaml").read_text()
+    text = text.replace("controller.tau_ref: {kind: sine, amplitude: 0.033, frequency: 2.0}",
+                        "controller.tau_ref: {kind: noise, std: 0.001, seed: 3}")
+    assert "kind: noise, std" in text
+    path = tmp_path / "noise_source.yaml"
+    path.write_text(text)
+    stop = 10.0  # 10 001 steps: the loop reads its sources in chunks of at most 4096 rows
+    native = run(path, stop_time=stop, write=False, variants=["two_dof"], native=True)
+    python = run(path, stop_time=stop, write=False, variants=["two_dof"], native=False)
+    a = native["two_dof"].data["controller.tau_ref"]
+    b = python["two_dof"].data["controller.tau_ref"]
+    assert len(a) == len(b) == round(stop / 1e-3) + 1
+    assert np.array_equal(a, b)
+    assert 0.0009 < np.std(a) < 0.0011

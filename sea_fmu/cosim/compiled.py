@@ -950,7 +950,7 @@ def run_compiled(plan: CompiledPlan, progress: Callable[[int], None] | None = No
     chunk = max(1, min(chunk, cap_rows * k, CHUNK_STEPS))  # a call writes at most cap_rows rows
     if pacing is not None:  # a paced call lasts at most a slice: read no more sources
         chunk = min(chunk, int(_PACE_SLICE / plan.h) + 2)
-    feed = _CSources(plan, chunk) if pacing is None else _PacedSources(plan, chunk)
+    feed = _CSources(plan, chunk)
     hand_over = _HandOver((cap_rows, 1 + c.n_rec), dtype, sink) if pacing is None else \
         _BackgroundHandOver((cap_rows, 1 + c.n_rec), dtype, sink, pacing.rt_priority)
     c.rows = hand_over.ptr
@@ -1091,12 +1091,19 @@ class _BackgroundHandOver:
 
 class _CSources:
     """The plan's sources for the loop: the sampled arrays themselves (``base`` 0), or
-    buffers refilled in place from lazy :class:`~sea_fmu.cosim.record.GridSignal`\\ s."""
+    buffers refilled in place from lazy :class:`~sea_fmu.cosim.record.GridSignal`\\ s.
+
+    The buffers hold a window of steps ``base .. have-1``. A call's window overlaps the
+    next one's by the step a call ends on (and a paced call may end before its chunk's
+    last step, at the end of a slice), so a refill keeps the samples it still needs and
+    samples only the steps after the window: each step once, in order, as a noise
+    source must be read."""
 
     def __init__(self, plan: CompiledPlan, chunk: int):
         self.arrays = plan._src_arrays
         self.lazy = any(isinstance(a, record.GridSignal) for a in self.arrays)
         self.base = 0
+        self.have = 0
         self.buffers = [np.zeros(chunk + 1) for _ in self.arrays] if self.lazy else []
         if self.lazy:
             for m, buf in enumerate(self.buffers):
@@ -1104,24 +1111,6 @@ class _CSources:
 
     def refill(self, first: int, stop: int) -> None:
         """Steps ``first .. stop-1`` into the buffers (nothing for sampled arrays)."""
-        if not self.lazy:
-            return
-        self.base = first
-        for vals, buf in zip(self.arrays, self.buffers, strict=True):
-            buf[:stop - first] = record.source_chunk(vals, first, stop)
-
-
-class _PacedSources(_CSources):
-    """:class:`_CSources` for a paced run, whose calls may end before their chunk's
-    last step (at the end of a slice): the buffers hold a window of steps, and a
-    refill keeps the samples it still needs and samples only the steps after the
-    window (each step once, in order, as a noise source must be read)."""
-
-    def __init__(self, plan: CompiledPlan, chunk: int):
-        super().__init__(plan, chunk)
-        self.have = 0  # the buffers hold steps base .. have-1
-
-    def refill(self, first: int, stop: int) -> None:
         if not self.lazy or stop <= self.have:
             return
         keep = max(0, self.have - first)
