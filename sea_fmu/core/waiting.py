@@ -33,6 +33,7 @@ call them inside an FMU call, where raising would break the FMU.
 
 from __future__ import annotations
 
+import concurrent.futures
 import signal
 import subprocess
 import threading
@@ -41,7 +42,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 __all__ = ["WAIT_SLICE", "SIGNALS", "PENDING_ATTRIBUTE", "SignalPending", "pending_signal",
-           "sleep", "wait_event", "join_thread", "wait_for", "run_process"]
+           "sleep", "wait_event", "join_thread", "wait_for", "run_process", "call_in_threads"]
 
 #: Longest single blocking call of any wait [s]: a signal is acted on within it.
 WAIT_SLICE = 0.1
@@ -51,6 +52,10 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 PENDING_ATTRIBUTE = "pending_signal"
 
 T = TypeVar("T")
+
+#: Set while :func:`call_in_threads` abandons its calls: every :func:`run_process`
+#: then kills its process at its next slice and raises.
+_ABANDON = threading.Event()
 
 
 class SignalPending(KeyboardInterrupt):
@@ -186,6 +191,8 @@ def run_process(cmd: Sequence[str], timeout: float, **popen: Any) -> subprocess.
     output: list[tuple[str, str]] = []
 
     def finished(s: float) -> bool:
+        if _ABANDON.is_set():
+            raise subprocess.SubprocessError("abandoned: the caller was interrupted")
         try:
             output.append(proc.communicate(timeout=s))
         except subprocess.TimeoutExpired:
@@ -203,3 +210,35 @@ def run_process(cmd: Sequence[str], timeout: float, **popen: Any) -> subprocess.
             raise
     stdout, stderr = output[0]
     return subprocess.CompletedProcess(list(cmd), proc.returncode, stdout, stderr)
+
+
+def call_in_threads(calls: Sequence[Callable[[], T]],
+                    max_workers: int | None = None) -> list[concurrent.futures.Future]:
+    """Run ``calls`` in threads (``max_workers``, default one each) and wait for all, in slices.
+
+    A signal handler runs in the main thread only, and a deferred signal is seen
+    only by the waits that ask: threads waiting for compilers (:func:`run_process`)
+    would wait them out. So the caller's thread waits here in :func:`wait_for`'s
+    slices, and when that wait ends by an exception (a handler's ``Interrupted``, a
+    :class:`SignalPending`) the calls are abandoned: every :func:`run_process` (this
+    process's, in any thread) kills its process within a slice and raises, so the
+    threads end at once; then the exception goes on.
+
+    Returns
+    -------
+    list of concurrent.futures.Future
+        One per call, in order, all done.
+    """
+    pool = concurrent.futures.ThreadPoolExecutor(max_workers=max_workers or len(calls) or 1)
+    try:
+        futures = [pool.submit(call) for call in calls]
+        wait_for(lambda s: not concurrent.futures.wait(futures, s).not_done)
+    except BaseException:
+        _ABANDON.set()
+        try:
+            pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            _ABANDON.clear()
+        raise
+    pool.shutdown(wait=True)
+    return futures

@@ -57,6 +57,7 @@ step size (only in the annotation; give it to the importer).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import math
@@ -64,7 +65,6 @@ import os
 import tempfile
 import zipfile
 from collections.abc import Mapping
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -73,6 +73,7 @@ from xml.etree import ElementTree as ET
 from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.sources import CHIRP_METHODS, SOURCE_KINDS
+from sea_fmu.core.waiting import call_in_threads
 from sea_fmu.cosim.fmi import declared_unit
 from sea_fmu.cosim.scenario.checks import validate_against_fmus
 from sea_fmu.cosim.scenario.fmus import model_info, resolve_fmu, set_values
@@ -442,11 +443,11 @@ def _native_copies(plan: _Plan, fmi: str, native: bool) -> tuple[dict, bool]:
     whether the sources are native."""
     sc = plan.sc
     wanted = native_components(sc, fmi, native)
-    with ThreadPoolExecutor(max_workers=min(4, len(wanted) or 1)) as pool:
-        jobs = {inst: pool.submit(native_copy, model, plan.params[inst], fmi,
-                                  f"{sc.where(('instances', inst))}: instances.{inst}")
-                for inst, model in wanted.items()}
-        paths = {inst: job.result() for inst, job in jobs.items()}
+    jobs = call_in_threads([functools.partial(
+        native_copy, model, plan.params[inst], fmi,
+        f"{sc.where(('instances', inst))}: instances.{inst}") for inst, model in wanted.items()],
+        max_workers=4)
+    paths = {inst: job.result() for inst, job in zip(wanted, jobs, strict=True)}
     return paths, native_sources(sc, fmi, native)
 
 
@@ -533,11 +534,10 @@ def _resources(plan: _Plan):
     if plan.native_sources:
         fmi = "3" if any(model_info(p).description.fmiVersion == "3.0"
                          for p in (plan.paths or {}).values()) else "2"
-        with ThreadPoolExecutor(max_workers=min(4, len(plan.sources))) as pool:
-            jobs = {key: pool.submit(native_copy, SOURCE_NAME, params, fmi,
-                                     f"sources.{key[0]}.{key[1]}")
-                    for key, params in plan.sources.items()}
-            copies = {key: job.result() for key, job in jobs.items()}
+        jobs = call_in_threads([functools.partial(native_copy, SOURCE_NAME, params, fmi,
+                                                  f"sources.{key[0]}.{key[1]}")
+                                for key, params in plan.sources.items()], max_workers=4)
+        copies = {key: job.result() for key, job in zip(plan.sources, jobs, strict=True)}
         for key, path in copies.items():
             resources[f"resources/{plan.src_names[key]}.fmu"] = path.read_bytes()
         return resources, model_info(next(iter(copies.values())))

@@ -105,12 +105,13 @@ sources, compiler identity and flags) differs from its stamp file.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from sea_fmu.core import interface
+from sea_fmu.core.waiting import call_in_threads
 from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.build import BuiltFmus
 from sea_fmu.fmu.builder import (
@@ -204,11 +205,10 @@ def build_native_fmus(out_dir: Path | str | None = None,
             key = hashlib.sha256("\0".join(extra_cflags).encode()).hexdigest()[:12]
             out = out / f"cflags-{key}"
     make_folder(out)
-    # one compiler process per FMU, run side by side
-    with ThreadPoolExecutor(max_workers=len(wanted) or 1) as pool:
-        jobs = {name: pool.submit(build_fmu, name, "2.0", out / f"{name}.fmu", fixed,
-                                  force=force, extra_cflags=extra_cflags)
-                for name in wanted}
+    # one compiler process per FMU, run side by side (waited for in slices: a signal ends it)
+    jobs = dict(zip(wanted, call_in_threads(
+        [functools.partial(build_fmu, name, "2.0", out / f"{name}.fmu", fixed, force=force,
+                           extra_cflags=extra_cflags) for name in wanted]), strict=True))
     paths = BuiltFmus()
     for name, job in jobs.items():
         try:

@@ -34,11 +34,12 @@ when the digest of its inputs changes.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from sea_fmu.core import interface
+from sea_fmu.core.waiting import call_in_threads
 from sea_fmu.fmu import native
 from sea_fmu.fmu.builder import (
     FMI3_PLATFORM,
@@ -101,10 +102,9 @@ def build_fmi3_fmus(out_dir: Path | str | None = None,
     fixed = resolve_settings(settings)
     out = make_folder(Path(out_dir).expanduser() if out_dir is not None
                       else native_cache_dir(settings) / "fmi3")
-    with ThreadPoolExecutor(max_workers=len(wanted) or 1) as pool:
-        jobs = {name: pool.submit(build_fmu, name, "3.0", out / f"{name}.fmu", fixed)
-                for name in wanted}
-    return {name: job.result() for name, job in jobs.items()}
+    jobs = call_in_threads([functools.partial(build_fmu, name, "3.0", out / f"{name}.fmu",
+                                              fixed) for name in wanted])
+    return {name: job.result() for name, job in zip(wanted, jobs, strict=True)}
 
 
 def build_me_fmus(out_dir: Path | str | None = None,
@@ -137,7 +137,7 @@ def build_me_fmus(out_dir: Path | str | None = None,
     out = Path(out_dir).expanduser() if out_dir is not None else native_cache_dir(None) / "me"
     folders = {v: make_folder(out / ("fmi2" if v == "2.0" else "fmi3")) for v in wanted}
     fixed = resolve_settings(None)
-    with ThreadPoolExecutor(max_workers=len(wanted) or 1) as pool:
-        jobs = {v: pool.submit(build_fmu, ME_MODEL, v, folders[v] / f"{ME_MODEL}.fmu", fixed)
-                for v in wanted}
-    return {v: job.result() for v, job in jobs.items()}
+    jobs = call_in_threads([functools.partial(build_fmu, ME_MODEL, v,
+                                              folders[v] / f"{ME_MODEL}.fmu", fixed)
+                            for v in wanted])
+    return {v: job.result() for v, job in zip(wanted, jobs, strict=True)}
