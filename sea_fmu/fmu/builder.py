@@ -519,14 +519,20 @@ def _fmi2_interfaces(root: ET.Element, name: str, model: interface.Model,
             ET.SubElement(files, "File", {"name": src})
 
 
+def _variable_attrs(vr: int, v) -> dict[str, str]:
+    """The attributes a variable has in both FMI versions' modelDescription."""
+    attrs = {"name": v.name, "valueReference": str(vr), "description": v.description,
+             "causality": v.causality, "variability": v.variability}
+    if v.initial is not None:
+        attrs["initial"] = v.initial
+    return attrs
+
+
 def _fmi2_variables(root: ET.Element, model: interface.Model, fixed) -> None:
     mv = ET.SubElement(root, "ModelVariables")
     index = {v.name: vr for vr, v in enumerate(model.table)}
     for vr, v in enumerate(model.table):
-        attrs = {"name": v.name, "valueReference": str(vr), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
-        if v.initial is not None:
-            attrs["initial"] = v.initial
+        attrs = _variable_attrs(vr, v)
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
         type_attrs = {}
         start = _start(v, fixed)
@@ -607,10 +613,7 @@ def _fmi3_variables(root: ET.Element, model: interface.Model, fixed) -> None:
     mv = ET.SubElement(root, "ModelVariables")
     index = {v.name: vr for vr, v in enumerate(model.table)}
     for vr, v in enumerate(model.table):
-        attrs = {"name": v.name, "valueReference": str(vr), "description": v.description,
-                 "causality": v.causality, "variability": v.variability}
-        if v.initial is not None:
-            attrs["initial"] = v.initial
+        attrs = _variable_attrs(vr, v)
         start = _start(v, fixed)
         if v.type == "Real" and v.unit:
             attrs["unit"] = v.unit
