@@ -42,6 +42,45 @@
  * reaches the host's logger as its format argument with every '%' doubled, so
  * a host that formats it prints the text and one that does not (fmpy) reads it.
  *
+ * Process exit. Two defects of the exit-time code make C hosts (fmusim,
+ * OMSimulator) die after complete results with "free(): corrupted unsorted
+ * chunks" (rc 134) or SIGSEGV (rc 139), as the heap's layout (the working
+ * directory's length alone changes it) decides:
+ *
+ *  1. pythonfmu 0.7 (PySlaveInstance.cpp) keeps its interpreter in a
+ *     namespace-scope std::shared_ptr<PyState> and releases it twice: exit()
+ *     runs the atexit list, where the shared_ptr's static destructor frees the
+ *     PyState (the 128-byte make_shared block), and then _dl_fini runs the
+ *     library's __attribute__((destructor)), whose `pyState = nullptr` works on
+ *     the destroyed shared_ptr, reads the freed use count and may destroy the
+ *     PyState again (valgrind: invalid read in finalizePythonInterpreter of a
+ *     block free'd by __run_exit_handlers).
+ *  2. When pythonfmu initialised Python, ~PyState runs Py_Finalize in its
+ *     worker thread, and extension modules do not all survive finalization:
+ *     scipy 1.17's _uarray frees its BackendNotImplementedError type in its
+ *     module's m_free while the module dict still holds it (valgrind: invalid
+ *     read in free_keys_object from _PyGC_CollectNoFail in Py_FinalizeEx; the
+ *     defect of Quansight-Labs/uarray PR 271; CPython documents that modules
+ *     may not survive Py_FinalizeEx).
+ *
+ * So the guard owns the interpreter's lifetime. Before pythonfmu's first
+ * instance it initialises Python itself if the host has not (Py_InitializeEx(0):
+ * no Python signal handlers in a C host, so Ctrl-C still reaches the host) and
+ * releases the GIL; pythonfmu then sees an initialised interpreter and never
+ * finalizes it (its PyState worker ends at once). The interpreter is not
+ * finalized at exit at all - the process's memory goes with it - but Python's
+ * sys.stdout and sys.stderr are flushed. And after loading pythonfmu's library
+ * (after its static destructors were registered) the guard registers with
+ * atexit() a handler that calls pythonfmu's exported finalizePythonInterpreter;
+ * atexit handlers run in reverse order of registration, so it runs first: the
+ * one PyState is released once (it only joins the finished worker) and the
+ * shared_ptr is left empty for the static destructor and the ELF destructor
+ * that follow. The guard pins itself (RTLD_NODELETE) so the handler is still
+ * mapped at exit. In a Python host (fmpy) the host owns the interpreter; the
+ * handler only releases the PyState. Python is never finalized at the last
+ * fmi2FreeInstance either: a host may instantiate again, and numpy cannot be
+ * imported into a second interpreter.
+ *
  * Built by sea_fmu.fmu.build with -DSEAFMU_MODEL="..." -DSEAFMU_GUID="..."
  * -DSEAFMU_CAN_GET_SET_STATE=0|1 -DSEAFMU_CAN_SERIALIZE=0|1.
  */
@@ -159,6 +198,81 @@ static const char *own_path(void)
     return info.dli_fname;
 }
 
+/* ------------------------------------------------------------------ process exit */
+
+/* The parts of Python's C API the guard calls (see "Process exit" above), found in the
+ * process (libpython is loaded: pythonfmu's library needs it). */
+typedef struct {
+    int (*IsInitialized)(void);
+    void (*InitializeEx)(int);
+    void *(*SaveThread)(void);
+    int (*GILStateEnsure)(void);
+    void (*GILStateRelease)(int);
+    int (*RunSimpleStringFlags)(const char *, void *);
+} PythonApi;
+
+typedef void FinalizeFunction(void);
+static FinalizeFunction *inner_finalize = NULL; /* pythonfmu's finalizePythonInterpreter */
+static PythonApi py;
+static int own_interpreter = 0; /* 1: this guard initialised Python */
+
+static void *symbol(void *lib, const char *name)
+{
+    return dlsym(lib, name);
+}
+
+static int python_api(PythonApi *p)
+{
+    void *f[6];
+    static const char *const names[] = {"Py_IsInitialized", "Py_InitializeEx",
+        "PyEval_SaveThread", "PyGILState_Ensure", "PyGILState_Release",
+        "PyRun_SimpleStringFlags"};
+    size_t i;
+    for (i = 0; i < 6; i++) {
+        if ((f[i] = symbol(RTLD_DEFAULT, names[i])) == NULL) {
+            return 0;
+        }
+    }
+    memcpy(&p->IsInitialized, &f[0], sizeof f[0]);
+    memcpy(&p->InitializeEx, &f[1], sizeof f[1]);
+    memcpy(&p->SaveThread, &f[2], sizeof f[2]);
+    memcpy(&p->GILStateEnsure, &f[3], sizeof f[3]);
+    memcpy(&p->GILStateRelease, &f[4], sizeof f[4]);
+    memcpy(&p->RunSimpleStringFlags, &f[5], sizeof f[5]);
+    return 1;
+}
+
+static void at_exit(void)
+{
+    if (own_interpreter && py.IsInitialized()) {
+        int gil = py.GILStateEnsure();
+        py.RunSimpleStringFlags("import sys\nfor _f in (sys.stdout, sys.stderr):\n"
+                                "    try:\n        _f.flush()\n    except Exception:\n"
+                                "        pass\n", NULL);
+        py.GILStateRelease(gil);
+    }
+    if (inner_finalize != NULL) {
+        inner_finalize(); /* once: the shared_ptr is empty afterwards */
+    }
+}
+
+/* Called once, right after pythonfmu's library was loaded (after its static destructors
+ * were registered): own the interpreter, pin this library, register at_exit. */
+static void own_the_exit(void *lib, const char *self)
+{
+    void *sym = symbol(lib, "finalizePythonInterpreter");
+    if (python_api(&py) && !py.IsInitialized()) {
+        py.InitializeEx(0);
+        (void)py.SaveThread(); /* the GIL is free for pythonfmu's PyGILState_Ensure */
+        own_interpreter = 1;
+    }
+    if (sym == NULL || dlopen(self, RTLD_LAZY | RTLD_NOLOAD | RTLD_NODELETE) == NULL) {
+        return; /* not pythonfmu 0.7's library, or not pinned: leave its exit as it is */
+    }
+    memcpy(&inner_finalize, &sym, sizeof sym);
+    atexit(at_exit);
+}
+
 /* Load pythonfmu's library (once); on failure write the reason to why. */
 static int load_inner(char *why, size_t n)
 {
@@ -212,6 +326,7 @@ static int load_inner(char *why, size_t n)
     if (ok) {
         api = loaded;
         api_loaded = 1;
+        own_the_exit(lib, self);
     }
     pthread_mutex_unlock(&lock);
     return ok;
