@@ -41,7 +41,13 @@ FmuStatus fmu_update_discrete_states(void *c, const char *fn, FmuEventInfo *info
     info->need_update = 0;
     info->terminate = 0;
     info->nominals_changed = 0;
-    info->values_changed = 0;
+    /* Reported after every event: the mode or the held sample may have changed the
+     * right-hand side, so the integrator must restart from here. fmusim's CVODE
+     * restarts only on this flag; without it, it went on from a history integrated past
+     * the event with the inputs before it, and failed ("error test failed repeatedly",
+     * SeaPlantME at rtol 1e-9, t = 0.172 s). The states are the same: re-reading them
+     * costs a host nothing but the restart it should make anyway. */
+    info->values_changed = 1;
     return FMU_OK;
 }
 
