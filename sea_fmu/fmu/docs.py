@@ -142,7 +142,7 @@ def c_comment(source: str, c: interface.NativeC) -> str:
     if not found:
         raise DocumentationError(f"C source {source!r} not found in "
                                  + ", ".join(str(f) for f in folders))
-    text = found[0].read_text(encoding="utf-8")
+    text = found[0].read_text(encoding="utf-8").lstrip()
     if not text.startswith("/*") or "*/" not in text:
         raise DocumentationError(f"{found[0]} does not start with a /* comment */")
     lines = text[2:text.index("*/")].splitlines()
@@ -277,8 +277,12 @@ def index_html(name: str, fmi_version: str, interfaces: tuple[str, ...], impleme
            "</td></tr>",
            f"<tr><th>Capabilities</th><td>{e(_capabilities(model))}</td></tr>",
            "</table>", "<h2>Equations</h2>"]
-    for title, text in equations_text(name):
-        out += [f"<h3>{e(title)}</h3>", f"<pre>{e(text)}</pre>"]
+    if name in EQUATIONS or implementation != "native" or model.c is None:
+        for title, text in equations_text(name):
+            out += [f"<h3>{e(title)}</h3>", f"<pre>{e(text)}</pre>"]
+    else:  # a model that is one C file and its row: its equations are in that file
+        out.append("<p>This model has no Python core module: its equations are in the "
+                   "leading comment of its C file, below.</p>")
     if implementation == "native" and model.c is not None:
         out += ["<h2>The C implementation</h2>", "<p>The leading comment of each C file "
                 "compiled for this model (all of them are in <code>sources/</code>).</p>"]
