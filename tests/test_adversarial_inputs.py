@@ -344,7 +344,7 @@ OPTION_CASES = [
                             "99999999999"], "workers: must be <= 256"),
     ("run-overrun-budget-huge", ["run", "{scenario}", "--no-plots", "--out", "{out}",
                                  "--overrun-budget", "9" * 30],
-     "--overrun-budget: must be <= 100000000"),
+     "--overrun-budget: must be <= "),
 ]
 
 

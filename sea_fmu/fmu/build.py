@@ -74,6 +74,7 @@ from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.inputfile import read_regular_file
 from sea_fmu.core.waiting import run_process
+from sea_fmu.fmu.docs import parse_source
 
 __all__ = ["BuildError", "GuardUnavailableWarning", "BuiltFmus", "RECIPES", "MODEL_FMUS",
            "REQUIREMENTS", "GUARD_CFLAGS", "build_fmus", "fmu_path", "default_cache_dir",
@@ -399,7 +400,7 @@ def _rewrite_imports(text: str, filename: str, package: str) -> str:
     BuildError
         If the file uses ``import sea_fmu...`` (only ``from ... import`` can be renamed).
     """
-    tree = ast.parse(text, filename=filename)
+    tree = parse_source(text, filename)
     lines = text.splitlines(keepends=True)
     offsets = [0]
     for line in lines:
@@ -461,7 +462,7 @@ def _check_bundle(files: Mapping[str, bytes], package: str, top: str) -> None:
         here = rel.removesuffix(".py").split("/")
         if here[-1] == "__init__":
             here = here[:-1] + ["__init__"]
-        for module, level, line, eager in _all_imports(ast.parse(data, filename=rel)):
+        for module, level, line, eager in _all_imports(parse_source(data, rel)):
             if level:
                 base = here[:-level]
                 target = ".".join(base + ([module] if module else []))

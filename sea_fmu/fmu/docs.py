@@ -29,6 +29,7 @@ import ast
 import html
 import re
 import struct
+import threading
 import zlib
 from collections.abc import Mapping
 from pathlib import Path
@@ -72,10 +73,22 @@ _INTERFACES = {"cs": "Co-Simulation", "me": "Model Exchange"}
 
 
 # ---------------------------------------------------------------------------- equations
+#: ``ast.parse`` is not safe in concurrent threads on CPython 3.11 (FMUs are built in threads:
+#: "SystemError: AST constructor recursion depth mismatch"), so every parse takes its turn.
+_AST_LOCK = threading.Lock()
+
+
+def parse_source(source: str, filename: str = "<unknown>") -> ast.Module:
+    """``ast.parse(source, filename)``, one thread at a time (see ``_AST_LOCK``)."""
+    with _AST_LOCK:
+        return ast.parse(source, filename=filename)
+
+
 def _docstring(rel: str) -> str:
     path = _PKG / rel
     try:
-        text = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8")), clean=True)
+        text = ast.get_docstring(parse_source(path.read_text(encoding="utf-8"), str(path)),
+                                 clean=True)
     except (OSError, SyntaxError) as exc:
         raise DocumentationError(f"cannot read the docstring of {path}: {exc}") from None
     if not text:
