@@ -840,7 +840,8 @@ def write_plots(res: RunResult, folder: Path, only: list[str] | None = None) -> 
 
 
 def summary_lines(res: RunResult) -> list[str]:
-    """One line per variant and metric: the figures ``sea-fmu run`` prints."""
+    """One line per variant and metric: the figures ``sea-fmu run`` prints, each with its
+    unit (the FMUs' interface, :attr:`RunResult.units`)."""
     out = []
     for v in res.variants.values():
         for name, f in v.metrics.items():
@@ -850,7 +851,7 @@ def summary_lines(res: RunResult) -> list[str]:
             elif kind == "realtime":
                 text = realtime_summary(f)
             else:
-                text = metrics.KINDS[kind].summary(f)
+                text = metrics.KINDS[kind].summary(f, res.units)
             out.append(f"{v.name}: {name}: {text}")
     return out
 

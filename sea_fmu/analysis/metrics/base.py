@@ -7,7 +7,8 @@ A metric kind is one module of :mod:`sea_fmu.analysis.metrics` with
 * ``compute(spec, data, window, context) -> (figures, extras)``: JSON-ready figures
   and the arrays its plot needs, from a run's recorded data;
 * ``plot(spec, name, runs, folder, title, units) -> list of file names``;
-* ``summary(figures) -> str``: the line ``sea-fmu run`` prints;
+* ``summary(figures, units) -> str``: the line ``sea-fmu run`` prints, every figure with
+  its unit (``units``: column -> unit, from the FMUs' interface);
 * ``Stream(spec, grid, context)``: the same figures from a streaming pass over the record as
   the run writes it (a :class:`WindowedStream`: ``write(block)`` per chunk of rows, then
   ``finish(context, decimated)``), for runs too long to keep; its memory does not grow
@@ -30,7 +31,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["MetricError", "MetricSpec", "Context", "StrictModel", "Finite", "VarRef", "REF",
-           "select", "window", "figure", "label", "fmt", "per_run", "Grid", "WindowedStream",
+           "select", "window", "figure", "label", "fmt", "with_unit", "per_run", "Grid",
+           "WindowedStream",
            "SequentialLstsq", "Moments"]
 
 #: ``instance.variable`` (the variable name may contain dots).
@@ -165,6 +167,13 @@ def fmt(x: Any, spec: str = ".4g") -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "n/a"
     return format(x, spec)
+
+
+def with_unit(x: Any, unit: str | None, spec: str = ".4g") -> str:
+    """:func:`fmt` of ``x`` followed by ``unit`` (as the FMU interface names it; nothing
+    for a dimensionless ``1`` or an unknown unit)."""
+    text = fmt(x, spec)
+    return f"{text} {unit}" if unit and unit != "1" and text != "n/a" else text
 
 
 def figure(nrows: int = 1, ncols: int = 1, height: float = 2.6, width: float = 8.0,

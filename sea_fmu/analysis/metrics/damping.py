@@ -7,6 +7,7 @@ Fig. 12).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Annotated, Any, Literal
 
@@ -201,8 +202,9 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
     return out, {"t": t, "x": x, "decay": d}
 
 
-def summary(f: dict[str, Any]) -> str:
-    """The line ``sea-fmu run`` prints."""
+def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
+    """The line ``sea-fmu run`` prints (every figure is dimensionless but the frequency,
+    so ``units`` is not needed)."""
     if f.get("damping_ratio") is None or math.isnan(f["damping_ratio"]):
         return f"no oscillation (zeta >= {fmt(f['damping_ratio_min'], '.2f')})"
     return (f"zeta {fmt(f['damping_ratio'], '.3f')}, decay ratio "

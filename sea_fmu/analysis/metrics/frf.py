@@ -8,6 +8,7 @@ and the response.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
@@ -31,7 +32,7 @@ from sea_fmu.analysis.metrics.base import (
 )
 
 __all__ = ["Spec", "FrfEstimate", "frf_estimate", "frf_bandwidth", "theory_design",
-           "compute", "plot", "summary", "Stream"]
+           "compute", "plot", "summary", "Stream", "NOT_REACHED", "bandwidth_text"]
 
 KIND = "frf"
 
@@ -264,11 +265,26 @@ def _figures(spec: Spec, est: FrfEstimate, context: Context) -> tuple[dict[str, 
     return out, extra
 
 
-def summary(f: dict[str, Any]) -> str:
-    """The line ``sea-fmu run`` prints."""
-    th = f.get("theory") or {}
-    text = (f"-3 dB bandwidth {fmt(f['bandwidth_hz'])} Hz, phase "
+#: The words for a -3 dB bandwidth the estimate does not reach in its band, in the
+#: summary line and in the plot (``{f_max}``: the band's upper end [Hz]).
+NOT_REACHED = "not reached in band (up to {f_max:.3g} Hz)"
+
+
+def bandwidth_text(f: dict[str, Any]) -> str:
+    """``-3 dB bandwidth 12.2 Hz, phase -85.0 deg`` or ``-3 dB bandwidth not reached in
+    band (up to 5 Hz)`` from a run's ``frf`` figures."""
+    bw = f.get("bandwidth_hz")
+    if bw is None or math.isnan(bw):
+        return "-3 dB bandwidth " + NOT_REACHED.format(f_max=f["band_hz"][-1])
+    return (f"-3 dB bandwidth {fmt(bw)} Hz, phase "
             f"{fmt(f['phase_at_bandwidth_deg'], '.1f')} deg")
+
+
+def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
+    """The line ``sea-fmu run`` prints (frequencies [Hz] and phases [deg]: ``units`` not
+    needed)."""
+    th = f.get("theory") or {}
+    text = bandwidth_text(f)
     if th:
         text += (f" (theory G1: {fmt(th['bandwidth_hz'])} Hz, "
                  f"{fmt(th['phase_at_bandwidth_deg'], '.1f')} deg)")
@@ -305,7 +321,8 @@ def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
     bw = f.get("bandwidth_hz")
     title = f"{scenario} / {v.name}: {m.output} / {m.input}"
     title += (f", -3 dB at {bw:.3g} Hz, phase {f['phase_at_bandwidth_deg']:.0f} deg"
-              if bw is not None and not math.isnan(bw) else ", -3 dB not reached in band")
+              if bw is not None and not math.isnan(bw)
+              else ", -3 dB " + NOT_REACHED.format(f_max=f["band_hz"][-1]))
     ax[0, 0].set_title(title, fontsize=10)
     ax[0, 0].set_ylabel("magnitude [dB]")
     ax[1, 0].set_ylabel("phase [deg]")

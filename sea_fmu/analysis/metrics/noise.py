@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -18,7 +19,7 @@ from sea_fmu.analysis.metrics.base import (
     VarRef,
     WindowedStream,
     _arrays,
-    fmt,
+    with_unit,
 )
 
 __all__ = ["Spec", "noise", "compute", "plot", "summary", "Stream"]
@@ -95,9 +96,9 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
             "std": noise(data[spec.signal][w], ref, t, spec.frequency)}, None
 
 
-def summary(f: dict[str, Any]) -> str:
-    """The line ``sea-fmu run`` prints."""
-    return f"std {fmt(f['std'])}"
+def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
+    """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
+    return f"std {with_unit(f['std'], (units or {}).get(f.get('signal', '')))}"
 
 
 def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:

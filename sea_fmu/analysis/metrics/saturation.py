@@ -7,6 +7,7 @@ variant or a sweep that changes the limit is measured against its own limit.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Annotated, Any, Literal
 
@@ -24,6 +25,7 @@ from sea_fmu.analysis.metrics.base import (
     _arrays,
     _sample_time,
     fmt,
+    with_unit,
 )
 
 __all__ = ["Spec", "Saturation", "saturation", "compute", "plot", "summary", "Stream"]
@@ -133,9 +135,10 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
             **s.as_dict()}, None
 
 
-def summary(f: dict[str, Any]) -> str:
-    """The line ``sea-fmu run`` prints."""
-    return (f"{fmt(f['time_s'])} s at the limit {fmt(f['limit'])} "
+def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
+    """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
+    unit = (units or {}).get(f.get("signal", ""))
+    return (f"{fmt(f['time_s'])} s at the limit {with_unit(f['limit'], unit)} "
             f"({fmt(100 * f['fraction'], '.3g')} % of the window, {f['episodes']} episodes)")
 
 

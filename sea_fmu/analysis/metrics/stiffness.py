@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -130,13 +131,13 @@ def _theory(params: dict[str, Any], phi: np.ndarray, t: np.ndarray) -> dict[str,
     return {"K": K, "frequency_hz": f_motion, "formula": "Re Z(j 2 pi f), sea_fmu.core.impedance"}
 
 
-def summary(f: dict[str, Any]) -> str:
-    """The line ``sea-fmu run`` prints."""
+def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
+    """The line ``sea-fmu run`` prints (``K`` is always [N.m/rad]: ``units`` not needed)."""
     text = f"K = {fmt(f['K'])} N.m/rad"
     if "target" in f:
-        text += f", target {fmt(f['target'])} (ratio {fmt(f['ratio'], '.3f')})"
+        text += f", target {fmt(f['target'])} N.m/rad (ratio {fmt(f['ratio'], '.3f')})"
     if isinstance(f.get("theory"), dict):
-        text += f", theory {fmt(f['theory']['K'])}"
+        text += f", theory {fmt(f['theory']['K'])} N.m/rad"
     return text
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -20,6 +21,7 @@ from sea_fmu.analysis.metrics.base import (
     fmt,
     label,
     per_run,
+    with_unit,
 )
 
 __all__ = ["Spec", "TrackingFigures", "tracking", "compute", "plot", "summary", "Stream"]
@@ -97,9 +99,11 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
     return out, {"t": t}
 
 
-def summary(f: dict[str, Any]) -> str:
-    """The line ``sea-fmu run`` prints."""
-    return (f"RMS error {fmt(f['rms_error'])}, max {fmt(f['max_error'])} "
+def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
+    """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
+    unit = (units or {}).get(f.get("output", ""))
+    return (f"RMS error {with_unit(f['rms_error'], unit)}, max "
+            f"{with_unit(f['max_error'], unit)} "
             f"({fmt(100 * f['relative_rms'], '.3g')} % of the reference RMS)")
 
 
