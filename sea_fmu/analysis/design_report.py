@@ -64,7 +64,9 @@ def design_figures(settings: dict[str, float] | None = None) -> dict[str, Any]:
     -------
     dict
         Keys ``plant``, ``C1``, ``C2``, ``G1``, ``CL`` (``{"num", "den"}``,
-        highest power first, unnormalised), ``bandwidth_hz``,
+        highest power first, unnormalised), ``plant_monic`` (the plant with its
+        denominator divided by its leading coefficient, as the paper prints ``P(s)``),
+        ``bandwidth_hz``,
         ``phase_at_bandwidth_deg``, ``closed_loop_poles``, ``margins``,
         ``noise_gain``, ``Ts`` and the same figures for the PI under ``pi``.
 
@@ -108,6 +110,7 @@ def _figures(d: TorqueDesign, Ts: float) -> dict[str, Any]:
     return {
         "structure": d.structure.name.lower().replace("two_dof", "2-dof"),
         "plant": d.plant.as_dict(),
+        "plant_monic": monic(d.plant.num, d.plant.den),
         "C1": d.C1.as_dict(),
         "C2": d.C2.as_dict(),
         "G1": d.G1.as_dict(),
@@ -122,6 +125,13 @@ def _figures(d: TorqueDesign, Ts: float) -> dict[str, Any]:
     }
 
 
+def monic(num, den) -> dict[str, list[float]]:
+    """``num/den`` with both divided by ``den``'s leading coefficient (highest power
+    first): ``P(s) = (3.2056 s + 94.38) / (s^3 + 74.78 s^2 + 2020.1 s)`` for Table 1."""
+    lead = float(den[0])
+    return {"num": [float(c) / lead for c in num], "den": [float(c) / lead for c in den]}
+
+
 def _poly(c: list[float]) -> str:
     n = len(c) - 1
     terms = []
@@ -130,7 +140,8 @@ def _poly(c: list[float]) -> str:
         if v == 0:
             continue
         s = {0: "", 1: " s"}.get(power, f" s^{power}")
-        terms.append(f"{v:+.6g}{s}")
+        terms.append(("+" if v > 0 else "-") + s.lstrip() if abs(v) == 1 and power
+                     else f"{v:+.6g}{s}")
     return " ".join(terms).lstrip("+") or "0"
 
 
@@ -144,6 +155,10 @@ def format_table(fig: dict[str, Any]) -> str:
         for name in names:
             lines.append(f"  {name:<5} num: {_poly(f[name]['num'])}")
             lines.append(f"  {'':<5} den: {_poly(f[name]['den'])}")
+            if name == "plant":
+                p = f["plant_monic"]
+                lines.append(f"  {'':<5} normalised (monic denominator): P(s) = "
+                             f"({_poly(p['num'])}) / ({_poly(p['den'])})")
         m = f["margins"]
         poles = ", ".join(f"{re:.4g}{im:+.4g}j" if im else f"{re:.4g}" for re, im in
                           f["closed_loop_poles"])
