@@ -68,8 +68,11 @@ class _Guarded(TyperGroup):
 
 
 app = typer.Typer(cls=_Guarded, add_completion=False, no_args_is_help=True,
-                  help="Torque and impedance control of a cable-driven SEA as FMUs: FMI 2.0 "
-                       "and 3.0, co-simulation and Model Exchange, native C and pythonfmu.")
+                  help="Design, co-simulate and test the torque and impedance control of a "
+                       "cable-driven series elastic actuator: FMUs (FMI 2.0 and 3.0, "
+                       "co-simulation and Model Exchange, native C or pythonfmu), scenario "
+                       "runs and sweeps, identification, a rig for hardware in the loop, and "
+                       "the paper's report.")
 
 
 def _version(value: bool) -> None:
