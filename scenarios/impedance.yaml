@@ -38,7 +38,7 @@ variants:
   inverse: {controller.compensator: true, controller.compensator_kind: 1}
   uncompensated: {controller.compensator: false}
 
-sweeps:
+grid:
   - param: controller.I_d
     values: [0.00968, 0.02904, 0.0484, 0.06776]
     labels: [Id_0.2Ks, Id_0.6Ks, Id_1.0Ks, Id_1.4Ks]

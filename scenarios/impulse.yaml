@@ -40,7 +40,7 @@ sources:
 record: [plant.phi_L, plant.omega_L, plant.tau_L, human.tau_h, controller.tau_d,
          controller.omega_d, plant.omega_cmd]
 
-sweeps:
+grid:
   - param: controller.I_d
     values: [0.00968, 0.0484, 0.06776]
     labels: [Id_0.2Ks, Id_1.0Ks, Id_1.4Ks]

@@ -37,7 +37,7 @@
   solver annotation (CVODE at the instance's ``rtol``), the only way OMSimulator runs it.
 
 What the importers do with it is :data:`IMPORTERS` (measured with fmpy 0.3.32,
-libcosimpy 0.0.6 and fmu-manipulation-toolbox 2.0, see ``tests/test_ssp.py``):
+libcosimpy 0.0.6 and fmu-manipulation-toolbox 2.0, see ``tests/cosim/test_ssp.py``):
 all three step every component from ``t`` with the inputs exchanged after the
 previous step, i.e. **Jacobi** coupling, so a scenario with ``coupling:
 jacobi`` gives the master's result.
@@ -51,7 +51,7 @@ runs FMI 3.0 components is the importer's matter: fmpy 0.3's ``simulate_ssp`` ma
 Not exportable (:class:`SspExportError`): a source on an input that also has a
 connection (the master adds the two; an SSP connection cannot), and sources of
 kind ``table`` and ``sum`` (neither SignalSource has a table or nesting). Not carried
-over: ``record``, ``metrics``, ``sweeps`` beyond the chosen variant, ``output_interval`` and the
+over: ``record``, ``metrics``, ``grid`` beyond the chosen variant, ``output_interval`` and the
 step size (only in the annotation; give it to the importer).
 """
 

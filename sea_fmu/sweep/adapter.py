@@ -91,7 +91,7 @@ def prepare(scenario: Scenario, native: bool = False, stop_time: float | None = 
 
 
 def variant_names(prepared: Prepared) -> list[str]:
-    """The names of the scenario's runs (its variants times its ``sweeps:``), in order."""
+    """The names of the scenario's runs (its variants times its ``grid:``), in order."""
     return [v.name for v in prepared.runs]
 
 

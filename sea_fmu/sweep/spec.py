@@ -471,7 +471,7 @@ class _Checker:
         for name, over in sc.variants.items():
             for ref in over:
                 self.set_by.setdefault(ref, repr(name))
-        self.set_by.update({sw.param: "sweeps" for sw in sc.sweeps})
+        self.set_by.update({sw.param: "grid" for sw in sc.grid})
 
     def add(self, loc: tuple, msg: str) -> None:
         self.out.append(f"{adapter.where(self.file, self.lines, ('sweep',) + loc)}: "
@@ -494,7 +494,7 @@ class _Checker:
             msg = f"{ref} is {typ}; this needs {' or '.join(types)}"
         elif ref in self.set_by:
             who = self.set_by[ref]
-            msg = (f"{ref} is also set by {'the sweeps' if who == 'sweeps' else 'variant ' + who}"
+            msg = (f"{ref} is also set by {'the grid' if who == 'grid' else 'variant ' + who}"
                    f": the sample's value would replace it; vary it in one place")
         else:
             return info

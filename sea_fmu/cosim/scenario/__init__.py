@@ -21,7 +21,7 @@ the pydantic models below, every model with ``extra="forbid"`` and strict types
     variants:                        # named parameter overrides
       two_dof: {controller.structure: 0}
       pi: {controller.structure: 1, controller.Kp: 204.0, controller.Ki: 111.0}
-    sweeps:                          # each multiplies the variants
+    grid:                            # each entry multiplies the variants
       - {param: controller.I_d, values: [0.00968, 0.0484], labels: [soft, stiff]}
     metrics:
       - {kind: tracking, reference: controller.tau_ref, output: plant.tau_L, after: 1.0}

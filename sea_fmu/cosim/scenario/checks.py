@@ -170,24 +170,24 @@ def _check_variants(sc: Scenario, add, names: set[str]) -> None:
                 add(("variants", vn, k), p)
 
 
-def _check_sweeps(sc: Scenario, add, names: set[str]) -> None:
-    for i, sw in enumerate(sc.sweeps):
+def _check_grid(sc: Scenario, add, names: set[str]) -> None:
+    for i, sw in enumerate(sc.grid):
         p = _ref_problem(sw.param, names)
         if p:
-            add(("sweeps", i, "param"), p)
+            add(("grid", i, "param"), p)
         if sw.labels is None:
             continue
         if len(sw.labels) != len(sw.values):
-            add(("sweeps", i, "labels"), f"has {len(sw.labels)} labels for "
+            add(("grid", i, "labels"), f"has {len(sw.labels)} labels for "
                                          f"{len(sw.values)} values")
         for j, lab in enumerate(sw.labels):
             if not SAFE_NAME.match(lab):
-                add(("sweeps", i, "labels", j), f"label must be file-name safe, got {lab!r}")
+                add(("grid", i, "labels", j), f"label must be file-name safe, got {lab!r}")
         if len(set(sw.labels)) != len(sw.labels):
-            add(("sweeps", i, "labels"), "labels must be unique")
+            add(("grid", i, "labels"), "labels must be unique")
     if sc.n_runs > limits.MAX_RUNS:
-        add(("sweeps",) if sc.sweeps else ("variants",),
-            f"the variants and sweeps make {sc.n_runs} runs; a scenario is limited to "
+        add(("grid",) if sc.grid else ("variants",),
+            f"the variants and the grid make {sc.n_runs} runs; a scenario is limited to "
             f"MAX_RUNS = {limits.MAX_RUNS}")
 
 
@@ -239,7 +239,7 @@ def semantic_problems(sc: Scenario, skip_change: str | None = None) -> list[str]
 
     names = set(sc.instances)
     for check in (_check_instances, _check_connections, _check_sources,
-                  _check_coupling_and_record, _check_variants, _check_sweeps):
+                  _check_coupling_and_record, _check_variants, _check_grid):
         check(sc, add, names)
     if not out:
         _check_run_names(sc, add)
@@ -460,9 +460,9 @@ def _parameter_location(sc: Scenario, inst: str, name: str, variant: Variant) ->
     """Where the value of ``inst.name`` in ``variant`` comes from in the file."""
     ref = f"{inst}.{name}"
     if name and (inst, name) in variant.overrides:
-        for i, sw in enumerate(sc.sweeps):
+        for i, sw in enumerate(sc.grid):
             if sw.param == ref:
-                return ("sweeps", i, "values")
+                return ("grid", i, "values")
         value = variant.overrides[(inst, name)]
         for vn, over in sc.variants.items():
             if ref in over and over[ref] == value:
@@ -525,7 +525,8 @@ def _source_frequencies(spec, path: tuple) -> list[tuple[tuple, str, float]]:
 
 
 def scenario_warnings(sc: Scenario, infos: dict[str, ModelInfo] | None = None) -> list[str]:
-    """What is valid but probably not meant: content above the Nyquist frequency.
+    """What is valid but probably not meant: an old key name (:attr:`Scenario.notes`),
+    content above the Nyquist frequency.
 
     The master samples every source on the communication grid, so a sine or
     chirp above ``1 / (2 step)`` is aliased to a lower frequency; so is a
@@ -539,7 +540,7 @@ def scenario_warnings(sc: Scenario, infos: dict[str, ModelInfo] | None = None) -
     """
     h = sc.time.step
     nyquist = 0.5 / h
-    out: list[str] = []
+    out: list[str] = sc.notes
 
     def warn(loc, msg):
         out.append(f"{sc.where(loc)}: {fmt_loc(loc)}: {msg}")
@@ -703,13 +704,13 @@ def _check_overrides(sc: Scenario, infos: dict[str, ModelInfo], add) -> None:
                 p = settable_problem(infos[inst], inst, var, value)
                 if p:
                     add(("variants", vn, k), p)
-    for i, sw in enumerate(sc.sweeps):
+    for i, sw in enumerate(sc.grid):
         inst, var = split_ref(sw.param)
         if inst in infos:
             for j, value in enumerate(sw.values):
                 p = settable_problem(infos[inst], inst, var, value)
                 if p:
-                    add(("sweeps", i, "values", j), p)
+                    add(("grid", i, "values", j), p)
                     break
 
 

@@ -15,7 +15,7 @@ from sea_fmu.cosim import limits
 
 from .checks import apply_param_files, semantic_problems, semantic_problems_raw
 from .location import by_line, fmt_loc, format_errors, line_map, load_yaml
-from .schema import Scenario, ScenarioError
+from .schema import RENAMED, RENAMED_WHY, Scenario, ScenarioError
 
 
 def parse_scenario(text: str, file: Path | None = None) -> Scenario:
@@ -33,6 +33,8 @@ def parse_scenario(text: str, file: Path | None = None) -> Scenario:
     dups: list = []
     lines = line_map(node, (), None, dups) if node is not None else {}
     problems = [f"{name}:{line}: {fmt_loc(path)}: duplicate key" for path, line in dups]
+    notes, renamed = old_names(data, lines, name)
+    problems += renamed
     try:
         scenario = Scenario.model_validate(data)
     except ValidationError as exc:
@@ -41,11 +43,45 @@ def parse_scenario(text: str, file: Path | None = None) -> Scenario:
         raise ScenarioError(by_line(problems)) from None
     scenario._file = file
     scenario._lines = lines
+    scenario._notes = notes
     problems += apply_param_files(scenario)
     problems += semantic_problems(scenario)
     if problems:
         raise ScenarioError(by_line(problems))
     return scenario
+
+
+def old_names(data: dict, lines: dict[tuple, int], name: str) -> tuple[list[str], list[str]]:
+    """Read the old top-level key names (:data:`~.schema.RENAMED`) as the new ones, in place.
+
+    ``data`` gets the new key and ``lines`` the new paths, so every message names the
+    section by its new name at the file's line.
+
+    Returns
+    -------
+    notes : list of str
+        ``file:line: old: note`` for each old name the file used.
+    problems : list of str
+        ``file:line: old: ...`` for a file that gives both names (the old section is
+        dropped, the new one checked).
+    """
+    notes, problems = [], []
+    for old, new in RENAMED.items():
+        if old not in data:
+            continue
+        line = lines.get((old,))
+        if new in data:
+            data.pop(old)
+            problems.append(f"{name}:{line}: {old}: '{old}:' and '{new}:' are the same "
+                            f"section ('{old}:' is its old name); give only '{new}:' "
+                            f"(line {lines.get((new,))})")
+            continue
+        data[new] = data.pop(old)
+        for loc in [k for k in lines if k[:1] == (old,)]:
+            lines[(new, *loc[1:])] = lines.pop(loc)
+        notes.append(f"{name}:{line}: {old}: '{old}:' is now called '{new}:' "
+                     f"({RENAMED_WHY[old]}); read as '{new}:', rename it in the file")
+    return notes, problems
 
 
 def read_scenario_text(path: str | Path) -> str:

@@ -397,8 +397,9 @@ class CouplingSpec(_Model):
                           "from the connections).")
 
 
-class SweepSpec(_Model):
-    """Run once per value of one parameter (``labels`` name the runs)."""
+class GridSpec(_Model):
+    """Run once per value of one parameter (``labels`` name the runs); each entry of
+    ``grid:`` multiplies the variants."""
 
     param: VarRef = Field(description="The parameter, instance.parameter.")
     values: Annotated[list[ParamValue], Field(min_length=1)] = Field(
@@ -428,6 +429,14 @@ class Variant:
     overrides: dict[tuple[str, str], Any] = field(default_factory=dict)
 
 
+#: Top-level keys that were renamed: old name -> new name. A file with the old one is
+#: read as if it said the new one, with a note; a file with both is refused.
+RENAMED = {"sweeps": "grid"}
+#: Why each was renamed (the note's words).
+RENAMED_WHY = {"sweeps": "a list that multiplies the variants, one letter away from "
+                         "sweep:, the sampling study of sea-fmu sweep"}
+
+
 class Scenario(_Model):
     """A scenario file: its top-level sections (the format: :mod:`sea_fmu.cosim.scenario`)."""
 
@@ -449,8 +458,9 @@ class Scenario(_Model):
     variants: dict[str, dict[str, ParamValue]] = Field(
         {}, description="Named runs, each a map of instance.parameter to value (default: "
                         "one run, default).")
-    sweeps: list[SweepSpec] = Field(
-        [], description="Parameter lists, each multiplying the variants.")
+    grid: list[GridSpec] = Field(
+        [], description="Parameter lists, each multiplying the variants (the old name "
+                        "sweeps: is still read, with a note).")
     metrics: list[MetricSpec] = Field(
         [], description="Figures computed from each run's record (by kind).")
     #: The ``sweep:`` section of ``sea-fmu sweep`` (sampled parameter variations), checked
@@ -465,6 +475,8 @@ class Scenario(_Model):
     _built: dict[tuple[str, str], Source] | None = PrivateAttr(default=None)
     #: Metrics a command-line change leaves without samples: index -> why.
     _skipped: dict[int, str] = PrivateAttr(default_factory=dict)
+    #: ``file:line: key: note`` of each old key name the file used (:data:`RENAMED`).
+    _notes: list[str] = PrivateAttr(default_factory=list)
 
     @field_validator("coupling", mode="before")
     @classmethod
@@ -478,6 +490,12 @@ class Scenario(_Model):
     def file(self) -> Path | None:
         """The file the scenario was read from (``None`` if built in code)."""
         return self._file
+
+    @property
+    def notes(self) -> list[str]:
+        """``file:line: key: note`` of each old key name the file used (read under its
+        new name, :data:`RENAMED`)."""
+        return list(self._notes)
 
     @property
     def base_dir(self) -> Path:
@@ -522,19 +540,20 @@ class Scenario(_Model):
 
     @property
     def n_runs(self) -> int:
-        """Number of runs, ``max(1, variants) x values of each sweep`` (without expanding)."""
+        """Number of runs, ``max(1, variants) x values of each grid entry`` (without
+        expanding)."""
         n = max(1, len(self.variants))
-        for sw in self.sweeps:
+        for sw in self.grid:
             n *= len(sw.values)
         return n
 
     def expand_variants(self) -> list[Variant]:
-        """The runs: every named variant (or one ``default``) times every sweep value."""
+        """The runs: every named variant (or one ``default``) times every grid value."""
         named: list[tuple[str | None, dict]] = (
             [(n, {split_ref(k): v for k, v in o.items()}) for n, o in self.variants.items()]
             or [(None, {})])
         axes = []
-        for sw in self.sweeps:
+        for sw in self.grid:
             key = split_ref(sw.param)
             labels = sw.labels or [f"{key[1]}_{_fmt_value(v)}" for v in sw.values]
             axes.append([(lab, {key: v}) for lab, v in zip(labels, sw.values, strict=True)])
@@ -592,6 +611,7 @@ class Scenario(_Model):
         same_sources = data.get("sources") == self._data().get("sources")
         new._built = self._built if same_sources else None
         new._skipped = dict(self._skipped)
+        new._notes = list(self._notes)
         problems = semantic_problems(new, change if skip_windows else None)
         if problems:
             raise ScenarioError(by_line(problems))
