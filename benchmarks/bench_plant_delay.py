@@ -10,7 +10,7 @@ it is a ring buffer (:class:`sea_fmu.core.plant.DelayLine`) undone by two indice
 fed a 2 Hz sine command, ``--steps`` steps of ``h`` (default 1e-5 s, so 50 ms of
 delay is 5 000 pending commands), for T_d = 0, 1 ms and 50 ms; best of
 ``--repeat`` runs. Both plants give the same outputs bit for bit (checked here on
-the last step, and by tests/test_adversarial_limits.py). Run: ``python
+the last step, and by tests/cosim/test_adversarial_limits.py). Run: ``python
 benchmarks/bench_plant_delay.py [--steps 20000] [--h 1e-5] [--repeat 3]``. Not a test.
 """
 

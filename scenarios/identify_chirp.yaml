@@ -9,7 +9,7 @@ description: >
   nonparametric FRF). Variant "noisy" has the Fig. 9 sensor noise (variance 0.01
   N.m^2 on tau_L_meas, fed back), "clean" none.
 
-  Safe amplitude, computed from the model's gains (tests/test_identify.py
+  Safe amplitude, computed from the model's gains (tests/ident/test_identify.py
   recomputes it): the command is omega_d = C1/(1 + P e^(-s T_d) C2) tau_ref. Its
   largest gain up to 20 Hz, over every plant with J_A, b_f, K_pv, K_iv within
   +-40 % of Table 1 and T_d from 0 to 3 ms, is 1860 rad/s per N.m (C1's high-

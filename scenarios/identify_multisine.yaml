@@ -6,7 +6,7 @@ description: >
   starting at zero. Same records and variants as identify_chirp.yaml ("noisy": the
   Fig. 9 sensor noise, variance 0.01 N.m^2; "clean": none).
 
-  Safe amplitudes, computed from the model's gains (tests/test_identify.py
+  Safe amplitudes, computed from the model's gains (tests/ident/test_identify.py
   recomputes them): tone k has a_k = 0.5 omega_max / 12 / g_k, rounded down to
   0.1 mN.m, with g_k the largest gain of omega_d/tau_ref = C1/(1 + P e^(-s T_d) C2)
   at f_k over every plant with J_A, b_f, K_pv, K_iv within +-40 % of Table 1 and

@@ -7,7 +7,7 @@ description: >
   controller is compared with the PI controller 204 + 111/s. The sensor noise is OFF
   here (noise_variance 0): the ME plant draws its seeded noise at its own time events,
   a different sequence from the co-simulation plant's, so only a noise-free run can be
-  compared sample by sample with load_fixed_sine on the SeaPlant (tests/test_me_scenarios.py:
+  compared sample by sample with load_fixed_sine on the SeaPlant (tests/cosim/test_me_scenarios.py:
   max |tau_L difference| <= 1e-6 N.m).
 
 time: {start: 0.0, stop: 5.0, step: 0.001}

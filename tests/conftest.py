@@ -1,10 +1,19 @@
 """Fixtures shared by several test files, and the suite's hypothesis profile."""
 
 import os
+import sys
 import textwrap
+from pathlib import Path
 
 import pytest
-from fmu_harness import build_script_fmu
+
+# Test modules live in folders that mirror sea_fmu/ (tests/core, tests/fmu, ...); a few
+# import another module's fixtures or drivers by name (test_rig_c uses test_hil's attacks),
+# so every folder is importable whatever order pytest collects them in.
+for _folder in sorted(Path(__file__).resolve().parent.iterdir()):
+    if _folder.is_dir() and any(_folder.glob("test_*.py")) and str(_folder) not in sys.path:
+        sys.path.append(str(_folder))
+from fmu_harness import build_script_fmu  # noqa: E402 (after the folders are on sys.path)
 
 try:
     from hypothesis import HealthCheck, settings

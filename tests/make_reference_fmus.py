@@ -15,7 +15,7 @@ where they sit beside the ``.fmu``):
 * ``<Model>_ref.csv``: the outputs at every output point, computed here by the core
   models of :mod:`sea_fmu.core` with the table's default parameters (never by an FMU:
   the suite checks the FMUs, pythonfmu and native, against these rows;
-  tests/test_fmu_reference.py).
+  tests/fmu/test_fmu_reference.py).
 
 The files are small (a few hundred rows) and written with ``repr`` of each float, so
 a rerun on the same machine gives the same bytes; the check is within a tolerance,

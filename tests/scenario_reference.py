@@ -1,6 +1,6 @@
 """Stored reference results of the scenarios, compared with stated tolerances.
 
-``tests/test_streaming.py`` checks that every scenario still gives the results it
+``tests/cosim/test_streaming.py`` checks that every scenario still gives the results it
 gave before recording was streamed. Those results are kept here as a
 compact summary of each results folder (``tests/data/scenario_reference.json``,
 written by this module run as a script), not as byte digests: the same code on

@@ -6,7 +6,7 @@ reference walks the click command tree that typer builds (``typer.main.get_comma
 each command's ``params`` with their help, type, default and range), the scenario
 reference walks the pydantic models' JSON schema (``model_json_schema``: every
 section and field with its type, default, constraints and description).
-``tests/test_reference_docs.py`` fails when a committed file differs from what this
+``tests/cli/test_reference_docs.py`` fails when a committed file differs from what this
 module generates. Regenerate both with::
 
     python -m sea_fmu.cli.reference
@@ -30,7 +30,7 @@ REGENERATE = "python -m sea_fmu.cli.reference"
 
 def _header(title: str, source: str) -> str:
     return (f"# {title}\n\nGenerated from {source} by `{REGENERATE}`; do not edit by hand "
-            f"(`tests/test_reference_docs.py` fails when this file is stale).\n")
+            f"(`tests/cli/test_reference_docs.py` fails when this file is stale).\n")
 
 
 def _md(text: str) -> str:

@@ -93,7 +93,7 @@ def discretise(numerators: list[np.ndarray], den: np.ndarray, Ts: float,
     with warnings.catch_warnings():
         # scipy notes an ill-conditioned matrix on the canonical forms of a design for a
         # delayed plant (Pade poles far above the loop's); the blocks keep their accuracy
-        # up to PADE_ORDER_MAX (tests/test_synthesis_delay.py measures it)
+        # up to PADE_ORDER_MAX (tests/core/test_synthesis_delay.py measures it)
         warnings.filterwarnings("ignore", message="An ill-conditioned matrix")
         Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), Ts,
                                           method="bilinear" if method is Method.TUSTIN else "zoh")

@@ -627,7 +627,7 @@ FMUS: dict[str, tuple[Variable, ...]] = {name: m.table for name, m in MODELS.ite
 DEFAULT_BUILD = tuple(name for name, m in MODELS.items() if m.default_build)
 NATIVE = tuple(name for name, m in MODELS.items() if m.native)
 #: Commands the native SeaPlant's delay line holds (``SEA_PLANT_MAX_PENDING`` in
-#: ``sea_fmu/fmu/c/model/sea_plant_model.h``; tests/test_adversarial_validate.py keeps the
+#: ``sea_fmu/fmu/c/model/sea_plant_model.h``; tests/cosim/test_adversarial_validate.py keeps the
 #: two equal). A communication step ``h`` needs ``T_d / h <= NATIVE_DELAY_LINE - 2``
 #: (the native plant refuses the first delayed step otherwise, and ``validate`` checks the
 #: same rule: :func:`sea_fmu.cosim.scenario.checks.delay_line_problem`).

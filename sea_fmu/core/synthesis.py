@@ -45,7 +45,7 @@ AXIS_TOL = 1e-9
 #: Order of the Pade approximant of the input delay a design uses by default, and the
 #: largest accepted. The phase error of the ``[N/N]`` approximant of ``e^{-jw T_d}``
 #: reaches :data:`PADE_PHASE_TOL_DEG` at ``w T_d`` = 0.60, 1.72, 3.08, 4.56 for
-#: N = 1 .. 4 (tests/test_synthesis_delay.py measures them); order 2 is within
+#: N = 1 .. 4 (tests/core/test_synthesis_delay.py measures them); order 2 is within
 #: 0.08 deg up to ``w T_d = 1`` and so represents delays up to 22 ms at the paper's
 #: 12.2 Hz bandwidth, with one state more than order 1 in C1, C2 and C_L = G2. Above
 #: order 4 the blocks' canonical realisations (:mod:`sea_fmu.core.discrete`) lose
@@ -66,7 +66,7 @@ PADE_PHASE_TOL_DEG = 1.0
 #: 2 Hz sine, ZOH, 2-DOF; Tustin within 1e-11); at a tenth of them up to 6e-4, and
 #: shorter still the two sides disagreed on accepting the design and the sampled loop
 #: was unstable (a 1 us delay at order 4). The native synthesis has the same table
-#: (``pade_t_d_min`` in ``sea_synthesis.c``; tests/test_adversarial_validate.py).
+#: (``pade_t_d_min`` in ``sea_synthesis.c``; tests/cosim/test_adversarial_validate.py).
 PADE_T_D_MIN = (0.0, 0.0, 3e-6, 1e-4, 5e-4)
 
 

@@ -1,7 +1,7 @@
 """The one adapter between sea-fmu and fmpy: model descriptions, archives, callbacks.
 
 Everything the co-simulation layer takes from fmpy goes through here, so a change
-of fmpy breaks one module (and ``tests/test_fmi_adapter.py``), not five:
+of fmpy breaks one module (and ``tests/cosim/test_fmi_adapter.py``), not five:
 
 * :func:`model_info` reads an FMU's ``modelDescription.xml`` once per file version
   (one cache for the scenario checks, the plan and the master);

@@ -44,7 +44,7 @@ runs); a parameter the interface marked ``tunable`` would be picked up by the ne
 Roots: eigenvalues of the balanced companion matrix by the Francis double-shift QR
 iteration, polished by Newton steps (``poly.h`` states the accuracy). The design
 agrees with the Python core's to about 1e-12 relative on Table 1
-(``tests/test_native_synthesis.py``); one design takes tens of microseconds
+(``tests/fmu/test_native_synthesis.py``); one design takes tens of microseconds
 (``benchmarks/bench_native_synthesis.py``).
 
 *At build time, in Python*: only the start values. ``settings`` (``sea-fmu build

@@ -145,7 +145,7 @@ re-arm the watchdog). Integrity without a key: a datagram altered on the way
 is caught only where it breaks the protocol's own fields (size, version,
 flags, session id, ``seq``, the reply's time and status bits: dropped and
 counted, or a failed step); a measurement or a command altered is *not*
-detected and would be applied (``tests/test_hil_faults.py`` shows it). That is
+detected and would be applied (``tests/hil/test_hil_faults.py`` shows it). That is
 acceptable only on loopback, where datagrams are copied in the kernel's memory
 and nothing alters them in transit; on any path that can alter datagrams (a
 network, a proxy, a serial tunnel) use the key, which refuses every altered

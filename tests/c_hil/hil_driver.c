@@ -1,5 +1,5 @@
 /*
- * hil_driver.c - the test driver of sea_fmu/hil/c (tests/test_rig_c.py).
+ * hil_driver.c - the test driver of sea_fmu/hil/c (tests/hil/test_rig_c.py).
  *
  * Reads one command a line from stdin and prints one answer line. Byte strings are
  * hex ("-" for empty), doubles are the hex of their 64 bits, integers decimal.

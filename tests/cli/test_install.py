@@ -11,7 +11,7 @@ import pytest
 
 import sea_fmu
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _editable() -> bool:

@@ -7,7 +7,7 @@ import pytest
 
 from sea_fmu.cli import reference
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize("rel", sorted(reference.DOCS))

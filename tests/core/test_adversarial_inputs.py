@@ -339,7 +339,7 @@ OPTION_CASES = [
                            "--stop-time", "nan"], "--stop-time nan: must be finite"),
     ("run-stop-time-huge", ["run", "{scenario}", "--no-plots", "--out", "{out}",
                             "--stop-time", "9" * HUGE_DIGITS], "--stop-time"),
-    ("sweep-workers-huge", ["sweep", str(Path(__file__).parents[1] / "scenarios"
+    ("sweep-workers-huge", ["sweep", str(Path(__file__).parents[2] / "scenarios"
                                       / "robustness.yaml"), "--out", "{out}", "--workers",
                             "99999999999"], "workers: must be <= 256"),
     ("run-overrun-budget-huge", ["run", "{scenario}", "--no-plots", "--out", "{out}",

@@ -48,7 +48,7 @@ from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.hil import rig
 from sea_fmu.hil.rig import VirtualRig
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HAVE_CC = os.name == "posix" and shutil.which(os.environ.get("CC", "cc")) is not None
 #: Longest a signalled command may take to exit [s]: the handler runs within one
 #: WAIT_SLICE (0.1 s), then workers are killed and files closed (3 s measured at load

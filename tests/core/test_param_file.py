@@ -16,7 +16,7 @@ from sea_fmu.core.params import (
     load_param_file,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: What ``sea-fmu identify`` writes for the report's rig: a rig with J_A +30 %, b_f -40 %,
 #: K_pv +15 % and a 1.5 ms delay.

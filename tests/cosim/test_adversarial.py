@@ -611,7 +611,7 @@ def test_content_above_nyquist_is_a_warning_not_an_error(cli, tmp_path, source, 
 
 
 def test_the_paper_scenarios_have_no_warning(cli):
-    scenarios = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+    scenarios = sorted((Path(__file__).resolve().parents[2] / "scenarios").glob("*.yaml"))
     r = cli.invoke(app, ["validate", *map(str, scenarios)])
     assert r.exit_code == 0, r.output
     assert "warning" not in r.output

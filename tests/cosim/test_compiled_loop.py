@@ -30,7 +30,7 @@ from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.fmu.build import default_cache_dir
 from sea_fmu.fmu.native import header_dir
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 H = 1e-3
 
 

@@ -17,7 +17,7 @@ import pytest
 from sea_fmu.cosim import fmi
 from sea_fmu.fmu.native import build_native_fmus
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _range() -> tuple[tuple[int, ...], tuple[int, ...]]:

@@ -45,6 +45,8 @@ from libcosimpy.CosimSlave import CosimLocalSlave  # noqa: E402
 from sea_fmu.core.interface import variable  # noqa: E402
 from sea_fmu.fmu.build import fmu_path  # noqa: E402
 
+pytestmark = pytest.mark.hosts
+
 H = 1e-3
 N = 1000
 AMP, FREQ = 0.033, 2.0

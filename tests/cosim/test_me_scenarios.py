@@ -4,7 +4,7 @@ scenarios name ``fmu: SeaPlantME`` with a ``solver:``, and ``sea-fmu run`` on
 scenarios/load_fixed_sine_me.yaml reproduces the co-simulation plant's Fig. 9 run.
 
 Tolerance: max |tau_L difference| <= 1e-6 N.m for CVODE at rtol 1e-10, the one stated
-for the ME plant in docs/fmi3_and_me.md and tests/test_model_exchange.py.
+for the ME plant in docs/fmi3_and_me.md and tests/fmu/test_model_exchange.py.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.cosim.scenario.schema import ScenarioError
 from sea_fmu.fmu import native3
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 ME_SCENARIO = ROOT / "scenarios" / "load_fixed_sine_me.yaml"
 #: max |tau_L(ME, CVODE rtol 1e-10) - tau_L(CS, RK4 substeps)| [N.m]
 TOL_CVODE = 1e-6

@@ -47,7 +47,7 @@ import numpy as np
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OMS_DIR = ROOT.parent / "shared" / "tools" / "omsimulator"
 OMS = OMS_DIR / "bin" / "OMSimulator"
 OMS_LIB = OMS_DIR / "lib" / "x86_64-linux-gnu"
@@ -63,6 +63,7 @@ EXIT_CRASH = (134, 139, -6, -11)
 pytestmark = pytest.mark.skipif(
     not OMS.is_file() or not (OMS_LIB / "OMSimulator" / "ssp.py").is_file(),
     reason=f"OMSimulator not found at {OMS_DIR} (see ../shared/tools/README.md)")
+pytestmark = [pytestmark, pytest.mark.hosts]
 
 PY_IMPORTER = textwrap.dedent("""
     import sys

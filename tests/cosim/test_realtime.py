@@ -1,5 +1,5 @@
 """The Python wall-clock pacer (the pythonfmu path), on a simulated clock (no test depends
-on real timing). The C pacer and the rule both keep: tests/test_realtime_c.py."""
+on real timing). The C pacer and the rule both keep: tests/cosim/test_realtime_c.py."""
 
 import pytest
 
@@ -101,7 +101,7 @@ def test_realtime_run_reports_its_lateness():
 
     from sea_fmu.cosim.runner import run, summary_lines
 
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "load_fixed_sine.yaml"
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "load_fixed_sine.yaml"
     res = run(path, stop_time=0.1, write=False, progress=False, variants=["two_dof"],
               realtime=True, overrun_budget=100)
     rt = res["two_dof"].metrics["realtime"]

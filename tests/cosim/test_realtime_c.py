@@ -28,7 +28,7 @@ from sea_fmu.cosim import runner
 from sea_fmu.cosim.compiled import CPacer
 from sea_fmu.cosim.realtime import OverrunWindow, Pacer, Pacing
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SINE = ROOT / "scenarios" / "load_fixed_sine.yaml"
 CLI = [sys.executable, "-m", "sea_fmu.cli"]
 #: What a paced run says about its scheduling (whatever this machine permits).

@@ -19,7 +19,7 @@ from rig_process import RIG_COMMANDS, RigProcess
 from sea_fmu.cosim.runner import run
 from sea_fmu.fmu.build import fmu_path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 #: Time a smoke run keeps after the latest metric window opens [s]: a period of the
 #: 2 Hz signals of the paper's experiments.
@@ -420,7 +420,7 @@ def test_other_checks_apply_to_a_shortened_scenario_as_to_the_file(cli, tmp_path
 
 def test_native_runs_step_in_the_compiled_loop_and_others_in_python():
     """``native=True``: every instance is a native FMU, so the compiled loop steps the
-    run (bit for bit the master's record, tests/test_compiled_loop.py); pythonfmu FMUs
+    run (bit for bit the master's record, tests/cosim/test_compiled_loop.py); pythonfmu FMUs
     fall back to the Python master."""
     path = ROOT / "scenarios" / "load_fixed_sine.yaml"
     native = run(path, stop_time=0.05, write=False, progress=False, native=True)

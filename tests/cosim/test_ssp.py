@@ -49,6 +49,8 @@ import pytest
 
 from sea_fmu.cosim.ssp import SspExportError, export_ssp, source_parameters
 
+pytestmark = pytest.mark.hosts
+
 H = 1e-3
 STOP = 0.5
 N = round(STOP / H)
@@ -414,7 +416,7 @@ def test_signal_source_reproduces_the_master_sources(source_fmu, tmp_path, spec)
 
 
 # ----------------------------------------------------------------------------- the paper's Fig. 9
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER_STOP = 5.0
 PAPER = ("plant.tau_L", "plant.tau_L_meas", "controller.omega_d", "plant.phi_A",
          "controller.tau_ref")

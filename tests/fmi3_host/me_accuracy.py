@@ -1,7 +1,7 @@
 """Print how far the ME plant (SeaPlantME) is from the co-simulation SeaPlant, per solver.
 
 Run: ``.venv/bin/python tests/fmi3_host/me_accuracy.py`` (a few tens of seconds). The
-cases and the loop are those of tests/test_model_exchange.py (imported from it), so the
+cases and the loop are those of tests/fmu/test_model_exchange.py (imported from it), so the
 tolerances stated there and in docs/fmi3_and_me.md come from this table.
 """
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import lizard
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TREES = ("sea_fmu", "tests")
 LIMIT = 15
 

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from sea_fmu.core.interface import interface_document
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_fmu_interface_doc_is_current():

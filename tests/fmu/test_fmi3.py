@@ -205,7 +205,7 @@ def test_fmi3_state_save_restore_and_serialisation(fmus):
 
 
 # ---------------------------------------------------------------------------- the C host
-HOST_SRC = Path(__file__).parent / "fmi3_host" / "fmi3_host.c"
+HOST_SRC = Path(__file__).parents[1] / "fmi3_host" / "fmi3_host.c"
 
 
 @pytest.fixture(scope="module")

@@ -612,7 +612,8 @@ def fmus(tmp_path_factory) -> dict[str, dict[str, Path]]:
 @pytest.mark.parametrize("kind", ["pythonfmu", "native"])
 def test_random_fmi_call_sequences(fmus, kind, model, tmp_path):
     """No signal death, no fmi2Fatal, only the statuses the FMI 2.0 state machine allows."""
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import test_fmi_sequences as t; "
+    code = ("import os, sys; sys.path[:0] = [sys.argv[1], os.path.dirname(sys.argv[1])]; "
+            "import test_fmi_sequences as t; "
             "t.run_machine(*sys.argv[2:])")
     run = subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent),
                           str(fmus[kind][model]), str(fmus[kind][OTHER[model]]), model, kind,

@@ -272,7 +272,7 @@ def test_documentation_is_reproducible_and_icons_are_distinct():
 
 def test_native_rebuild_with_its_documentation_is_byte_identical(tmp_path):
     """The pages and icons carry no time or path: two forced builds give the same bytes
-    (FMI 3.0 HumanArm; the pythonfmu rebuild is tests/test_fmus.py's)."""
+    (FMI 3.0 HumanArm; the pythonfmu rebuild is tests/fmu/test_fmus.py's)."""
     from sea_fmu.fmu.builder import build_fmu
 
     paths = []

@@ -52,9 +52,9 @@ import pytest
 
 from sea_fmu.core import interface
 
-DATA = Path(__file__).resolve().parent / "data" / "reference_fmus"
+DATA = Path(__file__).resolve().parents[1] / "data" / "reference_fmus"
 MODELS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
-FMUSIM = Path(__file__).resolve().parents[2] / "shared" / "tools" / "fmusim" / "fmusim"
+FMUSIM = Path(__file__).resolve().parents[3] / "shared" / "tools" / "fmusim" / "fmusim"
 RTOL = 1e-12
 #: Model exchange: of range, against the co-simulation plant's run (module docstring).
 ME_RTOL = 1e-6

@@ -31,7 +31,9 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.hosts
+
+ROOT = Path(__file__).resolve().parents[2]
 TOOLS = ROOT.parent / "shared" / "tools"
 FMUSIM = TOOLS / "fmusim" / "fmusim"
 OMS = TOOLS / "omsimulator" / "bin" / "OMSimulator"

@@ -29,7 +29,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.hosts
+
+ROOT = Path(__file__).resolve().parents[2]
 FMUSIM = ROOT.parent / "shared" / "tools" / "fmusim" / "fmusim"
 INPUT = ROOT / "tests" / "data" / "reference_fmus" / "SeaPlantME" / "SeaPlantME_in.csv"
 STOP, STEP, RTOL = 0.5, 0.001, 1e-9  # [s], [s], [-]

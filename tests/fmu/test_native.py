@@ -59,7 +59,7 @@ from sea_fmu.fmu.native import (  # noqa: E402
 if shutil.which(os.environ.get("CC", "cc").split()[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 MODELS = ("SeaPlant", "SeaController", "HumanArm")
 COLUMNS = ("time", *(f"plant.{n}" for n in OUTPUT_NAMES), "controller.omega_d",
            "controller.tau_d")
@@ -266,7 +266,7 @@ def pythonfmu_refs(python_fmus, tmp_path_factory) -> dict:
     script = textwrap.dedent(f"""
         import os, sys
         import numpy as np
-        sys.path.insert(0, {str(TESTS)!r})
+        sys.path[:0] = [{str(Path(__file__).resolve().parent)!r}, {str(TESTS)!r}]
         import test_native as t
         paths = {json.dumps(paths)}
         data = {{c.name: t.run_fmus(paths, c) for c in t.CASES}}
@@ -581,7 +581,7 @@ def test_sea_fmu_run_native_matches_pythonfmu():
     """
     from sea_fmu.cosim.runner import run
 
-    path = Path(__file__).resolve().parents[1] / "scenarios" / "impedance.yaml"
+    path = Path(__file__).resolve().parents[2] / "scenarios" / "impedance.yaml"
     kw = {"stop_time": 0.4, "write": False, "progress": False,
           "variants": ["inverse-Id_1.4Ks", "compensated-Id_0.2Ks"]}
     py, nat = run(path, **kw), run(path, native=True, **kw)

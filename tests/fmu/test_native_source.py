@@ -151,7 +151,7 @@ def test_export_ssp_native_cli_gives_an_archive_with_no_python(tmp_path):
     import sys
     import zipfile
 
-    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "load_fixed_sine.yaml"
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "load_fixed_sine.yaml"
     out = tmp_path / "fig9.ssp"
     cmd = [sys.executable, "-m", "sea_fmu.cli", "export-ssp", str(scenario), "-v", "pi",
            "-o", str(out)]

@@ -17,7 +17,7 @@ controller's core:
   whose interface marks one tunable: the released interface marks none, as the pythonfmu
   controller) changed between steps gives the design of the new value from the next step;
 * the native SeaPlant delays the command by ``T_d`` as the core plant does (the
-  closed loops with a delay are in ``tests/test_native.py``);
+  closed loops with a delay are in ``tests/fmu/test_native.py``);
 * the C code compiles warning-free with ``-Wall -Wextra -std=c99 -pedantic`` and the driver
   runs clean under ``-fsanitize=address,undefined``.
 
@@ -61,7 +61,7 @@ CC = os.environ.get("CC", "cc").split()
 if shutil.which(CC[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 DRIVER = TESTS / "c_synth" / "synth_driver.c"
 SYNTH_SOURCES = ("sea_synthesis.c", "poly.c", "sea_linalg.c")
 WARNINGS = ("-Wall", "-Wextra", "-std=c99", "-pedantic", "-Werror")
@@ -549,7 +549,7 @@ def test_a_delay_longer_than_the_native_delay_line_is_refused_naming_h(native_fm
         for k in range(2000):
             s.fmu.doStep(k * h, h)
     # T_d / h = 5000 > 1022: refused at the first step, the rule validate checks
-    # (tests/test_adversarial_validate.py), not when the 1025th command does not fit
+    # (tests/cosim/test_adversarial_validate.py), not when the 1025th command does not fit
     assert k == 0
     assert "h: the delay T_d = 0.05 s holds more than 1022 commands" in errors(s)[-1]
     s.fmu.freeInstance()

@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 OMS = ROOT.parent / "shared" / "tools" / "omsimulator" / "bin" / "OMSimulator"
 STOP = 0.5  # [s]
 LOOP_MESSAGE = re.compile(r"alg(ebraic|\.) loop", re.IGNORECASE)
 
 pytestmark = pytest.mark.skipif(not OMS.is_file(), reason=f"OMSimulator not found at {OMS} "
                                 "(../shared/tools/omsimulator, see ../shared/tools/README.md)")
+pytestmark = [pytestmark, pytest.mark.hosts]
 
 #: component -> (FMU, {connector: kind}, {parameter: (SSV type, value)})
 COMPONENTS = {

@@ -49,7 +49,7 @@ from sea_fmu.fmu import crossbuild
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CMAKE_DIR = ROOT / "docs" / "cmake"
 MODELS = ("SeaPlant", "SeaController", "HumanArm")
 RTOL = 1e-12  # of each signal's peak; see the module notes

@@ -32,9 +32,9 @@ msvcrt's ``_hypot``: Wine's here, Microsoft's on Windows). For instance mingw-w6
 the first difference of Fig. 9 appears. The loops are stable, so such differences stay
 at rounding level: measured at most 2.4e-14 of the peak (impedance, ``omega_cmd``),
 1.7e-15 for Fig. 9, 88 to 100 % of the samples bit-identical (each run prints its
-figures: ``.venv/bin/pytest tests/test_win64.py -k trajectory -rA``). ``RTOL = 1e-12``
+figures: ``.venv/bin/pytest tests/fmu/test_win64.py -k trajectory -rA``). ``RTOL = 1e-12``
 leaves a factor 40 and is six orders below the 1e-6 the native FMUs are held to against
-the core models (``tests/test_native.py``).
+the core models (``tests/fmu/test_native.py``).
 
 The tests skip, saying why, when there is no mingw-w64 cross compiler or no Wine
 (``.ci/run`` installs both from the Debian packages ``gcc-mingw-w64-x86-64`` and
@@ -70,7 +70,9 @@ from native_harness import Case, H
 from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.native import build_native_fmus
 
-TESTS = Path(__file__).resolve().parent
+pytestmark = pytest.mark.wine
+
+TESTS = Path(__file__).resolve().parents[1]
 ROOT = TESTS.parent
 MODELS = ("SeaPlant", "SeaController", "HumanArm")
 RTOL = 1e-12  # of each signal's peak; see the module notes

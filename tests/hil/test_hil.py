@@ -79,7 +79,9 @@ from sea_fmu.hil.protocol import (
 )
 from sea_fmu.hil.rig import MAX_LOG, VirtualRig
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.hil
+
+ROOT = Path(__file__).resolve().parents[2]
 H = 1e-3           # step = controller sample time [s]
 AMP, FREQ = 0.033, 2.0   # Fig. 9: 0.033 N.m at 2 Hz
 OUTPUTS = ("tau_L", "tau_L_meas", "phi_A", "omega_A", "phi_L", "omega_L", "omega_cmd")

@@ -50,7 +50,9 @@ from udp_fault_proxy import TO_BRIDGE, TO_RIG, FaultProxy, Faults
 from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.protocol import BridgeTimeoutError, RigStatusError
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.hil
+
+ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK = "127.0.0.1"
 H = 1e-3
 N = 120           # steps of a session
@@ -268,7 +270,7 @@ def test_the_bridge_fmu_holds_its_outputs_and_reports_the_link_statistics(rigs, 
     0.1 (at most 5, 2 in a row): the run completes; at a missed step the plant's outputs
     hold the previous step's values; the recorded link statistics equal the proxy's
     counts; up to the first loss the record equals the direct run's bit for bit. For the
-    pythonfmu bridge and the native one (tests/test_native_bridge.py)."""
+    pythonfmu bridge and the native one (tests/hil/test_native_bridge.py)."""
     from sea_fmu.cosim.runner import run
 
     stop = 0.3

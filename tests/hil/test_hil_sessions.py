@@ -30,7 +30,9 @@ from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.protocol import BridgeTimeoutError
 from sea_fmu.hil.rig import VirtualRig
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.hil
+
+ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK = "127.0.0.1"
 H = 1e-3
 N = 200   # steps per session

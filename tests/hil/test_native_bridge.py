@@ -42,7 +42,9 @@ import yaml
 from rig_process import RIG_COMMANDS, RigProcess
 from udp_fault_proxy import FaultProxy, Faults
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.hil
+
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "hil_bridge.yaml"
 TOOLS = ROOT.parent / "shared" / "tools"
 FMUSIM = TOOLS / "fmusim" / "fmusim"

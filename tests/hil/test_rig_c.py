@@ -19,7 +19,7 @@
   equals the scenario with the native SeaPlant FMU bit for bit, the one against
   the Python rig equals it with the pythonfmu SeaPlant bit for bit, and the two
   bridged runs agree within 1e-9 of each column's range with the noise off.
-* The attacks of tests/test_hil.py against the C rig: datagrams from another socket
+* The attacks of tests/hil/test_hil.py against the C rig: datagrams from another socket
   or process, foreign session ids, replays, out-of-window sequence numbers, bad or
   missing tags, truncated and oversized datagrams, bad t or h, the watchdog.
 
@@ -68,13 +68,14 @@ from sea_fmu.hil.protocol import (
 )
 from sea_fmu.hil.rig import MAX_LOG, rig_plant
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 H = 1e-3
 LOOPBACK = "127.0.0.1"
 CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 
 pytestmark = pytest.mark.skipif(os.name != "posix" or shutil.which(os.environ.get("CC", "cc"))
                                 is None, reason="needs a POSIX system with a C compiler")
+pytestmark = [pytestmark, pytest.mark.hil]
 
 
 # ----------------------------------------------------------------------------- the driver
@@ -373,7 +374,7 @@ def reference():
 
 
 ATTACKS = {
-    **HIL_ATTACKS,  # tests/test_hil.py's, and three more
+    **HIL_ATTACKS,  # tests/hil/test_hil.py's, and three more
     "step with a wrong session id": (
         False, lambda c: Request(c._seq + 1, 0, 0.005, H, -50.0, session=c.session ^ 2**63),
         "wrong_session"),

@@ -14,6 +14,8 @@ from sea_fmu.core.params import MechanismParams, SeaParams
 from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.rig import FIG9_NOISE_VARIANCE, RIG_PARAMETERS, VirtualRig, rig_plant
 
+pytestmark = pytest.mark.hil
+
 LOOPBACK = "127.0.0.1"
 #: A valid value other than the default for every SeaPlant parameter.
 OTHER = {"load_mode": 2, "seed": 3, "phi_A0": 0.01, "phi_L0": 0.02, "noise_variance": 1e-4,

@@ -30,7 +30,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location(
     "bench_identify_memory", ROOT / "benchmarks/bench_identify_memory.py")
 bench = importlib.util.module_from_spec(_spec)

@@ -28,7 +28,7 @@ from sea_fmu.ident import IdentificationError, identify, write_param_file
 from sea_fmu.ident.data import MIN_SAMPLES, min_duration
 from sea_fmu.ident.model import coefficients, from_coefficients, simulate
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 NOM = SeaParams()
 #: A rig that is not Table 1 (the report's virtual rig, with K_iv changed too).
 RIG = NOM.with_(J_A=NOM.J_A * 1.3, b_f=NOM.b_f * 0.6, K_pv=NOM.K_pv * 1.15,

@@ -22,7 +22,7 @@ from sea_fmu.sweep import adapter
 from sea_fmu.sweep.results import significance_level
 from sea_fmu.sweep.spec import load_sweep
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 
 @pytest.fixture(scope="module")

@@ -561,7 +561,7 @@ def test_total_steps_of_a_sweep_are_bounded_before_any_work(tmp_path):
 def test_runs_of_a_sweep_are_bounded_by_max_sweep_runs_not_max_runs(tmp_path):
     """A sweep's run is a journal line and a table row, not result files: the 1 024 runs
     of a robustness sweep are more than MAX_RUNS and fine; MAX_SWEEP_RUNS bounds them."""
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     robust = load_sweep(root / "scenarios" / "robustness.yaml")
     assert robust.n_runs == 1024 > limits.MAX_RUNS
     n = limits.MAX_SWEEP_RUNS // 2 + 1

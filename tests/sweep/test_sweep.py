@@ -34,7 +34,7 @@ from sea_fmu.sweep.run import (
 )
 from sea_fmu.sweep.spec import SweepError, load_sweep, noise_seed_values
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 SCENARIO = """\
 name: sweep_test
@@ -325,7 +325,7 @@ def test_resume_after_a_kill_runs_only_what_is_missing(reference, tmp_path):
 
 def test_a_failed_run_is_a_row_with_its_error(tmp_path):
     """Each swept value alone is checked before any run (a negative J_A is refused:
-    tests/test_adversarial_sweep.py); a combination the plant refuses at initialisation
+    tests/sweep/test_adversarial_sweep.py); a combination the plant refuses at initialisation
     (J_A = 1e-5 kg.m2 with K_s = 100 N.m/rad needs an RK4 substep below max_substep,
     each alone does not) is a failed row with the FMU's message."""
     sec = ("sweep:\n  method: grid\n  parameters:\n"

@@ -3,7 +3,7 @@
  *
  * No allocation, no OS calls, no global state: every context lives where the
  * caller puts it. Checked against FIPS 180-4's examples ("abc", the 448-bit
- * message, one million 'a') and RFC 4231's test cases 1-7 (tests/test_rig_c.py).
+ * message, one million 'a') and RFC 4231's test cases 1-7 (tests/hil/test_rig_c.py).
  */
 #ifndef SEA_SHA256_H
 #define SEA_SHA256_H

@@ -15,7 +15,7 @@
  * from p's by about one rounding (component-wise backward error |p(z)| / sum |c_i|
  * |z|^i: at most 1.2e-16 measured on 2000 random polynomials of degree 1 to 14 with
  * roots over 7 decades, numpy's np.roots 1.6e-12 on the same; see
- * tests/test_native_synthesis.py); the error in the root itself is that times the
+ * tests/fmu/test_native_synthesis.py); the error in the root itself is that times the
  * root's condition number (a root of multiplicity m: about eps^(1/m) relative, as for
  * any method in double precision).
  */
