@@ -369,12 +369,15 @@ def validate_command(
     """Check scenario files as run does, without running.
 
     The file, its variables against the FMUs, the built-in FMUs' parameters in
-    every run, the controller's step rule and the limits; warns of sources above
-    the Nyquist frequency of the step.
+    every run, the controller's step rule and the limits, and a sweep: section as
+    sea-fmu sweep reads it; counts the runs (variants x grid values, and the
+    sweep's samples x variants); warns of sources above the Nyquist frequency of
+    the step.
     """
     from sea_fmu.cosim.runner import validate_files
+    from sea_fmu.sweep.spec import load_sweep
 
-    ok, problems, warnings = validate_files(scenarios)
+    ok, problems, warnings = validate_files(scenarios, sweep_check=load_sweep)
     for line in ok:
         typer.echo(line)
     for line in warnings:

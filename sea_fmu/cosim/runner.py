@@ -867,7 +867,8 @@ def warning_lines(res: RunResult) -> list[str]:
     return seen
 
 
-def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str], list[str]]:
+def validate_files(paths: list[str | Path], sweep_check: Callable[[Path], Any] | None = None
+                   ) -> tuple[list[str], list[str], list[str]]:
     """Validate scenario files against their FMUs (the body of ``sea-fmu validate``).
 
     Everything ``run`` checks before it starts is checked: the file, the
@@ -875,10 +876,22 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str], list[
     (:func:`~sea_fmu.cosim.scenario.checks.builtin_problems`) and the costs
     (:func:`~sea_fmu.cosim.scenario.checks.check_costs`).
 
+    Parameters
+    ----------
+    paths : list of path
+        The scenario files.
+    sweep_check : callable, optional
+        ``sweep_check(path)`` checks a file's ``sweep:`` section and returns the checked
+        sweep (its ``n_samples``, ``variants`` and ``n_runs``), or raises a
+        :class:`ScenarioError` listing its problems; given by the caller, since
+        :mod:`sea_fmu.sweep` sits above this layer
+        (:func:`sea_fmu.sweep.spec.load_sweep`). Without it the section is not checked.
+
     Returns
     -------
     ok : list of str
-        One ``ok`` line per valid file.
+        One ``ok`` line per valid file: its instances, its runs (variants times the
+        ``grid:`` values), its steps, and the runs of its sweep.
     problems : list of str
         Every problem of every invalid file.
     warnings : list of str
@@ -891,12 +904,31 @@ def validate_files(paths: list[str | Path]) -> tuple[list[str], list[str], list[
             sc = load_scenario(p)
             infos = validate_against_fmus(sc)
             check_costs(sc, infos)
+            sweep = sweep_check(Path(p)) if sweep_check and sc.sweep is not None else None
         except ScenarioError as exc:
             problems += exc.problems
             continue
         warnings += scenario_warnings(sc, infos)
-        runs = sc.expand_variants()
-        ok.append(f"ok: {p}: {len(infos)} instance{'s' if len(infos) != 1 else ''}, "
-                  f"{len(runs)} variant{'s' if len(runs) != 1 else ''}, "
-                  f"{sc.time.n_steps} steps of {sc.time.step:g} s")
+        line = (f"ok: {p}: {_count(len(infos), 'instance')}, {_runs_text(sc)}, "
+                f"{sc.time.n_steps:,} steps of {sc.time.step:g} s")
+        if sweep is not None:
+            line += (f"; sweep: {_count(sweep.n_samples, 'sample')} x "
+                     f"{_count(len(sweep.variants), 'variant')} = "
+                     f"{_count(sweep.n_runs, 'run')}")
+        ok.append(line)
     return ok, problems, warnings
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 run``, ``1,024 runs``."""
+    return f"{n:,} {noun}{'' if n == 1 else 's'}"
+
+
+def _runs_text(sc: Scenario) -> str:
+    """``1 run``, ``2 runs (2 variants)``, ``12 runs (3 variants x 4 grid values)``."""
+    named = len(sc.variants)
+    if not sc.grid:
+        return f"{_count(sc.n_runs, 'run')} ({_count(named, 'variant')})" if named else "1 run"
+    values = " x ".join(str(len(g.values)) for g in sc.grid)
+    base = f"{_count(named, 'variant')} x " if named else ""
+    return f"{_count(sc.n_runs, 'run')} ({base}{values} grid values)"

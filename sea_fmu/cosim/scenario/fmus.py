@@ -99,12 +99,18 @@ def resolve_fmu(spec: str, base_dir: Path, build: bool = True, native: bool = Fa
         paths = build_fmus()
         text = text.replace("{builtin_dir}", str(Path(next(iter(paths.values()))).parent))
     path = Path(text).expanduser()
-    if not path.is_absolute():
+    relative = not path.is_absolute()
+    if relative:
         path = (base_dir / path)
     if not path.exists():
-        raise ScenarioError([f"FMU {spec!r} not found (looked for {path}); give a built-in "
-                             f"name ({', '.join(BUILTIN_FMUS)}) or a path to an FMI 2.0 "
-                             f"co-simulation FMU or an FMI 2.0/3.0 Model Exchange FMU"])
+        # the path as the filesystem was asked: absolute, '..' folded (a relative one
+        # with the scenario's folder it was resolved against)
+        looked = os.path.abspath(path)
+        how = (f" (relative to the scenario's folder {os.path.abspath(base_dir)})"
+               if relative else "")
+        raise ScenarioError([f"FMU {spec!r} not found: looked for {looked}{how}; give a "
+                             f"built-in name ({', '.join(BUILTIN_FMUS)}) or a path to an FMI "
+                             f"2.0 co-simulation FMU or an FMI 2.0/3.0 Model Exchange FMU"])
     if path.is_dir() and not (path / "modelDescription.xml").exists():
         raise ScenarioError([f"FMU folder {path} has no modelDescription.xml"])
     try:
