@@ -1,8 +1,9 @@
 """``sea-fmu identify``: estimate the actuator (load fixed) from a recorded run.
 
 A typer command function registered by :mod:`sea_fmu.cli.app`. It prints the estimates
-with their 95 % intervals, P(s)'s coefficients, what the recorded signals identify and
-the fit quality, and writes ``params.json`` (the parameter file ``sea-fmu design
+with their 95 % intervals, P(s)'s coefficients, the fit quality and one line on what this
+fit identifies (the explanation of what a record can identify is in ``identify.md``
+only), and writes ``params.json`` (the parameter file ``sea-fmu design
 --params``, ``sea-fmu build --native --params``, ``sea-fmu rig --params`` and scenario
 parameters read), ``identify.json``, ``identify.md`` and two plots into ``--out``.
 Exit 0 on success, 2 for data that cannot identify the plant (the message names the
@@ -95,7 +96,7 @@ def identify_cmd(
 ) -> None:
     """Identify the plant (J_A, b_f, K_pv, K_iv, K_s, delay T_d) from a recorded run."""
     from sea_fmu.core.errors import SeaFmuError
-    from sea_fmu.ident import identify
+    from sea_fmu.ident import identified_here, identify
 
     try:
         fixed = parse_fixed(fix or [], free or [])
@@ -113,6 +114,8 @@ def identify_cmd(
         fail(f"--out {target}: cannot write the results: {exc}")
     for line in ident.summary_lines():
         typer.echo(line)
-    typer.echo(ident.identifiable)
+    for line in identified_here(set(ident.fit["outputs"]), ident.fixed, ident.undetermined):
+        typer.echo(line)
     typer.echo(f"parameter file: {paths[0]}")
-    typer.echo(f"report: {target / 'identify.md'}")
+    typer.echo(f"report: {target / 'identify.md'} (with what a fixed-load record can "
+               f"identify, and why)")

@@ -45,8 +45,8 @@ from .result import (
 )
 
 __all__ = ["identify", "Identification", "Coefficient", "IdentificationError",
-           "write_param_file", "identifiable_text", "scenario_context", "PARAMETERS",
-           "default_fixed"]
+           "write_param_file", "identifiable_text", "identified_here", "EXPLANATION",
+           "scenario_context", "PARAMETERS", "default_fixed"]
 
 
 def default_fixed() -> dict[str, float]:
@@ -127,22 +127,35 @@ def scenario_context(scenario: str | Path | Mapping[str, Any],
                        and isinstance(dparams[n], (int, float))}}
 
 
-def identifiable_text(channels: set[str], fixed: Mapping[str, float],
-                      undetermined_names: tuple[str, ...] = ()) -> str:
-    """Which combinations of the physical parameters the fitted outputs identify."""
+#: What a fixed-load record can identify, in general (``identify.md`` and
+#: ``identify.json`` carry it; the terminal gets :func:`identified_here` only).
+EXPLANATION = (
+    "With the load fixed, tau_L/omega_d = P(s) e^(-s T_d), P(s) = (b1 s + b0) / "
+    "(s^3 + a2 s^2 + a1 s) with b1 = K_s K_pv/J_A, b0 = K_s K_iv/J_A, "
+    "a2 = (b_f + K_pv)/J_A, a1 = (K_s + K_iv)/J_A: from the torque alone these four "
+    "combinations (and the delay T_d) are identifiable, not the five parameters; "
+    "one must be fixed (K_s, from the spring's datasheet, by default). The winch "
+    "angle gives phi_A/omega_d = P(s)/K_s (omega_A, s P(s)/K_s): K_pv/J_A, "
+    "K_iv/J_A, a2 and a1, again four. Recorded together, the torque and the winch "
+    "angle give their ratio K_s (tau_L = K_s phi_A with the load fixed), and all "
+    "five separate. Identifiable without fixing anything, from either signal: "
+    "K_iv/K_pv (the servo's zero, b0/b1), (K_s + K_iv)/J_A and (b_f + K_pv)/J_A "
+    "(the servo's poles) and T_d.")
+
+#: The caveat of a fit of the torque and the winch angle together.
+RIG_TORQUE_NOTE = (
+    "Note: on the rig the torque reading is the spring's deflection times "
+    "its datasheet stiffness, so K_s from tau_L/phi_A checks that stiffness "
+    "against the winch encoder (cable stretch, pretension), not against an "
+    "independent torque sensor.")
+
+
+def identified_here(channels: set[str], fixed: Mapping[str, float],
+                    undetermined_names: tuple[str, ...] = ()) -> list[str]:
+    """What this fit identifies, one short line each: the outputs fitted and what they
+    separate, and the estimates the data leave undetermined (if any)."""
     torque = "tau_L" in channels
     motor = [c for c in MOTOR_OUTPUTS if c in channels]
-    parts = ["With the load fixed, tau_L/omega_d = P(s) e^(-s T_d), P(s) = (b1 s + b0) / "
-             "(s^3 + a2 s^2 + a1 s) with b1 = K_s K_pv/J_A, b0 = K_s K_iv/J_A, "
-             "a2 = (b_f + K_pv)/J_A, a1 = (K_s + K_iv)/J_A: from the torque alone these four "
-             "combinations (and the delay T_d) are identifiable, not the five parameters; "
-             "one must be fixed (K_s, from the spring's datasheet, by default). The winch "
-             "angle gives phi_A/omega_d = P(s)/K_s (omega_A, s P(s)/K_s): K_pv/J_A, "
-             "K_iv/J_A, a2 and a1, again four. Recorded together, the torque and the winch "
-             "angle give their ratio K_s (tau_L = K_s phi_A with the load fixed), and all "
-             "five separate. Identifiable without fixing anything, from either signal: "
-             "K_iv/K_pv (the servo's zero, b0/b1), (K_s + K_iv)/J_A and (b_f + K_pv)/J_A "
-             "(the servo's poles) and T_d."]
     used = ", ".join((["the torque"] if torque else []) + motor)
     phys_fixed = [k for k in fixed if k != "T_d"]
     if torque and motor and not phys_fixed:
@@ -153,17 +166,23 @@ def identifiable_text(channels: set[str], fixed: Mapping[str, float],
     else:
         here = "four combinations are identifiable"
     fixed_txt = ", ".join(f"{k} = {v:.6g}" for k, v in fixed.items()) or "nothing"
-    parts.append(f"Fitted here: {used}; so {here}; fixed: {fixed_txt}.")
-    if torque and motor:
-        parts.append("Note: on the rig the torque reading is the spring's deflection times "
-                     "its datasheet stiffness, so K_s from tau_L/phi_A checks that stiffness "
-                     "against the winch encoder (cable stretch, pretension), not against an "
-                     "independent torque sensor.")
+    lines = [f"Fitted here: {used}; so {here}; fixed: {fixed_txt}."]
     if undetermined_names:
-        parts.append("Not determined by these data (interval wider than a factor 2, or at "
+        lines.append("Not determined by these data (interval wider than a factor 2, or at "
                      "the search edge): " + ", ".join(undetermined_names)
                      + "; excite more (amplitude, bandwidth) or record the winch angle.")
-    return " ".join(parts)
+    return lines
+
+
+def identifiable_text(channels: set[str], fixed: Mapping[str, float],
+                      undetermined_names: tuple[str, ...] = ()) -> str:
+    """Which combinations of the physical parameters the fitted outputs identify: the
+    :data:`EXPLANATION`, :func:`identified_here` and, for the torque and the winch
+    angle together, the :data:`RIG_TORQUE_NOTE`."""
+    here = identified_here(channels, fixed, undetermined_names)
+    note = ([RIG_TORQUE_NOTE] if "tau_L" in channels
+            and any(c in channels for c in MOTOR_OUTPUTS) else [])
+    return " ".join([EXPLANATION, here[0], *note, *here[1:]])
 
 
 def identify(data: str | Path | Mapping[str, Any], *, fixed: Mapping[str, float] | None = None,
