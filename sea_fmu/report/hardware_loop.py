@@ -56,6 +56,7 @@ from sea_fmu.cosim.scenario.fmus import scenarios_dir
 from sea_fmu.hil.rig import FIG9_NOISE_VARIANCE, RigPlant, VirtualRig, rig_plant
 
 from .paper import PAPER_BANDWIDTH_HZ, PAPER_PHASE_DEG, Section, _plt, md_table
+from .text import quantity
 
 __all__ = ["Rig", "report_rig", "random_rig", "run_loop", "chirp_record", "identify_rig",
            "verify", "Verification", "close_the_loop", "LoopResult", "hardware_loop_section",
@@ -470,7 +471,7 @@ def hardware_loop_section(out: Path, scenario_dir: Path | None = None, quick: bo
         "process, the rig's own plant).", ""]
     rows = [[n, rig.parameters[n], ident.parameters[n],
              f"[{ident.intervals[n][0]:.5g}, {ident.intervals[n][1]:.5g}]",
-             f"{errs[n] * 1e3:+.2g} ms" if n == "T_d" else f"{100 * errs[n]:+.2g} %"]
+             quantity(errs[n], "s" if n == "T_d" else "%", signed=True)]
             for n in IDENTIFIED]
     sec.text += md_table(["parameter", "rig (truth)", "estimate", "95 % interval",
                           "error"], rows) + [
