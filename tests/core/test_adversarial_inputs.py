@@ -214,9 +214,9 @@ BAD_SCENARIOS = [
      "seed: input should be less than or equal to 2147483647"),
     ("variant-bool-for-real", MINI + "variants:\n  a: {plant.K_s: true}\n",
      "plant.K_s is Real: expected a number, got True"),
-    ("sweep-value-bool-for-real",
-     MINI + "sweeps:\n  - {param: plant.K_s, values: [0.04, false]}\n",
-     "sweeps[0].values[1]: plant.K_s is Real: expected a number, got False"),
+    ("grid-value-bool-for-real",
+     MINI + "grid:\n  - {param: plant.K_s, values: [0.04, false]}\n",
+     "grid[0].values[1]: plant.K_s is Real: expected a number, got False"),
 ]
 
 

@@ -238,7 +238,7 @@ def _impedance_1ks(tmp_path: Path, name: str, controller: str, plant: str,
     if solver is not None:
         doc["instances"]["plant"]["solver"] = solver
     doc["variants"] = {"compensated": doc["variants"]["compensated"]}
-    sweep = doc["sweeps"][0]
+    sweep = doc["grid"][0]
     k = sweep["labels"].index("Id_1.0Ks")
     sweep["values"], sweep["labels"] = [sweep["values"][k]], [sweep["labels"][k]]
     path = tmp_path / f"{name}.yaml"

@@ -138,11 +138,11 @@ BAD = [
      "variants.pi['controller.structure']: controller.structure is Integer"),
     ("variant-unsafe-name", mutate(("variants",), {"a/b": {"controller.structure": 1}}),
      "variants.a/b: variant name must be file-name safe"),
-    ("sweep-labels", mutate(("sweeps",), [{"param": "controller.I_d", "values": [0.1, 0.2],
-                                          "labels": ["a"]}]),
-     "sweeps[0].labels: has 1 labels for 2 values"),
-    ("sweep-no-values", mutate(("sweeps",), [{"param": "controller.I_d", "values": []}]),
-     "sweeps[0].values: list should have at least 1 item"),
+    ("grid-labels", mutate(("grid",), [{"param": "controller.I_d", "values": [0.1, 0.2],
+                                        "labels": ["a"]}]),
+     "grid[0].labels: has 1 labels for 2 values"),
+    ("grid-no-values", mutate(("grid",), [{"param": "controller.I_d", "values": []}]),
+     "grid[0].values: list should have at least 1 item"),
     ("metric-missing-field", mutate(("metrics", 0, "output"), DELETE),
      "metrics[0].output: required field is missing"),
     ("metric-unknown-kind", mutate(("metrics", 0, "kind"), "overshoot"),
@@ -224,10 +224,10 @@ def test_validate_lists_problems_of_several_files_and_ok_lines(tmp_path, cli):
     assert ok.exit_code == 0 and ok.output.startswith(f"ok: {good}")
 
 
-def test_variants_and_sweeps_multiply(tmp_path):
+def test_variants_and_grid_multiply(tmp_path):
     d = mutate(("variants",), {"comp": {"controller.compensator": True},
                                "nocomp": {"controller.compensator": False}})
-    d["sweeps"] = [{"param": "controller.I_d", "values": [0.01, 0.02]},
+    d["grid"] = [{"param": "controller.I_d", "values": [0.01, 0.02]},
                    {"param": "controller.B_d", "values": [0.0, 1e-4], "labels": ["b0", "b1"]}]
     sc = load_scenario(write(tmp_path, d))
     runs = sc.expand_variants()

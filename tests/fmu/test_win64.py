@@ -111,7 +111,7 @@ def scenario_case(file: str, variant: str, label: str | None = None) -> Case:
     params = {name: dict(doc["instances"][name].get("parameters", {}))
               for name in ("controller", "plant")}
     overrides = dict(doc["variants"][variant])
-    for sweep in doc.get("sweeps", []):
+    for sweep in doc.get("grid", []):
         if label is not None:
             overrides[sweep["param"]] = sweep["values"][sweep["labels"].index(label)]
     for key, value in overrides.items():
