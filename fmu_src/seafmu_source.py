@@ -41,6 +41,9 @@ class SignalSource(SeaSlaveBase):
         if not (isinstance(kind, int) and 0 <= kind < len(KINDS)):
             raise SourceError(f"kind: expected 0..{len(KINDS) - 1}, got {kind!r}")
         name = KINDS[kind]
+        if name in ("table", "sum"):  # data compiled into the native SignalSource only
+            raise SourceError(f"kind: {kind} ({name}) is the native SignalSource's (its "
+                              f"signal compiled in); this FMU has kinds 0..5")
         if name == "constant":
             src = Constant(v["value"])
         elif name == "step":

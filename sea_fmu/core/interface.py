@@ -422,7 +422,7 @@ SIGNAL_SOURCE: tuple[Variable, ...] = (
              f"The source's value at the communication point [{_SAME}]"),
     Variable("kind", "parameter", "fixed", "Integer", 0, None,
              "Source kind: " + ", ".join(f"{i} {k}" for i, k in enumerate(SOURCE_KINDS))
-             + " [1]"),
+             + " (table and sum: the signal compiled into a native copy) [1]"),
     _src("value", 0.0, None, "Value of a constant"),
     _src("height", 0.0, None, "Height of a step or ramp"),
     _src("amplitude", 0.0, None, "Amplitude of a sine or chirp"),
@@ -552,7 +552,8 @@ MODELS: dict[str, Model] = {
     "SignalSource": Model(
         SIGNAL_SOURCE, "Signal source of sea-fmu (sea_fmu.core.sources) as an FMU, for SSP "
         "export", (10.0, 1e-3), {}, native=True,
-        c=NativeC(("signal_source_fmu.c",), ("signal_source_model.h", "sea_noise.h"),
+        c=NativeC(("signal_source_fmu.c",), ("signal_source_model.h", "sea_noise.h",
+                                             "signal_source_program.h"),
                   "SignalSource")),
 }
 

@@ -54,7 +54,9 @@ MAX_TABLE_ROWS = 1_000_000
 
 
 #: Integer ``kind`` codes of the SignalSource FMU (the order is its interface: append only).
-SOURCE_KINDS = ("constant", "step", "ramp", "sine", "chirp", "noise")
+#: ``table`` and ``sum`` are data the native SignalSource has compiled in
+#: (:mod:`sea_fmu.fmu.signal_program`), not scalar parameters.
+SOURCE_KINDS = ("constant", "step", "ramp", "sine", "chirp", "noise", "table", "sum")
 #: Integer ``method`` codes of a chirp.
 CHIRP_METHODS = ("linear", "logarithmic")
 

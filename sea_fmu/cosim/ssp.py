@@ -30,6 +30,9 @@
   ``src_<instance>_<input>``: the pythonfmu one (``fmu_src/seafmu_source.py``), or the
   native one (``sea_fmu/fmu/c/model/signal_source_fmu.c``) when the export is native
   (``native``, ``fmi="3"``, or every instance native), so that archive has no Python in it.
+  A ``table`` or ``sum`` source is always a native copy with the signal compiled in
+  (:mod:`sea_fmu.fmu.signal_program`: the table's points, the sum's terms, each with its
+  own seed): the pythonfmu SignalSource has only the scalar kinds.
 * OMSimulator's vendor annotation (``org.openmodelica``, :data:`OMS_ANNOTATION`) on the
   system: its CLI reads the system type and master (``oms-ma`` at the scenario's step)
   only from there. Each component says ``implementation="CoSimulation"`` or
@@ -49,8 +52,7 @@ runs FMI 3.0 components is the importer's matter: fmpy 0.3's ``simulate_ssp`` ma
 ``FMU2Slave`` of every component that is not FMI 1.0, so it cannot run them.
 
 Not exportable (:class:`SspExportError`): a source on an input that also has a
-connection (the master adds the two; an SSP connection cannot), and sources of
-kind ``table`` and ``sum`` (neither SignalSource has a table or nesting). Not carried
+connection (the master adds the two; an SSP connection cannot). Not carried
 over: ``record``, ``metrics``, ``grid`` beyond the chosen variant, ``output_interval`` and the
 step size (only in the annotation; give it to the importer).
 """
@@ -72,7 +74,7 @@ from xml.etree import ElementTree as ET
 
 from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
-from sea_fmu.core.sources import CHIRP_METHODS, SOURCE_KINDS
+from sea_fmu.core.sources import CHIRP_METHODS, SOURCE_KINDS, Source, SourceError
 from sea_fmu.core.waiting import call_in_threads
 from sea_fmu.cosim.fmi import declared_unit
 from sea_fmu.cosim.scenario.checks import validate_against_fmus
@@ -87,9 +89,11 @@ from sea_fmu.cosim.scenario.schema import (
     Scenario,
     SineSpec,
     StepSpec,
+    SumSpec,
+    TableSpec,
     split_ref,
 )
-from sea_fmu.fmu import build
+from sea_fmu.fmu import build, signal_program
 
 __all__ = ["SspExportError", "SOURCE_NAME", "IMPORTERS", "export_ssp", "build_source_fmu",
            "source_parameters", "with_start_values", "importer_notes", "choose_variant",
@@ -152,7 +156,7 @@ def source_parameters(spec: Any, where: str = "source") -> dict[str, int | float
 
     Parameters
     ----------
-    spec : ConstantSpec, StepSpec, RampSpec, SineSpec, ChirpSpec or NoiseSpec
+    spec : ConstantSpec, StepSpec, RampSpec, SineSpec, ChirpSpec, NoiseSpec, TableSpec or SumSpec
         A validated entry of a scenario's ``sources``.
     where : str
         Named in the error message.
@@ -160,13 +164,14 @@ def source_parameters(spec: Any, where: str = "source") -> dict[str, int | float
     Returns
     -------
     dict
-        Parameter name -> value (``kind`` and the arguments of that kind).
+        Parameter name -> value (``kind`` and the arguments of that kind); for a
+        ``table`` or ``sum`` only ``kind``: the signal is compiled into the native
+        SignalSource (:func:`source_program`).
 
     Raises
     ------
     SspExportError
-        For a ``table`` or ``sum`` source (the SignalSource FMU has no table or
-        nesting).
+        For a spec that is no source kind.
     """
     kind = getattr(spec, "kind", None)
     out: dict[str, int | float] = {"kind": _KIND_CODE.get(kind, -1)}
@@ -188,11 +193,29 @@ def source_parameters(spec: Any, where: str = "source") -> dict[str, int | float
         # Noise(variance=v) keeps std = sqrt(v): the same double as given here.
         std = math.sqrt(spec.variance) if spec.variance is not None else spec.std
         out.update(std=float(std), seed=int(spec.seed), offset=spec.offset)
-    else:
+    elif not isinstance(spec, TableSpec | SumSpec):
         raise SspExportError(f"{where}: a source of kind {kind!r} cannot be exported to SSP "
                              f"(the SignalSource FMU reproduces {', '.join(_KIND_CODE)})")
     return {k: (v if isinstance(v, int) and k in ("kind", "method", "seed") else float(v))
             for k, v in out.items()}
+
+
+def source_program(spec: Any, base_dir: Path, where: str = "source") -> Source | None:
+    """The signal a native SignalSource copy must carry compiled in for ``spec``: the
+    :mod:`sea_fmu.core.sources` object of a ``table`` (its points read now) or ``sum``,
+    ``None`` for the kinds its parameters describe.
+
+    Raises
+    ------
+    SspExportError
+        If the table cannot be read (names the file and line) or a term is impossible.
+    """
+    if not isinstance(spec, TableSpec | SumSpec):
+        return None
+    try:
+        return spec.build(base_dir)
+    except SourceError as exc:
+        raise SspExportError(f"{where}: {exc}") from None
 
 
 # ----------------------------------------------------------------------------- export
@@ -403,10 +426,11 @@ def native_sources(sc: Scenario, fmi: str = "2", native: bool = False) -> bool:
 
 
 def native_copy(model: str, values: Mapping[str, Any], fmi: str = "2",
-                where: str = "fmu") -> Path:
+                where: str = "fmu", program: Source | None = None) -> Path:
     """A native build of ``model`` whose start values are ``values`` (compiled into its C
     table and declared in its model description: every host starts from them, whether it
-    applies parameter bindings or not); cached by content.
+    applies parameter bindings or not); cached by content. ``program``: the table or sum
+    a SignalSource copy carries compiled in (:mod:`sea_fmu.fmu.signal_program`).
 
     Raises
     ------
@@ -432,10 +456,13 @@ def native_copy(model: str, values: Mapping[str, Any], fmi: str = "2",
                         text == "true" if v.type == "Boolean" else
                         int(text) if v.type == "Integer" else text)
     version = "3.0" if fmi == "3" else "2.0"
-    key = hashlib.sha256(repr(sorted(starts.items())).encode()).hexdigest()[:16]
+    replace = ({signal_program.HEADER: signal_program.program_header(program).encode()}
+               if program is not None else {})
+    key = hashlib.sha256(repr((sorted(starts.items()), sorted(replace.items())))
+                         .encode()).hexdigest()[:16]
     out = builder.make_folder(builder.native_cache_dir() / "ssp")
     return builder.build_fmu(model, version, out / f"{model}-{version}-{key}.fmu",
-                             builder.resolve_settings(None), starts=starts)
+                             builder.resolve_settings(None), starts=starts, replace=replace)
 
 
 def _native_copies(plan: _Plan, fmi: str, native: bool) -> tuple[dict, bool]:
@@ -472,7 +499,8 @@ def python_components(scenario_path: str | Path, fmi: str = "2",
     out = [inst for inst, spec in sc.instances.items()
            if spec.fmu in interface.MODELS and inst not in copied]
     if not native_sources(sc, fmi, native):
-        out += [f"src_{k.replace('.', '_')}" for k in sc.sources]
+        out += [f"src_{k.replace('.', '_')}" for k, spec in sc.sources.items()
+                if spec.kind not in signal_program.compiled_kinds()]
     return out
 
 
@@ -485,6 +513,7 @@ class _Plan:
     infos: dict
     connected: dict          # (instance, input) -> ConnectionSpec
     sources: dict            # (instance, input) -> SignalSource parameters
+    programs: dict           # (instance, input) -> compiled signal (table, sum) or None
     src_names: dict          # (instance, input) -> component name of its SignalSource
     params: dict             # instance -> parameter values of the variant
     paths: dict | None = None  # instance -> native copy with the variant's start values
@@ -493,7 +522,7 @@ class _Plan:
     @classmethod
     def of(cls, sc: Scenario, run, infos) -> _Plan:
         connected = {split_ref(c.to): c for c in sc.connections}
-        sources = {}
+        sources, programs = {}, {}
         for ref, spec in sc.sources.items():
             key = split_ref(ref)
             where = f"{sc.where(('sources', ref))}: sources.{ref}"
@@ -502,6 +531,7 @@ class _Plan:
                                      "adds the two, an SSP connection cannot (give the "
                                      "source alone)")
             sources[key] = source_parameters(spec, where)
+            programs[key] = source_program(spec, sc.base_dir, where)
         names, src_names = set(sc.instances), {}
         for inst, var in sources:
             base = f"src_{inst}_{var}"
@@ -511,7 +541,7 @@ class _Plan:
             names.add(name)
             src_names[(inst, var)] = name
         params = {inst: set_values(sc, run, inst) for inst in sc.instances}
-        return cls(sc, run, infos, connected, sources, src_names, params)
+        return cls(sc, run, infos, connected, sources, programs, src_names, params)
 
     def driven(self, inst: str, var: str) -> bool:
         return (inst, var) in self.connected or (inst, var) in self.sources
@@ -531,20 +561,24 @@ def _resources(plan: _Plan):
                                                                plan.params[inst], where)
     if not plan.sources:
         return resources, None
-    if plan.native_sources:
-        fmi = "3" if any(model_info(p).description.fmiVersion == "3.0"
-                         for p in (plan.paths or {}).values()) else "2"
-        jobs = call_in_threads([functools.partial(native_copy, SOURCE_NAME, params, fmi,
-                                                  f"sources.{key[0]}.{key[1]}")
-                                for key, params in plan.sources.items()], max_workers=4)
-        copies = {key: job.result() for key, job in zip(plan.sources, jobs, strict=True)}
-        for key, path in copies.items():
-            resources[f"resources/{plan.src_names[key]}.fmu"] = path.read_bytes()
-        return resources, model_info(next(iter(copies.values())))
-    src_path = build_source_fmu()
+    # native copies: every source of a native export, and the tables and sums of any
+    native = {key: params for key, params in plan.sources.items()
+              if plan.native_sources or plan.programs[key] is not None}
+    fmi = "3" if any(model_info(p).description.fmiVersion == "3.0"
+                     for p in (plan.paths or {}).values()) else "2"
+    jobs = call_in_threads([functools.partial(native_copy, SOURCE_NAME, params, fmi,
+                                              f"sources.{key[0]}.{key[1]}",
+                                              plan.programs[key])
+                            for key, params in native.items()], max_workers=4)
+    copies = {key: job.result() for key, job in zip(native, jobs, strict=True)}
+    for key, path in copies.items():
+        resources[f"resources/{plan.src_names[key]}.fmu"] = path.read_bytes()
+    src_path = next(iter(copies.values())) if copies else None
     for key, params in plan.sources.items():
-        resources[f"resources/{plan.src_names[key]}.fmu"] = with_start_values(
-            src_path.read_bytes(), params, f"sources.{key[0]}.{key[1]}")
+        if key not in copies:
+            src_path = build_source_fmu()
+            resources[f"resources/{plan.src_names[key]}.fmu"] = with_start_values(
+                src_path.read_bytes(), params, f"sources.{key[0]}.{key[1]}")
     return resources, model_info(src_path)
 
 

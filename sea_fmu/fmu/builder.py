@@ -733,7 +733,8 @@ def _cross(name: str, src_dir: Path, compiled: Sequence[str], version: str) -> d
 
 def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, float | int],
               *, force: bool = False, extra_cflags: Sequence[str] = (),
-              starts: Mapping[str, float | int | bool] | None = None) -> Path:
+              starts: Mapping[str, float | int | bool] | None = None,
+              replace: Mapping[str, bytes] | None = None) -> Path:
     """Build the native FMU ``name`` for FMI ``version`` as ``target``, unless up to date.
 
     Parameters
@@ -755,6 +756,10 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         description declares the same): a copy of the model that starts from a
         scenario's values whoever hosts it (:mod:`sea_fmu.cosim.ssp`). Names must be
         rows of the table; values are checked by the model when it initialises.
+    replace : mapping, optional
+        Files of the model (``name -> bytes``; its headers and C files only) shipped and
+        compiled instead of its own: the signal a SignalSource copy carries
+        (:mod:`sea_fmu.fmu.signal_program`).
 
     Raises
     ------
@@ -770,6 +775,10 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         raise NativeBuildError(f"{name} has no variable {', '.join(unknown)}")
     fixed.update(starts or {})
     files, compiled = _sources(name, model, version, fixed)
+    alien = sorted(set(replace or {}) - {*model.c.headers, *model.c.sources})
+    if alien:
+        raise NativeBuildError(f"{name} has no C file {', '.join(alien)} to replace")
+    files.update(replace or {})
     documentation = docs.documentation(name, version, model.c.interfaces, "native",
                                        model=model, starts=fixed)
     # the GUID is a digest of the content, so identical builds get identical GUIDs

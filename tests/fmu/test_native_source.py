@@ -16,7 +16,11 @@ communication grid ``t0 + n h``:
 
 The native copy carries the scenario's values as compiled-in start values
 (``builder.build_fmu(..., starts=...)``), so no host needs to set them; a bad value
-is refused at initialisation, naming the parameter.
+is refused at initialisation, naming the parameter. Tables and sums (kinds 6 and 7) are
+data, compiled into a copy as ``signal_source_program.h``
+(:mod:`sea_fmu.fmu.signal_program`): a table is numpy.interp's operations (bit-identical),
+a sum adds its terms in the reference's order (bit-identical without sine terms, within
+``SIN_TOL`` of each sine's amplitude with them); each noise term has its own seed.
 """
 
 from __future__ import annotations
@@ -28,8 +32,9 @@ import numpy as np
 import pytest
 
 from sea_fmu.core import sources
-from sea_fmu.fmu import builder
+from sea_fmu.fmu import builder, signal_program
 
+pytestmark = pytest.mark.slow  # each case compiles an FMU (seconds)
 fmpy = pytest.importorskip("fmpy")
 if shutil.which("cc") is None and shutil.which("gcc") is None:
     pytest.skip("no C compiler", allow_module_level=True)
@@ -56,10 +61,12 @@ CASES = {
 }
 
 
-def _build(tmp: Path, version: str, starts: dict) -> Path:
-    tag = "_".join(f"{k}{v}" for k, v in sorted(starts.items())).replace(".", "p")
+def _build(tmp: Path, version: str, starts: dict, program=None, tag: str = "") -> Path:
+    tag = tag or "_".join(f"{k}{v}" for k, v in sorted(starts.items())).replace(".", "p")
+    replace = ({signal_program.HEADER: signal_program.program_header(program).encode()}
+               if program is not None else None)
     return builder.build_fmu("SignalSource", version, tmp / f"SignalSource_{version}_{tag}.fmu",
-                             builder.resolve_settings(None), starts=starts)
+                             builder.resolve_settings(None), starts=starts, replace=replace)
 
 
 def _run(fmu: Path, stop: float = STOP) -> np.ndarray:
@@ -112,7 +119,12 @@ def test_noise_is_reproducible_and_has_the_asked_moments(folder):
     ({"kind": 5, "std": -0.1}, "std"),
 ])
 def test_bad_parameters_are_refused_naming_them(folder, starts, culprit):
-    fmu = _build(folder, "2.0", starts)
+    messages = _refusal(_build(folder, "2.0", starts))
+    assert any(culprit in m for m in messages), messages
+
+
+def _refusal(fmu: Path) -> list[str]:
+    """The messages the FMU logs as its simulation fails (it must fail)."""
     messages = []
 
     def logger(*args):
@@ -121,7 +133,7 @@ def test_bad_parameters_are_refused_naming_them(folder, starts, culprit):
     with pytest.raises(Exception):
         fmpy.simulate_fmu(str(fmu), stop_time=0.01, step_size=H, debug_logging=True,
                           logger=logger)
-    assert any(culprit in m for m in messages), messages
+    return messages
 
 
 def test_a_native_copy_declares_its_compiled_starts(folder):
@@ -177,3 +189,61 @@ def test_export_ssp_native_cli_gives_an_archive_with_no_python(tmp_path):
     assert r.returncode == 0, r.stderr
     assert ("pythonfmu components (a C/C++ host must load libpython): controller, plant, "
             "src_controller_tau_ref") in r.stdout
+
+
+#: Compiled signals: (the source, its kind code, bound on |native - reference|).
+_TABLE = sources.Table([0.0, 0.1, 0.25, 0.3, 0.45], [0.0, 1.0, -0.5, 0.25, 0.125],
+                       offset=0.1, scale=2.0)
+PROGRAMS = {
+    "table": (_TABLE, 6, 0.0),
+    "table_one_point": (sources.Table([0.2], [0.7], offset=-0.1), 6, 0.0),
+    "sum": (sources.Sum([_TABLE, sources.Step(0.3, 0.0, 0.12),
+                         sources.Sum([sources.Ramp(0.5, 0.2, 0.0, 0.1),
+                                      sources.Constant(0.25)], offset=-0.2)], offset=0.01),
+            7, 0.0),
+    "sum_with_sine": (sources.Sum([sources.Sine(0.5, 3.0, 0.2, 0.0, 0.05),
+                                   sources.Chirp(1.0, 0.5, 20.0, 0.4, "logarithmic", 0.1),
+                                   _TABLE]), 7, 3 * SIN_TOL),
+}
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("case", list(PROGRAMS))
+def test_compiled_table_and_sum_equal_the_reference_on_the_grid(folder, case, version):
+    src, kind, tol = PROGRAMS[case]
+    res = _run(_build(folder, version, {"kind": kind}, src, tag=case))
+    expected = src.values(np.arange(len(res)) * H)
+    err = np.abs(res["y"] - expected)
+    if tol == 0.0:
+        assert np.array_equal(res["y"], expected), (case, float(err.max()))
+    else:
+        assert err.max() <= tol, (case, float(err.max()))
+
+
+def test_each_noise_term_of_a_sum_draws_from_its_own_seed(folder):
+    """Two noise terms at seeds 7 and 8 plus a step: y - step is the sum of the two
+    single-noise sources' sequences (each term its own generator, one draw per point)."""
+    n7, n8 = sources.Noise(std=0.1, seed=7), sources.Noise(std=0.2, seed=8)
+    step = sources.Step(1.0, 0.0, 0.25)
+    both = _run(_build(folder, "2.0", {"kind": 7}, sources.Sum([n7, step, n8]), tag="noise2"))
+    a = _run(_build(folder, "2.0", {"kind": 5, "std": 0.1, "seed": 7}))["y"]
+    b = _run(_build(folder, "2.0", {"kind": 5, "std": 0.2, "seed": 8}))["y"]
+    t = np.arange(len(a)) * H
+    assert np.allclose(both["y"], (a + step.values(t)) + b, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", [6, 7])
+def test_a_table_or_sum_without_a_compiled_signal_is_refused(folder, kind):
+    messages = _refusal(_build(folder, "2.0", {"kind": kind}))
+    assert any("kind" in m and "carries none" in m for m in messages), messages
+
+
+def test_the_shipped_program_header_is_the_generated_empty_one():
+    shipped = builder.source_file(signal_program.HEADER).read_text()
+    assert shipped == signal_program.program_header(None)
+
+
+def test_replace_names_only_files_of_the_model(folder):
+    with pytest.raises(builder.NativeBuildError, match="no C file nope.h"):
+        builder.build_fmu("SignalSource", "2.0", folder / "y.fmu", {},
+                          replace={"nope.h": b""})
