@@ -37,6 +37,7 @@ double-linked list"), although each alone is clean.
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -341,17 +342,54 @@ def test_fmpy_ssp_ignores_the_linear_transformation(folder):
     assert np.array_equal(run_fmpy(plain, folder), run_fmpy(scaled, folder))
 
 
-@pytest.mark.parametrize("spec, message", [
-    ({"kind": "table", "points": [(0.0, 0.0), (1.0, 1.0)]}, "kind 'table'"),
-    ({"kind": "sum", "terms": [{"kind": "constant", "value": 1.0}]}, "kind 'sum'"),
+@pytest.mark.parametrize("spec, kind", [
+    ({"kind": "table", "points": [(0.0, 0.0), (1.0, 1.0)]}, 6),
+    ({"kind": "sum", "terms": [{"kind": "constant", "value": 1.0}]}, 7),
 ])
-def test_unexportable_sources_are_rejected(spec, message):
+def test_table_and_sum_sources_are_only_a_kind_code(spec, kind):
+    """Their points and terms are compiled into a native SignalSource copy, not parameters."""
     from pydantic import TypeAdapter
 
     from sea_fmu.cosim.scenario.schema import SourceSpec
 
-    with pytest.raises(SspExportError, match=message):
-        source_parameters(TypeAdapter(SourceSpec).validate_python(spec))
+    assert source_parameters(TypeAdapter(SourceSpec).validate_python(spec)) == {"kind": kind}
+
+
+#: tau_ref as a sum (a table from a CSV file, a sine, a nested sum with a step) and
+#: phi_L_ref as an inline table: two compiled signals in a pythonfmu export.
+TABLE_SUM_SOURCES = f"""
+sources:
+  controller.tau_ref:
+    kind: sum
+    offset: 0.001
+    terms:
+      - {{kind: table, file: tau.csv, scale: 1.5}}
+      - {{kind: sine, amplitude: {AMP}, frequency: {FREQ}}}
+      - {{kind: sum, terms: [{{kind: step, height: 0.002, start: 0.05}}]}}
+  controller.phi_L_ref: {{kind: table, points: [[0, 0], [0.05, 0.01], [0.1, 0.0]]}}
+"""
+
+
+def test_table_and_sum_sources_run_in_libcosim_as_native_copies(folder):
+    """A pythonfmu export whose sources are a table and a sum: both are native copies
+    with the signal compiled in (no pythonfmu SignalSource), and libcosim's run equals
+    the master's (Jacobi) within RTOL of range."""
+    (folder / "tau.csv").write_text("time,tau\n0,0\n0.03,0.005\n0.08,-0.004\n0.1,0\n")
+    text = _scenario(folder, variance=0.0).read_text()
+    head, tail = text.split("sources:")
+    scenario = folder / "ssp_table_sum.yaml"
+    scenario.write_text(head + TABLE_SUM_SOURCES.lstrip("\n") + tail.split("\n", 2)[2])
+    ssp = export_ssp(scenario, folder / "table_sum.ssp", variant="two_dof")
+    with zipfile.ZipFile(ssp) as z:
+        for src in ("src_controller_tau_ref", "src_controller_phi_L_ref"):
+            with zipfile.ZipFile(io.BytesIO(z.read(f"resources/{src}.fmu"))) as fmu:
+                names = fmu.namelist()
+                assert "sources/signal_source_program.h" in names, src
+                assert not [n for n in names if n.endswith(".py")], src
+    ref = run_master(scenario, "two_dof")
+    assert np.ptp(ref[:, SIGNALS.index("plant.tau_L")]) > 0.01  # the loop tracked it
+    got = run_libcosim(ssp, folder)
+    assert np.all(_close(got, ref) <= RTOL), _close(got, ref)
 
 
 def test_variant_must_be_chosen(exported, folder):
