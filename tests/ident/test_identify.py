@@ -318,6 +318,33 @@ def test_params_json_in_the_agreed_format_reads_back(tmp_path):
                                        "identify_time.png", "identify_frf.png"}
 
 
+@pytest.mark.slow
+def test_cli_prints_a_short_summary_and_the_explanation_goes_to_identify_md(fmu_records):
+    """``sea-fmu identify`` in a fresh interpreter: the estimates, the fit and one line on
+    what this fit identifies; the explanation of what a fixed-load record can identify
+    (ident.EXPLANATION, 12 lines of a terminal) is in identify.md only."""
+    import subprocess
+    import sys
+
+    from sea_fmu.ident import EXPLANATION
+
+    out = fmu_records["tmp"] / "cli_short"
+    r = subprocess.run([sys.executable, "-m", "sea_fmu.cli", "identify",
+                        str(fmu_records["clean"]), "--scenario", str(fmu_records["scenario"]),
+                        "--out", str(out), "--no-plots"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert EXPLANATION[:40] not in r.stdout and "Recorded together" not in r.stdout
+    here = [ln for ln in r.stdout.splitlines() if ln.startswith("Fitted here:")]
+    assert here == ["Fitted here: the torque, phi_A; so all five could separate; K_s held "
+                    "fixed here (--free K_s estimates K_s); fixed: K_s = 0.0484."]
+    assert max(len(ln) for ln in r.stdout.splitlines()) < 160  # no paragraph on one line
+    assert len(r.stdout.splitlines()) <= 20
+    md = (out / "identify.md").read_text()
+    assert EXPLANATION in md and here[0] in md
+    assert json.loads((out / "identify.json").read_text())["identifiable"].startswith(
+        EXPLANATION)
+
+
 def test_write_param_file_refuses_a_missing_or_non_finite_value(tmp_path):
     good = dict(RIG.as_dict())
     with pytest.raises(ValueError, match="T_d"):
