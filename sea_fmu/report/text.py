@@ -81,6 +81,8 @@ def git_commit(root: Path | None = None) -> str:
             return subprocess.run(["git", "-C", str(root), *args], capture_output=True,
                                   text=True, timeout=60, check=True).stdout.strip()
 
+        if Path(git("rev-parse", "--show-toplevel")).resolve() != root.resolve():
+            return "not a checkout"  # a folder inside another repository
         sha = git("rev-parse", "HEAD")
         dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
