@@ -15,16 +15,17 @@ Results, in ``out_dir`` (default ``results/<name>/``):
   exactly; the same scenario and seeds give byte-identical files;
 * ``units.json`` — column name -> unit (from the FMUs' model descriptions);
 * ``metrics.json`` — per variant: its parameter overrides and every metric;
-* PNG plots, chosen by the metrics: tracking/command/error for ``tracking``,
-  a Bode plot of the estimate against the theoretical ``G1`` for ``frf``,
-  torque against handle angle for ``stiffness`` and the signal with its extrema
-  for ``damping``.
+* ``<metric>.png`` (or ``.svg``, ``.pdf``): one figure per metric that draws, over
+  every variant (:mod:`sea_fmu.plots`): reference, outputs, commands on one scale and
+  errors for ``tracking``, a Bode plot of the estimates against the theoretical ``G1``
+  for ``frf``, torque against handle angle for ``stiffness`` and the signal with its
+  extrema for ``damping``; written with the last variant.
 
 Files are written into a temporary folder beside ``out_dir``
 (``.<out>.tmp-<pid>-*``; each CSV grows there chunk by chunk while its variant
 runs, :mod:`sea_fmu.cosim.record`) and moved into it with :func:`os.replace` as
 soon as their variant has finished, one variant at a time (:func:`_commit`): its
-CSV (and Parquet), its plots, the plots over every variant written so far,
+CSV (and Parquet), with the last one the figures over every variant,
 ``units.json``, and last ``metrics.json``, rewritten each time with every variant
 written so far. So a reader never sees a half-written file, ``metrics.json`` lists
 exactly the variants whose files are in place, and a variant that fails no longer
@@ -467,7 +468,8 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         native: bool = False, realtime: bool = False, overrun_budget: int = DEFAULT_BUDGET,
         memmap: str | Path | None = None,
         status: Callable[[str], None] | None = None, parquet: bool = False,
-        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0) -> RunResult:
+        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0,
+        plot_format: str = "png") -> RunResult:
     """Run every variant of a scenario and write its results.
 
     The record is streamed (:mod:`sea_fmu.cosim.record`): each variant's CSV grows in
@@ -491,7 +493,10 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         Override the scenario's stop time [s]; metrics it leaves without samples are
         skipped (:attr:`RunResult.skipped`).
     plots : bool
-        Write PNG plots.
+        Write the figures (:mod:`sea_fmu.plots`: one per metric that draws, over every
+        variant, written with the last variant).
+    plot_format : {"png", "svg", "pdf"}
+        Their file format.
     progress : bool
         Show a progress bar on stderr (only when it is a terminal).
     variants : list of str, optional
@@ -546,6 +551,9 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     KeyboardInterrupt
         On Ctrl-C: the variants finished before it are written whole, no other file.
     """
+    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
+
+    check_format(plot_format)
     prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
         scenario_or_path, out_dir, stop_time, variants, write, native,
         keep_records=not write and memmap is None)
@@ -563,7 +571,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     if memmap is not None:
         Path(memmap).mkdir(parents=True, exist_ok=True)
     res = RunResult(sc, results, None, [], {}, scenario_warnings(sc, infos), prep.skipped)
-    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs]) \
+    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs], plot_format) \
         if tmp is not None else None
     try:
         for variant in runs:
@@ -745,11 +753,10 @@ class _Writer:
     """Moves each variant's results into ``out_dir`` when it has finished (module doc)."""
 
     def __init__(self, res: RunResult, out_dir: Path, plots: bool, tmp: Path,
-                 planned: list[str]):
+                 planned: list[str], plot_format: str = "png"):
         self.res, self.out_dir, self.plots, self.tmp = res, out_dir, plots, tmp
-        self.planned = planned
+        self.planned, self.plot_format = planned, plot_format
         self.written: list[str] = []
-        self.shared: list[str] = []  # metrics whose plot covers every variant
 
     def commit(self, name: str) -> None:
         """Write variant ``name``'s files beside its CSV in ``tmp`` and move them in."""
@@ -789,50 +796,47 @@ class _Writer:
         return {"written": list(done), "not_written": rest, "failed": None} if rest else None
 
     def _plots(self, name: str) -> list[str]:
-        """This variant's plots, and those over every variant so far drawn again."""
-        res = self.res
-        one = RunResult(res.scenario, {name: res.variants[name]}, units=res.units)
-        if not self.written:  # learn which metrics draw one plot over all variants
-            names = write_plots(one, self.tmp, [])  # (the plotting library is loaded)
-            for metric, _ in res.scenario.active_metrics():
-                drawn = write_plots(one, self.tmp, [metric])
-                if not all(f.startswith(f"{name}_") for f in drawn):
-                    self.shared.append(metric)
-                names += drawn
-            return names
-        own = [metric for metric, _ in res.scenario.active_metrics()
-               if metric not in self.shared]
-        names = write_plots(one, self.tmp, own) if own else []
-        return names + (write_plots(res, self.tmp, self.shared) if self.shared else [])
+        """The figures, each over every variant: drawn once, with the last variant."""
+        if len(self.written) + 1 < len(self.planned):
+            return []
+        return write_plots(self.res, self.tmp, fmt=self.plot_format)
 
     def _stale(self, name: str) -> tuple[str, ...]:
         """The previous run's files of the variants still to run (removed at the first
         commit, so the folder never mixes two runs)."""
         metric_names = [metric for metric, _ in self.res.scenario.active_metrics()]
+        from sea_fmu.plots import FORMATS  # the figures of every variant, any format
+
         return tuple(f"{v}{suffix}" for v in self.planned if v != name
-                     for suffix in (".csv", ".parquet", *(f"_{m}.png" for m in metric_names)))
+                     for suffix in (".csv", ".parquet", *(f"_{m}.png" for m in metric_names))
+                     ) + tuple(f"{m}.{ext}" for m in metric_names for ext in FORMATS)
 
 
 # ----------------------------------------------------------------------------- plots
 
 
-def write_plots(res: RunResult, folder: Path, only: list[str] | None = None) -> list[str]:
-    """Write the PNG plots the scenario's metrics call for; return the file names.
+def write_plots(res: RunResult, folder: Path, only: list[str] | None = None,
+                fmt: str = "png") -> list[str]:
+    """Write the figures the scenario's metrics call for; return the file names.
 
-    Each metric kind draws its own (``plot`` of its module in
-    :mod:`sea_fmu.analysis.metrics`): ``<variant>_<metric>.png`` for tracking,
-    frf and damping, one ``<metric>.png`` over all variants for stiffness.
+    One figure per metric that draws, ``<metric>.<fmt>``, overlays every variant of
+    ``res`` (:mod:`sea_fmu.plots`; matplotlib is imported on the first figure).
     ``only``: the metrics (by name) to draw; default all.
     """
-    import matplotlib
+    from sea_fmu import plots
+    from sea_fmu.plots.style import save
 
-    matplotlib.use("Agg", force=False)
+    plots.check_format(fmt)
     names: list[str] = []
     runs = list(res.variants.values())
     for name, m in res.scenario.active_metrics():
-        if only is None or name in only:
-            names += metrics.KINDS[m.kind].plot(m, name, runs, folder, res.scenario.name,
-                                                res.units)
+        if only is not None and name not in only:
+            continue
+        fig = plots.metric_figure(m.kind, m, name, runs, res.units, res.scenario.name)
+        if fig is not None:
+            fname = f"{name}.{fmt}"
+            save(fig, folder / fname, fmt)
+            names.append(fname)
     return names
 
 

@@ -238,7 +238,7 @@ class Identification:
         return "\n".join(L) + "\n"
 
     def _plot_time(self, path: Path) -> Path:
-        from sea_fmu.analysis.metrics.base import figure
+        from sea_fmu.plots.style import figure
 
         rec, fit = self.record, self.detail
         chans = list(fit.simulated)
@@ -259,7 +259,7 @@ class Identification:
         return path
 
     def _plot_frf(self, path: Path) -> Path:
-        from sea_fmu.analysis.metrics.base import figure
+        from sea_fmu.plots.style import figure
 
         from .frf import model_response
 

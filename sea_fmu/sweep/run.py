@@ -645,7 +645,8 @@ def _versions() -> dict[str, str]:
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskExecutor
               | None = None, resume: bool = False, progress: bool = True, plots: bool = True,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+              on_row: Callable[[dict[str, Any]], None] | None = None,
+              plot_format: str = "png") -> SweepResult:
     """Run every (sample, variant) not yet in the journal, then write the results.
 
     Parameters
@@ -654,7 +655,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         From :func:`sea_fmu.sweep.spec.load_sweep`.
     out_dir : path
         Output folder: ``rows.jsonl``, ``sweep.csv``, ``sweep.parquet``,
-        ``sweep.json`` and the PNG plots.
+        ``sweep.json`` and the figures.
     executor : LocalExecutor or DaskExecutor, optional
         Default: :class:`LocalExecutor` on every core.
     resume : bool
@@ -662,7 +663,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     progress : bool
         A progress bar on stderr (when it is a terminal).
     plots : bool
-        Write the PNG plots (:mod:`.plots`).
+        Write the figures (:mod:`.plots`).
+    plot_format : {"png", "svg", "pdf"}
+        Their file format.
     on_row : callable, optional
         Called with each journal row as it arrives (after it is in the journal).
 
@@ -683,6 +686,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         On Ctrl-C or SIGTERM; the finished rows are in the journal.
     """
     out_dir = Path(out_dir)
+    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
+
+    check_format(plot_format)
     executor = executor or LocalExecutor()
     started = time.time()
     t0 = time.perf_counter()
@@ -727,7 +733,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     if plots:
         from sea_fmu.sweep.plots import write_plots
 
-        res.files += [out_dir / n for n in write_plots(table, sweep, rates, out_dir)]
+        res.files += [out_dir / n for n in write_plots(table, sweep, rates, out_dir,
+                                                       fmt=plot_format)]
     run_seconds = [r.get("seconds", 0.0) for r in rows]
     doc = {"definition": sweep.definition(), "versions": _versions(),
            "executor": executor.describe(),

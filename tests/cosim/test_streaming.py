@@ -169,7 +169,7 @@ def test_a_streamed_run_writes_the_same_csv_and_prints_the_same_figures(tmp_path
     _close(b.metrics, a.metrics, rel=1e-9)
     assert b.decimation == 7 and a.decimation == 1
     assert np.array_equal(b.data[:-1], a.data[::7]) and b.data[-1] == a.data[-1]
-    assert (tmp_path / "streamed" / "two_dof_tracking.png").is_file()
+    assert (tmp_path / "streamed" / "tracking.png").is_file()
 
 
 def test_memmap_returns_the_record_as_a_map_of_the_same_values(tmp_path):

@@ -77,3 +77,29 @@ def test_noise_comparison(report):
     for k in ("two_dof", "pi"):
         assert sec[k]["command_noise_std"] == pytest.approx(sec[k]["command_noise_theory"],
                                                             rel=0.1)
+
+
+def test_header_and_contents(report):
+    """The header says date, version, commit and machine; the contents link every section
+    in order; no figure is written as a tiny number in a large unit (e.g. -3.3e-09 ms)."""
+    import re
+
+    from sea_fmu import __version__
+    from sea_fmu.report.text import anchor, git_commit
+
+    out, _ = report
+    text = (out / "report.md").read_text()
+    lines = text.splitlines()
+    assert lines[0].startswith("# sea-fmu report")
+    assert re.fullmatch(r"- Date: \d{4}-\d\d-\d\d \d\d:\d\d:\d\d UTC", lines[2])
+    assert lines[3] == f"- sea-fmu: {__version__}"
+    assert lines[4] == f"- Commit: {git_commit()}"
+    assert lines[5].startswith("- Machine: ") and "CPU" in lines[5]
+    sections = [ln[3:] for ln in lines if ln.startswith("## ") and ln != "## Contents"]
+    assert len(sections) >= 9
+    start = lines.index("## Contents")
+    assert lines[start + 2:start + 2 + len(sections)] == [f"- [{t}](#{anchor(t)})"
+                                                          for t in sections]
+    assert not re.search(r"\de-\d+ (ms|%)", text)
+    t_d = next(ln for ln in lines if ln.startswith("| T_d |"))
+    assert re.search(r"\| (< 1 fs|[-+]?[\d.]+ [fpnµm]?s) \|$", t_d), t_d

@@ -1,7 +1,8 @@
 """Metric kinds: figures of merit computed from a run's recorded signals.
 
 One module per kind, each holding the kind's scenario spec, its computation,
-its plot and its summary line (see :mod:`.base`); :data:`KINDS` is the
+the plot data it hands on and its summary line (see :mod:`.base`; the figures are
+drawn by :mod:`sea_fmu.plots`); :data:`KINDS` is the
 registry and :data:`MetricSpecUnion` the scenario schema's union of the specs,
 so a new kind is a new module listed here.
 
@@ -49,7 +50,7 @@ __all__ = ["KINDS", "MetricSpecUnion", "MetricSpec", "MetricError", "Context", "
            "rendered_stiffness", "decay", "overshoot_zeta", "saturation_time",
            "TrackingFigures", "FrfEstimate", "Stiffness", "Decay", "Saturation"]
 
-#: Kind name -> its module (``Spec``, ``compute``, ``plot``, ``summary``).
+#: Kind name -> its module (``Spec``, ``compute``, ``summary``, ``Stream``).
 KINDS: dict[str, ModuleType] = {m.KIND: m for m in (tracking, noise, frf, stiffness, damping,
                                                         saturation)}
 

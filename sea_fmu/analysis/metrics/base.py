@@ -1,12 +1,12 @@
-"""What every metric kind shares: the spec's base and field types, windows, plot helpers.
+"""What every metric kind shares: the spec's base and field types, windows, text helpers.
 
 A metric kind is one module of :mod:`sea_fmu.analysis.metrics` with
 
 * ``Spec``: its pydantic model in the scenario file (a :class:`MetricSpec` with a
   ``kind`` literal); the scenario schema takes the union of every kind's ``Spec``;
 * ``compute(spec, data, window, context) -> (figures, extras)``: JSON-ready figures
-  and the arrays its plot needs, from a run's recorded data;
-* ``plot(spec, name, runs, folder, title, units) -> list of file names``;
+  and the arrays its plot needs, from a run's recorded data (the figure itself is
+  drawn by :mod:`sea_fmu.plots`, which imports matplotlib; this package never does);
 * ``summary(figures, units) -> str``: the line ``sea-fmu run`` prints, every figure with
   its unit (``units``: column -> unit, from the FMUs' interface);
 * ``Stream(spec, grid, context)``: the same figures from a streaming pass over the record as
@@ -31,7 +31,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["MetricError", "MetricSpec", "Context", "StrictModel", "Finite", "VarRef", "REF",
-           "select", "window", "figure", "label", "fmt", "with_unit", "per_run", "Grid",
+           "select", "window", "fmt", "with_unit", "Grid",
            "WindowedStream",
            "SequentialLstsq", "Moments"]
 
@@ -159,7 +159,7 @@ def _sample_time(t: np.ndarray) -> float:
     return h
 
 
-# ----------------------------------------------------------------------------- text, plots
+# ----------------------------------------------------------------------------- text
 
 
 def fmt(x: Any, spec: str = ".4g") -> str:
@@ -174,37 +174,6 @@ def with_unit(x: Any, unit: str | None, spec: str = ".4g") -> str:
     for a dimensionless ``1`` or an unknown unit)."""
     text = fmt(x, spec)
     return f"{text} {unit}" if unit and unit != "1" and text != "n/a" else text
-
-
-def figure(nrows: int = 1, ncols: int = 1, height: float = 2.6, width: float = 8.0,
-           sharex: bool = True):
-    """A matplotlib figure (no pyplot state) and its axes array."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width, height * nrows), layout="constrained")
-    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
-    return fig, axes
-
-
-def label(units: dict[str, str], ref: str) -> str:
-    """``ref [unit]`` (or ``ref`` without a unit)."""
-    unit = units.get(ref, "")
-    return f"{ref} [{unit}]" if unit else ref
-
-
-def per_run(draw: Callable, spec: MetricSpec, name: str, runs, folder, title: str,
-            units: dict[str, str], always: bool = False) -> list[str]:
-    """``<run>_<name>.png`` for each run through ``draw(spec, name, run, extra, path, title,
-    units)``; runs whose metric failed are left out unless ``always``."""
-    names = []
-    for v in runs:
-        extra = v.extras.get(name)
-        if extra is None and not always:
-            continue  # nothing to draw without the metric's result
-        fname = f"{v.name}_{name}.png"
-        draw(spec, name, v, extra, folder / fname, title, units)
-        names.append(fname)
-    return names
 
 
 # ----------------------------------------------------------------------------- streaming

@@ -23,13 +23,10 @@ from sea_fmu.analysis.metrics.base import (
     VarRef,
     WindowedStream,
     _arrays,
-    figure,
     fmt,
-    label,
-    per_run,
 )
 
-__all__ = ["Spec", "Decay", "decay", "overshoot_zeta", "compute", "plot", "summary", "Stream"]
+__all__ = ["Spec", "Decay", "decay", "overshoot_zeta", "compute", "summary", "Stream"]
 
 KIND = "damping"
 
@@ -210,36 +207,6 @@ def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     return (f"zeta {fmt(f['damping_ratio'], '.3f')}, decay ratio "
             f"{fmt(f['decay_ratio'], '.3f')}/period at "
             f"{fmt(f['frequency_hz'], '.3g')} Hz")
-
-
-def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
-    """``<run>_<name>.png``: the signal after the pulse with the extrema used."""
-    return per_run(_draw, spec, name, runs, folder, title, units)
-
-
-def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
-    t, x = extra["t"], extra["x"]
-    f = v.metrics[name]
-    fig, ax = figure(1, height=3.2)
-    a = ax[0, 0]
-    d = v.data
-    a.plot(d["time"], d[m.signal], lw=0.9, color="0.6", label=m.signal)
-    a.plot(t, x, lw=1.1, color="tab:blue", label="analysed")
-    dec = extra["decay"]
-    a.plot(dec.extrema_t, dec.extrema_x, "o", ms=4, mfc="none", color="tab:red",
-           label="extrema used")
-    title = f"{scenario} / {v.name}: {m.signal}"
-    if f.get("damping_ratio") is not None and not math.isnan(f["damping_ratio"]):
-        title += (f": decay ratio {f['decay_ratio']:.3g}/period, zeta {f['damping_ratio']:.3g},"
-                  f" {f['frequency_hz']:.3g} Hz")
-    elif "damping_ratio_min" in f:
-        title += f": no oscillation, zeta >= {f['damping_ratio_min']:.2f}"
-    a.set_title(title, fontsize=10)
-    a.set_xlabel("time [s]")
-    a.set_ylabel(label(units, m.signal))
-    a.grid(True, alpha=0.3)
-    a.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
 
 
 class Stream(WindowedStream):

@@ -26,13 +26,11 @@ from sea_fmu.analysis.metrics.base import (
     WindowedStream,
     _arrays,
     _sample_time,
-    figure,
     fmt,
-    per_run,
 )
 
 __all__ = ["Spec", "FrfEstimate", "frf_estimate", "frf_bandwidth", "theory_design",
-           "compute", "plot", "summary", "Stream", "NOT_REACHED", "bandwidth_text"]
+           "compute", "summary", "Stream", "NOT_REACHED", "bandwidth_text"]
 
 KIND = "frf"
 
@@ -289,48 +287,6 @@ def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
         text += (f" (theory G1: {fmt(th['bandwidth_hz'])} Hz, "
                  f"{fmt(th['phase_at_bandwidth_deg'], '.1f')} deg)")
     return text
-
-
-def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
-    """``<run>_<name>.png``: Bode plot of the estimate and of the theoretical ``G1``, with
-    the -3 dB level and both bandwidths."""
-    return per_run(_draw, spec, name, runs, folder, title, units)
-
-
-def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
-    est = extra["estimate"]
-    G1 = extra["theory"]
-    f = v.metrics[name]
-    fig, ax = figure(2, height=3.0)
-    ax[0, 0].semilogx(est.f, est.magnitude_db, ".", ms=3, label="estimate (co-simulation)")
-    ax[1, 0].semilogx(est.f, est.phase_deg, ".", ms=3)
-    if G1 is not None:
-        ff = np.logspace(np.log10(max(est.f[0], 1e-2)), np.log10(est.f[-1]), 400)
-        H = G1(2j * np.pi * ff)
-        ax[0, 0].semilogx(ff, 20 * np.log10(np.abs(H)), "-", lw=1.2, label="theory G1")
-        ax[1, 0].semilogx(ff, np.degrees(np.unwrap(np.angle(H))), "-", lw=1.2)
-    level = 20 * np.log10(f["reference_gain"] / math.sqrt(2))
-    ax[0, 0].axhline(level, color="0.5", ls="--", lw=0.8, label="-3 dB")
-    if f.get("bandwidth_hz") is not None and not math.isnan(f["bandwidth_hz"]):
-        for a in ax[:, 0]:
-            a.axvline(f["bandwidth_hz"], color="tab:blue", ls=":", lw=0.9)
-    th = f.get("theory") or {}
-    if th.get("bandwidth_hz") is not None and th["bandwidth_hz"] <= est.f[-1]:
-        for a in ax[:, 0]:
-            a.axvline(th["bandwidth_hz"], color="tab:orange", ls=":", lw=0.9)
-    bw = f.get("bandwidth_hz")
-    title = f"{scenario} / {v.name}: {m.output} / {m.input}"
-    title += (f", -3 dB at {bw:.3g} Hz, phase {f['phase_at_bandwidth_deg']:.0f} deg"
-              if bw is not None and not math.isnan(bw)
-              else ", -3 dB " + NOT_REACHED.format(f_max=f["band_hz"][-1]))
-    ax[0, 0].set_title(title, fontsize=10)
-    ax[0, 0].set_ylabel("magnitude [dB]")
-    ax[1, 0].set_ylabel("phase [deg]")
-    ax[1, 0].set_xlabel("frequency [Hz]")
-    ax[0, 0].legend(loc="lower left", fontsize=8)
-    for a in ax[:, 0]:
-        a.grid(True, which="both", alpha=0.3)
-    fig.savefig(path, dpi=110)
 
 
 def _partial_dft(x: np.ndarray, start: int, n: int, k_max: int) -> np.ndarray:

@@ -22,7 +22,7 @@ from sea_fmu.analysis.metrics.base import (
     with_unit,
 )
 
-__all__ = ["Spec", "noise", "compute", "plot", "summary", "Stream"]
+__all__ = ["Spec", "noise", "compute", "summary", "Stream"]
 
 KIND = "noise"
 
@@ -99,11 +99,6 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
 def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
     return f"std {with_unit(f['std'], (units or {}).get(f.get('signal', '')))}"
-
-
-def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
-    """No plot (the signal is in the CSV)."""
-    return []
 
 
 class Stream(WindowedStream):

@@ -28,7 +28,7 @@ from sea_fmu.analysis.metrics.base import (
     with_unit,
 )
 
-__all__ = ["Spec", "Saturation", "saturation", "compute", "plot", "summary", "Stream"]
+__all__ = ["Spec", "Saturation", "saturation", "compute", "summary", "Stream"]
 
 KIND = "saturation"
 
@@ -140,11 +140,6 @@ def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     unit = (units or {}).get(f.get("signal", ""))
     return (f"{fmt(f['time_s'])} s at the limit {with_unit(f['limit'], unit)} "
             f"({fmt(100 * f['fraction'], '.3g')} % of the window, {f['episodes']} episodes)")
-
-
-def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
-    """No plot of its own (the command is in the CSV and in the tracking plot)."""
-    return []
 
 
 class Stream(WindowedStream):

@@ -20,13 +20,11 @@ from sea_fmu.analysis.metrics.base import (
     VarRef,
     WindowedStream,
     _arrays,
-    figure,
     fmt,
-    label,
 )
 from sea_fmu.analysis.metrics.frf import theory_design
 
-__all__ = ["Spec", "Stiffness", "rendered_stiffness", "compute", "plot", "summary", "Stream"]
+__all__ = ["Spec", "Stiffness", "rendered_stiffness", "compute", "summary", "Stream"]
 
 KIND = "stiffness"
 
@@ -139,49 +137,6 @@ def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     if isinstance(f.get("theory"), dict):
         text += f", theory {fmt(f['theory']['K'])} N.m/rad"
     return text
-
-
-def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
-    """``<name>.png``: torque against angle for every run, with the least-squares line and
-    the target (the raw data of a run whose fit failed)."""
-    items = []
-    for v in runs:
-        e = v.extras.get(name)
-        if e is None:  # the metric failed (e.g. an empty window): draw the raw data
-            e = {"phi": v.data[spec.angle], "tau": v.data[spec.torque], "fit": None,
-                 "target": None}
-        items.append((v, e))
-    if not items:
-        return []
-    ncols = min(4, len(items))
-    nrows = math.ceil(len(items) / ncols)
-    fig, ax = figure(nrows, ncols, height=2.6, width=3.0 * ncols, sharex=False)
-    for k, (v, e) in enumerate(items):
-        _panel(ax[k // ncols, k % ncols], spec, v, e, units)
-    for k in range(len(items), nrows * ncols):
-        ax[k // ncols, k % ncols].set_visible(False)
-    fig.suptitle(f"{title}: rendered stiffness [N.m/rad]", fontsize=10)
-    fname = f"{name}.png"
-    fig.savefig(folder / fname, dpi=100)
-    return [fname]
-
-
-def _panel(a, spec: Spec, v, e, units) -> None:
-    phi, tau = e["phi"], e["tau"]
-    a.plot(phi, tau, lw=0.6, color="tab:blue")
-    xs = np.array([phi.min(), phi.max()])
-    if e["fit"] is not None:
-        a.plot(xs, -e["fit"].K * xs + e["fit"].intercept, color="tab:red", lw=1.0,
-               label=f"fit K = {e['fit'].K:.4g}")
-    if e["target"] is not None:
-        a.plot(xs, -e["target"] * xs, color="0.3", ls="--", lw=1.0,
-               label=f"target {e['target']:.4g}")
-    a.set_title(v.name, fontsize=9)
-    if e["fit"] is not None or e["target"] is not None:
-        a.legend(fontsize=7, loc="upper right")
-    a.grid(True, alpha=0.3)
-    a.set_xlabel(label(units, spec.angle), fontsize=8)
-    a.set_ylabel(label(units, spec.torque), fontsize=8)
 
 
 class Stream(WindowedStream):

@@ -17,14 +17,11 @@ from sea_fmu.analysis.metrics.base import (
     VarRef,
     WindowedStream,
     _arrays,
-    figure,
     fmt,
-    label,
-    per_run,
     with_unit,
 )
 
-__all__ = ["Spec", "TrackingFigures", "tracking", "compute", "plot", "summary", "Stream"]
+__all__ = ["Spec", "TrackingFigures", "tracking", "compute", "summary", "Stream"]
 
 KIND = "tracking"
 
@@ -105,40 +102,6 @@ def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     return (f"RMS error {with_unit(f['rms_error'], unit)}, max "
             f"{with_unit(f['max_error'], unit)} "
             f"({fmt(100 * f['relative_rms'], '.3g')} % of the reference RMS)")
-
-
-def plot(spec: Spec, name: str, runs, folder, title: str, units: dict[str, str]) -> list[str]:
-    """``<run>_<name>.png``: reference and output, command, error against time (also for
-    a run whose figures failed)."""
-    return per_run(_draw, spec, name, runs, folder, title, units, always=True)
-
-
-def _draw(m: Spec, name, v, extra, path, scenario: str, units) -> None:
-    d = v.data
-    t = d["time"]
-    rows = 3 if m.command else 2
-    fig, ax = figure(rows)
-    ax[0, 0].plot(t, d[m.reference], lw=1.0, label=m.reference)
-    ax[0, 0].plot(t, d[m.output], lw=1.0, label=m.output)
-    ax[0, 0].set_ylabel(units.get(m.output, ""))
-    ax[0, 0].legend(loc="upper right", fontsize=8)
-    f = v.metrics.get(name, {})
-    title = f"{scenario} / {v.name}: tracking"
-    if "rms_error" in f:
-        title += f" (RMS error {f['rms_error']:.3g}, max {f['max_error']:.3g})"
-    ax[0, 0].set_title(title, fontsize=10)
-    if m.command:
-        ax[1, 0].plot(t, d[m.command], lw=0.8, color="tab:green")
-        ax[1, 0].set_ylabel(label(units, m.command), fontsize=8)
-    e = d[m.reference] - d[m.output]
-    ax[-1, 0].plot(t, e, lw=0.8, color="tab:red")
-    ax[-1, 0].set_ylabel(f"error [{units.get(m.output, '')}]", fontsize=8)
-    ax[-1, 0].set_xlabel("time [s]")
-    for a in ax[:, 0]:
-        a.grid(True, alpha=0.3)
-        if m.after is not None:
-            a.axvline(m.after, color="0.6", lw=0.8, ls=":")
-    fig.savefig(path, dpi=110)
 
 
 class Stream(WindowedStream):
