@@ -30,6 +30,15 @@ fraction of the signal's range:
   tolerance, not to rounding. This holds at a binary-exact step (h = 2^-10 s): at
   h = 1 ms OMSimulator's ME plant slips one step against its inputs (4e-3 of range,
   ``test_omsimulator_me_time_slip_at_1ms``, docs/other_tools.md).
+* SeaPlantME alone, through slack and both end stops (``ME_STOPS``: omega_d a sum of a
+  60 rad/s cosine at 0.5 Hz and a table, compiled into the native SignalSource): the CLI
+  and the importer under OMSimulator's CVODE against the co-simulation SeaPlant run by
+  ``sea-fmu run`` on the same source, within ``ME_STOPS_TOL`` = 1e-6 of range on
+  ``tau_L``, ``phi_A``, ``omega_A`` (as tests/fmu/test_me_hosts.py for fmusim and fmpy;
+  measured 1.4e-7 on omega_A: CVODE at rtol 1e-10 locating the slack and stop crossings against
+  the CS plant's RK4 substeps), and the run passes through ``slack`` 1 and 2 and
+  ``at_stop`` 1 and 2. At h = 1 ms the same archive is 2.4e-2 of range off (the defect of
+  docs/other_tools.md, no loop needed): ``test_omsimulator_me_slip_without_a_loop_at_1ms``.
 """
 
 from __future__ import annotations
@@ -63,7 +72,7 @@ EXIT_CRASH = (134, 139, -6, -11)
 pytestmark = pytest.mark.skipif(
     not OMS.is_file() or not (OMS_LIB / "OMSimulator" / "ssp.py").is_file(),
     reason=f"OMSimulator not found at {OMS_DIR} (see ../shared/tools/README.md)")
-pytestmark = [pytestmark, pytest.mark.hosts]
+pytestmark = [pytestmark, pytest.mark.hosts, pytest.mark.slow]
 
 PY_IMPORTER = textwrap.dedent("""
     import sys
@@ -148,7 +157,7 @@ def _clean_env() -> dict[str, str]:
             if not k.startswith(("PYTHON", "VIRTUAL_ENV", "LD_PRELOAD"))}
 
 
-def run_cli(ssp: Path, name: str, *, preload: bool = False):
+def run_cli(ssp: Path, name: str, *, preload: bool = False, stop: float = STOP):
     """OMSimulator's CLI on the archive as exported: (process, signals)."""
     env = _clean_env()
     if preload:
@@ -157,14 +166,14 @@ def run_cli(ssp: Path, name: str, *, preload: bool = False):
     tmp = ssp.parent / f"oms-{ssp.stem}"
     tmp.mkdir(exist_ok=True)
     # generous: the run takes well under a second; the FMUs are extracted first
-    proc = subprocess.run([str(OMS), ssp.name, f"--stopTime={STOP}",
+    proc = subprocess.run([str(OMS), ssp.name, f"--stopTime={stop}",
                            f"--resultFile={result.name}", f"--tempDir={tmp}"],
                           cwd=ssp.parent, capture_output=True, text=True, timeout=600, env=env)
     signals = _read(result, f"{name}.{name}.") if result.is_file() else None
     return proc, signals
 
 
-def run_importer(ssp: Path, name: str, step: float):
+def run_importer(ssp: Path, name: str, step: float, stop: float = STOP):
     """OMSimulator's Python importer in a fresh interpreter: (process, signals)."""
     env = _clean_env()
     env["PYTHONPATH"] = str(OMS_LIB)
@@ -172,7 +181,7 @@ def run_importer(ssp: Path, name: str, step: float):
     tmp = ssp.parent / f"omspy-{ssp.stem}"
     tmp.mkdir(exist_ok=True)
     proc = subprocess.run([sys.executable, "-c", PY_IMPORTER, str(ssp), str(result), str(tmp),
-                           repr(STOP), repr(step)], cwd=ssp.parent, capture_output=True,
+                           repr(stop), repr(step)], cwd=ssp.parent, capture_output=True,
                           text=True, timeout=600, env=env)
     signals = _read(result, f"{name}.") if result.is_file() else None
     return proc, signals
@@ -334,3 +343,87 @@ def test_omsimulator_me_time_slip_at_1ms(folder):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     errors = relative_errors(_master(sc, folder), host)
     assert errors["plant.tau_L"] > 1e-3, errors
+
+
+# ---------------------------------------------------------------------------- ME: slack and stops
+ME_STOPS_TOL = 1e-6  # of range (see the module docstring)
+ME_STOPS_STOP = 2.0  # [s]: the cosine winds to one stop, back through 0 to the other
+ME_STOPS = """
+name: NAME
+time: {start: 0.0, stop: 2.0, step: STEP}
+instances:
+  plant:
+    fmu: PLANT
+    parameters: {load_mode: 0, noise_variance: 0.0PERIOD}
+SOLVER
+sources:
+  plant.omega_d:
+    kind: sum
+    terms:
+      - {kind: sine, amplitude: 60.0, frequency: 0.5, phase: 1.5707963267948966}
+      - {kind: table, points: [[0.0, 0.0], [1.0, 4.0], [2.0, 0.0]]}
+coupling: jacobi
+record: [plant.tau_L, plant.phi_A, plant.omega_A, plant.omega_cmd]
+variants:
+  two_dof: {plant.load_mode: 0}  # the name _master reads
+"""
+ME_STOPS_SIGNALS = ("plant.tau_L", "plant.phi_A", "plant.omega_A")
+
+
+def _me_stops(folder: Path, name: str, step: float, me: bool) -> Path:
+    text = (ME_STOPS.replace("NAME", name).replace("STEP", repr(step))
+            .replace("PLANT", "SeaPlantME" if me else "SeaPlant\n    native: true")
+            .replace("PERIOD", f", sensor_period: {step!r}" if me else "")
+            .replace("SOLVER", "    solver: {method: cvode, rtol: 1.0e-10}" if me else ""))
+    path = folder / f"{name}.yaml"
+    path.write_text(text)
+    return path
+
+
+def _stops_errors(cs: dict, host: dict, plant: str) -> dict[str, float]:
+    assert host is not None, "no result file"
+    assert len(cs["time"]) == len(host["time"])
+    assert np.allclose(cs["time"], host["time"], rtol=0, atol=1e-11)
+    return {s: float(np.max(np.abs(cs[s] - host[f"{plant}.{s.split('.')[1]}"]))
+                     / np.ptp(cs[s])) for s in ME_STOPS_SIGNALS}
+
+
+@pytest.fixture(scope="module")
+def me_stops(folder):
+    """The ME archive at h = 2^-10 s and the CS plant's run of the same source."""
+    ssp, out = _export(_me_stops(folder, "mestops", BINARY_STEP, me=True), folder)
+    assert "no Python in the archive" in out, out
+    cs = _master(_me_stops(folder, "csstops", BINARY_STEP, me=False), folder)
+    return ssp, cs
+
+
+def _run_stops(ssp: Path, name: str, host: str, step: float):
+    return (run_cli(ssp, name, stop=ME_STOPS_STOP) if host == "cli"
+            else run_importer(ssp, name, step, stop=ME_STOPS_STOP))
+
+
+@pytest.mark.parametrize("host", ["cli", "importer"])
+def test_omsimulator_runs_seaplantme_through_slack_and_both_stops(me_stops, host):
+    ssp, cs = me_stops
+    proc, signals = _run_stops(ssp, "mestops", host, BINARY_STEP)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    plant = "plant.plant_fmu"  # the ME component inside its solver's subsystem
+    errors = _stops_errors(cs, signals, plant)
+    print(f"OMSimulator {host}, SeaPlantME through slack and stops: {errors}")  # -rA shows it
+    assert max(errors.values()) <= ME_STOPS_TOL, errors
+    assert {1.0, 2.0} <= set(signals[f"{plant}.slack"]), "both cables went slack"
+    assert {1.0, 2.0} <= set(signals[f"{plant}.at_stop"]), "both springs reached their stop"
+
+
+def test_omsimulator_me_slip_without_a_loop_at_1ms(folder):
+    """The minimal reproduction of docs/other_tools.md's time slip: one SignalSource
+    driving SeaPlantME, h = 1 ms (not exact in binary): OMSimulator's CLI is more than
+    1e-4 of range off the CS plant (measured 2.4e-2), 1e-6 at h = 2^-10 s (above). If this
+    fails, OMSimulator has been fixed: update the documentation."""
+    ssp, _ = _export(_me_stops(folder, "mestops1ms", 1e-3, me=True), folder)
+    cs = _master(_me_stops(folder, "csstops1ms", 1e-3, me=False), folder)
+    proc, signals = _run_stops(ssp, "mestops1ms", "cli", 1e-3)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    errors = _stops_errors(cs, signals, "plant.plant_fmu")
+    print(f"OMSimulator CLI, SeaPlantME at h = 1 ms: {errors}")  # -rA shows it
+    assert errors["plant.tau_L"] > 1e-4, errors
