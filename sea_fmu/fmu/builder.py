@@ -95,11 +95,14 @@ FMI3_PLATFORM = {"linux64": "x86_64-linux", "darwin64": "x86_64-darwin",
 #: across it: an FMU's ``sources/`` is flat.
 C_ROLES = ("model", "core", "fmi2", "fmi3", "headers/fmi2", "headers/fmi3")
 #: C shared with the rest of sea-fmu that a model may name too (the HIL protocol and
-#: SHA-256 of ``sea_fmu/hil/c``, used by the native SeaPlantBridge as they are).
+#: SHA-256 of ``sea_fmu/hil/c``, used by the native SeaPlantBridge as they are, and the
+#: core's ``sea_digits.h``).
 C_SHARED = (Path(__file__).resolve().parent.parent / "hil" / "c",)
-#: The core: compiled into every native FMU.
+#: The core: compiled into every native FMU (``fmu_forwarders.h``: the FMI functions
+#: that are the same call in both versions, expanded by each adapter; ``sea_digits.h``
+#: of ``sea_fmu/hil/c``: the double formatter of every message, shared with the rig).
 CORE_SOURCES = ("fmu_core.c", "fmu_cosim.c", "fmu_me.c")
-CORE_FILES = (*CORE_SOURCES, "fmu_core.h")
+CORE_FILES = (*CORE_SOURCES, "fmu_core.h", "fmu_forwarders.h", "sea_digits.h")
 #: Per FMI version: the adapter, and the files shipped with it (adapter and headers).
 ADAPTER = {"2.0": "fmi2Functions.c", "3.0": "fmi3Functions.c"}
 FMI_FILES = {
@@ -287,7 +290,8 @@ def source_file(name: str, folder: str | Path | None = None) -> Path:
 def c_include_flags() -> list[str]:
     """``-I`` flags for compiling from the C tree itself (the FMUs' ``sources/`` is flat)."""
     root = c_source_root()
-    return [flag for role in C_ROLES for flag in ("-I", str(root / role))]
+    folders = [root / role for role in C_ROLES] + list(C_SHARED)
+    return [flag for folder in folders for flag in ("-I", str(folder))]
 
 
 def platform_folder() -> tuple[str, str]:
@@ -569,16 +573,7 @@ def fmi2_model_description(name: str, model: interface.Model, guid: str,
     root = _header("2.0", name, model, guid)
     root.set("numberOfEventIndicators", str(len(_indicators(model))))
     _fmi2_interfaces(root, name, model, compiled)
-    _units(root, model)
-    _log_categories(root, "fmi2")
-    _experiment(root, name, model, fixed)
-    _fmi2_variables(root, model, fixed)
-    structure = _structure(model)
-    ms = ET.SubElement(root, "ModelStructure")
-    _fmi2_unknowns(ms, "Outputs", structure["outputs"], structure["deps"])
-    _fmi2_unknowns(ms, "Derivatives", structure["derivatives"], structure["deps"])
-    _fmi2_unknowns(ms, "InitialUnknowns", structure["initial"], None)
-    return _done(root)
+    return _after_interfaces(root, "2.0", name, model, fixed)
 
 
 # ---------------------------------------------------------------------------- FMI 3.0
@@ -647,17 +642,35 @@ def fmi3_model_description(name: str, model: interface.Model, token: str,
     :func:`fmi2_model_description`, by value reference; the event indicators listed)."""
     root = _header("3.0", name, model, token)
     _fmi3_interfaces(root, name, model, fixed)
+    return _after_interfaces(root, "3.0", name, model, fixed)
+
+
+# ---------------------------------------------------------------------------- XML: both
+#: Per FMI version: its variables' writer, its unknowns' writer and the elements of its
+#: ``ModelStructure`` in order (tag, which unknowns, whether with their dependencies).
+_FMI_XML = {
+    "2.0": (_fmi2_variables, _fmi2_unknowns,
+            (("Outputs", "outputs", True), ("Derivatives", "derivatives", True),
+             ("InitialUnknowns", "initial", False))),
+    "3.0": (_fmi3_variables, _fmi3_unknowns,
+            (("Output", "outputs", True), ("ContinuousStateDerivative", "derivatives", True),
+             ("InitialUnknown", "initial", False), ("EventIndicator", "indicators", False))),
+}
+
+
+def _after_interfaces(root: ET.Element, version: str, name: str, model: interface.Model,
+                      fixed: Mapping[str, float | int]) -> bytes:
+    """What follows the interface elements in both versions, in the order of their
+    schemas: units, log categories, default experiment, variables, ``ModelStructure``."""
+    variables, unknowns, elements = _FMI_XML[version]
     _units(root, model)
-    _log_categories(root, "fmi3")
+    _log_categories(root, "fmi2" if version == "2.0" else "fmi3")
     _experiment(root, name, model, fixed)
-    _fmi3_variables(root, model, fixed)
+    variables(root, model, fixed)
     structure = _structure(model)
     ms = ET.SubElement(root, "ModelStructure")
-    _fmi3_unknowns(ms, "Output", structure["outputs"], structure["deps"])
-    _fmi3_unknowns(ms, "ContinuousStateDerivative", structure["derivatives"],
-                   structure["deps"])
-    _fmi3_unknowns(ms, "InitialUnknown", structure["initial"], None)
-    _fmi3_unknowns(ms, "EventIndicator", structure["indicators"], None)
+    for tag, key, with_dependencies in elements:
+        unknowns(ms, tag, structure[key], structure["deps"] if with_dependencies else None)
     return _done(root)
 
 
@@ -813,6 +826,22 @@ def build_fmu(name: str, version: str, target: Path, settings: Mapping[str, floa
         write_atomic(target, members=members)
     write_atomic(stamp_file, stamp.encode())
     return target
+
+
+def chosen_models(names: Iterable[str] | None, known: Sequence[str]) -> list[str]:
+    """``names`` in their order without repeats (None: every one of ``known``).
+
+    Raises
+    ------
+    NativeBuildError
+        Naming every name that is not in ``known``, and the known ones.
+    """
+    wanted = list(known) if names is None else list(dict.fromkeys(names))
+    unknown = [n for n in wanted if n not in known]
+    if unknown:
+        raise NativeBuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
+                               f"known: {', '.join(known)}")
+    return wanted
 
 
 def make_folder(out: Path) -> Path:

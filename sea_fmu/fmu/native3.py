@@ -45,6 +45,7 @@ from sea_fmu.fmu.builder import (
     FMI3_PLATFORM,
     NativeBuildError,
     build_fmu,
+    chosen_models,
     fmi3_platform_folder,
     make_folder,
     native_cache_dir,
@@ -94,11 +95,7 @@ def build_fmi3_fmus(out_dir: Path | str | None = None,
     NativeBuildError
         If a name is unknown, there is no C compiler or compilation fails.
     """
-    wanted = list(FMI3_MODELS) if names is None else list(dict.fromkeys(names))
-    unknown = [n for n in wanted if n not in FMI3_MODELS]
-    if unknown:
-        raise NativeBuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
-                               f"known: {', '.join(FMI3_MODELS)}")
+    wanted = chosen_models(names, FMI3_MODELS)
     fixed = resolve_settings(settings)
     out = make_folder(Path(out_dir).expanduser() if out_dir is not None
                       else native_cache_dir(settings) / "fmi3")

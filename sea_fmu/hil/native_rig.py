@@ -48,7 +48,7 @@ _MODEL_DIR = C_DIR.parent.parent / "fmu" / "c" / "model"
 _PROGRAM_SOURCES = (*(C_DIR / s for s in LIBRARY_SOURCES), C_DIR / "rig_posix.c",
                     _MODEL_DIR / "sea_plant_model.c")
 _HEADERS = (C_DIR / "sha256.h", C_DIR / "hil_protocol.h", C_DIR / "sea_rig.h",
-            _MODEL_DIR / "sea_plant_model.h")
+            C_DIR / "sea_digits.h", _MODEL_DIR / "sea_plant_model.h")
 #: Compiler flags of the program: those of the native FMUs (``-O2 -std=c99``) and POSIX.
 CFLAGS = ("-O2", "-std=c99", "-D_POSIX_C_SOURCE=200809L")
 LIBS = ("-lm",)

@@ -10,24 +10,11 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "sea_digits.h"
 #include "sea_rig.h"
 
 /* Longest wait of one sea_rig_poll [s] (rig.py: the socket timeout of serve()). */
 #define POLL_PERIOD 0.05
-
-/* The shortest digits that read back as x (finite): its %e text with `digits` digits. */
-static int shortest_digits(double x, char *out, size_t size)
-{
-    int digits;
-    for (digits = 1; digits < 17; digits++) {
-        snprintf(out, size, "%.*e", digits - 1, x);
-        if (strtod(out, NULL) == x) {
-            return digits;
-        }
-    }
-    snprintf(out, size, "%.*e", 16, x);
-    return 17;
-}
 
 void sea_rig_repr(double x, char *out, size_t size)
 {
@@ -40,7 +27,8 @@ void sea_rig_repr(double x, char *out, size_t size)
         snprintf(out, size, x != x ? "nan" : x > 0 ? "inf" : "-inf");
         return;
     }
-    digits = shortest_digits(x, out, size);
+    digits = sea_shortest_digits(x);
+    snprintf(out, size, "%.*e", digits - 1, x);
     e = strchr(out, 'e');
     exponent = e != NULL ? (int)strtol(e + 1, NULL, 10) : 0;
     if (exponent < -4 || exponent >= 16) {  /* Python's float_repr_style: 1e-05, 1.5e+16 */

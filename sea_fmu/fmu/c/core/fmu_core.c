@@ -62,25 +62,6 @@ double instance_time(const ModelInstance *comp)
     return comp->s.t_base + (double)comp->s.n * comp->s.h;
 }
 
-void fmu_format_double(char *buf, size_t size, double x)
-{
-    int precision;
-    if (isnan(x)) {
-        snprintf(buf, size, "nan");
-        return;
-    }
-    if (isinf(x)) {
-        snprintf(buf, size, x > 0 ? "inf" : "-inf");
-        return;
-    }
-    for (precision = 15; precision <= 17; precision++) {
-        snprintf(buf, size, "%.*g", precision, x);
-        if (strtod(buf, NULL) == x) {
-            return;
-        }
-    }
-}
-
 static const char *category_of(FmuStatus status)
 {
     switch (status) {
@@ -385,12 +366,12 @@ FmuStatus fmu_setup_experiment(void *c, const char *fn, double start, int stop_d
         return FMU_ERROR;
     }
     if (!isfinite(start)) {
-        fmu_format_double(a, sizeof a, start);
+        sea_format_double(a, sizeof a, start);
         return fmu_fail(comp, "%s: startTime must be finite, got %s", fn, a);
     }
     if (stop_defined && !(stop >= start)) {
-        fmu_format_double(a, sizeof a, start);
-        fmu_format_double(b, sizeof b, stop);
+        sea_format_double(a, sizeof a, start);
+        sea_format_double(b, sizeof b, stop);
         return fmu_fail(comp, "%s: stopTime %s s is before startTime %s s", fn, b, a);
     }
     comp->s.t0 = start;

@@ -8,6 +8,8 @@
  *                          get/set, FMU states and their serialisation, logging
  *   core/fmu_cosim.c       doStep (co-simulation)
  *   core/fmu_me.c          states, derivatives, events (model exchange)
+ *   core/fmu_forwarders.h  the FMI functions that are the same call in both
+ *                          versions, expanded by each adapter
  *   fmi2/fmi2Functions.c   FMI 2.0 CS and ME: every function converts its
  *   fmi3/fmi3Functions.c   FMI 3.0 CS and ME:  arguments and calls the core
  *
@@ -188,8 +190,10 @@ FMU_INTERNAL FmuStatus fmu_refuse(void *c, const char *fn, const char *fmt, ...)
 #endif
     ;
 
-/* Shortest "%.{15,16,17}g" that reads back as the same double ("nan", "inf" as such). */
-FMU_INTERNAL void fmu_format_double(char *buf, size_t size, double x);
+/* sea_format_double(buf, size, x): the shortest "%.{15,16,17}g" that reads back as the
+ * same double ("nan", "inf" as such), for the core's and the models' messages; one
+ * definition with the rig's (sea_fmu/hil/c/sea_digits.h, header only). */
+#include "sea_digits.h"
 
 /* ------------------------------------------------------------------ for the adapters */
 

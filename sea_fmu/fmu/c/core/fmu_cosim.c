@@ -32,9 +32,9 @@ static long samples_in_step(double h, double ts, char *msg, size_t size)
     if (m >= 1.0 && fabs(ratio - m) <= STEP_RTOL * m && m <= MAX_SAMPLES) {
         return (long)m;
     }
-    fmu_format_double(a, sizeof a, h);
-    fmu_format_double(b, sizeof b, ts);
-    fmu_format_double(q, sizeof q, ratio);
+    sea_format_double(a, sizeof a, h);
+    sea_format_double(b, sizeof b, ts);
+    sea_format_double(q, sizeof q, ratio);
     if (m > MAX_SAMPLES && fabs(ratio - m) <= STEP_RTOL * m) {
         snprintf(msg, size, "communication step size %s s is %s samples Ts = %s s; at most "
                  "%d samples are allowed per step", a, q, b, MAX_SAMPLES);
@@ -53,7 +53,7 @@ static int step_refused(const ModelInstance *comp, double t, double h, char *msg
     double ts, expected = instance_time(comp);
     int vr;
     if (!(isfinite(h) && h > 0.0)) {
-        fmu_format_double(a, sizeof a, h);
+        sea_format_double(a, sizeof a, h);
         snprintf(msg, size, "communication step size must be finite and > 0, got %s s", a);
         return 1;
     }
@@ -62,15 +62,15 @@ static int step_refused(const ModelInstance *comp, double t, double h, char *msg
         return 1;
     }
     if (!(fabs(t - expected) <= TIME_STEP_FRACTION * h + TIME_RTOL * fabs(expected))) {
-        fmu_format_double(a, sizeof a, t);
-        fmu_format_double(b, sizeof b, expected);
+        sea_format_double(a, sizeof a, t);
+        sea_format_double(b, sizeof b, expected);
         snprintf(msg, size, "doStep at currentCommunicationPoint = %s s, but the FMU is at "
                  "t = %s s", a, b);
         return 1;
     }
     for (vr = 0; vr < N_VARIABLES; vr++) {
         if (MODEL_VARIABLES[vr].causality == CAUSALITY_INPUT && !isfinite(comp->s.value[vr])) {
-            fmu_format_double(a, sizeof a, t);
+            sea_format_double(a, sizeof a, t);
             snprintf(msg, size, "doStep at t = %s s rejected: input %s must be finite, got %s",
                      a, MODEL_VARIABLES[vr].name, isnan(comp->s.value[vr]) ? "nan" : "inf");
             return 1;

@@ -78,7 +78,7 @@ FmuStatus fmu_set_time(void *c, const char *fn, double time)
         return FMU_ERROR;
     }
     if (!isfinite(time)) {
-        fmu_format_double(a, sizeof a, time);
+        sea_format_double(a, sizeof a, time);
         return fmu_refuse(c, fn, "the time must be finite, got %s", a);
     }
     ((ModelInstance *)c)->s.t_base = time;

@@ -7,34 +7,34 @@
  * after the table's rows. No event mode in co-simulation, no early return, no
  * intermediate update, no clocks: the controller's sample period is
  * fixedInternalStepSize and every step a whole number of samples, as in FMI 2.0,
- * so the FMI 3.0 FMU gives the FMI 2.0 FMU's trajectories bit for bit.
+ * so the FMI 3.0 FMU gives the FMI 2.0 FMU's trajectories bit for bit. The
+ * functions that are the same call in FMI 2.0 are written once for both in
+ * core/fmu_forwarders.h; here is what FMI 3.0 does its own way. The binary exports
+ * every function of the API, whatever interfaces the FMU has, as FMI 3.0 asks.
  */
 #include <stddef.h>
 
 #include "fmu_core.h"
 #include "fmi3Functions.h"
 
+#define FMI_VERSION 3
+#include "fmu_forwarders.h"  /* fmi_status() and the functions shared with FMI 2.0 */
+
 static const FmuApi API = {
     "instantiationToken", "fmi3Reset", "fmi3SetFMUState", "fmi3FreeInstance",
     "fmi3SerializedFMUStateSize", "fmi3ExitInitializationMode", "step mode",
     {"Float64", "Int32", "Boolean", "String"}, "valueReferences", "values", 1};
 
-static fmi3Status status3(FmuStatus status)
-{
-    static const fmi3Status map[] = {fmi3OK, fmi3Warning, fmi3Discard, fmi3Error, fmi3Fatal};
-    return map[status];
-}
-
 static void logger3(const ModelInstance *comp, FmuStatus status, const char *category,
                     const char *message)
 {
     if (comp->host_logger != NULL) {
-        ((fmi3LogMessageCallback)comp->host_logger)(comp->host_env, status3(status), category,
+        ((fmi3LogMessageCallback)comp->host_logger)(comp->host_env, fmi_status(status), category,
                                                     message);
     }
 }
 
-#define BOOLEANS(p) ((FmuBooleans){(void *)(p), sizeof(fmi3Boolean)})
+/* ------------------------------------------------------------------ instantiation */
 
 static fmi3Instance instantiate(const char *fn, FmuKind kind, fmi3String instanceName,
                                 fmi3String token, fmi3Boolean loggingOn,
@@ -43,20 +43,6 @@ static fmi3Instance instantiate(const char *fn, FmuKind kind, fmi3String instanc
 {
     return fmu_instantiate(&API, kind, fn, instanceName, token, loggingOn, environment,
                            (FmuHostFunction)logMessage, logger3, refusal);
-}
-
-/* ------------------------------------------------------------------ common functions */
-
-const char *fmi3GetVersion(void)
-{
-    return fmi3Version;
-}
-
-fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
-                               const fmi3String categories[])
-{
-    return status3(fmu_set_debug_logging(c, "fmi3SetDebugLogging", loggingOn, nCategories,
-                                         categories));
 }
 
 fmi3Instance fmi3InstantiateModelExchange(
@@ -100,84 +86,16 @@ fmi3Instance fmi3InstantiateScheduledExecution(
                        "scheduled execution is not supported");
 }
 
-void fmi3FreeInstance(fmi3Instance c)
-{
-    fmu_free_instance(c);
-}
-
 fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean toleranceDefined,
                                        fmi3Float64 tolerance, fmi3Float64 startTime,
                                        fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     (void)toleranceDefined; (void)tolerance;
-    return status3(fmu_enter_initialization_at(c, "fmi3EnterInitializationMode", startTime,
+    return fmi_status(fmu_enter_initialization_at(c, "fmi3EnterInitializationMode", startTime,
                                                stopTimeDefined, stopTime));
 }
 
-fmi3Status fmi3ExitInitializationMode(fmi3Instance c)
-{
-    return status3(fmu_exit_initialization(c, "fmi3ExitInitializationMode"));
-}
-
-fmi3Status fmi3Terminate(fmi3Instance c)
-{
-    return status3(fmu_terminate(c, "fmi3Terminate"));
-}
-
-fmi3Status fmi3Reset(fmi3Instance c)
-{
-    return status3(fmu_reset(c, "fmi3Reset"));
-}
-
 /* ------------------------------------------------------------------ get / set */
-
-fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Float64 values[], size_t nValues)
-{
-    return status3(fmu_get_real(c, "fmi3GetFloat64", vr, nvr, values, nValues));
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Int32 values[], size_t nValues)
-{
-    return status3(fmu_get_integer(c, "fmi3GetInt32", vr, nvr, values, nValues));
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Boolean values[], size_t nValues)
-{
-    return status3(fmu_get_boolean(c, "fmi3GetBoolean", vr, nvr, BOOLEANS(values), nValues));
-}
-
-fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                         fmi3String values[], size_t nValues)
-{
-    return status3(fmu_get_string(c, "fmi3GetString", vr, nvr, values, nValues));
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues)
-{
-    return status3(fmu_set_real(c, "fmi3SetFloat64", vr, nvr, values, nValues));
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Int32 values[], size_t nValues)
-{
-    return status3(fmu_set_integer(c, "fmi3SetInt32", vr, nvr, values, nValues));
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Boolean values[], size_t nValues)
-{
-    return status3(fmu_set_boolean(c, "fmi3SetBoolean", vr, nvr, BOOLEANS(values), nValues));
-}
-
-fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                         const fmi3String values[], size_t nValues)
-{
-    return status3(fmu_set_string(c, "fmi3SetString", vr, nvr, values, nValues));
-}
 
 /* Types these FMUs have no variable of: any value reference is unknown. */
 #define NO_VARIABLES_OF_TYPE(fname, ctype, qualifier)                                        \
@@ -185,7 +103,7 @@ fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t n
                      qualifier ctype values[], size_t nValues)                              \
     {                                                                                        \
         (void)values; (void)nValues;                                                         \
-        return status3(fmu_no_variables_of_type(c, #fname, vr, nvr));                        \
+        return fmi_status(fmu_no_variables_of_type(c, #fname, vr, nvr));                        \
     }
 
 NO_VARIABLES_OF_TYPE(fmi3GetFloat32, fmi3Float32, )
@@ -209,14 +127,14 @@ fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t n
                          size_t valueSizes[], fmi3Binary values[], size_t nValues)
 {
     (void)valueSizes; (void)values; (void)nValues;
-    return status3(fmu_no_variables_of_type(c, "fmi3GetBinary", vr, nvr));
+    return fmi_status(fmu_no_variables_of_type(c, "fmi3GetBinary", vr, nvr));
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
 {
     (void)valueSizes; (void)values; (void)nValues;
-    return status3(fmu_no_variables_of_type(c, "fmi3SetBinary", vr, nvr));
+    return fmi_status(fmu_no_variables_of_type(c, "fmi3SetBinary", vr, nvr));
 }
 
 /* ------------------------------------------------------------------ not provided */
@@ -225,7 +143,7 @@ fmi3Status fmi3SetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t n
     fmi3Status fname params                                                                  \
     {                                                                                        \
         unused;                                                                              \
-        return status3(fmu_not_provided(c, #fname, why));                                    \
+        return fmi_status(fmu_not_provided(c, #fname, why));                                    \
     }
 
 #define NO_CLOCKS "the FMU has no clocks"
@@ -294,42 +212,6 @@ NOT_PROVIDED(fmi3EnterStepMode, "hasEventMode is false: a co-simulation instance
 NOT_PROVIDED(fmi3EvaluateDiscreteStates, "providesEvaluateDiscreteStates is false",
              (fmi3Instance c), (void)0)
 
-/* ------------------------------------------------------------------ FMU state */
-
-fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *FMUState)
-{
-    return status3(fmu_get_state(c, "fmi3GetFMUState", FMUState));
-}
-
-fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState FMUState)
-{
-    return status3(fmu_set_state(c, "fmi3SetFMUState", FMUState));
-}
-
-fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *FMUState)
-{
-    return status3(fmu_free_state(c, "fmi3FreeFMUState", FMUState));
-}
-
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance c, fmi3FMUState FMUState, size_t *size)
-{
-    return status3(fmu_serialized_size(c, "fmi3SerializedFMUStateSize", FMUState, size));
-}
-
-fmi3Status fmi3SerializeFMUState(fmi3Instance c, fmi3FMUState FMUState,
-                                 fmi3Byte serializedState[], size_t size)
-{
-    return status3(fmu_serialize(c, "fmi3SerializeFMUState", FMUState, serializedState,
-                                 size));
-}
-
-fmi3Status fmi3DeserializeFMUState(fmi3Instance c, const fmi3Byte serializedState[],
-                                   size_t size, fmi3FMUState *FMUState)
-{
-    return status3(fmu_deserialize(c, "fmi3DeserializeFMUState", serializedState, size,
-                                   FMUState));
-}
-
 /* ------------------------------------------------------------------ co-simulation */
 
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint,
@@ -341,23 +223,18 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     if (eventHandlingNeeded == NULL || terminateSimulation == NULL || earlyReturn == NULL
         || lastSuccessfulTime == NULL) {
-        return status3(fmu_refuse_null(c, "fmi3DoStep", FMU_IN(PHASE_STEP_COMPLETE),
+        return fmi_status(fmu_refuse_null(c, "fmi3DoStep", FMU_IN(PHASE_STEP_COMPLETE),
                                        "an output argument (eventHandlingNeeded, "
                                        "terminateSimulation, earlyReturn, lastSuccessfulTime)"));
     }
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    return status3(fmu_do_step(c, "fmi3DoStep", currentCommunicationPoint,
+    return fmi_status(fmu_do_step(c, "fmi3DoStep", currentCommunicationPoint,
                                communicationStepSize, lastSuccessfulTime));
 }
 
 /* ------------------------------------------------------------------ model exchange */
-
-fmi3Status fmi3EnterEventMode(fmi3Instance c)
-{
-    return status3(fmu_enter_event_mode(c, "fmi3EnterEventMode"));
-}
 
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation,
@@ -371,7 +248,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesN
     if (discreteStatesNeedUpdate == NULL || terminateSimulation == NULL
         || nominalsOfContinuousStatesChanged == NULL || valuesOfContinuousStatesChanged == NULL
         || nextEventTimeDefined == NULL || nextEventTime == NULL) {
-        return status3(fmu_refuse_null(c, "fmi3UpdateDiscreteStates", FMU_IN(PHASE_EVENT),
+        return fmi_status(fmu_refuse_null(c, "fmi3UpdateDiscreteStates", FMU_IN(PHASE_EVENT),
                                        "an output argument"));
     }
     status = fmu_update_discrete_states(c, "fmi3UpdateDiscreteStates", &info);
@@ -381,12 +258,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesN
     *valuesOfContinuousStatesChanged = info.values_changed != 0;
     *nextEventTimeDefined = info.next_time_defined != 0;
     *nextEventTime = info.next_time;
-    return status3(status);
-}
-
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c)
-{
-    return status3(fmu_enter_continuous_time_mode(c, "fmi3EnterContinuousTimeMode"));
+    return fmi_status(status);
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
@@ -397,52 +269,22 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean noSetFMUState
     FmuStatus status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (enterEventMode == NULL || terminateSimulation == NULL) {
-        return status3(fmu_refuse_null(c, "fmi3CompletedIntegratorStep",
+        return fmi_status(fmu_refuse_null(c, "fmi3CompletedIntegratorStep",
                                        FMU_IN(PHASE_CONTINUOUS), "an output argument"));
     }
     status = fmu_completed_integrator_step(c, "fmi3CompletedIntegratorStep", &event,
                                            &terminate);
     *enterEventMode = event != 0;
     *terminateSimulation = terminate != 0;
-    return status3(status);
-}
-
-fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time)
-{
-    return status3(fmu_set_time(c, "fmi3SetTime", time));
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t nx)
-{
-    return status3(fmu_set_states(c, "fmi3SetContinuousStates", x, nx));
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t nx)
-{
-    return status3(fmu_get_derivatives(c, "fmi3GetContinuousStateDerivatives", dx, nx));
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t nz)
-{
-    return status3(fmu_get_indicators(c, "fmi3GetEventIndicators", z, nz));
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t nx)
-{
-    return status3(fmu_get_states(c, "fmi3GetContinuousStates", x, nx));
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominals[], size_t nx)
-{
-    return status3(fmu_get_nominals(c, "fmi3GetNominalsOfContinuousStates", nominals, nx));
+    return fmi_status(status);
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *nz)
 {
-    return status3(fmu_count(c, "fmi3GetNumberOfEventIndicators", nz, MODEL_N_INDICATORS));
+    return fmi_status(fmu_count(c, "fmi3GetNumberOfEventIndicators", nz, MODEL_N_INDICATORS));
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *nx)
 {
-    return status3(fmu_count(c, "fmi3GetNumberOfContinuousStates", nx, MODEL_N_STATES));
+    return fmi_status(fmu_count(c, "fmi3GetNumberOfContinuousStates", nx, MODEL_N_STATES));
 }

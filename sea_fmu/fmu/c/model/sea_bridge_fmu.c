@@ -32,7 +32,7 @@ typedef enum { GOT_REPLY, MISSED, INTERRUPTED } Wait;
 /* Python's repr of a float: the shortest text that reads back, with ".0" if integral. */
 static const char *repr(char buf[40], double x)
 {
-    fmu_format_double(buf, 40, x);
+    sea_format_double(buf, 40, x);
     if (strpbrk(buf, ".eni") == NULL) {
         strcat(buf, ".0");
     }

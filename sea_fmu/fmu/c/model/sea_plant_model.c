@@ -66,6 +66,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "sea_digits.h"
 #include "sea_plant_model.h"
 
 /* ------------------------------------------------------------------ noise */
@@ -387,26 +388,6 @@ int sea_plant_check(const SeaPlantParams *p, char *msg, size_t size)
         }
     }
     return ok;
-}
-
-/* Shortest text of x that reads back ("nan", "inf" as such), like Python's repr. */
-static void repr_double(char *buf, size_t size, double x)
-{
-    int precision;
-    if (isnan(x)) {
-        snprintf(buf, size, "nan");
-        return;
-    }
-    if (isinf(x)) {
-        snprintf(buf, size, x > 0 ? "inf" : "-inf");
-        return;
-    }
-    for (precision = 15; precision <= 17; precision++) {
-        snprintf(buf, size, "%.*g", precision, x);
-        if (strtod(buf, NULL) == x) {
-            return;
-        }
-    }
 }
 
 /* ------------------------------------------------------------------ springs */
@@ -1088,12 +1069,12 @@ int sea_plant_step(SeaPlant *s, double t, double h, double omega_d, double phi_L
         s->ud = saved_ud;  /* the entries popped are still in the ring */
         s->pending_head = saved_head;
         s->n_pending = saved_n;
-        repr_double(v, sizeof v, bad);
-        repr_double(a, sizeof a, t);
-        repr_double(b, sizeof b, t + h);
-        repr_double(w, sizeof w, omega_d);
-        repr_double(x, sizeof x, phi_L_in);
-        repr_double(y, sizeof y, tau_h);
+        sea_format_double(v, sizeof v, bad);
+        sea_format_double(a, sizeof a, t);
+        sea_format_double(b, sizeof b, t + h);
+        sea_format_double(w, sizeof w, omega_d);
+        sea_format_double(x, sizeof x, phi_L_in);
+        sea_format_double(y, sizeof y, tau_h);
         snprintf(msg, size, "%s: would be %s after the step from t = %s s to %s s (inputs "
                  "omega_d = %s, phi_L_in = %s, tau_h = %s); the step is refused and the plant "
                  "keeps its state", name, v, a, b, w, x, y);
