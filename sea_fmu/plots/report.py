@@ -23,7 +23,7 @@ ACTIVE_COLOUR = "#f4c7c3"
 Curve = tuple[str, np.ndarray, np.ndarray]
 
 
-def passivity(panels: Sequence[tuple[str, Sequence[Curve]]], path: Path, fmt: str) -> None:
+def passivity(panels: Sequence[tuple[str, Sequence[Curve]]], path: Path, fmt: str):
     """Equivalent damping ``Im Z(jw)/w`` [N.m.s/rad] against frequency [Hz], one panel
     per compensator, each on its own symmetric-log axis.
 
@@ -31,7 +31,7 @@ def passivity(panels: Sequence[tuple[str, Sequence[Curve]]], path: Path, fmt: st
     N.m.s/rad), which flattens the compensators' (~1e-3, negative where they are active)
     to zero lines; here each panel is linear within ``linthresh`` of zero (a decade below
     its smallest negative excursion, so that one stands out) and logarithmic beyond, and
-    the negative half, where the actuator injects energy, is shaded.
+    the negative half, where the actuator injects energy, is shaded. Returns the figure.
     """
     with style.context():
         fig, margins = style.new_figure(4.4 * len(panels) + 0.3, 4.4, left=0.9, bottom=1.05,
@@ -66,3 +66,4 @@ def passivity(panels: Sequence[tuple[str, Sequence[Curve]]], path: Path, fmt: st
         fig.legend(handles, labels, loc="lower center", ncols=len(labels),
                    bbox_to_anchor=(0.5, 0.005), fontsize=7)
         style.save(fig, path, fmt)
+    return fig
