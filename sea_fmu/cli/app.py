@@ -24,9 +24,8 @@ from typing import Annotated
 import typer
 from typer.core import TyperGroup
 
-from sea_fmu import __version__
+from sea_fmu import __version__, progress
 from sea_fmu.cli.errors import EXIT_SIMULATION, fail, run_errors
-from sea_fmu.cli.options import DEFAULT_PLOT_FORMAT, PlotFormat
 from sea_fmu.core.errors import SeaFmuError
 
 
@@ -50,7 +49,8 @@ class _Guarded(TyperGroup):
         if threading.current_thread() is threading.main_thread():
             previous = signal.signal(signal.SIGTERM, _raise_interrupted)
         try:
-            return super().invoke(ctx)
+            with progress.reporting(progress.terminal()):  # stderr, when a terminal
+                return super().invoke(ctx)
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", signal.SIGINT)
             how = "" if signum == signal.SIGINT else f" ({signal.Signals(signum).name})"
@@ -273,7 +273,7 @@ def _fmu_log_to_stderr():
     from sea_fmu.cosim import fmi
 
     def show(instance, status, category, message):
-        typer.echo(f"[{status}] {instance}: {message}", err=True)
+        progress.echo(f"[{status}] {instance}: {message}")
 
     previous = fmi.set_unclaimed_handler(show)
     try:
@@ -289,7 +289,7 @@ def run_command(
         "--out", help="Results folder (default results/<scenario name>/).")] = None,
     stop_time: Annotated[float | None, typer.Option(
         "--stop-time", help="Override the scenario's stop time, in seconds.")] = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write the figures.")] = False,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")] = False,
     variant: Annotated[list[str] | None, typer.Option(
         "--variant", metavar="NAME", help="Run only this variant (repeatable).")] = None,
     native: Annotated[bool, typer.Option(
@@ -309,7 +309,6 @@ def run_command(
              "priority and locked memory (0: no; the run says what it got).")] = 0,
     parquet: Annotated[bool, typer.Option(
         "--parquet", help="Also write <variant>.parquet beside each CSV.")] = False,
-    plot_format: PlotFormat = DEFAULT_PLOT_FORMAT,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.core.params import check_integer
@@ -336,9 +335,9 @@ def run_command(
         for line in prepared.skipped:  # before simulating: a short run is a quick look
             typer.echo(f"note: {line}", err=True)
         try:
-            res = run(prepared, plots=not no_plots, plot_format=plot_format.value,
-                      realtime=realtime, overrun_budget=overrun_budget,
-                      overrun_window=overrun_window, rt_priority=rt_priority, parquet=parquet,
+            res = run(prepared, plots=not no_plots, realtime=realtime,
+                      overrun_budget=overrun_budget, overrun_window=overrun_window,
+                      rt_priority=rt_priority, parquet=parquet,
                       status=(lambda line: typer.echo(line, err=True)) if realtime else None)
         except VariantFailedError as exc:
             paced = getattr(exc.cause, "realtime", None)
@@ -361,6 +360,8 @@ def _variant_failed(exc) -> str:
                 f"{', '.join(exc.not_written)}")
     else:
         kept = "no result was written"
+    if exc.target is not None and exc.out_dir != exc.target and exc.target.exists():
+        kept += f"; {exc.target} is as it was"
     return f"simulation failed: {exc}; {kept}"
 
 
@@ -395,14 +396,12 @@ def report_command(
     out: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("results/report"),
     quick: Annotated[bool, typer.Option("--quick", help="Shortened runs (a smoke test).")] = False,
     native: Annotated[bool, typer.Option("--native", help="Use the native C FMUs.")] = False,
-    plot_format: PlotFormat = DEFAULT_PLOT_FORMAT,
 ):
     """Run the paper's scenarios and write a Markdown report with figures."""
     from sea_fmu.report.paper import build_report
 
     with run_errors("the paper's scenarios", "report"):
-        build_report(out, quick=quick, progress=True, native=native,
-                     plot_format=plot_format.value)
+        build_report(out, quick=quick, progress=True, native=native)
     typer.echo(f"report: {out / 'report.md'}")
 
 

@@ -95,6 +95,7 @@ def identify_cmd(
     = False,
 ) -> None:
     """Identify the plant (J_A, b_f, K_pv, K_iv, K_s, delay T_d) from a recorded run."""
+    from sea_fmu import progress
     from sea_fmu.core.errors import SeaFmuError
     from sea_fmu.ident import identified_here, identify
 
@@ -103,13 +104,20 @@ def identify_cmd(
     except ValueError as exc:
         fail(str(exc))
     try:
-        ident = identify(data, fixed=fixed, scenario=scenario,
-                         outputs=tuple(output) if output else None)
+        with progress.phase(f"identify: fitting {data.name}"):
+            ident = identify(data, fixed=fixed, scenario=scenario,
+                             outputs=tuple(output) if output else None)
     except SeaFmuError as exc:
         fail_lines([f"{data}: {exc}", "nothing was identified"], EXIT_INPUT)
+    from sea_fmu.cosim.results_folder import OutputError, Staging
+
     target = out if out is not None else data.parent / f"{data.stem}_ident"
-    try:
-        paths = ident.write(target, plots=not no_plots)
+    try:  # written beside --out, then put in its place whole (cosim.results_folder)
+        with Staging(target) as staging:
+            paths = [target / p.name for p in ident.write(staging.path, plots=not no_plots)]
+            staging.commit()
+    except OutputError as exc:
+        fail(f"--out: {exc}; nothing was written")
     except (OSError, ValueError) as exc:
         fail(f"--out {target}: cannot write the results: {exc}")
     for line in ident.summary_lines():

@@ -15,30 +15,28 @@ Results, in ``out_dir`` (default ``results/<name>/``):
   exactly; the same scenario and seeds give byte-identical files;
 * ``units.json`` — column name -> unit (from the FMUs' model descriptions);
 * ``metrics.json`` — per variant: its parameter overrides and every metric;
-* ``<metric>.png`` (or ``.svg``, ``.pdf``): one figure per metric that draws, over
-  every variant (:mod:`sea_fmu.plots`): reference, outputs, commands on one scale and
-  errors for ``tracking``, a Bode plot of the estimates against the theoretical ``G1``
-  for ``frf``, torque against handle angle for ``stiffness`` and the signal with its
-  extrema for ``damping``; written with the last variant.
+* PNG plots, chosen by the metrics: tracking/command/error for ``tracking``,
+  a Bode plot of the estimate against the theoretical ``G1`` for ``frf``,
+  torque against handle angle for ``stiffness`` and the signal with its extrema
+  for ``damping``.
 
-Files are written into a temporary folder beside ``out_dir``
-(``.<out>.tmp-<pid>-*``; each CSV grows there chunk by chunk while its variant
-runs, :mod:`sea_fmu.cosim.record`) and moved into it with :func:`os.replace` as
-soon as their variant has finished, one variant at a time (:func:`_commit`): its
-CSV (and Parquet), with the last one the figures over every variant,
+The results replace ``out_dir`` whole (:mod:`sea_fmu.cosim.results_folder`): they
+are written into a new folder beside it (``.<out>.new-<pid>-*``), which takes the old
+folder's place only when every variant is written, so ``out_dir`` never mixes two
+runs (no Parquet of an earlier run beside a new CSV, no CSV of a variant this run did
+not run). Each CSV grows chunk by chunk in a temporary folder (``.<out>.tmp-<pid>-*``,
+:mod:`sea_fmu.cosim.record`) while its variant runs, and the variant's files are
+moved into the new folder as soon as it has finished, all or none (:func:`_commit`): its
+CSV (and Parquet), its plots, the plots over every variant written so far,
 ``units.json``, and last ``metrics.json``, rewritten each time with every variant
-written so far. So a reader never sees a half-written file, ``metrics.json`` lists
-exactly the variants whose files are in place, and a variant that fails no longer
-discards the ones before it (:class:`VariantFailedError` names it and lists those
-written; ``metrics.json`` then says which were not, under ``"incomplete"``, a key
-that only a run that did not write every variant has). A variant's files are
-moved all or none (every target is checked first, the files they replace are put
-back if a move fails, and signals wait until the moves are done). The first
-commit also removes the previous run's files of this run's variants that are not
-written yet, so the folder never mixes two runs' results of one scenario. A run
-whose first variant fails leaves ``out_dir`` as it was. Before a run, the targets
-are checked (exit 2 if e.g. ``metrics.json`` is a folder) and the temporary folders
-that killed runs left beside ``out_dir`` are removed.
+written so far. A variant that fails does not discard the ones before it
+(:class:`VariantFailedError` names it and lists those written; ``metrics.json`` then
+says which were not, under ``"incomplete"``, a key that only a run that did not write
+every variant has): the new folder, with them, goes to ``out_dir`` if that held no
+results, else to ``<out>.incomplete``, and ``out_dir`` is left exactly as it was; so
+it is after Ctrl-C or SIGTERM. Before a run, ``out_dir`` is checked (exit 2 if it is a
+file, not writable, or holds what sea-fmu did not write) and the temporary folders
+that killed runs left beside it are cleaned up.
 
 Every run is bounded before it starts (:mod:`sea_fmu.cosim.limits`): steps per
 run and in total, and the values it keeps (:func:`~.scenario.check_costs`).
@@ -51,7 +49,6 @@ import json
 import os
 import shutil
 import stat
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from sea_fmu import __version__
+from sea_fmu import progress as _progress
 from sea_fmu.analysis import metrics
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.inputfile import InputFileError
@@ -86,11 +84,18 @@ from sea_fmu.cosim.record import (
     Tee,
     record_dtype,
 )
+from sea_fmu.cosim.results_folder import (
+    OutputError,
+    Staging,
+    WriteError,
+    check_out,
+    temp_prefix,
+)
 from sea_fmu.cosim.scenario.checks import check_costs, scenario_warnings, validate_against_fmus
 from sea_fmu.cosim.scenario.fmus import effective_parameters, run_plan
 from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant, split_ref
-from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
+from sea_fmu.cosim.tempdirs import make_temp_dir
 
 __all__ = ["RunResult", "VariantResult", "Prepared", "prepare", "run", "effective_parameters",
            "compute_metrics", "write_csv", "write_plots", "build_master",
@@ -252,35 +257,12 @@ def _write_json(path: Path, doc: Any) -> None:
         fh.write("\n")
 
 
-class OutputError(SeaFmuError, ValueError):
-    """The results folder cannot be written (checked before anything is run)."""
-
-
-def _temp_prefixes(out_dir: Path) -> tuple[str, str]:
-    """Prefixes of the results' temporary folder and of the writability probe."""
-    name = Path(out_dir).name
-    return f".{name}.tmp-", f".{name}.probe-"
-
-
-def check_writable(out_dir: Path) -> None:
-    """Raise :class:`OutputError` unless the results can be written to ``out_dir``.
-
-    Results are written into a temporary folder next to ``out_dir`` and moved in,
-    so that is where the check creates (and removes) one; it also removes the
-    temporary folders that killed runs left there (:mod:`sea_fmu.cosim.tempdirs`).
-    """
-    out_dir = Path(out_dir)
-    parent = out_dir.resolve().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        for prefix in _temp_prefixes(out_dir):
-            remove_stale(prefix, parent)
-        os.rmdir(make_temp_dir(_temp_prefixes(out_dir)[1], parent))
-        if out_dir.exists() and not (out_dir.is_dir() and os.access(out_dir, os.W_OK)):
-            raise OSError(f"{out_dir} is not a writable folder")
-    except OSError as exc:
-        raise OutputError(f"cannot write results to {out_dir}: "
-                          f"{exc.strerror or exc}") from None
+def check_writable(out_dir: Path) -> Path:
+    """Raise :class:`OutputError` unless the results can replace what is at ``out_dir``
+    (:func:`~sea_fmu.cosim.results_folder.check_out`: a folder or nothing, writable,
+    holding sea-fmu results only); return its real path. Temporary folders that killed
+    runs left beside it are cleaned up first."""
+    return check_out(out_dir)
 
 
 def check_targets(out_dir: Path, names: list[str], error: type = OutputError) -> None:
@@ -304,10 +286,6 @@ def check_targets(out_dir: Path, names: list[str], error: type = OutputError) ->
             raise error(f"cannot write {target}: a folder or another non-file is there")
 
 
-class WriteError(SeaFmuError, OSError):
-    """A variant's results could not be moved into place; none of its files was."""
-
-
 class VariantFailedError(SimulationError):
     """A variant failed (or its results could not be written); those before it are written.
 
@@ -323,30 +301,35 @@ class VariantFailedError(SimulationError):
     not_written : list of str
         The failed variant and those after it.
     out_dir : Path or None
+        Where the written variants are: the results folder if it held no results before,
+        else ``<results folder>.incomplete`` (:mod:`sea_fmu.cosim.results_folder`: the
+        results folder itself is then as it was); None if none was written.
+    target : Path or None
         The results folder (None: nothing was to be written).
     cause : BaseException
         The failure.
     """
 
     def __init__(self, variant: str, cause: BaseException, written: list[str],
-                 not_written: list[str], out_dir: Path | None):
+                 not_written: list[str], out_dir: Path | None, target: Path | None = None):
         self.variant, self.cause = variant, cause
+        if out_dir is None:
+            written, not_written = [], [*written, *not_written]
         self.written, self.not_written, self.out_dir = list(written), list(not_written), out_dir
+        self.target = target if target is not None else out_dir
         super().__init__(f"variant {variant!r}: {cause}")
         if isinstance(cause, SimulationError):
             self.instance, self.variable, self.time = cause.instance, cause.variable, cause.time
 
 
-def _commit(tmp: Path, out_dir: Path, names: list[str], remove: tuple[str, ...] = ()
-            ) -> list[Path]:
-    """Move the files ``names`` from ``tmp`` into ``out_dir`` and remove ``remove``
-    there: all of it or none.
+def _commit(tmp: Path, out_dir: Path, names: list[str]) -> list[Path]:
+    """Move the files ``names`` from ``tmp`` into ``out_dir`` (the new results folder
+    being written, :class:`~sea_fmu.cosim.results_folder.Staging`): all or none.
 
-    Every target is checked first; the files they replace (and those removed) are
-    kept in ``tmp`` until all are in place and put back if a move fails. SIGINT and
-    SIGTERM are deferred meanwhile (:mod:`sea_fmu.cosim.interrupt`), so an
-    interrupted run never leaves half of a result. Each move is an
-    :func:`os.replace`: a reader sees the old file or the new one, whole.
+    Every target is checked first; the files they replace are kept in ``tmp`` until
+    all are in place and put back if a move fails. SIGINT and SIGTERM are deferred
+    meanwhile (:mod:`sea_fmu.cosim.interrupt`), so a run never leaves half of a
+    variant's results. Each move is an :func:`os.replace`.
 
     Raises
     ------
@@ -361,10 +344,6 @@ def _commit(tmp: Path, out_dir: Path, names: list[str], remove: tuple[str, ...] 
     with deferred():
         name = ""
         try:
-            for name in [n for n in remove if n not in names]:
-                if os.path.isfile(out_dir / name) or os.path.islink(out_dir / name):
-                    os.replace(out_dir / name, old / name)
-                    saved.append(name)
             for name in names:
                 target = out_dir / name
                 if os.path.lexists(target):
@@ -457,19 +436,17 @@ def prepare(scenario_or_path: Scenario | str | Path, out_dir: str | Path | None 
         runs = [v for v in runs if v.name in variants]
     check_costs(sc, infos, len(runs), records_kept=not write if keep_records is None
                 else keep_records)
-    if write:
-        check_targets(target, [f"{v.name}.csv" for v in runs] + ["units.json", "metrics.json"])
     return Prepared(sc, infos, runs, target, write, sc.skipped_metrics())
 
 
 def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path | None = None,
-        stop_time: float | None = None, plots: bool = True, progress: bool = True,
+        stop_time: float | None = None, plots: bool = True,
+        progress: bool | _progress.Progress | None = None,
         variants: list[str] | None = None, write: bool = True,
         native: bool = False, realtime: bool = False, overrun_budget: int = DEFAULT_BUDGET,
         memmap: str | Path | None = None,
         status: Callable[[str], None] | None = None, parquet: bool = False,
-        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0,
-        plot_format: str = "png") -> RunResult:
+        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0) -> RunResult:
     """Run every variant of a scenario and write its results.
 
     The record is streamed (:mod:`sea_fmu.cosim.record`): each variant's CSV grows in
@@ -493,12 +470,12 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         Override the scenario's stop time [s]; metrics it leaves without samples are
         skipped (:attr:`RunResult.skipped`).
     plots : bool
-        Write the figures (:mod:`sea_fmu.plots`: one per metric that draws, over every
-        variant, written with the last variant).
-    plot_format : {"png", "svg", "pdf"}
-        Their file format.
-    progress : bool
-        Show a progress bar on stderr (only when it is a terminal).
+        Write PNG plots.
+    progress : bool or sea_fmu.progress.Progress, optional
+        Who hears of each step (building FMUs, each variant's steps, plots, the results
+        put in place): default the current reporter (:func:`sea_fmu.progress.current`,
+        silent unless a caller installed one, as ``sea-fmu`` does); ``True``: a status
+        line on stderr when it is a terminal; ``False``: nobody.
     variants : list of str, optional
         Run only these variants (by name).
     write : bool
@@ -551,60 +528,91 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     KeyboardInterrupt
         On Ctrl-C: the variants finished before it are written whole, no other file.
     """
-    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
+    with _progress.reporting(_reporter(progress)):
+        prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
+            scenario_or_path, out_dir, stop_time, variants, write, native,
+            keep_records=not write and memmap is None)
+        pace = {"budget": overrun_budget, "window": overrun_window,
+                "rt_priority": rt_priority, "status": status} if realtime else None
+        return _run_prepared(prep, plots, pace, memmap, parquet)
 
-    check_format(plot_format)
-    prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
-        scenario_or_path, out_dir, stop_time, variants, write, native,
-        keep_records=not write and memmap is None)
+
+def _reporter(progress: bool | _progress.Progress | None) -> _progress.Progress | None:
+    """``run(progress=...)``: a reporter, ``True`` (stderr if a terminal), ``False``
+    (silent) or ``None`` (the current one, :func:`sea_fmu.progress.current`)."""
+    if progress is None or isinstance(progress, _progress.Progress):
+        return progress
+    return _progress.terminal() if progress else _progress.SILENT
+
+
+def _run_prepared(prep: Prepared, plots: bool, pace: dict | None,
+                  memmap, parquet: bool) -> RunResult:
+    """The body of :func:`run`."""
     sc, infos, runs = prep.scenario, prep.infos, prep.runs
     results: dict[str, VariantResult] = {}
-    pace = {"budget": overrun_budget, "window": overrun_window, "rt_priority": rt_priority,
-            "status": status} if realtime else None
-    bar = _progress_bar(progress, total=len(runs) * sc.time.n_steps)
-    update = bar.update if bar is not None else None
-    tmp = None
+    tmp = staging = None
     if prep.write:
-        parent = prep.target.resolve().parent
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = make_temp_dir(_temp_prefixes(prep.target)[0], parent)
+        staging = Staging(prep.target)
+        tmp = make_temp_dir(temp_prefix(staging.out, "tmp"), staging.out.parent)
     if memmap is not None:
         Path(memmap).mkdir(parents=True, exist_ok=True)
     res = RunResult(sc, results, None, [], {}, scenario_warnings(sc, infos), prep.skipped)
-    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs], plot_format) \
+    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs]) \
         if tmp is not None else None
+    if writer is not None:  # the variants' files go into the new folder, put in place whole
+        writer.out_dir = staging.path
     try:
         for variant in runs:
-            if bar is not None:
-                bar.set_description(variant.name)
             try:
-                results[variant.name] = _run_variant(sc, infos, variant, pace, update, tmp,
-                                                     memmap, parquet)
+                with _progress.bar(f"running {sc.name}: {variant.name}", sc.time.n_steps,
+                                   "step") as update:
+                    results[variant.name] = _run_variant(sc, infos, variant, pace, update,
+                                                         tmp, memmap, parquet)
                 res.units = _units(results, infos)
                 if writer is not None:
                     writer.commit(variant.name)
-            except (ScenarioError, OutputError, InputFileError) as exc:
-                if writer is not None:  # bad input (exit 2), not a failed variant
-                    writer.failed(variant.name, exc)
-                raise
-            except (SeaFmuError, OSError) as exc:
-                results.pop(variant.name, None)
+            except BaseException as exc:  # Ctrl-C, MemoryError...: metrics.json says so too
                 written = list(writer.written) if writer is not None else []
+                kept = None
                 if writer is not None:
                     writer.failed(variant.name, exc)
+                    kept = _keep(staging, res)
+                if isinstance(exc, ScenarioError | OutputError | InputFileError) \
+                        or not isinstance(exc, SeaFmuError | OSError):
+                    raise  # bad input (exit 2) or an interruption, not a failed variant
+                results.pop(variant.name, None)
                 raise VariantFailedError(
                     variant.name, exc, written, [v.name for v in runs][len(written):],
-                    prep.target if writer is not None else None) from exc
-            except BaseException as exc:  # Ctrl-C, MemoryError...: metrics.json says so too
-                if writer is not None:
-                    writer.failed(variant.name, exc)
-                raise
+                    kept, staging.given if staging is not None else None) from exc
+        if staging is not None:
+            with _progress.phase(f"{sc.name}: results into {prep.target}"):
+                _place(staging, res)
     finally:
-        if bar is not None:
-            bar.close()
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+        if staging is not None:
+            staging.discard()
     return res
+
+
+def _place(staging: Staging, res: RunResult) -> None:
+    """Put the complete new results folder in place of the old (the run succeeded)."""
+    out = staging.commit()
+    res.out_dir = out
+    res.files = sorted(out / p.name for p in res.files)
+
+
+def _keep(staging: Staging, res: RunResult) -> Path | None:
+    """The run failed: keep its variants written whole (``out`` or ``<out>.incomplete``,
+    :meth:`~sea_fmu.cosim.results_folder.Staging.keep`); return where, or ``None``."""
+    try:
+        kept = staging.keep()
+    except (OSError, SeaFmuError):
+        return None
+    if kept is not None:
+        res.out_dir = kept
+        res.files = sorted(kept / p.name for p in res.files)
+    return kept
 
 
 def _run_variant(sc: Scenario, infos, variant: Variant, pace: dict | None, update,
@@ -740,37 +748,29 @@ def _step(master: Master, pacing: Pacing | None, update, sink: Any = None
         pacing.figures = pacer.stats()
 
 
-def _progress_bar(enabled: bool, total: int):
-    if not enabled or not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, unit="step", unit_scale=True, file=sys.stderr, leave=False,
-                dynamic_ncols=True)
-
-
 class _Writer:
     """Moves each variant's results into ``out_dir`` when it has finished (module doc)."""
 
     def __init__(self, res: RunResult, out_dir: Path, plots: bool, tmp: Path,
-                 planned: list[str], plot_format: str = "png"):
+                 planned: list[str]):
         self.res, self.out_dir, self.plots, self.tmp = res, out_dir, plots, tmp
-        self.planned, self.plot_format = planned, plot_format
+        self.planned = planned
         self.written: list[str] = []
+        self.shared: list[str] = []  # metrics whose plot covers every variant
 
     def commit(self, name: str) -> None:
         """Write variant ``name``'s files beside its CSV in ``tmp`` and move them in."""
         res, tmp = self.res, self.tmp
         names = [f"{name}{ext}" for ext in (".csv", ".parquet") if (tmp / f"{name}{ext}").is_file()]
         if self.plots:
-            names += self._plots(name)
+            with _progress.phase(f"{res.scenario.name}: plots"):
+                names += self._plots(name)
         _write_json(tmp / "units.json", res.units)
         names.append("units.json")
         done = self.written + [name]
         _write_json(tmp / "metrics.json", res.metrics_document(self._incomplete(done)))
         names.append("metrics.json")  # last: the index lists only files in place
-        remove = () if self.written else self._stale(name)
-        res.files = sorted(set(res.files) | set(_commit(tmp, self.out_dir, names, remove)))
+        res.files = sorted(set(res.files) | set(_commit(tmp, self.out_dir, names)))
         res.out_dir = self.out_dir
         self.written.append(name)
 
@@ -786,8 +786,7 @@ class _Writer:
             info["failed"]["realtime"] = paced
         try:
             _write_json(self.tmp / "metrics.json", self.res.metrics_document(info))
-            _commit(self.tmp, self.out_dir, ["metrics.json"],
-                    () if self.written else self._stale(""))
+            _commit(self.tmp, self.out_dir, ["metrics.json"])
         except (OSError, SeaFmuError):
             pass  # the previous metrics.json (written variants, "incomplete") stays
 
@@ -796,47 +795,43 @@ class _Writer:
         return {"written": list(done), "not_written": rest, "failed": None} if rest else None
 
     def _plots(self, name: str) -> list[str]:
-        """The figures, each over every variant: drawn once, with the last variant."""
-        if len(self.written) + 1 < len(self.planned):
-            return []
-        return write_plots(self.res, self.tmp, fmt=self.plot_format)
-
-    def _stale(self, name: str) -> tuple[str, ...]:
-        """The previous run's files of the variants still to run (removed at the first
-        commit, so the folder never mixes two runs)."""
-        metric_names = [metric for metric, _ in self.res.scenario.active_metrics()]
-        from sea_fmu.plots import FORMATS  # the figures of every variant, any format
-
-        return tuple(f"{v}{suffix}" for v in self.planned if v != name
-                     for suffix in (".csv", ".parquet", *(f"_{m}.png" for m in metric_names))
-                     ) + tuple(f"{m}.{ext}" for m in metric_names for ext in FORMATS)
+        """This variant's plots, and those over every variant so far drawn again."""
+        res = self.res
+        one = RunResult(res.scenario, {name: res.variants[name]}, units=res.units)
+        if not self.written:  # learn which metrics draw one plot over all variants
+            names = write_plots(one, self.tmp, [])  # (the plotting library is loaded)
+            for metric, _ in res.scenario.active_metrics():
+                drawn = write_plots(one, self.tmp, [metric])
+                if not all(f.startswith(f"{name}_") for f in drawn):
+                    self.shared.append(metric)
+                names += drawn
+            return names
+        own = [metric for metric, _ in res.scenario.active_metrics()
+               if metric not in self.shared]
+        names = write_plots(one, self.tmp, own) if own else []
+        return names + (write_plots(res, self.tmp, self.shared) if self.shared else [])
 
 
 # ----------------------------------------------------------------------------- plots
 
 
-def write_plots(res: RunResult, folder: Path, only: list[str] | None = None,
-                fmt: str = "png") -> list[str]:
-    """Write the figures the scenario's metrics call for; return the file names.
+def write_plots(res: RunResult, folder: Path, only: list[str] | None = None) -> list[str]:
+    """Write the PNG plots the scenario's metrics call for; return the file names.
 
-    One figure per metric that draws, ``<metric>.<fmt>``, overlays every variant of
-    ``res`` (:mod:`sea_fmu.plots`; matplotlib is imported on the first figure).
+    Each metric kind draws its own (``plot`` of its module in
+    :mod:`sea_fmu.analysis.metrics`): ``<variant>_<metric>.png`` for tracking,
+    frf and damping, one ``<metric>.png`` over all variants for stiffness.
     ``only``: the metrics (by name) to draw; default all.
     """
-    from sea_fmu import plots
-    from sea_fmu.plots.style import save
+    import matplotlib
 
-    plots.check_format(fmt)
+    matplotlib.use("Agg", force=False)
     names: list[str] = []
     runs = list(res.variants.values())
     for name, m in res.scenario.active_metrics():
-        if only is not None and name not in only:
-            continue
-        fig = plots.metric_figure(m.kind, m, name, runs, res.units, res.scenario.name)
-        if fig is not None:
-            fname = f"{name}.{fmt}"
-            save(fig, folder / fname, fmt)
-            names.append(fname)
+        if only is None or name in only:
+            names += metrics.KINDS[m.kind].plot(m, name, runs, folder, res.scenario.name,
+                                                res.units)
     return names
 
 

@@ -70,6 +70,7 @@ from xml.dom.minidom import parseString
 from xml.etree.ElementTree import tostring
 
 import sea_fmu
+from sea_fmu import progress
 from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.inputfile import read_regular_file
@@ -697,7 +698,11 @@ def build_fmus(out_dir: Path | str | None = None, names: Iterable[str] | None = 
         except OSError:
             up_to_date = False
         try:
-            paths[name] = target if up_to_date else _build_one(name, out, stamp)
+            if up_to_date:
+                paths[name] = target
+            else:
+                with progress.phase(f"building {name} FMU"):
+                    paths[name] = _build_one(name, out, stamp)
         except OSError as exc:
             raise BuildError(f"cannot write {target}: {exc.strerror or exc}") from None
     return paths

@@ -110,6 +110,7 @@ import hashlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
+from sea_fmu import progress
 from sea_fmu.core import interface
 from sea_fmu.core.waiting import call_in_threads
 from sea_fmu.fmu import crossbuild
@@ -124,7 +125,6 @@ from sea_fmu.fmu.builder import (
     build_fmu,
     c_include_flags,
     c_source_root,
-    chosen_models,
     compile_command,
     header_dir,
     make_folder,
@@ -191,7 +191,11 @@ def build_native_fmus(out_dir: Path | str | None = None,
     >>> paths["SeaController"].name                         # doctest: +SKIP
     'SeaController.fmu'
     """
-    wanted = chosen_models(names, NATIVE_MODELS)
+    wanted = list(NATIVE_MODELS) if names is None else list(dict.fromkeys(names))
+    unknown = [n for n in wanted if n not in NATIVE_MODELS]
+    if unknown:
+        raise NativeBuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
+                               f"known: {', '.join(NATIVE_MODELS)}")
     fixed = resolve_settings(settings)
     extra_cflags = tuple(str(f) for f in extra_cflags)
     if out_dir is not None:
@@ -203,9 +207,11 @@ def build_native_fmus(out_dir: Path | str | None = None,
             out = out / f"cflags-{key}"
     make_folder(out)
     # one compiler process per FMU, run side by side (waited for in slices: a signal ends it)
-    jobs = dict(zip(wanted, call_in_threads(
-        [functools.partial(build_fmu, name, "2.0", out / f"{name}.fmu", fixed, force=force,
-                           extra_cflags=extra_cflags) for name in wanted]), strict=True))
+    with progress.phase(f"native FMUs {', '.join(wanted)}: building those out of date"):
+        jobs = dict(zip(wanted, call_in_threads(
+            [functools.partial(build_fmu, name, "2.0", out / f"{name}.fmu", fixed,
+                               force=force, extra_cflags=extra_cflags) for name in wanted]),
+            strict=True))
     paths = BuiltFmus()
     for name, job in jobs.items():
         try:

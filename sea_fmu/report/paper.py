@@ -9,14 +9,13 @@ the co-simulation figures by running the scenario files through
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from sea_fmu import progress as _progress
 from sea_fmu.analysis.loop import bandwidth, frequency_response, margins, noise_gains, trade_off
 from sea_fmu.core.impedance import (
     CompensatorKind,
@@ -68,6 +67,15 @@ def md_table(header: list[str], rows: list[list[Any]]) -> list[str]:
     return lines
 
 
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def design_section(two: TorqueDesign) -> Section:
     """C1 and C2 beside the paper's printed coefficients."""
     sec = Section("The 2-DOF design beside the paper")
@@ -95,8 +103,7 @@ def design_section(two: TorqueDesign) -> Section:
     return sec
 
 
-def passivity_section(two: TorqueDesign, out: Path, cutoff_hz: float, fmt: str = "png"
-                      ) -> Section:
+def passivity_section(two: TorqueDesign, out: Path, cutoff_hz: float) -> Section:
     """Where the rendered impedance stops being passive, per I_d and compensator."""
     Ks = two.sea.K_s
     sec = Section("Beyond the paper: passivity of the rendered impedance")
@@ -131,26 +138,34 @@ def passivity_section(two: TorqueDesign, out: Path, cutoff_hz: float, fmt: str =
             f"{k}: {'none' if not np.isfinite(v) else f'{v:.3g} K_s'}" for k, v in largest.items())
         + ". The literature bound for an SEA rendering a pure stiffness is I_d <= K_s.",
     ]
-    from sea_fmu.plots.report import passivity as draw_passivity
-
+    plt = _plt()
     w = np.logspace(-2, 4, 1500)
-    draw_passivity([(label, [(f"I_d = {ratio:g} K_s", w / (2 * np.pi),
-                              rendered_impedance(two, ratio * Ks, make(ratio * Ks))(1j * w).imag
-                              / w) for ratio in RATIOS])
-                    for label, make in kinds.items()], out / f"passivity.{fmt}", fmt)
-    sec.figures.append((f"passivity.{fmt}", "Equivalent damping of the port: negative = active"))
+    fig, axes = plt.subplots(1, len(kinds), figsize=(13, 3.8), sharey=True)
+    for ax, (label, make) in zip(axes, kinds.items(), strict=True):
+        for ratio in RATIOS:
+            Zw = rendered_impedance(two, ratio * Ks, make(ratio * Ks))(1j * w)
+            ax.semilogx(w / (2 * np.pi), Zw.imag / w, label=f"I_d = {ratio:g} K_s")
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_title(label)
+        ax.set_xlabel("frequency [Hz]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("Im Z(jw)/w [N.m.s/rad]")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "passivity.png", dpi=110)
+    plt.close(fig)
+    sec.figures.append(("passivity.png", "Equivalent damping of the port: negative = active"))
     return sec
 
 
-def tradeoff_section(sea: SeaParams, out: Path, Ts: float, fmt: str = "png") -> Section:
+def tradeoff_section(sea: SeaParams, out: Path, Ts: float) -> Section:
     """The rho / lam / k trade-off on a grid."""
     sec = Section("Beyond the paper: the rho / lam / k trade-off")
     rho = np.logspace(-4, -2, 9)
     kl = np.logspace(-1, 1, 5)  # k/lam with lam = 1
     t = trade_off(rho[:, None], 1.0, kl[None, :], sea, Ts)
-    from sea_fmu.plots import style
-
-    fig, axes = style.subplots(1, 3, figsize=(13, 3.8))
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     axes[0].loglog(rho, t.bandwidth_hz[:, 0], "o-")
     axes[0].set_title("-3 dB bandwidth of G1 [Hz]")
     axes[1].loglog(rho, t.effort[:, 0], "o-")
@@ -162,8 +177,10 @@ def tradeoff_section(sea: SeaParams, out: Path, Ts: float, fmt: str = "png") -> 
     for ax in axes:
         ax.set_xlabel("rho")
         ax.grid(True, which="both", alpha=0.3)
-    style.save(fig, out / f"tradeoff.{fmt}", fmt)
-    sec.figures.append((f"tradeoff.{fmt}",
+    fig.tight_layout()
+    fig.savefig(out / "tradeoff.png", dpi=110)
+    plt.close(fig)
+    sec.figures.append(("tradeoff.png",
                         "Bandwidth, control effort and noise gain over the weights"))
     rows = [[float(r), float(b), float(e), float(n0), float(n1)]
             for r, b, e, n0, n1 in zip(rho, t.bandwidth_hz[:, 2], t.effort[:, 2],
@@ -183,13 +200,12 @@ def tradeoff_section(sea: SeaParams, out: Path, Ts: float, fmt: str = "png") -> 
 
 
 def bandwidth_section(two: TorqueDesign, pi: TorqueDesign, chirp, chirp_wide, out: Path,
-                      Ts: float, fmt: str = "png") -> Section:
+                      Ts: float) -> Section:
     """Fig. 10's counterpart: G1 from theory beside the FRF estimated from the chirps."""
     sec = Section("Fig. 10: closed-loop frequency response, theory and co-simulation")
-    from sea_fmu.plots import style
-
+    plt = _plt()
     f = np.logspace(-1, np.log10(60.0), 400)
-    fig, (ax_m, ax_p) = style.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for d, label in ((two, "theory G1, 2-DOF"), (pi, "theory G1, PI")):
         H = frequency_response(d.G1, 2 * np.pi * f)
         ax_m.semilogx(f, 20 * np.log10(np.abs(H)), label=label)
@@ -219,8 +235,10 @@ def bandwidth_section(two: TorqueDesign, pi: TorqueDesign, chirp, chirp_wide, ou
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
     ax_m.legend(fontsize=8)
-    style.save(fig, out / f"bode.{fmt}", fmt)
-    sec.figures.append((f"bode.{fmt}", "G1 from theory and the FRF estimated from the chirps"))
+    fig.tight_layout()
+    fig.savefig(out / "bode.png", dpi=110)
+    plt.close(fig)
+    sec.figures.append(("bode.png", "G1 from theory and the FRF estimated from the chirps"))
     wide = numbers["chirp_wide"]
     b_cs, p_cs = wide.get("bandwidth_hz"), wide.get("phase_at_bandwidth_deg")
     zoh_lag = -360.0 * (b_cs or float("nan")) * Ts / 2
@@ -252,17 +270,15 @@ def bandwidth_section(two: TorqueDesign, pi: TorqueDesign, chirp, chirp_wide, ou
     return sec
 
 
-def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float,
-                  fmt: str = "png") -> Section:
+def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float) -> Section:
     """Fig. 9's counterpart: 2-DOF vs PI with white noise on the torque feedback."""
     sec = Section("Fig. 9: 2-DOF vs PI with noise on the torque feedback")
     sc = res.scenario
     variance = float(sc.instances["plant"].parameters.get("noise_variance", 0.0))
     omega_max = float(sc.instances["controller"].parameters.get("omega_max", 50.0))
     rows, numbers = [], {}
-    from sea_fmu.plots import style
-
-    fig, axes = style.subplots(2, 2, figsize=(12, 5.5), sharex=True, sharey="row")
+    plt = _plt()
+    fig, axes = plt.subplots(2, 2, figsize=(12, 5.5), sharex=True)
     for col, (name, design) in enumerate((("two_dof", two), ("pi", pi))):
         v = res[name]
         m = v.metrics
@@ -291,8 +307,10 @@ def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float
         axes[1, col].set_xlabel("time [s]")
         for ax in axes[:, col]:
             ax.grid(True, alpha=0.3)
-    style.save(fig, out / f"noise.{fmt}", fmt)
-    sec.figures.append((f"noise.{fmt}", "Tracking and command of both controllers, feedback noise "
+    fig.tight_layout()
+    fig.savefig(out / "noise.png", dpi=110)
+    plt.close(fig)
+    sec.figures.append(("noise.png", "Tracking and command of both controllers, feedback noise "
                                      f"of variance {variance:g} N.m^2"))
     sec.numbers.update(numbers)
     two_n, pi_n = numbers["two_dof"], numbers["pi"]
@@ -324,15 +342,14 @@ def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float
     return sec
 
 
-def stiffness_section(two: TorqueDesign, res, out: Path, fmt: str = "png") -> Section:
+def stiffness_section(two: TorqueDesign, res, out: Path) -> Section:
     """Figs. 8/11's counterpart: rendered stiffness per I_d and compensator."""
     sec = Section("Figs. 8 and 11: impedance rendering")
     Ks = two.sea.K_s
     rows, numbers = [], {}
-    from sea_fmu.plots import style
-
+    plt = _plt()
     groups = sorted({n.split("-")[0] for n in res.variants})
-    fig, axes = style.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.8), sharey=True)
+    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.8), sharey=True)
     for ax, group in zip(np.atleast_1d(axes), groups, strict=True):
         for name, v in res.variants.items():
             if not name.startswith(group + "-"):
@@ -354,8 +371,10 @@ def stiffness_section(two: TorqueDesign, res, out: Path, fmt: str = "png") -> Se
         ax.grid(True, alpha=0.3)
     np.atleast_1d(axes)[0].set_ylabel("tau_L [N.m]")
     np.atleast_1d(axes)[0].legend(fontsize=8)
-    style.save(fig, out / f"stiffness.{fmt}", fmt)
-    sec.figures.append((f"stiffness.{fmt}", "tau_L against phi_L for a 2 Hz handle motion"))
+    fig.tight_layout()
+    fig.savefig(out / "stiffness.png", dpi=110)
+    plt.close(fig)
+    sec.figures.append(("stiffness.png", "tau_L against phi_L for a 2 Hz handle motion"))
     sec.numbers.update(numbers)
     worst = {g: max(abs(n["cosim"] / n["target"] - 1) for k, n in numbers.items()
                     if k.startswith(g + "-")) for g in groups}
@@ -379,12 +398,11 @@ def stiffness_section(two: TorqueDesign, res, out: Path, fmt: str = "png") -> Se
     return sec
 
 
-def pulse_section(res, out: Path, fmt: str = "png") -> Section:
+def pulse_section(res, out: Path) -> Section:
     """Fig. 12's counterpart: a torque pulse on the free handle held by the arm."""
     sec = Section("Fig. 12: pulse on the handle, decaying oscillation")
-    from sea_fmu.plots import style
-
-    fig, ax = style.subplots(figsize=(8, 3.5))
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.5))
     rows, numbers = [], {}
     for name, v in res.variants.items():
         ax.plot(v.data["time"], v.data["plant.phi_L"], lw=0.8, label=name)
@@ -396,8 +414,10 @@ def pulse_section(res, out: Path, fmt: str = "png") -> Section:
     ax.set_ylabel("phi_L [rad]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    style.save(fig, out / f"pulse.{fmt}", fmt)
-    sec.figures.append((f"pulse.{fmt}", "Handle angle after a short torque pulse"))
+    fig.tight_layout()
+    fig.savefig(out / "pulse.png", dpi=110)
+    plt.close(fig)
+    sec.figures.append(("pulse.png", "Handle angle after a short torque pulse"))
     sec.numbers.update(numbers)
     sec.text += [
         "Free handle (load mode 2) held by the HumanArm model, impedance mode with the paper's "
@@ -411,53 +431,64 @@ def pulse_section(res, out: Path, fmt: str = "png") -> Section:
 
 
 def build_report(out_dir: str | Path = "results/report", quick: bool = False,
-                 scenario_dir: str | Path | None = None, progress: bool = False,
-                 native: bool = False, plot_format: str = "png") -> dict[str, Any]:
+                 scenario_dir: str | Path | None = None,
+                 progress: bool | _progress.Progress | None = None,
+                 native: bool = False) -> dict[str, Any]:
     """Run the paper's scenarios and write ``report.md``, its figures and ``numbers.json``.
 
     Parameters
     ----------
     out_dir : path
-        Folder of the report; replaced file by file, atomically.
+        Folder of the report; replaced whole when the report is complete, left as it
+        was if it fails (:mod:`sea_fmu.cosim.results_folder`).
     quick : bool
         Short runs (for tests): the numbers are real but from shorter records, and
         the robustness sweeps have fewer samples (:mod:`sea_fmu.report.robustness`).
     scenario_dir : path, optional
         Folder with the scenario files (default: the installed ones).
-    progress : bool
-        Progress bars on stderr.
+    progress : bool or sea_fmu.progress.Progress, optional
+        Who hears of each scenario, run and section: default the current reporter
+        (:func:`sea_fmu.progress.current`, silent unless a caller installed one);
+        ``True``: a status line on stderr when it is a terminal; ``False``: nobody.
     native : bool
         Use the native C FMUs.
-    plot_format : {"png", "svg", "pdf"}
-        File format of the figures (:mod:`sea_fmu.plots`).
 
     Returns
     -------
     dict
         The numbers of every section (also written as ``numbers.json``).
     """
-    from sea_fmu.plots import check_format
+    from sea_fmu.cosim.runner import _reporter
 
-    check_format(plot_format)
-    fmt = plot_format
-    from sea_fmu.cosim.runner import check_writable, run
-    from sea_fmu.cosim.tempdirs import make_temp_dir, remove_stale
+    with _progress.reporting(_reporter(progress)):
+        return _build_report(Path(out_dir), quick, scenario_dir, native)
+
+
+def _build_report(out_dir: Path, quick: bool, scenario_dir: str | Path | None,
+                  native: bool) -> dict[str, Any]:
+    """The body of :func:`build_report`."""
+    from sea_fmu.cosim.results_folder import Staging
+    from sea_fmu.cosim.runner import run
+    from sea_fmu.cosim.tempdirs import remove_stale
     from sea_fmu.report import hardware_loop as _hardware_loop
     from sea_fmu.report.robustness import robustness_section
 
     src = Path(scenario_dir) if scenario_dir is not None else scenarios_dir()
-    out_dir = Path(out_dir)
-    check_writable(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(".report-", out_dir.parent)  # folders of killed reports
-    tmp = make_temp_dir(".report-", out_dir.parent)
+    staging = Staging(out_dir)
+    remove_stale(".report-", staging.out.parent)  # folders of killed reports (older layout)
+    tmp = staging.path
     try:
         stops = {"load_fixed_sine": 2.5, "chirp": None, "chirp_wide": None, "impedance": 2.0,
                  "impulse": 2.0} if quick else {}
 
         def go(name: str):
-            return run(src / f"{name}.yaml", stop_time=stops.get(name), plots=False,
-                       progress=progress, write=False, native=native)
+            with _progress.phase(f"report: scenario {name}"):
+                return run(src / f"{name}.yaml", stop_time=stops.get(name), plots=False,
+                           write=False, native=native)
+
+        def section(make, *args, title: str):
+            with _progress.phase(f"report: {title}"):
+                return make(*args)
 
         two, pi = design_two_dof(), design_pi()
         Ts = 1e-3
@@ -465,15 +496,16 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
         imp, pulse = go("impedance"), go("impulse")
         Ts = float(sine.scenario.instances["controller"].parameters.get("Ts", Ts))
         sections = [
-            design_section(two),
-            bandwidth_section(two, pi, chirp, wide, tmp, Ts, fmt),
-            noise_section(two, pi, sine, tmp, Ts, fmt),
-            stiffness_section(two, imp, tmp, fmt),
-            pulse_section(pulse, tmp, fmt),
-            passivity_section(two, tmp, 100.0, fmt),
-            tradeoff_section(two.sea, tmp, Ts, fmt),
-            robustness_section(tmp, src, quick, progress=progress, fmt=fmt),
-            _hardware_loop.hardware_loop_section(tmp, src, quick, progress=progress, fmt=fmt),
+            section(design_section, two, title="the design beside the paper"),
+            section(bandwidth_section, two, pi, chirp, wide, tmp, Ts, title="Fig. 10"),
+            section(noise_section, two, pi, sine, tmp, Ts, title="Fig. 9"),
+            section(stiffness_section, two, imp, tmp, title="Figs. 8 and 11"),
+            section(pulse_section, pulse, tmp, title="Fig. 12"),
+            section(passivity_section, two, tmp, 100.0, title="passivity"),
+            section(tradeoff_section, two.sea, tmp, Ts, title="the rho / lam / k trade-off"),
+            section(robustness_section, tmp, src, quick, title="robustness sweeps"),
+            section(_hardware_loop.hardware_loop_section, tmp, src, quick,
+                    title="closing the hardware loop"),
         ]
 
         m = margins(two)
@@ -491,12 +523,10 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
         numbers = {s.title: s.numbers for s in sections}
         (tmp / "report.md").write_text(text)
         (tmp / "numbers.json").write_text(json.dumps(jsonable(numbers), indent=2))
-        out_dir.mkdir(parents=True, exist_ok=True)
-        for f in sorted(tmp.iterdir()):
-            os.replace(f, out_dir / f.name)
+        staging.commit()
         return numbers
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        staging.discard()
 
 
 def _shown(path: Path) -> str:

@@ -76,7 +76,7 @@ def _distribution(fig: Figure, table, variant: str) -> dict[str, Any]:
 
 
 def _run(path: Path, samples: int | None, folder: Path, workers: int | None,
-         progress: bool):
+         progress: bool | None):
     from sea_fmu.sweep.run import LocalExecutor, run_sweep
     from sea_fmu.sweep.spec import load_sweep
 
@@ -115,14 +115,13 @@ def _limit_of(sweep, fig: Figure) -> list[tuple[str | None, float, Figure]]:
 
 
 def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
-                       workers: int | None = None, progress: bool = False,
-                       fmt: str = "png") -> Any:
+                       workers: int | None = None, progress: bool | None = None) -> Any:
     """Run the two robustness sweeps and write their section and figures into ``out``.
 
     Parameters
     ----------
     out : Path
-        Folder of the report (``robustness.<fmt>`` and ``robustness_sensitivity.<fmt>``
+        Folder of the report (``robustness.png`` and ``robustness_sensitivity.png``
         go there).
     scenario_dir : Path
         Folder with ``robustness.yaml`` and ``robustness_impedance.yaml``.
@@ -130,10 +129,9 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
         :data:`QUICK_SAMPLES` samples per sweep instead of the files' own count.
     workers : int, optional
         Local worker processes (default: every core).
-    progress : bool
-        Progress bars on stderr.
-    fmt : {"png", "svg", "pdf"}
-        File format of the figures.
+    progress : bool, optional
+        The sweeps' reporter (:func:`~sea_fmu.sweep.run.run_sweep`; default the current
+        one of :mod:`sea_fmu.progress`).
 
     Returns
     -------
@@ -176,13 +174,13 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
     sec.text += _sensitivity_table(sweeps, numbers)
     sec.text += _failures(sweeps)
     sec.text += _stability_text(sweeps, numbers)
-    _plot_distributions(sweeps, out / f"robustness.{fmt}", fmt)
-    _plot_sensitivity(sweeps, numbers, out / f"robustness_sensitivity.{fmt}", fmt)
+    _plot_distributions(sweeps, out / "robustness.png")
+    _plot_sensitivity(sweeps, numbers, out / "robustness_sensitivity.png")
     n = sum(s.n_samples for (s, _), _ in sweeps)
     sec.figures += [
-        (f"robustness.{fmt}", "Distributions over the perturbed plants (box: 25-75 %, "
+        ("robustness.png", "Distributions over the perturbed plants (box: 25-75 %, "
                            "whiskers: 5-95 %, points beyond; dashed: spec limits)"),
-        (f"robustness_sensitivity.{fmt}", f"Spearman rank correlation of each figure with each "
+        ("robustness_sensitivity.png", f"Spearman rank correlation of each figure with each "
                                        f"plant parameter ({n} samples in all)")]
     return sec
 
@@ -441,10 +439,8 @@ def _stability_text(sweeps, numbers) -> list[str]:
             "plant, continuous time, no saturation): " + "; ".join(parts) + "." + note]
 
 
-def _plot_distributions(sweeps, path: Path, fmt: str = "png") -> None:
+def _plot_distributions(sweeps, path: Path) -> None:
     from matplotlib.figure import Figure as MplFigure
-
-    from sea_fmu.plots import style
 
     panels = [(sweep, res, f) for (sweep, res), figs in sweeps for f in figs]
     fig = MplFigure(figsize=(3.4 * len(panels), 3.6), layout="constrained")
@@ -469,13 +465,11 @@ def _plot_distributions(sweeps, path: Path, fmt: str = "png") -> None:
         ax.set_title(f.label, fontsize=10)
         ax.set_ylabel(f"[{f.unit}]")
         ax.grid(True, alpha=0.3)
-    style.save(fig, path, fmt)
+    fig.savefig(path, dpi=110)
 
 
-def _plot_sensitivity(sweeps, numbers, path: Path, fmt: str = "png") -> None:
+def _plot_sensitivity(sweeps, numbers, path: Path) -> None:
     from matplotlib.figure import Figure as MplFigure
-
-    from sea_fmu.plots import style
 
     (first, _), _ = sweeps[0]
     params = list(first.refs)
@@ -497,5 +491,5 @@ def _plot_sensitivity(sweeps, numbers, path: Path, fmt: str = "png") -> None:
             dark = np.isfinite(m[i, j]) and abs(m[i, j]) > 0.6
             ax.text(j, i, "n/a" if not np.isfinite(m[i, j]) else f"{m[i, j]:+.2f}",
                     ha="center", va="center", fontsize=7, color="white" if dark else "black")
-    fig.colorbar(im, ax=ax, label="Spearman rho [1]")
-    style.save(fig, path, fmt)
+    fig.colorbar(im, ax=ax, label="Spearman rho")
+    fig.savefig(path, dpi=110)

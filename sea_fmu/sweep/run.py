@@ -56,9 +56,10 @@ a sum is split the same way everywhere: the same sweep gives the same table,
 figure for figure, on every executor. The metrics are computed in the worker
 processes only, never in the caller (``--only`` too runs in one worker).
 
-The rows go into the journal as they come back (:mod:`.results`), a progress bar
-with an ETA shows on stderr when it is a terminal, and at the end the table, the
-plots and ``sweep.json`` are written.
+The rows go into the journal as they come back (:mod:`.results`; the current
+reporter of :mod:`sea_fmu.progress` hears of each), and at the end the table, the
+plots and ``sweep.json`` are written into a new folder that replaces the output
+folder whole, the journal with them (:func:`journal_folder`).
 """
 
 from __future__ import annotations
@@ -67,6 +68,7 @@ import contextlib
 import json
 import os
 import platform
+import shutil
 import signal
 import socket
 import sys
@@ -80,13 +82,16 @@ from pathlib import Path
 from typing import Any
 
 from sea_fmu import __version__
+from sea_fmu import progress as _progress
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.params import check_integer
 from sea_fmu.core.waiting import WAIT_SLICE, join_thread, wait_for
+from sea_fmu.cosim.results_folder import Staging, check_out, holds_results, incomplete_path
 from sea_fmu.sweep import adapter, inputs
 from sea_fmu.sweep.results import (
     JOURNAL,
     Journal,
+    JournalError,
     Table,
     build_table,
     pass_rates,
@@ -601,15 +606,6 @@ def _ctx(sweep: Sweep) -> dict[str, Any]:
     return {**context(sweep), "seed_refs": list(sweep.section.noise_seeds)}
 
 
-def _bar(enabled: bool, total: int, initial: int):
-    if not enabled or not sys.stderr.isatty():
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True,
-                leave=False, smoothing=0.1)
-
-
 def run_only(sweep: Sweep, index: int, executor: LocalExecutor | DaskExecutor | None = None
              ) -> list[dict[str, Any]]:
     """Run sample ``index`` alone (every variant), in one worker; return its rows.
@@ -644,9 +640,9 @@ def _versions() -> dict[str, str]:
 
 
 def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskExecutor
-              | None = None, resume: bool = False, progress: bool = True, plots: bool = True,
-              on_row: Callable[[dict[str, Any]], None] | None = None,
-              plot_format: str = "png") -> SweepResult:
+              | None = None, resume: bool = False,
+              progress: bool | _progress.Progress | None = None, plots: bool = True,
+              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
     """Run every (sample, variant) not yet in the journal, then write the results.
 
     Parameters
@@ -655,17 +651,18 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         From :func:`sea_fmu.sweep.spec.load_sweep`.
     out_dir : path
         Output folder: ``rows.jsonl``, ``sweep.csv``, ``sweep.parquet``,
-        ``sweep.json`` and the figures.
+        ``sweep.json`` and the PNG plots; replaced whole when the sweep is complete
+        (:func:`journal_folder` says where the journal is meanwhile).
     executor : LocalExecutor or DaskExecutor, optional
         Default: :class:`LocalExecutor` on every core.
     resume : bool
-        Continue the journal in ``out_dir`` (only the missing runs are made).
-    progress : bool
-        A progress bar on stderr (when it is a terminal).
+        Continue the journal of ``out_dir`` (only the missing runs are made).
+    progress : bool or sea_fmu.progress.Progress, optional
+        Who hears of the runs, the table and the plots: default the current reporter
+        (:func:`sea_fmu.progress.current`, silent unless a caller installed one);
+        ``True``: a status line on stderr when it is a terminal; ``False``: nobody.
     plots : bool
-        Write the figures (:mod:`.plots`).
-    plot_format : {"png", "svg", "pdf"}
-        Their file format.
+        Write the PNG plots (:mod:`.plots`).
     on_row : callable, optional
         Called with each journal row as it arrives (after it is in the journal).
 
@@ -676,7 +673,8 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     Raises
     ------
     JournalError
-        If the journal is another sweep's, damaged, or there without ``resume``.
+        If the journal is another sweep's, damaged, or an unfinished sweep's there
+        without ``resume``.
     SweepError
         If a ``spec:`` limit names a figure no run has (after the runs: fix it and
         ``resume``, nothing is run again).
@@ -686,33 +684,70 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         On Ctrl-C or SIGTERM; the finished rows are in the journal.
     """
     out_dir = Path(out_dir)
-    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
-
-    check_format(plot_format)
     executor = executor or LocalExecutor()
+    reporter = progress if isinstance(progress, _progress.Progress) else \
+        None if progress is None else _progress.terminal() if progress else _progress.SILENT
+    with _progress.reporting(reporter):
+        return _run_sweep(sweep, out_dir, executor, resume, plots, on_row)
+
+
+def journal_folder(out_dir: Path, resume: bool) -> Path:
+    """Where the sweep's journal is (``resume``) or goes: a journal lives where a killed
+    sweep leaves it, for ``--resume`` to find.
+
+    ``--resume`` continues the journal in ``<out>.incomplete`` (a sweep into a folder
+    that held results: those stay until the new sweep is complete), else the one in
+    ``out``. A new sweep writes its journal into ``out`` if it holds no results, else
+    into ``<out>.incomplete``; it is refused if either holds an unfinished sweep's
+    journal (``--resume`` continues it). When the sweep is complete, its results with
+    the journal replace ``out`` whole (:mod:`sea_fmu.cosim.results_folder`).
+
+    Raises
+    ------
+    OutputError
+        If ``out_dir`` cannot take the results (:func:`~.results_folder.check_out`).
+    JournalError
+        If a new sweep would drop an unfinished one's rows.
+    """
+    real = check_out(out_dir)
+    inc = incomplete_path(real)
+    for folder, given in ((inc, incomplete_path(out_dir)), (real, Path(out_dir))):
+        if resume and os.path.lexists(folder / JOURNAL):
+            return folder
+        if os.path.lexists(folder / JOURNAL) and not (folder / "sweep.json").is_file():
+            raise JournalError(f"{given / JOURNAL} holds the rows of a sweep: --resume "
+                               f"continues it (only the missing runs are made); remove it, "
+                               f"or choose another --out, to start again")
+    if not holds_results(real):
+        return real
+    shutil.rmtree(inc, ignore_errors=True)
+    return inc
+
+
+def _run_sweep(sweep: Sweep, out_dir: Path, executor, resume: bool, plots: bool,
+               on_row) -> SweepResult:
+    """The body of :func:`run_sweep`."""
     started = time.time()
     t0 = time.perf_counter()
-    with Journal(out_dir / JOURNAL, sweep.fingerprint, resume, sweep) as journal:
+    folder = journal_folder(out_dir, resume)
+    folder.mkdir(parents=True, exist_ok=True)
+    with Journal(folder / JOURNAL, sweep.fingerprint, resume, sweep) as journal:
         done = set(journal.rows)
         jobs = [j for j in _jobs(sweep, range(sweep.n_samples))
                 if (j.index, j.variant) not in done]
         jobs.reverse()  # the executors pop from the end: samples run in order
-        bar = _bar(progress, sweep.n_runs, len(done))
+        name = sweep.prepared.scenario.name
+        with _progress.bar(f"sweep {name}: runs", len(jobs), "run") as update:
 
-        def arrived(row):
-            journal.append(row)
-            if bar is not None:
-                bar.update(1)
-            if on_row is not None:
-                on_row(row)
+            def arrived(row):
+                journal.append(row)
+                update(1)
+                if on_row is not None:
+                    on_row(row)
 
-        try:
             if jobs:
                 _seed_prepared(sweep)
                 executor.run(_ctx(sweep), jobs, arrived)
-        finally:
-            if bar is not None:
-                bar.close()
         rows = list(journal.rows.values())
     seconds = time.perf_counter() - t0
     table = build_table(rows, sweep.variants, sweep.refs, list(sweep.section.noise_seeds))
@@ -727,30 +762,48 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
     sens = sensitivities(table, sweep.variants, varying)
     shares = variance_shares(table, sweep.variants, varying)
     res = SweepResult(table, out_dir, [], counts, rates, len(jobs), seconds, sens, shares)
-    table.write_csv(out_dir / "sweep.csv")
-    table.write_parquet(out_dir / "sweep.parquet")
-    res.files += [out_dir / "sweep.csv", out_dir / "sweep.parquet"]
-    if plots:
-        from sea_fmu.sweep.plots import write_plots
+    staging = Staging(out_dir)  # the complete results replace out_dir whole
+    try:
+        new = staging.path
+        with _progress.phase(f"sweep {name}: table"):
+            table.write_csv(new / "sweep.csv")
+            table.write_parquet(new / "sweep.parquet")
+        names = ["sweep.csv", "sweep.parquet"]
+        if plots:
+            from sea_fmu.sweep.plots import write_plots
 
-        res.files += [out_dir / n for n in write_plots(table, sweep, rates, out_dir,
-                                                       fmt=plot_format)]
-    run_seconds = [r.get("seconds", 0.0) for r in rows]
-    doc = {"definition": sweep.definition(), "versions": _versions(),
-           "executor": executor.describe(),
-           "timings": {"started": started, "finished": time.time(),
-                       "wall_seconds": seconds, "runs_made": len(jobs),
-                       "runs_per_second": len(jobs) / seconds if jobs and seconds else None,
-                       "run_seconds_total": sum(run_seconds),
-                       "run_seconds_mean": sum(run_seconds) / len(rows) if rows else None,
-                       "engines": sorted({r.get("engine", "") for r in rows} - {""})},
-           "counts": counts, "pass_rates": rates, "sensitivity": sens,
-           "variance_shares": shares,
-           "files": [p.name for p in res.files] + [JOURNAL]}
-    text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
-    write_atomic(out_dir / "sweep.json", lambda p: p.write_text(text, encoding="utf-8"))
-    res.files.append(out_dir / "sweep.json")
+            with _progress.phase(f"sweep {name}: plots"):
+                names += write_plots(table, sweep, rates, new)
+        run_seconds = [r.get("seconds", 0.0) for r in rows]
+        doc = {"definition": sweep.definition(), "versions": _versions(),
+               "executor": executor.describe(),
+               "timings": {"started": started, "finished": time.time(),
+                           "wall_seconds": seconds, "runs_made": len(jobs),
+                           "runs_per_second": len(jobs) / seconds if jobs and seconds
+                           else None,
+                           "run_seconds_total": sum(run_seconds),
+                           "run_seconds_mean": sum(run_seconds) / len(rows) if rows else None,
+                           "engines": sorted({r.get("engine", "") for r in rows} - {""})},
+               "counts": counts, "pass_rates": rates, "sensitivity": sens,
+               "variance_shares": shares, "files": names + ["sweep.json", JOURNAL]}
+        text = json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n"
+        write_atomic(new / "sweep.json", lambda p: p.write_text(text, encoding="utf-8"))
+        names.append("sweep.json")
+        _link(folder / JOURNAL, new / JOURNAL)
+        res.out_dir = staging.commit()
+    finally:
+        staging.discard()
+    res.files = [res.out_dir / n for n in names]
     return res
+
+
+def _link(src: Path, dst: Path) -> None:
+    """``dst`` the same file as the journal ``src`` (a hard link: the journal stays where
+    it was until the new folder is in place; a copy where links are not allowed)."""
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
 
 
 def _json_safe(x: Any) -> Any:

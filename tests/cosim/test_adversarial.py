@@ -483,31 +483,33 @@ def test_a_folder_in_place_of_metrics_json_is_exit_2_before_running(cli, tmp_pat
     assert (out / "default.csv").read_text() == "old\n"
 
 
-def test_a_failing_move_leaves_the_results_folder_as_it_was(cli, tmp_path, monkeypatch):
-    """The second of three moves fails: the first is undone, the old files are back."""
-    from sea_fmu.cosim import runner
+def test_a_failing_swap_leaves_the_results_folder_as_it_was(cli, tmp_path, monkeypatch):
+    """The rename that puts the complete new results folder in place of the old one
+    fails: exit 1 naming the failure, the old folder is back as it was, no temporary
+    folder is left beside it (sea_fmu.cosim.results_folder)."""
+    from sea_fmu.cosim import results_folder
 
     out = tmp_path / "res"
     out.mkdir()
     (out / "default.csv").write_text("old csv\n")
     (out / "metrics.json").write_text("old metrics\n")
-    real = os.replace
-    moves = []
+    real = os.rename
+    refused = []
 
-    def replace(src, dst):
-        if Path(src).parent.name != ".replaced" and Path(dst).parent == out:
-            moves.append(Path(dst).name)
-            if len(moves) == 2:
-                raise OSError(28, "No space left on device")
+    def rename(src, dst):
+        if Path(dst) == out.resolve() and ".res.new-" in Path(src).name:
+            refused.append(src)
+            raise OSError(28, "No space left on device")
         real(src, dst)
 
-    monkeypatch.setattr(runner.os, "replace", replace)
+    monkeypatch.setattr(results_folder.os, "rename", rename)
     r = cli.invoke(app, ["run", str(write(tmp_path, LOOP)), "--out", str(out), "--no-plots"])
+    assert refused, "the swap was tried"
     assert_refused(r, None, 1, "No space left on device", "as it was")
     assert sorted(p.name for p in out.iterdir()) == ["default.csv", "metrics.json"]
     assert (out / "default.csv").read_text() == "old csv\n"
     assert (out / "metrics.json").read_text() == "old metrics\n"
-    assert not list(tmp_path.glob(".res.tmp-*"))
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".res")) == []
 
 
 # ----------------------------------------------------------------------------- 5. validate

@@ -181,14 +181,14 @@ def test_a_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
     is in the results folder, no temporary folder is left."""
     from sea_fmu.cosim import runner
 
-    def boom(*args, **kwargs):
+    def boom(*args):
         raise OSError("disk full")
 
-    monkeypatch.setattr(runner, "write_plots", boom)  # the figures: with the last variant
+    monkeypatch.setattr(runner, "write_plots", boom)
     out = tmp_path / "res"
     with pytest.raises(runner.VariantFailedError, match="variant 'two_dof': disk full") as e:
         run(ROOT / "scenarios" / "load_fixed_sine.yaml", out_dir=out, stop_time=0.05,
-            progress=False, variants=["two_dof"])
+            progress=False)
     assert isinstance(e.value.cause, OSError) and e.value.written == []
     assert not out.exists()
     assert not list(tmp_path.iterdir())
@@ -198,8 +198,9 @@ def test_a_failed_variant_keeps_the_finished_ones_whole(cli, tmp_path, nan_fmu):
     """Variant pi feeds a NaN at t = 0.1 s, two_dof never: exit 1 naming the variant,
     the instance, the variable and the time, and listing two_dof as written; two_dof's
     CSV, units.json and metrics.json are those of a run of two_dof alone (byte for byte
-    but for metrics.json's "incomplete", which names what was not written); a previous
-    run's pi.csv is gone (the folder never mixes two runs)."""
+    but for metrics.json's "incomplete", which names what was not written). The results
+    folder held a previous run's results (pi.csv): it is left exactly as it was, and the
+    finished variant is in res.incomplete (sea_fmu.cosim.results_folder)."""
     shutil.copy(nan_fmu, tmp_path / "Nan.fmu")
     path = _sine_scenario(tmp_path, extra_instances={
         "nan": {"fmu": "Nan.fmu", "parameters": {"t_nan": 10.0}}},
@@ -215,17 +216,20 @@ def test_a_failed_variant_keeps_the_finished_ones_whole(cli, tmp_path, nan_fmu):
     assert r.exit_code == 1, r.output
     assert "variant 'pi': instance 'nan'" in r.output and "variable 'y'" in r.output
     assert "t = 0.1 s" in r.output
-    assert "results of 1 of 2 variants written: two_dof" in r.output
-    assert "not written: pi" in r.output and "Traceback" not in r.output
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "two_dof.csv",
-                                                     "units.json"]
+    kept = tmp_path / "res.incomplete"
+    assert f"results of 1 of 2 variants written: two_dof (in {kept})" in r.output
+    assert f"not written: pi; {out} is as it was" in r.output and "Traceback" not in r.output
+    assert sorted(p.name for p in out.iterdir()) == ["pi.csv"]
+    assert (out / "pi.csv").read_text() == "old\n"
+    assert sorted(p.name for p in kept.iterdir()) == ["metrics.json", "two_dof.csv",
+                                                      "units.json"]
     alone = tmp_path / "alone"
     ok = cli.invoke(app_(), ["run", str(path), "--stop-time", "0.3", "--out", str(alone),
                              "--no-plots", "--variant", "two_dof"])
     assert ok.exit_code == 0, ok.output
     for name in ("two_dof.csv", "units.json"):
-        assert (out / name).read_bytes() == (alone / name).read_bytes(), name
-    got = json.loads((out / "metrics.json").read_text())
+        assert (kept / name).read_bytes() == (alone / name).read_bytes(), name
+    got = json.loads((kept / "metrics.json").read_text())
     incomplete = got.pop("incomplete")
     assert got == json.loads((alone / "metrics.json").read_text())
     assert incomplete["written"] == ["two_dof"] and incomplete["not_written"] == ["pi"]

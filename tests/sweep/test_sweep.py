@@ -320,6 +320,42 @@ def test_resume_after_a_kill_runs_only_what_is_missing(reference, tmp_path):
     assert (folder / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
 
 
+def test_an_interrupted_rerun_keeps_the_old_sweep_and_resume_replaces_it(reference,
+                                                                         tmp_path):
+    """A finished sweep's folder (and a stale plot in it); the same sweep again without
+    --resume, interrupted after 3 rows: the folder is as it was, the 3 rows are in
+    out.incomplete/rows.jsonl; a new sweep without --resume is refused (it would drop
+    them); --resume makes only the 9 missing runs, then the results with the journal
+    replace the folder whole (the reference's sweep.csv byte for byte, no stale plot)
+    and out.incomplete is gone (sea_fmu.cosim.results_folder)."""
+    sweep, _, ref_out = reference
+    out, inc = tmp_path / "out", tmp_path / "out.incomplete"
+    run_sweep(sweep, out, LocalExecutor(1), progress=False, plots=False)
+    (out / "hist_old.png").write_bytes(b"a plot of an earlier sweep")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    seen = []
+
+    def stop(row):
+        seen.append(row)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, out, LocalExecutor(1), progress=False, plots=False, on_row=stop)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert len((inc / JOURNAL).read_text().splitlines()) == 1 + 3
+    with pytest.raises(JournalError, match="out.incomplete/rows.jsonl holds the rows of a "
+                                           "sweep: --resume continues it"):
+        run_sweep(sweep, out, LocalExecutor(1), progress=False, plots=False)
+    res = run_sweep(sweep, out, LocalExecutor(2), resume=True, progress=False, plots=False)
+    assert res.ran == 12 - 3 and res.out_dir == out
+    assert sorted(os.listdir(out)) == [JOURNAL, "sweep.csv", "sweep.json", "sweep.parquet"]
+    assert (out / "sweep.csv").read_bytes() == (ref_out / "sweep.csv").read_bytes()
+    assert len((out / JOURNAL).read_text().splitlines()) == 1 + 12
+    assert not inc.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
 # ----------------------------------------------------------------------------- failures, reruns
 
 
