@@ -83,6 +83,8 @@ def sweep_cmd(
 
     try:
         sweep = load_sweep(scenario, native=native, stop_time=stop_time, samples=samples)
+        for note in sweep.prepared.scenario.notes:  # an old key name, once per sweep
+            typer.echo(f"warning: {note}", err=True)
         executor = DaskExecutor(dask, workers) if dask else LocalExecutor(workers)
         if only is not None:
             rows = run_only(sweep, only, executor if dask else None)

@@ -140,3 +140,16 @@ def test_validate_checks_the_sweep_section(tmp_path):
     assert (f"bad.yaml:{line}: sweep.samples: method sobol needs a power of two samples"
             in r.stderr)
     assert "Traceback" not in r.stderr and "ok:" not in r.stdout
+
+
+@pytest.mark.slow
+def test_sweep_prints_the_note_once(tmp_path):
+    text = (ROOT / "scenarios/robustness.yaml").read_text()
+    assert text.count("\nmetrics:\n") == 1
+    (tmp_path / "s.yaml").write_text(text.replace(
+        "\nmetrics:\n", "\nsweeps:\n  - {param: plant.noise_variance, values: [0.01], "
+        "labels: [n]}\n\nmetrics:\n"))
+    r = cli("sweep", "s.yaml", "--only", "0", "--stop-time", "1.2", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.count("'sweeps:' is now called 'grid:'") == 1
+    assert "sample 0 two_dof-n: ok" in r.stdout and "sample 0 pi-n: ok" in r.stdout
