@@ -39,6 +39,9 @@ PARAM_VERSION = 1
 PARAMETERS = ("J_A", "b_f", "K_pv", "K_iv", "K_s", "T_d")
 UNITS = {"J_A": "kg.m2", "b_f": "N.m.s/rad", "K_pv": "N.m.s/rad", "K_iv": "N.m/rad",
          "K_s": "N.m/rad", "T_d": "s"}
+#: Units of the coefficients of ``P(s) = (b1 s + b0) / (s^3 + a2 s^2 + a1 s)`` (``P`` is
+#: the torque [N.m] per command [rad/s]).
+COEFFICIENT_UNITS = {"b1": "N.m/(rad.s)", "b0": "N.m/(rad.s2)", "a2": "1/s", "a1": "1/s2"}
 #: What each coefficient of ``P(s) = (b1 s + b0) / (s^3 + a2 s^2 + a1 s)`` is made of.
 COEFFICIENT_TEXT = {"b1": "K_s K_pv / J_A", "b0": "K_s K_iv / J_A",
                     "a2": "(b_f + K_pv) / J_A", "a1": "(K_s + K_iv) / J_A"}
@@ -176,11 +179,13 @@ class Identification:
                     tag += "  NOT DETERMINED by these data"
             lines.append(f"{n:5s} = {v:.6g} {UNITS[n]}  ({tag})")
         for k, c in self.coefficients.items():
-            lines.append(f"{k:5s} = {c.value:.6g}  = {c.expression}  (95 % CI "
-                         f"[{c.interval[0]:.5g}, {c.interval[1]:.5g}])")
+            lines.append(f"{k:5s} = {c.value:.6g} {COEFFICIENT_UNITS.get(k, '')}  = "
+                         f"{c.expression}  (95 % CI [{c.interval[0]:.5g}, "
+                         f"{c.interval[1]:.5g}])")
         for name, q in self.fit["outputs"].items():
             lines.append(f"fit {name}: normalised RMS error {q['nrmse']:.3g} "
-                         f"({100 * (1 - q['nrmse']):.2f} % fit), noise {q['sigma']:.3g}")
+                         f"({100 * (1 - q['nrmse']):.2f} % fit), noise {q['sigma']:.3g} "
+                         f"{_output_unit(name)}")
         for name, q in self.fit.get("frf", {}).items():
             if q["points"]:
                 lines.append(f"FRF {name} against the {q['method']} estimate: RMS "
@@ -283,6 +288,16 @@ class Identification:
             ax[0, j].legend(loc="lower left", fontsize=7)
         fig.savefig(path, dpi=110)
         return path
+
+
+def _output_unit(name: str) -> str:
+    """The unit of a fitted plant output, from the FMU interface (``tau_L`` -> ``N.m``)."""
+    from sea_fmu.core.interface import variable
+
+    try:
+        return variable("SeaPlant", name)[1].unit or ""
+    except KeyError:
+        return ""
 
 
 def undetermined(fit: Fit) -> tuple[str, ...]:
