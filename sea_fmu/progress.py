@@ -237,7 +237,9 @@ def _count(n: int) -> str:
 
 
 def _columns(stream: TextIO) -> int:
+    """The terminal's width (80 where it says none, as a new pseudo-terminal does)."""
     try:
-        return max(20, os.get_terminal_size(stream.fileno()).columns)
+        columns = os.get_terminal_size(stream.fileno()).columns
     except (AttributeError, ValueError, OSError):
-        return 80
+        columns = 0
+    return columns if columns >= 20 else 80

@@ -338,7 +338,7 @@ def run_command(
             res = run(prepared, plots=not no_plots, realtime=realtime,
                       overrun_budget=overrun_budget, overrun_window=overrun_window,
                       rt_priority=rt_priority, parquet=parquet,
-                      status=(lambda line: typer.echo(line, err=True)) if realtime else None)
+                      status=progress.echo if realtime else None)  # beside the status line
         except VariantFailedError as exc:
             paced = getattr(exc.cause, "realtime", None)
             if paced is not None:  # a failed paced run's figures too

@@ -80,6 +80,11 @@ def run_cli(args: list[str], tty: bool, env: dict[str, str]) -> tuple[int, str]:
     import pty
 
     master, slave = pty.openpty()
+    import fcntl
+    import struct
+    import termios
+
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 50, 200, 0, 0))  # 200 columns
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=slave, env=env, cwd=ROOT)
     os.close(slave)
     chunks: list[bytes] = []
