@@ -21,6 +21,7 @@ fraction of the signal's range:
   times differently, the FMUs are the same);
 * FMI 3.0 (``--fmi 3``): every component FMI 3.0 (native copies with the scenario's
   values), ``CS_TOL``; the reference is the scenario with ``native: true`` (the same C);
+  also ``--fmi 3`` of the scenario as written (no ``native: true``), in the CLI;
 * all native (``--native``), FMI 2.0: nothing preloaded, no ``PYTHON*`` variable, no
   pythonfmu anything in the archive; ``CS_TOL`` against the native run;
 * Fig. 9 on SeaPlantME (``load_fixed_sine_me.yaml``) under OMSimulator's CVODE (the
@@ -37,7 +38,9 @@ fraction of the signal's range:
   ``tau_L``, ``phi_A``, ``omega_A`` (as tests/fmu/test_me_hosts.py for fmusim and fmpy;
   measured 1.4e-7 on omega_A: CVODE at rtol 1e-10 locating the slack and stop crossings against
   the CS plant's RK4 substeps), and the run passes through ``slack`` 1 and 2 and
-  ``at_stop`` 1 and 2. At h = 1 ms the same archive is 2.4e-2 of range off (the defect of
+  ``at_stop`` 1 and 2; FMI 2.0 ME in both, FMI 3.0 ME (``--fmi 3``) in the importer
+  (the same figures), while the CLI refuses FMI 3.0 ME (asserted, docs/other_tools.md
+  defect 4). At h = 1 ms the same archive is 2.4e-2 of range off (the defect of
   docs/other_tools.md, no loop needed): ``test_omsimulator_me_slip_without_a_loop_at_1ms``.
 """
 
@@ -300,6 +303,21 @@ def test_omsimulator_runs_the_fmi3_archive(fig9_native, host):
     check_run(proc, master, signals, CS_TOL)
 
 
+def test_fmi3_export_of_the_pythonfmu_scenario_is_fmi3_and_runs(fig9, fig9_native):
+    """``--fmi 3`` of the scenario as users write it (no ``native: true``): every
+    component is FMI 3.0 (it was FMI 2.0 pythonfmu copies before), with nothing of Python,
+    and OMSimulator's CLI runs it, nothing preloaded, to CS_TOL of the native run."""
+    sc, _, _ = fig9
+    _, native_master, _, _ = fig9_native
+    ssp3, out = _export(sc, sc.parent, "--fmi", "3")
+    assert "no Python in the archive" in out, out
+    fmus = components(ssp3)
+    assert {fmi_version(b) for b in fmus.values()} == {"3.0"}
+    assert {n: python_inside(b) for n, b in fmus.items() if python_inside(b)} == {}
+    proc, host = run_cli(ssp3, "fig9j")
+    check_run(proc, native_master, host, CS_TOL)
+
+
 # ---------------------------------------------------------------------------- all native
 def test_native_archive_has_no_python_anywhere(fig9_native):
     _, _, ssp3, ssp2 = fig9_native
@@ -390,11 +408,15 @@ def _stops_errors(cs: dict, host: dict, plant: str) -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def me_stops(folder):
-    """The ME archive at h = 2^-10 s and the CS plant's run of the same source."""
-    ssp, out = _export(_me_stops(folder, "mestops", BINARY_STEP, me=True), folder)
-    assert "no Python in the archive" in out, out
+    """The ME archives at h = 2^-10 s (FMI 2.0, and --fmi 3: SeaPlantME as FMI 3.0 Model
+    Exchange) and the CS plant's run of the same source."""
+    scenario = _me_stops(folder, "mestops", BINARY_STEP, me=True)
+    ssp2, out2 = _export(scenario, folder)
+    ssp3, out3 = _export(scenario, folder, "--fmi", "3")
+    for out in (out2, out3):
+        assert "no Python in the archive" in out, out
     cs = _master(_me_stops(folder, "csstops", BINARY_STEP, me=False), folder)
-    return ssp, cs
+    return {"2": ssp2, "3": ssp3}, cs
 
 
 def _run_stops(ssp: Path, name: str, host: str, step: float):
@@ -402,17 +424,32 @@ def _run_stops(ssp: Path, name: str, host: str, step: float):
             else run_importer(ssp, name, step, stop=ME_STOPS_STOP))
 
 
-@pytest.mark.parametrize("host", ["cli", "importer"])
-def test_omsimulator_runs_seaplantme_through_slack_and_both_stops(me_stops, host):
-    ssp, cs = me_stops
-    proc, signals = _run_stops(ssp, "mestops", host, BINARY_STEP)
+@pytest.mark.parametrize("host, fmi", [("cli", "2"), ("importer", "2"), ("importer", "3")])
+def test_omsimulator_runs_seaplantme_through_slack_and_both_stops(me_stops, host, fmi):
+    archives, cs = me_stops
+    assert fmi_version(components(archives[fmi])["resources/plant.fmu"]) == f"{fmi}.0"
+    proc, signals = _run_stops(archives[fmi], "mestops", host, BINARY_STEP)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     plant = "plant.plant_fmu"  # the ME component inside its solver's subsystem
     errors = _stops_errors(cs, signals, plant)
-    print(f"OMSimulator {host}, SeaPlantME through slack and stops: {errors}")  # -rA shows it
+    print(f"OMSimulator {host}, FMI {fmi} SeaPlantME through slack and stops: {errors}")
     assert max(errors.values()) <= ME_STOPS_TOL, errors
     assert {1.0, 2.0} <= set(signals[f"{plant}.slack"]), "both cables went slack"
     assert {1.0, 2.0} <= set(signals[f"{plant}.at_stop"]), "both springs reached their stop"
+
+
+def test_omsimulator_cli_refuses_an_fmi3_me_component(me_stops):
+    """OMSimulator's defect, kept measured (docs/other_tools.md): its CLI refuses the
+    --fmi 3 archive, whose SSD is the FMI 2.0 archive's byte for byte and whose only
+    difference is SeaPlantME as FMI 3.0 ME ('[importFromSnapshot] wrong xml schema
+    detected: ssd:Component', then an abort); its Python importer runs it (above). If
+    this fails, OMSimulator has been fixed: update the documentation."""
+    archives, _ = me_stops
+    with zipfile.ZipFile(archives["2"]) as a, zipfile.ZipFile(archives["3"]) as b:
+        assert a.read("SystemStructure.ssd") == b.read("SystemStructure.ssd")
+    proc, signals = _run_stops(archives["3"], "mestops", "cli", BINARY_STEP)
+    assert proc.returncode != 0 and signals is None
+    assert "wrong xml schema detected: ssd:Component" in proc.stdout + proc.stderr
 
 
 def test_omsimulator_me_slip_without_a_loop_at_1ms(folder):

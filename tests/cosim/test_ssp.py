@@ -495,21 +495,25 @@ def test_fig9_archive_runs_in_libcosim(fig9, folder):
 
 
 def test_fig9_archive_runs_in_fmucontainer(fig9, folder):
-    """The plain archive: the connected signals are the container's locals."""
+    """The plain archive: the connected signals are the container's locals, bit for bit
+    the master's (Jacobi)."""
     plain, _, ref = fig9
     locals_ = {"plant.tau_L_meas": "plant.tau_L_meas", "controller.omega_d": "controller.omega_d",
                "src_controller_tau_ref.y": "controller.tau_ref"}
     got = run_fmucontainer(plain, folder, list(locals_), stop=PAPER_STOP)
     want = ref[:, [PAPER.index(s) for s in locals_.values()]]
-    assert np.all(_close(got, want) <= 1e-3), _close(got, want)
+    assert np.array_equal(got, want), _close(got, want)
 
 
 def test_fig9_archive_with_system_outputs_runs_in_fmucontainer_and_fmpy(fig9, folder):
-    """--system-outputs: the recorded signals are the container's outputs."""
+    """--system-outputs: the recorded signals are the container's outputs. The container
+    runs the archive bit for bit as the master does (Jacobi, with the FMU copies'
+    initial outputs on its connections from the first step); fmpy.ssp, which starts every
+    connection at 0.0, within 1e-3 (its first step)."""
     _, with_outputs, ref = fig9
     outputs = [f"out.{s}" for s in PAPER]
-    got = run_fmucontainer(with_outputs, folder, outputs, stop=PAPER_STOP)
-    assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
+    container = run_fmucontainer(with_outputs, folder, outputs, stop=PAPER_STOP)
+    assert np.array_equal(container, ref), _close(container, ref)
     got = run_fmpy(with_outputs, folder, outputs, stop=PAPER_STOP)
     assert np.all(_close(got, ref) <= 1e-3), _close(got, ref)
 
