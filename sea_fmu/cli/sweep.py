@@ -69,6 +69,9 @@ def sweep_cmd(
     = False,
 ):
     """Run every sample of a scenario's sweep: section in every variant; write the table."""
+    from sea_fmu.sweep.threads import one_thread
+
+    one_thread()  # before numpy loads: the checks and statistics on one thread, as the workers
     from sea_fmu.core.errors import SeaFmuError
     from sea_fmu.sweep.adapter import ScenarioError
     from sea_fmu.sweep.results import JournalError

@@ -492,6 +492,11 @@ class CompiledPlan:
         self._keep: list[Any] = []
         self._src_arrays: list[Any] = []
         self._c: _CPlan | None = None
+        #: ``(instance, parameter, index of its operation, its variable)`` of every
+        #: parameter the set-up program sets (:meth:`with_parameters`).
+        self._parameter_ops: list[tuple[str, str, int, Any]] = []
+        self._libraries: list[Path] = []
+        self._derived: dict[str, Any] | None = None
 
     @property
     def n_rows(self) -> int:
@@ -519,6 +524,85 @@ class CompiledPlan:
         for j, (i, v) in enumerate(self.columns):
             out[f"{i}.{v}"] = record[:, j]
         return out
+
+    def with_parameters(self, parameters: Mapping[str, Mapping[str, Any]]
+                        ) -> CompiledPlan | None:
+        """The plan of the same run with other parameter values (a sweep's samples).
+
+        ``parameters`` is ``instance -> {name: value}``, what a master of the run would
+        set (its instances' ``parameters``): the same names, in the same order, as this
+        plan's master set, other values. The plan returned is the one
+        :func:`compiled_plan` makes of that master, without making it: the same set-up
+        program with those values, the rest (instances, wiring, record) shared with this
+        plan. Two things are done once here instead of at every run:
+
+        * the sources are sampled on the whole grid, in the pieces an unpaced run
+          reads them in (the same numbers; a grid of at most :data:`CHUNK_STEPS` steps,
+          a longer one is read as it runs);
+        * the FMUs' shared libraries are loaded and stay loaded (each run still
+          instantiates its FMUs afresh; the loop's ``dlopen`` then finds them loaded
+          instead of loading and unloading them: a third of a short run's set-up).
+
+        So run such a plan without progress or pacing (the sources were read as an
+        unpaced run reads them).
+
+        Returns
+        -------
+        CompiledPlan or None
+            ``None`` when this plan does not end in a run (its set-up fails), the names
+            differ from its own, or a value cannot be converted as its variable takes it:
+            make that run's plan from its master then (:func:`compiled_plan`), which
+            fails where the master fails, with its words.
+        """
+        if self._failures or self._c is None or not self._parameter_ops:
+            return None
+        given = [(inst, name) for inst, values in parameters.items() for name in values]
+        mine = [(i, n) for i, n, _, _ in self._parameter_ops]
+        if sorted(given) != sorted(mine) or any(
+                list(parameters.get(inst, {})) != [n for i, n in mine if i == inst]
+                for inst in self.names):
+            return None
+        program = list(self._ops)
+        for inst, name, k, var in self._parameter_ops:
+            try:
+                d = _set_operation(var, parameters[inst][name])
+            except Exception:  # the master's error is compiled_plan's to raise
+                return None
+            if d is None:
+                return None
+            program[k] = {**program[k], **d}
+        shared = self._shared()
+        plan = CompiledPlan.__new__(CompiledPlan)
+        plan.__dict__.update(self.__dict__)
+        plan._ops, plan._failures = program, {}
+        c = _CPlan.from_buffer_copy(self._c)  # the pointers of this plan's arrays
+        c.n_ops, c.ops = len(program), _c_ops(program)
+        arrays = shared["sources"]
+        c.src = _array(_ptr(c_double), [a.ctypes.data_as(_ptr(c_double))
+                                        if isinstance(a, np.ndarray) else None for a in arrays])
+        c.rows = None
+        plan._src_arrays = [a if isinstance(a, np.ndarray) else
+                            record.GridSignal(a.ref, a.source, a.t0, a.h, a.n_steps)
+                            for a in arrays]
+        plan._keep = [self._c, self._keep, arrays, shared["libraries"]]
+        plan._c = c
+        return plan
+
+    def _shared(self) -> dict[str, Any]:
+        """What :meth:`with_parameters` shares among its plans (made at its first call)."""
+        if self._derived is None:
+            n = self.n_steps
+            chunk = _unpaced_chunk(self)
+            sources = [_sampled_as_read(a, n, chunk) if n < CHUNK_STEPS else a
+                       for a in self._src_arrays]
+            libraries = []
+            for lib in self._libraries:
+                try:
+                    libraries.append(ctypes.CDLL(str(lib)))
+                except OSError:  # the loop's own dlopen says why, at the run
+                    pass
+            self._derived = {"sources": sources, "libraries": libraries}
+        return self._derived
 
 
 def build_plan(instances: Sequence[InstanceConfig], connections: Sequence[Connection] = (),
@@ -606,6 +690,67 @@ def compiled_plan(master: Master) -> CompiledPlan:
     return _Builder(master, read).plan
 
 
+def _set_operation(v, value: Any) -> dict[str, Any] | None:
+    """The set-up operation that sets variable ``v`` to ``value`` as the master's
+    ``fmi2Set*`` call takes it (``None``: a type no call sets); the conversion's
+    ``TypeError``/``ValueError`` (or what else it raises) as the master meets it."""
+    if v.type == "Real":
+        return {"op": _SET_REAL, "real": (c_double * 1)(*[float(value)])[0],
+                "text": f"setting it to {value!r}: fmi2SetReal"}
+    if v.type in ("Integer", "Enumeration"):
+        return {"op": _SET_INTEGER, "integer": (c_int * 1)(*[int(value)])[0],
+                "text": f"setting it to {value!r}: fmi2SetInteger"}
+    if v.type == "Boolean":
+        return {"op": _SET_BOOLEAN, "integer": (c_int * 1)(*[bool(value)])[0],
+                "text": f"setting it to {value!r}: fmi2SetBoolean"}
+    if v.type == "String":
+        return {"op": _SET_STRING, "string": str(value).encode("utf-8"),
+                "text": f"setting it to {value!r}: fmi2SetString"}
+    return None
+
+
+def _c_ops(program: list[dict[str, Any]]):
+    """The set-up program as the loop's array of operations."""
+    ops = (_COp * max(1, len(program)))()
+    for k, d in enumerate(program):
+        o = ops[k]
+        o.op, o.inst = d["op"], d["inst"]
+        o.vr, o.var = d.get("vr", 0), d.get("var", -1)
+        o.real, o.integer = d.get("real", 0.0), d.get("integer", 0)
+        o.text = d["text"].encode("utf-8") if "text" in d else None
+        o.string = d.get("string")
+    return ops
+
+
+def _unpaced_chunk(plan: CompiledPlan) -> int:
+    """Steps per call into the loop of a run without progress or pacing (at most
+    :data:`CHUNK_STEPS`, and at most the rows of one hand-over)."""
+    cap_rows = min(record.CHUNK_ROWS, plan.n_rows)
+    return max(1, min(CHUNK_STEPS, cap_rows * plan.record_every))
+
+
+def _sampled_as_read(values, n_steps: int, chunk: int) -> np.ndarray:
+    """A source's values on the whole grid, sampled in the pieces an unpaced run reads
+    them in (:class:`_CSources`, calls of ``chunk`` steps): the same calls, so the same
+    numbers, for a noise source too (its draws in order)."""
+    if not isinstance(values, record.GridSignal):
+        return np.asarray(values, dtype=np.float64)
+    signal = record.GridSignal(values.ref, values.source, values.t0, values.h,
+                               values.n_steps)
+    parts, have, first = [], 0, 0
+    while True:
+        stop = min(n_steps, first + chunk) + 1
+        if stop > have:
+            parts.append(signal.chunk(have, stop))
+            have = stop
+        if first >= n_steps:
+            break
+        first = min(n_steps, first + chunk)
+    out = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    out.flags.writeable = False
+    return out
+
+
 class _Builder:
     """Mirrors Master._run and _Layout, emitting the set-up program and the layout."""
 
@@ -659,6 +804,8 @@ class _Builder:
         self.src_values = dict(m.sources)
         for inst in m.instances:
             for name, value in inst.cfg.parameters.items():
+                self.plan._parameter_ops.append((inst.name, name, len(self.plan._ops),
+                                                 self.vars[inst.name].get(name)))
                 self.set_value(inst.name, name, value)
         driven_by_conn = {c.dst for c in m.connections}
         for ref, vals in self.src_values.items():
@@ -675,32 +822,16 @@ class _Builder:
         """Master._set_value: the FMI call as an operation, or the error it would raise."""
         v = self.var(inst, name)
         t0 = self.m.t0
-        common = {"vr": v.valueReference, "var": self.var_index[self.index_of[inst]][name]}
         try:
-            if v.type == "Real":
-                x = (c_double * 1)(*[float(value)])[0]
-                self.op(_SET_REAL, inst, real=x, text=f"setting it to {value!r}: fmi2SetReal",
-                        **common)
-            elif v.type in ("Integer", "Enumeration"):
-                x = (c_int * 1)(*[int(value)])[0]
-                self.op(_SET_INTEGER, inst, integer=x,
-                        text=f"setting it to {value!r}: fmi2SetInteger", **common)
-            elif v.type == "Boolean":
-                x = (c_int * 1)(*[bool(value)])[0]
-                self.op(_SET_BOOLEAN, inst, integer=x,
-                        text=f"setting it to {value!r}: fmi2SetBoolean", **common)
-            elif v.type == "String":
-                s = str(value).encode("utf-8")
-                self.op(_SET_STRING, inst, string=s,
-                        text=f"setting it to {value!r}: fmi2SetString", **common)
-            else:
-                self.fail(SimulationError(f"cannot set a {v.type} variable", inst, name, t0))
+            d = _set_operation(v, value)
         except (TypeError, ValueError) as exc:
             self.fail(SimulationError(f"cannot set it to {value!r}: {exc}", inst, name, t0))
-        except _Stop:
-            raise
         except Exception as exc:  # what the master lets through (e.g. int(inf)), at this point
             self.fail(exc)
+        if d is None:
+            self.fail(SimulationError(f"cannot set a {v.type} variable", inst, name, t0))
+        self.op(d.pop("op"), inst, **d, vr=v.valueReference,
+                var=self.var_index[self.index_of[inst]][name])
 
     # -- the layout (Master's _Layout) -----------------------------------------------
     def _layout(self) -> dict[str, Any]:
@@ -822,14 +953,7 @@ class _Builder:
             ci.in_factor, ci.in_offset = _array(c_double, factor), _array(c_double, offset)
             ci.in_apply, ci.in_source = _array(c_int, apply), _array(c_int, source)
             ci.in_why = _array(c_char_p, [w.encode("utf-8") for w in why])
-        ops = (_COp * max(1, len(p._ops)))()
-        for k, d in enumerate(p._ops):
-            o = ops[k]
-            o.op, o.inst = d["op"], d["inst"]
-            o.vr, o.var = d.get("vr", 0), d.get("var", -1)
-            o.real, o.integer = d.get("real", 0.0), d.get("integer", 0)
-            o.text = d["text"].encode("utf-8") if "text" in d else None
-            o.string = d.get("string")
+        ops = _c_ops(p._ops)
         c = _CPlan()
         c.abi, c.n_inst, c.inst = _ABI, len(self.read), insts
         c.n_ops, c.ops = len(p._ops), ops
@@ -849,6 +973,7 @@ class _Builder:
         c.h_text = format(p.h, "g").encode("ascii")
         keep.extend([insts, ops])
         p._c = c
+        p._libraries = [lib for *_, lib in self.read]
         if lay is None:
             p.columns = [tuple(col) for col in (m.record or [])]
 

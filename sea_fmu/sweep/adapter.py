@@ -22,6 +22,15 @@ variant: :mod:`.spec` refuses that), in a copy of the prepared scenario whose
 only run it is. The sample's values are not checked again by the core before
 the run (that costs as much as the run): the FMUs check them at
 initialisation, and a value they refuse is a failed row with their message.
+
+Where the compiled loop runs the variant (every FMU native), a process makes the
+variant's plan once (:func:`sea_fmu.cosim.compiled.compiled_plan` of its master)
+and runs each sample on that plan with the sample's values
+(:meth:`~sea_fmu.cosim.compiled.CompiledPlan.with_parameters`), instead of making
+the master and the plan again for every run (a third of a 5000-step run); the
+record and the metrics are those of :func:`sea_fmu.cosim.runner.run`, number for
+number. A run that fails that way is run again through
+:func:`~sea_fmu.cosim.runner.run`, so its row carries the usual message.
 """
 
 from __future__ import annotations
@@ -34,7 +43,7 @@ from typing import Any
 from sea_fmu.core.errors import ParameterError, SeaFmuError
 from sea_fmu.core.params import check_variable_value
 from sea_fmu.core.sources import MAX_TABLE_BYTES, read_regular_file
-from sea_fmu.cosim import limits, runner
+from sea_fmu.cosim import compiled, limits, record, runner
 from sea_fmu.cosim.master import SimulationError
 from sea_fmu.cosim.runner import Prepared
 from sea_fmu.cosim.scenario.checks import _instance_problems, builtin_model
@@ -216,21 +225,25 @@ def run_sample(prepared: Prepared, overrides: dict[str, Any], variant: str) -> d
     for ref, value in overrides.items():
         inst, _, name = ref.partition(".")
         over[(inst, name)] = value
-    one = dataclasses.replace(prepared, runs=[Variant(base.name, over)], write=False)
-    try:
-        result = runner.run(one, plots=False, progress=False)[base.name]
-    except SimulationError as exc:
-        return {"status": "failed", "error": " ".join(str(exc).split()), "metrics": {},
-                "engine": ""}
-    except (SeaFmuError, ArithmeticError, ValueError, OSError) as exc:
-        # the FMUs or the core refused the sample's values (e.g. a negative inertia)
-        text = " ".join(str(exc).split()) or type(exc).__name__
-        return {"status": "failed", "error": f"{type(exc).__name__}: {text}", "metrics": {},
-                "engine": ""}
+    sample = Variant(base.name, over)
+    metrics, engine = _run_on_plan(prepared, sample), "compiled"
+    if metrics is None:
+        one = dataclasses.replace(prepared, runs=[sample], write=False)
+        try:
+            result = runner.run(one, plots=False, progress=False)[base.name]
+        except SimulationError as exc:
+            return {"status": "failed", "error": " ".join(str(exc).split()), "metrics": {},
+                    "engine": ""}
+        except (SeaFmuError, ArithmeticError, ValueError, OSError) as exc:
+            # the FMUs or the core refused the sample's values (e.g. a negative inertia)
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            return {"status": "failed", "error": f"{type(exc).__name__}: {text}",
+                    "metrics": {}, "engine": ""}
+        metrics, engine = result.metrics, getattr(result, "engine", "")
     flat: dict[str, float] = {}
     errors: list[str] = []
     bad: list[str] = []
-    for name, figures in result.metrics.items():
+    for name, figures in metrics.items():
         if "error" in figures:
             errors.append(f"{name}: {figures['error']}")
         mine: dict[str, float] = {}
@@ -244,5 +257,45 @@ def run_sample(prepared: Prepared, overrides: dict[str, Any], variant: str) -> d
     elif bad:
         status = "nonfinite"
         error = "not finite: " + ", ".join(f"{k} = {flat[k]!r}" for k in bad)
-    return {"status": status, "error": error, "metrics": flat,
-            "engine": getattr(result, "engine", "")}
+    return {"status": status, "error": error, "metrics": flat, "engine": engine}
+
+
+#: This process's compiled plans of the variants it ran: ``[prepared, {(variant, the
+#: overridden parameters): plan or None}]`` (``None``: the compiled loop does not run it).
+_PLANS: list[Any] = [None, {}]
+
+
+def _variant_plan(prepared: Prepared, sample: Variant) -> compiled.CompiledPlan | None:
+    """The compiled plan of ``sample``'s variant, made once per process (from the first
+    sample's master: :meth:`~sea_fmu.cosim.compiled.CompiledPlan.with_parameters`
+    replaces every value)."""
+    if _PLANS[0] is not prepared:
+        _PLANS[:] = [prepared, {}]
+    plans = _PLANS[1]
+    key = (sample.name, tuple(sample.overrides))
+    if key not in plans:
+        try:
+            plans[key] = compiled.compiled_plan(
+                runner.build_master(prepared.scenario, prepared.infos, sample))
+        except Exception:  # not native, or a failure: runner.run runs it and says why
+            plans[key] = None
+    return plans[key]
+
+
+def _run_on_plan(prepared: Prepared, sample: Variant) -> dict[str, Any] | None:
+    """The metrics of ``sample`` run on its variant's compiled plan, or ``None`` if it
+    cannot be run that way or failed (:func:`run_sample` runs it the usual way then)."""
+    plan = _variant_plan(prepared, sample)
+    if plan is None:
+        return None
+    sc = prepared.scenario
+    mine = plan.with_parameters({inst: set_values(sc, sample, inst) for inst in sc.instances})
+    if mine is None:
+        return None
+    try:
+        data = compiled.run_compiled(mine, sink=record.ArraySink(
+            record.record_dtype(mine.columns), mine.n_rows))
+        figures, _ = runner.compute_metrics(sc, prepared.infos, sample, data)
+    except Exception:  # the usual run fails alike, in its words (Ctrl-C is no Exception)
+        return None
+    return figures

@@ -101,6 +101,8 @@ from sea_fmu.sweep.results import (
     write_atomic,
 )
 from sea_fmu.sweep.spec import Sweep, SweepError
+from sea_fmu.sweep.threads import THREAD_ENV
+from sea_fmu.sweep.threads import blas_thread_setters as _blas_thread_setters
 
 __all__ = ["Job", "LocalExecutor", "DaskExecutor", "SweepResult", "run_sweep", "run_only",
            "execute", "execute_batch", "batch_size", "default_start_method", "WorkerError",
@@ -121,9 +123,6 @@ PARENT_POLL = WAIT_SLICE
 #: Longest wait for a killed pool's workers to be reaped, all of them together [s]
 #: (SIGKILL is not refused: they are gone within milliseconds unless the machine stalls).
 KILL_JOIN = 5.0
-#: Set in every worker: one thread for the numerical libraries (see the module docstring).
-THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "VECLIB_MAXIMUM_THREADS": "1", "NUMEXPR_NUM_THREADS": "1"}
 
 
 class WorkerError(SeaFmuError, RuntimeError):
@@ -221,43 +220,6 @@ def _init_local(ctx: dict[str, Any], forked: bool = False) -> None:
     _CTX.clear()
     _CTX.update(ctx)
     _prepared(ctx)  # forked: the caller's, already in _PREPARED
-
-
-#: Symbols that set OpenBLAS's thread count (plain, 64-bit-integer and SciPy builds).
-_OPENBLAS_SETTERS = ("openblas_set_num_threads", "openblas_set_num_threads64_",
-                     "scipy_openblas_set_num_threads", "scipy_openblas_set_num_threads64_")
-#: Loaded libraries whose thread count is fixed when they are loaded unless set at run time.
-_THREADED = ("blas", "lapack", "mkl", "gomp", "iomp", "omp.so")
-
-
-def _blas_thread_setters() -> list[Callable[[int], Any]] | None:
-    """The thread-count setters of the threaded numerical libraries loaded in this process.
-
-    ``None`` if one of them has none that is known (only OpenBLAS's are), or if the
-    loaded libraries cannot be listed (``/proc/self/maps``, Linux): a forked worker
-    could not be set to one thread then.
-    """
-    import ctypes
-
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return None
-    paths = sorted({line.split()[-1] for line in maps.splitlines()
-                    if line.split()[-1:] and line.split()[-1].startswith("/")})
-    setters = []
-    for path in paths:
-        if not any(k in Path(path).name.lower() for k in _THREADED):
-            continue
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            return None
-        found = [getattr(lib, n) for n in _OPENBLAS_SETTERS if hasattr(lib, n)]
-        if not found:
-            return None
-        setters.append(found[0])
-    return setters
 
 
 def default_start_method() -> str:
