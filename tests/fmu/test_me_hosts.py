@@ -8,7 +8,9 @@ the event with the inputs before it. The ME core now reports it after every even
 ``tests/data/reference_fmus/SeaPlantME`` (a sine, then a 60 rad/s step: spring 2 slack
 and spring 1 at its end stop) and by the same input negated (spring 1 slack, spring 2 at
 its stop), in fmusim (CVODE; FMI 2.0 and 3.0) and fmpy (CVode), each compared with the
-native co-simulation SeaPlant run by fmusim on the same input.
+native co-simulation SeaPlant run by fmusim on the same input. OMSimulator, which runs
+SSP archives, has its row in tests/cosim/test_omsimulator_ssp.py
+(``test_omsimulator_runs_seaplantme_through_slack_and_both_stops``).
 
 Tolerance: 1e-6 of each signal's range on the 1 ms grid (``tau_L``, ``phi_A``,
 ``omega_A``: no direct feedthrough, so no half-step shift). The co-simulation plant
@@ -29,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.hosts
+pytestmark = [pytest.mark.hosts, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 FMUSIM = ROOT.parent / "shared" / "tools" / "fmusim" / "fmusim"

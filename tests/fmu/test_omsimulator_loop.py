@@ -30,7 +30,7 @@ LOOP_MESSAGE = re.compile(r"alg(ebraic|\.) loop", re.IGNORECASE)
 
 pytestmark = pytest.mark.skipif(not OMS.is_file(), reason=f"OMSimulator not found at {OMS} "
                                 "(../shared/tools/omsimulator, see ../shared/tools/README.md)")
-pytestmark = [pytestmark, pytest.mark.hosts]
+pytestmark = [pytestmark, pytest.mark.hosts, pytest.mark.slow]
 
 #: component -> (FMU, {connector: kind}, {parameter: (SSV type, value)})
 COMPONENTS = {
