@@ -26,6 +26,7 @@ from typer.core import TyperGroup
 
 from sea_fmu import __version__, progress
 from sea_fmu.cli.errors import EXIT_SIMULATION, fail, run_errors
+from sea_fmu.cli.options import DEFAULT_PLOT_FORMAT, PlotFormat
 from sea_fmu.core.errors import SeaFmuError
 
 
@@ -289,7 +290,7 @@ def run_command(
         "--out", help="Results folder (default results/<scenario name>/).")] = None,
     stop_time: Annotated[float | None, typer.Option(
         "--stop-time", help="Override the scenario's stop time, in seconds.")] = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")] = False,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write the figures.")] = False,
     variant: Annotated[list[str] | None, typer.Option(
         "--variant", metavar="NAME", help="Run only this variant (repeatable).")] = None,
     native: Annotated[bool, typer.Option(
@@ -309,6 +310,7 @@ def run_command(
              "priority and locked memory (0: no; the run says what it got).")] = 0,
     parquet: Annotated[bool, typer.Option(
         "--parquet", help="Also write <variant>.parquet beside each CSV.")] = False,
+    plot_format: PlotFormat = DEFAULT_PLOT_FORMAT,
 ):
     """Co-simulate every variant of a scenario; write CSV, metrics.json and plots."""
     from sea_fmu.core.params import check_integer
@@ -335,9 +337,9 @@ def run_command(
         for line in prepared.skipped:  # before simulating: a short run is a quick look
             typer.echo(f"note: {line}", err=True)
         try:
-            res = run(prepared, plots=not no_plots, realtime=realtime,
-                      overrun_budget=overrun_budget, overrun_window=overrun_window,
-                      rt_priority=rt_priority, parquet=parquet,
+            res = run(prepared, plots=not no_plots, plot_format=plot_format.value,
+                      realtime=realtime, overrun_budget=overrun_budget,
+                      overrun_window=overrun_window, rt_priority=rt_priority, parquet=parquet,
                       status=progress.echo if realtime else None)  # beside the status line
         except VariantFailedError as exc:
             paced = getattr(exc.cause, "realtime", None)
@@ -396,12 +398,14 @@ def report_command(
     out: Annotated[Path, typer.Option("--out", help="Report folder.")] = Path("results/report"),
     quick: Annotated[bool, typer.Option("--quick", help="Shortened runs (a smoke test).")] = False,
     native: Annotated[bool, typer.Option("--native", help="Use the native C FMUs.")] = False,
+    plot_format: PlotFormat = DEFAULT_PLOT_FORMAT,
 ):
     """Run the paper's scenarios and write a Markdown report with figures."""
     from sea_fmu.report.paper import build_report
 
     with run_errors("the paper's scenarios", "report"):
-        build_report(out, quick=quick, progress=True, native=native)
+        build_report(out, quick=quick, progress=True, native=native,
+                     plot_format=plot_format.value)
     typer.echo(f"report: {out / 'report.md'}")
 
 

@@ -20,6 +20,7 @@ from typing import Annotated
 import typer
 
 from sea_fmu.cli.errors import EXIT_INPUT, EXIT_SIMULATION, fail_lines
+from sea_fmu.cli.options import DEFAULT_PLOT_FORMAT, PlotFormat
 
 __all__ = ["sweep_cmd"]
 
@@ -65,8 +66,9 @@ def sweep_cmd(
     samples: Annotated[int | None, typer.Option(
         "--samples", min=1, help="Override the sweep's sample count (not for method grid): "
         "a shorter or longer study, its samples drawn afresh.")] = None,
-    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write PNG plots.")]
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Do not write the figures.")]
     = False,
+    plot_format: PlotFormat = DEFAULT_PLOT_FORMAT,
 ):
     """Run every sample of a scenario's sweep: section in every variant; write the table."""
     from sea_fmu.sweep.threads import one_thread
@@ -105,7 +107,8 @@ def sweep_cmd(
                    f"({', '.join(sweep.variants)}) = {sweep.n_runs} runs on "
                    f"{'Dask ' + dask if dask else f'{executor.workers} local processes'}", err=True)
         try:
-            res = run_sweep(sweep, target, executor, resume=resume, plots=not no_plots)
+            res = run_sweep(sweep, target, executor, resume=resume, plots=not no_plots,
+                            plot_format=plot_format.value)
         except KeyboardInterrupt:
             from sea_fmu.cosim.results_folder import incomplete_path
 

@@ -15,10 +15,11 @@ Results, in ``out_dir`` (default ``results/<name>/``):
   exactly; the same scenario and seeds give byte-identical files;
 * ``units.json`` — column name -> unit (from the FMUs' model descriptions);
 * ``metrics.json`` — per variant: its parameter overrides and every metric;
-* PNG plots, chosen by the metrics: tracking/command/error for ``tracking``,
-  a Bode plot of the estimate against the theoretical ``G1`` for ``frf``,
-  torque against handle angle for ``stiffness`` and the signal with its extrema
-  for ``damping``.
+* ``<metric>.png`` (or ``.svg``, ``.pdf``): one figure per metric that draws, over
+  every variant (:mod:`sea_fmu.plots`): reference, outputs, commands on one scale and
+  errors for ``tracking``, a Bode plot of the estimates against the theoretical ``G1``
+  for ``frf``, torque against handle angle for ``stiffness`` and the signal with its
+  extrema for ``damping``; written with the last variant.
 
 The results replace ``out_dir`` whole (:mod:`sea_fmu.cosim.results_folder`): they
 are written into a new folder beside it (``.<out>.new-<pid>-*``), which takes the old
@@ -27,7 +28,7 @@ runs (no Parquet of an earlier run beside a new CSV, no CSV of a variant this ru
 not run). Each CSV grows chunk by chunk in a temporary folder (``.<out>.tmp-<pid>-*``,
 :mod:`sea_fmu.cosim.record`) while its variant runs, and the variant's files are
 moved into the new folder as soon as it has finished, all or none (:func:`_commit`): its
-CSV (and Parquet), its plots, the plots over every variant written so far,
+CSV (and Parquet), with the last one the figures over every variant,
 ``units.json``, and last ``metrics.json``, rewritten each time with every variant
 written so far. A variant that fails does not discard the ones before it
 (:class:`VariantFailedError` names it and lists those written; ``metrics.json`` then
@@ -57,6 +58,7 @@ from typing import Any
 import numpy as np
 
 from sea_fmu import __version__
+from sea_fmu import plots as _plots  # no matplotlib: that is imported for the first figure
 from sea_fmu import progress as _progress
 from sea_fmu.analysis import metrics
 from sea_fmu.core.errors import SeaFmuError
@@ -446,7 +448,8 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         native: bool = False, realtime: bool = False, overrun_budget: int = DEFAULT_BUDGET,
         memmap: str | Path | None = None,
         status: Callable[[str], None] | None = None, parquet: bool = False,
-        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0) -> RunResult:
+        overrun_window: int = DEFAULT_WINDOW, rt_priority: int = 0,
+        plot_format: str = "png") -> RunResult:
     """Run every variant of a scenario and write its results.
 
     The record is streamed (:mod:`sea_fmu.cosim.record`): each variant's CSV grows in
@@ -470,7 +473,10 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
         Override the scenario's stop time [s]; metrics it leaves without samples are
         skipped (:attr:`RunResult.skipped`).
     plots : bool
-        Write PNG plots.
+        Write the figures (:mod:`sea_fmu.plots`: one per metric that draws, over every
+        variant, written with the last variant).
+    plot_format : {"png", "svg", "pdf"}
+        Their file format.
     progress : bool or sea_fmu.progress.Progress, optional
         Who hears of each step (building FMUs, each variant's steps, plots, the results
         put in place): default the current reporter (:func:`sea_fmu.progress.current`,
@@ -528,13 +534,16 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     KeyboardInterrupt
         On Ctrl-C: the variants finished before it are written whole, no other file.
     """
+    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
+
+    check_format(plot_format)
     with _progress.reporting(_reporter(progress)):
         prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
             scenario_or_path, out_dir, stop_time, variants, write, native,
             keep_records=not write and memmap is None)
         pace = {"budget": overrun_budget, "window": overrun_window,
                 "rt_priority": rt_priority, "status": status} if realtime else None
-        return _run_prepared(prep, plots, pace, memmap, parquet)
+        return _run_prepared(prep, plots, plot_format, pace, memmap, parquet)
 
 
 def _reporter(progress: bool | _progress.Progress | None) -> _progress.Progress | None:
@@ -545,7 +554,7 @@ def _reporter(progress: bool | _progress.Progress | None) -> _progress.Progress 
     return _progress.terminal() if progress else _progress.SILENT
 
 
-def _run_prepared(prep: Prepared, plots: bool, pace: dict | None,
+def _run_prepared(prep: Prepared, plots: bool, plot_format: str, pace: dict | None,
                   memmap, parquet: bool) -> RunResult:
     """The body of :func:`run`."""
     sc, infos, runs = prep.scenario, prep.infos, prep.runs
@@ -557,7 +566,7 @@ def _run_prepared(prep: Prepared, plots: bool, pace: dict | None,
     if memmap is not None:
         Path(memmap).mkdir(parents=True, exist_ok=True)
     res = RunResult(sc, results, None, [], {}, scenario_warnings(sc, infos), prep.skipped)
-    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs]) \
+    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs], plot_format) \
         if tmp is not None else None
     if writer is not None:  # the variants' files go into the new folder, put in place whole
         writer.out_dir = staging.path
@@ -752,11 +761,12 @@ class _Writer:
     """Moves each variant's results into ``out_dir`` when it has finished (module doc)."""
 
     def __init__(self, res: RunResult, out_dir: Path, plots: bool, tmp: Path,
-                 planned: list[str]):
+                 planned: list[str], plot_format: str = "png"):
         self.res, self.out_dir, self.plots, self.tmp = res, out_dir, plots, tmp
-        self.planned = planned
+        self.planned, self.plot_format = planned, plot_format
         self.written: list[str] = []
-        self.shared: list[str] = []  # metrics whose plot covers every variant
+        if plots and any(m.kind in _plots.DRAWN_KINDS for _, m in res.scenario.active_metrics()):
+            _plots.prefetch()  # matplotlib's import overlaps the runs
 
     def commit(self, name: str) -> None:
         """Write variant ``name``'s files beside its CSV in ``tmp`` and move them in."""
@@ -795,43 +805,37 @@ class _Writer:
         return {"written": list(done), "not_written": rest, "failed": None} if rest else None
 
     def _plots(self, name: str) -> list[str]:
-        """This variant's plots, and those over every variant so far drawn again."""
-        res = self.res
-        one = RunResult(res.scenario, {name: res.variants[name]}, units=res.units)
-        if not self.written:  # learn which metrics draw one plot over all variants
-            names = write_plots(one, self.tmp, [])  # (the plotting library is loaded)
-            for metric, _ in res.scenario.active_metrics():
-                drawn = write_plots(one, self.tmp, [metric])
-                if not all(f.startswith(f"{name}_") for f in drawn):
-                    self.shared.append(metric)
-                names += drawn
-            return names
-        own = [metric for metric, _ in res.scenario.active_metrics()
-               if metric not in self.shared]
-        names = write_plots(one, self.tmp, own) if own else []
-        return names + (write_plots(res, self.tmp, self.shared) if self.shared else [])
+        """The figures, each over every variant: drawn once, with the last variant."""
+        if len(self.written) + 1 < len(self.planned):
+            return []
+        return write_plots(self.res, self.tmp, fmt=self.plot_format)
 
 
 # ----------------------------------------------------------------------------- plots
 
 
-def write_plots(res: RunResult, folder: Path, only: list[str] | None = None) -> list[str]:
-    """Write the PNG plots the scenario's metrics call for; return the file names.
+def write_plots(res: RunResult, folder: Path, only: list[str] | None = None,
+                fmt: str = "png") -> list[str]:
+    """Write the figures the scenario's metrics call for; return the file names.
 
-    Each metric kind draws its own (``plot`` of its module in
-    :mod:`sea_fmu.analysis.metrics`): ``<variant>_<metric>.png`` for tracking,
-    frf and damping, one ``<metric>.png`` over all variants for stiffness.
+    One figure per metric that draws, ``<metric>.<fmt>``, overlays every variant of
+    ``res`` (:mod:`sea_fmu.plots`; matplotlib is imported on the first figure).
     ``only``: the metrics (by name) to draw; default all.
     """
-    import matplotlib
+    from sea_fmu import plots
+    from sea_fmu.plots.style import save
 
-    matplotlib.use("Agg", force=False)
+    plots.check_format(fmt)
     names: list[str] = []
     runs = list(res.variants.values())
     for name, m in res.scenario.active_metrics():
-        if only is None or name in only:
-            names += metrics.KINDS[m.kind].plot(m, name, runs, folder, res.scenario.name,
-                                                res.units)
+        if only is not None and name not in only:
+            continue
+        fig = plots.metric_figure(m.kind, m, name, runs, res.units, res.scenario.name)
+        if fig is not None:
+            fname = f"{name}.{fmt}"
+            save(fig, folder / fname, fmt)
+            names.append(fname)
     return names
 
 

@@ -83,10 +83,11 @@ def save(fig: Figure, path: Path, fmt: str = DEFAULT_FORMAT) -> None:
     check_format(fmt)
     metadata = {"png": {"Software": None}, "svg": {"Date": None, "Creator": None},
                 "pdf": {"CreationDate": None, "Creator": None, "Producer": None}}[fmt]
+    extra = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}  # zlib's fastest
     import matplotlib
 
     with matplotlib.rc_context({"svg.hashsalt": "sea-fmu"}):
-        fig.savefig(path, format=fmt, dpi=DPI, metadata=metadata)
+        fig.savefig(path, format=fmt, dpi=DPI, metadata=metadata, **extra)
 
 
 def colours(n: int) -> list[str]:

@@ -1,9 +1,9 @@
 """Figure of a ``tracking`` metric: the paper's Fig. 9 layout over every variant.
 
 * top, full width: the reference and each variant's output on the same axes;
-* middle: each variant's command in a panel of its own, all on one shared scale (the
+* below: each variant's command in a panel of its own, all on one shared scale (the
   paper's Fig. 9b/c), or, beyond :data:`MAX_COMMAND_PANELS` variants, overlaid in one;
-* bottom, full width: each variant's error ``reference - output``.
+* without a command: each variant's error ``reference - output`` below instead.
 
 Each variant's legend entry is its summary line (units included); the part of the
 record outside the metric's window is greyed out and says so in the legend.
@@ -33,7 +33,7 @@ def _draw(spec, name, runs, units, scenario):
     cols = style.colours(n)
     split = spec.command is not None and n <= MAX_COMMAND_PANELS
     ncmd = n if split else 1
-    heights = [2.4, 1.6, 1.3] if spec.command else [2.4, 1.3]
+    heights = [2.6, 1.8]
     gap = 0.62  # inches between rows: a row's time label and the next one's title
     below = n > 3
     entries = n + 2 if below else 0
@@ -44,7 +44,7 @@ def _draw(spec, name, runs, units, scenario):
     gs = fig.add_gridspec(len(heights), ncmd, height_ratios=heights,
                           hspace=gap / (sum(heights) / len(heights)), wspace=0.08, **margins)
     top = fig.add_subplot(gs[0, :])
-    err = fig.add_subplot(gs[-1, :], sharex=top)
+    err = None if spec.command else fig.add_subplot(gs[-1, :], sharex=top)
     cmd_axes = []
     if spec.command:
         for k in range(ncmd):
@@ -62,15 +62,16 @@ def _draw(spec, name, runs, units, scenario):
                      zorder=3)
             ref_drawn = True
         top.plot(t, y, color=c, lw=0.9, label=style.summary_line("tracking", v, name, units))
-        te, e = style.decimate(d["time"], d[spec.reference] - d[spec.output])
-        err.plot(te, e, color=c, lw=0.7, label=v.name)
-        if spec.command:
+        if err is not None:
+            te, e = style.decimate(d["time"], d[spec.reference] - d[spec.output])
+            err.plot(te, e, color=c, lw=0.7, label=v.name)
+        else:
             a = cmd_axes[runs.index(v)] if split else cmd_axes[0]
             tc, u = style.decimate(d["time"], d[spec.command])
             a.plot(tc, u, color=c, lw=0.6, label=v.name)
             if split:
                 a.set_title(f"{v.name}: {spec.command}", fontsize=8)
-    for k, a in enumerate([top, *cmd_axes, err]):
+    for k, a in enumerate([top, *cmd_axes, *([err] if err is not None else [])]):
         style.shade_window(a, t_first, t_last, spec.after, spec.until, label=k == 0)
         a.grid(True, alpha=0.3)
         a.set_xlim(t_first, t_last)
@@ -93,9 +94,9 @@ def _draw(spec, name, runs, units, scenario):
     if cmd_axes and not split:
         style.legend(cmd_axes[0], loc="upper right", ncols=min(4, n))
         cmd_axes[0].set_title(f"{spec.command}, every variant on one scale", fontsize=8)
-    err.set_ylabel(style.unit_label("error", units.get(spec.output, "")))
-    err.set_xlabel("time [s]")
-    err.set_title(f"error {spec.reference} - {spec.output}", fontsize=8)
-    if spec.command:
-        top.tick_params(labelbottom=False)
+    if err is not None:
+        err.set_ylabel(style.unit_label("error", units.get(spec.output, "")))
+        err.set_xlabel("time [s]")
+        err.set_title(f"error {spec.reference} - {spec.output}", fontsize=8)
+    top.tick_params(labelbottom=False)
     return fig

@@ -56,7 +56,7 @@ from sea_fmu.core.synthesis import (
 from sea_fmu.cosim.scenario.fmus import scenarios_dir
 from sea_fmu.hil.rig import FIG9_NOISE_VARIANCE, RigPlant, VirtualRig, rig_plant
 
-from .paper import PAPER_BANDWIDTH_HZ, PAPER_PHASE_DEG, Section, _plt, md_table
+from .paper import PAPER_BANDWIDTH_HZ, PAPER_PHASE_DEG, Section, md_table
 from .text import quantity
 
 __all__ = ["Rig", "report_rig", "random_rig", "run_loop", "chirp_record", "identify_rig",
@@ -460,7 +460,7 @@ def delay_for_paper_bandwidth(f_target: float = PAPER_BANDWIDTH_HZ,
 
 # ----------------------------------------------------------------------------- report
 def hardware_loop_section(out: Path, scenario_dir: Path | None = None, quick: bool = False,
-                          progress: bool = False) -> Section:
+                          progress: bool = False, fmt: str = "png") -> Section:
     """The report section: the report's rig through the bridge, identified, redesigned."""
     rig = report_rig()
     res = close_the_loop(rig, bridge=True, scenario_dir=scenario_dir, quick=quick)
@@ -485,8 +485,8 @@ def hardware_loop_section(out: Path, scenario_dir: Path | None = None, quick: bo
         "winch angle carries no noise (the Fig. 9 noise is on tau_L_meas only), which is "
         "why the estimates are this close (docs/identification.md).", ""]
     sec.text += _verification_text(res) + [""] + _cost_text(res) + [""] + _paper_text()
-    _plot(res, out / "hardware_loop.png")
-    sec.figures.append(("hardware_loop.png", "Closed-loop FRF on the rig against each "
+    _plot(res, out / f"hardware_loop.{fmt}", fmt)
+    sec.figures.append((f"hardware_loop.{fmt}", "Closed-loop FRF on the rig against each "
                         "design's G1: nominal (Table 1) and redesigned for the estimates"))
     sec.numbers = {"rig": rig.parameters, "estimates": dict(ident.parameters),
                    "intervals": {k: list(v) for k, v in ident.intervals.items()},
@@ -546,9 +546,10 @@ def _paper_text() -> list[str]:
             *table]
 
 
-def _plot(res: LoopResult, path: Path) -> None:
-    plt = _plt()
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+def _plot(res: LoopResult, path: Path, fmt: str = "png") -> None:
+    from sea_fmu.plots import style
+
+    fig, (ax1, ax2) = style.subplots(2, 1, figsize=(7, 6), sharex=True)
     for v, color in ((res.nominal, "tab:red"), (res.redesign, "tab:blue")):
         f, H, G1 = v.curves["f"], v.curves["H"], v.curves["G1"]
         ax1.semilogx(f, 20 * np.log10(np.abs(H)), color=color, lw=1, label=f"{v.label}: rig")
@@ -561,6 +562,4 @@ def _plot(res: LoopResult, path: Path) -> None:
     ax1.legend(fontsize=8)
     ax1.grid(True, which="both", alpha=0.3)
     ax2.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    style.save(fig, path, fmt)

@@ -67,15 +67,6 @@ def md_table(header: list[str], rows: list[list[Any]]) -> list[str]:
     return lines
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def design_section(two: TorqueDesign) -> Section:
     """C1 and C2 beside the paper's printed coefficients."""
     sec = Section("The 2-DOF design beside the paper")
@@ -103,7 +94,8 @@ def design_section(two: TorqueDesign) -> Section:
     return sec
 
 
-def passivity_section(two: TorqueDesign, out: Path, cutoff_hz: float) -> Section:
+def passivity_section(two: TorqueDesign, out: Path, cutoff_hz: float, fmt: str = "png"
+                      ) -> Section:
     """Where the rendered impedance stops being passive, per I_d and compensator."""
     Ks = two.sea.K_s
     sec = Section("Beyond the paper: passivity of the rendered impedance")
@@ -138,34 +130,26 @@ def passivity_section(two: TorqueDesign, out: Path, cutoff_hz: float) -> Section
             f"{k}: {'none' if not np.isfinite(v) else f'{v:.3g} K_s'}" for k, v in largest.items())
         + ". The literature bound for an SEA rendering a pure stiffness is I_d <= K_s.",
     ]
-    plt = _plt()
+    from sea_fmu.plots.report import passivity as draw_passivity
+
     w = np.logspace(-2, 4, 1500)
-    fig, axes = plt.subplots(1, len(kinds), figsize=(13, 3.8), sharey=True)
-    for ax, (label, make) in zip(axes, kinds.items(), strict=True):
-        for ratio in RATIOS:
-            Zw = rendered_impedance(two, ratio * Ks, make(ratio * Ks))(1j * w)
-            ax.semilogx(w / (2 * np.pi), Zw.imag / w, label=f"I_d = {ratio:g} K_s")
-        ax.axhline(0, color="k", lw=0.8)
-        ax.set_title(label)
-        ax.set_xlabel("frequency [Hz]")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("Im Z(jw)/w [N.m.s/rad]")
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "passivity.png", dpi=110)
-    plt.close(fig)
-    sec.figures.append(("passivity.png", "Equivalent damping of the port: negative = active"))
+    draw_passivity([(label, [(f"I_d = {ratio:g} K_s", w / (2 * np.pi),
+                              rendered_impedance(two, ratio * Ks, make(ratio * Ks))(1j * w).imag
+                              / w) for ratio in RATIOS])
+                    for label, make in kinds.items()], out / f"passivity.{fmt}", fmt)
+    sec.figures.append((f"passivity.{fmt}", "Equivalent damping of the port: negative = active"))
     return sec
 
 
-def tradeoff_section(sea: SeaParams, out: Path, Ts: float) -> Section:
+def tradeoff_section(sea: SeaParams, out: Path, Ts: float, fmt: str = "png") -> Section:
     """The rho / lam / k trade-off on a grid."""
     sec = Section("Beyond the paper: the rho / lam / k trade-off")
     rho = np.logspace(-4, -2, 9)
     kl = np.logspace(-1, 1, 5)  # k/lam with lam = 1
     t = trade_off(rho[:, None], 1.0, kl[None, :], sea, Ts)
-    plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    from sea_fmu.plots import style
+
+    fig, axes = style.subplots(1, 3, figsize=(13, 3.8))
     axes[0].loglog(rho, t.bandwidth_hz[:, 0], "o-")
     axes[0].set_title("-3 dB bandwidth of G1 [Hz]")
     axes[1].loglog(rho, t.effort[:, 0], "o-")
@@ -177,10 +161,8 @@ def tradeoff_section(sea: SeaParams, out: Path, Ts: float) -> Section:
     for ax in axes:
         ax.set_xlabel("rho")
         ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "tradeoff.png", dpi=110)
-    plt.close(fig)
-    sec.figures.append(("tradeoff.png",
+    style.save(fig, out / f"tradeoff.{fmt}", fmt)
+    sec.figures.append((f"tradeoff.{fmt}",
                         "Bandwidth, control effort and noise gain over the weights"))
     rows = [[float(r), float(b), float(e), float(n0), float(n1)]
             for r, b, e, n0, n1 in zip(rho, t.bandwidth_hz[:, 2], t.effort[:, 2],
@@ -200,12 +182,13 @@ def tradeoff_section(sea: SeaParams, out: Path, Ts: float) -> Section:
 
 
 def bandwidth_section(two: TorqueDesign, pi: TorqueDesign, chirp, chirp_wide, out: Path,
-                      Ts: float) -> Section:
+                      Ts: float, fmt: str = "png") -> Section:
     """Fig. 10's counterpart: G1 from theory beside the FRF estimated from the chirps."""
     sec = Section("Fig. 10: closed-loop frequency response, theory and co-simulation")
-    plt = _plt()
+    from sea_fmu.plots import style
+
     f = np.logspace(-1, np.log10(60.0), 400)
-    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (ax_m, ax_p) = style.subplots(2, 1, figsize=(8, 6), sharex=True)
     for d, label in ((two, "theory G1, 2-DOF"), (pi, "theory G1, PI")):
         H = frequency_response(d.G1, 2 * np.pi * f)
         ax_m.semilogx(f, 20 * np.log10(np.abs(H)), label=label)
@@ -235,10 +218,8 @@ def bandwidth_section(two: TorqueDesign, pi: TorqueDesign, chirp, chirp_wide, ou
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
     ax_m.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "bode.png", dpi=110)
-    plt.close(fig)
-    sec.figures.append(("bode.png", "G1 from theory and the FRF estimated from the chirps"))
+    style.save(fig, out / f"bode.{fmt}", fmt)
+    sec.figures.append((f"bode.{fmt}", "G1 from theory and the FRF estimated from the chirps"))
     wide = numbers["chirp_wide"]
     b_cs, p_cs = wide.get("bandwidth_hz"), wide.get("phase_at_bandwidth_deg")
     zoh_lag = -360.0 * (b_cs or float("nan")) * Ts / 2
@@ -270,15 +251,17 @@ def bandwidth_section(two: TorqueDesign, pi: TorqueDesign, chirp, chirp_wide, ou
     return sec
 
 
-def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float) -> Section:
+def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float,
+                  fmt: str = "png") -> Section:
     """Fig. 9's counterpart: 2-DOF vs PI with white noise on the torque feedback."""
     sec = Section("Fig. 9: 2-DOF vs PI with noise on the torque feedback")
     sc = res.scenario
     variance = float(sc.instances["plant"].parameters.get("noise_variance", 0.0))
     omega_max = float(sc.instances["controller"].parameters.get("omega_max", 50.0))
     rows, numbers = [], {}
-    plt = _plt()
-    fig, axes = plt.subplots(2, 2, figsize=(12, 5.5), sharex=True)
+    from sea_fmu.plots import style
+
+    fig, axes = style.subplots(2, 2, figsize=(12, 5.5), sharex=True, sharey="row")
     for col, (name, design) in enumerate((("two_dof", two), ("pi", pi))):
         v = res[name]
         m = v.metrics
@@ -307,10 +290,8 @@ def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float
         axes[1, col].set_xlabel("time [s]")
         for ax in axes[:, col]:
             ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "noise.png", dpi=110)
-    plt.close(fig)
-    sec.figures.append(("noise.png", "Tracking and command of both controllers, feedback noise "
+    style.save(fig, out / f"noise.{fmt}", fmt)
+    sec.figures.append((f"noise.{fmt}", "Tracking and command of both controllers, feedback noise "
                                      f"of variance {variance:g} N.m^2"))
     sec.numbers.update(numbers)
     two_n, pi_n = numbers["two_dof"], numbers["pi"]
@@ -342,14 +323,15 @@ def noise_section(two: TorqueDesign, pi: TorqueDesign, res, out: Path, Ts: float
     return sec
 
 
-def stiffness_section(two: TorqueDesign, res, out: Path) -> Section:
+def stiffness_section(two: TorqueDesign, res, out: Path, fmt: str = "png") -> Section:
     """Figs. 8/11's counterpart: rendered stiffness per I_d and compensator."""
     sec = Section("Figs. 8 and 11: impedance rendering")
     Ks = two.sea.K_s
     rows, numbers = [], {}
-    plt = _plt()
+    from sea_fmu.plots import style
+
     groups = sorted({n.split("-")[0] for n in res.variants})
-    fig, axes = plt.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.8), sharey=True)
+    fig, axes = style.subplots(1, len(groups), figsize=(4.2 * len(groups), 3.8), sharey=True)
     for ax, group in zip(np.atleast_1d(axes), groups, strict=True):
         for name, v in res.variants.items():
             if not name.startswith(group + "-"):
@@ -371,10 +353,8 @@ def stiffness_section(two: TorqueDesign, res, out: Path) -> Section:
         ax.grid(True, alpha=0.3)
     np.atleast_1d(axes)[0].set_ylabel("tau_L [N.m]")
     np.atleast_1d(axes)[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "stiffness.png", dpi=110)
-    plt.close(fig)
-    sec.figures.append(("stiffness.png", "tau_L against phi_L for a 2 Hz handle motion"))
+    style.save(fig, out / f"stiffness.{fmt}", fmt)
+    sec.figures.append((f"stiffness.{fmt}", "tau_L against phi_L for a 2 Hz handle motion"))
     sec.numbers.update(numbers)
     worst = {g: max(abs(n["cosim"] / n["target"] - 1) for k, n in numbers.items()
                     if k.startswith(g + "-")) for g in groups}
@@ -398,11 +378,12 @@ def stiffness_section(two: TorqueDesign, res, out: Path) -> Section:
     return sec
 
 
-def pulse_section(res, out: Path) -> Section:
+def pulse_section(res, out: Path, fmt: str = "png") -> Section:
     """Fig. 12's counterpart: a torque pulse on the free handle held by the arm."""
     sec = Section("Fig. 12: pulse on the handle, decaying oscillation")
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    from sea_fmu.plots import style
+
+    fig, ax = style.subplots(figsize=(8, 3.5))
     rows, numbers = [], {}
     for name, v in res.variants.items():
         ax.plot(v.data["time"], v.data["plant.phi_L"], lw=0.8, label=name)
@@ -414,10 +395,8 @@ def pulse_section(res, out: Path) -> Section:
     ax.set_ylabel("phi_L [rad]")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "pulse.png", dpi=110)
-    plt.close(fig)
-    sec.figures.append(("pulse.png", "Handle angle after a short torque pulse"))
+    style.save(fig, out / f"pulse.{fmt}", fmt)
+    sec.figures.append((f"pulse.{fmt}", "Handle angle after a short torque pulse"))
     sec.numbers.update(numbers)
     sec.text += [
         "Free handle (load mode 2) held by the HumanArm model, impedance mode with the paper's "
@@ -433,7 +412,7 @@ def pulse_section(res, out: Path) -> Section:
 def build_report(out_dir: str | Path = "results/report", quick: bool = False,
                  scenario_dir: str | Path | None = None,
                  progress: bool | _progress.Progress | None = None,
-                 native: bool = False) -> dict[str, Any]:
+                 native: bool = False, plot_format: str = "png") -> dict[str, Any]:
     """Run the paper's scenarios and write ``report.md``, its figures and ``numbers.json``.
 
     Parameters
@@ -452,20 +431,25 @@ def build_report(out_dir: str | Path = "results/report", quick: bool = False,
         ``True``: a status line on stderr when it is a terminal; ``False``: nobody.
     native : bool
         Use the native C FMUs.
+    plot_format : {"png", "svg", "pdf"}
+        File format of the figures (:mod:`sea_fmu.plots`).
 
     Returns
     -------
     dict
         The numbers of every section (also written as ``numbers.json``).
     """
+    from sea_fmu.plots import check_format
+
+    check_format(plot_format)
     from sea_fmu.cosim.runner import _reporter
 
     with _progress.reporting(_reporter(progress)):
-        return _build_report(Path(out_dir), quick, scenario_dir, native)
+        return _build_report(Path(out_dir), quick, scenario_dir, native, plot_format)
 
 
 def _build_report(out_dir: Path, quick: bool, scenario_dir: str | Path | None,
-                  native: bool) -> dict[str, Any]:
+                  native: bool, fmt: str = "png") -> dict[str, Any]:
     """The body of :func:`build_report`."""
     from sea_fmu.cosim.results_folder import Staging
     from sea_fmu.cosim.runner import run
@@ -486,9 +470,9 @@ def _build_report(out_dir: Path, quick: bool, scenario_dir: str | Path | None,
                 return run(src / f"{name}.yaml", stop_time=stops.get(name), plots=False,
                            write=False, native=native)
 
-        def section(make, *args, title: str):
+        def section(make, *args, title: str, **kw):
             with _progress.phase(f"report: {title}"):
-                return make(*args)
+                return make(*args, **kw)
 
         two, pi = design_two_dof(), design_pi()
         Ts = 1e-3
@@ -497,14 +481,15 @@ def _build_report(out_dir: Path, quick: bool, scenario_dir: str | Path | None,
         Ts = float(sine.scenario.instances["controller"].parameters.get("Ts", Ts))
         sections = [
             section(design_section, two, title="the design beside the paper"),
-            section(bandwidth_section, two, pi, chirp, wide, tmp, Ts, title="Fig. 10"),
-            section(noise_section, two, pi, sine, tmp, Ts, title="Fig. 9"),
-            section(stiffness_section, two, imp, tmp, title="Figs. 8 and 11"),
-            section(pulse_section, pulse, tmp, title="Fig. 12"),
-            section(passivity_section, two, tmp, 100.0, title="passivity"),
-            section(tradeoff_section, two.sea, tmp, Ts, title="the rho / lam / k trade-off"),
-            section(robustness_section, tmp, src, quick, title="robustness sweeps"),
-            section(_hardware_loop.hardware_loop_section, tmp, src, quick,
+            section(bandwidth_section, two, pi, chirp, wide, tmp, Ts, fmt=fmt, title="Fig. 10"),
+            section(noise_section, two, pi, sine, tmp, Ts, fmt=fmt, title="Fig. 9"),
+            section(stiffness_section, two, imp, tmp, fmt=fmt, title="Figs. 8 and 11"),
+            section(pulse_section, pulse, tmp, fmt=fmt, title="Fig. 12"),
+            section(passivity_section, two, tmp, 100.0, fmt=fmt, title="passivity"),
+            section(tradeoff_section, two.sea, tmp, Ts, fmt=fmt,
+                    title="the rho / lam / k trade-off"),
+            section(robustness_section, tmp, src, quick, fmt=fmt, title="robustness sweeps"),
+            section(_hardware_loop.hardware_loop_section, tmp, src, quick, fmt=fmt,
                     title="closing the hardware loop"),
         ]
 

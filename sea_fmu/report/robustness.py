@@ -115,13 +115,14 @@ def _limit_of(sweep, fig: Figure) -> list[tuple[str | None, float, Figure]]:
 
 
 def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
-                       workers: int | None = None, progress: bool | None = None) -> Any:
+                       workers: int | None = None, progress: bool | None = None,
+                       fmt: str = "png") -> Any:
     """Run the two robustness sweeps and write their section and figures into ``out``.
 
     Parameters
     ----------
     out : Path
-        Folder of the report (``robustness.png`` and ``robustness_sensitivity.png``
+        Folder of the report (``robustness.<fmt>`` and ``robustness_sensitivity.<fmt>``
         go there).
     scenario_dir : Path
         Folder with ``robustness.yaml`` and ``robustness_impedance.yaml``.
@@ -132,6 +133,8 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
     progress : bool, optional
         The sweeps' reporter (:func:`~sea_fmu.sweep.run.run_sweep`; default the current
         one of :mod:`sea_fmu.progress`).
+    fmt : {"png", "svg", "pdf"}
+        File format of the figures.
 
     Returns
     -------
@@ -174,13 +177,13 @@ def robustness_section(out: Path, scenario_dir: Path, quick: bool = False,
     sec.text += _sensitivity_table(sweeps, numbers)
     sec.text += _failures(sweeps)
     sec.text += _stability_text(sweeps, numbers)
-    _plot_distributions(sweeps, out / "robustness.png")
-    _plot_sensitivity(sweeps, numbers, out / "robustness_sensitivity.png")
+    _plot_distributions(sweeps, out / f"robustness.{fmt}", fmt)
+    _plot_sensitivity(sweeps, numbers, out / f"robustness_sensitivity.{fmt}", fmt)
     n = sum(s.n_samples for (s, _), _ in sweeps)
     sec.figures += [
-        ("robustness.png", "Distributions over the perturbed plants (box: 25-75 %, "
+        (f"robustness.{fmt}", "Distributions over the perturbed plants (box: 25-75 %, "
                            "whiskers: 5-95 %, points beyond; dashed: spec limits)"),
-        ("robustness_sensitivity.png", f"Spearman rank correlation of each figure with each "
+        (f"robustness_sensitivity.{fmt}", f"Spearman rank correlation of each figure with each "
                                        f"plant parameter ({n} samples in all)")]
     return sec
 
@@ -439,8 +442,10 @@ def _stability_text(sweeps, numbers) -> list[str]:
             "plant, continuous time, no saturation): " + "; ".join(parts) + "." + note]
 
 
-def _plot_distributions(sweeps, path: Path) -> None:
+def _plot_distributions(sweeps, path: Path, fmt: str = "png") -> None:
     from matplotlib.figure import Figure as MplFigure
+
+    from sea_fmu.plots import style
 
     panels = [(sweep, res, f) for (sweep, res), figs in sweeps for f in figs]
     fig = MplFigure(figsize=(3.4 * len(panels), 3.6), layout="constrained")
@@ -465,11 +470,13 @@ def _plot_distributions(sweeps, path: Path) -> None:
         ax.set_title(f.label, fontsize=10)
         ax.set_ylabel(f"[{f.unit}]")
         ax.grid(True, alpha=0.3)
-    fig.savefig(path, dpi=110)
+    style.save(fig, path, fmt)
 
 
-def _plot_sensitivity(sweeps, numbers, path: Path) -> None:
+def _plot_sensitivity(sweeps, numbers, path: Path, fmt: str = "png") -> None:
     from matplotlib.figure import Figure as MplFigure
+
+    from sea_fmu.plots import style
 
     (first, _), _ = sweeps[0]
     params = list(first.refs)
@@ -491,5 +498,5 @@ def _plot_sensitivity(sweeps, numbers, path: Path) -> None:
             dark = np.isfinite(m[i, j]) and abs(m[i, j]) > 0.6
             ax.text(j, i, "n/a" if not np.isfinite(m[i, j]) else f"{m[i, j]:+.2f}",
                     ha="center", va="center", fontsize=7, color="white" if dark else "black")
-    fig.colorbar(im, ax=ax, label="Spearman rho")
-    fig.savefig(path, dpi=110)
+    fig.colorbar(im, ax=ax, label="Spearman rho [1]")
+    style.save(fig, path, fmt)

@@ -604,7 +604,8 @@ def _versions() -> dict[str, str]:
 def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskExecutor
               | None = None, resume: bool = False,
               progress: bool | _progress.Progress | None = None, plots: bool = True,
-              on_row: Callable[[dict[str, Any]], None] | None = None) -> SweepResult:
+              on_row: Callable[[dict[str, Any]], None] | None = None,
+              plot_format: str = "png") -> SweepResult:
     """Run every (sample, variant) not yet in the journal, then write the results.
 
     Parameters
@@ -613,7 +614,7 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         From :func:`sea_fmu.sweep.spec.load_sweep`.
     out_dir : path
         Output folder: ``rows.jsonl``, ``sweep.csv``, ``sweep.parquet``,
-        ``sweep.json`` and the PNG plots; replaced whole when the sweep is complete
+        ``sweep.json`` and the figures; replaced whole when the sweep is complete
         (:func:`journal_folder` says where the journal is meanwhile).
     executor : LocalExecutor or DaskExecutor, optional
         Default: :class:`LocalExecutor` on every core.
@@ -624,7 +625,9 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         (:func:`sea_fmu.progress.current`, silent unless a caller installed one);
         ``True``: a status line on stderr when it is a terminal; ``False``: nobody.
     plots : bool
-        Write the PNG plots (:mod:`.plots`).
+        Write the figures (:mod:`.plots`).
+    plot_format : {"png", "svg", "pdf"}
+        Their file format.
     on_row : callable, optional
         Called with each journal row as it arrives (after it is in the journal).
 
@@ -646,11 +649,14 @@ def run_sweep(sweep: Sweep, out_dir: str | Path, executor: LocalExecutor | DaskE
         On Ctrl-C or SIGTERM; the finished rows are in the journal.
     """
     out_dir = Path(out_dir)
+    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
+
+    check_format(plot_format)
     executor = executor or LocalExecutor()
     reporter = progress if isinstance(progress, _progress.Progress) else \
         None if progress is None else _progress.terminal() if progress else _progress.SILENT
     with _progress.reporting(reporter):
-        return _run_sweep(sweep, out_dir, executor, resume, plots, on_row)
+        return _run_sweep(sweep, out_dir, executor, resume, plots, on_row, plot_format)
 
 
 def journal_folder(out_dir: Path, resume: bool) -> Path:
@@ -687,7 +693,7 @@ def journal_folder(out_dir: Path, resume: bool) -> Path:
 
 
 def _run_sweep(sweep: Sweep, out_dir: Path, executor, resume: bool, plots: bool,
-               on_row) -> SweepResult:
+               on_row, plot_format: str = "png") -> SweepResult:
     """The body of :func:`run_sweep`."""
     started = time.time()
     t0 = time.perf_counter()
@@ -735,7 +741,7 @@ def _run_sweep(sweep: Sweep, out_dir: Path, executor, resume: bool, plots: bool,
             from sea_fmu.sweep.plots import write_plots
 
             with _progress.phase(f"sweep {name}: plots"):
-                names += write_plots(table, sweep, rates, new)
+                names += write_plots(table, sweep, rates, new, fmt=plot_format)
         run_seconds = [r.get("seconds", 0.0) for r in rows]
         doc = {"definition": sweep.definition(), "versions": _versions(),
                "executor": executor.describe(),

@@ -181,14 +181,14 @@ def test_a_failure_while_writing_leaves_no_result(tmp_path, monkeypatch):
     is in the results folder, no temporary folder is left."""
     from sea_fmu.cosim import runner
 
-    def boom(*args):
+    def boom(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(runner, "write_plots", boom)
+    monkeypatch.setattr(runner, "write_plots", boom)  # the figures: with the last variant
     out = tmp_path / "res"
     with pytest.raises(runner.VariantFailedError, match="variant 'two_dof': disk full") as e:
         run(ROOT / "scenarios" / "load_fixed_sine.yaml", out_dir=out, stop_time=0.05,
-            progress=False)
+            progress=False, variants=["two_dof"])
     assert isinstance(e.value.cause, OSError) and e.value.written == []
     assert not out.exists()
     assert not list(tmp_path.iterdir())
