@@ -237,13 +237,11 @@ static void check_sum(const SignalLaw *l, const char *where, char *msg, size_t s
     }
 }
 
-/* Every problem of the arguments the law's kind uses, in msg (prefixed by where). */
-static void check_law(const SignalLaw *l, const char *where, char *msg, size_t size)
+/* The arguments of a step, ramp, sine or chirp. */
+static void check_shape(const SignalLaw *l, const char *where, char *msg, size_t size)
 {
     static const double NO_MIN = -HUGE_VAL;
     int kind = l->kind;
-    check_real(msg, size, where, kind == K_CONSTANT ? "value" : "offset",
-               kind == K_CONSTANT ? l->value : l->offset, NO_MIN, 0);
     if (kind == K_STEP || kind == K_RAMP) {
         check_real(msg, size, where, "height", l->height, NO_MIN, 0);
     }
@@ -260,22 +258,27 @@ static void check_law(const SignalLaw *l, const char *where, char *msg, size_t s
     if (kind == K_CHIRP) {
         check_chirp(l, where, msg, size);
     }
+    check_real(msg, size, where, "start", l->start, NO_MIN, 0);
+}
+
+/* Every problem of the arguments the law's kind uses, in msg (prefixed by where). */
+static void check_law(const SignalLaw *l, const char *where, char *msg, size_t size)
+{
+    int kind = l->kind;
+    check_real(msg, size, where, kind == K_CONSTANT ? "value" : "offset",
+               kind == K_CONSTANT ? l->value : l->offset, -HUGE_VAL, 0);
     if (kind >= K_STEP && kind <= K_CHIRP) {
-        check_real(msg, size, where, "start", l->start, NO_MIN, 0);
-    }
-    if (kind == K_NOISE) {
+        check_shape(l, where, msg, size);
+    } else if (kind == K_NOISE) {
         check_real(msg, size, where, "std", l->std, 0.0, 0);
         if (l->rng < 0 || l->rng >= SIGNAL_N_RNG) {
             problem(msg, size, where, "noise", "has no generator (index)", l->rng);
         }
-    }
-    if (kind == K_TABLE) {
+    } else if (kind == K_TABLE) {
         check_table(l, where, msg, size);
-    }
-    if (kind == K_SUM) {
+    } else if (kind == K_SUM) {
         check_sum(l, where, msg, size);
-    }
-    if (kind < 0 || kind >= N_KINDS) {
+    } else if (kind != K_CONSTANT) {
         problem(msg, size, where, "kind", "must be 0..7", kind);
     }
 }
