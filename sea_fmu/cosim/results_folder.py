@@ -87,7 +87,10 @@ def incomplete_path(out: str | Path) -> Path:
 
 
 def _is_temp(name: str) -> bool:
-    return name.startswith(".") and any(f".{k}-" in name for k in (*_KINDS, "replaced"))
+    """A temporary file or folder of sea-fmu (``.<name>.<kind>-<pid>-*``, or a file being
+    written: ``.<file>.<random>.tmp``)."""
+    return name.startswith(".") and (any(f".{k}-" in name for k in (*_KINDS, "replaced"))
+                                     or name.endswith(".tmp"))
 
 
 def _nested(entry: Path) -> bool:
@@ -113,11 +116,13 @@ def holds_results(out: str | Path) -> bool:
     return any(not (_nested(e) or _is_temp(e.name)) for e in _entries(Path(out)))
 
 
-def _foreign(folder: Path, depth: int = 0) -> str | None:
+def _foreign(folder: Path, depth: int = 0, own: tuple[str, ...] = ()) -> str | None:
     """The first entry of ``folder`` that is not a result sea-fmu writes (relative to
-    ``folder``), or ``None``."""
+    ``folder``; ``own``: names the caller checks itself), or ``None``."""
     for entry in _entries(folder):
         name = entry.name
+        if name in own:
+            continue
         try:
             mode = os.lstat(entry).st_mode
         except OSError:
@@ -168,8 +173,11 @@ def recover(out: Path) -> None:
         remove_stale(prefix, parent)
 
 
-def check_out(out: str | Path) -> Path:
+def check_out(out: str | Path, own: tuple[str, ...] = ()) -> Path:
     """Check that results can replace what is at ``out``; return its real path.
+
+    ``own``: the names in ``out`` that the caller reads and checks as input itself (a
+    sweep's journal), passed over here.
 
     Raises
     ------
@@ -189,7 +197,7 @@ def check_out(out: str | Path) -> Path:
     except OSError as exc:
         raise OutputError(f"cannot write results to {given}: "
                           f"{exc.strerror or exc}") from None
-    culprit = _foreign(real) if real.is_dir() else None
+    culprit = _foreign(real, own=own) if real.is_dir() else None
     if culprit is not None:
         raise OutputError(f"cannot write results to {given}: it holds {given / culprit}, "
                           "which sea-fmu did not write; sea-fmu replaces a results folder "

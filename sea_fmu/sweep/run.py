@@ -677,7 +677,7 @@ def journal_folder(out_dir: Path, resume: bool) -> Path:
     JournalError
         If a new sweep would drop an unfinished one's rows.
     """
-    real = check_out(out_dir)
+    real = check_out(out_dir, own=(JOURNAL,))  # the journal is read as input by Journal
     inc = incomplete_path(real)
     for folder, given in ((inc, incomplete_path(out_dir)), (real, Path(out_dir))):
         if resume and os.path.lexists(folder / JOURNAL):

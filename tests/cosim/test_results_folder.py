@@ -146,6 +146,25 @@ def test_a_folder_that_holds_what_sea_fmu_does_not_write_is_refused(tmp_path, ma
     assert tree(out) == before and hidden(tmp_path) == []
 
 
+def test_what_sea_fmu_leaves_behind_is_not_foreign(tmp_path):
+    """Files a killed writer left (``.sweep.csv.tmp-<pid>``, ``.params.json.<x>.tmp``), a
+    sweep's journal the caller reads itself, and results nested two deep are accepted;
+    the folder is replaced."""
+    out = tmp_path / "res"
+    (out / "a" / "b").mkdir(parents=True)
+    (out / "a" / "b" / "x_tracking.png").write_bytes(b"png")
+    (out / ".sweep.csv.tmp-123").write_text("")
+    (out / ".params.json.ab12cd.tmp").write_text("")
+    os.mkfifo(out / "rows.jsonl")  # a journal: the sweep's Journal refuses a FIFO itself
+    with pytest.raises(OutputError, match="rows.jsonl \\(not a file\\)"):
+        check_out(out)
+    assert check_out(out, own=("rows.jsonl",)) == out.resolve()
+    (out / "rows.jsonl").unlink()
+    with Staging(out) as new:
+        new.commit()
+    assert tree(out) == {} and hidden(tmp_path) == []
+
+
 # ----------------------------------------------------------------------------- the CLI
 
 
