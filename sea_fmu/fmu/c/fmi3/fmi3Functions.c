@@ -191,18 +191,18 @@ NOT_PROVIDED(fmi3GetVariableDependencies, "the dependencies are in modelDescript
               fmi3DependencyKind dependencyKinds[], size_t nDependencies),
              ((void)dependent, (void)elementIndicesOfDependent, (void)independents,
               (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies))
+/* The parameters of fmi3GetDirectionalDerivative and fmi3GetAdjointDerivative. */
+#define PARTIAL_DERIVATIVES                                                                  \
+    (fmi3Instance c, const fmi3ValueReference unknowns[], size_t nUnknowns,                  \
+     const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],            \
+     size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)
+#define PARTIAL_DERIVATIVES_UNUSED                                                           \
+    ((void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed,              \
+     (void)nSeed, (void)sensitivity, (void)nSensitivity)
 NOT_PROVIDED(fmi3GetDirectionalDerivative, "providesDirectionalDerivatives is false",
-             (fmi3Instance c, const fmi3ValueReference unknowns[], size_t nUnknowns,
-              const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-              size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),
-             ((void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed,
-              (void)nSeed, (void)sensitivity, (void)nSensitivity))
+             PARTIAL_DERIVATIVES, PARTIAL_DERIVATIVES_UNUSED)
 NOT_PROVIDED(fmi3GetAdjointDerivative, "providesAdjointDerivatives is false",
-             (fmi3Instance c, const fmi3ValueReference unknowns[], size_t nUnknowns,
-              const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-              size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),
-             ((void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed,
-              (void)nSeed, (void)sensitivity, (void)nSensitivity))
+             PARTIAL_DERIVATIVES, PARTIAL_DERIVATIVES_UNUSED)
 NOT_PROVIDED(fmi3GetOutputDerivatives, "maxOutputDerivativeOrder is 0",
              (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
               const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues),
