@@ -638,7 +638,8 @@ def _run_variant(sc: Scenario, infos, variant: Variant, pace: dict | None, updat
         raise
     finally:
         rec.close()
-    figures, extras = rec.metrics(data)
+    with _progress.phase(f"{sc.name}: {variant.name}: metrics"):
+        figures, extras = rec.metrics(data)
     if pacing is not None:
         figures["realtime"] = pacing.figures
     overrides = {f"{i}.{p}": v for (i, p), v in variant.overrides.items()}

@@ -110,11 +110,13 @@ def run_cli(args: list[str], tty: bool, env: dict[str, str]) -> tuple[int, str]:
 @pytest.mark.slow
 def test_labels_on_a_terminal_none_in_a_pipe_and_the_same_exit_codes(tmp_path):
     """A first run (an empty FMU cache: the FMUs are built) of two variants with plots:
-    on a terminal, stderr names the FMU being built, each variant's run and the plots;
+    on a terminal, stderr names the FMU being built, each variant's run, its metrics and
+    the plots;
     in a pipe, stderr has none of them (nor a carriage return). A bad --out is exit 2
     either way, a good run exit 0."""
     labels = ("building SeaPlant FMU", "running load_fixed_sine: two_dof",
-              "running load_fixed_sine: pi", "load_fixed_sine: plots")
+              "load_fixed_sine: two_dof: metrics", "running load_fixed_sine: pi",
+              "load_fixed_sine: plots")
     codes = {}
     for tty in (True, False):
         env = {**os.environ, "SEA_FMU_CACHE": str(tmp_path / f"cache-{tty}")}
