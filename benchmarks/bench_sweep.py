@@ -1,33 +1,31 @@
-"""Sweep throughput: runs per second of the 5 s Fig. 9 loop (goal: >= 200 runs/s
-with native FMUs on a 2-core machine, start-up included).
+"""Sweep throughput: runs per second of ``sea-fmu sweep scenarios/robustness.yaml --native``
+with 2 workers, start-up included (goal: >= 1,000 runs/s on this 2-core machine).
 
-The sweep of ``scenarios/robustness.yaml`` (the plant's J_A, b_f, K_s, K_pv, K_iv
-+-20 %, two variants per sample, 5000 steps of 1 ms per run, its own 512 samples
-for native FMUs unless ``--native-samples`` says otherwise) is run on
+The sweep: the plant's J_A, b_f, K_s, K_pv, K_iv +-20 % (Latin hypercube, 512 samples),
+two variants per sample, 1,024 runs of the 5 s Fig. 9 loop (5,000 steps of 1 ms),
+native FMUs, the compiled loop. Cases, each repeated ``--repeat`` times after a
+warm-up (which also builds the FMUs if the cache lacks them), min and median printed:
 
-* native FMUs and pythonfmu FMUs (the same file with ``native: false``);
-* local worker processes (``--workers 2``) started the default way (``fork`` on
-  Linux) and with ``spawn`` (each worker a fresh interpreter), and a Dask
-  ``LocalCluster`` of 2 workers;
+* **command** (the goal's figure): ``sea-fmu sweep scenarios/robustness.yaml --native
+  --workers 2 --no-plots --out TMP`` as a new process, timed from outside: the
+  interpreter, the imports, the checks of the scenario and its samples, starting the
+  workers, every run, the journal, the table and ``sweep.json`` (the figures are
+  optional and come after the table: ``--no-plots``). Rows / wall time; the CPU time
+  of the command and its workers per run.
+* **start-up**: a new process that imports what the command imports and checks the
+  scenario (:func:`sea_fmu.sweep.spec.load_sweep`), then exits: what comes before
+  the first run.
+* **run_sweep**: :func:`sea_fmu.sweep.run.run_sweep` in this process (the scenario
+  checked already): starting the workers, the runs, the journal, the table; the time
+  to the first row too.
+* **one process**: the runs one after the other in this process
+  (:func:`sea_fmu.sweep.adapter.run_sample`, no pool), CPU per run, and the compiled
+  loop alone on the same plan (no metrics, no plan): what two idle cores would give
+  (``2 / CPU per run``) bounds the sweep.
 
-and, for scale, one process running the samples in a loop through
-:func:`sea_fmu.sweep.adapter.run_sample` (no pool: the cost of a run itself).
-
-Figures per executor: *total* (rows / wall time of :func:`run_sweep`: starting the
-workers, every run, writing the journal, the table and ``sweep.json``; no plots),
-*start-up* (from the call to the first row back), and *steady* (rows after the first
-tenth / the time they took: the rate a long sweep approaches); for local pools also
-the CPU time per run of every process (caller and workers, start-up included), and
-what it implies for idle cores (``workers / CPU per run``: an estimate for when the
-machine is shared, not the goal's figure). Last, the whole
-command ``sea-fmu sweep scenarios/robustness.yaml --no-plots`` as a user types it
-(a new process: imports, the scenario's checks, the sweep, the table), timed from
-outside. The goal's verdict is on *total* with local processes.
-
-The machine may be shared: the figures are of the moment, say so beside them.
-
-Run: ``.venv/bin/python benchmarks/bench_sweep.py [--native-samples N]
-[--python-samples N] [--workers N]``. Prints one line per case and the goal's verdict.
+The machine is shared: the load average (1 min) is printed before and after each
+case; a figure is of its moment. Run: ``.venv/bin/python benchmarks/bench_sweep.py
+[--repeat 5] [--workers 2] [--samples N]``.
 """
 
 from __future__ import annotations
@@ -35,7 +33,9 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import resource
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -44,121 +44,169 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "robustness.yaml"
-GOAL = 200.0  # runs/s, native, 2 cores, start-up included
+GOAL = 1000.0  # runs/s, native, 2 workers, start-up included
 
 
-def _scenario(folder: Path, native: bool, samples: int | None) -> Path:
-    text = SCENARIO.read_text()
-    if samples is not None:
-        text = re.sub(r"(\n  samples:) \d+", rf"\1 {samples}", text)
-    if not native:
-        text = text.replace("native: true", "native: false")
-    path = folder / f"bench_{'native' if native else 'pythonfmu'}.yaml"
-    path.write_text(text)
-    return path
+def _load() -> str:
+    return f"{os.getloadavg()[0]:.1f}" if hasattr(os, "getloadavg") else "?"
 
 
-def _in_process(sweep, n: int) -> float:
-    from sea_fmu.sweep import adapter
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
-    prep = adapter.prepare(adapter.parse_scenario(sweep.text, sweep.file), sweep.native,
-                           sweep.stop_time)
-    jobs = [(i, v) for i in range(sweep.n_samples) for v in sweep.variants][:n]
-    adapter.run_sample(prep, sweep.overrides(0), sweep.variants[0])  # warm-up
+
+def _stats(values: list[float]) -> str:
+    return f"min {min(values):7.1f}  median {statistics.median(values):7.1f}"
+
+
+def _command_line(path: Path, out: Path, workers: int) -> list[str]:
+    exe = Path(sys.executable).with_name("sea-fmu")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sea_fmu.cli.app"]
+    return cmd + ["sweep", str(path), "--native", "--workers", str(workers), "--no-plots",
+                  "--out", str(out)]
+
+
+def command(path: Path, tmp: Path, workers: int) -> dict:
+    """One ``sea-fmu sweep`` as a new process: wall, rows, CPU (it and its workers)."""
+    out = tmp / "cmd"
+    shutil.rmtree(out, ignore_errors=True)
+    cpu0 = _children_cpu()
     t0 = time.perf_counter()
-    for i, v in jobs:
-        adapter.run_sample(prep, sweep.overrides(i), v)
-    return len(jobs) / (time.perf_counter() - t0)
+    proc = subprocess.run(_command_line(path, out, workers), capture_output=True,
+                          text=True, check=True)
+    wall = time.perf_counter() - t0
+    cpu = _children_cpu() - cpu0
+    rows = sum(1 for _ in open(out / "sweep.csv")) - 1
+    m = re.search(r"run now in ([\d.]+) s", proc.stdout)
+    shutil.rmtree(out)
+    return {"wall": wall, "rows": rows, "rate": rows / wall, "cpu_run": cpu / rows,
+            "runs_phase": float(m.group(1)) if m else float("nan")}
 
 
-def _cpu() -> float:
-    """CPU seconds of this process and its reaped children so far."""
-    import resource
+STARTUP = """\
+import sys, time
+t0 = time.perf_counter()
+try:  # as sea-fmu sweep does (before numpy loads)
+    from sea_fmu.sweep.threads import one_thread
+    one_thread()
+except ImportError:  # a sea-fmu from before it
+    pass
+from sea_fmu.sweep.run import LocalExecutor, run_sweep
+from sea_fmu.sweep.spec import load_sweep
+t1 = time.perf_counter()
+sweep = load_sweep(sys.argv[1], native=True)
+print(t1 - t0, time.perf_counter() - t1)
+"""
 
-    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
-        resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+def startup(path: Path) -> dict:
+    """Imports and checks in a new process (what ``sea-fmu sweep`` does before a run)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", STARTUP, str(path)], capture_output=True,
+                          text=True, check=True)
+    imports, checks = map(float, proc.stdout.split())
+    return {"wall": time.perf_counter() - t0, "imports": imports, "checks": checks}
 
 
-def _pool(sweep, executor, out: Path) -> dict:
+def in_process(sweep, executor, out: Path) -> dict:
     from sea_fmu.sweep.run import run_sweep
 
     stamps: list[float] = []
-    cpu0 = _cpu()
     t0 = time.perf_counter()
-    res = run_sweep(sweep, out, executor, progress=False, plots=False,
-                    on_row=lambda row: stamps.append(time.perf_counter()))
+    run_sweep(sweep, out, executor, progress=False, plots=False,
+              on_row=lambda row: stamps.append(time.perf_counter()))
     wall = time.perf_counter() - t0
-    cpu = _cpu() - cpu0  # local pools: the workers are reaped by now
-    k = max(1, len(stamps) // 10)
-    steady = (len(stamps) - k) / (stamps[-1] - stamps[k - 1]) if len(stamps) > k else 0.0
     shutil.rmtree(out)
-    return {"total": len(stamps) / wall, "wall": wall, "startup": stamps[0] - t0,
-            "steady": steady, "counts": res.counts, "cpu_per_run": cpu / len(stamps)}
+    return {"rate": len(stamps) / wall, "wall": wall, "first": stamps[0] - t0}
 
 
-def _command(path: Path, out: Path, workers: int) -> tuple[float, int]:
-    """Wall time of ``sea-fmu sweep PATH --no-plots`` in a new process, and its rows."""
-    exe = Path(sys.executable).with_name("sea-fmu")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sea_fmu.cli.app"]
-    t0 = time.perf_counter()
-    subprocess.run(cmd + ["sweep", str(path), "--out", str(out), "--workers", str(workers),
-                          "--no-plots"], check=True, capture_output=True)
-    wall = time.perf_counter() - t0
-    rows = sum(1 for _ in open(out / "sweep.csv")) - 1
-    shutil.rmtree(out)
-    return wall, rows
+def one_process(sweep, n: int) -> tuple[float, float]:
+    """CPU ms per run: the sweep's runs in this process, and the compiled loop alone."""
+    from sea_fmu.cosim import compiled, record, runner
+    from sea_fmu.sweep import adapter
+
+    prep = sweep.prepared
+    jobs = [(i, v) for i in range(sweep.n_samples) for v in sweep.variants][:n]
+    adapter.run_sample(prep, sweep.overrides(0), sweep.variants[0])  # warm-up
+    c0 = time.process_time()
+    for i, v in jobs:
+        adapter.run_sample(prep, sweep.overrides(i), v)
+    runs = (time.process_time() - c0) / len(jobs)
+    plan = compiled.compiled_plan(runner.build_master(prep.scenario, prep.infos, prep.runs[0]))
+    compiled.run_compiled(plan)
+    c0 = time.process_time()
+    for _ in range(n):
+        compiled.run_compiled(plan, sink=record.NullSink())
+    return 1e3 * runs, 1e3 * (time.process_time() - c0) / n
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--native-samples", type=int, default=None,
-                    help="samples of the native sweep (default: the scenario's)")
-    ap.add_argument("--python-samples", type=int, default=16)
+    ap.add_argument("--repeat", type=int, default=5, help="counted runs of each case")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--samples", type=int, default=None,
+                    help="samples of the sweep (default: the scenario's 512)")
+    ap.add_argument("--scenario", type=Path, default=SCENARIO)
     args = ap.parse_args()
 
-    from sea_fmu.sweep.run import DaskExecutor, LocalExecutor, default_start_method
+    try:
+        from sea_fmu.sweep.threads import one_thread
+    except ImportError:  # a sea-fmu from before it: the workers set theirs
+        pass
+    else:
+        one_thread()  # as sea-fmu sweep does
+    from sea_fmu.sweep.run import LocalExecutor
     from sea_fmu.sweep.spec import load_sweep
 
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"sweep throughput, {SCENARIO.name} (5 s Fig. 9 loop, 5000 steps, 2 variants per "
-          f"sample), {os.cpu_count()} cores, {args.workers} workers, load average "
-          f"{load:.2f} at the start")
-    results = {}
+    print(f"sweep throughput: sea-fmu sweep {args.scenario.name} --native, {args.workers} "
+          f"workers, {os.cpu_count()} cores, {args.repeat} counted runs per case "
+          f"(min / median); load average {_load()} at the start")
     with tempfile.TemporaryDirectory(prefix="bench_sweep-") as tmp:
         tmp = Path(tmp)
-        for native, samples in ((True, args.native_samples), (False, args.python_samples)):
-            kind = "native" if native else "pythonfmu"
-            path = _scenario(tmp, native, samples)
-            sweep = load_sweep(path)
-            rate = _in_process(sweep, min(sweep.n_runs, 200 if native else 10))
-            print(f"  {kind:9s} one process, no pool (run_sample loop): {rate:8.1f} runs/s")
-            default = default_start_method()
-            cases = [(f"local/{default}", LocalExecutor(args.workers))]
-            if default != "spawn":
-                cases.append(("local/spawn", LocalExecutor(args.workers, start_method="spawn")))
-            cases.append(("dask", DaskExecutor("local", args.workers)))
-            for name, ex in cases:
-                r = _pool(sweep, ex, tmp / f"{kind}-{name.replace('/', '-')}")
-                results[(kind, name)] = r
-                print(f"  {kind:9s} {name:12s} x{args.workers}: {sweep.n_runs:5d} runs in "
-                      f"{r['wall']:6.2f} s: total {r['total']:7.1f} runs/s (start-up "
-                      f"{r['startup']:5.2f} s), steady {r['steady']:7.1f} runs/s  "
-                      f"{r['counts']}")
-                if name.startswith("local"):
-                    print(f"  {'':9s} {'':12s}     CPU {1e3 * r['cpu_per_run']:.2f} ms per run "
-                          f"(every process, start-up included): {args.workers} idle cores "
-                          f"would give about {args.workers / r['cpu_per_run']:.0f} runs/s")
-            if native:
-                wall, rows = _command(path, tmp / "cmd", args.workers)
-                print(f"  {kind:9s} 'sea-fmu sweep --no-plots' as a new process: {rows} runs "
-                      f"in {wall:.2f} s: {rows / wall:.1f} runs/s (interpreter, imports and "
-                      f"checks included)")
-    best = results[("native", f"local/{default_start_method()}")]["total"]
-    print(f"goal: >= {GOAL:g} runs/s native on {args.workers} workers, start-up included "
-          f"(run_sweep total, local processes): {best:.1f} runs/s -> "
-          f"{'met' if best >= GOAL else 'NOT met'}")
+        path = args.scenario
+        if args.samples:  # the file's own sample count otherwise
+            path = tmp / args.scenario.name
+            path.write_text(re.sub(r"(\n  samples:) \d+", rf"\1 {args.samples}",
+                                   args.scenario.read_text()))
+
+        load0 = _load()
+        command(path, tmp, args.workers)  # warm-up (and FMU builds)
+        cmds = [command(path, tmp, args.workers) for _ in range(args.repeat)]
+        n = cmds[0]["rows"]
+        print(f"  command   {n} runs, new process, start-up included: runs/s "
+              f"{_stats([c['rate'] for c in cmds])}; wall s "
+              f"{_stats([c['wall'] for c in cmds])}; CPU per run (command and workers) "
+              f"{1e3 * statistics.median(c['cpu_run'] for c in cmds):.2f} ms; its runs phase "
+              f"(as it prints) {statistics.median(c['runs_phase'] for c in cmds):.2f} s "
+              f"[load {load0} -> {_load()}]")
+
+        load0 = _load()
+        starts = [startup(path) for _ in range(args.repeat)]
+        print(f"  start-up  imports + checks in a new process: wall s "
+              f"{_stats([s['wall'] for s in starts])} (imports "
+              f"{statistics.median(s['imports'] for s in starts):.2f} s, checks "
+              f"{statistics.median(s['checks'] for s in starts):.2f} s) [load {load0} -> "
+              f"{_load()}]")
+
+        sweep = load_sweep(path, native=True)
+        load0 = _load()
+        ins = [in_process(sweep, LocalExecutor(args.workers), tmp / f"in{k}")
+               for k in range(args.repeat)]
+        print(f"  run_sweep in this process (workers started, runs, journal, table): runs/s "
+              f"{_stats([r['rate'] for r in ins])}; first row after "
+              f"{statistics.median(r['first'] for r in ins):.2f} s [load {load0} -> "
+              f"{_load()}]")
+
+        load0 = _load()
+        per_run, loop = one_process(sweep, min(200, sweep.n_runs))
+        print(f"  one process: CPU per run {per_run:.2f} ms (plan, loop, metrics), the "
+              f"compiled loop alone {loop:.2f} ms: {args.workers} idle cores would give "
+              f"{args.workers * 1e3 / per_run:.0f} runs/s ({args.workers * 1e3 / loop:.0f} "
+              f"for the loop alone) [load {load0} -> {_load()}]")
+    best = statistics.median(c["rate"] for c in cmds)
+    print(f"goal: >= {GOAL:g} runs/s, the command with {args.workers} workers, start-up "
+          f"included: median {best:.1f} runs/s -> {'met' if best >= GOAL else 'NOT met'}")
 
 
 if __name__ == "__main__":
