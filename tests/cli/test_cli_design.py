@@ -50,6 +50,7 @@ def test_human_table():
     assert "-3 dB bandwidth of G1" in res.stdout and "PI baseline" in res.stdout
 
 
+@pytest.mark.slow  # a CLI subprocess per case
 @pytest.mark.parametrize("arg, culprit", [
     ("foo=1", "foo"),
     ("rho=abc", "rho"),

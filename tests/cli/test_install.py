@@ -11,6 +11,8 @@ import pytest
 
 import sea_fmu
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -72,6 +72,7 @@ def test_link_check_finds_a_broken_link(tmp_path):
     assert [t for t in _relative_links(page) if not (page.parent / t).exists()] == ["missing.md"]
 
 
+@pytest.mark.slow  # regenerates from a copy of the tree
 def test_check_names_the_stale_file_and_the_command(tmp_path):
     """``python -m sea_fmu.cli.reference --check`` in a fresh interpreter: exit 1 naming the
     stale file and the command when one file differs, 0 once regenerated."""

@@ -43,6 +43,8 @@ from sea_fmu.core.params import (
     load_param_file,
 )
 
+pytestmark = pytest.mark.slow
+
 #: A guard against a hang only (see the module docstring), never against slowness.
 HANG_GUARD_S = 300
 DEEP = 100_000            # levels of '[' (Python's json recursion limit is ~1000)

@@ -48,6 +48,8 @@ from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.hil import rig
 from sea_fmu.hil.rig import VirtualRig
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 HAVE_CC = os.name == "posix" and shutil.which(os.environ.get("CC", "cc")) is not None
 #: Longest a signalled command may take to exit [s]: the handler runs within one

@@ -133,6 +133,7 @@ def built_fmus(tmp_path_factory):
     return session_fmus(tmp_path_factory)
 
 
+@pytest.mark.slow  # builds a pythonfmu FMU
 def test_pythonfmu_seaplant_takes_T_d(built_fmus):
     """The FMU's T_d parameter reaches the plant: its trajectory is the core plant's."""
     h, n = 1e-3, 60

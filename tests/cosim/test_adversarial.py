@@ -25,6 +25,8 @@ from fmu_harness import build_script_fmu
 from sea_fmu.cli.app import app
 from sea_fmu.cosim.scenario.schema import ScenarioError
 
+pytestmark = pytest.mark.slow
+
 #: A test FMU that misbehaves on purpose, after ``t_fail`` [s], in the way ``mode`` says:
 #: 0 never; 1 its unrecorded output ``z`` turns NaN while ``y`` stays finite (a quantised
 #: sensor hiding a NaN state); 2 ``doStep`` logs an error and returns fmi2Discard;

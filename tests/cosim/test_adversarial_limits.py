@@ -58,6 +58,8 @@ from sea_fmu.hil import bridge
 from sea_fmu.hil.bridge import BridgeClient, BridgeSettingError, WaitInterrupted, check_settings
 from sea_fmu.hil.rig import VirtualRig
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK = "127.0.0.1"
 #: How long a child process may take to reach the rig (see the module notes) [s].

@@ -58,6 +58,8 @@ pytest.importorskip("fmpy")
 from native_harness import Slave, errors  # noqa: E402
 from test_native_synthesis import DEFAULTS, Driver, _compile, c_design  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 CAP = interface.NATIVE_DELAY_LINE
 HELD = CAP - 2
 

@@ -30,6 +30,8 @@ from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.fmu.build import default_cache_dir
 from sea_fmu.fmu.native import header_dir
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 H = 1e-3
 

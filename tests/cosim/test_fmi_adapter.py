@@ -17,6 +17,8 @@ import pytest
 from sea_fmu.cosim import fmi
 from sea_fmu.fmu.native import build_native_fmus
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -46,6 +46,7 @@ from sea_fmu.core.interface import variable  # noqa: E402
 from sea_fmu.fmu.build import fmu_path  # noqa: E402
 
 pytestmark = pytest.mark.hosts
+pytestmark = [pytestmark, pytest.mark.slow]
 
 H = 1e-3
 N = 1000

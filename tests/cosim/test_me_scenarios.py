@@ -24,6 +24,8 @@ from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.cosim.scenario.schema import ScenarioError
 from sea_fmu.fmu import native3
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 ME_SCENARIO = ROOT / "scenarios" / "load_fixed_sine_me.yaml"
 #: max |tau_L(ME, CVODE rtol 1e-10) - tau_L(CS, RK4 substeps)| [N.m]

@@ -36,6 +36,8 @@ from sea_fmu.core.plant import SeaPlantModel
 from sea_fmu.fmu import build
 from sea_fmu.hil.rig import VirtualRig
 
+pytestmark = pytest.mark.slow
+
 KINDS = ("SeaPlant", "SeaController", "HumanArm", "SeaPlantBridge", "SignalSource")
 STEPS = 60
 H = 1e-3

@@ -28,6 +28,8 @@ from sea_fmu.cosim import runner
 from sea_fmu.cosim.compiled import CPacer
 from sea_fmu.cosim.realtime import OverrunWindow, Pacer, Pacing
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 SINE = ROOT / "scenarios" / "load_fixed_sine.yaml"
 CLI = [sys.executable, "-m", "sea_fmu.cli"]

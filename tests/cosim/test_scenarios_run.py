@@ -19,6 +19,8 @@ from rig_process import RIG_COMMANDS, RigProcess
 from sea_fmu.cosim.runner import run
 from sea_fmu.fmu.build import fmu_path
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted((ROOT / "scenarios").glob("*.yaml"))
 #: Time a smoke run keeps after the latest metric window opens [s]: a period of the

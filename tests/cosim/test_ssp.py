@@ -51,6 +51,7 @@ import pytest
 from sea_fmu.cosim.ssp import SspExportError, export_ssp, source_parameters
 
 pytestmark = pytest.mark.hosts
+pytestmark = [pytestmark, pytest.mark.slow]
 
 H = 1e-3
 STOP = 0.5

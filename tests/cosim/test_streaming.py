@@ -33,6 +33,8 @@ from sea_fmu.cosim.compiled import run_as_master
 from sea_fmu.cosim.master import Master
 from sea_fmu.cosim.realtime import RESOLUTION, Pacer
 
+pytestmark = pytest.mark.slow
+
 SCENARIOS = scenario_reference.SCENARIOS
 
 #: (scenario, native): every scenario on the native FMUs, two on the pythonfmu ones.

@@ -27,6 +27,8 @@ from sea_fmu.core import interface
 from sea_fmu.core.interface import Model, NativeC, Variable
 from sea_fmu.fmu import builder
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 FMUSIM = ROOT.parent / "shared" / "tools" / "fmusim" / "fmusim"
 T = 0.2      # [s] the time constant the tests set (default 0.1)

@@ -25,6 +25,8 @@ from fmpy.validation import validate_fmu
 from sea_fmu.core import interface
 from sea_fmu.fmu import native, native3
 
+pytestmark = pytest.mark.slow
+
 K_S = interface.variable("SeaPlant", "K_s")[1].start
 FIG9 = {"controller": {"mode": 0, "Ts": 1e-3},
         "plant": {"load_mode": 0, "noise_variance": 0.01, "seed": 1}}

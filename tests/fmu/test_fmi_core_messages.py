@@ -19,6 +19,8 @@ from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
 from sea_fmu.fmu import native, native3
 
+pytestmark = pytest.mark.slow
+
 if shutil.which("cc") is None and shutil.which("gcc") is None:
     pytest.skip("no C compiler", allow_module_level=True)
 

@@ -38,6 +38,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 PROFILE_ENV = "SEA_FMU_FMI_PROFILE"
 MODELS = ("SeaPlant", "SeaController", "HumanArm")
 OTHER = {"SeaPlant": "HumanArm", "SeaController": "SeaPlant", "HumanArm": "SeaController"}

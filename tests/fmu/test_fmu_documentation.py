@@ -26,6 +26,8 @@ import pytest
 from sea_fmu.core import interface
 from sea_fmu.fmu import docs
 
+pytestmark = pytest.mark.slow
+
 NATIVE_CS = [n for n, m in interface.MODELS.items() if m.c is not None and "cs" in m.c.interfaces]
 EXTRA_PYTHONFMU = [n for n in interface.MODELS if n not in interface.DEFAULT_BUILD]
 EXPECTED = ([("pythonfmu", n) for n in interface.MODELS]

@@ -26,6 +26,8 @@ from fmu_harness import BuiltFmu, Slave, session_fmus
 from sea_fmu.core.sources import SOURCE_KINDS
 from sea_fmu.fmu.build import GUARD_CFLAGS, GuardUnavailableWarning, build_fmus, guard_status
 
+pytestmark = pytest.mark.slow
+
 FMI_DISCARD, FMI_ERROR = 2, 3
 
 

@@ -52,6 +52,8 @@ import pytest
 
 from sea_fmu.core import interface
 
+pytestmark = pytest.mark.slow
+
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference_fmus"
 MODELS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
 FMUSIM = Path(__file__).resolve().parents[3] / "shared" / "tools" / "fmusim" / "fmusim"

@@ -11,6 +11,8 @@ import pytest
 import waits
 from fmu_harness import Slave, session_fmus
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):

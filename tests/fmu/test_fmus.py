@@ -30,6 +30,8 @@ from sea_fmu.fmu.build import (
     fingerprint,
 )
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> dict[str, BuiltFmu]:

@@ -28,6 +28,8 @@ from sea_fmu.core import interface
 from sea_fmu.cosim.me import MeSettings, MeSlave
 from sea_fmu.fmu import native, native3
 
+pytestmark = pytest.mark.slow
+
 K_S = interface.variable("SeaPlant", "K_s")[1].start
 H = 1e-3
 CVODE, RK4, EULER = MeSettings("cvode"), MeSettings("rk4", substeps=10), \

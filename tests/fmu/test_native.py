@@ -56,6 +56,8 @@ from sea_fmu.fmu.native import (  # noqa: E402
     resolve_settings,
 )
 
+pytestmark = pytest.mark.slow
+
 if shutil.which(os.environ.get("CC", "cc").split()[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)
 

@@ -60,6 +60,8 @@ from sea_fmu.core.params import MechanismParams, SeaParams  # noqa: E402
 from sea_fmu.core.plant import MAX_SUBSTEPS, OUTPUT_NAMES, substep_limit  # noqa: E402
 from sea_fmu.fmu.native import build_native_fmus, header_dir  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 TESTS = Path(__file__).resolve().parents[1]
 TS = interface.variable("SeaController", "Ts")[1].start
 SANITIZE = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer",

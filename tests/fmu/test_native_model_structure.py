@@ -26,6 +26,8 @@ from fmpy.validation import validate_fmu  # noqa: E402
 from sea_fmu.core import interface  # noqa: E402
 from sea_fmu.fmu import native, native3  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 SCHEMA = Path(fmpy.__file__).resolve().parent / "schema"
 CASES = [(m, "2.0") for m in native.NATIVE_MODELS] + [(m, "3.0") for m in native.NATIVE_MODELS] \
     + [("SeaPlantME", "2.0"), ("SeaPlantME", "3.0")]

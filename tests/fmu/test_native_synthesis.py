@@ -57,6 +57,8 @@ from sea_fmu.core.synthesis import h2_two_dof, spectral_factor  # noqa: E402
 from sea_fmu.fmu import native  # noqa: E402
 from sea_fmu.fmu.native import build_native_fmus, native_source_dir  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 CC = os.environ.get("CC", "cc").split()
 if shutil.which(CC[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)

@@ -49,6 +49,8 @@ from sea_fmu.fmu import crossbuild
 fmpy = pytest.importorskip("fmpy")
 from fmpy import read_model_description  # noqa: E402
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 CMAKE_DIR = ROOT / "docs" / "cmake"
 MODELS = ("SeaPlant", "SeaController", "HumanArm")

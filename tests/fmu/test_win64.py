@@ -71,6 +71,7 @@ from sea_fmu.fmu import crossbuild
 from sea_fmu.fmu.native import build_native_fmus
 
 pytestmark = pytest.mark.wine
+pytestmark = [pytestmark, pytest.mark.slow]
 
 TESTS = Path(__file__).resolve().parents[1]
 ROOT = TESTS.parent

@@ -80,6 +80,7 @@ from sea_fmu.hil.protocol import (
 from sea_fmu.hil.rig import MAX_LOG, VirtualRig
 
 pytestmark = pytest.mark.hil
+pytestmark = [pytestmark, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 H = 1e-3           # step = controller sample time [s]

@@ -51,6 +51,7 @@ from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.protocol import BridgeTimeoutError, RigStatusError
 
 pytestmark = pytest.mark.hil
+pytestmark = [pytestmark, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK = "127.0.0.1"

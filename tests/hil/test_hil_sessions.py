@@ -31,6 +31,7 @@ from sea_fmu.hil.protocol import BridgeTimeoutError
 from sea_fmu.hil.rig import VirtualRig
 
 pytestmark = pytest.mark.hil
+pytestmark = [pytestmark, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 LOOPBACK = "127.0.0.1"

@@ -43,6 +43,7 @@ from rig_process import RIG_COMMANDS, RigProcess
 from udp_fault_proxy import FaultProxy, Faults
 
 pytestmark = pytest.mark.hil
+pytestmark = [pytestmark, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "hil_bridge.yaml"

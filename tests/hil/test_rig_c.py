@@ -75,7 +75,7 @@ CFLAGS = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror"]
 
 pytestmark = pytest.mark.skipif(os.name != "posix" or shutil.which(os.environ.get("CC", "cc"))
                                 is None, reason="needs a POSIX system with a C compiler")
-pytestmark = [pytestmark, pytest.mark.hil]
+pytestmark = [pytestmark, pytest.mark.hil, pytest.mark.slow]
 
 
 # ----------------------------------------------------------------------------- the driver

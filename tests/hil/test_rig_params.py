@@ -15,6 +15,7 @@ from sea_fmu.hil.bridge import BridgeClient
 from sea_fmu.hil.rig import FIG9_NOISE_VARIANCE, RIG_PARAMETERS, VirtualRig, rig_plant
 
 pytestmark = pytest.mark.hil
+pytestmark = [pytestmark, pytest.mark.slow]
 
 LOOPBACK = "127.0.0.1"
 #: A valid value other than the default for every SeaPlant parameter.

@@ -28,6 +28,8 @@ from sea_fmu.ident import IdentificationError, identify, write_param_file
 from sea_fmu.ident.data import MIN_SAMPLES, min_duration
 from sea_fmu.ident.model import coefficients, from_coefficients, simulate
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 NOM = SeaParams()
 #: A rig that is not Table 1 (the report's virtual rig, with K_iv changed too).

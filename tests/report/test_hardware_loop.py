@@ -26,6 +26,8 @@ from sea_fmu.report.hardware_loop import (
     report_rig,
 )
 
+pytestmark = pytest.mark.slow
+
 #: The bounds: parameters within 3 %, the delay within 0.25 ms, the rendered
 #: stiffness at 1.0 K_s within 2 %, the closed-loop FRF within 1 dB of G1.
 PARAM_TOL, DELAY_TOL, STIFFNESS_TOL, FRF_TOL_DB = 0.03, 0.25e-3, 0.02, 1.0

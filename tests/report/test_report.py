@@ -10,6 +10,8 @@ from sea_fmu.core.impedance import compensator, largest_passive_stiffness
 from sea_fmu.core.synthesis import design_two_dof
 from sea_fmu.report.paper import PAPER_C1, PAPER_C2, build_report
 
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):

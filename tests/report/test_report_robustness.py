@@ -22,6 +22,8 @@ from sea_fmu.sweep import adapter
 from sea_fmu.sweep.results import significance_level
 from sea_fmu.sweep.spec import load_sweep
 
+pytestmark = pytest.mark.slow
+
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 

@@ -20,6 +20,8 @@ from sea_fmu.report.text import (
     quantity,
 )
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -34,6 +34,8 @@ from sea_fmu.sweep.results import JOURNAL, MAX_LINE_BYTES, JournalError, changes
 from sea_fmu.sweep.run import DaskExecutor, LocalExecutor, default_start_method, run_sweep
 from sea_fmu.sweep.spec import SweepError, load_sweep
 
+pytestmark = pytest.mark.slow
+
 #: A hang guard for a subprocess, not a measure of speed (see the module docstring).
 HANG_GUARD = 120
 

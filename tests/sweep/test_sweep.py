@@ -34,6 +34,8 @@ from sea_fmu.sweep.run import (
 )
 from sea_fmu.sweep.spec import SweepError, load_sweep, noise_seed_values
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 
 SCENARIO = """\
