@@ -55,11 +55,14 @@ def metric_figure(kind: str, spec: Any, name: str, runs: list, units: dict[str, 
                   scenario: str):
     """The figure of metric ``name`` (of ``kind``) over the variants ``runs``, or ``None``
     for a kind that draws nothing (matplotlib is imported here, on the first figure)."""
-    if kind not in DRAWN_KINDS:
+    if kind not in DRAWN_KINDS or not runs:
         return None
     from importlib import import_module
 
-    return import_module(f"sea_fmu.plots.{kind}").draw(spec, name, runs, units, scenario)
+    from sea_fmu.plots import style
+
+    with style.context():
+        return import_module(f"sea_fmu.plots.{kind}").draw(spec, name, runs, units, scenario)
 
 
 def _load() -> None:

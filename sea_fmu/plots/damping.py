@@ -11,18 +11,8 @@ __all__ = ["draw"]
 
 
 def draw(spec: Any, name: str, runs: list, units: dict[str, str], scenario: str):
-    """The figure of damping metric ``name`` over ``runs`` (``None`` without runs)."""
-    if not runs:
-        return None
-    with style.context():
-        return _draw(spec, name, runs, units, scenario)
-
-
-def _draw(spec, name, runs, units, scenario):
-    below = len(runs) > 4
-    bottom = 0.55 + (style.legend_height(len(runs) + 2, 2) if below else 0.0)
-    fig, margins = style.new_figure(9.0, 3.8 + bottom, bottom=bottom)
-    ax = fig.add_gridspec(1, 1, **margins).subplots()
+    """The figure of damping metric ``name`` over ``runs``."""
+    fig, ax, below = style.one_axes(len(runs) + 2, 3.8, 6)
     cols = style.colours(len(runs))
     t_first = min(float(v.data["time"][0]) for v in runs)
     t_last = max(float(v.data["time"][-1]) for v in runs)

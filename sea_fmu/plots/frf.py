@@ -26,8 +26,7 @@ def draw(spec: Any, name: str, runs: list, units: dict[str, str], scenario: str)
     items = [(v, e) for v, e in items if e is not None]
     if not items:
         return None
-    with style.context():
-        return _draw(spec, name, items, units, scenario, len(runs))
+    return _draw(spec, name, items, units, scenario, len(runs))
 
 
 def _draw(spec, name, items, units, scenario, n_runs):

@@ -19,7 +19,7 @@ from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLo
 from sea_fmu.plots import DEFAULT_FORMAT, check_format
 
 __all__ = ["DPI", "MAX_POINTS", "WINDOW_COLOUR", "context", "new_figure", "figure", "subplots",
-           "save", "colours", "summary_line", "unit_label", "signal_label", "decimate",
+           "one_axes", "save", "colours", "summary_line", "unit_label", "signal_label", "decimate",
            "shade_window", "log_frequency_axis", "legend", "legend_height"]
 
 #: Resolution of PNG figures [dots per inch] (vector formats have none).
@@ -58,6 +58,16 @@ def new_figure(width: float, height: float, left: float = 0.85, right: float = 0
     margins = {"left": left / width, "right": 1 - right / width,
                "top": 1 - top / height, "bottom": bottom / height}
     return fig, margins
+
+
+def one_axes(entries: int, height: float, below_from: int):
+    """A figure of one axes ``height`` inches high, with room under it for a legend of
+    ``entries`` lines in two columns when ``entries > below_from``; returns ``(fig, ax,
+    below)``."""
+    below = entries > below_from
+    bottom = 0.55 + (legend_height(entries, 2) if below else 0.0)
+    fig, margins = new_figure(9.0, height + bottom, bottom=bottom)
+    return fig, fig.add_gridspec(1, 1, **margins).subplots(), below
 
 
 def figure(nrows: int = 1, ncols: int = 1, height: float = 2.6, width: float = 8.0,

@@ -24,11 +24,6 @@ MAX_COMMAND_PANELS = 4
 def draw(spec: Any, name: str, runs: list, units: dict[str, str], scenario: str):
     """The figure of tracking metric ``name`` over ``runs`` (every run, also one whose
     figures failed: its record is drawn)."""
-    with style.context():
-        return _draw(spec, name, runs, units, scenario)
-
-
-def _draw(spec, name, runs, units, scenario):
     n = len(runs)
     cols = style.colours(n)
     split = spec.command is not None and n <= MAX_COMMAND_PANELS
