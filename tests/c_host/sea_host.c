@@ -57,6 +57,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "xml_attribute.h"
 
 /* ------------------------------------------------------------------ platform */
 
@@ -225,27 +226,6 @@ static char *read_file(const char *path)
     text[size] = '\0';
     fclose(f);
     return text;
-}
-
-/* Value of attribute `key` in the element starting at `p` (up to its '>'). */
-static int attribute(const char *p, const char *key, char *out, size_t size)
-{
-    const char *end = strchr(p, '>');
-    char pattern[80];
-    const char *a, *q;
-    snprintf(pattern, sizeof pattern, " %s=\"", key);
-    a = strstr(p, pattern);
-    if (a == NULL || (end != NULL && a > end)) {
-        return 0;
-    }
-    a += strlen(pattern);
-    q = strchr(a, '"');
-    if (q == NULL || (size_t)(q - a) >= size) {
-        return 0;
-    }
-    memcpy(out, a, (size_t)(q - a));
-    out[q - a] = '\0';
-    return 1;
 }
 
 /* Read GUID, model identifier and the variables from modelDescription.xml. */

@@ -30,6 +30,7 @@
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "../c_host/xml_attribute.h"
 
 #define MAX_X 8
 #define MAX_Z 8
@@ -91,26 +92,6 @@ static void *sym(Fmu *f, const char *name)
         die("missing symbol %s", name);
     }
     return p;
-}
-
-/* The value of attribute `attr` in the element that starts at `start`. */
-static int attribute(const char *start, const char *attr, char *out, size_t size)
-{
-    const char *end = strchr(start, '>'), *p;
-    char key[64];
-    snprintf(key, sizeof key, " %s=\"", attr);
-    p = strstr(start, key);
-    if (p == NULL || (end != NULL && p > end)) {
-        return 0;
-    }
-    p += strlen(key);
-    end = strchr(p, '"');
-    if (end == NULL || (size_t)(end - p) >= size) {
-        return 0;
-    }
-    memcpy(out, p, (size_t)(end - p));
-    out[end - p] = '\0';
-    return 1;
 }
 
 /* The value reference and type (element name) of variable `name`. */
