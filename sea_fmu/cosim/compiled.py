@@ -554,7 +554,7 @@ class CompiledPlan:
             make that run's plan from its master then (:func:`compiled_plan`), which
             fails where the master fails, with its words.
         """
-        if self._failures or self._c is None or not self._parameter_ops:
+        if self._failures or self._c is None:
             return None
         given = [(inst, name) for inst, values in parameters.items() for name in values]
         mine = [(i, n) for i, n, _, _ in self._parameter_ops]
