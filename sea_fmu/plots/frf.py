@@ -32,7 +32,7 @@ def draw(spec: Any, name: str, runs: list, units: dict[str, str], scenario: str)
 def _draw(spec, name, items, units, scenario, n_runs):
     cols = style.colours(len(items))
     entries = len(items) * 4
-    bottom = 0.5 + style.legend_height(entries, 2)
+    bottom = 0.5 + style.legend_height(entries)
     fig, margins = style.new_figure(9.0, 5.6 + bottom, bottom=bottom)
     mag, ph = fig.add_gridspec(2, 1, hspace=0.12, **margins).subplots(sharex=True)
     f_lo = min(float(e["estimate"].f[0]) for _, e in items)

@@ -62,10 +62,9 @@ def new_figure(width: float, height: float, left: float = 0.85, right: float = 0
 
 def one_axes(entries: int, height: float, below_from: int):
     """A figure of one axes ``height`` inches high, with room under it for a legend of
-    ``entries`` lines in two columns when ``entries > below_from``; returns ``(fig, ax,
-    below)``."""
+    ``entries`` lines when ``entries > below_from``; returns ``(fig, ax, below)``."""
     below = entries > below_from
-    bottom = 0.55 + (legend_height(entries, 2) if below else 0.0)
+    bottom = 0.55 + (legend_height(entries) if below else 0.0)
     fig, margins = new_figure(9.0, height + bottom, bottom=bottom)
     return fig, fig.add_gridspec(1, 1, **margins).subplots(), below
 
@@ -212,13 +211,15 @@ def legend_height(entries: int, ncols: int = 1) -> float:
 def legend(ax, loc: str = "best", ncols: int = 1, handles: Sequence | None = None,
            below: bool = False) -> None:
     """A small legend (entries may be summary lines); ``below``: under the figure's axes,
-    outside them (for many entries, so that none hides the data)."""
+    outside them, in one column (for many entries, so that none hides the data; summary
+    lines are too long for two)."""
     kw = {"ncols": ncols, "frameon": True, "framealpha": 0.85,
           "fontsize": _FONT["legend.fontsize"]}
     if handles is not None:
         kw["handles"] = list(handles)
-    if below:  # in the bottom margin the figure left for it
+    if below:  # in the bottom margin the figure left for it (legend_height)
         hs, labels = ax.get_legend_handles_labels()
+        kw["ncols"] = 1
         ax.figure.legend(hs, labels, loc="lower center", bbox_to_anchor=(0.5, 0.005), **kw)
     else:
         ax.legend(loc=loc, **kw)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from sea_fmu.plots import style
 
 __all__ = ["draw", "MAX_COMMAND_PANELS"]
@@ -32,7 +34,7 @@ def draw(spec: Any, name: str, runs: list, units: dict[str, str], scenario: str)
     gap = 0.62  # inches between rows: a row's time label and the next one's title
     below = n > 3
     entries = n + 2 if below else 0
-    bottom = 0.5 + (style.legend_height(entries, 2) if below else 0.0)
+    bottom = 0.5 + (style.legend_height(entries) if below else 0.0)
     width = 9.0
     height = sum(heights) + gap * (len(heights) - 1) + 0.4 + bottom
     fig, margins = style.new_figure(width, height, bottom=bottom)
@@ -48,14 +50,19 @@ def draw(spec: Any, name: str, runs: list, units: dict[str, str], scenario: str)
     t_first = min(float(v.data["time"][0]) for v in runs)
     t_last = max(float(v.data["time"][-1]) for v in runs)
 
-    ref_drawn = False
-    for v, c in zip(runs, cols, strict=True):
+    first = runs[0].data
+    shared = all(v.data.shape == first.shape and np.array_equal(v.data[spec.reference],
+                                                                 first[spec.reference])
+                 for v in runs)
+    for k, (v, c) in enumerate(zip(runs, cols, strict=True)):
         d = v.data
         t, r, y = style.decimate(d["time"], d[spec.reference], d[spec.output])
-        if not ref_drawn:  # one reference: the variants share it (else each has its own)
+        if shared and k == 0:  # one reference for every variant
             top.plot(t, r, color="k", lw=1.6, ls="--", label=f"reference {spec.reference}",
                      zorder=3)
-            ref_drawn = True
+        elif not shared:       # each variant's own (e.g. tau_d = I_d phi_L)
+            top.plot(t, r, color=c, lw=1.0, ls="--", zorder=3, label=(
+                f"reference {spec.reference} of each variant (dashed)" if k == 0 else None))
         top.plot(t, y, color=c, lw=0.9, label=style.summary_line("tracking", v, name, units))
         if err is not None:
             te, e = style.decimate(d["time"], d[spec.reference] - d[spec.output])

@@ -104,18 +104,23 @@ def test_tracking_units_are_the_interfaces():
     assert all(a.get_xlabel() in ("", "time [s]") for a in fig.axes)
 
 
-@pytest.mark.parametrize("name, metric", [("load_fixed_sine", "tracking"),
-                                          ("impedance", "torque_tracking")])
-def test_the_overlay_has_one_line_per_variant_and_the_reference_once(name, metric):
+@pytest.mark.parametrize("name, metric, n, references", [
+    ("load_fixed_sine", "tracking", 2, 1),      # one tau_ref for both controllers
+    ("impedance", "torque_tracking", 12, 12)])  # tau_d = I_d (phi_Ld - phi_L): each its own
+def test_the_overlay_has_one_line_per_variant_and_each_reference_once(name, metric, n,
+                                                                      references):
     res = result(name)
     top = figures(res)[metric].axes[0]
     labels = [ln.get_label() for ln in top.get_lines()]
     variants = list(res.variants)
-    assert len(variants) == (2 if name == "load_fixed_sine" else 12)
+    assert len(variants) == n
     for v in variants:
         assert sum(lab.startswith(f"{v}: RMS error") for lab in labels) == 1, (v, labels)
-    assert sum(lab.startswith("reference ") for lab in labels) == 1
-    assert len(top.get_lines()) == len(variants) + 1
+    dashed = [ln for ln in top.get_lines() if ln.get_linestyle() == "--"]
+    assert len(dashed) == references and len(top.get_lines()) == n + references
+    legend = [t.get_text() for t in top.figure.legends[0].get_texts()] if n > 3 else \
+        [t.get_text() for t in top.get_legend().get_texts()]
+    assert sum(t.startswith("reference ") for t in legend) == 1
 
 
 def test_commands_share_one_scale_in_the_paper_layout():
