@@ -58,7 +58,6 @@ from typing import Any
 import numpy as np
 
 from sea_fmu import __version__
-from sea_fmu import plots as _plots  # no matplotlib: that is imported for the first figure
 from sea_fmu import progress as _progress
 from sea_fmu.analysis import metrics
 from sea_fmu.core.errors import SeaFmuError
@@ -766,8 +765,6 @@ class _Writer:
         self.res, self.out_dir, self.plots, self.tmp = res, out_dir, plots, tmp
         self.planned, self.plot_format = planned, plot_format
         self.written: list[str] = []
-        if plots and any(m.kind in _plots.DRAWN_KINDS for _, m in res.scenario.active_metrics()):
-            _plots.prefetch()  # matplotlib's import overlaps the runs
 
     def commit(self, name: str) -> None:
         """Write variant ``name``'s files beside its CSV in ``tmp`` and move them in."""

@@ -24,7 +24,7 @@ from typing import Any
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["FORMATS", "DEFAULT_FORMAT", "PlotFormatError", "check_format", "metric_figure",
-           "DRAWN_KINDS", "prefetch"]
+           "DRAWN_KINDS"]
 
 #: File formats a figure can be written in (matplotlib's names).
 FORMATS = ("png", "svg", "pdf")
@@ -63,24 +63,3 @@ def metric_figure(kind: str, spec: Any, name: str, runs: list, units: dict[str, 
 
     with style.context():
         return import_module(f"sea_fmu.plots.{kind}").draw(spec, name, runs, units, scenario)
-
-
-def _load() -> None:
-    from matplotlib.backends import backend_agg  # noqa: F401  (the PNG canvas)
-    from matplotlib.font_manager import fontManager
-
-    import sea_fmu.plots.style  # noqa: F401  (matplotlib.figure, ticker, colours)
-
-    fontManager.findfont("DejaVu Sans")  # the font list, read once
-
-
-def prefetch():
-    """Import matplotlib in a background thread, for figures drawn later in this process
-    (a run's, after its variants: the import, ~0.5-1 s, overlaps the simulation where that
-    leaves the interpreter free, as the compiled loop does). Importing a module the thread
-    is importing waits for it; nothing else changes. Returns the thread."""
-    import threading
-
-    thread = threading.Thread(target=_load, name="sea-fmu-plots-import", daemon=True)
-    thread.start()
-    return thread
