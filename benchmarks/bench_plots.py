@@ -3,7 +3,8 @@
 
 Each case is the command as a user types it, a new process timed from outside, with and
 without ``--no-plots``, alternated ``--repeat`` times (default 3) into fresh results
-folders; the figures' share is ``(with - without) / with`` of the medians, so it counts
+folders; the figures' share is ``(with - without) / with`` of the medians (and of the
+minima, the runs least disturbed by other load on a shared machine), so it counts
 everything the figures cost: importing matplotlib, drawing, writing the files. Cases:
 ``scenarios/load_fixed_sine.yaml`` (the goal's), the same with ``--native`` and
 ``scenarios/impedance.yaml`` (12 variants; 13 PNGs before the figures were one per
@@ -79,11 +80,14 @@ def main() -> int:
                 without.append(_cli([*args, "--no-plots"], Path(tmp) / f"{name}-n{k}"))
             w, n = statistics.median(with_), statistics.median(without)
             share = (w - n) / w
+            share_min = (min(with_) - min(without)) / min(with_)
             files = sorted(p.name for p in (Path(tmp) / f"{name}-p0").iterdir()
                            if p.suffix == ".png")
             first, warm = _in_process(args)
             print(f"sea-fmu run {' '.join(args)}: {w:.2f} s, {n:.2f} s with --no-plots: "
-                  f"figures {100 * share:.0f} % of the wall time ({len(files)} files: "
+                  f"figures {100 * share:.0f} % of the wall time (of the minima "
+                  f"{min(with_):.2f} s, {min(without):.2f} s: {100 * share_min:.0f} %; "
+                  f"{len(files)} files: "
                   f"{', '.join(files)}); write_plots alone {first:.2f} s (importing "
                   f"matplotlib), {warm:.2f} s warm")
             if name == "load_fixed_sine":
