@@ -456,8 +456,11 @@ def native_copy(model: str, values: Mapping[str, Any], fmi: str = "2",
                         text == "true" if v.type == "Boolean" else
                         int(text) if v.type == "Integer" else text)
     version = "3.0" if fmi == "3" else "2.0"
-    replace = ({signal_program.HEADER: signal_program.program_header(program).encode()}
-               if program is not None else {})
+    try:
+        replace = ({signal_program.HEADER: signal_program.program_header(program).encode()}
+                   if program is not None else {})
+    except SourceError as exc:
+        raise SspExportError(f"{where}: {exc}") from None
     key = hashlib.sha256(repr((sorted(starts.items()), sorted(replace.items())))
                          .encode()).hexdigest()[:16]
     out = builder.make_folder(builder.native_cache_dir() / "ssp")

@@ -33,10 +33,16 @@ from sea_fmu.core.sources import (
     Table,
 )
 
-__all__ = ["HEADER", "program_header", "compiled_kinds", "kind_of"]
+__all__ = ["HEADER", "MAX_COMPILED_POINTS", "program_header", "compiled_kinds", "kind_of"]
 
 #: The generated header's name (a header of the SignalSource's row in interface.py).
 HEADER = "signal_source_program.h"
+
+#: The most table points a SignalSource compiles in. The C compiler's time and memory grow
+#: with the data (measured: 200,000 points 19 s; 1,000,000 points 99 s and 0.95 GB of
+#: compiler memory on a loaded 2-core machine), so a longer table is refused before any
+#: build: 100,000 points build in ~10 s.
+MAX_COMPILED_POINTS = 100_000
 
 #: The source classes by their ``kind`` name (the SignalSource's codes: SOURCE_KINDS).
 _CLASSES = {Constant: "constant", Step: "step", Ramp: "ramp", Sine: "sine", Chirp: "chirp",
@@ -128,6 +134,11 @@ def program_header(source: Source | None) -> str:
         The C header.
     """
     nodes, points = _flatten(source) if source is not None else ([], [])
+    if len(points) > MAX_COMPILED_POINTS:
+        raise SourceError(f"table: {len(points):,} points in all; a native SignalSource "
+                          f"compiles at most MAX_COMPILED_POINTS = {MAX_COMPILED_POINTS:,} "
+                          "(the build's time and memory grow with the data): resample the "
+                          "table")
     n_rng = max(1, sum(1 for n in nodes if n["kind"] == "noise"))
     what = ("none: kinds 6 (table) and 7 (sum) are refused" if source is None else
             f"a {nodes[0]['kind']} of {len(nodes)} node(s) and {len(points)} point(s)")

@@ -529,3 +529,32 @@ def test_csv_time_round_trips_exactly_on_a_fine_grid_and_equals_parquet(tmp_path
     tau = np.array([float(line.split(",")[1]) for line in lines[1:]])
     assert np.array_equal(tau, pq.read_table(out / "default.parquet")
                           .column("plant.tau_L").to_numpy())
+
+
+# ================================================================= compiled tables
+def test_a_table_too_long_to_compile_is_refused_before_any_build(tmp_path):
+    """A table source is compiled into a native SignalSource copy at export; its build
+    time and memory grow with the points (1,000,000 points took 99 s and 0.95 GB of
+    compiler memory), so more than MAX_COMPILED_POINTS is exit 2 naming the source and
+    the limit, within seconds, and no archive is written. At the limit it is accepted by
+    the rule (the rule alone, without the build, is checked here)."""
+    from sea_fmu.core.sources import SourceError, Table
+    from sea_fmu.fmu.signal_program import MAX_COMPILED_POINTS, program_header
+
+    n = MAX_COMPILED_POINTS + 1
+    t = np.arange(n) * 1e-4
+    rows = "\n".join(f"{float(a)!r},{float(b)!r}" for a, b in zip(t, 0.01 * np.sin(t)))
+    (tmp_path / "big.csv").write_text("time,tau\n" + rows + "\n")
+    text = (ROOT / "scenarios" / "load_fixed_sine.yaml").read_text()
+    text = text.replace("controller.tau_ref: {kind: sine, amplitude: 0.033, frequency: 2.0}",
+                        "controller.tau_ref: {kind: table, file: big.csv}")
+    assert "big.csv" in text
+    (tmp_path / "s.yaml").write_text(text)
+    r = cli("export-ssp", tmp_path / "s.yaml", "--variant", "two_dof", "-o",
+            tmp_path / "s.ssp", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "controller.tau_ref" in r.stderr and "MAX_COMPILED_POINTS = 100,000" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "s.ssp").exists()
+    with pytest.raises(SourceError, match="MAX_COMPILED_POINTS"):
+        program_header(Table(t, t))
+    assert "SIGNAL_N_POINTS 100000" in program_header(Table(t[:-1], t[:-1]))
