@@ -125,6 +125,7 @@ from sea_fmu.fmu.builder import (
     build_fmu,
     c_include_flags,
     c_source_root,
+    chosen_models,
     compile_command,
     header_dir,
     make_folder,
@@ -191,11 +192,7 @@ def build_native_fmus(out_dir: Path | str | None = None,
     >>> paths["SeaController"].name                         # doctest: +SKIP
     'SeaController.fmu'
     """
-    wanted = list(NATIVE_MODELS) if names is None else list(dict.fromkeys(names))
-    unknown = [n for n in wanted if n not in NATIVE_MODELS]
-    if unknown:
-        raise NativeBuildError(f"unknown FMU {', '.join(map(repr, unknown))}; "
-                               f"known: {', '.join(NATIVE_MODELS)}")
+    wanted = chosen_models(names, NATIVE_MODELS)
     fixed = resolve_settings(settings)
     extra_cflags = tuple(str(f) for f in extra_cflags)
     if out_dir is not None:
