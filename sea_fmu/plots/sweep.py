@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from sea_fmu.plots import style
-from sea_fmu.plots.units import column_unit
+from sea_fmu.plots.units import column_unit, sweep_units
 
 __all__ = ["write_figures"]
 
@@ -34,17 +34,6 @@ def _safe(name: str) -> str:
 def _numbers(values: list) -> np.ndarray:
     return np.array([v for v in values if isinstance(v, int | float) and math.isfinite(v)],
                     dtype=float)
-
-
-def _units(sweep) -> tuple[dict[str, Any], dict[str, str]]:
-    """Metric name -> spec, and ``instance.variable`` -> unit of every parameter and
-    signal of the sweep's FMUs."""
-    prep = sweep.prepared
-    units: dict[str, str] = {}
-    for inst, info in prep.infos.items():
-        for var in info.variables:
-            units[f"{inst}.{var}"] = info.unit(var)
-    return dict(prep.scenario.active_metrics()), units
 
 
 def write_figures(table, sweep, rates: list[dict[str, Any]], folder: Path, varying: list[str],
@@ -61,7 +50,7 @@ def _label(column: str, metrics, units) -> str:
 def _write(table, sweep, rates, folder, varying, fmt, save) -> list[str]:
     variants = sweep.variants
     colours = style.colours(len(variants))
-    metrics, units = _units(sweep)
+    metrics, units = sweep_units(sweep)
     names: list[str] = []
     numeric_params = [p for p in table.parameters
                       if table.rows and _numbers(table.column(p)).size == len(table.rows)]

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["figure_unit", "column_unit"]
+__all__ = ["figure_unit", "column_unit", "sweep_units"]
 
 _BY_SUFFIX = (("_hz", "Hz"), ("_deg", "deg"), ("_db", "dB"), ("_s", "s"))
 _COUNTS = {"n_samples", "n_saturated", "n_bins", "n_extrema", "episodes"}
@@ -63,3 +63,15 @@ def column_unit(column: str, metrics: Mapping[str, Any], units: Mapping[str, str
     if name in metrics and key:
         return figure_unit(metrics[name], key, units)
     return ""
+
+
+def sweep_units(sweep: Any) -> tuple[dict[str, Any], dict[str, str]]:
+    """Metric name -> spec, and ``instance.variable`` -> unit of every parameter and
+    signal of the sweep's FMUs (a :class:`sea_fmu.sweep.spec.Sweep`): what
+    :func:`column_unit` takes for the sweep's table."""
+    prep = sweep.prepared
+    units: dict[str, str] = {}
+    for inst, info in prep.infos.items():
+        for var in info.variables:
+            units[f"{inst}.{var}"] = info.unit(var)
+    return dict(prep.scenario.active_metrics()), units

@@ -318,7 +318,9 @@ def test_resume_after_a_kill_runs_only_what_is_missing(reference, tmp_path):
     r = CliRunner().invoke(cli_app(), [str(sweep.file), "--out", str(folder), "--resume",
                                        "--workers", "2", "--no-plots"])
     assert r.exit_code == 0, r.output
-    assert f"{12 - kept} run now" in r.output and "pass: two_dof: tracking.rms_error" in r.output
+    assert f"{12 - kept} run now" in r.output
+    # the limit in the unit of its figure (an error of tau_L, from the FMU interface)
+    assert "pass: two_dof: tracking.rms_error <= 0.01 N.m: " in r.output, r.output
     assert (folder / "sweep.csv").read_bytes() == (out / "sweep.csv").read_bytes()
 
 
