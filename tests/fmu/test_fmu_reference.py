@@ -103,12 +103,15 @@ def compare(model: str, result, ref: np.ndarray, host: str) -> None:
     assert len(result) == len(ref), f"{host}: {len(result)} rows, reference {len(ref)}"
     assert np.allclose(result["time"], ref["time"], rtol=0, atol=1e-12)
     bad = []
+    worst = (0.0, names[0])
     for name in names:
         err = float(np.max(np.abs(np.asarray(result[name], float) - ref[name])))
         tol = tolerance(model, name, ref[name])
+        worst = max(worst, (err / max(float(np.ptp(ref[name])), 1e-300), name))
         if not err <= tol:
             where = int(np.argmax(np.abs(np.asarray(result[name], float) - ref[name])))
             bad.append(f"{name}: max error {err:.3g} > {tol:.3g} (t = {ref['time'][where]})")
+    print(f"{model} in {host}: worst {worst[1]}, {worst[0]:.2g} of its range")  # (-rA)
     assert not bad, f"{model} in {host}: " + "; ".join(bad)
 
 
