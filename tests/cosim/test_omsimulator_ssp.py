@@ -58,11 +58,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from host_tools import OMS, OMS_DIR, OMS_LIB
 
 ROOT = Path(__file__).resolve().parents[2]
-OMS_DIR = ROOT.parent / "shared" / "tools" / "omsimulator"
-OMS = OMS_DIR / "bin" / "OMSimulator"
-OMS_LIB = OMS_DIR / "lib" / "x86_64-linux-gnu"
 STOP = 0.5         # [s]
 CS_TOL = 1e-9      # of range (co-simulation)
 ME_TOL = 1e-8      # of range (model exchange: two CVODEs at rtol 1e-10)

@@ -525,7 +525,7 @@ def _ssd_schemas() -> dict[str, Path]:
     import fmpy
 
     found = {"fmpy": Path(fmpy.__file__).parent / "ssp" / "schema"}
-    oms = ROOT.parent / "shared" / "tools" / "omsimulator" / "lib" / "x86_64-linux-gnu"
+    from host_tools import OMS_LIB as oms
     found["OMSimulator"] = oms / "OMSimulator" / "schema" / "ssp"
     return {k: v / "SystemStructureDescription.xsd" for k, v in found.items()}
 

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from host_tools import FMUSIM
 
 from sea_fmu.core import interface
 from sea_fmu.core.interface import Model, NativeC, Variable
@@ -30,7 +31,6 @@ from sea_fmu.fmu import builder
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
-FMUSIM = ROOT.parent / "shared" / "tools" / "fmusim" / "fmusim"
 T = 0.2      # [s] the time constant the tests set (default 0.1)
 STOP = 1.0   # [s]
 CS_TOL = 1e-12   # exact discretisation: rounding only

@@ -49,6 +49,7 @@ from pathlib import Path
 import make_reference_fmus as make
 import numpy as np
 import pytest
+from host_tools import FMUSIM
 
 from sea_fmu.core import interface
 
@@ -56,7 +57,6 @@ pytestmark = pytest.mark.slow
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "reference_fmus"
 MODELS = sorted(p.name for p in DATA.iterdir() if p.is_dir())
-FMUSIM = Path(__file__).resolve().parents[3] / "shared" / "tools" / "fmusim" / "fmusim"
 RTOL = 1e-12
 #: Model exchange: of range, against the co-simulation plant's run (module docstring).
 ME_RTOL = 1e-6

@@ -30,13 +30,11 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+from host_tools import FMUSIM, OMS
 
 pytestmark = [pytest.mark.hosts, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
-TOOLS = ROOT.parent / "shared" / "tools"
-FMUSIM = TOOLS / "fmusim" / "fmusim"
-OMS = TOOLS / "omsimulator" / "bin" / "OMSimulator"
 LIBPYTHON = Path(sysconfig.get_config_var("LIBDIR") or "") / sysconfig.get_config_var(
     "LDLIBRARY")
 STOP, STEP = 0.1, 0.001  # [s]; 100 steps

@@ -30,11 +30,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from host_tools import FMUSIM
 
 pytestmark = [pytest.mark.hosts, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
-FMUSIM = ROOT.parent / "shared" / "tools" / "fmusim" / "fmusim"
 INPUT = ROOT / "tests" / "data" / "reference_fmus" / "SeaPlantME" / "SeaPlantME_in.csv"
 STOP, STEP, RTOL = 0.5, 0.001, 1e-9  # [s], [s], [-]
 COMPARED = ("tau_L", "phi_A", "omega_A")

@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from host_tools import OMS
 
 ROOT = Path(__file__).resolve().parents[2]
-OMS = ROOT.parent / "shared" / "tools" / "omsimulator" / "bin" / "OMSimulator"
 STOP = 0.5  # [s]
 LOOP_MESSAGE = re.compile(r"alg(ebraic|\.) loop", re.IGNORECASE)
 

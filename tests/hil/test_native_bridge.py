@@ -39,6 +39,7 @@ import numpy as np
 import pytest
 import waits
 import yaml
+from host_tools import FMUSIM, OMS
 from rig_process import RIG_COMMANDS, RigProcess
 from udp_fault_proxy import FaultProxy, Faults
 
@@ -47,9 +48,6 @@ pytestmark = [pytestmark, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = ROOT / "scenarios" / "hil_bridge.yaml"
-TOOLS = ROOT.parent / "shared" / "tools"
-FMUSIM = TOOLS / "fmusim" / "fmusim"
-OMS = TOOLS / "omsimulator" / "bin" / "OMSimulator"
 STOP = 0.5  # [s] of the Fig. 9 loop: 500 steps per variant
 #: The rigs: today's Python rig and the C rig library's reference rig.
 RIGS = {"python": RIG_COMMANDS["python"], "c": [*RIG_COMMANDS["python"], "--native"]}
