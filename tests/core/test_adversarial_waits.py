@@ -63,11 +63,20 @@ def cli(*args, **kwargs) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=SUBPROCESS, **kwargs)
 
 
+def _foreground_signals() -> None:
+    # a terminal's foreground job: SIGINT and SIGTERM at their defaults even when this
+    # suite was started with them ignored (nohup, a background job: SigIgn 0x7)
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def start(*args, cwd: Path, env: dict | None = None) -> subprocess.Popen:
-    """``sea-fmu ARGS`` in its own process group (SIGINT to the group is a Ctrl-C)."""
+    """``sea-fmu ARGS`` in its own process group (SIGINT to the group is a Ctrl-C), with
+    the signals of a foreground job."""
     return subprocess.Popen([sys.executable, "-m", "sea_fmu.cli", *map(str, args)],
                             cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True,
+                            preexec_fn=_foreground_signals)
 
 
 def descendants(pid: int) -> list[int]:
