@@ -240,6 +240,15 @@ def _cleanup_temp_dirs() -> None:
 atexit.register(_cleanup_temp_dirs)
 
 
+def _new_temp_dir(suffix: str) -> str:
+    """A new folder of this process, removed at exit (call with ``_LOCK`` held)."""
+    if not _TEMP_DIRS:  # once per process: folders of killed runs
+        remove_stale(EXTRACT_PREFIX)
+    folder = str(make_temp_dir(EXTRACT_PREFIX, suffix=suffix))
+    _TEMP_DIRS.append(folder)
+    return folder
+
+
 def extract(path: str | Path) -> str:
     """The folder of an FMU's files: an extracted folder as it is, an archive unpacked
     once per process (per file version).
@@ -260,10 +269,7 @@ def extract(path: str | Path) -> str:
         if path.is_dir():
             folder = str(path)
         else:
-            if not _TEMP_DIRS:  # once per process: folders of killed runs
-                remove_stale(EXTRACT_PREFIX)
-            folder = str(make_temp_dir(EXTRACT_PREFIX, suffix=f"-{path.stem}"))
-            _TEMP_DIRS.append(folder)
+            folder = _new_temp_dir(f"-{path.stem}")
             try:
                 fmpy_extract(str(path), folder)
             except Exception as exc:  # fmpy raises bare Exceptions
@@ -292,10 +298,10 @@ def set_unclaimed_handler(handler: Callable[[str, str, str, str], None] | None):
     """Route messages that no run claims to ``handler(instance, status, category,
     message)``; returns the previous handler.
 
-    ``None`` (the default) hands them to fmpy's own default logger, as if sea-fmu's
-    callbacks were not there: fmpy keeps one global pointer to the Python logger
-    that formats variadic messages, so once :func:`callbacks` exist, an FMU that
-    fmpy runs in the same process (``fmpy.simulate_fmu``) logs through here.
+    These are messages of instances made with :func:`callbacks` while no run owns
+    them (before or after a run's loop). ``None`` (the default) hands them to
+    fmpy's own default printer. FMUs that fmpy runs itself (``fmpy.simulate_fmu``)
+    never log through here: they use fmpy's copy of its logging library.
     """
     global _unclaimed_handler
     previous, _unclaimed_handler = _unclaimed_handler, handler
@@ -338,34 +344,58 @@ def log_route(names: Iterable[str], handler: Callable[[str, int, str, str], None
 def callbacks():
     """The process-wide FMI callbacks, created once and never freed.
 
-    fmpy's C helper that formats the FMU's variadic log messages keeps *one*
-    global pointer to the Python logger, so a logger that is garbage collected
-    while an FMU can still log would leave it dangling: there is exactly one,
-    and it dispatches to the running masters by instance name.
+    An FMU logs through a variadic C function, which ctypes cannot be: fmpy's small
+    C library formats the message and calls *one* global pointer to a Python logger,
+    the one of the last callbacks registered with it. ``fmpy.simulate_fmu(logger=f)``
+    registers its own and frees it on return, so every later message of an FMU
+    that logs through that library calls freed memory (a segfault of the host
+    process, found in the test suite). sea-fmu's FMUs log through a private copy of
+    that library (:func:`_private_logger_proxy`), which only these callbacks
+    register with: there is one logger, it lives as long as the process, and it
+    dispatches to the running masters by instance name.
     """
     global _CALLBACKS, _LOGGER_FUNC
-    if _CALLBACKS is None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
+    with _LOCK:
+        if _CALLBACKS is None:
+            from fmpy import calloc, free
+            from fmpy.fmi2 import (
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+                fmi2CallbackLoggerTYPE,
+            )
 
-        cb = fmi2CallbackFunctions()
-        _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_log_message)
-        cb.logger = _LOGGER_FUNC
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # pragma: no cover - fmpy without its logging helper
-            pass
-        _CALLBACKS = cb
+            cb = fmi2CallbackFunctions()
+            _LOGGER_FUNC = fmi2CallbackLoggerTYPE(_log_message)
+            cb.logger = _LOGGER_FUNC
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            proxy = _private_logger_proxy()
+            if proxy is not None:
+                proxy(ctypes.byref(cb))  # cb.logger is now the proxy's formatter
+            _CALLBACKS = cb
     return _CALLBACKS
+
+
+def _private_logger_proxy():
+    """``addLoggerProxy`` of a copy of fmpy's logging library that only this process's
+    :func:`callbacks` use, or ``None`` where fmpy has no such library (the messages
+    then keep their printf placeholders, as with fmpy itself).
+
+    A shared library loaded from a second path is a second copy, with its own global
+    logger pointer that no other caller in the process can overwrite or leave
+    dangling."""
+    import fmpy
+
+    name = "logging" + fmpy.sharedLibraryExtension
+    source = Path(fmpy.__file__).parent / "logging" / fmpy.platform / name
+    if not source.is_file():
+        return None
+    copy = Path(_new_temp_dir("-logging")) / name  # the mapping outlives the file on POSIX
+    shutil.copyfile(source, copy)
+    add = ctypes.CDLL(str(copy)).addLoggerProxy
+    add.argtypes, add.restype = [ctypes.c_void_p], None
+    return add
 
 
 # ----------------------------------------------------------------------------- instances

@@ -104,3 +104,45 @@ def test_an_fmu_rewritten_in_place_is_checked_again(tmp_path, monkeypatch):
     monkeypatch.setattr(limits, "MAX_FMU_BYTES", 1)
     with pytest.raises(fmi.FmuReadError, match="MAX_FMU_BYTES"):
         fmi.model_info(path)
+
+
+#: The child: a sea-fmu FMU instance, then ``fmpy.simulate_fmu(logger=...)`` in the same
+#: process (fmpy registers that logger with its logging library and frees it on return),
+#: then the instance logs. Its message must reach sea-fmu's route, formatted.
+_AFTER_SIMULATE_FMU = r"""
+import ctypes, gc, sys
+import fmpy
+from sea_fmu.cosim import fmi
+
+path = sys.argv[1]
+fmu = fmi.instantiate(fmi.model_info(path), "ours")
+theirs = []
+fmpy.simulate_fmu(path, stop_time=0.01, logger=lambda *a: theirs.append(a))
+gc.collect()
+# reuse the freed logger's memory, as a long process does
+keep = [ctypes.CFUNCTYPE(None)(lambda: None) for _ in range(2000)]
+got = []
+with fmi.log_route(["ours"], lambda *a: got.append(a)):
+    raw = fmi.raw_functions(fmu)
+    status = raw.do_step(raw.component, 0.0, 1e-3, 1)  # before initialisation
+fmu.freeInstance()
+print(status, len(theirs), got)
+assert status != 0 and got and got[0][0] == "ours", (status, got)
+assert "%" not in got[0][3] and "fmi2DoStep" in got[0][3], got
+print("routed")
+"""
+
+
+def test_fmpys_own_logger_registration_cannot_take_or_free_sea_fmus_logger():
+    """``fmpy.simulate_fmu(logger=f)`` in the same process once made every later message
+    of sea-fmu's FMUs call fmpy's freed logger (a segfault of the pytest process after
+    ~2,300 tests). In a child process, so that a regression kills the child, not the suite:
+    the instance's message after such a run reaches sea-fmu's route, formatted."""
+    import subprocess
+    import sys
+
+    path = build_native_fmus(names=["SeaPlant"])["SeaPlant"]
+    done = subprocess.run([sys.executable, "-c", _AFTER_SIMULATE_FMU, str(path)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0 and "routed" in done.stdout, (done.returncode, done.stdout,
+                                                              done.stderr[-2000:])

@@ -264,13 +264,7 @@ def test_without_a_key_a_corrupted_measurement_is_not_detected(rigs, key_file, d
 
 
 # ----------------------------------------------------------------------------- the FMU
-@pytest.mark.parametrize("native", [
-    pytest.param(False, marks=pytest.mark.skip(
-        reason="known defect, open: in the full suite (after tests/fmu and tests/hil/"
-               "test_hil.py in one process) this case's pythonfmu run kills the pytest "
-               "process with SIGSEGV (twice on clean clones, idle and loaded); alone it "
-               "passes (24 of 24)"), id="pythonfmu"),
-    pytest.param(True, id="native")])
+@pytest.mark.parametrize("native", [False, True], ids=["pythonfmu", "native"])
 def test_the_bridge_fmu_holds_its_outputs_and_reports_the_link_statistics(rigs, key_file,
                                                                           tmp_path, native):
     """scenarios/hil_bridge.yaml (two_dof) through the proxy, replies lost at a rate of
