@@ -28,6 +28,7 @@ from sea_fmu import __version__, progress
 from sea_fmu.cli.errors import EXIT_SIMULATION, fail, run_errors
 from sea_fmu.cli.options import DEFAULT_PLOT_FORMAT, PlotFormat
 from sea_fmu.core.errors import SeaFmuError
+from sea_fmu.core.waiting import ignored_from_start
 
 
 def _raise_interrupted(signum, frame):
@@ -47,7 +48,8 @@ class _Guarded(TyperGroup):
 
     def invoke(self, ctx):
         previous = None
-        if threading.current_thread() is threading.main_thread():
+        if (threading.current_thread() is threading.main_thread()
+                and not ignored_from_start(signal.SIGTERM)):  # started ignoring it: still
             previous = signal.signal(signal.SIGTERM, _raise_interrupted)
         try:
             with progress.reporting(progress.terminal()):  # stderr, when a terminal

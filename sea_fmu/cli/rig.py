@@ -25,6 +25,7 @@ from typing import Annotated
 import typer
 
 from sea_fmu.cli.errors import fail
+from sea_fmu.core.waiting import ignored_from_start
 
 __all__ = ["rig"]
 
@@ -77,7 +78,9 @@ def _run_native(command: list[str]) -> int:
 
     sys.stdout.flush()
     proc = subprocess.Popen(command)
-    previous = signal.signal(signal.SIGTERM, lambda signum, frame: proc.send_signal(signum))
+    previous = None
+    if not ignored_from_start(signal.SIGTERM):  # else the rig ignores it too (inherited)
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: proc.send_signal(signum))
     try:
         while True:
             try:
@@ -85,7 +88,8 @@ def _run_native(command: list[str]) -> int:
             except KeyboardInterrupt as exc:  # Ctrl-C (the rig got it too)
                 proc.send_signal(getattr(exc, "signum", signal.SIGINT))
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def rig(

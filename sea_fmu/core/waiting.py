@@ -42,6 +42,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 __all__ = ["WAIT_SLICE", "SIGNALS", "PENDING_ATTRIBUTE", "SignalPending", "pending_signal",
+           "ignored_from_start",
            "sleep", "wait_event", "join_thread", "wait_for", "run_process", "call_in_threads"]
 
 #: Longest single blocking call of any wait [s]: a signal is acted on within it.
@@ -52,6 +53,10 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 PENDING_ATTRIBUTE = "pending_signal"
 
 T = TypeVar("T")
+
+#: The signals of :data:`SIGNALS` this process was started with ignored (see
+#: :func:`ignored_from_start`), noted at the first call.
+_IGNORED_FROM_START: frozenset[int] | None = None
 
 #: Set while :func:`call_in_threads` abandons its calls: every :func:`run_process`
 #: then kills its process at its next slice and raises.
@@ -70,6 +75,23 @@ class SignalPending(KeyboardInterrupt):
     def __init__(self, signum: int):
         self.signum = int(signum)
         super().__init__(signal.Signals(self.signum).name)
+
+
+def ignored_from_start(sig: int) -> bool:
+    """Whether this process was started with ``sig`` ignored, so it keeps ignoring it.
+
+    A shell starts a background job and ``nohup`` its command with SIGINT (and
+    SIGQUIT) ignored: such a process must not be stopped by that signal, and its
+    runs and sweep workers must not act on it either (no interrupted rows in a sweep
+    that goes on). sea-fmu installs its own handlers only for the signals this is
+    False for. The dispositions are noted at the first call (the CLI's start, a
+    sweep worker's start), before sea-fmu has set any handler.
+    """
+    global _IGNORED_FROM_START
+    if _IGNORED_FROM_START is None:
+        _IGNORED_FROM_START = frozenset(
+            s for s in SIGNALS if signal.getsignal(s) is signal.SIG_IGN)
+    return sig in _IGNORED_FROM_START
 
 
 def pending_signal() -> int:

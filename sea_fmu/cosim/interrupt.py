@@ -35,7 +35,7 @@ import socket
 import threading
 from collections.abc import Iterator
 
-from sea_fmu.core.waiting import SIGNALS
+from sea_fmu.core.waiting import SIGNALS, ignored_from_start
 
 __all__ = ["Interrupted", "Deferral", "deferred", "SIGNALS", "SIGNAL_FD_ENV"]
 
@@ -134,7 +134,8 @@ def deferred() -> Iterator[Deferral]:
     (a failure while a signal is pending is reported as the interruption, the
     failure chained as its cause; a ``KeyboardInterrupt`` or ``SystemExit`` goes
     on). Outside the main thread (where handlers cannot be set) nothing is
-    deferred.
+    deferred, nor is a signal the process was started with ignored
+    (:func:`sea_fmu.core.waiting.ignored_from_start`): it stays ignored.
 
     Examples
     --------
@@ -148,7 +149,8 @@ def deferred() -> Iterator[Deferral]:
     if threading.current_thread() is threading.main_thread():
         try:
             for sig in SIGNALS:
-                previous[sig] = signal.signal(sig, state)
+                if not ignored_from_start(sig):  # a background job's SIGINT stays ignored
+                    previous[sig] = signal.signal(sig, state)
         except ValueError:  # pragma: no cover - not the main interpreter
             pass
     try:

@@ -85,7 +85,7 @@ from sea_fmu import __version__
 from sea_fmu import progress as _progress
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.params import check_integer
-from sea_fmu.core.waiting import WAIT_SLICE, join_thread, wait_for
+from sea_fmu.core.waiting import WAIT_SLICE, ignored_from_start, join_thread, wait_for
 from sea_fmu.cosim.results_folder import Staging, check_out, holds_results, incomplete_path
 from sea_fmu.sweep import adapter, inputs
 from sea_fmu.sweep.results import (
@@ -208,7 +208,9 @@ _CTX: dict[str, Any] = {}
 
 def _init_local(ctx: dict[str, Any], forked: bool = False) -> None:
     # Ctrl-C reaches the whole process group: an idle worker ignores it (the caller
-    # stops the pool); a run in progress still defers it (sea_fmu.cosim.interrupt)
+    # stops the pool); a run in progress still defers it (sea_fmu.cosim.interrupt),
+    # unless the caller was started with it ignored (noted here, before SIG_IGN)
+    ignored_from_start(signal.SIGINT)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if forked:  # the libraries the caller loaded run on its thread counts: one thread here
         release_inherited()  # and the journal's lock is the caller's alone

@@ -70,13 +70,21 @@ def _foreground_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def start(*args, cwd: Path, env: dict | None = None) -> subprocess.Popen:
+def _background_signals() -> None:
+    # a shell's background job (or nohup): SIGINT ignored from the start
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def start(*args, cwd: Path, env: dict | None = None, background: bool = False
+          ) -> subprocess.Popen:
     """``sea-fmu ARGS`` in its own process group (SIGINT to the group is a Ctrl-C), with
-    the signals of a foreground job."""
+    the signals of a foreground job (of a background job if ``background``)."""
     return subprocess.Popen([sys.executable, "-m", "sea_fmu.cli", *map(str, args)],
                             cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True,
-                            preexec_fn=_foreground_signals)
+                            preexec_fn=_background_signals if background
+                            else _foreground_signals)
 
 
 def descendants(pid: int) -> list[int]:
@@ -137,10 +145,11 @@ def assert_interrupted(rc: int, elapsed: float, err: str, signum: int) -> None:
 
 
 # ============================================================== sweep: signals while runs run
-def long_sweep(tmp_path: Path) -> Path:
-    """scenarios/robustness.yaml with 3e7 steps a run (kept every 50 ms: 10 MB a run)."""
+def long_sweep(tmp_path: Path, stop: float = 30000.0) -> Path:
+    """scenarios/robustness.yaml with ``stop`` / 1 ms steps a run (3e7 by default, kept
+    every 50 ms: 10 MB a run)."""
     text = (ROOT / "scenarios" / "robustness.yaml").read_text()
-    text, n = re.subn(r"(?m)^time: .*$", "time: {start: 0.0, stop: 30000.0, step: 0.001, "
+    text, n = re.subn(r"(?m)^time: .*$", f"time: {{start: 0.0, stop: {stop!r}, step: 0.001, "
                       "output_interval: 0.05}", text)
     assert n == 1
     path = tmp_path / "long.yaml"
@@ -190,6 +199,57 @@ def test_a_sweep_acts_on_sigterm_and_sigint_while_its_workers_run(tmp_path):
     interrupt_sweep(tmp_path, out, [], signal.SIGTERM, group=False, cpu=0.5)
     # the journal the killed sweep left is continued, and Ctrl-C ends that one alike
     interrupt_sweep(tmp_path, out, ["--resume"], signal.SIGINT, group=True, cpu=0.5)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_a_run_started_with_sigint_ignored_keeps_ignoring_it_while_it_steps(tmp_path):
+    """``sea-fmu run`` as a background job (SIGINT ignored from the start) given a Ctrl-C
+    to its process group while it steps: it goes on and writes its results. Before, the
+    run's deferral installed a handler for it, so the run stopped as interrupted (exit
+    130) although the process ignored SIGINT before and after the run. A 60 s pythonfmu
+    run (60,000 steps, seconds here)."""
+    text = (ROOT / "scenarios" / "load_fixed_sine.yaml").read_text()
+    assert "stop: 5.0" in text
+    (tmp_path / "long.yaml").write_text(text.replace("stop: 5.0", "stop: 60.0", 1))
+    out = tmp_path / "out"
+    proc = start("run", tmp_path / "long.yaml", "--out", out, "--no-plots", cwd=tmp_path,
+                 background=True)
+    # stepping: past the imports and the FMUs' instantiation (~1.5 s of CPU here)
+    assert until(lambda: cpu_seconds(proc.pid) >= 3.0 or proc.poll() is not None,
+                 SUBPROCESS, poll=0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=SUBPROCESS)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f"the run did not finish within {SUBPROCESS:g} s: {proc.communicate()}")
+    assert proc.returncode == 0 and "interrupted" not in err, err
+    assert (out / "metrics.json").is_file()
+
+
+@pytest.mark.skipif(not HAVE_CC or not sys.platform.startswith("linux"),
+                    reason="native FMUs and /proc")
+def test_a_sweep_started_with_sigint_ignored_ignores_it_in_its_workers_too(tmp_path):
+    """The workers' side of the rule above: a sweep started with SIGINT ignored, given a
+    Ctrl-C to its process group (twice) while its workers run, neither stops nor fails
+    a row (the workers note the caller's SIGINT as ignored before they ignore it while
+    idle). Runs of 3e6 steps (seconds each)."""
+    out = tmp_path / "out"
+    proc = start("sweep", long_sweep(tmp_path, stop=3000.0), "--native", "--samples", 2,
+                 "--workers", 2, "--out", out, "--no-plots", cwd=tmp_path, background=True)
+    busy_workers(proc, 2, 0.5)
+    for _ in range(2):
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.2)
+    try:
+        _, err = proc.communicate(timeout=SUBPROCESS)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f"the sweep did not finish within {SUBPROCESS:g} s: {proc.communicate()}")
+    assert proc.returncode == 0 and "interrupted" not in err, err
+    rows = journal_rows(out)
+    assert len(rows) == 4, rows
+    assert [row["status"] for row in rows] == ["ok"] * 4, [row["error"] for row in rows]
 
 
 @pytest.mark.skipif(not HAVE_CC or not sys.platform.startswith("linux"),
