@@ -201,6 +201,16 @@ def test_a_sweep_acts_on_sigterm_and_sigint_while_its_workers_run(tmp_path):
     interrupt_sweep(tmp_path, out, ["--resume"], signal.SIGINT, group=True, cpu=0.5)
 
 
+def finished_unstopped(proc: subprocess.Popen) -> None:
+    """``proc`` ends by itself with exit 0, not interrupted."""
+    try:
+        _, err = proc.communicate(timeout=SUBPROCESS)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f"it did not finish within {SUBPROCESS:g} s: {proc.communicate()}")
+    assert proc.returncode == 0 and "interrupted" not in err, err
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
 def test_a_run_started_with_sigint_ignored_keeps_ignoring_it_while_it_steps(tmp_path):
     """``sea-fmu run`` as a background job (SIGINT ignored from the start) given a Ctrl-C
@@ -218,12 +228,7 @@ def test_a_run_started_with_sigint_ignored_keeps_ignoring_it_while_it_steps(tmp_
     assert until(lambda: cpu_seconds(proc.pid) >= 3.0 or proc.poll() is not None,
                  SUBPROCESS, poll=0.2)
     os.killpg(proc.pid, signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=SUBPROCESS)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail(f"the run did not finish within {SUBPROCESS:g} s: {proc.communicate()}")
-    assert proc.returncode == 0 and "interrupted" not in err, err
+    finished_unstopped(proc)
     assert (out / "metrics.json").is_file()
 
 
@@ -241,12 +246,7 @@ def test_a_sweep_started_with_sigint_ignored_ignores_it_in_its_workers_too(tmp_p
     for _ in range(2):
         os.killpg(proc.pid, signal.SIGINT)
         time.sleep(0.2)
-    try:
-        _, err = proc.communicate(timeout=SUBPROCESS)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        pytest.fail(f"the sweep did not finish within {SUBPROCESS:g} s: {proc.communicate()}")
-    assert proc.returncode == 0 and "interrupted" not in err, err
+    finished_unstopped(proc)
     rows = journal_rows(out)
     assert len(rows) == 4, rows
     assert [row["status"] for row in rows] == ["ok"] * 4, [row["error"] for row in rows]
