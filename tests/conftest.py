@@ -1,6 +1,7 @@
 """Fixtures shared by several test files, and the suite's hypothesis profile."""
 
 import os
+import signal
 import sys
 import textwrap
 from pathlib import Path
@@ -14,6 +15,14 @@ for _folder in sorted(Path(__file__).resolve().parent.iterdir()):
     if _folder.is_dir() and any(_folder.glob("test_*.py")) and str(_folder) not in sys.path:
         sys.path.append(str(_folder))
 from fmu_harness import build_script_fmu  # noqa: E402 (after the folders are on sys.path)
+
+# The suite tests a foreground process: run from a background job or nohup, the shell
+# gives pytest SIGINT ignored, and sea-fmu rightly keeps ignoring a signal ignored from
+# the start (sea_fmu.core.waiting.ignored_from_start), in this process and in the CLIs
+# it starts. So SIGINT gets Python's default handler here, as in a terminal, before
+# any test runs; the tests of the background case ignore it in their child explicitly.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 try:
     from hypothesis import HealthCheck, settings
