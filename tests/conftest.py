@@ -2,19 +2,10 @@
 
 import os
 import signal
-import sys
 import textwrap
-from pathlib import Path
 
 import pytest
-
-# Test modules live in folders that mirror sea_fmu/ (tests/core, tests/fmu, ...); a few
-# import another module's fixtures or drivers by name (test_rig_c uses test_hil's attacks),
-# so every folder is importable whatever order pytest collects them in.
-for _folder in sorted(Path(__file__).resolve().parent.iterdir()):
-    if _folder.is_dir() and any(_folder.glob("test_*.py")) and str(_folder) not in sys.path:
-        sys.path.append(str(_folder))
-from fmu_harness import build_script_fmu  # noqa: E402 (after the folders are on sys.path)
+from fmu_harness import build_script_fmu
 
 # The suite tests a foreground process: run from a background job or nohup, the shell
 # gives pytest SIGINT ignored, and sea-fmu rightly keeps ignoring a signal ignored from

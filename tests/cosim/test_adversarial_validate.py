@@ -56,7 +56,7 @@ from sea_fmu.fmu import native
 
 pytest.importorskip("fmpy")
 from native_harness import Slave, errors  # noqa: E402
-from test_native_synthesis import DEFAULTS, Driver, _compile, c_design  # noqa: E402
+from synth_driver import DEFAULTS, Driver, c_design, compile_driver  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
@@ -135,7 +135,7 @@ def me_fmu():
 
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
-    d = Driver(_compile(tmp_path_factory.mktemp("synth") / "synth_driver"))
+    d = Driver(compile_driver(tmp_path_factory.mktemp("synth") / "synth_driver"))
     yield d
     code, err = d.close()
     assert code == 0, err

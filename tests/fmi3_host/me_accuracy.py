@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+TESTS = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(TESTS / "fmu"), str(TESTS)]  # the test module and its helpers
 
 import test_model_exchange as t  # noqa: E402
 

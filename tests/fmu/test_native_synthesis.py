@@ -42,12 +42,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import waits
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 fmpy = pytest.importorskip("fmpy")
 from native_harness import Slave, errors  # noqa: E402
+from synth_driver import (  # noqa: E402
+    CC,
+    DEFAULTS,
+    SYNTH_SOURCES,
+    WARNINGS,
+    Driver,
+    c_design,
+    compile_driver,
+    request,
+)
 
 from sea_fmu.core import interface  # noqa: E402
 from sea_fmu.core.controller import ControllerConfig, SeaControllerModel  # noqa: E402
@@ -55,67 +64,23 @@ from sea_fmu.core.impedance import compensator  # noqa: E402
 from sea_fmu.core.params import DesignWeights  # noqa: E402
 from sea_fmu.core.synthesis import h2_two_dof, spectral_factor  # noqa: E402
 from sea_fmu.fmu import native  # noqa: E402
-from sea_fmu.fmu.native import build_native_fmus, native_source_dir  # noqa: E402
+from sea_fmu.fmu.native import build_native_fmus  # noqa: E402
 
 pytestmark = pytest.mark.slow
 
-CC = os.environ.get("CC", "cc").split()
 if shutil.which(CC[0]) is None:
     pytest.skip("no C compiler", allow_module_level=True)
 
-TESTS = Path(__file__).resolve().parents[1]
-DRIVER = TESTS / "c_synth" / "synth_driver.c"
-SYNTH_SOURCES = ("sea_synthesis.c", "poly.c", "sea_linalg.c")
-WARNINGS = ("-Wall", "-Wextra", "-std=c99", "-pedantic", "-Werror")
 SANITIZE = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer",
             "-fno-sanitize-recover=all", "-g", "-O1")
 RTOL = 1e-9
-#: The driver's argument order (synth_driver.c).
-ORDER = ("J_A", "b_f", "K_s", "K_pv", "K_iv", "omega_max", "rho", "lam", "k", "Kp", "Ki", "Ts",
-         "T_f", "compensator_cutoff_hz", "I_d", "T_d")
-CODES = ("structure", "compensator_kind", "method", "pade_order")
-DEFAULTS = {v.name: v.start for v in interface.variables("SeaController")
-            if v.causality == "parameter"}
 IDENTIFIED = {"J_A": 7.6e-4, "b_f": 0.0071, "K_s": 0.0512, "K_pv": 0.0431, "K_iv": 1.262}
 
 
 # ----------------------------------------------------------------------------- the driver
-def _compile(out: Path, flags: tuple[str, ...] = ()) -> Path:
-    src = native_source_dir()
-    cmd = [*CC, *WARNINGS, "-O2", *flags, "-I", str(src), str(DRIVER),
-           *(str(src / f) for f in SYNTH_SOURCES), "-o", str(out), "-lm"]
-    run = subprocess.run(cmd, capture_output=True, text=True)
-    assert run.returncode == 0 and not run.stderr.strip(), run.stderr
-    return out
-
-
-class Driver:
-    """The C synthesis behind a pipe: one request a line, the answer up to "end"."""
-
-    def __init__(self, exe: Path, env=None):
-        self.proc = subprocess.Popen([str(exe)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, env=env)
-
-    def ask(self, request: str) -> list[str]:
-        assert self.proc.stdin is not None and self.proc.stdout is not None
-        self.proc.stdin.write(request + "\n")
-        self.proc.stdin.flush()
-        lines = []
-        while (line := self.proc.stdout.readline().rstrip("\n")) != "end":
-            assert line or self.proc.poll() is None, "the driver died"
-            lines.append(line)
-        return lines
-
-    def close(self) -> tuple[int, str]:
-        assert self.proc.stdin is not None and self.proc.stderr is not None
-        self.proc.stdin.close()
-        code = self.proc.wait(timeout=waits.SUBPROCESS)
-        return code, self.proc.stderr.read()
-
-
 @pytest.fixture(scope="module")
 def plain_exe(tmp_path_factory) -> Path:
-    return _compile(tmp_path_factory.mktemp("synth") / "synth_driver")
+    return compile_driver(tmp_path_factory.mktemp("synth") / "synth_driver")
 
 
 @pytest.fixture(scope="module")
@@ -124,36 +89,6 @@ def driver(plain_exe):
     yield d
     code, err = d.close()
     assert code == 0, err
-
-
-def _request(values: dict) -> str:
-    return "synth " + " ".join([*(repr(float(values[n])) for n in ORDER),
-                                *(str(int(values[n])) for n in CODES)])
-
-
-def _parse(lines: list[str]) -> dict | str:
-    if lines[0].startswith("error "):
-        return lines[0][len("error "):]
-    out: dict = {}
-    it = iter(lines)
-    for line in it:
-        head, *rest = line.split()
-        if head in ("torque", "compensator", "velocity"):
-            n, k = int(rest[0]), int(rest[1])
-            rows = {}
-            for key in "ABCD":
-                key_line = next(it).split()
-                assert key_line[0] == key
-                rows[key] = np.array([float(x) for x in key_line[1:]])
-            out[head] = (rows["A"].reshape(n, n), rows["B"].reshape(n, k), rows["C"], rows["D"])
-        else:
-            out[head] = np.array([float(x) for x in rest[1:]])
-    return out
-
-
-def c_design(driver: Driver, values: dict) -> dict | str:
-    """The C design of ``values`` (FMU parameter names), or its refusal."""
-    return _parse(driver.ask(_request(values)))
 
 
 def core_model(values: dict) -> SeaControllerModel:
@@ -586,16 +521,16 @@ def test_a_delayed_plant_state_rolls_back_with_its_delay_line(native_fmus):
 def test_the_synthesis_runs_clean_under_address_and_undefined_sanitizers(plain_exe, tmp_path):
     """The driver built with -fsanitize=address,undefined designs Table 1, other plants
     and the refusals with no report and the answers of the plain build."""
-    exe = _compile(tmp_path / "synth_sanitized", SANITIZE)
+    exe = compile_driver(tmp_path / "synth_sanitized", SANITIZE)
     plain = Driver(plain_exe)
     env = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
                UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
     sanitized = Driver(exe, env=env)
-    requests = [_request(DEFAULTS | v) for v in (*TABLE_1, *OTHERS, *(r for r, _ in REFUSALS))]
+    requests = [request(DEFAULTS | v) for v in (*TABLE_1, *OTHERS, *(r for r, _ in REFUSALS))]
     requests += ["spectral 5 1.0 0.0 5.0 0.0 4.0", "roots 4 1.0 -6.0 11.0 -6.0",
                  "h2 4 1.0 3.0 2.0 0.0 2 1.0 1.0 0.0005 1.0 1.0"]
-    for request in requests:
-        assert sanitized.ask(request) == plain.ask(request), request
+    for line in requests:
+        assert sanitized.ask(line) == plain.ask(line), line
     code, err = sanitized.close()
     assert code == 0 and "runtime error" not in err and "AddressSanitizer" not in err, err
     plain.close()

@@ -17,12 +17,12 @@ from __future__ import annotations
 import csv
 import re
 import subprocess
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from host_tools import OMS
+from oms_ssp import write_ssp
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP = 0.5  # [s]
@@ -49,75 +49,6 @@ CONNECTIONS = (("controller", "omega_d", "plant", "omega_d"),
                ("plant", "omega_L", "arm", "omega_L"),
                ("arm", "tau_h", "plant", "tau_h"))
 
-_NS = ('xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
-       'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
-       'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
-       'xmlns:oms="https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/'
-       'oms.xsd"')
-
-
-def _component(name: str) -> str:
-    fmu, connectors, parameters = COMPONENTS[name]
-    conns = "".join(f'<ssd:Connector name="{c}" kind="{k}"><ssc:Real/></ssd:Connector>'
-                    for c, k in connectors.items())
-    pars = "".join(f'<ssv:Parameter name="{p}"><ssv:{t} value="{v}"/></ssv:Parameter>'
-                   for p, (t, v) in parameters.items())
-    return (f'<ssd:Component name="{name}" type="application/x-fmu-sharedlibrary" '
-            f'source="resources/{fmu}.fmu"><ssd:Connectors>{conns}</ssd:Connectors>'
-            '<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>'
-            f'<ssv:ParameterSet version="1.0" name="{name}"><ssv:Parameters>{pars}'
-            '</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>'
-            '</ssd:ParameterBindings></ssd:Component>')
-
-
-def _oms_annotation(info: str) -> str:
-    return ('<ssd:Annotations><ssc:Annotation type="org.openmodelica"><oms:Annotations>'
-            f'{info}</oms:Annotations></ssc:Annotation></ssd:Annotations>')
-
-
-def ssd() -> str:
-    """The loop's SystemStructure.ssd, with OMSimulator's annotations (fixed step 1 ms)."""
-    connections = "".join(f'<ssd:Connection startElement="{a}" startConnector="{b}" '
-                          f'endElement="{c}" endConnector="{d}"/>' for a, b, c, d in CONNECTIONS)
-    master = ('<oms:SimulationInformation><oms:FixedStepMaster description="oms-ma" '
-              'stepSize="0.001" absoluteTolerance="0.0001" relativeTolerance="0.0001"/>'
-              '</oms:SimulationInformation>')
-    experiment = '<oms:SimulationInformation resultFile="loop_res.csv" loggingInterval="0" ' \
-                 'bufferSize="10"/>'
-    return ('<?xml version="1.0" encoding="UTF-8"?>\n'
-            f'<ssd:SystemStructureDescription {_NS} name="loop" version="1.0">'
-            '<ssd:System name="root"><ssd:Elements>'
-            + "".join(_component(n) for n in COMPONENTS)
-            + f'</ssd:Elements><ssd:Connections>{connections}</ssd:Connections>'
-            + _oms_annotation(master) + '</ssd:System>'
-            + f'<ssd:DefaultExperiment startTime="0" stopTime="{STOP}">'
-            + _oms_annotation(experiment) + '</ssd:DefaultExperiment>'
-            '</ssd:SystemStructureDescription>\n')
-
-
-def _without_dependencies(fmu: Path) -> dict[str, bytes]:
-    with zipfile.ZipFile(fmu) as z:
-        members = {n: z.read(n) for n in z.namelist()}
-    text = members["modelDescription.xml"].decode()
-    members["modelDescription.xml"] = re.sub(r' dependencies="[^"]*"', "", text).encode()
-    return members
-
-
-def write_ssp(path: Path, fmus: dict[str, Path], declared: bool = True) -> Path:
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
-        z.writestr("SystemStructure.ssd", ssd())
-        for fmu, _, _ in COMPONENTS.values():
-            if declared:
-                z.write(fmus[fmu], f"resources/{fmu}.fmu")
-                continue
-            inner = path.parent / f"{fmu}-nodeps.fmu"
-            with zipfile.ZipFile(inner, "w", zipfile.ZIP_DEFLATED) as f:
-                for name, data in _without_dependencies(fmus[fmu]).items():
-                    f.writestr(name, data)
-            z.write(inner, f"resources/{fmu}.fmu")
-    return path
-
-
 def run_oms(ssp: Path) -> tuple[subprocess.CompletedProcess, Path]:
     result = ssp.with_suffix(".csv")
     # generous: the run itself takes well under a second; the FMUs are extracted first
@@ -135,7 +66,7 @@ def fmus() -> dict[str, Path]:
 
 
 def test_omsimulator_runs_the_native_impedance_loop_without_an_algebraic_loop(fmus, tmp_path):
-    run, result = run_oms(write_ssp(tmp_path / "loop.ssp", fmus))
+    run, result = run_oms(write_ssp(tmp_path / "loop.ssp", fmus, COMPONENTS, CONNECTIONS, STOP))
     log = run.stdout + run.stderr
     assert run.returncode == 0, log
     assert not LOOP_MESSAGE.search(log), log
@@ -153,5 +84,6 @@ def test_omsimulator_runs_the_native_impedance_loop_without_an_algebraic_loop(fm
 
 def test_without_the_declared_dependencies_omsimulator_sees_an_algebraic_loop(fmus, tmp_path):
     """The negative control: what the test above checks is what the FMUs declare."""
-    run, _ = run_oms(write_ssp(tmp_path / "loop.ssp", fmus, declared=False))
+    run, _ = run_oms(write_ssp(tmp_path / "loop.ssp", fmus, COMPONENTS, CONNECTIONS, STOP,
+                                 declared=False))
     assert LOOP_MESSAGE.search(run.stdout + run.stderr), run.stdout + run.stderr

@@ -40,6 +40,7 @@ import pytest
 import waits
 import yaml
 from host_tools import FMUSIM, OMS
+from oms_ssp import write_ssp
 from rig_process import RIG_COMMANDS, RigProcess
 from udp_fault_proxy import FaultProxy, Faults
 
@@ -464,31 +465,26 @@ def bridge_fmu_library(fmu: Path, tmp_path: Path) -> Path:
 
 @pytest.mark.skipif(not OMS.is_file(), reason=f"OMSimulator not found at {OMS} "
                     "(../shared/tools/omsimulator, see ../shared/tools/README.md)")
-def test_omsimulator_runs_controller_and_native_bridge_with_no_python(bridge_fmu, tmp_path,
-                                                                     monkeypatch):
+def test_omsimulator_runs_controller_and_native_bridge_with_no_python(bridge_fmu, tmp_path):
     """OMSimulator's CLI runs native controller + native bridge (an SSP) against a
     real-time ``sea-fmu rig`` for 1 s with no libpython mapped in its process; the rig
     served the whole run and saw the STOP; the record moved (the rig's noise fed back)."""
-    import test_omsimulator_loop as oms_loop
-
     from sea_fmu.fmu.native import native_fmu_path
 
     stop = 1.0
     rig = _realtime_rig()
-    # test_omsimulator_loop's SSP writer, with this loop's components and connections
-    monkeypatch.setattr(oms_loop, "STOP", stop)
-    monkeypatch.setattr(oms_loop, "COMPONENTS", {
+    components = {
         "controller": ("SeaController", {"tau_meas": "input", "phi_L_meas": "input",
                                          "omega_d": "output"}, {"Ts": ("Real", 0.001)}),
         "plant": ("SeaPlantBridge", {"omega_d": "input", "tau_L_meas": "output",
                                      "phi_L": "output", "tau_L": "output"},
-                  {"port": ("Integer", rig.port), "timeout": ("Real", 5.0)})})
-    monkeypatch.setattr(oms_loop, "CONNECTIONS", (
-        ("controller", "omega_d", "plant", "omega_d"),
-        ("plant", "tau_L_meas", "controller", "tau_meas"),
-        ("plant", "phi_L", "controller", "phi_L_meas")))
-    ssp = oms_loop.write_ssp(tmp_path / "loop.ssp", {
-        "SeaController": native_fmu_path("SeaController"), "SeaPlantBridge": bridge_fmu})
+                  {"port": ("Integer", rig.port), "timeout": ("Real", 5.0)})}
+    connections = (("controller", "omega_d", "plant", "omega_d"),
+                   ("plant", "tau_L_meas", "controller", "tau_meas"),
+                   ("plant", "phi_L", "controller", "phi_L_meas"))
+    ssp = write_ssp(tmp_path / "loop.ssp", {
+        "SeaController": native_fmu_path("SeaController"), "SeaPlantBridge": bridge_fmu},
+        components, connections, stop)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
     proc = subprocess.Popen([str(OMS), ssp.name, f"--stopTime={stop}", "--resultFile=r.csv",
                              f"--tempDir={tmp_path}"], cwd=tmp_path, env=env,
