@@ -129,11 +129,8 @@ def sweep_cmd(
     rate = f" ({res.ran / res.seconds:.1f} runs/s)" if res.ran and res.seconds else ""
     typer.echo(f"{len(res.table.rows)} rows: {counts}; {res.ran} run now in "
                f"{res.seconds:.1f} s{rate}")
-    from sea_fmu.plots.units import column_unit, sweep_units  # (no matplotlib)
-
-    metrics, units = sweep_units(sweep)
     for r in res.pass_rates:
-        unit = column_unit(r["metric"], metrics, units)
+        unit = sweep.column_unit(r["metric"])
         limit = r["limit"] + (f" {unit}" if unit not in ("", "1") else "")
         typer.echo(f"pass: {r['variant']}: {limit}: {r['passed']}/{r['runs']} "
                    f"({100 * r['rate']:.1f} %)" if r["runs"] else

@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from sea_fmu.plots import style
-from sea_fmu.plots.units import column_unit, sweep_units
 
 __all__ = ["write_figures"]
 
@@ -43,31 +42,30 @@ def write_figures(table, sweep, rates: list[dict[str, Any]], folder: Path, varyi
         return _write(table, sweep, rates, Path(folder), varying, fmt, save)
 
 
-def _label(column: str, metrics, units) -> str:
-    return style.unit_label(column, column_unit(column, metrics, units))
+def _label(column: str, sweep) -> str:
+    return style.unit_label(column, sweep.column_unit(column))
 
 
 def _write(table, sweep, rates, folder, varying, fmt, save) -> list[str]:
     variants = sweep.variants
     colours = style.colours(len(variants))
-    metrics, units = sweep_units(sweep)
     names: list[str] = []
     numeric_params = [p for p in table.parameters
                       if table.rows and _numbers(table.column(p)).size == len(table.rows)]
     title = sweep.prepared.scenario.name
     not_ok = sum(1 for r in table.rows if r["status"] != "ok")
     for m in varying:
-        names.append(_histogram(table, m, variants, colours, not_ok, title, metrics, units,
+        names.append(_histogram(table, m, variants, colours, not_ok, title, sweep,
                                 folder, fmt, save))
         if numeric_params:
             names.append(_against(table, m, numeric_params, variants, colours, title,
-                                  metrics, units, folder, fmt, save))
+                                  sweep, folder, fmt, save))
     if rates:
         names.append(_pass_rates(rates, variants, colours, title, folder, fmt, save))
     return names
 
 
-def _histogram(table, m, variants, colours, not_ok, title, metrics, units, folder, fmt,
+def _histogram(table, m, variants, colours, not_ok, title, sweep, folder, fmt,
                save) -> str:
     groups = [_numbers(table.column(m, v, ok_only=True)) for v in variants]
     allx = np.concatenate([g for g in groups if g.size]) if any(g.size for g in groups) \
@@ -76,11 +74,11 @@ def _histogram(table, m, variants, colours, not_ok, title, metrics, units, folde
     ax = fig.add_gridspec(1, 1, **margins).subplots()
     bins = np.histogram_bin_edges(allx, bins=min(40, max(5, int(np.sqrt(allx.size)))))
     present = [(g, v, c) for g, v, c in zip(groups, variants, colours, strict=True) if g.size]
-    unit = column_unit(m, metrics, units)
+    unit = sweep.column_unit(m)
     ax.hist([g for g, _, _ in present], bins=bins, color=[c for _, _, c in present],
             label=[f"{v} (median {np.median(g):.4g}{' ' + unit if unit not in ('', '1') else ''})"
                    for g, v, _ in present])
-    ax.set_xlabel(_label(m, metrics, units))
+    ax.set_xlabel(_label(m, sweep))
     ax.set_ylabel("runs [1]")
     ax.set_title(f"{title}: {m}, {table.rows[-1]['sample'] + 1} samples"
                  + (f" ({not_ok} runs not ok, left out)" if not_ok else ""))
@@ -91,7 +89,7 @@ def _histogram(table, m, variants, colours, not_ok, title, metrics, units, folde
     return fname
 
 
-def _against(table, m, params, variants, colours, title, metrics, units, folder, fmt,
+def _against(table, m, params, variants, colours, title, sweep, folder, fmt,
              save) -> str:
     n = len(params)
     ncols = min(n, 3)
@@ -107,11 +105,11 @@ def _against(table, m, params, variants, colours, title, metrics, units, folder,
                     and isinstance(r.get(m), int | float)]
             a.plot([r[p] for r in rows], [r[m] for r in rows], ".", ms=3, color=c,
                    alpha=0.6, label=v)
-        a.set_xlabel(_label(p, metrics, units))
+        a.set_xlabel(_label(p, sweep))
         a.xaxis.get_major_locator().set_params(nbins=4)   # parameter values: few, no overlap
         a.grid(True, alpha=0.3)
         if k % ncols == 0:
-            a.set_ylabel(_label(m, metrics, units))
+            a.set_ylabel(_label(m, sweep))
     for k in range(n, nrows * ncols):
         axes[k].set_visible(False)
     style.legend(axes[0])

@@ -401,6 +401,16 @@ class Sweep:
         """``file:line`` of ``("sweep", ...)``."""
         return adapter.where(self.file, self.lines, loc)
 
+    def column_unit(self, column: str) -> str:
+        """The unit of a column of the sweep's table: a parameter or signal of its FMUs,
+        or ``metric.figure`` (:func:`sea_fmu.analysis.metrics.column_unit`)."""
+        from sea_fmu.analysis.metrics import column_unit
+
+        prep = self.prepared
+        units = {f"{inst}.{var}": info.unit(var)
+                 for inst, info in prep.infos.items() for var in info.variables}
+        return column_unit(column, dict(prep.scenario.active_metrics()), units)
+
     def definition(self) -> dict[str, Any]:
         """What ``sweep.json`` records of the definition."""
         return {"scenario": str(self.file), "name": self.prepared.scenario.name,

@@ -22,7 +22,8 @@ def unit(model: str, name: str) -> str:
 
 # one table of figures per kind, as compute() returns them (the figures are invented;
 # the units are the interface's)
-UNITS = {"plant.tau_L": unit("SeaPlant", "tau_L"), "controller.tau_ref": "N.m",
+UNITS = {"plant.tau_L": unit("SeaPlant", "tau_L"), "plant.phi_L": unit("SeaPlant", "phi_L"),
+         "controller.tau_ref": "N.m",
          "controller.omega_d": unit("SeaController", "omega_d")}
 CASES = [
     ("tracking", {"kind": "tracking", "reference": "controller.tau_ref", "output": "plant.tau_L",
@@ -34,7 +35,8 @@ CASES = [
     ("saturation", {"kind": "saturation", "signal": "controller.omega_d", "limit": 50.0,
                     "time_s": 0.25, "fraction": 0.0625, "episodes": 3},
      "0.25 s at the limit 50 rad/s (6.25 % of the window, 3 episodes)"),
-    ("stiffness", {"kind": "stiffness", "K": 0.0684, "target": 0.0678, "ratio": 1.0088,
+    ("stiffness", {"kind": "stiffness", "torque": "plant.tau_L", "angle": "plant.phi_L",
+                   "K": 0.0684, "target": 0.0678, "ratio": 1.0088,
                    "theory": {"K": 0.0681}},
      "K = 0.0684 N.m/rad, target 0.0678 N.m/rad (ratio 1.009), theory 0.0681 N.m/rad"),
     ("frf", {"kind": "frf", "bandwidth_hz": math.nan, "phase_at_bandwidth_deg": math.nan,

@@ -315,7 +315,7 @@ def test_sweep_axes_carry_units(tmp_path):
 
 
 def test_figure_units_follow_the_metric_and_the_interface():
-    from sea_fmu.plots.units import column_unit
+    from sea_fmu.analysis.metrics import column_unit
 
     res = result("impedance")
     metrics = dict(res.scenario.active_metrics())
@@ -327,6 +327,14 @@ def test_figure_units_follow_the_metric_and_the_interface():
     assert column_unit("torque_tracking.command_rms", metrics, u) == "rad/s"
     assert column_unit("torque_tracking.n_samples", metrics, u) == "1"
     assert column_unit("plant.phi_L", metrics, u) == "rad"
+    # the summary lines take their units from the same rules
+    from sea_fmu.analysis.metrics import KINDS
+
+    for v in res.variants.values():
+        assert re.match(r"K = \S+ N\.m/rad, ",
+                        KINDS["stiffness"].summary(v.metrics["stiffness"], u))
+        assert re.match(r"RMS error \S+ N\.m, ",
+                        KINDS["tracking"].summary(v.metrics["torque_tracking"], u))
 
 
 def test_decimation_keeps_the_extremes_and_the_order():

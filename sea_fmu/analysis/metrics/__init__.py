@@ -19,6 +19,7 @@ floats or small frozen dataclasses with an ``as_dict`` for ``metrics.json``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from types import ModuleType
 from typing import Annotated, Any
 
@@ -33,6 +34,7 @@ from sea_fmu.analysis.metrics.base import (
     MetricSpec,
     WindowedStream,
     select,
+    unit_of,
     window,
 )
 from sea_fmu.analysis.metrics.damping import Decay, decay, overshoot_zeta
@@ -45,7 +47,7 @@ from sea_fmu.analysis.metrics.tracking import TrackingFigures
 from sea_fmu.analysis.metrics.tracking import tracking as tracking_error
 
 __all__ = ["KINDS", "MetricSpecUnion", "MetricSpec", "MetricError", "Context", "compute",
-           "stream", "Grid", "WindowedStream",
+           "stream", "figure_unit", "column_unit", "Grid", "WindowedStream",
            "select", "window", "tracking_error", "noise_std", "frf_estimate", "frf_bandwidth",
            "rendered_stiffness", "decay", "overshoot_zeta", "saturation_time",
            "TrackingFigures", "FrfEstimate", "Stiffness", "Decay", "Saturation"]
@@ -76,3 +78,24 @@ def stream(spec: MetricSpec, grid: Grid, context: Context) -> WindowedStream:
     a sink for the run's record (:mod:`sea_fmu.cosim.record`), then ``finish(context,
     decimated)`` gives what :func:`compute` gives on the whole record, to rounding."""
     return KINDS[spec.kind].Stream(spec, grid, context)
+
+
+def figure_unit(spec: Any, key: str, units: Mapping[str, str]) -> str:
+    """The unit of figure ``key`` (``theory.K`` for a nested one) of the metric ``spec``
+    (or of its figures' dictionary), from its kind's ``UNITS`` and the units of the
+    signals it reads (``units``: ``instance.variable`` -> unit); ``""`` if not known.
+    The summary lines and the figures' axes both take their units from here."""
+    kind = spec.get("kind") if isinstance(spec, Mapping) else getattr(spec, "kind", None)
+    module = KINDS.get(kind) if isinstance(kind, str) else None
+    return unit_of(module.UNITS if module else {}, key, spec, units)
+
+
+def column_unit(column: str, metrics: Mapping[str, Any], units: Mapping[str, str]) -> str:
+    """The unit of a results table's column: ``instance.variable`` (a parameter or a
+    signal, from ``units``) or ``metric.figure`` (``metrics``: metric name -> spec)."""
+    if column in units:
+        return units[column]
+    name, _, key = column.partition(".")
+    if name in metrics and key:
+        return figure_unit(metrics[name], key, units)
+    return ""

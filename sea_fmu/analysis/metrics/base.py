@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Annotated, Any, ClassVar
 
@@ -31,7 +31,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["MetricError", "MetricSpec", "Context", "StrictModel", "Finite", "VarRef", "REF",
-           "select", "window", "fmt", "with_unit", "Grid",
+           "select", "window", "fmt", "with_unit", "unit_of", "Grid",
            "WindowedStream",
            "SequentialLstsq", "Moments"]
 
@@ -174,6 +174,45 @@ def with_unit(x: Any, unit: str | None, spec: str = ".4g") -> str:
     for a dimensionless ``1`` or an unknown unit)."""
     text = fmt(x, spec)
     return f"{text} {unit}" if unit and unit != "1" and text != "n/a" else text
+
+
+#: Units every kind's figures share, by the end of the figure's name.
+_BY_SUFFIX = (("_hz", "Hz"), ("_deg", "deg"), ("_db", "dB"), ("_s", "s"))
+#: Figures that count something (dimensionless).
+_COUNTS = frozenset({"n_samples", "n_saturated", "n_bins", "n_extrema", "episodes"})
+
+
+def unit_of(rules: Mapping[str, str], key: str, refs: Any, units: Mapping[str, str]) -> str:
+    """The unit of figure ``key`` (``theory.K``: the leaf ``K``) of a metric kind whose
+    figures' units are ``rules`` (the kind's ``UNITS``), ``""`` if not known.
+
+    A rule is ``"1"`` (dimensionless), a field of the spec (``"output"``: the unit of
+    the signal it names, from ``units``: ``instance.variable`` -> unit) or a ratio of two
+    (``"torque/angle"``). ``refs`` holds those fields: the spec, or the figures'
+    dictionary (which carries them). A name ending ``_hz``, ``_deg``, ``_db`` or ``_s``
+    is in that unit and a count is ``1``, for every kind.
+    """
+    leaf = key.rsplit(".", 1)[-1]
+    for suffix, unit in _BY_SUFFIX:
+        if leaf.endswith(suffix):
+            return unit
+    if leaf in _COUNTS:
+        return "1"
+    rule = rules.get(leaf, "")
+    if rule in ("", "1"):
+        return rule
+
+    def signal_unit(field: str) -> str:
+        ref = refs.get(field) if isinstance(refs, Mapping) else getattr(refs, field, None)
+        return units.get(ref, "") if isinstance(ref, str) else ""
+
+    num, slash, den = rule.partition("/")
+    if not slash:
+        return signal_unit(num)
+    a, b = signal_unit(num), signal_unit(den)
+    if not a and not b:
+        return ""
+    return "1" if a == b else f"{a or '1'}/{b or '1'}"
 
 
 # ----------------------------------------------------------------------------- streaming

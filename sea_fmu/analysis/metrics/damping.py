@@ -29,6 +29,9 @@ from sea_fmu.analysis.metrics.base import (
 __all__ = ["Spec", "Decay", "decay", "overshoot_zeta", "compute", "summary", "Stream"]
 
 KIND = "damping"
+#: The unit of each figure (:func:`.base.unit_of`; the frequency by its name).
+UNITS = {"first_amplitude": "signal", "log_decrement": "1", "decay_ratio": "1",
+         "damping_ratio": "1", "damping_ratio_min": "1"}
 
 
 class Spec(MetricSpec):

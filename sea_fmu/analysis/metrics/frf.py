@@ -33,6 +33,8 @@ __all__ = ["Spec", "FrfEstimate", "frf_estimate", "frf_bandwidth", "theory_desig
            "compute", "summary", "Stream", "NOT_REACHED", "bandwidth_text"]
 
 KIND = "frf"
+#: The unit of each figure (:func:`.base.unit_of`; frequencies and phases by their names).
+UNITS = {"reference_gain": "output/input"}
 
 
 class Spec(MetricSpec):

@@ -19,12 +19,15 @@ from sea_fmu.analysis.metrics.base import (
     VarRef,
     WindowedStream,
     _arrays,
+    unit_of,
     with_unit,
 )
 
 __all__ = ["Spec", "noise", "compute", "summary", "Stream"]
 
 KIND = "noise"
+#: The unit of each figure (:func:`.base.unit_of`).
+UNITS = {"std": "signal"}
 
 
 class Spec(MetricSpec):
@@ -98,7 +101,7 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
 
 def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
-    return f"std {with_unit(f['std'], (units or {}).get(f.get('signal', '')))}"
+    return f"std {with_unit(f['std'], unit_of(UNITS, 'std', f, units or {}))}"
 
 
 class Stream(WindowedStream):

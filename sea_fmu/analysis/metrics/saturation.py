@@ -25,12 +25,15 @@ from sea_fmu.analysis.metrics.base import (
     _arrays,
     _sample_time,
     fmt,
+    unit_of,
     with_unit,
 )
 
 __all__ = ["Spec", "Saturation", "saturation", "compute", "summary", "Stream"]
 
 KIND = "saturation"
+#: The unit of each figure (:func:`.base.unit_of`).
+UNITS = {"limit": "signal", "fraction": "1"}
 
 
 class Spec(MetricSpec):
@@ -137,7 +140,7 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
 
 def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
-    unit = (units or {}).get(f.get("signal", ""))
+    unit = unit_of(UNITS, "limit", f, units or {})
     return (f"{fmt(f['time_s'])} s at the limit {with_unit(f['limit'], unit)} "
             f"({fmt(100 * f['fraction'], '.3g')} % of the window, {f['episodes']} episodes)")
 

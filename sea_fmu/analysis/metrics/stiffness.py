@@ -21,12 +21,17 @@ from sea_fmu.analysis.metrics.base import (
     WindowedStream,
     _arrays,
     fmt,
+    unit_of,
+    with_unit,
 )
 from sea_fmu.analysis.metrics.frf import theory_design
 
 __all__ = ["Spec", "Stiffness", "rendered_stiffness", "compute", "summary", "Stream"]
 
 KIND = "stiffness"
+#: The unit of each figure (:func:`.base.unit_of`): ``K`` in torque per angle.
+UNITS = {"K": "torque/angle", "target": "torque/angle", "intercept": "torque", "r2": "1",
+         "ratio": "1"}
 
 
 class Spec(MetricSpec):
@@ -130,12 +135,13 @@ def _theory(params: dict[str, Any], phi: np.ndarray, t: np.ndarray) -> dict[str,
 
 
 def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
-    """The line ``sea-fmu run`` prints (``K`` is always [N.m/rad]: ``units`` not needed)."""
-    text = f"K = {fmt(f['K'])} N.m/rad"
+    """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
+    unit = unit_of(UNITS, "K", f, units or {})
+    text = f"K = {with_unit(f['K'], unit)}"
     if "target" in f:
-        text += f", target {fmt(f['target'])} N.m/rad (ratio {fmt(f['ratio'], '.3f')})"
+        text += f", target {with_unit(f['target'], unit)} (ratio {fmt(f['ratio'], '.3f')})"
     if isinstance(f.get("theory"), dict):
-        text += f", theory {fmt(f['theory']['K'])} N.m/rad"
+        text += f", theory {with_unit(f['theory']['K'], unit)}"
     return text
 
 

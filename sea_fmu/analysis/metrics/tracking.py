@@ -18,12 +18,16 @@ from sea_fmu.analysis.metrics.base import (
     WindowedStream,
     _arrays,
     fmt,
+    unit_of,
     with_unit,
 )
 
 __all__ = ["Spec", "TrackingFigures", "tracking", "compute", "summary", "Stream"]
 
 KIND = "tracking"
+#: The unit of each figure (:func:`.base.unit_of`): the output's, the reference's, the command's.
+UNITS = {"rms_error": "output", "max_error": "output", "rms_reference": "reference",
+         "relative_rms": "1", "command_rms": "command", "command_max_abs": "command"}
 
 
 class Spec(MetricSpec):
@@ -98,7 +102,7 @@ def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
 
 def summary(f: dict[str, Any], units: Mapping[str, str] | None = None) -> str:
     """The line ``sea-fmu run`` prints (``units``: column -> unit)."""
-    unit = (units or {}).get(f.get("output", ""))
+    unit = unit_of(UNITS, "rms_error", f, units or {})
     return (f"RMS error {with_unit(f['rms_error'], unit)}, max "
             f"{with_unit(f['max_error'], unit)} "
             f"({fmt(100 * f['relative_rms'], '.3g')} % of the reference RMS)")
