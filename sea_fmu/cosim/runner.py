@@ -46,6 +46,7 @@ run and in total, and the values it keeps (:func:`~.scenario.check_costs`).
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import shutil
@@ -64,6 +65,7 @@ from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.inputfile import InputFileError
 from sea_fmu.cosim.compiled import CompiledLoopUnsupported, run_as_master
 from sea_fmu.cosim.fmi import ModelInfo
+from sea_fmu.cosim.forked import ForkedCall
 from sea_fmu.cosim.interrupt import deferred
 from sea_fmu.cosim.jsonsafe import jsonable
 from sea_fmu.cosim.master import Master
@@ -97,6 +99,7 @@ from sea_fmu.cosim.scenario.fmus import effective_parameters, run_plan
 from sea_fmu.cosim.scenario.load import load_scenario
 from sea_fmu.cosim.scenario.schema import Scenario, ScenarioError, Variant, split_ref
 from sea_fmu.cosim.tempdirs import make_temp_dir
+from sea_fmu.plots import check_format, warm_up
 
 __all__ = ["RunResult", "VariantResult", "Prepared", "prepare", "run", "effective_parameters",
            "compute_metrics", "write_csv", "write_plots", "build_master",
@@ -533,9 +536,7 @@ def run(scenario_or_path: Prepared | Scenario | str | Path, out_dir: str | Path 
     KeyboardInterrupt
         On Ctrl-C: the variants finished before it are written whole, no other file.
     """
-    from sea_fmu.plots import check_format  # before anything runs (no matplotlib here)
-
-    check_format(plot_format)
+    check_format(plot_format)  # before anything runs
     with _progress.reporting(_reporter(progress)):
         prep = scenario_or_path if isinstance(scenario_or_path, Prepared) else prepare(
             scenario_or_path, out_dir, stop_time, variants, write, native,
@@ -565,8 +566,13 @@ def _run_prepared(prep: Prepared, plots: bool, plot_format: str, pace: dict | No
     if memmap is not None:
         Path(memmap).mkdir(parents=True, exist_ok=True)
     res = RunResult(sc, results, None, [], {}, scenario_warnings(sc, infos), prep.skipped)
-    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs], plot_format) \
-        if tmp is not None else None
+    # the figures are drawn in a child forked now, which imports matplotlib meanwhile (not
+    # beside a paced run: it would take the other core from it)
+    figures = ForkedCall.start(functools.partial(warm_up, plot_format),
+                               write_plots) \
+        if tmp is not None and plots and pace is None else None
+    writer = _Writer(res, prep.target, plots, tmp, [v.name for v in runs], plot_format,
+                     figures) if tmp is not None else None
     if writer is not None:  # the variants' files go into the new folder, put in place whole
         writer.out_dir = staging.path
     try:
@@ -596,6 +602,8 @@ def _run_prepared(prep: Prepared, plots: bool, plot_format: str, pace: dict | No
             with _progress.phase(f"{sc.name}: results into {prep.target}"):
                 _place(staging, res)
     finally:
+        if figures is not None:
+            figures.close()
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
         if staging is not None:
@@ -761,9 +769,10 @@ class _Writer:
     """Moves each variant's results into ``out_dir`` when it has finished (module doc)."""
 
     def __init__(self, res: RunResult, out_dir: Path, plots: bool, tmp: Path,
-                 planned: list[str], plot_format: str = "png"):
+                 planned: list[str], plot_format: str = "png",
+                 figures: ForkedCall | None = None):
         self.res, self.out_dir, self.plots, self.tmp = res, out_dir, plots, tmp
-        self.planned, self.plot_format = planned, plot_format
+        self.planned, self.plot_format, self.figures = planned, plot_format, figures
         self.written: list[str] = []
 
     def commit(self, name: str) -> None:
@@ -806,6 +815,8 @@ class _Writer:
         """The figures, each over every variant: drawn once, with the last variant."""
         if len(self.written) + 1 < len(self.planned):
             return []
+        if self.figures is not None:  # drawn in the child forked before the runs
+            return self.figures.call(self.res, self.tmp, None, self.plot_format)
         return write_plots(self.res, self.tmp, fmt=self.plot_format)
 
 

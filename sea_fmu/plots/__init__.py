@@ -24,7 +24,7 @@ from typing import Any
 from sea_fmu.core.errors import SeaFmuError
 
 __all__ = ["FORMATS", "DEFAULT_FORMAT", "PlotFormatError", "check_format", "metric_figure",
-           "DRAWN_KINDS"]
+           "DRAWN_KINDS", "warm_up"]
 
 #: File formats a figure can be written in (matplotlib's names).
 FORMATS = ("png", "svg", "pdf")
@@ -63,3 +63,23 @@ def metric_figure(kind: str, spec: Any, name: str, runs: list, units: dict[str, 
 
     with style.context():
         return import_module(f"sea_fmu.plots.{kind}").draw(spec, name, runs, units, scenario)
+
+
+def warm_up(fmt: str = DEFAULT_FORMAT) -> None:
+    """Import what drawing figures needs (matplotlib, the kinds' modules) and write one
+    tiny figure as ``fmt`` to memory (fonts, the backend, the image writer), so that the
+    first real figure costs only its own drawing (:mod:`sea_fmu.cosim.forked`)."""
+    import io
+    from importlib import import_module
+
+    from sea_fmu.plots import style
+
+    for kind in DRAWN_KINDS:
+        import_module(f"sea_fmu.plots.{kind}")
+    with style.context():
+        fig, margins = style.new_figure(1.0, 1.0)
+        ax = fig.add_gridspec(1, 1, **margins).subplots()
+        ax.plot([0.0, 1.0], [0.0, 1.0], label="x [1]")
+        ax.set_xlabel("t [s]")
+        ax.legend()
+        style.save(fig, io.BytesIO(), check_format(fmt))

@@ -233,17 +233,24 @@ print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))
     assert json.loads((tmp_path / "cli" / "metrics.json").read_text())
 
 
-def test_a_run_with_plots_imports_matplotlib_for_them(tmp_path):
-    """The check above can fail: the same interpreter imports it when it draws."""
+@pytest.mark.parametrize("second_thread", [False, True], ids=["forked", "in-process"])
+def test_a_run_with_plots_imports_matplotlib_where_it_draws(tmp_path, second_thread):
+    """The check above can fail: the figures are drawn in a child forked before the runs
+    (sea_fmu.cosim.forked), so the run's own process imports matplotlib only where it
+    draws them itself (a second thread alive: no fork)."""
     code = f"""
-import sys
+import sys, threading
 from sea_fmu.cosim.runner import run
+stop = threading.Event()
+if {second_thread}:
+    threading.Thread(target=stop.wait).start()
 run({str(SCENARIOS / 'impulse.yaml')!r}, out_dir='o', progress=False, native=True)
+stop.set()
 print('matplotlib' in sys.modules, 'matplotlib.pyplot' in sys.modules)
 """
     r = _python(code, tmp_path)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["True", "False"]  # drawn without pyplot
+    assert r.stdout.split() == [str(second_thread), "False"]  # never pyplot
     assert (tmp_path / "o" / "decay.png").is_file()
 
 
