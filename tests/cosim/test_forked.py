@@ -44,12 +44,14 @@ def _die() -> None:
 
 
 class _Unpicklable(Exception):
-    def __init__(self, a, b):  # pickle rebuilds it with one argument: it cannot
-        super().__init__(f"{a} and {b}")
+    """Carries a lock: no pickler can send it (not even tblib's, which another test's
+    import of distributed installs for every exception class in this process)."""
 
 
 def _fail_unpicklable() -> None:
-    raise _Unpicklable(1, 2)
+    exc = _Unpicklable("1 and 2")
+    exc.lock = threading.Lock()
+    raise exc
 
 
 def test_the_call_runs_in_the_child_after_its_warm_up():
