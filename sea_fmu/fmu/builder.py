@@ -379,7 +379,8 @@ def model_config_h(name: str, model: interface.Model, guid: str) -> str:
              f"#define FMU_COSIMULATION {int('cs' in c.interfaces)}",
              f"#define FMU_MODEL_EXCHANGE {int('me' in c.interfaces)}",
              f"#define MODEL_N_STATES {len(_states(model))}",
-             f"#define MODEL_N_INDICATORS {len(_indicators(model))}", ""]
+             f"#define MODEL_N_INDICATORS {len(_indicators(model))}",
+             f"#define N_INPUTS {len(_inputs(model))}", ""]
     lines += [f"#define VR_{_c_ident(v.name)} {vr}" for vr, v in enumerate(model.table)]
     lines.append("")
     if c.struct is not None:
@@ -388,6 +389,10 @@ def model_config_h(name: str, model: interface.Model, guid: str) -> str:
         lines += ["typedef struct { char unused; } ModelData;  /* the state is in value[] */"]
     lines += ["", "#endif /* MODEL_CONFIG_H */", ""]
     return "\n".join(lines)
+
+
+def _inputs(model: interface.Model) -> list[int]:
+    return [vr for vr, v in enumerate(model.table) if v.causality == "input"]
 
 
 def _start(v: interface.Variable, fixed: Mapping[str, float | int]):
@@ -408,7 +413,9 @@ def variables_c(name: str, model: interface.Model, fixed: Mapping[str, float | i
         lines.append(f"    /* {vr:2d} */ {{{_c_string(v.name)}, {_C_TYPE[v.type]}, "
                      f"CAUSALITY_{v.causality.upper()}, VARIABILITY_{v.variability.upper()}, "
                      f"{number}, {text}}},")
-    lines += ["};", ""]
+    lines += ["};", "", "/* the inputs' value references (doStep checks only these), then "
+              "N_VARIABLES */", "const unsigned int MODEL_INPUTS[N_INPUTS + 1] = {"
+              + "".join(f"{vr}, " for vr in _inputs(model)) + "N_VARIABLES};", ""]
     return "\n".join(lines)
 
 

@@ -22,7 +22,8 @@
  * variables in sea_fmu/core/interface.py: MODEL_IDENTIFIER_STRING, MODEL_GUID,
  * N_VARIABLES, one VR_<name> per variable, FMU_COSIMULATION and
  * FMU_MODEL_EXCHANGE (0 or 1: the interfaces the FMU has), MODEL_N_STATES,
- * MODEL_N_INDICATORS and the typedef ModelData; model_variables.c holds the table.
+ * MODEL_N_INDICATORS, N_INPUTS and the typedef ModelData; model_variables.c holds
+ * the table and the list of inputs.
  */
 #ifndef FMU_CORE_H
 #define FMU_CORE_H
@@ -61,6 +62,8 @@ typedef struct {
 #include "model_config.h"
 
 extern FMU_INTERNAL const VariableInfo MODEL_VARIABLES[N_VARIABLES];
+/* The value references of the inputs, in order, then N_VARIABLES. */
+extern FMU_INTERNAL const unsigned int MODEL_INPUTS[N_INPUTS + 1];
 
 /* The states of the FMI state machines these FMUs enter (FMI 2.0.4 4.2.4 and 3.2.4,
  * FMI 3.0 4.2 and 3.2). doStep is synchronous and never returns Discard or Pending

@@ -51,7 +51,7 @@ static int step_refused(const ModelInstance *comp, double t, double h, char *msg
 {
     char a[40], b[40];
     double ts, expected = instance_time(comp);
-    int vr;
+    int i;
     if (!(isfinite(h) && h > 0.0)) {
         sea_format_double(a, sizeof a, h);
         snprintf(msg, size, "communication step size must be finite and > 0, got %s s", a);
@@ -68,8 +68,9 @@ static int step_refused(const ModelInstance *comp, double t, double h, char *msg
                  "t = %s s", a, b);
         return 1;
     }
-    for (vr = 0; vr < N_VARIABLES; vr++) {
-        if (MODEL_VARIABLES[vr].causality == CAUSALITY_INPUT && !isfinite(comp->s.value[vr])) {
+    for (i = 0; i < N_INPUTS; i++) {
+        unsigned int vr = MODEL_INPUTS[i];
+        if (!isfinite(comp->s.value[vr])) {
             sea_format_double(a, sizeof a, t);
             snprintf(msg, size, "doStep at t = %s s rejected: input %s must be finite, got %s",
                      a, MODEL_VARIABLES[vr].name, isnan(comp->s.value[vr]) ? "nan" : "inf");
