@@ -39,6 +39,36 @@ def test_noise_removes_the_sinusoid_at_the_given_frequency():
     assert noise(x) > 10 * np.std(n)
 
 
+def _lstsq_noise(x, A):
+    coef, *_ = np.linalg.lstsq(A, x, rcond=None)
+    return float(np.std(x - A @ coef))
+
+
+@pytest.mark.parametrize("n", [4000, 20_000])  # one cached basis, one made afresh
+def test_noise_with_the_shared_basis_is_the_least_squares_residual(n):
+    """The sinusoid's basis and its solver are made once per time grid and reused: each
+    call gives what a fresh least-squares fit gives (1e-12 relative), for a new grid of
+    the same length too (a grid of another step), and where the basis is rank-deficient
+    (500 Hz sampled at 1 kHz: sin(2 pi f t) is zero at every sample) as ``lstsq`` with
+    its cut-off."""
+    from sea_fmu.analysis.metrics import noise as noise_module
+
+    rng = np.random.default_rng(3)
+    for t0, h, f in [(0.0, H, 2.0), (0.0, H, 2.0), (0.25, H, 2.0), (0.0, 2 * H, 2.0),
+                     (0.0, H, 3.0), (0.0, H, 500.0)]:
+        t = grid(t0, h, n)
+        w = 2 * np.pi * f * t
+        A = np.column_stack([np.ones_like(t), np.sin(w), np.cos(w)])
+        for _ in range(2):
+            x = 0.1 + 0.03 * np.sin(w + rng.uniform(0, 6)) + 1e-3 * rng.standard_normal(n)
+            assert noise(x, t=t, frequency=f) == pytest.approx(_lstsq_noise(x, A), rel=1e-12)
+    cached = [len(k[1]) // 8 for k in noise_module._BASES]
+    assert (n in cached) == (n <= noise_module._CACHED_SAMPLES)
+    assert len(noise_module._BASES) <= noise_module._MAX_BASES
+    with pytest.raises(metrics.MetricError, match="different lengths"):
+        noise(np.ones(10), t=grid(0.0, H, 11), frequency=2.0)
+
+
 def _chirp_record(f0=0.2, f1=40.0, method="logarithmic", T=20.0, settle=1.0):
     c = Chirp(1.0, f0, f1, T, method, start=0.5)
     t = grid(0.0, H, int(round((T + 0.5 + settle) / H)) + 1)

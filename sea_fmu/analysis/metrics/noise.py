@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
@@ -80,13 +81,48 @@ def noise(signal: np.ndarray, reference: np.ndarray | None = None, t: np.ndarray
         if t is None:
             raise MetricError("removing a sinusoid needs the times t")
         (tt,) = _arrays(t)
-        w = 2.0 * np.pi * frequency * tt
-        A = np.column_stack([np.ones_like(tt), np.sin(w), np.cos(w)])
+        x, tt = _arrays(x, tt)
+        A, pinv = _sinusoid_basis(tt, float(frequency))
     else:
         k = np.arange(x.size, dtype=float)
         A = np.column_stack([np.ones_like(k), k])
-    coef, *_ = np.linalg.lstsq(A, x, rcond=None)
-    return float(np.std(x - A @ coef))
+        pinv = _pinv(A)
+    return float(np.std(x - A @ (pinv @ x)))
+
+
+def _pinv(A: np.ndarray) -> np.ndarray:
+    """The least-squares solver of ``A`` as a matrix: ``pinv(A) @ x`` is the minimum-norm
+    solution that ``np.linalg.lstsq(A, x, rcond=None)`` gives (singular values below
+    ``eps * max(A.shape)`` times the largest count as zero)."""
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    keep = s > np.finfo(float).eps * max(A.shape) * (s[0] if s.size else 0.0)
+    inv = np.zeros_like(s)
+    inv[keep] = 1.0 / s[keep]
+    return (Vt.T * inv) @ U.T
+
+
+#: (frequency, times) -> (A, pinv(A)): a sweep's runs share one time grid, so the
+#: basis and its solver are made once; a few grids of at most _CACHED_SAMPLES samples
+#: are kept (7 doubles a sample: ~0.5 MiB each at the limit), longer ones made afresh.
+_BASES: dict[tuple[float, bytes], tuple[np.ndarray, np.ndarray]] = {}
+_MAX_BASES = 8
+_CACHED_SAMPLES = 10_000
+_BASES_LOCK = threading.Lock()
+
+
+def _sinusoid_basis(t: np.ndarray, frequency: float) -> tuple[np.ndarray, np.ndarray]:
+    key = (frequency, t.tobytes()) if t.size <= _CACHED_SAMPLES else None
+    hit = _BASES.get(key) if key is not None else None
+    if hit is None:
+        w = 2.0 * np.pi * frequency * t
+        A = np.column_stack([np.ones_like(t), np.sin(w), np.cos(w)])
+        hit = (A, _pinv(A))
+        if key is not None:
+            with _BASES_LOCK:  # a Dask worker may run metrics in several threads
+                while len(_BASES) >= _MAX_BASES:
+                    _BASES.pop(next(iter(_BASES)))
+                _BASES[key] = hit
+    return hit
 
 
 def compute(spec: Spec, data: np.ndarray, w: np.ndarray, context: Context
