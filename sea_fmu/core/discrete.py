@@ -1,8 +1,8 @@
 """Discrete-time realisations of the controller blocks, run by the controller FMU.
 
 Every block is a state-space system ``x+ = A x + B u, y = C x + D u`` obtained
-from continuous rational functions with a common denominator by
-:func:`scipy.signal.cont2discrete` (Tustin by default, ZOH selectable).
+from continuous rational functions with a common denominator, Tustin by default, ZOH
+selectable (:func:`to_discrete`: the formulas of :func:`scipy.signal.cont2discrete`).
 
 Saturation and anti-windup
 --------------------------
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
-from scipy.signal import cont2discrete
+from scipy import linalg
 
 from .errors import DesignError
 from .model import Rational
@@ -95,9 +95,29 @@ def discretise(numerators: list[np.ndarray], den: np.ndarray, Ts: float,
         # delayed plant (Pade poles far above the loop's); the blocks keep their accuracy
         # up to PADE_ORDER_MAX (tests/core/test_synthesis_delay.py measures it)
         warnings.filterwarnings("ignore", message="An ill-conditioned matrix")
-        Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), Ts,
-                                          method="bilinear" if method is Method.TUSTIN else "zoh")
-    return Ad, Bd, Cd, Dd
+        return to_discrete(A, B, C, D, Ts, method)
+
+
+def to_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Ts: float,
+                method: Method = Method.TUSTIN):
+    """``(Ad, Bd, Cd, Dd)`` of the continuous ``(A, B, C, D)`` sampled every ``Ts`` [s].
+
+    The operations of :func:`scipy.signal.cont2discrete` (``"bilinear"``: the generalised
+    bilinear transform with alpha = 1/2; ``"zoh"``: the exponential of the augmented
+    matrix), on :mod:`scipy.linalg` alone: importing :mod:`scipy.signal` costs about a
+    second of CPU before every run and sweep. ``tests/core/test_discrete.py`` checks the
+    two agree to the last bit.
+    """
+    if method is Method.TUSTIN:
+        alpha = 0.5
+        ima = np.eye(A.shape[0]) - alpha * Ts * A
+        Ad = linalg.solve(ima, np.eye(A.shape[0]) + (1.0 - alpha) * Ts * A)
+        Bd = linalg.solve(ima, Ts * B)
+        Cd = linalg.solve(ima.transpose(), C.transpose()).transpose()
+        return Ad, Bd, Cd, D + alpha * np.dot(C, Bd)
+    em = np.vstack((np.hstack((A, B)), np.zeros((B.shape[1], A.shape[0] + B.shape[1]))))
+    ms = linalg.expm(Ts * em)[:A.shape[0], :]
+    return ms[:, :A.shape[1]], ms[:, A.shape[1]:], C, D
 
 
 #: The sampled loop's matrix is squared at most this often by :func:`is_schur_stable`.

@@ -1,5 +1,7 @@
 """Discretised controller blocks against their continuous designs."""
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy.signal import cont2discrete, dlsim
@@ -151,3 +153,39 @@ def test_config_from_fmu_parameter_values():
 def test_config_from_bad_values_names_the_field(values, field):
     with pytest.raises(ParameterError, match=field):
         ControllerConfig.from_values(values)
+
+
+def _delayed_design(order):
+    from dataclasses import replace
+
+    from sea_fmu.core.params import SeaParams
+
+    return design_two_dof(replace(SeaParams(), T_d=0.005), pade_order=order)
+
+
+@pytest.mark.parametrize("method, scipy_name", [(Method.TUSTIN, "bilinear"),
+                                                (Method.ZOH, "zoh")])
+def test_to_discrete_is_scipys_cont2discrete_to_the_last_bit(method, scipy_name):
+    """sea_fmu's own sampling (no scipy.signal import) does the operations of
+    scipy.signal.cont2discrete: bit-identical blocks, one process, one machine. The
+    blocks of the Fig. 9 designs, of a delayed plant (Pade order 4, the ill-conditioned
+    case) and of random systems with several inputs and outputs."""
+    from sea_fmu.core.discrete import to_discrete
+
+    systems = []
+    for d in (TWO, PI, _delayed_design(4)):
+        for H in (d.C1, d.C2, d.CL):
+            if H is not None and np.size(H.den) > 1:
+                systems.append(realise([H.num], H.den))
+    rng = np.random.default_rng(7)
+    for n, m, p in [(1, 1, 1), (4, 2, 3), (7, 3, 2)]:
+        systems.append((rng.normal(size=(n, n)) * 50, rng.normal(size=(n, m)),
+                        rng.normal(size=(p, n)), rng.normal(size=(p, m))))
+    assert len(systems) >= 8
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for A, B, C, D in systems:
+            ours = to_discrete(A, B, C, D, TS, method)
+            theirs = cont2discrete((A, B, C, D), TS, method=scipy_name)[:4]
+            for a, b in zip(ours, theirs):
+                np.testing.assert_array_equal(a, b)

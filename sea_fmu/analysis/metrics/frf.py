@@ -14,7 +14,6 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
-from scipy import signal as _signal
 
 from sea_fmu.analysis.metrics.base import (
     Context,
@@ -147,6 +146,8 @@ def frf_estimate(t: np.ndarray, u: np.ndarray, y: np.ndarray, f_min: float, f_ma
         if nperseg is None:
             nperseg = max(256, u.size // 4)
         nperseg = min(int(nperseg), u.size)
+        from scipy import signal as _signal  # here: ~1 s of CPU to import, for H1 only
+
         f, Pxy = _signal.csd(u, y, fs=1.0 / h, nperseg=nperseg)
         _, Pxx = _signal.welch(u, fs=1.0 / h, nperseg=nperseg)
         _, Pyy = _signal.welch(y, fs=1.0 / h, nperseg=nperseg)
@@ -396,6 +397,8 @@ class Stream(WindowedStream):
         self.buffered = u.size - start
 
     def _segment(self, u: np.ndarray, y: np.ndarray) -> None:
+        from scipy import signal as _signal  # imported by the first segment (cached after)
+
         fs = 1.0 / self.h   # the nominal spacing (the median's is known at the end only)
         L = self.nperseg
         self.f, pxy = _signal.csd(u, y, fs=fs, nperseg=L, noverlap=0)
