@@ -536,7 +536,6 @@ def sensitivities(table: Table, variants: list[str], metrics: list[str]
         the metric is most sensitive to, in the sense of a monotonic relation.
     """
     import numpy as np
-    from scipy.stats import spearmanr
 
     out: dict[str, dict[str, dict[str, float]]] = {}
     for v in variants:
@@ -555,18 +554,42 @@ def sensitivities(table: Table, variants: list[str], metrics: list[str]
                 if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
                     res[p] = math.nan
                 else:
-                    res[p] = float(spearmanr(x[ok], y[ok]).statistic)
+                    res[p] = spearman(x[ok], y[ok])
             out[v][m] = res
     return out
+
+
+def _average_ranks(x):
+    """Ranks 1..n of ``x``, ties given the mean of their ranks (``rankdata``'s
+    ``"average"``)."""
+    import numpy as np
+
+    order = np.argsort(x, kind="mergesort")
+    sorted_x = x[order]
+    starts = np.flatnonzero(np.r_[True, sorted_x[1:] != sorted_x[:-1]])
+    ends = np.r_[starts[1:], x.size]
+    ranks = np.empty(x.size)
+    ranks[order] = np.repeat((starts + ends + 1) / 2.0, ends - starts)
+    return ranks
+
+
+def spearman(x, y) -> float:
+    """Spearman's rank correlation of ``x`` and ``y``: the correlation coefficient of
+    their average ranks, as :func:`scipy.stats.spearmanr`'s statistic (without importing
+    :mod:`scipy.stats`, about a second of CPU; ``tests/sweep/test_sweep.py`` compares)."""
+    import numpy as np
+
+    return float(np.corrcoef(_average_ranks(np.asarray(x, dtype=float)),
+                             _average_ranks(np.asarray(y, dtype=float)))[0, 1])
 
 
 def significance_level(n: int, level: float = 0.05) -> float:
     """``|rho|`` a Spearman correlation of ``n`` independent samples exceeds with
     probability ``level`` when there is no relation: ``z_(1 - level/2) / sqrt(n - 1)``
     (the large-sample normal approximation; ``nan`` below three samples)."""
-    from scipy.stats import norm
+    from scipy.special import ndtri  # the normal quantile (scipy.stats.norm.ppf)
 
-    return float(norm.ppf(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
+    return float(ndtri(1 - level / 2) / math.sqrt(n - 1)) if n >= 3 else math.nan
 
 
 def share_bins(n: int) -> int:
@@ -578,11 +601,11 @@ def share_level(n: int, bins: int, level: float = 0.05) -> float:
     """``eta^2`` a parameter with no relation exceeds with probability ``level`` (one-way
     analysis of variance of ``n`` runs in ``bins`` groups, F test; ``nan`` if
     ``n <= bins``)."""
-    from scipy.stats import f as f_dist
+    from scipy.special import fdtri  # the F quantile (scipy.stats.f.ppf)
 
     if n <= bins:
         return math.nan
-    F = float(f_dist.ppf(1 - level, bins - 1, n - bins))
+    F = float(fdtri(bins - 1, n - bins, 1 - level))
     return F * (bins - 1) / (F * (bins - 1) + n - bins)
 
 

@@ -29,11 +29,12 @@ FMU's start value. Distributions need a Real parameter; ``grid`` takes only
 ``values`` and ``linspace``; ``sobol`` needs a power of two samples.
 
 Sampling is reproducible: ``random`` draws from ``numpy.random.Generator(PCG64(
-SeedSequence(seed)))``, ``lhs`` and ``sobol`` are ``scipy.stats.qmc`` (scrambled)
-with that generator; each draws points in the unit cube that the variations map
-by their inverse distribution functions (a ``values`` or ``linspace`` axis by
-equal bins). Sample ``i`` gives the parameter named ``k``-th in ``noise_seeds``
-the value ``SeedSequence([seed, i]).generate_state(K)[k] >> 1`` (a non-negative
+SeedSequence(seed)))``, ``lhs`` and ``sobol`` are ``scipy.stats.qmc``'s (scrambled)
+with that generator (``lhs`` by :func:`latin_hypercube`, the same operations); each
+draws points in the unit cube that the variations map by their inverse distribution
+functions (a ``values`` or ``linspace`` axis by equal bins). Sample ``i`` gives the
+parameter named ``k``-th in ``noise_seeds`` the value
+``SeedSequence([seed, i]).generate_state(K)[k] >> 1`` (a non-negative
 32-bit integer), the same for every variant of the sample (common random
 numbers: the variants of a sample see the same sensor noise), so any sample can
 be rerun alone (``sea-fmu sweep SCENARIO --only i``) and gives the same numbers.
@@ -284,9 +285,7 @@ def unit_samples(method: str, n: int, d: int, seed: int) -> np.ndarray:
     if method == "random":
         u = rng.random((n, d))
     elif method == "lhs":
-        from scipy.stats import qmc
-
-        u = qmc.LatinHypercube(d=d, rng=rng).random(n)
+        u = latin_hypercube(rng, n, d)
     elif method == "sobol":
         from scipy.stats import qmc
 
@@ -294,6 +293,24 @@ def unit_samples(method: str, n: int, d: int, seed: int) -> np.ndarray:
     else:  # pragma: no cover - the schema allows no other
         raise ValueError(f"unknown method {method!r}")
     return np.clip(u, _UNIT_MARGIN, 1.0 - _UNIT_MARGIN)
+
+
+def latin_hypercube(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
+    """``scipy.stats.qmc.LatinHypercube(d=d, rng=rng).random(n)`` (scrambled, strength 1,
+    no optimisation): its operations, on numpy alone, because importing
+    :mod:`scipy.stats` costs about a second of CPU before a sweep's first run
+    (``tests/sweep/test_sweep_sampling.py`` checks the two agree to the last bit).
+
+    As scipy does, the points are drawn by a child of ``rng``'s seed sequence: ``n``
+    uniform offsets, then one shuffled ``1..n`` column per dimension.
+    """
+    bits = rng.bit_generator
+    child = np.random.Generator(type(bits)(bits.seed_seq.spawn(1)[0]))
+    offsets = child.uniform(size=(n, d))
+    perms = np.tile(np.arange(1, n + 1), (d, 1))
+    for i in range(d):
+        child.shuffle(perms[i, :])
+    return (perms.T - offsets) / n
 
 
 def _map_axis(var: _Variation, u: np.ndarray, resolved: dict[str, float]) -> list[Any]:

@@ -451,3 +451,43 @@ def test_variance_share_sees_what_spearman_misses(shape, x_share_above_level, rh
     if x_share_above_level:  # z is unrelated: the bins' scatter only
         assert sx > 5 * sz
     assert (abs(rho["p.x"]) < significance_level(400)) == rho_x_small
+
+
+def test_the_statistics_without_scipy_stats_are_scipys():
+    """The sweep's statistics avoid importing scipy.stats (about a second of CPU): the
+    Spearman statistic is scipy's to rounding (its ranks are exact, ties included), the
+    normal and F quantiles are the special functions scipy.stats calls (equal)."""
+    from scipy import stats
+
+    from sea_fmu.sweep.results import share_level, significance_level, spearman
+
+    rng = np.random.default_rng(11)
+    cases = [(rng.random(50), rng.random(50)),
+             (rng.integers(0, 5, 200).astype(float), rng.integers(0, 3, 200).astype(float)),
+             (np.arange(30.0), np.arange(30.0) ** 3), (np.arange(30.0), -np.arange(30.0)),
+             (rng.random(7), np.r_[1.0, 1.0, 2.0, 2.0, 2.0, 3.0, 0.5])]
+    for x, y in cases:
+        assert spearman(x, y) == pytest.approx(stats.spearmanr(x, y).statistic, rel=1e-13,
+                                               abs=1e-15)
+    for n in (3, 10, 400, 1024):
+        assert significance_level(n) == float(stats.norm.ppf(0.975) / np.sqrt(n - 1))
+    for n, bins in [(400, 20), (1024, 32), (12, 3)]:
+        F = float(stats.f.ppf(0.95, bins - 1, n - bins))
+        assert share_level(n, bins) == pytest.approx(F * (bins - 1) / (F * (bins - 1) + n - bins),
+                                                     rel=1e-14)
+
+
+@pytest.mark.parametrize(("n", "d", "seed"), [(512, 5, 0), (1, 1, 3), (97, 3, 12345)])
+def test_latin_hypercube_is_scipys_to_the_last_bit(n, d, seed):
+    """sea_fmu's Latin hypercube (no scipy.stats import) draws the points that
+    scipy.stats.qmc.LatinHypercube draws from the same generator: bit-identical, one
+    process, one machine (a scipy release that changes its algorithm fails here)."""
+    from scipy.stats import qmc
+
+    from sea_fmu.sweep.spec import latin_hypercube
+
+    def rng():
+        return np.random.default_rng(np.random.SeedSequence(seed))
+
+    np.testing.assert_array_equal(latin_hypercube(rng(), n, d),
+                                  qmc.LatinHypercube(d=d, rng=rng()).random(n))
