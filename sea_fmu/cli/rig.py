@@ -72,24 +72,37 @@ def _plant_line(built) -> None:
 
 
 def _run_native(command: list[str]) -> int:
-    """Run the C rig (it prints its own lines); pass Ctrl-C or SIGTERM on; its exit code."""
+    """Run the C rig (it prints its own lines); pass Ctrl-C or SIGTERM on; its exit code.
+
+    The handlers are set before the rig starts: a signal that arrives while ``Popen``
+    is still starting it (the rig may already be listening) is held and passed on once
+    the rig's process is known, instead of interrupting ``Popen`` and leaving the rig
+    running with nobody to stop it. A signal ignored from the start stays ignored (the
+    rig inherits that too).
+    """
     import subprocess
     import sys
 
-    sys.stdout.flush()
-    proc = subprocess.Popen(command)
-    previous = None
-    if not ignored_from_start(signal.SIGTERM):  # else the rig ignores it too (inherited)
-        previous = signal.signal(signal.SIGTERM, lambda signum, frame: proc.send_signal(signum))
+    proc: subprocess.Popen | None = None
+    held: list[int] = []
+
+    def forward(signum, frame):
+        if proc is None:
+            held.append(signum)
+        else:
+            proc.send_signal(signum)
+
+    previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)
+                if not ignored_from_start(sig)}
     try:
-        while True:
-            try:
-                return proc.wait()
-            except KeyboardInterrupt as exc:  # Ctrl-C (the rig got it too)
-                proc.send_signal(getattr(exc, "signum", signal.SIGINT))
+        sys.stdout.flush()
+        proc = subprocess.Popen(command)
+        for signum in held:
+            proc.send_signal(signum)
+        return proc.wait()
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def rig(

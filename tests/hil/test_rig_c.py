@@ -797,6 +797,52 @@ def test_rig_native_command(tmp_path, args, code, words):
         assert "native C" in out and "rig stopped" in out
 
 
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_a_signal_while_the_native_rig_starts_is_passed_on_not_lost(monkeypatch, signame):
+    """A SIGTERM (or Ctrl-C) that reaches ``sea-fmu rig --native`` while ``Popen`` is still
+    starting the C rig (seen on a loaded machine: the rig already listening, the CLI not
+    yet forwarding) is held and passed on: the rig ends and its exit code is returned. It
+    used to raise out of ``Popen`` and leave the rig running with nobody to stop it (the
+    test's ``communicate`` then waited 300 s for the rig's pipes)."""
+    import os
+    import signal
+    import sys
+
+    from sea_fmu.cli import rig as rig_cli
+
+    sig = getattr(signal, signame)
+    started = []
+
+    class SignalledWhileStarting(subprocess.Popen):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            started.append(self)
+            os.kill(os.getpid(), sig)  # Python runs the handler here, inside Popen
+
+    class Interrupted(Exception):  # the CLI's is a KeyboardInterrupt: that would end pytest
+        pass
+
+    def interrupted(signum, frame):  # what the CLI's handler (and Python's for SIGINT) do
+        raise Interrupted(signum)
+
+    child = ("import signal, sys, time\n"
+             "signal.signal(signal.SIGTERM, lambda s, f: sys.exit(3))\n"
+             "signal.signal(signal.SIGINT, lambda s, f: sys.exit(3))\n"
+             "time.sleep(60)\nsys.exit(9)\n")
+    monkeypatch.setattr(subprocess, "Popen", SignalledWhileStarting)
+    previous = signal.signal(sig, interrupted)
+    try:
+        code = rig_cli._run_native([sys.executable, "-c", child])
+    finally:
+        signal.signal(sig, previous)
+        for proc in started:
+            if proc.poll() is None:  # the old code's orphan
+                proc.kill()
+                proc.wait()
+    assert code in (3, -sig), code  # its handler, or the signal before it set one
+    assert started and started[0].returncode == code
+
+
 def test_rig_native_ends_at_sigterm_with_a_safe_stop():
     import signal
 
