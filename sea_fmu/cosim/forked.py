@@ -51,9 +51,9 @@ def _read_all(fd: int) -> bytes:
     return b"".join(chunks)
 
 
-def _answer(fn: Callable[..., Any], args: tuple) -> bytes:
+def _answer(fn: Callable[..., Any], args: tuple, kwargs: dict) -> bytes:
     try:
-        return pickle.dumps(("ok", fn(*args)), protocol=pickle.HIGHEST_PROTOCOL)
+        return pickle.dumps(("ok", fn(*args, **kwargs)), protocol=pickle.HIGHEST_PROTOCOL)
     except BaseException as exc:  # sent back and raised again in the parent
         try:
             data = pickle.dumps(("error", exc), protocol=pickle.HIGHEST_PROTOCOL)
@@ -72,10 +72,10 @@ def _child(jobs: int, answers: int, warm: Callable[[], None], fn: Callable[..., 
         with contextlib.suppress(Exception):  # the call itself then fails, saying why
             warm()
         try:
-            args = pickle.loads(_read_all(jobs))
+            args, kwargs = pickle.loads(_read_all(jobs))
         except Exception:  # no call (the parent closed the pipe) or a broken one
             return
-        _write_all(answers, _answer(fn, args))
+        _write_all(answers, _answer(fn, args, kwargs))
     finally:
         os._exit(0)
 
@@ -109,9 +109,9 @@ class ForkedCall:
         os.close(answers_w)
         return cls(pid, jobs_w, answers_r)
 
-    def call(self, *args: Any) -> Any:
-        """``fn(*args)`` in the child (the arguments and the result pickled): its result,
-        or its exception raised here.
+    def call(self, *args: Any, **kwargs: Any) -> Any:
+        """``fn(*args, **kwargs)`` in the child (the arguments and the result pickled): its
+        result, or its exception raised here.
 
         Raises
         ------
@@ -122,7 +122,8 @@ class ForkedCall:
             raise ForkedCallError("a forked call was made already")
         try:
             try:
-                _write_all(self._jobs, pickle.dumps(args, protocol=pickle.HIGHEST_PROTOCOL))
+                _write_all(self._jobs, pickle.dumps((args, kwargs),
+                                                    protocol=pickle.HIGHEST_PROTOCOL))
             except BrokenPipeError:
                 pass  # the child is gone: said below
             finally:

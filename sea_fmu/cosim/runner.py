@@ -816,7 +816,7 @@ class _Writer:
         if len(self.written) + 1 < len(self.planned):
             return []
         if self.figures is not None:  # drawn in the child forked before the runs
-            return self.figures.call(self.res, self.tmp, None, self.plot_format)
+            return self.figures.call(self.res, self.tmp, fmt=self.plot_format)
         return write_plots(self.res, self.tmp, fmt=self.plot_format)
 
 

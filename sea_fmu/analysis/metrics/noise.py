@@ -80,8 +80,7 @@ def noise(signal: np.ndarray, reference: np.ndarray | None = None, t: np.ndarray
     if frequency is not None:
         if t is None:
             raise MetricError("removing a sinusoid needs the times t")
-        (tt,) = _arrays(t)
-        x, tt = _arrays(x, tt)
+        x, tt = _arrays(x, t)
         A, pinv = _sinusoid_basis(tt, float(frequency))
     else:
         k = np.arange(x.size, dtype=float)
