@@ -34,15 +34,16 @@ call them inside an FMU call, where raising would break the FMU.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import signal
 import subprocess
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
 __all__ = ["WAIT_SLICE", "SIGNALS", "PENDING_ATTRIBUTE", "SignalPending", "pending_signal",
-           "ignored_from_start",
+           "ignored_from_start", "held_signals",
            "sleep", "wait_event", "join_thread", "wait_for", "run_process", "call_in_threads"]
 
 #: Longest single blocking call of any wait [s]: a signal is acted on within it.
@@ -92,6 +93,38 @@ def ignored_from_start(sig: int) -> bool:
         _IGNORED_FROM_START = frozenset(
             s for s in SIGNALS if signal.getsignal(s) is signal.SIG_IGN)
     return sig in _IGNORED_FROM_START
+
+
+@contextlib.contextmanager
+def held_signals() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM for the ``with`` block; deliver them after it.
+
+    For a block that must not be cut in two, such as starting a child process and
+    noting its ``Popen`` (a signal raised inside ``Popen`` leaves the child running
+    with no handle to stop it). A signal that arrives in the block is recorded; on
+    leaving, the previous handlers are restored and each recorded signal is raised
+    again (:func:`signal.raise_signal`), so they act on it then, when the caller can
+    clean up. Outside the main thread (where handlers cannot be set) nothing is held,
+    nor is a signal the process was started with ignored (:func:`ignored_from_start`).
+
+    Examples
+    --------
+    >>> with held_signals():
+    ...     pass  # a Ctrl-C here is raised on leaving the block
+    """
+    held: list[int] = []
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in SIGNALS:
+            if not ignored_from_start(sig):
+                previous[sig] = signal.signal(sig, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        for sig in dict.fromkeys(held):  # once each, in the order they came
+            signal.raise_signal(sig)
 
 
 def pending_signal() -> int:

@@ -33,7 +33,7 @@ import threading
 from pathlib import Path
 
 from ..core.params import check_integer
-from ..core.waiting import run_process
+from ..core.waiting import held_signals, run_process
 from .protocol import HilError, _check_port, check_key, is_loopback
 from .rig import RigPlant, RigReport, check_rig_timing
 
@@ -184,19 +184,24 @@ class NativeRig:
                  **settings):
         self._dir = tempfile.TemporaryDirectory(prefix="sea-fmu-rig-")
         self._report = Path(self._dir.name) / "report.json"
-        cmd = rig_command(built, report=self._report, sessions=sessions, **settings)
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True)
+        self.proc: subprocess.Popen | None = None
         self.command = 0.0
         self.report = RigReport()
         self.output = ""
-        line = self._first_line(start_timeout)
         try:
-            self.port = int(line.split("udp://", 1)[1].split()[0].rsplit(":", 1)[1])
-        except (IndexError, ValueError):
+            cmd = rig_command(built, report=self._report, sessions=sessions, **settings)
+            with held_signals():  # a Ctrl-C inside Popen is raised once self.proc is known
+                self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE,
+                                             stderr=subprocess.PIPE, text=True)
+            line = self._first_line(start_timeout)
+            try:
+                self.port = int(line.split("udp://", 1)[1].split()[0].rsplit(":", 1)[1])
+            except (IndexError, ValueError):
+                raise NativeRigError(f"the native rig did not start: {line.strip()!r} "
+                                     f"{self._stderr()}") from None
+        except BaseException:  # a bad setting, no start, or Ctrl-C while it starts
             self.close()
-            raise NativeRigError(f"the native rig did not start: {line.strip()!r} "
-                                 f"{self._stderr()}") from None
+            raise
 
     def _first_line(self, limit: float) -> str:
         got: list[str] = []
@@ -207,9 +212,13 @@ class NativeRig:
         return got[0] if got else ""
 
     def _stderr(self) -> str:
-        if self.proc.poll() is None:
+        """What the program wrote on stderr if it ends now (one that closed its output
+        is given a few seconds to exit); ``""`` if it still runs, silent."""
+        try:
+            _, err = self.proc.communicate(timeout=5.0)
+        except subprocess.TimeoutExpired:
             return ""
-        return self.proc.stderr.read().strip()
+        return err.strip()
 
     def stop(self) -> None:
         """Ask the rig to end (SIGINT, as Ctrl-C): it stops safely and writes its report."""
@@ -235,6 +244,9 @@ class NativeRig:
 
     def close(self) -> None:
         """Stop the rig if it still runs, reap it and remove its folder."""
+        if self.proc is None:
+            self._dir.cleanup()
+            return
         if self.proc.poll() is None:
             self.stop()
             try:

@@ -274,6 +274,31 @@ def test_wait_for_waits_in_slices_and_raises_on_a_deferred_signal():
     assert info.value.signum == signal.SIGTERM and isinstance(info.value, KeyboardInterrupt)
 
 
+class _Raised(Exception):
+    pass
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_held_signals_delivers_a_signal_after_the_block_not_inside_it(signum):
+    def raising(sig, frame):
+        raise _Raised(sig)
+
+    previous = signal.signal(signum, raising)
+    after = []
+    try:
+        with pytest.raises(_Raised) as caught:
+            with waiting.held_signals():
+                os.kill(os.getpid(), signum)
+                os.kill(os.getpid(), signum)  # twice: delivered once
+                after.append("the block ran to its end")
+        assert signal.getsignal(signum) is raising  # restored
+        with waiting.held_signals():
+            pass  # nothing held: nothing raised
+    finally:
+        signal.signal(signum, previous)
+    assert caught.value.args == (signum,) and after == ["the block ran to its end"]
+
+
 def test_run_process_ends_on_a_deferred_sigterm_and_kills_the_child(tmp_path):
     marker = tmp_path / "pid"
     script = f"echo $$ > {marker}; exec sleep 600"

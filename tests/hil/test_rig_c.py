@@ -843,6 +843,70 @@ def test_a_signal_while_the_native_rig_starts_is_passed_on_not_lost(monkeypatch,
     assert started and started[0].returncode == code
 
 
+class _Interrupted(Exception):
+    """What a handler that raises (Python's for SIGINT, the CLI's for SIGTERM) raises; a
+    KeyboardInterrupt would end pytest."""
+
+
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("where", ["in Popen", "waiting for it to listen"])
+def test_a_signal_while_a_native_rig_starts_stops_that_rig(monkeypatch, tmp_path, signame,
+                                                          where):
+    """A Ctrl-C or SIGTERM while ``NativeRig`` starts the C rig (inside ``Popen``, or in the
+    wait for its "listening" line) reaches the caller as the caller's handler raises it,
+    and the rig is stopped, reaped and its folder removed: the signal used to raise out
+    of ``__init__`` with the rig running and no object to close it."""
+    import signal
+
+    from sea_fmu.hil import native_rig as module
+
+    sig = getattr(signal, signame)
+    started = []
+
+    class Recorded(subprocess.Popen):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            started.append(self)
+            if where == "in Popen":
+                os.kill(os.getpid(), sig)  # Python runs the handler here, inside Popen
+
+    def first_line(self, limit):
+        os.kill(os.getpid(), sig)  # a signal in the wait
+        return self.proc.stdout.readline()
+
+    def interrupted(signum, frame):
+        raise _Interrupted(signum)
+
+    monkeypatch.setattr(module.subprocess, "Popen", Recorded)
+    if where != "in Popen":
+        monkeypatch.setattr(NativeRig, "_first_line", first_line)
+    folders = set(Path(module.tempfile.gettempdir()).glob("sea-fmu-rig-*"))
+    previous = signal.signal(sig, interrupted)
+    try:
+        with pytest.raises(_Interrupted) as caught:
+            native_rig(wait=waits.SUBPROCESS)
+    finally:
+        signal.signal(sig, previous)
+        for proc in started:
+            if proc.poll() is None:  # the old code's orphan
+                proc.kill()
+                proc.wait()
+    assert caught.value.args == (sig,)
+    assert len(started) == 1 and started[0].returncode is not None, "the rig was left running"
+    assert set(Path(module.tempfile.gettempdir()).glob("sea-fmu-rig-*")) <= folders
+
+
+def test_a_native_rig_that_exits_at_start_is_reported_with_its_own_words(monkeypatch):
+    from sea_fmu.hil import native_rig as module
+
+    script = "import sys; sys.stderr.write('rig_posix: cannot bind udp port\\n'); sys.exit(2)"
+    real = module.rig_command
+    monkeypatch.setattr(module, "rig_command", lambda *a, **k: [sys.executable, "-c", script]
+                        if real(*a, **k) else [])
+    with pytest.raises(module.NativeRigError, match="did not start.*cannot bind udp port"):
+        native_rig()
+
+
 def test_rig_native_ends_at_sigterm_with_a_safe_stop():
     import signal
 
