@@ -30,16 +30,19 @@ JSON file it writes when its session ends.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
 import random
 import secrets
 import shutil
+import signal
 import socket
 import struct
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -797,6 +800,41 @@ def test_rig_native_command(tmp_path, args, code, words):
         assert "native C" in out and "rig stopped" in out
 
 
+class _Interrupted(Exception):
+    """What a handler that raises (Python's for SIGINT, the CLI's for SIGTERM) raises; a
+    KeyboardInterrupt would end pytest."""
+
+
+@contextlib.contextmanager
+def signalled_starts(monkeypatch, sig, inside_popen=True):
+    """``subprocess.Popen`` records every process it starts (the list yielded) and, with
+    ``inside_popen``, sends ``sig`` to this process before returning (Python runs the
+    handler there, inside Popen); ``sig``'s handler raises :class:`_Interrupted`. Any
+    process still running at the end is killed (what the old code left behind)."""
+    started = []
+
+    class Recorded(subprocess.Popen):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            started.append(self)
+            if inside_popen:
+                os.kill(os.getpid(), sig)
+
+    def interrupted(signum, frame):
+        raise _Interrupted(signum)
+
+    monkeypatch.setattr(subprocess, "Popen", Recorded)
+    previous = signal.signal(sig, interrupted)
+    try:
+        yield started
+    finally:
+        signal.signal(sig, previous)
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
 @pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
 def test_a_signal_while_the_native_rig_starts_is_passed_on_not_lost(monkeypatch, signame):
     """A SIGTERM (or Ctrl-C) that reaches ``sea-fmu rig --native`` while ``Popen`` is still
@@ -804,96 +842,41 @@ def test_a_signal_while_the_native_rig_starts_is_passed_on_not_lost(monkeypatch,
     yet forwarding) is held and passed on: the rig ends and its exit code is returned. It
     used to raise out of ``Popen`` and leave the rig running with nobody to stop it (the
     test's ``communicate`` then waited 300 s for the rig's pipes)."""
-    import os
-    import signal
-    import sys
-
     from sea_fmu.cli import rig as rig_cli
 
     sig = getattr(signal, signame)
-    started = []
-
-    class SignalledWhileStarting(subprocess.Popen):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            started.append(self)
-            os.kill(os.getpid(), sig)  # Python runs the handler here, inside Popen
-
-    class Interrupted(Exception):  # the CLI's is a KeyboardInterrupt: that would end pytest
-        pass
-
-    def interrupted(signum, frame):  # what the CLI's handler (and Python's for SIGINT) do
-        raise Interrupted(signum)
-
     child = ("import signal, sys, time\n"
              "signal.signal(signal.SIGTERM, lambda s, f: sys.exit(3))\n"
              "signal.signal(signal.SIGINT, lambda s, f: sys.exit(3))\n"
              "time.sleep(60)\nsys.exit(9)\n")
-    monkeypatch.setattr(subprocess, "Popen", SignalledWhileStarting)
-    previous = signal.signal(sig, interrupted)
-    try:
+    with signalled_starts(monkeypatch, sig) as started:
         code = rig_cli._run_native([sys.executable, "-c", child])
-    finally:
-        signal.signal(sig, previous)
-        for proc in started:
-            if proc.poll() is None:  # the old code's orphan
-                proc.kill()
-                proc.wait()
     assert code in (3, -sig), code  # its handler, or the signal before it set one
     assert started and started[0].returncode == code
 
 
-class _Interrupted(Exception):
-    """What a handler that raises (Python's for SIGINT, the CLI's for SIGTERM) raises; a
-    KeyboardInterrupt would end pytest."""
-
-
 @pytest.mark.parametrize("signame", ["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("where", ["in Popen", "waiting for it to listen"])
-def test_a_signal_while_a_native_rig_starts_stops_that_rig(monkeypatch, tmp_path, signame,
-                                                          where):
+def test_a_signal_while_a_native_rig_starts_stops_that_rig(monkeypatch, signame, where):
     """A Ctrl-C or SIGTERM while ``NativeRig`` starts the C rig (inside ``Popen``, or in the
     wait for its "listening" line) reaches the caller as the caller's handler raises it,
     and the rig is stopped, reaped and its folder removed: the signal used to raise out
     of ``__init__`` with the rig running and no object to close it."""
-    import signal
-
-    from sea_fmu.hil import native_rig as module
-
     sig = getattr(signal, signame)
-    started = []
-
-    class Recorded(subprocess.Popen):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            started.append(self)
-            if where == "in Popen":
-                os.kill(os.getpid(), sig)  # Python runs the handler here, inside Popen
 
     def first_line(self, limit):
         os.kill(os.getpid(), sig)  # a signal in the wait
         return self.proc.stdout.readline()
 
-    def interrupted(signum, frame):
-        raise _Interrupted(signum)
-
-    monkeypatch.setattr(module.subprocess, "Popen", Recorded)
     if where != "in Popen":
         monkeypatch.setattr(NativeRig, "_first_line", first_line)
-    folders = set(Path(module.tempfile.gettempdir()).glob("sea-fmu-rig-*"))
-    previous = signal.signal(sig, interrupted)
-    try:
+    folders = set(Path(tempfile.gettempdir()).glob("sea-fmu-rig-*"))
+    with signalled_starts(monkeypatch, sig, inside_popen=where == "in Popen") as started:
         with pytest.raises(_Interrupted) as caught:
             native_rig(wait=waits.SUBPROCESS)
-    finally:
-        signal.signal(sig, previous)
-        for proc in started:
-            if proc.poll() is None:  # the old code's orphan
-                proc.kill()
-                proc.wait()
+        assert len(started) == 1 and started[0].poll() is not None, "the rig was left running"
     assert caught.value.args == (sig,)
-    assert len(started) == 1 and started[0].returncode is not None, "the rig was left running"
-    assert set(Path(module.tempfile.gettempdir()).glob("sea-fmu-rig-*")) <= folders
+    assert set(Path(tempfile.gettempdir()).glob("sea-fmu-rig-*")) <= folders
 
 
 def test_a_native_rig_that_exits_at_start_is_reported_with_its_own_words(monkeypatch):
