@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
-from scipy import linalg
 
 from .errors import DesignError
 from .model import Rational
@@ -106,8 +105,11 @@ def to_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Ts: 
     bilinear transform with alpha = 1/2; ``"zoh"``: the exponential of the augmented
     matrix), on :mod:`scipy.linalg` alone: importing :mod:`scipy.signal` costs about a
     second of CPU before every run and sweep. ``tests/core/test_discrete.py`` checks the
-    two agree to the last bit.
+    two agree to the last bit. :mod:`scipy.linalg` itself (~0.5 s) is imported here, at
+    the first design: a run or a sweep of native FMUs designs nothing in Python.
     """
+    from scipy import linalg
+
     if method is Method.TUSTIN:
         alpha = 0.5
         ima = np.eye(A.shape[0]) - alpha * Ts * A

@@ -158,7 +158,7 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
         Listing every unknown name, malformed value and invalid parameter.
     """
     table = _controller_table()
-    values: dict[str, float | int] = {name: table[name].start for name in DESIGN_PARAMETERS}
+    values = _defaults()
     problems: list[str] = []
     codes = {name: code for code, name in interface.METHOD_CODES.items()}
     for name, raw in (settings or {}).items():
@@ -175,11 +175,19 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
             problems.append(str(exc))
     if not problems:
         problems += _config_problems(values)
-    if not problems:
+    if not problems and values != _defaults():  # the defaults are designed by the tests
         problems += _design_problems(values)
     if problems:
         raise NativeSettingsError(problems)
     return values
+
+
+def _defaults() -> dict[str, float | int]:
+    """The interface defaults of :data:`DESIGN_PARAMETERS` (paper Table 1): their design is
+    the native FMU's own, checked by ``tests/fmu/test_native.py``
+    (``test_the_interface_defaults_design_without_a_problem``), not at every build."""
+    table = _controller_table()
+    return {name: table[name].start for name in DESIGN_PARAMETERS}
 
 
 def _design_problems(values: Mapping[str, float | int]) -> list[str]:

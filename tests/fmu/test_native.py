@@ -561,6 +561,19 @@ def test_invalid_settings_are_all_reported():
     assert {p.split(":")[0] for p in info.value.problems} == {"Ts", "method", "K_s"}
 
 
+def test_the_interface_defaults_design_without_a_problem():
+    """resolve_settings designs what a user sets, not the defaults (Table 1): this is the
+    check of those, for both structures, as the native FMU's initialisation designs them."""
+    from sea_fmu.fmu import builder
+
+    defaults = builder._defaults()
+    assert resolve_settings(None) == defaults == resolve_settings(dict(defaults))
+    assert builder._design_problems(defaults) == []
+    # a setting the design refuses (its range accepts it) is still refused, by the design
+    with pytest.raises(NativeSettingsError, match="T_d: the order-2 Pade approximant"):
+        resolve_settings({"T_d": 0.05})
+
+
 def test_settings_choose_the_default_design_parameters(tmp_path):
     paths = build_native_fmus(tmp_path, names=["SeaPlant", "SeaController"],
                               settings={"Ts": "5e-4", "method": "zoh", "rho": 0.001})
