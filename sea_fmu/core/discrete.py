@@ -106,7 +106,8 @@ def to_discrete(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, Ts: 
     matrix), on :mod:`scipy.linalg` alone: importing :mod:`scipy.signal` costs about a
     second of CPU before every run and sweep. ``tests/core/test_discrete.py`` checks the
     two agree to the last bit. :mod:`scipy.linalg` itself (~0.5 s) is imported here, at
-    the first design: a run or a sweep of native FMUs designs nothing in Python.
+    the first design, not with this module: finding an up-to-date native FMU designs
+    nothing (checking a scenario's controller still does).
     """
     from scipy import linalg
 
