@@ -158,7 +158,8 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
         Listing every unknown name, malformed value and invalid parameter.
     """
     table = _controller_table()
-    values = _defaults()
+    defaults = _defaults()
+    values = dict(defaults)
     problems: list[str] = []
     codes = {name: code for code, name in interface.METHOD_CODES.items()}
     for name, raw in (settings or {}).items():
@@ -175,7 +176,7 @@ def resolve_settings(settings: Mapping[str, object] | None = None) -> dict[str, 
             problems.append(str(exc))
     if not problems:
         problems += _config_problems(values)
-    if not problems and values != _defaults():  # the defaults are designed by the tests
+    if not problems and values != defaults:  # the defaults are designed by the tests
         problems += _design_problems(values)
     if problems:
         raise NativeSettingsError(problems)
@@ -877,8 +878,7 @@ def native_cache_dir(settings: Mapping[str, object] | None = None) -> Path:
     """
     base = default_cache_dir().parent / "native"
     values = resolve_settings(settings)
-    defaults = resolve_settings(None)
-    if values == defaults:
+    if values == _defaults():
         return base
     key = repr(sorted((k, float(v)) for k, v in values.items())).encode()
     return base / f"custom-{hashlib.sha256(key).hexdigest()[:12]}"

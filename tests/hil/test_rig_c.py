@@ -865,8 +865,8 @@ def test_a_signal_while_a_native_rig_starts_stops_that_rig(monkeypatch, signame,
     sig = getattr(signal, signame)
 
     def first_line(self, limit):
-        os.kill(os.getpid(), sig)  # a signal in the wait
-        return self.proc.stdout.readline()
+        os.kill(os.getpid(), sig)  # a signal in the wait: its handler raises here
+        pytest.fail("the signal's handler did not raise")
 
     if where != "in Popen":
         monkeypatch.setattr(NativeRig, "_first_line", first_line)
@@ -884,8 +884,12 @@ def test_a_native_rig_that_exits_at_start_is_reported_with_its_own_words(monkeyp
 
     script = "import sys; sys.stderr.write('rig_posix: cannot bind udp port\\n'); sys.exit(2)"
     real = module.rig_command
-    monkeypatch.setattr(module, "rig_command", lambda *a, **k: [sys.executable, "-c", script]
-                        if real(*a, **k) else [])
+
+    def failing_program(*args, **kwargs):
+        real(*args, **kwargs)  # the settings checked as before
+        return [sys.executable, "-c", script]
+
+    monkeypatch.setattr(module, "rig_command", failing_program)
     with pytest.raises(module.NativeRigError, match="did not start.*cannot bind udp port"):
         native_rig()
 
