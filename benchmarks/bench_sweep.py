@@ -22,6 +22,15 @@ warm-up (which also builds the FMUs if the cache lacks them), min and median pri
   (:func:`sea_fmu.sweep.adapter.run_sample`, no pool), CPU per run, and the compiled
   loop alone on the same plan (no metrics, no plan): what two idle cores would give
   (``2 / CPU per run``) bounds the sweep.
+* **ceiling**: the sweep's runs with no Python at all, as ``--workers`` processes at
+  once, each given an equal share of the runs (the variants in turn, nominal
+  parameters, the scenario's reference, noise and step), timed from outside:
+  the two native FMUs in the C host ``tests/c_host/sea_host.c`` (FMI calls,
+  instantiation and initialisation per run, no metrics, no record), and their
+  models alone (``benchmarks/c/model_loop.c``: ``sea_controller_step`` and
+  ``sea_plant_step`` called directly, no FMI). No host of these FMUs on this
+  machine runs the sweep faster than the first; the second is the arithmetic
+  of the models themselves.
 
 The machine is shared: the load average (1 min) is printed before and after each
 case; a figure is of its moment. Run: ``.venv/bin/python benchmarks/bench_sweep.py
@@ -40,6 +49,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -141,6 +151,85 @@ def one_process(sweep, n: int) -> tuple[float, float]:
     return 1e3 * runs, 1e3 * (time.process_time() - c0) / n
 
 
+def _c_programs(tmp: Path) -> tuple[Path, Path, dict[str, Path]]:
+    """The C host, the model loop and the extracted native FMUs, built in ``tmp``."""
+    from sea_fmu.fmu import builder
+    from sea_fmu.fmu.native import build_native_fmus
+
+    cc = os.environ.get("CC", "cc").split()
+    host, loop = tmp / "sea_host", tmp / "model_loop"
+    subprocess.run([*cc, "-std=c99", "-O2", "-I", str(builder.header_dir("2.0")),
+                    str(ROOT / "tests" / "c_host" / "sea_host.c"), "-o", str(host), "-ldl",
+                    "-lm"], check=True)
+    model = builder.c_source_root() / "model"
+    flags = [f for f in builder.CFLAGS if f not in ("-shared", "-fPIC", "-fvisibility=hidden")]
+    subprocess.run([*cc, *flags, *builder.c_include_flags(), str(ROOT / "benchmarks" / "c" /
+                    "model_loop.c"), *(str(model / f"{n}.c") for n in MODEL_SOURCES),
+                    "-o", str(loop), "-lm"], check=True)
+    dirs = {}
+    for name, fmu in build_native_fmus(tmp / "fmus", names=("SeaPlant", "SeaController")).items():
+        dirs[name] = tmp / name
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(dirs[name])
+        for lib in (dirs[name] / "binaries").glob("*/*"):
+            lib.chmod(0o755)
+    return host, loop, dirs
+
+
+#: The model sources ``model_loop.c`` links (the controller with its synthesis, the plant).
+MODEL_SOURCES = ("sea_controller_model", "sea_synthesis", "poly", "sea_linalg",
+                 "sea_plant_model")
+
+
+def _ceiling_args(sweep) -> list[list[str]]:
+    """``key=value`` arguments of each variant's nominal run, for both C programs."""
+    from sea_fmu.core import interface
+
+    sc = sweep.prepared.scenario
+    src = sc.sources["controller.tau_ref"]
+    common = [f"stop={sc.time.stop - sc.time.start!r}", f"h={sc.time.step!r}",
+              f"tau_amp={src.amplitude!r}", f"tau_f0={src.frequency!r}"]
+    starts = {}
+    for inst, model in (("controller", "SeaController"), ("plant", "SeaPlant")):
+        starts[inst] = {v.name: v.start for v in interface.variables(model)
+                        if v.causality == "parameter"}
+        starts[inst].update(sc.instances[inst].parameters)
+    out = []
+    for run in sweep.prepared.runs:
+        args = list(common)
+        for inst, values in starts.items():
+            mine = dict(values)
+            mine.update({name: v for (i, name), v in run.overrides.items() if i == inst})
+            args += [f"{inst[0]}.{k}={float(v)!r}" for k, v in mine.items()]
+        out.append(args)
+    return out
+
+
+def ceiling(programs, sweep, workers: int) -> dict:
+    """Runs/s of the sweep's runs with no Python: the FMUs in the C host, the models alone
+    (``programs``: from :func:`_c_programs`)."""
+    host, loop, dirs = programs
+    variants = _ceiling_args(sweep)
+    share = [sweep.n_runs // workers + (k < sweep.n_runs % workers) for k in range(workers)]
+    cases = {"fmus": [str(host), f"plant={dirs['SeaPlant']}",
+                      f"controller={dirs['SeaController']}", "tau_ref=sine"],
+             "models": [str(loop)]}
+    count = {"fmus": "bench", "models": "runs"}
+    out = {}
+    for case, command in cases.items():
+        t0 = time.perf_counter()
+        procs = [subprocess.Popen([*command, *variants[k % len(variants)],
+                                   f"{count[case]}={share[k]}"], stdout=subprocess.PIPE)
+                 for k in range(workers)]
+        for proc in procs:
+            proc.communicate()
+            if proc.returncode != 0:
+                raise SystemExit(f"{case}: {command[0]} exited with {proc.returncode}")
+        wall = time.perf_counter() - t0
+        out[case] = {"wall": wall, "rate": sweep.n_runs / wall}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="counted runs of each case")
@@ -204,6 +293,13 @@ def main() -> None:
               f"compiled loop alone {loop:.2f} ms: {args.workers} idle cores would give "
               f"{args.workers * 1e3 / per_run:.0f} runs/s ({args.workers * 1e3 / loop:.0f} "
               f"for the loop alone) [load {load0} -> {_load()}]")
+        load0 = _load()
+        programs = _c_programs(tmp)
+        tops = [ceiling(programs, sweep, args.workers) for _ in range(args.repeat)]
+        print(f"  ceiling   no Python, {args.workers} processes, {sweep.n_runs} runs: the two "
+              f"FMUs in the C host runs/s {_stats([t['fmus']['rate'] for t in tops])}; the "
+              f"models alone (no FMI) runs/s {_stats([t['models']['rate'] for t in tops])} "
+              f"[load {load0} -> {_load()}]")
     best = statistics.median(c["rate"] for c in cmds)
     print(f"goal: >= {GOAL:g} runs/s, the command with {args.workers} workers, start-up "
           f"included: median {best:.1f} runs/s -> {'met' if best >= GOAL else 'NOT met'}")
