@@ -28,9 +28,9 @@ warm-up (which also builds the FMUs if the cache lacks them), min and median pri
   the two native FMUs in the C host ``tests/c_host/sea_host.c`` (FMI calls,
   instantiation and initialisation per run, no metrics, no record), and their
   models alone (``benchmarks/c/model_loop.c``: ``sea_controller_step`` and
-  ``sea_plant_step`` called directly, no FMI). No host of these FMUs on this
-  machine runs the sweep faster than the first; the second is the arithmetic
-  of the models themselves.
+  ``sea_plant_step`` called directly, no FMI). The first is what the FMUs
+  cost in a host that does nothing else (the C host's own share, its sine and
+  its reads, is about 15 % of it); the second is the arithmetic of the models.
 
 The machine is shared: the load average (1 min) is printed before and after each
 case; a figure is of its moment. Run: ``.venv/bin/python benchmarks/bench_sweep.py
