@@ -51,6 +51,8 @@ in its stamp file ``<name>.stamp`` beside it.
 from __future__ import annotations
 
 import ast
+import collections
+import functools
 import hashlib
 import importlib
 import os
@@ -74,7 +76,7 @@ from sea_fmu import progress
 from sea_fmu.core import interface
 from sea_fmu.core.errors import SeaFmuError
 from sea_fmu.core.inputfile import read_regular_file
-from sea_fmu.core.waiting import run_process
+from sea_fmu.core.waiting import call_in_threads, run_process
 from sea_fmu.fmu.docs import parse_source
 
 __all__ = ["BuildError", "GuardUnavailableWarning", "BuiltFmus", "RECIPES", "MODEL_FMUS",
@@ -426,17 +428,21 @@ def _rewrite_imports(text: str, filename: str, package: str) -> str:
 
 
 def _all_imports(tree: ast.Module) -> Iterable[tuple[str, int, int, bool]]:
-    """(module, level, line, at module level) of every import in the file, at any depth."""
-    lazy = set()
-    for node in ast.walk(tree):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            lazy.update(id(n) for n in ast.walk(node) if n is not node)
-    for node in ast.walk(tree):
+    """(module, level, line, at module level) of every import in the file, at any depth.
+
+    One breadth-first pass, in :func:`ast.walk`'s order; an import is not at module
+    level when a function or lambda encloses it (its decorators and defaults included).
+    """
+    todo = collections.deque([(tree, False)])
+    while todo:
+        node, lazy = todo.popleft()
         if isinstance(node, ast.Import):
             for alias in node.names:
-                yield alias.name, 0, node.lineno, id(node) not in lazy
+                yield alias.name, 0, node.lineno, not lazy
         elif isinstance(node, ast.ImportFrom):
-            yield node.module or "", node.level, node.lineno, id(node) not in lazy
+            yield node.module or "", node.level, node.lineno, not lazy
+        inner = lazy or isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
+        todo.extend((child, inner) for child in ast.iter_child_nodes(node))
 
 
 def _check_bundle(files: Mapping[str, bytes], package: str, top: str) -> None:
@@ -607,17 +613,18 @@ def _documentation(name: str) -> dict[str, bytes]:
     return docs.documentation(name, "2.0", ("cs",), "pythonfmu")
 
 
-def _build_one(name: str, out: Path, stamp: str) -> Path:
+def _build_one(name: str, out: Path, stamp: str, guard: bytes | None = None) -> Path:
+    """Build FMU ``name`` into ``out``, with ``guard`` (its compiled guard library) in front
+    of pythonfmu's linux64 binary, or pythonfmu's binaries alone if ``guard`` is None."""
     top, files = _bundle(name, stamp)
     members = {f"resources/{rel}": data for rel, data in files.items()}
     members["resources/slavemodule.txt"] = top.encode()
     root = Path(_pythonfmu().__file__).parent / "resources" / "binaries"
-    guarded = guard_status()[0] is not None
     for binary in _binaries(_pythonfmu()):
         folder = binary.parent.relative_to(root).as_posix()
-        if guarded and folder == "linux64":
+        if guard is not None and folder == "linux64":
             members[f"binaries/{folder}/{name}_pythonfmu{binary.suffix}"] = binary.read_bytes()
-            members[f"binaries/{folder}/{name}{binary.suffix}"] = _compile_guard(name, stamp)
+            members[f"binaries/{folder}/{name}{binary.suffix}"] = guard
         else:
             members[f"binaries/{folder}/{name}{binary.suffix}"] = binary.read_bytes()
     members["modelDescription.xml"] = _model_description(name, top, files, stamp)
@@ -688,24 +695,34 @@ def build_fmus(out_dir: Path | str | None = None, names: Iterable[str] | None = 
         if not _WARNED:
             _WARNED.append(note)
             warnings.warn(note, GuardUnavailableWarning, stacklevel=2)
+    stamps = {name: fingerprint(name) for name in wanted}
+    todo = [name for name in wanted if force or not _up_to_date(out, name, stamps[name])]
+    guards: dict[str, bytes] = {}
+    if todo and compiler is not None:
+        # one compiler per FMU side by side (the bundles import their code: one at a time)
+        with progress.phase(f"guard libraries of {', '.join(todo)}: compiling"):
+            jobs = call_in_threads([functools.partial(_compile_guard, name, stamps[name])
+                                    for name in todo])
+        guards = {name: job.result() for name, job in zip(todo, jobs, strict=True)}
     for name in wanted:
-        stamp = fingerprint(name)
         target = out / f"{name}.fmu"
-        stamp_file = out / f"{name}.stamp"
         try:
-            up_to_date = (not force and target.is_file()
-                          and read_stamp(stamp_file) == stamp)
-        except OSError:
-            up_to_date = False
-        try:
-            if up_to_date:
+            if name not in todo:
                 paths[name] = target
             else:
                 with progress.phase(f"building {name} FMU"):
-                    paths[name] = _build_one(name, out, stamp)
+                    paths[name] = _build_one(name, out, stamps[name], guards.get(name))
         except OSError as exc:
             raise BuildError(f"cannot write {target}: {exc.strerror or exc}") from None
     return paths
+
+
+def _up_to_date(out: Path, name: str, stamp: str) -> bool:
+    """Whether ``out`` holds FMU ``name`` built from the sources of ``stamp``."""
+    try:
+        return (out / f"{name}.fmu").is_file() and read_stamp(out / f"{name}.stamp") == stamp
+    except OSError:
+        return False
 
 
 _WARNED: list[str] = []
