@@ -49,10 +49,15 @@ class BuiltFmu:
 _BUILT: dict[str, BuiltFmu] = {}
 
 
+def session_fmu_folder(tmp_path_factory) -> Path:
+    """The folder :func:`session_fmus` builds into: ``build_fmus`` there reuses its FMUs."""
+    return tmp_path_factory.getbasetemp() / "fmus" / "out"
+
+
 def session_fmus(tmp_path_factory) -> dict[str, BuiltFmu]:
     """The three FMUs, built once per session (every test_fmu_* module's fixture calls this)."""
     if not _BUILT:
-        root = tmp_path_factory.getbasetemp() / "fmus"
+        root = session_fmu_folder(tmp_path_factory).parent
         for name, path in build_fmus(root / "out").items():
             md = read_model_description(str(path))
             _BUILT[name] = BuiltFmu(name, path, md,

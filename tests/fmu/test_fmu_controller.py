@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from fmu_harness import Slave, session_fmus
+from fmu_harness import Slave, session_fmu_folder, session_fmus
 from scipy import signal
 
 from sea_fmu.core.controller import ControllerConfig, SeaControllerModel
@@ -227,7 +227,8 @@ FMPY_MODELS = ("SeaPlant", "SeaController", "HumanArm", "SignalSource")
 def all_fmus(tmp_path_factory):
     from sea_fmu.fmu.build import build_fmus
 
-    return build_fmus(tmp_path_factory.mktemp("fmpy") / "out", names=FMPY_MODELS)
+    session_fmus(tmp_path_factory)  # the three model FMUs: only SignalSource is built here
+    return build_fmus(session_fmu_folder(tmp_path_factory), names=FMPY_MODELS)
 
 
 # inputs and parameters under which each FMU's outputs are not all zero
