@@ -473,14 +473,13 @@ def _check_bundle(files: Mapping[str, bytes], package: str, top: str) -> None:
             if level:
                 base = here[:-level]
                 target = ".".join(base + ([module] if module else []))
-                if not base or (target not in modules and target.rpartition(".")[0]
-                                not in modules):
+                if not base or target not in modules:
                     problems.append(f"{rel}:{line}: relative import of {'.' * level}{module} "
                                     "does not resolve inside the bundle")
                 continue
             root = module.partition(".")[0]
             if root == package or module == top:
-                if module not in modules and module.rpartition(".")[0] not in modules:
+                if module not in modules:
                     problems.append(f"{rel}:{line}: imports {module}, which is not bundled")
             elif root in ("sea_fmu", "pythonfmu") or root.startswith("seafmu_"):
                 problems.append(f"{rel}:{line}: imports {module} by a shared name "

@@ -87,6 +87,7 @@ def test_a_bundle_whose_imports_all_resolve_passes():
     ("def f():\n    import sea_fmu.core\n", "imports sea_fmu.core by a shared name"),
     ("def f():\n    from pythonfmu import Fmi2Slave\n", "imports pythonfmu by a shared name"),
     ("import seafmu_fedcba987654.core\n", "imports seafmu_fedcba987654.core by a shared name"),
+    (f"from {PACKAGE}.missing import x\n", f"imports {PACKAGE}.missing, which is not bundled"),
     (f"from {PACKAGE}.gone.missing import x\n",
      f"imports {PACKAGE}.gone.missing, which is not bundled"),
     ("from ..outside import x\n", "relative import of ..outside does not resolve inside the "
@@ -99,3 +100,16 @@ def test_an_import_the_fmu_cannot_satisfy_is_refused_naming_file_and_line(source
     line = 1 + next(i for i, text in enumerate(source.splitlines(), 1)
                     if "import" in text)
     assert f"{TOP}.py:{line}: {problem}" in str(info.value)
+
+
+def test_a_relative_import_of_a_module_the_bundle_lacks_is_refused():
+    """``from .missing import x`` beside bundled modules: the package is there, the module
+    is not (the FMU would fail only when a host loads it)."""
+    files = _bundle({f"{TOP}.py": f"from {PACKAGE}.core import model\n",
+                     f"{PACKAGE}/__init__.py": "", f"{PACKAGE}/core/__init__.py": "",
+                     f"{PACKAGE}/core/model.py": "from .helper import x\nfrom . import model\n"})
+    with pytest.raises(BuildError) as info:
+        _check_bundle(files, PACKAGE, TOP)
+    assert str(info.value).splitlines()[1:] == [
+        f"  {PACKAGE}/core/model.py:1: relative import of .helper does not resolve inside the "
+        "bundle"]
