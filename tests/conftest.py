@@ -1,6 +1,7 @@
 """Fixtures shared by several test files, and the suite's hypothesis profile."""
 
 import os
+import re
 import signal
 import textwrap
 
@@ -27,6 +28,21 @@ if settings is not None:
     settings.register_profile("sea-fmu", deadline=None,
                               suppress_health_check=[HealthCheck.too_slow])
     settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "sea-fmu"))
+
+#: A module-level ``pytestmark = ...`` statement (continuation lines included).
+_PYTESTMARK = re.compile(r"^pytestmark\s*=(.*(?:\n[ \t]+.*)*)", re.MULTILINE)
+
+
+def pytest_ignore_collect(collection_path, config):
+    """The quick run (``-m "not slow"``) does not import the modules marked slow as a
+    whole: every test of theirs would be deselected, and importing the 54 of them cost a
+    third of the quick run's collection. Any other selection collects everything."""
+    if (" ".join((config.getoption("markexpr") or "").split()) != "not slow"
+            or collection_path.suffix != ".py" or not collection_path.name.startswith("test_")):
+        return None
+    mark = _PYTESTMARK.search(collection_path.read_text(encoding="utf-8"))
+    return True if mark and "pytest.mark.slow" in mark.group(1) else None
+
 
 NAN_SLAVE = textwrap.dedent('''
     from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real

@@ -99,3 +99,26 @@ def test_readme_is_short_and_has_the_ci_test_command():
     ci_command = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
     assert ci_command.startswith("python3 -m venv .venv")
     assert f"```sh\n{ci_command}\n```" in readme
+
+
+def _collected(markexpr: str) -> list[str]:
+    import subprocess
+    import sys
+
+    import waits
+
+    proc = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q",
+                           "-p", "no:cacheprovider", "-m", markexpr, str(ROOT / "tests")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=waits.SUBPROCESS)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    return sorted(line for line in proc.stdout.splitlines() if "::" in line)
+
+
+@pytest.mark.slow
+def test_the_quick_run_selects_every_test_its_marker_selects():
+    """The README's quick run, ``-m "not slow"``, skips importing the modules marked slow
+    as a whole (tests/conftest.py): it selects the same tests as the same expression
+    written so the shortcut does not apply, and fewer than the full suite."""
+    quick, plain, every = _collected("not slow"), _collected("(not slow)"), _collected("")
+    assert quick == plain
+    assert 0 < len(quick) < len(every)
