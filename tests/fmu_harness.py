@@ -57,8 +57,9 @@ def session_fmu_folder(tmp_path_factory) -> Path:
 def session_fmus(tmp_path_factory) -> dict[str, BuiltFmu]:
     """The three FMUs, built once per session (every test_fmu_* module's fixture calls this)."""
     if not _BUILT:
-        root = session_fmu_folder(tmp_path_factory).parent
-        for name, path in build_fmus(root / "out").items():
+        folder = session_fmu_folder(tmp_path_factory)
+        root = folder.parent
+        for name, path in build_fmus(folder).items():
             md = read_model_description(str(path))
             _BUILT[name] = BuiltFmu(name, path, md,
                                     extract(str(path), unzipdir=str(root / f"unzip-{name}")))
