@@ -49,7 +49,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -152,28 +151,24 @@ def one_process(sweep, n: int) -> tuple[float, float]:
 
 
 def _c_programs(tmp: Path) -> tuple[Path, Path, dict[str, Path]]:
-    """The C host, the model loop and the extracted native FMUs, built in ``tmp``."""
+    """The C host, the model loop and the extracted native FMUs, built in ``tmp`` (the C
+    host and its FMU layout by the tests' own helpers, ``tests/c_host/hosting.py``)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from c_host.hosting import compile_host, unzip_fmus
+
     from sea_fmu.fmu import builder
     from sea_fmu.fmu.native import build_native_fmus
 
-    cc = os.environ.get("CC", "cc").split()
-    host, loop = tmp / "sea_host", tmp / "model_loop"
-    subprocess.run([*cc, "-std=c99", "-O2", "-I", str(builder.header_dir("2.0")),
-                    str(ROOT / "tests" / "c_host" / "sea_host.c"), "-o", str(host), "-ldl",
-                    "-lm"], check=True)
+    host, loop = compile_host(tmp / "sea_host"), tmp / "model_loop"
     model = builder.c_source_root() / "model"
     flags = [f for f in builder.CFLAGS if f not in ("-shared", "-fPIC", "-fvisibility=hidden")]
-    subprocess.run([*cc, *flags, *builder.c_include_flags(), str(ROOT / "benchmarks" / "c" /
-                    "model_loop.c"), *(str(model / f"{n}.c") for n in MODEL_SOURCES),
-                    "-o", str(loop), "-lm"], check=True)
-    dirs = {}
-    for name, fmu in build_native_fmus(tmp / "fmus", names=("SeaPlant", "SeaController")).items():
-        dirs[name] = tmp / name
-        with zipfile.ZipFile(fmu) as z:
-            z.extractall(dirs[name])
-        for lib in (dirs[name] / "binaries").glob("*/*"):
-            lib.chmod(0o755)
-    return host, loop, dirs
+    subprocess.run([*os.environ.get("CC", "cc").split(), *flags, *builder.c_include_flags(),
+                    str(ROOT / "benchmarks" / "c" / "model_loop.c"),
+                    *(str(model / f"{n}.c") for n in MODEL_SOURCES), "-o", str(loop), "-lm"],
+                   check=True)
+    fmus = build_native_fmus(tmp / "fmus", names=("SeaPlant", "SeaController"))
+    root = unzip_fmus(dict(fmus), tmp / "extracted")
+    return host, loop, {name: root / name for name in fmus}
 
 
 #: The model sources ``model_loop.c`` links (the controller with its synthesis, the plant).

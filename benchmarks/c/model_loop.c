@@ -84,7 +84,7 @@ int main(int argc, char **argv)
     char msg[1024];
     int i;
     for (i = 1; i < argc; i++) {
-        char *eq = strchr(argv[i], '=');
+        char *eq = strchr(argv[i], '='), *end;
         double v;
         int ok = 1;
         if (eq == NULL) {
@@ -92,7 +92,12 @@ int main(int argc, char **argv)
             return 2;
         }
         *eq = '\0';
-        v = strtod(eq + 1, NULL);
+        v = strtod(eq + 1, &end);
+        if (end == eq + 1 || *end != '\0' || !isfinite(v)) {
+            fprintf(stderr, "model_loop: %s: expected a finite number, got %s\n", argv[i],
+                    eq + 1);
+            return 2;
+        }
         if (strcmp(argv[i], "runs") == 0) runs = (long)v;
         else if (strcmp(argv[i], "stop") == 0) stop = v;
         else if (strcmp(argv[i], "h") == 0) h = v;
